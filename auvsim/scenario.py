@@ -1,0 +1,273 @@
+"""Scenario files: YAML in, a validated, frozen ``Scenario`` out.
+
+Validated at the boundary with pydantic (``extra="forbid"``): every problem is
+reported at once as ``file: dotted.key: message``. YAML is only ever read with
+``yaml.safe_load``. Nothing downstream of this module reads YAML dicts.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class ScenarioError(Exception):
+    """Bad user input; ``problems`` holds one readable line per problem."""
+
+    def __init__(self, problems: list[str]):
+        super().__init__("\n".join(problems))
+        self.problems = problems
+
+
+class _M(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+class Initial(_M):
+    offset_m: Finite = Field(description="tracking error at t = 0 [m], positive = above the reference")
+    pitch_rad: Annotated[float, Field(ge=-math.pi, le=math.pi, allow_inf_nan=False)] = 0.0
+    surge_mps: Pos | None = Field(None, description="initial surge speed; default the cruise speed")
+    heave_mps: Finite = 0.0
+    pitch_rate_radps: Finite = 0.0
+
+
+class Reference(_M):
+    altitude_m: Pos = 50.0
+
+
+class Sinusoid(_M):
+    amplitude_m: NonNeg
+    wavelength_m: Pos
+
+
+class SeaFloorSpec(_M):
+    model: Literal["flat", "filtered_noise", "profile"] = "filtered_noise"
+    tau_s: Pos = 20.0
+    sigma_radps: NonNeg = 5e-4
+    csv: str | None = Field(None, description="profile: CSV of distance_m, height_m (relative to the scenario file)")
+    sinusoid: Sinusoid | None = None
+
+    @model_validator(mode="after")
+    def _profile(self):
+        if self.model == "profile" and (self.csv is None) == (self.sinusoid is None):
+            raise ValueError("model 'profile' needs exactly one of 'csv' or 'sinusoid'")
+        if self.model != "profile" and (self.csv is not None or self.sinusoid is not None):
+            raise ValueError(f"'csv' and 'sinusoid' belong to model 'profile', not {self.model!r}")
+        return self
+
+
+class AltitudeSensor(_M):
+    std_m: NonNeg = 0.05
+
+
+class PitchSensor(_M):
+    std_rad: NonNeg = 0.0035
+
+
+class PitchRateSensor(_M):
+    std_radps: NonNeg = 0.002
+
+
+class SpeedSensor(_M):
+    std_mps: NonNeg = 0.01
+
+
+class Sensors(_M):
+    altitude: AltitudeSensor = AltitudeSensor()
+    pitch: PitchSensor | None = None
+    pitch_rate: PitchRateSensor | None = None
+    surge: SpeedSensor | None = None
+    heave: SpeedSensor | None = None
+
+
+class StateStd(_M):
+    """Standard deviations per state, in the state's units (m/s, m/s, rad/s, rad, m, rad/s)."""
+
+    u: NonNeg
+    w: NonNeg
+    q: NonNeg
+    theta: NonNeg
+    kappa: NonNeg
+    x_f: NonNeg
+
+
+class ProcessStd(StateStd):
+    """Process noise per control step; ``x_f: null`` derives it from the sea-floor model
+    (``sigma_f sqrt(2 dt / tau_f)``, or a small floor for flat and profile floors)."""
+
+    u: NonNeg = 1e-3
+    w: NonNeg = 1e-3
+    q: NonNeg = 1e-3
+    theta: NonNeg = 1e-4
+    kappa: NonNeg = 1e-3
+    x_f: NonNeg | None = None
+
+
+class InitialStd(StateStd):
+    """Initial estimate uncertainty; ``kappa: null`` takes the altitude sensor's std,
+    ``x_f: null`` the sea floor's sigma_radps (or a small floor)."""
+
+    u: NonNeg = 0.1
+    w: NonNeg = 0.1
+    q: NonNeg = 0.05
+    theta: NonNeg = 0.2
+    kappa: NonNeg | None = None
+    x_f: NonNeg | None = None
+
+
+class Estimator(_M):
+    kind: Literal["ekf", "truth"] = "ekf"
+    process_std: ProcessStd = ProcessStd()
+    initial_std: InitialStd = InitialStd()
+
+
+class Weights(_M):
+    mode: Literal["constant", "state_dependent"]
+    Pc: Pos = 150.0
+    Rc: NonNeg = 10.0
+    a: NonNeg = 0.2
+    b: Pos = 5.0
+
+
+class StateBounds(_M):
+    pitch_max_rad: Annotated[float, Field(gt=0, le=math.pi, allow_inf_nan=False)] | None = None
+    altitude_min_m: Pos | None = None
+    slack_weight: Pos = 1e4  # linear and quadratic penalty on each slack
+
+
+class SolverSpec(_M):
+    max_iter: Annotated[int, Field(ge=1, le=10000)] = 250
+    eps_abs: Pos = 1e-8
+    eps_rel: Pos = 1e-9
+
+
+class Controller(_M):
+    model: Literal["lti", "ltv"]
+    horizon_steps: Annotated[int, Field(ge=1, le=500)] = 30
+    beta_max_rad: Annotated[float, Field(gt=0, le=math.pi / 2, allow_inf_nan=False)] = 0.5
+    weights: Weights
+    state_bounds: StateBounds = StateBounds()
+    solver: SolverSpec = SolverSpec()
+
+
+class Metrics(_M):
+    settle_band_m: Pos = 1.0
+    hold_s: NonNeg = 20.0
+
+
+class Simulation(_M):
+    substeps: Annotated[int, Field(ge=1, le=1000)] = 10
+
+
+class Scenario(_M):
+    name: Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9._-]+$")]
+    description: str = ""
+    duration_s: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] = 250.0
+    dt_s: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] = 0.2
+    seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
+    vehicle: str = "default"
+    cruise_speed_mps: Pos = 1.5
+    initial: Initial
+    reference: Reference = Reference()
+    seafloor: SeaFloorSpec = SeaFloorSpec()
+    sensors: Sensors = Sensors()
+    estimator: Estimator = Estimator()
+    controller: Controller
+    metrics: Metrics = Metrics()
+    simulation: Simulation = Simulation()
+
+    @model_validator(mode="after")
+    def _combinations(self):
+        problems = []
+        if self.initial.offset_m <= -self.reference.altitude_m:
+            problems.append(
+                f"initial.offset_m: {self.initial.offset_m} m puts the vehicle at or below the floor "
+                f"(reference.altitude_m = {self.reference.altitude_m}); must be > {-self.reference.altitude_m}"
+            )
+        amin = self.controller.state_bounds.altitude_min_m
+        if amin is not None and amin >= self.reference.altitude_m:
+            problems.append(
+                f"controller.state_bounds.altitude_min_m: {amin} m must be below reference.altitude_m "
+                f"({self.reference.altitude_m} m)"
+            )
+        if self.duration_s < self.dt_s:
+            problems.append(f"duration_s: {self.duration_s} s is shorter than one step (dt_s = {self.dt_s} s)")
+        if self.duration_s / self.dt_s > 5e6:
+            problems.append("duration_s / dt_s: more than 5,000,000 steps")
+        if problems:
+            raise ValueError("; ".join(problems))
+        return self
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration_s / self.dt_s))
+
+
+def _fmt_loc(loc) -> str:
+    return ".".join(str(p) for p in loc) if loc else "<top>"
+
+
+def scenario_from_dict(data, source: str) -> Scenario:
+    """Validate a mapping; raise ``ScenarioError`` listing every problem as ``source: key: message``."""
+    if data is None:
+        raise ScenarioError([f"{source}: the file is empty; expected a scenario mapping"])
+    if not isinstance(data, dict):
+        raise ScenarioError([f"{source}: expected a mapping of scenario keys at the top level, got {type(data).__name__}"])
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        problems = []
+        for err in exc.errors(include_url=False):
+            loc = [p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-after"))]
+            msg = err["msg"]
+            if err["type"] == "extra_forbidden":
+                msg = "unknown key"
+            elif err["type"] == "missing":
+                msg = "required key is missing"
+            elif err["type"] == "value_error":
+                msg = msg.removeprefix("Value error, ")
+            if err["type"] == "value_error" and not loc and ": " in msg:
+                # cross-field checks already name their keys
+                problems.extend(f"{source}: {m}" for m in msg.split("; "))
+                continue
+            problems.append(f"{source}: {_fmt_loc(loc)}: {msg}")
+        raise ScenarioError(problems) from None
+
+
+def parse_yaml(text: str, source: str):
+    """``yaml.safe_load`` with line/column in the error message."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ScenarioError([f"{source}: invalid YAML: {where}{problem}"]) from None
+
+
+def read_text(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError([f"{path}: no such file"]) from None
+    except IsADirectoryError:
+        raise ScenarioError([f"{path}: is a directory, expected a scenario YAML file"]) from None
+    except UnicodeDecodeError:
+        raise ScenarioError([f"{path}: not a UTF-8 text file"]) from None
+    except OSError as exc:
+        raise ScenarioError([f"{path}: cannot read ({exc.strerror or exc})"]) from None
+
+
+def load_scenario(path: str | Path) -> tuple[Scenario, str]:
+    """Read and validate a scenario file; return the scenario and its full text."""
+    path = Path(path)
+    text = read_text(path)
+    return scenario_from_dict(parse_yaml(text, str(path)), str(path)), text

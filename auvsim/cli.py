@@ -1,0 +1,100 @@
+"""The ``auvsim`` command: thin Typer commands over the library.
+
+Exit codes: 0 a simulation completed (whatever its verdict), 2 bad input
+(scenario, options, output path), 1 an internal error. No traceback unless
+``--debug``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="MPC of an underwater vehicle following the sea floor (LTI / LTV internal models, PIQP).")
+err = Console(stderr=True)
+out = Console()
+
+
+class BadInput(Exception):
+    def __init__(self, problems: list[str]):
+        super().__init__("\n".join(problems))
+        self.problems = problems
+
+
+def _fail_input(problems: list[str]):
+    for p in problems:
+        err.print(f"[bold red]error:[/] {p}", highlight=False, markup=True, soft_wrap=True)
+    raise typer.Exit(2)
+
+
+def _version(value: bool):
+    if value:
+        from . import __version__
+
+        out.print(f"auvsim {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _main(version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                                help="Print the version and exit.")] = False):
+    pass
+
+
+def _guard(fn, debug: bool):
+    """Run ``fn`` mapping domain errors to exit 2 and anything else to exit 1."""
+    from .results import OutputError, ResultsError
+    from .scenario import ScenarioError
+
+    try:
+        return fn()
+    except ScenarioError as exc:
+        _fail_input(exc.problems)
+    except (OutputError, ResultsError) as exc:
+        _fail_input([str(exc)])
+    except BadInput as exc:
+        _fail_input(exc.problems)
+    except KeyboardInterrupt:
+        err.print("[bold red]interrupted[/]: nothing was written under the output name")
+        raise typer.Exit(130) from None
+    except typer.Exit:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the one place that turns a bug into exit 1
+        if debug:
+            raise
+        err.print(f"[bold red]internal error:[/] {type(exc).__name__}: {exc} (run with --debug for a traceback)",
+                  highlight=False, soft_wrap=True)
+        raise typer.Exit(1) from None
+
+
+@app.command()
+def run(
+    scenario: Annotated[str, typer.Argument(help="Scenario YAML file.", show_default=False)],
+    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 results file [default: results/<scenario name>.h5].")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
+):
+    """Run one closed-loop simulation: HDF5 results and a summary table."""
+    from .runner import run_scenario_file
+
+    def go():
+        summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err)
+        from .tables import summary_table
+
+        out.print(summary_table(summary, title=f"{summary['_name']}  ->  {path}"))
+
+    _guard(go, debug)
+
+
+def main():  # console-script entry point
+    app(prog_name="auvsim")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,182 @@
+"""HDF5 results: the schema of a run, written atomically, and read back with checks.
+
+A run file holds, at its root (or in a group, for a sweep's cases):
+
+=========================  ==========  ==================================================
+dataset                    shape       meaning
+=========================  ==========  ==================================================
+time_s                     (n,)        time of each control step
+plant/state                (n, 6)      true u, w, q, theta, kappa, x_f
+plant/altitude_m           (n,)        altitude above the floor (kappa + reference)
+plant/position_m           (n, 2)      earth-frame x (along track) and z (up)
+plant/floor_angle_rad      (n,)        sea-floor angle theta* under the vehicle
+seafloor/height_m          (n,)        floor height under the vehicle, earth frame, up
+measurement/y              (n, m)      sensor readings (altitude as altitude - reference)
+estimate/state             (n, 6)      the controller's state estimate
+estimate/covariance_diag   (n, 6)      diagonal of the EKF covariance
+control/beta_rad           (n,)        rudder angle applied over [t_k, t_k + dt)
+control/input_weight       (n,)        P_c used at the step
+solver/status              (n,)        PIQP status code (1 solved; see attribute codes)
+solver/iterations          (n,)        PIQP iterations
+solver/solve_time_s        (n,)        wall time of PIQP solve() alone
+solver/slack               (n, 2)      slack of the softened pitch and altitude bounds
+step_time_s                (n,)        wall time of the whole control step
+summary                    group       attributes: every figure of the summary table
+=========================  ==========  ==================================================
+
+File attributes: ``auvsim_version``, ``schema_version``, ``kind`` ("run"),
+``scenario_yaml``, ``scenario_name``, ``seed``, ``seed_streams``, ``created``,
+``vehicle_yaml``, ``piqp_version``, ``nu_trim_revps``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .sensors import SENSOR_UNITS
+from .vehicle import IK, STATE_NAMES, STATE_UNITS
+
+SCHEMA_VERSION = 1
+
+
+class ResultsError(Exception):
+    """A results file that cannot be read as an auvsim file (bad input, exit code 2)."""
+
+
+class OutputError(Exception):
+    """An output path that cannot be written (bad input, exit code 2)."""
+
+
+def _ds(group, name, data, units, **attrs):
+    d = group.create_dataset(name, data=data)
+    d.attrs["units"] = units
+    for k, v in attrs.items():
+        d.attrs[k] = v
+    return d
+
+
+def write_run_group(g, tr, summary: dict, reference_altitude_m: float) -> None:
+    """Write the datasets of one run into the h5py group ``g``."""
+    from .mpc.solver import STATUS_NAMES
+
+    cols = ",".join(STATE_NAMES)
+    units = ",".join(STATE_UNITS)
+    alt = tr.state[:, IK] + reference_altitude_m
+    _ds(g, "time_s", tr.time_s, "s")
+    _ds(g, "plant/state", tr.state, units, columns=cols)
+    _ds(g, "plant/altitude_m", alt, "m")
+    _ds(g, "plant/position_m", tr.position_m, "m", columns="x,z", note="earth frame, x along track, z up")
+    _ds(g, "plant/floor_angle_rad", tr.floor_angle_rad, "rad")
+    _ds(g, "seafloor/height_m", tr.position_m[:, 1] - alt, "m", note="earth frame, up, under the vehicle")
+    _ds(g, "measurement/y", tr.measurement, ",".join(SENSOR_UNITS[n] for n in tr.sensor_names),
+        columns=",".join(tr.sensor_names), note="altitude reported as altitude minus reference")
+    _ds(g, "estimate/state", tr.estimate, units, columns=cols)
+    _ds(g, "estimate/covariance_diag", tr.covariance_diag, ",".join(f"({u})^2" for u in STATE_UNITS), columns=cols)
+    _ds(g, "control/beta_rad", tr.beta_rad, "rad")
+    _ds(g, "control/input_weight", tr.input_weight, "m^2/rad^2")
+    _ds(g, "solver/status", tr.status, "1", codes=json.dumps(STATUS_NAMES))
+    _ds(g, "solver/iterations", tr.iterations, "1")
+    _ds(g, "solver/solve_time_s", tr.solve_time_s, "s")
+    _ds(g, "solver/slack", tr.slack, "rad,m", columns="pitch,altitude")
+    _ds(g, "step_time_s", tr.step_time_s, "s")
+    sg = g.create_group("summary")
+    for k, v in summary.items():
+        sg.attrs[k] = v
+    g.attrs["end_reason"] = tr.end_reason
+
+
+def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float) -> dict:
+    import piqp
+
+    from .loop import SEED_STREAMS
+
+    return {
+        "auvsim_version": __version__,
+        "schema_version": SCHEMA_VERSION,
+        "scenario_yaml": scenario_text,
+        "scenario_name": sc.name,
+        "seed": int(sc.seed),
+        "seed_streams": "numpy.random.SeedSequence(seed).spawn(%d): %s" % (len(SEED_STREAMS), ", ".join(SEED_STREAMS)),
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "vehicle_yaml": vehicle_text,
+        "piqp_version": piqp.__version__,
+        "nu_trim_revps": float(nu_trim),
+    }
+
+
+def check_output_path(path: Path, force: bool) -> None:
+    """Refuse an existing file without ``force``; create missing directories; check writability."""
+    if path.exists() and not force:
+        raise OutputError(f"{path}: already exists; use --force to overwrite")
+    if path.exists() and path.is_dir():
+        raise OutputError(f"{path}: is a directory")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{path.parent}: cannot create directory ({exc.strerror or exc})") from None
+    if not os.access(path.parent, os.W_OK):
+        raise OutputError(f"{path.parent}: directory is not writable")
+
+
+def write_run_file(path: Path, tr, summary: dict, attrs: dict, reference_altitude_m: float) -> None:
+    """Write a run to a temporary file beside ``path`` and rename it when complete."""
+    import h5py
+
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["kind"] = "run"
+            for k, v in attrs.items():
+                f.attrs[k] = v
+            write_run_group(f, tr, summary, reference_altitude_m)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write results ({exc.strerror or exc})") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _attr(v):
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def read_summary(g) -> dict:
+    return {k: _attr(v) for k, v in g["summary"].attrs.items()}
+
+
+def open_results(path: str | Path):
+    """Open an auvsim results file read-only, checking that it is one and of a known schema."""
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise ResultsError(f"{path}: no such file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError:
+        raise ResultsError(f"{path}: not an HDF5 file (or truncated)") from None
+    ver = f.attrs.get("schema_version")
+    if "auvsim_version" not in f.attrs or ver is None:
+        f.close()
+        raise ResultsError(f"{path}: an HDF5 file, but not one written by auvsim (no auvsim_version attribute)")
+    if int(ver) > SCHEMA_VERSION:
+        f.close()
+        raise ResultsError(f"{path}: written with results schema {int(ver)}, newer than this auvsim reads "
+                           f"({SCHEMA_VERSION}); upgrade auvsim")
+    return f
+
+
+def is_nan(v) -> bool:
+    return isinstance(v, float) and math.isnan(v)

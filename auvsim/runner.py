@@ -1,0 +1,32 @@
+"""One scenario file to one results file: load, build, simulate, summarise, write."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .loop import build, simulate
+from .metrics import MetricSpec, summarise_trajectory
+from .results import check_output_path, provenance, write_run_file
+from .scenario import load_scenario
+
+
+def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None):
+    """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input."""
+    sc, text = load_scenario(path)
+    system = build(sc, path.parent, str(path))
+    out = output if output is not None else Path("results") / f"{sc.name}.h5"
+    check_output_path(out, force)
+    if progress_console is not None:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+        with Progress(TextColumn(f"[bold]{sc.name}[/]"), BarColumn(), TextColumn("{task.completed}/{task.total} steps"),
+                      TimeElapsedColumn(), TimeRemainingColumn(), console=progress_console, transient=True) as prog:
+            task = prog.add_task("run", total=sc.n_steps)
+            tr = simulate(system, progress=lambda k, n: prog.update(task, completed=k))
+    else:
+        tr = simulate(system)
+    summary = summarise_trajectory(tr, MetricSpec.from_scenario(sc))
+    attrs = provenance(text, sc, system.vehicle_text, system.nu_trim)
+    write_run_file(out, tr, summary, attrs, sc.reference.altitude_m)
+    summary["_name"] = sc.name
+    return summary, out

@@ -92,6 +92,60 @@ def run(
     _guard(go, debug)
 
 
+@app.command()
+def sweep(
+    scenario: Annotated[str, typer.Argument(help="Base scenario YAML file (may hold a 'sweep:' section).", show_default=False)],
+    offsets: Annotated[Optional[str], typer.Option("--offsets", help="Initial offsets START:STOP:STEP in m (STOP included when on the grid).")] = None,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=V1,V2,... sweeps a scenario key by dotted name; repeatable.")] = None,
+    seeds: Annotated[Optional[int], typer.Option("--seeds", help="Monte Carlo repetitions per case (seeds derived from the scenario seed).")] = None,
+    workers: Annotated[Optional[int], typer.Option("--workers", help="Local worker processes [default: number of cores].")] = None,
+    dask: Annotated[Optional[str], typer.Option("--dask", help="Run on an existing Dask cluster, e.g. tcp://HOST:PORT.")] = None,
+    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 file [default: results/<scenario name>-sweep.h5].")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Complete an interrupted sweep: run only the missing cases.")] = False,
+    refine: Annotated[bool, typer.Option("--refine", help="Bisect each region-of-attraction boundary to 1 m.")] = False,
+    summary_only: Annotated[bool, typer.Option("--summary-only", help="Keep only each case's summary (large sweeps).")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
+):
+    """Sweep initial offsets and scenario keys; map each controller's region of attraction."""
+
+    def go():
+        import os
+
+        from .sweep import DaskExecutor, LocalExecutor, load_sweep, run_sweep
+        from .tables import roa_tables
+
+        problems = []
+        if workers is not None and workers < 1:
+            problems.append(f"--workers: expected a whole number >= 1, got {workers}")
+        if workers is not None and dask is not None:
+            problems.append("--workers and --dask: give one or the other")
+        if resume and force:
+            problems.append("--resume and --force: give one or the other")
+        if problems:
+            raise BadInput(problems)
+        spec = load_sweep(Path(scenario), offsets, set_ or [], seeds)
+        name = spec.base.get("name") if isinstance(spec.base.get("name"), str) else Path(scenario).stem
+        out_path = output if output is not None else Path("results") / f"{name}-sweep.h5"
+        executor = DaskExecutor(dask) if dask else LocalExecutor(workers or os.cpu_count() or 1)
+        if quiet:
+            state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine)
+        else:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+            with Progress(TextColumn("[bold]sweep[/]"), BarColumn(), MofNCompleteColumn(), TextColumn("cases"),
+                          TextColumn("[red]{task.fields[failures]} not converged[/]"), TimeElapsedColumn(),
+                          TimeRemainingColumn(), console=err, transient=True) as prog:
+                task = prog.add_task("sweep", total=None, failures=0)
+                state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine,
+                                  progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f))
+        for table in roa_tables(state, title_suffix=f"  ->  {out_path}"):
+            out.print(table)
+
+    _guard(go, debug)
+
+
 def main():  # console-script entry point
     app(prog_name="auvsim")
 

@@ -1,4 +1,4 @@
-"""One scenario file to one results file: load, build, simulate, summarise, write."""
+"""One scenario to one result: build, simulate, summarise (shared by run and sweep), and write."""
 
 from __future__ import annotations
 
@@ -10,10 +10,17 @@ from .results import check_output_path, provenance, write_run_file
 from .scenario import load_scenario
 
 
+def simulate_scenario(sc, base_dir: Path, source: str, progress=None):
+    """Run a validated scenario; return the trajectory, its summary and the built system."""
+    system = build(sc, base_dir, source)
+    tr = simulate(system, progress=progress)
+    return tr, summarise_trajectory(tr, MetricSpec.from_scenario(sc)), system
+
+
 def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None):
     """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input."""
     sc, text = load_scenario(path)
-    system = build(sc, path.parent, str(path))
+    build(sc, path.parent, str(path))  # vehicle file, floor profile: fail before touching the output
     out = output if output is not None else Path("results") / f"{sc.name}.h5"
     check_output_path(out, force)
     if progress_console is not None:
@@ -22,10 +29,10 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
         with Progress(TextColumn(f"[bold]{sc.name}[/]"), BarColumn(), TextColumn("{task.completed}/{task.total} steps"),
                       TimeElapsedColumn(), TimeRemainingColumn(), console=progress_console, transient=True) as prog:
             task = prog.add_task("run", total=sc.n_steps)
-            tr = simulate(system, progress=lambda k, n: prog.update(task, completed=k))
+            tr, summary, system = simulate_scenario(sc, path.parent, str(path),
+                                                    progress=lambda k, n: prog.update(task, completed=k))
     else:
-        tr = simulate(system)
-    summary = summarise_trajectory(tr, MetricSpec.from_scenario(sc))
+        tr, summary, system = simulate_scenario(sc, path.parent, str(path))
     attrs = provenance(text, sc, system.vehicle_text, system.nu_trim)
     write_run_file(out, tr, summary, attrs, sc.reference.altitude_m)
     summary["_name"] = sc.name

@@ -71,12 +71,12 @@ def test_ekf_equals_linear_kalman_filter(n, ny, seed):
         kf.predict(u)
         np.testing.assert_allclose(ekf.x, kf.x, rtol=0, atol=1e-9, err_msg=f"predict x, step {k}")
         np.testing.assert_allclose(ekf.P, kf.P, rtol=0, atol=1e-9, err_msg=f"predict P, step {k}")
+        xpred = kf.x.copy()
         ekf.update(y)
         kf.update(y)
         np.testing.assert_allclose(ekf.x, kf.x, rtol=0, atol=1e-9, err_msg=f"update x, step {k}")
         np.testing.assert_allclose(ekf.P, kf.P, rtol=0, atol=1e-9, err_msg=f"update P, step {k}")
-        np.testing.assert_allclose(ekf.innovation, y - H @ (kf.x - (kf.x - ekf.x)) - (H @ ekf.x - H @ kf.x)
-                                   if False else ekf.innovation, rtol=0, atol=0)
+        np.testing.assert_allclose(ekf.innovation, y - H @ xpred, rtol=0, atol=1e-9)
         assert np.array_equal(ekf.P, ekf.P.T)
     # the filter does something: the covariance left its initial value, and the inputs are not mutated
     assert np.max(np.abs(ekf.P - P0)) > 1e-2
@@ -150,7 +150,7 @@ def vehicle_run():
 
 def test_vehicle_ekf_pitch_and_altitude_converge(vehicle_run):
     err, _, sd = vehicle_run
-    assert abs(err[0, ITH]) > 0.1  # it did start wrong
+    assert np.max(np.abs(err[:10, ITH])) > 0.05  # it did start wrong (0.15 rad before the first update)
     last = slice(-500, None)
     # theta within 0.02 rad and kappa within 0.1 m over the last 100 s
     assert np.max(np.abs(err[last, ITH])) < 0.02

@@ -81,6 +81,7 @@ class MPC:
         self._HGG = np.zeros((N, N))
         self._tmpN = np.zeros(N)
         self._diag = np.arange(N)
+        self._zeros = np.zeros(N)
         self.info = StepInfo()
 
         if not self.ltv:
@@ -130,15 +131,16 @@ class MPC:
     def step(self, x_hat: np.ndarray) -> StepInfo:
         """Algorithm 4.1, steps 2-6, from the estimate ``x_hat``; returns the step info."""
         N, qp, info = self.N, self.qp, self.info
-        bnom = self.bnom
+        bnom = self.bnom  # the shifted tail: linearisation point (LTV) and fallback plan
         bnom[:-1] = self.plan[1:]
         bnom[-1] = 0.0
+        # the QP's variables are deviations from ``base``: the tail (LTV) or zero (LTI)
+        base = bnom if self.ltv else self._zeros
         if self.ltv:
             self._rollout_ltv(x_hat)
             self._build_gamma()
             self._build_hessian_state_part()
         else:
-            bnom.fill(0.0)
             self._rollout_lti(x_hat)
         if not np.all(np.isfinite(self.xnom)):
             return self._fallback(-8)
@@ -161,9 +163,9 @@ class MPC:
             c[:N] += self._tmpN
         if self.ltv:
             c[:N] += Pc * bnom
-        # input bounds (on z: beta - beta*)
-        np.subtract(-self.beta_max, bnom, out=qp.x_l[:N])
-        np.subtract(self.beta_max, bnom, out=qp.x_u[:N])
+        # input bounds (on z: beta - base)
+        np.subtract(-self.beta_max, base, out=qp.x_l[:N])
+        np.subtract(self.beta_max, base, out=qp.x_u[:N])
         # softened state bounds
         if self.n_slack:
             self._fill_state_bounds(xn, Gt, Gk)
@@ -176,7 +178,7 @@ class MPC:
         if status != SOLVED:
             return self._fallback(status, keep_solver_info=True)
         z = qp.z
-        np.add(bnom, z[:N], out=self.plan)
+        np.add(base, z[:N], out=self.plan)
         np.clip(self.plan, -self.beta_max, self.beta_max, out=self.plan)
         j = N
         info.slack_pitch = info.slack_altitude = 0.0

@@ -28,7 +28,7 @@ class ScenarioError(Exception):
 
 
 class _M(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class Initial(_M):
@@ -184,31 +184,54 @@ class Scenario(_M):
     metrics: Metrics = Metrics()
     simulation: Simulation = Simulation()
 
-    @model_validator(mode="after")
-    def _combinations(self):
-        problems = []
-        if self.initial.offset_m <= -self.reference.altitude_m:
-            problems.append(
-                f"initial.offset_m: {self.initial.offset_m} m puts the vehicle at or below the floor "
-                f"(reference.altitude_m = {self.reference.altitude_m}); must be > {-self.reference.altitude_m}"
-            )
-        amin = self.controller.state_bounds.altitude_min_m
-        if amin is not None and amin >= self.reference.altitude_m:
-            problems.append(
-                f"controller.state_bounds.altitude_min_m: {amin} m must be below reference.altitude_m "
-                f"({self.reference.altitude_m} m)"
-            )
-        if self.duration_s < self.dt_s:
-            problems.append(f"duration_s: {self.duration_s} s is shorter than one step (dt_s = {self.dt_s} s)")
-        if self.duration_s / self.dt_s > 5e6:
-            problems.append("duration_s / dt_s: more than 5,000,000 steps")
-        if problems:
-            raise ValueError("; ".join(problems))
-        return self
-
     @property
     def n_steps(self) -> int:
         return int(round(self.duration_s / self.dt_s))
+
+
+def _num(data, *path, bad=frozenset()):
+    """A numeric value at ``path`` of the raw mapping, or the schema default, or None
+    (also None when the field itself failed validation: its error is reported already)."""
+    if path in bad:
+        return None
+    d = data
+    for p in path:
+        if not isinstance(d, dict) or p not in d:
+            return _DEFAULTS.get(path)
+        d = d[p]
+    if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d):
+        return None
+    return float(d)
+
+
+_DEFAULTS = {("reference", "altitude_m"): 50.0, ("duration_s",): 250.0, ("dt_s",): 0.2}
+
+
+def combination_problems(data: dict, bad: frozenset = frozenset()) -> list[str]:
+    """Checks across keys, run on the raw mapping so that they are reported together with
+    field errors (pydantic would skip a model validator when any field fails).
+    ``bad``: locations (tuples of keys) whose own validation failed."""
+    problems = []
+
+    def num(*path):
+        return _num(data, *path, bad=bad)
+
+    ref = num("reference", "altitude_m")
+    off = num("initial", "offset_m")
+    if ref is not None and ref > 0 and off is not None and off <= -ref:
+        problems.append(f"initial.offset_m: {off:g} m puts the vehicle at or below the floor "
+                        f"(reference.altitude_m is {ref:g}); it must be greater than {-ref:g}")
+    amin = num("controller", "state_bounds", "altitude_min_m")
+    if ref is not None and amin is not None and amin >= ref:
+        problems.append(f"controller.state_bounds.altitude_min_m: {amin:g} m must be below "
+                        f"reference.altitude_m ({ref:g} m)")
+    dur, dt = num("duration_s"), num("dt_s")
+    if dur is not None and dt is not None and dur > 0 and dt > 0:
+        if dur < dt:
+            problems.append(f"duration_s: {dur:g} s is shorter than one step (dt_s is {dt:g} s)")
+        elif dur / dt > 5e6:
+            problems.append(f"duration_s: {dur:g} s at dt_s {dt:g} s is more than 5,000,000 steps")
+    return problems
 
 
 def _fmt_loc(loc) -> str:
@@ -221,11 +244,14 @@ def scenario_from_dict(data, source: str) -> Scenario:
         raise ScenarioError([f"{source}: the file is empty; expected a scenario mapping"])
     if not isinstance(data, dict):
         raise ScenarioError([f"{source}: expected a mapping of scenario keys at the top level, got {type(data).__name__}"])
+    problems = []
+    bad = set()
     try:
-        return Scenario.model_validate(data)
+        sc = Scenario.model_validate(data)
     except ValidationError as exc:
-        problems = []
+        sc = None
         for err in exc.errors(include_url=False):
+            bad.add(tuple(str(p) for p in err["loc"]))
             loc = [p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-after"))]
             msg = err["msg"]
             if err["type"] == "extra_forbidden":
@@ -234,12 +260,11 @@ def scenario_from_dict(data, source: str) -> Scenario:
                 msg = "required key is missing"
             elif err["type"] == "value_error":
                 msg = msg.removeprefix("Value error, ")
-            if err["type"] == "value_error" and not loc and ": " in msg:
-                # cross-field checks already name their keys
-                problems.extend(f"{source}: {m}" for m in msg.split("; "))
-                continue
             problems.append(f"{source}: {_fmt_loc(loc)}: {msg}")
-        raise ScenarioError(problems) from None
+    problems.extend(f"{source}: {p}" for p in combination_problems(data, frozenset(bad)))
+    if problems:
+        raise ScenarioError(problems)
+    return sc
 
 
 def parse_yaml(text: str, source: str):
@@ -255,7 +280,7 @@ def parse_yaml(text: str, source: str):
 
 def read_text(path: Path) -> str:
     try:
-        return path.read_text(encoding="utf-8")
+        return path.read_bytes().decode("utf-8")  # byte for byte: no newline translation
     except FileNotFoundError:
         raise ScenarioError([f"{path}: no such file"]) from None
     except IsADirectoryError:

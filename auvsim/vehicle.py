@@ -179,9 +179,9 @@ def load_vehicle(spec: str, base_dir: Path | None = None) -> tuple[VehicleParams
         if base_dir is not None and not path.is_absolute():
             path = base_dir / path
         try:
-            text = path.read_text()
-        except OSError as exc:
-            raise VehicleError([f"{path}: cannot read vehicle file ({exc.strerror or exc})"]) from None
+            text = path.read_bytes().decode("utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise VehicleError([f"{path}: cannot read vehicle file ({getattr(exc, 'strerror', None) or exc})"]) from None
         source = str(path)
     try:
         data = yaml.safe_load(text)

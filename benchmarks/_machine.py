@@ -1,0 +1,29 @@
+"""Machine and version lines printed by every benchmark."""
+
+from __future__ import annotations
+
+import os
+import platform
+
+
+def machine_lines() -> list[str]:
+    import numpy
+    import piqp
+    import scipy
+
+    import auvsim
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return [
+        f"machine: {cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}",
+        f"python {platform.python_version()}, numpy {numpy.__version__}, scipy {scipy.__version__}, "
+        f"piqp {piqp.__version__}, auvsim {auvsim.__version__}",
+    ]

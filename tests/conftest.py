@@ -1,0 +1,153 @@
+"""Shared fixtures for the end-to-end tests of the ``auvsim`` command and its files.
+
+Tests get everything through fixtures (no ``from conftest import``), so that the
+suite works whether or not ``tests`` becomes a package.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_DIR = ROOT / "scenarios" / "paper"
+PAPER_SCENARIOS = sorted(PAPER_DIR.glob("*.yaml"))
+VERDICTS = {"converged", "not converged", "diverged", "collision", "stalled"}
+
+# A small valid scenario (flat floor, short run): the base the validation tests break.
+MINIMAL = {
+    "name": "minimal",
+    "duration_s": 4.0,
+    "dt_s": 0.2,
+    "seed": 1,
+    "initial": {"offset_m": 5.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
+    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
+}
+
+
+def minimal_dict() -> dict:
+    """A fresh deep copy of :data:`MINIMAL` (tests may mutate it)."""
+    return yaml.safe_load(yaml.safe_dump(MINIMAL))
+
+
+def set_top_level(text: str, key: str, value) -> str:
+    """Replace the value of one top-level ``key: value`` line, keeping every other byte."""
+    pat = re.compile(rf"^{re.escape(key)}:[^\n]*$", re.M)
+    new, n = pat.subn(f"{key}: {value}", text, count=1)
+    assert n == 1, f"top-level key {key!r} not found"
+    return new
+
+
+@pytest.fixture
+def write_scenario(tmp_path):
+    """``write_scenario(content, name="scenario.yaml") -> Path``.
+
+    ``content`` is YAML text (written verbatim) or a mapping (dumped with ``yaml.safe_dump``).
+    """
+
+    def _write(content, name: str = "scenario.yaml") -> Path:
+        p = tmp_path / name
+        p.parent.mkdir(parents=True, exist_ok=True)
+        if not isinstance(content, str):
+            content = yaml.safe_dump(content, sort_keys=False)
+        p.write_text(content, encoding="utf-8")
+        return p
+
+    return _write
+
+
+def copy_paper(scenario, dest_dir: Path, duration_s: float = 5, dest: str | None = None, **top_level) -> Path:
+    """Copy a paper scenario into ``dest_dir``, changing only the ``duration_s`` line (and any other
+    top-level ``key: value`` line given as a keyword): comments and everything else stay as they were."""
+    src = Path(scenario)
+    if not src.is_file():
+        src = PAPER_DIR / (src.name if src.suffix == ".yaml" else f"{src.name}.yaml")
+    text = src.read_text(encoding="utf-8")
+    if duration_s is not None:
+        text = set_top_level(text, "duration_s", duration_s)
+    for k, v in top_level.items():
+        text = set_top_level(text, k, v)
+    out = Path(dest_dir) / (dest or src.name)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text, encoding="utf-8")
+    return out
+
+
+def paper_path(stem: str) -> Path:
+    """The paper scenario whose file name starts with ``stem`` (e.g. ``"fig3"``)."""
+    (hit,) = [p for p in PAPER_SCENARIOS if p.name.startswith(stem)]
+    return hit
+
+
+@pytest.fixture
+def short_paper(tmp_path):
+    """``short_paper(stem_or_path, duration_s=5, dest=None, **top_level) -> Path`` (see :func:`copy_paper`);
+    ``stem_or_path`` is a path or the start of a paper scenario's file name, e.g. ``"fig6"``."""
+
+    def _copy(scenario, duration_s: float = 5, dest: str | None = None, **top_level) -> Path:
+        src = Path(scenario)
+        if not src.is_file():
+            src = paper_path(str(scenario))
+        return copy_paper(src, tmp_path, duration_s, dest, **top_level)
+
+    return _copy
+
+
+@pytest.fixture(scope="session")
+def paper_run(tmp_path_factory):
+    """``paper_run(stem, duration_s=5, **top_level) -> (scenario_path, h5_path, result)``.
+
+    Runs a (shortened) paper scenario once per session through ``auvsim run -q`` in-process and
+    caches it; ``duration_s=None`` keeps the full length. Asserts exit code 0 and the file.
+    """
+    from typer.testing import CliRunner
+
+    from auvsim.cli import app
+
+    cache: dict = {}
+
+    def _run(stem: str, duration_s: float | None = 5, **top_level):
+        key = (stem, duration_s, tuple(sorted(top_level.items())))
+        if key not in cache:
+            d = tmp_path_factory.mktemp(f"run-{stem}")
+            sp = copy_paper(paper_path(stem), d, duration_s, **top_level)
+            h5 = d / "out" / f"{sp.stem}.h5"
+            res = CliRunner().invoke(app, ["run", str(sp), "-o", str(h5), "-q"])
+            assert res.exit_code == 0, (res.stdout, res.stderr)
+            assert h5.is_file()
+            cache[key] = (sp, h5, res)
+        return cache[key]
+
+    return _run
+
+
+@pytest.fixture
+def cli():
+    """``cli(*args) -> Result``: invoke ``auvsim.cli.app`` in-process (stdout and stderr separate)."""
+    from typer.testing import CliRunner
+
+    from auvsim.cli import app
+
+    runner = CliRunner()
+
+    def _invoke(*args):
+        return runner.invoke(app, [str(a) for a in args])
+
+    return _invoke
+
+
+@pytest.fixture
+def minimal():
+    """A fresh copy of a small valid scenario mapping (flat floor, 4 s), to break in tests."""
+    return minimal_dict()
+
+
+@pytest.fixture
+def tmp_leftovers():
+    """``tmp_leftovers(dir) -> list``: temporary files ``.NAME.tmp-*`` an atomic writer left behind."""
+    return lambda directory: sorted(Path(directory).glob(".*.tmp-*"))

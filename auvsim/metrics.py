@@ -32,7 +32,7 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "time_at_bound_s": ("time at the beta bound", "s", ".1f"),
     "min_altitude_m": ("min altitude", "m", ".2f"),
     "max_abs_theta_rad": ("max |theta|", "rad", ".3f"),
-    "state_bound_violation_max": ("max state-bound violation", "rad or m", ".3g"),
+    "state_bound_violation_max": ("max state-bound violation (- = no bounds)", "rad or m", ".3g"),
     "state_bound_violation_time_s": ("time violating state bounds", "s", ".1f"),
     "qp_failures": ("QP failures", "steps", "d"),
     "solve_time_median_ms": ("PIQP solve median", "ms", ".3f"),
@@ -122,8 +122,9 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
         viol = np.maximum(viol, np.nan_to_num(np.abs(th) - spec.pitch_max_rad, nan=0.0))
     if spec.altitude_min_m is not None:
         viol = np.maximum(viol, np.nan_to_num(spec.altitude_min_m - alt, nan=0.0))
-    s["state_bound_violation_max"] = float(viol.max()) if viol.size else 0.0
-    s["state_bound_violation_time_s"] = float(np.sum(viol > 0) * dt)
+    bounded = spec.pitch_max_rad is not None or spec.altitude_min_m is not None
+    s["state_bound_violation_max"] = (float(viol.max()) if viol.size else 0.0) if bounded else math.nan
+    s["state_bound_violation_time_s"] = float(np.sum(viol > 0) * dt) if bounded else math.nan
     s["qp_failures"] = int(np.sum(ran & (status != SOLVED)))
     sol, stp = solve_time_s[ran], step_time_s[ran]
     for name, arr in (("solve_time", sol), ("step_time", stp)):

@@ -8,11 +8,14 @@ from .metrics import FIELDS, format_value
 
 
 def summary_table(summary: dict, title: str = "") -> Table:
-    t = Table(title=title, show_header=True, header_style="bold")
+    t = Table(title=title, show_header=True, header_style="bold",
+              caption=f"verdict rule: {summary.get('verdict_rule', '')}" if "verdict_rule" in summary else None)
     t.add_column("figure")
     t.add_column("value", justify="right")
     for key, (label, _unit, _fmt) in FIELDS.items():
         if key not in summary:
+            continue
+        if key == "verdict_rule":
             continue
         if key.startswith("backward_") and summary.get("headed_backward") != "yes":
             continue

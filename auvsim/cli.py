@@ -146,6 +146,43 @@ def sweep(
     _guard(go, debug)
 
 
+@app.command()
+def report(
+    results: Annotated[list[Path], typer.Argument(help="Run or sweep HDF5 files written by auvsim.", show_default=False)],
+    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Report folder [default: <first file>-report next to it].")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="html (one self-contained file) or md (Markdown and PNG files).")] = "html",
+    open_: Annotated[bool, typer.Option("--open", help="Open the report in a browser.")] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
+):
+    """Figures and tables from run and sweep files: the paper's figures, and beyond."""
+
+    def go():
+        from rich.table import Table
+
+        from .report import write_report
+
+        target, sections = write_report(list(results), output, fmt)
+        for s in sections:
+            for caption, header, rows in s.tables:
+                t = Table(title=f"{s.title}: {caption}", header_style="bold")
+                for i, h in enumerate(header):
+                    t.add_column(h, justify="left" if i == 0 else "right")
+                for r in rows:
+                    t.add_row(*r)
+                out.print(t)
+            for n in s.notes:
+                if n.startswith("PARTIAL"):
+                    out.print(f"[bold red]{n}[/]")
+        n_fig = sum(len(s.figures) for s in sections)
+        out.print(f"report: {target} ({n_fig} figures)")
+        if open_:
+            import webbrowser
+
+            webbrowser.open(target.resolve().as_uri())
+
+    _guard(go, debug)
+
+
 def main():  # console-script entry point
     app(prog_name="auvsim")
 

@@ -729,3 +729,33 @@ def roa_table_rows(state: SweepState) -> list[dict]:
 def _median(vals) -> float:
     vals = [v for v in vals if v is not None and not (isinstance(v, float) and math.isnan(v))]
     return float(np.median(vals)) if vals else math.nan
+
+
+def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
+    """Rebuild the sweep's spec and rows from an open sweep file; also return facts about it."""
+    import yaml
+
+    from .results import ResultsError
+
+    try:
+        meta = json.loads(f.attrs["sweep_spec"])
+        text = f.attrs["scenario_yaml"]
+        base = yaml.safe_load(text) or {}
+        base = dict(base) if isinstance(base, dict) else {}
+        base.pop("sweep", None)
+        spec = SweepSpec(source, text, base, Path(source).parent, {k: list(v) for k, v in meta["axes"].items()},
+                         int(meta["seeds"]))
+        table = f["cases"][:]
+    except (KeyError, ValueError, TypeError, OSError) as exc:
+        raise ResultsError(f"{source}: a sweep file with missing or damaged parts ({exc})") from None
+    state = SweepState(spec)
+    names = table.dtype.names
+    for rec in table:
+        r = {n: (rec[n].decode() if isinstance(rec[n], bytes) else rec[n].item()) for n in names}
+        c = _case_from_row(spec, r)
+        state.rows[c.key] = Row(c, r["verdict"], {k: r[k] for k in ROW_FIGURES}, r["error"], r["wall_time_s"])
+    grid = int(f.attrs.get("n_grid_cases", 0))
+    grid_done = sum(1 for r in state.rows.values() if not r.case.refined)
+    facts = {"complete": bool(f.attrs.get("complete", False)), "grid_cases": grid, "grid_done": grid_done,
+             "refined_cases": len(state.rows) - grid_done}
+    return state, facts

@@ -46,7 +46,7 @@ def _main(version: Annotated[bool, typer.Option("--version", callback=_version, 
     pass
 
 
-def _guard(fn, debug: bool):
+def _guard(fn, debug: bool, interrupted: str = "nothing was written under the output name"):
     """Run ``fn`` mapping domain errors to exit 2 and anything else to exit 1."""
     from .results import OutputError, ResultsError
     from .scenario import ScenarioError
@@ -60,7 +60,7 @@ def _guard(fn, debug: bool):
     except BadInput as exc:
         _fail_input(exc.problems)
     except KeyboardInterrupt:
-        err.print("[bold red]interrupted[/]: nothing was written under the output name")
+        err.print(f"[bold red]interrupted[/]: {interrupted}")
         raise typer.Exit(130) from None
     except typer.Exit:
         raise
@@ -143,7 +143,7 @@ def sweep(
         for table in roa_tables(state, title_suffix=f"  ->  {out_path}"):
             out.print(table)
 
-    _guard(go, debug)
+    _guard(go, debug, interrupted="the finished cases are kept; run the same command with --resume to complete the sweep")
 
 
 @app.command()

@@ -171,6 +171,11 @@ def load_sweep(path: Path, offsets: str | None, sets: list[str], seeds: int | No
     if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or n_seeds < 1:
         problems.append(f"{'--seeds' if seeds is not None else f'{path}: sweep.seeds'}: expected a whole number >= 1, got {n_seeds!r}")
         n_seeds = 1
+    for k, vals in axes.items():
+        norm = [json.dumps(_jsonable(v)) for v in vals]
+        if len(set(norm)) != len(norm):
+            dup = sorted({v for v in norm if norm.count(v) > 1})
+            problems.append(f"{k}: values repeat ({', '.join(dup)}); give each value once")
     if problems:
         raise ScenarioError(problems)
     if OFFSET_KEY in axes:  # offsets first: the region-of-attraction axis
@@ -195,7 +200,8 @@ def case_key(axes: list[str], values: tuple, seed: int) -> str:
 
 
 def _jsonable(v):
-    if isinstance(v, float) and v.is_integer():
+    """One spelling per value for the case key: 10, 10.0 and 1e1 are the same offset."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
         return float(v)
     return v
 
@@ -234,21 +240,21 @@ def validate_cases(spec: SweepSpec, cases: list[Case]) -> None:
 
     problems: list[str] = []
     seen = set()
-    built_base = False
+    built: set[str] = set()
     for case in cases:
         try:
             data = case_data(spec, case)
             sc = scenario_from_dict(data, spec.source)
-            if not built_base:  # vehicle file, sea-floor CSV: check once
+            # vehicle file, sea-floor profile, trim: check once per distinct combination
+            bkey = json.dumps([sc.vehicle, sc.seafloor.model_dump(), sc.cruise_speed_mps], sort_keys=True)
+            if bkey not in built:
                 build(sc, spec.base_dir, spec.source)
-                built_base = True
+                built.add(bkey)
         except ScenarioError as exc:
             for p in exc.problems:
-                msg = f"{p} (case {describe(spec, case)})"
-                stem = p
-                if stem not in seen:
-                    seen.add(stem)
-                    problems.append(msg)
+                if p not in seen:
+                    seen.add(p)
+                    problems.append(f"{p} (case {describe(spec, case)})")
     if problems:
         raise ScenarioError(problems)
 
@@ -341,10 +347,11 @@ class DaskExecutor:
             for fut in as_completed(futs):
                 p = futs[fut]
                 try:
-                    on_result(fut.result())
+                    result = fut.result()
                 except Exception as exc:  # noqa: BLE001 - KilledWorker and the like
-                    on_result({"key": p["key"], "summary": None, "trajectory": None,
-                               "error": f"{type(exc).__name__}: {exc}", "wall_time_s": math.nan})
+                    result = {"key": p["key"], "summary": None, "trajectory": None,
+                              "error": f"{type(exc).__name__}: {exc}", "wall_time_s": math.nan}
+                on_result(result)
         finally:
             client.close()
 
@@ -390,7 +397,7 @@ class SweepFile:
         self.f = None
 
     # creation / resume
-    def create(self):
+    def create(self, clear_journal: bool = True):
         import h5py
 
         tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
@@ -404,7 +411,7 @@ class SweepFile:
             d.attrs["units"] = "per field: see the attribute 'field_units'"
             d.attrs["field_units"] = json.dumps(_field_units(self.dtype))
         os.replace(tmp, self.path)
-        if self.journal.exists():
+        if clear_journal and self.journal.exists():
             for p in self.journal.iterdir():
                 p.unlink()
         self.journal.mkdir(exist_ok=True)
@@ -430,7 +437,7 @@ class SweepFile:
             # unreadable (killed while writing): rebuild from the journal
             bad = self.path.with_name(self.path.name + ".unreadable")
             os.replace(self.path, bad)
-            self.create()
+            self.create(clear_journal=False)
             keys = set()
             f = self.f
         self.f = f

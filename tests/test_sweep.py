@@ -1,0 +1,840 @@
+"""``auvsim sweep``: grid expansion, validation, the results file, local vs Dask, crash safety
+(a real SIGKILL and ``--resume``), error rows, boundary refinement and the region of attraction."""
+
+from __future__ import annotations
+
+import io
+import itertools
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from auvsim import sweep as sw
+from auvsim.scenario import ScenarioError
+
+OFF = sw.OFFSET_KEY
+
+# A small scenario that converges from small offsets within its 30 s (hold_s shortened):
+# on the grid -20:30:5, lti converges on [-20, 20] and ltv on [-15, 15] (about 0.05-0.1 s a case).
+SMALL = {
+    "name": "small",
+    "duration_s": 30,
+    "dt_s": 0.2,
+    "seed": 1,
+    "initial": {"offset_m": 5.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
+    "metrics": {"hold_s": 4, "settle_band_m": 1.0},
+    "controller": {"model": "ltv", "horizon_steps": 10, "weights": {"mode": "constant"}},
+}
+
+TIMING_DATASETS = {"solver/solve_time_s", "step_time_s"}
+ROW_FIELDS_REQUIRED = ("key", "seed", "verdict", "settling_time_s", "iae_m_s", "max_abs_beta_rad", "tv_beta_rad",
+                       "min_altitude_m", "qp_failures", "wall_time_s")
+RUN_DATASETS = {"time_s", "plant/state", "plant/altitude_m", "plant/position_m", "plant/floor_angle_rad",
+                "seafloor/height_m", "measurement/y", "estimate/state", "estimate/covariance_diag",
+                "control/beta_rad", "control/input_weight", "solver/status", "solver/iterations",
+                "solver/solve_time_s", "solver/slack", "step_time_s"}
+
+
+def small(tmp_path: Path, name: str = "small.yaml", **changes) -> Path:
+    data = yaml.safe_load(yaml.safe_dump(SMALL))
+    data.update(changes)
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return p
+
+
+def no_traceback(res):
+    assert "Traceback" not in (res.stdout or "") + (res.stderr or "")
+
+
+class SerialExecutor:
+    """In-process executor: ``run_case`` in this process (so monkeypatches apply); may stop early."""
+
+    def __init__(self, stop_after: int | None = None):
+        self.ran: list[str] = []
+        self.stop_after = stop_after
+
+    def run(self, payloads, on_result):
+        for p in payloads:
+            if self.stop_after is not None and len(self.ran) >= self.stop_after:
+                raise Interrupted()
+            self.ran.append(p["key"])
+            on_result(sw.run_case(p))
+
+
+class Interrupted(Exception):
+    pass
+
+
+# -- reading sweep files back ---------------------------------------------------------------
+def read_sweep(path: Path):
+    """``(attrs, rows, data)``: file attributes, the ``cases`` array, and per case key a mapping
+    name -> value of every dataset, dataset attribute, group attribute and summary attribute."""
+    with h5py.File(path, "r") as f:
+        attrs = {k: v for k, v in f.attrs.items()}
+        rows = f["cases"][:]
+        data = {}
+        for key, g in f["cases_data"].items():
+            items = {}
+
+            def visit(name, obj, items=items):
+                if isinstance(obj, h5py.Dataset):
+                    items[name] = obj[()]
+                for ak, av in obj.attrs.items():
+                    items[f"{name}@{ak}"] = av
+
+            g.visititems(visit)
+            for ak, av in g.attrs.items():
+                items[f"@{ak}"] = av
+            data[key] = items
+    return attrs, rows, data
+
+
+def _is_timing(name: str) -> bool:
+    if name in TIMING_DATASETS or name.split("@")[0] in TIMING_DATASETS:
+        return True
+    return name.startswith("summary@solve_time_") or name.startswith("summary@step_time_")
+
+
+def _bits(v, dtype=None, name=""):
+    if name == "@row":  # the packed row: its wall time is a timing
+        r = np.frombuffer(bytes(v), dtype=dtype).copy()
+        r["wall_time_s"] = 0.0
+        return r.tobytes()
+    if isinstance(v, (str, bytes)):
+        return ("s", v)
+    a = np.asarray(v)
+    return (a.dtype.str, a.shape, a.tobytes())
+
+
+def rows_by_key(rows) -> dict[str, bytes]:
+    r = rows.copy()
+    r["wall_time_s"] = 0.0
+    keys = [k.decode() for k in r["key"]]
+    assert len(keys) == len(set(keys)), f"duplicate keys in cases: {keys}"
+    return {k: r[i].tobytes() for i, k in enumerate(keys)}
+
+
+def assert_same_results(a: Path, b: Path):
+    """Rows (but wall_time_s) and every dataset/attribute (but timings) bit-identical."""
+    _, ra, da = read_sweep(a)
+    _, rb, db = read_sweep(b)
+    assert ra.dtype == rb.dtype
+    ka, kb = rows_by_key(ra), rows_by_key(rb)
+    assert set(ka) == set(kb)
+    for k in ka:
+        assert ka[k] == kb[k], f"case {k}: rows differ"
+    assert set(da) == set(db) == set(ka)
+    for k in da:
+        names_a = {n for n in da[k] if not _is_timing(n)}
+        names_b = {n for n in db[k] if not _is_timing(n)}
+        assert names_a == names_b, f"case {k}: {names_a ^ names_b}"
+        for n in names_a:
+            assert _bits(da[k][n], ra.dtype, n) == _bits(db[k][n], rb.dtype, n), f"case {k}: {n} differs"
+
+
+# == grid expansion ===========================================================================
+def test_parse_offsets_grid():
+    assert sw.parse_offsets("10:50:20") == [10.0, 30.0, 50.0]
+    assert sw.parse_offsets("10:55:20") == [10.0, 30.0, 50.0]  # STOP off the grid: not included
+    assert sw.parse_offsets("-30:-10:10") == [-30.0, -20.0, -10.0]
+    assert sw.parse_offsets("-20:20:20") == [-20.0, 0.0, 20.0]
+    assert sw.parse_offsets("5:5:1") == [5.0]
+    v = sw.parse_offsets("0:1:0.1")
+    assert len(v) == 11
+    assert v[-1] == 1.0  # exactly, no drift
+    assert v == [i / 10 for i in range(11)]  # 0.3 is 0.3, not 0.30000000000000004
+    v = sw.parse_offsets("-1:1:0.25")
+    assert v == [-1.0, -0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0]
+
+
+@pytest.mark.parametrize("bad", ["1:2", "1:2:3:4", "a:b:c", "0:10:0", "0:10:-1", "10:0:1", "0:nan:1", "0:inf:1", ""])
+def test_parse_offsets_rejects(bad):
+    with pytest.raises(ScenarioError) as ei:
+        sw.parse_offsets(bad)
+    assert all("--offsets" in p for p in ei.value.problems)
+
+
+def test_parse_set_yaml_scalars():
+    k, v = sw.parse_set("controller.model=lti,ltv")
+    assert (k, v) == ("controller.model", ["lti", "ltv"])
+    assert all(type(x) is str for x in v)
+    k, v = sw.parse_set("controller.weights.a = 0.3, 1, 2.5e-1")
+    assert k == "controller.weights.a"
+    assert v == [0.3, 1, 0.25] and type(v[0]) is float and type(v[1]) is int
+    _, v = sw.parse_set("x.flag=true,false")
+    assert v == [True, False] and all(type(x) is bool for x in v)
+    for bad in ("controller.model", "=lti", "controller.model=", "controller.model=lti,,ltv", "a..b=1"):
+        with pytest.raises(ScenarioError):
+            sw.parse_set(bad)
+
+
+def test_expand_is_the_cartesian_product_times_seeds(tmp_path):
+    p = small(tmp_path)
+    spec = sw.load_sweep(p, "0:20:10", ["controller.model=lti,ltv", "controller.horizon_steps=5,10"], 2)
+    assert list(spec.axes) == [OFF, "controller.model", "controller.horizon_steps"]
+    cases = sw.expand(spec)
+    assert len(cases) == 3 * 2 * 2 * 2
+    combos = list(itertools.product([0.0, 10.0, 20.0], ["lti", "ltv"], [5, 10]))
+    got = sorted((c.values, c.rep) for c in cases)
+    assert got == sorted((v, r) for v in combos for r in (0, 1))
+    for c in cases:
+        d = sw.case_data(spec, c)
+        assert d["initial"]["offset_m"] == c.values[0]
+        assert d["controller"]["model"] == c.values[1]
+        assert d["controller"]["horizon_steps"] == c.values[2]
+        assert d["seed"] == c.seed
+        assert d["controller"]["weights"] == {"mode": "constant"}  # the rest is the base scenario
+        assert "sweep" not in d
+    assert spec.base["initial"]["offset_m"] == 5.0  # case_data does not mutate the base
+
+
+def test_sweep_section_in_the_scenario_file(tmp_path):
+    p = small(tmp_path, sweep={"offsets": "0:20:10", "set": {"controller.model": ["lti", "ltv"]}, "seeds": 2})
+    spec = sw.load_sweep(p, None, [], None)
+    cli = sw.load_sweep(small(tmp_path, "plain.yaml"), "0:20:10", ["controller.model=lti,ltv"], 2)
+    assert spec.axes == cli.axes == {OFF: [0.0, 10.0, 20.0], "controller.model": ["lti", "ltv"]}
+    assert spec.seeds == cli.seeds == 2
+    assert "sweep" not in spec.base
+    assert [(c.values, c.rep, c.seed) for c in sw.expand(spec)] == [(c.values, c.rep, c.seed) for c in sw.expand(cli)]
+    # offsets as a list
+    p2 = small(tmp_path, "list.yaml", sweep={"offsets": [0, 7.5, 15]})
+    assert sw.load_sweep(p2, None, [], None).axes == {OFF: [0.0, 7.5, 15.0]}
+    # the command line overrides the file
+    over = sw.load_sweep(p, "-5:5:5", ["controller.model=ltv"], 3)
+    assert over.axes == {OFF: [-5.0, 0.0, 5.0], "controller.model": ["ltv"]}
+    assert over.seeds == 3
+    assert len(sw.expand(over)) == 9
+    # a bad sweep section is bad input
+    for section in ({"offsets": "1:2"}, {"seeds": 0}, {"bogus": 1}, {"offsets": ["a"]}):
+        with pytest.raises(ScenarioError):
+            sw.load_sweep(small(tmp_path, "bad.yaml", sweep=section), None, [], None)
+
+
+def test_case_keys_stable_and_unique(tmp_path):
+    p = small(tmp_path)
+    args = ("-20:20:5", ["controller.model=lti,ltv", "controller.weights.Pc=100,150"], 3)
+    a = sw.expand(sw.load_sweep(p, *args))
+    b = sw.expand(sw.load_sweep(p, *args))
+    assert [c.key for c in a] == [c.key for c in b]
+    assert len({c.key for c in a}) == len(a) == 9 * 2 * 2 * 3
+    assert all(c.key.startswith("c") and len(c.key) == 17 for c in a)
+    # a different spec gives other keys (even for the same values)
+    other = sw.expand(sw.load_sweep(p, "-20:20:5", ["controller.model=lti,ltv"], 3))
+    assert not {c.key for c in other} & {c.key for c in a}
+
+
+def test_duplicate_axis_values_do_not_give_duplicate_keys(tmp_path):
+    # keys must be unique: a repeated value is either refused (bad input) or not run twice
+    p = small(tmp_path)
+    try:
+        spec = sw.load_sweep(p, "0:10:10", ["controller.horizon_steps=10,10"], None)
+    except ScenarioError:
+        return
+    keys = [c.key for c in sw.expand(spec)]
+    assert len(keys) == len(set(keys)), f"duplicate case keys: {keys}"
+
+
+def test_seeds_per_repetition(tmp_path):
+    p = small(tmp_path, seed=1234)
+    spec = sw.load_sweep(p, "0:10:10", [], 5)
+    cases = sw.expand(spec)
+    by_rep = {}
+    for c in cases:
+        by_rep.setdefault(c.rep, set()).add(c.seed)
+    assert sorted(by_rep) == [0, 1, 2, 3, 4]
+    assert all(len(s) == 1 for s in by_rep.values())  # same seed for every offset of a repetition
+    seeds = [next(iter(by_rep[r])) for r in range(5)]
+    assert seeds[0] == 1234
+    assert len(set(seeds)) == 5
+    assert all(0 <= s < 2**63 for s in seeds)
+    assert seeds == [sw.derive_seed(1234, r) for r in range(5)]  # deterministic
+    assert [c.seed for c in sw.expand(sw.load_sweep(p, "0:10:10", [], 5))] == [c.seed for c in cases]
+    assert sw.derive_seed(1235, 1) != sw.derive_seed(1234, 1)
+    # a seeded case is a valid scenario
+    from auvsim.scenario import scenario_from_dict
+
+    for c in cases:
+        assert scenario_from_dict(sw.case_data(spec, c), "x").seed == c.seed
+
+
+# == validation (nothing runs, nothing is written) ==============================================
+def _assert_bad_input(res, out: Path, *words):
+    assert res.exit_code == 2, (res.exit_code, res.stdout, res.stderr)
+    no_traceback(res)
+    assert "error" in res.stderr
+    for w in words:
+        assert w in res.stderr, (w, res.stderr)
+    assert not out.exists()
+    assert not out.with_name(out.name + ".journal").exists()
+    assert not out.parent.exists()  # not even the output directory
+    assert not list(out.parent.parent.glob(".*.tmp-*"))
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--offsets", "0:20:10", "--set", "controller.model=lti,foo"], ["controller.model"]),
+    (["--offsets", "0:20:10", "--set", "controller.nope=1"], ["controller.nope", "unknown key"]),
+    (["--set", "initial.offset_m=10,-60"], ["initial.offset_m", "floor"]),
+    (["--offsets", "0:20:10", "--set", "controller.horizon_steps=10,0"], ["controller.horizon_steps"]),
+    (["--offsets", "1:2"], ["--offsets"]),
+    (["--offsets", "a:b:c"], ["--offsets"]),
+    (["--offsets", "0:10:0"], ["--offsets", "STEP"]),
+    (["--offsets", "0:10:-2"], ["--offsets", "STEP"]),
+    (["--offsets", "10:0:2"], ["--offsets", "STOP"]),
+    (["--offsets", "0:10:5", "--seeds", "0"], ["--seeds"]),
+    (["--offsets", "0:10:5", "--workers", "0"], ["--workers"]),
+    (["--offsets", "0:10:5", "--workers", "2", "--dask", "tcp://127.0.0.1:1"], ["--workers", "--dask"]),
+    (["--offsets", "0:10:5", "--resume", "--force"], ["--resume", "--force"]),
+    (["--offsets", "0:10:5", "--set", "initial.offset_m=1,2"], ["--offsets"]),
+    (["--offsets", "0:10:5", "--set", "controller.model"], ["controller.model"]),
+], ids=lambda a: " ".join(a) if isinstance(a, list) and a and a[0].startswith("-") else None)
+def test_bad_input_exits_2_and_writes_nothing(cli, tmp_path, args, words):
+    p = small(tmp_path)
+    out = tmp_path / "new" / "out.h5"
+    res = cli("sweep", p, *args, "-o", out, "-q")
+    _assert_bad_input(res, out, *words)
+
+
+def test_all_bad_cases_reported_at_once(cli, tmp_path):
+    p = small(tmp_path)
+    out = tmp_path / "new" / "out.h5"
+    res = cli("sweep", p, "--offsets", "0:20:10", "--set", "controller.model=lti,foo",
+              "--set", "controller.nope=1", "-o", out, "-q")
+    _assert_bad_input(res, out, "controller.model", "controller.nope")
+
+
+def test_a_case_dependent_vehicle_is_validated_before_running(cli, tmp_path):
+    # every case is validated before any runs: a missing vehicle file in the second case is bad input,
+    # not a sweep that runs and records it as failed
+    p = small(tmp_path)
+    out = tmp_path / "new" / "out.h5"
+    res = cli("sweep", p, "--offsets", "0:10:10", "--set", "vehicle=default,no_such_vehicle.yaml",
+              "--workers", "1", "-o", out, "-q")
+    _assert_bad_input(res, out, "no_such_vehicle.yaml")
+
+
+def test_existing_output_is_refused(cli, tmp_path):
+    p = small(tmp_path)
+    out = tmp_path / "out.h5"
+    out.write_bytes(b"precious")
+    res = cli("sweep", p, "--offsets", "0:10:5", "-o", out, "-q")
+    assert res.exit_code == 2, res.stderr
+    no_traceback(res)
+    assert "already exists" in res.stderr and "--resume" in res.stderr and "--force" in res.stderr
+    assert out.read_bytes() == b"precious"
+    assert not (tmp_path / "out.h5.journal").exists()
+    assert not list(tmp_path.glob(".*.tmp-*"))
+
+
+def test_bad_sweep_section_exits_2(cli, tmp_path):
+    p = small(tmp_path, sweep={"offsets": "0:10", "seeds": 0})
+    out = tmp_path / "new" / "out.h5"
+    res = cli("sweep", p, "-o", out, "-q")
+    _assert_bad_input(res, out, "sweep.offsets", "sweep.seeds")
+
+
+# == the results file =========================================================================
+def test_results_file_and_table(cli, tmp_path):
+    p = small(tmp_path)
+    out = tmp_path / "res" / "sweep.h5"
+    res = cli("sweep", p, "--offsets", "-10:30:10", "--set", "controller.model=lti,ltv", "--seeds", "2",
+              "--workers", "2", "-o", out, "-q")
+    assert res.exit_code == 0, res.stderr
+    no_traceback(res)
+    spec = sw.load_sweep(p, "-10:30:10", ["controller.model=lti,ltv"], 2)
+    cases = sw.expand(spec)
+    attrs, rows, data = read_sweep(out)
+
+    assert attrs["kind"] == "sweep"
+    assert attrs["complete"] == True  # noqa: E712 - numpy bool
+    import auvsim
+
+    assert attrs["auvsim_version"] == auvsim.__version__
+    assert attrs["scenario_yaml"] == p.read_text(encoding="utf-8")
+    assert attrs["sweep_spec"] == spec.to_json()
+    assert sorted(json.loads(attrs["seeds"])) == sorted({c.seed for c in cases})
+    assert len(json.loads(attrs["seeds"])) == 2
+    assert not (tmp_path / "res" / "sweep.h5.journal").exists()
+
+    # one row and one group per case; the same keys as expand() in this process
+    assert len(rows) == len(cases) == 20
+    assert {k.decode() for k in rows["key"]} == {c.key for c in cases} == set(data)
+    for f in ROW_FIELDS_REQUIRED + (OFF, "controller.model", "rep", "error"):
+        assert f in rows.dtype.names, f
+    by_key = {c.key: c for c in cases}
+    for r in rows:
+        c = by_key[r["key"].decode()]
+        assert r[OFF] == c.values[0]
+        assert r["controller.model"].decode() == c.values[1]
+        assert (r["rep"], r["seed"]) == (c.rep, c.seed)
+        d = data[c.key]
+        assert RUN_DATASETS <= set(d), RUN_DATASETS - set(d)
+        s = {k.split("@", 1)[1]: v for k, v in d.items() if k.startswith("summary@")}
+        assert r["verdict"].decode() == s["verdict"]
+        for f in ("settling_time_s", "iae_m_s", "max_abs_beta_rad", "tv_beta_rad", "min_altitude_m"):
+            assert np.array_equal(r[f], s[f], equal_nan=True), f
+        assert r["qp_failures"] == s["qp_failures"]
+        assert r["wall_time_s"] > 0
+        assert d["plant/state"].shape == (150, 6)
+        assert d["plant/state"][0, 4] == pytest.approx(c.values[0])  # kappa(0) = the case's offset
+    verdicts = {r["verdict"].decode() for r in rows}
+    assert "converged" in verdicts and verdicts - {"converged"}
+
+    # the printed table: the region of attraction of each configuration, from the rows
+    for model in ("lti", "ltv"):
+        vd = {}
+        for r in rows:
+            if r["controller.model"].decode() == model:
+                vd.setdefault(float(r[OFF]), []).append(r["verdict"].decode())
+        reg = sw.region(vd)
+        assert reg is not None
+        line = [ln for ln in res.stdout.splitlines() if f" {model} " in ln and "% of" in ln]
+        assert len(line) == 1, res.stdout
+        assert f"[{reg[0]:g}, {reg[1]:g}]" in line[0], (reg, line[0])
+    assert "region of attraction" in res.stdout
+    assert "convergence probability" in res.stdout  # seeds > 1
+
+
+def test_case_group_equals_a_run_file(cli, tmp_path):
+    # a case of the sweep holds what `auvsim run` writes for that scenario
+    p = small(tmp_path)
+    out = tmp_path / "sweep.h5"
+    res = cli("sweep", p, "--offsets", "-10:10:10", "--workers", "1", "-o", out, "-q")
+    assert res.exit_code == 0, res.stderr
+    spec = sw.load_sweep(p, "-10:10:10", [], None)
+    (case,) = [c for c in sw.expand(spec) if c.values == (-10.0,)]
+    single = small(tmp_path, "single.yaml", initial={"offset_m": -10.0})
+    run_out = tmp_path / "run.h5"
+    res = cli("run", single, "-o", run_out, "-q")
+    assert res.exit_code == 0, res.stderr
+    with h5py.File(out, "r") as f, h5py.File(run_out, "r") as r:
+        g = f["cases_data"][case.key]
+        names = set()
+        r.visititems(lambda n, o: names.add(n) if isinstance(o, h5py.Dataset) else None)
+        gnames = set()
+        g.visititems(lambda n, o: gnames.add(n) if isinstance(o, h5py.Dataset) else None)
+        assert names == gnames == RUN_DATASETS
+        for n in names - TIMING_DATASETS:
+            assert g[n].dtype == r[n].dtype and g[n][()].tobytes() == r[n][()].tobytes(), n
+            assert dict(g[n].attrs) == dict(r[n].attrs), n
+        sa, sb = dict(g["summary"].attrs), dict(r["summary"].attrs)
+        assert set(sa) == set(sb)
+        for k in sa:
+            if not _is_timing(f"summary@{k}"):
+                assert _bits(sa[k]) == _bits(sb[k]), k
+
+
+def test_summary_only(cli, tmp_path):
+    p = small(tmp_path)
+    out = tmp_path / "s.h5"
+    res = cli("sweep", p, "--offsets", "0:20:10", "--workers", "2", "--summary-only", "-o", out, "-q")
+    assert res.exit_code == 0, res.stderr
+    attrs, rows, data = read_sweep(out)
+    assert attrs["summary_only"] == True  # noqa: E712
+    assert len(rows) == 3 and len(data) == 3
+    with h5py.File(out, "r") as f:
+        for key, g in f["cases_data"].items():
+            assert list(g.keys()) == ["summary"]
+            assert not [n for n in data[key] if "@" not in n]  # no dataset at all
+            assert g["summary"].attrs["verdict"] in ("converged", "not converged")
+    assert {r["verdict"].decode() for r in rows} <= {"converged", "not converged"}
+
+
+# == local vs Dask: identical results ============================================================
+def test_local_and_dask_results_are_identical(cli, short_paper, tmp_path):
+    from dask.distributed import LocalCluster
+
+    sp = short_paper("fig4", duration_s=8)
+    args = ["sweep", sp, "--offsets", "10:50:20", "--set", "controller.model=lti,ltv", "-q"]
+    o2, o1, od = tmp_path / "w2.h5", tmp_path / "w1.h5", tmp_path / "dask.h5"
+    r = cli(*args, "--workers", "2", "-o", o2)
+    assert r.exit_code == 0, r.stderr
+    r = cli(*args, "--workers", "1", "-o", o1)
+    assert r.exit_code == 0, r.stderr
+    cluster = LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None)
+    try:
+        r = cli(*args, "--dask", cluster.scheduler_address, "-o", od)
+        assert r.exit_code == 0, r.stderr
+        # the executor directly, given the cluster object
+        spec = sw.load_sweep(sp, "10:50:20", ["controller.model=lti,ltv"], None)
+        od2 = tmp_path / "dask2.h5"
+        sw.run_sweep(spec, od2, sw.DaskExecutor(cluster), False, False, False, False)
+    finally:
+        cluster.close()
+    _, rows, data = read_sweep(o2)
+    assert len(rows) == 6 and len(data) == 6
+    assert all("plant/state" in d for d in data.values())
+    assert not any(r["error"] for r in rows)
+    assert_same_results(o2, o1)
+    assert_same_results(o2, od)
+    assert_same_results(o2, od2)
+
+
+# == crash safety: a real SIGKILL, then --resume =================================================
+def test_resume_after_sigkill(short_paper, tmp_path):
+    sp = short_paper("fig4", duration_s=40)  # about 0.3 s a case
+    out = tmp_path / "out.h5"
+    journal = tmp_path / "out.h5.journal"
+    offs = "0:55:5"  # 12 cases
+    base = [sys.executable, "-m", "auvsim", "sweep", str(sp), "--offsets", offs, "--workers", "1", "-o", str(out), "-q"]
+    with open(tmp_path / "stderr1.txt", "wb") as errf:
+        proc = subprocess.Popen(base, cwd=tmp_path, start_new_session=True, stdout=subprocess.DEVNULL, stderr=errf)
+        try:
+            deadline = time.monotonic() + 90
+            while len(list(journal.glob("c*.h5"))) < 2:
+                assert proc.poll() is None, f"sweep ended early: {(tmp_path / 'stderr1.txt').read_text()}"
+                assert time.monotonic() < deadline, "no journal after 90 s"
+                time.sleep(0.005)
+            was_running = proc.poll() is None
+        finally:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+    assert was_running
+    assert proc.returncode == -signal.SIGKILL
+    jkeys = {p.stem for p in journal.glob("c*.h5")}
+    assert 2 <= len(jkeys) < 12
+
+    before = {}
+    try:
+        with h5py.File(out, "r") as f:
+            assert f.attrs["kind"] == "sweep"
+            assert f.attrs["complete"] == False  # noqa: E712
+            keys = [k.decode() for k in f["cases"]["key"]]
+            assert len(keys) == len(set(keys))
+            assert set(keys) <= jkeys
+            assert len(jkeys - set(keys)) <= 1  # at most the case being added when killed
+            for i, k in enumerate(keys):
+                assert "plant/state" in f["cases_data"][k]
+                before[k] = float(f["cases"]["wall_time_s"][i])
+    except OSError:
+        before = None  # killed mid-write: --resume must repair it from the journal
+
+    res = subprocess.run(base + ["--resume"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "Traceback" not in res.stderr
+    assert not journal.exists()
+
+    # the uninterrupted sweep, for comparison
+    ref = tmp_path / "ref.h5"
+    spec = sw.load_sweep(sp, offs, [], None)
+    sw.run_sweep(spec, ref, SerialExecutor(), False, False, False, False)
+
+    attrs, rows, _ = read_sweep(out)
+    assert attrs["complete"] == True  # noqa: E712
+    keys = [k.decode() for k in rows["key"]]
+    assert len(keys) == len(set(keys)) == 12
+    assert set(keys) == {c.key for c in sw.expand(spec)}
+    assert_same_results(out, ref)
+    if before is not None:  # the finished cases were kept, not run again
+        wall = {k: float(w) for k, w in zip(keys, rows["wall_time_s"])}
+        for k, w in before.items():
+            assert wall[k] == w, k
+
+
+def _interrupted_sweep(p, out, n_done, offsets="-10:20:5"):
+    spec = sw.load_sweep(p, offsets, [], None)
+    with pytest.raises(Interrupted):
+        sw.run_sweep(spec, out, SerialExecutor(stop_after=n_done), False, False, False, False)
+    return spec
+
+
+def test_resume_adds_journal_cases_missing_from_the_file(tmp_path):
+    # killed between writing a case's journal file and adding it to the output: the journal has it
+    p = small(tmp_path)
+    out = tmp_path / "o.h5"
+    spec = _interrupted_sweep(p, out, 3)
+    journal = tmp_path / "o.h5.journal"
+    assert len(list(journal.glob("c*.h5"))) == 3
+    with h5py.File(out, "a") as f:  # drop the last row and its group from the output
+        assert f.attrs["complete"] == False  # noqa: E712
+        last = f["cases"][-1]["key"].decode()
+        f["cases"].resize((2,))
+        del f["cases_data"][last]
+    ex = SerialExecutor()
+    sw.run_sweep(spec, out, ex, False, True, False, False)
+    assert len(ex.ran) == len(sw.expand(spec)) - 3  # the journal's cases are not run again
+    assert last not in ex.ran
+    ref = tmp_path / "ref.h5"
+    sw.run_sweep(spec, ref, SerialExecutor(), False, False, False, False)
+    assert_same_results(out, ref)
+    assert not journal.exists()
+
+
+def test_resume_rebuilds_an_unreadable_output_from_the_journal(tmp_path):
+    p = small(tmp_path)
+    out = tmp_path / "o.h5"
+    spec = _interrupted_sweep(p, out, 3)
+    journal = tmp_path / "o.h5.journal"
+    assert len(list(journal.glob("c*.h5"))) == 3
+    out.write_bytes(b"\0" * 100)  # killed mid-write: not an HDF5 file any more
+    ex = SerialExecutor()
+    sw.run_sweep(spec, out, ex, False, True, False, False)
+    ref = tmp_path / "ref.h5"
+    sw.run_sweep(spec, ref, SerialExecutor(), False, False, False, False)
+    assert_same_results(out, ref)
+    assert not journal.exists()
+    # the three finished cases come from the journal; only the others run
+    assert len(ex.ran) == len(sw.expand(spec)) - 3, f"{len(ex.ran)} cases run again"
+
+
+def test_resume_of_another_sweep_is_refused(cli, tmp_path):
+    p = small(tmp_path)
+    out = tmp_path / "o.h5"
+    _interrupted_sweep(p, out, 2)
+    before = out.read_bytes()
+    res = cli("sweep", p, "--offsets", "0:50:5", "--resume", "-o", out, "-q")
+    assert res.exit_code == 2, res.stderr
+    no_traceback(res)
+    assert "different sweep" in res.stderr
+    assert out.read_bytes() == before
+
+
+# == a case that raises ===========================================================================
+def test_case_that_raises_is_an_error_row(monkeypatch, tmp_path):
+    import auvsim.runner as runner
+
+    real = runner.simulate_scenario
+
+    def flaky(sc, base_dir, source, progress=None):
+        if sc.initial.offset_m == 5.0:
+            raise RuntimeError("boom at 5 m")
+        return real(sc, base_dir, source, progress)
+
+    monkeypatch.setattr(runner, "simulate_scenario", flaky)
+    p = small(tmp_path)
+    spec = sw.load_sweep(p, "0:10:5", [], None)
+    cases = sw.expand(spec)
+    bad = next(c for c in cases if c.values == (5.0,))
+
+    # run_case itself never raises
+    r = sw.run_case({"key": bad.key, "data": sw.case_data(spec, bad), "source": str(p), "base_dir": str(tmp_path),
+                     "summary_only": False})
+    assert r["summary"] is None and r["trajectory"] is None
+    assert r["error"] == "RuntimeError: boom at 5 m"
+
+    out = tmp_path / "o.h5"
+    ex = SerialExecutor()
+    state = sw.run_sweep(spec, out, ex, False, False, False, False)
+    assert len(ex.ran) == 3
+    assert state.rows[bad.key].verdict == "error"
+    assert "boom at 5 m" in state.rows[bad.key].error
+    attrs, rows, data = read_sweep(out)
+    assert attrs["complete"] == True  # noqa: E712
+    assert len(rows) == 3
+    for row in rows:
+        k = row["key"].decode()
+        if k == bad.key:
+            assert row["verdict"] == b"error"
+            assert row["error"].decode() == "RuntimeError: boom at 5 m"
+            assert math.isnan(row["settling_time_s"]) and math.isnan(row["iae_m_s"])
+            assert row["qp_failures"] == -1
+        else:
+            assert row["verdict"].decode() in ("converged", "not converged")
+            assert row["error"] == b""
+            assert "plant/state" in data[k]
+    # the table counts the error
+    from auvsim.tables import roa_tables
+
+    (entry,) = sw.roa_table_rows(state)
+    assert entry["errors"] == 1
+    assert roa_tables(state)
+
+
+# == refinement ==================================================================================
+def _fake_rows(spec, cases, ok):
+    return {c.key: sw.Row(c, "converged" if ok(c) else "not converged", None, "", 0.0) for c in cases}
+
+
+def _refine_to_end(spec, ok, max_rounds=30):
+    rows = _fake_rows(spec, sw.expand(spec), ok)
+    rounds = 0
+    while True:
+        batch = sw.refinement_round(spec, rows)
+        if not batch:
+            break
+        rounds += 1
+        assert rounds <= max_rounds, "refinement does not terminate"
+        assert all(c.refined for c in batch)
+        assert len({c.key for c in batch}) == len(batch)
+        assert not {c.key for c in batch} & set(rows)
+        rows.update(_fake_rows(spec, batch, ok))
+    return rows, rounds
+
+
+def test_refinement_brackets_the_boundary_to_1m(tmp_path):
+    spec = sw.load_sweep(small(tmp_path), "-60:60:30", ["controller.model=lti,ltv"], None)
+    thr = {"lti": 23.4, "ltv": 41.7}
+
+    def ok(c):
+        return abs(c.values[0]) < thr[c.values[1]]
+
+    rows, rounds = _refine_to_end(spec, ok)
+    assert rounds > 0
+    for model, t in thr.items():
+        lo, hi, below, above = sw.region(sw.offset_verdicts(spec, rows, (model,)))
+        assert hi < t <= above and above - hi <= 1.0, (model, hi, above)
+        assert below < -t < lo and lo - below <= 1.0, (model, below, lo)
+        # the grid alone gives the coarse bracket
+        grid = {k: r for k, r in rows.items() if not r.case.refined}
+        assert sw.region(sw.offset_verdicts(spec, grid, (model,)))[:2] == ((-30.0, 30.0) if t > 30 else (0.0, 0.0))
+
+
+def test_refinement_with_seeds_needs_every_repetition(tmp_path):
+    spec = sw.load_sweep(small(tmp_path), "0:60:30", [], 2)
+
+    def ok(c):  # repetition 1 fails from 17.2 m, repetition 0 from 23.4 m
+        return abs(c.values[0]) < (23.4 if c.rep == 0 else 17.2)
+
+    rows, _ = _refine_to_end(spec, ok)
+    lo, hi, below, above = sw.region(sw.offset_verdicts(spec, rows, ()))
+    assert lo == 0.0 and below is None
+    assert hi < 17.2 <= above and above - hi <= 1.0
+    # every refined offset was run for both repetitions
+    offs = {}
+    for r in rows.values():
+        offs.setdefault(r.case.values[0], set()).add(r.case.rep)
+    assert all(reps == {0, 1} for reps in offs.values())
+
+
+def test_refinement_nothing_to_do():
+    # no offset axis, every offset converged, or the smallest |offset| fails: no refinement
+    spec = sw.SweepSpec("x", "", {"seed": 0}, Path("."), {"controller.model": ["lti", "ltv"]})
+    assert sw.refinement_round(spec, _fake_rows(spec, sw.expand(spec), lambda c: True)) == []
+    spec = sw.SweepSpec("x", "", {"seed": 0}, Path("."), {OFF: [0.0, 30.0, 60.0]})
+    assert sw.refinement_round(spec, _fake_rows(spec, sw.expand(spec), lambda c: True)) == []
+    assert sw.refinement_round(spec, _fake_rows(spec, sw.expand(spec), lambda c: False)) == []
+    spec = sw.SweepSpec("x", "", {"seed": 0}, Path("."), {OFF: [0.0, 0.5, 30.0]})
+    (c,) = sw.refinement_round(spec, _fake_rows(spec, sw.expand(spec), lambda c: c.values[0] < 1))
+    assert c.values == (15.25,)  # (0.5, 30) is the only open bracket
+
+
+def _fake_simulate(thr):
+    def fake(sc, base_dir, source, progress=None):
+        o = sc.initial.offset_m
+        s = {"verdict": "converged" if abs(o) < thr else "not converged", "headed_backward": "no",
+             **{f: float(abs(o)) for f in sw.ROW_FIGURES}, "qp_failures": 0}
+        return None, s, None
+
+    return fake
+
+
+def test_refine_end_to_end_with_a_fake_landscape(cli, monkeypatch, tmp_path):
+    # the whole --refine path of the command, in-process, with a made-up verdict per offset
+    import auvsim.runner as runner
+
+    monkeypatch.setattr(runner, "simulate_scenario", _fake_simulate(23.4))
+    monkeypatch.setattr(sw, "LocalExecutor", lambda workers: SerialExecutor())
+    p = small(tmp_path, reference={"altitude_m": 100.0})  # -60 m is above the floor
+    out = tmp_path / "r.h5"
+    res = cli("sweep", p, "--offsets", "-60:60:30", "--refine", "--summary-only", "-o", out, "-q")
+    assert res.exit_code == 0, res.stderr
+    attrs, rows, _ = read_sweep(out)
+    assert attrs["complete"] == True and attrs["refine"] == True  # noqa: E712
+    assert attrs["n_grid_cases"] == 5
+    assert (~rows["refined"]).sum() == 5 and rows["refined"].sum() > 0
+    vd = {float(r[OFF]): [r["verdict"].decode()] for r in rows}
+    assert len(vd) == len(rows)
+    lo, hi, below, above = sw.region(vd)
+    assert hi < 23.4 <= above and above - hi <= 1.0
+    assert below < -23.4 < lo and lo - below <= 1.0
+    # the table shows the grid region and the refined one
+    line = [ln for ln in res.stdout.splitlines() if "[0, 0]" in ln]
+    assert line and f"[{lo:g}, {hi:g}]" in line[0], res.stdout
+
+
+def test_refine_real_boundary(cli, tmp_path):
+    # a real sweep: ltv converges at 10 m and fails at 20 m on this grid (see SMALL)
+    p = small(tmp_path)
+    out = tmp_path / "r.h5"
+    res = cli("sweep", p, "--offsets", "0:20:10", "--set", "controller.model=lti,ltv", "--refine",
+              "--summary-only", "--workers", "2", "-o", out, "-q")
+    assert res.exit_code == 0, res.stderr
+    _, rows, _ = read_sweep(out)
+    assert rows["refined"].sum() > 0
+    for model in ("lti", "ltv"):
+        sel = [r for r in rows if r["controller.model"].decode() == model]
+        vd = {float(r[OFF]): [r["verdict"].decode()] for r in sel}
+        grid = {float(r[OFF]): [r["verdict"].decode()] for r in sel if not r["refined"]}
+        g, f = sw.region(grid), sw.region(vd)
+        assert g is not None and f is not None
+        if g[3] is not None:  # a failing grid offset above: the refined boundary is within 1 m
+            assert f[3] is not None and f[3] - f[1] <= 1.0
+            assert g[1] <= f[1] < f[3] <= g[3]
+        else:
+            assert not any(r["refined"] for r in sel)
+    ltv = {float(r[OFF]): r["verdict"].decode() for r in rows if r["controller.model"] == b"ltv"}
+    assert ltv[10.0] == "converged" and ltv[20.0] != "converged"
+
+
+# == region of attraction =========================================================================
+C, N = "converged", "not converged"
+
+
+def test_region_semantics():
+    assert sw.region({}) is None
+    assert sw.region({-20.0: [N], -10.0: [C], 0.0: [C], 10.0: [C], 20.0: [N], 30.0: [C]}) == (-10.0, 10.0, -20.0, 20.0)
+    # the run containing the smallest |offset|, not the longest one
+    assert sw.region({0.0: [C], 10.0: [N], 20.0: [C], 30.0: [C], 40.0: [C]}) == (0.0, 0.0, None, 10.0)
+    # smallest |offset| fails: no region
+    assert sw.region({0.0: [N], 10.0: [C], 20.0: [C]}) is None
+    assert sw.region({10.0: [N], 20.0: [C], 30.0: [C]}) is None
+    # smallest |offset| is not 0
+    assert sw.region({-30.0: [N], 10.0: [C], 20.0: [C], 30.0: [N]}) == (10.0, 20.0, -30.0, 30.0)
+    # every offset converged: no failing neighbours
+    assert sw.region({0.0: [C], 5.0: [C]}) == (0.0, 5.0, None, None)
+    # errors and other verdicts are failures
+    assert sw.region({0.0: [C], 5.0: ["error"], 10.0: [C]}) == (0.0, 0.0, None, 5.0)
+    assert sw.region({0.0: [C], 5.0: ["diverged"]}) == (0.0, 0.0, None, 5.0)
+    # seeds > 1: an offset counts only when all its repetitions converged
+    assert sw.region({0.0: [C, C], 10.0: [C, N], 20.0: [C, C]}) == (0.0, 0.0, None, 10.0)
+    assert sw.region({0.0: [C, N], 10.0: [C, C]}) is None
+
+
+def test_region_probabilities_and_grid_vs_refined(tmp_path):
+    spec = sw.SweepSpec("x", "", {"seed": 3}, Path("."), {OFF: [0.0, 10.0, 20.0], "controller.model": ["lti", "ltv"]}, 2)
+    cases = sw.expand(spec)
+    verdict = {("lti", 0.0): [C, C], ("lti", 10.0): [C, N], ("lti", 20.0): [N, N],
+               ("ltv", 0.0): [C, C], ("ltv", 10.0): [C, C], ("ltv", 20.0): [N, C]}
+    rows = {c.key: sw.Row(c, verdict[(c.values[1], c.values[0])][c.rep],
+                          {"settling_time_s": 1.0 + c.values[0], "tv_beta_rad": 0.5}, "", 0.0) for c in cases}
+    refined = sw.make_case(spec, (5.0, "lti"), 0, refined=True)
+    refined1 = sw.make_case(spec, (5.0, "lti"), 1, refined=True)
+    rows[refined.key] = sw.Row(refined, C, {"settling_time_s": 3.0, "tv_beta_rad": 0.5}, "", 0.0)
+    rows[refined1.key] = sw.Row(refined1, C, {"settling_time_s": 3.0, "tv_beta_rad": 0.5}, "", 0.0)
+    state = sw.SweepState(spec, rows)
+    entries = {e["config"]["controller.model"]: e for e in sw.roa_table_rows(state)}
+    lti, ltv = entries["lti"], entries["ltv"]
+    assert lti["probability"] == {0.0: 1.0, 5.0: 1.0, 10.0: 0.5, 20.0: 0.0}
+    assert ltv["probability"] == {0.0: 1.0, 10.0: 1.0, 20.0: 0.5}
+    assert lti["roa_grid"] == (0.0, 0.0, None, 10.0)
+    assert lti["roa_refined"] == (0.0, 5.0, None, 10.0)
+    assert ltv["roa_grid"] == ltv["roa_refined"] == (0.0, 10.0, None, 20.0)
+    assert lti["cases"] == 8 and ltv["cases"] == 6
+    assert ltv["converged_share"] == pytest.approx(5 / 6)
+    assert ltv["errors"] == 0
+    # the tables: the region per configuration and a probability table (seeds > 1)
+    from rich.console import Console
+
+    from auvsim.tables import roa_tables
+
+    con = Console(width=200, record=True, file=io.StringIO())
+    tables = roa_tables(state)
+    assert len(tables) == 2
+    for t in tables:
+        con.print(t)
+    text = con.export_text()
+    lti_line = next(ln for ln in text.splitlines() if " lti " in ln)
+    assert "[0, 0]" in lti_line and "[0, 5]" in lti_line
+    assert "0.50" in text

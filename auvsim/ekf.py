@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import kernels as _k
+
 
 class EKF:
     def __init__(self, step, jac, H: np.ndarray, R: np.ndarray, Qn: np.ndarray, x0: np.ndarray, P0: np.ndarray):
@@ -21,24 +23,27 @@ class EKF:
         self._xp = np.zeros(n)
         self._A = np.zeros((n, n))
         self._B = np.zeros(n)
-        self._I = np.eye(n)
-        self.innovation = np.zeros(H.shape[0])
+        m = H.shape[0]
+        self.H = np.ascontiguousarray(H, dtype=float)
+        self.R = np.ascontiguousarray(R, dtype=float)
+        self.Qn = np.ascontiguousarray(Qn, dtype=float)
+        self.innovation = np.zeros(m)
+        self._tmp = np.zeros((n, n))
+        self._IKH = np.zeros((n, n))
+        self._PHt = np.zeros((n, m))
+        self._S = np.zeros((m, m))
+        self._K = np.zeros((n, m))
+        self.repairs = 0
 
     def predict(self, beta: float):
         """Time update with the input applied over the last period."""
         self.jac(self.x, beta, self._A, self._B)
         self.step(self.x, beta, self._xp)
         self.x[:] = self._xp
-        A = self._A
-        self.P = A @ self.P @ A.T + self.Qn
+        _k.cov_predict(self._A, self.P, self.Qn, self._tmp)
 
-    def update(self, y: np.ndarray):
-        """Measurement update (Joseph form, symmetric result)."""
-        H, P = self.H, self.P
-        np.subtract(y, H @ self.x, out=self.innovation)
-        S = H @ P @ H.T + self.R
-        K = np.linalg.solve(S, H @ P).T
-        self.x += K @ self.innovation
-        IKH = self._I - K @ H
-        P = IKH @ P @ IKH.T + K @ self.R @ K.T
-        self.P = 0.5 * (P + P.T)
+    def update(self, y: np.ndarray) -> bool:
+        """Measurement update (Joseph form, symmetric result). Returns False, leaving the
+        estimate unchanged in x, if the innovation covariance is not positive definite."""
+        return _k.kf_update(self.x, self.P, self.H, self.R, np.asarray(y, dtype=float), self.innovation,
+                            self._PHt, self._S, self._K, self._IKH, self._tmp)

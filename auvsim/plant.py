@@ -11,74 +11,52 @@ The floor under the vehicle is drawn at ``Z - (kappa + reference altitude)``.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from .seafloor import SeaFloor
+from .seafloor import SeaFloor, SinusoidFloor, TableFloor
 from .vehicle import NX, Dynamics
 
 NZ = NX + 3
 IX, IZ, ITS = NX, NX + 1, NX + 2
 
 
+def floor_kernel_args(floor: SeaFloor) -> tuple[int, np.ndarray]:
+    """``(kind, params)`` of a floor for :func:`auvsim.kernels.plant_step`: 0 state-driven
+    (eq. 13), 1 sinusoid ``(amplitude, wavenumber)``, 2 packed piecewise cubic."""
+    if isinstance(floor, SinusoidFloor):
+        return 1, np.array([floor.amplitude_m, floor.k])
+    if isinstance(floor, TableFloor):
+        s = floor._s
+        n = s.c.shape[1]
+        return 2, np.concatenate([[float(n)], s.x, s.c[0], s.c[1], s.c[2], s.c[3]])
+    return 0, np.zeros(1)
+
+
 class Plant:
     """Fixed-step RK4 over one control period ``dt`` in ``substeps`` equal steps.
 
     The floor noise ``xi`` is held constant over the period (zero-order hold).
-    All work arrays are allocated once.
+    All work arrays are allocated once; the arithmetic is :func:`auvsim.kernels.plant_step`.
     """
 
     def __init__(self, dyn: Dynamics, floor: SeaFloor, dt: float, substeps: int):
+        from . import kernels
+
         self.dyn, self.floor = dyn, floor
-        self.dt, self.substeps = dt, substeps
-        self.h = dt / substeps
-        self._k = np.zeros((4, NZ))
-        self._tmp = np.zeros(NZ)
-        self._xv = np.zeros(NX)
-        self._fv = np.zeros(NX)
+        self.dt, self.substeps = float(dt), int(substeps)
+        self.kind, self.fp = floor_kernel_args(floor)
+        self._work = np.zeros((7, NZ))
+        self._jr = np.zeros((3, 4))
+        self._step = kernels.plant_step
+        self._deriv = kernels.plant_deriv
 
     def deriv(self, z: np.ndarray, beta: float, xi: float, out: np.ndarray) -> np.ndarray:
-        xv = self._xv
-        xv[:] = z[:NX]
-        u, w, th = xv[0], xv[1], xv[3]
-        thc = th + z[ITS]
-        cth, sth = math.cos(thc), math.sin(thc)
-        Xdot = u * cth + w * sth
-        fprof = self.floor.f_of_position(z[IX], Xdot)
-        if fprof is not None:
-            xv[5] = fprof
-        self.dyn.f(xv, beta, xi, self._fv)
-        out[:NX] = self._fv
-        if fprof is not None:
-            out[5] = 0.0  # x_f is algebraic for a profile floor
-        out[IX] = Xdot
-        out[IZ] = u * sth - w * cth
-        out[ITS] = -xv[5]
+        """``z_dot`` of the augmented plant state."""
+        w = self._work
+        self._deriv(self.dyn.P, z, float(beta), float(xi), self.kind, self.fp, w[5, :6], w[6, :6], out, self._jr)
         return out
 
     def step(self, z: np.ndarray, beta: float, xi: float) -> np.ndarray:
         """Advance ``z`` in place by one control period; returns ``z``."""
-        k, tmp, h = self._k, self._tmp, self.h
-        for _ in range(self.substeps):
-            self.deriv(z, beta, xi, k[0])
-            np.multiply(k[0], 0.5 * h, out=tmp)
-            tmp += z
-            self.deriv(tmp, beta, xi, k[1])
-            np.multiply(k[1], 0.5 * h, out=tmp)
-            tmp += z
-            self.deriv(tmp, beta, xi, k[2])
-            np.multiply(k[2], h, out=tmp)
-            tmp += z
-            self.deriv(tmp, beta, xi, k[3])
-            k[1] *= 2.0
-            k[2] *= 2.0
-            k[0] += k[1]
-            k[0] += k[2]
-            k[0] += k[3]
-            k[0] *= h / 6.0
-            z += k[0]
-        if self.floor.f_of_position(0.0, 0.0) is not None:
-            thc = z[3] + z[ITS]
-            z[5] = self.floor.f_of_position(z[IX], z[0] * math.cos(thc) + z[1] * math.sin(thc))
-        return z
+        return self._step(self.dyn.P, z, float(beta), float(xi), self.dt, self.substeps, self.kind, self.fp,
+                          self._work, self._jr)

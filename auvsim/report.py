@@ -209,7 +209,8 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
 
         fig, ax = plt.subplots(2, 1, figsize=(8.0, 6.0), constrained_layout=True, sharex=True)
         for c, lab in zip(configs, labels):
-            pts = sorted((_offset_of(spec, r.case), r.summary or {}, r.verdict) for r in rows_by_cfg[c])
+            pts = sorted(((_offset_of(spec, r.case), r.summary or {}, r.verdict) for r in rows_by_cfg[c]),
+                         key=lambda t: t[0])
             conv = [(o, s) for o, s, v in pts if v == "converged"]
             if conv:
                 ax[0].plot([o for o, _ in conv], [s["settling_time_s"] for _, s in conv], "o-", ms=3, lw=1,
@@ -219,7 +220,10 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
         ax[0].set(ylabel="settling time [s]", title="settling time of converged cases")
         ax[1].set(ylabel="total variation of beta [rad]", xlabel="initial offset [m]",
                   title="input oscillation (total variation of beta) of converged cases")
-        ax[0].legend(loc="upper left", ncol=2)
+        if ax[0].get_legend_handles_labels()[0]:
+            ax[0].legend(loc="upper left", ncol=2)
+        else:
+            ax[0].text(0.5, 0.5, "no converged case", transform=ax[0].transAxes, ha="center")
         figs.append(Figure(f"{stem}_settling_tv", "Settling time and input oscillation",
                            "Per configuration, over the initial offset; converged cases only.", _png(fig)))
 
@@ -252,7 +256,7 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
                 vals.append(np.array([float(g["summary"].attrs["solve_time_median_ms"])]))
         data.append(np.concatenate(vals) if vals else np.array([]))
     if any(d.size for d in data):
-        ax.boxplot([d if d.size else [np.nan] for d in data], vert=False, showfliers=False, tick_labels=labels)
+        ax.boxplot([d if d.size else [np.nan] for d in data], orientation="horizontal", showfliers=False, tick_labels=labels)
         ax.set_xscale("log")
     ax.set(xlabel="PIQP solve time per step [ms]" if per_step else "median PIQP solve time per case [ms]",
            title="solve-time distribution" + ("" if per_step else " (summary-only file: per-case medians)"))

@@ -198,160 +198,54 @@ class Dynamics:
     ``nu`` (propeller speed, rev/s) is fixed at construction; the floor term of
     eq. (16) is ``C_f x_f`` with ``C_f = 1`` and eq. (13) reads
     ``x_f_dot = -x_f / tau_f + sigma_f sqrt(2 / tau_f) xi`` (``tau_f = inf`` and
-    ``sigma_f = 0`` give a floor that keeps its current slope rate).
+    ``sigma_f = 0`` give a floor that keeps its current slope rate). The arithmetic
+    is in :mod:`auvsim.kernels` (compiled when numba is available).
     """
 
     def __init__(self, p: VehicleParams, nu: float, tau_f: float = 20.0, sigma_f: float = 0.0):
+        from . import kernels
+
         self.p = p
         self.nu = float(nu)
-        self.a_f = 0.0 if not math.isfinite(tau_f) else -1.0 / tau_f
-        self.b_f = 0.0 if not math.isfinite(tau_f) else sigma_f * math.sqrt(2.0 / tau_f)
-        mi = p.MI_inv
-        self._mi = [[float(mi[i, j]) for j in range(3)] for i in range(3)]
-        self._dh = [[float(p.Dh[i, j]) for j in range(3)] for i in range(3)]
-        self._k0 = 0.5 * p.rho * p.Sw
-        self._induced = p.cw * p.Czo**2 / (2.0 * math.pi * p.bw)
-        n = self.nu
-        self._thrust_k = p.rho * abs(n) * n * p.Dp**4
-        self._normal_k = p.rho * abs(n) * p.Dp**3 * p.Cn
-        self._jden = abs(n * p.Dp)
+        self.P = kernels.pack_params(p, self.nu, tau_f, sigma_f)
+        self.a_f = float(self.P[34])
+        self.b_f = float(self.P[35])
+        self._k = kernels
+        self._jr = np.zeros((3, 4))
 
-    # -- forces --------------------------------------------------------------------------
-    def _rudder(self, u, w, beta, want_jac):
-        """Rudder forces (eqs. 3-11) and, if asked, their partials wrt (u, w, beta)."""
-        p = self.p
-        V2 = u * u + w * w
-        if V2 > 1e-12:
-            V = math.sqrt(V2)
-            s = max(-1.0, min(1.0, w / V))
-            eps = math.asin(s)
-            sgn = 1.0 if u >= 0 else -1.0
-            deps_du = -w * sgn / V2
-            deps_dw = abs(u) / V2
-        else:
-            eps = deps_du = deps_dw = 0.0
-        a = eps + beta
-        cx = -(p.Cxo + self._induced * a * a)
-        dcx = -2.0 * self._induced * a
-        if p.quadratic_lift_odd:
-            cz = -(p.Czo * a + 2.1 * a * abs(a))
-            dcz = -(p.Czo + 4.2 * abs(a))
-        else:
-            cz = -(p.Czo * a + 2.1 * a * a)
-            dcz = -(p.Czo + 4.2 * a)
-        k = self._k0 * V2
-        sb, cb = math.sin(beta), math.cos(beta)
-        lx = 0.2 * p.cw
-        f1 = k * (cz * sb + cx * cb)
-        f2 = k * (cz * cb - cx * sb)
-        f3 = -f2 * (lx * cb + p.daw) - f1 * (lx * sb)
-        if not want_jac:
-            return f1, f2, f3, None
-        # partials of the coefficient combinations wrt the incidence a
-        g1 = cz * sb + cx * cb
-        g2 = cz * cb - cx * sb
-        dg1_da = dcz * sb + dcx * cb
-        dg2_da = dcz * cb - dcx * sb
-        dk_du = 2.0 * self._k0 * u
-        dk_dw = 2.0 * self._k0 * w
-        d1 = [dk_du * g1 + k * dg1_da * deps_du, dk_dw * g1 + k * dg1_da * deps_dw,
-              k * (dg1_da + cz * cb - cx * sb)]
-        d2 = [dk_du * g2 + k * dg2_da * deps_du, dk_dw * g2 + k * dg2_da * deps_dw,
-              k * (dg2_da - cz * sb - cx * cb)]
-        d3 = [-d2[i] * (lx * cb + p.daw) - d1[i] * (lx * sb) for i in range(3)]
-        d3[2] += f2 * lx * sb - f1 * lx * cb
-        return f1, f2, f3, (d1, d2, d3)
+    def surge_force(self, u: float) -> float:
+        """Net surge force [N] at ``(u, w, q, beta) = (u, 0, 0, 0)`` (zero at trim)."""
+        return float(self._k.rhs(self.P, float(u), 0.0, 0.0, 0.0, self._jr, False)[0])
 
-    def _propeller(self, u, w):
-        """Propeller force and moment (eq. 12) and d/du of the thrust."""
-        p = self.p
-        if self._jden == 0.0:
-            return 0.0, 0.0, 0.0, 0.0
-        J = u / self._jden
-        c0, c1, c2, c3 = p.Ct
-        T = self._thrust_k * (c0 + J * (c1 + J * (c2 + J * c3)))
-        dT_du = self._thrust_k * (c1 + J * (2.0 * c2 + 3.0 * c3 * J)) / self._jden
-        Fz = -self._normal_k * w
-        M = self._normal_k * p.Dap * w
-        return T, Fz, M, dT_du
-
-    # -- dynamics ----------------------------------------------------------------------
     def f(self, x, beta: float, xi: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
         """``x_dot`` of eq. (19) at state ``x`` (6,), rudder ``beta`` and floor noise ``xi``."""
-        u, w, q, th, _kap, xf = (float(v) for v in x)
-        r = self._rhs(u, w, q, beta, False)[0]
-        mi = self._mi
         if out is None:
             out = np.empty(NX)
-        out[0] = mi[0][0] * r[0] + mi[0][1] * r[1] + mi[0][2] * r[2]
-        out[1] = mi[1][0] * r[0] + mi[1][1] * r[1] + mi[1][2] * r[2]
-        out[2] = mi[2][0] * r[0] + mi[2][1] * r[1] + mi[2][2] * r[2]
-        out[3] = q + xf
-        out[4] = u * math.sin(th) - w * math.cos(th)
-        out[5] = self.a_f * xf + self.b_f * xi
-        return out
-
-    def _rhs(self, u, w, q, beta, want_jac):
-        p, dh = self.p, self._dh
-        f1, f2, f3, dr = self._rudder(u, w, beta, want_jac)
-        T, Fz, Mp, dT_du = self._propeller(u, w)
-        r0 = -p.m * q * w + u * (dh[0][0] * u + dh[0][1] * w + dh[0][2] * q) + f1 + T
-        r1 = p.m * q * u + u * (dh[1][0] * u + dh[1][1] * w + dh[1][2] * q) + f2 + Fz
-        r2 = u * (dh[2][0] * u + dh[2][1] * w + dh[2][2] * q) + f3 + Mp
-        if not want_jac:
-            return (r0, r1, r2), None
-        d1, d2, d3 = dr
-        nk = self._normal_k
-        # rows: d r_i / d (u, w, q, beta)
-        jr = [
-            [dh[0][0] * u + (dh[0][0] * u + dh[0][1] * w + dh[0][2] * q) + d1[0] + dT_du,
-             -p.m * q + u * dh[0][1] + d1[1], -p.m * w + u * dh[0][2], d1[2]],
-            [p.m * q + dh[1][0] * u + (dh[1][0] * u + dh[1][1] * w + dh[1][2] * q) + d2[0],
-             u * dh[1][1] + d2[1] - nk, p.m * u + u * dh[1][2], d2[2]],
-            [dh[2][0] * u + (dh[2][0] * u + dh[2][1] * w + dh[2][2] * q) + d3[0],
-             u * dh[2][1] + d3[1] + nk * p.Dap, u * dh[2][2], d3[2]],
-        ]
-        return (r0, r1, r2), jr
+        return self._k.f_cont(self.P, np.asarray(x, dtype=float), float(beta), float(xi), out, self._jr)
 
     def jacobians(self, x, beta: float, A: np.ndarray | None = None, B: np.ndarray | None = None):
         """Continuous Jacobians ``A = df/dx`` (6, 6) and ``B = df/dbeta`` (6,) at ``xi = 0``."""
-        u, w, q, th, _kap, _xf = (float(v) for v in x)
-        _, jr = self._rhs(u, w, q, beta, True)
-        mi = self._mi
         if A is None:
             A = np.zeros((NX, NX))
-        else:
-            A.fill(0.0)
         if B is None:
             B = np.zeros(NX)
-        for i in range(3):
-            for j in range(3):
-                A[i, j] = mi[i][0] * jr[0][j] + mi[i][1] * jr[1][j] + mi[i][2] * jr[2][j]
-            B[i] = mi[i][0] * jr[0][3] + mi[i][1] * jr[1][3] + mi[i][2] * jr[2][3]
-        B[3] = B[4] = B[5] = 0.0
-        A[3, IQ] = 1.0
-        A[3, IXF] = 1.0
-        st, ct = math.sin(th), math.cos(th)
-        A[4, IU] = st
-        A[4, IW] = -ct
-        A[4, ITH] = u * ct + w * st
-        A[5, IXF] = self.a_f
+        self._k.jac_cont(self.P, np.asarray(x, dtype=float), float(beta), A, B, self._jr)
         return A, B
 
     # -- discrete internal model (eqs. 20-21) -------------------------------------------
     def euler_step(self, x, beta: float, h: float, out: np.ndarray | None = None) -> np.ndarray:
         """``x_{k+1} = x_k + h f(x_k, beta_k, 0)`` (eqs. 20-21)."""
-        out = self.f(x, beta, 0.0, out)
-        out *= h
-        out += x
-        return out
+        if out is None:
+            out = np.empty(NX)
+        return self._k.euler_step(self.P, np.asarray(x, dtype=float), float(beta), float(h), out, self._jr)
 
     def euler_jacobians(self, x, beta: float, h: float, A=None, B=None):
         """Jacobians of ``euler_step``: ``I + h df/dx`` and ``h df/dbeta``."""
-        A, B = self.jacobians(x, beta, A, B)
-        A *= h
-        A[np.diag_indices(NX)] += 1.0
-        B *= h
+        if A is None:
+            A = np.zeros((NX, NX))
+        if B is None:
+            B = np.zeros(NX)
+        self._k.euler_jac(self.P, np.asarray(x, dtype=float), float(beta), float(h), A, B, self._jr)
         return A, B
 
 
@@ -363,8 +257,7 @@ def trim_propeller(p: VehicleParams, u0: float) -> float:
         raise ValueError("cruise speed must be > 0")
 
     def surge_force(nu):
-        d = Dynamics(p, nu, tau_f=math.inf)
-        return d._rhs(u0, 0.0, 0.0, 0.0, False)[0][0]
+        return Dynamics(p, nu, tau_f=math.inf).surge_force(u0)
 
     hi = 1.0
     while surge_force(hi) <= 0:

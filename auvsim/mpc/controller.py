@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import kernels as _k
 from ..vehicle import IK, ITH, NX, Dynamics
 from .solver import SOLVED, DenseQP
 
@@ -66,6 +67,9 @@ class MPC:
         self.B = np.zeros((N, NX))
         self.Gam = np.zeros((N, NX, N))
         self._dx = np.zeros(NX)
+        self._dx2 = np.zeros(NX)
+        self._jr = np.zeros((3, 4))
+        self._write_H = True
 
         sb = spec.state_bounds
         self.pitch_max = sb.pitch_max_rad
@@ -94,94 +98,73 @@ class MPC:
 
     # -- building blocks ----------------------------------------------------------------
     def _build_gamma(self):
-        G, A, B = self.Gam, self.A, self.B
-        G.fill(0.0)
-        G[0, :, 0] = B[0]
-        for i in range(1, self.N):
-            np.matmul(A[i], G[i - 1], out=G[i])
-            G[i, :, i] = B[i]
+        _k.build_gamma(self.A, self.B, self.Gam)
 
     def _build_hessian_state_part(self):
         """``Gamma' Q Gamma`` for diagonal Q with weights on theta (R_c) and kappa (1)."""
-        Gt = self.Gam[:, ITH, :]
-        Gk = self.Gam[:, IK, :]
-        np.matmul(Gk.T, Gk, out=self._HGG)
-        if self.Rc:
-            self._HGG += self.Rc * (Gt.T @ Gt)
+        _k.state_hessian(self.Gam, float(self.Rc), ITH, IK, self._HGG)
 
     def _rollout_lti(self, x0):
-        xn, A = self.xnom, self.A[0]
-        xn[0] = x0
-        dx = self._dx
-        np.subtract(x0, self.x_trim, out=dx)
-        for i in range(self.N):
-            dx = A @ dx
-            np.add(self.x_trim, dx, out=xn[i + 1])
+        _k.rollout_lti(self.A[0], self.x_trim, x0, self.xnom, self._dx, self._dx2)
 
     def _rollout_ltv(self, x0):
         """Steps 2-3 of algorithm 4.1: roll the Euler model out along ``beta*`` and linearise."""
-        xn, d, h = self.xnom, self.dyn, self.dt
-        xn[0] = x0
-        for i in range(self.N):
-            b = self.bnom[i]
-            d.euler_jacobians(xn[i], b, h, self.A[i], self.B[i])
-            d.euler_step(xn[i], b, h, xn[i + 1])
+        _k.rollout_ltv(self.dyn.P, x0, self.bnom, self.dt, self.xnom, self.A, self.B, self._jr)
+
+    # -- the phases of one step (separate for the benchmarks) -----------------------------
+    def linearise(self, x_hat: np.ndarray) -> None:
+        """Shift the last plan into the tail; the internal model's response along it
+        (LTV: rollout and Jacobians; LTI: free response of eq. 25)."""
+        bnom = self.bnom
+        bnom[:-1] = self.plan[1:]
+        bnom[-1] = 0.0
+        if self.ltv:
+            self._rollout_ltv(x_hat)
+        else:
+            self._rollout_lti(x_hat)
+
+    def build_qp(self, x_hat: np.ndarray) -> float:
+        """Fill the QP's arrays for this step; return the input weight P_c."""
+        N, qp = self.N, self.qp
+        if self.ltv:
+            self._build_gamma()
+            self._build_hessian_state_part()
+        Pc = input_weight(self.weights, float(x_hat[IK]))
+        write_H = self.ltv or not self.constant_weight or not qp._ready
+        _k.qp_terms(self.Gam, self.xnom, self._HGG, float(self.Rc), float(Pc), ITH, IK, self.ltv, self.bnom,
+                    qp.H, qp.c, write_H)
+        base = self.bnom if self.ltv else self._zeros
+        np.subtract(-self.beta_max, base, out=qp.x_l[:N])
+        np.subtract(self.beta_max, base, out=qp.x_u[:N])
+        if self.n_slack:
+            self._fill_state_bounds(self.xnom[1:], self.Gam[:, ITH, :], self.Gam[:, IK, :])
+        self._write_H = write_H
+        return Pc
 
     # -- one step -----------------------------------------------------------------------
     def step(self, x_hat: np.ndarray) -> StepInfo:
         """Algorithm 4.1, steps 2-6, from the estimate ``x_hat``; returns the step info."""
-        N, qp, info = self.N, self.qp, self.info
-        bnom = self.bnom  # the shifted tail: linearisation point (LTV) and fallback plan
-        bnom[:-1] = self.plan[1:]
-        bnom[-1] = 0.0
-        # the QP's variables are deviations from ``base``: the tail (LTV) or zero (LTI)
-        base = bnom if self.ltv else self._zeros
-        if self.ltv:
-            self._rollout_ltv(x_hat)
-            self._build_gamma()
-            self._build_hessian_state_part()
-        else:
-            self._rollout_lti(x_hat)
-        if not np.all(np.isfinite(self.xnom)):
+        self.linearise(x_hat)
+        if not np.isfinite(self.xnom).all():
             return self._fallback(-8)
-        Pc = input_weight(self.weights, float(x_hat[IK]))
-        info.weight = Pc
+        self.info.weight = self.build_qp(x_hat)
+        return self.solve()
 
-        # Hessian and gradient
-        H = qp.H
-        H[:N, :N] = self._HGG
-        H[self._diag, self._diag] += Pc
-        xn = self.xnom[1:]
-        Gt = self.Gam[:, ITH, :]
-        Gk = self.Gam[:, IK, :]
-        c = qp.c
-        np.matmul(xn[:, IK], Gk, out=self._tmpN)
-        c[:N] = self._tmpN
-        if self.Rc:
-            np.matmul(xn[:, ITH], Gt, out=self._tmpN)
-            self._tmpN *= self.Rc
-            c[:N] += self._tmpN
-        if self.ltv:
-            c[:N] += Pc * bnom
-        # input bounds (on z: beta - base)
-        np.subtract(-self.beta_max, base, out=qp.x_l[:N])
-        np.subtract(self.beta_max, base, out=qp.x_u[:N])
-        # softened state bounds
-        if self.n_slack:
-            self._fill_state_bounds(xn, Gt, Gk)
-
-        update_H = self.ltv or not self.constant_weight or not qp._ready
-        status = qp.solve(update_H=update_H, update_G=self.ltv)
+    def solve(self) -> StepInfo:
+        """Solve the QP built by :meth:`build_qp`; apply the plan or fall back."""
+        N, qp, info = self.N, self.qp, self.info
+        status = qp.solve(update_H=self._write_H, update_G=self.ltv)
         info.status = status
         info.iterations = qp.iterations
         info.solve_time_s = qp.solve_time_s
         if status != SOLVED:
             return self._fallback(status, keep_solver_info=True)
         z = qp.z
+        base = self.bnom if self.ltv else self._zeros
         np.add(base, z[:N], out=self.plan)
         np.clip(self.plan, -self.beta_max, self.beta_max, out=self.plan)
-        j = N
         info.slack_pitch = info.slack_altitude = 0.0
+        j = N
         if self.pitch_max is not None:
             info.slack_pitch = max(0.0, float(z[j]))
             j += 1

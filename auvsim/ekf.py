@@ -34,9 +34,22 @@ class EKF:
         self._S = np.zeros((m, m))
         self._K = np.zeros((n, m))
         self.repairs = 0
+        self._vehicle = None
+
+    @classmethod
+    def for_vehicle(cls, dyn, h: float, H, R, Qn, x0, P0) -> EKF:
+        """An EKF on the vehicle's Euler model (eqs. 20-21) whose time update is one compiled call."""
+        ekf = cls(step=lambda x, b, out: dyn.euler_step(x, b, h, out),
+                  jac=lambda x, b, A, B: dyn.euler_jacobians(x, b, h, A, B), H=H, R=R, Qn=Qn, x0=x0, P0=P0)
+        ekf._vehicle = (dyn.P, float(h), np.zeros((3, 4)))
+        return ekf
 
     def predict(self, beta: float):
         """Time update with the input applied over the last period."""
+        if self._vehicle is not None:
+            P, h, jr = self._vehicle
+            _k.ekf_predict_vehicle(P, self.x, float(beta), h, self.P, self.Qn, self._A, self._B, self._xp, self._tmp, jr)
+            return
         self.jac(self.x, beta, self._A, self._B)
         self.step(self.x, beta, self._xp)
         self.x[:] = self._xp

@@ -324,23 +324,77 @@ def plant_step(P, z, beta, xi, dt, substeps, kind, fp, work, jr):
 
 # -- MPC: internal models and the condensed QP --------------------------------------------------
 @_jit
-def rollout_ltv(P, x0, bnom, h, xnom, A, B, jr):
-    """Steps 2-3 of algorithm 4.1: Euler rollout along ``bnom`` and the Jacobians (27)."""
-    N = bnom.shape[0]
+def euler_step_jac(P, x, beta, h, out, A, B, jr):
+    """:func:`euler_step` and :func:`euler_jac` in one evaluation of the forces."""
+    u = x[0]
+    w = x[1]
+    q = x[2]
+    th = x[3]
+    r0, r1, r2 = rhs(P, u, w, q, beta, jr, True)
+    st = math.sin(th)
+    ct = math.cos(th)
+    f0 = P[1] * r0 + P[2] * r1 + P[3] * r2
+    f1 = P[4] * r0 + P[5] * r1 + P[6] * r2
+    f2 = P[7] * r0 + P[8] * r1 + P[9] * r2
+    out[0] = u + h * f0
+    out[1] = w + h * f1
+    out[2] = q + h * f2
+    out[3] = th + h * (q + x[5])
+    out[4] = x[4] + h * (u * st - w * ct)
+    out[5] = x[5] + h * (P[34] * x[5])
+    A[:, :] = 0.0
+    for i in range(3):
+        for j in range(3):
+            A[i, j] = h * (P[1 + 3 * i] * jr[0, j] + P[2 + 3 * i] * jr[1, j] + P[3 + 3 * i] * jr[2, j])
+        B[i] = h * (P[1 + 3 * i] * jr[0, 3] + P[2 + 3 * i] * jr[1, 3] + P[3 + 3 * i] * jr[2, 3])
+    B[3] = 0.0
+    B[4] = 0.0
+    B[5] = 0.0
+    A[3, 2] = h
+    A[3, 5] = h
+    A[4, 0] = h * st
+    A[4, 1] = -h * ct
+    A[4, 3] = h * (u * ct + w * st)
+    A[5, 5] = h * P[34]
     for i in range(6):
-        xnom[0, i] = x0[i]
-    for i in range(N):
-        euler_jac(P, xnom[i], bnom[i], h, A[i], B[i], jr)
-        euler_step(P, xnom[i], bnom[i], h, xnom[i + 1], jr)
+        A[i, i] += 1.0
 
 
 @_jit
-def rollout_lti(A0, x_trim, x0, xnom, dx, tmp):
-    """Free response of the model linearised at the origin (eq. 25)."""
+def shift_tail(plan, bnom):
+    """``bnom = {plan_2, ..., plan_N, 0}``: the shifted tail of algorithm 4.1, step 2."""
+    N = plan.shape[0]
+    for i in range(N - 1):
+        bnom[i] = plan[i + 1]
+    bnom[N - 1] = 0.0
+
+
+@_jit
+def linearise_ltv(P, x0, plan, bnom, h, xnom, A, B, jr):
+    """Steps 2-3 of algorithm 4.1: shift the tail, roll the Euler model out along it from
+    ``x0`` and take the Jacobians (27) at every point. Returns False if the rollout is not finite."""
+    shift_tail(plan, bnom)
+    N = bnom.shape[0]
+    for i in range(6):
+        xnom[0, i] = x0[i]
+    ok = True
+    for i in range(N):
+        euler_step_jac(P, xnom[i], bnom[i], h, xnom[i + 1], A[i], B[i], jr)
+        for j in range(6):
+            if not math.isfinite(xnom[i + 1, j]):
+                ok = False
+    return ok
+
+
+@_jit
+def linearise_lti(A0, x_trim, x0, plan, bnom, xnom, dx, tmp):
+    """Shift the tail (kept for the fallback) and the free response of eq. (25) from ``x0``."""
+    shift_tail(plan, bnom)
     N = xnom.shape[0] - 1
     for i in range(6):
         xnom[0, i] = x0[i]
         dx[i] = x0[i] - x_trim[i]
+    ok = True
     for k in range(N):
         for i in range(6):
             s = 0.0
@@ -350,63 +404,108 @@ def rollout_lti(A0, x_trim, x0, xnom, dx, tmp):
         for i in range(6):
             dx[i] = tmp[i]
             xnom[k + 1, i] = x_trim[i] + dx[i]
+            if not math.isfinite(xnom[k + 1, i]):
+                ok = False
+    return ok
 
 
 @_jit
 def build_gamma(A, B, G):
-    """Sensitivities ``Gamma_i = A_i Gamma_{i-1} + B_i e_i^T`` (``G`` (N, 6, N)); columns
-    beyond ``i`` are zero and are neither read nor written after the first fill."""
+    """Sensitivities ``Gamma_i = A_i Gamma_{i-1} + B_i e_i^T`` into ``G`` (N, 6, N), using the
+    sparsity of the vehicle's Jacobian (rows u, w, q depend on u, w, q only; theta on q and
+    x_f; kappa on u, w, theta, kappa; x_f on x_f; B has no x_f entry, so x_f stays 0)."""
     N = B.shape[0]
-    for j in range(N):
+    for i in range(N):
         for r in range(6):
-            G[0, r, j] = 0.0
+            for j in range(i, N):
+                G[i, r, j] = 0.0
     for r in range(6):
         G[0, r, 0] = B[0, r]
     for i in range(1, N):
+        a = A[i]
+        for j in range(i):
+            g0 = G[i - 1, 0, j]
+            g1 = G[i - 1, 1, j]
+            g2 = G[i - 1, 2, j]
+            g3 = G[i - 1, 3, j]
+            g4 = G[i - 1, 4, j]
+            g5 = G[i - 1, 5, j]
+            G[i, 0, j] = a[0, 0] * g0 + a[0, 1] * g1 + a[0, 2] * g2
+            G[i, 1, j] = a[1, 0] * g0 + a[1, 1] * g1 + a[1, 2] * g2
+            G[i, 2, j] = a[2, 0] * g0 + a[2, 1] * g1 + a[2, 2] * g2
+            G[i, 3, j] = a[3, 2] * g2 + a[3, 3] * g3 + a[3, 5] * g5
+            G[i, 4, j] = a[4, 0] * g0 + a[4, 1] * g1 + a[4, 3] * g3 + a[4, 4] * g4
+            G[i, 5, j] = a[5, 5] * g5
         for r in range(6):
-            for j in range(i):
-                s = 0.0
-                for t in range(6):
-                    s += A[i, r, t] * G[i - 1, t, j]
-                G[i, r, j] = s
             G[i, r, i] = B[i, r]
-            for j in range(i + 1, N):
-                G[i, r, j] = 0.0
 
 
 @_jit
-def state_hessian(G, Rc, ith, ik, HGG):
-    """``Gamma' Q Gamma`` for ``Q`` with ``Rc`` on theta and 1 on kappa (lower-triangular
-    structure of Gamma used: stage i depends on moves 0..i only)."""
-    N = G.shape[0]
-    for a in range(N):
-        for b in range(a, N):
-            s = 0.0
-            for i in range(b, N):
-                s += G[i, ik, a] * G[i, ik, b] + Rc * G[i, ith, a] * G[i, ith, b]
-            HGG[a, b] = s
-            HGG[b, a] = s
-
-
-@_jit
-def qp_terms(G, xnom, HGG, Rc, Pc, ith, ik, ltv, bnom, H, c, write_H):
-    """``H[:N, :N] = Gamma'QGamma + Pc I`` (if ``write_H``) and ``c[:N] = Gamma'Q xnom + Pc beta*``."""
-    N = G.shape[0]
-    if write_H:
+def build_qp(A, B, G, HGG, xnom, bnom, ltv, Rc, Pc, beta_max, H, c, xl, xu, write_H):
+    """The condensed QP of one step (``1/2 z'Hz + c'z``, ``xl <= z <= xu`` on the moves):
+    for LTV the sensitivities and ``HGG = Gamma'QGamma`` are rebuilt first (for LTI they are
+    fixed). ``H[:N, :N] = HGG + Pc I`` is written when ``write_H``; ``c = Gamma'Q xnom + Pc beta*``
+    (LTV) and the bounds on ``z = beta - beta*`` (LTV) or ``z = beta`` (LTI)."""
+    N = B.shape[0]
+    ith = 3
+    ik = 4
+    if ltv:
+        build_gamma(A, B, G)
         for a in range(N):
             for b in range(N):
+                HGG[a, b] = 0.0
+        for i in range(N):
+            for a in range(i + 1):
+                ka = G[i, ik, a]
+                ta = Rc * G[i, ith, a]
+                for b in range(a, i + 1):
+                    HGG[a, b] += ka * G[i, ik, b] + ta * G[i, ith, b]
+        for a in range(N):
+            for b in range(a):
+                HGG[a, b] = HGG[b, a]
+    if write_H:
+        for b in range(N):
+            for a in range(N):
                 H[a, b] = HGG[a, b]
-            H[a, a] += Pc
+            H[b, b] += Pc
     for a in range(N):
-        s = 0.0
-        for i in range(a, N):
-            s += G[i, ik, a] * xnom[i + 1, ik] + Rc * G[i, ith, a] * xnom[i + 1, ith]
+        c[a] = 0.0
+    for i in range(N):
+        xk = xnom[i + 1, ik]
+        xt = Rc * xnom[i + 1, ith]
+        for a in range(i + 1):
+            c[a] += G[i, ik, a] * xk + G[i, ith, a] * xt
+    for a in range(N):
         if ltv:
-            s += Pc * bnom[a]
-        c[a] = s
+            c[a] += Pc * bnom[a]
+            xl[a] = -beta_max - bnom[a]
+            xu[a] = beta_max - bnom[a]
+        else:
+            xl[a] = -beta_max
+            xu[a] = beta_max
+
+
+@_jit
+def apply_plan(base, z, plan, beta_max):
+    """``plan = clip(base + z[:N], -beta_max, beta_max)``; returns the first move."""
+    N = plan.shape[0]
+    for i in range(N):
+        v = base[i] + z[i]
+        plan[i] = -beta_max if v < -beta_max else (beta_max if v > beta_max else v)
+    return plan[0]
 
 
 # -- Kalman filter algebra ----------------------------------------------------------------------
+@_jit
+def ekf_predict_vehicle(P, x, beta, h, Pm, Qn, A, B, xp, tmp, jr):
+    """EKF time update on the vehicle's Euler model in one pass: ``x <- F(x, beta)``,
+    ``Pm <- A Pm A' + Qn`` with ``A`` the Jacobian at the old ``x``."""
+    euler_step_jac(P, x, beta, h, xp, A, B, jr)
+    for i in range(6):
+        x[i] = xp[i]
+    cov_predict(A, Pm, Qn, tmp)
+
+
 @_jit
 def cov_predict(A, Pm, Qn, tmp):
     """``Pm <- A Pm A' + Qn`` in place (``tmp`` (n, n) scratch)."""

@@ -167,11 +167,7 @@ def _make_ekf(sc: Scenario, dyn: Dynamics, sensors: Sensors, x_trim: np.ndarray)
     k0 = is_.kappa if is_.kappa is not None else sc.sensors.altitude.std_m
     xf0 = is_.x_f if is_.x_f is not None else (fl.sigma_radps if fl.model == "filtered_noise" else 1e-3)
     P0 = np.diag(np.maximum(np.array([is_.u, is_.w, is_.q, is_.theta, k0, xf0]), 1e-9) ** 2)
-    return EKF(
-        step=lambda x, b, out: dyn.euler_step(x, b, h, out),
-        jac=lambda x, b, A, B: dyn.euler_jacobians(x, b, h, A, B),
-        H=sensors.H, R=sensors.R, Qn=Qn, x0=x_trim, P0=P0,
-    )
+    return EKF.for_vehicle(dyn, h, H=sensors.H, R=sensors.R, Qn=Qn, x0=x_trim, P0=P0)
 
 
 def initial_plant_state(sys: System) -> np.ndarray:
@@ -208,8 +204,14 @@ def check_state(z: np.ndarray, ref_alt: float) -> tuple[str, str] | None:
     return None
 
 
-def simulate(sys: System, progress=None, progress_every: int = 100) -> Trajectory:
-    """Run the closed loop for the scenario's duration (or until it must stop)."""
+PHASES = ("estimator", "linearise", "qp_build", "qp_solve_and_update", "recording", "whole_step")
+
+
+def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.ndarray | None = None) -> Trajectory:
+    """Run the closed loop for the scenario's duration (or until it must stop).
+
+    ``phases`` (n_steps, 6), if given, receives the wall time of each phase of each
+    control step (see ``PHASES``; the PIQP solve alone is in the trajectory)."""
     sc = sys.scenario
     n = sc.n_steps
     dt = sc.dt_s
@@ -247,7 +249,9 @@ def simulate(sys: System, progress=None, progress_every: int = 100) -> Trajector
                 ekf.predict(beta)
                 ekf.update(y)
             xh = ekf.x
+        t_est = time.perf_counter()
         info = mpc.step(xh)
+        t_mpc = time.perf_counter()
         beta = info.beta
         tr.estimate[k] = xh
         if not truth:
@@ -261,7 +265,13 @@ def simulate(sys: System, progress=None, progress_every: int = 100) -> Trajector
         tr.solve_time_s[k] = info.solve_time_s
         tr.slack[k, 0] = info.slack_pitch
         tr.slack[k, 1] = info.slack_altitude
-        tr.step_time_s[k] = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        tr.step_time_s[k] = t1 - t0
+        if phases is not None:
+            phases[k, 0] = t_est - t0
+            phases[k, 1:4] = mpc.phase_s
+            phases[k, 4] = t1 - t_mpc
+            phases[k, 5] = t1 - t0
         xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
         plant.step(z, beta, xi)
         y = sensors.measure(z[:NX])

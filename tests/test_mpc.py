@@ -338,7 +338,7 @@ def test_fallback_on_solver_failure_is_clipped(model, monkeypatch):
     mpc, x, prev = _good_step(model)
     new_max = 0.5 * float(np.max(np.abs(prev[1:])))
     mpc.beta_max = new_max  # makes the clipping of the shifted tail visible
-    monkeypatch.setattr(DenseQP, "solve", lambda self, update_H=True, update_G=True: -2)
+    monkeypatch.setattr(DenseQP, "solve", lambda self, **flags: -2)
     info = mpc.step(x)
     assert info.status == -2
     expected = np.clip(np.append(prev[1:], 0.0), -new_max, new_max)

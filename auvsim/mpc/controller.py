@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from time import perf_counter as _now
 
 import numpy as np
 
@@ -70,6 +71,7 @@ class MPC:
         self._dx2 = np.zeros(NX)
         self._jr = np.zeros((3, 4))
         self._write_H = True
+        self.phase_s = np.zeros(3)
 
         sb = spec.state_bounds
         self.pitch_max = sb.pitch_max_rad
@@ -96,46 +98,31 @@ class MPC:
             self._build_gamma()
             self._build_hessian_state_part()
 
-    # -- building blocks ----------------------------------------------------------------
+    # -- the phases of one step (separate for the benchmarks) -----------------------------
     def _build_gamma(self):
         _k.build_gamma(self.A, self.B, self.Gam)
 
     def _build_hessian_state_part(self):
         """``Gamma' Q Gamma`` for diagonal Q with weights on theta (R_c) and kappa (1)."""
-        _k.state_hessian(self.Gam, float(self.Rc), ITH, IK, self._HGG)
+        Gk, Gt = self.Gam[:, IK, :], self.Gam[:, ITH, :]
+        self._HGG[:] = Gk.T @ Gk + self.Rc * (Gt.T @ Gt)
 
-    def _rollout_lti(self, x0):
-        _k.rollout_lti(self.A[0], self.x_trim, x0, self.xnom, self._dx, self._dx2)
-
-    def _rollout_ltv(self, x0):
-        """Steps 2-3 of algorithm 4.1: roll the Euler model out along ``beta*`` and linearise."""
-        _k.rollout_ltv(self.dyn.P, x0, self.bnom, self.dt, self.xnom, self.A, self.B, self._jr)
-
-    # -- the phases of one step (separate for the benchmarks) -----------------------------
-    def linearise(self, x_hat: np.ndarray) -> None:
-        """Shift the last plan into the tail; the internal model's response along it
-        (LTV: rollout and Jacobians; LTI: free response of eq. 25)."""
-        bnom = self.bnom
-        bnom[:-1] = self.plan[1:]
-        bnom[-1] = 0.0
+    def linearise(self, x_hat: np.ndarray) -> bool:
+        """Shift the last plan into the tail; the internal model's response along it (LTV:
+        rollout and Jacobians, steps 2-3 of algorithm 4.1; LTI: free response of eq. 25).
+        Returns False if the prediction is not finite."""
         if self.ltv:
-            self._rollout_ltv(x_hat)
-        else:
-            self._rollout_lti(x_hat)
+            return _k.linearise_ltv(self.dyn.P, x_hat, self.plan, self.bnom, self.dt, self.xnom,
+                                    self.A, self.B, self._jr)
+        return _k.linearise_lti(self.A[0], self.x_trim, x_hat, self.plan, self.bnom, self.xnom, self._dx, self._dx2)
 
     def build_qp(self, x_hat: np.ndarray) -> float:
         """Fill the QP's arrays for this step; return the input weight P_c."""
-        N, qp = self.N, self.qp
-        if self.ltv:
-            self._build_gamma()
-            self._build_hessian_state_part()
+        qp = self.qp
         Pc = input_weight(self.weights, float(x_hat[IK]))
         write_H = self.ltv or not self.constant_weight or not qp._ready
-        _k.qp_terms(self.Gam, self.xnom, self._HGG, float(self.Rc), float(Pc), ITH, IK, self.ltv, self.bnom,
-                    qp.H, qp.c, write_H)
-        base = self.bnom if self.ltv else self._zeros
-        np.subtract(-self.beta_max, base, out=qp.x_l[:N])
-        np.subtract(self.beta_max, base, out=qp.x_u[:N])
+        _k.build_qp(self.A, self.B, self.Gam, self._HGG, self.xnom, self.bnom, self.ltv, float(self.Rc), float(Pc),
+                    float(self.beta_max), qp.H, qp.c, qp.x_l, qp.x_u, write_H)
         if self.n_slack:
             self._fill_state_bounds(self.xnom[1:], self.Gam[:, ITH, :], self.Gam[:, IK, :])
         self._write_H = write_H
@@ -143,26 +130,34 @@ class MPC:
 
     # -- one step -----------------------------------------------------------------------
     def step(self, x_hat: np.ndarray) -> StepInfo:
-        """Algorithm 4.1, steps 2-6, from the estimate ``x_hat``; returns the step info."""
-        self.linearise(x_hat)
-        if not np.isfinite(self.xnom).all():
+        """Algorithm 4.1, steps 2-6, from the estimate ``x_hat``; returns the step info.
+        ``self.phase_s`` gets the wall time of linearise, build_qp and solve (incl. PIQP)."""
+        ph = self.phase_s
+        t0 = _now()
+        finite = self.linearise(x_hat)
+        t1 = _now()
+        ph[0] = t1 - t0
+        if not finite:
+            ph[1] = ph[2] = 0.0
             return self._fallback(-8)
         self.info.weight = self.build_qp(x_hat)
-        return self.solve()
+        t2 = _now()
+        ph[1] = t2 - t1
+        info = self.solve()
+        ph[2] = _now() - t2
+        return info
 
     def solve(self) -> StepInfo:
         """Solve the QP built by :meth:`build_qp`; apply the plan or fall back."""
         N, qp, info = self.N, self.qp, self.info
-        status = qp.solve(update_H=self._write_H, update_G=self.ltv)
+        status = qp.solve(update_H=self._write_H, update_G=self.ltv, update_bounds=self.ltv)
         info.status = status
         info.iterations = qp.iterations
         info.solve_time_s = qp.solve_time_s
         if status != SOLVED:
             return self._fallback(status, keep_solver_info=True)
         z = qp.z
-        base = self.bnom if self.ltv else self._zeros
-        np.add(base, z[:N], out=self.plan)
-        np.clip(self.plan, -self.beta_max, self.beta_max, out=self.plan)
+        info.beta = _k.apply_plan(self.bnom if self.ltv else self._zeros, z, self.plan, float(self.beta_max))
         info.slack_pitch = info.slack_altitude = 0.0
         j = N
         if self.pitch_max is not None:
@@ -170,7 +165,6 @@ class MPC:
             j += 1
         if self.kappa_min is not None:
             info.slack_altitude = max(0.0, float(z[j]))
-        info.beta = float(self.plan[0])
         return info
 
     def _fill_state_bounds(self, xn, Gt, Gk):

@@ -48,15 +48,19 @@ class DenseQP:
         self.iterations = 0
         self.solve_time_s = 0.0
 
-    def solve(self, update_H: bool = True, update_G: bool = True) -> int:
-        """Solve with the current arrays; copy the solution to ``self.z``; return the status code."""
+    def solve(self, update_H: bool = True, update_G: bool = True, update_bounds: bool = True) -> int:
+        """Solve with the current arrays; copy the solution to ``self.z``; return the status code.
+        The flags say which arrays changed since the last call (``c`` always does)."""
         s = self._solver
         try:
             if not self._ready:
                 s.setup(self.H, self.c, None, None, self.G, self.h_l, self.h_u, self.x_l, self.x_u)
                 self._ready = True
             elif self.G is None:
-                s.update(P=self.H if update_H else None, c=self.c, x_l=self.x_l, x_u=self.x_u)
+                if update_bounds:
+                    s.update(P=self.H if update_H else None, c=self.c, x_l=self.x_l, x_u=self.x_u)
+                else:
+                    s.update(P=self.H if update_H else None, c=self.c)
             else:
                 s.update(P=self.H if update_H else None, c=self.c, G=self.G if update_G else None,
                          h_l=self.h_l, h_u=self.h_u, x_l=self.x_l, x_u=self.x_u)

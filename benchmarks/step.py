@@ -1,0 +1,69 @@
+"""Per-phase cost of one control step, against the PIQP solve of the same step.
+
+    python benchmarks/step.py [--duration-s 250] [--horizons 20,30,60]
+
+For LTI and LTV, constant and state-dependent weight, and each horizon, one
+closed-loop run of the paper's set-up (LTV from 50 m, LTI from 20 m: the
+largest paper offset each converges from, so the rudder bound is active for a
+good share of the steps) with the real loop (auvsim.loop.simulate) recording
+the wall time of each phase. Prints medians and p95 in microseconds and the
+ratio (whole step / PIQP solve), both medians of the same run. The first run
+of each configuration is a warm-up (numba compilation, caches) and is discarded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import machine_lines  # noqa: E402
+
+from auvsim.loop import PHASES, build, simulate  # noqa: E402
+from auvsim.scenario import scenario_from_dict  # noqa: E402
+
+
+def scenario(model, mode, N, duration):
+    return scenario_from_dict({
+        "name": f"bench-{model}-{mode}-{N}", "seed": 5, "duration_s": duration, "dt_s": 0.2,
+        "initial": {"offset_m": 50.0 if model == "ltv" else 20.0},
+        "controller": {"model": model, "horizon_steps": N, "beta_max_rad": 0.5,
+                       "weights": {"mode": mode, "Pc": 150, "Rc": 10, "a": 0.2, "b": 5}},
+    }, "benchmark")
+
+
+def measure(model, mode, N, duration):
+    sc = scenario(model, mode, N, duration)
+    simulate(build(sc))  # warm-up
+    ph = np.full((sc.n_steps, len(PHASES)), np.nan)
+    tr = simulate(build(sc), phases=ph)
+    n = tr.n
+    return ph[:n], tr.solve_time_s[:n], tr.end_reason
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration-s", type=float, default=250.0)
+    ap.add_argument("--horizons", default="20,30,60")
+    args = ap.parse_args()
+    for line in machine_lines():
+        print(line)
+    cols = ["estimator", "linearise", "qp_build", "update+plan", "piqp_solve", "recording", "whole_step"]
+    print("median / p95 per phase in microseconds; ratio = median whole step / median PIQP solve")
+    print(f"{'config':<28}" + "".join(f"{c:>18}" for c in cols) + f"{'ratio':>8}")
+    for model in ("lti", "ltv"):
+        for mode in ("constant", "state_dependent"):
+            for N in (int(x) for x in args.horizons.split(",")):
+                ph, solve, end = measure(model, mode, N, args.duration_s)
+                upd = ph[:, 3] - solve  # mpc.solve() minus the PIQP solve() call
+                table = [ph[:, 0], ph[:, 1], ph[:, 2], upd, solve, ph[:, 4], ph[:, 5]]
+                cells = "".join(f"{np.nanmedian(a) * 1e6:9.1f}/{np.nanpercentile(a, 95) * 1e6:<8.1f}" for a in table)
+                ratio = np.nanmedian(ph[:, 5]) / np.nanmedian(solve)
+                print(f"{model + ' ' + mode + ' N=' + str(N):<28}{cells}{ratio:8.2f}" + ("" if end == "completed" else f"  ({end})"))
+
+
+if __name__ == "__main__":
+    main()

@@ -281,8 +281,10 @@ def run_case(payload: dict) -> dict:
 
 # -- executors ----------------------------------------------------------------------------------
 class LocalExecutor:
-    """Worker processes (spawned); at most ``workers`` cases in flight, so that a case
-    whose worker dies is known: it is retried once, then recorded as an error."""
+    """Spawned worker processes, ``2 x workers`` cases in flight so that no worker waits
+    while the parent writes a result. When a worker dies, the cases that were in flight
+    become suspects and are run again one at a time: a suspect that kills its worker
+    again is recorded as an error case, the others as usual."""
 
     def __init__(self, workers: int):
         self.workers = workers
@@ -293,35 +295,47 @@ class LocalExecutor:
         from concurrent.futures.process import BrokenProcessPool
 
         pending = list(reversed(payloads))
-        strikes: dict[str, int] = {}
-        ctx = mp.get_context("spawn")
-        while pending:
+        suspects: list[dict] = []
+        # forkserver: workers fork from a clean single-threaded server that has imported
+        # the simulator once (fast start, no fork of the parent's threads)
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["auvsim.runner", "auvsim.kernels"])
+        while pending or suspects:
             pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
-            inflight = {}
+            inflight: dict = {}
+            alone = False  # a suspect is running by itself
             broken = False
             try:
-                while pending or inflight:
-                    while pending and len(inflight) < self.workers and not broken:
-                        p = pending.pop()
+                while (pending or suspects or inflight) and not broken:
+                    if suspects and not inflight:
+                        p = suspects.pop()
                         inflight[pool.submit(run_case, p)] = p
+                        alone = True
+                    elif not suspects:
+                        while pending and len(inflight) < 2 * self.workers:
+                            p = pending.pop()
+                            inflight[pool.submit(run_case, p)] = p
                     if not inflight:
                         break
                     done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
                     for fut in done:
                         p = inflight.pop(fut)
                         try:
-                            on_result(fut.result())
+                            result = fut.result()
                         except BrokenProcessPool:
                             broken = True
-                            strikes[p["key"]] = strikes.get(p["key"], 0) + 1
-                            if strikes[p["key"]] >= 2:
+                            if alone:
                                 on_result({"key": p["key"], "summary": None, "trajectory": None,
-                                           "error": "worker process died while running this case (twice)",
+                                           "error": "the worker process died while running this case",
                                            "wall_time_s": math.nan})
                             else:
-                                pending.append(p)
-                    if broken and not inflight:
-                        break
+                                suspects.append(p)
+                            continue
+                        on_result(result)
+                    if not inflight:
+                        alone = False
+                if broken:  # what was still in flight is suspect too
+                    suspects.extend(inflight.values())
             finally:
                 pool.shutdown(wait=True, cancel_futures=True)
 

@@ -307,14 +307,24 @@ class LocalExecutor:
             broken = False
             try:
                 while (pending or suspects or inflight) and not broken:
-                    if suspects and not inflight:
-                        p = suspects.pop()
-                        inflight[pool.submit(run_case, p)] = p
-                        alone = True
-                    elif not suspects:
-                        while pending and len(inflight) < 2 * self.workers:
-                            p = pending.pop()
+                    try:
+                        if suspects and not inflight:
+                            p = suspects.pop()
+                            alone = True
                             inflight[pool.submit(run_case, p)] = p
+                        elif not suspects:
+                            while pending and len(inflight) < 2 * self.workers:
+                                p = pending.pop()
+                                inflight[pool.submit(run_case, p)] = p
+                    except BrokenProcessPool:  # the pool died before taking the case
+                        (suspects if alone else pending).append(p)
+                        if alone:  # that case breaks a fresh pool on its own: an error case
+                            suspects.pop()
+                            on_result({"key": p["key"], "summary": None, "trajectory": None,
+                                       "error": "the worker process died while starting this case",
+                                       "wall_time_s": math.nan})
+                        broken = True
+                        break
                     if not inflight:
                         break
                     done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)

@@ -268,43 +268,24 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
 
 # -- tables ---------------------------------------------------------------------------------------
 def run_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str]]]:
-    keys = [k for k in FIELDS if k not in ("verdict_rule", "end_detail")]
+    keys = list(FIELDS)
     header = ["figure"] + [r.label for r in runs]
     rows = []
     for k in keys:
         label = FIELDS[k][0].strip()
         vals = [format_value(k, r.summary[k]) if k in r.summary else "-" for r in runs]
         rows.append([label] + vals)
-    rule = runs[0].summary.get("verdict_rule", "")
-    return f"Summary (verdict rule: {rule})", header, rows
+    return "Summary", header, rows
 
 
-def sweep_table(state) -> tuple[str, list[str], list[list[str]]]:
-    from .sweep import OFFSET_KEY, roa_table_rows
+def sweep_tables(state) -> list[tuple[str, list[str], list[list[str]]]]:
+    from .tables import ROA_CAPTION, roa_cells
 
-    spec = state.spec
-    keys = [k for k in spec.axes if k != OFFSET_KEY]
-    header = [k.rsplit(".", 1)[-1] for k in keys] or ["case"]
-    has_off = OFFSET_KEY in spec.axes
-    if has_off:
-        header += ["region of attraction [m]", "nearest failures below / above [m]", "refined region [m]"]
-    header += ["converged", "median settling [s]", "median TV beta [rad]"]
-    rows = []
-    for e in roa_table_rows(state):
-        cells = [str(v) for v in e["config"].values()] or ["base"]
-        if has_off:
-            g, ref = e["roa_grid"], e["roa_refined"]
-            if g is None:
-                cells += ["none", "-", "-"]
-            else:
-                cells += [f"[{g[0]:g}, {g[1]:g}]",
-                          f"{'-' if g[2] is None else format(g[2], 'g')} / {'-' if g[3] is None else format(g[3], 'g')}",
-                          "-" if ref is None else f"[{ref[0]:g}, {ref[1]:g}]"]
-        cells += [f"{e['converged_share'] * 100:.0f} % of {e['cases']}",
-                  "-" if math.isnan(e["median_settling_time_s"]) else f"{e['median_settling_time_s']:.1f}",
-                  "-" if math.isnan(e["median_tv_beta_rad"]) else f"{e['median_tv_beta_rad']:.1f}"]
-        rows.append(cells)
-    return "Region of attraction per configuration", header, rows
+    header, rows, p_header, p_rows = roa_cells(state)
+    out = [("Region of attraction per configuration", header, rows)]
+    if p_rows:
+        out.append(("Convergence probability per initial offset (m)", p_header, p_rows))
+    return out
 
 
 # -- assembling ------------------------------------------------------------------------------------
@@ -320,6 +301,7 @@ def _stem(path: Path, used: set) -> str:
 def build_report(paths: list[Path], console=None) -> list[Section]:
     """Read every file (all checked before any figure is drawn) and build the sections."""
     from .sweep import load_sweep_state
+    from .tables import ROA_CAPTION
 
     runs: list[RunData] = []
     sweeps = []
@@ -331,9 +313,11 @@ def build_report(paths: list[Path], console=None) -> list[Section]:
             kind = f.attrs.get("kind")
             if kind == "run":
                 attrs = {k: f.attrs[k] for k in f.attrs}
-                label = str(attrs.get("scenario_name", p.stem))
-                if any(r.label == label for r in runs):
-                    label = f"{label} ({p.name})"
+                base_label = label = str(attrs.get("scenario_name", p.stem))
+                n = 2
+                while any(r.label == label for r in runs):
+                    label = f"{base_label} ({p.name})" if n == 2 else f"{base_label} ({p.name}, {n - 1})"
+                    n += 1
                 try:
                     summary = read_summary(f)
                 except KeyError:
@@ -376,7 +360,8 @@ def build_report(paths: list[Path], console=None) -> list[Section]:
                 sec.notes.append(f"PARTIAL sweep: {facts['grid_done']} of {facts['grid_cases']} grid cases finished "
                                  f"(and {facts['refined_cases']} refined cases); run the same sweep with --resume to complete it. "
                                  "Everything below describes the finished cases only.")
-            sec.tables.append(sweep_table(state))
+            sec.tables.extend(sweep_tables(state))
+            sec.notes.append(f"Table: {ROA_CAPTION}.")
             sec.figures.extend(sweep_figures(state, f, _stem(p, used_s), facts))
             sections.append(sec)
         return sections

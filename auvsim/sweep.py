@@ -584,12 +584,21 @@ def _with_offset(spec: SweepSpec, config: tuple, offset: float) -> tuple:
     return tuple(vals)
 
 
-def offset_verdicts(spec: SweepSpec, rows: dict[str, Row], config: tuple) -> dict[float, list[str]]:
-    """Per offset of one configuration, the verdicts of its repetitions."""
+def is_safe(row: Row) -> bool:
+    """Converged without heading backward or violating a state bound."""
+    s = row.summary or {}
+    viol = s.get("state_bound_violation_max", math.nan)
+    back = s.get("backward_duration_s", 0.0)
+    return (row.verdict == "converged" and not (back > 0)
+            and (viol is None or (isinstance(viol, float) and math.isnan(viol)) or viol <= 0))
+
+
+def offset_verdicts(spec: SweepSpec, rows: dict[str, Row], config: tuple, label=None) -> dict[float, list[str]]:
+    """Per offset of one configuration, the verdicts (or ``label(row)``) of its repetitions."""
     out: dict[float, list[str]] = {}
     for row in rows.values():
         if _config_of(spec, row.case) == config:
-            out.setdefault(_offset_of(spec, row.case), []).append(row.verdict)
+            out.setdefault(_offset_of(spec, row.case), []).append(row.verdict if label is None else label(row))
     return dict(sorted(out.items()))
 
 
@@ -752,6 +761,8 @@ def roa_table_rows(state: SweepState) -> list[dict]:
         if OFFSET_KEY in spec.axes:
             entry["roa_grid"] = region(grid)
             entry["roa_refined"] = region(allv)
+            entry["roa_safe"] = region(offset_verdicts(
+                spec, state.rows, config, label=lambda r: "converged" if is_safe(r) else "unsafe"))
             entry["probability"] = {o: sum(v == "converged" for v in vs) / len(vs) for o, vs in allv.items()}
         out.append(entry)
     return out

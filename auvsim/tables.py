@@ -36,33 +36,30 @@ def _fmt(v, fmt=".1f", unit=""):
     return f"{format(v, fmt)}{unit}"
 
 
-def roa_tables(state, title_suffix: str = "") -> list[Table]:
-    """The region-of-attraction table of a sweep, and convergence probabilities where seeds > 1."""
+ROA_CAPTION = ("region: the contiguous converged offsets around the smallest |offset| (m); fails: the nearest "
+               "failing grid offsets below / above; refined: the region after --refine; safe: the region of "
+               "convergence without heading backward or violating a state bound; conv.: share of cases converged; "
+               "settle: median settling time and TV: median total variation of beta (rad), of converged cases")
+
+
+def roa_cells(state) -> tuple[list[str], list[list[str]], list[str], list[list[str]]]:
+    """The region-of-attraction table as text cells (shared by the terminal and the report),
+    and the convergence-probability table (empty when there is one seed)."""
     from .sweep import OFFSET_KEY, roa_table_rows
 
     rows = roa_table_rows(state)
     spec = state.spec
     keys = [k for k in spec.axes if k != OFFSET_KEY]
     has_off = OFFSET_KEY in spec.axes
-    tables = []
-    t = Table(title=f"region of attraction (initial offset, m){title_suffix}", header_style="bold",
-              caption="region: the contiguous converged offsets around the smallest |offset|; "
-                      "fails: the nearest failing grid offsets; TV: total variation of beta (converged cases)")
-    for k in keys:
-        t.add_column(k.rsplit(".", 1)[-1])
-    if not keys:
-        t.add_column("case")
+    header = [k.rsplit(".", 1)[-1] for k in keys] or ["case"]
     if has_off:
-        t.add_column("region", justify="center")
-        t.add_column("fails", justify="center")
-        t.add_column("refined", justify="center")
-    t.add_column("conv.", justify="right")
-    t.add_column("settling", justify="right")
-    t.add_column("TV", justify="right")
+        header += ["region", "fails", "refined", "safe"]
+    header += ["conv.", "settle", "TV"]
+    out = []
     for r in rows:
         cells = [str(v) for v in r["config"].values()] or ["base"]
         if has_off:
-            g, ref = r["roa_grid"], r["roa_refined"]
+            g, ref, safe = r["roa_grid"], r["roa_refined"], r["roa_safe"]
             if g is None:
                 cells += ["none", "-", "-"]
             else:
@@ -70,20 +67,41 @@ def roa_tables(state, title_suffix: str = "") -> list[Table]:
                 cells.append(f"[{lo:g}, {hi:g}]")
                 cells.append(f"{'-' if below is None else format(below, 'g')} / {'-' if above is None else format(above, 'g')}")
                 cells.append("-" if ref is None or ref[:2] == g[:2] else f"[{ref[0]:g}, {ref[1]:g}]")
+            cells.append("none" if safe is None else f"[{safe[0]:g}, {safe[1]:g}]")
         share = f"{r['converged_share'] * 100:.0f}% of {r['cases']}"
         if r["errors"]:
             share += f", {r['errors']} err"
         cells += [share, _fmt(r["median_settling_time_s"], ".1f", " s"), _fmt(r["median_tv_beta_rad"], ".1f")]
-        t.add_row(*cells)
-    tables.append(t)
+        out.append(cells)
+    p_header, p_rows = [], []
     if spec.seeds > 1 and has_off:
-        p = Table(title="convergence probability per initial offset (m)", header_style="bold")
-        for k in keys:
-            p.add_column(k.rsplit(".", 1)[-1])
         offs = sorted({o for r in rows for o in r["probability"]})
-        for o in offs:
-            p.add_column(f"{o:g}", justify="right")
+        p_header = [k.rsplit(".", 1)[-1] for k in keys] or ["case"]
+        p_header += [f"{o:g}" for o in offs]
         for r in rows:
-            p.add_row(*[str(v) for v in r["config"].values()], *[_fmt(r["probability"].get(o), ".2f") for o in offs])
+            p_rows.append(([str(v) for v in r["config"].values()] or ["base"])
+                          + [_fmt(r["probability"].get(o), ".2f") for o in offs])
+    return header, out, p_header, p_rows
+
+
+def roa_tables(state, title_suffix: str = "") -> list[Table]:
+    """The region-of-attraction table of a sweep, and convergence probabilities where seeds > 1."""
+    header, rows, p_header, p_rows = roa_cells(state)
+    t = Table(title=f"region of attraction (initial offset, m){title_suffix}", header_style="bold", caption=ROA_CAPTION)
+    intervals = ("region", "fails", "refined", "safe")
+    for i, h in enumerate(header):
+        if h in intervals:
+            t.add_column(h, justify="center", no_wrap=True)
+        else:
+            t.add_column(h, justify="left" if i < len(header) - 3 else "right")
+    for r in rows:
+        t.add_row(*r)
+    tables = [t]
+    if p_rows:
+        p = Table(title="convergence probability per initial offset (m)", header_style="bold")
+        for i, h in enumerate(p_header):
+            p.add_column(h, justify="right" if i >= len(p_header) - len(p_rows[0]) + 1 and h[0] in "-0123456789" else "left")
+        for r in p_rows:
+            p.add_row(*r)
         tables.append(p)
     return tables

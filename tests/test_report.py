@@ -229,7 +229,7 @@ def test_markdown_from_runs(cli, runs, tmp_path):
     for r in refs:
         png_size((outdir / r).read_bytes())
     assert sorted(p.name for p in outdir.glob("*.png")) == sorted(refs)
-    assert "**Summary (verdict rule:" in md
+    assert "**Summary**" in md and "| rule |" in md  # one verdict rule per run, as a row
     facts = [run_facts(h) for h in runs]
     assert "| figure | " + " | ".join(n for n, _ in facts) + " |" in md
     assert "| verdict | " + " | ".join(v for _, v in facts) + " |" in md
@@ -283,14 +283,15 @@ def check_sweep_html(text: str, stem: str, rows: list[dict], expected_figs: set[
     tabs = html_tables(text)
     assert "Region of attraction per configuration" in tabs
     header, body = tabs["Region of attraction per configuration"]
-    assert header[0] == "model" and "region of attraction [m]" in header and "converged" in header
+    # the same cells as the terminal table of `auvsim sweep` (auvsim.tables.roa_cells)
+    assert header[0] == "model" and "region" in header and "conv." in header and "safe" in header
     assert sorted(r[0] for r in body) == ["lti", "ltv"]
-    ri, ci = header.index("region of attraction [m]"), header.index("converged")
+    ri, ci = header.index("region"), header.index("conv.")
     for r in body:
         n = sum(x["model"] == r[0] for x in rows)
         conv = sum(x["model"] == r[0] and x["verdict"] == "converged" for x in rows)
         assert r[ri] == expected_region(rows, r[0])
-        assert r[ci] == f"{conv / n * 100:.0f} % of {n}"
+        assert r[ci] == f"{conv / n * 100:.0f}% of {n}"
     assert_self_contained(text)
 
 

@@ -838,3 +838,24 @@ def test_region_probabilities_and_grid_vs_refined(tmp_path):
     lti_line = next(ln for ln in text.splitlines() if " lti " in ln)
     assert "[0, 0]" in lti_line and "[0, 5]" in lti_line
     assert "0.50" in text
+
+
+def test_safe_region_excludes_heading_backward_and_bound_violations(tmp_path):
+    """The 'safe' interval: converged without heading backward or violating a state bound."""
+    spec = sw.load_sweep(small(tmp_path), "-40:40:10", [], None)
+    rows = {}
+    for c in sw.expand(spec):
+        off = c.values[0]
+        summ = {"backward_duration_s": 2.0 if off >= 30 else 0.0,  # converges, but heads backward from 30 m
+                "state_bound_violation_max": 0.05 if off <= -30 else math.nan}  # violates a bound from -30 m
+        rows[c.key] = sw.Row(c, "converged" if abs(off) <= 40 else "not converged", summ, "", 0.0)
+    state = sw.SweepState(spec, rows)
+    (entry,) = sw.roa_table_rows(state)
+    assert entry["roa_grid"][:2] == (-40.0, 40.0)
+    assert entry["roa_safe"][:2] == (-20.0, 20.0)
+    assert sw.is_safe(rows[next(c.key for c in sw.expand(spec) if c.values[0] == 0.0)])
+    from auvsim.tables import roa_cells
+
+    header, cells, _, _ = roa_cells(state)
+    assert cells[0][header.index("safe")] == "[-20, 20]"
+    assert cells[0][header.index("region")] == "[-40, 40]"

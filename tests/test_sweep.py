@@ -847,7 +847,8 @@ def test_safe_region_excludes_heading_backward_and_bound_violations(tmp_path):
     for c in sw.expand(spec):
         off = c.values[0]
         summ = {"backward_duration_s": 2.0 if off >= 30 else 0.0,  # converges, but heads backward from 30 m
-                "state_bound_violation_max": 0.05 if off <= -30 else math.nan}  # violates a bound from -30 m
+                "state_bound_violation_max": 0.05 if off <= -30 else math.nan,  # violates a bound from -30 m
+                "settling_time_s": 10.0, "tv_beta_rad": 1.0}
         rows[c.key] = sw.Row(c, "converged" if abs(off) <= 40 else "not converged", summ, "", 0.0)
     state = sw.SweepState(spec, rows)
     (entry,) = sw.roa_table_rows(state)

@@ -38,8 +38,8 @@ def _fmt(v, fmt=".1f", unit=""):
 
 ROA_CAPTION = ("region: the contiguous converged offsets around the smallest |offset| (m); fails: the nearest "
                "failing grid offsets below / above; refined: the region after --refine; safe: the region of "
-               "convergence without heading backward or violating a state bound; conv.: share of cases converged; "
-               "settle: median settling time and TV: median total variation of beta (rad), of converged cases")
+               "convergence without heading backward or violating a state bound; conv.: cases converged / cases; "
+               "settle, TV: median settling time and median total variation of beta, of converged cases")
 
 
 def roa_cells(state) -> tuple[list[str], list[list[str]], list[str], list[list[str]]]:
@@ -54,7 +54,7 @@ def roa_cells(state) -> tuple[list[str], list[list[str]], list[str], list[list[s
     header = [k.rsplit(".", 1)[-1] for k in keys] or ["case"]
     if has_off:
         header += ["region", "fails", "refined", "safe"]
-    header += ["conv.", "settle", "TV"]
+    header += ["conv.", "settle s", "TV rad"]
     out = []
     for r in rows:
         cells = [str(v) for v in r["config"].values()] or ["base"]
@@ -68,10 +68,10 @@ def roa_cells(state) -> tuple[list[str], list[list[str]], list[str], list[list[s
                 cells.append(f"{'-' if below is None else format(below, 'g')} / {'-' if above is None else format(above, 'g')}")
                 cells.append("-" if ref is None or ref[:2] == g[:2] else f"[{ref[0]:g}, {ref[1]:g}]")
             cells.append("none" if safe is None else f"[{safe[0]:g}, {safe[1]:g}]")
-        share = f"{r['converged_share'] * 100:.0f}% of {r['cases']}"
+        share = f"{round(r['converged_share'] * r['cases'])}/{r['cases']}"
         if r["errors"]:
             share += f", {r['errors']} err"
-        cells += [share, _fmt(r["median_settling_time_s"], ".1f", " s"), _fmt(r["median_tv_beta_rad"], ".1f")]
+        cells += [share, _fmt(r["median_settling_time_s"], ".1f"), _fmt(r["median_tv_beta_rad"], ".1f")]
         out.append(cells)
     p_header, p_rows = [], []
     if spec.seeds > 1 and has_off:
@@ -85,23 +85,33 @@ def roa_cells(state) -> tuple[list[str], list[list[str]], list[str], list[list[s
 
 
 def roa_tables(state, title_suffix: str = "") -> list[Table]:
-    """The region-of-attraction table of a sweep, and convergence probabilities where seeds > 1."""
+    """The region-of-attraction table of a sweep, and convergence probabilities where seeds > 1.
+    Laid out for an 80-column terminal: one line per configuration value, intervals never
+    wrapped, and 'fails' replaced by 'refined' when the sweep was refined (the report has both)."""
+    from .sweep import OFFSET_KEY
+
     header, rows, p_header, p_rows = roa_cells(state)
-    t = Table(title=f"region of attraction (initial offset, m){title_suffix}", header_style="bold", caption=ROA_CAPTION)
-    intervals = ("region", "fails", "refined", "safe")
-    for i, h in enumerate(header):
-        if h in intervals:
-            t.add_column(h, justify="center", no_wrap=True)
-        else:
-            t.add_column(h, justify="left" if i < len(header) - 3 else "right")
+    n_cfg = max(1, len([k for k in state.spec.axes if k != OFFSET_KEY]))
+    refined = any(r.case.refined for r in state.rows.values())
+    drop = {"fails"} if refined else {"refined"}
+    keep = [i for i, h in enumerate(header) if i < n_cfg or h not in drop]
+    t = Table(title=f"region of attraction (initial offset, m){title_suffix}", header_style="bold",
+              caption=ROA_CAPTION, box=None, padding=(0, 1), collapse_padding=True, show_edge=False)
+    t.add_column("\n".join(header[:n_cfg]))
+    for i in keep[n_cfg:]:
+        h = header[i]
+        t.add_column(h, justify="center" if h in ("region", "fails", "refined", "safe") else "right", no_wrap=True)
     for r in rows:
-        t.add_row(*r)
+        t.add_row("\n".join(r[:n_cfg]), *[r[i] for i in keep[n_cfg:]])
+        t.add_section()
     tables = [t]
     if p_rows:
-        p = Table(title="convergence probability per initial offset (m)", header_style="bold")
-        for i, h in enumerate(p_header):
-            p.add_column(h, justify="right" if i >= len(p_header) - len(p_rows[0]) + 1 and h[0] in "-0123456789" else "left")
+        p = Table(title="convergence probability per initial offset (m)", header_style="bold", box=None,
+                  padding=(0, 1), collapse_padding=True)
+        p.add_column("\n".join(p_header[:n_cfg]))
+        for h in p_header[n_cfg:]:
+            p.add_column(h, justify="right")
         for r in p_rows:
-            p.add_row(*r)
+            p.add_row("\n".join(r[:n_cfg]), *r[n_cfg:])
         tables.append(p)
     return tables

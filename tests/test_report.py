@@ -291,7 +291,7 @@ def check_sweep_html(text: str, stem: str, rows: list[dict], expected_figs: set[
         n = sum(x["model"] == r[0] for x in rows)
         conv = sum(x["model"] == r[0] and x["verdict"] == "converged" for x in rows)
         assert r[ri] == expected_region(rows, r[0])
-        assert r[ci] == f"{conv / n * 100:.0f}% of {n}"
+        assert r[ci] == f"{conv}/{n}"
     assert_self_contained(text)
 
 

@@ -400,7 +400,7 @@ def test_results_file_and_table(cli, tmp_path):
                 vd.setdefault(float(r[OFF]), []).append(r["verdict"].decode())
         reg = sw.region(vd)
         assert reg is not None
-        line = [ln for ln in res.stdout.splitlines() if f" {model} " in ln and "% of" in ln]
+        line = [ln for ln in res.stdout.splitlines() if f" {model} " in ln and "/" in ln]
         assert len(line) == 1, res.stdout
         assert f"[{reg[0]:g}, {reg[1]:g}]" in line[0], (reg, line[0])
     assert "region of attraction" in res.stdout

@@ -13,6 +13,10 @@ import numpy as np
 from . import kernels as _k
 
 
+UPDATE_CODES = {0: "applied", 1: "rejected by the innovation gate", 2: "measurement not finite",
+                3: "innovation covariance not positive definite"}
+
+
 class EKF:
     def __init__(self, step, jac, H: np.ndarray, R: np.ndarray, Qn: np.ndarray, x0: np.ndarray, P0: np.ndarray):
         n = x0.size
@@ -34,6 +38,8 @@ class EKF:
         self._S = np.zeros((m, m))
         self._K = np.zeros((n, m))
         self.repairs = 0
+        self.P0 = self.P.copy()
+        self.gate = 0.0  # normalised-innovation-squared threshold; <= 0: no gate
         self._vehicle = None
 
     @classmethod
@@ -55,8 +61,32 @@ class EKF:
         self.x[:] = self._xp
         _k.cov_predict(self._A, self.P, self.Qn, self._tmp)
 
-    def update(self, y: np.ndarray) -> bool:
-        """Measurement update (Joseph form, symmetric result). Returns False, leaving the
-        estimate unchanged in x, if the innovation covariance is not positive definite."""
-        return _k.kf_update(self.x, self.P, self.H, self.R, np.asarray(y, dtype=float), self.innovation,
-                            self._PHt, self._S, self._K, self._IKH, self._tmp)
+    def update(self, y: np.ndarray) -> int:
+        """Measurement update (Joseph form, symmetric result); see :data:`UPDATE_CODES`.
+        A rejected measurement leaves the estimate and the covariance as predicted."""
+        code = _k.kf_update(self.x, self.P, self.H, self.R, np.asarray(y, dtype=float), self.innovation,
+                            self._PHt, self._S, self._K, self._IKH, self._tmp, self.gate)
+        if code == 3:  # innovation covariance not PD: the state covariance is broken
+            self.repair()
+        return code
+
+    def check(self) -> bool:
+        """Repair the covariance if it is not finite, symmetric and positive definite; True if repaired."""
+        if _k.is_spd(self.P, self._tmp):
+            return False
+        self.repair()
+        return True
+
+    def repair(self) -> None:
+        """Make the covariance symmetric positive definite again (eigenvalues floored), or
+        reset it to the initial covariance if it is not finite; counted in ``repairs``."""
+        self.repairs += 1
+        P = self.P
+        if not np.all(np.isfinite(P)):
+            P[:] = self.P0
+            return
+        S = 0.5 * (P + P.T)
+        w, V = np.linalg.eigh(S)
+        floor = 1e-12 * max(1.0, float(np.max(np.abs(w))))
+        P[:] = (V * np.maximum(w, floor)) @ V.T
+        P[:] = 0.5 * (P + P.T)

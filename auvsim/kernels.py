@@ -527,12 +527,17 @@ def cov_predict(A, Pm, Qn, tmp):
 
 
 @_jit
-def kf_update(x, Pm, H, R, y, innov, PHt, S, K, IKH, tmp):
-    """Measurement update in Joseph form; ``S`` is solved by Cholesky (it is SPD).
-    Scratch: PHt (n, m), S (m, m), K (n, m), IKH (n, n), tmp (n, n). Returns False if S is not SPD."""
+def kf_update(x, Pm, H, R, y, innov, PHt, S, K, IKH, tmp, gate):
+    """Measurement update in Joseph form; ``S`` is solved by Cholesky.
+    Scratch: PHt (n, m), S (m, m), K (n, m), IKH (n, n), tmp (n, n).
+    Returns 0 applied; 1 rejected by the innovation gate (normalised innovation squared
+    above ``gate``; ``gate <= 0``: no gate); 2 a measurement is not finite; 3 S is not
+    positive definite. Nothing is changed unless 0."""
     n = x.shape[0]
     m = y.shape[0]
     for i in range(m):
+        if not math.isfinite(y[i]):
+            return 2
         s = 0.0
         for j in range(n):
             s += H[i, j] * x[j]
@@ -555,7 +560,7 @@ def kf_update(x, Pm, H, R, y, innov, PHt, S, K, IKH, tmp):
         for t in range(j):
             d -= S[j, t] * S[j, t]
         if not d > 0.0:
-            return False
+            return 3
         d = math.sqrt(d)
         S[j, j] = d
         for i in range(j + 1, m):
@@ -563,6 +568,16 @@ def kf_update(x, Pm, H, R, y, innov, PHt, S, K, IKH, tmp):
             for t in range(j):
                 s -= S[i, t] * S[j, t]
             S[i, j] = s / d
+    # normalised innovation squared: |L^-1 innov|^2
+    nis = 0.0
+    for a in range(m):
+        s = innov[a]
+        for t in range(a):
+            s -= S[a, t] * K[0, t]
+        K[0, a] = s / S[a, a]
+        nis += K[0, a] * K[0, a]
+    if gate > 0.0 and not nis <= gate:
+        return 1
     # K = PHt S^-1: solve K L L' = PHt row by row
     for i in range(n):
         for a in range(m):  # forward: z L' ... solve (L L') k = PHt[i]
@@ -602,4 +617,28 @@ def kf_update(x, Pm, H, R, y, innov, PHt, S, K, IKH, tmp):
                     s += K[i, a] * R[a, b] * K[j, b]
             Pm[i, j] = s
             Pm[j, i] = s
+    return 0
+
+
+@_jit
+def is_spd(Pm, L):
+    """True if ``Pm`` is finite, symmetric and positive definite (Cholesky into scratch ``L``)."""
+    n = Pm.shape[0]
+    for i in range(n):
+        for j in range(n):
+            if not math.isfinite(Pm[i, j]) or abs(Pm[i, j] - Pm[j, i]) > 1e-9 * (abs(Pm[i, j]) + 1e-300):
+                return False
+    for j in range(n):
+        d = Pm[j, j]
+        for t in range(j):
+            d -= L[j, t] * L[j, t]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = Pm[i, j]
+            for t in range(j):
+                s -= L[i, t] * L[j, t]
+            L[i, j] = s / d
     return True

@@ -65,6 +65,7 @@ class Trajectory:
     solve_time_s: np.ndarray
     step_time_s: np.ndarray
     slack: np.ndarray
+    est_flags: np.ndarray
     sensor_names: list[str] = field(default_factory=list)
     end_reason: str = "completed"
     end_time_s: float = math.nan
@@ -89,6 +90,7 @@ class Trajectory:
             solve_time_s=np.full(rows, nan),
             step_time_s=np.full(rows, nan),
             slack=np.full((rows, 2), nan),
+            est_flags=np.zeros(rows, dtype=np.int8),
             sensor_names=sensor_names,
         )
 
@@ -167,7 +169,12 @@ def _make_ekf(sc: Scenario, dyn: Dynamics, sensors: Sensors, x_trim: np.ndarray)
     k0 = is_.kappa if is_.kappa is not None else sc.sensors.altitude.std_m
     xf0 = is_.x_f if is_.x_f is not None else (fl.sigma_radps if fl.model == "filtered_noise" else 1e-3)
     P0 = np.diag(np.maximum(np.array([is_.u, is_.w, is_.q, is_.theta, k0, xf0]), 1e-9) ** 2)
-    return EKF.for_vehicle(dyn, h, H=sensors.H, R=sensors.R, Qn=Qn, x0=x_trim, P0=P0)
+    ekf = EKF.for_vehicle(dyn, h, H=sensors.H, R=sensors.R, Qn=Qn, x0=x_trim, P0=P0)
+    if sc.estimator.gate_probability is not None:
+        from scipy.stats import chi2
+
+        ekf.gate = float(chi2.ppf(sc.estimator.gate_probability, len(sensors.names)))
+    return ekf
 
 
 def initial_plant_state(sys: System) -> np.ndarray:
@@ -203,6 +210,13 @@ def check_state(z: np.ndarray, ref_alt: float) -> tuple[str, str] | None:
         return "stalled", f"surge speed {u:.4f} m/s < {STALL_SPEED_MPS} m/s"
     return None
 
+
+# estimate/flags bits: what the estimator did at a step
+FLAG_GATED, FLAG_NOT_FINITE, FLAG_REPAIRED = 1, 2, 4
+ESTIMATOR_FLAG_OF_CODE = {1: FLAG_GATED, 2: FLAG_NOT_FINITE, 3: FLAG_REPAIRED}
+ESTIMATOR_FLAGS = {FLAG_GATED: "measurement rejected by the innovation gate",
+                   FLAG_NOT_FINITE: "measurement not finite, rejected",
+                   FLAG_REPAIRED: "covariance repaired (not positive definite)"}
 
 PHASES = ("estimator", "linearise", "qp_build", "qp_solve_and_update", "recording", "whole_step")
 
@@ -245,9 +259,15 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
         if truth:
             xh = z[:NX]
         else:
+            flags = 0
             if k > 0:
                 ekf.predict(beta)
-                ekf.update(y)
+                if ekf.check():
+                    flags |= FLAG_REPAIRED
+                code = ekf.update(y)
+                if code:
+                    flags |= ESTIMATOR_FLAG_OF_CODE[code]
+            tr.est_flags[k] = flags
             xh = ekf.x
         t_est = time.perf_counter()
         info = mpc.step(xh)

@@ -35,6 +35,8 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "state_bound_violation_max": ("max state-bound violation (- = no bounds)", "rad or m", ".3g"),
     "state_bound_violation_time_s": ("time violating state bounds", "s", ".1f"),
     "qp_failures": ("QP failures", "steps", "d"),
+    "measurements_rejected": ("measurements rejected (gate or not finite)", "steps", "d"),
+    "covariance_repairs": ("EKF covariance repairs", "steps", "d"),
     "solve_time_median_ms": ("PIQP solve median", "ms", ".3f"),
     "solve_time_p95_ms": ("PIQP solve p95", "ms", ".3f"),
     "solve_time_max_ms": ("PIQP solve max", "ms", ".3f"),
@@ -77,7 +79,7 @@ def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
 
 
 def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason: str, end_time_s: float,
-              end_detail: str, spec: MetricSpec) -> dict:
+              end_detail: str, spec: MetricSpec, est_flags=None) -> dict:
     """Every figure of the summary table (SI units, times in the ``_ms`` keys in milliseconds)."""
     dt = spec.dt_s
     kap = state[:, IK]
@@ -126,6 +128,9 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
     s["state_bound_violation_max"] = (float(viol.max()) if viol.size else 0.0) if bounded else math.nan
     s["state_bound_violation_time_s"] = float(np.sum(viol > 0) * dt) if bounded else math.nan
     s["qp_failures"] = int(np.sum(ran & (status != SOLVED)))
+    fl = np.zeros(0, dtype=np.int8) if est_flags is None else np.asarray(est_flags)
+    s["measurements_rejected"] = int(np.sum((fl & 3) != 0))
+    s["covariance_repairs"] = int(np.sum((fl & 4) != 0))
     sol, stp = solve_time_s[ran], step_time_s[ran]
     for name, arr in (("solve_time", sol), ("step_time", stp)):
         s[f"{name}_median_ms"] = _pct(arr, 50) * 1e3
@@ -136,7 +141,7 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
 
 def summarise_trajectory(tr, spec: MetricSpec) -> dict:
     return summarise(tr.time_s, tr.state, tr.beta_rad, tr.status, tr.solve_time_s, tr.step_time_s,
-                     tr.end_reason, tr.end_time_s, tr.end_detail, spec)
+                     tr.end_reason, tr.end_time_s, tr.end_detail, spec, tr.est_flags)
 
 
 def format_value(key: str, value) -> str:

@@ -123,7 +123,9 @@ def _beta_max(r: RunData) -> float:
     import yaml
 
     try:
-        return float(yaml.safe_load(r.attrs["scenario_yaml"])["controller"].get("beta_max_rad", 0.5))
+        from . import yamlsafe
+
+        return float(yamlsafe.load(r.attrs["scenario_yaml"])["controller"].get("beta_max_rad", 0.5))
     except (KeyError, TypeError, AttributeError, ValueError, yaml.YAMLError):
         return 0.5
 

@@ -14,6 +14,7 @@ seafloor/height_m          (n,)        floor height under the vehicle, earth fra
 measurement/y              (n, m)      sensor readings (altitude as altitude - reference)
 estimate/state             (n, 6)      the controller's state estimate
 estimate/covariance_diag   (n, 6)      diagonal of the EKF covariance
+estimate/flags             (n,)        bits: 1 measurement gated, 2 not finite, 4 covariance repaired
 control/beta_rad           (n,)        rudder angle applied over [t_k, t_k + dt)
 control/input_weight       (n,)        P_c used at the step
 solver/status              (n,)        PIQP status code (1 solved; see attribute codes)
@@ -79,6 +80,10 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float) -> None:
         columns=",".join(tr.sensor_names), note="altitude reported as altitude minus reference")
     _ds(g, "estimate/state", tr.estimate, units, columns=cols)
     _ds(g, "estimate/covariance_diag", tr.covariance_diag, ",".join(f"({u})^2" for u in STATE_UNITS), columns=cols)
+    from .loop import ESTIMATOR_FLAGS
+
+    _ds(g, "estimate/flags", tr.est_flags, "1", codes=json.dumps({str(k): v for k, v in ESTIMATOR_FLAGS.items()}),
+        note="bit field per step")
     _ds(g, "control/beta_rad", tr.beta_rad, "rad")
     _ds(g, "control/input_weight", tr.input_weight, "m^2/rad^2")
     _ds(g, "solver/status", tr.status, "1", codes=json.dumps(STATUS_NAMES))

@@ -125,6 +125,9 @@ class InitialStd(StateStd):
 
 class Estimator(_M):
     kind: Literal["ekf", "truth"] = "ekf"
+    # innovation gate: reject a measurement whose normalised innovation squared exceeds the
+    # chi-square quantile of this probability (null: no gate)
+    gate_probability: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] | None = 0.9999
     process_std: ProcessStd = ProcessStd()
     initial_std: InitialStd = InitialStd()
 
@@ -268,9 +271,11 @@ def scenario_from_dict(data, source: str) -> Scenario:
 
 
 def parse_yaml(text: str, source: str):
-    """``yaml.safe_load`` with line/column in the error message."""
+    """The bounded safe loader (:mod:`auvsim.yamlsafe`) with line/column in the error message."""
+    from . import yamlsafe
+
     try:
-        return yaml.safe_load(text)
+        return yamlsafe.load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""

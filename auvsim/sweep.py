@@ -280,6 +280,13 @@ def run_case(payload: dict) -> dict:
 
 
 # -- executors ----------------------------------------------------------------------------------
+def _worker_init():
+    """Workers leave Ctrl-C to the parent, which stops the sweep and keeps what is finished."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class LocalExecutor:
     """Spawned worker processes, ``2 x workers`` cases in flight so that no worker waits
     while the parent writes a result. When a worker dies, the cases that were in flight
@@ -301,7 +308,7 @@ class LocalExecutor:
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(["auvsim.runner", "auvsim.kernels"])
         while pending or suspects:
-            pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+            pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_worker_init)
             inflight: dict = {}
             alone = False  # a suspect is running by itself
             broken = False
@@ -777,18 +784,20 @@ def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
     """Rebuild the sweep's spec and rows from an open sweep file; also return facts about it."""
     import yaml
 
+    from . import yamlsafe
+
     from .results import ResultsError
 
     try:
         meta = json.loads(f.attrs["sweep_spec"])
         text = f.attrs["scenario_yaml"]
-        base = yaml.safe_load(text) or {}
+        base = yamlsafe.load(text) or {}
         base = dict(base) if isinstance(base, dict) else {}
         base.pop("sweep", None)
         spec = SweepSpec(source, text, base, Path(source).parent, {k: list(v) for k, v in meta["axes"].items()},
                          int(meta["seeds"]))
         table = f["cases"][:]
-    except (KeyError, ValueError, TypeError, OSError) as exc:
+    except (KeyError, ValueError, TypeError, OSError, yaml.YAMLError) as exc:
         raise ResultsError(f"{source}: a sweep file with missing or damaged parts ({exc})") from None
     state = SweepState(spec)
     names = table.dtype.names

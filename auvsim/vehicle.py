@@ -172,6 +172,8 @@ def load_vehicle(spec: str, base_dir: Path | None = None) -> tuple[VehicleParams
     """Load ``"default"`` or a vehicle YAML path; return the parameters and the file text."""
     import yaml
 
+    from . import yamlsafe
+
     if spec == "default":
         text, source = default_vehicle_text(), "remus100.yaml (default)"
     else:
@@ -184,7 +186,7 @@ def load_vehicle(spec: str, base_dir: Path | None = None) -> tuple[VehicleParams
             raise VehicleError([f"{path}: cannot read vehicle file ({getattr(exc, 'strerror', None) or exc})"]) from None
         source = str(path)
     try:
-        data = yaml.safe_load(text)
+        data = yamlsafe.load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""

@@ -42,7 +42,7 @@ TIMING_DATASETS = {"solver/solve_time_s", "step_time_s"}
 ROW_FIELDS_REQUIRED = ("key", "seed", "verdict", "settling_time_s", "iae_m_s", "max_abs_beta_rad", "tv_beta_rad",
                        "min_altitude_m", "qp_failures", "wall_time_s")
 RUN_DATASETS = {"time_s", "plant/state", "plant/altitude_m", "plant/position_m", "plant/floor_angle_rad",
-                "seafloor/height_m", "measurement/y", "estimate/state", "estimate/covariance_diag",
+                "seafloor/height_m", "measurement/y", "estimate/state", "estimate/covariance_diag", "estimate/flags",
                 "control/beta_rad", "control/input_weight", "solver/status", "solver/iterations",
                 "solver/solve_time_s", "solver/slack", "step_time_s"}
 

@@ -1,0 +1,87 @@
+"""YAML for untrusted input: the safe loader with bounds on size, nesting and aliases.
+
+``yaml.safe_load`` constructs no Python objects beyond plain data, but an alias
+"bomb" (a few anchors referenced many times) stays small as a graph while any
+walk over it (validation, printing) is exponential. So every document is also
+bounded in bytes, in nesting depth, in alias count and in its size once the
+aliases are expanded; a document past a bound is a YAML error like any other.
+"""
+
+from __future__ import annotations
+
+import yaml
+
+MAX_BYTES = 1_000_000
+MAX_DEPTH = 40
+MAX_ALIASES = 200
+MAX_EXPANDED_NODES = 100_000
+
+
+class YAMLLimitError(yaml.YAMLError):
+    def __init__(self, problem: str, mark=None):
+        super().__init__(problem)
+        self.problem = problem
+        self.problem_mark = mark
+
+
+class BoundedSafeLoader(yaml.SafeLoader):
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._aliases = 0
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_ALIASES:
+                raise YAMLLimitError(f"more than {MAX_ALIASES} aliases", self.peek_event().start_mark)
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise YAMLLimitError(f"nested deeper than {MAX_DEPTH} levels", self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def compose_document(self):
+        node = super().compose_document()
+        if node is not None and _expanded_size(node) > MAX_EXPANDED_NODES:
+            raise YAMLLimitError(f"more than {MAX_EXPANDED_NODES} values once its aliases are expanded", node.start_mark)
+        return node
+
+
+def _expanded_size(root) -> int:
+    """Number of nodes of the document with every alias expanded (memoised, iterative)."""
+    memo: dict[int, int] = {}
+    stack = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        if key in memo and not done:
+            continue
+        children = []
+        if isinstance(node, yaml.SequenceNode):
+            children = node.value
+        elif isinstance(node, yaml.MappingNode):
+            children = [n for kv in node.value for n in kv]
+        if done:
+            total = 1 + sum(memo[id(c)] for c in children)
+            memo[key] = min(total, MAX_EXPANDED_NODES + 1)
+        else:
+            memo.setdefault(key, 0)  # placeholder; recursion is impossible in YAML trees
+            stack.append((node, True))
+            stack.extend((c, False) for c in children if id(c) not in memo)
+    return memo[id(root)]
+
+
+def load(text: str):
+    """Parse one YAML document from untrusted text (raises ``yaml.YAMLError``)."""
+    if len(text.encode("utf-8", "surrogatepass")) > MAX_BYTES:
+        raise YAMLLimitError(f"the file is larger than {MAX_BYTES} bytes")
+    loader = BoundedSafeLoader(text)
+    try:
+        return loader.get_single_data()
+    except RecursionError:
+        raise YAMLLimitError("nested too deeply") from None
+    finally:
+        loader.dispose()

@@ -370,10 +370,9 @@ def shift_tail(plan, bnom):
 
 
 @_jit
-def linearise_ltv(P, x0, plan, bnom, h, xnom, A, B, jr):
-    """Steps 2-3 of algorithm 4.1: shift the tail, roll the Euler model out along it from
-    ``x0`` and take the Jacobians (27) at every point. Returns False if the rollout is not finite."""
-    shift_tail(plan, bnom)
+def linearise_ltv(P, x0, bnom, h, xnom, A, B, jr):
+    """Steps 2-3 of algorithm 4.1: roll the Euler model out from ``x0`` along ``bnom`` and
+    take the Jacobians (27) at every point. Returns False if the rollout is not finite."""
     N = bnom.shape[0]
     for i in range(6):
         xnom[0, i] = x0[i]
@@ -387,9 +386,8 @@ def linearise_ltv(P, x0, plan, bnom, h, xnom, A, B, jr):
 
 
 @_jit
-def linearise_lti(A0, x_trim, x0, plan, bnom, xnom, dx, tmp):
-    """Shift the tail (kept for the fallback) and the free response of eq. (25) from ``x0``."""
-    shift_tail(plan, bnom)
+def linearise_lti(A0, x_trim, x0, xnom, dx, tmp):
+    """The free response of eq. (25) from ``x0``. Returns False if it is not finite."""
     N = xnom.shape[0] - 1
     for i in range(6):
         xnom[0, i] = x0[i]

@@ -138,6 +138,7 @@ class Weights(_M):
     Rc: NonNeg = 10.0
     a: NonNeg = 0.2
     b: Pos = 5.0
+    dbeta: NonNeg = 0.0  # weight on (beta_i - beta_{i-1})^2, the first move against the last applied input
 
 
 class StateBounds(_M):
@@ -152,13 +153,28 @@ class SolverSpec(_M):
     eps_rel: Pos = 1e-9
 
 
+class LTVSpec(_M):
+    trust_region_rad: Pos | None = None  # |beta_i - beta*_i| <= this (the linearisation point)
+    linearise_about: Literal["shifted_tail", "free_response"] = "shifted_tail"
+
+
+class NMPCSpec(_M):
+    max_iter: Annotated[int, Field(ge=1, le=10000)] = 100  # IPOPT iterations per step
+    max_time_s: Pos = 1.0  # IPOPT wall-time limit per step
+    tol: Pos = 1e-8
+
+
 class Controller(_M):
-    model: Literal["lti", "ltv"]
+    model: Literal["lti", "ltv", "nmpc"]
     horizon_steps: Annotated[int, Field(ge=1, le=500)] = 30
     beta_max_rad: Annotated[float, Field(gt=0, le=math.pi / 2, allow_inf_nan=False)] = 0.5
+    beta_rate_max_radps: Pos | None = None  # |beta_i - beta_{i-1}| <= this * dt_s
+    sqp_iterations: Annotated[int, Field(ge=1, le=50)] = 1  # ltv: linearisations per step (1 = the paper)
     weights: Weights
     state_bounds: StateBounds = StateBounds()
     solver: SolverSpec = SolverSpec()
+    ltv: LTVSpec = LTVSpec()
+    nmpc: NMPCSpec = NMPCSpec()
 
 
 class Metrics(_M):
@@ -228,6 +244,15 @@ def combination_problems(data: dict, bad: frozenset = frozenset()) -> list[str]:
     if ref is not None and amin is not None and amin >= ref:
         problems.append(f"controller.state_bounds.altitude_min_m: {amin:g} m must be below "
                         f"reference.altitude_m ({ref:g} m)")
+    ctrl = data.get("controller") if isinstance(data.get("controller"), dict) else {}
+    model = ctrl.get("model")
+    if model in ("lti", "nmpc"):
+        k = ctrl.get("sqp_iterations")
+        if isinstance(k, int) and not isinstance(k, bool) and k != 1:
+            problems.append(f"controller.sqp_iterations: {k} re-linearisations apply to model 'ltv' only, "
+                            f"not {model!r}")
+        if isinstance(ctrl.get("ltv"), dict) and ctrl["ltv"]:
+            problems.append(f"controller.ltv: options for model 'ltv', given with model {model!r}")
     dur, dt = num("duration_s"), num("dt_s")
     if dur is not None and dt is not None and dur > 0 and dt > 0:
         if dur < dt:

@@ -115,10 +115,13 @@ def test_mpc_kernels_match_python_and_dense_recursion(P):
     rng = np.random.default_rng(5)
     plan = rng.uniform(-0.5, 0.5, N)
     x0 = np.array([1.5, 0.05, -0.1, -0.3, 20.0, 1e-4])
-    args = (P, x0, plan, np.zeros(N), 0.2, np.zeros((N + 1, 6)), np.zeros((N, 6, 6)), np.zeros((N, 6)), np.zeros((3, 4)))
+    bnom = np.zeros(N)
+    K.shift_tail(plan, bnom)
+    np.testing.assert_array_equal(bnom, np.append(plan[1:], 0.0))
+    args = (P, x0, bnom, 0.2, np.zeros((N + 1, 6)), np.zeros((N, 6, 6)), np.zeros((N, 6)), np.zeros((3, 4)))
     o1, o2 = _both(K.linearise_ltv, *args)
     _same(o1, o2)
-    _, (_, _, _, bnom, _, xnom, A, B, _) = o1
+    _, (_, _, _, _, xnom, A, B, _) = o1
     G = np.zeros((N, 6, N))
     HGG = np.zeros((N, N))
     H = np.zeros((N, N), order="F")

@@ -62,8 +62,15 @@ class MPC:
         self.weights = w
 
         self.xnom = np.zeros((N + 1, NX))
-        self.bnom = np.zeros(N)
+        self.bnom = np.zeros(N)  # linearisation point (LTV)
+        self.tail = np.zeros(N)  # shifted tail of the last plan: LTV's default point, the fallback
         self.plan = np.zeros(N)  # last applied plan, absolute beta
+        self.u_prev = 0.0  # the input applied at the last step
+        self.K = spec.sqp_iterations if self.ltv else 1
+        self.free_response = self.ltv and spec.ltv.linearise_about == "free_response"
+        self.trust = spec.ltv.trust_region_rad if self.ltv else None
+        self.wd = float(w.dbeta)
+        self.rate = None if spec.beta_rate_max_radps is None else spec.beta_rate_max_radps * dt
         self.A = np.zeros((N, NX, NX))
         self.B = np.zeros((N, NX))
         self.Gam = np.zeros((N, NX, N))
@@ -77,9 +84,15 @@ class MPC:
         self.pitch_max = sb.pitch_max_rad
         self.kappa_min = None if sb.altitude_min_m is None else sb.altitude_min_m - reference_altitude_m
         self.n_slack = int(self.pitch_max is not None) + int(self.kappa_min is not None)
-        m = N * (2 * int(self.pitch_max is not None) + int(self.kappa_min is not None))
+        m_state = N * (2 * int(self.pitch_max is not None) + int(self.kappa_min is not None))
+        m = m_state + (N if self.rate is not None else 0)
         self.qp = DenseQP(N + self.n_slack, m, spec.solver.max_iter, spec.solver.eps_abs, spec.solver.eps_rel)
         qp = self.qp
+        D = np.eye(N) - np.eye(N, k=-1)  # (D beta)_i = beta_i - beta_{i-1}; row 0 against u_prev
+        self._wdDtD = self.wd * (D.T @ D)
+        self._rate_row = m_state
+        if self.rate is not None:
+            qp.G[m_state:, :N] = D
         qp.x_l[N:] = 0.0
         for j in range(self.n_slack):
             qp.H[N + j, N + j] = sb.slack_weight
@@ -108,54 +121,94 @@ class MPC:
         self._HGG[:] = Gk.T @ Gk + self.Rc * (Gt.T @ Gt)
 
     def linearise(self, x_hat: np.ndarray) -> bool:
-        """Shift the last plan into the tail; the internal model's response along it (LTV:
-        rollout and Jacobians, steps 2-3 of algorithm 4.1; LTI: free response of eq. 25).
+        """The internal model's response along the linearisation point ``bnom`` (LTV: rollout
+        and Jacobians, steps 2-3 of algorithm 4.1; LTI: free response of eq. 25).
         Returns False if the prediction is not finite."""
         if self.ltv:
-            return _k.linearise_ltv(self.dyn.P, x_hat, self.plan, self.bnom, self.dt, self.xnom,
-                                    self.A, self.B, self._jr)
-        return _k.linearise_lti(self.A[0], self.x_trim, x_hat, self.plan, self.bnom, self.xnom, self._dx, self._dx2)
+            return _k.linearise_ltv(self.dyn.P, x_hat, self.bnom, self.dt, self.xnom, self.A, self.B, self._jr)
+        return _k.linearise_lti(self.A[0], self.x_trim, x_hat, self.xnom, self._dx, self._dx2)
 
     def build_qp(self, x_hat: np.ndarray) -> float:
         """Fill the QP's arrays for this step; return the input weight P_c."""
-        qp = self.qp
+        qp, N = self.qp, self.N
         Pc = input_weight(self.weights, float(x_hat[IK]))
         write_H = self.ltv or not self.constant_weight or not qp._ready
         _k.build_qp(self.A, self.B, self.Gam, self._HGG, self.xnom, self.bnom, self.ltv, float(self.Rc), float(Pc),
                     float(self.beta_max), qp.H, qp.c, qp.x_l, qp.x_u, write_H)
+        base = self.bnom if self.ltv else self._zeros
+        if self.wd:  # input-rate weight: wd |D beta - e_0 u_prev|^2 with beta = base + z
+            if write_H:
+                qp.H[:N, :N] += self._wdDtD
+            np.dot(self._wdDtD, base, out=self._tmpN)
+            qp.c[:N] += self._tmpN
+            qp.c[0] -= self.wd * self.u_prev
+        if self.trust is not None:
+            np.maximum(qp.x_l[:N], -self.trust, out=qp.x_l[:N])
+            np.minimum(qp.x_u[:N], self.trust, out=qp.x_u[:N])
         if self.n_slack:
             self._fill_state_bounds(self.xnom[1:], self.Gam[:, ITH, :], self.Gam[:, IK, :])
+        if self.rate is not None:  # D z in [-r dt, r dt] - (D base - e_0 u_prev)
+            r0 = self._rate_row
+            hl, hu = qp.h_l[r0 : r0 + N], qp.h_u[r0 : r0 + N]
+            hl[0] = base[0] - self.u_prev
+            np.subtract(base[1:], base[:-1], out=hl[1:])
+            np.subtract(self.rate, hl, out=hu)
+            np.subtract(-self.rate, hl, out=hl)
         self._write_H = write_H
         return Pc
 
     # -- one step -----------------------------------------------------------------------
     def step(self, x_hat: np.ndarray) -> StepInfo:
         """Algorithm 4.1, steps 2-6, from the estimate ``x_hat``; returns the step info.
-        ``self.phase_s`` gets the wall time of linearise, build_qp and solve (incl. PIQP)."""
-        ph = self.phase_s
-        t0 = _now()
-        finite = self.linearise(x_hat)
-        t1 = _now()
-        ph[0] = t1 - t0
-        if not finite:
-            ph[1] = ph[2] = 0.0
-            return self._fallback(-8)
-        self.info.weight = self.build_qp(x_hat)
-        t2 = _now()
-        ph[1] = t2 - t1
-        info = self.solve()
-        ph[2] = _now() - t2
+        ``self.phase_s`` gets the wall time of linearise, build_qp and solve (incl. PIQP),
+        summed over the SQP iterations."""
+        ph, info = self.phase_s, self.info
+        _k.shift_tail(self.plan, self.tail)
+        if self.ltv:
+            if self.free_response:
+                self.bnom.fill(0.0)
+            else:
+                self.bnom[:] = self.tail
+        ph.fill(0.0)
+        iters, solve_s, good = 0, 0.0, False
+        for it in range(self.K):
+            t0 = _now()
+            finite = self.linearise(x_hat)
+            t1 = _now()
+            ph[0] += t1 - t0
+            if not finite:
+                if good:
+                    break
+                return self._fallback(-8)
+            info.weight = self.build_qp(x_hat)
+            t2 = _now()
+            ph[1] += t2 - t1
+            status = self.solve()
+            ph[2] += _now() - t2
+            iters += info.iterations
+            solve_s += info.solve_time_s
+            if status != SOLVED:
+                if good:  # keep the last good SQP iterate
+                    info.status = SOLVED
+                    break
+                info.iterations, info.solve_time_s = iters, solve_s
+                return self._fallback(status, keep_solver_info=True)
+            good = True
+            if it + 1 < self.K:
+                self.bnom[:] = self.plan  # re-linearise about the new solution
+        info.iterations, info.solve_time_s = iters, solve_s
+        self.u_prev = info.beta
         return info
 
-    def solve(self) -> StepInfo:
-        """Solve the QP built by :meth:`build_qp`; apply the plan or fall back."""
+    def solve(self) -> int:
+        """Solve the QP built by :meth:`build_qp`; on success store the plan. Returns the status."""
         N, qp, info = self.N, self.qp, self.info
-        status = qp.solve(update_H=self._write_H, update_G=self.ltv, update_bounds=self.ltv)
+        status = qp.solve(update_H=self._write_H, update_G=self.ltv, update_bounds=self.ltv or self.trust is not None)
         info.status = status
         info.iterations = qp.iterations
         info.solve_time_s = qp.solve_time_s
         if status != SOLVED:
-            return self._fallback(status, keep_solver_info=True)
+            return status
         z = qp.z
         info.beta = _k.apply_plan(self.bnom if self.ltv else self._zeros, z, self.plan, float(self.beta_max))
         info.slack_pitch = info.slack_altitude = 0.0
@@ -165,7 +218,7 @@ class MPC:
             j += 1
         if self.kappa_min is not None:
             info.slack_altitude = max(0.0, float(z[j]))
-        return info
+        return status
 
     def _fill_state_bounds(self, xn, Gt, Gk):
         qp, N = self.qp, self.N
@@ -187,14 +240,18 @@ class MPC:
             np.subtract(self.kappa_min, xn[:, IK], out=hl[r : r + N])
 
     def _fallback(self, status: int, keep_solver_info: bool = False) -> StepInfo:
-        """A failed step: apply the shifted tail of the last good plan, clipped to the bounds."""
+        """A failed step: apply the shifted tail of the last good plan, clipped to the bounds
+        (and to the rate bound from the last applied input)."""
         info = self.info
         info.status = status
         if not keep_solver_info:
             info.iterations = 0
             info.solve_time_s = 0.0
             info.weight = math.nan
-        np.clip(self.bnom, -self.beta_max, self.beta_max, out=self.plan)
+        np.clip(self.tail, -self.beta_max, self.beta_max, out=self.plan)
+        if self.rate is not None:
+            self.plan[0] = min(max(self.plan[0], self.u_prev - self.rate), self.u_prev + self.rate)
         info.beta = float(self.plan[0])
         info.slack_pitch = info.slack_altitude = math.nan
+        self.u_prev = info.beta
         return info

@@ -27,8 +27,10 @@ class BadInput(Exception):
 
 
 def _fail_input(problems: list[str]):
-    for p in problems:
-        err.print(f"[bold red]error:[/] {p}", highlight=False, markup=True, soft_wrap=True)
+    from rich.markup import escape
+
+    for p in problems:  # messages quote user input: never read them as markup
+        err.print(f"[bold red]error:[/] {escape(p)}", highlight=False, markup=True, soft_wrap=True)
     raise typer.Exit(2)
 
 
@@ -67,8 +69,10 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
     except Exception as exc:  # noqa: BLE001 - the one place that turns a bug into exit 1
         if debug:
             raise
-        err.print(f"[bold red]internal error:[/] {type(exc).__name__}: {exc} (run with --debug for a traceback)",
-                  highlight=False, soft_wrap=True)
+        from rich.markup import escape
+
+        err.print(f"[bold red]internal error:[/] {escape(f'{type(exc).__name__}: {exc}')} (run with --debug for a "
+                  "traceback)", highlight=False, soft_wrap=True)
         raise typer.Exit(1) from None
 
 
@@ -157,6 +161,7 @@ def report(
     """Figures and tables from run and sweep files: the paper's figures, and beyond."""
 
     def go():
+        from rich.markup import escape
         from rich.table import Table
 
         from .report import write_report
@@ -172,7 +177,7 @@ def report(
                 out.print(t)
             for n in s.notes:
                 if n.startswith("PARTIAL"):
-                    out.print(f"[bold red]{n}[/]")
+                    out.print(f"[bold red]{escape(n)}[/]")
         n_fig = sum(len(s.figures) for s in sections)
         out.print(f"report: {target} ({n_fig} figures)")
         if open_:

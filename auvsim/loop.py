@@ -145,7 +145,15 @@ def build(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") 
     x_trim = trim_state(sc.cruise_speed_mps)
     plant = Plant(dyn_plant, floor, sc.dt_s, sc.simulation.substeps)
     sensors = Sensors(sc.sensors, np.random.default_rng(ss_sens))
-    mpc = MPC(dyn_model, sc.controller, sc.dt_s, x_trim, sc.reference.altitude_m)
+    if sc.controller.model == "nmpc":
+        from .mpc.nmpc import NMPC, have_casadi
+
+        if not have_casadi():
+            raise ScenarioError([f"{source}: controller.model: 'nmpc' needs CasADi, which is not installed; "
+                                 "pip install 'auvsim[nmpc]'"])
+        mpc = NMPC(dyn_model, sc.controller, sc.dt_s, x_trim, sc.reference.altitude_m)
+    else:
+        mpc = MPC(dyn_model, sc.controller, sc.dt_s, x_trim, sc.reference.altitude_m)
     ekf = None
     if sc.estimator.kind == "ekf":
         ekf = _make_ekf(sc, dyn_model, sensors, x_trim)

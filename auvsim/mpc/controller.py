@@ -240,18 +240,23 @@ class MPC:
             np.subtract(self.kappa_min, xn[:, IK], out=hl[r : r + N])
 
     def _fallback(self, status: int, keep_solver_info: bool = False) -> StepInfo:
-        """A failed step: apply the shifted tail of the last good plan, clipped to the bounds
-        (and to the rate bound from the last applied input)."""
-        info = self.info
-        info.status = status
-        if not keep_solver_info:
-            info.iterations = 0
-            info.solve_time_s = 0.0
-            info.weight = math.nan
-        np.clip(self.tail, -self.beta_max, self.beta_max, out=self.plan)
-        if self.rate is not None:
-            self.plan[0] = min(max(self.plan[0], self.u_prev - self.rate), self.u_prev + self.rate)
-        info.beta = float(self.plan[0])
-        info.slack_pitch = info.slack_altitude = math.nan
-        self.u_prev = info.beta
-        return info
+        return fallback(self, status, keep_solver_info)
+
+
+def fallback(ctrl, status: int, keep_solver_info: bool = False) -> StepInfo:
+    """A failed step of any controller (``info``, ``tail``, ``plan``, ``beta_max``, ``rate``,
+    ``u_prev``): apply the shifted tail of the last good plan, clipped to the bounds and to
+    the rate bound from the last applied input; the status is recorded."""
+    info = ctrl.info
+    info.status = status
+    if not keep_solver_info:
+        info.iterations = 0
+        info.solve_time_s = 0.0
+        info.weight = math.nan
+    np.clip(ctrl.tail, -ctrl.beta_max, ctrl.beta_max, out=ctrl.plan)
+    if ctrl.rate is not None:
+        ctrl.plan[0] = min(max(ctrl.plan[0], ctrl.u_prev - ctrl.rate), ctrl.u_prev + ctrl.rate)
+    info.beta = float(ctrl.plan[0])
+    info.slack_pitch = info.slack_altitude = math.nan
+    ctrl.u_prev = info.beta
+    return info

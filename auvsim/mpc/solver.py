@@ -17,6 +17,7 @@ STATUS_EXCEPTION = -100
 STATUS_NAMES = {int(getattr(piqp, k).value): k.removeprefix("PIQP_").lower() for k in dir(piqp) if k.startswith("PIQP_")}
 STATUS_NAMES[STATUS_NOT_RUN] = "not_run"
 STATUS_NAMES[STATUS_EXCEPTION] = "exception"
+STATUS_NAMES[-4] = "time_limit_reached"  # NMPC (IPOPT) only
 SOLVED = int(piqp.PIQP_SOLVED.value)
 
 

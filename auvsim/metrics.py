@@ -27,6 +27,7 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "final_error_m": ("final tracking error", "m", ".3f"),
     "rms_error_m": ("RMS tracking error", "m", ".3f"),
     "iae_m_s": ("IAE", "m s", ".1f"),
+    "closed_loop_cost": ("closed-loop cost J (eq. 28 summed, true state)", "", ".4g"),
     "max_abs_beta_rad": ("max |beta|", "rad", ".3f"),
     "tv_beta_rad": ("total variation of beta", "rad", ".2f"),
     "time_at_bound_s": ("time at the beta bound", "s", ".1f"),
@@ -56,12 +57,14 @@ class MetricSpec:
     hold_s: float
     pitch_max_rad: float | None = None
     altitude_min_m: float | None = None
+    Rc: float = 10.0
 
     @classmethod
     def from_scenario(cls, sc) -> MetricSpec:
         sb = sc.controller.state_bounds
         return cls(sc.dt_s, sc.n_steps * sc.dt_s, sc.reference.altitude_m, sc.controller.beta_max_rad,
-                   sc.metrics.settle_band_m, sc.metrics.hold_s, sb.pitch_max_rad, sb.altitude_min_m)
+                   sc.metrics.settle_band_m, sc.metrics.hold_s, sb.pitch_max_rad, sb.altitude_min_m,
+                   sc.controller.weights.Rc)
 
 
 def _pct(x: np.ndarray, q: float) -> float:
@@ -79,7 +82,7 @@ def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
 
 
 def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason: str, end_time_s: float,
-              end_detail: str, spec: MetricSpec, est_flags=None) -> dict:
+              end_detail: str, spec: MetricSpec, est_flags=None, input_weight=None) -> dict:
     """Every figure of the summary table (SI units, times in the ``_ms`` keys in milliseconds)."""
     dt = spec.dt_s
     kap = state[:, IK]
@@ -113,6 +116,13 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
     s["final_error_m"] = float(kap[finite][-1]) if finite.any() else math.nan
     s["rms_error_m"] = float(np.sqrt(np.mean(kap[finite] ** 2))) if finite.any() else math.nan
     s["iae_m_s"] = float(np.sum(np.abs(kap[finite])) * dt)
+    # the paper's J (eq. 28) accumulated over the run on the true state, with the weight each step used
+    if input_weight is not None:
+        okb = np.isfinite(beta) & np.isfinite(input_weight)
+        s["closed_loop_cost"] = float(np.sum(kap[finite] ** 2) + spec.Rc * np.sum(th[np.isfinite(th)] ** 2)
+                                      + np.sum(input_weight[okb] * beta[okb] ** 2))
+    else:
+        s["closed_loop_cost"] = math.nan
     s["max_abs_beta_rad"] = float(np.max(np.abs(b))) if b.size else math.nan
     s["tv_beta_rad"] = float(np.sum(np.abs(np.diff(b)))) if b.size > 1 else 0.0
     s["time_at_bound_s"] = float(np.sum(np.abs(b) >= spec.beta_max_rad * (1 - 1e-3)) * dt)
@@ -141,7 +151,7 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
 
 def summarise_trajectory(tr, spec: MetricSpec) -> dict:
     return summarise(tr.time_s, tr.state, tr.beta_rad, tr.status, tr.solve_time_s, tr.step_time_s,
-                     tr.end_reason, tr.end_time_s, tr.end_detail, spec, tr.est_flags)
+                     tr.end_reason, tr.end_time_s, tr.end_detail, spec, tr.est_flags, tr.input_weight)
 
 
 def format_value(key: str, value) -> str:

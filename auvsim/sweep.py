@@ -34,8 +34,9 @@ from .scenario import ScenarioError, parse_yaml, read_text, scenario_from_dict
 OFFSET_KEY = "initial.offset_m"
 MAX_CASES = 200_000
 REFINE_TOL_M = 1.0
-ROW_FIGURES = ("settling_time_s", "iae_m_s", "max_abs_beta_rad", "tv_beta_rad", "min_altitude_m",
-               "max_abs_theta_rad", "backward_duration_s", "state_bound_violation_max")
+ROW_FIGURES = ("settling_time_s", "iae_m_s", "closed_loop_cost", "max_abs_beta_rad", "tv_beta_rad", "min_altitude_m",
+               "max_abs_theta_rad", "backward_duration_s", "state_bound_violation_max", "solve_time_median_ms",
+               "step_time_median_ms", "step_time_p95_ms")
 
 
 # -- the spec ------------------------------------------------------------------------------
@@ -538,7 +539,8 @@ class SweepFile:
 
 
 def _field_units(dtype) -> dict:
-    u = {"settling_time_s": "s", "iae_m_s": "m s", "max_abs_beta_rad": "rad", "tv_beta_rad": "rad",
+    u = {"settling_time_s": "s", "iae_m_s": "m s", "closed_loop_cost": "1", "solve_time_median_ms": "ms",
+         "step_time_median_ms": "ms", "step_time_p95_ms": "ms", "max_abs_beta_rad": "rad", "tv_beta_rad": "rad",
          "min_altitude_m": "m", "max_abs_theta_rad": "rad", "backward_duration_s": "s",
          "state_bound_violation_max": "rad or m", "wall_time_s": "s", OFFSET_KEY: "m"}
     return {n: u.get(n, "1") for n in dtype.names}

@@ -109,9 +109,9 @@ def _is_timing(name: str) -> bool:
 
 
 def _bits(v, dtype=None, name=""):
-    if name == "@row":  # the packed row: its wall time is a timing
+    if name == "@row":  # the packed row: its wall time and step/solve times are timings
         r = np.frombuffer(bytes(v), dtype=dtype).copy()
-        r["wall_time_s"] = 0.0
+        _zero_timing_fields(r)
         return r.tobytes()
     if isinstance(v, (str, bytes)):
         return ("s", v)
@@ -119,9 +119,15 @@ def _bits(v, dtype=None, name=""):
     return (a.dtype.str, a.shape, a.tobytes())
 
 
+def _zero_timing_fields(r):
+    for name in r.dtype.names:
+        if name == "wall_time_s" or name.startswith(("solve_time_", "step_time_")):
+            r[name] = 0.0
+
+
 def rows_by_key(rows) -> dict[str, bytes]:
     r = rows.copy()
-    r["wall_time_s"] = 0.0
+    _zero_timing_fields(r)
     keys = [k.decode() for k in r["key"]]
     assert len(keys) == len(set(keys)), f"duplicate keys in cases: {keys}"
     return {k: r[i].tobytes() for i, k in enumerate(keys)}

@@ -282,10 +282,13 @@ def run_case(payload: dict) -> dict:
 
 # -- executors ----------------------------------------------------------------------------------
 def _worker_init():
-    """Workers leave Ctrl-C to the parent, which stops the sweep and keeps what is finished."""
+    """Workers leave Ctrl-C to the parent, which stops the sweep and keeps what is finished;
+    and run single-threaded: the problems are small and the workers already fill the cores."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
 
 
 class LocalExecutor:

@@ -505,8 +505,8 @@ def ekf_predict_vehicle(P, x, beta, h, Pm, Qn, A, B, xp, tmp, jr):
 
 
 @_jit
-def cov_predict(A, Pm, Qn, tmp):
-    """``Pm <- A Pm A' + Qn`` in place (``tmp`` (n, n) scratch)."""
+def sandwich(A, Pm, tmp):
+    """``Pm <- A Pm A'`` in place, symmetric by construction (``tmp`` (n, n) scratch)."""
     n = A.shape[0]
     for i in range(n):
         for j in range(n):
@@ -519,9 +519,18 @@ def cov_predict(A, Pm, Qn, tmp):
             s = 0.0
             for t in range(n):
                 s += tmp[i, t] * A[j, t]
-            s += Qn[i, j]
             Pm[i, j] = s
             Pm[j, i] = s
+
+
+@_jit
+def cov_predict(A, Pm, Qn, tmp):
+    """``Pm <- A Pm A' + Qn`` in place (``tmp`` (n, n) scratch)."""
+    sandwich(A, Pm, tmp)
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            Pm[i, j] += Qn[i, j]
 
 
 @_jit
@@ -599,22 +608,16 @@ def kf_update(x, Pm, H, R, y, innov, PHt, S, K, IKH, tmp, gate):
             for a in range(m):
                 s -= K[i, a] * H[a, j]
             IKH[i, j] = s
-    for i in range(n):
-        for j in range(n):
-            s = 0.0
-            for t in range(n):
-                s += IKH[i, t] * Pm[t, j]
-            tmp[i, j] = s
+    sandwich(IKH, Pm, tmp)
     for i in range(n):
         for j in range(i, n):
             s = 0.0
-            for t in range(n):
-                s += tmp[i, t] * IKH[j, t]
             for a in range(m):
                 for b in range(m):
                     s += K[i, a] * R[a, b] * K[j, b]
-            Pm[i, j] = s
-            Pm[j, i] = s
+            Pm[i, j] += s
+            if j != i:
+                Pm[j, i] += s
     return 0
 
 

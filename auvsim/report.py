@@ -137,8 +137,8 @@ def fig_pitch(runs: list[RunData], colours) -> Figure:
         ax.plot(r.d["time_s"], r.d["plant/state"][:, 3], color=colours[r.label], lw=1.1, label=r.label)
     for s in (-1, 1):
         ax.axhline(s * math.pi / 2, color="k", lw=0.7, ls=":")
-    ax.text(0.01, 0.97, "dotted: |theta| = pi/2 (heading backward beyond)", transform=ax.transAxes, va="top", fontsize=8)
-    ax.set(xlabel="time [s]", ylabel="pitch theta [rad]", title="pitch relative to the sea floor")
+    ax.set(xlabel="time [s]", ylabel="pitch theta [rad]",
+           title="pitch relative to the sea floor (dotted: |theta| = pi/2, heading backward beyond)")
     ax.legend(loc="lower right", ncol=min(3, len(runs)))
     return Figure("pitch", "Pitch", "Pitch relative to the floor; beyond the dotted lines the vehicle heads backward.",
                   _png(fig))
@@ -253,17 +253,21 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
             if "solver/solve_time_s" in g:
                 per_step = True
                 st = g["solver/solve_time_s"][()]
-                vals.append(st[np.isfinite(st) & (st > 0)] * 1e3)
+                vals.append(st[np.isfinite(st) & (st > 0)] * 1e6)
             elif "summary" in g and "solve_time_median_ms" in g["summary"].attrs:
-                vals.append(np.array([float(g["summary"].attrs["solve_time_median_ms"])]))
+                vals.append(np.array([float(g["summary"].attrs["solve_time_median_ms"]) * 1e3]))
         data.append(np.concatenate(vals) if vals else np.array([]))
     if any(d.size for d in data):
         ax.boxplot([d if d.size else [np.nan] for d in data], orientation="horizontal", showfliers=False, tick_labels=labels)
-        ax.set_xscale("log")
-    ax.set(xlabel="PIQP solve time per step [ms]" if per_step else "median PIQP solve time per case [ms]",
+        allv = np.concatenate([d for d in data if d.size])
+        lo, hi = np.percentile(allv, [1, 99])
+        if lo > 0 and hi / lo > 20:  # several orders of magnitude (e.g. NMPC next to QPs): log axis
+            ax.set_xscale("log")
+    ax.set(xlabel="solver time per step [us]" if per_step else "median solver time per case [us]",
            title="solve-time distribution" + ("" if per_step else " (summary-only file: per-case medians)"))
     figs.append(Figure(f"{stem}_solve_time", "Solve-time distribution",
-                       "Box: quartiles, whiskers: 1.5 IQR, outliers not drawn; wall time of PIQP's solve() alone.",
+                       "Box: quartiles, whiskers: 1.5 IQR, outliers not drawn; wall time of the solver call alone "
+                       "(PIQP's solve(), or IPOPT for NMPC).",
                        _png(fig)))
     return figs
 

@@ -693,7 +693,8 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
         done = sf.resume()
         for r in sf.rows_from_file():
             c = by_key.get(r["key"]) or _case_from_row(spec, r)
-            state.rows[c.key] = Row(c, r["verdict"], {f: r[f] for f in ROW_FIGURES}, r["error"], r["wall_time_s"])
+            state.rows[c.key] = Row(c, r["verdict"], {f: r.get(f, math.nan) for f in ROW_FIGURES}, r["error"],
+                                    r["wall_time_s"])
         todo = [c for c in cases if c.key not in done]
     else:
         sf.create()
@@ -809,7 +810,8 @@ def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
     for rec in table:
         r = {n: (rec[n].decode() if isinstance(rec[n], bytes) else rec[n].item()) for n in names}
         c = _case_from_row(spec, r)
-        state.rows[c.key] = Row(c, r["verdict"], {k: r[k] for k in ROW_FIGURES}, r["error"], r["wall_time_s"])
+        state.rows[c.key] = Row(c, r["verdict"], {k: r.get(k, math.nan) for k in ROW_FIGURES}, r["error"],
+                                r["wall_time_s"])
     grid = int(f.attrs.get("n_grid_cases", 0))
     grid_done = sum(1 for r in state.rows.values() if not r.case.refined)
     facts = {"complete": bool(f.attrs.get("complete", False)), "grid_cases": grid, "grid_done": grid_done,

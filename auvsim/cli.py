@@ -48,13 +48,26 @@ def _main(version: Annotated[bool, typer.Option("--version", callback=_version, 
     pass
 
 
+def _caused_by_interrupt(exc: BaseException) -> bool:
+    """A library that wraps a KeyboardInterrupt (e.g. in a SystemError) is still an interrupt."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def _guard(fn, debug: bool, interrupted: str = "nothing was written under the output name"):
     """Run ``fn`` mapping domain errors to exit 2 and anything else to exit 1."""
+    from . import interrupt
     from .results import OutputError, ResultsError
     from .scenario import ScenarioError
 
     try:
-        return fn()
+        with interrupt.deferred():
+            return fn()
     except ScenarioError as exc:
         _fail_input(exc.problems)
     except (OutputError, ResultsError) as exc:
@@ -67,6 +80,9 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
     except typer.Exit:
         raise
     except Exception as exc:  # noqa: BLE001 - the one place that turns a bug into exit 1
+        if _caused_by_interrupt(exc):
+            err.print(f"[bold red]interrupted[/]: {interrupted}")
+            raise typer.Exit(130) from None
         if debug:
             raise
         from rich.markup import escape

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import interrupt as _interrupt
 from .ekf import EKF
 from .mpc import MPC
 from .plant import ITS, IX, IZ, NZ, Plant
@@ -303,6 +304,8 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
         xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
         plant.step(z, beta, xi)
         y = sensors.measure(z[:NX])
+        if _interrupt.requested():
+            raise KeyboardInterrupt
         if progress is not None and (k + 1) % progress_every == 0:
             progress(k + 1, n)
     if progress is not None:

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, interrupt
 from .sensors import SENSOR_UNITS
 from .vehicle import IK, STATE_NAMES, STATE_UNITS
 
@@ -141,6 +141,7 @@ def write_run_file(path: Path, tr, summary: dict, attrs: dict, reference_altitud
             for k, v in attrs.items():
                 f.attrs[k] = v
             write_run_group(f, tr, summary, reference_altitude_m)
+        interrupt.check()  # Ctrl-C during the write: the temporary file goes, nothing is renamed
         os.replace(tmp, path)
     except OSError as exc:
         raise OutputError(f"{path}: cannot write results ({exc.strerror or exc})") from None

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import interrupt
 from .scenario import ScenarioError, parse_yaml, read_text, scenario_from_dict
 
 OFFSET_KEY = "initial.offset_m"
@@ -281,6 +282,15 @@ def run_case(payload: dict) -> dict:
 
 
 # -- executors ----------------------------------------------------------------------------------
+def _terminate(pool) -> None:
+    """Stop a process pool now: cancel what is queued and end its workers (the cases in flight
+    are not recorded; --resume runs them)."""
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        if proc.is_alive():
+            proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 def _worker_init():
     """Workers leave Ctrl-C to the parent, which stops the sweep and keeps what is finished;
     and run single-threaded: the problems are small and the workers already fill the cores."""
@@ -338,7 +348,10 @@ class LocalExecutor:
                         break
                     if not inflight:
                         break
-                    done, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+                    done, _ = wait(list(inflight), timeout=0.2, return_when=FIRST_COMPLETED)
+                    if interrupt.requested():
+                        _terminate(pool)
+                        raise KeyboardInterrupt
                     for fut in done:
                         p = inflight.pop(fut)
                         try:
@@ -380,6 +393,7 @@ class DaskExecutor:
             futs = {client.submit(run_case, p, key=f"auvsim-{p['key']}-{os.getpid()}-{time.monotonic_ns()}", pure=False): p
                     for p in payloads}
             for fut in as_completed(futs):
+                interrupt.check()
                 p = futs[fut]
                 try:
                     result = fut.result()
@@ -468,6 +482,7 @@ class SweepFile:
                 raise ResultsError(f"{self.path}: was written by a different sweep (scenario or axes differ); "
                                    "cannot --resume it (use --force to start again)")
             keys = {k.decode() for k in f["cases"]["key"]}
+            keys = self._drop_bad_rows(f, keys)
         except OSError:
             # unreadable (killed while writing): rebuild from the journal
             bad = self.path.with_name(self.path.name + ".unreadable")
@@ -485,6 +500,18 @@ class SweepFile:
                 keys.add(k)
         self.f.flush()
         return keys
+
+    def _drop_bad_rows(self, f, keys: set[str]) -> set[str]:
+        """Rows without a key or without their case group (a write cut short) are removed."""
+        d = f["cases"]
+        rows = d[:]
+        good = np.array([bool(k) and k.decode() in f["cases_data"] for k in rows["key"]], dtype=bool)
+        if good.all():
+            return keys
+        kept = rows[good]
+        d.resize((kept.shape[0],))
+        d[:] = kept
+        return {k.decode() for k in kept["key"]}
 
     def rows_from_file(self) -> list[dict]:
         return [{n: (r[n].decode() if isinstance(r[n], bytes) else r[n].item()) for n in self.dtype.names}
@@ -528,7 +555,11 @@ class SweepFile:
         d = f["cases"]
         n = d.shape[0]
         d.resize((n + 1,))
-        d[n] = row[0]
+        try:
+            d[n] = row[0]
+        except BaseException:  # never leave an empty row behind (a kill here is repaired by --resume)
+            d.resize((n,))
+            raise
 
     def close(self, complete: bool):
         import shutil
@@ -809,6 +840,8 @@ def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
     names = table.dtype.names
     for rec in table:
         r = {n: (rec[n].decode() if isinstance(rec[n], bytes) else rec[n].item()) for n in names}
+        if not r["key"]:  # a row whose write was cut short by a kill (--resume removes it)
+            continue
         c = _case_from_row(spec, r)
         state.rows[c.key] = Row(c, r["verdict"], {k: r.get(k, math.nan) for k in ROW_FIGURES}, r["error"],
                                 r["wall_time_s"])

@@ -302,10 +302,24 @@ def parse_yaml(text: str, source: str):
     try:
         return yamlsafe.load(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+        raise ScenarioError([f"{source}: invalid YAML: {yaml_error_text(exc, text)}"]) from None
+
+
+def yaml_error_text(exc, text: str) -> str:
+    """``line L, column C: problem`` for any PyYAML error (a reader error has only a position)."""
+    mark = getattr(exc, "problem_mark", None)
+    if mark is not None:
+        where = f"line {mark.line + 1}, column {mark.column + 1}: "
+    elif isinstance(exc, yaml.reader.ReaderError):
+        pos = exc.position
+        where = f"line {text.count(chr(10), 0, pos) + 1}, column {pos - (text.rfind(chr(10), 0, pos) + 1) + 1}: "
+    else:
+        where = ""
+    if isinstance(exc, yaml.reader.ReaderError):
+        problem = f"unacceptable character #x{exc.character if isinstance(exc.character, int) else ord(exc.character):04x}: {exc.reason}"
+    else:
         problem = getattr(exc, "problem", None) or str(exc)
-        raise ScenarioError([f"{source}: invalid YAML: {where}{problem}"]) from None
+    return f"{where}{problem}"
 
 
 def read_text(path: Path) -> str:

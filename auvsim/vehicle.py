@@ -188,9 +188,9 @@ def load_vehicle(spec: str, base_dir: Path | None = None) -> tuple[VehicleParams
     try:
         data = yamlsafe.load(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise VehicleError([f"{source}: invalid YAML{where}: {getattr(exc, 'problem', exc)}"]) from None
+        from .scenario import yaml_error_text
+
+        raise VehicleError([f"{source}: invalid YAML: {yaml_error_text(exc, text)}"]) from None
     return vehicle_from_dict(data, source), text
 
 

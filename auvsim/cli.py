@@ -16,8 +16,8 @@ from rich.console import Console
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="MPC of an underwater vehicle following the sea floor (LTI / LTV internal models, PIQP).")
-err = Console(stderr=True)
-out = Console()
+err = Console(stderr=True, emoji=False)
+out = Console(emoji=False)
 
 
 class BadInput(Exception):
@@ -107,7 +107,9 @@ def run(
         summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err)
         from .tables import summary_table
 
-        out.print(summary_table(summary, title=f"{summary['_name']}  ->  {path}"))
+        from rich.markup import escape
+
+        out.print(summary_table(summary, title=escape(f"{summary['_name']}  ->  {path}")))
 
     _guard(go, debug)
 
@@ -160,7 +162,9 @@ def sweep(
                 task = prog.add_task("sweep", total=None, failures=0)
                 state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine,
                                   progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f))
-        for table in roa_tables(state, title_suffix=f"  ->  {out_path}"):
+        from rich.markup import escape
+
+        for table in roa_tables(state, title_suffix=escape(f"  ->  {out_path}")):
             out.print(table)
 
     _guard(go, debug, interrupted="the finished cases are kept; run the same command with --resume to complete the sweep")
@@ -185,17 +189,17 @@ def report(
         target, sections = write_report(list(results), output, fmt)
         for s in sections:
             for caption, header, rows in s.tables:
-                t = Table(title=f"{s.title}: {caption}", header_style="bold")
+                t = Table(title=escape(f"{s.title}: {caption}"), header_style="bold")
                 for i, h in enumerate(header):
                     t.add_column(h, justify="left" if i == 0 else "right")
                 for r in rows:
-                    t.add_row(*r)
+                    t.add_row(*(escape(x) for x in r))
                 out.print(t)
             for n in s.notes:
                 if n.startswith("PARTIAL"):
                     out.print(f"[bold red]{escape(n)}[/]")
         n_fig = sum(len(s.figures) for s in sections)
-        out.print(f"report: {target} ({n_fig} figures)")
+        out.print(escape(f"report: {target} ({n_fig} figures)"))
         if open_:
             import webbrowser
 

@@ -59,14 +59,22 @@ RUN_DATASETS = ("time_s", "plant/state", "plant/altitude_m", "plant/position_m",
                 "solver/status", "solver/solve_time_s", "step_time_s")
 
 
+RUN_WIDTH = {"plant/state": 6, "plant/position_m": 2, "estimate/state": 6, "estimate/covariance_diag": 6}
+
+
 def _read_run_group(g, path: str) -> dict:
-    missing = [n for n in RUN_DATASETS if n not in g]
+    import h5py
+
+    missing = [n for n in RUN_DATASETS if not isinstance(g.get(n), h5py.Dataset)]
     if missing:
         raise ResultsError(f"{path}: run data incomplete (missing {', '.join(missing)}); the file may be truncated")
-    try:
-        return {n: g[n][()] for n in RUN_DATASETS}
-    except OSError:
-        raise ResultsError(f"{path}: run data cannot be read; the file may be truncated") from None
+    d = {n: np.asarray(g[n][()]) for n in RUN_DATASETS}
+    n = d["time_s"].shape[0] if d["time_s"].ndim == 1 else -1
+    for name, a in d.items():
+        want = (n, RUN_WIDTH[name]) if name in RUN_WIDTH else (n,)
+        if n < 1 or a.shape != want or a.dtype.kind not in "fiu":
+            raise ResultsError(f"{path}: dataset {name} has shape {a.shape} ({a.dtype}), expected {want} numbers")
+    return d
 
 
 def _plt():
@@ -306,74 +314,100 @@ def _stem(path: Path, used: set) -> str:
 
 def build_report(paths: list[Path], console=None) -> list[Section]:
     """Read every file (all checked before any figure is drawn) and build the sections."""
-    from .sweep import load_sweep_state
-    from .tables import ROA_CAPTION
-
     runs: list[RunData] = []
     sweeps = []
     files = []
     try:
         for p in paths:
-            f = open_results(p)
+            f = open_results(p, probe=True)
             files.append(f)
-            kind = f.attrs.get("kind")
-            if kind == "run":
-                attrs = {k: f.attrs[k] for k in f.attrs}
-                base_label = label = str(attrs.get("scenario_name", p.stem))
-                n = 2
-                while any(r.label == label for r in runs):
-                    label = f"{base_label} ({p.name})" if n == 2 else f"{base_label} ({p.name}, {n - 1})"
-                    n += 1
-                try:
-                    summary = read_summary(f)
-                except KeyError:
-                    raise ResultsError(f"{p}: run file without a summary; the file may be truncated") from None
-                d = _read_run_group(f, str(p))
-                alt = d["plant/altitude_m"] - d["plant/state"][:, 4]
-                ref = float(np.nanmedian(alt)) if np.isfinite(alt).any() else 0.0
-                runs.append(RunData(label, str(p), attrs, summary, d, ref))
-            elif kind == "sweep":
-                state, facts = load_sweep_state(f, str(p))
-                sweeps.append((p, f, state, facts))
-            else:
-                raise ResultsError(f"{p}: unknown kind {kind!r} (expected 'run' or 'sweep')")
-        sections = []
-        if runs:
-            colours = {r.label: PALETTE[i % len(PALETTE)] for i, r in enumerate(runs)}
-            sec = Section("Runs" if len(runs) > 1 else f"Run: {runs[0].label}")
-            for r in runs:
-                sec.notes.append(f"{r.label}: {r.path}, auvsim {r.attrs.get('auvsim_version')}, seed {r.attrs.get('seed')}, "
-                                 f"created {r.attrs.get('created')}; verdict {r.summary.get('verdict')} "
-                                 f"({r.summary.get('end_detail', '')})")
-            sec.tables.append(run_table(runs))
-            used: set = set()
-            stems = [_stem(Path(r.path), used) for r in runs]
-            if len(runs) > 1:
-                sec.figures.append(fig_three_panel(runs, colours, "runs_overlay", "All runs, overlaid"))
-            for r, stem in zip(runs, stems):
-                sec.figures.append(fig_three_panel([r], colours, f"{stem}_three_panel", f"Run {r.label}"))
-            sec.figures.append(fig_pitch(runs, colours))
-            for r, stem in zip(runs, stems):
-                sec.figures.append(fig_estimation(r, colours[r.label], f"{stem}_estimation"))
-            sections.append(sec)
-        used_s: set = set()
-        for p, f, state, facts in sweeps:
-            sec = Section(f"Sweep: {f.attrs.get('scenario_name', p.stem)}")
-            axes = ", ".join(f"{k} ({len(v)} values)" for k, v in state.spec.axes.items())
-            sec.notes.append(f"{p}: axes {axes}; {state.spec.seeds} seed(s) per case; auvsim {f.attrs.get('auvsim_version')}, "
-                             f"created {f.attrs.get('created')}")
-            if not facts["complete"]:
-                sec.notes.append(f"PARTIAL sweep: {facts['grid_done']} of {facts['grid_cases']} grid cases finished "
-                                 f"(and {facts['refined_cases']} refined cases); run the same sweep with --resume to complete it. "
-                                 "Everything below describes the finished cases only.")
-            sec.tables.extend(sweep_tables(state))
-            sec.notes.append(f"Table: {ROA_CAPTION}.")
-            sec.figures.extend(sweep_figures(state, f, _stem(p, used_s), facts))
-            sections.append(sec)
-        return sections
+            try:
+                _read_file(p, f, runs, sweeps)
+            except ResultsError:
+                raise
+            except (OSError, RuntimeError, KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
+                raise ResultsError(f"{p}: damaged or not a valid auvsim results file "
+                                   f"({type(exc).__name__}: {exc})") from None
+        try:
+            return _sections(runs, sweeps)
+        except (OSError, RuntimeError, KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
+            names = ", ".join(str(p) for p in paths)
+            raise ResultsError(f"{names}: a results file holds data that cannot be drawn "
+                               f"({type(exc).__name__}: {exc})") from None
     finally:
         for f in files:
             f.close()
+
+
+def _read_file(p: Path, f, runs: list, sweeps: list) -> None:
+    """Read one open results file into ``runs`` or ``sweeps`` (raises on anything malformed)."""
+    import h5py
+
+    from .sweep import load_sweep_state
+
+    kind = f.attrs.get("kind")
+    if isinstance(kind, bytes):
+        kind = kind.decode("utf-8", "replace")
+    if kind == "run":
+        attrs = {k: f.attrs[k] for k in f.attrs}
+        base_label = label = str(attrs.get("scenario_name", p.stem))
+        n = 2
+        while any(r.label == label for r in runs):
+            label = f"{base_label} ({p.name})" if n == 2 else f"{base_label} ({p.name}, {n - 1})"
+            n += 1
+        if not isinstance(f.get("summary"), h5py.Group):
+            raise ResultsError(f"{p}: run file without a summary; the file may be truncated")
+        summary = read_summary(f)
+        d = _read_run_group(f, str(p))
+        alt = d["plant/altitude_m"] - d["plant/state"][:, 4]
+        ref = float(np.nanmedian(alt)) if np.isfinite(alt).any() else 0.0
+        runs.append(RunData(label, str(p), attrs, summary, d, ref))
+    elif kind == "sweep":
+        if not isinstance(f.get("cases_data"), h5py.Group) or not isinstance(f.get("cases"), h5py.Dataset):
+            raise ResultsError(f"{p}: sweep file without its cases; the file may be truncated")
+        state, facts = load_sweep_state(f, str(p))
+        sweeps.append((p, f, state, facts))
+    else:
+        raise ResultsError(f"{p}: unknown kind {kind!r} (expected 'run' or 'sweep')")
+
+
+def _sections(runs: list[RunData], sweeps: list) -> list[Section]:
+    from .tables import ROA_CAPTION
+
+    sections = []
+    if runs:
+        colours = {r.label: PALETTE[i % len(PALETTE)] for i, r in enumerate(runs)}
+        sec = Section("Runs" if len(runs) > 1 else f"Run: {runs[0].label}")
+        for r in runs:
+            sec.notes.append(f"{r.label}: {r.path}, auvsim {r.attrs.get('auvsim_version')}, seed {r.attrs.get('seed')}, "
+                             f"created {r.attrs.get('created')}; verdict {r.summary.get('verdict')} "
+                             f"({r.summary.get('end_detail', '')})")
+        sec.tables.append(run_table(runs))
+        used: set = set()
+        stems = [_stem(Path(r.path), used) for r in runs]
+        if len(runs) > 1:
+            sec.figures.append(fig_three_panel(runs, colours, "runs_overlay", "All runs, overlaid"))
+        for r, stem in zip(runs, stems):
+            sec.figures.append(fig_three_panel([r], colours, f"{stem}_three_panel", f"Run {r.label}"))
+        sec.figures.append(fig_pitch(runs, colours))
+        for r, stem in zip(runs, stems):
+            sec.figures.append(fig_estimation(r, colours[r.label], f"{stem}_estimation"))
+        sections.append(sec)
+    used_s: set = set()
+    for p, f, state, facts in sweeps:
+        sec = Section(f"Sweep: {f.attrs.get('scenario_name', p.stem)}")
+        axes = ", ".join(f"{k} ({len(v)} values)" for k, v in state.spec.axes.items())
+        sec.notes.append(f"{p}: axes {axes}; {state.spec.seeds} seed(s) per case; auvsim {f.attrs.get('auvsim_version')}, "
+                         f"created {f.attrs.get('created')}")
+        if not facts["complete"]:
+            sec.notes.append(f"PARTIAL sweep: {facts['grid_done']} of {facts['grid_cases']} grid cases finished "
+                             f"(and {facts['refined_cases']} refined cases); run the same sweep with --resume to complete it. "
+                             "Everything below describes the finished cases only.")
+        sec.tables.extend(sweep_tables(state))
+        sec.notes.append(f"Table: {ROA_CAPTION}.")
+        sec.figures.extend(sweep_figures(state, f, _stem(p, used_s), facts))
+        sections.append(sec)
+    return sections
 
 
 def _html_table(caption, header, rows) -> str:

@@ -162,25 +162,65 @@ def read_summary(g) -> dict:
     return {k: _attr(v) for k, v in g["summary"].attrs.items()}
 
 
-def open_results(path: str | Path):
-    """Open an auvsim results file read-only, checking that it is one and of a known schema."""
+_PROBE = """
+import sys, h5py
+def visit(name, obj):
+    for v in obj.attrs.values():
+        pass
+    if isinstance(obj, h5py.Dataset):
+        obj[()]
+with h5py.File(sys.argv[1], "r") as f:
+    for v in f.attrs.values():
+        pass
+    f.visititems(visit)
+"""
+
+
+def probe_hdf5(path: Path, timeout_s: float = 60.0) -> None:
+    """Read every object of an untrusted HDF5 file in a child process first: damaged metadata
+    can crash or hang the HDF5 library itself, which no exception handler in this process
+    would survive. Raises ResultsError when the child dies or does not finish."""
+    import subprocess
+    import sys
+
+    try:
+        res = subprocess.run([sys.executable, "-c", _PROBE, str(path)], capture_output=True, timeout=timeout_s,
+                             stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired:
+        raise ResultsError(f"{path}: reading it does not finish (damaged HDF5 metadata)") from None
+    if res.returncode < 0:
+        raise ResultsError(f"{path}: the HDF5 library crashed reading it (damaged file, signal {-res.returncode})")
+
+
+def open_results(path: str | Path, probe: bool = False):
+    """Open an auvsim results file read-only, checking that it is one and of a known schema.
+    ``probe``: first read it whole in a child process (see :func:`probe_hdf5`)."""
     import h5py
 
     path = Path(path)
     if not path.is_file():
-        raise ResultsError(f"{path}: no such file")
+        raise ResultsError(f"{path}: no such file" if not path.exists() else f"{path}: not a regular file")
+    if probe:
+        probe_hdf5(path)
     try:
         f = h5py.File(path, "r")
-    except OSError:
+    except (OSError, RuntimeError, ValueError):
         raise ResultsError(f"{path}: not an HDF5 file (or truncated)") from None
-    ver = f.attrs.get("schema_version")
-    if "auvsim_version" not in f.attrs or ver is None:
+    try:
+        ver = f.attrs.get("schema_version")
+        if "auvsim_version" not in f.attrs or ver is None:
+            raise ResultsError(f"{path}: an HDF5 file, but not one written by auvsim (no auvsim_version attribute)")
+        if isinstance(ver, (bool, np.bool_)) or not isinstance(ver, (int, np.integer)):
+            raise ResultsError(f"{path}: schema_version is {ver!r}, expected a whole number")
+        if int(ver) > SCHEMA_VERSION:
+            raise ResultsError(f"{path}: written with results schema {int(ver)}, newer than this auvsim reads "
+                               f"({SCHEMA_VERSION}); upgrade auvsim")
+    except ResultsError:
         f.close()
-        raise ResultsError(f"{path}: an HDF5 file, but not one written by auvsim (no auvsim_version attribute)")
-    if int(ver) > SCHEMA_VERSION:
+        raise
+    except (OSError, RuntimeError, ValueError, TypeError, KeyError):
         f.close()
-        raise ResultsError(f"{path}: written with results schema {int(ver)}, newer than this auvsim reads "
-                           f"({SCHEMA_VERSION}); upgrade auvsim")
+        raise ResultsError(f"{path}: damaged HDF5 file (its attributes cannot be read)") from None
     return f
 
 

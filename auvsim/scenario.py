@@ -280,7 +280,7 @@ def scenario_from_dict(data, source: str) -> Scenario:
         sc = None
         for err in exc.errors(include_url=False):
             bad.add(tuple(str(p) for p in err["loc"]))
-            loc = [p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-after"))]
+            loc = list(err["loc"])
             msg = err["msg"]
             if err["type"] == "extra_forbidden":
                 msg = "unknown key"
@@ -323,8 +323,13 @@ def yaml_error_text(exc, text: str) -> str:
 
 
 def read_text(path: Path) -> str:
+    """The file's text byte for byte (no newline translation), bounded in size."""
+    from .yamlsafe import FileTooLarge, read_bounded
+
     try:
-        return path.read_bytes().decode("utf-8")  # byte for byte: no newline translation
+        return read_bounded(path, "file").decode("utf-8")
+    except FileTooLarge as exc:
+        raise ScenarioError([f"{path}: invalid YAML: {exc}"]) from None
     except FileNotFoundError:
         raise ScenarioError([f"{path}: no such file"]) from None
     except IsADirectoryError:

@@ -105,23 +105,28 @@ class TableFloor(ProfileFloor):
 
 
 def read_profile_csv(path) -> tuple[np.ndarray, np.ndarray]:
-    """Read a two-column CSV (distance_m, height_m), optional header; raise ValueError with a reason."""
+    """Read a two-column CSV (distance_m, height_m), optional header line; raise ValueError
+    (or OSError) with a reason."""
+    from .yamlsafe import read_bounded
+
+    try:
+        content = read_bounded(path, "profile file").decode("utf-8")
+    except UnicodeDecodeError:
+        raise ValueError("not a UTF-8 text file") from None
     rows = []
-    with open(path, newline="") as fh:
-        for lineno, line in enumerate(fh, 1):
-            text = line.strip()
-            if not text or text.startswith("#"):
-                continue
-            parts = [s.strip() for s in text.split(",")]
-            try:
-                vals = [float(s) for s in parts]
-            except ValueError:
-                if not rows and lineno == 1 or not rows:
-                    continue  # header line
-                raise ValueError(f"line {lineno}: expected two numbers, got {text!r}") from None
-            if len(vals) != 2 or not all(math.isfinite(v) for v in vals):
-                raise ValueError(f"line {lineno}: expected two finite numbers, got {text!r}")
-            rows.append(vals)
+    for lineno, raw in enumerate(content.splitlines(), 1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        try:
+            vals = [float(s.strip()) for s in line.split(",")]
+        except ValueError:
+            if not rows:
+                continue  # a header line before the data
+            raise ValueError(f"line {lineno}: expected two numbers, got {line!r}") from None
+        if len(vals) != 2 or not all(math.isfinite(v) for v in vals):
+            raise ValueError(f"line {lineno}: expected two finite numbers, got {line!r}")
+        rows.append(vals)
     if len(rows) < 4:
         raise ValueError(f"needs at least 4 points, found {len(rows)}")
     arr = np.array(rows)

@@ -78,14 +78,17 @@ def parse_offsets(spec: str, where: str = "--offsets") -> list[float]:
         raise ScenarioError([f"{where}: STEP must be > 0, got {step:g}"])
     if stop < start:
         raise ScenarioError([f"{where}: STOP ({stop:g}) must not be below START ({start:g})"])
-    n = int(math.floor((stop - start) / step + 1e-9))
+    span = (stop - start) / step
+    if not math.isfinite(span) or span + 1 > MAX_CASES:
+        raise ScenarioError([f"{where}: more than {MAX_CASES} offsets in {spec!r}"])
+    n = int(math.floor(span + 1e-9))
     if n + 1 > MAX_CASES:
         raise ScenarioError([f"{where}: {n + 1} offsets; at most {MAX_CASES}"])
     return [round(start + i * step, 9) for i in range(n + 1)]
 
 
-def _scalar(token: str):
-    v = parse_yaml(token, "--set")
+def _scalar(token: str, key: str = ""):
+    v = parse_yaml(token, f"--set {key}".rstrip())
     if isinstance(v, (dict, list)) or v is None:
         return token
     return v
@@ -102,7 +105,7 @@ def parse_set(item: str) -> tuple[str, list]:
     tokens = [t.strip() for t in vals.split(",")]
     if not vals.strip() or any(t == "" for t in tokens):
         raise ScenarioError([f"--set {key}: expected one or more comma-separated values, got {vals!r}"])
-    return key, [_scalar(t) for t in tokens]
+    return key, [_scalar(t, key) for t in tokens]
 
 
 def set_dotted(data: dict, key: str, value) -> None:
@@ -142,7 +145,10 @@ def load_sweep(path: Path, offsets: str | None, sets: list[str], seeds: int | No
                 axes[OFFSET_KEY] = parse_offsets(file_offsets, f"{path}: sweep.offsets")
             elif isinstance(file_offsets, list) and file_offsets and all(
                     isinstance(v, (int, float)) and not isinstance(v, bool) for v in file_offsets):
-                axes[OFFSET_KEY] = [float(v) for v in file_offsets]
+                try:
+                    axes[OFFSET_KEY] = [float(v) for v in file_offsets]
+                except OverflowError:
+                    problems.append(f"{path}: sweep.offsets: a number is too large")
             else:
                 problems.append(f"{path}: sweep.offsets: expected START:STOP:STEP or a list of numbers")
     except ScenarioError as exc:
@@ -173,11 +179,21 @@ def load_sweep(path: Path, offsets: str | None, sets: list[str], seeds: int | No
     if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or n_seeds < 1:
         problems.append(f"{'--seeds' if seeds is not None else f'{path}: sweep.seeds'}: expected a whole number >= 1, got {n_seeds!r}")
         n_seeds = 1
-    for k, vals in axes.items():
-        norm = [json.dumps(_jsonable(v)) for v in vals]
+    for k, vals in list(axes.items()):
+        where = f"--set {k}" if k in cli_keys else (f"{path}: sweep.offsets" if k == OFFSET_KEY else f"{path}: sweep.set.{k}")
+        if k == "seed":
+            problems.append(f"{where}: the seed is not an axis; use --seeds N for repetitions")
+            del axes[k]
+            continue
+        try:
+            norm = [json.dumps(_jsonable(v), allow_nan=False) for v in vals]
+        except (TypeError, ValueError):
+            problems.append(f"{where}: values must be plain numbers, strings or booleans")
+            del axes[k]
+            continue
         if len(set(norm)) != len(norm):
             dup = sorted({v for v in norm if norm.count(v) > 1})
-            problems.append(f"{k}: values repeat ({', '.join(dup)}); give each value once")
+            problems.append(f"{where}: values repeat ({', '.join(dup)}); give each value once")
     if problems:
         raise ScenarioError(problems)
     if OFFSET_KEY in axes:  # offsets first: the region-of-attraction axis
@@ -245,7 +261,10 @@ def validate_cases(spec: SweepSpec, cases: list[Case]) -> None:
     built: set[str] = set()
     for case in cases:
         try:
-            data = case_data(spec, case)
+            try:
+                data = case_data(spec, case)
+            except ScenarioError as exc:
+                raise ScenarioError([f"{spec.source}: sweep key {p}" for p in exc.problems]) from None
             sc = scenario_from_dict(data, spec.source)
             # vehicle file, sea-floor profile, trim: check once per distinct combination
             bkey = json.dumps([sc.vehicle, sc.seafloor.model_dump(), sc.cruise_speed_mps], sort_keys=True)
@@ -786,13 +805,11 @@ def roa_table_rows(state: SweepState) -> list[dict]:
     """One entry per configuration: region of attraction and medians."""
     spec = state.spec
     out = []
+    has_off = OFFSET_KEY in spec.axes
     for config in configurations(spec):
         rows = [r for r in state.rows.values() if _config_of(spec, r.case) == config]
         if not rows:
             continue
-        grid = {c: v for c, v in offset_verdicts(
-            spec, {k: r for k, r in state.rows.items() if not r.case.refined}, config).items()}
-        allv = offset_verdicts(spec, state.rows, config)
         conv = [r for r in rows if r.verdict == "converged"]
         entry = {
             "config": dict(zip([k for k in spec.axes if k != OFFSET_KEY], config)),
@@ -802,7 +819,9 @@ def roa_table_rows(state: SweepState) -> list[dict]:
             "median_tv_beta_rad": _median([r.summary["tv_beta_rad"] for r in conv if r.summary]),
             "errors": sum(r.verdict == "error" for r in rows),
         }
-        if OFFSET_KEY in spec.axes:
+        if has_off:
+            grid = offset_verdicts(spec, {k: r for k, r in state.rows.items() if not r.case.refined}, config)
+            allv = offset_verdicts(spec, state.rows, config)
             entry["roa_grid"] = region(grid)
             entry["roa_refined"] = region(allv)
             entry["roa_safe"] = region(offset_verdicts(

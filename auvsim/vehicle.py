@@ -181,7 +181,7 @@ def load_vehicle(spec: str, base_dir: Path | None = None) -> tuple[VehicleParams
         if base_dir is not None and not path.is_absolute():
             path = base_dir / path
         try:
-            text = path.read_bytes().decode("utf-8")
+            text = yamlsafe.read_bounded(path, "vehicle file").decode("utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise VehicleError([f"{path}: cannot read vehicle file ({getattr(exc, 'strerror', None) or exc})"]) from None
         source = str(path)

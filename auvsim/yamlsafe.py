@@ -29,6 +29,18 @@ class BoundedSafeLoader(yaml.SafeLoader):
         super().__init__(stream)
         self._aliases = 0
         self._depth = 0
+        self._nodes = 0
+
+    def construct_object(self, node, deep=False):
+        """A value that cannot be built (``2024-02-30``, ``!!int x``, a huge integer) is a YAML
+        error at its line and column, not a crash."""
+        try:
+            return super().construct_object(node, deep)
+        except yaml.YAMLError:
+            raise
+        except (ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError) as exc:
+            raise yaml.constructor.ConstructorError(None, None, f"cannot read this value ({exc})",
+                                                    node.start_mark) from None
 
     def compose_node(self, parent, index):
         if self.check_event(yaml.AliasEvent):
@@ -36,7 +48,11 @@ class BoundedSafeLoader(yaml.SafeLoader):
             if self._aliases > MAX_ALIASES:
                 raise YAMLLimitError(f"more than {MAX_ALIASES} aliases", self.peek_event().start_mark)
         self._depth += 1
+        self._nodes += 1
         try:
+            if self._nodes > MAX_EXPANDED_NODES:
+                raise YAMLLimitError(f"more than {MAX_EXPANDED_NODES} values once its aliases are expanded",
+                                     self.peek_event().start_mark)
             if self._depth > MAX_DEPTH:
                 raise YAMLLimitError(f"nested deeper than {MAX_DEPTH} levels", self.peek_event().start_mark)
             return super().compose_node(parent, index)
@@ -72,6 +88,25 @@ def _expanded_size(root) -> int:
             stack.append((node, True))
             stack.extend((c, False) for c in children if id(c) not in memo)
     return memo[id(root)]
+
+
+def read_bounded(path, what: str = "file") -> bytes:
+    """The bytes of a regular file of at most ``MAX_BYTES`` (no device, pipe or endless file)."""
+    import os
+    import stat
+
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        raise OSError(f"not a regular {what}")
+    with open(path, "rb") as fh:
+        data = fh.read(MAX_BYTES + 1)
+    if len(data) > MAX_BYTES:
+        raise FileTooLarge(f"the file is larger than {MAX_BYTES} bytes")
+    return data
+
+
+class FileTooLarge(OSError):
+    """A file past :data:`MAX_BYTES` (refused before it is parsed)."""
 
 
 def load(text: str):

@@ -230,6 +230,37 @@ ESTIMATOR_FLAGS = {FLAG_GATED: "measurement rejected by the innovation gate",
 PHASES = ("estimator", "linearise", "qp_build", "qp_solve_and_update", "recording", "whole_step")
 
 
+_warmed: set = set()
+
+
+def _warm_up(sys: System, z: np.ndarray) -> None:
+    """Compile the numba kernels before the timed loop (once per process and kind of
+    controller): one plant step, one EKF update and one controller step on copies, after
+    which the controller's plan is reset. Nothing random is drawn."""
+    from . import kernels
+    from .mpc import MPC
+
+    key = (type(sys.mpc).__name__, sys.mpc.ltv if isinstance(sys.mpc, MPC) else None, sys.plant.kind,
+           sys.ekf is None, len(sys.sensors.names))
+    if not kernels.COMPILED or key in _warmed or not isinstance(sys.mpc, MPC):
+        return
+    _warmed.add(key)
+    sys.plant.step(z.copy(), 0.0, 0.0)
+    ekf = sys.ekf
+    if ekf is not None:
+        x, P = ekf.x.copy(), ekf.P.copy()
+        ekf.predict(0.0)
+        ekf.check()
+        ekf.update(sys.sensors.H @ ekf.x)
+        ekf.x[:], ekf.P[:] = x, P
+    m = sys.mpc
+    m.step(z[:NX].copy())
+    m.plan.fill(0.0)
+    m.tail.fill(0.0)
+    m.bnom.fill(0.0)
+    m.u_prev = 0.0
+
+
 def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.ndarray | None = None) -> Trajectory:
     """Run the closed loop for the scenario's duration (or until it must stop).
 
@@ -244,6 +275,7 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     plant, sensors, mpc, ekf = sys.plant, sys.sensors, sys.mpc, sys.ekf
     noise_scale = 1.0 / math.sqrt(dt) if sys.floor.driven_by_noise else 0.0
     rng_floor = sys.rng_floor
+    _warm_up(sys, z)
     y = sensors.measure(z[:NX])
     truth = ekf is None
     if not truth:

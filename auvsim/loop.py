@@ -235,8 +235,8 @@ _warmed: set = set()
 
 def _warm_up(sys: System, z: np.ndarray) -> None:
     """Compile the numba kernels before the timed loop (once per process and kind of
-    controller): one plant step, one EKF update and one controller step on copies, after
-    which the controller's plan is reset. Nothing random is drawn."""
+    controller): one plant step and one EKF update on copies, one step of a throwaway
+    controller. Nothing random is drawn and no state of the run is touched."""
     from . import kernels
     from .mpc import MPC
 
@@ -253,12 +253,9 @@ def _warm_up(sys: System, z: np.ndarray) -> None:
         ekf.check()
         ekf.update(sys.sensors.H @ ekf.x)
         ekf.x[:], ekf.P[:] = x, P
-    m = sys.mpc
-    m.step(z[:NX].copy())
-    m.plan.fill(0.0)
-    m.tail.fill(0.0)
-    m.bnom.fill(0.0)
-    m.u_prev = 0.0
+    # a throwaway controller: the real one (and its PIQP solver) must see only the real steps
+    sc = sys.scenario
+    MPC(sys.dyn_model, sc.controller, sc.dt_s, sys.x_trim, sc.reference.altitude_m).step(z[:NX].copy())
 
 
 def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.ndarray | None = None) -> Trajectory:

@@ -43,12 +43,8 @@ class TextbookKF:
         self.P = (np.eye(len(self.x)) - K @ self.H) @ self.P
 
 
-@pytest.mark.parametrize("n,ny,seed", [(3, 1, 1), (4, 2, 2)])
-def test_ekf_equals_linear_kalman_filter(n, ny, seed):
-    rng, A, B, H, Qn, R = _random_linear_system(n, ny, seed)
-    x0 = rng.normal(size=n)
-    P0 = np.diag(rng.uniform(0.5, 2.0, size=n))
-    x0_in, P0_in = x0.copy(), P0.copy()
+def _linear_model(A, B):
+    """``step`` and ``jac`` callables of the linear model x+ = A x + B u, in the EKF's interface."""
 
     def step(x, u, out):
         out[:] = A @ x + B * u
@@ -59,6 +55,17 @@ def test_ekf_equals_linear_kalman_filter(n, ny, seed):
         Bout[:] = B
         return Aout, Bout
 
+    return step, jac
+
+
+@pytest.mark.parametrize("n,ny,seed", [(3, 1, 1), (4, 2, 2)])
+def test_ekf_equals_linear_kalman_filter(n, ny, seed):
+    rng, A, B, H, Qn, R = _random_linear_system(n, ny, seed)
+    x0 = rng.normal(size=n)
+    P0 = np.diag(rng.uniform(0.5, 2.0, size=n))
+    x0_in, P0_in = x0.copy(), P0.copy()
+
+    step, jac = _linear_model(A, B)
     ekf = EKF(step, jac, H, R, Qn, x0, P0)
     kf = TextbookKF(A, B, H, R, Qn, x0, P0)
     LQ, LR = np.linalg.cholesky(Qn), np.linalg.cholesky(R)
@@ -87,14 +94,7 @@ def test_ekf_equals_linear_kalman_filter(n, ny, seed):
 def test_ekf_innovation_is_measurement_minus_prediction():
     rng, A, B, H, Qn, R = _random_linear_system(3, 2, 7)
 
-    def step(x, u, out):
-        out[:] = A @ x + B * u
-        return out
-
-    def jac(x, u, Aout, Bout):
-        Aout[:] = A
-        Bout[:] = B
-
+    step, jac = _linear_model(A, B)
     ekf = EKF(step, jac, H, R, Qn, np.zeros(3), np.eye(3))
     ekf.predict(0.7)
     xpred = ekf.x.copy()

@@ -150,6 +150,11 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
 
 
 def summarise_trajectory(tr, spec: MetricSpec) -> dict:
+    with np.errstate(over="ignore", invalid="ignore"):  # huge but finite states: inf figures, no warning
+        return _summarise_trajectory(tr, spec)
+
+
+def _summarise_trajectory(tr, spec: MetricSpec) -> dict:
     return summarise(tr.time_s, tr.state, tr.beta_rad, tr.status, tr.solve_time_s, tr.step_time_s,
                      tr.end_reason, tr.end_time_s, tr.end_detail, spec, tr.est_flags, tr.input_weight)
 

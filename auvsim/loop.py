@@ -25,7 +25,6 @@ from .sensors import Sensors
 from .vehicle import IK, ITH, IU, NX, Dynamics, VehicleError, load_vehicle, trim_propeller, trim_state
 
 SEED_STREAMS = ("seafloor", "sensors")
-END_REASONS = ("completed", "diverged", "collision", "stalled")
 # "sane range": beyond these the model (and any real vehicle) has left its domain
 SANE = {"u_max_mps": 20.0, "w_max_mps": 20.0, "q_max_radps": 20.0, "kappa_max_m": 1e5}
 STALL_SPEED_MPS = 0.05  # eq. (4) is undefined at V = 0

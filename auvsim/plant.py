@@ -48,13 +48,6 @@ class Plant:
         self._work = np.zeros((7, NZ))
         self._jr = np.zeros((3, 4))
         self._step = kernels.plant_step
-        self._deriv = kernels.plant_deriv
-
-    def deriv(self, z: np.ndarray, beta: float, xi: float, out: np.ndarray) -> np.ndarray:
-        """``z_dot`` of the augmented plant state."""
-        w = self._work
-        self._deriv(self.dyn.P, z, float(beta), float(xi), self.kind, self.fp, w[5, :6], w[6, :6], out, self._jr)
-        return out
 
     def step(self, z: np.ndarray, beta: float, xi: float) -> np.ndarray:
         """Advance ``z`` in place by one control period; returns ``z``."""

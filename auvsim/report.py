@@ -504,7 +504,3 @@ def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Pat
     except OSError as exc:
         raise OutputError(f"{out_dir}: cannot write the report ({exc.strerror or exc})") from None
     return target, sections
-
-
-def figure_index(sections: list[Section]) -> list[str]:
-    return [fg.name for s in sections for fg in s.figures]

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import math
 import os
 from pathlib import Path
 
@@ -222,7 +221,3 @@ def open_results(path: str | Path, probe: bool = False):
         f.close()
         raise ResultsError(f"{path}: damaged HDF5 file (its attributes cannot be read)") from None
     return f
-
-
-def is_nan(v) -> bool:
-    return isinstance(v, float) and math.isnan(v)

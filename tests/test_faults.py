@@ -452,6 +452,19 @@ def _long_scenario(tmp_path: Path, duration_s=50000) -> Path:
     return sp
 
 
+def _signal_group(proc, sig):
+    """Send ``sig`` to the process group (as a terminal does) and collect the output."""
+    os.killpg(proc.pid, sig)
+    return proc.communicate(timeout=30)
+
+
+def _reap(proc):
+    """Kill and wait for a process group that is still running."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
+
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
 def test_signal_while_simulating(tmp_path, sig):
     """Signal ``auvsim run`` mid-simulation (the output folder, created just before the loop starts,
@@ -464,12 +477,9 @@ def test_signal_while_simulating(tmp_path, sig):
         _wait_for(out.parent.is_dir, proc, what="the simulation started")
         time.sleep(0.7)
         assert proc.poll() is None
-        os.killpg(proc.pid, sig)
-        stdout, stderr = proc.communicate(timeout=30)
+        stdout, stderr = _signal_group(proc, sig)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        _reap(proc)
     assert not out.exists()
     assert leftovers(out.parent) == []  # killed before the writer began: no temporary file either
     if sig == signal.SIGKILL:
@@ -492,12 +502,9 @@ def test_signal_while_writing(tmp_path, sig):
     try:
         _wait_for(lambda: out.parent.is_dir() and leftovers(out.parent), proc, what="the writer started")
         time.sleep(0.35)
-        os.killpg(proc.pid, sig)
-        stdout, stderr = proc.communicate(timeout=30)
+        stdout, stderr = _signal_group(proc, sig)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        _reap(proc)
     assert not out.exists()  # never a partial file under the output name
     left = [p.name for p in leftovers(out.parent)]
     if sig == signal.SIGKILL:

@@ -21,6 +21,7 @@ out = Console(emoji=False)
 
 
 class BadInput(Exception):
+    """Bad command-line options; ``problems`` lists each (exit code 2)."""
     def __init__(self, problems: list[str]):
         super().__init__("\n".join(problems))
         self.problems = problems
@@ -209,6 +210,7 @@ def report(
 
 
 def main():  # console-script entry point
+    """The ``auvsim`` console script."""
     app(prog_name="auvsim")
 
 

@@ -17,6 +17,7 @@ _requested = False
 
 
 def requested() -> bool:
+    """True if Ctrl-C was pressed since :func:`deferred` began."""
     return _requested
 
 

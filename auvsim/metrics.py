@@ -11,8 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mpc.solver import SOLVED, STATUS_NOT_RUN
-from .vehicle import IK, ITH
+from .estimation.flags import FLAG_REJECTED, FLAG_REPAIRED
+from .mpc.base import Status
+from .mpc.cost import closed_loop_cost
+from .vehicle.state import IK, ITH
 
 # key -> (label, unit, format)
 FIELDS: dict[str, tuple[str, str, str]] = {
@@ -49,6 +51,7 @@ FIELDS: dict[str, tuple[str, str, str]] = {
 
 @dataclass(frozen=True)
 class MetricSpec:
+    """What the summary needs of a scenario (SI units)."""
     dt_s: float
     duration_s: float
     reference_altitude_m: float
@@ -61,6 +64,7 @@ class MetricSpec:
 
     @classmethod
     def from_scenario(cls, sc) -> MetricSpec:
+        """The metric settings of a validated scenario."""
         sb = sc.controller.state_bounds
         return cls(sc.dt_s, sc.n_steps * sc.dt_s, sc.reference.altitude_m, sc.controller.beta_max_rad,
                    sc.metrics.settle_band_m, sc.metrics.hold_s, sb.pitch_max_rad, sb.altitude_min_m,
@@ -90,7 +94,7 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
     finite = np.isfinite(kap)
     alt = kap + spec.reference_altitude_m
     b = beta[np.isfinite(beta)]
-    ran = status != STATUS_NOT_RUN
+    ran = status != Status.NOT_RUN
     s: dict = {}
 
     ts = settling_time(time_s[finite], kap[finite], spec.settle_band_m)
@@ -118,9 +122,7 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
     s["iae_m_s"] = float(np.sum(np.abs(kap[finite])) * dt)
     # the paper's J (eq. 28) accumulated over the run on the true state, with the weight each step used
     if input_weight is not None:
-        okb = np.isfinite(beta) & np.isfinite(input_weight)
-        s["closed_loop_cost"] = float(np.sum(kap[finite] ** 2) + spec.Rc * np.sum(th[np.isfinite(th)] ** 2)
-                                      + np.sum(input_weight[okb] * beta[okb] ** 2))
+        s["closed_loop_cost"] = closed_loop_cost(spec.Rc, state, beta, input_weight)
     else:
         s["closed_loop_cost"] = math.nan
     s["max_abs_beta_rad"] = float(np.max(np.abs(b))) if b.size else math.nan
@@ -137,10 +139,10 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
     bounded = spec.pitch_max_rad is not None or spec.altitude_min_m is not None
     s["state_bound_violation_max"] = (float(viol.max()) if viol.size else 0.0) if bounded else math.nan
     s["state_bound_violation_time_s"] = float(np.sum(viol > 0) * dt) if bounded else math.nan
-    s["qp_failures"] = int(np.sum(ran & (status != SOLVED)))
+    s["qp_failures"] = int(np.sum(ran & (status != Status.SOLVED)))
     fl = np.zeros(0, dtype=np.int8) if est_flags is None else np.asarray(est_flags)
-    s["measurements_rejected"] = int(np.sum((fl & 3) != 0))
-    s["covariance_repairs"] = int(np.sum((fl & 4) != 0))
+    s["measurements_rejected"] = int(np.sum((fl & FLAG_REJECTED) != 0))
+    s["covariance_repairs"] = int(np.sum((fl & FLAG_REPAIRED) != 0))
     sol, stp = solve_time_s[ran], step_time_s[ran]
     for name, arr in (("solve_time", sol), ("step_time", stp)):
         s[f"{name}_median_ms"] = _pct(arr, 50) * 1e3
@@ -150,6 +152,7 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
 
 
 def summarise_trajectory(tr, spec: MetricSpec) -> dict:
+    """The summary of an in-memory :class:`~auvsim.loop.Trajectory`."""
     with np.errstate(over="ignore", invalid="ignore"):  # huge but finite states: inf figures, no warning
         return _summarise_trajectory(tr, spec)
 
@@ -160,6 +163,7 @@ def _summarise_trajectory(tr, spec: MetricSpec) -> dict:
 
 
 def format_value(key: str, value) -> str:
+    """A summary figure as the table shows it, with its unit; NaN as '-'."""
     _, unit, fmt = FIELDS[key]
     if isinstance(value, float) and math.isnan(value):
         return "-"

@@ -7,49 +7,97 @@ earth origin, up [m], ``theta*`` [rad]. The absolute pitch is
 ``theta_c = theta + theta*``; with ``Z`` up, eq. (2) gives
 ``X_dot = u cos(theta_c) + w sin(theta_c)`` and ``Z_dot = u sin(theta_c) - w cos(theta_c)``.
 The floor under the vehicle is drawn at ``Z - (kappa + reference altitude)``.
+For a profile floor ``x_f`` is algebraic (eq. 16 from the profile, see
+:mod:`auvsim.seafloor.base`); otherwise it obeys eq. (13).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .seafloor import SeaFloor, SinusoidFloor, TableFloor
+from .jit import kernel
+from .seafloor import SeaFloor
+from .seafloor.base import floor_term
 from .vehicle import NX, Dynamics
+from .vehicle.equations import f_cont
+from .vehicle.state import ITH, IU, IW, IXF
 
 NZ = NX + 3
 IX, IZ, ITS = NX, NX + 1, NX + 2
 
 
-def floor_kernel_args(floor: SeaFloor) -> tuple[int, np.ndarray]:
-    """``(kind, params)`` of a floor for :func:`auvsim.kernels.plant_step`: 0 state-driven
-    (eq. 13), 1 sinusoid ``(amplitude, wavenumber)``, 2 packed piecewise cubic."""
-    if isinstance(floor, SinusoidFloor):
-        return 1, np.array([floor.amplitude_m, floor.k])
-    if isinstance(floor, TableFloor):
-        s = floor._s
-        n = s.c.shape[1]
-        return 2, np.concatenate([[float(n)], s.x, s.c[0], s.c[1], s.c[2], s.c[3]])
-    return 0, np.zeros(1)
+@kernel
+def plant_deriv(P, z, beta, xi, profiled, fp, xv, fv, out, jr):
+    """``z_dot`` of the plant state (9,) into ``out``; ``xv``, ``fv`` (6,) and ``jr`` scratch."""
+    for i in range(NX):
+        xv[i] = z[i]
+    u = xv[IU]
+    w = xv[IW]
+    thc = xv[ITH] + z[ITS]
+    cth = math.cos(thc)
+    sth = math.sin(thc)
+    Xdot = u * cth + w * sth
+    if profiled:
+        xv[IXF] = floor_term(fp, z[IX], Xdot)
+    f_cont(P, xv, beta, xi, fv, jr)
+    for i in range(NX):
+        out[i] = fv[i]
+    if profiled:
+        out[IXF] = 0.0  # x_f is algebraic for a profile floor
+    out[IX] = Xdot
+    out[IZ] = u * sth - w * cth
+    out[ITS] = -xv[IXF]
+
+
+@kernel
+def plant_step(P, z, beta, xi, dt, substeps, profiled, fp, work, jr):
+    """Advance the plant state ``z`` (9,) in place by ``dt`` with ``substeps`` RK4 steps.
+    ``work`` (7, 9) and ``jr`` (3, 4) are scratch arrays."""
+    h = dt / substeps
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    tmp = work[4]
+    xv = work[5, :NX]
+    fv = work[6, :NX]
+    for _ in range(substeps):
+        plant_deriv(P, z, beta, xi, profiled, fp, xv, fv, k1, jr)
+        for i in range(NZ):
+            tmp[i] = z[i] + 0.5 * h * k1[i]
+        plant_deriv(P, tmp, beta, xi, profiled, fp, xv, fv, k2, jr)
+        for i in range(NZ):
+            tmp[i] = z[i] + 0.5 * h * k2[i]
+        plant_deriv(P, tmp, beta, xi, profiled, fp, xv, fv, k3, jr)
+        for i in range(NZ):
+            tmp[i] = z[i] + h * k3[i]
+        plant_deriv(P, tmp, beta, xi, profiled, fp, xv, fv, k4, jr)
+        for i in range(NZ):
+            z[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    if profiled:
+        thc = z[ITH] + z[ITS]
+        z[IXF] = floor_term(fp, z[IX], z[IU] * math.cos(thc) + z[IW] * math.sin(thc))
+    return z
 
 
 class Plant:
     """Fixed-step RK4 over one control period ``dt`` in ``substeps`` equal steps.
 
     The floor noise ``xi`` is held constant over the period (zero-order hold).
-    All work arrays are allocated once; the arithmetic is :func:`auvsim.kernels.plant_step`.
+    All work arrays are allocated once; the arithmetic is :func:`plant_step`.
     """
 
     def __init__(self, dyn: Dynamics, floor: SeaFloor, dt: float, substeps: int):
-        from . import kernels
-
         self.dyn, self.floor = dyn, floor
         self.dt, self.substeps = float(dt), int(substeps)
-        self.kind, self.fp = floor_kernel_args(floor)
+        self.profiled = floor.is_profile
+        self.fp = floor.profile()
         self._work = np.zeros((7, NZ))
         self._jr = np.zeros((3, 4))
-        self._step = kernels.plant_step
 
     def step(self, z: np.ndarray, beta: float, xi: float) -> np.ndarray:
         """Advance ``z`` in place by one control period; returns ``z``."""
-        return self._step(self.dyn.P, z, float(beta), float(xi), self.dt, self.substeps, self.kind, self.fp,
+        return plant_step(self.dyn.P, z, float(beta), float(xi), self.dt, self.substeps, self.profiled, self.fp,
                           self._work, self._jr)

@@ -41,7 +41,7 @@ import numpy as np
 
 from . import __version__, interrupt
 from .sensors import SENSOR_UNITS
-from .vehicle import IK, STATE_NAMES, STATE_UNITS
+from .vehicle.state import IK, STATE_NAMES, STATE_UNITS
 
 SCHEMA_VERSION = 1
 
@@ -64,7 +64,7 @@ def _ds(group, name, data, units, **attrs):
 
 def write_run_group(g, tr, summary: dict, reference_altitude_m: float) -> None:
     """Write the datasets of one run into the h5py group ``g``."""
-    from .mpc.solver import STATUS_NAMES
+    from .mpc.base import STATUS_NAMES
 
     cols = ",".join(STATE_NAMES)
     units = ",".join(STATE_UNITS)
@@ -79,7 +79,7 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float) -> None:
         columns=",".join(tr.sensor_names), note="altitude reported as altitude minus reference")
     _ds(g, "estimate/state", tr.estimate, units, columns=cols)
     _ds(g, "estimate/covariance_diag", tr.covariance_diag, ",".join(f"({u})^2" for u in STATE_UNITS), columns=cols)
-    from .loop import ESTIMATOR_FLAGS
+    from .estimation.flags import ESTIMATOR_FLAGS
 
     _ds(g, "estimate/flags", tr.est_flags, "1", codes=json.dumps({str(k): v for k, v in ESTIMATOR_FLAGS.items()}),
         note="bit field per step")
@@ -97,9 +97,10 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float) -> None:
 
 
 def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float) -> dict:
+    """File attributes that make a run reproducible: versions, scenario and vehicle text, seeds."""
     import piqp
 
-    from .loop import SEED_STREAMS
+    from .system import SEED_STREAMS
 
     return {
         "auvsim_version": __version__,
@@ -158,6 +159,7 @@ def _attr(v):
 
 
 def read_summary(g) -> dict:
+    """The summary attributes of a run group as Python values."""
     return {k: _attr(v) for k, v in g["summary"].attrs.items()}
 
 

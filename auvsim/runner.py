@@ -4,15 +4,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .loop import build, simulate
+from .loop import simulate
 from .metrics import MetricSpec, summarise_trajectory
 from .results import check_output_path, provenance, write_run_file
 from .scenario import load_scenario
+from .system import build
 
 
-def simulate_scenario(sc, base_dir: Path, source: str, progress=None):
-    """Run a validated scenario; return the trajectory, its summary and the built system."""
-    system = build(sc, base_dir, source)
+def simulate_scenario(sc, base_dir: Path, source: str, progress=None, system=None):
+    """Run a validated scenario (on ``system`` if it is built already); return the trajectory,
+    its summary and the system."""
+    system = build(sc, base_dir, source) if system is None else system
     tr = simulate(system, progress=progress)
     return tr, summarise_trajectory(tr, MetricSpec.from_scenario(sc)), system
 
@@ -20,7 +22,7 @@ def simulate_scenario(sc, base_dir: Path, source: str, progress=None):
 def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None):
     """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input."""
     sc, text = load_scenario(path)
-    build(sc, path.parent, str(path))  # vehicle file, floor profile: fail before touching the output
+    system = build(sc, path.parent, str(path))  # vehicle file, floor profile: fail before touching the output
     out = output if output is not None else Path("results") / f"{sc.name}.h5"
     check_output_path(out, force)
     if progress_console is not None:
@@ -29,10 +31,10 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
         with Progress(TextColumn(f"[bold]{sc.name}[/]"), BarColumn(), TextColumn("{task.completed}/{task.total} steps"),
                       TimeElapsedColumn(), TimeRemainingColumn(), console=progress_console, transient=True) as prog:
             task = prog.add_task("run", total=sc.n_steps)
-            tr, summary, system = simulate_scenario(sc, path.parent, str(path),
+            tr, summary, system = simulate_scenario(sc, path.parent, str(path), system=system,
                                                     progress=lambda k, n: prog.update(task, completed=k))
     else:
-        tr, summary, system = simulate_scenario(sc, path.parent, str(path))
+        tr, summary, system = simulate_scenario(sc, path.parent, str(path), system=system)
     attrs = provenance(text, sc, system.vehicle_text, system.nu_trim)
     write_run_file(out, tr, summary, attrs, sc.reference.altitude_m)
     summary["_name"] = sc.name

@@ -9,22 +9,19 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, create_model
+
+from . import registry
+from .errors import ScenarioError
+from .mpc import CONTROLLERS
+from .seafloor import FLOORS, SeaFloorSpec
 
 Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
-
-
-class ScenarioError(Exception):
-    """Bad user input; ``problems`` holds one readable line per problem."""
-
-    def __init__(self, problems: list[str]):
-        super().__init__("\n".join(problems))
-        self.problems = problems
 
 
 class _M(BaseModel):
@@ -32,6 +29,7 @@ class _M(BaseModel):
 
 
 class Initial(_M):
+    """The state at t = 0."""
     offset_m: Finite = Field(description="tracking error at t = 0 [m], positive = above the reference")
     pitch_rad: Annotated[float, Field(ge=-math.pi, le=math.pi, allow_inf_nan=False)] = 0.0
     surge_mps: Pos | None = Field(None, description="initial surge speed; default the cruise speed")
@@ -40,47 +38,25 @@ class Initial(_M):
 
 
 class Reference(_M):
+    """The reference altitude above the floor."""
     altitude_m: Pos = 50.0
 
 
-class Sinusoid(_M):
-    amplitude_m: NonNeg
-    wavelength_m: Pos
+def _noise(name: str, key: str, default: float, unit: str, what: str) -> type[_M]:
+    """A sensor's block: its Gaussian noise std under the key ``key`` (``y = H x + eta``, eq. 18)."""
+    return create_model(name, __base__=_M, __doc__=f"{what}: Gaussian noise std [{unit}]",
+                        **{key: (NonNeg, Field(default, description=f"noise std [{unit}]"))})
 
 
-class SeaFloorSpec(_M):
-    model: Literal["flat", "filtered_noise", "profile"] = "filtered_noise"
-    tau_s: Pos = 20.0
-    sigma_radps: NonNeg = 5e-4
-    csv: str | None = Field(None, description="profile: CSV of distance_m, height_m (relative to the scenario file)")
-    sinusoid: Sinusoid | None = None
-
-    @model_validator(mode="after")
-    def _profile(self):
-        if self.model == "profile" and (self.csv is None) == (self.sinusoid is None):
-            raise ValueError("model 'profile' needs exactly one of 'csv' or 'sinusoid'")
-        if self.model != "profile" and (self.csv is not None or self.sinusoid is not None):
-            raise ValueError(f"'csv' and 'sinusoid' belong to model 'profile', not {self.model!r}")
-        return self
-
-
-class AltitudeSensor(_M):
-    std_m: NonNeg = 0.05
-
-
-class PitchSensor(_M):
-    std_rad: NonNeg = 0.0035
-
-
-class PitchRateSensor(_M):
-    std_radps: NonNeg = 0.002
-
-
-class SpeedSensor(_M):
-    std_mps: NonNeg = 0.01
+AltitudeSensor = _noise("AltitudeSensor", "std_m", 0.05, "m", "altimeter (eq. 18), reported as altitude - reference")
+PitchSensor = _noise("PitchSensor", "std_rad", 0.0035, "rad", "pitch relative to the floor")
+PitchRateSensor = _noise("PitchRateSensor", "std_radps", 0.002, "rad/s", "pitch rate")
+SpeedSensor = _noise("SpeedSensor", "std_mps", 0.01, "m/s", "surge or heave speed")
 
 
 class Sensors(_M):
+    """The sensors: the altimeter always; pitch, pitch rate, surge, heave if given."""
+
     altitude: AltitudeSensor = AltitudeSensor()
     pitch: PitchSensor | None = None
     pitch_rate: PitchRateSensor | None = None
@@ -124,6 +100,7 @@ class InitialStd(StateStd):
 
 
 class Estimator(_M):
+    """The estimator: the EKF of step 1 of algorithm 4.1, or the true state."""
     kind: Literal["ekf", "truth"] = "ekf"
     # innovation gate: reject a measurement whose normalised innovation squared exceeds the
     # chi-square quantile of this probability (null: no gate)
@@ -132,61 +109,21 @@ class Estimator(_M):
     initial_std: InitialStd = InitialStd()
 
 
-class Weights(_M):
-    mode: Literal["constant", "state_dependent"]
-    Pc: Pos = 150.0
-    Rc: NonNeg = 10.0
-    a: NonNeg = 0.2
-    b: Pos = 5.0
-    dbeta: NonNeg = 0.0  # weight on (beta_i - beta_{i-1})^2, the first move against the last applied input
-
-
-class StateBounds(_M):
-    pitch_max_rad: Annotated[float, Field(gt=0, le=math.pi, allow_inf_nan=False)] | None = None
-    altitude_min_m: Pos | None = None
-    slack_weight: Pos = 1e4  # linear and quadratic penalty on each slack
-
-
-class SolverSpec(_M):
-    max_iter: Annotated[int, Field(ge=1, le=10000)] = 250
-    eps_abs: Pos = 1e-8
-    eps_rel: Pos = 1e-9
-
-
-class LTVSpec(_M):
-    trust_region_rad: Pos | None = None  # |beta_i - beta*_i| <= this (the linearisation point)
-    linearise_about: Literal["shifted_tail", "free_response"] = "shifted_tail"
-
-
-class NMPCSpec(_M):
-    max_iter: Annotated[int, Field(ge=1, le=10000)] = 100  # IPOPT iterations per step
-    max_time_s: Pos = 1.0  # IPOPT wall-time limit per step
-    tol: Pos = 1e-8
-
-
-class Controller(_M):
-    model: Literal["lti", "ltv", "nmpc"]
-    horizon_steps: Annotated[int, Field(ge=1, le=500)] = 30
-    beta_max_rad: Annotated[float, Field(gt=0, le=math.pi / 2, allow_inf_nan=False)] = 0.5
-    beta_rate_max_radps: Pos | None = None  # |beta_i - beta_{i-1}| <= this * dt_s
-    sqp_iterations: Annotated[int, Field(ge=1, le=50)] = 1  # ltv: linearisations per step (1 = the paper)
-    weights: Weights
-    state_bounds: StateBounds = StateBounds()
-    solver: SolverSpec = SolverSpec()
-    ltv: LTVSpec = LTVSpec()
-    nmpc: NMPCSpec = NMPCSpec()
-
-
 class Metrics(_M):
+    """The verdict rule: within the band from the settling time on, settled ``hold_s`` before the end."""
     settle_band_m: Pos = 1.0
     hold_s: NonNeg = 20.0
 
 
 class Simulation(_M):
+    """The plant's integration: RK4 sub-steps per control period."""
     substeps: Annotated[int, Field(ge=1, le=1000)] = 10
 
 
-class Scenario(_M):
+class _ScenarioFields(_M):
+    """The fields of a scenario, in file order; ``seafloor`` and ``controller`` are
+    placeholders that :func:`scenario_model` replaces by the registered models' specs."""
+
     name: Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9._-]+$")]
     description: str = ""
     duration_s: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] = 250.0
@@ -199,13 +136,59 @@ class Scenario(_M):
     seafloor: SeaFloorSpec = SeaFloorSpec()
     sensors: Sensors = Sensors()
     estimator: Estimator = Estimator()
-    controller: Controller
+    controller: dict
     metrics: Metrics = Metrics()
     simulation: Simulation = Simulation()
 
+
+class Scenario(_M):
+    """A validated scenario (frozen, SI units). Instances come from :func:`scenario_from_dict`,
+    whose model (a subclass of this one) knows every registered sea floor and controller."""
+
     @property
     def n_steps(self) -> int:
+        """Control steps of the run: ``round(duration_s / dt_s)``."""
         return int(round(self.duration_s / self.dt_s))
+
+
+_UNIONS = {"seafloor": FLOORS, "controller": CONTROLLERS}
+_model_cache: dict = {}
+
+
+def _model_tag(v):
+    return v.get("model") if isinstance(v, dict) else getattr(v, "model", None)
+
+
+def _union(entries):
+    """A union tagged by the registered names (``model:``), each name its own member, so that
+    validation errors always carry the name as their second location element."""
+    members = [Annotated[e.spec, Tag(name)] for name, e in entries.items()]
+    if len(members) == 1:
+        return members[0]
+    return Annotated[Union[tuple(members)], Discriminator(_model_tag)]
+
+
+def scenario_model() -> type[Scenario]:
+    """The scenario model for the sea floors and controllers registered now."""
+    if _model_cache.get("version") != registry.version():
+        fields = {}
+        for k, f in _ScenarioFields.model_fields.items():
+            fields[k] = (_union(_UNIONS[k]), f) if k in _UNIONS else (f.annotation, f)
+        if "controller" in fields:
+            fields["controller"] = (fields["controller"][0], ...)
+        _model_cache["model"] = create_model("Scenario", __base__=Scenario, __doc__=Scenario.__doc__, **fields)
+        _model_cache["version"] = registry.version()
+    return _model_cache["model"]
+
+
+def _tagged(entries) -> bool:
+    """True if the registered models form a tagged union (whose errors name the member)."""
+    return len(entries) > 1
+
+
+def _tags(entries) -> str:
+    names = [repr(n) for n in entries]
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " or " + names[-1]
 
 
 def _num(data, *path, bad=frozenset()):
@@ -274,13 +257,17 @@ def scenario_from_dict(data, source: str) -> Scenario:
         raise ScenarioError([f"{source}: expected a mapping of scenario keys at the top level, got {type(data).__name__}"])
     problems = []
     bad = set()
+    sf = data.get("seafloor")
+    if isinstance(sf, dict) and "model" not in sf:  # the default floor model
+        data = {**data, "seafloor": {"model": SeaFloorSpec.model_fields["model"].default, **sf}}
     try:
-        sc = Scenario.model_validate(data)
+        sc = scenario_model().model_validate(data)
     except ValidationError as exc:
         sc = None
         for err in exc.errors(include_url=False):
-            bad.add(tuple(str(p) for p in err["loc"]))
             loc = list(err["loc"])
+            if loc and loc[0] in _UNIONS and len(loc) > 1 and _tagged(_UNIONS[loc[0]]):
+                del loc[1]  # the member of the discriminated union: not a key of the file
             msg = err["msg"]
             if err["type"] == "extra_forbidden":
                 msg = "unknown key"
@@ -288,6 +275,13 @@ def scenario_from_dict(data, source: str) -> Scenario:
                 msg = "required key is missing"
             elif err["type"] == "value_error":
                 msg = msg.removeprefix("Value error, ")
+            elif err["type"] == "union_tag_invalid":
+                loc.append("model")
+                msg = f"Input should be {_tags(_UNIONS[loc[0]])}"
+            elif err["type"] == "union_tag_not_found":
+                loc.append("model")
+                msg = "required key is missing"
+            bad.add(tuple(str(p) for p in loc))
             problems.append(f"{source}: {_fmt_loc(loc)}: {msg}")
     problems.extend(f"{source}: {p}" for p in combination_problems(data, frozenset(bad)))
     if problems:
@@ -302,24 +296,7 @@ def parse_yaml(text: str, source: str):
     try:
         return yamlsafe.load(text)
     except yaml.YAMLError as exc:
-        raise ScenarioError([f"{source}: invalid YAML: {yaml_error_text(exc, text)}"]) from None
-
-
-def yaml_error_text(exc, text: str) -> str:
-    """``line L, column C: problem`` for any PyYAML error (a reader error has only a position)."""
-    mark = getattr(exc, "problem_mark", None)
-    if mark is not None:
-        where = f"line {mark.line + 1}, column {mark.column + 1}: "
-    elif isinstance(exc, yaml.reader.ReaderError):
-        pos = exc.position
-        where = f"line {text.count(chr(10), 0, pos) + 1}, column {pos - (text.rfind(chr(10), 0, pos) + 1) + 1}: "
-    else:
-        where = ""
-    if isinstance(exc, yaml.reader.ReaderError):
-        problem = f"unacceptable character #x{exc.character if isinstance(exc.character, int) else ord(exc.character):04x}: {exc.reason}"
-    else:
-        problem = getattr(exc, "problem", None) or str(exc)
-    return f"{where}{problem}"
+        raise ScenarioError([f"{source}: invalid YAML: {yamlsafe.error_text(exc, text)}"]) from None
 
 
 def read_text(path: Path) -> str:

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .vehicle import IK, IQ, ITH, IU, IW, NX
+from .vehicle.state import IK, IQ, ITH, IU, IW, NX
 
 SENSOR_STATE = {"altitude": IK, "pitch": ITH, "pitch_rate": IQ, "surge": IU, "heave": IW}
 SENSOR_UNITS = {"altitude": "m", "pitch": "rad", "pitch_rate": "rad/s", "surge": "m/s", "heave": "m/s"}
 
 
 class Sensors:
+    """The sensors of a scenario (eq. 18): ``y = H x + eta`` with independent Gaussian noise."""
     def __init__(self, spec, rng: np.random.Generator):
         self.names: list[str] = []
         stds = []

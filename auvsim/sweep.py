@@ -254,7 +254,7 @@ def describe(spec: SweepSpec, case: Case) -> str:
 
 def validate_cases(spec: SweepSpec, cases: list[Case]) -> None:
     """Validate every case before any runs; all problems at once (deduplicated)."""
-    from .loop import build
+    from .system import build
 
     problems: list[str] = []
     seen = set()
@@ -339,7 +339,7 @@ class LocalExecutor:
         # forkserver: workers fork from a clean single-threaded server that has imported
         # the simulator once (fast start, no fork of the parent's threads)
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["auvsim.runner", "auvsim.kernels"])
+        ctx.set_forkserver_preload(["auvsim.runner", "auvsim.plant", "auvsim.mpc.linear", "auvsim.estimation.ekf"])
         while pending or suspects:
             pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_worker_init)
             inflight: dict = {}

@@ -18,6 +18,7 @@ MAX_EXPANDED_NODES = 100_000
 
 
 class YAMLLimitError(yaml.YAMLError):
+    """A YAML document past one of the loader's bounds."""
     def __init__(self, problem: str, mark=None):
         super().__init__(problem)
         self.problem = problem
@@ -25,6 +26,7 @@ class YAMLLimitError(yaml.YAMLError):
 
 
 class BoundedSafeLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with bounds on depth, aliases and expanded size."""
     def __init__(self, stream):
         super().__init__(stream)
         self._aliases = 0
@@ -43,6 +45,7 @@ class BoundedSafeLoader(yaml.SafeLoader):
                                                     node.start_mark) from None
 
     def compose_node(self, parent, index):
+        """PyYAML's node composition, counting nodes and depth against the bounds."""
         if self.check_event(yaml.AliasEvent):
             self._aliases += 1
             if self._aliases > MAX_ALIASES:
@@ -60,6 +63,7 @@ class BoundedSafeLoader(yaml.SafeLoader):
             self._depth -= 1
 
     def compose_document(self):
+        """PyYAML's document composition, with alias expansion checked against the bound."""
         node = super().compose_document()
         if node is not None and _expanded_size(node) > MAX_EXPANDED_NODES:
             raise YAMLLimitError(f"more than {MAX_EXPANDED_NODES} values once its aliases are expanded", node.start_mark)
@@ -120,3 +124,20 @@ def load(text: str):
         raise YAMLLimitError("nested too deeply") from None
     finally:
         loader.dispose()
+
+
+def error_text(exc, text: str) -> str:
+    """``line L, column C: problem`` for any PyYAML error (a reader error has only a position)."""
+    mark = getattr(exc, "problem_mark", None)
+    if mark is not None:
+        where = f"line {mark.line + 1}, column {mark.column + 1}: "
+    elif isinstance(exc, yaml.reader.ReaderError):
+        pos = exc.position
+        where = f"line {text.count(chr(10), 0, pos) + 1}, column {pos - (text.rfind(chr(10), 0, pos) + 1) + 1}: "
+    else:
+        where = ""
+    if isinstance(exc, yaml.reader.ReaderError):
+        problem = f"unacceptable character #x{exc.character if isinstance(exc.character, int) else ord(exc.character):04x}: {exc.reason}"
+    else:
+        problem = getattr(exc, "problem", None) or str(exc)
+    return f"{where}{problem}"

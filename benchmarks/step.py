@@ -22,7 +22,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_lines  # noqa: E402
 
-from auvsim.loop import PHASES, build, simulate  # noqa: E402
+from auvsim.loop import PHASES, simulate  # noqa: E402
+from auvsim.system import build  # noqa: E402
 from auvsim.scenario import scenario_from_dict  # noqa: E402
 
 

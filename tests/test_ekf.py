@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from auvsim.ekf import EKF
+from auvsim.estimation.ekf import EKF
 from auvsim.vehicle import IK, ITH, NX, Dynamics, load_vehicle, trim_propeller, trim_state
 
 
@@ -77,16 +77,16 @@ def test_ekf_equals_linear_kalman_filter(n, ny, seed):
         ekf.predict(u)
         kf.predict(u)
         np.testing.assert_allclose(ekf.x, kf.x, rtol=0, atol=1e-9, err_msg=f"predict x, step {k}")
-        np.testing.assert_allclose(ekf.P, kf.P, rtol=0, atol=1e-9, err_msg=f"predict P, step {k}")
+        np.testing.assert_allclose(ekf.cov, kf.P, rtol=0, atol=1e-9, err_msg=f"predict P, step {k}")
         xpred = kf.x.copy()
         ekf.update(y)
         kf.update(y)
         np.testing.assert_allclose(ekf.x, kf.x, rtol=0, atol=1e-9, err_msg=f"update x, step {k}")
-        np.testing.assert_allclose(ekf.P, kf.P, rtol=0, atol=1e-9, err_msg=f"update P, step {k}")
+        np.testing.assert_allclose(ekf.cov, kf.P, rtol=0, atol=1e-9, err_msg=f"update P, step {k}")
         np.testing.assert_allclose(ekf.innovation, y - H @ xpred, rtol=0, atol=1e-9)
-        assert np.array_equal(ekf.P, ekf.P.T)
+        assert np.array_equal(ekf.cov, ekf.cov.T)
     # the filter does something: the covariance left its initial value, and the inputs are not mutated
-    assert np.max(np.abs(ekf.P - P0)) > 1e-2
+    assert np.max(np.abs(ekf.cov - P0)) > 1e-2
     np.testing.assert_array_equal(x0, x0_in)
     np.testing.assert_array_equal(P0, P0_in)
 
@@ -143,8 +143,8 @@ def vehicle_run():
         ekf.update(y)
         e = xt - ekf.x
         err[k] = e
-        nees[k] = e @ np.linalg.solve(ekf.P, e)
-        sd[k] = np.sqrt(np.diagonal(ekf.P))
+        nees[k] = e @ np.linalg.solve(ekf.cov, e)
+        sd[k] = np.sqrt(np.diagonal(ekf.cov))
     return err, nees, sd
 
 

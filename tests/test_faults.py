@@ -24,8 +24,11 @@ import numpy as np
 import pytest
 import yaml
 
-from auvsim.loop import FLAG_GATED, FLAG_NOT_FINITE, FLAG_REPAIRED, check_state
-from auvsim.mpc.solver import SOLVED, STATUS_EXCEPTION, STATUS_NOT_RUN
+from auvsim.estimation import FLAG_GATED, FLAG_NOT_FINITE, FLAG_REPAIRED
+from auvsim.loop import check_state
+from auvsim.mpc.base import Status
+
+SOLVED, STATUS_EXCEPTION, STATUS_NOT_RUN = Status.SOLVED, Status.EXCEPTION, Status.NOT_RUN
 from auvsim.vehicle import IK, ITH, IU
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -137,7 +140,7 @@ class _RaisingSolver:
 
 @pytest.mark.parametrize("stem", ["fig2", "fig4"], ids=["lti", "ltv"])
 def test_qp_failures_fall_back_to_the_shifted_tail(run_dict, monkeypatch, stem):
-    import auvsim.mpc.controller as controller
+    import auvsim.mpc.linear as controller
     import auvsim.mpc.solver as solver
 
     data = paper_dict(stem, duration_s=14)
@@ -277,7 +280,7 @@ def test_without_the_gate_the_outlier_is_accepted(run_dict, monkeypatch):
 def _break_covariance(monkeypatch, at: dict, skip_check: set = frozenset()):
     """After predict call ``j`` (the time update of step ``j + 1``), apply ``at[j](P)``;
     for the steps in ``skip_check`` the covariance check before the update is skipped."""
-    import auvsim.ekf as ekf
+    import auvsim.estimation.ekf as ekf
 
     real_predict, real_check = ekf.EKF.predict, ekf.EKF.check
     calls = {"predict": 0, "check": 0}
@@ -287,7 +290,7 @@ def _break_covariance(monkeypatch, at: dict, skip_check: set = frozenset()):
         f = at.get(calls["predict"])
         calls["predict"] += 1
         if f is not None:
-            f(self.P)
+            f(self.cov)
 
     def check(self):
         j = calls["check"]

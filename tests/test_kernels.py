@@ -12,14 +12,18 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from auvsim import kernels as K
-from auvsim.loop import build, simulate
-from auvsim.plant import floor_kernel_args
+from auvsim.estimation import algebra, ekf
+from auvsim.jit import COMPILED
+from auvsim.loop import simulate
+from auvsim.mpc import condensed
+from auvsim.plant import plant_step
 from auvsim.scenario import scenario_from_dict
 from auvsim.seafloor import SinusoidFloor, TableFloor
-from auvsim.vehicle import Dynamics, load_vehicle, trim_propeller
+from auvsim.seafloor.base import profile_height, profile_slopes
+from auvsim.system import build
+from auvsim.vehicle import Dynamics, equations, load_vehicle, trim_propeller
 
-pytestmark = pytest.mark.skipif(not K.COMPILED, reason="numba not installed: only the pure-Python path exists")
+pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed: only the pure-Python path exists")
 
 RTOL = 1e-12
 
@@ -67,47 +71,61 @@ def test_dynamics_kernels_match_python(P):
     xs, bs = _states(20)
     for x, b in zip(xs, bs):
         jr = np.zeros((3, 4))
-        _same(*_both(K.f_cont, P, x, b, 0.3, np.zeros(6), jr))
-        _same(*_both(K.jac_cont, P, x, b, np.zeros((6, 6)), np.zeros(6), jr))
-        _same(*_both(K.euler_step_jac, P, x, b, 0.2, np.zeros(6), np.zeros((6, 6)), np.zeros(6), jr))
+        _same(*_both(equations.f_cont, P, x, b, 0.3, np.zeros(6), jr))
+        _same(*_both(equations.jac_cont, P, x, b, np.zeros((6, 6)), np.zeros(6), jr))
+        _same(*_both(equations.euler_step_jac, P, x, b, 0.2, np.zeros(6), np.zeros((6, 6)), np.zeros(6), jr))
 
 
-def test_fused_euler_step_jac_equals_separate_kernels(P):
+def test_euler_step_is_the_continuous_model_stepped(P):
+    """x+ = x + h f(x) and its Jacobians I + h A, h B, against the continuous kernels."""
     xs, bs = _states(10, seed=3)
     jr = np.zeros((3, 4))
     for x, b in zip(xs, bs):
         out, A, B = np.zeros(6), np.zeros((6, 6)), np.zeros(6)
-        K.euler_step_jac(P, x, b, 0.2, out, A, B, jr)
-        out2, A2, B2 = np.zeros(6), np.zeros((6, 6)), np.zeros(6)
-        K.euler_step(P, x, b, 0.2, out2, jr)
-        K.euler_jac(P, x, b, 0.2, A2, B2, jr)
-        np.testing.assert_allclose(out, out2, rtol=1e-14, atol=1e-15)
-        np.testing.assert_allclose(A, A2, rtol=1e-14, atol=1e-15)
-        np.testing.assert_allclose(B, B2, rtol=1e-14, atol=1e-15)
+        equations.euler_step_jac(P, x, b, 0.2, out, A, B, jr)
+        f = equations.f_cont(P, x, b, 0.0, np.zeros(6), jr)
+        Ac, Bc = equations.jac_cont(P, x, b, np.zeros((6, 6)), np.zeros(6), jr)
+        np.testing.assert_allclose(out, x + 0.2 * f, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(A, np.eye(6) + 0.2 * Ac, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(B, 0.2 * Bc, rtol=1e-14, atol=1e-15)
 
 
 @pytest.mark.parametrize("floor", ["noise", "sinusoid", "table"])
 def test_plant_step_matches_python(P, floor):
     if floor == "noise":
-        kind, fp = 0, np.zeros(1)
+        profiled, fp = False, np.zeros(2)
     elif floor == "sinusoid":
-        kind, fp = floor_kernel_args(SinusoidFloor(5.0, 200.0))
+        profiled, fp = True, SinusoidFloor(5.0, 200.0).profile()
     else:
         d = np.linspace(0, 400, 9)
-        kind, fp = floor_kernel_args(TableFloor(d, 3.0 * np.sin(d / 60.0)))
+        profiled, fp = True, TableFloor(d, 3.0 * np.sin(d / 60.0)).profile()
     z = np.array([1.5, 0.1, -0.05, 0.2, 10.0, 2e-4, 37.0, 60.0, 0.01])
-    _same(*_both(K.plant_step, P, z, 0.3, 0.7, 0.2, 10, kind, fp, np.zeros((7, 9)), np.zeros((3, 4))))
+    _same(*_both(plant_step, P, z, 0.3, 0.7, 0.2, 10, profiled, fp, np.zeros((7, 9)), np.zeros((3, 4))))
 
 
-def test_spline_derivatives_match_scipy():
+def test_profile_evaluation_matches_scipy_and_the_sinusoid():
+    """The compiled profile (H, H', H'') against scipy's spline (linear beyond the ends) and
+    against the closed-form sinusoid."""
+    from scipy.interpolate import CubicSpline
+
     d = np.linspace(0, 400, 9)
-    tf = TableFloor(d, 3.0 * np.sin(d / 60.0))
-    _, fp = floor_kernel_args(tf)
+    h = 3.0 * np.sin(d / 60.0)
+    fp = TableFloor(d, h).profile()
+    cs = CubicSpline(d, h, bc_type="natural")
     for X in (-10.0, 0.0, 13.7, 199.9, 250.0, 400.0, 450.0):
-        _, h1, h2 = tf._eval(X)
-        g1, g2 = K.spline_d12(fp, X)
-        assert g1 == pytest.approx(h1, rel=1e-12, abs=1e-14)
-        assert g2 == pytest.approx(h2, rel=1e-12, abs=1e-14)
+        e = min(max(X, 0.0), 400.0)
+        want = (float(cs(e) + cs(e, 1) * (X - e)), float(cs(e, 1)), float(cs(e, 2)) if e == X else 0.0)
+        g1, g2 = profile_slopes(fp, X)
+        assert profile_height(fp, X) == pytest.approx(want[0], rel=1e-12, abs=1e-12)
+        assert g1 == pytest.approx(want[1], rel=1e-12, abs=1e-14)
+        assert g2 == pytest.approx(want[2], rel=1e-12, abs=1e-14)
+    sf = SinusoidFloor(5.0, 200.0)
+    k = 2 * np.pi / 200.0
+    for X in (-10.0, 0.0, 37.0, 512.0):
+        assert profile_height(sf.profile(), X) == pytest.approx(5.0 * np.sin(k * X), abs=1e-12)
+        g1, g2 = profile_slopes(sf.profile(), X)
+        assert g1 == pytest.approx(5.0 * k * np.cos(k * X), abs=1e-14)
+        assert g2 == pytest.approx(-5.0 * k * k * np.sin(k * X), abs=1e-14)
 
 
 def test_mpc_kernels_match_python_and_dense_recursion(P):
@@ -116,18 +134,22 @@ def test_mpc_kernels_match_python_and_dense_recursion(P):
     plan = rng.uniform(-0.5, 0.5, N)
     x0 = np.array([1.5, 0.05, -0.1, -0.3, 20.0, 1e-4])
     bnom = np.zeros(N)
-    K.shift_tail(plan, bnom)
+    condensed.shift_tail(plan, bnom)
     np.testing.assert_array_equal(bnom, np.append(plan[1:], 0.0))
     args = (P, x0, bnom, 0.2, np.zeros((N + 1, 6)), np.zeros((N, 6, 6)), np.zeros((N, 6)), np.zeros((3, 4)))
-    o1, o2 = _both(K.linearise_ltv, *args)
+    o1, o2 = _both(condensed.linearise_ltv, *args)
     _same(o1, o2)
     _, (_, _, _, _, xnom, A, B, _) = o1
     G = np.zeros((N, 6, N))
     HGG = np.zeros((N, N))
     H = np.zeros((N, N), order="F")
     c, xl, xu = np.zeros(N), np.zeros(N), np.zeros(N)
-    _same(*_both(K.build_qp, A, B, G, HGG, xnom, bnom, True, 10.0, 150.0, 0.5, H, c, xl, xu, True))
-    K.build_qp(A, B, G, HGG, xnom, bnom, True, 10.0, 150.0, 0.5, H, c, xl, xu, True)
+    qidx, qw = np.array([4, 3]), np.array([1.0, 10.0])
+    _same(*_both(condensed.build_qp, A, B, G, HGG, xnom, bnom, True, True, qidx, qw, 150.0, 0.5, H, c, xl, xu, True))
+    condensed.build_qp(A, B, G, HGG, xnom, bnom, True, True, qidx, qw, 150.0, 0.5, H, c, xl, xu, True)
+    G2 = np.zeros_like(G)  # the dense recursion, for any Jacobian structure
+    condensed.build_gamma_dense(A, B, G2)
+    np.testing.assert_allclose(G2, G, rtol=1e-13, atol=1e-15)
     # the sparse recursion equals the dense one
     Gd = np.zeros((N, 6, N))
     Gd[0, :, 0] = B[0]
@@ -151,17 +173,17 @@ def test_ekf_kernels_match_python(P):
     Pm = M @ M.T + np.eye(6)
     Qn = np.diag(rng.uniform(1e-6, 1e-3, 6))
     x = np.array([1.4, 0.1, 0.0, 0.2, 3.0, 1e-4])
-    _same(*_both(K.ekf_predict_vehicle, P, x, 0.2, 0.2, Pm, Qn, np.zeros((6, 6)), np.zeros(6), np.zeros(6),
+    _same(*_both(ekf.predict_vehicle, P, x, 0.2, 0.2, Pm, Qn, np.zeros((6, 6)), np.zeros(6), np.zeros(6),
                  np.zeros((6, 6)), np.zeros((3, 4))))
     H = rng.normal(size=(2, 6))
     R = np.array([[0.01, 0.002], [0.002, 0.02]])
-    o1, o2 = _both(K.kf_update, x, Pm, H, R, np.array([0.3, -0.1]), np.zeros(2), np.zeros((6, 2)), np.zeros((2, 2)),
+    o1, o2 = _both(algebra.kf_update, x, Pm, H, R, np.array([0.3, -0.1]), np.zeros(2), np.zeros((6, 2)), np.zeros((2, 2)),
                    np.zeros((6, 2)), np.zeros((6, 6)), np.zeros((6, 6)), 0.0)
     _same(o1, o2)
     assert o1[0] == 0
     # a non-SPD innovation covariance is refused, the estimate untouched
     xb = x.copy()
-    ok = K.kf_update(xb, -np.eye(6), H, np.zeros((2, 2)), np.array([0.3, -0.1]), np.zeros(2), np.zeros((6, 2)),
+    ok = algebra.kf_update(xb, -np.eye(6), H, np.zeros((2, 2)), np.array([0.3, -0.1]), np.zeros(2), np.zeros((6, 2)),
                      np.zeros((2, 2)), np.zeros((6, 2)), np.zeros((6, 6)), np.zeros((6, 6)), 0.0)
     assert ok == 3
     np.testing.assert_array_equal(xb, x)

@@ -12,9 +12,11 @@ import math
 import numpy as np
 import pytest
 
-from auvsim.loop import build
-from auvsim.mpc import solver as solver_mod
-from auvsim.mpc.solver import SOLVED, DenseQP
+from auvsim.mpc.base import STATUS_NAMES, Status
+from auvsim.mpc.solver import DenseQP
+from auvsim.system import build
+
+SOLVED = Status.SOLVED
 from auvsim.plant import NZ
 from auvsim.scenario import scenario_from_dict
 from auvsim.vehicle import IK, ITH, NX, Dynamics, load_vehicle, trim_propeller, trim_state
@@ -68,7 +70,7 @@ def riccati_first_gain(A, B, Q, Pc, N):
 
 def predicted_states(mpc):
     """x_{1..N} = xnom_{1..N} + Gamma z of the last solved QP."""
-    z = mpc.qp.z[: mpc.N]
+    z = mpc.qp.solution[: mpc.N]
     return mpc.xnom[1:] + np.einsum("isj,j->is", mpc.Gam, z)
 
 
@@ -82,13 +84,13 @@ def _near_trim_states(n, seed, scale=1.0):
 @pytest.mark.parametrize("N", [5, 30])
 def test_lti_unconstrained_equals_lqr(N, euler_lin):
     sysm = build(scenario("lti", N=N, beta_max=math.pi / 2))
-    mpc = sysm.mpc
+    mpc = sysm.controller
     A, B = euler_lin
     A2, B2 = sysm.dyn_model.euler_jacobians(sysm.x_trim, 0.0, DT)
     np.testing.assert_allclose(A2, A, atol=1e-15)
     np.testing.assert_allclose(B2, B, atol=1e-15)
     Rc, Pc = 10.0, 150.0  # schema defaults
-    assert mpc.Rc == Rc
+    assert mpc.cost.Rc == Rc
     Q = np.diag([0, 0, 0, Rc, 1, 0.0])
     K0 = riccati_first_gain(A, B, Q, Pc, N)
     moved = []
@@ -108,7 +110,7 @@ def test_lti_unconstrained_equals_lqr(N, euler_lin):
 def test_state_dependent_weight_equals_lqr(N, euler_lin):
     a, b = 0.3, 7.0
     sysm = build(scenario("lti", N=N, mode="state_dependent", beta_max=math.pi / 2, weights={"a": a, "b": b}))
-    mpc = sysm.mpc
+    mpc = sysm.controller
     A, B = euler_lin
     Q = np.diag([0, 0, 0, 10.0, 1, 0.0])
     weights = []
@@ -128,7 +130,7 @@ def test_state_dependent_weight_equals_lqr(N, euler_lin):
 @pytest.mark.parametrize("model", ["lti", "ltv"])
 def test_input_bounds_hold_from_far_off(model):
     sysm = build(scenario(model, N=30, beta_max=0.5))
-    mpc, plant = sysm.mpc, sysm.plant
+    mpc, plant = sysm.controller, sysm.plant
     z = np.zeros(NZ)
     z[:NX] = sysm.x_trim
     z[IK] = 50.0
@@ -152,8 +154,8 @@ def test_ltv_zero_tail_equals_lti_altitude_offset(kappa):
     the trim linearisation: the first moves must agree to solver accuracy."""
     x = trim_state(U0)
     x[IK] = kappa
-    lti = build(scenario("lti")).mpc
-    ltv = build(scenario("ltv")).mpc
+    lti = build(scenario("lti")).controller
+    ltv = build(scenario("ltv")).controller
     assert np.all(ltv.plan == 0.0)
     bl = lti.step(x).beta
     bv = ltv.step(x).beta
@@ -168,15 +170,15 @@ def test_ltv_zero_tail_close_to_lti_near_origin():
     for _ in range(3):
         dx = rng.normal(size=NX) * np.array([1, 1, 1, 1, 20, 0.01]) * 1e-3
         x = trim_state(U0) + dx
-        bl = build(scenario("lti")).mpc.step(x).beta
-        bv = build(scenario("ltv")).mpc.step(x).beta
+        bl = build(scenario("lti")).controller.step(x).beta
+        bv = build(scenario("ltv")).controller.step(x).beta
         assert abs(bl) > 1e-5
         assert abs(bv - bl) < 5e-3 * abs(bl)
 
 
 def test_ltv_linearisation_along_shifted_tail():
     sysm = build(scenario("ltv", N=20, beta_max=0.5))
-    mpc, d = sysm.mpc, sysm.dyn_model
+    mpc, d = sysm.controller, sysm.dyn_model
     x0 = sysm.x_trim.copy()
     x0[IK] = 8.0
     x0[ITH] = 0.1
@@ -201,13 +203,13 @@ def test_ltv_linearisation_along_shifted_tail():
     # the linearisation really varies along the tail
     assert np.max(np.abs(mpc.A[0] - mpc.A[-1])) > 1e-4
     # and the applied plan is tail + QP deviation
-    np.testing.assert_allclose(mpc.plan, np.clip(tail + mpc.qp.z[: mpc.N], -0.5, 0.5), atol=1e-15)
+    np.testing.assert_allclose(mpc.plan, np.clip(tail + mpc.qp.solution[: mpc.N], -0.5, 0.5), atol=1e-15)
 
 
 def test_ltv_predicted_states_match_linearised_rollout():
     """The condensed prediction xnom + Gamma z equals rolling the LTV model forward with the plan."""
     sysm = build(scenario("ltv", N=15, beta_max=0.5))
-    mpc = sysm.mpc
+    mpc = sysm.controller
     x0 = sysm.x_trim.copy()
     x0[IK] = 4.0
     mpc.step(x0)
@@ -215,7 +217,7 @@ def test_ltv_predicted_states_match_linearised_rollout():
     x1 = sysm.dyn_model.euler_step(x0, plan[0], DT)
     mpc.step(x1)
     xp = predicted_states(mpc)
-    dz = mpc.qp.z[: mpc.N]
+    dz = mpc.qp.solution[: mpc.N]
     dx = np.zeros(NX)
     for i in range(mpc.N):
         dx = mpc.A[i] @ dx + mpc.B[i] * dz[i]
@@ -231,7 +233,7 @@ def test_ltv_plan_minimises_paper_cost(mode):
     dx_{i+1} = A_i dx_i + B_i (beta_i - beta*_i). J is quadratic, so central differences
     give its gradient exactly up to round-off; it must vanish at the plan."""
     sysm = build(scenario("ltv", N=20, mode=mode, beta_max=math.pi / 2))
-    mpc = sysm.mpc
+    mpc = sysm.controller
     x0 = sysm.x_trim.copy()
     x0[IK], x0[ITH], x0[1] = 3.0, 0.05, 0.02
     mpc.step(x0)
@@ -271,9 +273,9 @@ def test_ltv_plan_minimises_paper_cost(mode):
 @pytest.mark.parametrize("model", ["lti", "ltv"])
 def test_soft_pitch_bound_respected_or_slack(model):
     pmax = 0.3
-    free = build(scenario(model, N=30, beta_max=0.5)).mpc
+    free = build(scenario(model, N=30, beta_max=0.5)).controller
     sysm = build(scenario(model, N=30, beta_max=0.5, state_bounds={"pitch_max_rad": pmax}))
-    mpc, plant = sysm.mpc, sysm.plant
+    mpc, plant = sysm.controller, sysm.plant
     z = np.zeros(NZ)
     z[:NX] = sysm.x_trim
     z[IK] = 50.0
@@ -296,7 +298,7 @@ def test_soft_pitch_bound_respected_or_slack(model):
 @pytest.mark.parametrize("model", ["lti", "ltv"])
 def test_soft_pitch_bound_infeasible_start_uses_slack(model):
     pmax = 0.3
-    mpc = build(scenario(model, N=30, beta_max=0.5, state_bounds={"pitch_max_rad": pmax})).mpc
+    mpc = build(scenario(model, N=30, beta_max=0.5, state_bounds={"pitch_max_rad": pmax})).controller
     x = trim_state(U0)
     x[ITH] = 0.6  # theta_1 = theta_0 + h (q + x_f) = 0.6 whatever beta is
     info = mpc.step(x)
@@ -310,7 +312,7 @@ def test_soft_pitch_bound_infeasible_start_uses_slack(model):
 # -- fallback -------------------------------------------------------------------------------------
 def _good_step(model, beta_max=0.5):
     sysm = build(scenario(model, N=30, beta_max=beta_max))
-    mpc = sysm.mpc
+    mpc = sysm.controller
     x = sysm.x_trim.copy()
     x[IK] = 5.0
     info = mpc.step(x)
@@ -326,7 +328,7 @@ def test_fallback_on_max_iter(model):
     mpc.qp._solver.settings.max_iter = 1
     info = mpc.step(x)  # must not raise
     assert info.status != SOLVED
-    assert solver_mod.STATUS_NAMES.get(info.status, "").startswith("max_iter")
+    assert STATUS_NAMES.get(info.status, "").startswith("max_iter")
     expected = np.clip(np.append(prev[1:], 0.0), -0.5, 0.5)
     np.testing.assert_array_equal(mpc.plan, expected)
     assert info.beta == expected[0]

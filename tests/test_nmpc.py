@@ -6,14 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvsim import kernels as K
-from auvsim.loop import build
+from auvsim.system import build
+from auvsim.vehicle.equations import f_cont
 from auvsim.scenario import scenario_from_dict
 from auvsim.vehicle import IK, NX
 
 ca = pytest.importorskip("casadi")
 
-from auvsim.mpc.nmpc import NMPC, casadi_rhs  # noqa: E402
+from auvsim.mpc.nmpc import NMPC  # noqa: E402
+from auvsim.vehicle.symbolic import casadi_f  # noqa: E402
 
 
 def scen(model="nmpc", N=15, **ctrl):
@@ -28,13 +29,13 @@ def test_symbolic_model_equals_the_compiled_kernel():
     P = system.dyn_model.P
     x = ca.SX.sym("x", NX)
     b = ca.SX.sym("b")
-    f = ca.Function("f", [x, b], [casadi_rhs(ca, P, x, b)])
+    f = ca.Function("f", [x, b], [casadi_f(ca, P, x, b)])
     rng = np.random.default_rng(1)
     for _ in range(30):
         xv = np.array([rng.uniform(0.5, 3), rng.uniform(-1, 1), rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5),
                        rng.uniform(-50, 50), rng.uniform(-1e-3, 1e-3)])
         bv = rng.uniform(-0.5, 0.5)
-        ref = K.f_cont(P, xv, bv, 0.0, np.zeros(6), np.zeros((3, 4)))
+        ref = f_cont(P, xv, bv, 0.0, np.zeros(6), np.zeros((3, 4)))
         np.testing.assert_allclose(np.asarray(f(xv, bv)).ravel(), ref, rtol=1e-12, atol=1e-13)
 
 
@@ -42,15 +43,15 @@ def test_near_the_origin_nmpc_equals_the_linear_mpc():
     """For a small offset the nonlinear optimum and the LTI (linearised) optimum agree to first order."""
     x = build(scen()).x_trim.copy()
     x[IK] = 0.3
-    b_n = build(scen("nmpc")).mpc.step(x.copy())
-    b_l = build(scen("lti")).mpc.step(x.copy())
+    b_n = build(scen("nmpc")).controller.step(x.copy())
+    b_l = build(scen("lti")).controller.step(x.copy())
     assert b_n.status == 1 and b_l.status == 1
     assert b_n.beta == pytest.approx(b_l.beta, rel=2e-2, abs=1e-5)
 
 
 def test_bounds_warm_start_and_plan():
     system = build(scen(N=20))
-    m = system.mpc
+    m = system.controller
     assert isinstance(m, NMPC)
     x = system.x_trim.copy()
     x[IK] = 40.0
@@ -65,7 +66,7 @@ def test_bounds_warm_start_and_plan():
 
 def test_status_recorded_and_fallback_on_iteration_limit():
     system = build(scen(N=15, nmpc={"max_iter": 1}))
-    m = system.mpc
+    m = system.controller
     x = system.x_trim.copy()
     x[IK] = 40.0
     m.plan[:] = np.linspace(0.4, -0.4, 15)
@@ -77,7 +78,7 @@ def test_status_recorded_and_fallback_on_iteration_limit():
 
 def test_rate_bound_and_pitch_bound_hold_in_the_nmpc_plan():
     system = build(scen(N=20, beta_rate_max_radps=0.5, state_bounds={"pitch_max_rad": 0.4}))
-    m = system.mpc
+    m = system.controller
     x = system.x_trim.copy()
     x[IK] = 40.0
     info = m.step(x)

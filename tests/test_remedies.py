@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvsim.loop import build, simulate
+from auvsim.loop import simulate
+from auvsim.system import build
 from auvsim.scenario import ScenarioError, scenario_from_dict
 from auvsim.vehicle import IK
 
@@ -37,7 +38,7 @@ def test_rate_bound_holds_for_every_applied_input_and_plan():
     d = np.diff(np.concatenate([[0.0], tr.beta_rad]))  # the first move is against 0 (the initial input)
     assert np.all(np.abs(d) <= 0.5 * DT + 1e-6)
     assert np.max(np.abs(d)) > 0.5 * DT * 0.99  # the bound is active, so the test means something
-    plan_steps = np.diff(np.concatenate([[tr.beta_rad[-1]], system.mpc.plan]))
+    plan_steps = np.diff(np.concatenate([[tr.beta_rad[-1]], system.controller.plan]))
     assert np.all(np.abs(plan_steps) <= 0.5 * DT + 1e-6)
 
 
@@ -46,7 +47,7 @@ def test_rate_weight_pulls_the_first_move_to_the_last_input():
     firsts = {}
     for wd in (0.0, 1e3, 1e7):
         system = build(scen(dbeta=wd))
-        m = system.mpc
+        m = system.controller
         x = far_state(system)
         m.u_prev = -0.3
         firsts[wd] = m.step(x).beta
@@ -57,8 +58,8 @@ def test_rate_weight_pulls_the_first_move_to_the_last_input():
 def test_rate_weight_in_the_cost_is_the_sum_of_squared_steps():
     """With only the rate weight (no state cost reachable: N = 1 and Rc = 0 do not remove the
     altitude term, so compare two QPs that differ by the rate weight alone)."""
-    base = build(scen(dbeta=0.0)).mpc
-    rated = build(scen(dbeta=50.0)).mpc
+    base = build(scen(dbeta=0.0)).controller
+    rated = build(scen(dbeta=50.0)).controller
     x = far_state(build(scen()))
     for m in (base, rated):
         m.u_prev = 0.1
@@ -75,7 +76,7 @@ def test_rate_weight_in_the_cost_is_the_sum_of_squared_steps():
 
 def test_trust_region_bounds_the_deviation_from_the_linearisation_point():
     system = build(scen(ltv={"trust_region_rad": 0.05}))
-    m = system.mpc
+    m = system.controller
     x = far_state(system)
     m.plan[:] = np.linspace(0.3, -0.3, m.N)
     m.step(x)
@@ -86,7 +87,7 @@ def test_trust_region_bounds_the_deviation_from_the_linearisation_point():
 
 def test_free_response_linearises_about_zero_input():
     system = build(scen(ltv={"linearise_about": "free_response"}))
-    m = system.mpc
+    m = system.controller
     x = far_state(system)
     m.plan[:] = 0.4
     m.step(x)
@@ -102,7 +103,7 @@ def test_sqp_iterations_converge_to_a_fixed_point_of_the_linearisation():
     """With many re-linearisations the plan is (nearly) a fixed point: linearising about it and
     solving again returns it, which is the first-order optimality of the nonlinear problem."""
     system = build(scen(sqp_iterations=40))
-    m = system.mpc
+    m = system.controller
     x = system.x_trim.copy()
     x[IK] = 3.0
     info = m.step(x)
@@ -116,8 +117,8 @@ def test_sqp_iterations_converge_to_a_fixed_point_of_the_linearisation():
 
 
 def test_sqp_iterations_count_every_solve():
-    one = build(scen(sqp_iterations=1)).mpc
-    three = build(scen(sqp_iterations=3)).mpc
+    one = build(scen(sqp_iterations=1)).controller
+    three = build(scen(sqp_iterations=3)).controller
     x = far_state(build(scen()))
     i1 = one.step(x.copy()).iterations
     i3 = three.step(x.copy()).iterations

@@ -12,7 +12,9 @@ import yaml
 
 import auvsim
 from auvsim.metrics import MetricSpec, settling_time, summarise
-from auvsim.mpc.solver import SOLVED, STATUS_NOT_RUN
+from auvsim.mpc.base import Status
+
+SOLVED, STATUS_NOT_RUN = Status.SOLVED, Status.NOT_RUN
 from auvsim.results import ResultsError, open_results
 
 VERDICTS = {"converged", "not converged", "diverged", "collision", "stalled"}

@@ -1,5 +1,80 @@
-"""Model predictive control with a linear internal model (eqs. 23-30, algorithm 4.1)."""
+"""Model predictive control (eqs. 23-30, algorithm 4.1) and the registry of controllers.
 
-from .controller import MPC, StepInfo
+A controller is one module with a class that satisfies
+:class:`~auvsim.mpc.base.Controller`, a pydantic spec for its ``controller:``
+block (a subclass of :class:`~auvsim.mpc.spec.ControllerSpecBase` with
+``model: Literal["name"]``) and a factory ``(spec, ctx) -> Controller``
+(``ctx`` a :class:`~auvsim.mpc.base.ControllerContext`); one :func:`register`
+line makes it known to the scenario schema and to the builder. Importing this
+package loads the specs only; the controllers (PIQP, numba, CasADi) load when built.
+"""
 
-__all__ = ["MPC", "StepInfo"]
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from .base import STATUS_NAMES, Controller, ControllerContext, Status, StepInfo, fallback
+from .cost import Cost
+from .spec import ControllerSpec, ControllerSpecBase
+
+
+@dataclass(frozen=True)
+class ControllerModel:
+    """A registered controller: its scenario spec, its factory, and what it needs installed."""
+
+    name: str
+    spec: type
+    factory: Callable
+    available: Callable[[], str | None] = lambda: None  # None, or why it cannot run here
+
+
+CONTROLLERS: dict[str, ControllerModel] = {}
+
+
+def register(name: str, spec: type, factory: Callable, available: Callable[[], str | None] | None = None) -> None:
+    """Make a controller known to the scenario schema and the builder (re-registering replaces)."""
+    from .. import registry
+
+    CONTROLLERS[name] = ControllerModel(name, spec, factory, available or (lambda: None))
+    registry.changed()
+
+
+def build_controller(spec, ctx: ControllerContext) -> Controller:
+    """The controller of a validated ``controller:`` spec (its ``available()`` checked by
+    :func:`auvsim.system.check` first)."""
+    return CONTROLLERS[spec.model].factory(spec, ctx)
+
+
+def _linear(spec, ctx):
+    from .linear import MPC
+
+    return MPC(spec, ctx)
+
+
+def _nmpc(spec, ctx):
+    from .nmpc import NMPC
+
+    return NMPC(spec, ctx)
+
+
+def _nmpc_available():
+    from .nmpc import have_casadi
+
+    return None if have_casadi() else "'nmpc' needs CasADi, which is not installed; pip install 'auvsim[nmpc]'"
+
+
+register("lti", ControllerSpec, _linear)
+register("ltv", ControllerSpec, _linear)
+register("nmpc", ControllerSpec, _nmpc, _nmpc_available)
+
+def __getattr__(name: str):
+    if name == "MPC":
+        from .linear import MPC
+
+        return MPC
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = ["CONTROLLERS", "ControllerModel", "register", "build_controller", "Controller", "ControllerContext",
+           "ControllerSpec", "ControllerSpecBase", "Cost", "MPC", "STATUS_NAMES", "Status", "StepInfo", "fallback"]

@@ -1,14 +1,15 @@
 """Nonlinear MPC baseline: eqs. (23)-(24) on the Euler model (21), solved by IPOPT via CasADi.
 
 The same cost, input bounds, rate bound and weight, softened state bounds and
-weight policy as the linear controllers (:mod:`auvsim.mpc.controller`); multiple
+weight policy as the linear controllers (:mod:`auvsim.mpc.linear`); multiple
 shooting (states and moves are variables, the model is an equality
 constraint), warm-started from the shifted previous solution, with a per-step
 iteration and wall-time limit. CasADi is an optional extra
 (``pip install 'auvsim[nmpc]'``).
 
-The model is the symbolic twin of :func:`auvsim.kernels.rhs` (the compiled
-numeric version); ``tests/test_nmpc.py`` checks that the two agree to 1e-12.
+The model is :func:`auvsim.vehicle.symbolic.casadi_f`: the vehicle's equations
+run on CasADi symbols from the same source as the compiled kernels; the cost is
+:class:`auvsim.mpc.cost.Cost`'s.
 """
 
 from __future__ import annotations
@@ -17,24 +18,25 @@ from time import perf_counter as _now
 
 import numpy as np
 
-from ..vehicle import IK, ITH, NX
-from .controller import StepInfo, fallback, input_weight
-from .solver import SOLVED
+from ..vehicle.state import IK, ITH, NX
+from ..vehicle.symbolic import casadi_f
+from .base import Status, StepInfo, fallback
+from .cost import Cost
 
-# IPOPT return status -> auvsim status code (PIQP's where they mean the same)
-STATUS_TIME_LIMIT = -4
+# IPOPT return status -> auvsim status
 _IPOPT_STATUS = {
-    "Solve_Succeeded": SOLVED,
-    "Solved_To_Acceptable_Level": SOLVED,
-    "Feasible_Point_Found": SOLVED,
-    "Maximum_Iterations_Exceeded": -1,
-    "Infeasible_Problem_Detected": -2,
-    "Maximum_WallTime_Exceeded": STATUS_TIME_LIMIT,
-    "Maximum_CpuTime_Exceeded": STATUS_TIME_LIMIT,
+    "Solve_Succeeded": Status.SOLVED,
+    "Solved_To_Acceptable_Level": Status.SOLVED,
+    "Feasible_Point_Found": Status.SOLVED,
+    "Maximum_Iterations_Exceeded": Status.MAX_ITER_REACHED,
+    "Infeasible_Problem_Detected": Status.PRIMAL_INFEASIBLE,
+    "Maximum_WallTime_Exceeded": Status.TIME_LIMIT_REACHED,
+    "Maximum_CpuTime_Exceeded": Status.TIME_LIMIT_REACHED,
 }
 
 
 def have_casadi() -> bool:
+    """True if CasADi can be imported."""
     try:
         import casadi  # noqa: F401
     except ImportError:
@@ -42,59 +44,21 @@ def have_casadi() -> bool:
     return True
 
 
-def casadi_rhs(ca, P, x, beta):
-    """Symbolic ``x_dot = f(x, beta, 0)`` (eq. 19) with the parameter vector ``P`` of
-    :func:`auvsim.kernels.pack_params`; the same formulas as :func:`auvsim.kernels.rhs`."""
-    P = [float(v) for v in P]
-    u, w, q, th, xf = x[0], x[1], x[2], x[3], x[5]
-    V2 = u * u + w * w
-    V = ca.sqrt(ca.fmax(V2, 1e-24))
-    eps = ca.if_else(V2 > 1e-12, ca.asin(ca.fmin(1.0, ca.fmax(-1.0, w / V))), 0.0)
-    a = eps + beta
-    cx = -(P[22] + P[20] * a * a)
-    cz = -(P[21] * a + 2.1 * a * (ca.fabs(a) if P[25] != 0.0 else a))
-    k = P[19] * V2
-    sb, cb = ca.sin(beta), ca.cos(beta)
-    lx, daw = P[23], P[24]
-    f1 = k * (cz * sb + cx * cb)
-    f2 = k * (cz * cb - cx * sb)
-    f3 = -f2 * (lx * cb + daw) - f1 * (lx * sb)
-    if P[28] == 0.0:
-        T = 0.0
-    else:
-        J = u / P[28]
-        T = P[26] * (P[29] + J * (P[30] + J * (P[31] + J * P[32])))
-    nk = P[27]
-    l0 = P[10] * u + P[11] * w + P[12] * q
-    l1 = P[13] * u + P[14] * w + P[15] * q
-    l2 = P[16] * u + P[17] * w + P[18] * q
-    r0 = -P[0] * q * w + u * l0 + f1 + T
-    r1 = P[0] * q * u + u * l1 + f2 - nk * w
-    r2 = u * l2 + f3 + nk * P[33] * w
-    return ca.vertcat(
-        P[1] * r0 + P[2] * r1 + P[3] * r2,
-        P[4] * r0 + P[5] * r1 + P[6] * r2,
-        P[7] * r0 + P[8] * r1 + P[9] * r2,
-        q + xf,
-        u * ca.sin(th) - w * ca.cos(th),
-        P[34] * xf,
-    )
-
-
 class NMPC:
     """One IPOPT problem, built once per run; every step updates its bounds and parameters."""
 
-    def __init__(self, dyn, spec, dt: float, x_trim: np.ndarray, reference_altitude_m: float):
+    def __init__(self, spec, ctx):
         import casadi as ca
 
+        dyn, dt, x_trim = ctx.dyn, ctx.dt_s, ctx.x_trim
         self.spec, self.dt, self.dyn = spec, dt, dyn
         N = self.N = spec.horizon_steps
         self.beta_max = spec.beta_max_rad
-        self.weights = spec.weights
+        self.cost = cost_ = Cost.from_spec(spec.weights, spec.state_bounds)
         self.rate = None if spec.beta_rate_max_radps is None else spec.beta_rate_max_radps * dt
         sb = spec.state_bounds
         self.pitch_max = sb.pitch_max_rad
-        self.kappa_min = None if sb.altitude_min_m is None else sb.altitude_min_m - reference_altitude_m
+        self.kappa_min = None if sb.altitude_min_m is None else sb.altitude_min_m - ctx.reference_altitude_m
         self.x_trim = x_trim.copy()
         self.info = StepInfo()
         self.phase_s = np.zeros(3)
@@ -104,21 +68,21 @@ class NMPC:
 
         x = ca.SX.sym("x", NX)
         b = ca.SX.sym("b")
-        F = ca.Function("F", [x, b], [x + dt * casadi_rhs(ca, dyn.P, x, b)])
+        F = ca.Function("F", [x, b], [x + dt * casadi_f(ca, dyn.P, x, b)])
         X = ca.SX.sym("X", NX, N + 1)
         U = ca.SX.sym("U", N)
         ns = int(self.pitch_max is not None) + int(self.kappa_min is not None)
         S = ca.SX.sym("S", ns)
         Pc = ca.SX.sym("Pc")
         up = ca.SX.sym("u_prev")
-        Rc, wd = spec.weights.Rc, spec.weights.dbeta
+        wd = cost_.dbeta
         cost = 0
         g, lbg, ubg = [], [], []
         for i in range(N):
             g.append(X[:, i + 1] - F(X[:, i], U[i]))
             lbg += [0.0] * NX
             ubg += [0.0] * NX
-            cost += X[IK, i + 1] ** 2 + Rc * X[ITH, i + 1] ** 2 + Pc * U[i] ** 2
+            cost += cost_.stage_state(X[:, i + 1]) + Pc * U[i] ** 2
             prev = up if i == 0 else U[i - 1]
             if wd:
                 cost += wd * (U[i] - prev) ** 2
@@ -137,7 +101,7 @@ class NMPC:
                 lbg.append(self.kappa_min)
                 ubg.append(ca.inf)
         for j in range(ns):
-            cost += sb.slack_weight * (S[j] + S[j] ** 2)
+            cost += cost_.slack_penalty(S[j])
         z = ca.vertcat(ca.reshape(X, -1, 1), U, S)
         nlp = {"x": z, "f": cost, "g": ca.vertcat(*g), "p": ca.vertcat(Pc, up)}
         ns_ = spec.nmpc
@@ -177,14 +141,15 @@ class NMPC:
         self.z0[nxa + N :] = 0.0
 
     def step(self, x_hat: np.ndarray) -> StepInfo:
+        """One NMPC step from the estimate ``x_hat`` (a :class:`~auvsim.mpc.base.Controller` step)."""
         N, nxa, info = self.N, self._nx_all, self.info
         t0 = _now()
         self.tail[:-1] = self.plan[1:]
         self.tail[-1] = 0.0
         if not np.all(np.isfinite(x_hat)):
             self.phase_s[:] = 0.0
-            return self._fallback(-8)
-        Pc = input_weight(self.weights, float(x_hat[IK]))
+            return fallback(self, Status.NUMERICS)
+        Pc = self.cost.input_weight(float(x_hat[IK]))
         info.weight = Pc
         self.lbx[:NX] = x_hat
         self.ubx[:NX] = x_hat
@@ -194,15 +159,15 @@ class NMPC:
             sol = self._solver(x0=self.z0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg,
                                p=np.array([Pc, self.u_prev]), lam_x0=self.lam_x, lam_g0=self.lam_g)
             stats = self._solver.stats()
-            status = _IPOPT_STATUS.get(stats.get("return_status", ""), -8)
+            status = _IPOPT_STATUS.get(stats.get("return_status", ""), Status.NUMERICS)
             iters = int(stats.get("iter_count", 0))
         except RuntimeError:
-            status, iters, sol = -100, 0, None
+            status, iters, sol = Status.EXCEPTION, 0, None
         t2 = _now()
         self.phase_s[:] = (0.0, t1 - t0, t2 - t1)
-        info.status, info.iterations, info.solve_time_s = status, iters, t2 - t1
-        if status != SOLVED:
-            return self._fallback(status, keep_solver_info=True)
+        info.status, info.iterations, info.solve_time_s = int(status), iters, t2 - t1
+        if status != Status.SOLVED:
+            return fallback(self, status, keep_solver_info=True)
         z = np.asarray(sol["x"]).ravel()
         self.z0[:] = z
         self.lam_x[:] = np.asarray(sol["lam_x"]).ravel()
@@ -220,6 +185,3 @@ class NMPC:
             info.slack_altitude = max(0.0, float(s[j]))
         self.u_prev = info.beta
         return info
-
-    def _fallback(self, status: int, keep_solver_info: bool = False) -> StepInfo:
-        return fallback(self, status, keep_solver_info)

@@ -1,8 +1,7 @@
 """The one module that imports PIQP: a dense solver set up once and updated every step.
 
-Status codes are PIQP's (``1`` solved, negative = failure); auvsim adds
-``STATUS_NOT_RUN`` for a step whose QP was not solved (the run had ended) and
-``STATUS_EXCEPTION`` for a solver call that raised.
+Status codes are :class:`auvsim.mpc.base.Status` (PIQP's own values, checked against
+PIQP's enum at import, plus auvsim's for a step not run and a solver call that raised).
 """
 
 from __future__ import annotations
@@ -12,13 +11,12 @@ import time
 import numpy as np
 import piqp
 
-STATUS_NOT_RUN = 0
-STATUS_EXCEPTION = -100
-STATUS_NAMES = {int(getattr(piqp, k).value): k.removeprefix("PIQP_").lower() for k in dir(piqp) if k.startswith("PIQP_")}
-STATUS_NAMES[STATUS_NOT_RUN] = "not_run"
-STATUS_NAMES[STATUS_EXCEPTION] = "exception"
-STATUS_NAMES[-4] = "time_limit_reached"  # NMPC (IPOPT) only
-SOLVED = int(piqp.PIQP_SOLVED.value)
+from .base import Status
+
+for _k in dir(piqp):  # PIQP's codes must be the ones Status names
+    if _k.startswith("PIQP_") and int(getattr(piqp, _k).value) != Status[_k.removeprefix("PIQP_")]:
+        raise ImportError(f"PIQP {piqp.__version__}: {_k} = {int(getattr(piqp, _k).value)}, "
+                          f"not the {int(Status[_k.removeprefix('PIQP_')])} auvsim records")
 
 
 class DenseQP:
@@ -37,7 +35,7 @@ class DenseQP:
         self.h_u = np.full(m, np.inf) if m else None
         self.x_l = np.full(nz, -np.inf)
         self.x_u = np.full(nz, np.inf)
-        self.z = np.zeros(nz)
+        self.solution = np.zeros(nz)
         self._solver = piqp.DenseSolver()
         st = self._solver.settings
         st.verbose = False
@@ -45,18 +43,18 @@ class DenseQP:
         st.eps_abs = eps_abs
         st.eps_rel = eps_rel
         st.preconditioner_reuse_on_update = True
-        self._ready = False
+        self.ready = False
         self.iterations = 0
         self.solve_time_s = 0.0
 
     def solve(self, update_H: bool = True, update_G: bool = True, update_bounds: bool = True) -> int:
-        """Solve with the current arrays; copy the solution to ``self.z``; return the status code.
+        """Solve with the current arrays; copy the solution to ``self.solution``; return the status code.
         The flags say which arrays changed since the last call (``c`` always does)."""
         s = self._solver
         try:
-            if not self._ready:
+            if not self.ready:
                 s.setup(self.H, self.c, None, None, self.G, self.h_l, self.h_u, self.x_l, self.x_u)
-                self._ready = True
+                self.ready = True
             elif self.G is None:
                 if update_bounds:
                     s.update(P=self.H if update_H else None, c=self.c, x_l=self.x_l, x_u=self.x_u)
@@ -68,13 +66,12 @@ class DenseQP:
             t0 = time.perf_counter()
             status = int(s.solve().value)
             self.solve_time_s = time.perf_counter() - t0
-        except (RuntimeError, ValueError) as exc:  # PIQP raises on invalid data
-            self.last_error = str(exc)
+        except (RuntimeError, ValueError):  # PIQP raises on invalid data
             self.iterations = 0
             self.solve_time_s = 0.0
-            self._ready = False
-            return STATUS_EXCEPTION
+            self.ready = False
+            return Status.EXCEPTION
         self.iterations = int(s.result.info.iter)
-        if status == SOLVED:
-            self.z[:] = s.result.x  # result.x is a live view: copy
+        if status == Status.SOLVED:
+            self.solution[:] = s.result.x  # result.x is a live view: copy
         return status

@@ -1,0 +1,41 @@
+"""The ``seafloor:`` block of the built-in floor models (pydantic)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class _M(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+class Sinusoid(_M):
+    """A sinusoidal height profile ``H(X) = amplitude sin(2 pi X / wavelength)``."""
+
+    amplitude_m: NonNeg
+    wavelength_m: Pos
+
+
+class SeaFloorSpec(_M):
+    """The ``seafloor:`` block of the built-in models. ``tau_s`` also sets eq. (13) in the
+    internal model of the MPC and the EKF, whatever the true floor."""
+
+    model: Literal["flat", "filtered_noise", "profile"] = Field(
+        "filtered_noise", description="flat | filtered_noise (eq. 13) | profile (a height H(X))")
+    tau_s: Pos = Field(20.0, description="sea-floor filter time constant tau_f of eq. (13) [s]")
+    sigma_radps: NonNeg = Field(5e-4, description="stationary std of the floor's angular rate x_f [rad/s]")
+    csv: str | None = Field(None, description="profile: CSV of distance_m, height_m (relative to the scenario file)")
+    sinusoid: Sinusoid | None = None
+
+    @model_validator(mode="after")
+    def _profile(self):
+        if self.model == "profile" and (self.csv is None) == (self.sinusoid is None):
+            raise ValueError("model 'profile' needs exactly one of 'csv' or 'sinusoid'")
+        if self.model != "profile" and (self.csv is not None or self.sinusoid is not None):
+            raise ValueError(f"'csv' and 'sinusoid' belong to model 'profile', not {self.model!r}")
+        return self

@@ -1,0 +1,88 @@
+"""Scenario -> system: every part of the closed loop built once from a validated scenario.
+
+One seed drives every random stream through independent generators spawned from
+``numpy.random.SeedSequence(seed)``: stream 0 the sea floor, stream 1 the sensors.
+Sea floors and controllers come from their registries
+(:data:`auvsim.seafloor.FLOORS`, :data:`auvsim.mpc.CONTROLLERS`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ScenarioError
+from .estimation import EKF, make_ekf
+from .mpc import CONTROLLERS, Controller, ControllerContext, build_controller
+from .plant import Plant
+from .scenario import Scenario
+from .seafloor import build_floor
+from .sensors import Sensors
+from .vehicle import Dynamics, VehicleError, load_vehicle, trim_propeller, trim_state
+
+SEED_STREAMS = ("seafloor", "sensors")
+
+
+@dataclass
+class System:
+    """The parts of one closed loop (algorithm 4.1), built by :func:`build`."""
+
+    scenario: Scenario
+    vehicle_text: str
+    nu_trim: float  # propeller speed at trim [rev/s]
+    dyn_plant: Dynamics  # the true vehicle, with the true floor's eq. (13)
+    dyn_model: Dynamics  # the internal model of the MPC and the EKF
+    floor: object  # auvsim.seafloor.base.SeaFloor
+    plant: Plant
+    sensors: Sensors
+    controller: Controller
+    ekf: EKF | None  # None: the controller sees the true state
+    rng_floor: np.random.Generator
+    x_trim: np.ndarray
+
+
+def _inputs(sc: Scenario, base_dir: Path, source: str):
+    """The parts of a scenario that come from files or can fail on its values: the vehicle
+    (and its file text), the sea floor, the trim propeller speed; raises ``ScenarioError``."""
+    try:
+        vp, vtext = load_vehicle(sc.vehicle, base_dir)
+    except VehicleError as exc:
+        raise ScenarioError([f"{source}: vehicle: {p}" for p in exc.problems]) from None
+    try:
+        floor = build_floor(sc.seafloor, base_dir)
+    except ScenarioError as exc:
+        raise ScenarioError([f"{source}: {p}" for p in exc.problems]) from None
+    try:
+        nu = trim_propeller(vp, sc.cruise_speed_mps)
+    except ValueError as exc:
+        raise ScenarioError([f"{source}: cruise_speed_mps: {exc}"]) from None
+    why = CONTROLLERS[sc.controller.model].available()
+    if why:
+        raise ScenarioError([f"{source}: controller.model: {why}"])
+    return vp, vtext, floor, nu
+
+
+def check(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") -> None:
+    """Everything :func:`build` would refuse, without building the loop (vehicle file, floor
+    profile, trim, the controller's requirements); raises ``ScenarioError``."""
+    _inputs(sc, Path(base_dir), source)
+
+
+def build(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") -> System:
+    """Build every part of the loop from a validated scenario (may raise ``ScenarioError``
+    naming ``source`` and the key)."""
+    vp, vtext, floor, nu = _inputs(sc, Path(base_dir), source)
+    ss_floor, ss_sens = np.random.SeedSequence(sc.seed).spawn(len(SEED_STREAMS))
+    sigma = floor.sigma_radps if floor.driven_by_noise else 0.0
+    dyn_plant = Dynamics(vp, nu, tau_f=floor.tau_s, sigma_f=sigma)
+    # the internal model (MPC and EKF) always uses eq. (13) with the scenario's tau_s
+    dyn_model = Dynamics(vp, nu, tau_f=sc.seafloor.tau_s, sigma_f=0.0)
+    x_trim = trim_state(sc.cruise_speed_mps)
+    plant = Plant(dyn_plant, floor, sc.dt_s, sc.simulation.substeps)
+    sensors = Sensors(sc.sensors, np.random.default_rng(ss_sens))
+    controller = build_controller(sc.controller, ControllerContext(dyn_model, sc.dt_s, x_trim, sc.reference.altitude_m))
+    ekf = make_ekf(sc, dyn_model, sensors, x_trim, floor) if sc.estimator.kind == "ekf" else None
+    return System(sc, vtext, nu, dyn_plant, dyn_model, floor, plant, sensors, controller, ekf,
+                  np.random.default_rng(ss_floor), x_trim)

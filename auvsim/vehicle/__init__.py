@@ -1,0 +1,20 @@
+"""The vehicle: its state layout, parameter files, equations (eqs. 1-21) and trim.
+
+=====================  ===========================================================
+module                 holds
+=====================  ===========================================================
+``state``              the state vector's names, units and indices
+``params``             the vehicle file schema, loading, the packed parameter vector
+``equations``          the equations and Jacobians, written once (compiled kernels)
+``symbolic``           the same equations on CasADi symbols (for NMPC)
+``dynamics``           :class:`Dynamics` at one propeller speed, the trim
+=====================  ===========================================================
+"""
+
+from .dynamics import Dynamics, trim_propeller, trim_state
+from .params import VehicleError, VehicleParams, VehicleSpec, default_vehicle_text, load_vehicle, vehicle_from_dict
+from .state import IK, IQ, ITH, IU, IW, IXF, NX, STATE_NAMES, STATE_UNITS
+
+__all__ = ["Dynamics", "trim_propeller", "trim_state", "VehicleError", "VehicleParams", "VehicleSpec",
+           "default_vehicle_text", "load_vehicle", "vehicle_from_dict", "IK", "IQ", "ITH", "IU", "IW", "IXF", "NX",
+           "STATE_NAMES", "STATE_UNITS"]

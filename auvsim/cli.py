@@ -135,7 +135,8 @@ def sweep(
     def go():
         import os
 
-        from .sweep import DaskExecutor, LocalExecutor, load_sweep, run_sweep
+        from .sweep import load_sweep, run_sweep
+        from .sweep.executors import DaskExecutor, LocalExecutor
         from .tables import roa_tables
 
         problems = []

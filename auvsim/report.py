@@ -180,7 +180,7 @@ def _cfg_label(cfg: dict) -> str:
 
 
 def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
-    from .sweep import OFFSET_KEY, _config_of, _offset_of, configurations, roa_table_rows
+    from .sweep import OFFSET_KEY, config_of, configurations, offset_of, roa_table_rows
 
     spec = state.spec
     plt = _plt()
@@ -189,7 +189,7 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
     configs = configurations(spec)
     labels = [_cfg_label(dict(zip(keys, c))) for c in configs]
     colours = {c: PALETTE[i % len(PALETTE)] for i, c in enumerate(configs)}
-    rows_by_cfg = {c: [r for r in state.rows.values() if _config_of(spec, r.case) == c] for c in configs}
+    rows_by_cfg = {c: [r for r in state.rows.values() if config_of(spec, r.case) == c] for c in configs}
     has_off = OFFSET_KEY in spec.axes
     if has_off:
         fig, ax = plt.subplots(figsize=(8.0, 1.0 + 0.55 * len(configs)), constrained_layout=True)
@@ -198,7 +198,7 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
             for r in rows_by_cfg[c]:
                 v = r.verdict
                 jitter = 0.12 * (r.case.rep - (spec.seeds - 1) / 2) / max(1, spec.seeds)
-                ax.scatter([_offset_of(spec, r.case)], [yi + jitter], c=VERDICT_COLOURS.get(v, "#000"),
+                ax.scatter([offset_of(spec, r.case)], [yi + jitter], c=VERDICT_COLOURS.get(v, "#000"),
                            marker="D" if r.case.refined else "o", s=22 if r.case.refined else 34,
                            edgecolors="none", label=None if v in seen else v, zorder=3)
                 seen.add(v)
@@ -219,7 +219,7 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
 
         fig, ax = plt.subplots(2, 1, figsize=(8.0, 6.0), constrained_layout=True, sharex=True)
         for c, lab in zip(configs, labels):
-            pts = sorted(((_offset_of(spec, r.case), r.summary or {}, r.verdict) for r in rows_by_cfg[c]),
+            pts = sorted(((offset_of(spec, r.case), r.summary or {}, r.verdict) for r in rows_by_cfg[c]),
                          key=lambda t: t[0])
             conv = [(o, s) for o, s, v in pts if v == "converged"]
             if conv:

@@ -51,6 +51,7 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 import auvsim.sweep
+import auvsim.sweep.executors
 from auvsim.cli import app
 from auvsim.scenario import Scenario, load_scenario
 
@@ -189,7 +190,7 @@ class SerialExecutor:
 
     def run(self, payloads, on_result):
         for p in payloads:
-            on_result(auvsim.sweep.run_case(p))
+            on_result(auvsim.sweep.executors.run_case(p))
 
 
 TINY = {
@@ -209,7 +210,7 @@ def bounded():
     orig = Scenario.__dict__["n_steps"].fget
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Scenario, "n_steps", property(lambda self: min(MAX_STEPS, orig(self))))
-        mp.setattr(auvsim.sweep, "LocalExecutor", SerialExecutor)
+        mp.setattr(auvsim.sweep.executors, "LocalExecutor", SerialExecutor)  # where `auvsim sweep` takes it from
         yield
     if WARNINGS:
         print(f"\n[fuzz:{PROFILE}] Python warnings printed by valid runs (most frequent first):")

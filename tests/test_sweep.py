@@ -20,6 +20,7 @@ import pytest
 import yaml
 
 from auvsim import sweep as sw
+from auvsim.sweep import executors
 from auvsim.scenario import ScenarioError
 
 OFF = sw.OFFSET_KEY
@@ -741,7 +742,7 @@ def test_refine_end_to_end_with_a_fake_landscape(cli, monkeypatch, tmp_path):
     import auvsim.runner as runner
 
     monkeypatch.setattr(runner, "simulate_scenario", _fake_simulate(23.4))
-    monkeypatch.setattr(sw, "LocalExecutor", lambda workers: SerialExecutor())
+    monkeypatch.setattr(executors, "LocalExecutor", lambda workers: SerialExecutor())  # where `auvsim sweep` takes it
     p = small(tmp_path, reference={"altitude_m": 100.0})  # -60 m is above the floor
     out = tmp_path / "r.h5"
     res = cli("sweep", p, "--offsets", "-60:60:30", "--refine", "--summary-only", "-o", out, "-q")

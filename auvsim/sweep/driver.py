@@ -1,0 +1,144 @@
+"""The sweep driver: validate, run the cases through an executor, write the file, refine;
+and the state of a sweep read back from its file."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from .roa import refinement_round
+from .spec import Case, SweepSpec, case_data, expand, parse_scalar, validate_cases
+from .store import ROW_FIGURES, Row, SweepFile, SweepState, make_row, row_dtype
+
+
+def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resume: bool, force: bool,
+              refine: bool, progress=None) -> SweepState:
+    """Run the sweep and write ``output``. ``progress(done, total, failures)`` if given."""
+    from .. import __version__
+    from ..results import SCHEMA_VERSION, OutputError, check_output_path
+
+    cases = expand(spec)
+    validate_cases(spec, cases)
+    if output.exists() and not (resume or force):
+        raise OutputError(f"{output}: already exists; use --resume to complete it or --force to start again")
+    check_output_path(output, True)
+    all_values = {k: list(v) for k, v in spec.axes.items()}
+    dtype = row_dtype(spec, all_values)
+    import datetime as _dt
+
+    import piqp
+
+    attrs = {
+        "auvsim_version": __version__,
+        "schema_version": SCHEMA_VERSION,
+        "scenario_yaml": spec.text,
+        "scenario_name": str(spec.base.get("name", "")),
+        "sweep_spec": spec.to_json(),
+        "seed": int(spec.base.get("seed", 0)) if isinstance(spec.base.get("seed", 0), int) else 0,
+        "seeds": json.dumps(sorted({c.seed for c in cases})),
+        "n_grid_cases": len(cases),
+        "summary_only": summary_only,
+        "refine": refine,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "piqp_version": piqp.__version__,
+    }
+    sf = SweepFile(output, spec, summary_only, attrs, dtype)
+    state = SweepState(spec)
+    by_key = {c.key: c for c in cases}
+    if resume and output.exists():
+        done = sf.resume()
+        for r in sf.rows_from_file():
+            c = by_key.get(r["key"]) or case_from_row(spec, r)
+            state.rows[c.key] = Row(c, r["verdict"], {f: r.get(f, math.nan) for f in ROW_FIGURES}, r["error"],
+                                    r["wall_time_s"])
+        todo = [c for c in cases if c.key not in done]
+    else:
+        sf.create()
+        todo = cases
+
+    failures = sum(1 for r in state.rows.values() if r.verdict != "converged")
+    total = len(cases) + sum(1 for r in state.rows.values() if r.case.refined)
+    counter = {"done": len(state.rows), "total": total, "failures": failures}
+    complete = False
+    try:
+        def handle(batch: list[Case]):
+            keyed = {c.key: c for c in batch}
+
+            def on_result(result):
+                c = keyed[result["key"]]
+                row = make_row(dtype, spec, c, result)
+                sf.add(row, result)
+                s = result["summary"]
+                verdict = s["verdict"] if s else "error"
+                state.rows[c.key] = Row(c, verdict, s, result["error"], result["wall_time_s"])
+                counter["done"] += 1
+                counter["failures"] += verdict != "converged"
+                if progress is not None:
+                    progress(counter["done"], counter["total"], counter["failures"])
+
+            payloads = [{"key": c.key, "data": case_data(spec, c), "source": spec.source,
+                         "base_dir": str(spec.base_dir), "summary_only": summary_only} for c in batch]
+            if payloads:
+                executor.run(payloads, on_result)
+
+        if progress is not None:
+            progress(counter["done"], counter["total"], counter["failures"])
+        handle(todo)
+        while refine:
+            batch = refinement_round(spec, state.rows)
+            if not batch:
+                break
+            validate_cases(spec, batch)
+            counter["total"] += len(batch)
+            handle(batch)
+        complete = True
+    finally:
+        sf.close(complete)
+    return state
+
+
+def case_from_row(spec: SweepSpec, r: dict) -> Case:
+    """The case of a table row read back as a dict (text axis values parsed again as scalars)."""
+    vals = []
+    for k in spec.axes:
+        v = r[k]
+        if isinstance(v, str):
+            v = parse_scalar(v)
+        vals.append(v)
+    return Case(r["key"], tuple(vals), int(r["rep"]), int(r["seed"]), bool(r["refined"]))
+
+
+def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
+    """Rebuild the sweep's spec and rows from an open sweep file; also return facts about it."""
+    import yaml
+
+    from .. import yamlsafe
+
+    from ..results import ResultsError
+
+    try:
+        meta = json.loads(f.attrs["sweep_spec"])
+        text = f.attrs["scenario_yaml"]
+        base = yamlsafe.load(text) or {}
+        base = dict(base) if isinstance(base, dict) else {}
+        base.pop("sweep", None)
+        spec = SweepSpec(source, text, base, Path(source).parent, {k: list(v) for k, v in meta["axes"].items()},
+                         int(meta["seeds"]))
+        table = f["cases"][:]
+    except (KeyError, ValueError, TypeError, OSError, yaml.YAMLError) as exc:
+        raise ResultsError(f"{source}: a sweep file with missing or damaged parts ({exc})") from None
+    state = SweepState(spec)
+    names = table.dtype.names
+    for rec in table:
+        r = {n: (rec[n].decode() if isinstance(rec[n], bytes) else rec[n].item()) for n in names}
+        if not r["key"]:  # a row whose write was cut short by a kill (--resume removes it)
+            continue
+        c = case_from_row(spec, r)
+        state.rows[c.key] = Row(c, r["verdict"], {k: r.get(k, math.nan) for k in ROW_FIGURES}, r["error"],
+                                r["wall_time_s"])
+    grid = int(f.attrs.get("n_grid_cases", 0))
+    grid_done = sum(1 for r in state.rows.values() if not r.case.refined)
+    facts = {"complete": bool(f.attrs.get("complete", False)), "grid_cases": grid, "grid_done": grid_done,
+             "refined_cases": len(state.rows) - grid_done}
+    return state, facts

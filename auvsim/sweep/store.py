@@ -1,0 +1,234 @@
+"""The sweep's results file: one row per case in a table, each case's data in a group,
+and a journal beside it.
+
+Crash safety: each finished case is first written to its own small file in a
+journal folder beside the output (``OUT.h5.journal/``, written under a
+temporary name and renamed), then added to the output file, which is flushed.
+A killed sweep leaves the output readable up to its last flush and the
+journal complete; ``--resume`` repairs the output from the journal where
+needed and runs only the missing cases. The journal is removed when the sweep
+completes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .spec import OFFSET_KEY, Case, SweepSpec
+
+ROW_FIGURES = ("settling_time_s", "iae_m_s", "closed_loop_cost", "max_abs_beta_rad", "tv_beta_rad", "min_altitude_m",
+               "max_abs_theta_rad", "backward_duration_s", "state_bound_violation_max", "solve_time_median_ms",
+               "step_time_median_ms", "step_time_p95_ms")
+
+
+def row_dtype(spec: SweepSpec, axis_values: dict[str, list]) -> np.dtype:
+    """The table's row: the case key, one field per axis, the repetition, and the summary figures."""
+    fields = [("key", "S17")]
+    for k, vals in axis_values.items():
+        if all(isinstance(v, bool) for v in vals):
+            fields.append((k, "?"))
+        elif all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+            fields.append((k, "f8"))
+        else:
+            fields.append((k, "S64"))
+    fields += [("rep", "i4"), ("seed", "i8"), ("refined", "?"), ("verdict", "S16"), ("headed_backward", "?")]
+    fields += [(f, "f8") for f in ROW_FIGURES]
+    fields += [("qp_failures", "i8"), ("wall_time_s", "f8"), ("error", "S256")]
+    return np.dtype(fields)
+
+
+@dataclass
+class Row:
+    """One finished case: its verdict, its summary (``None`` for an error case), the error text."""
+    case: Case
+    verdict: str
+    summary: dict | None
+    error: str
+    wall_time_s: float
+
+
+@dataclass
+class SweepState:
+    """A sweep's spec and its finished cases, by case key."""
+    spec: SweepSpec
+    rows: dict[str, Row] = field(default_factory=dict)
+
+
+class SweepFile:
+    """The output file and its journal; only the parent process touches them."""
+
+    def __init__(self, path: Path, spec: SweepSpec, summary_only: bool, attrs: dict, dtype: np.dtype):
+        self.path, self.spec, self.summary_only, self.dtype = path, spec, summary_only, dtype
+        self.journal = path.with_name(path.name + ".journal")
+        self.attrs = attrs
+        self.f = None
+
+    # creation / resume
+    def create(self, clear_journal: bool = True):
+        """Write a new, empty output file (under a temporary name, renamed) and open it; empty the journal."""
+        import h5py
+
+        tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        with h5py.File(tmp, "w") as f:
+            f.attrs["kind"] = "sweep"
+            for k, v in self.attrs.items():
+                f.attrs[k] = v
+            f.attrs["complete"] = False
+            f.create_group("cases_data")
+            d = f.create_dataset("cases", shape=(0,), maxshape=(None,), dtype=self.dtype, chunks=(256,))
+            d.attrs["units"] = "per field: see the attribute 'field_units'"
+            d.attrs["field_units"] = json.dumps(field_units(self.dtype))
+        os.replace(tmp, self.path)
+        if clear_journal and self.journal.exists():
+            for p in self.journal.iterdir():
+                p.unlink()
+        self.journal.mkdir(exist_ok=True)
+        self.f = h5py.File(self.path, "a")
+
+    def resume(self) -> set[str]:
+        """Open an existing sweep file for more cases; repair it from the journal. Returns done keys."""
+        import h5py
+
+        from ..results import ResultsError
+
+        try:
+            f = h5py.File(self.path, "a")
+            if f.attrs.get("kind") != "sweep":
+                f.close()
+                raise ResultsError(f"{self.path}: not an auvsim sweep file; cannot --resume it")
+            if f.attrs.get("sweep_spec") != self.attrs["sweep_spec"] or f.attrs.get("scenario_yaml") != self.attrs["scenario_yaml"]:
+                f.close()
+                raise ResultsError(f"{self.path}: was written by a different sweep (scenario or axes differ); "
+                                   "cannot --resume it (use --force to start again)")
+            keys = {k.decode() for k in f["cases"]["key"]}
+            keys = self._drop_bad_rows(f, keys)
+        except OSError:
+            # unreadable (killed while writing): rebuild from the journal
+            bad = self.path.with_name(self.path.name + ".unreadable")
+            os.replace(self.path, bad)
+            self.create(clear_journal=False)
+            keys = set()
+            f = self.f
+        self.f = f
+        self.journal.mkdir(exist_ok=True)
+        for p in sorted(self.journal.glob("c*.h5")):
+            k = p.stem
+            if k not in keys:
+                with h5py.File(p, "r") as src:
+                    self._copy_in(src, k)
+                keys.add(k)
+        self.f.flush()
+        return keys
+
+    def _drop_bad_rows(self, f, keys: set[str]) -> set[str]:
+        """Rows without a key or without their case group (a write cut short) are removed."""
+        d = f["cases"]
+        rows = d[:]
+        good = np.array([bool(k) and k.decode() in f["cases_data"] for k in rows["key"]], dtype=bool)
+        if good.all():
+            return keys
+        kept = rows[good]
+        d.resize((kept.shape[0],))
+        d[:] = kept
+        return {k.decode() for k in kept["key"]}
+
+    def rows_from_file(self) -> list[dict]:
+        """The rows of the open output file's table, as dicts (text fields decoded)."""
+        return [{n: (r[n].decode() if isinstance(r[n], bytes) else r[n].item()) for n in self.dtype.names}
+                for r in self.f["cases"][:]]
+
+    # adding cases
+    def add(self, row_arr: np.ndarray, result: dict):
+        """Record one finished case: first in the journal, then in the output file, which is flushed."""
+        import h5py
+
+        key = result["key"]
+        part = self.journal / f"{key}.h5"
+        tmp = self.journal / f".{key}.tmp"
+        with h5py.File(tmp, "w") as j:
+            g = j.create_group("case")
+            self._write_case(g, row_arr, result)
+        os.replace(tmp, part)
+        with h5py.File(part, "r") as src:
+            self._copy_in(src, key)
+        self.f.flush()
+
+    def _write_case(self, g, row_arr, result):
+        from ..results import write_run_group
+
+        g.attrs["row"] = np.void(row_arr.tobytes())
+        g.attrs["error"] = result["error"]
+        if result["summary"] is None:
+            return
+        if result.get("trajectory") is not None:
+            write_run_group(g, result["trajectory"], result["summary"], result["reference_altitude_m"])
+        else:
+            sg = g.create_group("summary")
+            for k, v in result["summary"].items():
+                sg.attrs[k] = v
+
+    def _copy_in(self, src, key):
+        f = self.f
+        if key in f["cases_data"]:
+            del f["cases_data"][key]
+        src.copy(src["case"], f["cases_data"], name=key)
+        row = np.frombuffer(bytes(src["case"].attrs["row"]), dtype=self.dtype)
+        d = f["cases"]
+        n = d.shape[0]
+        d.resize((n + 1,))
+        try:
+            d[n] = row[0]
+        except BaseException:  # never leave an empty row behind (a kill here is repaired by --resume)
+            d.resize((n,))
+            raise
+
+    def close(self, complete: bool):
+        """Mark the output complete or not and close it; a complete sweep's journal is removed."""
+        import shutil
+
+        if self.f is not None:
+            self.f.attrs["complete"] = complete
+            self.f.close()
+            self.f = None
+        if complete and self.journal.exists():
+            shutil.rmtree(self.journal)
+
+
+def field_units(dtype) -> dict:
+    """The unit of every field of the row ``dtype`` ("1" where it has none)."""
+    u = {"settling_time_s": "s", "iae_m_s": "m s", "closed_loop_cost": "1", "solve_time_median_ms": "ms",
+         "step_time_median_ms": "ms", "step_time_p95_ms": "ms", "max_abs_beta_rad": "rad", "tv_beta_rad": "rad",
+         "min_altitude_m": "m", "max_abs_theta_rad": "rad", "backward_duration_s": "s",
+         "state_bound_violation_max": "rad or m", "wall_time_s": "s", OFFSET_KEY: "m"}
+    return {n: u.get(n, "1") for n in dtype.names}
+
+
+def make_row(dtype, spec: SweepSpec, case: Case, result: dict) -> np.ndarray:
+    """The table row (an array of one ``dtype`` record) of a case and its result."""
+    row = np.zeros(1, dtype=dtype)
+    r = row[0]
+    r["key"] = case.key.encode()
+    for k, v in zip(spec.axes, case.values):
+        r[k] = str(v).encode()[:64] if dtype[k].kind == "S" else v
+    r["rep"], r["seed"], r["refined"] = case.rep, case.seed, case.refined
+    s = result["summary"]
+    r["error"] = result["error"].encode("utf-8", "replace")[:256]
+    r["wall_time_s"] = result["wall_time_s"]
+    if s is None:
+        r["verdict"] = b"error"
+        for f in ROW_FIGURES:
+            r[f] = math.nan
+        r["qp_failures"] = -1
+    else:
+        r["verdict"] = s["verdict"].encode()
+        r["headed_backward"] = s["headed_backward"] == "yes"
+        for f in ROW_FIGURES:
+            r[f] = s[f]
+        r["qp_failures"] = s["qp_failures"]
+    return row

@@ -1,0 +1,152 @@
+"""``auvsim report``: figures and tables from run and sweep files, as HTML or Markdown.
+
+matplotlib (Agg backend) is imported only in :mod:`.figures`. Every file is read and
+checked first (:mod:`.read`), every figure is built in memory, and the files are written
+at the end, each under a temporary name and renamed (:mod:`.render`), so that a failed
+report leaves nothing half-written.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..metrics import FIELDS, format_value
+from ..results import ResultsError, open_results
+from .figures import (DPI, FIGSIZE, PALETTE, VERDICT_COLOURS, Figure, fig_estimation, fig_pitch, fig_three_panel,
+                      sweep_figures)
+from .read import RUN_DATASETS, RUN_WIDTH, RunData, read_file, read_run_group
+from .render import CSS, Section, render_html, render_md, write_atomic
+
+
+def run_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str]]]:
+    """The summary figures of the runs side by side: (caption, header, rows)."""
+    keys = list(FIELDS)
+    header = ["figure"] + [r.label for r in runs]
+    rows = []
+    for k in keys:
+        label = FIELDS[k][0].strip()
+        vals = [format_value(k, r.summary[k]) if k in r.summary else "-" for r in runs]
+        rows.append([label] + vals)
+    return "Summary", header, rows
+
+
+def sweep_tables(state) -> list[tuple[str, list[str], list[list[str]]]]:
+    """The region-of-attraction table of a sweep, and its convergence probabilities where there are seeds."""
+    from ..tables import roa_cells
+
+    header, rows, p_header, p_rows = roa_cells(state)
+    out = [("Region of attraction per configuration", header, rows)]
+    if p_rows:
+        out.append(("Convergence probability per initial offset (m)", p_header, p_rows))
+    return out
+
+
+# -- assembling ------------------------------------------------------------------------------------
+def _stem(path: Path, used: set) -> str:
+    s = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in path.stem)
+    base, i = s, 2
+    while s in used:
+        s, i = f"{base}_{i}", i + 1
+    used.add(s)
+    return s
+
+
+def build_report(paths: list[Path]) -> list[Section]:
+    """Read every file (all checked before any figure is drawn) and build the sections."""
+    runs: list[RunData] = []
+    sweeps = []
+    files = []
+    try:
+        for p in paths:
+            f = open_results(p, probe=True)
+            files.append(f)
+            try:
+                read_file(p, f, runs, sweeps)
+            except ResultsError:
+                raise
+            except (OSError, RuntimeError, KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
+                raise ResultsError(f"{p}: damaged or not a valid auvsim results file "
+                                   f"({type(exc).__name__}: {exc})") from None
+        try:
+            return _sections(runs, sweeps)
+        except (OSError, RuntimeError, KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
+            names = ", ".join(str(p) for p in paths)
+            raise ResultsError(f"{names}: a results file holds data that cannot be drawn "
+                               f"({type(exc).__name__}: {exc})") from None
+    finally:
+        for f in files:
+            f.close()
+
+
+def _sections(runs: list[RunData], sweeps: list) -> list[Section]:
+    from ..tables import ROA_CAPTION
+
+    sections = []
+    if runs:
+        colours = {r.label: PALETTE[i % len(PALETTE)] for i, r in enumerate(runs)}
+        sec = Section("Runs" if len(runs) > 1 else f"Run: {runs[0].label}")
+        for r in runs:
+            sec.notes.append(f"{r.label}: {r.path}, auvsim {r.attrs.get('auvsim_version')}, seed {r.attrs.get('seed')}, "
+                             f"created {r.attrs.get('created')}; verdict {r.summary.get('verdict')} "
+                             f"({r.summary.get('end_detail', '')})")
+        sec.tables.append(run_table(runs))
+        used: set = set()
+        stems = [_stem(Path(r.path), used) for r in runs]
+        if len(runs) > 1:
+            sec.figures.append(fig_three_panel(runs, colours, "runs_overlay", "All runs, overlaid"))
+        for r, stem in zip(runs, stems):
+            sec.figures.append(fig_three_panel([r], colours, f"{stem}_three_panel", f"Run {r.label}"))
+        sec.figures.append(fig_pitch(runs, colours))
+        for r, stem in zip(runs, stems):
+            sec.figures.append(fig_estimation(r, colours[r.label], f"{stem}_estimation"))
+        sections.append(sec)
+    used_s: set = set()
+    for p, f, state, facts in sweeps:
+        sec = Section(f"Sweep: {f.attrs.get('scenario_name', p.stem)}")
+        axes = ", ".join(f"{k} ({len(v)} values)" for k, v in state.spec.axes.items())
+        sec.notes.append(f"{p}: axes {axes}; {state.spec.seeds} seed(s) per case; auvsim {f.attrs.get('auvsim_version')}, "
+                         f"created {f.attrs.get('created')}")
+        if not facts["complete"]:
+            sec.notes.append(f"PARTIAL sweep: {facts['grid_done']} of {facts['grid_cases']} grid cases finished "
+                             f"(and {facts['refined_cases']} refined cases); run the same sweep with --resume to complete it. "
+                             "Everything below describes the finished cases only.")
+        sec.tables.extend(sweep_tables(state))
+        sec.notes.append(f"Table: {ROA_CAPTION}.")
+        sec.figures.extend(sweep_figures(state, f, _stem(p, used_s), facts))
+        sections.append(sec)
+    return sections
+
+
+def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Path, list[Section]]:
+    """Build the report of ``paths`` and write it (``fmt`` html or md) into ``out_dir``; return its path."""
+    from ..results import OutputError
+
+    if fmt not in ("html", "md"):
+        raise OutputError(f"--format: expected html or md, got {fmt!r}")
+    sections = build_report(paths)
+    out_dir = out_dir if out_dir is not None else paths[0].parent / f"{paths[0].stem}-report"
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"{out_dir}: exists and is not a directory")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{out_dir}: cannot create directory ({exc.strerror or exc})") from None
+    title = "auvsim report: " + ", ".join(p.name for p in paths)
+    try:
+        if fmt == "html":
+            target = out_dir / "report.html"
+            write_atomic(target, render_html(sections, title).encode())
+        else:
+            for s in sections:
+                for fg in s.figures:
+                    write_atomic(out_dir / f"{fg.name}.png", fg.png)
+            target = out_dir / "report.md"
+            write_atomic(target, render_md(sections, title).encode())
+    except OSError as exc:
+        raise OutputError(f"{out_dir}: cannot write the report ({exc.strerror or exc})") from None
+    return target, sections
+
+
+__all__ = ["CSS", "DPI", "FIGSIZE", "PALETTE", "RUN_DATASETS", "RUN_WIDTH", "VERDICT_COLOURS", "Figure", "RunData",
+           "Section", "build_report", "fig_estimation", "fig_pitch", "fig_three_panel", "read_file", "read_run_group",
+           "render_html", "render_md", "run_table", "sweep_figures", "sweep_tables", "write_atomic", "write_report"]

@@ -25,6 +25,10 @@ step_time_s                (n,)        wall time of the whole control step
 summary                    group       attributes: every figure of the summary table
 =========================  ==========  ==================================================
 
+Attributes of the run group: ``end_reason``; ``reference_altitude_m`` (the reference
+altitude above the floor, m) and ``beta_max_rad`` (the rudder bound), which files written
+by auvsim 0.1.0 lack (readers fall back: see :mod:`auvsim.report.read`).
+
 File attributes: ``auvsim_version``, ``schema_version``, ``kind`` ("run"),
 ``scenario_yaml``, ``scenario_name``, ``seed``, ``seed_streams``, ``created``,
 ``vehicle_yaml``, ``piqp_version``, ``nu_trim_revps``.
@@ -62,8 +66,9 @@ def _ds(group, name, data, units, **attrs):
     return d
 
 
-def write_run_group(g, tr, summary: dict, reference_altitude_m: float) -> None:
-    """Write the datasets of one run into the h5py group ``g``."""
+def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_rad: float) -> None:
+    """Write the datasets of one run into the h5py group ``g``, and as attributes of ``g`` what a
+    reader needs besides them: the end reason, the reference altitude and the rudder bound."""
     from .mpc.solver import STATUS_NAMES
 
     cols = ",".join(STATE_NAMES)
@@ -94,6 +99,8 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float) -> None:
     for k, v in summary.items():
         sg.attrs[k] = v
     g.attrs["end_reason"] = tr.end_reason
+    g.attrs["reference_altitude_m"] = float(reference_altitude_m)
+    g.attrs["beta_max_rad"] = float(beta_max_rad)
 
 
 def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float) -> dict:
@@ -129,7 +136,8 @@ def check_output_path(path: Path, force: bool) -> None:
         raise OutputError(f"{path.parent}: directory is not writable")
 
 
-def write_run_file(path: Path, tr, summary: dict, attrs: dict, reference_altitude_m: float) -> None:
+def write_run_file(path: Path, tr, summary: dict, attrs: dict, reference_altitude_m: float,
+                   beta_max_rad: float) -> None:
     """Write a run to a temporary file beside ``path`` and rename it when complete."""
     import h5py
 
@@ -139,7 +147,7 @@ def write_run_file(path: Path, tr, summary: dict, attrs: dict, reference_altitud
             f.attrs["kind"] = "run"
             for k, v in attrs.items():
                 f.attrs[k] = v
-            write_run_group(f, tr, summary, reference_altitude_m)
+            write_run_group(f, tr, summary, reference_altitude_m, beta_max_rad)
         interrupt.check()  # Ctrl-C during the write: the temporary file goes, nothing is renamed
         os.replace(tmp, path)
     except OSError as exc:

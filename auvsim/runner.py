@@ -34,6 +34,6 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
     else:
         tr, summary, system = simulate_scenario(sc, path.parent, str(path))
     attrs = provenance(text, sc, system.vehicle_text, system.nu_trim)
-    write_run_file(out, tr, summary, attrs, sc.reference.altitude_m)
+    write_run_file(out, tr, summary, attrs, sc.reference.altitude_m, sc.controller.beta_max_rad)
     summary["_name"] = sc.name
     return summary, out

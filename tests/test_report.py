@@ -274,6 +274,92 @@ def test_open_hands_the_report_to_the_browser(cli, runs, tmp_path, monkeypatch):
     assert seen == [(tmp_path / "o" / "report.html").resolve().as_uri()]
 
 
+# -- what a run file stores for its reader ------------------------------------------------------------
+def read_runs(*paths: Path) -> list:
+    """The report's reading of run files (:func:`auvsim.report.read.read_file`), without drawing."""
+    from auvsim.report.read import read_file
+    from auvsim.results import open_results
+
+    runs: list = []
+    for p in paths:
+        with open_results(p) as f:
+            read_file(p, f, runs, [])
+    return runs
+
+
+@pytest.fixture
+def bounded_run(cli, minimal, write_scenario, tmp_path):
+    """A fresh 4 s run file of a scenario with beta_max 0.3 rad and the reference 40 m above the floor."""
+    minimal["controller"]["beta_max_rad"] = 0.3
+    minimal["reference"]["altitude_m"] = 40.0
+    h5 = tmp_path / "bounded.h5"
+    res = cli("run", write_scenario(minimal, "bounded.yaml"), "-o", h5, "-q")
+    assert res.exit_code == 0, res.stderr
+    return h5
+
+
+def test_run_file_stores_reference_altitude_and_rudder_bound(bounded_run):
+    with h5py.File(bounded_run, "r") as f:
+        assert f.attrs["beta_max_rad"] == 0.3 and f.attrs["reference_altitude_m"] == 40.0
+        assert not {"beta_max_rad", "reference_altitude_m"} & set(f["summary"].attrs)
+    (run,) = read_runs(bounded_run)
+    assert run.beta_max_rad == 0.3 and run.ref_alt == 40.0
+
+
+def test_report_takes_the_bound_and_reference_from_the_attributes(bounded_run, monkeypatch):
+    # attributes that disagree with the scenario text (0.3, 40 m) and with the data: the attributes win
+    with h5py.File(bounded_run, "a") as f:
+        f.attrs["beta_max_rad"] = 0.25
+        f.attrs["reference_altitude_m"] = 41.5
+    (run,) = read_runs(bounded_run)
+    assert run.beta_max_rad == 0.25 and run.ref_alt == 41.5
+    # and the three-panel figure draws what was read: bound lines at +-0.25, the reference 41.5 m above the floor
+    import matplotlib.axes
+    import numpy as np
+
+    from auvsim.report import figures
+
+    hlines, lines = [], []
+    real_axhline, real_plot = matplotlib.axes.Axes.axhline, matplotlib.axes.Axes.plot
+
+    def axhline(ax, y=0, *a, **k):
+        hlines.append(y)
+        return real_axhline(ax, y, *a, **k)
+
+    def plot(ax, *a, **k):
+        lines.append((k.get("label"), a))
+        return real_plot(ax, *a, **k)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "axhline", axhline)
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", plot)
+    figures.fig_three_panel([run], {run.label: "#000000"}, "t", "t")
+    assert sorted(hlines) == [-0.25, 0.0, 0.25]
+    (ref,) = [a for label, a in lines if label == f"{run.label}: reference"]
+    assert np.array_equal(ref[1], run.d["seafloor/height_m"] + 41.5)
+
+
+def test_run_file_of_0_1_0_without_the_attributes_still_reports(cli, bounded_run, tmp_path):
+    # auvsim 0.1.0 wrote neither attribute: the bound comes from the scenario text, the reference from the data
+    with h5py.File(bounded_run, "a") as f:
+        del f.attrs["beta_max_rad"]
+        del f.attrs["reference_altitude_m"]
+    (run,) = read_runs(bounded_run)
+    assert run.beta_max_rad == 0.3
+    assert run.ref_alt == pytest.approx(40.0, abs=1e-9)
+    res = cli("report", bounded_run, "-o", tmp_path / "rep")
+    assert res.exit_code == 0, res.stderr
+    figs = html_figures((tmp_path / "rep" / "report.html").read_text(encoding="utf-8"))
+    assert "bounded_three_panel" in figs
+    png_size(figs["bounded_three_panel"])
+    # and with no beta_max in the scenario text either, the scenario default 0.5 as before
+    with h5py.File(bounded_run, "a") as f:
+        text = f.attrs["scenario_yaml"]
+        assert "  beta_max_rad: 0.3\n" in text
+        f.attrs["scenario_yaml"] = text.replace("  beta_max_rad: 0.3\n", "")
+    (run,) = read_runs(bounded_run)
+    assert run.beta_max_rad == 0.5
+
+
 # -- sweep files -------------------------------------------------------------------------------------
 def check_sweep_html(text: str, stem: str, rows: list[dict], expected_figs: set[str]):
     figs = html_figures(text)
@@ -429,6 +515,9 @@ def _make_bad(kind: str, good: Path, d: Path) -> Path:
         elif kind == "no_state":
             with h5py.File(p, "a") as f:
                 del f["plant/state"]
+        elif kind == "bad_bound":
+            with h5py.File(p, "a") as f:
+                f.attrs["beta_max_rad"] = "wide"
     return p
 
 
@@ -439,6 +528,7 @@ BAD_FILES = {
     "newer": ["999", "newer"],
     "truncated": ["truncated"],
     "no_state": ["plant/state"],
+    "bad_bound": ["beta_max_rad", "finite number"],
 }
 
 

@@ -348,7 +348,7 @@ def test_failure_while_writing_leaves_no_file(short_paper, cli, tmp_path, tmp_le
 
     seen = {}
 
-    def half_write(g, tr, summary, ref):
+    def half_write(g, tr, summary, ref, beta_max):
         g.create_dataset("time_s", data=tr.time_s)
         seen["tmp"] = tmp_leftovers(out.parent)
         raise RuntimeError("disk on fire half-way")

@@ -436,11 +436,33 @@ def test_case_group_equals_a_run_file(cli, tmp_path):
         for n in names - TIMING_DATASETS:
             assert g[n].dtype == r[n].dtype and g[n][()].tobytes() == r[n][()].tobytes(), n
             assert dict(g[n].attrs) == dict(r[n].attrs), n
+        for k in ("end_reason", "reference_altitude_m", "beta_max_rad"):  # what a reader needs besides the data
+            assert g.attrs[k] == r.attrs[k], k
         sa, sb = dict(g["summary"].attrs), dict(r["summary"].attrs)
         assert set(sa) == set(sb)
         for k in sa:
             if not _is_timing(f"summary@{k}"):
                 assert _bits(sa[k]) == _bits(sb[k]), k
+
+
+def test_case_groups_store_their_reference_altitude_and_rudder_bound(cli, tmp_path):
+    # each case's run group carries its own reference altitude and beta_max as attributes (not in the summary)
+    p = small(tmp_path, duration_s=4)
+    out = tmp_path / "sweep.h5"
+    res = cli("sweep", p, "--set", "controller.beta_max_rad=0.3,0.4", "--set", "reference.altitude_m=40,60",
+              "--workers", "1", "-o", out, "-q")
+    assert res.exit_code == 0, res.stderr
+    with h5py.File(out, "r") as f:
+        rows = f["cases"][:]
+        assert len(rows) == 4
+        seen = set()
+        for r in rows:
+            g = f["cases_data"][r["key"].decode()]
+            want = (float(r["reference.altitude_m"]), float(r["controller.beta_max_rad"]))
+            assert (g.attrs["reference_altitude_m"], g.attrs["beta_max_rad"]) == want
+            assert not {"reference_altitude_m", "beta_max_rad"} & set(g["summary"].attrs)
+            seen.add(want)
+    assert seen == {(40.0, 0.3), (40.0, 0.4), (60.0, 0.3), (60.0, 0.4)}
 
 
 def test_summary_only(cli, tmp_path):

@@ -64,7 +64,7 @@ def fig_three_panel(runs: list[RunData], colours: dict[str, str], name: str, tit
         ax[2].plot(x, floor + r.ref_alt, color=c, lw=0.8, ls="--", alpha=0.8, label=f"{r.label}: reference")
         ax[2].fill_between(x, floor, np.nanmin(floor) - 5.0, color=c, alpha=0.10, lw=0)
         ax[2].plot(x, floor, color=c, lw=0.8, alpha=0.6)
-    bmax = max(_beta_max(r) for r in runs)
+    bmax = max(r.beta_max_rad for r in runs)
     for s in (-1, 1):
         ax[0].axhline(s * bmax, color="k", lw=0.6, ls=":")
     ax[0].set(ylabel="rudder beta [rad]", xlabel="time [s]", title="controlled input")
@@ -76,17 +76,6 @@ def fig_three_panel(runs: list[RunData], colours: dict[str, str], name: str, tit
     cap = ("Rudder angle (bounds dotted), tracking error, and the trajectory in the vertical plane with the "
            "sea floor and the reference line, as in the paper's figs. 2-7.")
     return Figure(name, title, cap, _png(fig))
-
-
-def _beta_max(r: RunData) -> float:
-    import yaml
-
-    try:
-        from .. import yamlsafe
-
-        return float(yamlsafe.load(r.attrs["scenario_yaml"])["controller"].get("beta_max_rad", 0.5))
-    except (KeyError, TypeError, AttributeError, ValueError, yaml.YAMLError):
-        return 0.5
 
 
 def fig_pitch(runs: list[RunData], colours) -> Figure:

@@ -1,8 +1,14 @@
 """Reading run and sweep files for the report, with checks: runs into :class:`RunData`,
-sweeps into their state (:func:`auvsim.sweep.load_sweep_state`)."""
+sweeps into their state (:func:`auvsim.sweep.load_sweep_state`).
+
+A run group carries its reference altitude and rudder bound as attributes; files written by
+auvsim 0.1.0 lack them, and for those the report estimates the reference altitude from the
+data and reads the bound from the stored scenario text, as 0.1.0 did.
+"""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,13 +19,16 @@ from ..results import ResultsError, read_summary
 
 @dataclass
 class RunData:
-    """One run file as the report draws it: its label, path, file attributes, summary and datasets."""
+    """One run file as the report draws it: its label, path, file attributes, summary and datasets,
+    the reference altitude (m) and the rudder bound (rad)."""
+
     label: str
     path: str
     attrs: dict
     summary: dict
     d: dict  # dataset name -> array
     ref_alt: float
+    beta_max_rad: float
 
 
 RUN_DATASETS = ("time_s", "plant/state", "plant/altitude_m", "plant/position_m", "seafloor/height_m",
@@ -46,6 +55,46 @@ def read_run_group(g, path: str) -> dict:
     return d
 
 
+def _number_attr(g, name: str, path: str, positive: bool = False) -> float | None:
+    """The attribute ``name`` of ``g`` as a float, ``None`` when absent; a value that is not a
+    finite number (> 0 with ``positive``) is a damaged file."""
+    if name not in g.attrs:
+        return None
+    v = g.attrs[name]
+    v = v.item() if isinstance(v, np.generic) else v
+    if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+            or (positive and v <= 0)):
+        raise ResultsError(f"{path}: attribute {name} is {v!r}, expected a finite number{' > 0' if positive else ''}")
+    return float(v)
+
+
+def reference_altitude(g, d: dict, path: str) -> float:
+    """The reference altitude (m) of the run group ``g``: its attribute ``reference_altitude_m``;
+    for a file of auvsim 0.1.0 without it, the median of altitude - kappa over the datasets ``d``."""
+    ref = _number_attr(g, "reference_altitude_m", path)
+    if ref is not None:
+        return ref
+    alt = d["plant/altitude_m"] - d["plant/state"][:, 4]
+    return float(np.nanmedian(alt)) if np.isfinite(alt).any() else 0.0
+
+
+def beta_max(g, file_attrs: dict, path: str) -> float:
+    """The rudder bound (rad) of the run group ``g``: its attribute ``beta_max_rad``; for a file of
+    auvsim 0.1.0 without it, ``controller.beta_max_rad`` of the scenario text in the file attribute
+    ``scenario_yaml`` (0.5, the scenario default, when it is not there or cannot be read)."""
+    import yaml
+
+    from .. import yamlsafe
+
+    bmax = _number_attr(g, "beta_max_rad", path, positive=True)
+    if bmax is not None:
+        return bmax
+    try:
+        return float(yamlsafe.load(file_attrs["scenario_yaml"])["controller"].get("beta_max_rad", 0.5))
+    except (KeyError, TypeError, AttributeError, ValueError, yaml.YAMLError):
+        return 0.5
+
+
 def read_file(p: Path, f, runs: list, sweeps: list) -> None:
     """Read one open results file into ``runs`` or ``sweeps`` (raises on anything malformed)."""
     import h5py
@@ -66,9 +115,8 @@ def read_file(p: Path, f, runs: list, sweeps: list) -> None:
             raise ResultsError(f"{p}: run file without a summary; the file may be truncated")
         summary = read_summary(f)
         d = read_run_group(f, str(p))
-        alt = d["plant/altitude_m"] - d["plant/state"][:, 4]
-        ref = float(np.nanmedian(alt)) if np.isfinite(alt).any() else 0.0
-        runs.append(RunData(label, str(p), attrs, summary, d, ref))
+        runs.append(RunData(label, str(p), attrs, summary, d, reference_altitude(f, d, str(p)),
+                            beta_max(f, attrs, str(p))))
     elif kind == "sweep":
         if not isinstance(f.get("cases_data"), h5py.Group) or not isinstance(f.get("cases"), h5py.Dataset):
             raise ResultsError(f"{p}: sweep file without its cases; the file may be truncated")

@@ -30,6 +30,7 @@ def run_case(payload: dict) -> dict:
         tr, summary, _system = simulate_scenario(sc, Path(payload["base_dir"]), payload["source"])
         out["summary"] = summary
         out["reference_altitude_m"] = sc.reference.altitude_m
+        out["beta_max_rad"] = sc.controller.beta_max_rad
         if not payload["summary_only"]:
             out["trajectory"] = tr
     except Exception as exc:  # noqa: BLE001 - a case that raises is a recorded result

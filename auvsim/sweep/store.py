@@ -167,7 +167,8 @@ class SweepFile:
         if result["summary"] is None:
             return
         if result.get("trajectory") is not None:
-            write_run_group(g, result["trajectory"], result["summary"], result["reference_altitude_m"])
+            write_run_group(g, result["trajectory"], result["summary"], result["reference_altitude_m"],
+                            result["beta_max_rad"])
         else:
             sg = g.create_group("summary")
             for k, v in result["summary"].items():

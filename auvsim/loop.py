@@ -43,6 +43,8 @@ class Trajectory:
     step_time_s: np.ndarray
     slack: np.ndarray
     est_flags: np.ndarray
+    nees: np.ndarray
+    nis: np.ndarray
     sensor_names: list[str] = field(default_factory=list)
     end_reason: str = "completed"
     end_time_s: float = math.nan
@@ -69,6 +71,8 @@ class Trajectory:
             step_time_s=np.full(rows, nan),
             slack=np.full((rows, 2), nan),
             est_flags=np.zeros(rows, dtype=np.int8),
+            nees=np.full(rows, nan),
+            nis=np.full(rows, nan),
             sensor_names=sensor_names,
         )
 
@@ -162,6 +166,8 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     y = sensors.measure(z[:NX])
     truth = ekf is None
     if not truth:
+        if sc.estimator.initial_estimate == "sampled":  # x_hat_0 ~ N(x_0, P_0): the Monte Carlo set-up
+            ekf.x[:] = z[:NX] + np.linalg.cholesky(ekf.cov) @ sys.rng_initial.standard_normal(NX)
         ekf.x[IK] = y[sensors.names.index("altitude")]  # start from the first altitude measurement
     beta = 0.0
     tr.end_reason = "completed"
@@ -204,6 +210,9 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
         tr.slack[k, 1] = info.slack_altitude
         t1 = time.perf_counter()
         tr.step_time_s[k] = t1 - t0
+        if not truth:  # consistency against the true state: diagnostics, outside the timed step
+            tr.nees[k] = ekf.nees(z[:NX])
+            tr.nis[k] = ekf.nis[0] if k > 0 else math.nan
         if phases is not None:
             phases[k, 0] = t_est - t0
             phases[k, 1:4] = ctrl.phase_s

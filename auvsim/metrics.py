@@ -32,6 +32,7 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "closed_loop_cost": ("closed-loop cost J (eq. 28 summed, true state)", "", ".4g"),
     "max_abs_beta_rad": ("max |beta|", "rad", ".3f"),
     "tv_beta_rad": ("total variation of beta", "rad", ".2f"),
+    "oscillation_rad": ("input oscillation (reversal amplitude)", "rad", ".2f"),
     "time_at_bound_s": ("time at the beta bound", "s", ".1f"),
     "min_altitude_m": ("min altitude", "m", ".2f"),
     "max_abs_theta_rad": ("max |theta|", "rad", ".3f"),
@@ -40,6 +41,10 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "qp_failures": ("QP failures", "steps", "d"),
     "measurements_rejected": ("measurements rejected (gate or not finite)", "steps", "d"),
     "covariance_repairs": ("EKF covariance repairs", "steps", "d"),
+    "nees_mean_transient": ("mean NEES, transient (6 states; 95 % band per step 1.24-14.45)", "", ".3g"),
+    "nees_mean_cruise": ("mean NEES, cruise", "", ".3g"),
+    "nees_in_band_share": ("share of steps with NEES in its 95 % band", "", ".2f"),
+    "nis_mean": ("mean NIS (normalised innovation squared)", "", ".3g"),
     "solve_time_median_ms": ("PIQP solve median", "ms", ".3f"),
     "solve_time_p95_ms": ("PIQP solve p95", "ms", ".3f"),
     "solve_time_max_ms": ("PIQP solve max", "ms", ".3f"),
@@ -61,6 +66,8 @@ class MetricSpec:
     pitch_max_rad: float | None = None
     altitude_min_m: float | None = None
     Rc: float = 10.0
+    oscillation_max_rad: float = 1.0
+    transient_s: float = 60.0
 
     @classmethod
     def from_scenario(cls, sc) -> MetricSpec:
@@ -68,7 +75,7 @@ class MetricSpec:
         sb = sc.controller.state_bounds
         return cls(sc.dt_s, sc.n_steps * sc.dt_s, sc.reference.altitude_m, sc.controller.beta_max_rad,
                    sc.metrics.settle_band_m, sc.metrics.hold_s, sb.pitch_max_rad, sb.altitude_min_m,
-                   sc.controller.weights.Rc)
+                   sc.controller.weights.Rc, sc.metrics.oscillation_max_rad, sc.metrics.transient_s)
 
 
 def _pct(x: np.ndarray, q: float) -> float:
@@ -85,8 +92,57 @@ def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
     return float(t[0]) if idx.size == 0 else float(t[idx[-1] + 1])
 
 
+CONVERGED = ("converged", "converged, oscillating")
+
+
+def is_converged(verdict: str) -> bool:
+    """True for both converged verdicts (smooth or oscillating): the region of attraction."""
+    return verdict in CONVERGED
+
+
+OSCILLATION_MIN_MOVE = 0.02  # of beta_max: reversals of smaller moves (sensor noise) are not counted
+
+
+def oscillation(beta: np.ndarray, beta_max: float) -> float:
+    """Input oscillation [rad]: over every reversal of the rudder's motion (consecutive moves
+    of opposite sign, both larger than ``OSCILLATION_MIN_MOVE * beta_max``), the sum of the
+    smaller of the two moves. A smooth manoeuvre reverses a few times, with small moves near
+    its extremes (a full-up, full-down sweep: about 0; bang-bang switching: 0); sampling-rate
+    chatter reverses every step with moves of the order of the bound (hundreds of rad over
+    a paper run). NaN entries are skipped."""
+    b = beta[np.isfinite(beta)]
+    if b.size < 3:
+        return 0.0
+    d = np.diff(b)
+    m = np.minimum(np.abs(d[:-1]), np.abs(d[1:]))
+    rev = (d[:-1] * d[1:] < 0) & (m > OSCILLATION_MIN_MOVE * beta_max)
+    return float(np.sum(m[rev]))
+
+
+def nees_figures(time_s: np.ndarray, nees: np.ndarray | None, nis: np.ndarray | None, transient_s: float,
+                 n_states: int = 6) -> dict:
+    """Mean NEES in the transient (t < ``transient_s``) and in cruise, the share of steps whose
+    NEES lies in the two-sided 95 % chi-square band of ``n_states`` degrees of freedom, and the
+    mean NIS; NaN without an estimator."""
+    out = {"nees_mean_transient": math.nan, "nees_mean_cruise": math.nan, "nees_in_band_share": math.nan,
+           "nis_mean": math.nan}
+    if nees is None or not np.isfinite(nees).any():
+        return out
+    from scipy.stats import chi2
+
+    ok = np.isfinite(nees)
+    lo, hi = chi2.ppf([0.025, 0.975], n_states)
+    for key, sel in (("nees_mean_transient", time_s < transient_s), ("nees_mean_cruise", time_s >= transient_s)):
+        v = nees[ok & sel]
+        out[key] = float(np.mean(v)) if v.size else math.nan
+    out["nees_in_band_share"] = float(np.mean((nees[ok] >= lo) & (nees[ok] <= hi)))
+    if nis is not None and np.isfinite(nis).any():
+        out["nis_mean"] = float(np.nanmean(nis))
+    return out
+
+
 def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason: str, end_time_s: float,
-              end_detail: str, spec: MetricSpec, est_flags=None, input_weight=None) -> dict:
+              end_detail: str, spec: MetricSpec, est_flags=None, input_weight=None, nees=None, nis=None) -> dict:
     """Every figure of the summary table (SI units, times in the ``_ms`` keys in milliseconds)."""
     dt = spec.dt_s
     kap = state[:, IK]
@@ -107,12 +163,15 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
         verdict = "converged" if ok else "not converged"
         rule = (f"|tracking error| <= {spec.settle_band_m:g} m from the settling time to the end, "
                 f"settled at least {spec.hold_s:g} s before the end")
+        if ok and oscillation(beta, spec.beta_max_rad) > spec.oscillation_max_rad:
+            verdict = "converged, oscillating"
+            rule += f"; oscillating: input oscillation > {spec.oscillation_max_rad:g} rad"
     s["verdict"] = verdict
     s["verdict_rule"] = rule
     s["end_detail"] = end_detail or "ran for the whole duration"
     s["end_time_s"] = float(end_time_s)
 
-    back = np.abs(th) > math.pi / 2
+    back = np.abs(np.mod(th + math.pi, 2 * math.pi) - math.pi) > math.pi / 2  # the heading, pitch modulo 2 pi
     s["headed_backward"] = "yes" if back.any() else "no"
     s["backward_first_time_s"] = float(time_s[np.argmax(back)]) if back.any() else math.nan
     s["backward_duration_s"] = float(back.sum() * dt)
@@ -127,6 +186,7 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
         s["closed_loop_cost"] = math.nan
     s["max_abs_beta_rad"] = float(np.max(np.abs(b))) if b.size else math.nan
     s["tv_beta_rad"] = float(np.sum(np.abs(np.diff(b)))) if b.size > 1 else 0.0
+    s["oscillation_rad"] = oscillation(beta, spec.beta_max_rad)
     s["time_at_bound_s"] = float(np.sum(np.abs(b) >= spec.beta_max_rad * (1 - 1e-3)) * dt)
     s["min_altitude_m"] = float(np.min(alt[finite])) if finite.any() else math.nan
     s["max_abs_theta_rad"] = float(np.max(np.abs(th[np.isfinite(th)]))) if np.isfinite(th).any() else math.nan
@@ -143,6 +203,7 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
     fl = np.zeros(0, dtype=np.int8) if est_flags is None else np.asarray(est_flags)
     s["measurements_rejected"] = int(np.sum((fl & FLAG_REJECTED) != 0))
     s["covariance_repairs"] = int(np.sum((fl & FLAG_REPAIRED) != 0))
+    s.update(nees_figures(time_s, nees, nis, spec.transient_s))
     sol, stp = solve_time_s[ran], step_time_s[ran]
     for name, arr in (("solve_time", sol), ("step_time", stp)):
         s[f"{name}_median_ms"] = _pct(arr, 50) * 1e3
@@ -159,7 +220,8 @@ def summarise_trajectory(tr, spec: MetricSpec) -> dict:
 
 def _summarise_trajectory(tr, spec: MetricSpec) -> dict:
     return summarise(tr.time_s, tr.state, tr.beta_rad, tr.status, tr.solve_time_s, tr.step_time_s,
-                     tr.end_reason, tr.end_time_s, tr.end_detail, spec, tr.est_flags, tr.input_weight)
+                     tr.end_reason, tr.end_time_s, tr.end_detail, spec, tr.est_flags, tr.input_weight, tr.nees,
+                     tr.nis)
 
 
 def format_value(key: str, value) -> str:

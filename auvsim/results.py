@@ -15,6 +15,8 @@ measurement/y              (n, m)      sensor readings (altitude as altitude - r
 estimate/state             (n, 6)      the controller's state estimate
 estimate/covariance_diag   (n, 6)      diagonal of the EKF covariance
 estimate/flags             (n,)        bits: 1 measurement gated, 2 not finite, 4 covariance repaired
+estimate/nees              (n,)        (x_hat - x)' P^-1 (x_hat - x) against the true state (NaN: truth)
+estimate/nis               (n,)        normalised innovation squared of the update (NaN: none)
 control/beta_rad           (n,)        rudder angle applied over [t_k, t_k + dt)
 control/input_weight       (n,)        P_c used at the step
 solver/status              (n,)        PIQP status code (1 solved; see attribute codes)
@@ -31,7 +33,8 @@ by auvsim 0.1.0 lack (readers fall back: see :mod:`auvsim.report.read`).
 
 File attributes: ``auvsim_version``, ``schema_version``, ``kind`` ("run"),
 ``scenario_yaml``, ``scenario_name``, ``seed``, ``seed_streams``, ``created``,
-``vehicle_yaml``, ``piqp_version``, ``nu_trim_revps``.
+``vehicle_yaml``, ``piqp_version``, ``nu_trim_revps``, ``vehicle_length_scale`` and
+``vehicle_params_json`` (the parameters actually simulated, after scaling).
 """
 
 from __future__ import annotations
@@ -88,6 +91,8 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
 
     _ds(g, "estimate/flags", tr.est_flags, "1", codes=json.dumps({str(k): v for k, v in ESTIMATOR_FLAGS.items()}),
         note="bit field per step")
+    _ds(g, "estimate/nees", tr.nees, "1", long_name="normalised estimation error squared against the true state")
+    _ds(g, "estimate/nis", tr.nis, "1", long_name="normalised innovation squared of the step's update")
     _ds(g, "control/beta_rad", tr.beta_rad, "rad")
     _ds(g, "control/input_weight", tr.input_weight, "m^2/rad^2")
     _ds(g, "solver/status", tr.status, "1", codes=json.dumps(STATUS_NAMES))
@@ -103,11 +108,12 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
     g.attrs["beta_max_rad"] = float(beta_max_rad)
 
 
-def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float) -> dict:
+def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float, vehicle=None) -> dict:
     """File attributes that make a run reproducible: versions, scenario and vehicle text, seeds."""
     import piqp
 
     from .system import SEED_STREAMS
+    from .vehicle.params import as_dict
 
     return {
         "auvsim_version": __version__,
@@ -120,6 +126,8 @@ def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float) -> dic
         "vehicle_yaml": vehicle_text,
         "piqp_version": piqp.__version__,
         "nu_trim_revps": float(nu_trim),
+        "vehicle_length_scale": float(sc.vehicle_ref.length_scale),
+        **({} if vehicle is None else {"vehicle_params_json": json.dumps(as_dict(vehicle))}),
     }
 
 

@@ -35,7 +35,7 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
                                                     progress=lambda k, n: prog.update(task, completed=k))
     else:
         tr, summary, system = simulate_scenario(sc, path.parent, str(path), system=system)
-    attrs = provenance(text, sc, system.vehicle_text, system.nu_trim)
+    attrs = provenance(text, sc, system.vehicle_text, system.nu_trim, system.vehicle)
     write_run_file(out, tr, summary, attrs, sc.reference.altitude_m, sc.controller.beta_max_rad)
     summary["_name"] = sc.name
     return summary, out

@@ -37,6 +37,15 @@ class Initial(_M):
     pitch_rate_radps: Finite = 0.0
 
 
+class VehicleRef(_M):
+    """A vehicle file and a size: ``length_scale`` L scales it by geometric similitude at the
+    same cruise speed (lengths x L, areas x L^2, mass x L^3; see docs/model.md)."""
+
+    file: str = Field("default", description="'default' (REMUS 100 class) or a vehicle YAML path")
+    length_scale: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = Field(
+        1.0, description="vehicle size relative to the file's [1]")
+
+
 class Reference(_M):
     """The reference altitude above the floor."""
     altitude_m: Pos = 50.0
@@ -76,14 +85,15 @@ class StateStd(_M):
 
 
 class ProcessStd(StateStd):
-    """Process noise per control step; ``x_f: null`` derives it from the sea-floor model
+    """Process noise per control step; ``null`` takes the discretisation's default
+    (:mod:`auvsim.estimation.setup`); ``x_f: null`` derives it from the sea-floor model
     (``sigma_f sqrt(2 dt / tau_f)``, or a small floor for flat and profile floors)."""
 
-    u: NonNeg = 1e-3
-    w: NonNeg = 1e-3
-    q: NonNeg = 1e-3
-    theta: NonNeg = 1e-4
-    kappa: NonNeg = 1e-3
+    u: NonNeg | None = None
+    w: NonNeg | None = None
+    q: NonNeg | None = None
+    theta: NonNeg | None = None
+    kappa: NonNeg | None = None
     x_f: NonNeg | None = None
 
 
@@ -101,7 +111,13 @@ class InitialStd(StateStd):
 
 class Estimator(_M):
     """The estimator: the EKF of step 1 of algorithm 4.1, or the true state."""
+
     kind: Literal["ekf", "truth"] = "ekf"
+    discretisation: Literal["euler", "rk4"] = Field(
+        "euler", description="the EKF's model: euler (eqs. 20-21, the paper) or rk4 (the plant's sub-steps)")
+    initial_estimate: Literal["trim", "sampled"] = Field(
+        "trim", description="x_hat_0: the trim state, or the true state plus an error drawn from the initial "
+                            "covariance (the set-up of a Monte Carlo consistency test)")
     # innovation gate: reject a measurement whose normalised innovation squared exceeds the
     # chi-square quantile of this probability (null: no gate)
     gate_probability: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] | None = 0.9999
@@ -110,9 +126,13 @@ class Estimator(_M):
 
 
 class Metrics(_M):
-    """The verdict rule: within the band from the settling time on, settled ``hold_s`` before the end."""
+    """The verdict rule: within the band from the settling time on, settled ``hold_s`` before the end;
+    converged runs whose input oscillation exceeds ``oscillation_max_rad`` are "converged, oscillating"."""
+
     settle_band_m: Pos = 1.0
     hold_s: NonNeg = 20.0
+    oscillation_max_rad: Pos = Field(1.0, description="input oscillation above which a converged run is oscillating [rad]")
+    transient_s: NonNeg = Field(60.0, description="NEES statistics: the transient is t < transient_s [s]")
 
 
 class Simulation(_M):
@@ -129,7 +149,7 @@ class _ScenarioFields(_M):
     duration_s: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] = 250.0
     dt_s: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] = 0.2
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
-    vehicle: str = "default"
+    vehicle: str | VehicleRef = Field("default", description="'default', a vehicle YAML path, or {file, length_scale}")
     cruise_speed_mps: Pos = 1.5
     initial: Initial
     reference: Reference = Reference()
@@ -144,6 +164,11 @@ class _ScenarioFields(_M):
 class Scenario(_M):
     """A validated scenario (frozen, SI units). Instances come from :func:`scenario_from_dict`,
     whose model (a subclass of this one) knows every registered sea floor and controller."""
+
+    @property
+    def vehicle_ref(self) -> VehicleRef:
+        """The vehicle as ``{file, length_scale}`` whichever form the file used."""
+        return self.vehicle if isinstance(self.vehicle, VehicleRef) else VehicleRef(file=self.vehicle)
 
     @property
     def n_steps(self) -> int:

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from rich.table import Table
 
-from .metrics import FIELDS, format_value
+from .metrics import CONVERGED, FIELDS, format_value, is_converged
 
 
 def summary_table(summary: dict, title: str = "") -> Table:
+    """The summary of one run as a Rich table: every figure of :data:`auvsim.metrics.FIELDS` with its unit."""
     t = Table(title=title, show_header=True, header_style="bold",
               caption=f"verdict rule: {summary.get('verdict_rule', '')}" if "verdict_rule" in summary else None)
     t.add_column("figure")
@@ -19,11 +20,11 @@ def summary_table(summary: dict, title: str = "") -> Table:
             continue
         if key.startswith("backward_") and summary.get("headed_backward") != "yes":
             continue
-        if key == "end_time_s" and summary.get("verdict") in ("converged", "not converged"):
+        if key == "end_time_s" and summary.get("verdict") in (*CONVERGED, "not converged"):
             continue
         style = ""
         if key == "verdict":
-            style = "bold green" if summary[key] == "converged" else "bold red"
+            style = "bold green" if summary[key] == "converged" else ("bold yellow" if is_converged(summary[key]) else "bold red")
         t.add_row(label, format_value(key, summary[key]), style=style)
     return t
 
@@ -53,7 +54,7 @@ def roa_cells(state) -> tuple[list[str], list[list[str]], list[str], list[list[s
     has_off = OFFSET_KEY in spec.axes
     header = [k.rsplit(".", 1)[-1] for k in keys] or ["case"]
     if has_off:
-        header += ["region", "fails", "refined", "safe"]
+        header += ["region", "fails", "refined", "safe", "smooth"]
     header += ["conv.", "settle s", "TV rad"]
     out = []
     for r in rows:
@@ -68,6 +69,8 @@ def roa_cells(state) -> tuple[list[str], list[list[str]], list[str], list[list[s
                 cells.append(f"{'-' if below is None else format(below, 'g')} / {'-' if above is None else format(above, 'g')}")
                 cells.append("-" if ref is None or ref[:2] == g[:2] else f"[{ref[0]:g}, {ref[1]:g}]")
             cells.append("none" if safe is None else f"[{safe[0]:g}, {safe[1]:g}]")
+            smooth = r["roa_smooth"]
+            cells.append("none" if smooth is None else f"[{smooth[0]:g}, {smooth[1]:g}]")
         share = f"{round(r['converged_share'] * r['cases'])}/{r['cases']}"
         if r["errors"]:
             share += f", {r['errors']} err"

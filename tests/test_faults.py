@@ -184,7 +184,7 @@ def test_qp_failures_fall_back_to_the_shifted_tail(run_dict, monkeypatch, stem):
     expected = {k: (STATUS_EXCEPTION if v == "raise" else v) for k, v in QP_FAULTS.items()}
     assert {int(k): int(status[k]) for k in np.flatnonzero(status != SOLVED)} == expected
     assert r["summary"]["qp_failures"] == len(QP_FAULTS)
-    assert r["summary"]["verdict"] in ("converged", "not converged")  # ran to the end
+    assert r["summary"]["verdict"] in ("converged", "converged, oscillating", "not converged")  # ran to the end
     assert r["summary"]["end_time_s"] == pytest.approx(n * data["dt_s"])
     assert np.all(np.abs(beta) <= bmax)
     # before the first fault the run is the baseline bit for bit
@@ -415,7 +415,7 @@ def test_heading_backward_is_flagged_without_stopping(run_dict):
     assert s["backward_first_time_s"] == pytest.approx(t[np.argmax(back)])
     assert s["backward_duration_s"] == pytest.approx(back.sum() * 0.2)
     assert 0 < s["backward_duration_s"] < 20
-    assert s["verdict"] in ("converged", "not converged")  # not stopped
+    assert s["verdict"] in ("converged", "converged, oscillating", "not converged")  # not stopped
     assert s["end_time_s"] == pytest.approx(20.0) and len(t) == 100
 
 

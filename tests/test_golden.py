@@ -10,6 +10,11 @@ re-recorded to make a change pass: a difference is a changed result.
 Tolerances: none for the linear controllers and the pure-Python path (hashes of
 the raw bytes); NMPC (IPOPT) to 1e-6 on the rudder and the summary figures,
 since an interior-point solve is equal only to its own tolerance.
+
+What is compared is what 0.1.0 wrote: datasets and figures added later are not in
+the golden data. One figure changed meaning by design, listed in
+:data:`REFINED`: the verdict of a converged run whose input chatters became
+"converged, oscillating" (issue 11); everything else must be equal.
 """
 
 from __future__ import annotations
@@ -146,8 +151,21 @@ def golden():
     return json.loads(GOLDEN.read_text())
 
 
+# figure -> test(0.1.0 value, value now): refinements by design (see the module docstring)
+REFINED = {
+    "verdict": lambda old, new: new == old or (old == "converged" and new == "converged, oscillating"),
+    "verdict_rule": lambda old, new: new in (old, f"{old}; oscillating: input oscillation > 1 rad"),
+}
+
+
+def _same_figures(got: dict, want: dict, where: str):
+    for k, v in want.items():
+        same = REFINED.get(k, lambda old, new: old == new)
+        assert same(v, got.get(k)), f"{where}: {k} is {got.get(k)!r}, was {v!r}"
+
+
 def _compare(got: dict, want: dict, where: str):
-    assert got["summary"] == want["summary"], f"{where}: summary differs"
+    _same_figures(got["summary"], want["summary"], f"{where}: summary")
     for k, h in want["datasets"].items():
         assert got["datasets"].get(k) == h, f"{where}: dataset {k} differs"
 
@@ -167,7 +185,7 @@ def test_sweep_bit_identical(golden, tmp_path):
     want = golden["sweep"]
     assert set(got) == set(want), "the sweep's case keys differ"
     for key in want:
-        assert got[key]["row"] == want[key]["row"], f"sweep case {key}: row differs"
+        _same_figures(got[key]["row"], want[key]["row"], f"sweep case {key}: row")
         _compare(got[key], want[key], f"sweep case {key}")
 
 
@@ -176,7 +194,9 @@ def test_nmpc_equal_to_ipopt_tolerance(golden, tmp_path):
     got, want = nmpc_run(tmp_path), golden["nmpc"]
     np.testing.assert_allclose(got["beta"], want["beta"], rtol=0, atol=1e-6)
     for k, v in want["summary"].items():
-        if isinstance(v, float):
+        if k in REFINED:
+            assert REFINED[k](v, got["summary"][k]), k
+        elif isinstance(v, float):
             assert got["summary"][k] == pytest.approx(v, rel=1e-6, abs=1e-6), k
         else:
             assert got["summary"][k] == v, k

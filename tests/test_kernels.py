@@ -178,13 +178,13 @@ def test_ekf_kernels_match_python(P):
     H = rng.normal(size=(2, 6))
     R = np.array([[0.01, 0.002], [0.002, 0.02]])
     o1, o2 = _both(algebra.kf_update, x, Pm, H, R, np.array([0.3, -0.1]), np.zeros(2), np.zeros((6, 2)), np.zeros((2, 2)),
-                   np.zeros((6, 2)), np.zeros((6, 6)), np.zeros((6, 6)), 0.0)
+                   np.zeros((6, 2)), np.zeros((6, 6)), np.zeros((6, 6)), 0.0, np.zeros(1))
     _same(o1, o2)
     assert o1[0] == 0
     # a non-SPD innovation covariance is refused, the estimate untouched
     xb = x.copy()
     ok = algebra.kf_update(xb, -np.eye(6), H, np.zeros((2, 2)), np.array([0.3, -0.1]), np.zeros(2), np.zeros((6, 2)),
-                     np.zeros((2, 2)), np.zeros((6, 2)), np.zeros((6, 6)), np.zeros((6, 6)), 0.0)
+                     np.zeros((2, 2)), np.zeros((6, 2)), np.zeros((6, 6)), np.zeros((6, 6)), 0.0, np.zeros(1))
     assert ok == 3
     np.testing.assert_array_equal(xb, x)
 

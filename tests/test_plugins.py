@@ -85,7 +85,7 @@ def test_a_registered_controller_and_floor_run_from_a_scenario_file(plugins, tmp
         beta = f["control/beta_rad"][:]
         x = f["plant/position_m"][:, 0]
         floor_angle = f["plant/floor_angle_rad"][:]
-        assert f["summary"].attrs["verdict"] in ("converged", "not converged")
+        assert f["summary"].attrs["verdict"] in ("converged", "converged, oscillating", "not converged")
     assert len(beta) == 150
     np.testing.assert_array_equal(beta, np.clip(0.03 * kappa, -0.2, 0.2))  # the toy law, exactly
     assert np.any(np.abs(beta) == 0.2) and np.any(np.abs(beta) < 0.2)  # saturated and not

@@ -17,7 +17,7 @@ from auvsim.mpc.base import Status
 SOLVED, STATUS_NOT_RUN = Status.SOLVED, Status.NOT_RUN
 from auvsim.results import ResultsError, open_results
 
-VERDICTS = {"converged", "not converged", "diverged", "collision", "stalled"}
+VERDICTS = {"converged", "converged, oscillating", "not converged", "diverged", "collision", "stalled"}
 STATE_COLUMNS = "u,w,q,theta,kappa,x_f"
 TIMING_DATASETS = {"solver/solve_time_s", "step_time_s"}
 TIMING_SUMMARY = {f"{a}_{b}_ms" for a in ("solve_time", "step_time") for b in ("median", "p95", "max")}
@@ -170,7 +170,7 @@ def test_beta_within_bounds(run):
     applied = beta[np.isfinite(beta)]
     assert applied.size > 0
     assert np.all(np.abs(applied) <= bmax + 1e-12)
-    if end in ("converged", "not converged"):
+    if end in ("converged", "converged, oscillating", "not converged"):
         assert np.all(np.isfinite(beta)), "a completed run applied a control at every step"
     else:  # only the final recorded state (where the run stopped) has no control
         assert np.all(np.isfinite(beta[:-1])) and not np.isfinite(beta[-1])
@@ -276,11 +276,12 @@ def test_fig4_ltv_20m_converges(paper_run):
         s = {k: _s(v) for k, v in f["summary"].attrs.items()}
         n = f["time_s"].shape[0]
         kappa = f["plant/state"][:, 4]
-    assert s["verdict"] == "converged"
+    # converged, with the rudder chattering at the sampling rate on the default vehicle
+    assert s["verdict"] == "converged, oscillating" and s["oscillation_rad"] > 10 * 1.0
     assert n == 1250
     assert math.isfinite(s["settling_time_s"]) and s["settling_time_s"] <= 250 - 20
     assert abs(kappa[-1]) <= 1.0
-    assert "converged" in res.stdout and "not converged" not in res.stdout
+    assert "converged, oscillating" in res.stdout and "not converged" not in res.stdout
 
 
 # -- determinism ---------------------------------------------------------------------------------
@@ -569,3 +570,50 @@ def test_state_bound_violation():
     s = _summ(kappa, dt=dt, altitude_min_m=10.0)
     assert s["state_bound_violation_max"] == pytest.approx(5.0)
     assert s["state_bound_violation_time_s"] == pytest.approx(5 * dt)
+
+
+# -- the oscillation measure and the "converged, oscillating" verdict ---------------------------------
+def _smooth_and_chattering(n=1250, dt=0.2, seed=0):
+    t = np.arange(n) * dt
+    rng = np.random.default_rng(seed)
+    sweep = np.concatenate([np.linspace(0, 0.5, 50), np.linspace(0.5, -0.5, 100), np.linspace(-0.5, 0, 50),
+                            np.zeros(n - 200)])  # one full-up, full-down manoeuvre
+    bang = np.concatenate([np.full(50, 0.5), np.full(50, -0.5), np.zeros(n - 100)])  # bang-bang, two switches
+    noisy = 0.3 * np.sin(2 * np.pi * 0.05 * t) + 2e-3 * rng.standard_normal(n)  # slow, with sensor dither
+    chatter = np.where(np.arange(n) % 2 == 0, 0.5, -0.5) * (t < 40)  # sampling-rate chatter for 40 s
+    return sweep, bang, noisy, chatter
+
+
+def test_oscillation_is_near_zero_for_smooth_inputs_and_large_for_chatter():
+    from auvsim.metrics import oscillation
+
+    sweep, bang, noisy, chatter = _smooth_and_chattering()
+    assert oscillation(sweep, 0.5) == 0.0
+    assert oscillation(bang, 0.5) == 0.0
+    assert oscillation(noisy, 0.5) < 0.1
+    # 200 steps of +-0.5: 198 reversals of moves of 1 rad, and one of the last 1 rad move against the
+    # 0.5 rad move back to 0
+    assert oscillation(chatter, 0.5) == pytest.approx(198.5)
+    assert oscillation(np.array([0.0, np.nan, 0.2]), 0.5) == 0.0  # NaN steps skipped, too short
+
+
+def test_verdict_separates_smooth_and_oscillating_convergence():
+    sweep, _, _, chatter = _smooth_and_chattering()
+    kappa = 20.0 * np.exp(-np.arange(1250) * 0.2 / 10.0)
+    smooth = _summ(kappa, beta=sweep)
+    assert smooth["verdict"] == "converged" and smooth["oscillation_rad"] == 0.0
+    osc = _summ(kappa, beta=chatter)
+    assert osc["verdict"] == "converged, oscillating" and osc["oscillation_rad"] > 1.0
+    assert "input oscillation > 1 rad" in osc["verdict_rule"]
+    assert _summ(kappa, beta=chatter, oscillation_max_rad=500.0)["verdict"] == "converged"
+    # a run that does not converge is not called oscillating
+    assert _summ(np.full(1250, 3.0), beta=chatter)["verdict"] == "not converged"
+
+
+def test_heading_backward_reads_pitch_modulo_two_pi():
+    theta = np.zeros(100)
+    theta[10:20] = 2 * np.pi + 0.1  # a full turn: heading forward again
+    theta[30:35] = 3.0  # backward
+    s = _summ(np.zeros(100), theta=theta)
+    assert s["headed_backward"] == "yes" and s["backward_duration_s"] == pytest.approx(5 * 0.2)
+    assert s["backward_first_time_s"] == pytest.approx(30 * 0.2)

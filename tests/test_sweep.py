@@ -477,8 +477,8 @@ def test_summary_only(cli, tmp_path):
         for key, g in f["cases_data"].items():
             assert list(g.keys()) == ["summary"]
             assert not [n for n in data[key] if "@" not in n]  # no dataset at all
-            assert g["summary"].attrs["verdict"] in ("converged", "not converged")
-    assert {r["verdict"].decode() for r in rows} <= {"converged", "not converged"}
+            assert g["summary"].attrs["verdict"] in ("converged", "converged, oscillating", "not converged")
+    assert {r["verdict"].decode() for r in rows} <= {"converged", "converged, oscillating", "not converged"}
 
 
 # == local vs Dask: identical results ============================================================
@@ -670,7 +670,7 @@ def test_case_that_raises_is_an_error_row(monkeypatch, tmp_path):
             assert math.isnan(row["settling_time_s"]) and math.isnan(row["iae_m_s"])
             assert row["qp_failures"] == -1
         else:
-            assert row["verdict"].decode() in ("converged", "not converged")
+            assert row["verdict"].decode() in ("converged", "converged, oscillating", "not converged")
             assert row["error"] == b""
             assert "plant/state" in data[k]
     # the table counts the error

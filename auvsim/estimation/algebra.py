@@ -69,14 +69,16 @@ def cov_predict(A, Pm, Qn, tmp):
 
 
 @kernel
-def kf_update(x, Pm, H, R, y, innov, PHt, S, K, IKH, tmp, gate):
+def kf_update(x, Pm, H, R, y, innov, PHt, S, K, IKH, tmp, gate, nis_out):
     """Measurement update in Joseph form; ``S`` is solved by Cholesky.
-    Scratch: PHt (n, m), S (m, m), K (n, m), IKH (n, n), tmp (n, n).
+    Scratch: PHt (n, m), S (m, m), K (n, m), IKH (n, n), tmp (n, n); ``nis_out[0]`` receives the
+    normalised innovation squared (NaN if it could not be computed).
     Returns APPLIED; GATED, rejected by the innovation gate (normalised innovation squared
     above ``gate``; ``gate <= 0``: no gate); NOT_FINITE, a measurement is not finite; S_NOT_PD,
     S is not positive definite. Nothing is changed unless APPLIED."""
     n = x.shape[0]
     m = y.shape[0]
+    nis_out[0] = math.nan
     for i in range(m):
         if not math.isfinite(y[i]):
             return NOT_FINITE
@@ -101,6 +103,7 @@ def kf_update(x, Pm, H, R, y, innov, PHt, S, K, IKH, tmp, gate):
             s -= S[a, t] * K[0, t]
         K[0, a] = s / S[a, a]
         nis += K[0, a] * K[0, a]
+    nis_out[0] = nis
     if gate > 0.0 and not nis <= gate:
         return GATED
     # K = PHt S^-1: solve K L L' = PHt row by row
@@ -148,3 +151,20 @@ def is_spd(Pm, L):
             if not math.isfinite(Pm[i, j]) or abs(Pm[i, j] - Pm[j, i]) > 1e-9 * (abs(Pm[i, j]) + 1e-300):
                 return False
     return cholesky(Pm, L)
+
+
+@kernel
+def nees(e, cov, L, z):
+    """Normalised estimation error squared ``e' cov^-1 e`` by Cholesky (``L`` (n, n) and ``z`` (n,)
+    scratch); NaN if ``cov`` is not positive definite."""
+    if not cholesky(cov, L):
+        return math.nan
+    n = e.shape[0]
+    out = 0.0
+    for i in range(n):
+        s = e[i]
+        for t in range(i):
+            s -= L[i, t] * z[t]
+        z[i] = s / L[i, i]
+        out += z[i] * z[i]
+    return out

@@ -17,6 +17,7 @@ from ..vehicle.state import NX
 from . import algebra as _alg
 from .algebra import APPLIED, GATED, NOT_FINITE, S_NOT_PD
 from .flags import FLAG_GATED, FLAG_NOT_FINITE, FLAG_REPAIRED
+from .rk4 import predict_rk4
 
 FLAG_OF_OUTCOME = {GATED: FLAG_GATED, NOT_FINITE: FLAG_NOT_FINITE, S_NOT_PD: FLAG_REPAIRED}
 
@@ -53,18 +54,34 @@ class EKF:
         self._PHt = np.zeros((n, m))
         self._S = np.zeros((m, m))
         self._gain = np.zeros((n, m))
+        self.nis = np.full(1, np.nan)  # normalised innovation squared of the last update
+        self._err = np.zeros(n)
+        self._L = np.zeros((n, n))
+        self._z = np.zeros(n)
         self._vehicle = None
+        self._rk4 = None
 
     @classmethod
-    def for_vehicle(cls, dyn, h: float, H, R, Qn, x0, cov0) -> EKF:
-        """An EKF on the vehicle's Euler model (eqs. 20-21) whose time update is one compiled call."""
+    def for_vehicle(cls, dyn, h: float, H, R, Qn, x0, cov0, rk4_substeps: int | None = None) -> EKF:
+        """An EKF on the vehicle's model whose time update is one compiled call: the Euler model
+        of eqs. (20)-(21), or with ``rk4_substeps`` the RK4 model of the plant's sub-steps
+        (:mod:`auvsim.estimation.rk4`)."""
         ekf = cls(step=lambda x, b, out: dyn.euler_step(x, b, h, out),
                   jac=lambda x, b, A, B: dyn.euler_jacobians(x, b, h, A, B), H=H, R=R, Qn=Qn, x0=x0, cov0=cov0)
         ekf._vehicle = (dyn.P, float(h), np.zeros((3, 4)))
+        if rk4_substeps is not None:
+            ekf._rk4 = (int(rk4_substeps), np.zeros((4, NX)), np.zeros((4, NX, NX)), np.zeros(NX), np.zeros((NX, NX)),
+                        np.zeros((NX, NX)))
         return ekf
 
     def predict(self, beta: float):
         """Time update with the input applied over the last period."""
+        if self._rk4 is not None:
+            P, h, jr = self._vehicle
+            n, ks, Ks, xs, M, S = self._rk4
+            predict_rk4(P, self.x, float(beta), h / n, n, self.cov, self.Qn, self._A, self._xp, self._tmp, ks, Ks, xs, M,
+                        S, self._B, jr)
+            return
         if self._vehicle is not None:
             P, h, jr = self._vehicle
             predict_vehicle(P, self.x, float(beta), h, self.cov, self.Qn, self._A, self._B, self._xp, self._tmp, jr)
@@ -79,7 +96,7 @@ class EKF:
         (``APPLIED``, ``GATED``, ``NOT_FINITE``, ``S_NOT_PD`` of :mod:`auvsim.estimation.algebra`).
         A rejected measurement leaves the estimate and the covariance as predicted."""
         outcome = _alg.kf_update(self.x, self.cov, self.H, self.R, np.asarray(y, dtype=float), self.innovation,
-                                 self._PHt, self._S, self._gain, self._IKH, self._tmp, self.gate)
+                                 self._PHt, self._S, self._gain, self._IKH, self._tmp, self.gate, self.nis)
         if outcome == S_NOT_PD:  # innovation covariance not PD: the state covariance is broken
             self.repair()
         return outcome
@@ -103,6 +120,11 @@ class EKF:
         floor = 1e-12 * max(1.0, float(np.max(np.abs(w))))
         cov[:] = (V * np.maximum(w, floor)) @ V.T
         cov[:] = 0.5 * (cov + cov.T)
+
+    def nees(self, x_true: np.ndarray) -> float:
+        """Normalised estimation error squared of the current estimate against the true state."""
+        np.subtract(self.x, x_true, out=self._err)
+        return _alg.nees(self._err, self.cov, self._L, self._z)
 
     def step_flags(self, beta: float, y: np.ndarray) -> int:
         """One step of algorithm 4.1's estimator: predict with ``beta``, check the covariance,

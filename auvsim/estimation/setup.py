@@ -7,19 +7,32 @@ import numpy as np
 from .ekf import EKF
 
 
+# Process-noise std per control step where ``estimator.process_std`` leaves a state open.
+# The paper's Euler filter keeps 0.1's values (its model error is large in manoeuvres: no
+# value is consistent both there and in cruise); the RK4 filter's model is the plant's, so
+# only the floor noise entering through x_f remains: see docs/reproduction.md.
+EULER_PROCESS_STD = {"u": 1e-3, "w": 1e-3, "q": 1e-3, "theta": 1e-4, "kappa": 1e-3}
+RK4_PROCESS_STD = {"u": 1e-5, "w": 1e-5, "q": 1e-5, "theta": 1e-5, "kappa": 1e-4}
+
+
 def make_ekf(sc, dyn, sensors, x_trim: np.ndarray, floor) -> EKF:
     """The EKF on the internal model ``dyn`` (eqs. 20-21) with process noise ``estimator.process_std``
     and initial uncertainty ``estimator.initial_std``; where those leave ``x_f`` (or ``kappa``) open,
     the sea floor's defaults (or the altitude sensor's std). The gate threshold is the chi-square
     quantile of ``estimator.gate_probability`` for the number of sensors."""
     h = sc.dt_s
-    ps, is_ = sc.estimator.process_std, sc.estimator.initial_std
+    est = sc.estimator
+    ps, is_ = est.process_std, est.initial_std
+    rk4 = est.discretisation == "rk4"
+    defaults = RK4_PROCESS_STD if rk4 else EULER_PROCESS_STD
+    std = [defaults[k] if getattr(ps, k) is None else getattr(ps, k) for k in ("u", "w", "q", "theta", "kappa")]
     xf_proc = ps.x_f if ps.x_f is not None else floor.process_std_xf(h)
-    Qn = np.diag(np.array([ps.u, ps.w, ps.q, ps.theta, ps.kappa, xf_proc]) ** 2)
+    Qn = np.diag(np.array([*std, xf_proc]) ** 2)
     k0 = is_.kappa if is_.kappa is not None else sc.sensors.altitude.std_m
     xf0 = is_.x_f if is_.x_f is not None else floor.initial_std_xf()
     cov0 = np.diag(np.maximum(np.array([is_.u, is_.w, is_.q, is_.theta, k0, xf0]), 1e-9) ** 2)
-    ekf = EKF.for_vehicle(dyn, h, H=sensors.H, R=sensors.R, Qn=Qn, x0=x_trim, cov0=cov0)
+    ekf = EKF.for_vehicle(dyn, h, H=sensors.H, R=sensors.R, Qn=Qn, x0=x_trim, cov0=cov0,
+                          rk4_substeps=sc.simulation.substeps if rk4 else None)
     if sc.estimator.gate_probability is not None:
         from scipy.stats import chi2
 

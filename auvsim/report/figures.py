@@ -10,9 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..metrics import is_converged
 from .read import RunData
 
-VERDICT_COLOURS = {"converged": "#2ca02c", "not converged": "#ff7f0e", "diverged": "#d62728",
+VERDICT_COLOURS = {"converged": "#2ca02c", "converged, oscillating": "#bcbd22", "not converged": "#ff7f0e", "diverged": "#d62728",
                    "collision": "#9467bd", "stalled": "#8c564b", "error": "#000000"}
 PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
            "#bcbd22", "#17becf"]
@@ -165,7 +166,7 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
         for c, lab in zip(configs, labels):
             pts = sorted(((offset_of(spec, r.case), r.summary or {}, r.verdict) for r in rows_by_cfg[c]),
                          key=lambda t: t[0])
-            conv = [(o, s) for o, s, v in pts if v == "converged"]
+            conv = [(o, s) for o, s, v in pts if is_converged(v)]
             if conv:
                 ax[0].plot([o for o, _ in conv], [s["settling_time_s"] for _, s in conv], "o-", ms=3, lw=1,
                            color=colours[c], label=lab)

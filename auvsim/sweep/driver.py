@@ -7,6 +7,7 @@ import json
 import math
 from pathlib import Path
 
+from ..metrics import is_converged
 from .roa import refinement_round
 from .spec import Case, SweepSpec, case_data, expand, parse_scalar, validate_cases
 from .store import ROW_FIGURES, Row, SweepFile, SweepState, make_row, row_dtype
@@ -57,7 +58,7 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
         sf.create()
         todo = cases
 
-    failures = sum(1 for r in state.rows.values() if r.verdict != "converged")
+    failures = sum(1 for r in state.rows.values() if not is_converged(r.verdict))
     total = len(cases) + sum(1 for r in state.rows.values() if r.case.refined)
     counter = {"done": len(state.rows), "total": total, "failures": failures}
     complete = False
@@ -73,7 +74,7 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
                 verdict = s["verdict"] if s else "error"
                 state.rows[c.key] = Row(c, verdict, s, result["error"], result["wall_time_s"])
                 counter["done"] += 1
-                counter["failures"] += verdict != "converged"
+                counter["failures"] += not is_converged(verdict)
                 if progress is not None:
                     progress(counter["done"], counter["total"], counter["failures"])
 

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from ..metrics import is_converged
 from .spec import OFFSET_KEY, Case, SweepSpec, make_case
 from .store import Row, SweepState
 
@@ -43,7 +44,7 @@ def is_safe(row: Row) -> bool:
     s = row.summary or {}
     viol = s.get("state_bound_violation_max", math.nan)
     back = s.get("backward_duration_s", 0.0)
-    return (row.verdict == "converged" and not (back > 0)
+    return (is_converged(row.verdict) and not (back > 0)
             and (viol is None or (isinstance(viol, float) and math.isnan(viol)) or viol <= 0))
 
 
@@ -56,7 +57,7 @@ def offset_verdicts(spec: SweepSpec, rows: dict[str, Row], config: tuple, label=
     return dict(sorted(out.items()))
 
 
-def region(verdicts: dict[float, list[str]], ok=lambda v: v == "converged"):
+def region(verdicts: dict[float, list[str]], ok=is_converged):
     """The largest contiguous run of offsets whose every repetition is ``ok`` and that
     contains the smallest |offset|; with the first failing offsets beyond it.
     Returns ``(lo, hi, fail_below, fail_above)`` or ``None`` when the smallest |offset| fails."""
@@ -105,7 +106,7 @@ def roa_table_rows(state: SweepState) -> list[dict]:
         rows = [r for r in state.rows.values() if config_of(spec, r.case) == config]
         if not rows:
             continue
-        conv = [r for r in rows if r.verdict == "converged"]
+        conv = [r for r in rows if is_converged(r.verdict)]
         entry = {
             "config": dict(zip([k for k in spec.axes if k != OFFSET_KEY], config)),
             "cases": len(rows),
@@ -121,7 +122,8 @@ def roa_table_rows(state: SweepState) -> list[dict]:
             entry["roa_refined"] = region(allv)
             entry["roa_safe"] = region(offset_verdicts(
                 spec, state.rows, config, label=lambda r: "converged" if is_safe(r) else "unsafe"))
-            entry["probability"] = {o: sum(v == "converged" for v in vs) / len(vs) for o, vs in allv.items()}
+            entry["roa_smooth"] = region(offset_verdicts(spec, state.rows, config), ok=lambda v: v == "converged")
+            entry["probability"] = {o: sum(is_converged(v) for v in vs) / len(vs) for o, vs in allv.items()}
         out.append(entry)
     return out
 

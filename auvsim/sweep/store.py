@@ -24,7 +24,8 @@ from .spec import OFFSET_KEY, Case, SweepSpec
 
 ROW_FIGURES = ("settling_time_s", "iae_m_s", "closed_loop_cost", "max_abs_beta_rad", "tv_beta_rad", "min_altitude_m",
                "max_abs_theta_rad", "backward_duration_s", "state_bound_violation_max", "solve_time_median_ms",
-               "step_time_median_ms", "step_time_p95_ms")
+               "step_time_median_ms", "step_time_p95_ms", "oscillation_rad", "nees_mean_transient",
+               "nees_mean_cruise")
 
 
 def row_dtype(spec: SweepSpec, axis_values: dict[str, list]) -> np.dtype:
@@ -37,7 +38,7 @@ def row_dtype(spec: SweepSpec, axis_values: dict[str, list]) -> np.dtype:
             fields.append((k, "f8"))
         else:
             fields.append((k, "S64"))
-    fields += [("rep", "i4"), ("seed", "i8"), ("refined", "?"), ("verdict", "S16"), ("headed_backward", "?")]
+    fields += [("rep", "i4"), ("seed", "i8"), ("refined", "?"), ("verdict", "S24"), ("headed_backward", "?")]
     fields += [(f, "f8") for f in ROW_FIGURES]
     fields += [("qp_failures", "i8"), ("wall_time_s", "f8"), ("error", "S256")]
     return np.dtype(fields)

@@ -11,10 +11,10 @@ module                 holds
 =====================  ===========================================================
 """
 
-from .dynamics import Dynamics, trim_propeller, trim_state
+from .dynamics import Dynamics, trim_propeller, trim_residual, trim_state
 from .params import VehicleError, VehicleParams, VehicleSpec, default_vehicle_text, load_vehicle, vehicle_from_dict
 from .state import IK, IQ, ITH, IU, IW, IXF, NX, STATE_NAMES, STATE_UNITS
 
-__all__ = ["Dynamics", "trim_propeller", "trim_state", "VehicleError", "VehicleParams", "VehicleSpec",
+__all__ = ["Dynamics", "trim_propeller", "trim_residual", "trim_state", "VehicleError", "VehicleParams", "VehicleSpec",
            "default_vehicle_text", "load_vehicle", "vehicle_from_dict", "IK", "IQ", "ITH", "IU", "IW", "IXF", "NX",
            "STATE_NAMES", "STATE_UNITS"]

@@ -9,7 +9,7 @@ import numpy as np
 
 from . import equations as _eq
 from .params import VehicleParams, pack_params
-from .state import IU, NX
+from .state import IQ, IU, IW, NX
 
 
 class Dynamics:
@@ -77,6 +77,18 @@ def trim_propeller(p: VehicleParams, u0: float) -> float:
         if hi > 1e4:
             raise ValueError(f"no propeller speed up to 1e4 rev/s reaches {u0} m/s")
     return brentq(surge_force, 0.0, hi, xtol=1e-12, rtol=1e-14)
+
+
+TRIM_TOL = 1e-6  # |w_dot| [m/s^2] and |q_dot| [rad/s^2] at the trim
+
+
+def trim_residual(p: VehicleParams, nu: float, u0: float) -> str:
+    """Why the trim (u = u0, w = q = beta = 0, propeller at ``nu``) is not an equilibrium of
+    eq. (1), or "" if it is (|w_dot|, |q_dot| <= :data:`TRIM_TOL`). Surge is balanced by ``nu``;
+    heave and pitch need ``D_h[w, u] = D_h[q, u] = 0`` (and a symmetric rudder)."""
+    f = Dynamics(p, nu, tau_f=math.inf).f(trim_state(u0), 0.0)
+    bad = [f"{n} = {v:.3g}" for n, v in (("w_dot", f[IW]), ("q_dot", f[IQ])) if not abs(v) <= TRIM_TOL]
+    return ", ".join(bad)
 
 
 def trim_state(u0: float) -> np.ndarray:

@@ -46,6 +46,10 @@ class VehicleRef(_M):
         1.0, description="vehicle size relative to the file's [1]")
 
 
+# top-level keys whose value may be a string standing for a mapping with one key
+SHORTHANDS = {"vehicle": "file"}
+
+
 class Reference(_M):
     """The reference altitude above the floor."""
     altitude_m: Pos = 50.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -170,3 +171,75 @@ def test_vehicle_ekf_nees_consistent(vehicle_run):
     m = float(np.mean(nees[-500:]))
     assert 3.5 < m < 9.0, m
     assert float(np.mean(nees[100:])) < 9.0
+
+
+# -- the RK4 filter and its consistency against the real plant --------------------------------------
+def test_rk4_step_jacobian_matches_finite_differences():
+    from auvsim.estimation.rk4 import rk4_step_jac
+    from auvsim.vehicle import Dynamics, load_vehicle, trim_propeller
+
+    p, _ = load_vehicle("default")
+    P = Dynamics(p, trim_propeller(p, 1.5), 20.0, 0.0).P
+
+    def step(x):
+        out, Phi = np.zeros(6), np.zeros((6, 6))
+        rk4_step_jac(P, x, 0.2, 0.02, 10, out, Phi, np.zeros((4, 6)), np.zeros((4, 6, 6)), np.zeros(6),
+                     np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6), np.zeros((3, 4)))
+        return out, Phi
+
+    x = np.array([1.4, 0.12, -0.2, 0.3, 7.0, 2e-4])
+    out, Phi = step(x)
+    fd = np.zeros((6, 6))
+    for j in range(6):
+        h = 1e-6 * max(1.0, abs(x[j]))
+        e = np.zeros(6)
+        e[j] = h
+        fd[:, j] = (step(x + e)[0] - step(x - e)[0]) / (2 * h)
+    np.testing.assert_allclose(Phi, fd, rtol=0, atol=1e-6 * max(1.0, np.max(np.abs(fd))))
+    # and the state is the plant's RK4 of the same model
+    from auvsim.plant import NZ, Plant
+    from auvsim.seafloor import FlatFloor
+
+    z = np.zeros(NZ)
+    z[:6] = x
+    Plant(Dynamics(p, trim_propeller(p, 1.5), 20.0, 0.0), FlatFloor(), 0.2, 10).step(z, 0.2, 0.0)
+    np.testing.assert_allclose(out[:5], z[:5], rtol=0, atol=1e-12)
+
+
+def _fig6_nees(disc: str, seeds: int, duration_s: float):
+    """Per-step NEES averaged over Monte Carlo seeds of fig. 6 (the real plant: RK4, floor and
+    sensor noise), with the initial estimate drawn from the initial covariance."""
+    import yaml as _yaml
+
+    from auvsim.loop import simulate
+    from auvsim.scenario import scenario_from_dict
+    from auvsim.system import build
+
+    base = _yaml.safe_load((Path(__file__).resolve().parents[1] / "scenarios/paper/fig6_ltv_sdw_50m.yaml").read_text())
+    base["duration_s"] = duration_s
+    runs = []
+    for s in range(seeds):
+        d = dict(base, seed=300 + s, estimator={"kind": "ekf", "discretisation": disc, "initial_estimate": "sampled"})
+        tr = simulate(build(scenario_from_dict(d, "fig6")))
+        e = tr.estimate - tr.state
+        runs.append(np.stack([tr.nees, *(e[:, i] ** 2 / tr.covariance_diag[:, i] for i in range(6))]))
+    return tr.time_s, np.nanmean(np.array(runs), axis=0)
+
+
+def test_rk4_filter_is_consistent_on_the_real_plant_and_euler_is_not():
+    """fig. 6, 8 seeds, 100 s. The states that carry noise (theta, kappa, x_f; the plant has no
+    noise in u, w, q, whose errors decay with the vehicle's own dynamics to far below any
+    covariance floor: see docs/reproduction.md) must have normalised errors inside the 95 %
+    band of an 8-seed average in the transient and in cruise; the paper's Euler filter is
+    far outside it in the transient (model error during the manoeuvre)."""
+    from scipy.stats import chi2
+
+    n = 8
+    lo, hi = chi2.ppf([0.025, 0.975], 3 * n) / n  # the 3 noisy states, average of n seeds
+    t, r = _fig6_nees("rk4", n, 100.0)
+    noisy = r[4] + r[5] + r[6]  # theta, kappa, x_f
+    for sel, name in ((t < 60, "transient"), (t >= 60, "cruise")):
+        m = float(np.nanmean(noisy[sel]))
+        assert lo <= m <= hi, f"rk4 {name}: mean normalised error of theta, kappa, x_f {m:.2f} not in [{lo:.2f}, {hi:.2f}]"
+    t, r = _fig6_nees("euler", n, 60.0)
+    assert np.nanmean(r[0]) > 100 * chi2.ppf(0.975, 6 * n) / n  # the 6-state NEES of the Euler filter

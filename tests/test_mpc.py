@@ -366,3 +366,14 @@ def test_fallback_on_non_finite_estimate(model):
     assert info.beta == expected[0]
     # and the controller recovers on the next good estimate
     assert mpc.step(x).status == SOLVED
+
+
+def test_slack_penalty_is_the_cost_modules_in_the_qp():
+    """The soft-bound penalty w (s + s^2) of auvsim.mpc.cost is what the condensed QP minimises
+    (1/2 H s^2 + c s) and what NMPC adds: one function, the same weight on both terms."""
+    mpc = build(scenario("ltv", N=10, beta_max=0.5, state_bounds={"pitch_max_rad": 0.3, "slack_weight": 50.0})).controller
+    N = mpc.N
+    for s in (0.0, 0.1, 1.7):
+        qp_pen = 0.5 * mpc.qp.H[N, N] * s * s + mpc.qp.c[N] * s
+        assert qp_pen == pytest.approx(mpc.cost.slack_penalty(s), rel=1e-15)
+    assert mpc.cost.slack_penalty(1.0) == 100.0

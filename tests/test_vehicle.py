@@ -380,3 +380,60 @@ def test_load_vehicle_file_errors(tmp_path, default_dict):
     with pytest.raises(VehicleError) as ei:
         load_vehicle(str(tmp_path / "broken.yaml"))
     assert "invalid YAML" in ei.value.problems[0]
+
+
+# -- vehicle size (geometric similitude) ------------------------------------------------------------
+@pytest.mark.parametrize("L", [1.5, 2.0, 3.0])
+def test_scaled_vehicle_time_constants_grow_with_length(L):
+    """Same speed, L times larger: the (u, w, q) block's eigenvalues at trim scale exactly as 1/L
+    (forces ~ rho U^2 L^2, masses ~ L^3), the trim propeller speed as 1/L, and the trim holds."""
+    from auvsim.vehicle import trim_residual
+    from auvsim.vehicle.params import scaled
+
+    p, _ = load_vehicle("default")
+    q = scaled(p, L)
+    nu1, nuL = trim_propeller(p, U0), trim_propeller(q, U0)
+    assert nuL == pytest.approx(nu1 / L, rel=1e-9)
+    assert trim_residual(q, nuL, U0) == ""
+    ev1 = np.sort(np.linalg.eigvals(Dynamics(p, nu1, math.inf).jacobians(trim_state(U0), 0.0)[0][:3, :3]).real)
+    evL = np.sort(np.linalg.eigvals(Dynamics(q, nuL, math.inf).jacobians(trim_state(U0), 0.0)[0][:3, :3]).real)
+    np.testing.assert_allclose(evL * L, ev1, rtol=1e-9)
+    assert q.m == pytest.approx(p.m * L**3) and q.Sw == pytest.approx(p.Sw * L**2) and q.Dp == pytest.approx(p.Dp * L)
+    assert q.MI[2, 2] == pytest.approx(p.MI[2, 2] * L**5) and q.MI[1, 2] == pytest.approx(p.MI[1, 2] * L**4)
+    assert q.Dh[0, 0] == pytest.approx(p.Dh[0, 0] * L**2) and q.Dh[2, 2] == pytest.approx(p.Dh[2, 2] * L**4)
+    assert (q.Czo, q.Cxo, q.Ct, q.Cn, q.rho) == (p.Czo, p.Cxo, p.Ct, p.Cn, p.rho)
+
+
+def test_unit_scale_is_the_file_itself_and_both_vehicle_forms_validate():
+    from auvsim.scenario import scenario_from_dict
+    from auvsim.vehicle.params import scaled
+
+    p, _ = load_vehicle("default")
+    assert scaled(p, 1.0) is p
+    base = {"name": "v", "initial": {"offset_m": 1.0}, "controller": {"model": "lti", "weights": {"mode": "constant"}}}
+    a = scenario_from_dict({**base, "vehicle": "default"}, "s.yaml")
+    b = scenario_from_dict({**base, "vehicle": {"file": "default", "length_scale": 2.5}}, "s.yaml")
+    assert a.vehicle_ref.file == b.vehicle_ref.file == "default"
+    assert (a.vehicle_ref.length_scale, b.vehicle_ref.length_scale) == (1.0, 2.5)
+    from auvsim.errors import ScenarioError
+
+    with pytest.raises(ScenarioError) as e:
+        scenario_from_dict({**base, "vehicle": {"file": "default", "length_scale": 0}}, "s.yaml")
+    assert any("vehicle" in p and "length_scale" in p for p in e.value.problems), e.value.problems
+
+
+def test_a_vehicle_whose_trim_is_not_an_equilibrium_is_refused(tmp_path, default_dict):
+    from auvsim.errors import ScenarioError
+    from auvsim.scenario import scenario_from_dict
+    from auvsim.system import build
+
+    d = copy.deepcopy(default_dict)
+    d["damping_Dh"][2][0] = 5.0  # a pitch moment proportional to u^2 at trim
+    path = tmp_path / "tilted.yaml"
+    path.write_text(yaml.safe_dump(d))
+    sc = scenario_from_dict({"name": "t", "vehicle": str(path), "initial": {"offset_m": 1.0},
+                             "controller": {"model": "lti", "weights": {"mode": "constant"}}}, "s.yaml")
+    with pytest.raises(ScenarioError) as e:
+        build(sc, source="s.yaml")
+    msg = e.value.problems[0]
+    assert msg.startswith("s.yaml: vehicle:") and str(path) in msg and "not an equilibrium" in msg and "q_dot" in msg

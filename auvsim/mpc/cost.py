@@ -68,6 +68,10 @@ class Cost:
         """``w_s (s + s^2)`` of one slack (numbers or CasADi symbols)."""
         return self.slack_weight * (s + s * s)
 
+    def slack_qp_terms(self) -> tuple[float, float]:
+        """The same penalty as ``1/2 H s^2 + c s`` of the QP: ``(H, c) = (2 w_s, w_s)``."""
+        return 2.0 * self.slack_weight, self.slack_weight
+
     def stage_state(self, x):
         """``x' Q x`` of one predicted state (numbers or CasADi symbols)."""
         return x[IK] ** 2 + self.Rc * x[ITH] ** 2

@@ -69,8 +69,7 @@ class MPC:
             qp.G[m_state:, :N] = D
         qp.x_l[N:] = 0.0
         for j in range(self.n_slack):
-            qp.H[N + j, N + j] = self.cost.slack_weight
-            qp.c[N + j] = self.cost.slack_weight
+            qp.H[N + j, N + j], qp.c[N + j] = self.cost.slack_qp_terms()
         self._HGG = np.zeros((N, N))
         self._tmpN = np.zeros(N)
         self._zeros = np.zeros(N)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..scenario import ScenarioError, parse_yaml, read_text, scenario_from_dict
+from ..scenario import SHORTHANDS, ScenarioError, parse_yaml, read_text, scenario_from_dict
 
 OFFSET_KEY = "initial.offset_m"
 MAX_CASES = 200_000
@@ -101,6 +101,8 @@ def set_dotted(data: dict, key: str, value) -> None:
         nxt = d.get(p)
         if nxt is None:
             nxt = d[p] = {}
+        if isinstance(nxt, str) and d is data and p in SHORTHANDS:  # e.g. vehicle: default -> {file: default}
+            nxt = d[p] = {SHORTHANDS[p]: nxt}
         if not isinstance(nxt, dict):
             raise ScenarioError([f"{key}: {p!r} is not a mapping in the scenario, cannot set {key}"])
         d = nxt

@@ -95,22 +95,27 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
 
 @app.command()
 def run(
-    scenario: Annotated[str, typer.Argument(help="Scenario YAML file.", show_default=False)],
+    scenarios: Annotated[list[str], typer.Argument(help="Scenario YAML file(s); each is run in turn.",
+                                                   show_default=False, metavar="SCENARIO...")],
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 results file [default: results/<scenario name>.h5].")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
 ):
-    """Run one closed-loop simulation: HDF5 results and a summary table."""
+    """Run closed-loop simulations: HDF5 results and a summary table per scenario."""
     from .runner import run_scenario_file
 
     def go():
-        summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err)
-        from .tables import summary_table
-
+        if output is not None and len(scenarios) > 1:
+            raise BadInput([f"--output: one output file for {len(scenarios)} scenarios; give one scenario, "
+                            "or leave --output out (each goes to results/<name>.h5)"])
         from rich.markup import escape
 
-        out.print(summary_table(summary, title=escape(f"{summary['_name']}  ->  {path}")))
+        from .tables import summary_table
+
+        for scenario in scenarios:
+            summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err)
+            out.print(summary_table(summary, title=escape(f"{summary['_name']}  ->  {path}")))
 
     _guard(go, debug)
 

@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import json
+
 import h5py
 import pytest
 
@@ -54,6 +56,24 @@ def test_paper_scenario_runs(path, short_paper, cli, tmp_path):
     with h5py.File(out, "r") as f:
         assert f["time_s"].shape[0] <= 25
         assert f.attrs["scenario_yaml"] == sp.read_text(encoding="utf-8")
+
+
+def test_several_scenarios_in_one_run_the_large_paper_set(short_paper, cli, tmp_path, monkeypatch):
+    """``auvsim run scenarios/paper-large/*.yaml``: each file in turn to results/<name>.h5, at size x4."""
+    large = sorted((Path(__file__).resolve().parents[1] / "scenarios" / "paper-large").glob("*.yaml"))
+    assert len(large) == 6
+    files = [short_paper(p, duration_s=2, dest=p.name) for p in large]
+    monkeypatch.chdir(tmp_path)
+    res = cli("run", *files, "-q")
+    assert res.exit_code == 0, res.stderr
+    for p in large:
+        h5 = tmp_path / "results" / f"{p.stem.replace('_', '-')}-large.h5"
+        assert h5.is_file(), h5
+        with h5py.File(h5) as f:
+            assert f.attrs["vehicle_length_scale"] == 4.0
+            assert json.loads(f.attrs["vehicle_params_json"])["mass_kg"] == pytest.approx(30.48 * 4**3)
+    res = cli("run", *files[:2], "-o", tmp_path / "x.h5", "-q")
+    assert res.exit_code == 2 and "--output" in res.stderr and not (tmp_path / "x.h5").exists()
 
 
 def test_progress_bar_mode_runs(short_paper, cli, tmp_path):

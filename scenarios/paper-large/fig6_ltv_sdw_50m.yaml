@@ -1,0 +1,30 @@
+# Seed paper, fig. 6: ltv internal model, state_dependent input weight, initial tracking error 50 m.
+# The paper reports: converges, and the input does not oscillate (improved over fig. 5).
+# auvsim shows (size x4, seed of this file): converged without oscillation (settling 48.8 s, oscillation 0.43 rad, TV 7.0 rad): the claim holds, as it does not on the 1.6 m default vehicle.
+# Parameters are the paper's (section 5): h = 0.2 s, |beta| <= 0.5 rad, P_c = 150,
+# R_c = 10 (constant weight), a = 0.2, b = 5 (state-dependent weight, eq. 30).
+# The paper does not give the horizon N_p. We use N = 30 steps = 6 s: several
+# times the slowest heave/pitch time constant of the default vehicle (1/1.15 s)
+# and the non-minimum-phase dip (about 0.5 s), and about the time the vehicle
+# needs at 1.5 m/s to change its altitude rate, while one condensed QP stays
+# 30 variables (a few tens of microseconds with PIQP's dense solver).
+# The vehicle is auvsim's default scaled to length_scale 4 (6.4 m, 1950 kg): its fastest
+# heave/pitch time constant is 0.94 s, 4.7 control steps, against 0.24 s (1.2 steps) at
+# size 1. docs/reproduction.md has the claims x size table.
+name: fig6-ltv-sdw-50m-large
+description: LTV internal model, state-dependent input weight, 50 m above the reference
+duration_s: 250
+dt_s: 0.2
+seed: 6
+vehicle: {file: default, length_scale: 4}   # a 6.4 m vehicle: the default scaled by geometric similitude
+cruise_speed_mps: 1.5
+initial: {offset_m: 50, pitch_rad: 0.0, surge_mps: 1.5}   # offset: positive = above the reference
+reference: {altitude_m: 50}
+seafloor: {model: filtered_noise, tau_s: 20, sigma_radps: 5.0e-4}
+sensors: {altitude: {std_m: 0.05}}
+estimator: {kind: ekf}
+controller:
+  model: ltv
+  horizon_steps: 30
+  beta_max_rad: 0.5
+  weights: {mode: state_dependent, Pc: 150, Rc: 10, a: 0.2, b: 5}

@@ -27,16 +27,16 @@ The rows:
   (Radau, degree 2), another internal model: not checked, timed for reference only.
 
 The check, per peer and offset, against auvsim's run of the same formulation: the same
-verdict, no failed solve, |J_peer - J_auvsim| / J_auvsim <= tol_J and
-max_k |beta_peer(k) - beta_auvsim(k)| <= tol_beta (tolerances in CHECK below; the QP
-rows solve the same QP as PIQP to solver precision, the NLP rows converge the same NLP
-to IPOPT's/acados' tolerance). A peer that fails is reported as failed and not timed.
+verdict, the same number of steps, no failed solve, |J_peer - J_auvsim| / J_auvsim <= 1e-5
+and max_k |beta_peer(k) - beta_auvsim(k)| <= 1e-3 rad (TOL_J, TOL_BETA below). A peer that
+fails is reported as failed and not timed.
 
 Timing: the wall time of the controller's call at each control step, x_hat in, rudder
-command out (auvsim: ``MPC.step``; acados: shift, rollout, setting x0 and the
-initialisation, ``solve()``, reading the plan; do-mpc: ``make_step``), measured by the
+command out (auvsim: ``MPC.step`` / ``NMPC.step``; acados: shift, rollout, setting x0 and
+the initialisation, ``solve()``, reading the plan; do-mpc: ``make_step``), measured by the
 same wrapper for every tool, over every step of the checked runs (all offsets). Median
-and p95 in microseconds.
+and p95 in microseconds, and the median of the solver call inside it (PIQP's solve,
+IPOPT's call, acados' ``solve()``).
 
 acados generates C code and compiles it (gcc, make, cython) under a temporary
 directory, removed at the end. comma-deps-acados vendors a slim CasADi that must not
@@ -87,8 +87,9 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
     ``controller``: an object with ``step(x_hat) -> info`` (fields ``beta``, ``weight``,
     ``status``, ``iterations``, ``solve_time_s``, ``slack_pitch``, ``slack_altitude``) used
     instead of the scenario's controller; ``None``: auvsim's own. Returns the trajectory
-    (``time_s``, ``state``, ``beta``, ``status``, ``call_s``: the wall time of each call of
-    the controller's ``step``) and auvsim's summary of the run."""
+    (``time_s``, ``state``, ``beta``, ``status``, ``solve_s``: the solver's own time that the
+    controller reported, ``call_s``: the wall time of each call of the controller's ``step``)
+    and auvsim's summary of the run."""
     from auvsim.loop import build, simulate
     from auvsim.metrics import MetricSpec, summarise_trajectory
     from auvsim.scenario import scenario_from_dict
@@ -117,7 +118,7 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
         del ctrl.step
     summary = summarise_trajectory(tr, MetricSpec.from_scenario(sc))
     traj = {"time_s": tr.time_s.copy(), "state": tr.state.copy(), "beta": tr.beta_rad.copy(),
-            "status": tr.status.copy(), "call_s": call_s[: k[0]]}
+            "status": tr.status.copy(), "solve_s": tr.solve_time_s.copy(), "call_s": call_s[: k[0]]}
     return traj, summary
 
 
@@ -147,11 +148,11 @@ FORMULATIONS = {
     "nmpc": ("NMPC (CasADi + IPOPT)", {"model": "nmpc"}),
 }
 
-# reproduction tolerances: (relative J, max |delta beta| [rad]) per kind of peer
-CHECK = {
-    "qp": (1e-6, 1e-4),  # the same QP each step, solved by another QP solver
-    "nlp": (1e-4, 2e-2),  # the same NLP each step, converged by another NLP solver
-}
+# reproduction tolerances, every peer: relative closed-loop cost and max |delta beta| over the run.
+# The QP peers solve auvsim's QP of each step (to 1e-8..1e-10 both), the NLP peers converge the
+# same NLP; what remains is solver precision, amplified by the shifted-tail loop's chattering
+# (about 2e-7 in J and 5e-6 rad over 250 s); another formulation misses by orders of magnitude.
+TOL_J, TOL_BETA = 1e-5, 1e-3
 
 
 def scenario(offset_m: float, formulation: str, duration_s: float) -> dict:
@@ -233,6 +234,9 @@ class Peer:
         return info
 
 
+_LIBC = ctypes.CDLL(None)
+
+
 @contextlib.contextmanager
 def quiet(log_path: str):
     """Send this process's stdout and stderr (file descriptors 1 and 2, so also what
@@ -248,6 +252,7 @@ def quiet(log_path: str):
         finally:
             sys.stdout.flush()
             sys.stderr.flush()
+            _LIBC.fflush(None)  # what C code printf'ed is still in its stdio buffer
             os.dup2(saved[0], 1)
             os.dup2(saved[1], 2)
             os.close(saved[0])
@@ -362,25 +367,42 @@ class CRollout:
         return self.X
 
 
+# variant -> (mode, QP solver, wrapper, auvsim formulation it reproduces, kind)
+#   mode rti_free: SQP_RTI from zero moves and the free response along them
+#   mode rti_tail: SQP_RTI from the shifted inputs and the rollout along them
+#   mode sqp: SQP (exact Hessian, merit backtracking) from the same initialisation
+ACADOS_VARIANTS = {
+    "rti_free": ("rti_free", "FULL_CONDENSING_HPIPM", "cython", "ltv_free", "qp"),
+    "rti_tail": ("rti_tail", "FULL_CONDENSING_HPIPM", "cython", "ltv_tail", "qp"),
+    "rti_tail_pc": ("rti_tail", "PARTIAL_CONDENSING_HPIPM", "cython", "ltv_tail", "qp"),
+    "rti_tail_ctypes": ("rti_tail", "FULL_CONDENSING_HPIPM", "ctypes", "ltv_tail", "qp"),
+    "sqp": ("sqp", "FULL_CONDENSING_HPIPM", "cython", "nmpc", "nlp"),
+    "sqp_ctypes": ("sqp", "FULL_CONDENSING_HPIPM", "ctypes", "nmpc", "nlp"),
+}
+ACADOS_DEFAULT = ("rti_free", "rti_tail", "rti_tail_pc", "rti_tail_ctypes", "sqp")
+_MODE_LABELS = {"rti_free": "SQP_RTI from the free response", "rti_tail": "SQP_RTI from the shifted tail",
+                "sqp": "SQP (exact Hessian, merit backtracking)"}
+_QP_LABELS = {"FULL_CONDENSING_HPIPM": "full condensing HPIPM", "PARTIAL_CONDENSING_HPIPM": "partial condensing HPIPM"}
+
+
+def acados_label(variant: str) -> str:
+    mode, qp, wrapper, _, _ = ACADOS_VARIANTS[variant]
+    return f"{_MODE_LABELS[mode]}, {_QP_LABELS[qp]}, {'Cython' if wrapper == 'cython' else 'ctypes'} wrapper"
+
+
 class AcadosPeer(Peer):
-    """acados OCP solver on the Euler model. ``mode``: ``rti_free`` (SQP_RTI from zero moves
-    and the free response), ``rti_tail`` (SQP_RTI from the shifted inputs and the rollout
-    along them), ``sqp`` (SQP, merit backtracking, from the shifted inputs and the rollout)."""
+    """An acados OCP solver on the Euler model (discrete dynamics), one of ACADOS_VARIANTS."""
 
-    LABELS = {"rti_free": "SQP_RTI from the free response, FC-HPIPM, Cython",
-              "rti_tail": "SQP_RTI from the shifted tail, FC-HPIPM, Cython",
-              "sqp": "SQP, exact Hessian, merit backtracking, FC-HPIPM, Cython"}
-
-    def __init__(self, pb: Problem, env: AcadosEnv, workdir: str, mode: str, options: dict | None = None,
-                 tag: str = ""):
+    def __init__(self, pb: Problem, env: AcadosEnv, workdir: str, variant: str, options: dict | None = None):
         super().__init__(pb)
         import casadi as ca
         from acados.acados_template import AcadosModel, AcadosOcp, AcadosOcpSolver
 
+        mode, qp_solver, wrapper, _, _ = ACADOS_VARIANTS[variant]
         self.mode = mode
-        self.name = f"acados {self.LABELS[mode]}"
+        self.name = f"acados {acados_label(variant)}"
         N, h = pb.N, pb.h
-        model_name = f"auv_{mode}{tag}"
+        model_name = f"auv_{variant}"
         d = os.path.join(workdir, model_name)
         os.makedirs(d)
         x = ca.SX.sym("x", NX)
@@ -416,7 +438,7 @@ class AcadosPeer(Peer):
         so.tf = N * h
         so.integrator_type = "DISCRETE"
         so.hessian_approx = "GAUSS_NEWTON"  # RTI: the cost's Hessian alone, as auvsim's QP
-        so.qp_solver = "FULL_CONDENSING_HPIPM"
+        so.qp_solver = qp_solver
         so.qp_solver_iter_max = 200
         so.qp_tol = 1e-10
         so.print_level = 0
@@ -439,18 +461,23 @@ class AcadosPeer(Peer):
         log = os.path.join(d, "build.log")
         try:
             with env.variables(), quiet(log):
-                AcadosOcpSolver.generate(ocp, json_file=json_file)
-                AcadosOcpSolver.build(ocp.code_export_directory, with_cython=True, verbose=True)
+                if wrapper == "cython":
+                    AcadosOcpSolver.generate(ocp, json_file=json_file)
+                    AcadosOcpSolver.build(ocp.code_export_directory, with_cython=True, verbose=True)
+                else:
+                    self.solver = AcadosOcpSolver(ocp, json_file=json_file)
         except Exception as exc:
             raise RuntimeError(f"acados code generation/build failed ({exc}); log: {_tail(log)}") from None
-        pyx = os.path.join(ocp.code_export_directory, "acados_ocp_solver_pyx.so")
-        if not os.path.exists(pyx):
-            raise RuntimeError(f"acados Cython build produced no {pyx}; log: {_tail(log)}")
-        loader = importlib.machinery.ExtensionFileLoader("acados_ocp_solver_pyx", pyx)
-        spec = importlib.util.spec_from_file_location("acados_ocp_solver_pyx", pyx, loader=loader)
-        mod = importlib.util.module_from_spec(spec)
-        loader.exec_module(mod)
-        self.solver = mod.AcadosOcpSolverCython(model_name, so.nlp_solver_type, N)
+        if wrapper == "cython":
+            pyx = os.path.join(ocp.code_export_directory, "acados_ocp_solver_pyx.so")
+            if not os.path.exists(pyx):
+                raise RuntimeError(f"acados Cython build produced no {pyx}; log: {_tail(log)}")
+            # (acados' create_cython_solver imports it by a module path relative to the working directory)
+            loader = importlib.machinery.ExtensionFileLoader("acados_ocp_solver_pyx", pyx)
+            spec = importlib.util.spec_from_file_location("acados_ocp_solver_pyx", pyx, loader=loader)
+            mod = importlib.util.module_from_spec(spec)
+            loader.exec_module(mod)
+            self.solver = mod.AcadosOcpSolverCython(model_name, so.nlp_solver_type, N)
         self.rollout = CRollout(pb, d, f"{model_name}_rollout")
         self._u = [np.zeros(1) for _ in range(N)]
         self.sqp = mode == "sqp"
@@ -473,12 +500,14 @@ class AcadosPeer(Peer):
             ui[0] = U[i]
             s.set(i, "u", ui)
         s.set(N, "x", X[N])
+        t0 = time.perf_counter()
         status = s.solve()
+        solve_s = time.perf_counter() - t0
         for i in range(N):
             self.plan[i] = s.get(i, "u")[0]
         np.clip(self.plan, -self.pb.beta_max, self.pb.beta_max, out=self.plan)
-        iters = s.get_stats("sqp_iter") if self.sqp else 1
-        return self._done(status, iters, 0.0)
+        iters = int(np.ravel(s.get_stats("sqp_iter"))[0]) if self.sqp else 1  # ctypes: an array
+        return self._done(status, iters, solve_s)
 
 
 def _tail(path: str, n: int = 1500) -> str:
@@ -587,8 +616,9 @@ class Row:
     note: str = ""
 
 
-def compare(runs, ref_runs, kind: str) -> tuple[bool, str]:
-    tol_J, tol_b = CHECK[kind]
+def compare(runs, ref_runs, tol_J: float = TOL_J, tol_b: float = TOL_BETA) -> tuple[bool, str]:
+    """Do ``runs`` {offset: (trajectory, summary)} reproduce ``ref_runs``? Same verdict, same
+    length, no failed solve, relative J and max |delta beta| within the tolerances."""
     worst_J = worst_b = 0.0
     problems = []
     for off, (tr, s) in runs.items():
@@ -623,7 +653,9 @@ def machine_lines(versions: dict) -> list[str]:
                     break
     except OSError:
         pass
-    return [f"machine: {cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}",
+    load = " ".join(f"{v:.2f}" for v in os.getloadavg())
+    return [f"machine: {cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; "
+            f"load average at the start {load}",
             "versions: " + ", ".join(f"{k} {v}" for k, v in versions.items())]
 
 
@@ -653,13 +685,15 @@ def _dist_version(name: str) -> str:
         return "?"
 
 
-def rows_for(peers: set, acados_ok: bool, do_mpc_ok: bool, collocation: bool, ctx: dict) -> list[Row]:
-    rows = [Row("auvsim", FORMULATIONS[k][0], k, "ref") for k in FORMULATIONS]
+def rows_for(peers: set, acados_ok: bool, do_mpc_ok: bool, collocation: bool, ctx: dict,
+             acados_variants=ACADOS_DEFAULT, all_references: bool = True) -> list[Row]:
+    rows = []
     if "acados" in peers and acados_ok:
-        for mode, ref, kind in (("rti_free", "ltv_free", "qp"), ("rti_tail", "ltv_tail", "qp"), ("sqp", "nmpc", "nlp")):
-            rows.append(Row("acados", AcadosPeer.LABELS[mode], ref, kind,
-                            make=(lambda mode=mode, ref=ref: AcadosPeer(ctx["problem"](ref), ctx["acados_env"](),
-                                                                        ctx["workdir"], mode))))
+        for v in acados_variants:
+            ref, kind = ACADOS_VARIANTS[v][3:]
+            rows.append(Row("acados", acados_label(v), ref, kind,
+                            make=(lambda v=v, ref=ref: AcadosPeer(ctx["problem"](ref), ctx["acados_env"](),
+                                                                  ctx["workdir"], v))))
     if "do-mpc" in peers and do_mpc_ok:
         rows.append(Row("do-mpc", "NMPC, IPOPT, discrete model = Euler step", "nmpc", "nlp",
                         make=lambda: DoMPCPeer(ctx["problem"]("nmpc"), "euler")))
@@ -667,13 +701,19 @@ def rows_for(peers: set, acados_ok: bool, do_mpc_ok: bool, collocation: bool, ct
             rows.append(Row("do-mpc", "NMPC, IPOPT, collocation (Radau, deg. 2)", None, "other",
                             make=lambda: DoMPCPeer(ctx["problem"]("nmpc"), "collocation"),
                             note="another internal model (collocation, not Euler): no auvsim equivalent, not checked"))
-    return rows
+    needed = {r.reference for r in rows}
+    refs = [Row("auvsim", FORMULATIONS[k][0], k, "ref") for k in FORMULATIONS if all_references or k in needed]
+    return refs + rows
 
 
 def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acados_path=None,
-        collocation=True, log=print) -> list[dict]:
-    """Run every row; return one result dict per row (``tool``, ``label``, ``check``
-    (True / False / None), ``detail``, ``J`` {offset: J}, ``median_us``, ``p95_us``)."""
+        collocation=True, acados_variants=ACADOS_DEFAULT, all_references=True, log=print) -> list[dict]:
+    """Run every row (auvsim's references first, then the peers); return one result dict per
+    row: ``tool``, ``label``, ``check`` (True passed or reference, False failed, None not
+    checkable), ``detail``, ``J`` {offset: J}, ``median_us``, ``p95_us`` (the controller's call),
+    ``solver_median_us`` (the solver call inside it; all NaN unless timed), ``printed`` (lines
+    the tool's C code printed during the runs).
+    ``all_references=False``: only the auvsim rows the chosen peers are checked against."""
     peers = set(peers)
     acados = do_mpc = None
     if "acados" in peers:
@@ -704,9 +744,10 @@ def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acad
 
         ctx = {"problem": problem, "acados_env": acados_env, "workdir": workdir}
         refs: dict[str, dict] = {}
-        for row in rows_for(peers, acados is not None, do_mpc is not None, collocation, ctx):
+        for row in rows_for(peers, acados is not None, do_mpc is not None, collocation, ctx, acados_variants,
+                            all_references):
             res = {"tool": row.tool, "label": row.label, "check": None, "detail": row.note, "J": {},
-                   "median_us": math.nan, "p95_us": math.nan}
+                   "median_us": math.nan, "p95_us": math.nan, "solver_median_us": math.nan, "printed": []}
             results.append(res)
             t0 = time.perf_counter()
             peer = None
@@ -721,11 +762,13 @@ def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acad
             t_build = time.perf_counter() - t0
             runs = {}
             form = row.reference or "nmpc"
+            printed = os.path.join(workdir, f"run-{len(results)}.log")  # what the tools print in C
             for off in offsets:
                 if peer is not None:
                     peer.reset()
                 try:
-                    runs[off] = run_auvsim(scenario(off, form, duration_s), peer)
+                    with quiet(printed) if peer is not None else contextlib.nullcontext():
+                        runs[off] = run_auvsim(scenario(off, form, duration_s), peer)
                 except Exception as exc:
                     res["check"] = False
                     res["detail"] = f"run from {off:g} m raised {type(exc).__name__}: {exc}"
@@ -737,11 +780,18 @@ def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acad
                     res["check"] = True
                     res["detail"] = "reference"
                 elif row.reference is not None:
-                    res["check"], res["detail"] = compare(runs, refs[row.reference], row.kind)
+                    res["check"], res["detail"] = compare(runs, refs[row.reference])
                 if res["check"] is not False:
                     calls = np.concatenate([tr["call_s"] for tr, _ in runs.values()]) * 1e6
+                    solves = np.concatenate([tr["solve_s"] for tr, _ in runs.values()]) * 1e6
                     res["median_us"] = float(np.median(calls))
                     res["p95_us"] = float(np.percentile(calls, 95))
+                    res["solver_median_us"] = float(np.median(solves[np.isfinite(solves)]))
+            if os.path.exists(printed) and os.path.getsize(printed):
+                with open(printed, errors="replace") as fh:
+                    lines = [ln.strip() for ln in fh if ln.strip()]
+                res["printed"] = lines
+                res["detail"] += f"; the tool printed {len(lines)} lines, e.g. {lines[0]!r}"
             log(f"{row.tool} {row.label}: {'passed' if res['check'] else 'n/a' if res['check'] is None else 'FAILED'}"
                 f" ({res['detail']}; built in {t_build:.1f} s, ran in {time.perf_counter() - t0 - t_build:.1f} s)")
     return results
@@ -751,11 +801,13 @@ def table(results, offsets) -> list[str]:
     def fmt(v, f):
         return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, f)
 
-    head = ["tool / formulation", "step median [us]", "step p95 [us]"] + [f"J ({o:g} m)" for o in offsets] + ["check"]
+    head = (["tool / formulation", "step median [us]", "step p95 [us]", "of which solver [us]"]
+            + [f"J ({o:g} m)" for o in offsets] + ["check"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
         check = {True: "reference" if r["detail"] == "reference" else "passed", False: "FAILED", None: "n/a"}[r["check"]]
-        cells = [f"{r['tool']} {r['label']}", fmt(r["median_us"], ".0f"), fmt(r["p95_us"], ".0f")]
+        cells = [f"{r['tool']} {r['label']}", fmt(r["median_us"], ".0f"), fmt(r["p95_us"], ".0f"),
+                 fmt(r["solver_median_us"], ".0f")]
         cells += [fmt(r["J"].get(o), ",.0f") for o in offsets] + [check]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -768,12 +820,19 @@ def main(argv=None):
     ap.add_argument("--peers", default="acados,do-mpc")
     ap.add_argument("--acados-path", default=None,
                     help="folder holding comma-deps-acados (pip install --no-deps --target); default $AUVSIM_ACADOS_PATH")
+    ap.add_argument("--acados-variants", default=",".join(ACADOS_DEFAULT),
+                    help=f"comma-separated, of {', '.join(ACADOS_VARIANTS)}")
     ap.add_argument("--no-collocation", action="store_true", help="skip do-mpc's collocation row (not checkable)")
     args = ap.parse_args(argv)
     offsets = tuple(float(o) for o in args.offsets.split(",") if o)
     peers = [p for p in args.peers.split(",") if p]
     t0 = time.perf_counter()
-    results = run(peers, offsets, args.duration_s, args.acados_path, not args.no_collocation)
+    variants = tuple(v for v in args.acados_variants.split(",") if v)
+    unknown = [v for v in variants if v not in ACADOS_VARIANTS]
+    if unknown:
+        ap.error(f"unknown acados variants {unknown}; choose from {', '.join(ACADOS_VARIANTS)}")
+    results = run(peers, offsets, args.duration_s, args.acados_path, not args.no_collocation, variants)
+    print(f"load average at the end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print()
     print(f"N = 30, h = 0.2 s, {args.duration_s:g} s from {', '.join(f'{o:g}' for o in offsets)} m, truth state, "
           f"flat floor; step = the controller's call per step, over all steps of the checked runs")

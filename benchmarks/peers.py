@@ -562,8 +562,9 @@ class DoMPCPeer(Peer):
         st.store_full_solution = False
         st.store_lagr_multiplier = False
         st.store_solver_stats = []
-        st.nlpsol_opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": 0, "ipopt.tol": 1e-8,
-                          "ipopt.max_iter": 100}
+        # auvsim's NMPC's IPOPT settings; record_time: CasADi's wall time of the solver call (t_wall_total)
+        st.nlpsol_opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": 0, "record_time": True,
+                          "ipopt.tol": 1e-8, "ipopt.max_iter": 100, "ipopt.max_wall_time": 1.0}
         tracking = x[KAPPA] ** 2 + pb.Rc * x[THETA] ** 2
         # sum_{k=0}^{N-1} l(x_k, u_k) + m(x_N): the paper's cost plus the constant l's state part at x_0
         mpc.set_objective(mterm=tracking, lterm=tracking + pb.Pc * b ** 2)
@@ -574,6 +575,7 @@ class DoMPCPeer(Peer):
             warnings.simplefilter("ignore")
             mpc.setup()
         self.mpc = mpc
+        self._u_idx = np.array(mpc.opt_x_num.f["_u", :, 0], dtype=int).ravel()
         self._first = True
 
     def reset(self):
@@ -595,8 +597,9 @@ class DoMPCPeer(Peer):
         ok = bool(stats.get("success", False))
         if ok:
             self.plan[0] = min(max(float(u0[0, 0]), -self.pb.beta_max), self.pb.beta_max)
-            # keep the rest of the plan for the fallback's shifted tail
-            U = np.asarray(mpc.opt_x_num["_u", :, 0], dtype=float).ravel()
+            # keep the rest of the plan for the fallback's shifted tail (flat indices: indexing
+            # do-mpc's structure by name costs milliseconds; no scaling is set, so unscaled)
+            U = np.asarray(mpc.opt_x_num.cat).ravel()[self._u_idx]
             self.plan[1:] = np.clip(U[1 : self.pb.N], -self.pb.beta_max, self.pb.beta_max)
         return self._done(0 if ok else 1, int(stats.get("iter_count", 0)), float(stats.get("t_wall_total", 0.0)))
 

@@ -2,7 +2,7 @@
 auvsim's closed loop before it is timed, in one process and one run.
 
     python benchmarks/peers.py [--duration-s 250] [--offsets 20,50] [--peers acados,do-mpc]
-                               [--acados-path DIR] [--no-collocation]
+                               [--acados-path DIR] [--acados-variants rti_free,...] [--no-collocation]
 
 The set-up is the paper's (default vehicle, N = 30, h = 0.2 s, |beta| <= 0.5 rad, Pc = 150,
 Rc = 10 constant) on a flat floor with the true state fed to the controller, from each
@@ -14,14 +14,17 @@ The rows:
 
 - auvsim: LTV about the free response, LTV along the shifted tail (one QP per step, PIQP),
   NMPC (CasADi + IPOPT). These are the references.
-- acados (comma-deps-acados, Cython wrapper, full condensing, HPIPM; Euler model as
-  discrete dynamics, Gauss-Newton Hessian of the same linear least-squares cost):
-  SQP_RTI initialised with zero moves and the free response (= auvsim's LTV about the
-  free response); SQP_RTI initialised with the shifted inputs and the model rolled out
-  from the state along them (= auvsim's LTV along the shifted tail: one SQP-RTI
-  iteration from that point is the same QP); SQP with merit backtracking from the same
-  initialisation (= auvsim's NMPC, converged). The rollout is the CasADi Euler step
-  compiled to C with the solver (one ctypes call per step).
+- acados (comma-deps-acados): the Euler model as discrete dynamics, the paper's cost as a
+  linear least-squares cost (the stage weight divided by h, which acados multiplies it
+  by), |beta| <= 0.5 as input bounds, HPIPM. SQP_RTI (Gauss-Newton Hessian: the cost's
+  own) initialised with zero moves and the free response (= auvsim's LTV about the free
+  response); SQP_RTI initialised with the shifted inputs and the model rolled out from
+  the state along them (= auvsim's LTV along the shifted tail: one SQP-RTI iteration from
+  that point is the same QP), with full condensing and the Cython wrapper, and as
+  variants with partial condensing and with the ctypes wrapper; SQP (exact Hessian,
+  projected; merit backtracking) from the same initialisation (= auvsim's NMPC,
+  converged). The rollout is the CasADi Euler step compiled to C beside the solver (one
+  ctypes call per step).
 - do-mpc (IPOPT): NMPC on a discrete-time model whose step is the Euler step (= auvsim's
   NMPC); NMPC on the continuous model with do-mpc's default orthogonal collocation
   (Radau, degree 2), another internal model: not checked, timed for reference only.
@@ -741,9 +744,11 @@ def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acad
         problems = {}
 
         def problem(formulation):
-            if formulation not in problems:
-                problems[formulation] = Problem.from_scenario(scenario(offsets[0], formulation, duration_s))
-            return problems[formulation]
+            # the same vehicle, horizon, weights and bounds for every formulation (an LTV scenario:
+            # building it costs nothing, building an NMPC one sets IPOPT up)
+            if not problems:
+                problems["pb"] = Problem.from_scenario(scenario(offsets[0], "ltv_free", duration_s))
+            return problems["pb"]
 
         ctx = {"problem": problem, "acados_env": acados_env, "workdir": workdir}
         refs: dict[str, dict] = {}
@@ -764,7 +769,9 @@ def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acad
                     continue
             t_build = time.perf_counter() - t0
             runs = {}
-            form = row.reference or "nmpc"
+            # a peer replaces the scenario's controller, whose section (bounds, weights) is the
+            # same for every formulation: an LTV one, which sets up nothing costly
+            form = row.reference if peer is None else "ltv_free"
             printed = os.path.join(workdir, f"run-{len(results)}.log")  # what the tools print in C
             for off in offsets:
                 if peer is not None:

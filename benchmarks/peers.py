@@ -38,8 +38,11 @@ Timing: the wall time of the controller's call at each control step, x_hat in, r
 command out (auvsim: ``MPC.step`` / ``NMPC.step``; acados: shift, rollout, setting x0 and
 the initialisation, ``solve()``, reading the plan; do-mpc: ``make_step``), measured by the
 same wrapper for every tool, over every step of the checked runs (all offsets). Median
-and p95 in microseconds, and the median of the solver call inside it (PIQP's solve,
-IPOPT's call, acados' ``solve()``).
+and p95 of the wall time in microseconds; the median of the process's CPU time in the same
+call (on a shared machine the wall time includes the time the process was preempted); the
+median of the solver call inside it as the tool reports it (PIQP's ``solve()``, auvsim's
+wall time of the IPOPT call, acados' ``solve()``, CasADi's ``t_wall_total`` for do-mpc: not
+the same boundary for every tool, unlike the step).
 
 acados generates C code and compiles it (gcc, make, cython) under a temporary
 directory, removed at the end. comma-deps-acados vendors a slim CasADi that must not
@@ -91,8 +94,8 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
     ``status``, ``iterations``, ``solve_time_s``, ``slack_pitch``, ``slack_altitude``) used
     instead of the scenario's controller; ``None``: auvsim's own. Returns the trajectory
     (``time_s``, ``state``, ``beta``, ``status``, ``solve_s``: the solver's own time that the
-    controller reported, ``call_s``: the wall time of each call of the controller's ``step``)
-    and auvsim's summary of the run."""
+    controller reported, ``call_s``: the wall time of each call of the controller's ``step``,
+    ``cpu_s``: the process's CPU time in it) and auvsim's summary of the run."""
     from auvsim.loop import build, simulate
     from auvsim.metrics import MetricSpec, summarise_trajectory
     from auvsim.scenario import scenario_from_dict
@@ -104,13 +107,17 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
     ctrl = system.mpc
     inner = ctrl.step
     call_s = np.full(sc.n_steps, np.nan)
+    cpu_s = np.full(sc.n_steps, np.nan)
     k = [0]
-    now = time.perf_counter
+    now, cpu = time.perf_counter, time.process_time
 
     def timed_step(x_hat):
+        c0 = cpu()
         t0 = now()
         info = inner(x_hat)
-        call_s[k[0]] = now() - t0
+        t1 = now()
+        cpu_s[k[0]] = cpu() - c0
+        call_s[k[0]] = t1 - t0
         k[0] += 1
         return info
 
@@ -121,7 +128,8 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
         del ctrl.step
     summary = summarise_trajectory(tr, MetricSpec.from_scenario(sc))
     traj = {"time_s": tr.time_s.copy(), "state": tr.state.copy(), "beta": tr.beta_rad.copy(),
-            "status": tr.status.copy(), "solve_s": tr.solve_time_s.copy(), "call_s": call_s[: k[0]]}
+            "status": tr.status.copy(), "solve_s": tr.solve_time_s.copy(), "call_s": call_s[: k[0]],
+            "cpu_s": cpu_s[: k[0]]}
     return traj, summary
 
 
@@ -717,7 +725,8 @@ def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acad
     """Run every row (auvsim's references first, then the peers); return one result dict per
     row: ``tool``, ``label``, ``check`` (True passed or reference, False failed, None not
     checkable), ``detail``, ``J`` {offset: J}, ``median_us``, ``p95_us`` (the controller's call),
-    ``solver_median_us`` (the solver call inside it; all NaN unless timed), ``printed`` (lines
+    ``cpu_median_us`` (CPU time in it), ``solver_median_us`` (the solver call inside it; all NaN
+    unless timed), ``printed`` (lines
     the tool's C code printed during the runs).
     ``all_references=False``: only the auvsim rows the chosen peers are checked against."""
     peers = set(peers)
@@ -755,7 +764,8 @@ def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acad
         for row in rows_for(peers, acados is not None, do_mpc is not None, collocation, ctx, acados_variants,
                             all_references):
             res = {"tool": row.tool, "label": row.label, "check": None, "detail": row.note, "J": {},
-                   "median_us": math.nan, "p95_us": math.nan, "solver_median_us": math.nan, "printed": []}
+                   "median_us": math.nan, "p95_us": math.nan, "solver_median_us": math.nan, "cpu_median_us": math.nan,
+                   "printed": []}
             results.append(res)
             t0 = time.perf_counter()
             peer = None
@@ -797,6 +807,8 @@ def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acad
                     res["median_us"] = float(np.median(calls))
                     res["p95_us"] = float(np.percentile(calls, 95))
                     res["solver_median_us"] = float(np.median(solves[np.isfinite(solves)]))
+                    cpus = np.concatenate([tr["cpu_s"] for tr, _ in runs.values()]) * 1e6
+                    res["cpu_median_us"] = float(np.median(cpus))
             if os.path.exists(printed) and os.path.getsize(printed):
                 with open(printed, errors="replace") as fh:
                     lines = [ln.strip() for ln in fh if ln.strip()]
@@ -811,13 +823,13 @@ def table(results, offsets) -> list[str]:
     def fmt(v, f):
         return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, f)
 
-    head = (["tool / formulation", "step median [us]", "step p95 [us]", "of which solver [us]"]
+    head = (["tool / formulation", "step median [us]", "step p95 [us]", "CPU median [us]", "solver median [us]"]
             + [f"J ({o:g} m)" for o in offsets] + ["check"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
         check = {True: "reference" if r["detail"] == "reference" else "passed", False: "FAILED", None: "n/a"}[r["check"]]
         cells = [f"{r['tool']} {r['label']}", fmt(r["median_us"], ".0f"), fmt(r["p95_us"], ".0f"),
-                 fmt(r["solver_median_us"], ".0f")]
+                 fmt(r["cpu_median_us"], ".0f"), fmt(r["solver_median_us"], ".0f")]
         cells += [fmt(r["J"].get(o), ",.0f") for o in offsets] + [check]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -845,7 +857,9 @@ def main(argv=None):
     print(f"load average at the end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print()
     print(f"N = 30, h = 0.2 s, {args.duration_s:g} s from {', '.join(f'{o:g}' for o in offsets)} m, truth state, "
-          f"flat floor; step = the controller's call per step, over all steps of the checked runs")
+          f"flat floor. Step: the wall time of the controller's call per step, over all steps of the checked runs; "
+          f"CPU: the process's CPU time in that call (less sensitive to other load on the machine); solver: the solver call inside "
+          f"it as the tool reports it")
     for line in table(results, offsets):
         print(line)
     print()

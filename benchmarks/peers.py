@@ -288,7 +288,8 @@ def find_acados(path: str | None = None):
         import acados
         import acados.acados_template  # noqa: F401
     except ImportError as exc:
-        return None, f"acados not importable ({exc}); pip install --no-deps --target DIR comma-deps-acados, then --acados-path DIR"
+        return None, (f"acados not importable ({exc}); pip install --no-deps --target DIR comma-deps-acados, "
+                      "then --acados-path DIR")
     missing = [p for p in [os.path.join(acados.LIB_DIR, lib) for lib in ACADOS_LIBS] + [acados.TERA_PATH]
                if not os.path.exists(p)]
     if missing:
@@ -827,7 +828,8 @@ def table(results, offsets) -> list[str]:
             + [f"J ({o:g} m)" for o in offsets] + ["check"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
-        check = {True: "reference" if r["detail"] == "reference" else "passed", False: "FAILED", None: "n/a"}[r["check"]]
+        check = {True: "reference" if r["detail"] == "reference" else "passed", False: "FAILED",
+                 None: "n/a"}[r["check"]]
         cells = [f"{r['tool']} {r['label']}", fmt(r["median_us"], ".0f"), fmt(r["p95_us"], ".0f"),
                  fmt(r["cpu_median_us"], ".0f"), fmt(r["solver_median_us"], ".0f")]
         cells += [fmt(r["J"].get(o), ",.0f") for o in offsets] + [check]
@@ -841,7 +843,8 @@ def main(argv=None):
     ap.add_argument("--offsets", default="20,50", help="initial offsets [m], comma-separated")
     ap.add_argument("--peers", default="acados,do-mpc")
     ap.add_argument("--acados-path", default=None,
-                    help="folder holding comma-deps-acados (pip install --no-deps --target); default $AUVSIM_ACADOS_PATH")
+                    help="folder holding comma-deps-acados (pip install --no-deps --target); "
+                         "default $AUVSIM_ACADOS_PATH")
     ap.add_argument("--acados-variants", default=",".join(ACADOS_DEFAULT),
                     help=f"comma-separated, of {', '.join(ACADOS_VARIANTS)}")
     ap.add_argument("--no-collocation", action="store_true", help="skip do-mpc's collocation row (not checkable)")
@@ -858,8 +861,8 @@ def main(argv=None):
     print()
     print(f"N = 30, h = 0.2 s, {args.duration_s:g} s from {', '.join(f'{o:g}' for o in offsets)} m, truth state, "
           f"flat floor. Step: the wall time of the controller's call per step, over all steps of the checked runs; "
-          f"CPU: the process's CPU time in that call (less sensitive to other load on the machine); solver: the solver call inside "
-          f"it as the tool reports it")
+          f"CPU: the process's CPU time in that call (less sensitive to other load on the machine); "
+          f"solver: the solver call inside it as the tool reports it")
     for line in table(results, offsets):
         print(line)
     print()

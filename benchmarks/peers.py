@@ -96,15 +96,16 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
     (``time_s``, ``state``, ``beta``, ``status``, ``solve_s``: the solver's own time that the
     controller reported, ``call_s``: the wall time of each call of the controller's ``step``,
     ``cpu_s``: the process's CPU time in it) and auvsim's summary of the run."""
-    from auvsim.loop import build, simulate
+    from auvsim.loop import simulate
     from auvsim.metrics import MetricSpec, summarise_trajectory
     from auvsim.scenario import scenario_from_dict
+    from auvsim.system import build
 
     sc = scenario_from_dict(scenario, "<peers>")
     system = build(sc)
     if controller is not None:
-        system.mpc = controller
-    ctrl = system.mpc
+        system.controller = controller
+    ctrl = system.controller
     inner = ctrl.step
     call_s = np.full(sc.n_steps, np.nan)
     cpu_s = np.full(sc.n_steps, np.nan)
@@ -137,13 +138,13 @@ def vehicle_model(scenario: dict):
     """The internal model of ``scenario`` for CasADi: ``(P, rhs)`` with ``rhs(ca, x, beta)``
     the symbolic ``x_dot = f(x, beta)`` (6 states: u, w, q, theta, kappa, x_f), and the
     status code auvsim records for a solved step."""
-    from auvsim.loop import build
-    from auvsim.mpc.nmpc import casadi_rhs
-    from auvsim.mpc.solver import SOLVED
+    from auvsim.mpc.base import Status
     from auvsim.scenario import scenario_from_dict
+    from auvsim.system import build
+    from auvsim.vehicle.symbolic import casadi_f
 
     P = np.array(build(scenario_from_dict(scenario, "<peers>")).dyn_model.P, dtype=float)
-    return P, (lambda ca, x, beta: casadi_rhs(ca, P, x, beta)), SOLVED
+    return P, (lambda ca, x, beta: casadi_f(ca, P, x, beta)), int(Status.SOLVED)
 
 
 # =============================================================================================

@@ -574,3 +574,28 @@ def test_output_is_an_existing_file(cli, runs, tmp_path):
     assert_clean_failure(res, str(target), "not a directory")
     assert target.read_text(encoding="utf-8") == "keep me\n"
     assert no_report_written(tmp_path) == []
+
+
+def test_size_sweep_gets_the_oscillation_and_settling_against_size_figure(tmp_path):
+    """A sweep with a vehicle.length_scale axis (the base scenario names the vehicle as a string)
+    reports oscillation and settling time against the size; a sweep without one does not."""
+    import yaml as _yaml
+
+    from auvsim.cli import app
+    from typer.testing import CliRunner
+
+    scen = tmp_path / "s.yaml"
+    scen.write_text(_yaml.safe_dump({"name": "size", "duration_s": 6, "vehicle": "default", "seafloor": {"model": "flat"},
+                                     "initial": {"offset_m": 5.0}, "estimator": {"kind": "truth"},
+                                     "controller": {"model": "ltv", "horizon_steps": 10,
+                                                    "weights": {"mode": "state_dependent"}}}))
+    out = tmp_path / "size.h5"
+    r = CliRunner().invoke(app, ["sweep", str(scen), "--offsets", "5:10:5", "--set", "vehicle.length_scale=1,2",
+                                 "--workers", "1", "-q", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(app, ["report", str(out), "-o", str(tmp_path / "rep"), "--format", "md"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "rep" / "size_size.png").stat().st_size > 1000
+    assert "against vehicle size" in (tmp_path / "rep" / "report.md").read_text()
+    with __import__("h5py").File(out) as f:
+        assert sorted(set(f["cases"]["vehicle.length_scale"])) == [1.0, 2.0]

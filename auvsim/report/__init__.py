@@ -16,6 +16,7 @@ from .figures import (DPI, FIGSIZE, PALETTE, VERDICT_COLOURS, Figure, fig_estima
                       sweep_figures)
 from .read import RUN_DATASETS, RUN_WIDTH, RunData, read_file, read_run_group
 from .render import CSS, Section, render_html, render_md, write_atomic
+from .size import size_figure
 
 
 def run_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str]]]:
@@ -112,7 +113,9 @@ def _sections(runs: list[RunData], sweeps: list) -> list[Section]:
                              "Everything below describes the finished cases only.")
         sec.tables.extend(sweep_tables(state))
         sec.notes.append(f"Table: {ROA_CAPTION}.")
-        sec.figures.extend(sweep_figures(state, f, _stem(p, used_s), facts))
+        stem = _stem(p, used_s)
+        sec.figures.extend(sweep_figures(state, f, stem, facts))
+        sec.figures.extend(fg for fg in [size_figure(state, stem)] if fg is not None)
         sections.append(sec)
     return sections
 

@@ -69,9 +69,10 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
         where = "the default vehicle" if ref.file == "default" else ref.file
         raise ScenarioError([f"{source}: vehicle: {where}: the trim (u = {sc.cruise_speed_mps:g} m/s, w = q = beta = 0) "
                              f"is not an equilibrium ({off}); eq. (25) linearises there"])
-    why = CONTROLLERS[sc.controller.model].available()
+    why = CONTROLLERS[sc.controller.model].available(sc.controller)
     if why:
-        raise ScenarioError([f"{source}: controller.model: {why}"])
+        key = "controller.qp_solver" if "qp_solver" in why else "controller.model"
+        raise ScenarioError([f"{source}: {key}: {why}"])
     return vp, vtext, floor, nu
 
 

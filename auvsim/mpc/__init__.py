@@ -26,17 +26,17 @@ class ControllerModel:
     name: str
     spec: type
     factory: Callable
-    available: Callable[[], str | None] = lambda: None  # None, or why it cannot run here
+    available: Callable = lambda spec=None: None  # (spec) -> None, or why it cannot run here
 
 
 CONTROLLERS: dict[str, ControllerModel] = {}
 
 
-def register(name: str, spec: type, factory: Callable, available: Callable[[], str | None] | None = None) -> None:
+def register(name: str, spec: type, factory: Callable, available: Callable | None = None) -> None:
     """Make a controller known to the scenario schema and the builder (re-registering replaces)."""
     from .. import registry
 
-    CONTROLLERS[name] = ControllerModel(name, spec, factory, available or (lambda: None))
+    CONTROLLERS[name] = ControllerModel(name, spec, factory, available or (lambda spec=None: None))
     registry.changed()
 
 
@@ -58,14 +58,20 @@ def _nmpc(spec, ctx):
     return NMPC(spec, ctx)
 
 
-def _nmpc_available():
+def _nmpc_available(spec=None):
     from .nmpc import have_casadi
 
     return None if have_casadi() else "'nmpc' needs CasADi, which is not installed; pip install 'auvsim[nmpc]'"
 
 
-register("lti", ControllerSpec, _linear)
-register("ltv", ControllerSpec, _linear)
+def _linear_available(spec=None):
+    from .solver import qp_available
+
+    return None if spec is None else qp_available(spec.qp_solver)
+
+
+register("lti", ControllerSpec, _linear, _linear_available)
+register("ltv", ControllerSpec, _linear, _linear_available)
 register("nmpc", ControllerSpec, _nmpc, _nmpc_available)
 
 def __getattr__(name: str):

@@ -17,7 +17,7 @@ from ..vehicle.state import IK, ITH, NX
 from . import condensed as _c
 from .base import ControllerContext, Status, StepInfo, fallback
 from .cost import Cost
-from .solver import DenseQP
+from .solver import qp_backend
 
 
 class MPC:
@@ -60,7 +60,8 @@ class MPC:
         self.n_slack = int(self.pitch_max is not None) + int(self.kappa_min is not None)
         m_state = N * (2 * int(self.pitch_max is not None) + int(self.kappa_min is not None))
         m = m_state + (N if self.rate is not None else 0)
-        self.qp = DenseQP(N + self.n_slack, m, spec.solver.max_iter, spec.solver.eps_abs, spec.solver.eps_rel)
+        self.qp = qp_backend(spec.qp_solver)(N + self.n_slack, m, spec.solver.max_iter, spec.solver.eps_abs,
+                                             spec.solver.eps_rel)
         qp = self.qp
         D = np.eye(N) - np.eye(N, k=-1)  # (D beta)_i = beta_i - beta_{i-1}; row 0 against u_prev
         self._wdDtD = self.wd * (D.T @ D)

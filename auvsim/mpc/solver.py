@@ -19,15 +19,15 @@ for _k in dir(piqp):  # PIQP's codes must be the ones Status names
                           f"not the {int(Status[_k.removeprefix('PIQP_')])} auvsim records")
 
 
-class DenseQP:
-    """``min 1/2 z'Hz + c'z`` s.t. ``h_l <= G z <= h_u``, ``x_l <= z <= x_u`` on PIQP's dense backend.
+class QPArrays:
+    """The data of every backend: ``min 1/2 z'Hz + c'z`` s.t. ``h_l <= G z <= h_u``,
+    ``x_l <= z <= x_u``. The arrays ``H`` (Fortran order), ``c``, ``G`` (Fortran order, or
+    ``None``), ``h_l``, ``h_u``, ``x_l``, ``x_u`` belong to the backend: the caller fills them
+    in place and calls ``solve(update_H, update_G, update_bounds) -> status``, which sets the
+    solver up on the first call and updates it after; ``solution``, ``iterations`` and
+    ``solve_time_s`` hold the last solve's result."""
 
-    The arrays ``H`` (Fortran order), ``c``, ``G`` (Fortran order, or ``None``), ``h_l``,
-    ``h_u``, ``x_l``, ``x_u`` belong to this object: the caller fills them in place and
-    calls :meth:`solve`, which sets the solver up on the first call and updates it after.
-    """
-
-    def __init__(self, nz: int, m: int, max_iter: int, eps_abs: float, eps_rel: float):
+    def __init__(self, nz: int, m: int):
         self.H = np.zeros((nz, nz), order="F")
         self.c = np.zeros(nz)
         self.G = np.zeros((m, nz), order="F") if m else None
@@ -36,6 +36,16 @@ class DenseQP:
         self.x_l = np.full(nz, -np.inf)
         self.x_u = np.full(nz, np.inf)
         self.solution = np.zeros(nz)
+        self.ready = False
+        self.iterations = 0
+        self.solve_time_s = 0.0
+
+
+class DenseQP(QPArrays):
+    """The default backend: PIQP's dense interior-point solver."""
+
+    def __init__(self, nz: int, m: int, max_iter: int, eps_abs: float, eps_rel: float):
+        super().__init__(nz, m)
         self._solver = piqp.DenseSolver()
         st = self._solver.settings
         st.verbose = False
@@ -43,9 +53,6 @@ class DenseQP:
         st.eps_abs = eps_abs
         st.eps_rel = eps_rel
         st.preconditioner_reuse_on_update = True
-        self.ready = False
-        self.iterations = 0
-        self.solve_time_s = 0.0
 
     def solve(self, update_H: bool = True, update_G: bool = True, update_bounds: bool = True) -> int:
         """Solve with the current arrays; copy the solution to ``self.solution``; return the status code.
@@ -75,3 +82,21 @@ class DenseQP:
         if status == Status.SOLVED:
             self.solution[:] = s.result.x  # result.x is a live view: copy
         return status
+
+
+def qp_backend(name: str):
+    """The QP backend class of ``controller.qp_solver`` (PIQP, or DAQP if installed)."""
+    if name == "daqp":
+        from .daqp_backend import DaqpQP
+
+        return DaqpQP
+    return DenseQP
+
+
+def qp_available(name: str) -> str | None:
+    """None if the backend can run here, else why not."""
+    if name == "daqp":
+        from .daqp_backend import daqp_version
+
+        return None if daqp_version() else "qp_solver 'daqp' needs DAQP, which is not installed; pip install 'auvsim[daqp]'"
+    return None

@@ -76,6 +76,7 @@ class ControllerSpec(ControllerSpecBase):
     beta_rate_max_radps: Pos | None = None  # |beta_i - beta_{i-1}| <= this * dt_s
     sqp_iterations: Annotated[int, Field(ge=1, le=50)] = 1  # ltv: linearisations per step (1 = the paper)
     weights: Weights
+    qp_solver: Literal["piqp", "daqp"] = "piqp"  # the QP backend of lti/ltv (daqp: pip install 'auvsim[daqp]')
     solver: SolverSpec = SolverSpec()
     ltv: LTVSpec = LTVSpec()
     nmpc: NMPCSpec = NMPCSpec()

@@ -117,4 +117,24 @@ def roa_tables(state, title_suffix: str = "") -> list[Table]:
         for r in p_rows:
             p.add_row("\n".join(r[:n_cfg]), *r[n_cfg:])
         tables.append(p)
+    tables.extend(consistency_table(state))
     return tables
+
+
+def consistency_table(state) -> list[Table]:
+    """The estimator's Monte Carlo NEES per configuration against the band for the average
+    (none without seeds or without an estimator)."""
+    from .sweep.roa import consistency_rows
+
+    rows = [r for r in consistency_rows(state) if r["transient"] == r["transient"]]
+    if not rows:
+        return []
+    lo, hi = rows[0]["band"]
+    t = Table(title=f"estimator consistency: mean NEES over the seeds (95 % band of the average "
+                    f"[{lo:.2f}, {hi:.2f}])", header_style="bold", box=None, padding=(0, 1), collapse_padding=True)
+    for h in ("configuration", "runs", "transient", "cruise"):
+        t.add_column(h, justify="left" if h == "configuration" else "right")
+    for r in rows:
+        t.add_row(", ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in r["config"].items()) or "base", str(r["runs"]),
+                  _fmt(r["transient"], ".3g"), _fmt(r["cruise"], ".3g"))
+    return [t]

@@ -889,3 +889,35 @@ def test_safe_region_excludes_heading_backward_and_bound_violations(tmp_path):
     header, cells, _, _ = roa_cells(state)
     assert cells[0][header.index("safe")] == "[-20, 20]"
     assert cells[0][header.index("region")] == "[-40, 40]"
+
+
+def test_monte_carlo_consistency_table_with_seeds(tmp_path):
+    """With --seeds N the sweep prints the mean NEES over the runs of each configuration against
+    the band of an N-run average, chi2(6 N) / N."""
+    import yaml as _yaml
+    from scipy.stats import chi2
+    from typer.testing import CliRunner
+
+    from auvsim.cli import app
+    from auvsim.sweep import load_sweep_state
+    from auvsim.sweep.roa import consistency_rows
+
+    p = tmp_path / "s.yaml"
+    p.write_text(_yaml.safe_dump({"name": "mc", "duration_s": 8, "seafloor": {"model": "flat"}, "initial": {"offset_m": 5.0},
+                                  "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}}}))
+    out = tmp_path / "mc.h5"
+    r = CliRunner().invoke(app, ["sweep", str(p), "--offsets", "5:5:1", "--seeds", "3",
+                                 "--set", "estimator.discretisation=euler,rk4", "--workers", "1", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    lo, hi = chi2.ppf([0.025, 0.975], 18) / 3
+    assert f"{lo:.2f}" in r.output and f"{hi:.2f}" in r.output and "estimator consistency" in r.output
+    import h5py
+
+    with h5py.File(out) as f:
+        state, _ = load_sweep_state(f, str(out))
+        rows = f["cases"][:]
+    got = {r["config"]["estimator.discretisation"]: r for r in consistency_rows(state)}
+    for disc in ("euler", "rk4"):
+        sel = [x for x in rows if x["estimator.discretisation"].decode() == disc]
+        assert got[disc]["runs"] == 3
+        assert got[disc]["transient"] == pytest.approx(np.mean([x["nees_mean_transient"] for x in sel]))

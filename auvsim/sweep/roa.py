@@ -132,3 +132,28 @@ def median(vals) -> float:
     """The median of the values that are numbers (not None, not NaN); NaN when there are none."""
     vals = [v for v in vals if v is not None and not (isinstance(v, float) and math.isnan(v))]
     return float(np.median(vals)) if vals else math.nan
+
+
+def consistency_rows(state: SweepState) -> list[dict]:
+    """Monte Carlo consistency of the estimator per configuration (sweeps with ``--seeds`` > 1):
+    the mean over the configuration's runs of each run's mean NEES in the transient and in
+    cruise, against the 95 % band of an average of ``seeds`` six-state NEES, chi2(6 N) / N."""
+    from scipy.stats import chi2
+
+    spec = state.spec
+    if spec.seeds < 2:
+        return []
+    lo, hi = chi2.ppf([0.025, 0.975], 6 * spec.seeds) / spec.seeds
+    out = []
+    for config in configurations(spec):
+        rows = [r for r in state.rows.values() if config_of(spec, r.case) == config and r.summary]
+        if rows:
+            out.append({"config": dict(zip([k for k in spec.axes if k != OFFSET_KEY], config)), "runs": len(rows),
+                        "transient": _mean([r.summary.get("nees_mean_transient") for r in rows]),
+                        "cruise": _mean([r.summary.get("nees_mean_cruise") for r in rows]), "band": (lo, hi)})
+    return out
+
+
+def _mean(vals) -> float:
+    v = [x for x in vals if isinstance(x, (int, float)) and math.isfinite(x)]
+    return float(np.mean(v)) if v else math.nan

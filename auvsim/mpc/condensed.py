@@ -152,13 +152,22 @@ def build_qp(A, B, G, HGG, xnom, bnom, ltv, sparse, qidx, qw, Pc, beta_max, H, c
         for a in range(N):
             for b in range(N):
                 HGG[a, b] = 0.0
-        for i in range(N):
-            for a in range(i + 1):
-                for b in range(a, i + 1):
-                    s = (qw[0] * G[i, qidx[0], a]) * G[i, qidx[0], b]
-                    for t in range(1, nq):
-                        s += (qw[t] * G[i, qidx[t], a]) * G[i, qidx[t], b]
-                    HGG[a, b] += s
+        if nq == 2:  # the paper's Q (kappa, theta): the weighted sensitivities hoisted out of the inner loop
+            q0, q1, w0, w1 = qidx[0], qidx[1], qw[0], qw[1]
+            for i in range(N):
+                for a in range(i + 1):
+                    ka = w0 * G[i, q0, a]
+                    ta = w1 * G[i, q1, a]
+                    for b in range(a, i + 1):
+                        HGG[a, b] += ka * G[i, q0, b] + ta * G[i, q1, b]
+        else:
+            for i in range(N):
+                for a in range(i + 1):
+                    for b in range(a, i + 1):
+                        s = (qw[0] * G[i, qidx[0], a]) * G[i, qidx[0], b]
+                        for t in range(1, nq):
+                            s += (qw[t] * G[i, qidx[t], a]) * G[i, qidx[t], b]
+                        HGG[a, b] += s
         for a in range(N):
             for b in range(a):
                 HGG[a, b] = HGG[b, a]
@@ -170,9 +179,13 @@ def build_qp(A, B, G, HGG, xnom, bnom, ltv, sparse, qidx, qw, Pc, beta_max, H, c
     for a in range(N):
         c[a] = 0.0
     for i in range(N):
+        x0 = qw[0] * xnom[i + 1, qidx[0]]
+        x1 = qw[1] * xnom[i + 1, qidx[1]] if nq > 1 else 0.0
         for a in range(i + 1):
-            s = G[i, qidx[0], a] * (qw[0] * xnom[i + 1, qidx[0]])
-            for t in range(1, nq):
+            s = G[i, qidx[0], a] * x0
+            if nq > 1:
+                s += G[i, qidx[1], a] * x1
+            for t in range(2, nq):
                 s += G[i, qidx[t], a] * (qw[t] * xnom[i + 1, qidx[t]])
             c[a] += s
     for a in range(N):

@@ -14,7 +14,7 @@ from typing import Annotated, Optional
 import typer
 from rich.console import Console
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="MPC of an underwater vehicle following the sea floor (LTI / LTV internal models, PIQP).")
 err = Console(stderr=True, emoji=False)
 out = Console(emoji=False)
@@ -206,6 +206,42 @@ def report(
             import webbrowser
 
             webbrowser.open(target.resolve().as_uri())
+
+    _guard(go, debug)
+
+
+@app.command()
+def schema(
+    kind: Annotated[str, typer.Argument(help="scenario or vehicle.")] = "scenario",
+):
+    """Print the JSON Schema of scenario (or vehicle) files, for editors and validators."""
+    import json
+
+    from .api import json_schema
+
+    if kind not in ("scenario", "vehicle"):
+        _fail_input([f"schema: expected scenario or vehicle, got {kind!r}"])
+    sys.stdout.write(json.dumps(json_schema(kind), indent=2) + "\n")
+
+
+@app.command()
+def validate(
+    files: Annotated[list[Path], typer.Argument(help="Scenario or vehicle YAML files.", show_default=False)],
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
+):
+    """Check scenario and vehicle files without running them: every problem listed (exit 2), else exit 0."""
+
+    def go():
+        from .validate import validate_file
+
+        problems = []
+        for f in files:
+            found, kind = validate_file(f)
+            problems.extend(found)
+            if not found:
+                out.print(f"{f}: valid {kind} file", highlight=False, markup=False)
+        if problems:
+            raise BadInput(problems)
 
     _guard(go, debug)
 

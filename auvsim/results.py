@@ -61,23 +61,86 @@ class OutputError(Exception):
     """An output path that cannot be written (bad input, exit code 2)."""
 
 
+# dimensions of a run group (netCDF-4 dimension scales): name -> labels; the time coordinate is time_s
+RUN_DIMS = {"state_var": STATE_NAMES, "position": ("x", "z"), "slack_bound": ("pitch", "altitude")}
+# the column dimension of each 2-D dataset of a run group (the first is time_s)
+RUN_COLUMN_DIM = {"plant/state": "state_var", "plant/position_m": "position", "measurement/y": "sensor",
+                  "estimate/state": "state_var", "estimate/covariance_diag": "state_var", "solver/slack": "slack_bound"}
+RUN_LONG_NAMES = {
+    "time_s": "time of the control step", "plant/state": "true state", "plant/altitude_m": "altitude above the sea floor",
+    "plant/position_m": "earth-frame position", "plant/floor_angle_rad": "sea-floor angle under the vehicle",
+    "seafloor/height_m": "sea-floor height under the vehicle", "measurement/y": "sensor readings",
+    "estimate/state": "state estimate", "estimate/covariance_diag": "diagonal of the estimate covariance",
+    "estimate/flags": "estimator flags", "estimate/nees": "normalised estimation error squared against the true state",
+    "estimate/nis": "normalised innovation squared of the step's update",
+    "control/beta_rad": "rudder angle applied over the step", "control/input_weight": "input weight P_c of the step",
+    "solver/status": "PIQP status code", "solver/iterations": "PIQP iterations",
+    "solver/solve_time_s": "wall time of the QP solve", "solver/slack": "slack of the softened pitch and altitude bounds",
+    "step_time_s": "wall time of the whole control step"}
+
+
 def _ds(group, name, data, units, **attrs):
+    """One dataset with CF-style ``units`` and ``long_name`` (from :data:`RUN_LONG_NAMES`)."""
     d = group.create_dataset(name, data=data)
     d.attrs["units"] = units
+    d.attrs["long_name"] = RUN_LONG_NAMES[name]
     for k, v in attrs.items():
         d.attrs[k] = v
     return d
 
 
+def _dimension_scales(g, sensor_names) -> None:
+    """The coordinates of a run group: ``time_s`` (written by the caller), and one label dataset
+    per column dimension (state_var, position, sensor, slack_bound)."""
+    import h5py
+
+    g["time_s"].attrs["axis"] = "T"
+    for dim, names in {**RUN_DIMS, "sensor": tuple(sensor_names)}.items():
+        d = g.create_dataset(dim, data=np.array(names, dtype=object), dtype=h5py.string_dtype())
+        d.attrs["long_name"] = f"{dim} label"
+    d = g.create_dataset("state_units", data=np.array(STATE_UNITS, dtype=object), dtype=h5py.string_dtype())
+    d.attrs["long_name"] = "unit of each state column"
+
+
+def attach_scales(g) -> None:
+    """Make ``time_s`` and the label datasets of the run group ``g`` dimension scales and attach
+    them to every dataset (:data:`RUN_COLUMN_DIM`). Idempotent: references left stale by copying
+    the group to another file (``h5py`` ``copy`` does not re-point them) are replaced."""
+    import h5py
+
+    if "state_var" not in g:  # a group written by auvsim 0.1.0, or a summary-only case
+        return
+    dims = ("time_s", *RUN_DIMS, "sensor")
+    for name in dims:
+        for a in ("REFERENCE_LIST", "CLASS", "NAME"):
+            if a in g[name].attrs:
+                del g[name].attrs[a]
+        g[name].make_scale(name)
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset) and name not in dims:
+            if "DIMENSION_LIST" in obj.attrs:
+                del obj.attrs["DIMENSION_LIST"]
+            cols = ("state_var",) if name == "state_units" else ("time_s", RUN_COLUMN_DIM.get(name))[: obj.ndim]
+            for i, dim in enumerate(cols):
+                obj.dims[i].attach_scale(g[dim])
+
+    g.visititems(visit)
+
+
 def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_rad: float) -> None:
     """Write the datasets of one run into the h5py group ``g``, and as attributes of ``g`` what a
-    reader needs besides them: the end reason, the reference altitude and the rudder bound."""
+    reader needs besides them: the end reason, the reference altitude and the rudder bound.
+    The group is netCDF-4 compatible: dimension scales ``time_s``, ``state_var``, ``position``,
+    ``sensor``, ``slack_bound`` and CF-style ``units`` and ``long_name`` on every variable."""
+    from .estimation.flags import ESTIMATOR_FLAGS
     from .mpc.base import STATUS_NAMES
 
     cols = ",".join(STATE_NAMES)
     units = ",".join(STATE_UNITS)
     alt = tr.state[:, IK] + reference_altitude_m
     _ds(g, "time_s", tr.time_s, "s")
+    _dimension_scales(g, tr.sensor_names)
     _ds(g, "plant/state", tr.state, units, columns=cols)
     _ds(g, "plant/altitude_m", alt, "m")
     _ds(g, "plant/position_m", tr.position_m, "m", columns="x,z", note="earth frame, x along track, z up")
@@ -87,12 +150,10 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
         columns=",".join(tr.sensor_names), note="altitude reported as altitude minus reference")
     _ds(g, "estimate/state", tr.estimate, units, columns=cols)
     _ds(g, "estimate/covariance_diag", tr.covariance_diag, ",".join(f"({u})^2" for u in STATE_UNITS), columns=cols)
-    from .estimation.flags import ESTIMATOR_FLAGS
-
     _ds(g, "estimate/flags", tr.est_flags, "1", codes=json.dumps({str(k): v for k, v in ESTIMATOR_FLAGS.items()}),
         note="bit field per step")
-    _ds(g, "estimate/nees", tr.nees, "1", long_name="normalised estimation error squared against the true state")
-    _ds(g, "estimate/nis", tr.nis, "1", long_name="normalised innovation squared of the step's update")
+    _ds(g, "estimate/nees", tr.nees, "1")
+    _ds(g, "estimate/nis", tr.nis, "1")
     _ds(g, "control/beta_rad", tr.beta_rad, "rad")
     _ds(g, "control/input_weight", tr.input_weight, "m^2/rad^2")
     _ds(g, "solver/status", tr.status, "1", codes=json.dumps(STATUS_NAMES))
@@ -100,6 +161,7 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
     _ds(g, "solver/solve_time_s", tr.solve_time_s, "s")
     _ds(g, "solver/slack", tr.slack, "rad,m", columns="pitch,altitude")
     _ds(g, "step_time_s", tr.step_time_s, "s")
+    attach_scales(g)
     sg = g.create_group("summary")
     for k, v in summary.items():
         sg.attrs[k] = v

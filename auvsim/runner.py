@@ -6,8 +6,7 @@ from pathlib import Path
 
 from .loop import simulate
 from .metrics import MetricSpec, summarise_trajectory
-from .results import check_output_path, provenance, write_run_file
-from .scenario import load_scenario
+from .results import check_output_path
 from .system import build
 
 
@@ -20,8 +19,11 @@ def simulate_scenario(sc, base_dir: Path, source: str, progress=None, system=Non
 
 
 def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None):
-    """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input."""
-    sc, text = load_scenario(path)
+    """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input.
+    The library API underneath: :func:`auvsim.api.load_scenario`, ``simulate``, ``Result.save``."""
+    from . import api
+
+    sc = api.load_scenario(path)
     system = build(sc, path.parent, str(path))  # vehicle file, floor profile: fail before touching the output
     out = output if output is not None else Path("results") / f"{sc.name}.h5"
     check_output_path(out, force)
@@ -31,11 +33,10 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
         with Progress(TextColumn(f"[bold]{sc.name}[/]"), BarColumn(), TextColumn("{task.completed}/{task.total} steps"),
                       TimeElapsedColumn(), TimeRemainingColumn(), console=progress_console, transient=True) as prog:
             task = prog.add_task("run", total=sc.n_steps)
-            tr, summary, system = simulate_scenario(sc, path.parent, str(path), system=system,
-                                                    progress=lambda k, n: prog.update(task, completed=k))
+            result = api.simulate(sc, system=system, progress=lambda k, n: prog.update(task, completed=k))
     else:
-        tr, summary, system = simulate_scenario(sc, path.parent, str(path), system=system)
-    attrs = provenance(text, sc, system.vehicle_text, system.nu_trim, system.vehicle)
-    write_run_file(out, tr, summary, attrs, sc.reference.altitude_m, sc.controller.beta_max_rad)
+        result = api.simulate(sc, system=system)
+    result.save(out, overwrite=True)  # the output path was checked above, before the run
+    summary = dict(result.summary)
     summary["_name"] = sc.name
     return summary, out

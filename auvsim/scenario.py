@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Annotated, Literal, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, create_model
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, PrivateAttr, Tag, ValidationError, create_model
 
 from . import registry
 from .errors import ScenarioError
@@ -163,7 +163,18 @@ class _ScenarioFields(_M):
 
 class Scenario(_M):
     """A validated scenario (frozen, SI units). Instances come from :func:`scenario_from_dict`,
-    whose model (a subclass of this one) knows every registered sea floor and controller."""
+    whose model (a subclass of this one) knows every registered sea floor and controller.
+    Scenarios made by the library API (:mod:`auvsim.api`) also remember where they came from
+    (the mapping, its text, folder and source name) so that variants and results can be made."""
+
+    _origin: tuple | None = PrivateAttr(None)  # (data, text, base_dir, source), set by auvsim.api
+
+    def variant(self, changes: dict) -> Scenario:
+        """A copy with ``changes`` (dotted key -> value, e.g. ``{"controller.horizon_steps": 40}``)
+        applied and validated again; raises ``ScenarioError`` listing every problem."""
+        from .api import variant
+
+        return variant(self, changes)
 
     @property
     def vehicle_ref(self) -> VehicleRef:

@@ -85,6 +85,7 @@ class SweepFile:
             d = f.create_dataset("cases", shape=(0,), maxshape=(None,), dtype=self.dtype, chunks=(256,))
             d.attrs["units"] = "per field: see the attribute 'field_units'"
             d.attrs["field_units"] = json.dumps(field_units(self.dtype))
+            d.make_scale("cases")  # netCDF-4 readers (h5netcdf) see a dimension, not an unlabelled array
         os.replace(tmp, self.path)
         if clear_journal and self.journal.exists():
             for p in self.journal.iterdir():
@@ -180,6 +181,9 @@ class SweepFile:
         if key in f["cases_data"]:
             del f["cases_data"][key]
         src.copy(src["case"], f["cases_data"], name=key)
+        from ..results import attach_scales
+
+        attach_scales(f["cases_data"][key])  # the copy's dimension-scale references point into the journal
         row = np.frombuffer(bytes(src["case"].attrs["row"]), dtype=self.dtype)
         d = f["cases"]
         n = d.shape[0]

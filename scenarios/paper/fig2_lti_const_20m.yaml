@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 2: lti internal model, constant input weight, initial tracking error 20 m.
 # The paper reports: the LTI controller converges from 20 m (it does so only from up to about 70 m above the bottom).
 # Parameters are the paper's (section 5): h = 0.2 s, |beta| <= 0.5 rad, P_c = 150,

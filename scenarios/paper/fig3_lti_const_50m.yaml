@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 3: lti internal model, constant input weight, initial tracking error 50 m.
 # The paper reports: starting 50 m above the reference the LTI controller fails to converge.
 # Parameters are the paper's (section 5): h = 0.2 s, |beta| <= 0.5 rad, P_c = 150,

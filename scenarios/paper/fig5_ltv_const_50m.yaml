@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 5: ltv internal model, constant input weight, initial tracking error 50 m.
 # The paper reports: the tracking error converges, but the input shows large oscillations that could damage the actuators.
 # Parameters are the paper's (section 5): h = 0.2 s, |beta| <= 0.5 rad, P_c = 150,

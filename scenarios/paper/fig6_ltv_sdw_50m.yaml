@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 6: ltv internal model, state_dependent input weight, initial tracking error 50 m.
 # The paper reports: converges, and the input does not oscillate (improved over fig. 5).
 # Parameters are the paper's (section 5): h = 0.2 s, |beta| <= 0.5 rad, P_c = 150,

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 7: ltv internal model, state_dependent input weight, initial tracking error 100 m.
 # The paper reports: converges from 100 m: a larger region of attraction, no input oscillation.
 # Parameters are the paper's (section 5): h = 0.2 s, |beta| <= 0.5 rad, P_c = 150,

@@ -175,7 +175,7 @@ def test_single_run_html(cli, runs):
     assert target.is_file()
     text = target.read_text(encoding="utf-8")
     figs = html_figures(text)
-    assert set(figs) == {"fig3_three_panel", "pitch", "fig3_estimation"}
+    assert set(figs) == {"fig3_three_panel", "transient", "pitch", "fig3_estimation"}
     assert "runs_overlay" not in figs  # a single run: nothing to overlay
     for png in figs.values():
         png_size(png)
@@ -187,7 +187,8 @@ def test_single_run_html(cli, runs):
     # terminal: the summary table, the verdict and the report's path
     assert "verdict" in res.stdout and verdict in res.stdout and name in res.stdout
     assert str(target) in flat(res.stdout)
-    assert "3 figures" in res.stdout
+    assert "4 figures" in res.stdout
+    assert not any(k.startswith("Run versus run") for k in html_tables(text))  # one run: nothing to compare
 
 
 def test_several_runs_overlaid(cli, runs):
@@ -197,7 +198,8 @@ def test_several_runs_overlaid(cli, runs):
     target = runs[0].parent / "fig3-report" / "report.html"
     text = target.read_text(encoding="utf-8")
     figs = html_figures(text)
-    expected = {"runs_overlay", "fig3_three_panel", "fig6_three_panel", "pitch", "fig3_estimation", "fig6_estimation"}
+    expected = {"runs_overlay", "fig3_three_panel", "fig6_three_panel", "transient", "pitch", "fig3_estimation",
+                "fig6_estimation"}
     assert set(figs) == expected
     sizes = {k: png_size(v) for k, v in figs.items()}
     assert sizes["runs_overlay"][1] > sizes["pitch"][1]  # the three-panel figure is taller than the pitch strip
@@ -212,7 +214,12 @@ def test_several_runs_overlaid(cli, runs):
     for n, v in facts:
         assert n in out and v in out
     assert str(target) in flat(out)
-    assert "6 figures" in out
+    assert "7 figures" in out
+    (cap, (head, rows)), = [(k, v) for k, v in html_tables(text).items() if k.startswith("Run versus run")]
+    assert head == ["figure", facts[0][0], facts[1][0], f"difference to {facts[0][0]}"]
+    vrow = [r for r in rows if r[0] == "verdict"][0]
+    assert vrow[3] == ("same" if facts[0][1] == facts[1][1] else "differs")
+    assert any(r[3].startswith(("+", "-")) and r[3] != "-" for r in rows)  # numeric differences with a sign
 
 
 def test_markdown_from_runs(cli, runs, tmp_path):
@@ -223,7 +230,7 @@ def test_markdown_from_runs(cli, runs, tmp_path):
     assert not (outdir / "report.html").exists()
     refs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
     names = {Path(r).stem for r in refs}
-    assert names == {"runs_overlay", "fig3_three_panel", "fig6_three_panel", "pitch", "fig3_estimation",
+    assert names == {"runs_overlay", "fig3_three_panel", "fig6_three_panel", "transient", "pitch", "fig3_estimation",
                      "fig6_estimation"}
     assert all(r.endswith(".png") and "/" not in r for r in refs)
     for r in refs:

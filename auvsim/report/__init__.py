@@ -13,7 +13,7 @@ from pathlib import Path
 from ..metrics import FIELDS, format_value
 from ..results import ResultsError, open_results
 from .figures import (DPI, FIGSIZE, PALETTE, VERDICT_COLOURS, Figure, fig_estimation, fig_pitch, fig_three_panel,
-                      sweep_figures)
+                      fig_transient, sweep_figures)
 from .read import RUN_DATASETS, RUN_WIDTH, RunData, read_file, read_run_group
 from .render import CSS, Section, render_html, render_md, write_atomic
 
@@ -28,6 +28,40 @@ def run_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str]]]:
         vals = [format_value(k, r.summary[k]) if k in r.summary else "-" for r in runs]
         rows.append([label] + vals)
     return "Summary", header, rows
+
+
+def _difference(key: str, v, v0) -> str:
+    """``v - v0`` of one summary figure as text with its unit and sign; text figures: same / differs."""
+    import math
+
+    fmt = FIELDS[key][2]
+    if fmt == "s" or isinstance(v, str) or isinstance(v0, str):
+        return "same" if v == v0 else "differs"
+    if v is None or v0 is None or not (math.isfinite(v) and math.isfinite(v0)):
+        return "-" if v is None or v0 is None or (math.isnan(v) and math.isnan(v0)) else "n/a"
+    d = v - v0
+    mag = int(abs(d)) if fmt == "d" else float(abs(d))
+    return ("+" if d >= 0 else "-") + format_value(key, mag)
+
+
+def comparison_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str]]]:
+    """Run versus run: the summary figures of the runs side by side, each with its difference to the
+    first run: (caption, header, rows)."""
+    first = runs[0]
+    header = ["figure", first.label]
+    for r in runs[1:]:
+        header += [r.label, f"difference to {first.label}"]
+    rows = []
+    for k in FIELDS:
+        if k == "verdict_rule":
+            continue
+        row = [FIELDS[k][0].strip(), format_value(k, first.summary[k]) if k in first.summary else "-"]
+        for r in runs[1:]:
+            have = k in r.summary and k in first.summary
+            row += [format_value(k, r.summary[k]) if k in r.summary else "-",
+                    _difference(k, r.summary[k], first.summary[k]) if have else "-"]
+        rows.append(row)
+    return f"Run versus run: differences to {first.label}", header, rows
 
 
 def sweep_tables(state) -> list[tuple[str, list[str], list[list[str]]]]:
@@ -90,12 +124,15 @@ def _sections(runs: list[RunData], sweeps: list) -> list[Section]:
                              f"created {r.attrs.get('created')}; verdict {r.summary.get('verdict')} "
                              f"({r.summary.get('end_detail', '')})")
         sec.tables.append(run_table(runs))
+        if len(runs) > 1:
+            sec.tables.append(comparison_table(runs))
         used: set = set()
         stems = [_stem(Path(r.path), used) for r in runs]
         if len(runs) > 1:
             sec.figures.append(fig_three_panel(runs, colours, "runs_overlay", "All runs, overlaid"))
         for r, stem in zip(runs, stems):
             sec.figures.append(fig_three_panel([r], colours, f"{stem}_three_panel", f"Run {r.label}"))
+        sec.figures.append(fig_transient(runs, colours))
         sec.figures.append(fig_pitch(runs, colours))
         for r, stem in zip(runs, stems):
             sec.figures.append(fig_estimation(r, colours[r.label], f"{stem}_estimation"))
@@ -148,5 +185,6 @@ def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Pat
 
 
 __all__ = ["CSS", "DPI", "FIGSIZE", "PALETTE", "RUN_DATASETS", "RUN_WIDTH", "VERDICT_COLOURS", "Figure", "RunData",
-           "Section", "build_report", "fig_estimation", "fig_pitch", "fig_three_panel", "read_file", "read_run_group",
+           "Section", "build_report", "comparison_table", "fig_estimation", "fig_pitch", "fig_three_panel",
+           "fig_transient", "read_file", "read_run_group",
            "render_html", "render_md", "run_table", "sweep_figures", "sweep_tables", "write_atomic", "write_report"]

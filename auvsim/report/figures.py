@@ -117,6 +117,33 @@ def fig_estimation(r: RunData, colour: str, name: str) -> Figure:
                   "Estimate minus truth with the EKF's 2-sigma band (zero band: the true state was used).", _png(fig))
 
 
+TRANSIENT_S = 30.0  # the zoomed view of the transient: the first 30 s
+
+
+def fig_transient(runs: list[RunData], colours: dict[str, str], t_max_s: float = TRANSIENT_S) -> Figure:
+    """The first ``t_max_s`` of the rudder (a step plot, the input as applied) and of the tracking
+    error of every run: the input's oscillation, which the whole-run figure hides, shows here."""
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(8.0, 4.8), constrained_layout=True, sharex=True)
+    for r in runs:
+        t = r.d["time_s"]
+        sel = t <= t_max_s
+        c = colours[r.label]
+        ax[0].step(t[sel], r.d["control/beta_rad"][sel], where="post", color=c, lw=0.9, label=r.label)
+        ax[0].plot(t[sel], r.d["control/beta_rad"][sel], ".", color=c, ms=2.5)
+        ax[1].step(t[sel], r.d["plant/state"][sel, 4], where="post", color=c, lw=1.0, label=r.label)
+    bmax = max(r.beta_max_rad for r in runs)
+    for s in (-1, 1):
+        ax[0].axhline(s * bmax, color="k", lw=0.6, ls=":")
+    ax[1].axhline(0.0, color="k", lw=0.6)
+    ax[0].set(ylabel="rudder beta [rad]", title=f"transient, first {t_max_s:g} s: rudder per control step")
+    ax[1].set(ylabel="tracking error kappa [m]", xlabel="time [s]", title="tracking error")
+    ax[0].legend(loc="upper right", ncol=min(3, len(runs)))
+    return Figure("transient", f"Transient (first {t_max_s:g} s)",
+                  "Rudder (one step per control period, dots at the step times; bounds dotted) and tracking error "
+                  f"over the first {t_max_s:g} s: the input's oscillation in the transient.", _png(fig))
+
+
 # -- sweep figures --------------------------------------------------------------------------------
 def _cfg_label(cfg: dict) -> str:
     return ", ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in cfg.items()) or "base"

@@ -14,7 +14,7 @@ from typing import Annotated, Optional
 import typer
 from rich.console import Console
 
-app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="MPC of an underwater vehicle following the sea floor (LTI / LTV internal models, PIQP).")
 err = Console(stderr=True, emoji=False)
 out = Console(emoji=False)

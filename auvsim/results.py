@@ -25,7 +25,16 @@ solver/solve_time_s        (n,)        wall time of PIQP solve() alone
 solver/slack               (n, 2)      slack of the softened pitch and altitude bounds
 step_time_s                (n,)        wall time of the whole control step
 summary                    group       attributes: every figure of the summary table
+state_var, position,       (6,) (2,)   labels of the column dimensions (u ... x_f; x, z;
+sensor, slack_bound        (m,) (2,)   sensor names; pitch, altitude): dimension scales
+state_units                (6,)        unit of each state column
 =========================  ==========  ==================================================
+
+netCDF-4 compatible (issue 13): ``time_s`` and the label datasets are HDF5 dimension scales
+attached to every dataset (:func:`attach_scales`), and every dataset has CF-style ``units``
+and ``long_name``, so ``xarray.open_dataset(path, engine="h5netcdf", group="plant")`` or
+``xarray.open_datatree(path, engine="h5netcdf")`` read a run without auvsim; files of 0.1.0
+have neither and :func:`auvsim.open_run` reads both.
 
 Attributes of the run group: ``end_reason``; ``reference_altitude_m`` (the reference
 altitude above the floor, m) and ``beta_max_rad`` (the rudder bound), which files written

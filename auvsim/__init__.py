@@ -27,4 +27,5 @@ def __getattr__(name):
 
 
 def __dir__():
+    """The module's names, the lazy public ones included."""
     return sorted(set(globals()) | set(_API))

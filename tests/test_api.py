@@ -192,3 +192,11 @@ def test_validate_command(tmp_path):
     assert res.returncode == 2
     for msg in ("dt_s:", "controller.model:", "initial.offset_m:", "veh.yaml: mass_kg:", "veh.yaml: rudder: missing"):
         assert msg in res.stderr, msg
+
+
+def test_help_lists_the_commands_and_completion():
+    res = subprocess.run([sys.executable, "-m", "auvsim", "--help"], env=ENV, capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0
+    for word in ("run", "sweep", "report", "schema", "validate", "--install-completion", "--show-completion"):
+        assert word in res.stdout, word

@@ -101,14 +101,14 @@ def _ds(group, name, data, units, **attrs):
 def _dimension_scales(g, sensor_names) -> None:
     """The coordinates of a run group: ``time_s`` (written by the caller), and one label dataset
     per column dimension (state_var, position, sensor, slack_bound)."""
-    import h5py
-
     g["time_s"].attrs["axis"] = "T"
-    for dim, names in {**RUN_DIMS, "sensor": tuple(sensor_names)}.items():
-        d = g.create_dataset(dim, data=np.array(names, dtype=object), dtype=h5py.string_dtype())
-        d.attrs["long_name"] = f"{dim} label"
-    d = g.create_dataset("state_units", data=np.array(STATE_UNITS, dtype=object), dtype=h5py.string_dtype())
-    d.attrs["long_name"] = "unit of each state column"
+    labels = {**RUN_DIMS, "sensor": tuple(sensor_names), "state_units": STATE_UNITS}
+    for dim, names in labels.items():
+        # fixed-length UTF-8 (``_Encoding``: xarray decodes it to text): the same bytes in every file
+        d = g.create_dataset(dim, data=np.array([n.encode() for n in names]))
+        d.attrs["long_name"] = "unit of each state column" if dim == "state_units" else f"{dim} label"
+        d.attrs["units"] = "1"
+        d.attrs["_Encoding"] = "utf-8"
 
 
 def attach_scales(g) -> None:

@@ -299,6 +299,9 @@ def _content(path):
             for k, v in obj.attrs.items():
                 if (name, k) in {("/", "created")} or (name == "summary" and k in TIMING_SUMMARY):
                     continue
+                if k in ("DIMENSION_LIST", "REFERENCE_LIST"):  # dimension scales: references, compared by name
+                    attrs[(name, k)] = [[sc.name for sc in dim.values()] for dim in obj.dims] if k == "DIMENSION_LIST" else ""
+                    continue
                 attrs[(name, k)] = np.asarray(v).tobytes() if not isinstance(v, (str, bytes)) else _s(v)
         grab("/", f)
         f.visititems(grab)

@@ -45,7 +45,9 @@ ROW_FIELDS_REQUIRED = ("key", "seed", "verdict", "settling_time_s", "iae_m_s", "
 RUN_DATASETS = {"time_s", "plant/state", "plant/altitude_m", "plant/position_m", "plant/floor_angle_rad",
                 "seafloor/height_m", "measurement/y", "estimate/state", "estimate/covariance_diag", "estimate/flags",
                 "control/beta_rad", "control/input_weight", "solver/status", "solver/iterations",
-                "solver/solve_time_s", "solver/slack", "step_time_s"}
+                "solver/solve_time_s", "solver/slack", "step_time_s", "estimate/nees", "estimate/nis",
+                "state_var", "position", "sensor", "slack_bound", "state_units"}
+SCALE_ATTRS = ("DIMENSION_LIST", "REFERENCE_LIST")  # dimension-scale references, compared by scale name
 
 
 def small(tmp_path: Path, name: str = "small.yaml", **changes) -> Path:
@@ -94,7 +96,9 @@ def read_sweep(path: Path):
                 if isinstance(obj, h5py.Dataset):
                     items[name] = obj[()]
                 for ak, av in obj.attrs.items():
-                    items[f"{name}@{ak}"] = av
+                    if ak == "DIMENSION_LIST":  # references: compared by the names of the scales
+                        av = repr([[sc.name.rsplit("/", 1)[-1] for sc in dim.values()] for dim in obj.dims])
+                    items[f"{name}@{ak}"] = "" if ak == "REFERENCE_LIST" else av
 
             g.visititems(visit)
             for ak, av in g.attrs.items():
@@ -435,7 +439,10 @@ def test_case_group_equals_a_run_file(cli, tmp_path):
         assert names == gnames == RUN_DATASETS
         for n in names - TIMING_DATASETS:
             assert g[n].dtype == r[n].dtype and g[n][()].tobytes() == r[n][()].tobytes(), n
-            assert dict(g[n].attrs) == dict(r[n].attrs), n
+            plain = lambda d: {k: v for k, v in d.attrs.items() if k not in SCALE_ATTRS}  # noqa: E731
+            assert plain(g[n]) == plain(r[n]), n
+            scales = lambda d: [[sc.name.rsplit("/", 1)[-1] for sc in dim.values()] for dim in d.dims]  # noqa: E731
+            assert scales(g[n]) == scales(r[n]), n
         for k in ("end_reason", "reference_altitude_m", "beta_max_rad"):  # what a reader needs besides the data
             assert g.attrs[k] == r.attrs[k], k
         sa, sb = dict(g["summary"].attrs), dict(r["summary"].attrs)

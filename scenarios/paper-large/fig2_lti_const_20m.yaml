@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 2: lti internal model, constant input weight, initial tracking error 20 m.
 # The paper reports: the LTI controller converges from 20 m (it does so only from up to about 70 m above the bottom).
 # auvsim shows (size x4, seed of this file): converged (settling 117.4 s, oscillation 0.04 rad): the claim holds.

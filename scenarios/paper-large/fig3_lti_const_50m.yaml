@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 3: lti internal model, constant input weight, initial tracking error 50 m.
 # The paper reports: starting 50 m above the reference the LTI controller fails to converge.
 # auvsim shows (size x4, seed of this file): converged in 171 s but heading backward (|theta| up to 2.43 rad): the paper's failure to converge does not reproduce at this size (it does at L <= 3, where LTI diverges).

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 4: ltv internal model, constant input weight, initial tracking error 20 m.
 # The paper reports: the tracking error converges to zero.
 # auvsim shows (size x4, seed of this file): converged (settling 115.4 s, oscillation 0.22 rad): the claim holds.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 5: ltv internal model, constant input weight, initial tracking error 50 m.
 # The paper reports: the tracking error converges, but the input shows large oscillations that could damage the actuators.
 # auvsim shows (size x4, seed of this file): converged, oscillating (settling 141.8 s, oscillation 35.9 rad, TV 43 rad): the claim holds.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 6: ltv internal model, state_dependent input weight, initial tracking error 50 m.
 # The paper reports: converges, and the input does not oscillate (improved over fig. 5).
 # auvsim shows (size x4, seed of this file): converged without oscillation (settling 48.8 s, oscillation 0.43 rad, TV 7.0 rad): the claim holds, as it does not on the 1.6 m default vehicle.

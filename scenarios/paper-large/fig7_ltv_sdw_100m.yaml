@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 7: ltv internal model, state_dependent input weight, initial tracking error 100 m.
 # The paper reports: converges from 100 m: a larger region of attraction, no input oscillation.
 # auvsim shows (size x4, seed of this file): converged without oscillation from 100 m (settling 87.8 s, oscillation 0.75 rad): the claim holds.

@@ -28,10 +28,10 @@ class BadInput(Exception):
 
 
 def _fail_input(problems: list[str]):
-    from rich.markup import escape
+    from .textsafe import markup_safe
 
-    for p in problems:  # messages quote user input: never read them as markup
-        err.print(f"[bold red]error:[/] {escape(p)}", highlight=False, markup=True, soft_wrap=True)
+    for p in problems:  # messages quote user input: never read them as markup or control sequences
+        err.print(f"[bold red]error:[/] {markup_safe(p)}", highlight=False, markup=True, soft_wrap=True)
     raise typer.Exit(2)
 
 
@@ -86,9 +86,9 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
             raise typer.Exit(130) from None
         if debug:
             raise
-        from rich.markup import escape
+        from .textsafe import markup_safe
 
-        err.print(f"[bold red]internal error:[/] {escape(f'{type(exc).__name__}: {exc}')} (run with --debug for a "
+        err.print(f"[bold red]internal error:[/] {markup_safe(f'{type(exc).__name__}: {exc}')} (run with --debug for a "
                   "traceback)", highlight=False, soft_wrap=True)
         raise typer.Exit(1) from None
 
@@ -108,9 +108,9 @@ def run(
         summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err)
         from .tables import summary_table
 
-        from rich.markup import escape
+        from .textsafe import markup_safe
 
-        out.print(summary_table(summary, title=escape(f"{summary['_name']}  ->  {path}")))
+        out.print(summary_table(summary, title=markup_safe(f"{summary['_name']}  ->  {path}")))
 
     _guard(go, debug)
 
@@ -140,9 +140,12 @@ def sweep(
         from .sweep.executors import DaskExecutor, LocalExecutor
         from .tables import roa_tables
 
+        from .sweep.executors import max_workers
+
         problems = []
-        if workers is not None and workers < 1:
-            problems.append(f"--workers: expected a whole number >= 1, got {workers}")
+        if workers is not None and not 1 <= workers <= max_workers():
+            problems.append(f"--workers: expected a whole number from 1 to {max_workers()} (4 x the cores, at most "
+                            f"256), got {workers}")
         if workers is not None and dask is not None:
             problems.append("--workers and --dask: give one or the other")
         if resume and force:
@@ -164,9 +167,9 @@ def sweep(
                 task = prog.add_task("sweep", total=None, failures=0)
                 state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine,
                                   progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f))
-        from rich.markup import escape
+        from .textsafe import markup_safe
 
-        for table in roa_tables(state, title_suffix=escape(f"  ->  {out_path}")):
+        for table in roa_tables(state, title_suffix=markup_safe(f"  ->  {out_path}")):
             out.print(table)
 
     _guard(go, debug, interrupted="the finished cases are kept; run the same command with --resume to complete the sweep")
@@ -183,17 +186,17 @@ def report(
     """Figures and tables from run and sweep files: the paper's figures, and beyond."""
 
     def go():
-        from rich.markup import escape
         from rich.table import Table
 
         from .report import write_report
+        from .textsafe import markup_safe as escape
 
         target, sections = write_report(list(results), output, fmt)
         for s in sections:
             for caption, header, rows in s.tables:
                 t = Table(title=escape(f"{s.title}: {caption}"), header_style="bold")
                 for i, h in enumerate(header):
-                    t.add_column(h, justify="left" if i == 0 else "right")
+                    t.add_column(escape(h), justify="left" if i == 0 else "right")
                 for r in rows:
                     t.add_row(*(escape(x) for x in r))
                 out.print(t)

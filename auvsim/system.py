@@ -52,14 +52,21 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
     (and its file text), the sea floor, the trim propeller speed; raises ``ScenarioError``."""
     ref = sc.vehicle_ref
     try:
-        vp, vtext = load_vehicle(ref.file, base_dir)
+        with np.errstate(over="raise", invalid="raise"):  # 1e308 entries: an error naming the file, not an overflow later
+            vp, vtext = load_vehicle(ref.file, base_dir)
+            vp = scaled(vp, ref.length_scale)
     except VehicleError as exc:
         raise ScenarioError([f"{source}: vehicle: {p}" for p in exc.problems]) from None
-    vp = scaled(vp, ref.length_scale)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        raise ScenarioError([f"{source}: vehicle: {ref.file}: values too large or degenerate to use ({exc})"]) from None
     try:
-        floor = build_floor(sc.seafloor, base_dir)
+        with np.errstate(over="raise", invalid="raise"):
+            floor = build_floor(sc.seafloor, base_dir)
     except ScenarioError as exc:
         raise ScenarioError([f"{source}: {p}" for p in exc.problems]) from None
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        raise ScenarioError([f"{source}: seafloor: {getattr(sc.seafloor, 'csv', None) or sc.seafloor.model}: "
+                             f"values too large or degenerate to use ({exc})"]) from None
     try:
         nu = trim_propeller(vp, sc.cruise_speed_mps)
     except ValueError as exc:

@@ -5,12 +5,13 @@ from __future__ import annotations
 from rich.table import Table
 
 from .metrics import CONVERGED, FIELDS, format_value, is_converged
+from .textsafe import markup_safe
 
 
 def summary_table(summary: dict, title: str = "") -> Table:
     """The summary of one run as a Rich table: every figure of :data:`auvsim.metrics.FIELDS` with its unit."""
     t = Table(title=title, show_header=True, header_style="bold",
-              caption=f"verdict rule: {summary.get('verdict_rule', '')}" if "verdict_rule" in summary else None)
+              caption=markup_safe(f"verdict rule: {summary.get('verdict_rule', '')}") if "verdict_rule" in summary else None)
     t.add_column("figure")
     t.add_column("value", justify="right")
     for key, (label, _unit, _fmt) in FIELDS.items():
@@ -25,7 +26,7 @@ def summary_table(summary: dict, title: str = "") -> Table:
         style = ""
         if key == "verdict":
             style = "bold green" if summary[key] == "converged" else ("bold yellow" if is_converged(summary[key]) else "bold red")
-        t.add_row(label, format_value(key, summary[key]), style=style)
+        t.add_row(label, markup_safe(format_value(key, summary[key])), style=style)
     return t
 
 
@@ -100,21 +101,21 @@ def roa_tables(state, title_suffix: str = "") -> list[Table]:
     keep = [i for i, h in enumerate(header) if i < n_cfg or h not in drop]
     t = Table(title=f"region of attraction (initial offset, m){title_suffix}", header_style="bold",
               caption=ROA_CAPTION, box=None, padding=(0, 1), collapse_padding=True, show_edge=False)
-    t.add_column("\n".join(header[:n_cfg]))
+    t.add_column("\n".join(markup_safe(h, False) for h in header[:n_cfg]))
     for i in keep[n_cfg:]:
         h = header[i]
-        t.add_column(h, justify="center" if h in ("region", "fails", "refined", "safe") else "right", no_wrap=True)
+        t.add_column(markup_safe(h, False), justify="center" if h in ("region", "fails", "refined", "safe") else "right", no_wrap=True)
     for r in rows:
-        t.add_row("\n".join(r[:n_cfg]), *[r[i] for i in keep[n_cfg:]])
+        t.add_row("\n".join(markup_safe(c, False) for c in r[:n_cfg]), *[markup_safe(r[i], False) for i in keep[n_cfg:]])
         t.add_section()
     tables = [t]
     if p_rows:
         p = Table(title="convergence probability per initial offset (m)", header_style="bold", box=None,
                   padding=(0, 1), collapse_padding=True)
-        p.add_column("\n".join(p_header[:n_cfg]))
+        p.add_column("\n".join(markup_safe(h, False) for h in p_header[:n_cfg]))
         for h in p_header[n_cfg:]:
-            p.add_column(h, justify="right")
+            p.add_column(markup_safe(h, False), justify="right")
         for r in p_rows:
-            p.add_row("\n".join(r[:n_cfg]), *r[n_cfg:])
+            p.add_row("\n".join(markup_safe(c, False) for c in r[:n_cfg]), *(markup_safe(c, False) for c in r[n_cfg:]))
         tables.append(p)
     return tables

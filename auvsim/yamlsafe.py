@@ -99,7 +99,12 @@ def read_bounded(path, what: str = "file") -> bytes:
     import os
     import stat
 
-    st = os.stat(path)
+    try:
+        st = os.stat(path)
+    except ValueError as exc:  # a NUL byte in the name
+        raise OSError(f"invalid file name ({exc})") from None
+    except UnicodeEncodeError:  # a lone surrogate the file system cannot encode
+        raise OSError("invalid file name (not encodable)") from None
     if not stat.S_ISREG(st.st_mode):
         raise OSError(f"not a regular {what}")
     with open(path, "rb") as fh:

@@ -10,7 +10,7 @@ from pathlib import Path
 from ..metrics import is_converged
 from .roa import refinement_round
 from .spec import Case, SweepSpec, case_data, expand, parse_scalar, validate_cases
-from .store import ROW_FIGURES, Row, SweepFile, SweepState, make_row, row_dtype
+from .store import ROW_FIGURES, Row, SweepFile, SweepState, check_journal, make_row, row_dtype
 
 
 def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resume: bool, force: bool,
@@ -24,6 +24,7 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     if output.exists() and not (resume or force):
         raise OutputError(f"{output}: already exists; use --resume to complete it or --force to start again")
     check_output_path(output, True)
+    check_journal(output)
     all_values = {k: list(v) for k, v in spec.axes.items()}
     dtype = row_dtype(spec, all_values)
     import datetime as _dt

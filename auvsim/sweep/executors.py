@@ -19,6 +19,14 @@ from ..scenario import ScenarioError, scenario_from_dict
 FORKSERVER_PRELOAD = ["auvsim.runner", "auvsim.plant", "auvsim.mpc.linear", "auvsim.estimation.ekf"]
 
 
+MAX_WORKERS = 256
+
+
+def max_workers() -> int:
+    """The most local worker processes a sweep may start: 4 x the cores, at most :data:`MAX_WORKERS`."""
+    return max(1, min(MAX_WORKERS, 4 * (os.cpu_count() or 1)))
+
+
 def run_case(payload: dict) -> dict:
     """Run one case; never raises (an exception becomes an error result)."""
     from ..runner import simulate_scenario

@@ -202,6 +202,19 @@ class SweepFile:
             shutil.rmtree(self.journal)
 
 
+def check_journal(path: Path) -> None:
+    """Refuse an output whose journal (``OUT.journal``) is anything but a real folder or absent:
+    a regular file, a symlink, a device (raises ``OutputError``)."""
+    from ..results import OutputError
+
+    journal = path.with_name(path.name + ".journal")
+    if journal.is_symlink():
+        raise OutputError(f"{journal}: the sweep's journal is a symbolic link; remove it or choose another output")
+    if journal.exists() and not journal.is_dir():
+        raise OutputError(f"{journal}: the sweep's journal exists and is not a folder; remove it or choose another "
+                          "output")
+
+
 def field_units(dtype) -> dict:
     """The unit of every field of the row ``dtype`` ("1" where it has none)."""
     u = {"settling_time_s": "s", "iae_m_s": "m s", "closed_loop_cost": "1", "solve_time_median_ms": "ms",

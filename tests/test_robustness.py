@@ -1,0 +1,131 @@
+"""Issue 12, reliability under real conditions: real processes, real files, real signals.
+
+Each family of docs/robustness.md has its tests here; every test runs ``python -m auvsim``
+in a child process (with this tree on PYTHONPATH) unless it checks a library function.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+VEHICLE = ROOT / "auvsim" / "data" / "remus100.yaml"
+
+SMALL = {
+    "name": "small",
+    "duration_s": 4.0,
+    "dt_s": 0.2,
+    "seed": 1,
+    "initial": {"offset_m": 5.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
+    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
+    "metrics": {"hold_s": 1.0},
+}
+
+
+def env() -> dict:
+    """This tree first on the path of every child process."""
+    e = dict(os.environ)
+    e["PYTHONPATH"] = str(ROOT) + (os.pathsep + e["PYTHONPATH"] if e.get("PYTHONPATH") else "")
+    return e
+
+
+def auv(*args, cwd, timeout=240, **kw):
+    """Run ``python -m auvsim ARGS`` in ``cwd``; return the completed process (bytes output)."""
+    return subprocess.run([sys.executable, "-m", "auvsim", *map(os.fsdecode, args)], cwd=cwd, capture_output=True,
+                          timeout=timeout, env=env(), stdin=subprocess.DEVNULL, **kw)
+
+
+def scenario(tmp_path: Path, name="s.yaml", **changes) -> Path:
+    """Write :data:`SMALL` with top-level ``changes`` (a value None removes the key)."""
+    d = yaml.safe_load(yaml.safe_dump(SMALL))
+    for k, v in changes.items():
+        if v is None:
+            d.pop(k, None)
+        else:
+            d[k] = v
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
+    return p
+
+
+def exit2(res, *words):
+    """Exit code 2, no traceback, every word in the message, no raw control character."""
+    err = res.stderr.decode("utf-8", "backslashreplace")
+    assert res.returncode == 2, (res.returncode, err, res.stdout[-2000:])
+    assert "Traceback" not in err
+    for w in words:
+        assert w in err, (w, err)
+    assert "\x1b" not in err and "\x00" not in err
+    return err
+
+
+# -- 1. exit 2 where 2 is right; no markup or control sequences from input ------------------------
+def test_vehicle_inertia_1e308_is_exit_2(tmp_path):
+    text = VEHICLE.read_text().replace("inertia_MI: [[31.41, 0.0, 0.0]", "inertia_MI: [[1.0e+308, 0.0, 0.0]")
+    text = text.replace("[0.0, 65.98, 1.93]", "[0.0, 1.0e+308, 1.93]")
+    (tmp_path / "veh.yaml").write_text(text)
+    exit2(auv("run", scenario(tmp_path, vehicle="veh.yaml"), "-o", "o.h5", "-q", cwd=tmp_path), "veh.yaml")
+    assert not (tmp_path / "o.h5").exists()
+
+
+def test_profile_heights_1e308_is_exit_2(tmp_path):
+    (tmp_path / "p.csv").write_text("distance_m,height_m\n0,0\n10,1e308\n20,-1e308\n30,0\n")
+    sp = scenario(tmp_path, seafloor={"model": "profile", "csv": "p.csv"})
+    exit2(auv("run", sp, "-o", "o.h5", "-q", cwd=tmp_path), "p.csv")
+
+
+@pytest.mark.parametrize("name", ["veh\x00.yaml", "veh\udcff.yaml", "\x1b[31mred.yaml"])
+def test_odd_vehicle_file_names_are_exit_2_and_escaped(tmp_path, name):
+    err = exit2(auv("run", scenario(tmp_path, vehicle=name), "-o", "o.h5", "-q", cwd=tmp_path), "vehicle")
+    assert "\\x" in err or "\\u" in err
+
+
+def test_nul_in_profile_name_is_exit_2(tmp_path):
+    sp = scenario(tmp_path, seafloor={"model": "profile", "csv": "p\x00.csv"})
+    exit2(auv("run", sp, "-o", "o.h5", "-q", cwd=tmp_path), "seafloor.csv")
+
+
+def test_control_characters_in_output_name_are_escaped(tmp_path):
+    res = auv("run", scenario(tmp_path), "-o", "o\x1b[2Jx.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert b"\x1b[2J" not in res.stdout and b"\\x1b[2J" in res.stdout
+
+
+def test_huge_worker_count_is_exit_2(tmp_path):
+    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "2147483647", "-o", "w.h5", "-q",
+              cwd=tmp_path), "--workers")
+
+
+def test_journal_that_is_a_file_is_exit_2(tmp_path):
+    (tmp_path / "w.h5.journal").write_text("my notes")
+    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "-q",
+              cwd=tmp_path), "w.h5.journal")
+    assert (tmp_path / "w.h5.journal").read_text() == "my notes"
+
+
+def test_markup_in_a_swept_value(tmp_path):
+    res = auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--set", "description=[/],x", "--workers", "1",
+              "-o", "w.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert b"[/]" in res.stdout
+    rep = auv("report", "w.h5", "--format", "md", "-o", "rep", cwd=tmp_path)
+    assert rep.returncode == 0, rep.stderr
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "| \\[/\\] |" in md
+
+
+def test_textsafe_helpers():
+    from auvsim.textsafe import markup_safe, md_cell, printable
+
+    assert printable("a\x1b[31m\x00\udcff\u009b") == "a\\x1b[31m\\x00\\udcff\\x9b"
+    assert printable("a\nb") == "a\nb" and printable("a\nb", newlines=False) == "a\\x0ab"
+    assert markup_safe("[/]") == "\\[/]"
+    assert md_cell("a|b\n*c*") == "a\\|b\\\\x0a\\*c\\*"

@@ -20,6 +20,7 @@ from .vehicle.state import IK, ITH
 FIELDS: dict[str, tuple[str, str, str]] = {
     "verdict": ("verdict", "", "s"),
     "verdict_rule": ("rule", "", "s"),
+    "reliability": ("reliability", "", "s"),
     "end_detail": ("ended because", "", "s"),
     "end_time_s": ("ended at", "s", ".1f"),
     "headed_backward": ("headed backward (|theta| > pi/2)", "", "s"),
@@ -39,7 +40,9 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "state_bound_violation_max": ("max state-bound violation (- = no bounds)", "rad or m", ".3g"),
     "state_bound_violation_time_s": ("time violating state bounds", "s", ".1f"),
     "qp_failures": ("QP failures", "steps", "d"),
+    "qp_failure_share": ("  share of control steps", "", ".1%"),
     "measurements_rejected": ("measurements rejected (gate or not finite)", "steps", "d"),
+    "rejected_share": ("  share of measurement updates", "", ".1%"),
     "covariance_repairs": ("EKF covariance repairs", "steps", "d"),
     "nees_mean_transient": ("mean NEES, transient (6 states; 95 % band per step 1.24-14.45)", "", ".3g"),
     "nees_mean_cruise": ("mean NEES, cruise", "", ".3g"),
@@ -68,6 +71,7 @@ class MetricSpec:
     Rc: float = 10.0
     oscillation_max_rad: float = 1.0
     transient_s: float = 60.0
+    initial_offset_m: float = math.nan
 
     @classmethod
     def from_scenario(cls, sc) -> MetricSpec:
@@ -75,7 +79,8 @@ class MetricSpec:
         sb = sc.controller.state_bounds
         return cls(sc.dt_s, sc.n_steps * sc.dt_s, sc.reference.altitude_m, sc.controller.beta_max_rad,
                    sc.metrics.settle_band_m, sc.metrics.hold_s, sb.pitch_max_rad, sb.altitude_min_m,
-                   sc.controller.weights.Rc, sc.metrics.oscillation_max_rad, sc.metrics.transient_s)
+                   sc.controller.weights.Rc, sc.metrics.oscillation_max_rad, sc.metrics.transient_s,
+                   sc.initial.offset_m)
 
 
 def _pct(x: np.ndarray, q: float) -> float:
@@ -93,6 +98,9 @@ def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
 
 
 CONVERGED = ("converged", "converged, oscillating")
+UNRELIABLE = "unreliable"
+QP_FAILURE_MAX_SHARE = 0.05  # more failed QPs than this share of the control steps: the run means nothing
+REJECTED_MAX_SHARE = 0.20  # more rejected measurements than this share of the updates: the estimate means nothing
 
 
 def is_converged(verdict: str) -> bool:
@@ -203,6 +211,7 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
     fl = np.zeros(0, dtype=np.int8) if est_flags is None else np.asarray(est_flags)
     s["measurements_rejected"] = int(np.sum((fl & FLAG_REJECTED) != 0))
     s["covariance_repairs"] = int(np.sum((fl & FLAG_REPAIRED) != 0))
+    _reliability(s, spec, int(np.sum(ran)), int(np.sum(ran)) if fl.size else 0)
     s.update(nees_figures(time_s, nees, nis, spec.transient_s))
     sol, stp = solve_time_s[ran], step_time_s[ran]
     for name, arr in (("solve_time", sol), ("step_time", stp)):
@@ -210,6 +219,38 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
         s[f"{name}_p95_ms"] = _pct(arr, 95) * 1e3
         s[f"{name}_max_ms"] = _pct(arr, 100) * 1e3
     return s
+
+
+def _reliability(s: dict, spec: MetricSpec, n_ran: int, n_updates: int) -> None:
+    """The shares of failed QPs and rejected measurements, the ``reliability`` text, and the
+    verdict ``unreliable`` for a completed run past either limit (a run stopped by a physical
+    event keeps its verdict; ``reliability`` says it too). A vacuous verdict rule (the settle
+    band holds the initial offset, or the hold is not shorter than the run) is flagged in
+    ``reliability`` ("vacuous (...)") and leaves the verdict as it is."""
+    qp = s["qp_failures"] / n_ran if n_ran else math.nan
+    rej = s["measurements_rejected"] / n_updates if n_updates else math.nan
+    s["qp_failure_share"], s["rejected_share"] = float(qp), float(rej)
+    bad = []
+    if qp > QP_FAILURE_MAX_SHARE:
+        bad.append(f"QP failures {qp:.0%} of steps > {QP_FAILURE_MAX_SHARE:.0%}")
+    if rej > REJECTED_MAX_SHARE:
+        bad.append(f"measurements rejected {rej:.0%} > {REJECTED_MAX_SHARE:.0%}")
+    vacuous = []
+    off = spec.initial_offset_m
+    if math.isfinite(off) and off != 0 and spec.settle_band_m >= abs(off):
+        vacuous.append(f"settle band {spec.settle_band_m:g} m >= |initial offset| {abs(off):g} m")
+    if spec.hold_s >= spec.duration_s:
+        vacuous.append(f"hold {spec.hold_s:g} s >= duration {spec.duration_s:g} s: never converged")
+    parts = []
+    if bad:
+        parts.append(f"unreliable ({'; '.join(bad)})")
+        if s["verdict"] in (*CONVERGED, "not converged"):
+            s["verdict"] = UNRELIABLE
+            s["verdict_rule"] += (f"; unreliable: QP failures > {QP_FAILURE_MAX_SHARE:.0%} of the steps or rejected "
+                                  f"measurements > {REJECTED_MAX_SHARE:.0%} of the updates")
+    if vacuous:
+        parts.append(f"vacuous ({'; '.join(vacuous)})")
+    s["reliability"] = ", ".join(parts) or "reliable"
 
 
 def summarise_trajectory(tr, spec: MetricSpec) -> dict:

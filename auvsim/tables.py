@@ -26,6 +26,8 @@ def summary_table(summary: dict, title: str = "") -> Table:
         style = ""
         if key == "verdict":
             style = "bold green" if summary[key] == "converged" else ("bold yellow" if is_converged(summary[key]) else "bold red")
+        if key == "reliability" and summary[key] != "reliable":
+            style = "bold red"
         t.add_row(label, markup_safe(format_value(key, summary[key])), style=style)
     return t
 

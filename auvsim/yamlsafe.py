@@ -44,6 +44,25 @@ class BoundedSafeLoader(yaml.SafeLoader):
             raise yaml.constructor.ConstructorError(None, None, f"cannot read this value ({exc})",
                                                     node.start_mark) from None
 
+    def construct_mapping(self, node, deep=False):
+        """A key given twice in one mapping (``controller:`` twice) is an error at its second line:
+        PyYAML would silently keep the last one."""
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    dup = key in seen
+                    seen.add(key)
+                except TypeError:  # an unhashable key: PyYAML reports it
+                    continue
+                if dup:
+                    raise yaml.constructor.ConstructorError(
+                        "while constructing a mapping", node.start_mark, f"duplicate key {key!r}", key_node.start_mark)
+        return super().construct_mapping(node, deep)
+
     def compose_node(self, parent, index):
         """PyYAML's node composition, counting nodes and depth against the bounds."""
         if self.check_event(yaml.AliasEvent):

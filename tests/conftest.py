@@ -15,7 +15,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_DIR = ROOT / "scenarios" / "paper"
 PAPER_SCENARIOS = sorted(PAPER_DIR.glob("*.yaml"))
-VERDICTS = {"converged", "converged, oscillating", "not converged", "diverged", "collision", "stalled"}
+VERDICTS = {"converged", "converged, oscillating", "not converged", "diverged", "collision", "stalled", "unreliable"}
 
 # A small valid scenario (flat floor, short run): the base the validation tests break.
 MINIMAL = {

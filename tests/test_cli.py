@@ -15,7 +15,7 @@ import pytest
 import auvsim
 
 PAPER = sorted((Path(__file__).resolve().parents[1] / "scenarios" / "paper").glob("*.yaml"))
-VERDICTS = {"converged", "converged, oscillating", "not converged", "diverged", "collision", "stalled"}
+VERDICTS = {"converged", "converged, oscillating", "not converged", "diverged", "collision", "stalled", "unreliable"}
 
 
 def table_verdict(stdout: str) -> str:

@@ -184,7 +184,7 @@ def test_qp_failures_fall_back_to_the_shifted_tail(run_dict, monkeypatch, stem):
     expected = {k: (STATUS_EXCEPTION if v == "raise" else v) for k, v in QP_FAULTS.items()}
     assert {int(k): int(status[k]) for k in np.flatnonzero(status != SOLVED)} == expected
     assert r["summary"]["qp_failures"] == len(QP_FAULTS)
-    assert r["summary"]["verdict"] in ("converged", "converged, oscillating", "not converged")  # ran to the end
+    assert r["summary"]["verdict"] in ("converged", "converged, oscillating", "not converged", "unreliable")  # ran to the end
     assert r["summary"]["end_time_s"] == pytest.approx(n * data["dt_s"])
     assert np.all(np.abs(beta) <= bmax)
     # before the first fault the run is the baseline bit for bit

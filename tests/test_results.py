@@ -17,7 +17,7 @@ from auvsim.mpc.base import Status
 SOLVED, STATUS_NOT_RUN = Status.SOLVED, Status.NOT_RUN
 from auvsim.results import ResultsError, open_results
 
-VERDICTS = {"converged", "converged, oscillating", "not converged", "diverged", "collision", "stalled"}
+VERDICTS = {"converged", "converged, oscillating", "not converged", "diverged", "collision", "stalled", "unreliable"}
 STATE_COLUMNS = "u,w,q,theta,kappa,x_f"
 TIMING_DATASETS = {"solver/solve_time_s", "step_time_s"}
 TIMING_SUMMARY = {f"{a}_{b}_ms" for a in ("solve_time", "step_time") for b in ("median", "p95", "max")}

@@ -129,3 +129,73 @@ def test_textsafe_helpers():
     assert printable("a\nb") == "a\nb" and printable("a\nb", newlines=False) == "a\\x0ab"
     assert markup_safe("[/]") == "\\[/]"
     assert md_cell("a|b\n*c*") == "a\\|b\\\\x0a\\*c\\*"
+
+
+# -- 2. results that mean nothing -------------------------------------------------------------------
+def _summary(h5: Path) -> dict:
+    import h5py
+
+    with h5py.File(h5, "r") as f:
+        return {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f["summary"].attrs.items()}
+
+
+def test_every_qp_failing_is_unreliable_not_converged(tmp_path):
+    text = (ROOT / "scenarios" / "paper" / "fig2_lti_const_20m.yaml").read_text()
+    text = text.replace("dt_s: 0.2", "dt_s: 10").replace("duration_s: 250", "duration_s: 100")
+    (tmp_path / "dt10.yaml").write_text(text)
+    res = auv("run", "dt10.yaml", "-o", "o.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    s = _summary(tmp_path / "o.h5")
+    assert s["verdict"] == "unreliable" and s["qp_failure_share"] == 1.0
+    assert s["reliability"].startswith("unreliable (QP failures 100%")
+    from auvsim.metrics import is_converged
+
+    assert not is_converged(s["verdict"])
+
+
+def test_gated_measurements_are_flagged(tmp_path):
+    text = (ROOT / "scenarios" / "paper" / "fig2_lti_const_20m.yaml").read_text()
+    text = text.replace("std_m: 0.05", "std_m: 0").replace("duration_s: 250", "duration_s: 60")
+    (tmp_path / "alt0.yaml").write_text(text)
+    res = auv("run", "alt0.yaml", "-o", "o.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    s = _summary(tmp_path / "o.h5")
+    assert s["rejected_share"] > 0.2 and s["verdict"] == "unreliable"
+    assert "measurements rejected" in s["reliability"]
+
+
+def test_vacuous_rules_are_flagged(tmp_path):
+    sp = scenario(tmp_path, initial={"offset_m": 0.5}, metrics={"settle_band_m": 1.0, "hold_s": 10.0})
+    res = auv("run", sp, "-o", "o.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    rel = _summary(tmp_path / "o.h5")["reliability"]
+    assert rel.startswith("vacuous (") and "settle band 1 m >= |initial offset| 0.5 m" in rel and "hold 10 s" in rel
+
+
+def test_zero_offset_is_not_vacuous():
+    import numpy as np
+
+    from auvsim.metrics import MetricSpec, summarise
+
+    n = 50
+    t = np.arange(n) * 0.2
+    spec = MetricSpec(0.2, n * 0.2, 50.0, 0.5, 1.0, 1.0, initial_offset_m=0.0)
+    s = summarise(t, np.zeros((n, 6)), np.zeros(n), np.ones(n, dtype=np.int32), np.zeros(n), np.zeros(n),
+                  "completed", n * 0.2, "", spec, np.zeros(n, dtype=np.int8))
+    assert s["reliability"] == "reliable" and s["verdict"] == "converged"
+    s = summarise(t, np.zeros((n, 6)), np.zeros(n), np.full(n, 2, dtype=np.int32), np.zeros(n), np.zeros(n),
+                  "completed", n * 0.2, "", spec, np.zeros(n, dtype=np.int8))
+    assert s["verdict"] == "unreliable" and s["qp_failure_share"] == 1.0
+
+
+def test_duplicate_yaml_key_is_an_error_at_its_line(tmp_path):
+    text = yaml.safe_dump(SMALL, sort_keys=False) + "controller: {model: ltv}\n"
+    (tmp_path / "d.yaml").write_text(text)
+    line = text.count("\n")
+    exit2(auv("run", "d.yaml", "-q", cwd=tmp_path), "d.yaml", f"line {line}", "duplicate key 'controller'")
+
+
+def test_yaml_merge_keys_are_not_duplicates():
+    from auvsim import yamlsafe
+
+    assert yamlsafe.load("x: &x {a: 1}\ny:\n  <<: *x\n  a: 2\n") == {"x": {"a": 1}, "y": {"a": 2}}

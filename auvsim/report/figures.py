@@ -14,7 +14,7 @@ from ..metrics import is_converged
 from .read import RunData
 
 VERDICT_COLOURS = {"converged": "#2ca02c", "converged, oscillating": "#bcbd22", "not converged": "#ff7f0e", "diverged": "#d62728",
-                   "collision": "#9467bd", "stalled": "#8c564b", "error": "#000000"}
+                   "collision": "#9467bd", "stalled": "#8c564b", "unreliable": "#e377c2", "error": "#000000"}
 PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
            "#bcbd22", "#17becf"]
 FIGSIZE = (8.0, 7.5)

@@ -93,19 +93,24 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
         raise typer.Exit(1) from None
 
 
+ALLOW_LONG_HELP = "Run even when the estimated work is above the bound (see docs/robustness.md)."
+
+
 @app.command()
 def run(
     scenario: Annotated[str, typer.Argument(help="Scenario YAML file.", show_default=False)],
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 results file [default: results/<scenario name>.h5].")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    allow_long: Annotated[bool, typer.Option("--allow-long", help=ALLOW_LONG_HELP)] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
 ):
     """Run one closed-loop simulation: HDF5 results and a summary table."""
     from .runner import run_scenario_file
 
     def go():
-        summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err)
+        summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err,
+                                          allow_long=allow_long)
         from .tables import summary_table
 
         from .textsafe import markup_safe
@@ -129,6 +134,7 @@ def sweep(
     summary_only: Annotated[bool, typer.Option("--summary-only", help="Keep only each case's summary (large sweeps).")] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    allow_long: Annotated[bool, typer.Option("--allow-long", help=ALLOW_LONG_HELP)] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
 ):
     """Sweep initial offsets and scenario keys; map each controller's region of attraction."""
@@ -157,7 +163,7 @@ def sweep(
         out_path = output if output is not None else Path("results") / f"{name}-sweep.h5"
         executor = DaskExecutor(dask) if dask else LocalExecutor(workers or os.cpu_count() or 1)
         if quiet:
-            state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine)
+            state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine, allow_long=allow_long)
         else:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -166,7 +172,8 @@ def sweep(
                           TimeRemainingColumn(), console=err, transient=True) as prog:
                 task = prog.add_task("sweep", total=None, failures=0)
                 state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine,
-                                  progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f))
+                                  progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f),
+                                  allow_long=allow_long)
         from .textsafe import markup_safe
 
         for table in roa_tables(state, title_suffix=markup_safe(f"  ->  {out_path}")):

@@ -19,9 +19,13 @@ def simulate_scenario(sc, base_dir: Path, source: str, progress=None, system=Non
     return tr, summarise_trajectory(tr, MetricSpec.from_scenario(sc)), system
 
 
-def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None):
-    """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input."""
+def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None, allow_long: bool = False):
+    """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input
+    (also work above the bound of :mod:`auvsim.workbound` unless ``allow_long``)."""
+    from .workbound import check_work
+
     sc, text = load_scenario(path)
+    check_work(sc, str(path), allow_long)
     system = build(sc, path.parent, str(path))  # vehicle file, floor profile: fail before touching the output
     out = output if output is not None else Path("results") / f"{sc.name}.h5"
     check_output_path(out, force)

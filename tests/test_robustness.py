@@ -199,3 +199,41 @@ def test_yaml_merge_keys_are_not_duplicates():
     from auvsim import yamlsafe
 
     assert yamlsafe.load("x: &x {a: 1}\ny:\n  <<: *x\n  a: 2\n") == {"x": {"a": 1}, "y": {"a": 2}}
+
+
+# -- 3. the work bound --------------------------------------------------------------------------------
+HUGE = {"duration_s": 1.0e6, "controller": {"model": "ltv", "horizon_steps": 500, "sqp_iterations": 50,
+                                            "weights": {"mode": "constant"}},
+        "simulation": {"substeps": 1000}}
+WORK_KEYS = ("controller.horizon_steps", "controller.sqp_iterations", "simulation.substeps", "duration_s",
+             "--allow-long")
+
+
+def test_run_above_the_work_bound_is_refused(tmp_path):
+    err = exit2(auv("run", scenario(tmp_path, **HUGE), "-o", "o.h5", "-q", cwd=tmp_path, timeout=60), *WORK_KEYS)
+    assert not (tmp_path / "o.h5").exists() and "1.25e+14" in err
+
+
+def test_sweep_above_the_work_bound_is_refused(tmp_path):
+    # each case is below the bound, all of them together are not
+    sp = scenario(tmp_path, duration_s=2000.0, simulation={"substeps": 1000})
+    exit2(auv("sweep", sp, "--offsets", "-40:60:1", "--seeds", "20", "-o", "w.h5", "-q", cwd=tmp_path, timeout=120),
+          "over 2020 cases", "--allow-long")
+    assert not (tmp_path / "w.h5").exists()
+
+
+def test_work_estimate_and_allow_long():
+    from auvsim.errors import ScenarioError
+    from auvsim.scenario import scenario_from_dict
+    from auvsim.workbound import WORK_BOUND, check_work, scenario_work
+
+    d = yaml.safe_load(yaml.safe_dump(SMALL))
+    d.update(HUGE)
+    sc = scenario_from_dict(d, "huge.yaml")
+    assert scenario_work(sc) == 5_000_000 * 500 * 50 * 1000
+    with pytest.raises(ScenarioError, match="huge.yaml: the estimated work"):
+        check_work(sc, "huge.yaml", allow_long=False)
+    assert check_work(sc, "huge.yaml", allow_long=True) > WORK_BOUND
+    small = scenario_from_dict(yaml.safe_load(yaml.safe_dump(SMALL)), "small.yaml")
+    assert scenario_work(small) == 20 * 10 * 1 * 10
+    assert check_work(small, "small.yaml", allow_long=False, cases=1000) == 2_000_000

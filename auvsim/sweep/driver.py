@@ -14,13 +14,18 @@ from .store import ROW_FIGURES, Row, SweepFile, SweepState, check_journal, make_
 
 
 def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resume: bool, force: bool,
-              refine: bool, progress=None) -> SweepState:
-    """Run the sweep and write ``output``. ``progress(done, total, failures)`` if given."""
+              refine: bool, progress=None, allow_long: bool = False) -> SweepState:
+    """Run the sweep and write ``output``. ``progress(done, total, failures)`` if given;
+    ``allow_long``: run above the work bound (:mod:`auvsim.workbound`)."""
     from .. import __version__
     from ..results import SCHEMA_VERSION, OutputError, check_output_path
 
+    from ..workbound import check_work
+
     cases = expand(spec)
-    validate_cases(spec, cases)
+    work, costliest = validate_cases(spec, cases)
+    if costliest is not None:
+        check_work(costliest, spec.source, allow_long, len(cases), work)
     if output.exists() and not (resume or force):
         raise OutputError(f"{output}: already exists; use --resume to complete it or --force to start again")
     check_output_path(output, True)

@@ -242,10 +242,13 @@ def describe(spec: SweepSpec, case: Case) -> str:
     return ", ".join(f"{k}={v}" for k, v in zip(spec.axes, case.values)) + (f", seed={case.seed}" if spec.seeds > 1 else "")
 
 
-def validate_cases(spec: SweepSpec, cases: list[Case]) -> None:
-    """Validate every case before any runs; all problems at once (deduplicated)."""
+def validate_cases(spec: SweepSpec, cases: list[Case]):
+    """Validate every case before any runs; all problems at once (deduplicated). Returns the
+    total work units of the cases and the costliest case's scenario (:mod:`auvsim.workbound`)."""
     from ..system import check
+    from ..workbound import scenario_work
 
+    total, worst, worst_sc = 0, -1, None
     problems: list[str] = []
     seen = set()
     built: set[str] = set()
@@ -256,6 +259,10 @@ def validate_cases(spec: SweepSpec, cases: list[Case]) -> None:
             except ScenarioError as exc:
                 raise ScenarioError([f"{spec.source}: sweep key {p}" for p in exc.problems]) from None
             sc = scenario_from_dict(data, spec.source)
+            w = scenario_work(sc)
+            total += w
+            if w > worst:
+                worst, worst_sc = w, sc
             # vehicle file, sea-floor profile, trim, controller: check once per distinct combination
             bkey = json.dumps([sc.model_dump(include={"vehicle", "seafloor", "cruise_speed_mps"}),
                                sc.controller.model], sort_keys=True)
@@ -269,3 +276,4 @@ def validate_cases(spec: SweepSpec, cases: list[Case]) -> None:
                     problems.append(f"{p} (case {describe(spec, case)})")
     if problems:
         raise ScenarioError(problems)
+    return total, worst_sc

@@ -131,12 +131,56 @@ def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float, vehicl
     }
 
 
-def check_output_path(path: Path, force: bool) -> None:
-    """Refuse an existing file without ``force``; create missing directories; check writability."""
-    if path.exists() and not force:
-        raise OutputError(f"{path}: already exists; use --force to overwrite")
-    if path.exists() and path.is_dir():
+TEMP_SUFFIXES = (".journal", ".unreadable", ".lock")  # names auvsim derives from an output name
+
+
+def _name_max(folder: Path) -> int:
+    """The longest file name the file system of ``folder`` (or its nearest existing parent) allows."""
+    p = folder
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        return os.pathconf(p, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        return 255
+
+
+def _same_file(a: Path, b) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except (OSError, ValueError):
+        return False
+
+
+def check_output_path(path: Path, force: bool, inputs=()) -> None:
+    """Refuse an existing file without ``force``; refuse what is not a regular file (a device, a
+    FIFO, a symbolic link, a folder), one of the ``inputs``, or a name too long for the file
+    system once auvsim's temporary prefix and suffixes are added; create missing directories;
+    check writability. Raises ``OutputError``."""
+    import stat
+
+    try:
+        st = os.lstat(path)
+    except (FileNotFoundError, NotADirectoryError):  # NotADirectory: the folder step reports it
+        st = None
+    except (OSError, ValueError) as exc:
+        raise OutputError(f"{path}: not a usable output name ({getattr(exc, 'strerror', None) or exc})") from None
+    if st is not None and stat.S_ISDIR(st.st_mode):
         raise OutputError(f"{path}: is a directory")
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        raise OutputError(f"{path}: exists and is not a regular file (a device, FIFO or link); auvsim only "
+                          "replaces regular files")
+    if st is not None and not force:
+        raise OutputError(f"{path}: already exists; use --force to overwrite")
+    for inp in inputs:
+        if inp is not None and _same_file(path, inp):
+            raise OutputError(f"{path}: is an input of this command ({inp}); choose another output")
+    longest = max(len(os.fsencode(f".{path.name}.tmp-{os.getpid()}")),
+                  *(len(os.fsencode(path.name + sfx)) for sfx in TEMP_SUFFIXES))
+    if longest > _name_max(path.parent):
+        raise OutputError(f"{path}: the name is too long for its file system ({len(os.fsencode(path.name))} bytes; "
+                          f"auvsim adds up to {longest - len(os.fsencode(path.name))} for its temporary names, "
+                          f"the limit is {_name_max(path.parent)})")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -189,6 +233,10 @@ def visit(name, obj):
 with h5py.File(sys.argv[1], "r") as f:
     for v in f.attrs.values():
         pass
+    ext = []
+    f.id.links.visit(lambda n: ext.append(n) if f.id.links.get_info(n).type == h5py.h5l.TYPE_EXTERNAL else None)
+    if ext:
+        sys.exit(3)
     f.visititems(visit)
 """
 
@@ -205,8 +253,20 @@ def probe_hdf5(path: Path, timeout_s: float = 60.0) -> None:
                              stdin=subprocess.DEVNULL)
     except subprocess.TimeoutExpired:
         raise ResultsError(f"{path}: reading it does not finish (damaged HDF5 metadata)") from None
+    if res.returncode == 3:
+        raise ResultsError(f"{path}: holds an external link to another file; auvsim does not follow them")
     if res.returncode < 0:
         raise ResultsError(f"{path}: the HDF5 library crashed reading it (damaged file, signal {-res.returncode})")
+
+
+def external_links(f) -> list[str]:
+    """The names of every external link in the open HDF5 file ``f`` (none is followed)."""
+    import h5py
+
+    found: list[str] = []
+    f.id.links.visit(lambda n: found.append(n.decode("utf-8", "replace"))
+                     if f.id.links.get_info(n).type == h5py.h5l.TYPE_EXTERNAL else None)
+    return found
 
 
 def open_results(path: str | Path, probe: bool = False):
@@ -229,6 +289,9 @@ def open_results(path: str | Path, probe: bool = False):
             raise ResultsError(f"{path}: an HDF5 file, but not one written by auvsim (no auvsim_version attribute)")
         if isinstance(ver, (bool, np.bool_)) or not isinstance(ver, (int, np.integer)):
             raise ResultsError(f"{path}: schema_version is {ver!r}, expected a whole number")
+        if external_links(f):
+            raise ResultsError(f"{path}: holds an external link to another file ({external_links(f)[0]}); "
+                               "auvsim does not follow them")
         if int(ver) > SCHEMA_VERSION:
             raise ResultsError(f"{path}: written with results schema {int(ver)}, newer than this auvsim reads "
                                f"({SCHEMA_VERSION}); upgrade auvsim")

@@ -19,6 +19,17 @@ def simulate_scenario(sc, base_dir: Path, source: str, progress=None, system=Non
     return tr, summarise_trajectory(tr, MetricSpec.from_scenario(sc)), system
 
 
+def input_paths(sc, base_dir: Path, source) -> list[Path]:
+    """The files a scenario reads: itself, its vehicle file and its sea-floor profile CSV."""
+    out = [Path(source)]
+    extra = [sc.vehicle_ref.file if sc.vehicle_ref.file != "default" else None, getattr(sc.seafloor, "csv", None)]
+    for name in extra:
+        if isinstance(name, str):
+            p = Path(name)
+            out.append(p if p.is_absolute() else Path(base_dir) / p)
+    return out
+
+
 def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None, allow_long: bool = False):
     """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input
     (also work above the bound of :mod:`auvsim.workbound` unless ``allow_long``)."""
@@ -28,7 +39,7 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
     check_work(sc, str(path), allow_long)
     system = build(sc, path.parent, str(path))  # vehicle file, floor profile: fail before touching the output
     out = output if output is not None else Path("results") / f"{sc.name}.h5"
-    check_output_path(out, force)
+    check_output_path(out, force, inputs=input_paths(sc, path.parent, path))
     if progress_console is not None:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 

@@ -237,3 +237,102 @@ def test_work_estimate_and_allow_long():
     small = scenario_from_dict(yaml.safe_load(yaml.safe_dump(SMALL)), "small.yaml")
     assert scenario_work(small) == 20 * 10 * 1 * 10
     assert check_work(small, "small.yaml", allow_long=False, cases=1000) == 2_000_000
+
+
+# -- 4. paths: only regular files auvsim created ------------------------------------------------------
+@pytest.fixture(scope="module")
+def run_file(tmp_path_factory):
+    """A small real results file (written once for the module)."""
+    d = tmp_path_factory.mktemp("runfile")
+    res = auv("run", scenario(d), "-o", "r.h5", "-q", cwd=d)
+    assert res.returncode == 0, res.stderr
+    return d / "r.h5"
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "symlink"])
+def test_output_that_is_not_a_regular_file_is_refused(tmp_path, kind):
+    import stat
+
+    out = tmp_path / "out.h5"
+    if kind == "fifo":
+        os.mkfifo(out)
+    elif kind == "device":
+        try:
+            os.mknod(out, stat.S_IFCHR | 0o666, os.makedev(1, 3))  # a /dev/null of our own
+        except PermissionError:
+            pytest.skip("mknod of a character device is not permitted here")
+    else:
+        (tmp_path / "target").write_text("keep")
+        out.symlink_to(tmp_path / "target")
+    before = os.lstat(out)
+    exit2(auv("run", scenario(tmp_path), "-o", out, "--force", "-q", cwd=tmp_path, timeout=60), "not a regular file")
+    after = os.lstat(out)
+    assert (after.st_ino, after.st_mode) == (before.st_ino, before.st_mode)
+    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "-o", out, "--force", "-q", cwd=tmp_path,
+              timeout=60), "not a regular file")
+
+
+@pytest.mark.parametrize("which", ["scenario", "vehicle", "csv"])
+def test_output_that_is_an_input_is_refused(tmp_path, which):
+    (tmp_path / "veh.yaml").write_text(VEHICLE.read_text())
+    (tmp_path / "p.csv").write_text("distance_m,height_m\n0,0\n10,1\n20,0\n30,1\n")
+    sp = scenario(tmp_path, vehicle="veh.yaml", seafloor={"model": "profile", "csv": "p.csv"})
+    target = {"scenario": sp, "vehicle": tmp_path / "veh.yaml", "csv": tmp_path / "p.csv"}[which]
+    before = target.read_bytes()
+    exit2(auv("run", sp, "-o", target, "--force", "-q", cwd=tmp_path, timeout=60), "is an input")
+    assert target.read_bytes() == before
+
+
+def test_symlinked_journal_is_refused_and_not_followed(tmp_path):
+    keep = tmp_path / "keep"
+    keep.mkdir()
+    (keep / "c0000000000000000.h5").write_text("mine")
+    (tmp_path / "w.h5.journal").symlink_to(keep)
+    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "--force", "-q",
+              cwd=tmp_path), "symbolic link")
+    assert (keep / "c0000000000000000.h5").read_text() == "mine"
+
+
+def test_completed_sweep_leaves_foreign_journal_files(tmp_path):
+    sp = scenario(tmp_path)
+    (tmp_path / "w.h5.journal").mkdir()
+    (tmp_path / "w.h5.journal" / "notes.txt").write_text("mine")
+    res = auv("sweep", sp, "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "w.h5.journal" / "notes.txt").read_text() == "mine"
+    assert not list((tmp_path / "w.h5.journal").glob("c*.h5"))
+
+
+def test_resume_on_a_foreign_file_renames_nothing(tmp_path):
+    (tmp_path / "notes.txt").write_text("my notes")
+    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "notes.txt", "--resume",
+              "-q", cwd=tmp_path), "notes.txt", "not an auvsim sweep file")
+    assert (tmp_path / "notes.txt").read_text() == "my notes"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "s.yaml"]
+
+
+@pytest.mark.parametrize("length", [250, 300])
+def test_overlong_output_name_fails_before_any_work(tmp_path, length):
+    name = "a" * (length - 3) + ".h5"
+    exit2(auv("run", scenario(tmp_path, duration_s=3000.0), "-o", name, "-q", cwd=tmp_path, timeout=30),
+          "too long")
+    exit2(auv("sweep", scenario(tmp_path, duration_s=3000.0), "--offsets", "0:1:1", "-o", name, "-q",
+              cwd=tmp_path, timeout=30), "too long")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
+
+
+def test_external_link_to_a_fifo_does_not_hang_report(tmp_path, run_file):
+    import shutil
+
+    import h5py
+
+    f5 = tmp_path / "linked.h5"
+    shutil.copy(run_file, f5)
+    os.mkfifo(tmp_path / "fifo.h5")
+    with h5py.File(f5, "a") as f:
+        f["plant/extra"] = h5py.ExternalLink(str(tmp_path / "fifo.h5"), "/x")
+    exit2(auv("report", f5, "-o", tmp_path / "rep", cwd=tmp_path, timeout=60), "external link")
+    from auvsim.results import ResultsError, open_results
+
+    with pytest.raises(ResultsError, match="external link"):
+        open_results(f5)

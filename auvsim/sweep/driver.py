@@ -26,9 +26,11 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     work, costliest = validate_cases(spec, cases)
     if costliest is not None:
         check_work(costliest, spec.source, allow_long, len(cases), work)
+    from ..runner import input_paths
+
+    check_output_path(output, True, inputs=input_paths(costliest, spec.base_dir, spec.source) if costliest else ())
     if output.exists() and not (resume or force):
         raise OutputError(f"{output}: already exists; use --resume to complete it or --force to start again")
-    check_output_path(output, True)
     check_journal(output)
     all_values = {k: list(v) for k, v in spec.axes.items()}
     dtype = row_dtype(spec, all_values)

@@ -22,6 +22,7 @@ import numpy as np
 
 from .spec import OFFSET_KEY, Case, SweepSpec
 
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 ROW_FIGURES = ("settling_time_s", "iae_m_s", "closed_loop_cost", "max_abs_beta_rad", "tv_beta_rad", "min_altitude_m",
                "max_abs_theta_rad", "backward_duration_s", "state_bound_violation_max", "solve_time_median_ms",
                "step_time_median_ms", "step_time_p95_ms", "oscillation_rad", "nees_mean_transient",
@@ -86,9 +87,8 @@ class SweepFile:
             d.attrs["units"] = "per field: see the attribute 'field_units'"
             d.attrs["field_units"] = json.dumps(field_units(self.dtype))
         os.replace(tmp, self.path)
-        if clear_journal and self.journal.exists():
-            for p in self.journal.iterdir():
-                p.unlink()
+        if clear_journal:
+            self._clear_journal()
         self.journal.mkdir(exist_ok=True)
         self.f = h5py.File(self.path, "a")
 
@@ -98,6 +98,7 @@ class SweepFile:
 
         from ..results import ResultsError
 
+        self._check_resumable()
         try:
             f = h5py.File(self.path, "a")
             if f.attrs.get("kind") != "sweep":
@@ -126,6 +127,39 @@ class SweepFile:
                 keys.add(k)
         self.f.flush()
         return keys
+
+    def _check_resumable(self) -> None:
+        """Only an HDF5 file with this sweep's journal beside it may be repaired (renamed to
+        ``.unreadable``) when it cannot be opened: anything else is refused untouched."""
+        from ..results import ResultsError
+
+        with open(self.path, "rb") as fh:
+            head = fh.read(8)
+        journal_ok = self.journal.is_dir() and not self.journal.is_symlink()
+        if head != HDF5_SIGNATURE and not (journal_ok and head.strip(b"\0") == b""):
+            raise ResultsError(f"{self.path}: not an auvsim sweep file (not HDF5); cannot --resume it")
+        try:
+            import h5py
+
+            with h5py.File(self.path, "r") as f:
+                kind = f.attrs.get("kind")
+        except OSError:  # cut short while being written: repairable only from our journal
+            if not journal_ok:
+                raise ResultsError(f"{self.path}: cannot be read and has no journal beside it; cannot --resume "
+                                   "it") from None
+            return
+        if kind != "sweep":
+            raise ResultsError(f"{self.path}: not an auvsim sweep file; cannot --resume it")
+
+    def _clear_journal(self) -> None:
+        """Remove the journal's case files (only the names auvsim writes), never through a link."""
+        j = self.journal
+        if j.is_symlink() or not j.is_dir():
+            return
+        for p in j.iterdir():
+            if (p.name.startswith("c") and p.suffix == ".h5" or p.name.startswith(".c") and p.suffix == ".tmp") \
+                    and p.is_file() and not p.is_symlink():
+                p.unlink()
 
     def _drop_bad_rows(self, f, keys: set[str]) -> set[str]:
         """Rows without a key or without their case group (a write cut short) are removed."""
@@ -191,15 +225,18 @@ class SweepFile:
             raise
 
     def close(self, complete: bool):
-        """Mark the output complete or not and close it; a complete sweep's journal is removed."""
-        import shutil
-
+        """Mark the output complete or not and close it; a complete sweep's journal is removed
+        (its case files, then the folder if nothing else is in it; never through a link)."""
         if self.f is not None:
             self.f.attrs["complete"] = complete
             self.f.close()
             self.f = None
-        if complete and self.journal.exists():
-            shutil.rmtree(self.journal)
+        if complete:
+            self._clear_journal()
+            try:
+                self.journal.rmdir()
+            except OSError:  # a link, or files auvsim did not write: left alone
+                pass
 
 
 def check_journal(path: Path) -> None:

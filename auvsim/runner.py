@@ -6,6 +6,7 @@ from pathlib import Path
 
 from .loop import simulate
 from .metrics import MetricSpec, summarise_trajectory
+from .outlock import output_lock
 from .results import check_output_path, provenance, write_run_file
 from .scenario import load_scenario
 from .system import build
@@ -39,18 +40,27 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
     check_work(sc, str(path), allow_long)
     system = build(sc, path.parent, str(path))  # vehicle file, floor profile: fail before touching the output
     out = output if output is not None else Path("results") / f"{sc.name}.h5"
-    check_output_path(out, force, inputs=input_paths(sc, path.parent, path))
-    if progress_console is not None:
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-        with Progress(TextColumn(f"[bold]{sc.name}[/]"), BarColumn(), TextColumn("{task.completed}/{task.total} steps"),
-                      TimeElapsedColumn(), TimeRemainingColumn(), console=progress_console, transient=True) as prog:
-            task = prog.add_task("run", total=sc.n_steps)
-            tr, summary, system = simulate_scenario(sc, path.parent, str(path), system=system,
-                                                    progress=lambda k, n: prog.update(task, completed=k))
-    else:
-        tr, summary, system = simulate_scenario(sc, path.parent, str(path), system=system)
-    attrs = provenance(text, sc, system.vehicle_text, system.nu_trim, system.vehicle)
-    write_run_file(out, tr, summary, attrs, sc.reference.altitude_m, sc.controller.beta_max_rad)
+    inputs = input_paths(sc, path.parent, path)
+    check_output_path(out, force, inputs=inputs)
+    with output_lock(out):
+        check_output_path(out, force, inputs=inputs)  # another writer may have finished meanwhile
+        tr, summary, system = _simulate(sc, path, system, progress_console)
+        attrs = provenance(text, sc, system.vehicle_text, system.nu_trim, system.vehicle)
+        write_run_file(out, tr, summary, attrs, sc.reference.altitude_m, sc.controller.beta_max_rad)
     summary["_name"] = sc.name
     return summary, out
+
+
+def _simulate(sc, path: Path, system, progress_console):
+    if progress_console is None:
+        return simulate_scenario(sc, path.parent, str(path), system=system)
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from .textsafe import markup_safe
+
+    with Progress(TextColumn(f"[bold]{markup_safe(sc.name, False)}[/]"), BarColumn(),
+                  TextColumn("{task.completed}/{task.total} steps"), TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=progress_console, transient=True) as prog:
+        task = prog.add_task("run", total=sc.n_steps)
+        return simulate_scenario(sc, path.parent, str(path), system=system,
+                                 progress=lambda k, n: prog.update(task, completed=k))

@@ -336,3 +336,80 @@ def test_external_link_to_a_fifo_does_not_hang_report(tmp_path, run_file):
 
     with pytest.raises(ResultsError, match="external link"):
         open_results(f5)
+
+
+# -- 5. two writers ------------------------------------------------------------------------------------
+def _start(*args, cwd):
+    return subprocess.Popen([sys.executable, "-m", "auvsim", *map(str, args)], cwd=cwd, env=env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+
+
+def _wait_for(path: Path, proc, timeout=60.0):
+    import time
+
+    t0 = time.monotonic()
+    while not path.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout, f"{path} never appeared"
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("second", ["sweep", "resume", "run"])
+def test_second_writer_is_refused_naming_the_first(tmp_path, second):
+    sp = scenario(tmp_path, duration_s=60.0)
+    first = _start("sweep", sp, "--offsets", "0:10:1", "--workers", "1", "-o", "w.h5", "-q", cwd=tmp_path)
+    try:
+        _wait_for(tmp_path / "w.h5.lock", first)
+        args = {"sweep": ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "--force"],
+                "resume": ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "--resume"],
+                "run": ["run", sp, "--force"]}[second]
+        err = exit2(auv(*args, "-o", "w.h5", "-q", cwd=tmp_path, timeout=120), "in use by another auvsim process",
+                    f"pid {first.pid}")
+        assert "w.h5" in err
+        assert not (tmp_path / "w.h5.unreadable").exists()
+    finally:
+        out, errb = first.communicate(timeout=300)
+    assert first.returncode == 0, errb
+    assert not (tmp_path / "w.h5.lock").exists()
+    import h5py
+
+    with h5py.File(tmp_path / "w.h5", "r") as f:
+        assert f.attrs["complete"] and f["cases"].shape[0] == 11
+
+
+def test_two_concurrent_runs_never_both_succeed(tmp_path):
+    sp = scenario(tmp_path, duration_s=40.0)
+    a = _start("run", sp, "-o", "r.h5", "--force", "-q", cwd=tmp_path)
+    b = _start("run", sp, "-o", "r.h5", "--force", "-q", cwd=tmp_path)
+    outs = {p.pid: p.communicate(timeout=300) for p in (a, b)}
+    codes = sorted(p.returncode for p in (a, b))
+    assert codes in ([0, 0], [0, 2])  # [0, 0] only when one finished before the other started
+    if codes == [0, 2]:
+        err = outs[(a if a.returncode == 2 else b).pid][1].decode()
+        assert "in use by another auvsim process" in err
+    assert (tmp_path / "r.h5").is_file() and not (tmp_path / "r.h5.lock").exists()
+
+
+def test_stale_lock_of_a_dead_process_is_taken_over(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / "r.h5.lock").write_text(f"{dead.pid}\n")
+    res = auv("run", scenario(tmp_path), "-o", "r.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert not (tmp_path / "r.h5.lock").exists()
+
+
+def test_lock_in_process():
+    import tempfile
+
+    from auvsim.outlock import lock_path, output_lock
+    from auvsim.results import OutputError
+
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "o.h5"
+        with output_lock(out):
+            assert lock_path(out).read_text().strip() == str(os.getpid())
+            with pytest.raises(OutputError, match=f"pid {os.getpid()}"):
+                with output_lock(out):
+                    pass
+        assert not lock_path(out).exists()

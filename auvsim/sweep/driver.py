@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 from ..metrics import is_converged
+from ..outlock import output_lock
 from .roa import refinement_round
 from .spec import Case, SweepSpec, case_data, expand, parse_scalar, validate_cases
 from .store import ROW_FIGURES, Row, SweepFile, SweepState, check_journal, make_row, row_dtype
@@ -16,21 +17,28 @@ from .store import ROW_FIGURES, Row, SweepFile, SweepState, check_journal, make_
 def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resume: bool, force: bool,
               refine: bool, progress=None, allow_long: bool = False) -> SweepState:
     """Run the sweep and write ``output``. ``progress(done, total, failures)`` if given;
-    ``allow_long``: run above the work bound (:mod:`auvsim.workbound`)."""
-    from .. import __version__
-    from ..results import SCHEMA_VERSION, OutputError, check_output_path
-
+    ``allow_long``: run above the work bound (:mod:`auvsim.workbound`). One writer per output:
+    the output's lock (:mod:`auvsim.outlock`) is held from before the first case to the end."""
+    from ..results import OutputError, check_output_path
+    from ..runner import input_paths
     from ..workbound import check_work
 
     cases = expand(spec)
     work, costliest = validate_cases(spec, cases)
     if costliest is not None:
         check_work(costliest, spec.source, allow_long, len(cases), work)
-    from ..runner import input_paths
-
     check_output_path(output, True, inputs=input_paths(costliest, spec.base_dir, spec.source) if costliest else ())
-    if output.exists() and not (resume or force):
-        raise OutputError(f"{output}: already exists; use --resume to complete it or --force to start again")
+    with output_lock(output):
+        if output.exists() and not (resume or force):
+            raise OutputError(f"{output}: already exists; use --resume to complete it or --force to start again")
+        return _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases)
+
+
+def _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases) -> SweepState:
+    """The sweep once its output is locked (see :func:`run_sweep`)."""
+    from .. import __version__
+    from ..results import SCHEMA_VERSION
+
     check_journal(output)
     all_values = {k: list(v) for k, v in spec.axes.items()}
     dtype = row_dtype(spec, all_values)

@@ -138,15 +138,19 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
     has_off = OFFSET_KEY in spec.axes
     if has_off:
         fig, ax = plt.subplots(figsize=(8.0, 1.0 + 0.55 * len(configs)), constrained_layout=True)
-        seen = set()
+        # one scatter call per (verdict, refined) group, not per case: 20,000 cases draw in seconds
+        groups: dict[tuple[str, bool], tuple[list, list]] = {}
         for yi, c in enumerate(configs):
             for r in rows_by_cfg[c]:
-                v = r.verdict
                 jitter = 0.12 * (r.case.rep - (spec.seeds - 1) / 2) / max(1, spec.seeds)
-                ax.scatter([offset_of(spec, r.case)], [yi + jitter], c=VERDICT_COLOURS.get(v, "#000"),
-                           marker="D" if r.case.refined else "o", s=22 if r.case.refined else 34,
-                           edgecolors="none", label=None if v in seen else v, zorder=3)
-                seen.add(v)
+                xs, ys = groups.setdefault((r.verdict, bool(r.case.refined)), ([], []))
+                xs.append(offset_of(spec, r.case))
+                ys.append(yi + jitter)
+        seen = set()
+        for (v, refined), (xs, ys) in groups.items():
+            ax.scatter(xs, ys, c=VERDICT_COLOURS.get(v, "#000"), marker="D" if refined else "o",
+                       s=22 if refined else 34, edgecolors="none", label=None if v in seen else v, zorder=3)
+            seen.add(v)
         for yi, entry in enumerate(roa_table_rows(state)):
             ref = entry.get("roa_refined")
             if ref is not None:

@@ -28,10 +28,10 @@ class BadInput(Exception):
 
 
 def _fail_input(problems: list[str]):
-    from rich.markup import escape
+    from .textsafe import markup_safe
 
-    for p in problems:  # messages quote user input: never read them as markup
-        err.print(f"[bold red]error:[/] {escape(p)}", highlight=False, markup=True, soft_wrap=True)
+    for p in problems:  # messages quote user input: never read them as markup or control sequences
+        err.print(f"[bold red]error:[/] {markup_safe(p)}", highlight=False, markup=True, soft_wrap=True)
     raise typer.Exit(2)
 
 
@@ -86,11 +86,14 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
             raise typer.Exit(130) from None
         if debug:
             raise
-        from rich.markup import escape
+        from .textsafe import markup_safe
 
-        err.print(f"[bold red]internal error:[/] {escape(f'{type(exc).__name__}: {exc}')} (run with --debug for a "
+        err.print(f"[bold red]internal error:[/] {markup_safe(f'{type(exc).__name__}: {exc}')} (run with --debug for a "
                   "traceback)", highlight=False, soft_wrap=True)
         raise typer.Exit(1) from None
+
+
+ALLOW_LONG_HELP = "Run even when the estimated work is above the bound (see docs/robustness.md)."
 
 
 @app.command()
@@ -100,6 +103,7 @@ def run(
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 results file [default: results/<scenario name>.h5].")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    allow_long: Annotated[bool, typer.Option("--allow-long", help=ALLOW_LONG_HELP)] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
 ):
     """Run closed-loop simulations: HDF5 results and a summary table per scenario."""
@@ -109,13 +113,13 @@ def run(
         if output is not None and len(scenarios) > 1:
             raise BadInput([f"--output: one output file for {len(scenarios)} scenarios; give one scenario, "
                             "or leave --output out (each goes to results/<name>.h5)"])
-        from rich.markup import escape
-
         from .tables import summary_table
+        from .textsafe import markup_safe
 
         for scenario in scenarios:
-            summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err)
-            out.print(summary_table(summary, title=escape(f"{summary['_name']}  ->  {path}")))
+            summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err,
+                                              allow_long=allow_long)
+            out.print(summary_table(summary, title=markup_safe(f"{summary['_name']}  ->  {path}")))
 
     _guard(go, debug)
 
@@ -134,6 +138,7 @@ def sweep(
     summary_only: Annotated[bool, typer.Option("--summary-only", help="Keep only each case's summary (large sweeps).")] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    allow_long: Annotated[bool, typer.Option("--allow-long", help=ALLOW_LONG_HELP)] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
 ):
     """Sweep initial offsets and scenario keys; map each controller's region of attraction."""
@@ -145,9 +150,12 @@ def sweep(
         from .sweep.executors import DaskExecutor, LocalExecutor
         from .tables import roa_tables
 
+        from .sweep.executors import max_workers
+
         problems = []
-        if workers is not None and workers < 1:
-            problems.append(f"--workers: expected a whole number >= 1, got {workers}")
+        if workers is not None and not 1 <= workers <= max_workers():
+            problems.append(f"--workers: expected a whole number from 1 to {max_workers()} (4 x the cores, at most "
+                            f"256), got {workers}")
         if workers is not None and dask is not None:
             problems.append("--workers and --dask: give one or the other")
         if resume and force:
@@ -159,7 +167,7 @@ def sweep(
         out_path = output if output is not None else Path("results") / f"{name}-sweep.h5"
         executor = DaskExecutor(dask) if dask else LocalExecutor(workers or os.cpu_count() or 1)
         if quiet:
-            state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine)
+            state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine, allow_long=allow_long)
         else:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -168,10 +176,11 @@ def sweep(
                           TimeRemainingColumn(), console=err, transient=True) as prog:
                 task = prog.add_task("sweep", total=None, failures=0)
                 state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine,
-                                  progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f))
-        from rich.markup import escape
+                                  progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f),
+                                  allow_long=allow_long)
+        from .textsafe import markup_safe
 
-        for table in roa_tables(state, title_suffix=escape(f"  ->  {out_path}")):
+        for table in roa_tables(state, title_suffix=markup_safe(f"  ->  {out_path}")):
             out.print(table)
 
     _guard(go, debug, interrupted="the finished cases are kept; run the same command with --resume to complete the sweep")
@@ -188,17 +197,17 @@ def report(
     """Figures and tables from run and sweep files: the paper's figures, and beyond."""
 
     def go():
-        from rich.markup import escape
         from rich.table import Table
 
         from .report import write_report
+        from .textsafe import markup_safe as escape
 
         target, sections = write_report(list(results), output, fmt)
         for s in sections:
             for caption, header, rows in s.tables:
                 t = Table(title=escape(f"{s.title}: {caption}"), header_style="bold")
                 for i, h in enumerate(header):
-                    t.add_column(h, justify="left" if i == 0 else "right")
+                    t.add_column(escape(h), justify="left" if i == 0 else "right")
                 for r in rows:
                     t.add_row(*(escape(x) for x in r))
                 out.print(t)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from .loop import simulate
 from .metrics import MetricSpec, summarise_trajectory
+from .outlock import output_lock
 from .results import check_output_path
 from .system import build
 
@@ -18,25 +19,49 @@ def simulate_scenario(sc, base_dir: Path, source: str, progress=None, system=Non
     return tr, summarise_trajectory(tr, MetricSpec.from_scenario(sc)), system
 
 
-def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None):
-    """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input.
-    The library API underneath: :func:`auvsim.api.load_scenario`, ``simulate``, ``Result.save``."""
+def input_paths(sc, base_dir: Path, source) -> list[Path]:
+    """The files a scenario reads: itself, its vehicle file and its sea-floor profile CSV."""
+    out = [Path(source)]
+    extra = [sc.vehicle_ref.file if sc.vehicle_ref.file != "default" else None, getattr(sc.seafloor, "csv", None)]
+    for name in extra:
+        if isinstance(name, str):
+            p = Path(name)
+            out.append(p if p.is_absolute() else Path(base_dir) / p)
+    return out
+
+
+def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None, allow_long: bool = False):
+    """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input
+    (also work above the bound of :mod:`auvsim.workbound` unless ``allow_long``). The library API
+    underneath: :func:`auvsim.api.load_scenario`, ``simulate``, ``Result.save``; one writer per
+    output (:mod:`auvsim.outlock`)."""
     from . import api
+    from .workbound import check_work
 
     sc = api.load_scenario(path)
+    check_work(sc, str(path), allow_long)
     system = build(sc, path.parent, str(path))  # vehicle file, floor profile: fail before touching the output
     out = output if output is not None else Path("results") / f"{sc.name}.h5"
-    check_output_path(out, force)
-    if progress_console is not None:
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-        with Progress(TextColumn(f"[bold]{sc.name}[/]"), BarColumn(), TextColumn("{task.completed}/{task.total} steps"),
-                      TimeElapsedColumn(), TimeRemainingColumn(), console=progress_console, transient=True) as prog:
-            task = prog.add_task("run", total=sc.n_steps)
-            result = api.simulate(sc, system=system, progress=lambda k, n: prog.update(task, completed=k))
-    else:
-        result = api.simulate(sc, system=system)
-    result.save(out, overwrite=True)  # the output path was checked above, before the run
+    inputs = input_paths(sc, path.parent, path)
+    check_output_path(out, force, inputs=inputs)
+    with output_lock(out):
+        check_output_path(out, force, inputs=inputs)  # another writer may have finished meanwhile
+        result = _simulate(api, sc, system, progress_console)
+        result.save(out, overwrite=True)  # the output path was checked above, under the lock
     summary = dict(result.summary)
     summary["_name"] = sc.name
     return summary, out
+
+
+def _simulate(api, sc, system, progress_console):
+    if progress_console is None:
+        return api.simulate(sc, system=system)
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from .textsafe import markup_safe
+
+    with Progress(TextColumn(f"[bold]{markup_safe(sc.name, False)}[/]"), BarColumn(),
+                  TextColumn("{task.completed}/{task.total} steps"), TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=progress_console, transient=True) as prog:
+        task = prog.add_task("run", total=sc.n_steps)
+        return api.simulate(sc, system=system, progress=lambda k, n: prog.update(task, completed=k))

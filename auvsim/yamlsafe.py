@@ -44,6 +44,25 @@ class BoundedSafeLoader(yaml.SafeLoader):
             raise yaml.constructor.ConstructorError(None, None, f"cannot read this value ({exc})",
                                                     node.start_mark) from None
 
+    def construct_mapping(self, node, deep=False):
+        """A key given twice in one mapping (``controller:`` twice) is an error at its second line:
+        PyYAML would silently keep the last one."""
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    dup = key in seen
+                    seen.add(key)
+                except TypeError:  # an unhashable key: PyYAML reports it
+                    continue
+                if dup:
+                    raise yaml.constructor.ConstructorError(
+                        "while constructing a mapping", node.start_mark, f"duplicate key {key!r}", key_node.start_mark)
+        return super().construct_mapping(node, deep)
+
     def compose_node(self, parent, index):
         """PyYAML's node composition, counting nodes and depth against the bounds."""
         if self.check_event(yaml.AliasEvent):
@@ -99,7 +118,12 @@ def read_bounded(path, what: str = "file") -> bytes:
     import os
     import stat
 
-    st = os.stat(path)
+    try:
+        st = os.stat(path)
+    except ValueError as exc:  # a NUL byte in the name
+        raise OSError(f"invalid file name ({exc})") from None
+    except UnicodeEncodeError:  # a lone surrogate the file system cannot encode
+        raise OSError("invalid file name (not encodable)") from None
     if not stat.S_ISREG(st.st_mode):
         raise OSError(f"not a regular {what}")
     with open(path, "rb") as fh:

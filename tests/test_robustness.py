@@ -1,0 +1,415 @@
+"""Issue 12, reliability under real conditions: real processes, real files, real signals.
+
+Each family of docs/robustness.md has its tests here; every test runs ``python -m auvsim``
+in a child process (with this tree on PYTHONPATH) unless it checks a library function.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+VEHICLE = ROOT / "auvsim" / "data" / "remus100.yaml"
+
+SMALL = {
+    "name": "small",
+    "duration_s": 4.0,
+    "dt_s": 0.2,
+    "seed": 1,
+    "initial": {"offset_m": 5.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
+    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
+    "metrics": {"hold_s": 1.0},
+}
+
+
+def env() -> dict:
+    """This tree first on the path of every child process."""
+    e = dict(os.environ)
+    e["PYTHONPATH"] = str(ROOT) + (os.pathsep + e["PYTHONPATH"] if e.get("PYTHONPATH") else "")
+    return e
+
+
+def auv(*args, cwd, timeout=240, **kw):
+    """Run ``python -m auvsim ARGS`` in ``cwd``; return the completed process (bytes output)."""
+    return subprocess.run([sys.executable, "-m", "auvsim", *map(os.fsdecode, args)], cwd=cwd, capture_output=True,
+                          timeout=timeout, env=env(), stdin=subprocess.DEVNULL, **kw)
+
+
+def scenario(tmp_path: Path, name="s.yaml", **changes) -> Path:
+    """Write :data:`SMALL` with top-level ``changes`` (a value None removes the key)."""
+    d = yaml.safe_load(yaml.safe_dump(SMALL))
+    for k, v in changes.items():
+        if v is None:
+            d.pop(k, None)
+        else:
+            d[k] = v
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(d, sort_keys=False), encoding="utf-8")
+    return p
+
+
+def exit2(res, *words):
+    """Exit code 2, no traceback, every word in the message, no raw control character."""
+    err = res.stderr.decode("utf-8", "backslashreplace")
+    assert res.returncode == 2, (res.returncode, err, res.stdout[-2000:])
+    assert "Traceback" not in err
+    for w in words:
+        assert w in err, (w, err)
+    assert "\x1b" not in err and "\x00" not in err
+    return err
+
+
+# -- 1. exit 2 where 2 is right; no markup or control sequences from input ------------------------
+def test_vehicle_inertia_1e308_is_exit_2(tmp_path):
+    text = VEHICLE.read_text().replace("inertia_MI: [[31.41, 0.0, 0.0]", "inertia_MI: [[1.0e+308, 0.0, 0.0]")
+    text = text.replace("[0.0, 65.98, 1.93]", "[0.0, 1.0e+308, 1.93]")
+    (tmp_path / "veh.yaml").write_text(text)
+    exit2(auv("run", scenario(tmp_path, vehicle="veh.yaml"), "-o", "o.h5", "-q", cwd=tmp_path), "veh.yaml")
+    assert not (tmp_path / "o.h5").exists()
+
+
+def test_profile_heights_1e308_is_exit_2(tmp_path):
+    (tmp_path / "p.csv").write_text("distance_m,height_m\n0,0\n10,1e308\n20,-1e308\n30,0\n")
+    sp = scenario(tmp_path, seafloor={"model": "profile", "csv": "p.csv"})
+    exit2(auv("run", sp, "-o", "o.h5", "-q", cwd=tmp_path), "p.csv")
+
+
+@pytest.mark.parametrize("name", ["veh\x00.yaml", "veh\udcff.yaml", "\x1b[31mred.yaml"])
+def test_odd_vehicle_file_names_are_exit_2_and_escaped(tmp_path, name):
+    err = exit2(auv("run", scenario(tmp_path, vehicle=name), "-o", "o.h5", "-q", cwd=tmp_path), "vehicle")
+    assert "\\x" in err or "\\u" in err
+
+
+def test_nul_in_profile_name_is_exit_2(tmp_path):
+    sp = scenario(tmp_path, seafloor={"model": "profile", "csv": "p\x00.csv"})
+    exit2(auv("run", sp, "-o", "o.h5", "-q", cwd=tmp_path), "seafloor.csv")
+
+
+def test_control_characters_in_output_name_are_escaped(tmp_path):
+    res = auv("run", scenario(tmp_path), "-o", "o\x1b[2Jx.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert b"\x1b[2J" not in res.stdout and b"\\x1b[2J" in res.stdout
+
+
+def test_huge_worker_count_is_exit_2(tmp_path):
+    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "2147483647", "-o", "w.h5", "-q",
+              cwd=tmp_path), "--workers")
+
+
+def test_journal_that_is_a_file_is_exit_2(tmp_path):
+    (tmp_path / "w.h5.journal").write_text("my notes")
+    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "-q",
+              cwd=tmp_path), "w.h5.journal")
+    assert (tmp_path / "w.h5.journal").read_text() == "my notes"
+
+
+def test_markup_in_a_swept_value(tmp_path):
+    res = auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--set", "description=[/],x", "--workers", "1",
+              "-o", "w.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert b"[/]" in res.stdout
+    rep = auv("report", "w.h5", "--format", "md", "-o", "rep", cwd=tmp_path)
+    assert rep.returncode == 0, rep.stderr
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "| \\[/\\] |" in md
+
+
+def test_textsafe_helpers():
+    from auvsim.textsafe import markup_safe, md_cell, printable
+
+    assert printable("a\x1b[31m\x00\udcff\u009b") == "a\\x1b[31m\\x00\\udcff\\x9b"
+    assert printable("a\nb") == "a\nb" and printable("a\nb", newlines=False) == "a\\x0ab"
+    assert markup_safe("[/]") == "\\[/]"
+    assert md_cell("a|b\n*c*") == "a\\|b\\\\x0a\\*c\\*"
+
+
+# -- 2. results that mean nothing -------------------------------------------------------------------
+def _summary(h5: Path) -> dict:
+    import h5py
+
+    with h5py.File(h5, "r") as f:
+        return {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f["summary"].attrs.items()}
+
+
+def test_every_qp_failing_is_unreliable_not_converged(tmp_path):
+    text = (ROOT / "scenarios" / "paper" / "fig2_lti_const_20m.yaml").read_text()
+    text = text.replace("dt_s: 0.2", "dt_s: 10").replace("duration_s: 250", "duration_s: 100")
+    (tmp_path / "dt10.yaml").write_text(text)
+    res = auv("run", "dt10.yaml", "-o", "o.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    s = _summary(tmp_path / "o.h5")
+    assert s["verdict"] == "unreliable" and s["qp_failure_share"] == 1.0
+    assert s["reliability"].startswith("unreliable (QP failures 100%")
+    from auvsim.metrics import is_converged
+
+    assert not is_converged(s["verdict"])
+
+
+def test_gated_measurements_are_flagged(tmp_path):
+    text = (ROOT / "scenarios" / "paper" / "fig2_lti_const_20m.yaml").read_text()
+    text = text.replace("std_m: 0.05", "std_m: 0").replace("duration_s: 250", "duration_s: 60")
+    (tmp_path / "alt0.yaml").write_text(text)
+    res = auv("run", "alt0.yaml", "-o", "o.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    s = _summary(tmp_path / "o.h5")
+    assert s["rejected_share"] > 0.2 and s["verdict"] == "unreliable"
+    assert "measurements rejected" in s["reliability"]
+
+
+def test_vacuous_rules_are_flagged(tmp_path):
+    sp = scenario(tmp_path, initial={"offset_m": 0.5}, metrics={"settle_band_m": 1.0, "hold_s": 10.0})
+    res = auv("run", sp, "-o", "o.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    rel = _summary(tmp_path / "o.h5")["reliability"]
+    assert rel.startswith("vacuous (") and "settle band 1 m >= |initial offset| 0.5 m" in rel and "hold 10 s" in rel
+
+
+def test_zero_offset_is_not_vacuous():
+    import numpy as np
+
+    from auvsim.metrics import MetricSpec, summarise
+
+    n = 50
+    t = np.arange(n) * 0.2
+    spec = MetricSpec(0.2, n * 0.2, 50.0, 0.5, 1.0, 1.0, initial_offset_m=0.0)
+    s = summarise(t, np.zeros((n, 6)), np.zeros(n), np.ones(n, dtype=np.int32), np.zeros(n), np.zeros(n),
+                  "completed", n * 0.2, "", spec, np.zeros(n, dtype=np.int8))
+    assert s["reliability"] == "reliable" and s["verdict"] == "converged"
+    s = summarise(t, np.zeros((n, 6)), np.zeros(n), np.full(n, 2, dtype=np.int32), np.zeros(n), np.zeros(n),
+                  "completed", n * 0.2, "", spec, np.zeros(n, dtype=np.int8))
+    assert s["verdict"] == "unreliable" and s["qp_failure_share"] == 1.0
+
+
+def test_duplicate_yaml_key_is_an_error_at_its_line(tmp_path):
+    text = yaml.safe_dump(SMALL, sort_keys=False) + "controller: {model: ltv}\n"
+    (tmp_path / "d.yaml").write_text(text)
+    line = text.count("\n")
+    exit2(auv("run", "d.yaml", "-q", cwd=tmp_path), "d.yaml", f"line {line}", "duplicate key 'controller'")
+
+
+def test_yaml_merge_keys_are_not_duplicates():
+    from auvsim import yamlsafe
+
+    assert yamlsafe.load("x: &x {a: 1}\ny:\n  <<: *x\n  a: 2\n") == {"x": {"a": 1}, "y": {"a": 2}}
+
+
+# -- 3. the work bound --------------------------------------------------------------------------------
+HUGE = {"duration_s": 1.0e6, "controller": {"model": "ltv", "horizon_steps": 500, "sqp_iterations": 50,
+                                            "weights": {"mode": "constant"}},
+        "simulation": {"substeps": 1000}}
+WORK_KEYS = ("controller.horizon_steps", "controller.sqp_iterations", "simulation.substeps", "duration_s",
+             "--allow-long")
+
+
+def test_run_above_the_work_bound_is_refused(tmp_path):
+    err = exit2(auv("run", scenario(tmp_path, **HUGE), "-o", "o.h5", "-q", cwd=tmp_path, timeout=60), *WORK_KEYS)
+    assert not (tmp_path / "o.h5").exists() and "1.25e+14" in err
+
+
+def test_sweep_above_the_work_bound_is_refused(tmp_path):
+    # each case is below the bound, all of them together are not
+    sp = scenario(tmp_path, duration_s=2000.0, simulation={"substeps": 1000})
+    exit2(auv("sweep", sp, "--offsets", "-40:60:1", "--seeds", "20", "-o", "w.h5", "-q", cwd=tmp_path, timeout=120),
+          "over 2020 cases", "--allow-long")
+    assert not (tmp_path / "w.h5").exists()
+
+
+def test_work_estimate_and_allow_long():
+    from auvsim.errors import ScenarioError
+    from auvsim.scenario import scenario_from_dict
+    from auvsim.workbound import WORK_BOUND, check_work, scenario_work
+
+    d = yaml.safe_load(yaml.safe_dump(SMALL))
+    d.update(HUGE)
+    sc = scenario_from_dict(d, "huge.yaml")
+    assert scenario_work(sc) == 5_000_000 * 500 * 50 * 1000
+    with pytest.raises(ScenarioError, match="huge.yaml: the estimated work"):
+        check_work(sc, "huge.yaml", allow_long=False)
+    assert check_work(sc, "huge.yaml", allow_long=True) > WORK_BOUND
+    small = scenario_from_dict(yaml.safe_load(yaml.safe_dump(SMALL)), "small.yaml")
+    assert scenario_work(small) == 20 * 10 * 1 * 10
+    assert check_work(small, "small.yaml", allow_long=False, cases=1000) == 2_000_000
+
+
+# -- 4. paths: only regular files auvsim created ------------------------------------------------------
+@pytest.fixture(scope="module")
+def run_file(tmp_path_factory):
+    """A small real results file (written once for the module)."""
+    d = tmp_path_factory.mktemp("runfile")
+    res = auv("run", scenario(d), "-o", "r.h5", "-q", cwd=d)
+    assert res.returncode == 0, res.stderr
+    return d / "r.h5"
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "symlink"])
+def test_output_that_is_not_a_regular_file_is_refused(tmp_path, kind):
+    import stat
+
+    out = tmp_path / "out.h5"
+    if kind == "fifo":
+        os.mkfifo(out)
+    elif kind == "device":
+        try:
+            os.mknod(out, stat.S_IFCHR | 0o666, os.makedev(1, 3))  # a /dev/null of our own
+        except PermissionError:
+            pytest.skip("mknod of a character device is not permitted here")
+    else:
+        (tmp_path / "target").write_text("keep")
+        out.symlink_to(tmp_path / "target")
+    before = os.lstat(out)
+    exit2(auv("run", scenario(tmp_path), "-o", out, "--force", "-q", cwd=tmp_path, timeout=60), "not a regular file")
+    after = os.lstat(out)
+    assert (after.st_ino, after.st_mode) == (before.st_ino, before.st_mode)
+    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "-o", out, "--force", "-q", cwd=tmp_path,
+              timeout=60), "not a regular file")
+
+
+@pytest.mark.parametrize("which", ["scenario", "vehicle", "csv"])
+def test_output_that_is_an_input_is_refused(tmp_path, which):
+    (tmp_path / "veh.yaml").write_text(VEHICLE.read_text())
+    (tmp_path / "p.csv").write_text("distance_m,height_m\n0,0\n10,1\n20,0\n30,1\n")
+    sp = scenario(tmp_path, vehicle="veh.yaml", seafloor={"model": "profile", "csv": "p.csv"})
+    target = {"scenario": sp, "vehicle": tmp_path / "veh.yaml", "csv": tmp_path / "p.csv"}[which]
+    before = target.read_bytes()
+    exit2(auv("run", sp, "-o", target, "--force", "-q", cwd=tmp_path, timeout=60), "is an input")
+    assert target.read_bytes() == before
+
+
+def test_symlinked_journal_is_refused_and_not_followed(tmp_path):
+    keep = tmp_path / "keep"
+    keep.mkdir()
+    (keep / "c0000000000000000.h5").write_text("mine")
+    (tmp_path / "w.h5.journal").symlink_to(keep)
+    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "--force", "-q",
+              cwd=tmp_path), "symbolic link")
+    assert (keep / "c0000000000000000.h5").read_text() == "mine"
+
+
+def test_completed_sweep_leaves_foreign_journal_files(tmp_path):
+    sp = scenario(tmp_path)
+    (tmp_path / "w.h5.journal").mkdir()
+    (tmp_path / "w.h5.journal" / "notes.txt").write_text("mine")
+    res = auv("sweep", sp, "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "w.h5.journal" / "notes.txt").read_text() == "mine"
+    assert not list((tmp_path / "w.h5.journal").glob("c*.h5"))
+
+
+def test_resume_on_a_foreign_file_renames_nothing(tmp_path):
+    (tmp_path / "notes.txt").write_text("my notes")
+    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "notes.txt", "--resume",
+              "-q", cwd=tmp_path), "notes.txt", "not an auvsim sweep file")
+    assert (tmp_path / "notes.txt").read_text() == "my notes"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "s.yaml"]
+
+
+@pytest.mark.parametrize("length", [250, 300])
+def test_overlong_output_name_fails_before_any_work(tmp_path, length):
+    name = "a" * (length - 3) + ".h5"
+    exit2(auv("run", scenario(tmp_path, duration_s=3000.0), "-o", name, "-q", cwd=tmp_path, timeout=30),
+          "too long")
+    exit2(auv("sweep", scenario(tmp_path, duration_s=3000.0), "--offsets", "0:1:1", "-o", name, "-q",
+              cwd=tmp_path, timeout=30), "too long")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
+
+
+def test_external_link_to_a_fifo_does_not_hang_report(tmp_path, run_file):
+    import shutil
+
+    import h5py
+
+    f5 = tmp_path / "linked.h5"
+    shutil.copy(run_file, f5)
+    os.mkfifo(tmp_path / "fifo.h5")
+    with h5py.File(f5, "a") as f:
+        f["plant/extra"] = h5py.ExternalLink(str(tmp_path / "fifo.h5"), "/x")
+    exit2(auv("report", f5, "-o", tmp_path / "rep", cwd=tmp_path, timeout=60), "external link")
+    from auvsim.results import ResultsError, open_results
+
+    with pytest.raises(ResultsError, match="external link"):
+        open_results(f5)
+
+
+# -- 5. two writers ------------------------------------------------------------------------------------
+def _start(*args, cwd):
+    return subprocess.Popen([sys.executable, "-m", "auvsim", *map(str, args)], cwd=cwd, env=env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+
+
+def _wait_for(path: Path, proc, timeout=60.0):
+    import time
+
+    t0 = time.monotonic()
+    while not path.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout, f"{path} never appeared"
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("second", ["sweep", "resume", "run"])
+def test_second_writer_is_refused_naming_the_first(tmp_path, second):
+    sp = scenario(tmp_path, duration_s=60.0)
+    first = _start("sweep", sp, "--offsets", "0:10:1", "--workers", "1", "-o", "w.h5", "-q", cwd=tmp_path)
+    try:
+        _wait_for(tmp_path / "w.h5.lock", first)
+        args = {"sweep": ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "--force"],
+                "resume": ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "--resume"],
+                "run": ["run", sp, "--force"]}[second]
+        err = exit2(auv(*args, "-o", "w.h5", "-q", cwd=tmp_path, timeout=120), "in use by another auvsim process",
+                    f"pid {first.pid}")
+        assert "w.h5" in err
+        assert not (tmp_path / "w.h5.unreadable").exists()
+    finally:
+        out, errb = first.communicate(timeout=300)
+    assert first.returncode == 0, errb
+    assert not (tmp_path / "w.h5.lock").exists()
+    import h5py
+
+    with h5py.File(tmp_path / "w.h5", "r") as f:
+        assert f.attrs["complete"] and f["cases"].shape[0] == 11
+
+
+def test_two_concurrent_runs_never_both_succeed(tmp_path):
+    sp = scenario(tmp_path, duration_s=40.0)
+    a = _start("run", sp, "-o", "r.h5", "--force", "-q", cwd=tmp_path)
+    b = _start("run", sp, "-o", "r.h5", "--force", "-q", cwd=tmp_path)
+    outs = {p.pid: p.communicate(timeout=300) for p in (a, b)}
+    codes = sorted(p.returncode for p in (a, b))
+    assert codes in ([0, 0], [0, 2])  # [0, 0] only when one finished before the other started
+    if codes == [0, 2]:
+        err = outs[(a if a.returncode == 2 else b).pid][1].decode()
+        assert "in use by another auvsim process" in err
+    assert (tmp_path / "r.h5").is_file() and not (tmp_path / "r.h5.lock").exists()
+
+
+def test_stale_lock_of_a_dead_process_is_taken_over(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / "r.h5.lock").write_text(f"{dead.pid}\n")
+    res = auv("run", scenario(tmp_path), "-o", "r.h5", "-q", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert not (tmp_path / "r.h5.lock").exists()
+
+
+def test_lock_in_process():
+    import tempfile
+
+    from auvsim.outlock import lock_path, output_lock
+    from auvsim.results import OutputError
+
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "o.h5"
+        with output_lock(out):
+            assert lock_path(out).read_text().strip() == str(os.getpid())
+            with pytest.raises(OutputError, match=f"pid {os.getpid()}"):
+                with output_lock(out):
+                    pass
+        assert not lock_path(out).exists()

@@ -66,6 +66,7 @@ import platform
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 import tempfile
 import time
 import warnings
@@ -198,17 +199,11 @@ class Problem:
                    rhs, solved)
 
 
-@dataclass
-class Info:
-    """What auvsim's loop records of a step (its StepInfo's fields)."""
+def Info(**fields):
+    """What auvsim's loop records of a step: auvsim's own StepInfo."""
+    from auvsim.mpc.base import StepInfo
 
-    beta: float = 0.0
-    weight: float = 0.0
-    status: int = 0
-    iterations: int = 0
-    solve_time_s: float = 0.0
-    slack_pitch: float = 0.0
-    slack_altitude: float = 0.0
+    return StepInfo(**fields)
 
 
 class Peer:
@@ -660,15 +655,11 @@ def compare(runs, ref_runs, tol_J: float = TOL_J, tol_b: float = TOL_BETA) -> tu
 
 
 def machine_lines(versions: dict) -> list[str]:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    """The machine (with its load average) and every tool's version."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from _machine import cpu_model
+
+    cpu = cpu_model()
     load = " ".join(f"{v:.2f}" for v in os.getloadavg())
     return [f"machine: {cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; "
             f"load average at the start {load}",

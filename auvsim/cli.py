@@ -12,12 +12,33 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from rich.console import Console
 
 app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="MPC of an underwater vehicle following the sea floor (LTI / LTV internal models, PIQP).")
-err = Console(stderr=True, emoji=False)
-out = Console(emoji=False)
+
+
+class _Console:
+    """A Rich console made on first use: ``auvsim --help`` and completion never import Rich
+    (about a fifth of the command's start-up time)."""
+
+    def __init__(self, **kw):
+        self._kw, self._console = kw, None
+
+    @property
+    def console(self):
+        """The Rich ``Console`` itself (for Rich objects that need one)."""
+        if self._console is None:
+            from rich.console import Console
+
+            self._console = Console(emoji=False, **self._kw)
+        return self._console
+
+    def __getattr__(self, name):
+        return getattr(self.console, name)
+
+
+err = _Console(stderr=True)
+out = _Console()
 
 
 class BadInput(Exception):
@@ -60,6 +81,15 @@ def _caused_by_interrupt(exc: BaseException) -> bool:
     return False
 
 
+def _interrupted(what: str):
+    """One line and exit 128 + the signal (130 for Ctrl-C, 143 for SIGTERM)."""
+    from . import interrupt
+
+    name = interrupt.signal_name()
+    err.print(f"[bold red]interrupted[/]{'' if name == 'SIGINT' else f' by {name}'}: {what}")
+    raise typer.Exit(interrupt.exit_code()) from None
+
+
 def _guard(fn, debug: bool, interrupted: str = "nothing was written under the output name"):
     """Run ``fn`` mapping domain errors to exit 2 and anything else to exit 1."""
     from . import interrupt
@@ -76,14 +106,12 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
     except BadInput as exc:
         _fail_input(exc.problems)
     except KeyboardInterrupt:
-        err.print(f"[bold red]interrupted[/]: {interrupted}")
-        raise typer.Exit(130) from None
+        _interrupted(interrupted)
     except typer.Exit:
         raise
     except Exception as exc:  # noqa: BLE001 - the one place that turns a bug into exit 1
         if _caused_by_interrupt(exc):
-            err.print(f"[bold red]interrupted[/]: {interrupted}")
-            raise typer.Exit(130) from None
+            _interrupted(interrupted)
         if debug:
             raise
         from .textsafe import markup_safe
@@ -117,7 +145,7 @@ def run(
         from .textsafe import markup_safe
 
         for scenario in scenarios:
-            summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err,
+            summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err.console,
                                               allow_long=allow_long)
             out.print(summary_table(summary, title=markup_safe(f"{summary['_name']}  ->  {path}")))
 
@@ -173,7 +201,7 @@ def sweep(
 
             with Progress(TextColumn("[bold]sweep[/]"), BarColumn(), MofNCompleteColumn(), TextColumn("cases"),
                           TextColumn("[red]{task.fields[failures]} not converged[/]"), TimeElapsedColumn(),
-                          TimeRemainingColumn(), console=err, transient=True) as prog:
+                          TimeRemainingColumn(), console=err.console, transient=True) as prog:
                 task = prog.add_task("sweep", total=None, failures=0)
                 state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine,
                                   progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f),

@@ -1,6 +1,6 @@
-"""Ctrl-C as a request, honoured at safe points.
+"""Ctrl-C (and SIGTERM, SIGHUP) as a request, honoured at safe points.
 
-Inside :func:`deferred` a SIGINT only sets a flag; the closed loop, the sweep's
+Inside :func:`deferred` a SIGINT, SIGTERM or SIGHUP only sets a flag; the closed loop, the sweep's
 parent loop and the writers call :func:`check` at points where stopping leaves
 nothing half-done (between control steps, between finished cases, before a
 file is renamed into place). A KeyboardInterrupt then never lands inside
@@ -14,6 +14,8 @@ import signal
 import threading
 
 _requested = False
+_signum = 0
+DEFERRED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 def requested() -> bool:
@@ -27,22 +29,35 @@ def check() -> None:
         raise KeyboardInterrupt
 
 
+def exit_code() -> int:
+    """The conventional exit code of the last deferred signal: 128 + its number (130 for Ctrl-C)."""
+    return 128 + (_signum or int(signal.SIGINT))
+
+
+def signal_name() -> str:
+    """The name of the last deferred signal ("SIGINT" if none)."""
+    return signal.Signals(_signum or signal.SIGINT).name
+
+
 def _handler(signum, frame):  # noqa: ARG001
-    global _requested
+    global _requested, _signum
     _requested = True
+    _signum = signum
 
 
 @contextlib.contextmanager
 def deferred():
-    """Defer SIGINT to :func:`check` points (main thread only; elsewhere a no-op)."""
-    global _requested
+    """Defer SIGINT, SIGTERM and SIGHUP to :func:`check` points (main thread only; elsewhere a
+    no-op). :func:`exit_code` tells which one came, after the block too."""
+    global _requested, _signum
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    _requested = False
-    old = signal.signal(signal.SIGINT, _handler)
+    _requested, _signum = False, 0
+    old = {s: signal.signal(s, _handler) for s in DEFERRED}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        for s, h in old.items():
+            signal.signal(s, h)
         _requested = False

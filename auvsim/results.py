@@ -62,6 +62,11 @@ from .vehicle.state import IK, STATE_NAMES, STATE_UNITS
 SCHEMA_VERSION = 1
 
 
+# what h5py and numpy raise on a damaged file (SystemError: h5py's Cython lock, measured with a
+# bit-flipped run file in tests/test_fuzz.py)
+READ_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError, AttributeError, IndexError, SystemError)
+
+
 class ResultsError(Exception):
     """A results file that cannot be read as an auvsim file (bad input, exit code 2)."""
 
@@ -263,11 +268,11 @@ def check_output_path(path: Path, force: bool, inputs=()) -> None:
 def write_run_file(path: Path, tr, summary: dict, attrs: dict, reference_altitude_m: float,
                    beta_max_rad: float) -> None:
     """Write a run to a temporary file beside ``path`` and rename it when complete."""
-    import h5py
+    from . import h5io
 
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        with h5py.File(tmp, "w") as f:
+        with h5io.writing(tmp) as f:
             f.attrs["kind"] = "run"
             for k, v in attrs.items():
                 f.attrs[k] = v
@@ -369,7 +374,7 @@ def open_results(path: str | Path, probe: bool = False):
     except ResultsError:
         f.close()
         raise
-    except (OSError, RuntimeError, ValueError, TypeError, KeyError):
+    except READ_ERRORS:
         f.close()
         raise ResultsError(f"{path}: damaged HDF5 file (its attributes cannot be read)") from None
     return f

@@ -19,15 +19,21 @@ def simulate_scenario(sc, base_dir: Path, source: str, progress=None, system=Non
     return tr, summarise_trajectory(tr, MetricSpec.from_scenario(sc)), system
 
 
-def input_paths(sc, base_dir: Path, source) -> list[Path]:
-    """The files a scenario reads: itself, its vehicle file and its sea-floor profile CSV."""
-    out = [Path(source)]
-    extra = [sc.vehicle_ref.file if sc.vehicle_ref.file != "default" else None, getattr(sc.seafloor, "csv", None)]
-    for name in extra:
+def named_inputs(sc, base_dir: Path) -> list[tuple[str, str, Path]]:
+    """``(role, name as the scenario gives it, path)`` of the vehicle file and the sea-floor
+    profile CSV a scenario reads (none for the built-in defaults)."""
+    out = []
+    for role, name in (("vehicle", sc.vehicle_ref.file if sc.vehicle_ref.file != "default" else None),
+                       ("seafloor profile", getattr(sc.seafloor, "csv", None))):
         if isinstance(name, str):
             p = Path(name)
-            out.append(p if p.is_absolute() else Path(base_dir) / p)
+            out.append((role, name, p if p.is_absolute() else Path(base_dir) / p))
     return out
+
+
+def input_paths(sc, base_dir: Path, source) -> list[Path]:
+    """The files a scenario reads: itself, its vehicle file and its sea-floor profile CSV."""
+    return [Path(source)] + [p for _, _, p in named_inputs(sc, base_dir)]
 
 
 def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None, allow_long: bool = False):

@@ -413,3 +413,206 @@ def test_lock_in_process():
                 with output_lock(out):
                     pass
         assert not lock_path(out).exists()
+
+
+# -- 6. a full disk (a real tmpfs) ---------------------------------------------------------------------
+@pytest.fixture
+def small_disk(tmp_path):
+    """``small_disk(size) -> Path``: a real tmpfs of ``size`` bytes mounted under ``tmp_path``
+    (root only); ``grow(path, size)`` remounts it bigger. Unmounted at the end."""
+    import shutil
+
+    mounts = []
+    if os.geteuid() != 0 or not shutil.which("mount"):
+        pytest.skip("mounting a tmpfs needs root and mount(8)")
+
+    def make(size: int) -> Path:
+        d = tmp_path / f"disk{len(mounts)}"
+        d.mkdir()
+        res = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(d)], capture_output=True)
+        if res.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {res.stderr.decode().strip()}")
+        mounts.append(d)
+        return d
+
+    yield make
+    for d in mounts:
+        subprocess.run(["umount", "-l", str(d)], capture_output=True)
+
+
+def grow(disk: Path, size: int) -> None:
+    """Give the tmpfs ``disk`` more room (space is back)."""
+    subprocess.run(["mount", "-o", f"remount,size={size}", str(disk)], check=True)
+
+
+def helpers_of(pid: int) -> list[int]:
+    """Processes started by the sweep ``pid`` (forkserver, workers, resource tracker): every
+    process whose environment names ``pid`` as its sweep (:mod:`auvsim.sweep.lifeline`)."""
+    mark = f"AUVSIM_LIFELINE_PARENT={pid}".encode()
+    out = []
+    for p in Path("/proc").iterdir():
+        if not p.name.isdigit() or int(p.name) == pid:
+            continue
+        try:
+            if mark in (p / "environ").read_bytes().split(b"\0"):
+                if (p / "stat").read_text().split(") ")[-1].split()[0] != "Z":
+                    out.append(int(p.name))
+        except OSError:
+            continue
+    return out
+
+
+def full_disk(res, disk: Path):
+    """Exit 2, one line naming the disk's file and the cause, no h5py noise, nothing left but
+    auvsim's journal."""
+    err = exit2(res, "No space left on device")
+    assert "Exception ignored" not in err and "Segmentation" not in err
+    assert len(err.strip().splitlines()) == 1, err
+    left = sorted(p.name for p in disk.iterdir())
+    assert all(n.endswith(".journal") for n in left), left
+    return err
+
+
+# sizes at which the run file (about 75 KB) fails at its creation, half way and near its end
+@pytest.mark.parametrize("size", [8 << 10, 40 << 10, 72 << 10])
+def test_run_to_a_full_disk_is_exit_2(tmp_path, small_disk, size):
+    disk = small_disk(size)
+    res = auv("run", scenario(tmp_path, duration_s=30.0), "-o", disk / "r.h5", "-q", cwd=tmp_path)
+    full_disk(res, disk)
+
+
+def test_report_to_a_full_disk_is_exit_2(tmp_path, small_disk):
+    sp = scenario(tmp_path, duration_s=30.0)
+    assert auv("run", sp, "-o", "r.h5", "-q", cwd=tmp_path).returncode == 0
+    disk = small_disk(48 << 10)
+    res = auv("report", "r.h5", "-o", disk / "rep", cwd=tmp_path, timeout=120)
+    full_disk(res, disk)
+
+
+@pytest.mark.parametrize("size", [8 << 10, 400 << 10])
+def test_sweep_to_a_full_disk_is_exit_2_and_resumes(tmp_path, small_disk, size):
+    import h5py
+
+    sp = scenario(tmp_path, duration_s=30.0)
+    disk = small_disk(size)
+    args = ["sweep", sp, "--offsets", "0:10:1", "--workers", "2", "-o", disk / "s.h5", "-q"]
+    first = _start(*args, cwd=tmp_path)
+    _, errb = first.communicate(timeout=300)
+    full_disk(subprocess.CompletedProcess(args, first.returncode, b"", errb), disk)
+    assert helpers_of(first.pid) == []  # no forkserver, worker or tracker left behind
+    grow(disk, 16 << 20)
+    res = auv(*args, "--resume", cwd=tmp_path, timeout=300)
+    assert res.returncode == 0, res.stderr.decode()
+    ref = auv(*args[:-3], "-o", tmp_path / "ref.h5", "-q", cwd=tmp_path, timeout=300)
+    assert ref.returncode == 0, ref.stderr.decode()
+
+    def cases(path):
+        with h5py.File(path, "r") as f:
+            assert f.attrs["complete"]
+            t = f["cases"][:]
+        return sorted(zip(t["key"].tolist(), t["verdict"].tolist(), t["closed_loop_cost"].tolist()))
+
+    assert cases(disk / "s.h5") == cases(tmp_path / "ref.h5")  # exactly the uninterrupted sweep's cases
+    assert sorted(p.name for p in disk.iterdir()) == ["s.h5"]  # the journal is gone once complete
+
+
+# -- 7. a killed parent -----------------------------------------------------------------------------
+def _wait_helpers(proc, n: int, timeout=90.0) -> list[int]:
+    import time
+
+    t0 = time.monotonic()
+    while True:
+        found = helpers_of(proc.pid)
+        if len(found) >= n:
+            return found
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout, f"only {found} of {n} helper processes started"
+        time.sleep(0.1)
+
+
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM", "SIGHUP", "SIGINT"])
+def test_helpers_die_with_the_sweep(tmp_path, sig):
+    """Workers, forkserver and resource tracker are gone within 5 s of the sweep's death, and a
+    reader of the sweep's output (a pipe the workers inherited) sees its end."""
+    import signal
+    import time
+
+    sp = scenario(tmp_path, duration_s=400.0)
+    proc = _start("sweep", sp, "--offsets", "0:10:1", "--workers", "2", "-o", "k.h5", "-q", cwd=tmp_path)
+    helpers = _wait_helpers(proc, 4)  # forkserver, resource tracker and two workers
+    os.kill(proc.pid, getattr(signal, sig))
+    t0 = time.monotonic()
+    proc.communicate(timeout=30)  # EOF on both pipes: nobody holds them any more
+    while helpers_of(proc.pid) and time.monotonic() - t0 < 5.0:
+        time.sleep(0.05)
+    left = helpers_of(proc.pid)
+    assert left == [], f"still alive {time.monotonic() - t0:.1f} s after {sig}: {left} (of {helpers})"
+    expect = -signal.SIGKILL if sig == "SIGKILL" else 128 + getattr(signal, sig)
+    assert proc.returncode == expect, (proc.returncode, proc.stderr)
+    if sig != "SIGKILL":  # a deferred stop: a readable sweep file, marked incomplete (--resume goes on)
+        import h5py
+
+        with h5py.File(tmp_path / "k.h5", "r") as f:
+            assert f.attrs["kind"] == "sweep" and not f.attrs["complete"]
+
+
+# -- 8. a resume never mixes inputs ------------------------------------------------------------------
+def _interrupted_sweep(tmp_path, sp) -> list[str]:
+    """A sweep stopped by SIGTERM after its first finished case; returns the command's arguments."""
+    import signal
+    import time
+
+    import h5py
+
+    args = ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "-o", "m.h5", "-q"]
+    proc = _start(*args, cwd=tmp_path)
+    t0 = time.monotonic()
+    while not any((tmp_path / "m.h5.journal").glob("c*.h5")):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < 120
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM
+    with h5py.File(tmp_path / "m.h5", "r") as f:
+        assert not f.attrs["complete"] and 1 <= f["cases"].shape[0] < 11
+    return args
+
+
+@pytest.mark.parametrize("edit", ["vehicle", "seafloor profile"])
+def test_resume_refuses_edited_inputs(tmp_path, edit):
+    import h5py
+
+    (tmp_path / "veh.yaml").write_bytes(VEHICLE.read_bytes())
+    (tmp_path / "p.csv").write_text("distance_m,height_m\n0,0\n100,1\n200,0\n3000,1\n")
+    sp = scenario(tmp_path, vehicle="veh.yaml", seafloor={"model": "profile", "csv": "p.csv"}, duration_s=40.0)
+    args = _interrupted_sweep(tmp_path, sp)
+    with h5py.File(tmp_path / "m.h5", "r") as f:  # the full text of each input is in the file
+        stored = {d.attrs["name"]: d[()].decode() for d in f["inputs"].values()}
+    assert stored == {"veh.yaml": VEHICLE.read_text(), "p.csv": (tmp_path / "p.csv").read_text()}
+    name = {"vehicle": "veh.yaml", "seafloor profile": "p.csv"}[edit]
+    before = (tmp_path / "m.h5").read_bytes()
+    with open(tmp_path / name, "a") as fh:
+        fh.write("\n" if edit == "vehicle" else "4000,0\n")
+    err = exit2(auv(*args, "--resume", cwd=tmp_path), f"{edit} {name} was edited", "cannot --resume")
+    assert "m.h5" in err
+    assert (tmp_path / "m.h5").read_bytes() == before  # nothing touched
+    # restored, the same resume completes the sweep
+    with open(tmp_path / name, "rb+") as fh:
+        data = fh.read()
+        fh.seek(0)
+        fh.truncate()
+        fh.write(data[:-1] if edit == "vehicle" else data[: -len(b"4000,0\n")])
+    res = auv(*args, "--resume", cwd=tmp_path, timeout=300)
+    assert res.returncode == 0, res.stderr.decode()
+
+
+def test_resume_from_the_journal_alone_checks_inputs(tmp_path):
+    """After a full disk the output is removed and only the journal (with its manifest) is left."""
+    (tmp_path / "veh.yaml").write_bytes(VEHICLE.read_bytes())
+    sp = scenario(tmp_path, vehicle="veh.yaml", duration_s=40.0)
+    args = _interrupted_sweep(tmp_path, sp)
+    (tmp_path / "m.h5").unlink()
+    (tmp_path / "veh.yaml").write_text(VEHICLE.read_text() + "\n")
+    exit2(auv(*args, "--resume", cwd=tmp_path), "vehicle veh.yaml was edited", "manifest.json")
+    assert any((tmp_path / "m.h5.journal").glob("c*.h5"))  # the journal is kept

@@ -507,6 +507,16 @@ def test_local_and_dask_results_are_identical(cli, short_paper, tmp_path):
         spec = sw.load_sweep(sp, "10:50:20", ["controller.model=lti,ltv"], None)
         od2 = tmp_path / "dask2.h5"
         sw.run_sweep(spec, od2, sw.DaskExecutor(cluster), False, False, False, False)
+        # the library API with a Dask client (issue 13): the same cases as the command
+        from dask.distributed import Client
+
+        import auvsim
+
+        od3 = tmp_path / "dask3.h5"
+        with Client(cluster) as client:
+            df = auvsim.run_sweep(sp, offsets="10:50:20", set={"controller.model": ["lti", "ltv"]},
+                                  dask_client=client, output=od3)
+        assert len(df) == 6 and df.attrs["path"] == str(od3)
     finally:
         cluster.close()
     _, rows, data = read_sweep(o2)
@@ -516,6 +526,7 @@ def test_local_and_dask_results_are_identical(cli, short_paper, tmp_path):
     assert_same_results(o2, o1)
     assert_same_results(o2, od)
     assert_same_results(o2, od2)
+    assert_same_results(o2, od3)
 
 
 # == crash safety: a real SIGKILL, then --resume =================================================

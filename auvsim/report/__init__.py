@@ -8,10 +8,12 @@ report leaves nothing half-written.
 
 from __future__ import annotations
 
+import contextlib
+
 from pathlib import Path
 
 from ..metrics import FIELDS, format_value
-from ..results import ResultsError, open_results
+from ..results import READ_ERRORS, ResultsError, open_results
 from .figures import (DPI, FIGSIZE, PALETTE, VERDICT_COLOURS, Figure, fig_estimation, fig_pitch, fig_three_panel,
                       fig_transient, sweep_figures)
 from .read import RUN_DATASETS, RUN_WIDTH, RunData, read_file, read_run_group
@@ -99,12 +101,12 @@ def build_report(paths: list[Path]) -> list[Section]:
                 read_file(p, f, runs, sweeps)
             except ResultsError:
                 raise
-            except (OSError, RuntimeError, KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
+            except READ_ERRORS as exc:
                 raise ResultsError(f"{p}: damaged or not a valid auvsim results file "
                                    f"({type(exc).__name__}: {exc})") from None
         try:
             return _sections(runs, sweeps)
-        except (OSError, RuntimeError, KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
+        except READ_ERRORS as exc:
             names = ", ".join(str(p) for p in paths)
             raise ResultsError(f"{names}: a results file holds data that cannot be drawn "
                                f"({type(exc).__name__}: {exc})") from None
@@ -167,24 +169,30 @@ def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Pat
     out_dir = out_dir if out_dir is not None else paths[0].parent / f"{paths[0].stem}-report"
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(f"{out_dir}: exists and is not a directory")
+    created = not out_dir.exists()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"{out_dir}: cannot create directory ({exc.strerror or exc})") from None
     title = "auvsim report: " + ", ".join(p.name for p in paths)
+    if fmt == "html":
+        files = {out_dir / "report.html": lambda: render_html(sections, title).encode()}
+    else:
+        files = {out_dir / f"{fg.name}.png": (lambda fg=fg: fg.png) for s in sections for fg in s.figures}
+        files[out_dir / "report.md"] = lambda: render_md(sections, title).encode()
+    written = []
     try:
-        if fmt == "html":
-            target = out_dir / "report.html"
-            write_atomic(target, render_html(sections, title).encode())
-        else:
-            for s in sections:
-                for fg in s.figures:
-                    write_atomic(out_dir / f"{fg.name}.png", fg.png)
-            target = out_dir / "report.md"
-            write_atomic(target, render_md(sections, title).encode())
-    except OSError as exc:
+        for path, data in files.items():
+            write_atomic(path, data())
+            written.append(path)
+    except OSError as exc:  # a full disk: remove what this report wrote, so no report is half there
+        for path in written:
+            path.unlink(missing_ok=True)
+        if created:
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()
         raise OutputError(f"{out_dir}: cannot write the report ({exc.strerror or exc})") from None
-    return target, sections
+    return list(files)[-1], sections
 
 
 __all__ = ["CSS", "DPI", "FIGSIZE", "PALETTE", "RUN_DATASETS", "RUN_WIDTH", "VERDICT_COLOURS", "Figure", "RunData",

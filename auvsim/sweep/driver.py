@@ -24,17 +24,17 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     from ..workbound import check_work
 
     cases = expand(spec)
-    work, costliest = validate_cases(spec, cases)
+    work, costliest, inputs = validate_cases(spec, cases)
     if costliest is not None:
         check_work(costliest, spec.source, allow_long, len(cases), work)
     check_output_path(output, True, inputs=input_paths(costliest, spec.base_dir, spec.source) if costliest else ())
     with output_lock(output):
         if output.exists() and not (resume or force):
             raise OutputError(f"{output}: already exists; use --resume to complete it or --force to start again")
-        return _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases)
+        return _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs)
 
 
-def _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases) -> SweepState:
+def _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs) -> SweepState:
     """The sweep once its output is locked (see :func:`run_sweep`)."""
     from .. import __version__
     from ..results import SCHEMA_VERSION
@@ -60,18 +60,22 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "piqp_version": piqp.__version__,
     }
-    sf = SweepFile(output, spec, summary_only, attrs, dtype)
+    sf = SweepFile(output, spec, summary_only, attrs, dtype, inputs)
     state = SweepState(spec)
     by_key = {c.key: c for c in cases}
-    if resume and output.exists():
-        done = sf.resume()
+    failed: list[OSError] = []  # the write error that stopped the sweep (a full disk)
+    try:
+        done = _open(sf, resume, output)
+    except OSError as exc:
+        sf.abort()
+        raise _write_failed(output, exc, 0, len(cases)) from None
+    if done is not None:
         for r in sf.rows_from_file():
             c = by_key.get(r["key"]) or case_from_row(spec, r)
             state.rows[c.key] = Row(c, r["verdict"], {f: r.get(f, math.nan) for f in ROW_FIGURES}, r["error"],
                                     r["wall_time_s"])
         todo = [c for c in cases if c.key not in done]
     else:
-        sf.create()
         todo = cases
 
     failures = sum(1 for r in state.rows.values() if not is_converged(r.verdict))
@@ -85,7 +89,11 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
             def on_result(result):
                 c = keyed[result["key"]]
                 row = make_row(dtype, spec, c, result)
-                sf.add(row, result)
+                try:
+                    sf.add(row, result)
+                except OSError as exc:
+                    failed.append(exc)
+                    raise
                 s = result["summary"]
                 verdict = s["verdict"] if s else "error"
                 state.rows[c.key] = Row(c, verdict, s, result["error"], result["wall_time_s"])
@@ -110,9 +118,44 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
             counter["total"] += len(batch)
             handle(batch)
         complete = True
+    except OSError:
+        if not failed:
+            raise
     finally:
-        sf.close(complete)
+        if not failed:
+            try:
+                sf.close(complete)
+            except OSError as exc:
+                failed.append(exc)
+        if failed:
+            sf.abort()
+    if failed:
+        raise _write_failed(output, failed[0], len(state.rows), counter["total"]) from None
     return state
+
+
+def _open(sf: SweepFile, resume: bool, output: Path) -> set[str] | None:
+    """Create the output, or open it (or rebuild it from its journal) for ``--resume``; returns the
+    keys of the cases it already holds (``None`` for a new sweep)."""
+    done = None
+    if resume and output.exists():
+        done = sf.resume()
+    elif resume:  # the output was removed after a full disk: its journal is all there is
+        done = sf.resume_from_journal()
+    if done is None:
+        sf.create()
+    return done
+
+
+def _write_failed(output: Path, exc: OSError, done: int, total: int):
+    """The one-line error of a sweep stopped by a failed write (a full disk)."""
+    from ..results import OutputError
+
+    journal = output.with_name(output.name + ".journal")
+    kept = (f"the {done} finished cases are kept in {journal}; when there is space, the same command with "
+            "--resume completes the sweep") if done else "no case had finished"
+    return OutputError(f"{output}: cannot write ({exc.strerror or exc}) after {done} of {total} cases; the output "
+                       f"was removed; {kept}")
 
 
 def case_from_row(spec: SweepSpec, r: dict) -> Case:

@@ -16,7 +16,9 @@ from .. import interrupt
 from ..scenario import ScenarioError, scenario_from_dict
 
 # modules the forkserver imports once, before it forks the workers (fast start)
-FORKSERVER_PRELOAD = ["auvsim.runner", "auvsim.plant", "auvsim.mpc.linear", "auvsim.estimation.ekf"]
+# (auvsim.sweep.lifeline first: it makes the forkserver die with the sweep)
+FORKSERVER_PRELOAD = ["auvsim.sweep.lifeline", "auvsim.runner", "auvsim.plant", "auvsim.mpc.linear",
+                      "auvsim.estimation.ekf"]
 
 
 MAX_WORKERS = 256
@@ -56,11 +58,19 @@ def _terminate(pool) -> None:
     pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _worker_init():
-    """Workers leave Ctrl-C to the parent, which stops the sweep and keeps what is finished;
-    and run single-threaded: the problems are small and the workers already fill the cores."""
+def _worker_init(sweep_pid: int):
+    """Workers die with the forkserver (which dies with the sweep, :mod:`.lifeline`); leave
+    Ctrl-C to the parent, which stops the sweep and keeps what is finished; and run
+    single-threaded: the problems are small and the workers already fill the cores."""
     import signal
 
+    from .lifeline import die_with_parent
+
+    die_with_parent(os.getppid())
+    try:
+        os.kill(sweep_pid, 0)
+    except ProcessLookupError:  # the sweep died while this worker started
+        os._exit(1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
@@ -85,10 +95,14 @@ class LocalExecutor:
         suspects: list[dict] = []
         # forkserver: workers fork from a clean single-threaded server that has imported
         # the simulator once (fast start, no fork of the parent's threads)
+        from .lifeline import arm_for_children
+
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(FORKSERVER_PRELOAD)
+        arm_for_children()
         while pending or suspects:
-            pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_worker_init)
+            pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_worker_init,
+                                       initargs=(os.getpid(),))
             inflight: dict = {}
             alone = False  # a suspect is running by itself
             broken = False
@@ -136,6 +150,9 @@ class LocalExecutor:
                         alone = False
                 if broken:  # what was still in flight is suspect too
                     suspects.extend(inflight.values())
+            except BaseException:  # the parent cannot go on (a full disk, Ctrl-C): stop the workers now
+                _terminate(pool)
+                raise
             finally:
                 pool.shutdown(wait=True, cancel_futures=True)
 

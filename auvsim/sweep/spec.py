@@ -246,14 +246,17 @@ def describe(spec: SweepSpec, case: Case) -> str:
 
 def validate_cases(spec: SweepSpec, cases: list[Case]):
     """Validate every case before any runs; all problems at once (deduplicated). Returns the
-    total work units of the cases and the costliest case's scenario (:mod:`auvsim.workbound`)."""
+    total work units of the cases, the costliest case's scenario (:mod:`auvsim.workbound`) and
+    the input files the cases read (:mod:`.inputs`: vehicle files, sea-floor profiles)."""
     from ..system import check
     from ..workbound import scenario_work
+    from .inputs import scenario_inputs
 
     total, worst, worst_sc = 0, -1, None
     problems: list[str] = []
     seen = set()
     built: set[str] = set()
+    inputs: dict = {}
     for case in cases:
         try:
             try:
@@ -271,6 +274,7 @@ def validate_cases(spec: SweepSpec, cases: list[Case]):
             if bkey not in built:
                 check(sc, spec.base_dir, spec.source)
                 built.add(bkey)
+                inputs.update({(i.role, i.name): i for i in scenario_inputs(sc, spec.base_dir)})
         except ScenarioError as exc:
             for p in exc.problems:
                 if p not in seen:
@@ -278,4 +282,4 @@ def validate_cases(spec: SweepSpec, cases: list[Case]):
                     problems.append(f"{p} (case {describe(spec, case)})")
     if problems:
         raise ScenarioError(problems)
-    return total, worst_sc
+    return total, worst_sc, list(inputs.values())

@@ -12,6 +12,7 @@ completes.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -20,9 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .inputs import InputFile, changed_inputs, inputs_json, write_inputs
 from .spec import OFFSET_KEY, Case, SweepSpec
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+MANIFEST = "manifest.json"  # in the journal: what identifies the sweep
 ROW_FIGURES = ("settling_time_s", "iae_m_s", "closed_loop_cost", "max_abs_beta_rad", "tv_beta_rad", "min_altitude_m",
                "max_abs_theta_rad", "backward_duration_s", "state_bound_violation_max", "solve_time_median_ms",
                "step_time_median_ms", "step_time_p95_ms", "oscillation_rad", "nees_mean_transient",
@@ -65,61 +68,92 @@ class SweepState:
 class SweepFile:
     """The output file and its journal; only the parent process touches them."""
 
-    def __init__(self, path: Path, spec: SweepSpec, summary_only: bool, attrs: dict, dtype: np.dtype):
+    def __init__(self, path: Path, spec: SweepSpec, summary_only: bool, attrs: dict, dtype: np.dtype,
+                 inputs: list[InputFile] = ()):
         self.path, self.spec, self.summary_only, self.dtype = path, spec, summary_only, dtype
         self.journal = path.with_name(path.name + ".journal")
-        self.attrs = attrs
+        self.attrs = dict(attrs, inputs_json=inputs_json(inputs))
+        self.inputs = list(inputs)
         self.f = None
 
     # creation / resume
     def create(self, clear_journal: bool = True):
-        """Write a new, empty output file (under a temporary name, renamed) and open it; empty the journal."""
-        import h5py
+        """Write a new, empty output file (under a temporary name, renamed) and open it; empty the
+        journal (unless ``clear_journal``) and write its manifest. Every write goes through
+        :mod:`auvsim.h5io` (a full disk is an ``OSError``, never a crash)."""
+        from .. import h5io
 
         tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
-        with h5py.File(tmp, "w") as f:
-            f.attrs["kind"] = "sweep"
-            for k, v in self.attrs.items():
-                f.attrs[k] = v
-            f.attrs["complete"] = False
-            f.create_group("cases_data")
-            d = f.create_dataset("cases", shape=(0,), maxshape=(None,), dtype=self.dtype, chunks=(256,))
-            d.attrs["units"] = "per field: see the attribute 'field_units'"
-            d.attrs["field_units"] = json.dumps(field_units(self.dtype))
-            d.make_scale("cases")  # netCDF-4 readers (h5netcdf) see a dimension, not an unlabelled array
-        os.replace(tmp, self.path)
+        try:
+            with h5io.writing(tmp) as f:
+                f.attrs["kind"] = "sweep"
+                for k, v in self.attrs.items():
+                    f.attrs[k] = v
+                f.attrs["complete"] = False
+                f.create_group("cases_data")
+                d = f.create_dataset("cases", shape=(0,), maxshape=(None,), dtype=self.dtype, chunks=(256,))
+                d.attrs["units"] = "per field: see the attribute 'field_units'"
+                d.attrs["field_units"] = json.dumps(field_units(self.dtype))
+                d.make_scale("cases")  # netCDF-4 readers (h5netcdf) see a dimension, not an unlabelled array
+                write_inputs(f, self.inputs)
+            os.replace(tmp, self.path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
         if clear_journal:
             self._clear_journal()
         self.journal.mkdir(exist_ok=True)
-        self.f = h5py.File(self.path, "a")
+        self._write_manifest()
+        self.f = h5io.open_write(self.path, "r+")
 
     def resume(self) -> set[str]:
         """Open an existing sweep file for more cases; repair it from the journal. Returns done keys."""
-        import h5py
-
+        from .. import h5io
         from ..results import ResultsError
 
         self._check_resumable()
         try:
-            f = h5py.File(self.path, "a")
-            if f.attrs.get("kind") != "sweep":
-                f.close()
-                raise ResultsError(f"{self.path}: not an auvsim sweep file; cannot --resume it")
-            if f.attrs.get("sweep_spec") != self.attrs["sweep_spec"] or f.attrs.get("scenario_yaml") != self.attrs["scenario_yaml"]:
-                f.close()
-                raise ResultsError(f"{self.path}: was written by a different sweep (scenario or axes differ); "
-                                   "cannot --resume it (use --force to start again)")
-            keys = {k.decode() for k in f["cases"]["key"]}
-            keys = self._drop_bad_rows(f, keys)
+            f = h5io.open_write(self.path, "r+")
         except OSError:
             # unreadable (killed while writing): rebuild from the journal
-            bad = self.path.with_name(self.path.name + ".unreadable")
-            os.replace(self.path, bad)
+            os.replace(self.path, self.path.with_name(self.path.name + ".unreadable"))
             self.create(clear_journal=False)
-            keys = set()
-            f = self.f
-        self.f = f
-        self.journal.mkdir(exist_ok=True)
+            keys: set[str] = set()
+        else:
+            try:
+                if f.attrs.get("kind") != "sweep":
+                    raise ResultsError(f"{self.path}: not an auvsim sweep file; cannot --resume it")
+                self._check_same_sweep(dict(f.attrs), self.path)
+                keys = self._drop_bad_rows(f, {k.decode() for k in f["cases"]["key"]})
+            except BaseException:
+                with contextlib.suppress(OSError):
+                    h5io.close(f)
+                raise
+            self.f = f
+            self.journal.mkdir(exist_ok=True)
+            self._write_manifest()
+        return self._import_journal(keys)
+
+    def resume_from_journal(self) -> set[str] | None:
+        """The output is gone (removed after a full disk) but its journal is here: check the
+        journal's manifest against this sweep, create the output again and import the journal.
+        ``None`` if there is no manifest (nothing to resume from)."""
+        from ..results import ResultsError
+
+        try:
+            manifest = json.loads((self.journal / MANIFEST).read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError) as exc:
+            raise ResultsError(f"{self.journal / MANIFEST}: unreadable ({exc}); cannot --resume") from None
+        self._check_same_sweep(manifest, self.journal / MANIFEST)
+        self.create(clear_journal=False)
+        return self._import_journal(set())
+
+    def _import_journal(self, keys: set[str]) -> set[str]:
+        """Copy the journal's cases that the output lacks into it; returns every key it holds."""
+        import h5py
+
         for p in sorted(self.journal.glob("c*.h5")):
             k = p.stem
             if k not in keys:
@@ -128,6 +162,30 @@ class SweepFile:
                 keys.add(k)
         self.f.flush()
         return keys
+
+    def _check_same_sweep(self, stored: dict, where: Path) -> None:
+        """Refuse to resume a sweep whose scenario, axes or input files changed since it began."""
+        from ..results import ResultsError
+
+        if stored.get("sweep_spec") != self.attrs["sweep_spec"] or stored.get("scenario_yaml") != self.attrs[
+                "scenario_yaml"]:
+            raise ResultsError(f"{where}: was written by a different sweep (scenario or axes differ); "
+                               "cannot --resume it (use --force to start again)")
+        changed = changed_inputs(stored.get("inputs_json"), self.inputs)
+        if changed:
+            raise ResultsError(f"{where}: the sweep's input files changed since it began ({'; '.join(changed)}); "
+                               "cannot --resume it (restore them, or use --force to start again)")
+
+    def _write_manifest(self) -> None:
+        """What identifies this sweep, beside its journal (for a resume without the output)."""
+        data = {k: self.attrs[k] for k in ("sweep_spec", "scenario_yaml", "inputs_json")}
+        tmp = self.journal / f".{MANIFEST}.tmp"
+        try:
+            tmp.write_text(json.dumps(data), encoding="utf-8")
+            os.replace(tmp, self.journal / MANIFEST)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
 
     def _check_resumable(self) -> None:
         """Only an HDF5 file with this sweep's journal beside it may be repaired (renamed to
@@ -158,8 +216,8 @@ class SweepFile:
         if j.is_symlink() or not j.is_dir():
             return
         for p in j.iterdir():
-            if (p.name.startswith("c") and p.suffix == ".h5" or p.name.startswith(".c") and p.suffix == ".tmp") \
-                    and p.is_file() and not p.is_symlink():
+            if (p.name.startswith("c") and p.suffix == ".h5" or p.name.startswith(".c") and p.suffix == ".tmp"
+                    or p.name in (MANIFEST, f".{MANIFEST}.tmp")) and p.is_file() and not p.is_symlink():
                 p.unlink()
 
     def _drop_bad_rows(self, f, keys: set[str]) -> set[str]:
@@ -181,19 +239,32 @@ class SweepFile:
 
     # adding cases
     def add(self, row_arr: np.ndarray, result: dict):
-        """Record one finished case: first in the journal, then in the output file, which is flushed."""
+        """Record one finished case: first in the journal, then in the output file, which is flushed.
+        A failed write (a full disk) raises ``OSError``; :meth:`abort` then cleans up."""
         import h5py
+
+        from .. import h5io
 
         key = result["key"]
         part = self.journal / f"{key}.h5"
         tmp = self.journal / f".{key}.tmp"
-        with h5py.File(tmp, "w") as j:
-            g = j.create_group("case")
-            self._write_case(g, row_arr, result)
-        os.replace(tmp, part)
+        try:
+            with h5io.writing(tmp) as j:
+                g = j.create_group("case")
+                self._write_case(g, row_arr, result)
+            os.replace(tmp, part)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
         with h5py.File(part, "r") as src:
-            self._copy_in(src, key)
-        self.f.flush()
+            try:
+                self._copy_in(src, key)
+                self.f.flush()
+            except Exception:
+                failed = h5io.write_error(self.f)
+                if failed is None:
+                    raise
+                raise failed from None  # h5py surfaced a failed write as another type
 
     def _write_case(self, g, row_arr, result):
         from ..results import write_run_group
@@ -231,16 +302,38 @@ class SweepFile:
     def close(self, complete: bool):
         """Mark the output complete or not and close it; a complete sweep's journal is removed
         (its case files, then the folder if nothing else is in it; never through a link)."""
+        from .. import h5io
+
         if self.f is not None:
-            self.f.attrs["complete"] = complete
-            self.f.close()
-            self.f = None
+            f, self.f = self.f, None
+            try:
+                f.attrs["complete"] = complete
+            finally:
+                h5io.close(f)
         if complete:
             self._clear_journal()
             try:
                 self.journal.rmdir()
             except OSError:  # a link, or files auvsim did not write: left alone
                 pass
+
+
+    def abort(self) -> None:
+        """After a failed write (a full disk): close the output without writing more and remove it
+        (it may be damaged; every finished case is in the journal, whose manifest lets
+        ``--resume`` create it again); remove the journal too if it holds no case."""
+        from .. import h5io
+
+        if self.f is not None:
+            f, self.f = self.f, None
+            with contextlib.suppress(OSError):
+                h5io.close(f)
+        with contextlib.suppress(OSError):
+            self.path.unlink()
+        if self.journal.is_dir() and not self.journal.is_symlink() and not any(self.journal.glob("c*.h5")):
+            self._clear_journal()
+            with contextlib.suppress(OSError):
+                self.journal.rmdir()
 
 
 def check_journal(path: Path) -> None:

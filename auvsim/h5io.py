@@ -1,0 +1,123 @@
+"""Writing HDF5 files so that a full disk is an error, not a crash.
+
+Through HDF5's own POSIX driver a failed ``write(2)`` (ENOSPC on a full disk)
+leaves the library's metadata cache dirty: h5py then prints an "Exception
+ignored" traceback for every object it deallocates and the interpreter can
+segfault at exit (measured on a 1 MB tmpfs: exit 139 in ``File.close`` after a
+sweep case). Every file auvsim writes is therefore opened through h5py's
+file-object driver on an *unbuffered* Python file: each write HDF5 makes is
+one ``FileIO.write`` call, a full disk is an ordinary ``OSError`` at the call
+that wrote, and the file can be closed afterwards. Readers keep the default
+driver (nothing is written).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+from pathlib import Path
+
+_RAW = {}  # id(h5py.File) -> the _Raw file under it
+
+
+class _Raw:
+    """An unbuffered file that remembers the first error of a write (h5py's driver can replace
+    it by a later, unrelated one while it unwinds)."""
+
+    def __init__(self, path: Path, mode: str):
+        self._f = open(path, mode, buffering=0)  # noqa: SIM115 (closed by close())
+        self.error: OSError | None = None
+
+    def write(self, data) -> int:
+        """Write all of ``data`` (a short write is retried; an error is remembered and raised)."""
+        try:
+            view = memoryview(data)
+            done = 0
+            while done < len(view):
+                done += self._f.write(view[done:])
+            return done
+        except OSError as exc:
+            self.error = self.error or exc
+            raise
+
+    def truncate(self, size=None) -> int:
+        """Truncate (or extend) the file; an error is remembered and raised."""
+        try:
+            return self._f.truncate(size)
+        except OSError as exc:
+            self.error = self.error or exc
+            raise
+
+    def flush(self) -> None:
+        """Nothing is buffered."""
+
+    def __getattr__(self, name):
+        return getattr(self._f, name)
+
+
+def open_write(path: Path, mode: str = "w"):
+    """An ``h5py.File`` on ``path`` for writing: ``mode`` ``"w"`` (create or truncate) or ``"r+"``
+    (an existing file). Close it with :func:`close` (or use :func:`writing`)."""
+    import h5py
+
+    if mode not in ("w", "r+"):
+        raise ValueError(f"mode must be 'w' or 'r+', not {mode!r}")
+    raw = _Raw(path, "w+b" if mode == "w" else "r+b")
+    try:
+        f = h5py.File(raw, mode)
+    except BaseException:
+        raw.close()
+        raise
+    _RAW[id(f)] = raw
+    return f
+
+
+def close(f) -> None:
+    """Close a file opened by :func:`open_write` and the file under it. The first failure of the
+    final flush (a full disk) is raised as ``OSError`` after everything is closed."""
+    raw = _RAW.pop(id(f), None)
+    first = None
+    for _ in range(3):  # after a failed flush HDF5 gives up on the dirty entries and closes
+        try:
+            f.close()
+            break
+        except Exception as exc:  # noqa: BLE001 (h5py's driver may surface any type; the write's error wins)
+            first = first or exc
+    if raw is not None:
+        raw.close()  # unbuffered: nothing left to flush, cannot fail on a full disk
+        first = raw.error or first
+    if first is not None:
+        raise as_oserror(first) from None
+
+
+@contextlib.contextmanager
+def writing(path: Path, mode: str = "w"):
+    """``with writing(path) as f:`` an ``h5py.File`` opened by :func:`open_write`, closed on exit
+    (also when the body raised; the body's exception wins)."""
+    f = open_write(path, mode)
+    try:
+        yield f
+    except BaseException as exc:
+        failed = write_error(f)
+        with contextlib.suppress(OSError):
+            close(f)
+        if failed is not None and not isinstance(exc, (OSError, KeyboardInterrupt)):
+            raise failed from None  # h5py surfaced a failed write as another type
+        raise
+    close(f)
+
+
+def write_error(f) -> OSError | None:
+    """The first failed write under ``f`` (opened by :func:`open_write`), if any."""
+    raw = _RAW.get(id(f))
+    return raw.error if raw is not None else None
+
+
+def as_oserror(exc: BaseException) -> OSError:
+    """An ``OSError`` for a write failure h5py raised as ``RuntimeError`` (keeps ENOSPC's errno)."""
+    if isinstance(exc, OSError):
+        return exc
+    text = str(exc)
+    if "errno = 28" in text or "No space left" in text:
+        return OSError(errno.ENOSPC, "No space left on device")
+    return OSError(errno.EIO, text.splitlines()[0] if text else type(exc).__name__)

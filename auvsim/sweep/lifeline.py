@@ -1,0 +1,56 @@
+"""Helper processes die with the sweep that started them.
+
+A sweep's local workers are forked by multiprocessing's forkserver, which the
+sweep's process starts. Measured on 0.1: after ``kill -9`` of the sweep, the
+forkserver and the workers stayed alive for minutes (blocked on a pipe),
+holding the resource tracker with them. On Linux each of them now asks the
+kernel for ``SIGKILL`` when its parent dies (``prctl(PR_SET_PDEATHSIG)``):
+the forkserver when the sweep dies (by any signal, ``SIGKILL`` included),
+each worker when the forkserver dies. The resource tracker ends by itself
+once every holder of its pipe is gone.
+
+This module is in the forkserver's preload list: importing it there arms the
+forkserver. Imported anywhere else it does nothing (the sweep's process
+names its own pid in ``AUVSIM_LIFELINE_PARENT`` before the forkserver starts,
+and only a process whose parent is that pid arms itself on import).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+import signal
+import sys
+
+ENV = "AUVSIM_LIFELINE_PARENT"
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(parent_pid: int) -> bool:
+    """Ask for ``SIGKILL`` when this process's parent dies; exit now if ``parent_pid`` (the
+    expected parent) is already gone. Returns False where the kernel has no such request."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        ok = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+    if os.getppid() != parent_pid:  # the parent died before the request was made
+        os._exit(1)
+    return ok
+
+
+def arm_for_children() -> None:
+    """Name this process as the parent whose death ends the forkserver it is about to start."""
+    os.environ[ENV] = str(os.getpid())
+
+
+def _arm_if_forkserver() -> None:
+    parent = os.environ.get(ENV, "")
+    if parent.isdigit() and os.getppid() == int(parent) and os.getpid() != int(parent):
+        die_with_parent(int(parent))
+
+
+_arm_if_forkserver()

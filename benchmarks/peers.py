@@ -158,6 +158,10 @@ KAPPA, THETA, NX = 4, 3, 6  # state order of auvsim's internal model: u, w, q, t
 FORMULATIONS = {
     "ltv_free": ("LTV about the free response, PIQP", {"model": "ltv", "ltv": {"linearise_about": "free_response"}}),
     "ltv_tail": ("LTV along the shifted tail, PIQP", {"model": "ltv"}),
+    # the fastest backend of benchmarks/step.py (issue 14: its whole step <= 0.5 x acados RTI's)
+    "ltv_free_daqp": ("LTV about the free response, DAQP", {"model": "ltv", "qp_solver": "daqp",
+                                                             "ltv": {"linearise_about": "free_response"}}),
+    "ltv_tail_daqp": ("LTV along the shifted tail, DAQP", {"model": "ltv", "qp_solver": "daqp"}),
     "nmpc": ("NMPC (CasADi + IPOPT)", {"model": "nmpc"}),
 }
 

@@ -498,8 +498,12 @@ def test_sweep_to_a_full_disk_is_exit_2_and_resumes(tmp_path, small_disk, size):
     args = ["sweep", sp, "--offsets", "0:10:1", "--workers", "2", "-o", disk / "s.h5", "-q"]
     first = _start(*args, cwd=tmp_path)
     _, errb = first.communicate(timeout=300)
-    full_disk(subprocess.CompletedProcess(args, first.returncode, b"", errb), disk)
+    err = full_disk(subprocess.CompletedProcess(args, first.returncode, b"", errb), disk)
     assert helpers_of(first.pid) == []  # no forkserver, worker or tracker left behind
+    if size < 64 << 10:  # the output could not even be created: nothing to resume
+        assert "no case had finished" in err and list(disk.iterdir()) == []
+        return
+    assert "--resume completes the sweep" in err
     grow(disk, 16 << 20)
     res = auv(*args, "--resume", cwd=tmp_path, timeout=300)
     assert res.returncode == 0, res.stderr.decode()

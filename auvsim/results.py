@@ -294,55 +294,34 @@ def read_summary(g) -> dict:
     return {k: _attr(v) for k, v in g["summary"].attrs.items()}
 
 
-_PROBE = """
-import sys, h5py
-def visit(name, obj):
-    for v in obj.attrs.values():
-        pass
-    if isinstance(obj, h5py.Dataset):
-        obj[()]
-with h5py.File(sys.argv[1], "r") as f:
-    for v in f.attrs.values():
-        pass
-    ext = []
-    f.id.links.visit(lambda n: ext.append(n) if f.id.links.get_info(n).type == h5py.h5l.TYPE_EXTERNAL else None)
-    if ext:
-        sys.exit(3)
-    f.visititems(visit)
-"""
+def probe_hdf5(path: Path, timeout_s: float = 60.0) -> str:
+    """Read an untrusted HDF5 file in a child process first, with bounds; see
+    :func:`auvsim.probe.probe_hdf5`. Returns the probe's mode ("table" or "full")."""
+    from .probe import probe_hdf5 as _probe
+
+    return _probe(path, timeout_s)
 
 
-def probe_hdf5(path: Path, timeout_s: float = 60.0) -> None:
-    """Read every object of an untrusted HDF5 file in a child process first: damaged metadata
-    can crash or hang the HDF5 library itself, which no exception handler in this process
-    would survive. Raises ResultsError when the child dies or does not finish."""
-    import subprocess
-    import sys
-
-    try:
-        res = subprocess.run([sys.executable, "-c", _PROBE, str(path)], capture_output=True, timeout=timeout_s,
-                             stdin=subprocess.DEVNULL)
-    except subprocess.TimeoutExpired:
-        raise ResultsError(f"{path}: reading it does not finish (damaged HDF5 metadata)") from None
-    if res.returncode == 3:
-        raise ResultsError(f"{path}: holds an external link to another file; auvsim does not follow them")
-    if res.returncode < 0:
-        raise ResultsError(f"{path}: the HDF5 library crashed reading it (damaged file, signal {-res.returncode})")
-
-
-def external_links(f) -> list[str]:
-    """The names of every external link in the open HDF5 file ``f`` (none is followed)."""
+def external_links(f, deep: bool = True) -> list[str]:
+    """The names of the external links in the open HDF5 file ``f`` (none is followed): every
+    link, or with ``deep`` false only the links at its root (for a sweep read from its
+    ``cases`` table alone, whose case groups are never opened)."""
     import h5py
 
     found: list[str] = []
-    f.id.links.visit(lambda n: found.append(n.decode("utf-8", "replace"))
-                     if f.id.links.get_info(n).type == h5py.h5l.TYPE_EXTERNAL else None)
+
+    def check(n, info):
+        if info.type == h5py.h5l.TYPE_EXTERNAL:
+            found.append(n.decode("utf-8", "replace"))
+
+    (f.id.links.visit if deep else f.id.links.iterate)(check, info=True)
     return found
 
 
-def open_results(path: str | Path, probe: bool = False):
+def open_results(path: str | Path, probe: bool = False, deep_links: bool = True):
     """Open an auvsim results file read-only, checking that it is one and of a known schema.
-    ``probe``: first read it whole in a child process (see :func:`probe_hdf5`)."""
+    ``probe``: first read it in a child process (see :func:`probe_hdf5`); ``deep_links``
+    false: look for external links at the root only (see :func:`external_links`)."""
     import h5py
 
     path = Path(path)
@@ -360,8 +339,9 @@ def open_results(path: str | Path, probe: bool = False):
             raise ResultsError(f"{path}: an HDF5 file, but not one written by auvsim (no auvsim_version attribute)")
         if isinstance(ver, (bool, np.bool_)) or not isinstance(ver, (int, np.integer)):
             raise ResultsError(f"{path}: schema_version is {ver!r}, expected a whole number")
-        if external_links(f):
-            raise ResultsError(f"{path}: holds an external link to another file ({external_links(f)[0]}); "
+        ext = external_links(f, deep_links)
+        if ext:
+            raise ResultsError(f"{path}: holds an external link to another file ({ext[0]}); "
                                "auvsim does not follow them")
         if int(ver) > SCHEMA_VERSION:
             raise ResultsError(f"{path}: written with results schema {int(ver)}, newer than this auvsim reads "

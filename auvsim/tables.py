@@ -46,12 +46,13 @@ ROA_CAPTION = ("region: the contiguous converged offsets around the smallest |of
                "settle, TV: median settling time and median total variation of beta, of converged cases")
 
 
-def roa_cells(state) -> tuple[list[str], list[list[str]], list[str], list[list[str]]]:
+def roa_cells(state, rows: list[dict] | None = None) -> tuple[list[str], list[list[str]], list[str], list[list[str]]]:
     """The region-of-attraction table as text cells (shared by the terminal and the report),
-    and the convergence-probability table (empty when there is one seed)."""
+    and the convergence-probability table (empty when there is one seed). ``rows``: the
+    :func:`auvsim.sweep.roa_table_rows` of ``state`` when already computed."""
     from .sweep import OFFSET_KEY, roa_table_rows
 
-    rows = roa_table_rows(state)
+    rows = roa_table_rows(state) if rows is None else rows
     spec = state.spec
     keys = [k for k in spec.axes if k != OFFSET_KEY]
     has_off = OFFSET_KEY in spec.axes

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..metrics import FIELDS, format_value
-from ..results import ResultsError, open_results
+from ..results import ResultsError, open_results, probe_hdf5
 from .figures import (DPI, FIGSIZE, PALETTE, VERDICT_COLOURS, Figure, fig_estimation, fig_pitch, fig_three_panel,
                       fig_transient, sweep_figures)
 from .read import RUN_DATASETS, RUN_WIDTH, RunData, read_file, read_run_group
@@ -65,13 +65,24 @@ def comparison_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str
     return f"Run versus run: differences to {first.label}", header, rows
 
 
-def sweep_tables(state) -> list[tuple[str, list[str], list[list[str]]]]:
-    """The region-of-attraction table of a sweep, and its convergence probabilities where there are seeds."""
+def probability_columns(state, p_header: list[str]) -> int:
+    """The offsets (columns) of the convergence-probability table of ``state`` with header ``p_header``."""
+    from ..sweep import OFFSET_KEY
+
+    return len(p_header) - max(1, len([k for k in state.spec.axes if k != OFFSET_KEY]))
+
+
+def sweep_tables(state, roa_rows: list[dict] | None = None) -> list[tuple[str, list[str], list[list[str]]]]:
+    """The region-of-attraction table of a sweep, and its convergence probabilities where there are seeds
+    (and at most :data:`~.bounds.MAX_PROBABILITY_COLUMNS` offsets). ``roa_rows``: the
+    :func:`auvsim.sweep.roa_table_rows` of ``state`` when already computed."""
     from ..tables import roa_cells
 
-    header, rows, p_header, p_rows = roa_cells(state)
+    from .bounds import MAX_PROBABILITY_COLUMNS
+
+    header, rows, p_header, p_rows = roa_cells(state, roa_rows)
     out = [("Region of attraction per configuration", header, rows)]
-    if p_rows:
+    if p_rows and probability_columns(state, p_header) <= MAX_PROBABILITY_COLUMNS:
         out.append(("Convergence probability per initial offset (m)", p_header, p_rows))
     return out
 
@@ -93,10 +104,11 @@ def build_report(paths: list[Path]) -> list[Section]:
     files = []
     try:
         for p in paths:
-            f = open_results(p, probe=True)
+            mode = probe_hdf5(p) if p.is_file() else "full"  # open_results reports a missing file
+            f = open_results(p, deep_links=mode == "full")
             files.append(f)
             try:
-                read_file(p, f, runs, sweeps)
+                read_file(p, f, runs, sweeps, mode)
             except ResultsError:
                 raise
             except (OSError, RuntimeError, KeyError, ValueError, TypeError, AttributeError, IndexError) as exc:
@@ -114,7 +126,9 @@ def build_report(paths: list[Path]) -> list[Section]:
 
 
 def _sections(runs: list[RunData], sweeps: list) -> list[Section]:
+    from ..sweep import OFFSET_KEY, roa_table_rows
     from ..tables import ROA_CAPTION
+    from .bounds import MAX_PROBABILITY_COLUMNS
 
     sections = []
     if runs:
@@ -148,10 +162,15 @@ def _sections(runs: list[RunData], sweeps: list) -> list[Section]:
             sec.notes.append(f"PARTIAL sweep: {facts['grid_done']} of {facts['grid_cases']} grid cases finished "
                              f"(and {facts['refined_cases']} refined cases); run the same sweep with --resume to complete it. "
                              "Everything below describes the finished cases only.")
-        sec.tables.extend(sweep_tables(state))
+        roa_rows = roa_table_rows(state)  # once, for the tables and the figures
+        tables = sweep_tables(state, roa_rows)
+        sec.tables.extend(tables)
         sec.notes.append(f"Table: {ROA_CAPTION}.")
+        if state.spec.seeds > 1 and len(tables) == 1 and len(state.spec.axes.get(OFFSET_KEY, [])) > 1:
+            sec.notes.append(f"The convergence probability is not tabulated: more than {MAX_PROBABILITY_COLUMNS} "
+                             "offsets (the figure shows it).")
         stem = _stem(p, used_s)
-        sec.figures.extend(sweep_figures(state, f, stem, facts))
+        sec.figures.extend(sweep_figures(state, f, stem, facts, roa_rows))
         sec.figures.extend(fg for fg in [size_figure(state, stem)] if fg is not None)
         sections.append(sec)
     return sections

@@ -40,9 +40,11 @@ def _plt():
     return plt
 
 
-def _png(fig) -> bytes:
+def _png(fig, tight: bool = True) -> bytes:
+    """The figure as PNG bytes; ``tight`` false skips the extra drawing pass of a tight bounding
+    box (large sweep figures: their constrained layout already fits them)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=DPI, **({"bbox_inches": "tight"} if tight else {}))
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -149,21 +151,30 @@ def _cfg_label(cfg: dict) -> str:
     return ", ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in cfg.items()) or "base"
 
 
-def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
+def sweep_figures(state, f, stem: str, facts: dict, roa_rows: list[dict] | None = None) -> list[Figure]:
     """The figures of a sweep (its state and open file ``f``): region of attraction, settling time
-    and input oscillation, convergence probability (with seeds), solve-time distribution."""
-    from ..sweep import OFFSET_KEY, config_of, configurations, offset_of, roa_table_rows
+    and input oscillation, convergence probability (with seeds), solve-time distribution. At most
+    :data:`~.bounds.MAX_FIGURE_CONFIGS` configurations are drawn; per-case groups of ``f`` are
+    opened only when ``facts["read_groups"]`` (else the per-case medians of the table are drawn).
+    ``roa_rows``: :func:`auvsim.sweep.roa_table_rows` of ``state`` when already computed."""
+    from ..sweep import OFFSET_KEY, configurations, offset_of, roa_table_rows, rows_by_config
+    from ..probe import DEEP_CASES
+    from .bounds import MAX_LEGEND, shown
 
     spec = state.spec
     plt = _plt()
     figs = []
     keys = [k for k in spec.axes if k != OFFSET_KEY]
-    configs = configurations(spec)
+    grouped = rows_by_config(state)  # one pass over the cases
+    configs, more = shown(configurations(spec))
     labels = [_cfg_label(dict(zip(keys, c))) for c in configs]
     colours = {c: PALETTE[i % len(PALETTE)] for i, c in enumerate(configs)}
-    rows_by_cfg = {c: [r for r in state.rows.values() if config_of(spec, r.case) == c] for c in configs}
+    rows_by_cfg = {c: list(grouped.get(c, {}).values()) for c in configs}
     has_off = OFFSET_KEY in spec.axes
+    legend = len(configs) <= MAX_LEGEND
+    no_legend = "" if legend else f" Colours per configuration (no legend for {len(configs)} configurations)."
     if has_off:
+        entries = {tuple(e["config"].values()): e for e in (roa_rows if roa_rows is not None else roa_table_rows(state))}
         fig, ax = plt.subplots(figsize=(8.0, 1.0 + 0.55 * len(configs)), constrained_layout=True)
         # one scatter call per (verdict, refined) group, not per case: 20,000 cases draw in seconds
         groups: dict[tuple[str, bool], tuple[list, list]] = {}
@@ -178,8 +189,8 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
             ax.scatter(xs, ys, c=VERDICT_COLOURS.get(v, "#000"), marker="D" if refined else "o",
                        s=22 if refined else 34, edgecolors="none", label=None if v in seen else v, zorder=3)
             seen.add(v)
-        for yi, entry in enumerate(roa_table_rows(state)):
-            ref = entry.get("roa_refined")
+        for yi, c in enumerate(configs):
+            ref = entries.get(c, {}).get("roa_refined")
             if ref is not None:
                 for edge in ref[:2]:
                     ax.plot([edge, edge], [yi - 0.35, yi + 0.35], color="k", lw=1.5, zorder=4)
@@ -191,14 +202,16 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
         fig.legend(loc="outside lower center", ncol=5, fontsize=8)
         figs.append(Figure(f"{stem}_roa", "Region of attraction",
                            "Each case coloured by verdict (diamonds: cases added by --refine); black bars: the edges "
-                           "of the converged interval around the smallest |offset|.", _png(fig)))
+                           "of the converged interval around the smallest |offset|." + more, _png(fig, legend)))
 
         fig, ax = plt.subplots(2, 1, figsize=(8.0, 6.0), constrained_layout=True, sharex=True)
+        drawn = False
         for c, lab in zip(configs, labels):
             pts = sorted(((offset_of(spec, r.case), r.summary or {}, r.verdict) for r in rows_by_cfg[c]),
                          key=lambda t: t[0])
             conv = [(o, s) for o, s, v in pts if is_converged(v)]
             if conv:
+                drawn = True
                 ax[0].plot([o for o, _ in conv], [s["settling_time_s"] for _, s in conv], "o-", ms=3, lw=1,
                            color=colours[c], label=lab)
                 ax[1].plot([o for o, _ in conv], [s["tv_beta_rad"] for _, s in conv], "o-", ms=3, lw=1,
@@ -206,31 +219,41 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
         ax[0].set(ylabel="settling time [s]", title="settling time of converged cases")
         ax[1].set(ylabel="total variation of beta [rad]", xlabel="initial offset [m]",
                   title="input oscillation (total variation of beta) of converged cases")
-        if ax[0].get_legend_handles_labels()[0]:
-            ax[0].legend(loc="upper left", ncol=2)
-        else:
+        if not drawn:
             ax[0].text(0.5, 0.5, "no converged case", transform=ax[0].transAxes, ha="center")
+        elif legend:
+            ax[0].legend(loc="upper left", ncol=2)
         figs.append(Figure(f"{stem}_settling_tv", "Settling time and input oscillation",
-                           "Per configuration, over the initial offset; converged cases only.", _png(fig)))
+                           "Per configuration, over the initial offset; converged cases only." + more + no_legend,
+                           _png(fig, legend)))
 
         if spec.seeds > 1:
             fig, ax = plt.subplots(figsize=(8.0, 3.2), constrained_layout=True)
-            for entry, c, lab in zip(roa_table_rows(state), configs, labels):
-                p = entry["probability"]
-                ax.plot(list(p), list(p.values()), "o-", ms=3, color=colours[c], label=lab)
+            for c, lab in zip(configs, labels):
+                p = entries.get(c, {}).get("probability")
+                if p:
+                    ax.plot(list(p), list(p.values()), "o-", ms=3, color=colours[c], label=lab)
             ax.set(xlabel="initial offset [m]", ylabel="P(converged)", ylim=(-0.05, 1.05),
                    title=f"convergence probability ({spec.seeds} seeds per offset)")
-            ax.legend(loc="lower left", ncol=2)
+            if legend:
+                ax.legend(loc="lower left", ncol=2)
             figs.append(Figure(f"{stem}_probability", "Convergence probability",
-                               "Share of the Monte Carlo repetitions that converged, per offset.", _png(fig)))
+                               "Share of the Monte Carlo repetitions that converged, per offset." + more + no_legend,
+                               _png(fig, legend)))
 
-    # solve-time distribution: per-step times where stored, else per-case medians
-    fig, ax = plt.subplots(figsize=(8.0, 3.2), constrained_layout=True)
+    # solve-time distribution: per-step times where stored, else per-case medians (from the table
+    # when the case groups are not read: a summary-only or a large sweep)
+    fig, ax = plt.subplots(figsize=(8.0, max(3.2, 1.2 + 0.3 * len(configs))), constrained_layout=True)
     per_step = False
     data = []
+    read_groups = facts.get("read_groups", True)
     for c in configs:
         vals = []
-        for r in rows_by_cfg[c]:
+        if not read_groups:
+            med = np.array([(r.summary or {}).get("solve_time_median_ms", math.nan) for r in rows_by_cfg[c]],
+                           dtype=float) * 1e3
+            vals.append(med[np.isfinite(med)])
+        for r in rows_by_cfg[c] if read_groups else ():
             g = f["cases_data"].get(r.case.key)
             if g is None:
                 continue
@@ -248,9 +271,11 @@ def sweep_figures(state, f, stem: str, facts: dict) -> list[Figure]:
         if lo > 0 and hi / lo > 20:  # several orders of magnitude (e.g. NMPC next to QPs): log axis
             ax.set_xscale("log")
     ax.set(xlabel="solver time per step [us]" if per_step else "median solver time per case [us]",
-           title="solve-time distribution" + ("" if per_step else " (summary-only file: per-case medians)"))
+           title="solve-time distribution" + ("" if per_step else " (summary-only file: per-case medians)"
+                                               if read_groups or facts.get("summary_only", True)
+                                               else f" (per-case medians: more than {DEEP_CASES} cases)"))
     figs.append(Figure(f"{stem}_solve_time", "Solve-time distribution",
                        "Box: quartiles, whiskers: 1.5 IQR, outliers not drawn; wall time of the solver call alone "
-                       "(PIQP's solve(), or IPOPT for NMPC).",
-                       _png(fig)))
+                       "(PIQP's solve(), or IPOPT for NMPC)." + more,
+                       _png(fig, legend)))
     return figs

@@ -46,6 +46,14 @@ def read_run_group(g, path: str) -> dict:
     missing = [n for n in RUN_DATASETS if not isinstance(g.get(n), h5py.Dataset)]
     if missing:
         raise ResultsError(f"{path}: run data incomplete (missing {', '.join(missing)}); the file may be truncated")
+    from ..probe import MAX_DATASET_BYTES
+
+    for name in RUN_DATASETS:
+        ds = g[name]
+        size = math.prod(ds.shape or ()) * ds.dtype.itemsize
+        if size > MAX_DATASET_BYTES:
+            raise ResultsError(f"{path}: too large to report: dataset {name} of shape {ds.shape} ({size} bytes; "
+                               f"at most {MAX_DATASET_BYTES})")
     d = {n: np.asarray(g[n][()]) for n in RUN_DATASETS}
     n = d["time_s"].shape[0] if d["time_s"].ndim == 1 else -1
     for name, a in d.items():
@@ -95,8 +103,10 @@ def beta_max(g, file_attrs: dict, path: str) -> float:
         return 0.5
 
 
-def read_file(p: Path, f, runs: list, sweeps: list) -> None:
-    """Read one open results file into ``runs`` or ``sweeps`` (raises on anything malformed)."""
+def read_file(p: Path, f, runs: list, sweeps: list, mode: str = "full") -> None:
+    """Read one open results file into ``runs`` or ``sweeps`` (raises on anything malformed).
+    ``mode`` is the probe's (:func:`auvsim.probe.probe_hdf5`): with ``"table"`` a sweep's
+    per-case groups are never opened (its facts say ``read_groups`` false)."""
     import h5py
 
     from ..sweep import load_sweep_state
@@ -120,7 +130,12 @@ def read_file(p: Path, f, runs: list, sweeps: list) -> None:
     elif kind == "sweep":
         if not isinstance(f.get("cases_data"), h5py.Group) or not isinstance(f.get("cases"), h5py.Dataset):
             raise ResultsError(f"{p}: sweep file without its cases; the file may be truncated")
+        from .bounds import check_sweep
+
+        check_sweep(f, str(p))
         state, facts = load_sweep_state(f, str(p))
+        facts["summary_only"] = bool(f.attrs.get("summary_only", False))
+        facts["read_groups"] = mode == "full" and not facts["summary_only"]
         sweeps.append((p, f, state, facts))
     else:
         raise ResultsError(f"{p}: unknown kind {kind!r} (expected 'run' or 'sweep')")

@@ -29,7 +29,10 @@ def size_figure(state, stem: str) -> Figure | None:
         groups.setdefault(other, {}).setdefault(float(r.case.values[i_size]), []).append(r)
     plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=(8.0, 6.0), constrained_layout=True, sharex=True)
-    for j, (other, by_size) in enumerate(sorted(groups.items(), key=lambda g: str(g[0]))):
+    from .bounds import MAX_LEGEND, shown
+
+    drawn, more = shown(sorted(groups.items(), key=lambda g: str(g[0])))
+    for j, (other, by_size) in enumerate(drawn):
         sizes = sorted(by_size)
         osc = [_median([(r.summary or {}).get("oscillation_rad") for r in by_size[L]]) for L in sizes]
         settle = [_median([(r.summary or {}).get("settling_time_s") for r in by_size[L] if is_converged(r.verdict)])
@@ -43,10 +46,11 @@ def size_figure(state, stem: str) -> Figure | None:
     ax[0].set(ylabel="input oscillation [rad]", title="input oscillation against vehicle size (dotted: threshold)")
     ax[1].set(ylabel="settling time [s]", xlabel="vehicle length scale L (x the file's size)",
               title="settling time of converged cases against vehicle size")
-    ax[0].legend(loc="upper right", fontsize=8)
+    if len(drawn) <= MAX_LEGEND:
+        ax[0].legend(loc="upper right", fontsize=8)
     return Figure(f"{stem}_size", "Oscillation and settling time against vehicle size",
                   "Median over the swept offsets of each size; settling time over converged cases only. "
-                  "The verdict calls a converged run oscillating above the dotted line.", _png(fig))
+                  "The verdict calls a converged run oscillating above the dotted line." + more, _png(fig))
 
 
 def _median(vals) -> float:

@@ -147,8 +147,8 @@ def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
         raise ResultsError(f"{source}: a sweep file with missing or damaged parts ({exc})") from None
     state = SweepState(spec)
     names = table.dtype.names
-    for rec in table:
-        r = {n: (rec[n].decode() if isinstance(rec[n], bytes) else rec[n].item()) for n in names}
+    for rec in table.tolist():  # Python values in one call (text fields are bytes)
+        r = {n: (v.decode() if isinstance(v, bytes) else v) for n, v in zip(names, rec)}
         if not r["key"]:  # a row whose write was cut short by a kill (--resume removes it)
             continue
         c = case_from_row(spec, r)

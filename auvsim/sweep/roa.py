@@ -81,8 +81,9 @@ def refinement_round(spec: SweepSpec, rows: dict[str, Row], tol: float = REFINE_
     if OFFSET_KEY not in spec.axes:
         return []
     new = []
+    grouped = rows_by_config(SweepState(spec, rows))
     for config in configurations(spec):
-        r = region(offset_verdicts(spec, rows, config))
+        r = region(offset_verdicts(spec, grouped.get(config, {}), config))
         if r is None:
             continue
         lo, hi, below, above = r
@@ -97,15 +98,27 @@ def refinement_round(spec: SweepSpec, rows: dict[str, Row], tol: float = REFINE_
     return new
 
 
+def rows_by_config(state: SweepState) -> dict[tuple, dict[str, Row]]:
+    """The finished cases grouped by configuration in one pass, by case key; configurations
+    without a case are absent."""
+    spec = state.spec
+    out: dict[tuple, dict[str, Row]] = {}
+    for k, r in state.rows.items():
+        out.setdefault(config_of(spec, r.case), {})[k] = r
+    return out
+
+
 def roa_table_rows(state: SweepState) -> list[dict]:
     """One entry per configuration: region of attraction and medians."""
     spec = state.spec
     out = []
     has_off = OFFSET_KEY in spec.axes
+    grouped = rows_by_config(state)
     for config in configurations(spec):
-        rows = [r for r in state.rows.values() if config_of(spec, r.case) == config]
-        if not rows:
+        by_key = grouped.get(config)
+        if not by_key:
             continue
+        rows = list(by_key.values())
         conv = [r for r in rows if is_converged(r.verdict)]
         entry = {
             "config": dict(zip([k for k in spec.axes if k != OFFSET_KEY], config)),
@@ -116,13 +129,13 @@ def roa_table_rows(state: SweepState) -> list[dict]:
             "errors": sum(r.verdict == "error" for r in rows),
         }
         if has_off:
-            grid = offset_verdicts(spec, {k: r for k, r in state.rows.items() if not r.case.refined}, config)
-            allv = offset_verdicts(spec, state.rows, config)
+            grid = offset_verdicts(spec, {k: r for k, r in by_key.items() if not r.case.refined}, config)
+            allv = offset_verdicts(spec, by_key, config)
             entry["roa_grid"] = region(grid)
             entry["roa_refined"] = region(allv)
             entry["roa_safe"] = region(offset_verdicts(
-                spec, state.rows, config, label=lambda r: "converged" if is_safe(r) else "unsafe"))
-            entry["roa_smooth"] = region(offset_verdicts(spec, state.rows, config), ok=lambda v: v == "converged")
+                spec, by_key, config, label=lambda r: "converged" if is_safe(r) else "unsafe"))
+            entry["roa_smooth"] = region(allv, ok=lambda v: v == "converged")
             entry["probability"] = {o: sum(is_converged(v) for v in vs) / len(vs) for o, vs in allv.items()}
         out.append(entry)
     return out

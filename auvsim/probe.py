@@ -1,0 +1,124 @@
+"""Reading an untrusted HDF5 file in a child process first (:func:`probe_hdf5`), with bounds.
+
+Damaged metadata can crash or hang the HDF5 library itself, which no exception handler in the
+reading process would survive, so the report first reads in a child process what it will
+read, and only then opens the file itself. The probe's work is bounded for any file:
+
+* a sweep file that is summary-only, or has more than :data:`DEEP_CASES` case groups, is
+  read by the report from its ``cases`` table alone: the probe checks the root's attributes
+  and links, the table and the ``cases_data`` group, and none of the per-case groups
+  (mode ``"table"``);
+* any other file is visited whole (mode ``"full"``), but at most :data:`MAX_OBJECTS` links;
+  a file with more is refused;
+* no dataset or attribute larger than :data:`MAX_DATASET_BYTES` is read: its size is checked
+  from its shape before reading, and the file is refused naming it;
+* an external link (to another file) anywhere the probe looks is refused, never followed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+MAX_OBJECTS = 20_000  # links visited in a whole-file probe (a run file has about 40)
+MAX_DATASET_BYTES = 256 * 2**20  # one dataset or attribute, read whole (the cases table of 200,000 rows: 170 MB)
+DEEP_CASES = 2_000  # case groups a sweep may have for the report to read them (per-step solve times)
+
+EXIT_EXTERNAL, EXIT_TOO_LARGE = 3, 4
+
+_PROBE = r"""
+import sys, h5py
+path, max_objects, max_bytes, deep_cases = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+EXT = h5py.h5l.TYPE_EXTERNAL
+
+def stop(code, msg):
+    sys.stdout.write(msg)
+    sys.stdout.flush()
+    sys.exit(code)
+
+def attrs(obj, where):
+    for name in obj.attrs:
+        n = obj.attrs.get_id(name).get_storage_size()
+        if n > max_bytes:
+            stop(4, f"attribute {name} of {where} ({n} bytes; at most {max_bytes})")
+        obj.attrs[name]
+
+def dataset(obj, name):
+    shape = obj.shape or ()
+    n = obj.dtype.itemsize
+    for s in shape:
+        n *= s
+    if n > max_bytes:
+        stop(4, f"dataset {name} of shape {shape} ({n} bytes; at most {max_bytes})")
+    obj[()]
+
+def visit(name, obj):
+    attrs(obj, name)
+    if isinstance(obj, h5py.Dataset):
+        dataset(obj, name)
+
+with h5py.File(path, "r") as f:
+    attrs(f, "the file")
+    kind = f.attrs.get("kind")
+    kind = kind.decode("utf-8", "replace") if isinstance(kind, bytes) else kind
+    top = []
+    def add(name, info):
+        top.append((name, info.type))
+        return True if len(top) > max_objects else None
+    f.id.links.iterate(add, info=True)
+    if len(top) > max_objects:
+        stop(4, f"more than {max_objects} objects at its root")
+    ext = [n for n, t in top if t == EXT]
+    if ext:
+        stop(3, ext[0].decode("utf-8", "replace"))
+    names = {n for n, _ in top}
+    cd = f["cases_data"] if b"cases_data" in names else None
+    if (kind == "sweep" and b"cases" in names and isinstance(cd, h5py.Group)
+            and (bool(f.attrs.get("summary_only", False)) or cd.id.get_num_objs() > deep_cases)):
+        cases = f["cases"]
+        attrs(cases, "cases")
+        attrs(cd, "cases_data")
+        if isinstance(cases, h5py.Dataset):
+            dataset(cases, "cases")
+        stop(0, "table")
+    count = [0]
+    def check(name, info):
+        count[0] += 1
+        if count[0] > max_objects:
+            return "many"
+        if info.type == EXT:
+            return name
+    found = f.id.links.visit(check, info=True)
+    if found == "many":
+        stop(4, f"more than {max_objects} objects")
+    if found is not None:
+        stop(3, found.decode("utf-8", "replace"))
+    f.visititems(visit)
+    stop(0, "full")
+"""
+
+
+def probe_hdf5(path: Path, timeout_s: float = 60.0) -> str:
+    """Read, in a child process, what the report will read of the untrusted HDF5 file ``path``
+    (see the module's notes for the bounds). Returns the mode: ``"table"`` (a sweep read from
+    its ``cases`` table alone: no per-case group may be opened) or ``"full"``. Raises
+    ResultsError when the child dies or does not finish, on an external link, or when an
+    object is beyond a bound."""
+    import subprocess
+    import sys
+
+    from .results import ResultsError
+    from .textsafe import printable
+
+    try:
+        res = subprocess.run([sys.executable, "-c", _PROBE, str(path), str(MAX_OBJECTS), str(MAX_DATASET_BYTES),
+                              str(DEEP_CASES)], capture_output=True, timeout=timeout_s, stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired:
+        raise ResultsError(f"{path}: reading it does not finish (damaged HDF5 metadata)") from None
+    said = printable(res.stdout.decode("utf-8", "replace"), newlines=False)[:300]
+    if res.returncode == EXIT_EXTERNAL:
+        raise ResultsError(f"{path}: holds an external link to another file ({said}); auvsim does not follow them")
+    if res.returncode == EXIT_TOO_LARGE:
+        raise ResultsError(f"{path}: too large to report: {said}")
+    if res.returncode < 0:
+        raise ResultsError(f"{path}: the HDF5 library crashed reading it (damaged file, signal {-res.returncode})")
+    return "table" if res.returncode == 0 and said == "table" else "full"

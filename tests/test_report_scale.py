@@ -138,9 +138,9 @@ def test_20000_case_summary_only_sweep_reports_from_the_table_alone(big, tmp_pat
     roa = sec.tables[0]
     assert len(roa[2]) == 100  # the table lists every configuration
     for fg in sec.figures:
-        assert "Only the first 40 of 100 configurations are drawn" in fg.caption
+        assert "Only the first 20 of 100 configurations are drawn" in fg.caption
     text = target.read_text(encoding="utf-8")
-    assert "Only the first 40 of 100 configurations" in text
+    assert "Only the first 20 of 100 configurations" in text
 
 
 def test_summary_only_solve_times_come_from_the_table(tmp_path):

@@ -18,7 +18,7 @@ import math
 
 MAX_REPORT_CASES = 400_000  # rows of a sweep's cases table: MAX_CASES of the grid and as many refined
 MAX_SPEC_BYTES = 4 * 2**20  # the stored sweep spec (JSON text)
-MAX_FIGURE_CONFIGS = 40  # configurations drawn in one sweep figure
+MAX_FIGURE_CONFIGS = 20  # configurations drawn in one sweep figure (10 colours: each twice)
 MAX_LEGEND = 12  # legend entries of one figure
 MAX_PROBABILITY_COLUMNS = 60  # offsets in the convergence-probability table
 

@@ -147,8 +147,11 @@ def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
         raise ResultsError(f"{source}: a sweep file with missing or damaged parts ({exc})") from None
     state = SweepState(spec)
     names = table.dtype.names
-    for rec in table.tolist():  # Python values in one call (text fields are bytes)
-        r = {n: (v.decode() if isinstance(v, bytes) else v) for n, v in zip(names, rec)}
+    # column by column (text decoded), then one dict per row: fast for 100,000s of rows
+    cols = [[v.decode() if isinstance(v, bytes) else v for v in table[n].tolist()] if table.dtype[n].kind == "S"
+            else table[n].tolist() for n in names]
+    for rec in zip(*cols):
+        r = dict(zip(names, rec))
         if not r["key"]:  # a row whose write was cut short by a kill (--resume removes it)
             continue
         c = case_from_row(spec, r)

@@ -51,9 +51,18 @@ def is_safe(row: Row) -> bool:
 def offset_verdicts(spec: SweepSpec, rows: dict[str, Row], config: tuple, label=None) -> dict[float, list[str]]:
     """Per offset of one configuration, the verdicts (or ``label(row)``) of its repetitions."""
     out: dict[float, list[str]] = {}
+    i_off = list(spec.axes).index(OFFSET_KEY)
     for row in rows.values():
         if config_of(spec, row.case) == config:
-            out.setdefault(offset_of(spec, row.case), []).append(row.verdict if label is None else label(row))
+            out.setdefault(float(row.case.values[i_off]), []).append(row.verdict if label is None else label(row))
+    return dict(sorted(out.items()))
+
+
+def _by_offset(rows: list[Row], i_off: int, label) -> dict[float, list[str]]:
+    """:func:`offset_verdicts` of rows of one configuration already (no configuration test)."""
+    out: dict[float, list[str]] = {}
+    for row in rows:
+        out.setdefault(float(row.case.values[i_off]), []).append(label(row))
     return dict(sorted(out.items()))
 
 
@@ -129,12 +138,12 @@ def roa_table_rows(state: SweepState) -> list[dict]:
             "errors": sum(r.verdict == "error" for r in rows),
         }
         if has_off:
-            grid = offset_verdicts(spec, {k: r for k, r in by_key.items() if not r.case.refined}, config)
-            allv = offset_verdicts(spec, by_key, config)
+            i_off = list(spec.axes).index(OFFSET_KEY)
+            grid = _by_offset([r for r in rows if not r.case.refined], i_off, lambda r: r.verdict)
+            allv = _by_offset(rows, i_off, lambda r: r.verdict)
             entry["roa_grid"] = region(grid)
             entry["roa_refined"] = region(allv)
-            entry["roa_safe"] = region(offset_verdicts(
-                spec, by_key, config, label=lambda r: "converged" if is_safe(r) else "unsafe"))
+            entry["roa_safe"] = region(_by_offset(rows, i_off, lambda r: "converged" if is_safe(r) else "unsafe"))
             entry["roa_smooth"] = region(allv, ok=lambda v: v == "converged")
             entry["probability"] = {o: sum(is_converged(v) for v in vs) / len(vs) for o, vs in allv.items()}
         out.append(entry)

@@ -1,10 +1,15 @@
-"""Time ``auvsim report`` on a large summary-only sweep (issue 12, family 8).
+"""Time ``auvsim report`` on a large summary-only sweep (issue 12, families 8 and 9).
 
 Builds a sweep file of N cases (default 20,000: 200 offsets x 100 values of a swept key)
 through the real sweep driver with an executor that returns synthetic summaries at once
-(the simulation is not what is measured), then times the report and counts scatter calls.
+(the simulation is not what is measured; the build takes minutes), then times the report
+in this process (counting scatter calls and per-case group opens) and as the command
+``auvsim report`` in a child process (wall time and peak memory, as a user sees them).
 
-    PYTHONPATH=. python benchmarks/report_scale.py [N_CONFIGS] [N_OFFSETS]
+    PYTHONPATH=. python benchmarks/report_scale.py [N_CONFIGS] [N_OFFSETS] [--file SWEEP.h5]
+
+``--file``: report an existing sweep file instead of building one (a built file stays in
+the temporary folder whose name is printed).
 """
 
 from __future__ import annotations
@@ -32,16 +37,10 @@ class FakeExecutor:
                        "reference_altitude_m": 50.0, "beta_max_rad": 0.5})
 
 
-def main(n_cfg: int = 100, n_off: int = 200) -> None:
-    """Build the file, time the report, print the figures."""
-    from unittest import mock
-
-    import matplotlib.axes
-
-    from auvsim.report import write_report
+def build(d: Path, n_cfg: int, n_off: int) -> tuple[Path, float]:
+    """The sweep file of ``n_cfg`` x ``n_off`` cases in ``d`` and the seconds its build took."""
     from auvsim.sweep import load_sweep, run_sweep
 
-    d = Path(tempfile.mkdtemp())
     sc = {"name": "scale", "duration_s": 4.0, "dt_s": 0.2, "seed": 1, "initial": {"offset_m": 5.0},
           "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
           "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}}}
@@ -50,20 +49,64 @@ def main(n_cfg: int = 100, n_off: int = 200) -> None:
     spec = load_sweep(d / "s.yaml", f"-40:{-40 + 0.4 * (n_off - 1):g}:0.4", [f"cruise_speed_mps={vals}"], None)
     t0 = time.perf_counter()
     run_sweep(spec, d / "w.h5", FakeExecutor(), True, False, True, False)
-    t_build = time.perf_counter() - t0
-    calls = {"n": 0}
-    real = matplotlib.axes.Axes.scatter
+    return d / "w.h5", time.perf_counter() - t0
+
+
+def main(n_cfg: int = 100, n_off: int = 200, file: str | None = None) -> None:
+    """Build the file (or take ``file``), time the report, print the figures."""
+    import os
+    import subprocess
+    from unittest import mock
+
+    import h5py
+    import matplotlib.axes
+
+    from auvsim.report import write_report
+
+    d = Path(tempfile.mkdtemp())
+    if file is None:
+        h5, t_build = build(d, n_cfg, n_off)
+        built = f"build {t_build:.1f} s ({h5}), "
+    else:
+        h5, built = Path(file), ""
+    with h5py.File(h5, "r") as f:
+        n_cases = f["cases"].shape[0]
+    calls = {"scatter": 0, "case_groups": 0}
+    real, real_open = matplotlib.axes.Axes.scatter, h5py.h5o.open
 
     def counting(self, *a, **k):
-        calls["n"] += 1
+        calls["scatter"] += 1
         return real(self, *a, **k)
 
-    with mock.patch.object(matplotlib.axes.Axes, "scatter", counting):
+    def opening(loc, name, *a, **k):
+        obj = real_open(loc, name, *a, **k)
+        calls["case_groups"] += (h5py.h5i.get_name(obj) or b"").startswith(b"/cases_data/")
+        return obj
+
+    with mock.patch.object(matplotlib.axes.Axes, "scatter", counting), mock.patch.object(h5py.h5o, "open", opening):
         t0 = time.perf_counter()
-        write_report([d / "w.h5"], d / "rep", "md")
+        write_report([h5], d / "rep", "md")
         t_report = time.perf_counter() - t0
-    print(f"cases {n_cfg * n_off}: build {t_build:.1f} s, report {t_report:.1f} s, scatter calls {calls['n']}")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-m", "auvsim", "report", str(h5), "-o", str(d / "cli")], env=env,
+                            stdout=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)  # the peak memory of this child alone (not of the build)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    t_cli = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"auvsim report failed (exit {proc.returncode})")
+    peak_mb = usage.ru_maxrss / 1024
+    print(f"cases {n_cases}: {built}report {t_report:.1f} s in process (scatter calls {calls['scatter']}, "
+          f"case groups opened {calls['case_groups']}); auvsim report (html) {t_cli:.1f} s, peak memory "
+          f"{peak_mb:.0f} MB")
 
 
 if __name__ == "__main__":
-    main(*(int(a) for a in sys.argv[1:3]))
+    args = sys.argv[1:]
+    path = None
+    if "--file" in args:
+        i = args.index("--file")
+        path = args[i + 1]
+        del args[i:i + 2]
+    main(*(int(a) for a in args[:2]), file=path)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-MAX_OBJECTS = 50_000  # links visited in a whole-file probe (a run file has about 35, a sweep case as many)
+MAX_OBJECTS = 50_000  # links visited in a whole-file probe (a run file has about 30, a sweep case 32)
 MAX_DATASET_BYTES = 256 * 2**20  # one dataset or attribute, read whole (the cases table of 200,000 rows: 170 MB)
 DEEP_CASES = 1_000  # case groups a sweep may have for the report to read them (per-step solve times)
 

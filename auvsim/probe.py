@@ -8,8 +8,11 @@ read, and only then opens the file itself. The probe's work is bounded for any f
   read by the report from its ``cases`` table alone: the probe checks the root's attributes
   and links, the table and the ``cases_data`` group, and none of the per-case groups
   (mode ``"table"``);
-* any other file is visited whole (mode ``"full"``), but at most :data:`MAX_OBJECTS` links;
-  a file with more is refused;
+* of any other sweep file the report reads, besides, each case group's
+  ``solver/solve_time_s`` and ``summary``: the probe checks those paths link by link and
+  reads them (mode ``"cases"``);
+* any other file (a run) is visited whole (mode ``"full"``), but at most
+  :data:`MAX_OBJECTS` links; a file with more is refused;
 * no dataset or attribute larger than :data:`MAX_DATASET_BYTES` is read: its size is checked
   from its shape before reading, and the file is refused naming it;
 * an external link (to another file) anywhere the probe looks is refused, never followed.
@@ -19,7 +22,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-MAX_OBJECTS = 50_000  # links visited in a whole-file probe (a run file has about 30, a sweep case 32)
+MAX_OBJECTS = 10_000  # links visited in a whole-file probe (a run file has about 30)
 MAX_DATASET_BYTES = 256 * 2**20  # one dataset or attribute, read whole (the cases table of 200,000 rows: 170 MB)
 DEEP_CASES = 1_000  # case groups a sweep may have for the report to read them (per-step solve times)
 
@@ -72,14 +75,35 @@ with h5py.File(path, "r") as f:
         stop(3, ext[0].decode("utf-8", "replace"))
     names = {n for n, _ in top}
     cd = f["cases_data"] if b"cases_data" in names else None
-    if (kind == "sweep" and b"cases" in names and isinstance(cd, h5py.Group)
-            and (bool(f.attrs.get("summary_only", False)) or cd.id.get_num_objs() > deep_cases)):
+    if kind == "sweep" and b"cases" in names and isinstance(cd, h5py.Group):
         cases = f["cases"]
         attrs(cases, "cases")
         attrs(cd, "cases_data")
         if isinstance(cases, h5py.Dataset):
             dataset(cases, "cases")
-        stop(0, "table")
+        if bool(f.attrs.get("summary_only", False)) or cd.id.get_num_objs() > deep_cases:
+            stop(0, "table")
+        # the report reads of each case group its per-step solve times and its summary only
+        def step(g, parts, where):
+            for part in parts:
+                b = part.encode()
+                if not isinstance(g, h5py.Group) or not g.id.links.exists(b):  # H5Lexists: follows nothing
+                    return None
+                where += "/" + part
+                if g.id.links.get_info(b).type == EXT:
+                    stop(3, where)
+                g = g[part]
+            return g
+        for key in cd:
+            g = step(cd, [key], "cases_data")
+            st = step(g, ["solver", "solve_time_s"], "cases_data/" + key)
+            if isinstance(st, h5py.Dataset):
+                attrs(st, st.name)
+                dataset(st, st.name)
+            sm = step(g, ["summary"], "cases_data/" + key)
+            if isinstance(sm, h5py.Group):
+                attrs(sm, sm.name)
+        stop(0, "cases")
     count = [0]
     def check(name, info):
         count[0] += 1
@@ -102,7 +126,8 @@ def probe_hdf5(path: Path, timeout_s: float = 60.0) -> str:
     (see the module's notes for the bounds). Returns the mode: ``"table"`` (a sweep read from
     its ``cases`` table alone: no per-case group may be opened) or ``"full"``. Raises
     ResultsError when the child dies or does not finish, on an external link, or when an
-    object is beyond a bound."""
+    object is beyond a bound. Mode ``"cases"``: a sweep whose case groups the report may open
+    for their solve times and summaries only."""
     import subprocess
     import sys
 
@@ -121,4 +146,4 @@ def probe_hdf5(path: Path, timeout_s: float = 60.0) -> str:
         raise ResultsError(f"{path}: too large to report: {said}")
     if res.returncode < 0:
         raise ResultsError(f"{path}: the HDF5 library crashed reading it (damaged file, signal {-res.returncode})")
-    return "table" if res.returncode == 0 and said == "table" else "full"
+    return said if res.returncode == 0 and said in ("table", "cases") else "full"

@@ -162,22 +162,52 @@ def test_summary_only_solve_times_come_from_the_table(tmp_path):
 
 
 def test_probe_modes(tmp_path):
-    """Summary-only or more than DEEP_CASES case groups: the table alone; else the whole file."""
+    """Summary-only or more than DEEP_CASES case groups: the table alone; another sweep: the
+    table and each case's solve times and summary; anything else: the whole file."""
     from auvsim import probe
 
     full = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
-    assert probe.probe_hdf5(full) == "full"
+    assert probe.probe_hdf5(full) == "cases"
     with mock.patch.object(probe, "DEEP_CASES", 5):
         assert probe.probe_hdf5(full) == "table"  # 6 case groups: more than 5
     assert probe.probe_hdf5(build_sweep(tmp_path / "so.h5", 2, 3)) == "table"
+    with h5py.File(full, "a") as f:
+        f.attrs["kind"] = "run"
+    assert probe.probe_hdf5(full) == "full"
+
+
+def test_per_step_solve_times_of_a_small_full_sweep_are_read(tmp_path):
+    """A sweep with per-step solve times and at most DEEP_CASES cases: the box plot draws them."""
+    from auvsim.report import write_report
+
+    p = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
+    with h5py.File(p, "a") as f:
+        first = next(iter(f["cases_data"].values()))  # every case group is this one (hard links)
+        first["solver/solve_time_s"] = np.full(20, 2e-3)
+    opened, patch = _opens_under_cases_data()
+    with patch:
+        _, sections = write_report([p], tmp_path / "rep", "md")
+    assert len({o.split("/")[2] for o in opened if o.count("/") == 2}) >= 1
+    assert (tmp_path / "rep" / "full_solve_time.png").is_file()
+
+
+def test_external_link_on_the_read_path_of_a_case_is_refused(cli, tmp_path):
+    p = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
+    os.mkfifo(tmp_path / "fifo.h5")
+    with h5py.File(p, "a") as f:
+        first = next(iter(f["cases_data"].values()))
+        first["solver"] = h5py.ExternalLink(str(tmp_path / "fifo.h5"), "/x")
+    exit2(cli("report", p, "-o", tmp_path / "rep"), str(p), "external link", "/solver")
 
 
 def test_whole_file_probe_is_bounded_by_object_count(cli, tmp_path):
     from auvsim import probe
 
-    full = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
+    p = build_sweep(tmp_path / "other.h5", 2, 3)
+    with h5py.File(p, "a") as f:
+        f.attrs["kind"] = "run"  # not a sweep: visited whole
     with mock.patch.object(probe, "MAX_OBJECTS", 5):
-        exit2(cli("report", full, "-o", tmp_path / "rep"), str(full), "too large to report", "more than 5 objects")
+        exit2(cli("report", p, "-o", tmp_path / "rep"), str(p), "too large to report", "more than 5 objects")
     assert not (tmp_path / "rep").exists()
 
 

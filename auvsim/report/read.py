@@ -105,8 +105,9 @@ def beta_max(g, file_attrs: dict, path: str) -> float:
 
 def read_file(p: Path, f, runs: list, sweeps: list, mode: str = "full") -> None:
     """Read one open results file into ``runs`` or ``sweeps`` (raises on anything malformed).
-    ``mode`` is the probe's (:func:`auvsim.probe.probe_hdf5`): with ``"table"`` a sweep's
-    per-case groups are never opened (its facts say ``read_groups`` false)."""
+    ``mode`` is the probe's (:func:`auvsim.probe.probe_hdf5`): a sweep's per-case groups are
+    opened only after the probe checked them (mode ``"cases"``; else its facts say
+    ``read_groups`` false)."""
     import h5py
 
     from ..sweep import load_sweep_state
@@ -135,7 +136,7 @@ def read_file(p: Path, f, runs: list, sweeps: list, mode: str = "full") -> None:
         check_sweep(f, str(p))
         state, facts = load_sweep_state(f, str(p))
         facts["summary_only"] = bool(f.attrs.get("summary_only", False))
-        facts["read_groups"] = mode == "full" and not facts["summary_only"]
+        facts["read_groups"] = mode == "cases" and not facts["summary_only"]
         sweeps.append((p, f, state, facts))
     else:
         raise ResultsError(f"{p}: unknown kind {kind!r} (expected 'run' or 'sweep')")

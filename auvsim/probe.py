@@ -9,8 +9,8 @@ read, and only then opens the file itself. The probe's work is bounded for any f
   and links, the table and the ``cases_data`` group, and none of the per-case groups
   (mode ``"table"``);
 * of any other sweep file the report reads, besides, each case group's
-  ``solver/solve_time_s`` and ``summary``: the probe checks those paths link by link and
-  reads them (mode ``"cases"``);
+  ``solver/solve_time_s`` (at most :data:`MAX_DATASET_BYTES` in all) and ``summary``: the
+  probe checks those paths link by link and reads them (mode ``"cases"``);
 * any other file (a run) is visited whole (mode ``"full"``), but at most
   :data:`MAX_OBJECTS` links; a file with more is refused;
 * no dataset or attribute larger than :data:`MAX_DATASET_BYTES` is read: its size is checked
@@ -53,6 +53,7 @@ def dataset(obj, name):
     if n > max_bytes:
         stop(4, f"dataset {name} of shape {shape} ({n} bytes; at most {max_bytes})")
     obj[()]
+    return n
 
 def visit(name, obj):
     attrs(obj, name)
@@ -94,12 +95,15 @@ with h5py.File(path, "r") as f:
                     stop(3, where)
                 g = g[part]
             return g
+        total = 0
         for key in cd:
             g = step(cd, [key], "cases_data")
             st = step(g, ["solver", "solve_time_s"], "cases_data/" + key)
             if isinstance(st, h5py.Dataset):
                 attrs(st, st.name)
-                dataset(st, st.name)
+                total += dataset(st, st.name)
+                if total > max_bytes:
+                    stop(4, f"per-step solve times of more than {max_bytes} bytes in all (at {st.name})")
             sm = step(g, ["summary"], "cases_data/" + key)
             if isinstance(sm, h5py.Group):
                 attrs(sm, sm.name)

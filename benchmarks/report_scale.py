@@ -91,12 +91,20 @@ def main(n_cfg: int = 100, n_off: int = 200, file: str | None = None) -> None:
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "auvsim", "report", str(h5), "-o", str(d / "cli")], env=env,
                             stdout=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
-    _, status, usage = os.wait4(proc.pid, 0)  # the peak memory of this child alone (not of the build)
-    proc.returncode = os.waitstatus_to_exitcode(status)
+    # the peak memory of the report's process: its VmHWM, polled (the rusage of a child would
+    # count the image of this process, which it was forked from before its exec)
+    peak_kb = 0
+    while proc.poll() is None:
+        try:
+            status = Path(f"/proc/{proc.pid}/status").read_text()
+            peak_kb = max(peak_kb, int(status.split("VmHWM:")[1].split()[0]))
+        except (OSError, IndexError, ValueError):
+            pass
+        time.sleep(0.02)
     t_cli = time.perf_counter() - t0
     if proc.returncode != 0:
         raise SystemExit(f"auvsim report failed (exit {proc.returncode})")
-    peak_mb = usage.ru_maxrss / 1024
+    peak_mb = peak_kb / 1024
     print(f"cases {n_cases}: {built}report {t_report:.1f} s in process (scatter calls {calls['scatter']}, "
           f"case groups opened {calls['case_groups']}); auvsim report (html) {t_cli:.1f} s, peak memory "
           f"{peak_mb:.0f} MB")

@@ -191,6 +191,18 @@ def test_per_step_solve_times_of_a_small_full_sweep_are_read(tmp_path):
     assert (tmp_path / "rep" / "full_solve_time.png").is_file()
 
 
+def test_per_step_solve_times_are_bounded_in_all(cli, tmp_path):
+    """Each case's per-step solve times within the bound, but more than it over all cases: refused."""
+    from auvsim import probe
+
+    p = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
+    with h5py.File(p, "a") as f:
+        first = next(iter(f["cases_data"].values()))
+        first["solver/solve_time_s"] = np.full(1000, 2e-3)  # 8,000 bytes, in each of the 6 cases
+    with mock.patch.object(probe, "MAX_DATASET_BYTES", 10_000):
+        exit2(cli("report", p, "-o", tmp_path / "rep"), str(p), "per-step solve times of more than 10000 bytes")
+
+
 def test_external_link_on_the_read_path_of_a_case_is_refused(cli, tmp_path):
     p = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
     os.mkfifo(tmp_path / "fifo.h5")

@@ -269,6 +269,16 @@ def test_crafted_seeds_are_refused(cli, tmp_path):
     exit2(cli("report", p, "-o", tmp_path / "rep"), str(p), "seeds per case")
 
 
+def test_oversized_spec_text_is_refused_before_it_is_parsed(cli, tmp_path):
+    from auvsim.report import bounds
+
+    p = build_sweep(tmp_path / "crafted.h5", 2, 3)
+    with h5py.File(p, "a") as f:
+        f.attrs["scenario_yaml"] = "a: [" * 5000  # a variable-length string: its size is not stored
+    with mock.patch.object(bounds, "MAX_SPEC_BYTES", 10_000):
+        exit2(cli("report", p, "-o", tmp_path / "rep"), str(p), "attribute scenario_yaml of 20000 bytes")
+
+
 def test_many_offsets_with_seeds_summarise_the_probability_table(cli, tmp_path):
     """More offsets than MAX_PROBABILITY_COLUMNS: no probability table (a note says so), the
     figure is still drawn."""

@@ -23,17 +23,25 @@ MAX_LEGEND = 12  # legend entries of one figure
 MAX_PROBABILITY_COLUMNS = 60  # offsets in the convergence-probability table
 
 
-def _attr_bytes(f, name: str) -> int:
-    """The stored size of the attribute ``name`` of ``f`` (0 when absent), without reading it."""
+def _text_bytes(f, name: str) -> int:
+    """The size of the text attribute ``name`` of ``f`` (0 when absent). A fixed-size attribute is
+    measured where HDF5 stores it, before reading; a variable-length string (its size is not
+    stored) is read, which needs no more memory than the file holds, and measured before
+    anything parses it."""
     if name not in f.attrs:
         return 0
-    return int(f.attrs.get_id(name).get_storage_size())
+    aid = f.attrs.get_id(name)
+    if aid.dtype.kind != "O":
+        return int(aid.get_storage_size())
+    v = f.attrs[name]
+    return len(v.encode("utf-8", "replace") if isinstance(v, str) else v) if isinstance(v, (str, bytes)) else 0
 
 
 def check_sweep(f, path: str) -> None:
     """Refuse (``ResultsError``, exit 2) the open sweep file ``f`` when its table has more rows
-    than :data:`MAX_REPORT_CASES`, its stored spec is larger than :data:`MAX_SPEC_BYTES`, or
-    its axes describe more cases than an ``auvsim sweep`` writes; all checked before reading."""
+    than :data:`MAX_REPORT_CASES`, its stored spec or scenario text is larger than
+    :data:`MAX_SPEC_BYTES`, or its axes describe more cases than an ``auvsim sweep`` writes;
+    all checked before the table is read and before any text is parsed."""
     from ..results import ResultsError
     from ..sweep import MAX_CASES
 
@@ -41,7 +49,7 @@ def check_sweep(f, path: str) -> None:
     if n > MAX_REPORT_CASES:
         raise ResultsError(f"{path}: too large to report: {n} cases in its table (at most {MAX_REPORT_CASES})")
     for name in ("sweep_spec", "scenario_yaml"):
-        size = _attr_bytes(f, name)
+        size = _text_bytes(f, name)
         if size > MAX_SPEC_BYTES:
             raise ResultsError(f"{path}: too large to report: attribute {name} of {size} bytes "
                                f"(at most {MAX_SPEC_BYTES})")
@@ -53,10 +61,12 @@ def check_sweep(f, path: str) -> None:
     except (KeyError, ValueError, TypeError, AttributeError):
         return  # load_sweep_state reports a damaged spec
     if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_CASES:
-        raise ResultsError(f"{path}: too large to report: {seeds!r} seeds per case (at most {MAX_CASES})")
+        raise ResultsError(f"{path}: cannot report: {seeds!r} seeds per case in its spec (expected a whole "
+                           f"number from 1 to {MAX_CASES})")
     total = math.prod(lengths.values()) * seeds
     if total > MAX_CASES:
-        sizes = " x ".join(f"{v} ({k})" for k, v in lengths.items())
+        named = [f"{v} ({k[:60]})" for k, v in lengths.items()]
+        sizes = " x ".join(named[:6]) + (f" x ... ({len(named)} axes)" if len(named) > 6 else "")
         raise ResultsError(f"{path}: too large to report: its axes describe {total} cases ({sizes} values, "
                            f"{seeds} seed(s)); auvsim sweep writes at most {MAX_CASES}")
 

@@ -51,9 +51,18 @@ def is_safe(row: Row) -> bool:
 def offset_verdicts(spec: SweepSpec, rows: dict[str, Row], config: tuple, label=None) -> dict[float, list[str]]:
     """Per offset of one configuration, the verdicts (or ``label(row)``) of its repetitions."""
     out: dict[float, list[str]] = {}
+    i_off = list(spec.axes).index(OFFSET_KEY)
     for row in rows.values():
         if config_of(spec, row.case) == config:
-            out.setdefault(offset_of(spec, row.case), []).append(row.verdict if label is None else label(row))
+            out.setdefault(float(row.case.values[i_off]), []).append(row.verdict if label is None else label(row))
+    return dict(sorted(out.items()))
+
+
+def _by_offset(rows: list[Row], i_off: int, label) -> dict[float, list[str]]:
+    """:func:`offset_verdicts` of rows of one configuration already (no configuration test)."""
+    out: dict[float, list[str]] = {}
+    for row in rows:
+        out.setdefault(float(row.case.values[i_off]), []).append(label(row))
     return dict(sorted(out.items()))
 
 
@@ -81,8 +90,9 @@ def refinement_round(spec: SweepSpec, rows: dict[str, Row], tol: float = REFINE_
     if OFFSET_KEY not in spec.axes:
         return []
     new = []
+    grouped = rows_by_config(SweepState(spec, rows))
     for config in configurations(spec):
-        r = region(offset_verdicts(spec, rows, config))
+        r = region(offset_verdicts(spec, grouped.get(config, {}), config))
         if r is None:
             continue
         lo, hi, below, above = r
@@ -97,15 +107,27 @@ def refinement_round(spec: SweepSpec, rows: dict[str, Row], tol: float = REFINE_
     return new
 
 
+def rows_by_config(state: SweepState) -> dict[tuple, dict[str, Row]]:
+    """The finished cases grouped by configuration in one pass, by case key; configurations
+    without a case are absent."""
+    spec = state.spec
+    out: dict[tuple, dict[str, Row]] = {}
+    for k, r in state.rows.items():
+        out.setdefault(config_of(spec, r.case), {})[k] = r
+    return out
+
+
 def roa_table_rows(state: SweepState) -> list[dict]:
     """One entry per configuration: region of attraction and medians."""
     spec = state.spec
     out = []
     has_off = OFFSET_KEY in spec.axes
+    grouped = rows_by_config(state)
     for config in configurations(spec):
-        rows = [r for r in state.rows.values() if config_of(spec, r.case) == config]
-        if not rows:
+        by_key = grouped.get(config)
+        if not by_key:
             continue
+        rows = list(by_key.values())
         conv = [r for r in rows if is_converged(r.verdict)]
         entry = {
             "config": dict(zip([k for k in spec.axes if k != OFFSET_KEY], config)),
@@ -116,13 +138,13 @@ def roa_table_rows(state: SweepState) -> list[dict]:
             "errors": sum(r.verdict == "error" for r in rows),
         }
         if has_off:
-            grid = offset_verdicts(spec, {k: r for k, r in state.rows.items() if not r.case.refined}, config)
-            allv = offset_verdicts(spec, state.rows, config)
+            i_off = list(spec.axes).index(OFFSET_KEY)
+            grid = _by_offset([r for r in rows if not r.case.refined], i_off, lambda r: r.verdict)
+            allv = _by_offset(rows, i_off, lambda r: r.verdict)
             entry["roa_grid"] = region(grid)
             entry["roa_refined"] = region(allv)
-            entry["roa_safe"] = region(offset_verdicts(
-                spec, state.rows, config, label=lambda r: "converged" if is_safe(r) else "unsafe"))
-            entry["roa_smooth"] = region(offset_verdicts(spec, state.rows, config), ok=lambda v: v == "converged")
+            entry["roa_safe"] = region(_by_offset(rows, i_off, lambda r: "converged" if is_safe(r) else "unsafe"))
+            entry["roa_smooth"] = region(allv, ok=lambda v: v == "converged")
             entry["probability"] = {o: sum(is_converged(v) for v in vs) / len(vs) for o, vs in allv.items()}
         out.append(entry)
     return out

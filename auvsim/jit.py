@@ -77,3 +77,81 @@ except ImportError:  # pragma: no cover
 def python_of(fn):
     """The plain Python function behind a kernel (itself when nothing is compiled)."""
     return getattr(fn, "py_func", fn)
+
+
+class Arena:
+    """Named float64 arrays that are views of one buffer, so that one kernel argument carries
+    them all (numba's per-call cost grows with the number of array arguments).
+
+    ``Arena({"x": (6,), "H": ((31, 31), "F")})``: name -> shape, or (shape, "F") for Fortran
+    order. ``arena["x"]`` is the array; :attr:`buf` the buffer; :meth:`slots` the (k, 4) table
+    ``(start, d0, d1, d2)`` of chosen names for :func:`view1` .. :func:`view3`."""
+
+    def __init__(self, layout: dict):
+        import numpy as np
+
+        spec = {}
+        start = 0
+        for name, s in layout.items():
+            shape, order = (s[0], s[1]) if len(s) == 2 and isinstance(s[1], str) else (s, "C")
+            shape = tuple(int(d) for d in shape)
+            size = int(np.prod(shape)) if shape else 1
+            spec[name] = (start, shape, order)
+            start += size
+        self.buf = np.zeros(max(start, 1))
+        self._spec = spec
+        self._arrays = {}
+        for name, (s, shape, order) in spec.items():
+            flat = self.buf[s : s + (int(np.prod(shape)) if shape else 1)]
+            self._arrays[name] = flat.reshape(shape[::-1]).T if order == "F" else flat.reshape(shape)
+
+    def __getitem__(self, name: str):
+        return self._arrays[name]
+
+    def span(self, first: str, last: str):
+        """One 1-d view over the slots ``first`` .. ``last`` (in layout order), back to back."""
+        s0 = self._spec[first][0]
+        s1, shape, _ = self._spec[last]
+        size = 1
+        for d in shape:
+            size *= d
+        return self.buf[s0 : s1 + size]
+
+    def slots(self, names) -> "np.ndarray":
+        """The (len(names), 4) int64 table ``(start, d0, d1, d2)`` of ``names`` (missing dims 1)."""
+        import numpy as np
+
+        out = np.ones((len(names), 4), dtype=np.int64)
+        for i, name in enumerate(names):
+            s, shape, _ = self._spec[name]
+            out[i, 0] = s
+            out[i, 1 : 1 + len(shape)] = shape
+        return out
+
+
+@kernel
+def view1(buf, slots, i):
+    """The 1-d array of slot ``i`` of an :class:`Arena`."""
+    s = slots[i, 0]
+    return buf[s : s + slots[i, 1]]
+
+
+@kernel
+def view2(buf, slots, i):
+    """The 2-d (C order) array of slot ``i`` of an :class:`Arena`."""
+    s = slots[i, 0]
+    return buf[s : s + slots[i, 1] * slots[i, 2]].reshape((slots[i, 1], slots[i, 2]))
+
+
+@kernel
+def view2f(buf, slots, i):
+    """The 2-d (Fortran order) array of slot ``i`` of an :class:`Arena`."""
+    s = slots[i, 0]
+    return buf[s : s + slots[i, 1] * slots[i, 2]].reshape((slots[i, 2], slots[i, 1])).T
+
+
+@kernel
+def view3(buf, slots, i):
+    """The 3-d (C order) array of slot ``i`` of an :class:`Arena`."""
+    s = slots[i, 0]
+    return buf[s : s + slots[i, 1] * slots[i, 2] * slots[i, 3]].reshape((slots[i, 1], slots[i, 2], slots[i, 3]))

@@ -15,6 +15,7 @@ import numpy as np
 
 from . import interrupt as _interrupt
 from .plant import ITS, IX, IZ, NZ
+from .jit import Arena
 from .system import System
 from .vehicle.state import IK, ITH, IU, IW, IQ, IXF, NX
 
@@ -49,32 +50,21 @@ class Trajectory:
     end_reason: str = "completed"
     end_time_s: float = math.nan
     end_detail: str = ""
+    arena: Arena | None = None  # the float arrays are views of its buffer (auvsim.fused writes rows)
 
     @classmethod
     def allocate(cls, rows: int, n_sensors: int, sensor_names: list[str]) -> Trajectory:
         """Buffers for ``rows`` steps, NaN (or 0) until written."""
-        nan = math.nan
-        return cls(
-            n=0,
-            time_s=np.zeros(rows),
-            state=np.full((rows, NX), nan),
-            position_m=np.full((rows, 2), nan),
-            floor_angle_rad=np.full(rows, nan),
-            estimate=np.full((rows, NX), nan),
-            covariance_diag=np.full((rows, NX), nan),
-            measurement=np.full((rows, n_sensors), nan),
-            beta_rad=np.full(rows, nan),
-            input_weight=np.full(rows, nan),
-            status=np.zeros(rows, dtype=np.int16),
-            iterations=np.zeros(rows, dtype=np.int32),
-            solve_time_s=np.full(rows, nan),
-            step_time_s=np.full(rows, nan),
-            slack=np.full((rows, 2), nan),
-            est_flags=np.zeros(rows, dtype=np.int8),
-            nees=np.full(rows, nan),
-            nis=np.full(rows, nan),
-            sensor_names=sensor_names,
-        )
+        floats = {"time_s": (rows,), "state": (rows, NX), "position_m": (rows, 2), "floor_angle_rad": (rows,),
+                  "estimate": (rows, NX), "covariance_diag": (rows, NX), "measurement": (rows, n_sensors),
+                  "beta_rad": (rows,), "input_weight": (rows,), "solve_time_s": (rows,), "step_time_s": (rows,),
+                  "slack": (rows, 2), "nees": (rows,), "nis": (rows,)}
+        arena = Arena(floats)
+        arena.buf[:] = math.nan
+        arena["time_s"][:] = 0.0
+        return cls(n=0, status=np.zeros(rows, dtype=np.int16), iterations=np.zeros(rows, dtype=np.int32),
+                   est_flags=np.zeros(rows, dtype=np.int8), sensor_names=sensor_names, arena=arena,
+                   **{k: arena[k] for k in floats})
 
     def trimmed(self) -> Trajectory:
         """A view of the first ``n`` rows of every array."""
@@ -126,16 +116,16 @@ PHASES = ("estimator", "linearise", "qp_build", "qp_solve_and_update", "recordin
 _warmed: set = set()
 
 
-def warm_up(sys: System, z: np.ndarray) -> None:
+def warm_up(sys: System, z: np.ndarray, fused=None) -> None:
     """Compile the kernels of this kind of system before the timed loop (once per process and
-    kind): one plant step and one EKF cycle on copies, and the controller's own ``warm_up``
-    (kernels on copies of its arrays) if it has one. Nothing random is drawn and no state of
-    the run is touched."""
+    kind): one plant step and one EKF cycle on copies, the controller's own ``warm_up``
+    (kernels on copies of its arrays) if it has one, and the fused step's. Nothing random is
+    drawn and no state of the run is touched."""
     from .jit import COMPILED
 
     ctrl = sys.controller
     key = (type(ctrl).__name__, getattr(ctrl, "ltv", None), sys.plant.profiled, sys.ekf is None,
-           len(sys.sensors.names))
+           len(sys.sensors.names), fused is None)
     if not COMPILED or key in _warmed or not hasattr(ctrl, "warm_up"):
         return
     _warmed.add(key)
@@ -146,13 +136,47 @@ def warm_up(sys: System, z: np.ndarray) -> None:
         ekf.step_flags(0.0, sys.sensors.H @ ekf.x)
         ekf.x[:], ekf.cov[:] = x, cov
     ctrl.warm_up(z[:NX].copy())
+    if fused is not None:
+        fused.warm_up(np.zeros(len(sys.sensors.names)))
+
+
+def _separate_step(k, beta, y, z, tr, ctrl, ekf, t0, phases):
+    """Control step ``k`` as separate phases (``ekf.step_flags``, ``ctrl.step``) with row ``k``
+    of the trajectory; returns the input and the end time of the step."""
+    if ekf is None:
+        xh = z[:NX]
+    else:
+        if k > 0:
+            tr.est_flags[k] = ekf.step_flags(beta, y)
+        xh = ekf.x
+    t_est = time.perf_counter()
+    info = ctrl.step(xh)
+    t_mpc = time.perf_counter()
+    tr.estimate[k] = xh
+    tr.covariance_diag[k] = 0.0 if ekf is None else np.diagonal(ekf.cov)
+    tr.beta_rad[k] = info.beta
+    tr.input_weight[k] = info.weight
+    tr.status[k] = info.status
+    tr.iterations[k] = info.iterations
+    tr.solve_time_s[k] = info.solve_time_s
+    tr.slack[k, 0] = info.slack_pitch
+    tr.slack[k, 1] = info.slack_altitude
+    t1 = time.perf_counter()
+    if phases is not None:
+        phases[k, 0] = t_est - t0
+        phases[k, 1:4] = ctrl.phase_s
+        phases[k, 4] = t1 - t_mpc
+    return info.beta, t1
 
 
 def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.ndarray | None = None) -> Trajectory:
     """Run the closed loop for the scenario's duration (or until it must stop).
 
     ``phases`` (n_steps, 6), if given, receives the wall time of each phase of each
-    control step (see ``PHASES``; the PIQP solve alone is in the trajectory)."""
+    control step (see ``PHASES``; the PIQP solve alone is in the trajectory). The step is
+    :class:`auvsim.fused.FusedStep` where it applies (:func:`auvsim.fused.fusable`): then
+    its call before the QP is in ``qp_build`` (``estimator`` and ``linearise`` are NaN), the
+    QP solver call in ``qp_solve_and_update``, its call after the QP in ``recording``."""
     sc = sys.scenario
     n = sc.n_steps
     dt = sc.dt_s
@@ -162,9 +186,12 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     plant, sensors, ctrl, ekf = sys.plant, sys.sensors, sys.controller, sys.ekf
     noise_scale = 1.0 / math.sqrt(dt) if sys.floor.driven_by_noise else 0.0
     rng_floor = sys.rng_floor
-    warm_up(sys, z)
-    y = sensors.measure(z[:NX])
     truth = ekf is None
+    from .fused import FusedStep, fusable  # loads the controllers' solvers: here, not at import
+
+    fused = FusedStep(ctrl, ekf, z[:NX] if truth else ekf.x, tr) if fusable(ctrl, ekf) else None
+    warm_up(sys, z, fused)
+    y = sensors.measure(z[:NX])
     if not truth:
         if sc.estimator.initial_estimate == "sampled":  # x_hat_0 ~ N(x_0, P_0): the Monte Carlo set-up
             ekf.x[:] = z[:NX] + np.linalg.cholesky(ekf.cov) @ sys.rng_initial.standard_normal(NX)
@@ -186,38 +213,20 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
             tr.end_time_s = k * dt
             break
         t0 = time.perf_counter()
-        if truth:
-            xh = z[:NX]
+        if fused is not None:
+            beta = fused.step(k, beta, y)
+            t1 = time.perf_counter()
+            if phases is not None:
+                phases[k, :2] = math.nan
+                phases[k, 2:5] = fused.phase_s
         else:
-            if k > 0:
-                tr.est_flags[k] = ekf.step_flags(beta, y)
-            xh = ekf.x
-        t_est = time.perf_counter()
-        info = ctrl.step(xh)
-        t_mpc = time.perf_counter()
-        beta = info.beta
-        tr.estimate[k] = xh
-        if not truth:
-            tr.covariance_diag[k] = np.diagonal(ekf.cov)
-        else:
-            tr.covariance_diag[k] = 0.0
-        tr.beta_rad[k] = beta
-        tr.input_weight[k] = info.weight
-        tr.status[k] = info.status
-        tr.iterations[k] = info.iterations
-        tr.solve_time_s[k] = info.solve_time_s
-        tr.slack[k, 0] = info.slack_pitch
-        tr.slack[k, 1] = info.slack_altitude
-        t1 = time.perf_counter()
+            beta, t1 = _separate_step(k, beta, y, z, tr, ctrl, ekf, t0, phases)
         tr.step_time_s[k] = t1 - t0
+        if phases is not None:
+            phases[k, 5] = t1 - t0
         if not truth:  # consistency against the true state: diagnostics, outside the timed step
             tr.nees[k] = ekf.nees(z[:NX])
             tr.nis[k] = ekf.nis[0] if k > 0 else math.nan
-        if phases is not None:
-            phases[k, 0] = t_est - t0
-            phases[k, 1:4] = ctrl.phase_s
-            phases[k, 4] = t1 - t_mpc
-            phases[k, 5] = t1 - t0
         xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
         plant.step(z, beta, xi)
         y = sensors.measure(z[:NX])

@@ -9,6 +9,11 @@ good share of the steps) with the real loop (auvsim.loop.simulate) recording
 the wall time of each phase. Prints medians and p95 in microseconds and the
 ratio (whole step / PIQP solve), both medians of the same run. The first run
 of each configuration is a warm-up (numba compilation, caches) and is discarded.
+
+With the fused step (auvsim.fused) the estimator, the linearisation and the QP build are one
+compiled call, shown as "before_qp" ("estimator" and "linearise" print as -); "update+plan"
+is then the QP solver call minus its solve, and "recording" the compiled call after the QP
+(plan, slacks, the trajectory's row).
 """
 
 from __future__ import annotations
@@ -54,7 +59,7 @@ def main():
     args = ap.parse_args()
     for line in machine_lines():
         print(line)
-    cols = ["estimator", "linearise", "qp_build", "update+plan", "qp_solve", "recording", "whole_step"]
+    cols = ["estimator", "linearise", "qp_build|before_qp", "update+plan", "qp_solve", "recording", "whole_step"]
     print("median / p95 per phase in microseconds; ratio = median whole step / median QP solve of the same run;"
           " vs PIQP = median whole step / median PIQP solve of the PIQP run")
     solvers = [q for q in args.qp_solvers.split(",") if q != "daqp" or importlib.util.find_spec("daqp")]
@@ -67,7 +72,8 @@ def main():
                 piqp_solve.setdefault((model, mode, N), np.nanmedian(solve))
                 upd = ph[:, 3] - solve  # mpc.solve() minus the PIQP solve() call
                 table = [ph[:, 0], ph[:, 1], ph[:, 2], upd, solve, ph[:, 4], ph[:, 5]]
-                cells = "".join(f"{np.nanmedian(a) * 1e6:9.1f}/{np.nanpercentile(a, 95) * 1e6:<8.1f}" for a in table)
+                cells = "".join(f"{np.nanmedian(a) * 1e6:9.1f}/{np.nanpercentile(a, 95) * 1e6:<8.1f}"
+                                if np.isfinite(a).any() else f"{'-':>9} {'':<8}" for a in table)
                 ratio = np.nanmedian(ph[:, 5]) / np.nanmedian(solve)
                 vs = np.nanmedian(ph[:, 5]) / piqp_solve[(model, mode, N)]
                 print(f"{model + ' ' + mode + ' N=' + str(N) + ' ' + qs:<33}{cells}{ratio:8.2f}{vs:9.2f}"

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import kernel
+from ..jit import Arena, kernel, view1, view2, view3
 from ..vehicle.equations import euler_step_jac
 from ..vehicle.state import NX
 from . import algebra as _alg
@@ -20,6 +20,15 @@ from .flags import FLAG_GATED, FLAG_NOT_FINITE, FLAG_REPAIRED
 from .rk4 import predict_rk4
 
 FLAG_OF_OUTCOME = {GATED: FLAG_GATED, NOT_FINITE: FLAG_NOT_FINITE, S_NOT_PD: FLAG_REPAIRED}
+
+# the filter's arrays, in the order of its slot table (``prm``: h, RK4 sub-steps or 0, h / sub-steps)
+EKF_SLOTS = ("x", "cov", "H", "R", "Qn", "innovation", "nis", "xp", "A", "B", "tmp", "IKH", "PHt", "S", "gain", "jr",
+             "ks", "Ks", "xs", "M", "S2", "prm")
+(_X, _COV, _H, _R, _QN, _INNOV, _NIS, _XP, _A, _B, _TMP, _IKH, _PHT, _S, _GAIN, _JR, _KS, _KSS, _XS, _M, _S2,
+ _PRM) = range(22)
+# what ekf_cycle asks of the caller besides the flag bits: repair the covariance, then call
+# again from the update (stage 1) or with the filter's step done (stage 2)
+REPAIR_THEN_UPDATE, REPAIR_THEN_DONE = 8, 16
 
 @kernel
 def predict_vehicle(P, x, beta, h, cov, Qn, A, B, xp, tmp, jr):
@@ -31,6 +40,38 @@ def predict_vehicle(P, x, beta, h, cov, Qn, A, B, xp, tmp, jr):
     _alg.cov_predict(A, cov, Qn, tmp)
 
 
+@kernel
+def ekf_cycle(stage, P, eb, es, beta, y, gate):
+    """:meth:`EKF.step_flags` of a vehicle filter on its arena (``eb``, ``es``): from ``stage``
+    0 predict with ``beta`` and check the covariance, then update with ``y``; returns the
+    flag bits, plus :data:`REPAIR_THEN_UPDATE` (the check failed: nothing after it done) or
+    :data:`REPAIR_THEN_DONE` (S not positive definite), where :meth:`EKF.repair` is the
+    caller's. Stage 1: the update alone (after a repair by the check)."""
+    x, cov = view1(eb, es, _X), view2(eb, es, _COV)
+    tmp = view2(eb, es, _TMP)
+    if stage == 0:
+        prm = view1(eb, es, _PRM)
+        n = int(prm[1])
+        if n > 0:
+            predict_rk4(P, x, beta, prm[2], n, cov, view2(eb, es, _QN), view2(eb, es, _A), view1(eb, es, _XP), tmp,
+                        view2(eb, es, _KS), view3(eb, es, _KSS), view1(eb, es, _XS), view2(eb, es, _M),
+                        view2(eb, es, _S2), view1(eb, es, _B), view2(eb, es, _JR))
+        else:
+            predict_vehicle(P, x, beta, prm[0], cov, view2(eb, es, _QN), view2(eb, es, _A), view1(eb, es, _B),
+                            view1(eb, es, _XP), tmp, view2(eb, es, _JR))
+        if not _alg.is_spd(cov, tmp):
+            return REPAIR_THEN_UPDATE
+    out = _alg.kf_update(x, cov, view2(eb, es, _H), view2(eb, es, _R), y, view1(eb, es, _INNOV), view2(eb, es, _PHT),
+                         view2(eb, es, _S), view2(eb, es, _GAIN), view2(eb, es, _IKH), tmp, gate, view1(eb, es, _NIS))
+    if out == S_NOT_PD:
+        return FLAG_REPAIRED | REPAIR_THEN_DONE
+    if out == GATED:
+        return FLAG_GATED
+    if out == NOT_FINITE:
+        return FLAG_NOT_FINITE
+    return 0
+
+
 class EKF:
     """The filter's state ``x`` (n,) and covariance ``cov`` (n, n), updated in place."""
 
@@ -38,26 +79,24 @@ class EKF:
         n = x0.size
         m = H.shape[0]
         self.step, self.jac = step, jac
-        self.H = np.ascontiguousarray(H, dtype=float)
-        self.R = np.ascontiguousarray(R, dtype=float)
-        self.Qn = np.ascontiguousarray(Qn, dtype=float)
-        self.x = x0.astype(float).copy()
-        self.cov = cov0.astype(float).copy()
+        # every array of the filter is a view of one buffer (one argument of the fused step)
+        self.arena = Arena({"x": (n,), "cov": (n, n), "H": (m, n), "R": (m, m), "Qn": (n, n), "innovation": (m,),
+                            "nis": (1,), "xp": (n,), "A": (n, n), "B": (n,), "tmp": (n, n), "IKH": (n, n),
+                            "PHt": (n, m), "S": (m, m), "gain": (n, m), "err": (n,), "L": (n, n), "z": (n,),
+                            "jr": (3, 4), "ks": (4, n), "Ks": (4, n, n), "xs": (n,), "M": (n, n), "S2": (n, n),
+                            "prm": (3,)})
+        self.slots = self.arena.slots(EKF_SLOTS)
+        a = self.arena
+        self.H, self.R, self.Qn, self.x, self.cov = a["H"], a["R"], a["Qn"], a["x"], a["cov"]
+        self.H[:], self.R[:], self.Qn[:], self.x[:], self.cov[:] = H, R, Qn, x0, cov0
         self.cov0 = self.cov.copy()
-        self.innovation = np.zeros(m)
+        self.innovation = a["innovation"]
         self.gate = 0.0  # normalised-innovation-squared threshold; <= 0: no gate
-        self._xp = np.zeros(n)
-        self._A = np.zeros((n, n))
-        self._B = np.zeros(n)
-        self._tmp = np.zeros((n, n))
-        self._IKH = np.zeros((n, n))
-        self._PHt = np.zeros((n, m))
-        self._S = np.zeros((m, m))
-        self._gain = np.zeros((n, m))
-        self.nis = np.full(1, np.nan)  # normalised innovation squared of the last update
-        self._err = np.zeros(n)
-        self._L = np.zeros((n, n))
-        self._z = np.zeros(n)
+        self._xp, self._A, self._B, self._tmp, self._IKH = a["xp"], a["A"], a["B"], a["tmp"], a["IKH"]
+        self._PHt, self._S, self._gain = a["PHt"], a["S"], a["gain"]
+        self.nis = a["nis"]  # normalised innovation squared of the last update
+        self.nis[0] = np.nan
+        self._err, self._L, self._z = a["err"], a["L"], a["z"]
         self._vehicle = None
         self._rk4 = None
 
@@ -68,10 +107,12 @@ class EKF:
         (:mod:`auvsim.estimation.rk4`)."""
         ekf = cls(step=lambda x, b, out: dyn.euler_step(x, b, h, out),
                   jac=lambda x, b, A, B: dyn.euler_jacobians(x, b, h, A, B), H=H, R=R, Qn=Qn, x0=x0, cov0=cov0)
-        ekf._vehicle = (dyn.P, float(h), np.zeros((3, 4)))
+        a = ekf.arena
+        ekf._vehicle = (dyn.P, float(h), a["jr"])
+        a["prm"][0] = float(h)
         if rk4_substeps is not None:
-            ekf._rk4 = (int(rk4_substeps), np.zeros((4, NX)), np.zeros((4, NX, NX)), np.zeros(NX), np.zeros((NX, NX)),
-                        np.zeros((NX, NX)))
+            ekf._rk4 = (int(rk4_substeps), a["ks"], a["Ks"], a["xs"], a["M"], a["S2"])
+            a["prm"][1:] = int(rk4_substeps), float(h) / int(rk4_substeps)
         return ekf
 
     def predict(self, beta: float):

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ..jit import kernel
+from ..jit import kernel, view1, view2, view2f, view3
 from ..vehicle.equations import STEP_JACOBIAN_PATTERN, euler_step_jac
 from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF, NX
 
@@ -206,3 +206,139 @@ def apply_plan(base, z, plan, beta_max):
         v = base[i] + z[i]
         plan[i] = -beta_max if v < -beta_max else (beta_max if v > beta_max else v)
     return plan[0]
+
+
+@kernel
+def qp_options(H, c, xl, xu, G, hl, hu, xnom, Gam, base, u_prev, write_H, wd, wdDtD, trust, pitch_max, kappa_min,
+               rate, rate_row):
+    """The terms of the QP beyond the paper's, after :func:`build_qp` (each off when its
+    parameter is 0 or NaN): the input-rate weight ``wd |D beta - e_0 u_prev|^2`` (``wdDtD =
+    wd D'D``) with ``beta = base + z``; the trust region ``|z| <= trust``; the softened state
+    bounds ``theta <= pitch_max + s``, ``theta >= -pitch_max - s`` and ``kappa >= kappa_min - s``
+    (rows of ``G`` from 0, slacks after the N moves); the rate bound ``|D beta - e_0 u_prev| <=
+    rate`` (rows from ``rate_row``)."""
+    N = base.shape[0]
+    if wd != 0.0:
+        if write_H:
+            for a in range(N):
+                for b in range(N):
+                    H[a, b] += wdDtD[a, b]
+        for a in range(N):
+            s = 0.0
+            for b in range(N):
+                s += wdDtD[a, b] * base[b]
+            c[a] += s
+        c[0] -= wd * u_prev
+    if not math.isnan(trust):
+        for a in range(N):
+            if xl[a] < -trust:
+                xl[a] = -trust
+            if xu[a] > trust:
+                xu[a] = trust
+    r, j = 0, N
+    if not math.isnan(pitch_max):
+        for sign in (-1.0, 1.0):
+            for i in range(N):
+                for a in range(N):
+                    G[r + i, a] = Gam[i, ITH, a]
+                G[r + i, j] = sign
+                if sign < 0.0:
+                    hu[r + i] = pitch_max - xnom[i + 1, ITH]
+                else:
+                    hl[r + i] = -pitch_max - xnom[i + 1, ITH]
+            r += N
+        j += 1
+    if not math.isnan(kappa_min):
+        for i in range(N):
+            for a in range(N):
+                G[r + i, a] = Gam[i, IK, a]
+            G[r + i, j] = 1.0
+            hl[r + i] = kappa_min - xnom[i + 1, IK]
+    if not math.isnan(rate):
+        r0 = rate_row
+        hl[r0] = base[0] - u_prev
+        for i in range(1, N):
+            hl[r0 + i] = base[i] - base[i - 1]
+        for i in range(N):
+            hu[r0 + i] = rate - hl[r0 + i]
+            hl[r0 + i] = -rate - hl[r0 + i]
+
+
+@kernel
+def input_weight(state_dependent, Pc, a, b, kappa_hat):
+    """P_c of eq. (30): ``a kappa_hat^2 + b`` if ``state_dependent``, else the constant ``Pc``."""
+    if state_dependent:
+        return a * kappa_hat * kappa_hat + b
+    return Pc
+
+
+# -- one step on the arenas of the controller and of its QP (auvsim.jit.Arena) ------------------
+# the controller's arrays, in the order of its slot table, and its parameter vector ``prm``
+MPC_SLOTS = ("plan", "tail", "bnom", "xnom", "A", "B", "Gam", "HGG", "dx", "dx2", "jr", "x_trim", "wdDtD", "zeros",
+             "qw", "prm")
+_PLAN, _TAIL, _BNOM, _XNOM, _A, _B, _GAM, _HGG, _DX, _DX2, _JR, _XTRIM, _WDDTD, _ZEROS, _QW, _PRM = range(16)
+PRM = ("ltv", "free_response", "sparse", "state_dependent", "Pc", "a", "b", "beta_max", "wd", "trust", "pitch_max",
+       "kappa_min", "rate", "rate_row", "dt", "j_pitch", "j_kappa")  # NaN: option off; j_*: slack index or -1
+(P_LTV, P_FREE, P_SPARSE, P_SD, P_PC, P_A, P_B, P_BMAX, P_WD, P_TRUST, P_PMAX, P_KMIN, P_RATE, P_RROW, P_DT, P_JP,
+ P_JK) = range(17)
+QP_SLOTS = ("H", "c", "G", "h_l", "h_u", "x_l", "x_u", "solution")
+_QH, _QC, _QG, _QHL, _QHU, _QXL, _QXU, _QSOL = range(8)
+
+
+@kernel
+def mpc_prepare(mb, ms):
+    """Step 2 of algorithm 4.1: the shifted tail of the last plan and (LTV) the linearisation
+    point (the tail, or 0 about the free response)."""
+    prm = view1(mb, ms, _PRM)
+    tail = view1(mb, ms, _TAIL)
+    bnom = view1(mb, ms, _BNOM)
+    shift_tail(view1(mb, ms, _PLAN), tail)
+    if prm[P_LTV] != 0.0:
+        for i in range(bnom.shape[0]):
+            bnom[i] = 0.0 if prm[P_FREE] != 0.0 else tail[i]
+
+
+@kernel
+def mpc_linearise(P, x_hat, mb, ms):
+    """:func:`linearise_ltv` (LTV) or :func:`linearise_lti` (LTI) from ``x_hat``; False if the
+    prediction is not finite."""
+    prm = view1(mb, ms, _PRM)
+    xnom = view2(mb, ms, _XNOM)
+    A = view3(mb, ms, _A)
+    if prm[P_LTV] != 0.0:
+        return linearise_ltv(P, x_hat, view1(mb, ms, _BNOM), prm[P_DT], xnom, A, view2(mb, ms, _B),
+                             view2(mb, ms, _JR))
+    return linearise_lti(A[0], view1(mb, ms, _XTRIM), x_hat, xnom, view1(mb, ms, _DX), view1(mb, ms, _DX2))
+
+
+@kernel
+def mpc_build(x_hat, mb, ms, qb, qs, qidx, u_prev, write_H):
+    """The QP of the step into the QP's arena: :func:`build_qp` with the input weight of
+    ``x_hat``, then :func:`qp_options`; returns P_c."""
+    prm = view1(mb, ms, _PRM)
+    ltv = prm[P_LTV] != 0.0
+    Pc = input_weight(prm[P_SD] != 0.0, prm[P_PC], prm[P_A], prm[P_B], x_hat[IK])
+    A, B, G = view3(mb, ms, _A), view2(mb, ms, _B), view3(mb, ms, _GAM)
+    xnom, bnom = view2(mb, ms, _XNOM), view1(mb, ms, _BNOM)
+    H, c, xl, xu = view2f(qb, qs, _QH), view1(qb, qs, _QC), view1(qb, qs, _QXL), view1(qb, qs, _QXU)
+    build_qp(A, B, G, view2(mb, ms, _HGG), xnom, bnom, ltv, prm[P_SPARSE] != 0.0, qidx, view1(mb, ms, _QW), Pc,
+             prm[P_BMAX], H, c, xl, xu, write_H)
+    qp_options(H, c, xl, xu, view2f(qb, qs, _QG), view1(qb, qs, _QHL), view1(qb, qs, _QHU), xnom, G,
+               bnom if ltv else view1(mb, ms, _ZEROS), u_prev, write_H, prm[P_WD], view2(mb, ms, _WDDTD),
+               prm[P_TRUST], prm[P_PMAX], prm[P_KMIN], prm[P_RATE], int(prm[P_RROW]))
+    return Pc
+
+
+@kernel
+def mpc_finish(mb, ms, qb, qs, out):
+    """After a solved QP: the plan (:func:`apply_plan` about the linearisation point, LTV, or 0)
+    and its first move ``out[0]``; the slacks ``out[1]`` (pitch), ``out[2]`` (altitude), 0 if
+    that bound is off."""
+    prm = view1(mb, ms, _PRM)
+    sol = view1(qb, qs, _QSOL)
+    base = view1(mb, ms, _BNOM) if prm[P_LTV] != 0.0 else view1(mb, ms, _ZEROS)
+    out[0] = apply_plan(base, sol, view1(mb, ms, _PLAN), prm[P_BMAX])
+    for k in range(2):
+        j = int(prm[P_JP + k])
+        v = sol[j] if j >= 0 else 0.0
+        out[1 + k] = v if v > 0.0 else 0.0

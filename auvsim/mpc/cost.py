@@ -50,10 +50,10 @@ class Cost:
         return np.array([1.0, self.Rc])
 
     def input_weight(self, kappa_hat: float) -> float:
-        """P_c: constant, or ``a kappa_hat^2 + b`` (eq. 30)."""
-        if self.mode == "state_dependent":
-            return self.a * kappa_hat * kappa_hat + self.b
-        return self.Pc
+        """P_c: constant, or ``a kappa_hat^2 + b`` (eq. 30): :func:`auvsim.mpc.condensed.input_weight`."""
+        from .condensed import input_weight
+
+        return float(input_weight(self.mode == "state_dependent", self.Pc, self.a, self.b, float(kappa_hat)))
 
     def gamma_q_gamma(self, G: np.ndarray) -> np.ndarray:
         """``Gamma' Q Gamma`` (N, N) for sensitivities ``G`` (N, n, N) (dense; once per LTI run)."""

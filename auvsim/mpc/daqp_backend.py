@@ -36,28 +36,19 @@ class DaqpQP(QPArrays):
 
         super().__init__(nz, m)
         self._nz, self._m = nz, m
-        self._Hc = np.zeros((nz, nz))  # DAQP takes C-ordered copies
+        # DAQP takes C-ordered arrays: H is symmetric, so its C-ordered view is H itself (no copy);
+        # G is copied. The stacked bounds (simple bounds first, then the rows of G) are views.
+        self._Hc = self.H.T
         self._A = np.zeros((m, nz))
-        self._bu = np.zeros(nz + m)  # simple bounds first, then the rows of G
-        self._bl = np.zeros(nz + m)
+        self._bu = self.arena.span("x_u", "h_u")
+        self._bl = self.arena.span("x_l", "h_l")
         self._model = daqp.Model()
         self._settings = {"iter_limit": int(max_iter) * 40, "primal_tol": float(eps_abs)}
-
-    def _stack(self):
-        nz = self._nz
-        self._bu[:nz] = self.x_u
-        self._bl[:nz] = self.x_l
-        if self._m:
-            self._bu[nz:] = self.h_u
-            self._bl[nz:] = self.h_l
 
     def solve(self, update_H: bool = True, update_G: bool = True, update_bounds: bool = True) -> int:
         """Solve with the current arrays; copy the solution to ``self.solution``; return the status."""
         mdl = self._model
         try:
-            self._stack()
-            if not self.ready or update_H:
-                self._Hc[:] = self.H
             if self._m and (not self.ready or update_G):
                 self._A[:] = self.G
             if not self.ready:

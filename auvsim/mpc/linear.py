@@ -13,10 +13,11 @@ from time import perf_counter as _now
 
 import numpy as np
 
-from ..vehicle.state import IK, ITH, NX
+from ..vehicle.state import NX
 from . import condensed as _c
 from .base import ControllerContext, Status, StepInfo, fallback
 from .cost import Cost
+from ..jit import Arena
 from .solver import qp_backend
 
 
@@ -29,26 +30,30 @@ class MPC:
         self.ltv = spec.model == "ltv"
         N = self.N = spec.horizon_steps
         self.beta_max = spec.beta_max_rad
-        self.x_trim = ctx.x_trim.copy()
         self.cost = Cost.from_spec(spec.weights, spec.state_bounds)
         self._qidx, self._qw = self.cost.state_index, self.cost.state_weight
 
-        self.xnom = np.zeros((N + 1, NX))
-        self.bnom = np.zeros(N)  # linearisation point (LTV)
-        self.tail = np.zeros(N)  # shifted tail of the last plan: LTV's default point, the fallback
-        self.plan = np.zeros(N)  # last applied plan, absolute beta
+        # every array of the controller is a view of one buffer (one argument of the fused step)
+        self.arena = Arena({"plan": (N,), "tail": (N,), "bnom": (N,), "xnom": (N + 1, NX), "A": (N, NX, NX),
+                            "B": (N, NX), "Gam": (N, NX, N), "HGG": (N, N), "dx": (NX,), "dx2": (NX,), "jr": (3, 4),
+                            "x_trim": (NX,), "wdDtD": (N, N), "zeros": (N,), "qw": (self._qw.size,),
+                            "prm": (len(_c.PRM),)})
+        ar = self.arena
+        self.slots = ar.slots(_c.MPC_SLOTS)
+        self.xnom = ar["xnom"]
+        self.bnom = ar["bnom"]  # linearisation point (LTV)
+        self.tail = ar["tail"]  # shifted tail of the last plan: LTV's default point, the fallback
+        self.plan = ar["plan"]  # last applied plan, absolute beta
+        self.x_trim = ar["x_trim"]
+        self.x_trim[:] = ctx.x_trim
+        ar["qw"][:] = self._qw
         self.u_prev = 0.0  # the input applied at the last step
         self.sqp_iterations = spec.sqp_iterations if self.ltv else 1
         self.free_response = self.ltv and spec.ltv.linearise_about == "free_response"
         self.trust = spec.ltv.trust_region_rad if self.ltv else None
         self.wd = self.cost.dbeta
         self.rate = None if spec.beta_rate_max_radps is None else spec.beta_rate_max_radps * dt
-        self.A = np.zeros((N, NX, NX))
-        self.B = np.zeros((N, NX))
-        self.Gam = np.zeros((N, NX, N))
-        self._dx = np.zeros(NX)
-        self._dx2 = np.zeros(NX)
-        self._jr = np.zeros((3, 4))
+        self.A, self.B, self.Gam = ar["A"], ar["B"], ar["Gam"]
         self._write_H = True
         self.phase_s = np.zeros(3)
         gamma, kind = _c.sensitivity_kernel(lambda x: dyn.euler_jacobians(x, 0.0, dt)[0].copy(), _probe_states(ctx))
@@ -64,17 +69,30 @@ class MPC:
                                              spec.solver.eps_rel)
         qp = self.qp
         D = np.eye(N) - np.eye(N, k=-1)  # (D beta)_i = beta_i - beta_{i-1}; row 0 against u_prev
-        self._wdDtD = self.wd * (D.T @ D)
-        self._rate_row = m_state
+        self.arena["wdDtD"][:] = self.wd * (D.T @ D)
         if self.rate is not None:
             qp.G[m_state:, :N] = D
         qp.x_l[N:] = 0.0
         for j in range(self.n_slack):
             qp.H[N + j, N + j], qp.c[N + j] = self.cost.slack_qp_terms()
-        self._HGG = np.zeros((N, N))
-        self._tmpN = np.zeros(N)
-        self._zeros = np.zeros(N)
+        self.qslots = qp.arena.slots(_c.QP_SLOTS)
+        self._HGG = self.arena["HGG"]
+        self._zeros = self.arena["zeros"]
         self.info = StepInfo()
+        self._finish = np.zeros(3)  # beta, slack_pitch, slack_altitude of mpc_finish
+        nan = float("nan")
+        j_pitch = N if self.pitch_max is not None else -1
+        j_kappa = N + int(self.pitch_max is not None) if self.kappa_min is not None else -1
+        cost = self.cost
+        prm = dict(ltv=self.ltv, free_response=self.free_response, sparse=self._sparse,
+                   state_dependent=cost.mode == "state_dependent", Pc=cost.Pc, a=cost.a, b=cost.b,
+                   beta_max=self.beta_max, wd=self.wd, trust=nan if self.trust is None else self.trust,
+                   pitch_max=nan if self.pitch_max is None else self.pitch_max,
+                   kappa_min=nan if self.kappa_min is None else self.kappa_min,
+                   rate=nan if self.rate is None else self.rate, rate_row=m_state, dt=dt, j_pitch=j_pitch,
+                   j_kappa=j_kappa)
+        self.arena["prm"][:] = [float(prm[k]) for k in _c.PRM]
+        self._always_H = self.ltv or cost.mode != "constant"  # else H is written once
 
         if not self.ltv:
             # eq. (25): Euler model linearised once at the origin (the trim point)
@@ -89,56 +107,23 @@ class MPC:
         """The internal model's response along the linearisation point ``bnom`` (LTV: rollout
         and Jacobians, steps 2-3 of algorithm 4.1; LTI: free response of eq. 25).
         Returns False if the prediction is not finite."""
-        if self.ltv:
-            return _c.linearise_ltv(self.dyn.P, x_hat, self.bnom, self.dt, self.xnom, self.A, self.B, self._jr)
-        return _c.linearise_lti(self.A[0], self.x_trim, x_hat, self.xnom, self._dx, self._dx2)
+        return _c.mpc_linearise(self.dyn.P, x_hat, self.arena.buf, self.slots)
 
     def build_qp(self, x_hat: np.ndarray) -> float:
-        """Fill the QP's arrays for this step; return the input weight P_c."""
-        qp, N = self.qp, self.N
-        Pc = self.cost.input_weight(float(x_hat[IK]))
-        write_H = self.ltv or self.cost.mode != "constant" or not qp.ready
-        _c.build_qp(self.A, self.B, self.Gam, self._HGG, self.xnom, self.bnom, self.ltv, self._sparse, self._qidx,
-                    self._qw, float(Pc), float(self.beta_max), qp.H, qp.c, qp.x_l, qp.x_u, write_H)
-        base = self.bnom if self.ltv else self._zeros
-        if self.wd:  # input-rate weight: wd |D beta - e_0 u_prev|^2 with beta = base + z
-            if write_H:
-                qp.H[:N, :N] += self._wdDtD
-            np.dot(self._wdDtD, base, out=self._tmpN)
-            qp.c[:N] += self._tmpN
-            qp.c[0] -= self.wd * self.u_prev
-        if self.trust is not None:
-            np.maximum(qp.x_l[:N], -self.trust, out=qp.x_l[:N])
-            np.minimum(qp.x_u[:N], self.trust, out=qp.x_u[:N])
-        if self.n_slack:
-            self._fill_state_bounds(self.xnom[1:], self.Gam[:, ITH, :], self.Gam[:, IK, :])
-        if self.rate is not None:  # D z in [-r dt, r dt] - (D base - e_0 u_prev)
-            r0 = self._rate_row
-            hl, hu = qp.h_l[r0 : r0 + N], qp.h_u[r0 : r0 + N]
-            hl[0] = base[0] - self.u_prev
-            np.subtract(base[1:], base[:-1], out=hl[1:])
-            np.subtract(self.rate, hl, out=hu)
-            np.subtract(-self.rate, hl, out=hl)
-        self._write_H = write_H
-        return Pc
+        """Fill the QP's arrays for this step (:func:`auvsim.mpc.condensed.mpc_build`); return
+        the input weight P_c."""
+        write_H = self._write_H = self._always_H or not self.qp.ready
+        return _c.mpc_build(x_hat, self.arena.buf, self.slots, self.qp.arena.buf, self.qslots, self._qidx,
+                            float(self.u_prev), write_H)
 
     def warm_up(self, x_hat: np.ndarray) -> None:
-        """Compile this controller's kernels (numba) on copies of its arrays: no state of the
-        run and nothing of the PIQP solver changes."""
-        def cp(a):
-            return a.copy(order="K")  # same memory layout, so the same compiled signature
-
-        qp = self.qp
-        _c.shift_tail(cp(self.plan), cp(self.tail))
-        if self.ltv:
-            _c.linearise_ltv(self.dyn.P, x_hat, cp(self.bnom), self.dt, cp(self.xnom), cp(self.A), cp(self.B),
-                             cp(self._jr))
-        else:
-            _c.linearise_lti(self.A[0], self.x_trim, x_hat, cp(self.xnom), cp(self._dx), cp(self._dx2))
-        _c.build_qp(cp(self.A), cp(self.B), cp(self.Gam), cp(self._HGG), cp(self.xnom), cp(self.bnom), self.ltv,
-                    self._sparse, self._qidx, self._qw, 1.0, float(self.beta_max), cp(qp.H), cp(qp.c), cp(qp.x_l),
-                    cp(qp.x_u), True)
-        _c.apply_plan(cp(self.bnom), cp(qp.solution), cp(self.plan), float(self.beta_max))
+        """Compile this controller's kernels (numba) on copies of its arenas: no state of the
+        run and nothing of the QP solver changes."""
+        mb, qb = self.arena.buf.copy(), self.qp.arena.buf.copy()
+        _c.mpc_prepare(mb, self.slots)
+        _c.mpc_linearise(self.dyn.P, x_hat, mb, self.slots)
+        _c.mpc_build(x_hat, mb, self.slots, qb, self.qslots, self._qidx, 0.0, True)
+        _c.mpc_finish(mb, self.slots, qb, self.qslots, self._finish.copy())
 
     # -- one step -----------------------------------------------------------------------
     def step(self, x_hat: np.ndarray) -> StepInfo:
@@ -146,12 +131,7 @@ class MPC:
         ``self.phase_s`` gets the wall time of linearise, build_qp and solve (incl. PIQP),
         summed over the SQP iterations."""
         ph, info = self.phase_s, self.info
-        _c.shift_tail(self.plan, self.tail)
-        if self.ltv:
-            if self.free_response:
-                self.bnom.fill(0.0)
-            else:
-                self.bnom[:] = self.tail
+        _c.mpc_prepare(self.arena.buf, self.slots)
         ph.fill(0.0)
         iters, solve_s, good = 0, 0.0, False
         for it in range(self.sqp_iterations):
@@ -183,44 +163,24 @@ class MPC:
         self.u_prev = info.beta
         return info
 
+    def solve_qp(self) -> int:
+        """The QP solver on the QP built by :meth:`build_qp`; returns its status."""
+        return self.qp.solve(update_H=self._write_H, update_G=self.ltv,
+                             update_bounds=self.ltv or self.trust is not None)
+
     def solve(self) -> int:
         """Solve the QP built by :meth:`build_qp`; on success store the plan. Returns the status."""
-        N, qp, info = self.N, self.qp, self.info
-        status = qp.solve(update_H=self._write_H, update_G=self.ltv, update_bounds=self.ltv or self.trust is not None)
+        qp, info = self.qp, self.info
+        status = self.solve_qp()
         info.status = status
         info.iterations = qp.iterations
         info.solve_time_s = qp.solve_time_s
         if status != Status.SOLVED:
             return status
-        sol = qp.solution
-        info.beta = _c.apply_plan(self.bnom if self.ltv else self._zeros, sol, self.plan, float(self.beta_max))
-        info.slack_pitch = info.slack_altitude = 0.0
-        j = N
-        if self.pitch_max is not None:
-            info.slack_pitch = max(0.0, float(sol[j]))
-            j += 1
-        if self.kappa_min is not None:
-            info.slack_altitude = max(0.0, float(sol[j]))
+        out = self._finish
+        _c.mpc_finish(self.arena.buf, self.slots, qp.arena.buf, self.qslots, out)
+        info.beta, info.slack_pitch, info.slack_altitude = float(out[0]), float(out[1]), float(out[2])
         return status
-
-    def _fill_state_bounds(self, xn, Gt, Gk):
-        qp, N = self.qp, self.N
-        G, hl, hu = qp.G, qp.h_l, qp.h_u
-        r, j = 0, N
-        if self.pitch_max is not None:
-            G[r : r + N, :N] = Gt
-            G[r : r + N, j] = -1.0
-            np.subtract(self.pitch_max, xn[:, ITH], out=hu[r : r + N])
-            r += N
-            G[r : r + N, :N] = Gt
-            G[r : r + N, j] = 1.0
-            np.subtract(-self.pitch_max, xn[:, ITH], out=hl[r : r + N])
-            r += N
-            j += 1
-        if self.kappa_min is not None:
-            G[r : r + N, :N] = Gk
-            G[r : r + N, j] = 1.0
-            np.subtract(self.kappa_min, xn[:, IK], out=hl[r : r + N])
 
 
 def _probe_states(ctx: ControllerContext) -> list[np.ndarray]:

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import piqp
 
+from ..jit import Arena
 from .base import Status
 
 for _k in dir(piqp):  # PIQP's codes must be the ones Status names
@@ -28,14 +29,18 @@ class QPArrays:
     ``solve_time_s`` hold the last solve's result."""
 
     def __init__(self, nz: int, m: int):
-        self.H = np.zeros((nz, nz), order="F")
-        self.c = np.zeros(nz)
-        self.G = np.zeros((m, nz), order="F") if m else None
-        self.h_l = np.full(m, -np.inf) if m else None
-        self.h_u = np.full(m, np.inf) if m else None
-        self.x_l = np.full(nz, -np.inf)
-        self.x_u = np.full(nz, np.inf)
-        self.solution = np.zeros(nz)
+        # the arrays are views of one buffer (one argument of the fused step); G, h_l, h_u of
+        # size 0 when there are no constraint rows
+        # (x_l, h_l) and (x_u, h_u) back to back: DAQP's stacked bounds are views
+        self.arena = Arena({"H": ((nz, nz), "F"), "c": (nz,), "G": ((m, nz), "F"), "x_l": (nz,), "h_l": (m,),
+                            "x_u": (nz,), "h_u": (m,), "solution": (nz,)})
+        a = self.arena
+        self.H, self.c, self.x_l, self.x_u = a["H"], a["c"], a["x_l"], a["x_u"]
+        self.G = a["G"] if m else None
+        self.h_l = a["h_l"] if m else None
+        self.h_u = a["h_u"] if m else None
+        a["h_l"][:], a["h_u"][:], self.x_l[:], self.x_u[:] = -np.inf, np.inf, -np.inf, np.inf
+        self.solution = a["solution"]
         self.ready = False
         self.iterations = 0
         self.solve_time_s = 0.0

@@ -30,6 +30,8 @@ from .mpc.linear import MPC
 from .vehicle.state import NX
 
 NOT_FINITE = 32  # before_qp: the prediction is not finite, no QP was built
+_REPAIR = REPAIR_THEN_UPDATE | REPAIR_THEN_DONE
+_SOLVED = int(Status.SOLVED)
 _STOCK = {"EKF": {n: getattr(EKF, n) for n in ("predict", "check", "update", "step_flags", "repair")},
           "MPC": {n: getattr(MPC, n) for n in ("step",)}}
 # the rows of the trajectory's float arena that after_qp writes (auvsim.loop.Trajectory.allocate)
@@ -104,6 +106,12 @@ class FusedStep:
         self.fin = np.zeros(4)  # beta, slack_pitch, slack_altitude, P_c
         self.weight = self.fin[3:]
         self.phase_s = np.zeros(3)  # before_qp, the QP solver call, after_qp
+        qp = ctrl.qp
+        # the arguments that are the same at every step
+        self._mpc = (x_hat, ctrl.arena.buf, ctrl.slots, qp.arena.buf, ctrl.qslots, ctrl._qidx)
+        self._rec = (ctrl.arena.buf, ctrl.slots, qp.arena.buf, ctrl.qslots, self.fin)
+        self._rec2 = (x_hat, self.cov, tr.arena.buf, self.ts)
+        self._rows = (tr.status, tr.iterations)
 
     def warm_up(self, y: np.ndarray) -> None:
         """Compile both kernels on copies of every array (nothing of the run changes)."""
@@ -117,39 +125,38 @@ class FusedStep:
     def step(self, k: int, beta: float, y: np.ndarray) -> float:
         """Control step ``k``: the filter's cycle with the last input ``beta`` and ``y`` (none at
         step 0), the QP, the plan; row ``k`` of the trajectory. Returns the input to apply."""
-        c, ekf, ph = self.ctrl, self.ekf, self.phase_s
         t0 = _now()
+        c, ekf, qp = self.ctrl, self.ekf, self.ctrl.qp
         stage = 0 if (ekf is not None and k > 0) else 2
         gate = ekf.gate if ekf is not None else 0.0
-        qp = c.qp
         write_H = c._write_H = c._always_H or not qp.ready
-        r = before_qp(stage, self.P, self.eb, self.es, float(beta), y, gate, self.x_hat, c.arena.buf, c.slots,
-                      qp.arena.buf, c.qslots, c._qidx, c.u_prev, write_H, self.weight)
-        flags = 0
-        while r & (REPAIR_THEN_UPDATE | REPAIR_THEN_DONE):  # rare: the covariance is repaired in Python
-            ekf.repair()
-            flags |= FLAG_REPAIRED
-            r = before_qp(1 if r & REPAIR_THEN_UPDATE else 2, self.P, self.eb, self.es, float(beta), y, gate,
-                          self.x_hat, c.arena.buf, c.slots, qp.arena.buf, c.qslots, c._qidx, c.u_prev, write_H,
-                          self.weight)
-        flags |= r & 7
+        beta = float(beta)
+        r = before_qp(stage, self.P, self.eb, self.es, beta, y, gate, *self._mpc, c.u_prev, write_H, self.weight)
+        if r & _REPAIR:  # rare: the covariance is repaired in Python, the kernel resumes
+            flags = 0
+            while r & _REPAIR:
+                ekf.repair()
+                flags |= FLAG_REPAIRED
+                r = before_qp(1 if r & REPAIR_THEN_UPDATE else 2, self.P, self.eb, self.es, beta, y, gate, *self._mpc,
+                              c.u_prev, write_H, self.weight)
+            r |= flags
         if stage == 0:
-            self.tr.est_flags[k] = flags
+            self.tr.est_flags[k] = r & 7
         t1 = _now()
         if r & NOT_FINITE:
             status = self._fallback(Status.NUMERICS, False)
+            iterations, solve_s = 0, 0.0
         else:
-            status = c.solve_qp()
+            status = qp.solve(update_H=write_H, **c.qp_updates)
+            iterations, solve_s = qp.iterations, qp.solve_time_s
         t2 = _now()
-        solved = status == Status.SOLVED
+        solved = status == _SOLVED
         if not solved and not r & NOT_FINITE:
-            c.info.iterations, c.info.solve_time_s = qp.iterations, qp.solve_time_s
-            c.info.weight = self.fin[3]
+            c.info.iterations, c.info.solve_time_s, c.info.weight = iterations, solve_s, self.fin[3]
             self._fallback(status, True)
-        after_qp(solved, c.arena.buf, c.slots, qp.arena.buf, c.qslots, self.fin, k, self.x_hat, self.cov,
-                 self.tr.arena.buf, self.ts, int(status), qp.iterations if not r & NOT_FINITE else 0,
-                 qp.solve_time_s if not r & NOT_FINITE else 0.0, self.tr.status, self.tr.iterations)
+        after_qp(solved, *self._rec, k, *self._rec2, int(status), iterations, solve_s, *self._rows)
         beta = c.u_prev = float(self.fin[0])
+        ph = self.phase_s
         ph[0], ph[1], ph[2] = t1 - t0, t2 - t1, _now() - t2
         return beta
 

@@ -19,6 +19,8 @@ import hashlib
 import os
 from pathlib import Path
 
+import numpy as np
+
 _PACKAGE = Path(__file__).resolve().parent
 
 
@@ -88,8 +90,6 @@ class Arena:
     ``(start, d0, d1, d2)`` of chosen names for :func:`view1` .. :func:`view3`."""
 
     def __init__(self, layout: dict):
-        import numpy as np
-
         spec = {}
         start = 0
         for name, s in layout.items():
@@ -117,16 +117,21 @@ class Arena:
             size *= d
         return self.buf[s0 : s1 + size]
 
-    def slots(self, names) -> "np.ndarray":
+    def slots(self, names) -> np.ndarray:
         """The (len(names), 4) int64 table ``(start, d0, d1, d2)`` of ``names`` (missing dims 1)."""
-        import numpy as np
-
         out = np.ones((len(names), 4), dtype=np.int64)
         for i, name in enumerate(names):
             s, shape, _ = self._spec[name]
             out[i, 0] = s
             out[i, 1 : 1 + len(shape)] = shape
         return out
+
+
+@kernel
+def unsigned(i):
+    """The index ``i`` (>= 0) as an unsigned integer: numba then emits no negative-index wrap-around
+    for it, and LLVM can vectorise an elementwise loop (the arithmetic is unchanged)."""
+    return np.uint64(i)
 
 
 @kernel

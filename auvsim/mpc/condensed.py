@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ..jit import kernel, view1, view2, view2f, view3
+from ..jit import kernel, unsigned, view1, view2, view2f, view3
 from ..vehicle.equations import STEP_JACOBIAN_PATTERN, euler_step_jac
 from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF, NX
 
@@ -90,7 +90,13 @@ def build_gamma_sparse(A, B, G):
     so x_f stays 0. :func:`sensitivity_kernel` picks this or :func:`build_gamma_dense`."""
     N = gamma_start(B, G)
     for i in range(1, N):
-        a = A[i]
+        a = A[i]  # its entries as locals: the stores into G cannot change them
+        uu, uw, uq = a[IU, IU], a[IU, IW], a[IU, IQ]
+        wu, ww, wq = a[IW, IU], a[IW, IW], a[IW, IQ]
+        qu, qw, qq = a[IQ, IU], a[IQ, IW], a[IQ, IQ]
+        tq, tt, tf = a[ITH, IQ], a[ITH, ITH], a[ITH, IXF]
+        ku, kw, kt, kk = a[IK, IU], a[IK, IW], a[IK, ITH], a[IK, IK]
+        ff = a[IXF, IXF]
         for j in range(i):
             gu = G[i - 1, IU, j]
             gw = G[i - 1, IW, j]
@@ -98,12 +104,12 @@ def build_gamma_sparse(A, B, G):
             gt = G[i - 1, ITH, j]
             gk = G[i - 1, IK, j]
             gf = G[i - 1, IXF, j]
-            G[i, IU, j] = a[IU, IU] * gu + a[IU, IW] * gw + a[IU, IQ] * gq
-            G[i, IW, j] = a[IW, IU] * gu + a[IW, IW] * gw + a[IW, IQ] * gq
-            G[i, IQ, j] = a[IQ, IU] * gu + a[IQ, IW] * gw + a[IQ, IQ] * gq
-            G[i, ITH, j] = a[ITH, IQ] * gq + a[ITH, ITH] * gt + a[ITH, IXF] * gf
-            G[i, IK, j] = a[IK, IU] * gu + a[IK, IW] * gw + a[IK, ITH] * gt + a[IK, IK] * gk
-            G[i, IXF, j] = a[IXF, IXF] * gf
+            G[i, IU, j] = uu * gu + uw * gw + uq * gq
+            G[i, IW, j] = wu * gu + ww * gw + wq * gq
+            G[i, IQ, j] = qu * gu + qw * gw + qq * gq
+            G[i, ITH, j] = tq * gq + tt * gt + tf * gf
+            G[i, IK, j] = ku * gu + kw * gw + kt * gt + kk * gk
+            G[i, IXF, j] = ff * gf
         for r in range(NX):
             G[i, r, i] = B[i, r]
 
@@ -155,11 +161,15 @@ def build_qp(A, B, G, HGG, xnom, bnom, ltv, sparse, qidx, qw, Pc, beta_max, H, c
         if nq == 2:  # the paper's Q (kappa, theta): the weighted sensitivities hoisted out of the inner loop
             q0, q1, w0, w1 = qidx[0], qidx[1], qw[0], qw[1]
             for i in range(N):
+                g0 = G[i, q0]
+                g1 = G[i, q1]
                 for a in range(i + 1):
-                    ka = w0 * G[i, q0, a]
-                    ta = w1 * G[i, q1, a]
-                    for b in range(a, i + 1):
-                        HGG[a, b] += ka * G[i, q0, b] + ta * G[i, q1, b]
+                    ka = w0 * g0[a]
+                    ta = w1 * g1[a]
+                    h = HGG[a]
+                    for b in range(a, i + 1):  # elementwise in b: vectorised (unsigned index)
+                        ub = unsigned(b)
+                        h[ub] += ka * g0[ub] + ta * g1[ub]
         else:
             for i in range(N):
                 for a in range(i + 1):

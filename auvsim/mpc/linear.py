@@ -93,6 +93,7 @@ class MPC:
                    j_kappa=j_kappa)
         self.arena["prm"][:] = [float(prm[k]) for k in _c.PRM]
         self._always_H = self.ltv or cost.mode != "constant"  # else H is written once
+        self.qp_updates = {"update_G": self.ltv, "update_bounds": self.ltv or self.trust is not None}
 
         if not self.ltv:
             # eq. (25): Euler model linearised once at the origin (the trim point)
@@ -165,8 +166,7 @@ class MPC:
 
     def solve_qp(self) -> int:
         """The QP solver on the QP built by :meth:`build_qp`; returns its status."""
-        return self.qp.solve(update_H=self._write_H, update_G=self.ltv,
-                             update_bounds=self.ltv or self.trust is not None)
+        return self.qp.solve(update_H=self._write_H, **self.qp_updates)
 
     def solve(self) -> int:
         """Solve the QP built by :meth:`build_qp`; on success store the plan. Returns the status."""

@@ -83,9 +83,10 @@ class DenseQP(QPArrays):
             self.solve_time_s = 0.0
             self.ready = False
             return Status.EXCEPTION
-        self.iterations = int(s.result.info.iter)
+        res = s.result
+        self.iterations = int(res.info.iter)
         if status == Status.SOLVED:
-            self.solution[:] = s.result.x  # result.x is a live view: copy
+            self.solution[:] = res.x  # result.x is a live view: copy
         return status
 
 

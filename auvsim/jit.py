@@ -59,19 +59,24 @@ try:  # pragma: no cover - exercised in both states by the test suite
 
     _CACHE = _cache_class()
 
-    def kernel(fn):
-        """Compile ``fn`` with numba, cached on disk under the package stamp."""
+    def kernel(fn=None, *, inline: bool = False):
+        """Compile ``fn`` with numba, cached on disk under the package stamp. ``@kernel(inline=True)``:
+        inlined into its compiled callers (numba's ``inline="always"``; small kernels called in
+        loops, where a call's cost is that of the work: the arithmetic is the same)."""
+        if fn is None:
+            return lambda f: kernel(f, inline=inline)
+        opts = {"inline": "always"} if inline else {}
         if _CACHE is None:  # pragma: no cover
-            return numba.njit(cache=True, nogil=True)(fn)
-        disp = numba.njit(nogil=True)(fn)
+            return numba.njit(cache=True, nogil=True, **opts)(fn)
+        disp = numba.njit(nogil=True, **opts)(fn)
         disp._cache = _CACHE(disp.py_func)
         return disp
 
     COMPILED = True
 except ImportError:  # pragma: no cover
-    def kernel(fn):
+    def kernel(fn=None, *, inline: bool = False):
         """numba is not available: ``fn`` runs as written."""
-        return fn
+        return (lambda f: f) if fn is None else fn
 
     COMPILED = False
 
@@ -127,35 +132,35 @@ class Arena:
         return out
 
 
-@kernel
+@kernel(inline=True)
 def unsigned(i):
     """The index ``i`` (>= 0) as an unsigned integer: numba then emits no negative-index wrap-around
     for it, and LLVM can vectorise an elementwise loop (the arithmetic is unchanged)."""
     return np.uint64(i)
 
 
-@kernel
+@kernel(inline=True)
 def view1(buf, slots, i):
     """The 1-d array of slot ``i`` of an :class:`Arena`."""
     s = slots[i, 0]
     return buf[s : s + slots[i, 1]]
 
 
-@kernel
+@kernel(inline=True)
 def view2(buf, slots, i):
     """The 2-d (C order) array of slot ``i`` of an :class:`Arena`."""
     s = slots[i, 0]
     return buf[s : s + slots[i, 1] * slots[i, 2]].reshape((slots[i, 1], slots[i, 2]))
 
 
-@kernel
+@kernel(inline=True)
 def view2f(buf, slots, i):
     """The 2-d (Fortran order) array of slot ``i`` of an :class:`Arena`."""
     s = slots[i, 0]
     return buf[s : s + slots[i, 1] * slots[i, 2]].reshape((slots[i, 2], slots[i, 1])).T
 
 
-@kernel
+@kernel(inline=True)
 def view3(buf, slots, i):
     """The 3-d (C order) array of slot ``i`` of an :class:`Arena`."""
     s = slots[i, 0]

@@ -12,7 +12,7 @@ from ..jit import kernel
 APPLIED, GATED, NOT_FINITE, S_NOT_PD = 0, 1, 2, 3
 
 
-@kernel
+@kernel(inline=True)
 def matmul(X, Y, out, transpose_y):
     """``out = X Y`` (or ``X Y'`` if ``transpose_y``), sums taken in index order."""
     for i in range(out.shape[0]):
@@ -23,7 +23,7 @@ def matmul(X, Y, out, transpose_y):
             out[i, j] = s
 
 
-@kernel
+@kernel(inline=True)
 def cholesky(A, L):
     """Lower Cholesky factor of ``A`` (n, n) into ``L`` (may be ``A`` itself: in place); only
     the lower triangle of ``L`` is written. Returns False if ``A`` is not positive definite."""
@@ -44,7 +44,7 @@ def cholesky(A, L):
     return True
 
 
-@kernel
+@kernel(inline=True)
 def sandwich(A, Pm, tmp):
     """``Pm <- A Pm A'`` in place, symmetric by construction (``tmp`` (n, n) scratch)."""
     n = A.shape[0]
@@ -58,7 +58,7 @@ def sandwich(A, Pm, tmp):
             Pm[j, i] = s
 
 
-@kernel
+@kernel(inline=True)
 def cov_predict(A, Pm, Qn, tmp):
     """``Pm <- A Pm A' + Qn`` in place (``tmp`` (n, n) scratch)."""
     sandwich(A, Pm, tmp)

@@ -21,7 +21,7 @@ from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF, NX
 SPARSE_PATTERN = STEP_JACOBIAN_PATTERN.copy()
 
 
-@kernel
+@kernel(inline=True)
 def shift_tail(plan, bnom):
     """``bnom = {plan_2, ..., plan_N, 0}``: the shifted tail of algorithm 4.1, step 2."""
     N = plan.shape[0]
@@ -68,7 +68,7 @@ def linearise_lti(A0, x_trim, x0, xnom, dx, tmp):
     return ok
 
 
-@kernel
+@kernel(inline=True)
 def gamma_start(B, G):
     """Zero the entries of ``G`` (N, n, N) the recursion does not write (moves after stage i)
     and set ``Gamma_0 = B_0 e_0^T``; returns N."""
@@ -208,7 +208,7 @@ def build_qp(A, B, G, HGG, xnom, bnom, ltv, sparse, qidx, qw, Pc, beta_max, H, c
             xu[a] = beta_max
 
 
-@kernel
+@kernel(inline=True)
 def apply_plan(base, z, plan, beta_max):
     """``plan = clip(base + z[:N], -beta_max, beta_max)``; returns the first move."""
     N = plan.shape[0]

@@ -36,7 +36,7 @@ STEP_JACOBIAN_PATTERN[IK, [IU, IW, ITH, IK]] = True
 STEP_JACOBIAN_PATTERN[IXF, IXF] = True
 
 
-@kernel
+@kernel(inline=True)
 def incidence(u, w):
     """Angle of incidence eps = asin(w / V) (eq. 4) and its partial derivatives; 0 at rest."""
     V2 = u * u + w * w
@@ -52,7 +52,7 @@ def incidence(u, w):
     return 0.0, 0.0, 0.0
 
 
-@kernel
+@kernel(inline=True)
 def forces(P, u, w, q, beta, jr, want_jac):
     """Right-hand side of eq. (1) before M_I^-1: rigid-body and damping terms, rudder lift
     and drag (eqs. 4-11) and propeller (eq. 12). Returns (r0, r1, r2); if ``want_jac``,
@@ -129,7 +129,7 @@ def forces(P, u, w, q, beta, jr, want_jac):
     return r0, r1, r2
 
 
-@kernel
+@kernel(inline=True)
 def derivatives(P, x, r0, r1, r2, xi, out):
     """``x_dot`` of eq. (19) from the forces (r0, r1, r2) into ``out`` (6,): eq. (1) solved for
     the accelerations, pitch (eq. 15 with the floor term C_f x_f, C_f = 1), altitude (eq. 17)
@@ -144,7 +144,7 @@ def derivatives(P, x, r0, r1, r2, xi, out):
     return out
 
 
-@kernel
+@kernel(inline=True)
 def jacobian(P, x, jr, A, B):
     """Continuous Jacobians ``df/dx`` (6, 6) into ``A`` and ``df/dbeta`` (6,) into ``B`` from the
     force Jacobian ``jr`` that :func:`forces` filled at ``x``."""
@@ -185,7 +185,7 @@ def jac_cont(P, x, beta, A, B, jr):
     return jacobian(P, x, jr, A, B)
 
 
-@kernel
+@kernel(inline=True)
 def euler_step_jac(P, x, beta, h, out, A, B, jr):
     """The internal model of eqs. (20)-(21), ``x+ = x + h f(x, beta, 0)``, into ``out`` (may not
     alias ``x``), and its Jacobians ``I + h df/dx`` into ``A`` and ``h df/dbeta`` into ``B``

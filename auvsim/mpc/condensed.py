@@ -191,6 +191,13 @@ def build_qp(A, B, G, HGG, xnom, bnom, ltv, sparse, qidx, qw, Pc, beta_max, H, c
     for i in range(N):
         x0 = qw[0] * xnom[i + 1, qidx[0]]
         x1 = qw[1] * xnom[i + 1, qidx[1]] if nq > 1 else 0.0
+        if nq == 2:  # the paper's Q: elementwise in a, vectorised (unsigned index)
+            g0 = G[i, qidx[0]]
+            g1 = G[i, qidx[1]]
+            for a in range(i + 1):
+                ua = unsigned(a)
+                c[ua] += g0[ua] * x0 + g1[ua] * x1
+            continue
         for a in range(i + 1):
             s = G[i, qidx[0], a] * x0
             if nq > 1:

@@ -93,7 +93,9 @@ def fusable(ctrl, ekf) -> bool:
 class FusedStep:
     """The control step of :func:`auvsim.loop.simulate` as :func:`before_qp`, the QP solve and
     :func:`after_qp` on the arrays of one run (``x_hat``: the filter's estimate, or the true
-    state's view for a run without one)."""
+    state's view for a run without one). The step's record is the trajectory's row: the
+    controller's ``info`` is written only by a fallback, ``u_prev``, ``plan`` and ``tail`` as
+    by ``MPC.step``."""
 
     def __init__(self, ctrl: MPC, ekf: EKF | None, x_hat: np.ndarray, tr):
         self.ctrl, self.ekf, self.x_hat, self.tr = ctrl, ekf, x_hat, tr

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import interrupt as _interrupt
+from .advance import Between, applies
 from .plant import ITS, IX, IZ, NZ
 from .jit import Arena
 from .system import System
@@ -191,7 +192,8 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
 
     fused = FusedStep(ctrl, ekf, z[:NX] if truth else ekf.x, tr) if fusable(ctrl, ekf) else None
     warm_up(sys, z, fused)
-    y = sensors.measure(z[:NX])
+    between = Between(sys, n + 1, noise_scale) if applies(sys) else None
+    y = sensors.measure(z[:NX]) if between is None else between.first_measurement(z)
     if not truth:
         if sc.estimator.initial_estimate == "sampled":  # x_hat_0 ~ N(x_0, P_0): the Monte Carlo set-up
             ekf.x[:] = z[:NX] + np.linalg.cholesky(ekf.cov) @ sys.rng_initial.standard_normal(NX)
@@ -201,13 +203,16 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     tr.end_time_s = n * dt
     for k in range(n):
         tr.n = k + 1
-        tr.time_s[k] = k * dt
-        tr.state[k] = z[:NX]
-        tr.position_m[k, 0] = z[IX]
-        tr.position_m[k, 1] = z[IZ]
-        tr.floor_angle_rad[k] = z[ITS]
-        tr.measurement[k] = y
-        stop = check_state(z, ref)
+        if between is not None:
+            stop = None if between.record_ok(k, dt, z, y, tr, ref) else check_state(z, ref)
+        else:
+            tr.time_s[k] = k * dt
+            tr.state[k] = z[:NX]
+            tr.position_m[k, 0] = z[IX]
+            tr.position_m[k, 1] = z[IZ]
+            tr.floor_angle_rad[k] = z[ITS]
+            tr.measurement[k] = y
+            stop = check_state(z, ref)
         if stop is not None:
             tr.end_reason, tr.end_detail = stop
             tr.end_time_s = k * dt
@@ -224,12 +229,18 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
         tr.step_time_s[k] = t1 - t0
         if phases is not None:
             phases[k, 5] = t1 - t0
-        if not truth:  # consistency against the true state: diagnostics, outside the timed step
-            tr.nees[k] = ekf.nees(z[:NX])
-            tr.nis[k] = ekf.nis[0] if k > 0 else math.nan
-        xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
-        plant.step(z, beta, xi)
-        y = sensors.measure(z[:NX])
+        if between is not None:  # NEES, the plant with its floor noise, the next measurement: compiled
+            e = between.advance(k, z, beta)
+            if not truth:  # consistency against the true state: diagnostics, outside the timed step
+                tr.nees[k] = e
+                tr.nis[k] = ekf.nis[0] if k > 0 else math.nan
+        else:
+            if not truth:
+                tr.nees[k] = ekf.nees(z[:NX])
+                tr.nis[k] = ekf.nis[0] if k > 0 else math.nan
+            xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
+            plant.step(z, beta, xi)
+            y = sensors.measure(z[:NX])
         if _interrupt.requested():
             raise KeyboardInterrupt
         if progress is not None and (k + 1) % progress_every == 0:

@@ -28,7 +28,7 @@ NZ = NX + 3
 IX, IZ, ITS = NX, NX + 1, NX + 2
 
 
-@kernel
+@kernel(inline=True)
 def plant_deriv(P, z, beta, xi, profiled, fp, xv, fv, out, jr):
     """``z_dot`` of the plant state (9,) into ``out``; ``xv``, ``fv`` (6,) and ``jr`` scratch."""
     for i in range(NX):

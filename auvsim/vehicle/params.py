@@ -7,6 +7,8 @@ problem is reported at once as ``file: dotted.key: message``.
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 from dataclasses import dataclass, field
 from importlib import resources
@@ -186,10 +188,20 @@ def load_vehicle(spec: str, base_dir: Path | None = None) -> tuple[VehicleParams
             raise VehicleError([f"{path}: cannot read vehicle file ({getattr(exc, 'strerror', None) or exc})"]) from None
         source = str(path)
     try:
-        data = yamlsafe.load(text)
+        data = copy.deepcopy(_parsed(text))
     except yaml.YAMLError as exc:
         raise VehicleError([f"{source}: invalid YAML: {yamlsafe.error_text(exc, text)}"]) from None
     return vehicle_from_dict(data, source), text
+
+
+@functools.lru_cache(maxsize=16)
+def _parsed(text: str):
+    """The YAML document of a vehicle file's text, parsed once per process and text (about 10 ms
+    of a sweep case's ~13 ms of set-up; keyed by the text itself, so an edited file is parsed
+    again). Callers get a deep copy."""
+    from .. import yamlsafe
+
+    return yamlsafe.load(text)
 
 
 # -- the packed parameter vector of the kernels -------------------------------------------------

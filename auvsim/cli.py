@@ -1,7 +1,8 @@
 """The ``auvsim`` command: thin Typer commands over the library.
 
 Exit codes: 0 a simulation completed (whatever its verdict), 2 bad input
-(scenario, options, output path), 1 an internal error. No traceback unless
+(scenario, options, output path, a full disk), 1 an internal error, 128 + the
+signal when stopped by SIGINT, SIGTERM or SIGHUP. No traceback unless
 ``--debug``.
 """
 

@@ -84,6 +84,8 @@ def fusable(ctrl, ekf) -> bool:
     if type(ctrl) is not MPC or ctrl.sqp_iterations != 1 or any(getattr(MPC, n) is not f for n, f in
                                                                 _STOCK["MPC"].items()):
         return False
+    if any(n in vars(ctrl) for n in _STOCK["MPC"]):  # a method replaced on this instance (a wrapper)
+        return False
     if ekf is None:
         return True
     return (type(ekf) is EKF and ekf._vehicle is not None

@@ -136,10 +136,10 @@ def nees_figures(time_s: np.ndarray, nees: np.ndarray | None, nis: np.ndarray | 
            "nis_mean": math.nan}
     if nees is None or not np.isfinite(nees).any():
         return out
-    from scipy.stats import chi2
+    from .chi2 import chi2_ppf
 
     ok = np.isfinite(nees)
-    lo, hi = chi2.ppf([0.025, 0.975], n_states)
+    lo, hi = chi2_ppf([0.025, 0.975], n_states)
     for key, sel in (("nees_mean_transient", time_s < transient_s), ("nees_mean_cruise", time_s >= transient_s)):
         v = nees[ok & sel]
         out[key] = float(np.mean(v)) if v.size else math.nan

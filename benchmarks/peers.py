@@ -96,7 +96,9 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
     instead of the scenario's controller; ``None``: auvsim's own. Returns the trajectory
     (``time_s``, ``state``, ``beta``, ``status``, ``solve_s``: the solver's own time that the
     controller reported, ``call_s``: the wall time of each call of the controller's ``step``,
-    ``cpu_s``: the process's CPU time in it) and auvsim's summary of the run."""
+    ``cpu_s``: the process's CPU time in it; for auvsim's own controller, whose step the loop runs
+    fused (auvsim.fused), ``call_s`` is the loop's own step time and ``cpu_s`` is NaN) and
+    auvsim's summary of the run."""
     from auvsim.loop import simulate
     from auvsim.metrics import MetricSpec, summarise_trajectory
     from auvsim.scenario import scenario_from_dict
@@ -123,11 +125,16 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
         k[0] += 1
         return info
 
-    ctrl.step = timed_step  # an instance attribute: the class (and isinstance checks) unchanged
-    try:
+    if controller is not None:
+        ctrl.step = timed_step  # an instance attribute: the class (and isinstance checks) unchanged
+        try:
+            tr = simulate(system)
+        finally:
+            del ctrl.step
+    else:  # auvsim's own step as the loop runs it (fused: auvsim.fused), timed by the loop itself
         tr = simulate(system)
-    finally:
-        del ctrl.step
+        k[0] = tr.n
+        call_s[: tr.n] = tr.step_time_s
     summary = summarise_trajectory(tr, MetricSpec.from_scenario(sc))
     traj = {"time_s": tr.time_s.copy(), "state": tr.state.copy(), "beta": tr.beta_rad.copy(),
             "status": tr.status.copy(), "solve_s": tr.solve_time_s.copy(), "call_s": call_s[: k[0]],
@@ -805,7 +812,7 @@ def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acad
                     res["p95_us"] = float(np.percentile(calls, 95))
                     res["solver_median_us"] = float(np.median(solves[np.isfinite(solves)]))
                     cpus = np.concatenate([tr["cpu_s"] for tr, _ in runs.values()]) * 1e6
-                    res["cpu_median_us"] = float(np.median(cpus))
+                    res["cpu_median_us"] = float(np.median(cpus)) if np.isfinite(cpus).any() else math.nan
             if os.path.exists(printed) and os.path.getsize(printed):
                 with open(printed, errors="replace") as fh:
                     lines = [ln.strip() for ln in fh if ln.strip()]

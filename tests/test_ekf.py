@@ -243,3 +243,15 @@ def test_rk4_filter_is_consistent_on_the_real_plant_and_euler_is_not():
         assert lo <= m <= hi, f"rk4 {name}: mean normalised error of theta, kappa, x_f {m:.2f} not in [{lo:.2f}, {hi:.2f}]"
     t, r = _fig6_nees("euler", n, 60.0)
     assert np.nanmean(r[0]) > 100 * chi2.ppf(0.975, 6 * n) / n  # the 6-state NEES of the Euler filter
+
+
+def test_chi2_quantiles_equal_scipy_stats_bit_for_bit():
+    """auvsim.chi2 stands in for scipy.stats.chi2.ppf (the gate, the NEES bands): same bits."""
+    from scipy.stats import chi2
+
+    from auvsim.chi2 import chi2_ppf
+
+    for q in (0.025, 0.5, 0.975, 0.99, 0.9999):
+        for df in (1, 2, 3, 5, 6, 12, 60, 600):
+            assert chi2_ppf(q, df) == chi2.ppf(q, df), (q, df)
+    assert (chi2_ppf([0.025, 0.975], 6) == chi2.ppf([0.025, 0.975], 6)).all()

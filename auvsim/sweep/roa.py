@@ -160,12 +160,12 @@ def consistency_rows(state: SweepState) -> list[dict]:
     """Monte Carlo consistency of the estimator per configuration (sweeps with ``--seeds`` > 1):
     the mean over the configuration's runs of each run's mean NEES in the transient and in
     cruise, against the 95 % band of an average of ``seeds`` six-state NEES, chi2(6 N) / N."""
-    from scipy.stats import chi2
+    from ..chi2 import chi2_ppf
 
     spec = state.spec
     if spec.seeds < 2:
         return []
-    lo, hi = chi2.ppf([0.025, 0.975], 6 * spec.seeds) / spec.seeds
+    lo, hi = chi2_ppf([0.025, 0.975], 6 * spec.seeds) / spec.seeds
     out = []
     for config in configurations(spec):
         rows = [r for r in state.rows.values() if config_of(spec, r.case) == config and r.summary]

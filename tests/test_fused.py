@@ -180,6 +180,11 @@ def test_wrapped_phases_are_called():
         assert not fused_mod.fusable(system.controller, system.ekf)
     finally:
         MPC.step = real_step
+    ctrl = system.controller  # a wrapper on the instance (as benchmarks/peers.py times peers)
+    ctrl.step = lambda x: real_step(ctrl, x)
+    assert not fused_mod.fusable(ctrl, system.ekf)
+    del ctrl.step
+    assert fused_mod.fusable(ctrl, system.ekf)
 
 
 _PURE = """

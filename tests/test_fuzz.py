@@ -302,7 +302,13 @@ def dotted(path) -> str:
 
 @st.composite
 def mutations(draw, doc: dict, max_n: int = 3):
-    """Apply 1..max_n random mutations to ``doc`` in place; return the touched key paths."""
+    """Apply 1..max_n random mutations to ``doc`` in place; return the touched key paths. Every
+    drawn value is copied before it goes into ``doc``: a later mutation may change it in place,
+    and a strategy may hand out the same mutable object again (hypothesis then sees its data
+    generation change between runs: FlakyStrategyDefinition, seen with hypothesis 6.173)."""
+    def fresh(strategy):
+        return copy.deepcopy(draw(strategy))
+
     touched = []
     for _ in range(draw(st.integers(1, max_n))):
         allp = list(walk(doc))
@@ -317,15 +323,15 @@ def mutations(draw, doc: dict, max_n: int = 3):
             k = draw(st.one_of(st.sampled_from(NASTY_KEYS), keys))
             if k in target:
                 k = f"zz{k}"
-            target[k] = draw(values)
+            target[k] = fresh(values)
             path = parent + (k,)
         elif op == "leaf" and allp:
             leaves = [p for p, v in allp if not isinstance(v, dict)] or [p for p, _ in allp]
             path = draw(st.sampled_from(leaves))
-            get_in(doc, path[:-1])[path[-1]] = draw(values)
+            get_in(doc, path[:-1])[path[-1]] = fresh(values)
         elif op == "scalarise" and any(isinstance(v, dict) for _, v in allp):
             path = draw(st.sampled_from([p for p, v in allp if isinstance(v, dict)]))
-            get_in(doc, path[:-1])[path[-1]] = draw(scalars)
+            get_in(doc, path[:-1])[path[-1]] = fresh(scalars)
         else:  # a schema key, set to a plausible or a bad value, creating mappings on the way
             path = tuple(draw(st.sampled_from(SCHEMA_KEYS)).split("."))
             d = doc
@@ -334,7 +340,7 @@ def mutations(draw, doc: dict, max_n: int = 3):
                     d[p] = {}
                     touched.append(path[: i + 1])
                 d = d[p]
-            d[path[-1]] = draw(st.one_of(plausible, plausible, values))
+            d[path[-1]] = fresh(st.one_of(plausible, plausible, values))
         touched.append(path)
     return touched
 

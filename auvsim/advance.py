@@ -80,17 +80,18 @@ def measure_into(H, z, noise, y):
 
 
 @kernel
-def advance(P, z, beta, xi, dt, substeps, profiled, fp, work, jr, H, noise, y, x_hat, cov, L, zs, err):
+def advance(k, beta, z, P, dt, substeps, profiled, fp, work, jr, H, noise, xis, y, x_hat, cov, L, zs, err):
     """The NEES of the estimate ``x_hat`` against the true state (as ``EKF.nees``; NaN when
-    ``x_hat`` is empty: no filter), then one control period of the plant
-    (:func:`auvsim.plant.plant_step`) and the next measurement into ``y``. Returns the NEES."""
+    ``x_hat`` is empty: no filter), then control period ``k`` of the plant
+    (:func:`auvsim.plant.plant_step`, floor noise ``xis[k]``) and measurement ``k + 1`` (noise
+    row ``k + 1``) into ``y``. Returns the NEES."""
     out = math.nan
     if x_hat.shape[0] == NX:
         for i in range(NX):
             err[i] = x_hat[i] - z[i]
         out = nees(err, cov, L, zs)
-    plant_step(P, z, beta, xi, dt, substeps, profiled, fp, work, jr)
-    measure_into(H, z, noise, y)
+    plant_step(P, z, beta, xis[k], dt, substeps, profiled, fp, work, jr)
+    measure_into(H, z, noise[k + 1], y)
     return out
 
 
@@ -101,16 +102,17 @@ class Between:
     def __init__(self, sys, rows: int, noise_scale: float):
         from .loop import SANE, STALL_SPEED_MPS
 
-        self.plant, sensors = sys.plant, sys.sensors
+        sensors = sys.sensors
         self.H = np.ascontiguousarray(sensors.H)
-        self.noise = sys.sensors.rng.standard_normal((rows, len(sensors.names)))
+        self.noise = sensors.rng.standard_normal((rows, len(sensors.names)))
         self.noise *= sensors.std
-        self.xi = (sys.rng_floor.standard_normal(max(rows - 1, 0)) * noise_scale if noise_scale
-                   else np.zeros(max(rows - 1, 0)))
+        xis = (sys.rng_floor.standard_normal(max(rows - 1, 0)) * noise_scale if noise_scale
+               else np.zeros(max(rows - 1, 0)))
         self.y = np.zeros(len(sensors.names))
-        ekf = sys.ekf  # the NEES of its estimate is computed in the same call (``EKF.nees``'s arithmetic)
-        self.filt = ((ekf.x, ekf.cov, ekf._L, ekf._z, ekf._err) if ekf is not None else
-                     (np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros(0)))
+        # the NEES of the filter's estimate is computed in the same call (``EKF.nees``'s arithmetic)
+        filt = (sys.ekf.nees_arrays() if sys.ekf is not None else
+                (np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros(0)))
+        self.args = (*sys.plant.kernel_args(), self.H, self.noise, xis, self.y, *filt)  # :func:`advance`'s, after z
         self.limits = (float(SANE["u_max_mps"]), float(SANE["w_max_mps"]), float(SANE["q_max_radps"]),
                        float(SANE["kappa_max_m"]), float(STALL_SPEED_MPS))
 
@@ -128,9 +130,7 @@ class Between:
     def advance(self, k: int, z: np.ndarray, beta: float) -> float:
         """The NEES of the filter's estimate at step ``k`` (NaN without a filter), then the plant
         over period ``k`` with its floor noise and measurement ``k + 1`` (into :attr:`y`)."""
-        p = self.plant
-        return advance(p.dyn.P, z, float(beta), self.xi[k], p.dt, p.substeps, p.profiled, p.fp, p._work, p._jr,
-                       self.H, self.noise[k + 1], self.y, *self.filt)
+        return advance(k, float(beta), z, *self.args)
 
 
 def applies(sys) -> bool:

@@ -101,3 +101,8 @@ class Plant:
         """Advance ``z`` in place by one control period; returns ``z``."""
         return plant_step(self.dyn.P, z, float(beta), float(xi), self.dt, self.substeps, self.profiled, self.fp,
                           self._work, self._jr)
+
+    def kernel_args(self) -> tuple:
+        """What :func:`plant_step` takes after ``beta`` and ``xi``, with the parameters first:
+        ``(P, dt, substeps, profiled, fp, work, jr)`` (for compiled callers, e.g. :mod:`auvsim.advance`)."""
+        return (self.dyn.P, self.dt, self.substeps, self.profiled, self.fp, self._work, self._jr)

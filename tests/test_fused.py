@@ -161,30 +161,25 @@ def test_ekf_cycle_asks_for_the_repairs():
     assert r == FLAG_REPAIRED | REPAIR_THEN_DONE
 
 
-def test_wrapped_phases_are_called():
-    """A replaced EKF.predict or MPC.step disables the fused step, so the wrapper runs."""
+def test_wrapped_phases_are_called(monkeypatch):
+    """A replaced EKF.predict or MPC.step (on the class or on the instance) disables the fused
+    step, so the wrapper runs."""
     from auvsim.estimation.ekf import EKF
     from auvsim.mpc.linear import MPC
 
     system = build(scenario("ltv-sdw"))
-    assert fused_mod.fusable(system.controller, system.ekf)
-    real = EKF.predict
-    try:
-        EKF.predict = lambda self, beta: real(self, beta)
-        assert not fused_mod.fusable(system.controller, system.ekf)
-    finally:
-        EKF.predict = real
-    real_step = MPC.step
-    try:
-        MPC.step = lambda self, x: real_step(self, x)
-        assert not fused_mod.fusable(system.controller, system.ekf)
-    finally:
-        MPC.step = real_step
-    ctrl = system.controller  # a wrapper on the instance (as benchmarks/peers.py times peers)
-    ctrl.step = lambda x: real_step(ctrl, x)
-    assert not fused_mod.fusable(ctrl, system.ekf)
+    ctrl, ekf = system.controller, system.ekf
+    assert fused_mod.fusable(ctrl, ekf)
+    real_predict, real_step = EKF.predict, MPC.step
+    for cls, name, wrapper in ((EKF, "predict", lambda self, beta: real_predict(self, beta)),
+                               (MPC, "step", lambda self, x: real_step(self, x))):
+        monkeypatch.setattr(cls, name, wrapper)
+        assert not fused_mod.fusable(ctrl, ekf), name
+        monkeypatch.undo()
+    ctrl.step = lambda x: real_step(ctrl, x)  # a wrapper on the instance (as benchmarks/peers.py times peers)
+    assert not fused_mod.fusable(ctrl, ekf)
     del ctrl.step
-    assert fused_mod.fusable(ctrl, system.ekf)
+    assert fused_mod.fusable(ctrl, ekf)
 
 
 _PURE = """

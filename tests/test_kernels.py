@@ -235,3 +235,28 @@ def test_pure_python_path_gives_the_same_run(tmp_path):
                                                 "estimate/covariance_diag")}
     for k in outs["0"]:
         np.testing.assert_allclose(outs["0"][k], outs["1"][k], rtol=1e-9, atol=1e-12, err_msg=k)
+
+
+def test_compiled_stop_check_agrees_with_check_state():
+    """auvsim.advance.state_ok (the loop's compiled path) is true exactly where
+    loop.check_state finds no reason to stop, also on each limit and just past it."""
+    import math
+
+    from auvsim.advance import state_ok
+    from auvsim.loop import SANE, STALL_SPEED_MPS, check_state
+    from auvsim.vehicle.state import IK, IQ, ITH, IU, IW
+
+    limits = (SANE["u_max_mps"], SANE["w_max_mps"], SANE["q_max_radps"], SANE["kappa_max_m"], STALL_SPEED_MPS)
+    base = np.zeros(9)
+    base[IU] = 1.5
+    states = [base]
+    for i, vals in ((IU, [STALL_SPEED_MPS, np.nextafter(STALL_SPEED_MPS, 0), 20.0, np.nextafter(20.0, 30), -1.0]),
+                    (IW, [20.0, -20.0, np.nextafter(20.0, 30)]), (IQ, [20.0, np.nextafter(-20.0, -30)]),
+                    (ITH, [math.pi, np.nextafter(math.pi, 4), -math.pi]), (IK, [-50.0, np.nextafter(-50.0, 0), 1e5, 1e6]),
+                    (7, [math.nan, math.inf])):
+        for v in vals:
+            z = base.copy()
+            z[i] = v
+            states.append(z)
+    for z in states:
+        assert state_ok(z, 50.0, *limits) == (check_state(z, 50.0) is None), z

@@ -139,13 +139,19 @@ def _summary(h5: Path) -> dict:
         return {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f["summary"].attrs.items()}
 
 
-def test_every_qp_failing_is_unreliable_not_converged(tmp_path):
+def _run_fig2(tmp_path, name: str, *edits) -> dict:
+    """Run fig. 2's scenario with its text edited (``(old, new)`` pairs); return the summary."""
     text = (ROOT / "scenarios" / "paper" / "fig2_lti_const_20m.yaml").read_text()
-    text = text.replace("dt_s: 0.2", "dt_s: 10").replace("duration_s: 250", "duration_s: 100")
-    (tmp_path / "dt10.yaml").write_text(text)
-    res = auv("run", "dt10.yaml", "-o", "o.h5", "-q", cwd=tmp_path)
+    for old, new in edits:
+        text = text.replace(old, new)
+    (tmp_path / name).write_text(text)
+    res = auv("run", name, "-o", "o.h5", "-q", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    s = _summary(tmp_path / "o.h5")
+    return _summary(tmp_path / "o.h5")
+
+
+def test_every_qp_failing_is_unreliable_not_converged(tmp_path):
+    s = _run_fig2(tmp_path, "dt10.yaml", ("dt_s: 0.2", "dt_s: 10"), ("duration_s: 250", "duration_s: 100"))
     assert s["verdict"] == "unreliable" and s["qp_failure_share"] == 1.0
     assert s["reliability"].startswith("unreliable (QP failures 100%")
     from auvsim.metrics import is_converged
@@ -154,12 +160,7 @@ def test_every_qp_failing_is_unreliable_not_converged(tmp_path):
 
 
 def test_gated_measurements_are_flagged(tmp_path):
-    text = (ROOT / "scenarios" / "paper" / "fig2_lti_const_20m.yaml").read_text()
-    text = text.replace("std_m: 0.05", "std_m: 0").replace("duration_s: 250", "duration_s: 60")
-    (tmp_path / "alt0.yaml").write_text(text)
-    res = auv("run", "alt0.yaml", "-o", "o.h5", "-q", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
-    s = _summary(tmp_path / "o.h5")
+    s = _run_fig2(tmp_path, "alt0.yaml", ("std_m: 0.05", "std_m: 0"), ("duration_s: 250", "duration_s: 60"))
     assert s["rejected_share"] > 0.2 and s["verdict"] == "unreliable"
     assert "measurements rejected" in s["reliability"]
 

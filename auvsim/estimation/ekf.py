@@ -162,6 +162,11 @@ class EKF:
         cov[:] = (V * np.maximum(w, floor)) @ V.T
         cov[:] = 0.5 * (cov + cov.T)
 
+    def nees_arrays(self) -> tuple:
+        """``(x, cov, L, z, err)``: the estimate, its covariance and the scratch arrays of
+        :meth:`nees`, for compiled callers that compute it in place (:mod:`auvsim.advance`)."""
+        return self.x, self.cov, self._L, self._z, self._err
+
     def nees(self, x_true: np.ndarray) -> float:
         """Normalised estimation error squared of the current estimate against the true state."""
         np.subtract(self.x, x_true, out=self._err)

@@ -195,10 +195,12 @@ def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Pat
         raise OutputError(f"{out_dir}: cannot create directory ({exc.strerror or exc})") from None
     title = "auvsim report: " + ", ".join(p.name for p in paths)
     if fmt == "html":
-        files = {out_dir / "report.html": lambda: render_html(sections, title).encode()}
+        target = out_dir / "report.html"
+        files = {target: lambda: render_html(sections, title).encode()}
     else:
+        target = out_dir / "report.md"
         files = {out_dir / f"{fg.name}.png": (lambda fg=fg: fg.png) for s in sections for fg in s.figures}
-        files[out_dir / "report.md"] = lambda: render_md(sections, title).encode()
+        files[target] = lambda: render_md(sections, title).encode()
     written = []
     try:
         for path, data in files.items():
@@ -211,7 +213,7 @@ def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Pat
             with contextlib.suppress(OSError):
                 out_dir.rmdir()
         raise OutputError(f"{out_dir}: cannot write the report ({exc.strerror or exc})") from None
-    return list(files)[-1], sections
+    return target, sections
 
 
 __all__ = ["CSS", "DPI", "FIGSIZE", "PALETTE", "RUN_DATASETS", "RUN_WIDTH", "VERDICT_COLOURS", "Figure", "RunData",

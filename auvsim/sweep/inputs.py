@@ -73,15 +73,3 @@ def write_inputs(f, inputs) -> None:
     for k, i in enumerate(sorted(inputs, key=lambda i: (i.role, i.name))):
         d = g.create_dataset(f"{k:03d}", data=i.text, dtype=h5py.string_dtype("utf-8"))
         d.attrs["role"], d.attrs["name"], d.attrs["sha256"] = i.role, i.name, i.sha256
-
-
-def read_inputs(f) -> list[InputFile]:
-    """The inputs stored by :func:`write_inputs` (empty for a file written before they were)."""
-    if "inputs" not in f:
-        return []
-    out = []
-    for d in f["inputs"].values():
-        text = d[()]
-        out.append(InputFile(str(d.attrs["role"]), str(d.attrs["name"]), str(d.attrs["sha256"]),
-                             text.decode() if isinstance(text, bytes) else str(text)))
-    return out

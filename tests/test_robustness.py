@@ -535,6 +535,18 @@ def _wait_helpers(proc, n: int, timeout=90.0) -> list[int]:
         time.sleep(0.1)
 
 
+def _kill_all(proc, pids) -> None:
+    """After a failed check: leave no process of the sweep behind for the next test."""
+    import signal
+
+    for pid in [proc.pid, *pids]:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    proc.communicate()
+
+
 @pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM", "SIGHUP", "SIGINT"])
 def test_helpers_die_with_the_sweep(tmp_path, sig):
     """Workers, forkserver and resource tracker are gone within 5 s of the sweep's death, and a
@@ -544,14 +556,19 @@ def test_helpers_die_with_the_sweep(tmp_path, sig):
 
     sp = scenario(tmp_path, duration_s=400.0)
     proc = _start("sweep", sp, "--offsets", "0:10:1", "--workers", "2", "-o", "k.h5", "-q", cwd=tmp_path)
-    helpers = _wait_helpers(proc, 4)  # forkserver, resource tracker and two workers
-    os.kill(proc.pid, getattr(signal, sig))
-    t0 = time.monotonic()
-    proc.communicate(timeout=30)  # EOF on both pipes: nobody holds them any more
-    while helpers_of(proc.pid) and time.monotonic() - t0 < 5.0:
-        time.sleep(0.05)
-    left = helpers_of(proc.pid)
-    assert left == [], f"still alive {time.monotonic() - t0:.1f} s after {sig}: {left} (of {helpers})"
+    helpers: list[int] = []
+    try:
+        helpers = _wait_helpers(proc, 4)  # forkserver, resource tracker and two workers
+        os.kill(proc.pid, getattr(signal, sig))
+        t0 = time.monotonic()
+        proc.communicate(timeout=30)  # EOF on both pipes: nobody holds them any more
+        while helpers_of(proc.pid) and time.monotonic() - t0 < 5.0:
+            time.sleep(0.05)
+        left = helpers_of(proc.pid)
+        assert left == [], f"still alive {time.monotonic() - t0:.1f} s after {sig}: {left} (of {helpers})"
+    except BaseException:
+        _kill_all(proc, helpers_of(proc.pid))
+        raise
     expect = -signal.SIGKILL if sig == "SIGKILL" else 128 + getattr(signal, sig)
     assert proc.returncode == expect, (proc.returncode, proc.stderr)
     if sig != "SIGKILL":  # a deferred stop: a readable sweep file, marked incomplete (--resume goes on)
@@ -559,6 +576,41 @@ def test_helpers_die_with_the_sweep(tmp_path, sig):
 
         with h5py.File(tmp_path / "k.h5", "r") as f:
             assert f.attrs["kind"] == "sweep" and not f.attrs["complete"]
+
+
+# a forkserver stand-in: arms itself (this test's process is its sweep), forks a worker and dies
+# at once; the worker starts only after that, as a worker does when the sweep is killed between
+# the fork and the worker's initializer (the race CI met: the worker outlived the sweep)
+_ORPHAN = """
+import os, sys, time
+import auvsim.sweep.lifeline as lifeline
+assert lifeline.SERVER_PID == os.getpid(), "the stand-in did not arm"
+pid = os.fork()
+if pid:
+    print(pid, flush=True)
+    os._exit(0)
+while os.getppid() == lifeline.SERVER_PID:  # the stand-in forkserver is not gone yet
+    time.sleep(0.01)
+from auvsim.sweep.executors import _worker_init
+_worker_init(int(sys.argv[1]))
+open(sys.argv[2], "w").write("survived")  # a worker would now wait for cases that never come
+"""
+
+
+def test_worker_started_after_its_forkserver_died_exits(tmp_path):
+    import time
+
+    survived = tmp_path / "survived"
+    server = subprocess.run([sys.executable, "-c", _ORPHAN, str(os.getpid()), str(survived)],
+                            env={**env(), "AUVSIM_LIFELINE_PARENT": str(os.getpid())},
+                            capture_output=True, text=True, timeout=60)
+    assert server.returncode == 0, server.stderr
+    worker = Path(f"/proc/{int(server.stdout)}")
+    t0 = time.monotonic()
+    while worker.exists() and time.monotonic() - t0 < 30.0:
+        time.sleep(0.02)
+    assert not worker.exists(), "the orphaned worker is still running"
+    assert not survived.exists(), "the worker went on after its forkserver had died"
 
 
 # -- 8. a resume never mixes inputs ------------------------------------------------------------------

@@ -64,12 +64,12 @@ def _worker_init(sweep_pid: int):
     single-threaded: the problems are small and the workers already fill the cores."""
     import signal
 
-    from .lifeline import die_with_parent
+    from .lifeline import die_with_server
 
-    die_with_parent(os.getppid())
+    die_with_server()
     try:
         os.kill(sweep_pid, 0)
-    except ProcessLookupError:  # the sweep died while this worker started
+    except ProcessLookupError:  # the sweep died (and was reaped) while this worker started
         os._exit(1)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):

@@ -26,6 +26,9 @@ import sys
 ENV = "AUVSIM_LIFELINE_PARENT"
 _PR_SET_PDEATHSIG = 1
 
+# the forkserver's pid, set in the forkserver when it arms itself; its forked workers inherit it
+SERVER_PID: int | None = None
+
 
 def die_with_parent(parent_pid: int) -> bool:
     """Ask for ``SIGKILL`` when this process's parent dies; exit now if ``parent_pid`` (the
@@ -47,10 +50,21 @@ def arm_for_children() -> None:
     os.environ[ENV] = str(os.getpid())
 
 
+def die_with_server() -> bool:
+    """In a worker forked by the armed forkserver: ask for ``SIGKILL`` when the forkserver dies,
+    and exit now if it is gone already. The expected parent is the pid the forkserver recorded
+    when it armed, not ``os.getppid()`` at this call: a worker whose forkserver died between the
+    fork and this call has been re-parented already, and would otherwise outlive the sweep
+    (measured in CI: a worker blocked on its own task queue for minutes after ``kill -9``)."""
+    return die_with_parent(SERVER_PID if SERVER_PID is not None else os.getppid())
+
+
 def _arm_if_forkserver() -> None:
+    global SERVER_PID
     parent = os.environ.get(ENV, "")
     if parent.isdigit() and os.getppid() == int(parent) and os.getpid() != int(parent):
         die_with_parent(int(parent))
+        SERVER_PID = os.getpid()
 
 
 _arm_if_forkserver()

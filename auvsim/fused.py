@@ -116,6 +116,7 @@ class FusedStep:
         self._rec = (ctrl.arena.buf, ctrl.slots, qp.arena.buf, ctrl.qslots, self.fin)
         self._rec2 = (x_hat, self.cov, tr.arena.buf, self.ts)
         self._rows = (tr.status, tr.iterations)
+        self._updates = (ctrl.qp_updates["update_G"], ctrl.qp_updates["update_bounds"])
 
     def warm_up(self, y: np.ndarray) -> None:
         """Compile both kernels on copies of every array (nothing of the run changes)."""
@@ -151,7 +152,7 @@ class FusedStep:
             status = self._fallback(Status.NUMERICS, False)
             iterations, solve_s = 0, 0.0
         else:
-            status = qp.solve(update_H=write_H, **c.qp_updates)
+            status = qp.solve(write_H, *self._updates)
             iterations, solve_s = qp.iterations, qp.solve_time_s
         t2 = _now()
         solved = status == _SOLVED

@@ -6,7 +6,7 @@ PIQP's enum at import, plus auvsim's for a step not run and a solver call that r
 
 from __future__ import annotations
 
-import time
+from time import perf_counter as _now
 
 import numpy as np
 import piqp
@@ -18,6 +18,9 @@ for _k in dir(piqp):  # PIQP's codes must be the ones Status names
     if _k.startswith("PIQP_") and int(getattr(piqp, _k).value) != Status[_k.removeprefix("PIQP_")]:
         raise ImportError(f"PIQP {piqp.__version__}: {_k} = {int(getattr(piqp, _k).value)}, "
                           f"not the {int(Status[_k.removeprefix('PIQP_')])} auvsim records")
+
+
+_SOLVED = int(Status.SOLVED)
 
 
 class QPArrays:
@@ -66,27 +69,31 @@ class DenseQP(QPArrays):
         try:
             if not self.ready:
                 s.setup(self.H, self.c, None, None, self.G, self.h_l, self.h_u, self.x_l, self.x_u)
+                # PIQP's result, its x and its info are live: looked up once per set-up
+                res = s.result
+                self._x, self._info = res.x, res.info
                 self.ready = True
-            elif self.G is None:
-                if update_bounds:
-                    s.update(P=self.H if update_H else None, c=self.c, x_l=self.x_l, x_u=self.x_u)
+            else:  # positional: PIQP's binding parses keywords slower (about 2 us a call)
+                H = self.H if update_H else None
+                if self.G is None:
+                    if update_bounds:
+                        s.update(H, self.c, None, None, None, None, None, self.x_l, self.x_u)
+                    else:
+                        s.update(H, self.c)
                 else:
-                    s.update(P=self.H if update_H else None, c=self.c)
-            else:
-                s.update(P=self.H if update_H else None, c=self.c, G=self.G if update_G else None,
-                         h_l=self.h_l, h_u=self.h_u, x_l=self.x_l, x_u=self.x_u)
-            t0 = time.perf_counter()
+                    s.update(H, self.c, None, None, self.G if update_G else None, self.h_l, self.h_u, self.x_l,
+                             self.x_u)
+            t0 = _now()
             status = int(s.solve().value)
-            self.solve_time_s = time.perf_counter() - t0
+            self.solve_time_s = _now() - t0
         except (RuntimeError, ValueError):  # PIQP raises on invalid data
             self.iterations = 0
             self.solve_time_s = 0.0
             self.ready = False
             return Status.EXCEPTION
-        res = s.result
-        self.iterations = int(res.info.iter)
-        if status == Status.SOLVED:
-            self.solution[:] = res.x  # result.x is a live view: copy
+        self.iterations = self._info.iter
+        if status == _SOLVED:
+            self.solution[:] = self._x  # result.x is a live view: copy
         return status
 
 

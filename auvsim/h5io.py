@@ -121,3 +121,34 @@ def as_oserror(exc: BaseException) -> OSError:
     if "errno = 28" in text or "No space left" in text:
         return OSError(errno.ENOSPC, "No space left on device")
     return OSError(errno.EIO, text.splitlines()[0] if text else type(exc).__name__)
+
+
+_ATTR_TYPES: dict = {}  # numpy dtype -> (file type, memory type), as h5py's attrs.create makes them
+_FAST_ATTR = (float, int, bool, str)
+
+
+def put_attrs(obj, values: dict) -> None:
+    """``obj.attrs[k] = v`` for every item, with the same HDF5 types and values as h5py's, in
+    about a third of the time for scalars (h5py's high-level ``attrs.create`` costs about
+    100 us an attribute, most of a summary-only sweep case's bookkeeping: measured 6.4 ms to
+    write a case's journal file, 38 attributes of it). Numbers, booleans and text take the
+    low-level path (the types cached by dtype); anything else, or a name already present,
+    goes through ``obj.attrs``."""
+    import numpy as np
+    from h5py import h5a, h5s, h5t, string_dtype
+
+    space = None
+    oid = obj.id
+    for k, v in values.items():
+        name = k.encode()
+        if type(v) not in _FAST_ATTR and not isinstance(v, (np.floating, np.integer, np.bool_)) \
+                or h5a.exists(oid, name):
+            obj.attrs[k] = v
+            continue
+        a = np.array(v, dtype=string_dtype()) if type(v) is str else np.asarray(v)
+        types = _ATTR_TYPES.get(a.dtype)
+        if types is None:
+            types = _ATTR_TYPES[a.dtype] = (h5t.py_create(a.dtype, logical=True), h5t.py_create(a.dtype))
+        if space is None:
+            space = h5s.create(h5s.SCALAR)
+        h5a.create(oid, name, types[0], space).write(a, mtype=types[1])

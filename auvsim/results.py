@@ -176,9 +176,9 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
     _ds(g, "solver/slack", tr.slack, "rad,m", columns="pitch,altitude")
     _ds(g, "step_time_s", tr.step_time_s, "s")
     attach_scales(g)
-    sg = g.create_group("summary")
-    for k, v in summary.items():
-        sg.attrs[k] = v
+    from .h5io import put_attrs
+
+    put_attrs(g.create_group("summary"), summary)
     g.attrs["end_reason"] = tr.end_reason
     g.attrs["reference_altitude_m"] = float(reference_altitude_m)
     g.attrs["beta_max_rad"] = float(beta_max_rad)

@@ -620,3 +620,29 @@ def test_heading_backward_reads_pitch_modulo_two_pi():
     s = _summ(np.zeros(100), theta=theta)
     assert s["headed_backward"] == "yes" and s["backward_duration_s"] == pytest.approx(5 * 0.2)
     assert s["backward_first_time_s"] == pytest.approx(30 * 0.2)
+
+
+def test_put_attrs_writes_what_h5py_writes(tmp_path):
+    """The fast attribute writer (summaries) gives the same HDF5 types and values as h5py's
+    ``attrs[k] = v``, for every kind of value a summary holds and for the fallbacks."""
+    from auvsim import h5io
+
+    values = {"f": 1.25, "nan": math.nan, "inf": -math.inf, "i": 7, "big": 2**40, "neg": -3, "b": True,
+              "bf": False, "s": "converged", "u": "Ünïcode", "empty": "", "npf": np.float64(2.5),
+              "np32": np.float32(0.5), "npi": np.int32(4), "npb": np.bool_(True), "list": [1.0, 2.0],
+              "arr": np.arange(3.0), "bytes": b"raw"}
+    with h5io.writing(tmp_path / "a.h5") as f:
+        ref, fast = f.create_group("ref"), f.create_group("fast")
+        for k, v in values.items():
+            ref.attrs[k] = v
+        fast.attrs["s"] = "an old value"  # a name already present is replaced, as by attrs[k] = v
+        h5io.put_attrs(fast, values)
+    with h5py.File(tmp_path / "a.h5", "r") as f:
+        ref, fast = f["ref"], f["fast"]
+        assert sorted(fast.attrs) == sorted(values)
+        for k in values:
+            a, b = ref.attrs[k], fast.attrs[k]
+            assert type(a) is type(b), k
+            assert np.array_equal(a, b, equal_nan=isinstance(a, float)), (k, a, b)
+            assert ref.attrs.get_id(k).get_type() == fast.attrs.get_id(k).get_type(), k
+            assert ref.attrs.get_id(k).shape == fast.attrs.get_id(k).shape, k

@@ -277,9 +277,9 @@ class SweepFile:
             write_run_group(g, result["trajectory"], result["summary"], result["reference_altitude_m"],
                             result["beta_max_rad"])
         else:
-            sg = g.create_group("summary")
-            for k, v in result["summary"].items():
-                sg.attrs[k] = v
+            from ..h5io import put_attrs
+
+            put_attrs(g.create_group("summary"), result["summary"])
 
     def _copy_in(self, src, key):
         f = self.f
@@ -294,7 +294,7 @@ class SweepFile:
         n = d.shape[0]
         d.resize((n + 1,))
         try:
-            d[n] = row[0]
+            d.write_direct(row, dest_sel=np.s_[n : n + 1])  # d[n] = row[0], without h5py's field-by-field path
         except BaseException:  # never leave an empty row behind (a kill here is repaired by --resume)
             d.resize((n,))
             raise

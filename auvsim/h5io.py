@@ -129,11 +129,10 @@ _FAST_ATTR = (float, int, bool, str)
 
 def put_attrs(obj, values: dict) -> None:
     """``obj.attrs[k] = v`` for every item, with the same HDF5 types and values as h5py's, in
-    about a third of the time for scalars (h5py's high-level ``attrs.create`` costs about
-    100 us an attribute, most of a summary-only sweep case's bookkeeping: measured 6.4 ms to
-    write a case's journal file, 38 attributes of it). Numbers, booleans and text take the
-    low-level path (the types cached by dtype); anything else, or a name already present,
-    goes through ``obj.attrs``."""
+    less than half the time (h5py's high-level ``attrs.create`` costs about 100 us an
+    attribute; a case's summary has 38, measured 3.4 ms through ``attrs`` and 1.4 ms here).
+    Numbers, booleans and text take the low-level path (the types cached by dtype); anything
+    else, or a name already present, goes through ``obj.attrs``."""
     import numpy as np
     from h5py import h5a, h5s, h5t, string_dtype
 

@@ -55,7 +55,8 @@ def die_with_server() -> bool:
     and exit now if it is gone already. The expected parent is the pid the forkserver recorded
     when it armed, not ``os.getppid()`` at this call: a worker whose forkserver died between the
     fork and this call has been re-parented already, and would otherwise outlive the sweep
-    (measured in CI: a worker blocked on its own task queue for minutes after ``kill -9``)."""
+    (seen in CI: after ``kill -9`` of the sweep, such a worker waited on its own task queue and
+    held the sweep's output pipe past the test's 30 s timeout)."""
     return die_with_parent(SERVER_PID if SERVER_PID is not None else os.getppid())
 
 

@@ -626,7 +626,7 @@ def test_interrupt_while_adding_a_case_then_resume(cli, sweep_scenario, uninterr
     """Ctrl-C can arrive at any bytecode of the parent, also while it adds a finished case to the
     output (``SweepFile._copy_in``: copy the group, grow the table, fill the row). Emulated here by
     raising KeyboardInterrupt at those points for the third case; then ``--resume``."""
-    real_resize, real_setitem = h5py.Dataset.resize, h5py.Dataset.__setitem__
+    real_resize, real_write = h5py.Dataset.resize, h5py.Dataset.write_direct
     seen = {"n": 0}
 
     def third(self):
@@ -640,13 +640,13 @@ def test_interrupt_while_adding_a_case_then_resume(cli, sweep_scenario, uninterr
             third(self)
         return real_resize(self, *a, **k)
 
-    def setitem(self, key, value):
+    def write_row(self, *a, **k):  # the row is written with write_direct
         if where == "after-growing-the-table":
             third(self)
-        return real_setitem(self, key, value)
+        return real_write(self, *a, **k)
 
     monkeypatch.setattr(h5py.Dataset, "resize", resize)
-    monkeypatch.setattr(h5py.Dataset, "__setitem__", setitem)
+    monkeypatch.setattr(h5py.Dataset, "write_direct", write_row)
     out = tmp_path / "sweep.h5"
     res = cli(*_sweep_args(sweep_scenario, out))
     monkeypatch.undo()

@@ -605,11 +605,18 @@ def test_worker_started_after_its_forkserver_died_exits(tmp_path):
                             env={**env(), "AUVSIM_LIFELINE_PARENT": str(os.getpid())},
                             capture_output=True, text=True, timeout=60)
     assert server.returncode == 0, server.stderr
-    worker = Path(f"/proc/{int(server.stdout)}")
+    worker = Path(f"/proc/{int(server.stdout)}/stat")
+
+    def running() -> bool:  # an exited worker may stay a zombie if the new parent does not reap
+        try:
+            return worker.read_text().split(") ")[-1].split()[0] != "Z"
+        except OSError:
+            return False
+
     t0 = time.monotonic()
-    while worker.exists() and time.monotonic() - t0 < 30.0:
+    while running() and time.monotonic() - t0 < 30.0:
         time.sleep(0.02)
-    assert not worker.exists(), "the orphaned worker is still running"
+    assert not running(), "the orphaned worker is still running"
     assert not survived.exists(), "the worker went on after its forkserver had died"
 
 

@@ -136,6 +136,7 @@ def put_attrs(obj, values: dict) -> None:
     import numpy as np
     from h5py import h5a, h5s, h5t, string_dtype
 
+    text = string_dtype()
     space = None
     oid = obj.id
     for k, v in values.items():
@@ -144,7 +145,7 @@ def put_attrs(obj, values: dict) -> None:
                 or h5a.exists(oid, name):
             obj.attrs[k] = v
             continue
-        a = np.array(v, dtype=string_dtype()) if type(v) is str else np.asarray(v)
+        a = np.array(v, dtype=text) if type(v) is str else np.asarray(v)
         types = _ATTR_TYPES.get(a.dtype)
         if types is None:
             types = _ATTR_TYPES[a.dtype] = (h5t.py_create(a.dtype, logical=True), h5t.py_create(a.dtype))

@@ -229,18 +229,17 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
         tr.step_time_s[k] = t1 - t0
         if phases is not None:
             phases[k, 5] = t1 - t0
-        if between is not None:  # NEES, the plant with its floor noise, the next measurement: compiled
+        # the NEES (of the state before the plant's step), the plant with its floor noise, the next measurement
+        if between is not None:  # compiled
             e = between.advance(k, z, beta)
-            if not truth:  # consistency against the true state: diagnostics, outside the timed step
-                tr.nees[k] = e
-                tr.nis[k] = ekf.nis[0] if k > 0 else math.nan
         else:
-            if not truth:
-                tr.nees[k] = ekf.nees(z[:NX])
-                tr.nis[k] = ekf.nis[0] if k > 0 else math.nan
+            e = math.nan if truth else ekf.nees(z[:NX])
             xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
             plant.step(z, beta, xi)
             y = sensors.measure(z[:NX])
+        if not truth:  # consistency against the true state: diagnostics, outside the timed step
+            tr.nees[k] = e
+            tr.nis[k] = ekf.nis[0] if k > 0 else math.nan
         if _interrupt.requested():
             raise KeyboardInterrupt
         if progress is not None and (k + 1) % progress_every == 0:

@@ -42,7 +42,8 @@ by auvsim 0.1.0 lack (readers fall back: see :mod:`auvsim.report.read`).
 
 File attributes: ``auvsim_version``, ``schema_version``, ``kind`` ("run"),
 ``scenario_yaml``, ``scenario_name``, ``seed``, ``seed_streams``, ``created``,
-``vehicle_yaml``, ``piqp_version``, ``nu_trim_revps``, ``vehicle_length_scale`` and
+``vehicle_yaml``, ``piqp_version``, ``numerics_platform`` (:func:`auvsim.numerics.platform`:
+the library code paths that decide the last bits), ``nu_trim_revps``, ``vehicle_length_scale`` and
 ``vehicle_params_json`` (the parameters actually simulated, after scaling).
 """
 
@@ -188,6 +189,7 @@ def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float, vehicl
     """File attributes that make a run reproducible: versions, scenario and vehicle text, seeds."""
     import piqp
 
+    from .numerics import platform as numerics_platform
     from .system import SEED_STREAMS
     from .vehicle.params import as_dict
 
@@ -201,6 +203,7 @@ def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float, vehicl
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "vehicle_yaml": vehicle_text,
         "piqp_version": piqp.__version__,
+        "numerics_platform": numerics_platform(),
         "nu_trim_revps": float(nu_trim),
         "vehicle_length_scale": float(sc.vehicle_ref.length_scale),
         **({} if vehicle is None else {"vehicle_params_json": json.dumps(as_dict(vehicle))}),

@@ -15,6 +15,17 @@ What is compared is what 0.1.0 wrote: datasets and figures added later are not i
 the golden data. One figure changed meaning by design, listed in
 :data:`REFINED`: the verdict of a converged run whose input chatters became
 "converged, oscillating" (issue 11); everything else must be equal.
+
+Bit for bit holds on one numerics platform (:func:`auvsim.numerics.platform`: the
+code paths PIQP, OpenBLAS and NumPy pick for the CPU). 0.1.0 was recorded on an
+AVX-512 machine; on an AVX2 machine the same code gives other last bits (summary
+figures within 6.3e-13 relative). ``tests/data/golden_platforms.json`` therefore
+holds, per platform, a recording of the same cases made on that platform with
+``python tests/test_golden.py --record-platform``, which refuses a platform that
+already has one and refuses to record unless every figure agrees with 0.1.0's to
+:data:`ROUNDING`. A test compares bit for bit against its platform's recording; on
+a platform with none, against 0.1.0's: bit for bit if equal, else the figures to
+:data:`ROUNDING` (the dataset hashes cannot be compared across platforms).
 """
 
 from __future__ import annotations
@@ -33,6 +44,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper"
 GOLDEN = ROOT / "tests" / "data" / "golden.json"
+PLATFORMS = ROOT / "tests" / "data" / "golden_platforms.json"
+# across numerics platforms: |new - old| <= ROUNDING * max(1, |old|) for a float figure
+# (measured between an AVX-512 and an AVX2 machine: at most 6.3e-13)
+ROUNDING = 1e-9
 TIMING = ("solver/solve_time_s", "step_time_s")
 SWEEP_ARGS = ["--offsets", "-40:150:10", "--set", "controller.model=lti,ltv",
               "--set", "controller.weights.mode=constant,state_dependent", "--workers", "2", "-q"]
@@ -145,10 +160,24 @@ def record(tmp: Path) -> dict:
     return data
 
 
+def platform_record(data: dict) -> dict:
+    """The part of :func:`record` that is compared bit for bit (NMPC is compared to IPOPT's
+    tolerance anyway)."""
+    return {k: data[k] for k in ("paper", "pure_python", "sweep")}
+
+
 # -- the tests ----------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def golden():
-    return json.loads(GOLDEN.read_text())
+    """The cases' reference and whether it is this platform's own recording: a dict like
+    golden.json's with the key ``"exact"``."""
+    from auvsim.numerics import platform
+
+    data = json.loads(GOLDEN.read_text())
+    own = json.loads(PLATFORMS.read_text()).get(platform()) if PLATFORMS.exists() else None
+    if own is not None:
+        return {**data, **platform_record(own), "exact": True}
+    return {**data, "exact": False}
 
 
 # figure -> test(0.1.0 value, value now): refinements by design (see the module docstring)
@@ -158,26 +187,48 @@ REFINED = {
 }
 
 
-def _same_figures(got: dict, want: dict, where: str):
+def _rounding(old, new) -> bool:
+    """Equal, or both floats within :data:`ROUNDING`."""
+    if old == new:
+        return True
+    return (isinstance(old, float) and isinstance(new, float)
+            and abs(new - old) <= ROUNDING * max(1.0, abs(old)))
+
+
+def _same_figures(got: dict, want: dict, where: str, exact: bool = True):
     for k, v in want.items():
-        same = REFINED.get(k, lambda old, new: old == new)
+        same = REFINED.get(k, (lambda old, new: old == new) if exact else _rounding)
         assert same(v, got.get(k)), f"{where}: {k} is {got.get(k)!r}, was {v!r}"
 
 
-def _compare(got: dict, want: dict, where: str):
-    _same_figures(got["summary"], want["summary"], f"{where}: summary")
-    for k, h in want["datasets"].items():
-        assert got["datasets"].get(k) == h, f"{where}: dataset {k} differs"
+def _bitwise(got: dict, want: dict) -> bool:
+    try:
+        _compare(got, want, "", True)
+    except AssertionError:
+        return False
+    return True
+
+
+def _compare(got: dict, want: dict, where: str, exact: bool):
+    """Figures and dataset hashes equal; with ``exact`` False (another platform's recording),
+    equal or else the figures to :data:`ROUNDING`."""
+    if not exact and _bitwise(got, want):
+        return
+    _same_figures(got["summary"], want["summary"], f"{where}: summary", exact)
+    if exact:
+        for k, h in want["datasets"].items():
+            assert got["datasets"].get(k) == h, f"{where}: dataset {k} differs"
 
 
 @pytest.mark.parametrize("name", [p.stem for p in sorted(PAPER.glob("*.yaml"))])
 def test_paper_scenarios_bit_identical(name, golden, tmp_path):
-    _compare(paper_run(name, tmp_path), golden["paper"][name], name)
+    _compare(paper_run(name, tmp_path), golden["paper"][name], name, golden["exact"])
 
 
 @pytest.mark.parametrize("name", list(PURE))
 def test_pure_python_path_bit_identical(name, golden, tmp_path):
-    _compare(pure_run(name, PURE[name], tmp_path), golden["pure_python"][name], f"pure-Python {name}")
+    _compare(pure_run(name, PURE[name], tmp_path), golden["pure_python"][name], f"pure-Python {name}",
+             golden["exact"])
 
 
 def test_sweep_bit_identical(golden, tmp_path):
@@ -185,8 +236,44 @@ def test_sweep_bit_identical(golden, tmp_path):
     want = golden["sweep"]
     assert set(got) == set(want), "the sweep's case keys differ"
     for key in want:
-        _same_figures(got[key]["row"], want[key]["row"], f"sweep case {key}: row")
-        _compare(got[key], want[key], f"sweep case {key}")
+        _same_figures(got[key]["row"], want[key]["row"], f"sweep case {key}: row", golden["exact"])
+        _compare(got[key], want[key], f"sweep case {key}", golden["exact"])
+
+
+def test_the_comparison_across_platforms_is_rounding_and_no_more():
+    want = {"summary": {"cost": 15886.386395836227, "verdict": "converged", "n": 7}, "datasets": {"a": "h1"}}
+    same = {"summary": dict(want["summary"]), "datasets": {"a": "h1"}}
+    rounded = {"summary": {**want["summary"], "cost": 15886.386395836233}, "datasets": {"a": "h2"}}
+    _compare(same, want, "w", True)
+    _compare(same, want, "w", False)
+    _compare(rounded, want, "w", False)  # another platform: figures to ROUNDING, hashes not comparable
+    with pytest.raises(AssertionError, match="dataset a differs"):
+        _compare({**rounded, "summary": want["summary"]}, want, "w", True)
+    with pytest.raises(AssertionError, match="cost"):
+        _compare(rounded, want, "w", True)
+    off = {"summary": {**want["summary"], "cost": 15886.386395836227 * (1 + 3 * ROUNDING)}, "datasets": {}}
+    with pytest.raises(AssertionError, match="cost"):
+        _compare(off, want, "w", False)
+    for k, v in (("verdict", "diverged"), ("n", 8)):  # not floats: equal on every platform
+        with pytest.raises(AssertionError, match=k):
+            _compare({"summary": {**want["summary"], k: v}, "datasets": {}}, want, "w", False)
+
+
+def test_the_numerics_platform_names_the_code_paths_loaded():
+    import piqp  # noqa: F401
+
+    from auvsim import numerics
+
+    here = numerics.platform()
+    assert here.startswith(f"{__import__('platform').machine()}; PIQP ")
+    assert numerics.piqp_module() in here and f"piqp.{numerics.piqp_module()}" in sys.modules
+    assert f"OpenBLAS {numerics.openblas_core()}" in here and f"NumPy {numerics.numpy_simd()}" in here
+    # OPENBLAS_CORETYPE picks another kernel set, and the platform says so
+    code = "from auvsim import numerics; print(numerics.openblas_core())"
+    if numerics.openblas_core() != "unknown":
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                             env=dict(os.environ, OPENBLAS_CORETYPE="Prescott")).stdout.strip()
+        assert out not in ("unknown", numerics.openblas_core())
 
 
 def test_nmpc_equal_to_ipopt_tolerance(golden, tmp_path):
@@ -202,11 +289,38 @@ def test_nmpc_equal_to_ipopt_tolerance(golden, tmp_path):
             assert got["summary"][k] == v, k
 
 
+def record_platform(tmp: Path) -> str:
+    """Add this platform's recording to :data:`PLATFORMS` (see the module docstring); returns
+    the platform. Refuses a platform already recorded, or figures off 0.1.0's."""
+    from auvsim.numerics import platform
+
+    here = platform()
+    have = json.loads(PLATFORMS.read_text()) if PLATFORMS.exists() else {}
+    if here in have:
+        sys.exit(f"{PLATFORMS}: {here!r} is recorded already; a difference from it is a changed result")
+    data = platform_record(record(tmp))
+    base = json.loads(GOLDEN.read_text())
+    for sec in ("paper", "pure_python"):
+        for name, fp in data[sec].items():
+            _same_figures(fp["summary"], base[sec][name]["summary"], f"{sec} {name}", exact=False)
+    for key, fp in data["sweep"].items():
+        _same_figures(fp["row"], base["sweep"][key]["row"], f"sweep {key}", exact=False)
+        _same_figures(fp["summary"], base["sweep"][key]["summary"], f"sweep {key}", exact=False)
+    have[here] = data
+    PLATFORMS.write_text(json.dumps(have, indent=1, sort_keys=True) + "\n")
+    return here
+
+
 if __name__ == "__main__":  # pragma: no cover
     import tempfile
 
+    if sys.argv[1:] == ["--record-platform"]:
+        with tempfile.TemporaryDirectory() as d:
+            print(f"recorded {record_platform(Path(d))!r} in {PLATFORMS}")
+        sys.exit(0)
     if "--record" not in sys.argv:
-        sys.exit("usage: python tests/test_golden.py --record   (only on the main that defines the results)")
+        sys.exit("usage: python tests/test_golden.py --record   (only on the main that defines the results)\n"
+                 "       python tests/test_golden.py --record-platform   (a new numerics platform)")
     with tempfile.TemporaryDirectory() as d:
         GOLDEN.parent.mkdir(parents=True, exist_ok=True)
         GOLDEN.write_text(json.dumps(record(Path(d)), indent=1, sort_keys=True) + "\n")

@@ -76,6 +76,9 @@ def test_file_attributes(run):
 
         assert _s(f.attrs["vehicle_yaml"]) == default_vehicle_text()
         assert yaml.safe_load(_s(f.attrs["vehicle_yaml"]))
+        from auvsim.numerics import platform
+
+        assert _s(f.attrs["numerics_platform"]) == platform()  # the writer ran on this machine
 
 
 def test_scenario_yaml_is_the_file_byte_for_byte(run):

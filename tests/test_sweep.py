@@ -373,6 +373,9 @@ def test_results_file_and_table(cli, tmp_path):
     import auvsim
 
     assert attrs["auvsim_version"] == auvsim.__version__
+    from auvsim.numerics import platform
+
+    assert attrs["numerics_platform"] == platform()
     assert attrs["scenario_yaml"] == p.read_text(encoding="utf-8")
     assert attrs["sweep_spec"] == spec.to_json()
     assert sorted(json.loads(attrs["seeds"])) == sorted({c.seed for c in cases})

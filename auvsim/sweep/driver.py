@@ -46,6 +46,8 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
 
     import piqp
 
+    from ..numerics import platform as numerics_platform
+
     attrs = {
         "auvsim_version": __version__,
         "schema_version": SCHEMA_VERSION,
@@ -59,6 +61,7 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
         "refine": refine,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "piqp_version": piqp.__version__,
+        "numerics_platform": numerics_platform(),
     }
     sf = SweepFile(output, spec, summary_only, attrs, dtype, inputs)
     state = SweepState(spec)

@@ -69,26 +69,30 @@ def linearise_lti(A0, x_trim, x0, xnom, dx, tmp):
 
 
 @kernel(inline=True)
-def gamma_start(B, G):
-    """Zero the entries of ``G`` (N, n, N) the recursion does not write (moves after stage i)
-    and set ``Gamma_0 = B_0 e_0^T``; returns N."""
+def gamma_start(B, G, zero):
+    """If ``zero``, zero the entries of ``G`` (N, n, N) the recursion does not write (moves
+    after stage i: they stay zero from one call to the next); set ``Gamma_0 = B_0 e_0^T``;
+    returns N."""
     N = B.shape[0]
     n = B.shape[1]
-    for i in range(N):
-        for r in range(n):
-            for j in range(i, N):
-                G[i, r, j] = 0.0
+    if zero:
+        for i in range(N):
+            for r in range(n):
+                for j in range(i, N):
+                    G[i, r, j] = 0.0
     for r in range(n):
         G[0, r, 0] = B[0, r]
     return N
 
 
 @kernel
-def build_gamma_sparse(A, B, G):
+def build_gamma_sparse(A, B, G, zero=True):
     """Sensitivities ``Gamma_i = A_i Gamma_{i-1} + B_i e_i^T`` into ``G`` (N, 6, N) for Jacobians
     with the structure :data:`SPARSE_PATTERN` (the vehicle's Euler step); B has no x_f entry,
-    so x_f stays 0. :func:`sensitivity_kernel` picks this or :func:`build_gamma_dense`."""
-    N = gamma_start(B, G)
+    so x_f stays 0. ``zero`` False: the entries above the recursion's (``G[i, :, j]``, j > i)
+    are zero already (a ``G`` this recursion filled before). :func:`sensitivity_kernel` picks
+    this or :func:`build_gamma_dense`."""
+    N = gamma_start(B, G, zero)
     for i in range(1, N):
         a = A[i]  # its entries as locals: the stores into G cannot change them
         uu, uw, uq = a[IU, IU], a[IU, IW], a[IU, IQ]
@@ -115,9 +119,9 @@ def build_gamma_sparse(A, B, G):
 
 
 @kernel
-def build_gamma_dense(A, B, G):
+def build_gamma_dense(A, B, G, zero=True):
     """The same recursion as :func:`build_gamma_sparse` for Jacobians of any structure."""
-    N = gamma_start(B, G)
+    N = gamma_start(B, G, zero)
     n = B.shape[1]
     for i in range(1, N):
         for j in range(i):
@@ -147,17 +151,21 @@ def build_qp(A, B, G, HGG, xnom, bnom, ltv, sparse, qidx, qw, Pc, beta_max, H, c
     for LTV the sensitivities and ``HGG = Gamma'QGamma`` are rebuilt first (for LTI they are
     fixed). ``H[:N, :N] = HGG + Pc I`` is written when ``write_H``; ``c = Gamma'Q xnom + Pc beta*``
     (LTV) and the bounds on ``z = beta - beta*`` (LTV) or ``z = beta`` (LTI). Q is diagonal
-    with weights ``qw`` on the states ``qidx``."""
+    with weights ``qw`` on the states ``qidx``. ``G`` is zero above the recursion's entries
+    (zeroed once; the recursion never writes there). For LTV with ``write_H``, Gamma'QGamma is
+    summed in ``H[:N, :N]`` itself (its transpose, which is C-ordered; the matrix is symmetric)
+    and ``HGG`` is not used: the same sums in the same order, without the copy."""
     N = B.shape[0]
     nq = qidx.shape[0]
     if ltv:
         if sparse:
-            build_gamma_sparse(A, B, G)
+            build_gamma_sparse(A, B, G, False)
         else:
-            build_gamma_dense(A, B, G)
+            build_gamma_dense(A, B, G, False)
+        S = H.T if write_H else HGG  # both C-ordered
         for a in range(N):
             for b in range(N):
-                HGG[a, b] = 0.0
+                S[a, b] = 0.0
         if nq == 2:  # the paper's Q (kappa, theta): the weighted sensitivities hoisted out of the inner loop
             q0, q1, w0, w1 = qidx[0], qidx[1], qw[0], qw[1]
             for i in range(N):
@@ -166,7 +174,7 @@ def build_qp(A, B, G, HGG, xnom, bnom, ltv, sparse, qidx, qw, Pc, beta_max, H, c
                 for a in range(i + 1):
                     ka = w0 * g0[a]
                     ta = w1 * g1[a]
-                    h = HGG[a]
+                    h = S[a]
                     for b in range(a, i + 1):  # elementwise in b: vectorised (unsigned index)
                         ub = unsigned(b)
                         h[ub] += ka * g0[ub] + ta * g1[ub]
@@ -177,15 +185,19 @@ def build_qp(A, B, G, HGG, xnom, bnom, ltv, sparse, qidx, qw, Pc, beta_max, H, c
                         s = (qw[0] * G[i, qidx[0], a]) * G[i, qidx[0], b]
                         for t in range(1, nq):
                             s += (qw[t] * G[i, qidx[t], a]) * G[i, qidx[t], b]
-                        HGG[a, b] += s
+                        S[a, b] += s
         for a in range(N):
             for b in range(a):
-                HGG[a, b] = HGG[b, a]
+                S[a, b] = S[b, a]
     if write_H:
-        for b in range(N):
-            for a in range(N):
-                H[a, b] = HGG[a, b]
-            H[b, b] += Pc
+        if ltv:
+            for b in range(N):
+                H[b, b] += Pc
+        else:
+            for b in range(N):
+                for a in range(N):
+                    H[a, b] = HGG[a, b]
+                H[b, b] += Pc
     for a in range(N):
         c[a] = 0.0
     for i in range(N):

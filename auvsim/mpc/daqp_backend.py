@@ -58,8 +58,9 @@ class DaqpQP(QPArrays):
                 mdl.settings = s
                 self.ready = True
             else:
+                bounds = update_bounds or self._m  # the stacked bounds hold the rows' bounds, which move
                 mdl.update(H=self._Hc if update_H else None, f=self.c, A=self._A if (self._m and update_G) else None,
-                           bupper=self._bu, blower=self._bl)
+                           bupper=self._bu if bounds else None, blower=self._bl if bounds else None)
             t0 = time.perf_counter()
             x, _, flag, info = mdl.solve()
             self.solve_time_s = time.perf_counter() - t0

@@ -1,8 +1,9 @@
 """The numerics platform: which compiled code paths of auvsim's libraries decide the last bits.
 
-auvsim's own kernels keep IEEE semantics and the order of operations (no fastmath), so they
-give the same bits on any x86-64 CPU. Three of the libraries it calls pick a code path by the
-CPU at load time, and the paths round differently (measured on the paper scenarios: the same
+auvsim's own kernels keep IEEE semantics and the order of operations (no fastmath, no
+contraction into fused multiply-adds), so their bits should not depend on the CPU (not measured
+across CPUs). Three of the libraries it calls pick a code path by the CPU at load time, and the
+paths round differently (measured on the paper scenarios: the same
 code and seed gave datasets that differ in the last bits, summary figures within 6.3e-13
 relative, between an AVX-512 and an AVX2 machine):
 

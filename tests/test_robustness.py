@@ -620,6 +620,44 @@ def test_worker_started_after_its_forkserver_died_exits(tmp_path):
     assert not survived.exists(), "the worker went on after its forkserver had died"
 
 
+# a pool whose worker is ended half-way through writing its result (the race behind a sweep that hung
+# after Ctrl-C: 3 of 25 before the fix): the worker writes the header and the first bytes of a result
+# straight into the pool's result pipe and waits; the parent stops the pool as a Ctrl-C does, then
+# exits. Made certain here: the partial message is written on purpose, not by chance.
+_HALF_WRITTEN = r"""
+import os, struct, sys, time
+from concurrent.futures import ProcessPoolExecutor
+import multiprocessing as mp
+from auvsim.sweep.executors import _terminate
+
+def half_a_result():
+    f = sys._getframe(1)
+    while "result_queue" not in f.f_locals:  # the worker loop of concurrent.futures holds the pipe
+        f = f.f_back
+    os.write(f.f_locals["result_queue"]._writer.fileno(), struct.pack("!i", 1 << 20) + b"x" * 10)
+    time.sleep(600)
+
+if __name__ == "__main__":
+    pool = ProcessPoolExecutor(1, mp_context=mp.get_context(sys.argv[1]))
+    fut = pool.submit(half_a_result)
+    time.sleep(1.0)  # the manager thread has read the header and waits for the rest
+    manager = pool._executor_manager_thread
+    _terminate(pool)
+    manager.join(20.0)
+    print("ended" if not manager.is_alive() else "waits", flush=True)
+    os._exit(0 if not manager.is_alive() else 3)  # the old code would hang here at exit for ever
+"""
+
+
+@pytest.mark.parametrize("method", ["fork", "forkserver"])
+def test_stopping_a_pool_whose_worker_half_wrote_its_result_ends(tmp_path, method):
+    script = tmp_path / "half.py"
+    script.write_text(_HALF_WRITTEN, encoding="utf-8")
+    res = subprocess.run([sys.executable, str(script), method], env=env(), capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path)
+    assert res.returncode == 0 and res.stdout.strip() == "ended", (res.returncode, res.stdout, res.stderr)
+
+
 # -- 8. a resume never mixes inputs ------------------------------------------------------------------
 def _interrupted_sweep(tmp_path, sp) -> list[str]:
     """A sweep stopped by SIGTERM after its first finished case; returns the command's arguments."""

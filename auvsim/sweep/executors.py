@@ -51,10 +51,22 @@ def run_case(payload: dict) -> dict:
 
 def _terminate(pool) -> None:
     """Stop a process pool now: cancel what is queued and end its workers (the cases in flight
-    are not recorded; --resume runs them)."""
-    for proc in list(getattr(pool, "_processes", {}).values()):
+    are not recorded; --resume runs them).
+
+    A worker ended while it writes its result leaves part of a message in the pool's result
+    pipe, and the pool's manager thread would wait for the rest for ever, and the interpreter's
+    exit with it (seen: 3 sweeps of 25 hung after Ctrl-C). Once the workers are gone, the
+    parent's own copy of the pipe's write end is the last one: closing it turns the wait into
+    end-of-file, which the manager handles as a broken pool and ends."""
+    procs = [p for p in (getattr(pool, "_processes", None) or {}).values()]
+    for proc in procs:
         if proc.is_alive():
             proc.terminate()
+    for proc in procs:
+        proc.join(5.0)
+    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+    if writer is not None and not any(p.is_alive() for p in procs):
+        writer.close()
     pool.shutdown(wait=False, cancel_futures=True)
 
 

@@ -462,10 +462,14 @@ def _signal_group(proc, sig):
 
 
 def _reap(proc):
-    """Kill and wait for a process group that is still running."""
+    """Kill and wait for a process group that is still running, and close its pipes (a pipe left
+    open after a failed check is a ResourceWarning in whichever later test collects it)."""
     if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
+    for pipe in (proc.stdout, proc.stderr):
+        if pipe is not None:
+            pipe.close()
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
@@ -595,9 +599,7 @@ def test_signal_during_sweep_then_resume(sweep_scenario, uninterrupted_sweep, tm
         os.killpg(proc.pid, sig)  # the whole group: the workers get it too
         stdout, stderr = proc.communicate(timeout=60)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        _reap(proc)
     if sig == signal.SIGINT:
         no_traceback(stdout + stderr)
         assert proc.returncode == 130, stderr

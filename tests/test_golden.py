@@ -17,9 +17,10 @@ the golden data. One figure changed meaning by design, listed in
 "converged, oscillating" (issue 11); everything else must be equal.
 
 Bit for bit holds on one numerics platform (:func:`auvsim.numerics.platform`: the
-code paths PIQP, OpenBLAS and NumPy pick for the CPU). 0.1.0 was recorded on an
-AVX-512 machine; on an AVX2 machine the same code gives other last bits (summary
-figures within 6.3e-13 relative). ``tests/data/golden_platforms.json`` therefore
+code paths PIQP, OpenBLAS and NumPy pick for the CPU). 0.1.0 was recorded with
+PIQP's AVX-512 build: on an AVX2 machine its AVX2 build and its generic build each
+give other bits of fig. 6's rudder, so the same code gives other last bits there
+(summary figures within 6.3e-13 relative). ``tests/data/golden_platforms.json`` therefore
 holds, per platform, a recording of the same cases made on that platform with
 ``python tests/test_golden.py --record-platform``, which refuses a platform that
 already has one and refuses to record unless every figure agrees with 0.1.0's to

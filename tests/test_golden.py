@@ -275,6 +275,15 @@ def test_the_numerics_platform_names_the_code_paths_loaded():
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                              env=dict(os.environ, OPENBLAS_CORETYPE="Prescott")).stdout.strip()
         assert out not in ("unknown", numerics.openblas_core())
+    # the names agree with what the CPU says it has (x86-64 Linux): PIQP's AVX-512 build exactly
+    # when the CPU has AVX-512F, else its AVX2 build when it has AVX2; NumPy's level likewise
+    cpuinfo = Path("/proc/cpuinfo")
+    if __import__("platform").machine() == "x86_64" and cpuinfo.exists():
+        flags = set(next(ln for ln in cpuinfo.read_text().splitlines() if ln.startswith("flags")).split())
+        want = "piqp_python_avx512" if "avx512f" in flags else "piqp_python_avx2" if "avx2" in flags else "piqp_python"
+        assert numerics.piqp_module() == want
+        assert numerics.numpy_simd().startswith("AVX512") == ("avx512f" in flags)
+        assert (numerics.numpy_simd() == "AVX2") == ("avx2" in flags and "avx512f" not in flags)
 
 
 def test_nmpc_equal_to_ipopt_tolerance(golden, tmp_path):

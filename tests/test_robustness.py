@@ -639,7 +639,7 @@ def half_a_result():
 
 if __name__ == "__main__":
     pool = ProcessPoolExecutor(1, mp_context=mp.get_context(sys.argv[1]))
-    fut = pool.submit(half_a_result)
+    pool.submit(half_a_result)
     time.sleep(1.0)  # the manager thread has read the header and waits for the rest
     manager = pool._executor_manager_thread
     _terminate(pool)

@@ -58,7 +58,7 @@ def _terminate(pool) -> None:
     exit with it (seen: 3 sweeps of 25 hung after Ctrl-C). Once the workers are gone, the
     parent's own copy of the pipe's write end is the last one: closing it turns the wait into
     end-of-file, which the manager handles as a broken pool and ends."""
-    procs = [p for p in (getattr(pool, "_processes", None) or {}).values()]
+    procs = list((getattr(pool, "_processes", None) or {}).values())
     for proc in procs:
         if proc.is_alive():
             proc.terminate()

@@ -622,6 +622,49 @@ def test_signal_during_sweep_then_resume(sweep_scenario, uninterrupted_sweep, tm
     assert not journal.exists()
 
 
+# ``auvsim sweep`` that kills itself (SIGKILL) while it adds its third case to the output: the case's
+# group is copied, the table not yet grown, nothing flushed
+KILL_IN_WRITE = """
+import os, signal, sys
+import h5py
+real = h5py.Dataset.resize
+seen = [0]
+def resize(self, *a, **k):
+    if self.name == "/cases":
+        seen[0] += 1
+        if seen[0] == 3:
+            os.kill(os.getpid(), signal.SIGKILL)
+    return real(self, *a, **k)
+h5py.Dataset.resize = resize
+from auvsim.cli import main
+sys.argv = ["auvsim"] + sys.argv[1:]
+main()
+"""
+
+
+def test_kill_while_adding_a_case_then_resume(sweep_scenario, uninterrupted_sweep, tmp_path):
+    """A sweep killed in the middle of a write to its output (CI once got an output that opened and
+    then failed with "addr overflow"). ``--resume`` does not trust an output its writer did not close:
+    it moves it to ``.unreadable`` and rebuilds it from the journal, then runs the missing cases."""
+    out = tmp_path / "sweep.h5"
+    journal = out.with_name(out.name + ".journal")
+    args = _sweep_args(sweep_scenario, out)
+    proc = subprocess.Popen([sys.executable, "-c", KILL_IN_WRITE, *map(str, args)], cwd=tmp_path,
+                            start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        proc.communicate(timeout=120)
+    finally:
+        _reap(proc)  # the workers, if the lifeline has not ended them yet
+    assert proc.returncode == -signal.SIGKILL
+    assert len(list(journal.glob("c*.h5"))) >= 3
+    res = subprocess.run(_cmd(*args, "--resume"), cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    no_traceback(res.stdout + res.stderr)
+    assert out.with_name(out.name + ".unreadable").is_file()
+    assert _sweep_cases(out) == uninterrupted_sweep
+    assert not journal.exists()
+
+
 @pytest.mark.parametrize("where", ["after-copying-the-case-data", "after-growing-the-table"])
 def test_interrupt_while_adding_a_case_then_resume(cli, sweep_scenario, uninterrupted_sweep, tmp_path,
                                                    monkeypatch, where):

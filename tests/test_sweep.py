@@ -639,6 +639,31 @@ def test_resume_rebuilds_an_unreadable_output_from_the_journal(tmp_path):
     assert len(ex.ran) == len(sw.expand(spec)) - 3, f"{len(ex.ran)} cases run again"
 
 
+def test_resume_rebuilds_an_output_whose_superblock_is_older_than_its_body(tmp_path):
+    """What a kill between the HDF5 metadata cache's writes can leave (CI, 0.1 + 16 sessions): the
+    superblock's end of allocation from the last flush, objects written past it. Such a file opens,
+    and reading its newest case fails ("addr overflow"); ``--resume`` rebuilds it from the journal."""
+    p = small(tmp_path)
+    out = tmp_path / "o.h5"
+    spec = _interrupted_sweep(p, out, 2)
+    head = out.read_bytes()[:48]  # superblock version 0: the end-of-allocation address is bytes 40-47
+    with pytest.raises(Interrupted):
+        sw.run_sweep(spec, out, SerialExecutor(stop_after=2), False, True, False, False)
+    body = out.read_bytes()
+    assert head[40:48] != body[40:48]  # the two more cases moved the end of allocation
+    out.write_bytes(head + body[48:])
+    with h5py.File(out, "r") as f, pytest.raises((RuntimeError, KeyError)):
+        for k in f["cases"]["key"]:
+            f["cases_data"][k.decode()]["summary"].attrs["verdict"]
+    ex = SerialExecutor()
+    sw.run_sweep(spec, out, ex, False, True, False, False)
+    assert len(ex.ran) == len(sw.expand(spec)) - 4  # the journal's four cases are not run again
+    ref = tmp_path / "ref.h5"
+    sw.run_sweep(spec, ref, SerialExecutor(), False, False, False, False)
+    assert_same_results(out, ref)
+    assert (tmp_path / "o.h5.unreadable").is_file()
+
+
 def test_resume_of_another_sweep_is_refused(cli, tmp_path):
     p = small(tmp_path)
     out = tmp_path / "o.h5"

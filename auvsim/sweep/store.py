@@ -4,10 +4,15 @@ and a journal beside it.
 Crash safety: each finished case is first written to its own small file in a
 journal folder beside the output (``OUT.h5.journal/``, written under a
 temporary name and renamed), then added to the output file, which is flushed.
-A killed sweep leaves the output readable up to its last flush and the
-journal complete; ``--resume`` repairs the output from the journal where
-needed and runs only the missing cases. The journal is removed when the sweep
-completes.
+While the output is open for writing, a marker (``OUT.h5.journal/writing``)
+says so; closing the output removes it. HDF5 is not safe against a kill
+between flushes: its metadata cache may have written part of a change (CI
+measured a killed sweep's output that opened, then failed with "addr
+overflow": links past the end of allocation its superblock records). So
+``--resume`` trusts an output only when its writer closed it: one with the
+marker left, or one that fails to read, is moved to ``OUT.h5.unreadable`` and
+rebuilt from the journal, which holds every finished case. Then only the
+missing cases run. The journal is removed when the sweep completes.
 """
 
 from __future__ import annotations
@@ -26,6 +31,10 @@ from .spec import OFFSET_KEY, Case, SweepSpec
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 MANIFEST = "manifest.json"  # in the journal: what identifies the sweep
+WRITING = "writing"  # in the journal while the output is open for writing (left behind by a kill)
+# what h5py raises on a damaged file: OSError on open; on reading, RuntimeError ("addr overflow"),
+# KeyError ("len not positive after adjustment for EOA"), ValueError
+DAMAGED = (OSError, RuntimeError, KeyError, ValueError)
 ROW_FIGURES = ("settling_time_s", "iae_m_s", "closed_loop_cost", "max_abs_beta_rad", "tv_beta_rad", "min_altitude_m",
                "max_abs_theta_rad", "backward_duration_s", "state_bound_violation_max", "solve_time_median_ms",
                "step_time_median_ms", "step_time_p95_ms", "oscillation_rad", "nees_mean_transient",
@@ -104,51 +113,80 @@ class SweepFile:
             self._clear_journal()
         self.journal.mkdir(exist_ok=True)
         self._write_manifest()
-        self.f = h5io.open_write(self.path, "r+")
+        self.f = self._open_for_writing()
+
+    def _open_for_writing(self):
+        """The output opened ``r+``, with the journal's marker written first (a kill from here
+        until :meth:`close` leaves the marker)."""
+        from .. import h5io
+
+        (self.journal / WRITING).write_text(f"{os.getpid()}\n", encoding="utf-8")
+        return h5io.open_write(self.path, "r+")
 
     def resume(self) -> set[str]:
-        """Open an existing sweep file for more cases; repair it from the journal. Returns done keys."""
+        """Open an existing sweep file for more cases; repair it from the journal. Returns done keys.
+        An output its writer did not close (the marker is left) or that fails to read is moved to
+        ``.unreadable`` and created again from the journal."""
+        self._check_resumable()
+        keys = None if (self.journal / WRITING).exists() else self._open_existing()
+        if keys is None:
+            self._check_manifest()
+            os.replace(self.path, self.path.with_name(self.path.name + ".unreadable"))
+            self.create(clear_journal=False)
+            keys = set()
+        return self._import_journal(keys)
+
+    def _open_existing(self) -> set[str] | None:
+        """Open a closed output ``r+`` and drop its incomplete rows; its keys, or ``None`` if it is
+        damaged. A file of another kind or another sweep is refused (``ResultsError``)."""
         from .. import h5io
         from ..results import ResultsError
 
-        self._check_resumable()
+        self.journal.mkdir(exist_ok=True)
         try:
-            f = h5io.open_write(self.path, "r+")
+            f = self._open_for_writing()
         except OSError:
-            # unreadable (killed while writing): rebuild from the journal
-            os.replace(self.path, self.path.with_name(self.path.name + ".unreadable"))
-            self.create(clear_journal=False)
-            keys: set[str] = set()
-        else:
-            try:
-                if f.attrs.get("kind") != "sweep":
-                    raise ResultsError(f"{self.path}: not an auvsim sweep file; cannot --resume it")
-                self._check_same_sweep(dict(f.attrs), self.path)
-                keys = self._drop_bad_rows(f, {k.decode() for k in f["cases"]["key"]})
-            except BaseException:
-                with contextlib.suppress(OSError):
-                    h5io.close(f)
-                raise
-            self.f = f
-            self.journal.mkdir(exist_ok=True)
-            self._write_manifest()
-        return self._import_journal(keys)
+            return None
+        try:
+            if f.attrs.get("kind") != "sweep":
+                raise ResultsError(f"{self.path}: not an auvsim sweep file; cannot --resume it")
+            self._check_same_sweep(dict(f.attrs), self.path)
+            keys = self._drop_bad_rows(f, {k.decode() for k in f["cases"]["key"]})
+        except DAMAGED:
+            with contextlib.suppress(*DAMAGED):
+                h5io.close(f)
+            return None
+        except BaseException:
+            with contextlib.suppress(OSError):
+                h5io.close(f)
+            self._unmark()
+            raise
+        self.f = f
+        self._write_manifest()
+        return keys
 
     def resume_from_journal(self) -> set[str] | None:
         """The output is gone (removed after a full disk) but its journal is here: check the
         journal's manifest against this sweep, create the output again and import the journal.
         ``None`` if there is no manifest (nothing to resume from)."""
+        if not self._check_manifest():
+            return None
+        self.create(clear_journal=False)
+        return self._import_journal(set())
+
+    def _check_manifest(self) -> bool:
+        """Refuse a journal written by another sweep (``ResultsError``); ``False`` if it has no
+        manifest."""
         from ..results import ResultsError
 
         try:
             manifest = json.loads((self.journal / MANIFEST).read_text(encoding="utf-8"))
         except FileNotFoundError:
-            return None
+            return False
         except (OSError, ValueError) as exc:
             raise ResultsError(f"{self.journal / MANIFEST}: unreadable ({exc}); cannot --resume") from None
         self._check_same_sweep(manifest, self.journal / MANIFEST)
-        self.create(clear_journal=False)
-        return self._import_journal(set())
+        return True
 
     def _import_journal(self, keys: set[str]) -> set[str]:
         """Copy the journal's cases that the output lacks into it; returns every key it holds."""
@@ -217,7 +255,7 @@ class SweepFile:
             return
         for p in j.iterdir():
             if (p.name.startswith("c") and p.suffix == ".h5" or p.name.startswith(".c") and p.suffix == ".tmp"
-                    or p.name in (MANIFEST, f".{MANIFEST}.tmp")) and p.is_file() and not p.is_symlink():
+                    or p.name in (MANIFEST, f".{MANIFEST}.tmp", WRITING)) and p.is_file() and not p.is_symlink():
                 p.unlink()
 
     def _drop_bad_rows(self, f, keys: set[str]) -> set[str]:
@@ -310,6 +348,7 @@ class SweepFile:
                 f.attrs["complete"] = complete
             finally:
                 h5io.close(f)
+            self._unmark()  # closed: trusted by --resume
         if complete:
             self._clear_journal()
             try:
@@ -317,6 +356,10 @@ class SweepFile:
             except OSError:  # a link, or files auvsim did not write: left alone
                 pass
 
+    def _unmark(self) -> None:
+        """Remove the journal's marker (the output is closed, or gone)."""
+        with contextlib.suppress(FileNotFoundError):
+            (self.journal / WRITING).unlink()
 
     def abort(self) -> None:
         """After a failed write (a full disk): close the output without writing more and remove it
@@ -330,6 +373,7 @@ class SweepFile:
                 h5io.close(f)
         with contextlib.suppress(OSError):
             self.path.unlink()
+        self._unmark()
         if self.journal.is_dir() and not self.journal.is_symlink() and not any(self.journal.glob("c*.h5")):
             self._clear_journal()
             with contextlib.suppress(OSError):

@@ -211,6 +211,8 @@ def sweep(
 
         for table in roa_tables(state, title_suffix=markup_safe(f"  ->  {out_path}")):
             out.print(table)
+        for note in state.notes:
+            err.print(f"[bold]note:[/] {markup_safe(note)}", highlight=False, markup=True, soft_wrap=True)
 
     _guard(go, debug, interrupted="the finished cases are kept; run the same command with --resume to complete the sweep")
 

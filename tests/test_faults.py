@@ -10,6 +10,7 @@ stall), and the HDF5 writer (a full disk). Kills are real signals to real subpro
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import math
 import os
@@ -654,13 +655,16 @@ def test_kill_while_adding_a_case_then_resume(sweep_scenario, uninterrupted_swee
     try:
         proc.communicate(timeout=120)
     finally:
-        _reap(proc)  # the workers, if the lifeline has not ended them yet
+        _reap(proc)
+    with contextlib.suppress(ProcessLookupError):  # a worker the lifeline has not ended yet
+        os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == -signal.SIGKILL
     assert len(list(journal.glob("c*.h5"))) >= 3
     res = subprocess.run(_cmd(*args, "--resume"), cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     no_traceback(res.stdout + res.stderr)
     assert out.with_name(out.name + ".unreadable").is_file()
+    assert "was not closed by its writer" in res.stderr and ".unreadable" in res.stderr
     assert _sweep_cases(out) == uninterrupted_sweep
     assert not journal.exists()
 

@@ -656,7 +656,9 @@ def test_resume_rebuilds_an_output_whose_superblock_is_older_than_its_body(tmp_p
         for k in f["cases"]["key"]:
             f["cases_data"][k.decode()]["summary"].attrs["verdict"]
     ex = SerialExecutor()
-    sw.run_sweep(spec, out, ex, False, True, False, False)
+    state = sw.run_sweep(spec, out, ex, False, True, False, False)
+    assert state.notes == [f"{out}: cannot be read (a kill?); rebuilt from {out}.journal, the old file is "
+                           f"{out}.unreadable"]
     assert len(ex.ran) == len(sw.expand(spec)) - 4  # the journal's four cases are not run again
     ref = tmp_path / "ref.h5"
     sw.run_sweep(spec, ref, SerialExecutor(), False, False, False, False)

@@ -72,6 +72,8 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
     except OSError as exc:
         sf.abort()
         raise _write_failed(output, exc, 0, len(cases)) from None
+    if sf.rebuilt_note:
+        state.notes.append(sf.rebuilt_note)
     if done is not None:
         for r in sf.rows_from_file():
             c = by_key.get(r["key"]) or case_from_row(spec, r)

@@ -72,6 +72,7 @@ class SweepState:
     """A sweep's spec and its finished cases, by case key."""
     spec: SweepSpec
     rows: dict[str, Row] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)  # what the user should know (a rebuilt output)
 
 
 class SweepFile:
@@ -84,6 +85,7 @@ class SweepFile:
         self.attrs = dict(attrs, inputs_json=inputs_json(inputs))
         self.inputs = list(inputs)
         self.f = None
+        self.rebuilt_note = ""  # set when --resume rebuilt the output from the journal
 
     # creation / resume
     def create(self, clear_journal: bool = True):
@@ -128,10 +130,14 @@ class SweepFile:
         An output its writer did not close (the marker is left) or that fails to read is moved to
         ``.unreadable`` and created again from the journal."""
         self._check_resumable()
-        keys = None if (self.journal / WRITING).exists() else self._open_existing()
+        unclosed = (self.journal / WRITING).exists()
+        keys = None if unclosed else self._open_existing()
         if keys is None:
             self._check_manifest()
-            os.replace(self.path, self.path.with_name(self.path.name + ".unreadable"))
+            aside = self.path.with_name(self.path.name + ".unreadable")
+            why = "was not closed by its writer" if unclosed else "cannot be read"
+            os.replace(self.path, aside)
+            self.rebuilt_note = f"{self.path}: {why} (a kill?); rebuilt from {self.journal}, the old file is {aside}"
             self.create(clear_journal=False)
             keys = set()
         return self._import_journal(keys)

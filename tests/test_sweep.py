@@ -568,7 +568,7 @@ def test_resume_after_sigkill(short_paper, tmp_path):
             for i, k in enumerate(keys):
                 assert "plant/state" in f["cases_data"][k]
                 before[k] = float(f["cases"]["wall_time_s"][i])
-    except OSError:
+    except (OSError, RuntimeError, KeyError):  # what h5py raises on a file damaged by the kill
         before = None  # killed mid-write: --resume must repair it from the journal
 
     res = subprocess.run(base + ["--resume"], cwd=tmp_path, capture_output=True, text=True, timeout=120)

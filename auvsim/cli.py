@@ -200,6 +200,11 @@ def sweep(
         else:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+            from .runner import compile_note
+
+            note = compile_note(spec.controller_models())
+            if note:
+                err.print(f"[dim]{note}[/]", highlight=False, soft_wrap=True)
             with Progress(TextColumn("[bold]sweep[/]"), BarColumn(), MofNCompleteColumn(), TextColumn("cases"),
                           TextColumn("[red]{task.fields[failures]} not converged[/]"), TimeElapsedColumn(),
                           TimeRemainingColumn(), console=err.console, transient=True) as prog:

@@ -81,6 +81,25 @@ except ImportError:  # pragma: no cover
     COMPILED = False
 
 
+def cache_is_warm(fn) -> bool | None:
+    """Whether the kernel ``fn`` is compiled in this process or has a version for this machine
+    in its disk cache under the package stamp (so its next call does not compile); ``None``
+    where this cannot be known (pure Python, or numba's caching internals differ)."""
+    cache = getattr(fn, "_cache", None)
+    if not COMPILED or cache is None:
+        return None
+    if fn.signatures:
+        return True
+    try:
+        from numba.core.registry import cpu_target
+
+        magic = cpu_target.target_context.codegen().magic_tuple()
+        index = cache._cache_file._load_index()  # {} when the file is missing or its stamp differs
+    except Exception:  # pragma: no cover - another numba's internals
+        return None
+    return any(key[1] == magic for key in index)
+
+
 def python_of(fn):
     """The plain Python function behind a kernel (itself when nothing is compiled)."""
     return getattr(fn, "py_func", fn)

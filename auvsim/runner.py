@@ -59,6 +59,23 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
     return summary, out
 
 
+COMPILE_NOTE = "compiling the kernels for this machine (once after an install or an update, about a minute)"
+
+
+def compile_note(models) -> str:
+    """:data:`COMPILE_NOTE` if a run of these controller models will compile its kernels first
+    (numba's disk cache holds no version of them for this machine), else ``""``."""
+    from .jit import cache_is_warm
+    from .plant import plant_step
+
+    kernels = [plant_step]
+    if any(m in ("lti", "ltv") for m in models):  # the linear MPC's fused step
+        from .fused import before_qp
+
+        kernels.append(before_qp)
+    return COMPILE_NOTE if any(cache_is_warm(k) is False for k in kernels) else ""
+
+
 def _simulate(api, sc, system, progress_console):
     if progress_console is None:
         return api.simulate(sc, system=system)
@@ -66,6 +83,9 @@ def _simulate(api, sc, system, progress_console):
 
     from .textsafe import markup_safe
 
+    note = compile_note([sc.controller.model])
+    if note:
+        progress_console.print(f"[dim]{note}[/]", highlight=False, soft_wrap=True)
     with Progress(TextColumn(f"[bold]{markup_safe(sc.name, False)}[/]"), BarColumn(),
                   TextColumn("{task.completed}/{task.total} steps"), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=progress_console, transient=True) as prog:

@@ -260,3 +260,28 @@ def test_compiled_stop_check_agrees_with_check_state():
             states.append(z)
     for z in states:
         assert state_ok(z, 50.0, *limits) == (check_state(z, 50.0) is None), z
+
+
+@pytest.mark.skipif(not COMPILED, reason="numba is not installed or AUVSIM_NUMBA=0")
+def test_cache_is_warm_tells_a_cold_cache(tmp_path, monkeypatch):
+    """``cache_is_warm`` (behind the CLI's "compiling the kernels" line) on a real disk cache: a
+    kernel never compiled is cold, then warm in this process, then warm for a new dispatcher of
+    the same function, which loads it from the cache and does not compile."""
+    import numba.core.config
+
+    from auvsim.jit import cache_is_warm, kernel
+
+    monkeypatch.setattr(numba.core.config, "CACHE_DIR", str(tmp_path))
+
+    def twice(x):
+        return 2.0 * x
+
+    first = kernel(twice)
+    assert cache_is_warm(first) is False
+    assert first(1.5) == 3.0
+    assert cache_is_warm(first) is True
+    assert list(tmp_path.rglob("*twice*.nbi"))  # the index is in the cache folder given
+    again = kernel(twice)
+    assert cache_is_warm(again) is True
+    assert again(2.0) == 4.0
+    assert again.stats.cache_hits and not again.stats.cache_misses

@@ -36,6 +36,14 @@ class SweepSpec:
         """The axes and the number of seeds as JSON (stored in the file; ``--resume`` compares it)."""
         return json.dumps({"axes": self.axes, "seeds": self.seeds}, sort_keys=True)
 
+    def controller_models(self) -> set[str]:
+        """The controller models of the cases: ``controller.model``'s values if it is swept, else
+        the base scenario's."""
+        if "controller.model" in self.axes:
+            return {str(v) for v in self.axes["controller.model"]}
+        ctrl = self.base.get("controller")
+        return {str(ctrl.get("model"))} if isinstance(ctrl, dict) else set()
+
 
 @dataclass(frozen=True)
 class Case:

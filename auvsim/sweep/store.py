@@ -246,7 +246,7 @@ class SweepFile:
 
             with h5py.File(self.path, "r") as f:
                 kind = f.attrs.get("kind")
-        except OSError:  # cut short while being written: repairable only from our journal
+        except DAMAGED:  # cut short while being written: repairable only from our journal
             if not journal_ok:
                 raise ResultsError(f"{self.path}: cannot be read and has no journal beside it; cannot --resume "
                                    "it") from None

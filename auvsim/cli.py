@@ -200,11 +200,9 @@ def sweep(
         else:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-            from .runner import compile_note
+            from .runner import announce_compile
 
-            note = compile_note(spec.controller_models())
-            if note:
-                err.print(f"[dim]{note}[/]", highlight=False, soft_wrap=True)
+            announce_compile(err.console, spec.controller_models())
             with Progress(TextColumn("[bold]sweep[/]"), BarColumn(), MofNCompleteColumn(), TextColumn("cases"),
                           TextColumn("[red]{task.fields[failures]} not converged[/]"), TimeElapsedColumn(),
                           TimeRemainingColumn(), console=err.console, transient=True) as prog:

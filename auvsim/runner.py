@@ -76,6 +76,13 @@ def compile_note(models) -> str:
     return COMPILE_NOTE if any(cache_is_warm(k) is False for k in kernels) else ""
 
 
+def announce_compile(console, models) -> None:
+    """Print :func:`compile_note` of ``models`` on ``console`` (a Rich console), if any."""
+    note = compile_note(models)
+    if note:
+        console.print(f"[dim]{note}[/]", highlight=False, soft_wrap=True)
+
+
 def _simulate(api, sc, system, progress_console):
     if progress_console is None:
         return api.simulate(sc, system=system)
@@ -83,9 +90,7 @@ def _simulate(api, sc, system, progress_console):
 
     from .textsafe import markup_safe
 
-    note = compile_note([sc.controller.model])
-    if note:
-        progress_console.print(f"[dim]{note}[/]", highlight=False, soft_wrap=True)
+    announce_compile(progress_console, [sc.controller.model])
     with Progress(TextColumn(f"[bold]{markup_safe(sc.name, False)}[/]"), BarColumn(),
                   TextColumn("{task.completed}/{task.total} steps"), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=progress_console, transient=True) as prog:

@@ -11,11 +11,19 @@ vehicle's equations). numba's own cache checks only the file of the function it
 compiled, so an edited equation in another file would leave a stale compiled
 caller behind. auvsim's kernels are therefore cached under one stamp: the hash
 of every source file that defines a kernel; any edit recompiles them all.
+
+A wheel built by ``pip install .`` carries its kernels compiled for a generic CPU of
+the build machine's architecture (:mod:`auvsim.prebuild`, run by the build backend in
+``_build/``) in ``auvsim/_kernel_cache``. Numba's own cache is looked up first (a
+version for this very CPU); where it has none, the prebuilt version is loaded if it
+was made under the same stamp, by the same numba and Python, for the same target
+triple. Anything else compiles as before, into numba's own cache.
 """
 
 from __future__ import annotations
 
 import hashlib
+import inspect
 import os
 from pathlib import Path
 
@@ -35,21 +43,96 @@ def _package_stamp() -> str:
     return h.hexdigest()
 
 
+# the prebuilt kernels of an installed wheel (auvsim.prebuild writes them; AUVSIM_PREBUILT_DIR: another)
+PREBUILT_DIR = Path(os.environ.get("AUVSIM_PREBUILT_DIR") or _PACKAGE / "_kernel_cache")
+# set by auvsim.prebuild in the process that compiles into a new prebuilt folder
+_PREBUILD_INTO = os.environ.get("AUVSIM_PREBUILD_INTO")
+PORTABLE_CPU = ("generic", "")  # numba's (CPU name, features) of a prebuilt kernel
+
+
+def portable_magic(magic: tuple) -> tuple:
+    """numba's codegen ``magic_tuple`` (target triple, CPU name, CPU features) of a kernel compiled
+    for a generic CPU of the same target triple as ``magic``."""
+    return (magic[0],) + PORTABLE_CPU
+
+
+def _cache_dir_of(root: Path, py_file: str) -> str | None:
+    """The folder below ``root`` for the kernels of source file ``py_file`` (its folder's path
+    in the package, so that a prebuilt folder is the same wherever the package lies); None for
+    a file outside the package."""
+    folder = Path(py_file).resolve().parent
+    return str(root / folder.relative_to(_PACKAGE)) if folder.is_relative_to(_PACKAGE) else None
+
+
 def _cache_class():
-    """numba's function cache with every locator stamped by :func:`_package_stamp`
-    (None if numba's caching internals are not the ones this was written for)."""
+    """numba's function cache with every locator stamped by :func:`_package_stamp`, which falls
+    back to the prebuilt kernels of :data:`PREBUILT_DIR` (None if numba's caching internals are
+    not the ones this was written for)."""
     try:
         from numba.core import caching
     except ImportError:  # pragma: no cover
         return None
     stamp = _package_stamp()
     names = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")
-    if not all(hasattr(caching, n) for n in names + ("CompileResultCacheImpl", "FunctionCache")):
+    needed = names + ("CompileResultCacheImpl", "FunctionCache", "IndexDataCacheFile", "_CacheLocator")
+    if not all(hasattr(caching, n) for n in needed):
         return None  # pragma: no cover
     locators = [type(f"Stamped{n}", (getattr(caching, n),), {"get_source_stamp": lambda self: stamp})
                 for n in names]
+    if _PREBUILD_INTO:  # auvsim's kernels into the new prebuilt folder (any other: as usual)
+        locators.insert(0, _prebuild_locator(caching, Path(_PREBUILD_INTO), stamp))
     impl = type("StampedCacheImpl", (caching.CompileResultCacheImpl,), {"_locator_classes": locators})
-    return type("StampedFunctionCache", (caching.FunctionCache,), {"_impl_class": impl})
+
+    class StampedFunctionCache(caching.FunctionCache):
+        _impl_class = impl
+
+        def __init__(self, py_func):
+            super().__init__(py_func)
+            folder = None if _PREBUILD_INTO else _cache_dir_of(PREBUILT_DIR, inspect.getfile(py_func))
+            self.prebuilt = None if folder is None else caching.IndexDataCacheFile(
+                folder, self._impl.filename_base, stamp)
+
+        def _load_overload(self, sig, target_context):
+            data = super()._load_overload(sig, target_context)
+            if data is not None or not self._enabled or self.prebuilt is None:
+                return data
+            key = self._index_key(sig, target_context.codegen())
+            try:
+                payload = self.prebuilt.load((key[0], portable_magic(key[1]), key[2]))
+                return None if payload is None else self._impl.rebuild(target_context, payload)
+            except Exception:  # a prebuilt file that cannot be read: compile, as without one
+                return None
+
+    return StampedFunctionCache
+
+
+def _prebuild_locator(caching, root: Path, stamp: str):
+    """A locator that puts every kernel in ``root`` (the prebuilt layout of :func:`_cache_dir_of`)."""
+
+    class PrebuildLocator(caching._CacheLocator):
+        def __init__(self, py_func, py_file):
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            self._cache_path = _cache_dir_of(root, py_file)
+
+        def get_cache_path(self):
+            return self._cache_path
+
+        def get_source_stamp(self):
+            return stamp
+
+        def get_disambiguator(self):
+            return str(self._lineno)
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if _cache_dir_of(root, py_file) is None:
+                return None  # not one of auvsim's kernels: numba's next locator
+            self = cls(py_func, py_file)
+            self.ensure_cache_path()
+            return self
+
+    return PrebuildLocator
 
 
 try:  # pragma: no cover - exercised in both states by the test suite
@@ -97,7 +180,15 @@ def cache_is_warm(fn) -> bool | None:
         index = cache._cache_file._load_index()  # {} when the file is missing or its stamp differs
     except Exception:  # pragma: no cover - another numba's internals
         return None
-    return any(key[1] == magic for key in index)
+    if any(key[1] == magic for key in index):
+        return True
+    prebuilt = getattr(cache, "prebuilt", None)
+    try:  # the prebuilt kernels ({} when missing, of another stamp or another numba), and readable
+        names = [] if prebuilt is None else [
+            name for key, name in prebuilt._load_index().items() if key[1] == portable_magic(magic)]
+        return bool(names) and all(prebuilt._load_data(name) is not None for name in names)
+    except Exception:  # a prebuilt file that cannot be read is not used
+        return False
 
 
 def python_of(fn):

@@ -1,0 +1,48 @@
+"""The build backend of auvsim: setuptools' own, plus the prebuilt kernels in the wheel.
+
+``pip install .`` builds a wheel through this module (``[build-system]`` in pyproject.toml).
+Before setuptools assembles the wheel, :mod:`auvsim.prebuild` compiles auvsim's numba kernels
+for a generic CPU into ``auvsim/_kernel_cache`` (package data of the wheel), so that the first
+``auvsim run`` after an install starts at once instead of compiling for about a minute. To do so
+the build environment needs auvsim's own dependencies: :func:`get_requires_for_build_wheel` adds
+``[project].dependencies`` of pyproject.toml to setuptools' requirements.
+
+``AUVSIM_PREBUILD=0`` builds a wheel without prebuilt kernels (they then compile on first use, as
+they do for an editable install).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+from setuptools import build_meta as _setuptools
+from setuptools.build_meta import *  # noqa: F401,F403  (every hook this module does not override)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _prebuild_wanted() -> bool:
+    return os.environ.get("AUVSIM_PREBUILD", "1") != "0"
+
+
+def _dependencies() -> list[str]:
+    with open(ROOT / "pyproject.toml", "rb") as f:
+        return list(tomllib.load(f)["project"]["dependencies"])
+
+
+def get_requires_for_build_wheel(config_settings=None):
+    extra = _dependencies() if _prebuild_wanted() else []
+    return list(_setuptools.get_requires_for_build_wheel(config_settings)) + extra
+
+
+def build_wheel(wheel_directory, config_settings=None, metadata_directory=None):
+    if _prebuild_wanted():
+        # a process of its own: the kernels compile with NUMBA_CPU_NAME=generic set before numba loads
+        subprocess.run([sys.executable, "-m", "auvsim.prebuild"], cwd=ROOT, check=True, stdin=subprocess.DEVNULL,
+                       env=dict(os.environ, PYTHONPATH=os.pathsep.join(
+                           [str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p])))
+    return _setuptools.build_wheel(wheel_directory, config_settings, metadata_directory)

@@ -87,7 +87,7 @@ def _interrupted(what: str):
     from . import interrupt
 
     name = interrupt.signal_name()
-    err.print(f"[bold red]interrupted[/]{'' if name == 'SIGINT' else f' by {name}'}: {what}")
+    err.print(f"[bold red]interrupted[/]{'' if name == 'SIGINT' else f' by {name}'}: {what}", soft_wrap=True)
     raise typer.Exit(interrupt.exit_code()) from None
 
 
@@ -247,9 +247,9 @@ def report(
                 out.print(t)
             for n in s.notes:
                 if n.startswith("PARTIAL"):
-                    out.print(f"[bold red]{escape(n)}[/]")
+                    out.print(f"[bold red]{escape(n)}[/]", soft_wrap=True)
         n_fig = sum(len(s.figures) for s in sections)
-        out.print(escape(f"report: {target} ({n_fig} figures)"))
+        out.print(escape(f"report: {target} ({n_fig} figures)"), soft_wrap=True)
         if open_:
             import webbrowser
 
@@ -287,7 +287,7 @@ def validate(
             found, kind = validate_file(f)
             problems.extend(found)
             if not found:
-                out.print(f"{f}: valid {kind} file", highlight=False, markup=False)
+                out.print(f"{f}: valid {kind} file", highlight=False, markup=False, soft_wrap=True)
         if problems:
             raise BadInput(problems)
 

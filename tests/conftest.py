@@ -151,3 +151,19 @@ def minimal():
 def tmp_leftovers():
     """``tmp_leftovers(dir) -> list``: temporary files ``.NAME.tmp-*`` an atomic writer left behind."""
     return lambda directory: sorted(Path(directory).glob(".*.tmp-*"))
+
+
+@pytest.fixture
+def wait_until():
+    """``wait_until(pred, proc=None, what="")``: poll ``pred()`` until it is true. Fails at once if the
+    process ``proc`` ends first (naming ``what`` and its exit code). There is no clock: a test waits
+    on progress, however slow the machine, and a hang is ended by pytest-timeout with its stack."""
+    import time
+
+    def _wait(pred, proc=None, what: str = ""):
+        while not pred():
+            if proc is not None and proc.poll() is not None:
+                pytest.fail(f"the process ended (exit code {proc.returncode}) before {what or 'the condition held'}")
+            time.sleep(0.01)
+
+    return _wait

@@ -375,3 +375,19 @@ def test_a_cold_kernel_cache_is_announced(cli, short_paper, tmp_path, monkeypatc
     res = cli(command, sp, *extra, "-o", tmp_path / "warm.h5")
     assert res.exit_code == 0, res.stderr
     assert "compiling" not in res.stderr
+
+
+def test_message_lines_are_whole_however_long_the_path(cli, short_paper, paper_run, tmp_path, monkeypatch):
+    """A line that names a file is one line when piped, whatever the path's length (Rich wraps at 80
+    columns off a terminal: "valid scenario file" was split from a long temporary folder)."""
+    monkeypatch.delenv("COLUMNS", raising=False)
+    deep = Path("d" * 70) / ("e" * 70)
+    sp = short_paper("fig6", dest=str(deep / "scenario.yaml"))
+    res = cli("validate", sp)
+    assert res.exit_code == 0, res.stderr
+    assert f"{sp}: valid scenario file" in res.stdout.splitlines()
+    _, h5, _ = paper_run("fig3")
+    target = tmp_path / deep / "report"
+    res = cli("report", h5, "-o", target)
+    assert res.exit_code == 0, res.stderr
+    assert any(line.startswith(f"report: {target}") and line.endswith("figures)") for line in res.stdout.splitlines())

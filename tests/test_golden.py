@@ -55,6 +55,7 @@ SWEEP_ARGS = ["--offsets", "-40:150:10", "--set", "controller.model=lti,ltv",
 # pure-Python path (AUVSIM_NUMBA=0): short versions of two paper cases
 PURE = {"fig4_ltv_const_20m": 12, "fig6_ltv_sdw_50m": 12, "fig3_lti_const_50m": 12}
 NMPC_DURATION_S = 20
+CLI_CASE = "fig6_ltv_sdw_50m"  # the paper case that goes through the command itself
 
 
 def _auvsim(args, env=None, cwd=None):
@@ -99,10 +100,18 @@ def _scenario_with(src: Path, dest: Path, **top) -> Path:
 
 
 def paper_run(name: str, tmp: Path) -> dict:
+    """The fingerprint of a paper case's results file: written by a real ``auvsim run`` process for
+    :data:`CLI_CASE` (the quick start's), by ``auvsim.simulate`` and ``Result.save`` in this process
+    for the others (which ``test_api`` proves bit-identical to the command's file)."""
     import h5py
 
     out = tmp / f"{name}.h5"
-    _auvsim(["run", str(PAPER / f"{name}.yaml"), "-o", str(out), "-q"])
+    if name == CLI_CASE:
+        _auvsim(["run", str(PAPER / f"{name}.yaml"), "-o", str(out), "-q"])
+    else:
+        import auvsim
+
+        auvsim.simulate(auvsim.load_scenario(PAPER / f"{name}.yaml")).save(out)
     with h5py.File(out) as f:
         return _fingerprint_group(f)
 

@@ -6,11 +6,21 @@ suite works whether or not ``tests`` becomes a package.
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
 import pytest
 import yaml
+
+# The suite gives the same answers whatever the caller's shell holds: variables that change what
+# Rich prints (colour, width) or where numba compiles and loads auvsim's kernels are not passed on
+# to the code under test nor to the processes it starts. (AUVSIM_NUMBA=0 is kept: it runs the
+# suite on the pure-Python path on purpose.)
+for _var in ("FORCE_COLOR", "NO_COLOR", "CLICOLOR_FORCE", "COLUMNS", "LINES", "TTY_COMPATIBLE", "TTY_INTERACTIVE",
+             "AUVSIM_PREBUILT_DIR", "AUVSIM_PREBUILD_INTO", "NUMBA_DISABLE_JIT", "NUMBA_CACHE_DIR", "NUMBA_CPU_NAME",
+             "NUMBA_CPU_FEATURES"):
+    os.environ.pop(_var, None)
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_DIR = ROOT / "scenarios" / "paper"

@@ -26,6 +26,11 @@ from .plant import ITS, IX, IZ, Plant, plant_step
 from .sensors import Sensors
 from .vehicle.state import IK, ITH, IQ, IU, IW, NX
 
+# the stop rule's limits (auvsim.loop.check_state and the compiled state_ok below): a state beyond
+# them has diverged; a surge speed below the stall speed has stalled
+SANE = {"u_max_mps": 20.0, "w_max_mps": 20.0, "q_max_radps": 20.0, "kappa_max_m": 1e5}
+STALL_SPEED_MPS = 0.05  # eq. (4) is undefined at V = 0
+
 # the stock methods the compiled path stands in for (captured when the loop is imported)
 _STOCK = (Sensors.measure, Plant.step)
 
@@ -100,8 +105,6 @@ class Between:
     drawn up front (``rows`` measurements, ``rows - 1`` floor-noise values)."""
 
     def __init__(self, sys, rows: int, noise_scale: float):
-        from .loop import SANE, STALL_SPEED_MPS
-
         sensors = sys.sensors
         self.H = np.ascontiguousarray(sensors.H)
         self.noise = sensors.rng.standard_normal((rows, len(sensors.names)))

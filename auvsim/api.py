@@ -9,40 +9,33 @@ need the optional extra ``api`` (xarray, h5netcdf, pandas); see :mod:`auvsim.api
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import ScenarioError
-from .scenario import Scenario
+from .scenario import Scenario, variant
+from .scenario import origin as _origin
+from .scenario import with_origin as _with_origin
 
 __all__ = ["Result", "ScenarioError", "Scenario", "load_scenario", "make_scenario", "variant", "simulate",
            "run_sweep", "json_schema"]
+# one scenario to one result: auvsim.runner's, imported on first use (it loads the closed loop and numba)
+_RUNNER = ("Result", "simulate")
 
 
-def _with_origin(sc: Scenario, data: dict, text: str, base_dir: Path, source: str) -> Scenario:
-    sc._origin = (copy.deepcopy(data), text, Path(base_dir), source)
-    return sc
+def __getattr__(name):
+    if name in _RUNNER:
+        from . import runner
 
-
-def _origin(sc: Scenario) -> tuple:
-    """(data, text, base_dir, source) of a scenario; one validated elsewhere is dumped to a mapping."""
-    if sc._origin is not None:
-        return sc._origin
-    import yaml
-
-    data = sc.model_dump(mode="json", exclude_none=True)
-    return data, yaml.safe_dump(data, sort_keys=False), Path("."), "<scenario>"
+        return getattr(runner, name)
+    raise AttributeError(f"module 'auvsim.api' has no attribute {name!r}")
 
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario YAML file (the same checks and messages as ``auvsim run``);
     relative paths in it (vehicle file, floor CSV) are relative to its folder."""
-    from .scenario import load_scenario as _load
-    from .scenario import parse_yaml
+    from .scenario import load_with_origin
 
-    path = Path(path)
-    sc, text = _load(path)
-    return _with_origin(sc, parse_yaml(text, str(path)), text, path.parent, str(path))
+    return load_with_origin(path)
 
 
 def make_scenario(data: dict, base_dir: str | Path = ".", source: str = "<scenario>") -> Scenario:
@@ -55,74 +48,6 @@ def make_scenario(data: dict, base_dir: str | Path = ".", source: str = "<scenar
     sc = scenario_from_dict(copy.deepcopy(data), source)
     text = yaml.safe_dump(data, sort_keys=False) if isinstance(data, dict) else ""
     return _with_origin(sc, data, text, Path(base_dir), source)
-
-
-def variant(sc: Scenario, changes: dict) -> Scenario:
-    """``sc`` with ``changes`` (dotted key -> value) set, validated again like a sweep's case:
-    every problem at once as a ``ScenarioError``."""
-    import yaml
-
-    from .scenario import scenario_from_dict
-    from .sweep.spec import set_dotted
-
-    data, _text, base_dir, source = _origin(sc)
-    data = copy.deepcopy(data)
-    problems = []
-    for k, v in changes.items():
-        try:
-            set_dotted(data, str(k), v)
-        except ScenarioError as exc:
-            problems.extend(f"{source}: {p}" for p in exc.problems)
-    if problems:
-        raise ScenarioError(problems)
-    out = scenario_from_dict(copy.deepcopy(data), source)
-    return _with_origin(out, data, yaml.safe_dump(data, sort_keys=False), base_dir, source)
-
-
-@dataclass
-class Result:
-    """One simulated run: the scenario, its trajectory (:class:`auvsim.loop.Trajectory`,
-    time-major arrays of ``n`` rows), the summary figures (dict, SI units; keys as in the
-    results file's ``summary`` group) and the provenance (the results file's attributes)."""
-
-    scenario: Scenario
-    trajectory: object
-    summary: dict
-    provenance: dict
-
-    def save(self, path: str | Path, overwrite: bool = False) -> Path:
-        """Write the results file ``auvsim run`` writes (atomically); refuses an existing file
-        unless ``overwrite``. Returns the path."""
-        from .results import check_output_path, write_run_file
-
-        path = Path(path)
-        check_output_path(path, overwrite)
-        sc = self.scenario
-        write_run_file(path, self.trajectory, dict(self.summary), self.provenance, sc.reference.altitude_m,
-                       sc.controller.beta_max_rad)
-        return path
-
-    def to_xarray(self):
-        """The run as an ``xarray.Dataset``, as :func:`open_run` reads it from the saved file."""
-        import tempfile
-
-        from .api_read import open_run
-
-        with tempfile.TemporaryDirectory() as d:
-            ds = open_run(self.save(Path(d) / "run.h5"))
-            return ds.load()
-
-
-def simulate(sc: Scenario, progress=None, system=None) -> Result:
-    """Run the closed loop of ``sc`` in this process. ``progress(k, n)`` is called every 100
-    steps; ``system`` (advanced): the loop already built by :func:`auvsim.system.build`."""
-    from .results import provenance
-    from .runner import simulate_scenario
-
-    _data, text, base_dir, source = _origin(sc)
-    tr, summary, system = simulate_scenario(sc, base_dir, source, progress=progress, system=system)
-    attrs = provenance(text, sc, system.vehicle_text, system.nu_trim, system.vehicle)
-    return Result(sc, tr, summary, attrs)
 
 
 def _axes(offsets, set_: dict | None) -> dict:

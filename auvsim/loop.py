@@ -14,15 +14,13 @@ from pathlib import Path
 import numpy as np
 
 from . import interrupt as _interrupt
-from .advance import Between, applies
+from .advance import SANE, STALL_SPEED_MPS, Between, applies
 from .plant import ITS, IX, IZ, NZ
 from .jit import Arena
 from .system import System
 from .vehicle.state import IK, ITH, IU, IW, IQ, IXF, NX
 
 # "sane range": beyond these the model (and any real vehicle) has left its domain
-SANE = {"u_max_mps": 20.0, "w_max_mps": 20.0, "q_max_radps": 20.0, "kappa_max_m": 1e5}
-STALL_SPEED_MPS = 0.05  # eq. (4) is undefined at V = 0
 
 
 @dataclass

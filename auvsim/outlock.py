@@ -31,7 +31,7 @@ def _holder(fd: int) -> str:
 def output_lock(output: Path):
     """Hold the lock of ``output`` for the ``with`` block; raise ``OutputError`` (exit 2) naming
     the other writer's pid when another auvsim process holds it."""
-    from .results import OutputError
+    from .errors import OutputError
 
     path = lock_path(output)
     for _attempt in range(20):

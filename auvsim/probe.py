@@ -135,7 +135,7 @@ def probe_hdf5(path: Path, timeout_s: float = 60.0) -> str:
     import subprocess
     import sys
 
-    from .results import ResultsError
+    from .errors import ResultsError
     from .textsafe import printable
 
     try:

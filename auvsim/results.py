@@ -57,6 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, interrupt
+from .errors import OutputError, ResultsError
 from .sensors import SENSOR_UNITS
 from .vehicle.state import IK, STATE_NAMES, STATE_UNITS
 
@@ -66,14 +67,6 @@ SCHEMA_VERSION = 1
 # what h5py and numpy raise on a damaged file (SystemError: h5py's Cython lock, measured with a
 # bit-flipped run file in tests/test_fuzz.py)
 READ_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError, AttributeError, IndexError, SystemError)
-
-
-class ResultsError(Exception):
-    """A results file that cannot be read as an auvsim file (bad input, exit code 2)."""
-
-
-class OutputError(Exception):
-    """An output path that cannot be written (bad input, exit code 2)."""
 
 
 # dimensions of a run group (netCDF-4 dimension scales): name -> labels; the time coordinate is time_s

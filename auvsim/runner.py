@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
-from .loop import simulate
+from .loop import simulate as simulate_loop
 from .metrics import MetricSpec, summarise_trajectory
 from .outlock import output_lock
 from .results import check_output_path
+from .scenario import Scenario, load_with_origin
+from .scenario import origin as _origin
 from .system import build
 
 
@@ -15,7 +18,7 @@ def simulate_scenario(sc, base_dir: Path, source: str, progress=None, system=Non
     """Run a validated scenario (on ``system`` if it is built already); return the trajectory,
     its summary and the system."""
     system = build(sc, base_dir, source) if system is None else system
-    tr = simulate(system, progress=progress)
+    tr = simulate_loop(system, progress=progress)
     return tr, summarise_trajectory(tr, MetricSpec.from_scenario(sc)), system
 
 
@@ -36,15 +39,59 @@ def input_paths(sc, base_dir: Path, source) -> list[Path]:
     return [Path(source)] + [p for _, _, p in named_inputs(sc, base_dir)]
 
 
+@dataclass
+class Result:
+    """One simulated run: the scenario, its trajectory (:class:`auvsim.loop.Trajectory`,
+    time-major arrays of ``n`` rows), the summary figures (dict, SI units; keys as in the
+    results file's ``summary`` group) and the provenance (the results file's attributes)."""
+
+    scenario: Scenario
+    trajectory: object
+    summary: dict
+    provenance: dict
+
+    def save(self, path: str | Path, overwrite: bool = False) -> Path:
+        """Write the results file ``auvsim run`` writes (atomically); refuses an existing file
+        unless ``overwrite``. Returns the path."""
+        from .results import check_output_path, write_run_file
+
+        path = Path(path)
+        check_output_path(path, overwrite)
+        sc = self.scenario
+        write_run_file(path, self.trajectory, dict(self.summary), self.provenance, sc.reference.altitude_m,
+                       sc.controller.beta_max_rad)
+        return path
+
+    def to_xarray(self):
+        """The run as an ``xarray.Dataset``, as :func:`open_run` reads it from the saved file."""
+        import tempfile
+
+        from .api_read import open_run
+
+        with tempfile.TemporaryDirectory() as d:
+            ds = open_run(self.save(Path(d) / "run.h5"))
+            return ds.load()
+
+
+def simulate(sc: Scenario, progress=None, system=None) -> Result:
+    """Run the closed loop of ``sc`` in this process. ``progress(k, n)`` is called every 100
+    steps; ``system`` (advanced): the loop already built by :func:`auvsim.system.build`."""
+    from .results import provenance
+
+    _data, text, base_dir, source = _origin(sc)
+    tr, summary, system = simulate_scenario(sc, base_dir, source, progress=progress, system=system)
+    attrs = provenance(text, sc, system.vehicle_text, system.nu_trim, system.vehicle)
+    return Result(sc, tr, summary, attrs)
+
+
 def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None, allow_long: bool = False):
     """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input
     (also work above the bound of :mod:`auvsim.workbound` unless ``allow_long``). The library API
-    underneath: :func:`auvsim.api.load_scenario`, ``simulate``, ``Result.save``; one writer per
-    output (:mod:`auvsim.outlock`)."""
-    from . import api
+    underneath (:mod:`auvsim.api`): ``load_scenario``, :func:`simulate`, :meth:`Result.save`; one
+    writer per output (:mod:`auvsim.outlock`)."""
     from .workbound import check_work
 
-    sc = api.load_scenario(path)
+    sc = load_with_origin(path)
     check_work(sc, str(path), allow_long)
     system = build(sc, path.parent, str(path))  # vehicle file, floor profile: fail before touching the output
     out = output if output is not None else Path("results") / f"{sc.name}.h5"
@@ -52,7 +99,7 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
     check_output_path(out, force, inputs=inputs)
     with output_lock(out):
         check_output_path(out, force, inputs=inputs)  # another writer may have finished meanwhile
-        result = _simulate(api, sc, system, progress_console)
+        result = _simulate(sc, system, progress_console)
         result.save(out, overwrite=True)  # the output path was checked above, under the lock
     summary = dict(result.summary)
     summary["_name"] = sc.name
@@ -83,9 +130,9 @@ def announce_compile(console, models) -> None:
         console.print(f"[dim]{note}[/]", highlight=False, soft_wrap=True)
 
 
-def _simulate(api, sc, system, progress_console):
+def _simulate(sc, system, progress_console):
     if progress_console is None:
-        return api.simulate(sc, system=system)
+        return simulate(sc, system=system)
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from .textsafe import markup_safe
@@ -95,4 +142,4 @@ def _simulate(api, sc, system, progress_console):
                   TextColumn("{task.completed}/{task.total} steps"), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=progress_console, transient=True) as prog:
         task = prog.add_task("run", total=sc.n_steps)
-        return api.simulate(sc, system=system, progress=lambda k, n: prog.update(task, completed=k))
+        return simulate(sc, system=system, progress=lambda k, n: prog.update(task, completed=k))

@@ -171,13 +171,11 @@ class Scenario(_M):
     Scenarios made by the library API (:mod:`auvsim.api`) also remember where they came from
     (the mapping, its text, folder and source name) so that variants and results can be made."""
 
-    _origin: tuple | None = PrivateAttr(None)  # (data, text, base_dir, source), set by auvsim.api
+    _origin: tuple | None = PrivateAttr(None)  # (data, text, base_dir, source): with_origin
 
     def variant(self, changes: dict) -> Scenario:
         """A copy with ``changes`` (dotted key -> value, e.g. ``{"controller.horizon_steps": 40}``)
         applied and validated again; raises ``ScenarioError`` listing every problem."""
-        from .api import variant
-
         return variant(self, changes)
 
     @property
@@ -362,3 +360,62 @@ def load_scenario(path: str | Path) -> tuple[Scenario, str]:
     path = Path(path)
     text = read_text(path)
     return scenario_from_dict(parse_yaml(text, str(path)), str(path)), text
+
+
+def load_with_origin(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; the scenario remembers its mapping, text and folder
+    (:func:`with_origin`: relative paths in it are relative to its folder)."""
+    path = Path(path)
+    sc, text = load_scenario(path)
+    return with_origin(sc, parse_yaml(text, str(path)), text, path.parent, str(path))
+
+
+def set_dotted(data: dict, key: str, value) -> None:
+    """Set ``data[a][b][c] = value`` for ``key`` "a.b.c", creating missing mappings."""
+    parts = key.split(".")
+    d = data
+    for p in parts[:-1]:
+        nxt = d.get(p)
+        if nxt is None:
+            nxt = d[p] = {}
+        if isinstance(nxt, str) and d is data and p in SHORTHANDS:  # e.g. vehicle: default -> {file: default}
+            nxt = d[p] = {SHORTHANDS[p]: nxt}
+        if not isinstance(nxt, dict):
+            raise ScenarioError([f"{key}: {p!r} is not a mapping in the scenario, cannot set {key}"])
+        d = nxt
+    d[parts[-1]] = value
+
+
+def with_origin(sc: Scenario, data: dict, text: str, base_dir: Path, source: str) -> Scenario:
+    """``sc``, remembering the mapping, text, folder and source name it was made from."""
+    import copy
+
+    sc._origin = (copy.deepcopy(data), text, Path(base_dir), source)
+    return sc
+
+
+def origin(sc: Scenario) -> tuple:
+    """(data, text, base_dir, source) of a scenario; one validated elsewhere is dumped to a mapping."""
+    if sc._origin is not None:
+        return sc._origin
+    data = sc.model_dump(mode="json", exclude_none=True)
+    return data, yaml.safe_dump(data, sort_keys=False), Path("."), "<scenario>"
+
+
+def variant(sc: Scenario, changes: dict) -> Scenario:
+    """``sc`` with ``changes`` (dotted key -> value) set, validated again like a sweep's case:
+    every problem at once as a ``ScenarioError``."""
+    import copy
+
+    data, _text, base_dir, source = origin(sc)
+    data = copy.deepcopy(data)
+    problems = []
+    for k, v in changes.items():
+        try:
+            set_dotted(data, str(k), v)
+        except ScenarioError as exc:
+            problems.extend(f"{source}: {p}" for p in exc.problems)
+    if problems:
+        raise ScenarioError(problems)
+    out = scenario_from_dict(copy.deepcopy(data), source)
+    return with_origin(out, data, yaml.safe_dump(data, sort_keys=False), base_dir, source)

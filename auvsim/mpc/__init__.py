@@ -65,7 +65,7 @@ def _nmpc_available(spec=None):
 
 
 def _linear_available(spec=None):
-    from .solver import qp_available
+    from .backends import qp_available
 
     return None if spec is None else qp_available(spec.qp_solver)
 

@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from .base import Status
-from .solver import QPArrays
+from .qp import QPArrays
 
 # DAQP exit flags -> auvsim status
 _FLAGS = {1: Status.SOLVED, 2: Status.SOLVED, -1: Status.PRIMAL_INFEASIBLE, -3: Status.DUAL_INFEASIBLE,
@@ -29,7 +29,7 @@ def daqp_version() -> str:
 
 
 class DaqpQP(QPArrays):
-    """The QP of :class:`~auvsim.mpc.solver.QPArrays` on DAQP."""
+    """The QP of :class:`~auvsim.mpc.qp.QPArrays` on DAQP."""
 
     def __init__(self, nz: int, m: int, max_iter: int, eps_abs: float, eps_rel: float):
         import daqp

@@ -18,7 +18,7 @@ from . import condensed as _c
 from .base import ControllerContext, Status, StepInfo, fallback
 from .cost import Cost
 from ..jit import Arena
-from .solver import qp_backend
+from .backends import qp_backend
 
 
 class MPC:

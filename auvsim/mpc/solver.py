@@ -1,4 +1,5 @@
-"""The one module that imports PIQP: a dense solver set up once and updated every step.
+"""The PIQP backend, the one module that imports PIQP: a dense solver set up once and updated
+every step.
 
 Status codes are :class:`auvsim.mpc.base.Status` (PIQP's own values, checked against
 PIQP's enum at import, plus auvsim's for a step not run and a solver call that raised).
@@ -11,8 +12,8 @@ from time import perf_counter as _now
 import numpy as np
 import piqp
 
-from ..jit import Arena
 from .base import Status
+from .qp import QPArrays
 
 for _k in dir(piqp):  # PIQP's codes must be the ones Status names
     if _k.startswith("PIQP_") and int(getattr(piqp, _k).value) != Status[_k.removeprefix("PIQP_")]:
@@ -21,32 +22,6 @@ for _k in dir(piqp):  # PIQP's codes must be the ones Status names
 
 
 _SOLVED = int(Status.SOLVED)
-
-
-class QPArrays:
-    """The data of every backend: ``min 1/2 z'Hz + c'z`` s.t. ``h_l <= G z <= h_u``,
-    ``x_l <= z <= x_u``. The arrays ``H`` (Fortran order), ``c``, ``G`` (Fortran order, or
-    ``None``), ``h_l``, ``h_u``, ``x_l``, ``x_u`` belong to the backend: the caller fills them
-    in place and calls ``solve(update_H, update_G, update_bounds) -> status``, which sets the
-    solver up on the first call and updates it after; ``solution``, ``iterations`` and
-    ``solve_time_s`` hold the last solve's result."""
-
-    def __init__(self, nz: int, m: int):
-        # the arrays are views of one buffer (one argument of the fused step); G, h_l, h_u of
-        # size 0 when there are no constraint rows
-        # (x_l, h_l) and (x_u, h_u) back to back: DAQP's stacked bounds are views
-        self.arena = Arena({"H": ((nz, nz), "F"), "c": (nz,), "G": ((m, nz), "F"), "x_l": (nz,), "h_l": (m,),
-                            "x_u": (nz,), "h_u": (m,), "solution": (nz,)})
-        a = self.arena
-        self.H, self.c, self.x_l, self.x_u = a["H"], a["c"], a["x_l"], a["x_u"]
-        self.G = a["G"] if m else None
-        self.h_l = a["h_l"] if m else None
-        self.h_u = a["h_u"] if m else None
-        a["h_l"][:], a["h_u"][:], self.x_l[:], self.x_u[:] = -np.inf, np.inf, -np.inf, np.inf
-        self.solution = a["solution"]
-        self.ready = False
-        self.iterations = 0
-        self.solve_time_s = 0.0
 
 
 class DenseQP(QPArrays):
@@ -95,21 +70,3 @@ class DenseQP(QPArrays):
         if status == _SOLVED:
             self.solution[:] = self._x  # result.x is a live view: copy
         return status
-
-
-def qp_backend(name: str):
-    """The QP backend class of ``controller.qp_solver`` (PIQP, or DAQP if installed)."""
-    if name == "daqp":
-        from .daqp_backend import DaqpQP
-
-        return DaqpQP
-    return DenseQP
-
-
-def qp_available(name: str) -> str | None:
-    """None if the backend can run here, else why not."""
-    if name == "daqp":
-        from .daqp_backend import daqp_version
-
-        return None if daqp_version() else "qp_solver 'daqp' needs DAQP, which is not installed; pip install 'auvsim[daqp]'"
-    return None

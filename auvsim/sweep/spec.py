@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..scenario import SHORTHANDS, ScenarioError, parse_yaml, read_text, scenario_from_dict
+from ..scenario import ScenarioError, parse_yaml, read_text, scenario_from_dict, set_dotted
 
 OFFSET_KEY = "initial.offset_m"
 MAX_CASES = 200_000
@@ -99,22 +99,6 @@ def parse_set(item: str) -> tuple[str, list]:
     if not vals.strip() or any(t == "" for t in tokens):
         raise ScenarioError([f"--set {key}: expected one or more comma-separated values, got {vals!r}"])
     return key, [parse_scalar(t, key) for t in tokens]
-
-
-def set_dotted(data: dict, key: str, value) -> None:
-    """Set ``data[a][b][c] = value`` for ``key`` "a.b.c", creating missing mappings."""
-    parts = key.split(".")
-    d = data
-    for p in parts[:-1]:
-        nxt = d.get(p)
-        if nxt is None:
-            nxt = d[p] = {}
-        if isinstance(nxt, str) and d is data and p in SHORTHANDS:  # e.g. vehicle: default -> {file: default}
-            nxt = d[p] = {SHORTHANDS[p]: nxt}
-        if not isinstance(nxt, dict):
-            raise ScenarioError([f"{key}: {p!r} is not a mapping in the scenario, cannot set {key}"])
-        d = nxt
-    d[parts[-1]] = value
 
 
 def load_sweep(path: Path, offsets: str | None, sets: list[str], seeds: int | None) -> SweepSpec:

@@ -12,14 +12,28 @@ traceback or another exit code, never code execution, and within a bounded time 
 An exit 1 ("internal error") is re-run with ``--debug`` and its real exception re-raised, so
 that hypothesis reports each distinct bug at the line in ``auvsim`` that raises it.
 
-To keep the examples fast, ``Scenario.n_steps`` is capped at :data:`MAX_STEPS` steps and sweep
-cases run in-process one after the other (the worker pool is not what is tested here).
+Where the process is the point (damaged HDF5 files that may crash the HDF5 library itself,
+endless input files under an address-space limit), each input runs ``python -m auvsim`` in a
+process of its own: forked from one :class:`ForkServer` that has imported auvsim once, so that
+an input pays for a fork, not for the interpreter's ~1.4 s of imports. The widest documents
+are parsed in a fresh interpreter, whose peak RSS is what is measured.
+
+Time is bounded by CPU time, never by the wall clock, so that a loaded machine cannot fail a
+correct program: in-process commands measure their CPU time, child processes run under an
+``RLIMIT_CPU`` (a hang that spins is killed by SIGXCPU), with only a generous wall guard
+(:data:`WALL_GUARD_S`) against a hang that sleeps; pytest-timeout ends anything else.
+
+To keep the examples fast, ``Scenario.n_steps`` is capped at :data:`MAX_STEPS` steps, sweep
+cases run in-process one after the other (the worker pool is not what is tested here), and the
+click command of ``auvsim.cli.app`` is built once for the module (``CliRunner.invoke`` would
+rebuild it from the Typer app for every example: a quarter to four fifths of an example's time).
 Each test prints how many examples it ran and how many were valid / refused (``pytest -s``).
 
 Profiles (env ``HYPOTHESIS_PROFILE``, default ``ci``): ``ci`` runs a few hundred examples per
-test, ``thorough`` ten times as many; run it by hand:
+test, ``thorough`` ten times as many; run it by hand, without the per-test hang limit of
+pytest-timeout (600 s), which a thorough test can need more than:
 
-    HYPOTHESIS_PROFILE=thorough python -m pytest tests/test_fuzz.py -s
+    HYPOTHESIS_PROFILE=thorough python -m pytest tests/test_fuzz.py -s --timeout=0
 """
 
 from __future__ import annotations
@@ -27,10 +41,12 @@ from __future__ import annotations
 import contextlib
 import copy
 import datetime
+import json
 import math
 import os
 import re
 import resource
+import signal
 import subprocess
 import sys
 import tempfile
@@ -70,8 +86,8 @@ EXAMPLES["thorough"] = {k: 10 * v for k, v in EXAMPLES["ci"].items()}
 _HEALTH = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much,
            HealthCheck.function_scoped_fixture]
 # no example database: nothing is written into the work tree; a failure prints its reproduce blob.
-# No deadline: each example runs auvsim in a real process, whose time depends on the machine's load;
-# the tests assert outcomes, and hangs are caught by the subprocess timeouts.
+# No deadline and no too_slow health check: an example's wall time depends on the machine's load;
+# the tests assert outcomes, and bound work by CPU time (see the module's notes).
 settings.register_profile("ci", deadline=None, print_blob=True, database=None, suppress_health_check=_HEALTH)
 settings.register_profile("thorough", deadline=None, print_blob=True, database=None, suppress_health_check=_HEALTH)
 PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
@@ -114,15 +130,16 @@ RUNNER = CliRunner()
 
 
 def invoke(args: list) -> tuple:
-    """Run ``auvsim ARGS`` in-process; return the result and its wall time. Python warnings
-    (numpy overflow and the like) are only counted: pytest's 'error' filter would turn them
-    into internal errors that the real command does not have."""
+    """Run ``auvsim ARGS`` in-process; return the result and its CPU time (this process's, in
+    seconds: unlike the wall time, it does not grow with the load of the machine). Python
+    warnings (numpy overflow and the like) are only counted: pytest's 'error' filter would turn
+    them into internal errors that the real command does not have."""
     args = [str(a) for a in args]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         res = RUNNER.invoke(app, args)
-        elapsed = time.perf_counter() - t0
+        cpu = time.process_time() - t0
     count("examples")
     if caught:
         count("warned")
@@ -130,7 +147,7 @@ def invoke(args: list) -> tuple:
             WARNINGS[f"{w.category.__name__}: {str(w.message)[:80]}"] += 1
     if res.exit_code in (0, 2) and (res.exception is None or isinstance(res.exception, SystemExit)):
         count(f"exit {res.exit_code}")
-    return res, elapsed
+    return res, cpu
 
 
 def check_clean(args: list, res) -> None:
@@ -150,25 +167,171 @@ def check_clean(args: list, res) -> None:
     assert "Traceback" not in out, out
 
 
-def _limited_run(args, limit_bytes=2 << 30, timeout=60):
-    """``python -m auvsim ARGS`` in a child process with a 2 GB address-space limit."""
-    def limit():
-        resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
+# -- child processes ----------------------------------------------------------------------------
+WALL_GUARD_S = 300.0  # wall time after which a child is killed as hung: a guard against a hang that sleeps
+#                       (one that spins meets its CPU limit first), far above any input's time under load
+CHILD_CPU_S = 60  # RLIMIT_CPU of a child running auvsim (quiet: ~0.3 s to refuse a file, ~3 s for a report)
+CHILD_AS_BYTES = 2 << 30  # RLIMIT_AS of a child running auvsim: 2 GB of address space
 
-    return subprocess.run([sys.executable, "-m", "auvsim", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, preexec_fn=limit, stdin=subprocess.DEVNULL)
-
-
-def invoke_child(args: list, timeout: float = 20):
-    """Like :func:`invoke`, in a child process (for inputs that may crash or hang the interpreter);
-    ``exit_code`` is None when it did not finish within ``timeout`` seconds."""
-    count("examples")
+# The fork server: imports auvsim once, then for each request (a JSON line on stdin) forks a
+# child that runs ``python -m auvsim ARGS`` (auvsim/__main__.py, through runpy as ``-m`` does)
+# under RLIMIT_AS, RLIMIT_CPU and no core files, with stdin /dev/null and stdout, stderr to the
+# files named; it waits for the child (killing its process group after ``wall_s``) and answers
+# with a JSON line: the raw wait status, the child's CPU seconds and whether it was killed as hung.
+_FORK_SERVER = r"""
+import atexit, json, os, resource, runpy, signal, sys, threading, time, traceback
+for _m in sys.argv[1:]:
     try:
-        done = _limited_run(args, timeout=timeout)
-    except subprocess.TimeoutExpired as exc:
-        err = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else (exc.stderr or "")
-        return types.SimpleNamespace(exit_code=None, stdout="", stderr=err, exception=None)
-    res = types.SimpleNamespace(exit_code=done.returncode, stdout=done.stdout, stderr=done.stderr, exception=None)
+        __import__(_m)
+    except ModuleNotFoundError:  # a module auvsim no longer has: the child imports what it needs itself
+        pass
+if threading.active_count() != 1:
+    sys.exit(f"fork server: {threading.active_count()} Python threads after the imports; fork needs one")
+
+def child(req):
+    code = 1
+    try:
+        os.setpgid(0, 0)
+        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+        resource.setrlimit(resource.RLIMIT_CPU, (req["cpu_s"], req["cpu_s"] + 5))
+        resource.setrlimit(resource.RLIMIT_AS, (req["as_bytes"], req["as_bytes"]))
+        for fd, path, flags in ((0, os.devnull, os.O_RDONLY), (1, req["stdout"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC),
+                                (2, req["stderr"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC)):
+            f = os.open(path, flags, 0o600)
+            os.dup2(f, fd)
+            os.close(f)
+        sys.argv = ["auvsim", *req["args"]]
+        try:  # what the interpreter does with the end of a script
+            runpy.run_module("auvsim", run_name="__main__", alter_sys=True)
+            code = 0
+        except SystemExit as exc:
+            if exc.code is None:
+                code = 0
+            elif isinstance(exc.code, int):
+                code = exc.code & 0xFF
+            else:
+                print(exc.code, file=sys.stderr)
+                code = 1
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+        atexit._run_exitfuncs()
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:
+                code = 120
+    finally:
+        os._exit(code)
+
+os.write(1, b"ready\n")
+for line in sys.stdin.buffer:
+    req = json.loads(line)
+    pid = os.fork()
+    if pid == 0:
+        child(req)
+    t0, hung = time.monotonic(), False
+    while True:
+        done, status, ru = os.wait4(pid, os.WNOHANG)
+        if done:
+            break
+        if time.monotonic() - t0 > req["wall_s"]:
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            _, status, ru = os.wait4(pid, 0)
+            hung = True
+            break
+        time.sleep(0.005)
+    os.write(1, (json.dumps({"status": status, "cpu_s": ru.ru_utime + ru.ru_stime, "hung": hung}) + "\n").encode())
+"""
+# what `python -m auvsim run` and `report` import before they read their input, and matplotlib. The server
+# runs the code of the tree as it was when it started, as the in-process tests do: all the modules a child
+# needs are here, so that none is read later from a tree being edited meanwhile
+FORK_PRELOAD = ["auvsim.cli", "auvsim.runner", "auvsim.report", "auvsim.report.bounds", "auvsim.results", "auvsim.probe",
+                "auvsim.scenario", "auvsim.sweep", "auvsim.tables", "auvsim.textsafe", "auvsim.workbound",
+                "auvsim.yamlsafe", "h5py", "matplotlib", "rich.console", "rich.table", "typer"]
+
+
+class ForkServer:
+    """``python -m auvsim`` in child processes forked from one server process (see
+    :data:`_FORK_SERVER`): each input gets a process of its own (a crash of the HDF5 library
+    kills that child only, and its signal is seen), without a fresh interpreter's imports."""
+
+    def __init__(self, workdir: Path):
+        self.workdir, self.n = workdir, 0
+        self.log = workdir / "fork-server.stderr"
+        with open(self.log, "wb") as log:
+            self.proc = subprocess.Popen([sys.executable, "-c", _FORK_SERVER, *FORK_PRELOAD], stdin=subprocess.PIPE,
+                                         stdout=subprocess.PIPE, stderr=log)
+        self._expect(b"ready\n")
+
+    def _expect(self, what: bytes | None = None) -> bytes:
+        line = self.proc.stdout.readline()  # no clock: the server answers when its child has ended
+        if not line or (what is not None and line != what):
+            self.proc.kill()
+            self.proc.stdin.close()
+            self.proc.stdout.close()
+            pytest.fail(f"the fork server died (exit {self.proc.wait()}): {line!r}\n"
+                        f"{self.log.read_text(errors='replace')[-3000:]}")
+        return line
+
+    def run(self, args: list, cpu_s: int = CHILD_CPU_S, as_bytes: int = CHILD_AS_BYTES, wall_s: float = WALL_GUARD_S):
+        """``python -m auvsim ARGS`` in a forked child; returns ``returncode`` (negative: the signal
+        that killed it), ``stdout``, ``stderr``, ``cpu_s`` and ``hung`` (killed after ``wall_s``)."""
+        self.n += 1
+        out, err = self.workdir / f"{self.n}.stdout", self.workdir / f"{self.n}.stderr"
+        req = {"args": [str(a) for a in args], "stdout": str(out), "stderr": str(err), "cpu_s": int(cpu_s),
+               "as_bytes": int(as_bytes), "wall_s": float(wall_s)}
+        self.proc.stdin.write((json.dumps(req) + "\n").encode())
+        self.proc.stdin.flush()
+        rep = json.loads(self._expect())
+        status = rep["status"]
+        code = -os.WTERMSIG(status) if os.WIFSIGNALED(status) else os.WEXITSTATUS(status)
+        res = types.SimpleNamespace(returncode=code, stdout=out.read_text("utf-8", errors="replace"),
+                                    stderr=err.read_text("utf-8", errors="replace"), cpu_s=rep["cpu_s"],
+                                    hung=rep["hung"])
+        out.unlink()
+        err.unlink()
+        return res
+
+    def close(self):
+        self.proc.stdin.close()  # the server's loop ends: it exits
+        try:
+            self.proc.wait(timeout=WALL_GUARD_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self.proc.stdout.close()
+
+
+@pytest.fixture(scope="module")
+def fork_server(tmp_path_factory):
+    server = ForkServer(tmp_path_factory.mktemp("fork-server"))
+    yield server
+    server.close()
+
+
+def child_failure(res, limit_s: int = CHILD_CPU_S) -> str | None:
+    """Why a child of :class:`ForkServer` did not end by itself (None: it did): a hang (killed by
+    its CPU limit, or after the wall guard without using its CPU) or another signal."""
+    if res.hung:
+        return f"still running after {WALL_GUARD_S:.0f} s of wall time ({res.cpu_s:.1f} s of CPU): a hang"
+    if res.returncode == -signal.SIGXCPU:
+        return f"killed at its CPU limit of {limit_s} s (quiet, such an input takes about a second): a hang"
+    if res.returncode < 0:
+        return f"killed by signal {-res.returncode} ({signal.Signals(-res.returncode).name})"
+    return None
+
+
+def invoke_child(server: ForkServer, args: list):
+    """Like :func:`invoke`, in a child process (for inputs that may crash or hang the interpreter):
+    a result with ``exit_code`` (negative: killed by that signal) and :func:`child_failure`'s ``failure``."""
+    count("examples")
+    done = server.run(args)
+    res = types.SimpleNamespace(exit_code=done.returncode, stdout=done.stdout, stderr=done.stderr, exception=None,
+                                failure=child_failure(done))
     if res.exit_code in (0, 2):
         count(f"exit {res.exit_code}")
     return res
@@ -209,10 +372,20 @@ TINY = {
 
 @pytest.fixture(scope="module", autouse=True)
 def bounded():
+    """Runs capped at MAX_STEPS steps, sweeps in-process, and the click command of ``app`` built once:
+    typer's ``CliRunner.invoke`` builds it afresh from the Typer app on every call (``_get_command``),
+    the same command each time (its signatures and help texts), at ~20-100 ms an example."""
+    import typer.main
+    import typer.testing
+
     orig = Scenario.__dict__["n_steps"].fget
+    built = typer.main.get_command(app)
+    get_command = getattr(typer.testing, "_get_command", None)  # typer's private hook: used only where it exists
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Scenario, "n_steps", property(lambda self: min(MAX_STEPS, orig(self))))
         mp.setattr(auvsim.sweep.executors, "LocalExecutor", SerialExecutor)  # where `auvsim sweep` takes it from
+        if get_command is not None:
+            mp.setattr(typer.testing, "_get_command", lambda a: built if a is app else get_command(a))
         yield
     if WARNINGS:
         print(f"\n[fuzz:{PROFILE}] Python warnings printed by valid runs (most frequent first):")
@@ -345,15 +518,26 @@ def mutations(draw, doc: dict, max_n: int = 3):
     return touched
 
 
+_VEHICLE: dict = {}
+
+
+def default_vehicle() -> tuple[str, dict]:
+    """The default vehicle file's text and a fresh copy of its document (parsed once: pure-Python
+    PyYAML takes ~15 ms for it, half of what an example of the scenario fuzz costs)."""
+    if not _VEHICLE:
+        from auvsim.vehicle import default_vehicle_text
+
+        _VEHICLE["text"] = default_vehicle_text()
+        _VEHICLE["doc"] = yaml.safe_load(_VEHICLE["text"])
+    return _VEHICLE["text"], copy.deepcopy(_VEHICLE["doc"])
+
+
 def support_files(draw, d: Path) -> None:
     """Files a mutated scenario may name: a sea-floor profile and vehicle files (good and bad)."""
     (d / "profile.csv").write_text("distance_m,height_m\n0,0\n100,2\n200,-1\n300,0\n400,1\n", encoding="utf-8")
     (d / "bad.csv").write_text(draw(st.text(max_size=200)), encoding="utf-8", errors="surrogatepass")
-    from auvsim.vehicle import default_vehicle_text
-
-    vtext = default_vehicle_text()
+    vtext, vdoc = default_vehicle()
     (d / "vehicle.yaml").write_text(vtext, encoding="utf-8")
-    vdoc = yaml.safe_load(vtext)
     draw(mutations(vdoc, max_n=2))
     (d / "bad_vehicle.yaml").write_text(yaml.safe_dump(vdoc), encoding="utf-8")
 
@@ -361,9 +545,9 @@ def support_files(draw, d: Path) -> None:
 # -- running a scenario file --------------------------------------------------------------------
 def run_file(path: Path, out: Path):
     args = ["run", path, "-o", out, "-q"]
-    res, elapsed = invoke(args)
+    res, cpu = invoke(args)
     check_clean(args, res)
-    return res, elapsed
+    return res, cpu
 
 
 def check_run_outcome(res, path: Path, out: Path):
@@ -616,8 +800,11 @@ def bomb_or_deep(draw):
 
 
 def test_bombs_and_deep_nesting_are_bounded():
-    """Alias bombs, deep nesting and huge files: exit 2 within 2 s (10 s for a file near the 1 MB
-    bound: PyYAML is pure Python here) and a traced peak below 200 MB (bombs and nesting)."""
+    """Alias bombs, deep nesting and huge files: exit 2 within 60 s of CPU time and a traced peak
+    below 200 MB (bombs and nesting). Quiet, each takes under 2 s of CPU (a file near the 1 MB
+    bound, or 1,000 levels of flow brackets under tracemalloc: PyYAML is pure Python here); the
+    bound is a hang guard, not a speed test: unbounded work on these inputs takes minutes or never
+    ends. CPU time, unlike wall time, does not grow with the load of the machine."""
 
     @examples("bombs")
     @given(bomb_or_deep(), st.sampled_from(["run", "sweep"]))
@@ -632,7 +819,7 @@ def test_bombs_and_deep_nesting_are_bounded():
             if traced:
                 tracemalloc.start()
             try:
-                res, elapsed = invoke(args)
+                res, cpu = invoke(args)
                 peak = tracemalloc.get_traced_memory()[1] if traced else 0
             finally:
                 if traced:
@@ -640,9 +827,7 @@ def test_bombs_and_deep_nesting_are_bounded():
             check_clean(args, res)
             assert res.exit_code == 2, res.stdout
             assert str(path) in res.stderr
-            # a hang guard, not a speed test (times vary with the load of the machine): unbounded
-            # work on these inputs takes minutes or never ends
-            assert elapsed < 60.0, f"{kind}: {elapsed:.2f} s"
+            assert cpu < 60.0, f"{kind}: {cpu:.2f} s of CPU time"  # a hang guard (see the docstring)
             assert peak < 200e6, f"{kind}: {peak / 1e6:.0f} MB"
             if refuse:
                 assert "invalid YAML" in res.stderr, res.stderr
@@ -657,8 +842,10 @@ def test_bombs_and_deep_nesting_are_bounded():
 @pytest.mark.parametrize("body", ["wide-list", "wide-map"])
 def test_widest_document_under_the_size_bound_is_bounded(tmp_path, body):
     """The widest documents under the 1 MB bound (500,000 and 180,000 values, past the 100,000
-    value bound), refused by the YAML reader alone; time and peak memory measured in a child
-    process (peak RSS, with the interpreter's own ~40 MB)."""
+    value bound), refused by the YAML reader alone; CPU time and peak memory measured in a fresh
+    child process (peak RSS, with the interpreter's own ~40 MB). Quiet, the parse takes ~4 s of
+    CPU; the 120 s bound is a hang guard, not a speed test, and the child's RLIMIT_CPU (240 s)
+    ends a hang that spins, the wall guard one that sleeps."""
     if body == "wide-list":
         text = "a: [" + "1," * 499_990 + "1]\n"
     else:
@@ -668,17 +855,28 @@ def test_widest_document_under_the_size_bound_is_bounded(tmp_path, body):
     p.write_text(text)
     # peak RSS from VmHWM (ru_maxrss would include the pytest process's own, inherited across exec)
     code = ("import re, sys, time; from auvsim.scenario import parse_yaml, ScenarioError\n"
-            "t = time.perf_counter()\n"
+            "t = time.process_time()\n"
             "try: parse_yaml(open(sys.argv[1]).read(), 'wide.yaml')\n"
             "except ScenarioError as e: print(e.problems[0])\n"
             "hwm = re.search(r'VmHWM:\\s*(\\d+)', open('/proc/self/status').read()).group(1)\n"
-            "print(time.perf_counter() - t, hwm)\n")
-    out = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, timeout=300)
+            "print(time.process_time() - t, hwm)\n")
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_CPU, (240, 245))
+        resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
+
+    try:
+        out = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, preexec_fn=limit,
+                             stdin=subprocess.DEVNULL, timeout=WALL_GUARD_S)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"refusing a {len(text)}-byte document: still running after {WALL_GUARD_S:.0f} s of wall time (a hang)")
+    assert out.returncode == 0, (f"the child ended with {out.returncode}" + (" (its 240 s CPU limit: a hang)" if
+                                 out.returncode == -signal.SIGXCPU else "") + f":\n{out.stderr[-2000:]}")
     msg, last = out.stdout.strip().splitlines()[:-1], out.stdout.strip().splitlines()[-1]
     secs, rss_kb = float(last.split()[0]), int(last.split()[1])
-    print(f"\n[fuzz:{PROFILE}] {body} ({len(text)} bytes): {secs:.1f} s, peak RSS {rss_kb / 1024:.0f} MB; {msg}")
+    print(f"\n[fuzz:{PROFILE}] {body} ({len(text)} bytes): {secs:.1f} s of CPU, peak RSS {rss_kb / 1024:.0f} MB; {msg}")
     assert msg and "values once its aliases are expanded" in msg[0]
-    assert secs < 120.0, f"{secs:.1f} s to refuse a {len(text)}-byte document"  # hang guard, not a speed test
+    assert secs < 120.0, f"{secs:.1f} s of CPU to refuse a {len(text)}-byte document"  # hang guard, not a speed test
     assert rss_kb < 300 * 1024, f"peak RSS {rss_kb / 1024:.0f} MB to refuse a {len(text)}-byte document"
 
 
@@ -686,9 +884,10 @@ def test_widest_document_under_the_size_bound_is_bounded(tmp_path, body):
 
 @pytest.mark.skipif(not Path("/dev/zero").exists(), reason="needs /dev/zero")
 @pytest.mark.parametrize("where", ["scenario", "vehicle", "seafloor.csv"])
-def test_endless_input_files_are_bounded(tmp_path, where):
+def test_endless_input_files_are_bounded(tmp_path, where, fork_server):
     """A scenario, vehicle or profile path naming an endless file (/dev/zero): exit 2, not a read
-    until memory runs out (here under a 2 GB address-space limit, in a child process)."""
+    until memory runs out (here under a 2 GB address-space limit, in a child process) nor one that
+    never ends (its CPU limit, :data:`CHILD_CPU_S`; quiet, the refusal takes ~0.1 s)."""
     doc = copy.deepcopy(TINY)
     if where == "vehicle":
         doc["vehicle"] = "/dev/zero"
@@ -697,11 +896,10 @@ def test_endless_input_files_are_bounded(tmp_path, where):
     sc = tmp_path / "endless.yaml"
     sc.write_text(yaml.safe_dump(doc), encoding="utf-8")
     target = Path("/dev/zero") if where == "scenario" else sc
-    t0 = time.perf_counter()
-    res = _limited_run(["run", target, "-o", tmp_path / "out.h5", "-q"])
-    elapsed = time.perf_counter() - t0
+    res = fork_server.run(["run", target, "-o", tmp_path / "out.h5", "-q"])
+    assert child_failure(res) is None, f"{child_failure(res)}:\n{res.stderr[-2000:]}"
     assert "Traceback" not in res.stderr, res.stderr
-    assert res.returncode == 2, f"exit {res.returncode} after {elapsed:.1f} s: {res.stderr.strip()[:300]}"
+    assert res.returncode == 2, f"exit {res.returncode} after {res.cpu_s:.1f} s of CPU: {res.stderr.strip()[:300]}"
     assert ("/dev/zero" in res.stderr), res.stderr
 
 
@@ -884,10 +1082,12 @@ def _edit_real(draw, f):
                                                  np.full(4, np.nan), np.zeros((5, 1))]))
 
 
-def test_report_inputs(real_files):
-    """report on random bytes, foreign HDF5 files and truncated, damaged or edited auvsim files.
-    In the ci profile failures are not shrunk: an example can take a child process 20 s, and
-    the examples are small already (the kind of damage is in the notes)."""
+def test_report_inputs(real_files, fork_server):
+    """report on random bytes, foreign HDF5 files and truncated, damaged or edited auvsim files;
+    bit flips and HDF5-signed junk, whose damaged metadata may crash the HDF5 library itself, in
+    a child process each (:class:`ForkServer`). In the ci profile failures are not shrunk: an
+    example that the report accepts draws its figures (seconds), and the examples are small
+    already (the kind of damage is in the notes)."""
 
     @examples("report", **({} if PROFILE == "thorough" else {"phases": (Phase.explicit, Phase.reuse, Phase.generate)}))
     @given(st.data())
@@ -931,9 +1131,8 @@ def test_report_inputs(real_files):
             args = ["report", *files, "-o", d / "rep"]
             if kind in ("flip", "hdf5-signature"):
                 # damaged HDF5 metadata can crash the HDF5 library itself (SIGSEGV): in a child process
-                res = invoke_child(args)
-                assert res.exit_code is not None, "auvsim report did not finish within 20 s (a valid report takes ~1 s)"
-                assert res.exit_code >= 0, f"auvsim report killed by signal {-res.exit_code}:\n{res.stderr[-2000:]}"
+                res = invoke_child(fork_server, args)
+                assert res.failure is None, f"auvsim report {res.failure}:\n{res.stderr[-2000:]}"
                 assert "Traceback" not in res.stderr, res.stderr
                 assert res.exit_code in (0, 2), f"exit code {res.exit_code}:\n{res.stderr[-2000:]}"
             else:

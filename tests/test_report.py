@@ -606,3 +606,19 @@ def test_size_sweep_gets_the_oscillation_and_settling_against_size_figure(tmp_pa
     assert "against vehicle size" in (tmp_path / "rep" / "report.md").read_text()
     with __import__("h5py").File(out) as f:
         assert sorted(set(f["cases"]["vehicle.length_scale"])) == [1.0, 2.0]
+
+
+@pytest.mark.parametrize("fmt", ["html", "md"])
+def test_text_that_is_not_utf8_is_shown_escaped(cli, runs, fmt):
+    """A string attribute holding bytes that are not UTF-8 (h5py reads them as lone surrogates):
+    the report is written with the bytes as visible escapes, not an internal error (found by
+    test_fuzz: one flipped byte of a run file gave exit 1, UnicodeEncodeError)."""
+    h5 = runs[0]
+    with h5py.File(h5, "r+") as f:
+        g = f["summary"]
+        g.attrs.create("verdict", data=b"conv\x80erged", dtype=h5py.string_dtype("utf-8"))
+    res = cli("report", h5, "--format", fmt)
+    assert res.exit_code == 0, (res.stdout, res.stderr)
+    target = h5.parent / "fig3-report" / f"report.{fmt}"
+    shown = "conv\\udc80erged" if fmt == "html" else "conv\\\\udc80erged"  # Markdown escapes the backslash
+    assert shown in target.read_text(encoding="utf-8")

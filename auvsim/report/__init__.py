@@ -194,13 +194,15 @@ def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Pat
     except OSError as exc:
         raise OutputError(f"{out_dir}: cannot create directory ({exc.strerror or exc})") from None
     title = "auvsim report: " + ", ".join(p.name for p in paths)
+    # text read from the files may hold bytes that are not UTF-8 (h5py gives them as lone
+    # surrogates): in the report they are visible escapes (\udc80), never an internal error
     if fmt == "html":
         target = out_dir / "report.html"
-        files = {target: lambda: render_html(sections, title).encode()}
+        files = {target: lambda: render_html(sections, title).encode("utf-8", "backslashreplace")}
     else:
         target = out_dir / "report.md"
         files = {out_dir / f"{fg.name}.png": (lambda fg=fg: fg.png) for s in sections for fg in s.figures}
-        files[target] = lambda: render_md(sections, title).encode()
+        files[target] = lambda: render_md(sections, title).encode("utf-8", "backslashreplace")
     written = []
     try:
         for path, data in files.items():

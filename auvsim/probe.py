@@ -15,7 +15,10 @@ read, and only then opens the file itself. The probe's work is bounded for any f
   :data:`MAX_OBJECTS` links; a file with more is refused;
 * no dataset or attribute larger than :data:`MAX_DATASET_BYTES` is read: its size is checked
   from its shape before reading, and the file is refused naming it;
-* an external link (to another file) anywhere the probe looks is refused, never followed.
+* an external link (to another file) anywhere the probe looks is refused, never followed;
+* the probe's time is bounded by CPU time (:data:`PROBE_CPU_S`, its ``RLIMIT_CPU``: a read
+  that spins is ended by SIGXCPU), not by the wall clock, so that a loaded machine does not
+  make a good file look damaged; a wall guard (:data:`PROBE_WALL_S`) ends one that sleeps.
 """
 
 from __future__ import annotations
@@ -27,9 +30,14 @@ MAX_DATASET_BYTES = 256 * 2**20  # one dataset or attribute, read whole (the cas
 DEEP_CASES = 1_000  # case groups a sweep may have for the report to read them (per-step solve times)
 
 EXIT_EXTERNAL, EXIT_TOO_LARGE = 3, 4
+PROBE_CPU_S = 60  # CPU seconds of the probe (a run file: about 0.2 s; the largest sweep table: a few)
+PROBE_WALL_S = 600.0  # wall seconds after which a probe that does not use its CPU is ended
 
 _PROBE = r"""
-import sys, h5py
+import resource, sys
+cpu_s = int(sys.argv[5])
+resource.setrlimit(resource.RLIMIT_CPU, (cpu_s, cpu_s + 5))
+import h5py
 path, max_objects, max_bytes, deep_cases = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 EXT = h5py.h5l.TYPE_EXTERNAL
 
@@ -125,24 +133,29 @@ with h5py.File(path, "r") as f:
 """
 
 
-def probe_hdf5(path: Path, timeout_s: float = 60.0) -> str:
+def probe_hdf5(path: Path, cpu_s: int = PROBE_CPU_S) -> str:
     """Read, in a child process, what the report will read of the untrusted HDF5 file ``path``
     (see the module's notes for the bounds). Returns the mode: ``"table"`` (a sweep read from
     its ``cases`` table alone: no per-case group may be opened) or ``"full"``. Raises
     ResultsError when the child dies or does not finish, on an external link, or when an
     object is beyond a bound. Mode ``"cases"``: a sweep whose case groups the report may open
     for their solve times and summaries only."""
+    import signal
     import subprocess
     import sys
 
     from .errors import ResultsError
     from .textsafe import printable
 
+    endless = ResultsError(f"{path}: reading it does not finish (damaged HDF5 metadata)")
     try:
         res = subprocess.run([sys.executable, "-c", _PROBE, str(path), str(MAX_OBJECTS), str(MAX_DATASET_BYTES),
-                              str(DEEP_CASES)], capture_output=True, timeout=timeout_s, stdin=subprocess.DEVNULL)
+                              str(DEEP_CASES), str(int(cpu_s))], capture_output=True, timeout=PROBE_WALL_S,
+                             stdin=subprocess.DEVNULL)
     except subprocess.TimeoutExpired:
-        raise ResultsError(f"{path}: reading it does not finish (damaged HDF5 metadata)") from None
+        raise endless from None
+    if res.returncode == -signal.SIGXCPU:
+        raise endless
     said = printable(res.stdout.decode("utf-8", "replace"), newlines=False)[:300]
     if res.returncode == EXIT_EXTERNAL:
         raise ResultsError(f"{path}: holds an external link to another file ({said}); auvsim does not follow them")

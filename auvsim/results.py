@@ -58,6 +58,7 @@ import numpy as np
 
 from . import __version__, interrupt
 from .errors import OutputError, ResultsError
+from .probe import probe_hdf5  # noqa: F401  (untrusted files are read through it: report, readers)
 from .sensors import SENSOR_UNITS
 from .vehicle.state import IK, STATE_NAMES, STATE_UNITS
 
@@ -293,14 +294,6 @@ def _attr(v):
 def read_summary(g) -> dict:
     """The summary attributes of a run group as Python values."""
     return {k: _attr(v) for k, v in g["summary"].attrs.items()}
-
-
-def probe_hdf5(path: Path, timeout_s: float = 60.0) -> str:
-    """Read an untrusted HDF5 file in a child process first, with bounds; see
-    :func:`auvsim.probe.probe_hdf5`. Returns the probe's mode ("table" or "full")."""
-    from .probe import probe_hdf5 as _probe
-
-    return _probe(path, timeout_s)
 
 
 def external_links(f, deep: bool = True) -> list[str]:

@@ -176,6 +176,21 @@ def test_probe_modes(tmp_path):
     assert probe.probe_hdf5(full) == "full"
 
 
+def test_probe_is_bounded_by_cpu_time_not_the_wall_clock(tmp_path):
+    """A probe that never finishes its read (here: the real probe script made to spin after its
+    imports) is ended by its own RLIMIT_CPU and the file refused as one whose reading does not
+    finish; the wall clock plays no part, so a loaded machine cannot make a good file look
+    damaged (it had a 60 s wall-clock timeout)."""
+    from auvsim import probe
+    from auvsim.errors import ResultsError
+
+    full = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
+    assert probe.probe_hdf5(full, cpu_s=1) == "cases"  # a good file needs well under a second of CPU
+    with mock.patch.object(probe, "_PROBE", probe._PROBE.replace("import h5py\n", "import h5py\nwhile True: pass\n", 1)):
+        with pytest.raises(ResultsError, match="reading it does not finish"):
+            probe.probe_hdf5(full, cpu_s=1)
+
+
 def test_per_step_solve_times_of_a_small_full_sweep_are_read(tmp_path):
     """A sweep with per-step solve times and at most DEEP_CASES cases: the box plot draws them."""
     from auvsim.report import write_report

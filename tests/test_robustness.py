@@ -1,14 +1,28 @@
 """Issue 12, reliability under real conditions: real processes, real files, real signals.
 
-Each family of docs/robustness.md has its tests here; every test runs ``python -m auvsim``
-in a child process (with this tree on PYTHONPATH) unless it checks a library function.
+Each family of docs/robustness.md has its tests here. A check of an exit code, a message or the
+files left on disk runs the ``auvsim`` command in-process (the ``cmd`` fixture: typer's CliRunner
+on ``auvsim.cli.app``, the commands, the error mapping and the exit codes of the ``auvsim``
+script, in the test's ``tmp_path`` with the consoles a piped process gets). A real
+``python -m auvsim`` child process (with this tree on PYTHONPATH) runs where the process is the
+point: an output locked by another process, two writers at once, signals and kills, helper
+processes that must die with their sweep, a sweep process that meets a full disk on a real tmpfs.
+
+No check waits on a clock: a test waits on progress (conftest's ``wait_until``: a file, a lock,
+a process), and a hang is ended by pytest-timeout (``timeout`` in pyproject.toml). Where a test
+needs two writers to overlap, the process holding the output's lock is paused there (SIGSTOP)
+until the other writer has been refused, so the overlap is certain however slow the machine.
 """
 
 from __future__ import annotations
 
+import gc
 import os
+import signal
 import subprocess
 import sys
+import traceback
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -16,6 +30,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 VEHICLE = ROOT / "auvsim" / "data" / "remus100.yaml"
+LIFELINE = "AUVSIM_LIFELINE_PARENT"  # auvsim.sweep.lifeline.ENV
 
 SMALL = {
     "name": "small",
@@ -31,16 +46,95 @@ SMALL = {
 
 
 def env() -> dict:
-    """This tree first on the path of every child process."""
+    """The environment of every child process: this tree first on its path, and none of what would
+    change a child's behaviour or output whatever the machine: ``AUVSIM_LIFELINE_PARENT``, which an
+    in-process sweep sets in this process (it names this process as the sweep; a child sweep starts
+    from a clean environment, as from a shell), and the interpreter's own switches that print more
+    (PYTHONWARNINGS, PYTHONDEVMODE) or wait for a terminal (PYTHONINSPECT)."""
     e = dict(os.environ)
+    for var in (LIFELINE, "PYTHONWARNINGS", "PYTHONDEVMODE", "PYTHONINSPECT"):
+        e.pop(var, None)
     e["PYTHONPATH"] = str(ROOT) + (os.pathsep + e["PYTHONPATH"] if e.get("PYTHONPATH") else "")
     return e
 
 
-def auv(*args, cwd, timeout=240, **kw):
-    """Run ``python -m auvsim ARGS`` in ``cwd``; return the completed process (bytes output)."""
-    return subprocess.run([sys.executable, "-m", "auvsim", *map(os.fsdecode, args)], cwd=cwd, capture_output=True,
-                          timeout=timeout, env=env(), stdin=subprocess.DEVNULL, **kw)
+def _start(*args, cwd):
+    """Start ``python -m auvsim ARGS`` in ``cwd`` (pipes for its output). A test waits for it on
+    progress, never with a timeout: a hang is ended by pytest-timeout."""
+    return subprocess.Popen([sys.executable, "-m", "auvsim", *map(str, args)], cwd=cwd, env=env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+
+
+@dataclass
+class Outcome:
+    """What a command gave, in-process or as a process: exit code, stdout and stderr as text."""
+    code: int
+    out: str
+    err: str
+
+
+def outcome(res) -> Outcome:
+    """An :class:`Outcome` from a completed process, a CliRunner result or an Outcome."""
+    if isinstance(res, Outcome):
+        return res
+    if isinstance(res, subprocess.CompletedProcess):
+        def text(b):
+            return b.decode("utf-8", "backslashreplace") if isinstance(b, bytes) else (b or "")
+
+        return Outcome(res.returncode, text(res.stdout), text(res.stderr))
+    err = res.stderr
+    if res.exception is not None and not isinstance(res.exception, SystemExit):
+        # an exception that escaped the command: the interpreter would print its traceback (exit 1)
+        err += "".join(traceback.format_exception(res.exception))
+    return Outcome(res.exit_code, res.stdout, err)
+
+
+@pytest.fixture
+def cmd(cli, monkeypatch, tmp_path):
+    """``cmd(*args) -> Outcome``: the ``auvsim`` command in-process (conftest's ``cli``) as the
+    child processes run it: in ``tmp_path`` (relative names land there), with consoles made afresh
+    for this test with the 80 columns and no colour of a piped process, whatever the terminal or
+    an earlier test left."""
+    from auvsim import cli as cli_module
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("COLUMNS", "80")
+    for console in (cli_module.out, cli_module.err):
+        monkeypatch.setattr(console, "_console", None)
+    return lambda *args: outcome(cli(*args))
+
+
+@pytest.fixture
+def cmd_all_stderr(cmd, capfd, monkeypatch):
+    """``cmd``, with everything else that a process' stderr would show added to ``err``: what
+    reached file descriptor 2 (HDF5 and other C libraries) and each exception a finaliser
+    ignored ("Exception ignored in ..."), collected right after the command."""
+    ignored = []
+    monkeypatch.setattr(sys, "unraisablehook", ignored.append)
+
+    def run(*args) -> Outcome:
+        capfd.readouterr()
+        res = cmd(*args)
+        gc.collect()  # what the command left for the garbage collector is finalised now
+        extra = capfd.readouterr().err + "".join(
+            f"Exception ignored in: {u.object!r}\n{u.exc_type.__name__}: {u.exc_value}\n" for u in ignored)
+        return Outcome(res.code, res.out, res.err + extra)
+
+    return run
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """A run's simulation and a sweep's cases fail at once if they start: a refusal that must come
+    before any work fails on the spot (exit 1) if the work starts, instead of after hours."""
+    from auvsim import runner
+    from auvsim.sweep.executors import LocalExecutor
+
+    def started(*args, **kw):
+        raise AssertionError("the work started")
+
+    monkeypatch.setattr(runner, "_simulate", started)
+    monkeypatch.setattr(LocalExecutor, "run", started)
 
 
 def scenario(tmp_path: Path, name="s.yaml", **changes) -> Path:
@@ -58,66 +152,79 @@ def scenario(tmp_path: Path, name="s.yaml", **changes) -> Path:
 
 def exit2(res, *words):
     """Exit code 2, no traceback, every word in the message, no raw control character."""
-    err = res.stderr.decode("utf-8", "backslashreplace")
-    assert res.returncode == 2, (res.returncode, err, res.stdout[-2000:])
-    assert "Traceback" not in err
+    o = outcome(res)
+    assert o.code == 2, (o.code, o.err, o.out[-2000:])
+    assert "Traceback" not in o.err
     for w in words:
-        assert w in err, (w, err)
-    assert "\x1b" not in err and "\x00" not in err
-    return err
+        assert w in o.err, (w, o.err)
+    assert "\x1b" not in o.err and "\x00" not in o.err
+    return o.err
+
+
+def ok(res) -> Outcome:
+    """Exit code 0."""
+    o = outcome(res)
+    assert o.code == 0, (o.code, o.err, o.out[-2000:])
+    return o
+
+
+def _lock_pid(lock: Path) -> int | None:
+    """The pid written in an output's lock file (None: no lock file, or no pid in it yet)."""
+    try:
+        text = lock.read_text().strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
 
 
 # -- 1. exit 2 where 2 is right; no markup or control sequences from input ------------------------
-def test_vehicle_inertia_1e308_is_exit_2(tmp_path):
+def test_vehicle_inertia_1e308_is_exit_2(tmp_path, cmd):
     text = VEHICLE.read_text().replace("inertia_MI: [[31.41, 0.0, 0.0]", "inertia_MI: [[1.0e+308, 0.0, 0.0]")
     text = text.replace("[0.0, 65.98, 1.93]", "[0.0, 1.0e+308, 1.93]")
     (tmp_path / "veh.yaml").write_text(text)
-    exit2(auv("run", scenario(tmp_path, vehicle="veh.yaml"), "-o", "o.h5", "-q", cwd=tmp_path), "veh.yaml")
+    exit2(cmd("run", scenario(tmp_path, vehicle="veh.yaml"), "-o", "o.h5", "-q"), "veh.yaml")
     assert not (tmp_path / "o.h5").exists()
 
 
-def test_profile_heights_1e308_is_exit_2(tmp_path):
+def test_profile_heights_1e308_is_exit_2(tmp_path, cmd):
     (tmp_path / "p.csv").write_text("distance_m,height_m\n0,0\n10,1e308\n20,-1e308\n30,0\n")
     sp = scenario(tmp_path, seafloor={"model": "profile", "csv": "p.csv"})
-    exit2(auv("run", sp, "-o", "o.h5", "-q", cwd=tmp_path), "p.csv")
+    exit2(cmd("run", sp, "-o", "o.h5", "-q"), "p.csv")
 
 
 @pytest.mark.parametrize("name", ["veh\x00.yaml", "veh\udcff.yaml", "\x1b[31mred.yaml"])
-def test_odd_vehicle_file_names_are_exit_2_and_escaped(tmp_path, name):
-    err = exit2(auv("run", scenario(tmp_path, vehicle=name), "-o", "o.h5", "-q", cwd=tmp_path), "vehicle")
+def test_odd_vehicle_file_names_are_exit_2_and_escaped(tmp_path, cmd, name):
+    err = exit2(cmd("run", scenario(tmp_path, vehicle=name), "-o", "o.h5", "-q"), "vehicle")
     assert "\\x" in err or "\\u" in err
 
 
-def test_nul_in_profile_name_is_exit_2(tmp_path):
+def test_nul_in_profile_name_is_exit_2(tmp_path, cmd):
     sp = scenario(tmp_path, seafloor={"model": "profile", "csv": "p\x00.csv"})
-    exit2(auv("run", sp, "-o", "o.h5", "-q", cwd=tmp_path), "seafloor.csv")
+    exit2(cmd("run", sp, "-o", "o.h5", "-q"), "seafloor.csv")
 
 
-def test_control_characters_in_output_name_are_escaped(tmp_path):
-    res = auv("run", scenario(tmp_path), "-o", "o\x1b[2Jx.h5", "-q", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
-    assert b"\x1b[2J" not in res.stdout and b"\\x1b[2J" in res.stdout
+def test_control_characters_in_output_name_are_escaped(tmp_path, cmd):
+    res = ok(cmd("run", scenario(tmp_path), "-o", "o\x1b[2Jx.h5", "-q"))
+    assert "\x1b[2J" not in res.out and "\\x1b[2J" in res.out
 
 
-def test_huge_worker_count_is_exit_2(tmp_path):
-    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "2147483647", "-o", "w.h5", "-q",
-              cwd=tmp_path), "--workers")
+def test_huge_worker_count_is_exit_2(tmp_path, cmd):
+    exit2(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "2147483647", "-o", "w.h5", "-q"),
+          "--workers")
 
 
-def test_journal_that_is_a_file_is_exit_2(tmp_path):
+def test_journal_that_is_a_file_is_exit_2(tmp_path, cmd):
     (tmp_path / "w.h5.journal").write_text("my notes")
-    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "-q",
-              cwd=tmp_path), "w.h5.journal")
+    exit2(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "-q"),
+          "w.h5.journal")
     assert (tmp_path / "w.h5.journal").read_text() == "my notes"
 
 
-def test_markup_in_a_swept_value(tmp_path):
-    res = auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--set", "description=[/],x", "--workers", "1",
-              "-o", "w.h5", "-q", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
-    assert b"[/]" in res.stdout
-    rep = auv("report", "w.h5", "--format", "md", "-o", "rep", cwd=tmp_path)
-    assert rep.returncode == 0, rep.stderr
+def test_markup_in_a_swept_value(tmp_path, cmd):
+    res = ok(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--set", "description=[/],x", "--workers", "1",
+                 "-o", "w.h5", "-q"))
+    assert "[/]" in res.out
+    ok(cmd("report", "w.h5", "--format", "md", "-o", "rep"))
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "| \\[/\\] |" in md
 
@@ -139,19 +246,18 @@ def _summary(h5: Path) -> dict:
         return {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f["summary"].attrs.items()}
 
 
-def _run_fig2(tmp_path, name: str, *edits) -> dict:
+def _run_fig2(cmd, tmp_path, name: str, *edits) -> dict:
     """Run fig. 2's scenario with its text edited (``(old, new)`` pairs); return the summary."""
     text = (ROOT / "scenarios" / "paper" / "fig2_lti_const_20m.yaml").read_text()
     for old, new in edits:
         text = text.replace(old, new)
     (tmp_path / name).write_text(text)
-    res = auv("run", name, "-o", "o.h5", "-q", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
+    ok(cmd("run", name, "-o", "o.h5", "-q"))
     return _summary(tmp_path / "o.h5")
 
 
-def test_every_qp_failing_is_unreliable_not_converged(tmp_path):
-    s = _run_fig2(tmp_path, "dt10.yaml", ("dt_s: 0.2", "dt_s: 10"), ("duration_s: 250", "duration_s: 100"))
+def test_every_qp_failing_is_unreliable_not_converged(tmp_path, cmd):
+    s = _run_fig2(cmd, tmp_path, "dt10.yaml", ("dt_s: 0.2", "dt_s: 10"), ("duration_s: 250", "duration_s: 100"))
     assert s["verdict"] == "unreliable" and s["qp_failure_share"] == 1.0
     assert s["reliability"].startswith("unreliable (QP failures 100%")
     from auvsim.metrics import is_converged
@@ -159,16 +265,15 @@ def test_every_qp_failing_is_unreliable_not_converged(tmp_path):
     assert not is_converged(s["verdict"])
 
 
-def test_gated_measurements_are_flagged(tmp_path):
-    s = _run_fig2(tmp_path, "alt0.yaml", ("std_m: 0.05", "std_m: 0"), ("duration_s: 250", "duration_s: 60"))
+def test_gated_measurements_are_flagged(tmp_path, cmd):
+    s = _run_fig2(cmd, tmp_path, "alt0.yaml", ("std_m: 0.05", "std_m: 0"), ("duration_s: 250", "duration_s: 60"))
     assert s["rejected_share"] > 0.2 and s["verdict"] == "unreliable"
     assert "measurements rejected" in s["reliability"]
 
 
-def test_vacuous_rules_are_flagged(tmp_path):
+def test_vacuous_rules_are_flagged(tmp_path, cmd):
     sp = scenario(tmp_path, initial={"offset_m": 0.5}, metrics={"settle_band_m": 1.0, "hold_s": 10.0})
-    res = auv("run", sp, "-o", "o.h5", "-q", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
+    ok(cmd("run", sp, "-o", "o.h5", "-q"))
     rel = _summary(tmp_path / "o.h5")["reliability"]
     assert rel.startswith("vacuous (") and "settle band 1 m >= |initial offset| 0.5 m" in rel and "hold 10 s" in rel
 
@@ -189,11 +294,11 @@ def test_zero_offset_is_not_vacuous():
     assert s["verdict"] == "unreliable" and s["qp_failure_share"] == 1.0
 
 
-def test_duplicate_yaml_key_is_an_error_at_its_line(tmp_path):
+def test_duplicate_yaml_key_is_an_error_at_its_line(tmp_path, cmd):
     text = yaml.safe_dump(SMALL, sort_keys=False) + "controller: {model: ltv}\n"
     (tmp_path / "d.yaml").write_text(text)
     line = text.count("\n")
-    exit2(auv("run", "d.yaml", "-q", cwd=tmp_path), "d.yaml", f"line {line}", "duplicate key 'controller'")
+    exit2(cmd("run", "d.yaml", "-q"), "d.yaml", f"line {line}", "duplicate key 'controller'")
 
 
 def test_yaml_merge_keys_are_not_duplicates():
@@ -210,15 +315,15 @@ WORK_KEYS = ("controller.horizon_steps", "controller.sqp_iterations", "simulatio
              "--allow-long")
 
 
-def test_run_above_the_work_bound_is_refused(tmp_path):
-    err = exit2(auv("run", scenario(tmp_path, **HUGE), "-o", "o.h5", "-q", cwd=tmp_path, timeout=60), *WORK_KEYS)
+def test_run_above_the_work_bound_is_refused(tmp_path, cmd, no_work):
+    err = exit2(cmd("run", scenario(tmp_path, **HUGE), "-o", "o.h5", "-q"), *WORK_KEYS)
     assert not (tmp_path / "o.h5").exists() and "1.25e+14" in err
 
 
-def test_sweep_above_the_work_bound_is_refused(tmp_path):
+def test_sweep_above_the_work_bound_is_refused(tmp_path, cmd, no_work):
     # each case is below the bound, all of them together are not
     sp = scenario(tmp_path, duration_s=2000.0, simulation={"substeps": 1000})
-    exit2(auv("sweep", sp, "--offsets", "-40:60:1", "--seeds", "20", "-o", "w.h5", "-q", cwd=tmp_path, timeout=120),
+    exit2(cmd("sweep", sp, "--offsets", "-40:60:1", "--seeds", "20", "-o", "w.h5", "-q"),
           "over 2020 cases", "--allow-long")
     assert not (tmp_path / "w.h5").exists()
 
@@ -243,15 +348,18 @@ def test_work_estimate_and_allow_long():
 # -- 4. paths: only regular files auvsim created ------------------------------------------------------
 @pytest.fixture(scope="module")
 def run_file(tmp_path_factory):
-    """A small real results file (written once for the module)."""
+    """A small real results file (written once for the module, by ``auvsim run`` in-process)."""
+    from typer.testing import CliRunner
+
+    from auvsim.cli import app
+
     d = tmp_path_factory.mktemp("runfile")
-    res = auv("run", scenario(d), "-o", "r.h5", "-q", cwd=d)
-    assert res.returncode == 0, res.stderr
+    ok(CliRunner().invoke(app, ["run", str(scenario(d)), "-o", str(d / "r.h5"), "-q"]))
     return d / "r.h5"
 
 
 @pytest.mark.parametrize("kind", ["fifo", "device", "symlink"])
-def test_output_that_is_not_a_regular_file_is_refused(tmp_path, kind):
+def test_output_that_is_not_a_regular_file_is_refused(tmp_path, cmd, kind):
     import stat
 
     out = tmp_path / "out.h5"
@@ -266,63 +374,59 @@ def test_output_that_is_not_a_regular_file_is_refused(tmp_path, kind):
         (tmp_path / "target").write_text("keep")
         out.symlink_to(tmp_path / "target")
     before = os.lstat(out)
-    exit2(auv("run", scenario(tmp_path), "-o", out, "--force", "-q", cwd=tmp_path, timeout=60), "not a regular file")
+    exit2(cmd("run", scenario(tmp_path), "-o", out, "--force", "-q"), "not a regular file")
     after = os.lstat(out)
     assert (after.st_ino, after.st_mode) == (before.st_ino, before.st_mode)
-    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "-o", out, "--force", "-q", cwd=tmp_path,
-              timeout=60), "not a regular file")
+    exit2(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "-o", out, "--force", "-q"), "not a regular file")
 
 
 @pytest.mark.parametrize("which", ["scenario", "vehicle", "csv"])
-def test_output_that_is_an_input_is_refused(tmp_path, which):
+def test_output_that_is_an_input_is_refused(tmp_path, cmd, which):
     (tmp_path / "veh.yaml").write_text(VEHICLE.read_text())
     (tmp_path / "p.csv").write_text("distance_m,height_m\n0,0\n10,1\n20,0\n30,1\n")
     sp = scenario(tmp_path, vehicle="veh.yaml", seafloor={"model": "profile", "csv": "p.csv"})
     target = {"scenario": sp, "vehicle": tmp_path / "veh.yaml", "csv": tmp_path / "p.csv"}[which]
     before = target.read_bytes()
-    exit2(auv("run", sp, "-o", target, "--force", "-q", cwd=tmp_path, timeout=60), "is an input")
+    exit2(cmd("run", sp, "-o", target, "--force", "-q"), "is an input")
     assert target.read_bytes() == before
 
 
-def test_symlinked_journal_is_refused_and_not_followed(tmp_path):
+def test_symlinked_journal_is_refused_and_not_followed(tmp_path, cmd):
     keep = tmp_path / "keep"
     keep.mkdir()
     (keep / "c0000000000000000.h5").write_text("mine")
     (tmp_path / "w.h5.journal").symlink_to(keep)
-    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "--force", "-q",
-              cwd=tmp_path), "symbolic link")
+    exit2(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "--force", "-q"),
+          "symbolic link")
     assert (keep / "c0000000000000000.h5").read_text() == "mine"
 
 
-def test_completed_sweep_leaves_foreign_journal_files(tmp_path):
+def test_completed_sweep_leaves_foreign_journal_files(tmp_path, cmd):
     sp = scenario(tmp_path)
     (tmp_path / "w.h5.journal").mkdir()
     (tmp_path / "w.h5.journal" / "notes.txt").write_text("mine")
-    res = auv("sweep", sp, "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "-q", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
+    ok(cmd("sweep", sp, "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "-q"))
     assert (tmp_path / "w.h5.journal" / "notes.txt").read_text() == "mine"
     assert not list((tmp_path / "w.h5.journal").glob("c*.h5"))
 
 
-def test_resume_on_a_foreign_file_renames_nothing(tmp_path):
+def test_resume_on_a_foreign_file_renames_nothing(tmp_path, cmd):
     (tmp_path / "notes.txt").write_text("my notes")
-    exit2(auv("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "notes.txt", "--resume",
-              "-q", cwd=tmp_path), "notes.txt", "not an auvsim sweep file")
+    exit2(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "notes.txt", "--resume",
+              "-q"), "notes.txt", "not an auvsim sweep file")
     assert (tmp_path / "notes.txt").read_text() == "my notes"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "s.yaml"]
 
 
 @pytest.mark.parametrize("length", [250, 300])
-def test_overlong_output_name_fails_before_any_work(tmp_path, length):
+def test_overlong_output_name_fails_before_any_work(tmp_path, cmd, no_work, length):
     name = "a" * (length - 3) + ".h5"
-    exit2(auv("run", scenario(tmp_path, duration_s=3000.0), "-o", name, "-q", cwd=tmp_path, timeout=30),
-          "too long")
-    exit2(auv("sweep", scenario(tmp_path, duration_s=3000.0), "--offsets", "0:1:1", "-o", name, "-q",
-              cwd=tmp_path, timeout=30), "too long")
+    exit2(cmd("run", scenario(tmp_path, duration_s=3000.0), "-o", name, "-q"), "too long")
+    exit2(cmd("sweep", scenario(tmp_path, duration_s=3000.0), "--offsets", "0:1:1", "-o", name, "-q"), "too long")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"]
 
 
-def test_external_link_to_a_fifo_does_not_hang_report(tmp_path, run_file):
+def test_external_link_to_a_fifo_does_not_hang_report(tmp_path, cmd, run_file):
     import shutil
 
     import h5py
@@ -332,7 +436,7 @@ def test_external_link_to_a_fifo_does_not_hang_report(tmp_path, run_file):
     os.mkfifo(tmp_path / "fifo.h5")
     with h5py.File(f5, "a") as f:
         f["plant/extra"] = h5py.ExternalLink(str(tmp_path / "fifo.h5"), "/x")
-    exit2(auv("report", f5, "-o", tmp_path / "rep", cwd=tmp_path, timeout=60), "external link")
+    exit2(cmd("report", f5, "-o", tmp_path / "rep"), "external link")
     from auvsim.results import ResultsError, open_results
 
     with pytest.raises(ResultsError, match="external link"):
@@ -340,63 +444,76 @@ def test_external_link_to_a_fifo_does_not_hang_report(tmp_path, run_file):
 
 
 # -- 5. two writers ------------------------------------------------------------------------------------
-def _start(*args, cwd):
-    return subprocess.Popen([sys.executable, "-m", "auvsim", *map(str, args)], cwd=cwd, env=env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
-
-
-def _wait_for(path: Path, proc, timeout=60.0):
-    import time
-
-    t0 = time.monotonic()
-    while not path.exists():
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() - t0 < timeout, f"{path} never appeared"
-        time.sleep(0.05)
-
-
 @pytest.mark.parametrize("second", ["sweep", "resume", "run"])
-def test_second_writer_is_refused_naming_the_first(tmp_path, second):
-    sp = scenario(tmp_path, duration_s=60.0)
+def test_second_writer_is_refused_naming_the_first(tmp_path, cmd, wait_until, second):
+    """A second writer (in-process) while a first sweep, a real process, writes the output: refused
+    naming the first's pid, the first's output not renamed, and the first completes. The first is
+    paused (SIGSTOP) from the moment its output is open for writing until the second is refused."""
+    import h5py
+
+    sp = scenario(tmp_path)
+    lock, writing = tmp_path / "w.h5.lock", tmp_path / "w.h5.journal" / "writing"
     first = _start("sweep", sp, "--offsets", "0:10:1", "--workers", "1", "-o", "w.h5", "-q", cwd=tmp_path)
     try:
-        _wait_for(tmp_path / "w.h5.lock", first)
+        wait_until(lambda: _lock_pid(lock) == first.pid and writing.exists(), first,
+                   "the first sweep held the lock with its output open")
+        first.send_signal(signal.SIGSTOP)
+        assert first.poll() is None and _lock_pid(lock) == first.pid, "the first sweep ended before it was paused"
         args = {"sweep": ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "--force"],
                 "resume": ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "--resume"],
                 "run": ["run", sp, "--force"]}[second]
-        err = exit2(auv(*args, "-o", "w.h5", "-q", cwd=tmp_path, timeout=120), "in use by another auvsim process",
-                    f"pid {first.pid}")
+        err = exit2(cmd(*args, "-o", "w.h5", "-q"), "in use by another auvsim process", f"pid {first.pid}")
         assert "w.h5" in err
         assert not (tmp_path / "w.h5.unreadable").exists()
     finally:
-        out, errb = first.communicate(timeout=300)
+        first.send_signal(signal.SIGCONT)
+        out, errb = first.communicate()
     assert first.returncode == 0, errb
-    assert not (tmp_path / "w.h5.lock").exists()
-    import h5py
-
+    assert not lock.exists()
     with h5py.File(tmp_path / "w.h5", "r") as f:
         assert f.attrs["complete"] and f["cases"].shape[0] == 11
 
 
-def test_two_concurrent_runs_never_both_succeed(tmp_path):
-    sp = scenario(tmp_path, duration_s=40.0)
-    a = _start("run", sp, "-o", "r.h5", "--force", "-q", cwd=tmp_path)
-    b = _start("run", sp, "-o", "r.h5", "--force", "-q", cwd=tmp_path)
-    outs = {p.pid: p.communicate(timeout=300) for p in (a, b)}
-    codes = sorted(p.returncode for p in (a, b))
-    assert codes in ([0, 0], [0, 2])  # [0, 0] only when one finished before the other started
-    if codes == [0, 2]:
-        err = outs[(a if a.returncode == 2 else b).pid][1].decode()
-        assert "in use by another auvsim process" in err
-    assert (tmp_path / "r.h5").is_file() and not (tmp_path / "r.h5.lock").exists()
+def test_two_concurrent_runs_never_both_succeed(tmp_path, wait_until):
+    """Two real ``auvsim run`` processes started at once on one output. Whichever takes the output's
+    lock first is paused there (SIGSTOP) until the other has ended, so that they overlap on any
+    machine: the other is refused (exit 2) naming it, then it completes; never both succeed. (A
+    run, 1000 steps of 1000 sub-steps, holds the lock long enough to be seen holding it.)"""
+    sp = scenario(tmp_path, duration_s=200.0, simulation={"substeps": 1000})
+    lock = tmp_path / "r.h5.lock"
+    runs = [_start("run", sp, "-o", "r.h5", "--force", "-q", cwd=tmp_path) for _ in range(2)]
+    by_pid = {p.pid: p for p in runs}
+
+    def one_holds_the_lock() -> bool:
+        if all(p.poll() is not None for p in runs):
+            pytest.fail(f"both runs ended (exit codes {[p.returncode for p in runs]}) before either held the lock")
+        return _lock_pid(lock) in by_pid
+
+    outs: dict = {}
+    try:
+        wait_until(one_holds_the_lock, what="one of the runs held the output's lock")
+        first = by_pid[_lock_pid(lock)]
+        first.send_signal(signal.SIGSTOP)
+        assert first.poll() is None and _lock_pid(lock) == first.pid, "the run holding the lock ended before it was paused"
+        (other,) = [p for p in runs if p is not first]
+        outs[other.pid] = other.communicate()
+    finally:
+        for p in runs:
+            p.send_signal(signal.SIGCONT)
+        for p in runs:
+            if p.pid not in outs:
+                outs[p.pid] = p.communicate()
+    assert first.returncode == 0, outs[first.pid][1]
+    exit2(subprocess.CompletedProcess(other.args, other.returncode, *outs[other.pid]),
+          "in use by another auvsim process", f"pid {first.pid}")
+    assert (tmp_path / "r.h5").is_file() and not lock.exists()
 
 
-def test_stale_lock_of_a_dead_process_is_taken_over(tmp_path):
+def test_stale_lock_of_a_dead_process_is_taken_over(tmp_path, cmd):
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     (tmp_path / "r.h5.lock").write_text(f"{dead.pid}\n")
-    res = auv("run", scenario(tmp_path), "-o", "r.h5", "-q", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
+    ok(cmd("run", scenario(tmp_path), "-o", "r.h5", "-q"))
     assert not (tmp_path / "r.h5.lock").exists()
 
 
@@ -449,7 +566,7 @@ def grow(disk: Path, size: int) -> None:
 def helpers_of(pid: int) -> list[int]:
     """Processes started by the sweep ``pid`` (forkserver, workers, resource tracker): every
     process whose environment names ``pid`` as its sweep (:mod:`auvsim.sweep.lifeline`)."""
-    mark = f"AUVSIM_LIFELINE_PARENT={pid}".encode()
+    mark = f"{LIFELINE}={pid}".encode()
     out = []
     for p in Path("/proc").iterdir():
         if not p.name.isdigit() or int(p.name) == pid:
@@ -474,42 +591,46 @@ def full_disk(res, disk: Path):
     return err
 
 
-# sizes at which the run file (about 75 KB) fails at its creation, half way and near its end
+# sizes at which the run file (about 75 KB) fails at its creation, half way and near its end;
+# in-process, with whatever reached fd 2 and every exception ignored in a finaliser in the message
 @pytest.mark.parametrize("size", [8 << 10, 40 << 10, 72 << 10])
-def test_run_to_a_full_disk_is_exit_2(tmp_path, small_disk, size):
+def test_run_to_a_full_disk_is_exit_2(tmp_path, small_disk, cmd_all_stderr, size):
     disk = small_disk(size)
-    res = auv("run", scenario(tmp_path, duration_s=30.0), "-o", disk / "r.h5", "-q", cwd=tmp_path)
+    res = cmd_all_stderr("run", scenario(tmp_path, duration_s=30.0), "-o", disk / "r.h5", "-q")
     full_disk(res, disk)
 
 
-def test_report_to_a_full_disk_is_exit_2(tmp_path, small_disk):
+def test_report_to_a_full_disk_is_exit_2(tmp_path, small_disk, cmd, cmd_all_stderr):
     sp = scenario(tmp_path, duration_s=30.0)
-    assert auv("run", sp, "-o", "r.h5", "-q", cwd=tmp_path).returncode == 0
+    ok(cmd("run", sp, "-o", "r.h5", "-q"))
     disk = small_disk(48 << 10)
-    res = auv("report", "r.h5", "-o", disk / "rep", cwd=tmp_path, timeout=120)
+    res = cmd_all_stderr("report", "r.h5", "-o", disk / "rep")
     full_disk(res, disk)
 
 
 @pytest.mark.parametrize("size", [8 << 10, 400 << 10])
-def test_sweep_to_a_full_disk_is_exit_2_and_resumes(tmp_path, small_disk, size):
+def test_sweep_to_a_full_disk_is_exit_2_and_resumes(tmp_path, small_disk, cmd, wait_until, size):
+    """A real sweep process (two workers) meets the full disk: exit 2 with one line, nothing left
+    but the journal, no helper process left behind. Once there is space, ``--resume`` (in-process)
+    gives exactly the cases of an uninterrupted sweep (in-process)."""
     import h5py
 
     sp = scenario(tmp_path, duration_s=30.0)
     disk = small_disk(size)
     args = ["sweep", sp, "--offsets", "0:10:1", "--workers", "2", "-o", disk / "s.h5", "-q"]
     first = _start(*args, cwd=tmp_path)
-    _, errb = first.communicate(timeout=300)
+    _, errb = first.communicate()
     err = full_disk(subprocess.CompletedProcess(args, first.returncode, b"", errb), disk)
-    assert helpers_of(first.pid) == []  # no forkserver, worker or tracker left behind
+    # no forkserver, worker or tracker left behind: each held the sweep's stderr, so at its EOF each
+    # has closed it; what is left is the kernel ending them (a helper that stays is a hang)
+    wait_until(lambda: helpers_of(first.pid) == [], what="the sweep's helper processes ended")
     if size < 64 << 10:  # the output could not even be created: nothing to resume
         assert "no case had finished" in err and list(disk.iterdir()) == []
         return
     assert "--resume completes the sweep" in err
     grow(disk, 16 << 20)
-    res = auv(*args, "--resume", cwd=tmp_path, timeout=300)
-    assert res.returncode == 0, res.stderr.decode()
-    ref = auv(*args[:-3], "-o", tmp_path / "ref.h5", "-q", cwd=tmp_path, timeout=300)
-    assert ref.returncode == 0, ref.stderr.decode()
+    ok(cmd(*args, "--resume"))
+    ok(cmd(*args[:-3], "-o", tmp_path / "ref.h5", "-q"))
 
     def cases(path):
         with h5py.File(path, "r") as f:
@@ -522,23 +643,8 @@ def test_sweep_to_a_full_disk_is_exit_2_and_resumes(tmp_path, small_disk, size):
 
 
 # -- 7. a killed parent -----------------------------------------------------------------------------
-def _wait_helpers(proc, n: int, timeout=90.0) -> list[int]:
-    import time
-
-    t0 = time.monotonic()
-    while True:
-        found = helpers_of(proc.pid)
-        if len(found) >= n:
-            return found
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() - t0 < timeout, f"only {found} of {n} helper processes started"
-        time.sleep(0.1)
-
-
 def _kill_all(proc, pids) -> None:
     """After a failed check: leave no process of the sweep behind for the next test."""
-    import signal
-
     for pid in [proc.pid, *pids]:
         try:
             os.kill(pid, signal.SIGKILL)
@@ -548,29 +654,33 @@ def _kill_all(proc, pids) -> None:
 
 
 @pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM", "SIGHUP", "SIGINT"])
-def test_helpers_die_with_the_sweep(tmp_path, sig):
-    """Workers, forkserver and resource tracker are gone within 5 s of the sweep's death, and a
-    reader of the sweep's output (a pipe the workers inherited) sees its end."""
-    import signal
-    import time
-
-    sp = scenario(tmp_path, duration_s=400.0)
+def test_helpers_die_with_the_sweep(tmp_path, wait_until, sig):
+    """Workers, forkserver and resource tracker die with the sweep: a reader of the sweep's output
+    (a pipe the workers inherited) sees its end, and then no helper is left. No clock: a helper that
+    stays alive holds the pipe or stays in the process table, a hang that pytest-timeout ends."""
+    sp = scenario(tmp_path, duration_s=4000.0)  # long cases: the sweep is still running when the signal comes
     proc = _start("sweep", sp, "--offsets", "0:10:1", "--workers", "2", "-o", "k.h5", "-q", cwd=tmp_path)
     helpers: list[int] = []
+    errb = b""
+
+    def started() -> bool:  # forkserver, resource tracker and two workers
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            pytest.fail(f"the sweep ended (exit code {proc.returncode}) before its four helpers started: "
+                        f"{err.decode(errors='replace')[-3000:]} {out.decode(errors='replace')[-1000:]}")
+        return len(helpers_of(proc.pid)) >= 4
+
     try:
-        helpers = _wait_helpers(proc, 4)  # forkserver, resource tracker and two workers
+        wait_until(started, what="the sweep's four helpers started")
+        helpers = helpers_of(proc.pid)
         os.kill(proc.pid, getattr(signal, sig))
-        t0 = time.monotonic()
-        proc.communicate(timeout=30)  # EOF on both pipes: nobody holds them any more
-        while helpers_of(proc.pid) and time.monotonic() - t0 < 5.0:
-            time.sleep(0.05)
-        left = helpers_of(proc.pid)
-        assert left == [], f"still alive {time.monotonic() - t0:.1f} s after {sig}: {left} (of {helpers})"
+        _, errb = proc.communicate()  # EOF on both pipes: nobody holds them any more
+        wait_until(lambda: helpers_of(proc.pid) == [], what=f"every helper of the sweep ended after {sig}")
     except BaseException:
         _kill_all(proc, helpers_of(proc.pid))
         raise
     expect = -signal.SIGKILL if sig == "SIGKILL" else 128 + getattr(signal, sig)
-    assert proc.returncode == expect, (proc.returncode, proc.stderr)
+    assert proc.returncode == expect, (proc.returncode, errb.decode(errors="replace"), helpers)
     if sig != "SIGKILL":  # a deferred stop: a readable sweep file, marked incomplete (--resume goes on)
         import h5py
 
@@ -597,55 +707,63 @@ open(sys.argv[2], "w").write("survived")  # a worker would now wait for cases th
 """
 
 
-def test_worker_started_after_its_forkserver_died_exits(tmp_path):
-    import time
-
+def test_worker_started_after_its_forkserver_died_exits(tmp_path, wait_until):
     survived = tmp_path / "survived"
     server = subprocess.run([sys.executable, "-c", _ORPHAN, str(os.getpid()), str(survived)],
-                            env={**env(), "AUVSIM_LIFELINE_PARENT": str(os.getpid())},
-                            capture_output=True, text=True, timeout=60)
+                            env={**env(), LIFELINE: str(os.getpid())}, capture_output=True, text=True)
     assert server.returncode == 0, server.stderr
-    worker = Path(f"/proc/{int(server.stdout)}/stat")
+    worker = Path(f"/proc/{int(server.stdout)}")
+    mark = f"{LIFELINE}={os.getpid()}".encode()
 
     def running() -> bool:  # an exited worker may stay a zombie if the new parent does not reap
-        try:
-            return worker.read_text().split(") ")[-1].split()[0] != "Z"
+        try:  # (and its pid, once reaped, may be another process's: the mark tells)
+            return (worker / "stat").read_text().split(") ")[-1].split()[0] != "Z" and \
+                mark in (worker / "environ").read_bytes().split(b"\0")
         except OSError:
             return False
 
-    t0 = time.monotonic()
-    while running() and time.monotonic() - t0 < 30.0:
-        time.sleep(0.02)
-    assert not running(), "the orphaned worker is still running"
+    # the worker held the stand-in's pipes: subprocess.run returned at their EOF, once the worker
+    # had finished (exited, or written "survived"); what is left is its exit
+    wait_until(lambda: not running(), what="the orphaned worker ended")
     assert not survived.exists(), "the worker went on after its forkserver had died"
 
 
 # a pool whose worker is ended half-way through writing its result (the race behind a sweep that hung
 # after Ctrl-C: 3 of 25 before the fix): the worker writes the header and the first bytes of a result
-# straight into the pool's result pipe and waits; the parent stops the pool as a Ctrl-C does, then
-# exits. Made certain here: the partial message is written on purpose, not by chance.
+# straight into the pool's result pipe, says so, and waits; once the pool's manager thread has read
+# those bytes (none left unread in the pipe: it waits for the rest), the parent stops the pool as a
+# Ctrl-C does, then waits for the manager thread to end. Made certain here: the partial message is
+# written on purpose, not by chance, and each step waits for the one before it, never for a time.
 _HALF_WRITTEN = r"""
-import os, struct, sys, time
+import fcntl, os, struct, sys, termios, time
 from concurrent.futures import ProcessPoolExecutor
 import multiprocessing as mp
 from auvsim.sweep.executors import _terminate
 
-def half_a_result():
+def half_a_result(mark):
     f = sys._getframe(1)
     while "result_queue" not in f.f_locals:  # the worker loop of concurrent.futures holds the pipe
         f = f.f_back
     os.write(f.f_locals["result_queue"]._writer.fileno(), struct.pack("!i", 1 << 20) + b"x" * 10)
+    open(mark, "w").close()
     time.sleep(600)
 
+def unread(conn):
+    return struct.unpack("i", fcntl.ioctl(conn.fileno(), termios.FIONREAD, b"\0" * 4))[0]
+
 if __name__ == "__main__":
+    mark = os.path.abspath("half-written")
     pool = ProcessPoolExecutor(1, mp_context=mp.get_context(sys.argv[1]))
-    pool.submit(half_a_result)
-    time.sleep(1.0)  # the manager thread has read the header and waits for the rest
+    pool.submit(half_a_result, mark)
+    while not os.path.exists(mark):  # the worker has written the header and 10 bytes of the body
+        time.sleep(0.01)
+    while unread(pool._result_queue._reader):  # the manager thread has read them and waits for the rest
+        time.sleep(0.01)
     manager = pool._executor_manager_thread
     _terminate(pool)
-    manager.join(20.0)
-    print("ended" if not manager.is_alive() else "waits", flush=True)
-    os._exit(0 if not manager.is_alive() else 3)  # the old code would hang here at exit for ever
+    manager.join()  # the old code waits here for ever (a hang: pytest-timeout ends the test)
+    print("ended", flush=True)
+    os._exit(0)
 """
 
 
@@ -654,41 +772,53 @@ def test_stopping_a_pool_whose_worker_half_wrote_its_result_ends(tmp_path, metho
     script = tmp_path / "half.py"
     script.write_text(_HALF_WRITTEN, encoding="utf-8")
     res = subprocess.run([sys.executable, str(script), method], env=env(), capture_output=True, text=True,
-                         timeout=120, cwd=tmp_path)
+                         cwd=tmp_path)
     assert res.returncode == 0 and res.stdout.strip() == "ended", (res.returncode, res.stdout, res.stderr)
 
 
 # -- 8. a resume never mixes inputs ------------------------------------------------------------------
-def _interrupted_sweep(tmp_path, sp) -> list[str]:
-    """A sweep stopped by SIGTERM after its first finished case; returns the command's arguments."""
-    import signal
-    import time
-
+def _interrupted_sweep(cmd, monkeypatch, tmp_path, sp) -> list:
+    """A sweep (in-process) stopped by SIGTERM after its first finished case; returns the command's
+    arguments. The signal is real, sent to this process once the sweep has recorded that case
+    (``SweepFile.add``); the sweep defers it to its next safe point, as in a process."""
     import h5py
 
+    from auvsim.sweep.store import SweepFile
+
+    add, sent = SweepFile.add, []
+
+    def add_then_sigterm(self, *a, **kw):
+        add(self, *a, **kw)
+        if not sent:
+            sent.append(True)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    def not_deferred(signum, frame):  # this process's own handler: the sweep did not take the signal
+        raise AssertionError("SIGTERM was not deferred by the sweep")
+
     args = ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "-o", "m.h5", "-q"]
-    proc = _start(*args, cwd=tmp_path)
-    t0 = time.monotonic()
-    while not any((tmp_path / "m.h5.journal").glob("c*.h5")):
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() - t0 < 120
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGTERM)
-    proc.communicate(timeout=60)
-    assert proc.returncode == 128 + signal.SIGTERM
+    previous = signal.signal(signal.SIGTERM, not_deferred)
+    try:
+        with monkeypatch.context() as m:
+            m.setattr(SweepFile, "add", add_then_sigterm)
+            res = cmd(*args)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert sent and res.code == 128 + signal.SIGTERM, res
+    assert any((tmp_path / "m.h5.journal").glob("c*.h5"))
     with h5py.File(tmp_path / "m.h5", "r") as f:
         assert not f.attrs["complete"] and 1 <= f["cases"].shape[0] < 11
     return args
 
 
 @pytest.mark.parametrize("edit", ["vehicle", "seafloor profile"])
-def test_resume_refuses_edited_inputs(tmp_path, edit):
+def test_resume_refuses_edited_inputs(tmp_path, cmd, monkeypatch, edit):
     import h5py
 
     (tmp_path / "veh.yaml").write_bytes(VEHICLE.read_bytes())
     (tmp_path / "p.csv").write_text("distance_m,height_m\n0,0\n100,1\n200,0\n3000,1\n")
-    sp = scenario(tmp_path, vehicle="veh.yaml", seafloor={"model": "profile", "csv": "p.csv"}, duration_s=40.0)
-    args = _interrupted_sweep(tmp_path, sp)
+    sp = scenario(tmp_path, vehicle="veh.yaml", seafloor={"model": "profile", "csv": "p.csv"})
+    args = _interrupted_sweep(cmd, monkeypatch, tmp_path, sp)
     with h5py.File(tmp_path / "m.h5", "r") as f:  # the full text of each input is in the file
         stored = {d.attrs["name"]: d[()].decode() for d in f["inputs"].values()}
     assert stored == {"veh.yaml": VEHICLE.read_text(), "p.csv": (tmp_path / "p.csv").read_text()}
@@ -696,7 +826,7 @@ def test_resume_refuses_edited_inputs(tmp_path, edit):
     before = (tmp_path / "m.h5").read_bytes()
     with open(tmp_path / name, "a") as fh:
         fh.write("\n" if edit == "vehicle" else "4000,0\n")
-    err = exit2(auv(*args, "--resume", cwd=tmp_path), f"{edit} {name} was edited", "cannot --resume")
+    err = exit2(cmd(*args, "--resume"), f"{edit} {name} was edited", "cannot --resume")
     assert "m.h5" in err
     assert (tmp_path / "m.h5").read_bytes() == before  # nothing touched
     # restored, the same resume completes the sweep
@@ -705,16 +835,15 @@ def test_resume_refuses_edited_inputs(tmp_path, edit):
         fh.seek(0)
         fh.truncate()
         fh.write(data[:-1] if edit == "vehicle" else data[: -len(b"4000,0\n")])
-    res = auv(*args, "--resume", cwd=tmp_path, timeout=300)
-    assert res.returncode == 0, res.stderr.decode()
+    ok(cmd(*args, "--resume"))
 
 
-def test_resume_from_the_journal_alone_checks_inputs(tmp_path):
+def test_resume_from_the_journal_alone_checks_inputs(tmp_path, cmd, monkeypatch):
     """After a full disk the output is removed and only the journal (with its manifest) is left."""
     (tmp_path / "veh.yaml").write_bytes(VEHICLE.read_bytes())
-    sp = scenario(tmp_path, vehicle="veh.yaml", duration_s=40.0)
-    args = _interrupted_sweep(tmp_path, sp)
+    sp = scenario(tmp_path, vehicle="veh.yaml")
+    args = _interrupted_sweep(cmd, monkeypatch, tmp_path, sp)
     (tmp_path / "m.h5").unlink()
     (tmp_path / "veh.yaml").write_text(VEHICLE.read_text() + "\n")
-    exit2(auv(*args, "--resume", cwd=tmp_path), "vehicle veh.yaml was edited", "manifest.json")
+    exit2(cmd(*args, "--resume"), "vehicle veh.yaml was edited", "manifest.json")
     assert any((tmp_path / "m.h5.journal").glob("c*.h5"))  # the journal is kept

@@ -17,7 +17,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import h5py
@@ -423,31 +422,82 @@ def test_heading_backward_is_flagged_without_stopping(run_dict):
 # -- kills and interrupts of real processes -------------------------------------------------------
 
 
-def _cmd(*args) -> list[str]:
-    return [sys.executable, "-m", "auvsim", *map(str, args)]
-
-
-# ``auvsim run`` with its writer slowed down (each dataset takes 0.1 s), to be caught while writing
-SLOW_WRITE = """
-import sys, time
-import auvsim.results as r
-real = r._ds
-def slow(*a, **k):
-    time.sleep(0.1)
-    return real(*a, **k)
-r._ds = slow
+# The wrapped commands below are ``auvsim`` itself (``auvsim.cli.main``, what the console script
+# runs) with one product function wrapped to say, through a file in the working folder, that a phase
+# has been reached; the test waits on that file, never for a fixed time. ``-c``: multiprocessing's
+# forkserver does not run the code again in the sweep's helper processes.
+_MAIN = """
 from auvsim.cli import main
 sys.argv = ["auvsim"] + sys.argv[1:]
 main()
 """
 
+# ``auvsim run`` that touches ``simulating`` when its closed loop has run 20 control steps (the loop
+# asks ``interrupt.requested()`` once a step) and goes on simulating; at exit it writes the number
+# of steps run to ``steps``
+MARK_SIMULATING = """
+import atexit, sys
+from pathlib import Path
+import auvsim.interrupt as interrupt
+real = interrupt.requested
+steps = [0]
+def requested():
+    steps[0] += 1
+    if steps[0] == 20:
+        Path("simulating").touch()
+    return real()
+interrupt.requested = requested
+atexit.register(lambda: Path("steps").write_text(str(steps[0])))
+""" + _MAIN
 
-def _wait_for(pred, proc, timeout=60.0, what=""):
-    t0 = time.monotonic()
-    while not pred():
-        assert proc.poll() is None, f"the process ended (rc {proc.returncode}) before {what}"
-        assert time.monotonic() - t0 < timeout, f"timed out waiting for {what}"
-        time.sleep(0.01)
+# ``auvsim run`` whose writer, once its temporary file holds three datasets, touches ``writing`` and
+# holds there until a signal comes (SIGKILL ends it there; SIGINT sets the flag of auvsim.interrupt
+# and the write goes on)
+HOLD_WRITE = """
+import sys, time
+from pathlib import Path
+import auvsim.interrupt as interrupt
+import auvsim.results as r
+real = r._ds
+written = [0]
+def held(*a, **k):
+    d = real(*a, **k)
+    written[0] += 1
+    if written[0] == 3:
+        Path("writing").touch()
+        while not interrupt.requested():
+            time.sleep(0.01)
+    return d
+r._ds = held
+""" + _MAIN
+
+# ``auvsim sweep`` whose parent, once it has added its third finished case to the output, touches
+# ``three-cases`` and holds there (its workers go on with the cases in flight) until a signal comes:
+# the signal comes after three cases, and before the sweep can finish, however slow the machine
+HOLD_AFTER_THIRD_CASE = """
+import sys, time
+from pathlib import Path
+import auvsim.interrupt as interrupt
+from auvsim.sweep.store import SweepFile
+real = SweepFile.add
+added = [0]
+def add(self, *a, **k):
+    real(self, *a, **k)
+    added[0] += 1
+    if added[0] == 3:
+        Path("three-cases").touch()
+        while not interrupt.requested():
+            time.sleep(0.01)
+SweepFile.add = add
+""" + _MAIN
+
+# only a hang guard (pytest-timeout is the other): these processes end within seconds of the signal
+# (or, KILL_IN_WRITE, of their third case), however loaded the machine
+HANG_S = 300
+
+
+def _wrapped(code: str, *args) -> list[str]:
+    return [sys.executable, "-c", code, *map(str, args)]
 
 
 def _long_scenario(tmp_path: Path, duration_s=50000) -> Path:
@@ -459,7 +509,7 @@ def _long_scenario(tmp_path: Path, duration_s=50000) -> Path:
 def _signal_group(proc, sig):
     """Send ``sig`` to the process group (as a terminal does) and collect the output."""
     os.killpg(proc.pid, sig)
-    return proc.communicate(timeout=30)
+    return proc.communicate(timeout=HANG_S)
 
 
 def _reap(proc):
@@ -474,16 +524,18 @@ def _reap(proc):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
-def test_signal_while_simulating(tmp_path, sig):
-    """Signal ``auvsim run`` mid-simulation (the output folder, created just before the loop starts,
-    tells when it is running)."""
+def test_signal_while_simulating(tmp_path, wait_until, sig):
+    """Signal ``auvsim run`` mid-simulation: once its closed loop has run 20 steps (of 250,000: it is
+    still simulating when the signal comes, wherever in the loop that is). Ctrl-C stops the loop,
+    not only the writing of its results."""
     sp = _long_scenario(tmp_path)
+    d = yaml.safe_load(sp.read_text(encoding="utf-8"))
+    n_steps = round(d["duration_s"] / d["dt_s"])
     out = tmp_path / "res" / "long.h5"
-    proc = subprocess.Popen(_cmd("run", sp, "-o", out, "-q"), cwd=tmp_path, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(_wrapped(MARK_SIMULATING, "run", sp, "-o", out, "-q"), cwd=tmp_path,
+                            start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        _wait_for(out.parent.is_dir, proc, what="the simulation started")
-        time.sleep(0.7)
+        wait_until((tmp_path / "simulating").exists, proc, "the closed loop ran 20 steps")
         assert proc.poll() is None
         stdout, stderr = _signal_group(proc, sig)
     finally:
@@ -497,19 +549,20 @@ def test_signal_while_simulating(tmp_path, sig):
         no_traceback(stdout + stderr)
         assert "interrupted" in stderr and "nothing was written" in stderr
         assert len(stderr.strip().splitlines()) <= 3 and len(stderr) < 400
+        assert int((tmp_path / "steps").read_text()) < n_steps  # stopped at the signal, not at the end
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
-def test_signal_while_writing(tmp_path, sig):
-    """Signal ``auvsim run`` while it writes its temporary file."""
+def test_signal_while_writing(tmp_path, wait_until, sig):
+    """Signal ``auvsim run`` while it writes its temporary file (held after its third dataset)."""
     sp = tmp_path / "short.yaml"
     sp.write_text(yaml.safe_dump(paper_dict("fig2", duration_s=4)), encoding="utf-8")
     out = tmp_path / "res" / "short.h5"
-    proc = subprocess.Popen([sys.executable, "-c", SLOW_WRITE, "run", str(sp), "-o", str(out), "-q"], cwd=tmp_path,
+    proc = subprocess.Popen(_wrapped(HOLD_WRITE, "run", sp, "-o", out, "-q"), cwd=tmp_path,
                             start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        _wait_for(lambda: out.parent.is_dir() and leftovers(out.parent), proc, what="the writer started")
-        time.sleep(0.35)
+        wait_until((tmp_path / "writing").exists, proc, "the writer wrote three datasets")
+        assert leftovers(out.parent)  # the temporary file is being written
         stdout, stderr = _signal_group(proc, sig)
     finally:
         _reap(proc)
@@ -533,17 +586,23 @@ SWEEP_OFFSETS = "0:45:5"  # 10 cases
 def sweep_scenario(tmp_path_factory):
     d = tmp_path_factory.mktemp("sweep")
     sp = d / "sw.yaml"
-    # LTV from 0-45 m, 500 s a case (2500 steps, about 0.2 s): ten cases take a few seconds on two workers
-    sp.write_text(yaml.safe_dump(paper_dict("fig4", duration_s=500)), encoding="utf-8")
+    # LTV from 0-45 m, 200 s a case (1000 steps, about 0.1 s): converged and oscillating verdicts, and
+    # the workers still busy with the cases in flight when a test signals the sweep
+    sp.write_text(yaml.safe_dump(paper_dict("fig4", duration_s=200)), encoding="utf-8")
     return sp
 
 
 @pytest.fixture(scope="module")
 def uninterrupted_sweep(sweep_scenario):
+    """The same sweep run to the end: the reference (the same ``auvsim sweep`` command, in-process, on one
+    worker)."""
+    from typer.testing import CliRunner
+
+    from auvsim.cli import app
+
     out = sweep_scenario.parent / "reference.h5"
-    res = subprocess.run(_cmd("sweep", sweep_scenario, "--offsets", SWEEP_OFFSETS, "--workers", 2, "-o", out, "-q"),
-                         cwd=sweep_scenario.parent, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr
+    res = CliRunner().invoke(app, [str(a) for a in _sweep_args(sweep_scenario, out, workers=1)])
+    assert res.exit_code == 0, (res.stdout, res.stderr)
     return _sweep_cases(out)
 
 
@@ -562,8 +621,10 @@ def _sweep_cases(path: Path) -> dict:
         return {k: (float(r["initial.offset_m"]), r["verdict"].decode()) for k, r in zip(keys, rows)}
 
 
-def _sweep_args(scenario: Path, out: Path, *extra) -> list:
-    return ["sweep", scenario, "--offsets", SWEEP_OFFSETS, "--workers", 2, "-o", out, "-q", *extra]
+def _sweep_args(scenario: Path, out: Path, *extra, workers: int = 2) -> list:
+    """The sweep's command line; two workers where a test signals the sweep's process group, one
+    where the workers are not the point (fewer processes to start)."""
+    return ["sweep", scenario, "--offsets", SWEEP_OFFSETS, "--workers", workers, "-o", out, "-q", *extra]
 
 
 def _check_interrupted_file(out: Path, reference: dict) -> list[str]:
@@ -585,20 +646,18 @@ def _check_interrupted_file(out: Path, reference: dict) -> list[str]:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
-def test_signal_during_sweep_then_resume(sweep_scenario, uninterrupted_sweep, tmp_path, sig):
+def test_signal_during_sweep_then_resume(cli, sweep_scenario, uninterrupted_sweep, tmp_path, wait_until, sig):
     """A real signal to the sweep's whole process group (as a terminal sends Ctrl-C) after three
-    cases are finished, then ``--resume``."""
+    cases are finished (the parent holds once it has added the third to the output, the workers go
+    on with the cases in flight), then ``--resume`` (in-process)."""
     out = tmp_path / "sweep.h5"
     journal = out.with_name(out.name + ".journal")
     args = _sweep_args(sweep_scenario, out)
-    proc = subprocess.Popen(_cmd(*args), cwd=tmp_path, start_new_session=True,
+    proc = subprocess.Popen(_wrapped(HOLD_AFTER_THIRD_CASE, *args), cwd=tmp_path, start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        _wait_for(lambda: journal.is_dir() and len(list(journal.glob("c*.h5"))) >= 3, proc,
-                  what="three cases were finished")
-        time.sleep(0.08)  # past the parent's copy of the third case into the output
-        os.killpg(proc.pid, sig)  # the whole group: the workers get it too
-        stdout, stderr = proc.communicate(timeout=60)
+        wait_until((tmp_path / "three-cases").exists, proc, "three cases were added to the output")
+        stdout, stderr = _signal_group(proc, sig)  # the whole group: the workers get it too
     finally:
         _reap(proc)
     if sig == signal.SIGINT:
@@ -614,8 +673,8 @@ def test_signal_during_sweep_then_resume(sweep_scenario, uninterrupted_sweep, tm
     else:
         assert proc.returncode == -signal.SIGKILL
         assert len(list(journal.glob("c*.h5"))) >= 3
-    res = subprocess.run(_cmd(*args, "--resume"), cwd=tmp_path, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr
+    res = cli(*_sweep_args(sweep_scenario, out, "--resume", workers=1))
+    assert res.exit_code == 0, res.stderr
     no_traceback(res.stdout + res.stderr)
     assert _sweep_cases(out) == uninterrupted_sweep  # the same keys, offsets and verdicts
     with h5py.File(out, "r") as f:
@@ -643,25 +702,26 @@ main()
 """
 
 
-def test_kill_while_adding_a_case_then_resume(sweep_scenario, uninterrupted_sweep, tmp_path):
+def test_kill_while_adding_a_case_then_resume(cli, sweep_scenario, uninterrupted_sweep, tmp_path):
     """A sweep killed in the middle of a write to its output (CI once got an output that opened and
-    then failed with "addr overflow"). ``--resume`` does not trust an output its writer did not close:
-    it moves it to ``.unreadable`` and rebuilds it from the journal, then runs the missing cases."""
+    then failed with "addr overflow"). ``--resume`` (in-process) does not trust an output its writer
+    did not close: it moves it to ``.unreadable`` and rebuilds it from the journal, then runs the
+    missing cases."""
     out = tmp_path / "sweep.h5"
     journal = out.with_name(out.name + ".journal")
     args = _sweep_args(sweep_scenario, out)
-    proc = subprocess.Popen([sys.executable, "-c", KILL_IN_WRITE, *map(str, args)], cwd=tmp_path,
+    proc = subprocess.Popen(_wrapped(KILL_IN_WRITE, *args), cwd=tmp_path,
                             start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        proc.communicate(timeout=120)
+        proc.communicate(timeout=HANG_S)
     finally:
         _reap(proc)
     with contextlib.suppress(ProcessLookupError):  # a worker the lifeline has not ended yet
         os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode == -signal.SIGKILL
     assert len(list(journal.glob("c*.h5"))) >= 3
-    res = subprocess.run(_cmd(*args, "--resume"), cwd=tmp_path, capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr
+    res = cli(*_sweep_args(sweep_scenario, out, "--resume", workers=1))
+    assert res.exit_code == 0, res.stderr
     no_traceback(res.stdout + res.stderr)
     assert out.with_name(out.name + ".unreadable").is_file()
     assert "was not closed by its writer" in res.stderr and ".unreadable" in res.stderr
@@ -697,13 +757,13 @@ def test_interrupt_while_adding_a_case_then_resume(cli, sweep_scenario, uninterr
     monkeypatch.setattr(h5py.Dataset, "resize", resize)
     monkeypatch.setattr(h5py.Dataset, "write_direct", write_row)
     out = tmp_path / "sweep.h5"
-    res = cli(*_sweep_args(sweep_scenario, out))
+    res = cli(*_sweep_args(sweep_scenario, out, workers=1))
     monkeypatch.undo()
     assert seen["n"] == 3
     assert res.exit_code == 130, res.stderr
     no_traceback(res.stdout + res.stderr)
     problems = [f"after the interrupt: {p}" for p in _check_interrupted_file(out, uninterrupted_sweep)]
-    res = cli(*_sweep_args(sweep_scenario, out, "--resume"))
+    res = cli(*_sweep_args(sweep_scenario, out, "--resume", workers=1))
     if res.exit_code != 0:
         problems.append(f"--resume exit {res.exit_code}: {res.stderr}")
     else:

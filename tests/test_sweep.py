@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import itertools
 import json
@@ -11,7 +12,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import h5py
@@ -95,10 +95,14 @@ def read_sweep(path: Path):
             def visit(name, obj, items=items):
                 if isinstance(obj, h5py.Dataset):
                     items[name] = obj[()]
-                for ak, av in obj.attrs.items():
+                for ak in obj.attrs:
                     if ak == "DIMENSION_LIST":  # references: compared by the names of the scales
                         av = repr([[sc.name.rsplit("/", 1)[-1] for sc in dim.values()] for dim in obj.dims])
-                    items[f"{name}@{ak}"] = "" if ak == "REFERENCE_LIST" else av
+                    elif ak == "REFERENCE_LIST":  # back references of a scale: present, not compared
+                        av = ""
+                    else:
+                        av = obj.attrs[ak]
+                    items[f"{name}@{ak}"] = av
 
             g.visititems(visit)
             for ak, av in g.attrs.items():
@@ -138,22 +142,25 @@ def rows_by_key(rows) -> dict[str, bytes]:
     return {k: r[i].tobytes() for i, k in enumerate(keys)}
 
 
-def assert_same_results(a: Path, b: Path):
-    """Rows (but wall_time_s) and every dataset/attribute (but timings) bit-identical."""
+def assert_same_results(a: Path, *others: Path):
+    """Rows (but wall_time_s) and every dataset/attribute (but timings) of each of ``others``
+    bit-identical to those of ``a``."""
     _, ra, da = read_sweep(a)
-    _, rb, db = read_sweep(b)
-    assert ra.dtype == rb.dtype
-    ka, kb = rows_by_key(ra), rows_by_key(rb)
-    assert set(ka) == set(kb)
-    for k in ka:
-        assert ka[k] == kb[k], f"case {k}: rows differ"
-    assert set(da) == set(db) == set(ka)
-    for k in da:
-        names_a = {n for n in da[k] if not _is_timing(n)}
-        names_b = {n for n in db[k] if not _is_timing(n)}
-        assert names_a == names_b, f"case {k}: {names_a ^ names_b}"
-        for n in names_a:
-            assert _bits(da[k][n], ra.dtype, n) == _bits(db[k][n], rb.dtype, n), f"case {k}: {n} differs"
+    ka = rows_by_key(ra)
+    for b in others:
+        _, rb, db = read_sweep(b)
+        assert ra.dtype == rb.dtype, b
+        kb = rows_by_key(rb)
+        assert set(ka) == set(kb), b
+        for k in ka:
+            assert ka[k] == kb[k], f"{b}: case {k}: rows differ"
+        assert set(da) == set(db) == set(ka), b
+        for k in da:
+            names_a = {n for n in da[k] if not _is_timing(n)}
+            names_b = {n for n in db[k] if not _is_timing(n)}
+            assert names_a == names_b, f"{b}: case {k}: {names_a ^ names_b}"
+            for n in names_a:
+                assert _bits(da[k][n], ra.dtype, n) == _bits(db[k][n], rb.dtype, n), f"{b}: case {k}: {n} differs"
 
 
 # == grid expansion ===========================================================================
@@ -492,6 +499,14 @@ def test_summary_only(cli, tmp_path):
 
 
 # == local vs Dask: identical results ============================================================
+# A LocalCluster on free ports only: the scheduler, and its HTTP server (which Dask starts even
+# without a dashboard, on 8787 unless told otherwise: a dashboard the user has open makes that a
+# "port in use" warning, an error here); no dashboard. The workers and their nannies, and the
+# workers' HTTP servers (worker_dashboard_address=None), take free ports by default.
+FREE_PORTS = {"scheduler_port": 0, "dashboard_address": "127.0.0.1:0", "worker_dashboard_address": None,
+              "scheduler_kwargs": {"dashboard": False}}
+
+
 def test_local_and_dask_results_are_identical(cli, short_paper, tmp_path):
     from dask.distributed import LocalCluster
 
@@ -502,7 +517,7 @@ def test_local_and_dask_results_are_identical(cli, short_paper, tmp_path):
     assert r.exit_code == 0, r.stderr
     r = cli(*args, "--workers", "1", "-o", o1)
     assert r.exit_code == 0, r.stderr
-    cluster = LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None)
+    cluster = LocalCluster(n_workers=2, processes=True, threads_per_worker=1, **FREE_PORTS)
     try:
         r = cli(*args, "--dask", cluster.scheduler_address, "-o", od)
         assert r.exit_code == 0, r.stderr
@@ -526,31 +541,31 @@ def test_local_and_dask_results_are_identical(cli, short_paper, tmp_path):
     assert len(rows) == 6 and len(data) == 6
     assert all("plant/state" in d for d in data.values())
     assert not any(r["error"] for r in rows)
-    assert_same_results(o2, o1)
-    assert_same_results(o2, od)
-    assert_same_results(o2, od2)
-    assert_same_results(o2, od3)
+    assert_same_results(o2, o1, od, od2, od3)
 
 
 # == crash safety: a real SIGKILL, then --resume =================================================
-def test_resume_after_sigkill(short_paper, tmp_path):
-    sp = short_paper("fig4", duration_s=40)  # about 0.3 s a case
+def test_resume_after_sigkill(cli, short_paper, tmp_path, wait_until):
+    """The real command (``python -m auvsim sweep``) killed by SIGKILL wherever it is once two cases
+    are in its journal, then ``--resume`` (in-process): the results of a sweep never killed, and
+    the cases the output held are not run again."""
+    sp = short_paper("fig4", duration_s=200)  # about 0.1 s a case: ten cases (a second) still to run at the kill
     out = tmp_path / "out.h5"
     journal = tmp_path / "out.h5.journal"
     offs = "0:55:5"  # 12 cases
-    base = [sys.executable, "-m", "auvsim", "sweep", str(sp), "--offsets", offs, "--workers", "1", "-o", str(out), "-q"]
-    with open(tmp_path / "stderr1.txt", "wb") as errf:
-        proc = subprocess.Popen(base, cwd=tmp_path, start_new_session=True, stdout=subprocess.DEVNULL, stderr=errf)
-        try:
-            deadline = time.monotonic() + 90
-            while len(list(journal.glob("c*.h5"))) < 2:
-                assert proc.poll() is None, f"sweep ended early: {(tmp_path / 'stderr1.txt').read_text()}"
-                assert time.monotonic() < deadline, "no journal after 90 s"
-                time.sleep(0.005)
-            was_running = proc.poll() is None
-        finally:
+    args = ["sweep", str(sp), "--offsets", offs, "--workers", "1", "-o", str(out), "-q"]
+    errf = tmp_path / "stderr1.txt"
+    with open(errf, "wb") as fh:
+        proc = subprocess.Popen([sys.executable, "-m", "auvsim", *args], cwd=tmp_path, start_new_session=True,
+                                stdout=subprocess.DEVNULL, stderr=fh)
+    try:
+        wait_until(lambda: len(list(journal.glob("c*.h5"))) >= 2, proc, "two cases were in the journal")
+        was_running = proc.poll() is None
+    finally:
+        with contextlib.suppress(ProcessLookupError):  # the group is gone if the sweep ended by itself
             os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=30)
+        proc.wait()
+        print("stderr of the killed sweep:", errf.read_text(errors="replace"))  # shown if the test fails
     assert was_running
     assert proc.returncode == -signal.SIGKILL
     jkeys = {p.stem for p in journal.glob("c*.h5")}
@@ -571,8 +586,8 @@ def test_resume_after_sigkill(short_paper, tmp_path):
     except (OSError, RuntimeError, KeyError):  # what h5py raises on a file damaged by the kill
         before = None  # killed mid-write: --resume must repair it from the journal
 
-    res = subprocess.run(base + ["--resume"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr
+    res = cli(*args, "--resume")
+    assert res.exit_code == 0, res.stderr
     assert "Traceback" not in res.stderr
     assert not journal.exists()
 

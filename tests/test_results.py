@@ -420,9 +420,9 @@ def test_failure_during_simulation_leaves_no_file(short_paper, cli, tmp_path, tm
         calls.append(system)
         raise exc
 
-    # runner imported simulate by name; patch both places
+    # the runner imported the loop's simulate by name (as simulate_loop); patch both places
     monkeypatch.setattr(auvsim.loop, "simulate", dies_midway)
-    monkeypatch.setattr(auvsim.runner, "simulate", dies_midway)
+    monkeypatch.setattr(auvsim.runner, "simulate_loop", dies_midway)
     out = tmp_path / "deep" / "run.h5"
     res = cli("run", short_paper("fig2", duration_s=2), "-o", out, "-q")
     assert calls, "the patched simulate was not called"

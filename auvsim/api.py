@@ -12,7 +12,7 @@ import copy
 from pathlib import Path
 
 from .errors import ScenarioError
-from .scenario import Scenario, variant
+from .scenario import Scenario, load_with_origin, variant
 from .scenario import origin as _origin
 from .scenario import with_origin as _with_origin
 
@@ -33,8 +33,6 @@ def __getattr__(name):
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario YAML file (the same checks and messages as ``auvsim run``);
     relative paths in it (vehicle file, floor CSV) are relative to its folder."""
-    from .scenario import load_with_origin
-
     return load_with_origin(path)
 
 

@@ -63,14 +63,12 @@ CASES = [
 
 
 def scenario_data(changes: dict) -> dict:
-    """:data:`BASE` with the dotted keys of ``changes`` set."""
+    """:data:`BASE` with the dotted keys of ``changes`` set (:func:`auvsim.scenario.set_dotted`)."""
+    from .scenario import set_dotted
+
     data = copy.deepcopy(BASE)
     for dotted, value in changes.items():
-        *head, last = dotted.split(".")
-        node = data
-        for part in head:
-            node = node.setdefault(part, {})
-        node[last] = copy.deepcopy(value)
+        set_dotted(data, dotted, copy.deepcopy(value))
     return data
 
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from time import perf_counter as _now
 
-import numpy as np
 import piqp
 
 from .base import Status

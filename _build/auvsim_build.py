@@ -1,7 +1,7 @@
 """The build backend of auvsim: setuptools' own, plus the prebuilt kernels in the wheel.
 
 ``pip install .`` builds a wheel through this module (``[build-system]`` in pyproject.toml).
-Before setuptools assembles the wheel, :mod:`auvsim.prebuild` compiles auvsim's numba kernels
+Before setuptools assembles the wheel, :mod:`auvsim.app.prebuild` compiles auvsim's numba kernels
 for a generic CPU into ``auvsim/_kernel_cache`` (package data of the wheel), so that the first
 ``auvsim run`` after an install starts at once instead of compiling for about a minute. To do so
 the build environment needs auvsim's own dependencies: :func:`get_requires_for_build_wheel` adds
@@ -42,7 +42,7 @@ def get_requires_for_build_wheel(config_settings=None):
 def build_wheel(wheel_directory, config_settings=None, metadata_directory=None):
     if _prebuild_wanted():
         # a process of its own: the kernels compile with NUMBA_CPU_NAME=generic set before numba loads
-        subprocess.run([sys.executable, "-m", "auvsim.prebuild"], cwd=ROOT, check=True, stdin=subprocess.DEVNULL,
+        subprocess.run([sys.executable, "-m", "auvsim.app.prebuild"], cwd=ROOT, check=True, stdin=subprocess.DEVNULL,
                        env=dict(os.environ, PYTHONPATH=os.pathsep.join(
                            [str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p])))
     return _setuptools.build_wheel(wheel_directory, config_settings, metadata_directory)

@@ -3,7 +3,7 @@
 The command line is a thin layer over these functions: ``auvsim run`` is
 :func:`load_scenario`, :func:`simulate` and :meth:`Result.save`; an in-process run gives
 datasets bit-identical to the command's. Readers (:func:`open_run`, :func:`open_sweep`)
-need the optional extra ``api`` (xarray, h5netcdf, pandas); see :mod:`auvsim.api_read`.
+need the optional extra ``api`` (xarray, h5netcdf, pandas); see :mod:`auvsim.results.readers`.
 """
 
 from __future__ import annotations
@@ -11,20 +11,21 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
-from .errors import ScenarioError
+from .app.validate import json_schema
+from .core.errors import ScenarioError
 from .scenario import Scenario, load_with_origin, variant
 from .scenario import origin as _origin
 from .scenario import with_origin as _with_origin
 
 __all__ = ["Result", "ScenarioError", "Scenario", "load_scenario", "make_scenario", "variant", "simulate",
            "run_sweep", "json_schema"]
-# one scenario to one result: auvsim.runner's, imported on first use (it loads the closed loop and numba)
+# one scenario to one result: auvsim.app.runner's, imported on first use (it loads the closed loop and numba)
 _RUNNER = ("Result", "simulate")
 
 
 def __getattr__(name):
     if name in _RUNNER:
-        from . import runner
+        from .app import runner
 
         return getattr(runner, name)
     raise AttributeError(f"module 'auvsim.api' has no attribute {name!r}")
@@ -49,7 +50,7 @@ def make_scenario(data: dict, base_dir: str | Path = ".", source: str = "<scenar
 
 
 def _axes(offsets, set_: dict | None) -> dict:
-    from .sweep.spec import OFFSET_KEY, parse_offsets
+    from .app.sweep.spec import OFFSET_KEY, parse_offsets
 
     axes = {}
     if offsets is not None:
@@ -73,10 +74,10 @@ def run_sweep(sc_or_path, offsets=None, set: dict | None = None, seeds: int | No
     import os
     import tempfile
 
-    from .api_read import open_sweep
-    from .sweep import run_sweep as _run
-    from .sweep.executors import DaskExecutor, LocalExecutor
-    from .sweep.spec import OFFSET_KEY, SweepSpec, load_sweep
+    from .results.readers import open_sweep
+    from .app.sweep import run_sweep as _run
+    from .app.sweep.executors import DaskExecutor, LocalExecutor
+    from .app.sweep.spec import OFFSET_KEY, SweepSpec, load_sweep
 
     if isinstance(sc_or_path, Scenario):
         data, text, base_dir, source = _origin(sc_or_path)
@@ -99,29 +100,3 @@ def run_sweep(sc_or_path, offsets=None, set: dict | None = None, seeds: int | No
     _run(spec, out, executor, summary_only, False, overwrite, refine)
     df, _cases = open_sweep(out)
     return df
-
-
-def json_schema(kind: str = "scenario") -> dict:
-    """The JSON Schema of scenario files (``kind`` "scenario", from the registered sea floors and
-    controllers) or of vehicle files ("vehicle")."""
-    if kind == "scenario":
-        from .scenario import scenario_model
-
-        schema = scenario_model().model_json_schema()
-        schema["title"] = "auvsim scenario"
-        schema["properties"]["sweep"] = {
-            "type": "object", "additionalProperties": False,
-            "description": "the axes of `auvsim sweep` (the command line overrides them)",
-            "properties": {"offsets": {"description": "initial offsets [m]: START:STOP:STEP or a list",
-                                       "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "number"}}]},
-                           "set": {"type": "object", "description": "dotted scenario key -> list of values"},
-                           "seeds": {"type": "integer", "minimum": 1, "description": "repetitions per case"}}}
-    elif kind == "vehicle":
-        from .vehicle import VehicleSpec
-
-        schema = VehicleSpec.model_json_schema()
-        schema["title"] = "auvsim vehicle"
-    else:
-        raise ValueError(f"kind: expected 'scenario' or 'vehicle', got {kind!r}")
-    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
-    return schema

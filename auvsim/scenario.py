@@ -14,8 +14,8 @@ from typing import Annotated, Literal, Union
 import yaml
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, PrivateAttr, Tag, ValidationError, create_model
 
-from . import registry
-from .errors import ScenarioError
+from .core import registry
+from .core.errors import ScenarioError
 from .mpc import CONTROLLERS
 from .seafloor import FLOORS, SeaFloorSpec
 
@@ -328,8 +328,8 @@ def scenario_from_dict(data, source: str) -> Scenario:
 
 
 def parse_yaml(text: str, source: str):
-    """The bounded safe loader (:mod:`auvsim.yamlsafe`) with line/column in the error message."""
-    from . import yamlsafe
+    """The bounded safe loader (:mod:`auvsim.core.yamlsafe`) with line/column in the error message."""
+    from .core import yamlsafe
 
     try:
         return yamlsafe.load(text)
@@ -339,7 +339,7 @@ def parse_yaml(text: str, source: str):
 
 def read_text(path: Path) -> str:
     """The file's text byte for byte (no newline translation), bounded in size."""
-    from .yamlsafe import FileTooLarge, read_bounded
+    from .core.yamlsafe import FileTooLarge, read_bounded
 
     try:
         return read_bounded(path, "file").decode("utf-8")

@@ -23,9 +23,9 @@ from scipy.stats import chi2
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from auvsim.loop import simulate  # noqa: E402
+from auvsim.loop.simulate import simulate  # noqa: E402
 from auvsim.scenario import scenario_from_dict  # noqa: E402
-from auvsim.system import build  # noqa: E402
+from auvsim.loop.system import build  # noqa: E402
 
 
 def mc(path: Path, disc: str, seeds: int, duration: float):

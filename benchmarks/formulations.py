@@ -24,9 +24,9 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_lines  # noqa: E402
 
-from auvsim.runner import simulate_scenario  # noqa: E402
+from auvsim.app.runner import simulate_scenario  # noqa: E402
 from auvsim.scenario import scenario_from_dict  # noqa: E402
-from auvsim.sweep import LocalExecutor, SweepSpec, roa_table_rows, run_sweep  # noqa: E402
+from auvsim.app.sweep import LocalExecutor, SweepSpec, roa_table_rows, run_sweep  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = sorted((ROOT / "scenarios/paper").glob("fig*.yaml"))
@@ -87,7 +87,7 @@ def main():
     print()
     base_path = ROOT / "scenarios/paper/fig5_ltv_const_50m.yaml"
     base = yaml.safe_load(base_path.read_text())
-    from auvsim.sweep import OFFSET_KEY, parse_offsets
+    from auvsim.app.sweep import OFFSET_KEY, parse_offsets
 
     offsets = parse_offsets(args.offsets)
     print(f"sweep of fig5's scenario over offsets {args.offsets} m ({len(offsets)} offsets per configuration):")

@@ -97,12 +97,12 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
     (``time_s``, ``state``, ``beta``, ``status``, ``solve_s``: the solver's own time that the
     controller reported, ``call_s``: the wall time of each call of the controller's ``step``,
     ``cpu_s``: the process's CPU time in it; for auvsim's own controller, whose step the loop runs
-    fused (auvsim.fused), ``call_s`` is the loop's own step time and ``cpu_s`` is NaN) and
+    fused (auvsim.loop.control_step), ``call_s`` is the loop's own step time and ``cpu_s`` is NaN) and
     auvsim's summary of the run."""
-    from auvsim.loop import simulate
-    from auvsim.metrics import MetricSpec, summarise_trajectory
+    from auvsim.loop.simulate import simulate
+    from auvsim.results.metrics import MetricSpec, summarise_trajectory
     from auvsim.scenario import scenario_from_dict
-    from auvsim.system import build
+    from auvsim.loop.system import build
 
     sc = scenario_from_dict(scenario, "<peers>")
     system = build(sc)
@@ -131,7 +131,7 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
             tr = simulate(system)
         finally:
             del ctrl.step
-    else:  # auvsim's own step as the loop runs it (fused: auvsim.fused), timed by the loop itself
+    else:  # auvsim's own step as the loop runs it (fused: auvsim.loop.control_step), timed by the loop itself
         tr = simulate(system)
         k[0] = tr.n
         call_s[: tr.n] = tr.step_time_s
@@ -148,7 +148,7 @@ def vehicle_model(scenario: dict):
     status code auvsim records for a solved step."""
     from auvsim.mpc.base import Status
     from auvsim.scenario import scenario_from_dict
-    from auvsim.system import build
+    from auvsim.loop.system import build
     from auvsim.vehicle.symbolic import casadi_f
 
     P = np.array(build(scenario_from_dict(scenario, "<peers>")).dyn_model.P, dtype=float)

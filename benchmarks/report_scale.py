@@ -27,7 +27,7 @@ class FakeExecutor:
     """Synthetic results: converged near the origin, diverged far from it."""
 
     def run(self, payloads, on_result):
-        from auvsim.sweep.store import ROW_FIGURES
+        from auvsim.app.sweep.store import ROW_FIGURES
 
         for p in payloads:
             off = p["data"]["initial"]["offset_m"]
@@ -39,7 +39,7 @@ class FakeExecutor:
 
 def build(d: Path, n_cfg: int, n_off: int) -> tuple[Path, float]:
     """The sweep file of ``n_cfg`` x ``n_off`` cases in ``d`` and the seconds its build took."""
-    from auvsim.sweep import load_sweep, run_sweep
+    from auvsim.app.sweep import load_sweep, run_sweep
 
     sc = {"name": "scale", "duration_s": 4.0, "dt_s": 0.2, "seed": 1, "initial": {"offset_m": 5.0},
           "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
@@ -61,7 +61,7 @@ def main(n_cfg: int = 100, n_off: int = 200, file: str | None = None) -> None:
     import h5py
     import matplotlib.axes
 
-    from auvsim.report import write_report
+    from auvsim.app.report import write_report
 
     d = Path(tempfile.mkdtemp())
     if file is None:

@@ -46,7 +46,7 @@ def empty_numba_cache() -> int:
     """Remove numba's own cache of auvsim's kernels (not the wheel's prebuilt folder); returns the
     number of files removed."""
     import auvsim
-    from auvsim.jit import PREBUILT_DIR
+    from auvsim.core.jit import PREBUILT_DIR
 
     roots = [Path(auvsim.__file__).parent] + ([Path(os.environ["NUMBA_CACHE_DIR"])]
                                               if os.environ.get("NUMBA_CACHE_DIR") else [])

@@ -5,12 +5,12 @@
 For LTI and LTV, constant and state-dependent weight, and each horizon, one
 closed-loop run of the paper's set-up (LTV from 50 m, LTI from 20 m: the
 largest paper offset each converges from, so the rudder bound is active for a
-good share of the steps) with the real loop (auvsim.loop.simulate) recording
+good share of the steps) with the real loop (auvsim.loop.simulate.simulate) recording
 the wall time of each phase. Prints medians and p95 in microseconds and the
 ratio (whole step / PIQP solve), both medians of the same run. The first run
 of each configuration is a warm-up (numba compilation, caches) and is discarded.
 
-With the fused step (auvsim.fused) the estimator, the linearisation and the QP build are one
+With the fused step (auvsim.loop.control_step) the estimator, the linearisation and the QP build are one
 compiled call, shown as "before_qp" ("estimator" and "linearise" print as -); "update+plan"
 is then the QP solver call minus its solve, and "recording" the compiled call after the QP
 (plan, slacks, the trajectory's row).
@@ -28,8 +28,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_lines  # noqa: E402
 
-from auvsim.loop import PHASES, simulate  # noqa: E402
-from auvsim.system import build  # noqa: E402
+from auvsim.loop.simulate import PHASES, simulate  # noqa: E402
+from auvsim.loop.system import build  # noqa: E402
 from auvsim.scenario import scenario_from_dict  # noqa: E402
 
 

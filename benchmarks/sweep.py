@@ -20,7 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_lines  # noqa: E402
 
-from auvsim.sweep import LocalExecutor, load_sweep, run_sweep  # noqa: E402
+from auvsim.app.sweep import LocalExecutor, load_sweep, run_sweep  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

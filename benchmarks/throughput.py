@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_lines  # noqa: E402
 
 import auvsim  # noqa: E402
-from auvsim.sweep import DaskExecutor, LocalExecutor, load_sweep, run_sweep  # noqa: E402
+from auvsim.app.sweep import DaskExecutor, LocalExecutor, load_sweep, run_sweep  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FIG5 = ROOT / "scenarios/paper/fig5_ltv_const_50m.yaml"

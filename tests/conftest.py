@@ -117,7 +117,7 @@ def paper_run(tmp_path_factory):
     """
     from typer.testing import CliRunner
 
-    from auvsim.cli import app
+    from auvsim.app.cli import app
 
     cache: dict = {}
 
@@ -138,10 +138,10 @@ def paper_run(tmp_path_factory):
 
 @pytest.fixture
 def cli():
-    """``cli(*args) -> Result``: invoke ``auvsim.cli.app`` in-process (stdout and stderr separate)."""
+    """``cli(*args) -> Result``: invoke ``auvsim.app.cli.app`` in-process (stdout and stderr separate)."""
     from typer.testing import CliRunner
 
-    from auvsim.cli import app
+    from auvsim.app.cli import app
 
     runner = CliRunner()
 

@@ -140,7 +140,7 @@ def test_sweep_returns_a_dataframe_and_cases(tmp_path):
     assert ds["plant_state"].dims == ("time_s", "state_var") and ds.attrs["summary.verdict"]
     plain = xr.open_dataset(out, engine="h5netcdf", group=f"cases_data/{key}/control")
     assert plain["beta_rad"].attrs["units"] == "rad"
-    from auvsim.results import ResultsError
+    from auvsim.results.runfile import ResultsError
 
     with pytest.raises(ResultsError, match="not a run file"):
         auvsim.open_run(out)

@@ -12,7 +12,6 @@ import ast
 import shutil
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import pytest
@@ -113,16 +112,9 @@ def _lint_imports(cwd: Path, pythonpath: Path | None = None):
 
 
 def _package_copy(tmp_path: Path) -> Path:
-    """A copy of the package's sources (and pyproject.toml's contract) in ``tmp_path``."""
+    """A copy of the package's sources and of pyproject.toml (all its contracts) in ``tmp_path``."""
     shutil.copytree(PACKAGE, tmp_path / "auvsim", ignore=shutil.ignore_patterns("__pycache__", "_kernel_cache"))
-    with open(ROOT / "pyproject.toml", "rb") as f:
-        linter = tomllib.load(f)["tool"]["importlinter"]
-    contract = linter["contracts"][0]
-    lines = ["[importlinter]", f"root_package = {linter['root_package']}", "", "[importlinter:contract:layers]",
-             f"name = {contract['name']}", f"type = {contract['type']}", "containers =",
-             *(f"    {c}" for c in contract["containers"]), f"exhaustive = {contract.get('exhaustive', False)}",
-             "layers =", *(f"    {layer}" for layer in contract["layers"])]
-    (tmp_path / ".importlinter").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
     return tmp_path / "auvsim"
 
 
@@ -142,14 +134,14 @@ def test_both_checks_catch_one_upward_import_inside_a_function(tmp_path):
     """The engine of the closed loop asking the command line for something, in a function body:
     import-linter reports the contract broken, and the graph has a cycle through it."""
     pkg = _package_copy(tmp_path)
-    loop = pkg / "loop.py"
-    loop.write_text(loop.read_text(encoding="utf-8") + "\n\ndef _upward():\n    from .cli import app\n\n    return app\n",
+    loop = pkg / "loop" / "simulate.py"
+    loop.write_text(loop.read_text(encoding="utf-8") + "\n\ndef _upward():\n    from ..app.cli import app\n\n    return app\n",
                     encoding="utf-8")
     found = cycles(import_graph(pkg))
-    assert any("auvsim.loop" in c and "auvsim.cli" in c for c in found), found
+    assert any("auvsim.loop.simulate" in c and "auvsim.app.cli" in c for c in found), found
     res = _lint_imports(tmp_path, pythonpath=tmp_path)
     assert res.returncode != 0 and "BROKEN" in res.stdout, res.stdout + res.stderr
-    assert "auvsim.loop -> auvsim.cli" in res.stdout
+    assert "auvsim.loop.simulate -> auvsim.app.cli" in res.stdout
 
 
 @pytest.mark.parametrize("ok", [True, False])

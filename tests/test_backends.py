@@ -9,10 +9,10 @@ import yaml
 
 pytest.importorskip("daqp")
 
-from auvsim.loop import simulate  # noqa: E402
+from auvsim.loop.simulate import simulate  # noqa: E402
 from auvsim.mpc.base import Status  # noqa: E402
 from auvsim.scenario import scenario_from_dict  # noqa: E402
-from auvsim.system import build  # noqa: E402
+from auvsim.loop.system import build  # noqa: E402
 from auvsim.vehicle import ITH, trim_state  # noqa: E402
 
 from pathlib import Path  # noqa: E402
@@ -73,7 +73,7 @@ def test_a_failed_daqp_solve_falls_back_to_the_shifted_tail(monkeypatch):
 def test_qp_solver_is_a_scenario_key_and_a_sweep_axis(tmp_path):
     from typer.testing import CliRunner
 
-    from auvsim.cli import app
+    from auvsim.app.cli import app
 
     d = yaml.safe_load(next(PAPER.glob("fig2_*.yaml")).read_text())
     d["duration_s"] = 2

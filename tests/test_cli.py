@@ -291,12 +291,12 @@ def test_output_is_a_directory(cli, short_paper, tmp_path):
 
 
 def test_internal_error_exit_1_and_debug_traceback(cli, short_paper, tmp_path, monkeypatch):
-    import auvsim.runner
+    import auvsim.app.runner
 
     def bug(*a, **k):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr(auvsim.runner, "simulate", bug)
+    monkeypatch.setattr(auvsim.app.runner, "simulate", bug)
     sp = short_paper("fig2", duration_s=2)
     res = cli("run", sp, "-o", tmp_path / "o.h5", "-q")
     assert res.exit_code == 1
@@ -358,20 +358,20 @@ def test_python_dash_m(tmp_path):
 def test_a_cold_kernel_cache_is_announced(cli, short_paper, tmp_path, monkeypatch, command):
     """A first run after an install or an update compiles the kernels for about a minute: the
     command says so in a line before its progress bar, and only then."""
-    import auvsim.jit
-    from auvsim.fused import before_qp
-    from auvsim.runner import COMPILE_NOTE, compile_note
+    import auvsim.core.jit
+    from auvsim.loop.control_step import before_qp
+    from auvsim.app.runner import COMPILE_NOTE, compile_note
 
     sp = short_paper("fig4", duration_s=2)
     extra = ["--offsets", "0:5:5", "--workers", "1"] if command == "sweep" else []
-    monkeypatch.setattr(auvsim.jit, "cache_is_warm", lambda fn: False)
+    monkeypatch.setattr(auvsim.core.jit, "cache_is_warm", lambda fn: False)
     res = cli(command, sp, *extra, "-o", tmp_path / "cold.h5")
     assert res.exit_code == 0, res.stderr
     assert COMPILE_NOTE in res.stderr
-    monkeypatch.setattr(auvsim.jit, "cache_is_warm", lambda fn: fn is not before_qp)
+    monkeypatch.setattr(auvsim.core.jit, "cache_is_warm", lambda fn: fn is not before_qp)
     assert compile_note(["ltv"]) == compile_note(["nmpc", "lti"]) == COMPILE_NOTE
     assert compile_note(["nmpc"]) == ""  # NMPC does not use the linear MPC's kernels
-    monkeypatch.setattr(auvsim.jit, "cache_is_warm", lambda fn: None)  # cannot be known: no line
+    monkeypatch.setattr(auvsim.core.jit, "cache_is_warm", lambda fn: None)  # cannot be known: no line
     res = cli(command, sp, *extra, "-o", tmp_path / "warm.h5")
     assert res.exit_code == 0, res.stderr
     assert "compiling" not in res.stderr

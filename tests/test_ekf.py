@@ -197,7 +197,7 @@ def test_rk4_step_jacobian_matches_finite_differences():
         fd[:, j] = (step(x + e)[0] - step(x - e)[0]) / (2 * h)
     np.testing.assert_allclose(Phi, fd, rtol=0, atol=1e-6 * max(1.0, np.max(np.abs(fd))))
     # and the state is the plant's RK4 of the same model
-    from auvsim.plant import NZ, Plant
+    from auvsim.world.plant import NZ, Plant
     from auvsim.seafloor import FlatFloor
 
     z = np.zeros(NZ)
@@ -211,9 +211,9 @@ def _fig6_nees(disc: str, seeds: int, duration_s: float):
     sensor noise), with the initial estimate drawn from the initial covariance."""
     import yaml as _yaml
 
-    from auvsim.loop import simulate
+    from auvsim.loop.simulate import simulate
     from auvsim.scenario import scenario_from_dict
-    from auvsim.system import build
+    from auvsim.loop.system import build
 
     base = _yaml.safe_load((Path(__file__).resolve().parents[1] / "scenarios/paper/fig6_ltv_sdw_50m.yaml").read_text())
     base["duration_s"] = duration_s
@@ -246,10 +246,10 @@ def test_rk4_filter_is_consistent_on_the_real_plant_and_euler_is_not():
 
 
 def test_chi2_quantiles_equal_scipy_stats_bit_for_bit():
-    """auvsim.chi2 stands in for scipy.stats.chi2.ppf (the gate, the NEES bands): same bits."""
+    """auvsim.core.chi2 stands in for scipy.stats.chi2.ppf (the gate, the NEES bands): same bits."""
     from scipy.stats import chi2
 
-    from auvsim.chi2 import chi2_ppf
+    from auvsim.core.chi2 import chi2_ppf
 
     for q in (0.025, 0.5, 0.975, 0.99, 0.9999):
         for df in (1, 2, 3, 5, 6, 12, 60, 600):

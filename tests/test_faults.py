@@ -25,7 +25,7 @@ import pytest
 import yaml
 
 from auvsim.estimation import FLAG_GATED, FLAG_NOT_FINITE, FLAG_REPAIRED
-from auvsim.loop import check_state
+from auvsim.loop.simulate import check_state
 from auvsim.mpc.base import Status
 
 SOLVED, STATUS_EXCEPTION, STATUS_NOT_RUN = Status.SOLVED, Status.EXCEPTION, Status.NOT_RUN
@@ -141,7 +141,7 @@ class _RaisingSolver:
 @pytest.mark.parametrize("stem", ["fig2", "fig4"], ids=["lti", "ltv"])
 def test_qp_failures_fall_back_to_the_shifted_tail(run_dict, monkeypatch, stem):
     import auvsim.mpc.linear as controller
-    import auvsim.mpc.solver as solver
+    import auvsim.mpc.piqp_backend as solver
 
     data = paper_dict(stem, duration_s=14)
     bmax = data["controller"]["beta_max_rad"]
@@ -221,7 +221,7 @@ def test_real_piqp_max_iterations_every_step(run_dict):
 
 def _corrupt_measurements(monkeypatch, faults: dict):
     """Corrupt the altitude reading that step ``k`` sees (call ``k`` of ``Sensors.measure``)."""
-    import auvsim.sensors as sensors
+    import auvsim.world.sensors as sensors
 
     real = sensors.Sensors.measure
     calls = {"n": 0}
@@ -380,7 +380,7 @@ def test_stall_is_stalled(run_dict):
 @pytest.mark.parametrize("fault", ["nan", "stall"])
 def test_plant_fault_mid_run(run_dict, monkeypatch, fault):
     """The plant's state made non-finite (or its surge speed killed) after step 24: stop at step 25."""
-    import auvsim.plant as plant
+    import auvsim.world.plant as plant
 
     real = plant.Plant.step
     calls = {"n": 0}
@@ -422,12 +422,12 @@ def test_heading_backward_is_flagged_without_stopping(run_dict):
 # -- kills and interrupts of real processes -------------------------------------------------------
 
 
-# The wrapped commands below are ``auvsim`` itself (``auvsim.cli.main``, what the console script
+# The wrapped commands below are ``auvsim`` itself (``auvsim.app.cli.main``, what the console script
 # runs) with one product function wrapped to say, through a file in the working folder, that a phase
 # has been reached; the test waits on that file, never for a fixed time. ``-c``: multiprocessing's
 # forkserver does not run the code again in the sweep's helper processes.
 _MAIN = """
-from auvsim.cli import main
+from auvsim.app.cli import main
 sys.argv = ["auvsim"] + sys.argv[1:]
 main()
 """
@@ -438,7 +438,7 @@ main()
 MARK_SIMULATING = """
 import atexit, sys
 from pathlib import Path
-import auvsim.interrupt as interrupt
+import auvsim.core.interrupt as interrupt
 real = interrupt.requested
 steps = [0]
 def requested():
@@ -451,13 +451,13 @@ atexit.register(lambda: Path("steps").write_text(str(steps[0])))
 """ + _MAIN
 
 # ``auvsim run`` whose writer, once its temporary file holds three datasets, touches ``writing`` and
-# holds there until a signal comes (SIGKILL ends it there; SIGINT sets the flag of auvsim.interrupt
+# holds there until a signal comes (SIGKILL ends it there; SIGINT sets the flag of auvsim.core.interrupt
 # and the write goes on)
 HOLD_WRITE = """
 import sys, time
 from pathlib import Path
-import auvsim.interrupt as interrupt
-import auvsim.results as r
+import auvsim.core.interrupt as interrupt
+import auvsim.results.runfile as r
 real = r._ds
 written = [0]
 def held(*a, **k):
@@ -477,8 +477,8 @@ r._ds = held
 HOLD_AFTER_THIRD_CASE = """
 import sys, time
 from pathlib import Path
-import auvsim.interrupt as interrupt
-from auvsim.sweep.store import SweepFile
+import auvsim.core.interrupt as interrupt
+from auvsim.app.sweep.store import SweepFile
 real = SweepFile.add
 added = [0]
 def add(self, *a, **k):
@@ -598,7 +598,7 @@ def uninterrupted_sweep(sweep_scenario):
     worker)."""
     from typer.testing import CliRunner
 
-    from auvsim.cli import app
+    from auvsim.app.cli import app
 
     out = sweep_scenario.parent / "reference.h5"
     res = CliRunner().invoke(app, [str(a) for a in _sweep_args(sweep_scenario, out, workers=1)])
@@ -608,7 +608,7 @@ def uninterrupted_sweep(sweep_scenario):
 
 def _sweep_cases(path: Path) -> dict:
     """key -> (offset, verdict) of the rows of a sweep file; checks it is readable and its groups."""
-    from auvsim.results import open_results
+    from auvsim.results.runfile import open_results
 
     with open_results(path) as f:
         assert _s(f.attrs["kind"]) == "sweep"
@@ -696,7 +696,7 @@ def resize(self, *a, **k):
             os.kill(os.getpid(), signal.SIGKILL)
     return real(self, *a, **k)
 h5py.Dataset.resize = resize
-from auvsim.cli import main
+from auvsim.app.cli import main
 sys.argv = ["auvsim"] + sys.argv[1:]
 main()
 """
@@ -771,7 +771,7 @@ def test_interrupt_while_adding_a_case_then_resume(cli, sweep_scenario, uninterr
             keys = [k.decode() for k in f["cases"]["key"]]
         if sorted(keys) != sorted(uninterrupted_sweep):
             problems.append(f"after --resume the rows are {sorted(keys)!r}, expected {sorted(uninterrupted_sweep)!r}")
-        from auvsim.sweep import load_sweep_state, roa_table_rows
+        from auvsim.app.sweep import load_sweep_state, roa_table_rows
 
         with h5py.File(out, "r") as f:
             state, facts = load_sweep_state(f, str(sweep_scenario))
@@ -819,7 +819,7 @@ def _enospc(*_a, **_k):
 
 
 def _fail_mid_write(monkeypatch):
-    import auvsim.results as results
+    import auvsim.results.runfile as results
 
     real = results._ds
     n = {"n": 0}

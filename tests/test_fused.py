@@ -1,4 +1,4 @@
-"""The fused control step (auvsim.fused) against the separate phases and the pure-Python path.
+"""The fused control step (auvsim.loop.control_step) against the separate phases and the pure-Python path.
 
 The fused step calls the kernels the separate phases call, in the same order: runs agree to
 1e-12 (in fact bit for bit) with and without faults. A run with AUVSIM_NUMBA=0 agrees with the
@@ -17,13 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import auvsim.fused as fused_mod
+import auvsim.loop.control_step as fused_mod
 from auvsim.estimation import FLAG_NOT_FINITE, FLAG_REPAIRED
 from auvsim.estimation.ekf import REPAIR_THEN_DONE, REPAIR_THEN_UPDATE, ekf_cycle
-from auvsim.loop import simulate
+from auvsim.loop.simulate import simulate
 from auvsim.mpc.base import Status
 from auvsim.scenario import scenario_from_dict
-from auvsim.system import build
+from auvsim.loop.system import build
 from auvsim.vehicle import IK
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,7 +81,7 @@ def test_fused_step_equals_the_separate_phases(case):
 def test_qp_failures_through_the_fused_step(monkeypatch):
     """A failing solver (codes and an exception) falls back to the shifted tail exactly as in the
     separate phases: the same statuses, inputs and NaN slacks."""
-    import auvsim.mpc.solver as solver
+    import auvsim.mpc.piqp_backend as solver
 
     real = solver.DenseQP.solve
     faults = {10: -1, 11: -2, 20: "raise"}
@@ -107,8 +107,8 @@ def test_qp_failures_through_the_fused_step(monkeypatch):
 
 def test_measurement_and_covariance_faults_through_the_fused_step(monkeypatch):
     """A NaN altitude is rejected, a broken covariance is repaired, as in the separate phases."""
-    import auvsim.plant as plant
-    import auvsim.sensors as sensors
+    import auvsim.world.plant as plant
+    import auvsim.world.sensors as sensors
 
     real_measure, real_step = sensors.Sensors.measure, plant.Plant.step
     state = {}

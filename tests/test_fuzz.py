@@ -5,7 +5,7 @@ and bytes, Python object tags, alias bombs, deep nesting, odd file names), sweep
 (``--offsets``, ``--set``, ``--seeds`` and the file's ``sweep:`` section) and ``report`` inputs
 (random bytes, foreign HDF5 files, truncated, damaged or edited run and sweep files).
 
-The property is the same everywhere: the real command (``auvsim.cli.app`` in-process) ends with
+The property is the same everywhere: the real command (``auvsim.app.cli.app`` in-process) ends with
 exit 0 and its output file (valid input only) or with exit 2 and a message naming the file and
 the key (or line and column for YAML errors, 'empty' / 'mapping' for those documents); never a
 traceback or another exit code, never code execution, and within a bounded time and memory.
@@ -25,7 +25,7 @@ correct program: in-process commands measure their CPU time, child processes run
 
 To keep the examples fast, ``Scenario.n_steps`` is capped at :data:`MAX_STEPS` steps, sweep
 cases run in-process one after the other (the worker pool is not what is tested here), and the
-click command of ``auvsim.cli.app`` is built once for the module (``CliRunner.invoke`` would
+click command of ``auvsim.app.cli.app`` is built once for the module (``CliRunner.invoke`` would
 rebuild it from the Typer app for every example: a quarter to four fifths of an example's time).
 Each test prints how many examples it ran and how many were valid / refused (``pytest -s``).
 
@@ -66,9 +66,9 @@ from hypothesis import HealthCheck, Phase, assume, given, note, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-import auvsim.sweep
-import auvsim.sweep.executors
-from auvsim.cli import app
+import auvsim.app.sweep
+import auvsim.app.sweep.executors
+from auvsim.app.cli import app
 from auvsim.scenario import Scenario, load_scenario, scenario_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -249,9 +249,9 @@ for line in sys.stdin.buffer:
 # what `python -m auvsim run` and `report` import before they read their input, and matplotlib. The server
 # runs the code of the tree as it was when it started, as the in-process tests do: all the modules a child
 # needs are here, so that none is read later from a tree being edited meanwhile
-FORK_PRELOAD = ["auvsim.cli", "auvsim.runner", "auvsim.report", "auvsim.report.bounds", "auvsim.results", "auvsim.probe",
-                "auvsim.scenario", "auvsim.sweep", "auvsim.tables", "auvsim.textsafe", "auvsim.workbound",
-                "auvsim.yamlsafe", "h5py", "matplotlib", "rich.console", "rich.table", "typer"]
+FORK_PRELOAD = ["auvsim.app.cli", "auvsim.app.runner", "auvsim.app.report", "auvsim.app.report.bounds", "auvsim.results.runfile", "auvsim.results.probe",
+                "auvsim.scenario", "auvsim.app.sweep", "auvsim.app.tables", "auvsim.core.textsafe", "auvsim.app.workbound",
+                "auvsim.core.yamlsafe", "h5py", "matplotlib", "rich.console", "rich.table", "typer"]
 
 
 class ForkServer:
@@ -355,7 +355,7 @@ class SerialExecutor:
 
     def run(self, payloads, on_result):
         for p in payloads:
-            on_result(auvsim.sweep.executors.run_case(p))
+            on_result(auvsim.app.sweep.executors.run_case(p))
 
 
 TINY = {
@@ -383,7 +383,7 @@ def bounded():
     get_command = getattr(typer.testing, "_get_command", None)  # typer's private hook: used only where it exists
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Scenario, "n_steps", property(lambda self: min(MAX_STEPS, orig(self))))
-        mp.setattr(auvsim.sweep.executors, "LocalExecutor", SerialExecutor)  # where `auvsim sweep` takes it from
+        mp.setattr(auvsim.app.sweep.executors, "LocalExecutor", SerialExecutor)  # where `auvsim sweep` takes it from
         if get_command is not None:
             mp.setattr(typer.testing, "_get_command", lambda a: built if a is app else get_command(a))
         yield
@@ -751,7 +751,7 @@ def test_python_object_tags_never_execute():
 def bomb_or_deep(draw):
     """(kind, text, refuse): alias bombs (lists or mappings), many aliases, deep nesting and
     long or oversized files. ``refuse``: True when the text is clearly past a bound of
-    :mod:`auvsim.yamlsafe` (then the message must be a YAML error), None when near one."""
+    :mod:`auvsim.core.yamlsafe` (then the message must be a YAML error), None when near one."""
     kind = draw(st.sampled_from(["list-bomb", "map-bomb", "deep-flow-seq", "deep-flow-map", "deep-block-seq",
                                  "deep-block-map", "many-aliases", "size"]))
     refuse = None
@@ -977,7 +977,7 @@ sweep_section = st.one_of(
 def _n_cases(path: Path, offsets, sets, seeds):
     """How many cases the sweep would run (None: refused, or the library raised)."""
     try:
-        spec = auvsim.sweep.load_sweep(path, offsets, sets, seeds)
+        spec = auvsim.app.sweep.load_sweep(path, offsets, sets, seeds)
     except Exception:  # noqa: BLE001 - the command's own exit code is what the test checks
         return None
     return math.prod(len(v) for v in spec.axes.values()) * spec.seeds

@@ -16,7 +16,7 @@ the golden data. One figure changed meaning by design, listed in
 :data:`REFINED`: the verdict of a converged run whose input chatters became
 "converged, oscillating" (issue 11); everything else must be equal.
 
-Bit for bit holds on one numerics platform (:func:`auvsim.numerics.platform`: the
+Bit for bit holds on one numerics platform (:func:`auvsim.core.numerics.platform`: the
 code paths PIQP, OpenBLAS and NumPy pick for the CPU). 0.1.0 was recorded with
 PIQP's AVX-512 build: on an AVX2 machine its AVX2 build and its generic build each
 give other bits of fig. 6's rudder, so the same code gives other last bits there
@@ -181,7 +181,7 @@ def platform_record(data: dict) -> dict:
 def golden():
     """The cases' reference and whether it is this platform's own recording: a dict like
     golden.json's with the key ``"exact"``."""
-    from auvsim.numerics import platform
+    from auvsim.core.numerics import platform
 
     data = json.loads(GOLDEN.read_text())
     own = json.loads(PLATFORMS.read_text()).get(platform()) if PLATFORMS.exists() else None
@@ -272,14 +272,14 @@ def test_the_comparison_across_platforms_is_rounding_and_no_more():
 def test_the_numerics_platform_names_the_code_paths_loaded():
     import piqp  # noqa: F401
 
-    from auvsim import numerics
+    from auvsim.core import numerics
 
     here = numerics.platform()
     assert here.startswith(f"{__import__('platform').machine()}; PIQP ")
     assert numerics.piqp_module() in here and f"piqp.{numerics.piqp_module()}" in sys.modules
     assert f"OpenBLAS {numerics.openblas_core()}" in here and f"NumPy {numerics.numpy_simd()}" in here
     # OPENBLAS_CORETYPE picks another kernel set, and the platform says so
-    code = "from auvsim import numerics; print(numerics.openblas_core())"
+    code = "from auvsim.core import numerics; print(numerics.openblas_core())"
     if numerics.openblas_core() != "unknown":
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                              env=dict(os.environ, OPENBLAS_CORETYPE="Prescott")).stdout.strip()
@@ -311,7 +311,7 @@ def test_nmpc_equal_to_ipopt_tolerance(golden, tmp_path):
 def record_platform(tmp: Path) -> str:
     """Add this platform's recording to :data:`PLATFORMS` (see the module docstring); returns
     the platform. Refuses a platform already recorded, or figures off 0.1.0's."""
-    from auvsim.numerics import platform
+    from auvsim.core.numerics import platform
 
     here = platform()
     have = json.loads(PLATFORMS.read_text()) if PLATFORMS.exists() else {}

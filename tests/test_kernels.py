@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from auvsim.estimation import algebra, ekf
-from auvsim.jit import COMPILED
-from auvsim.loop import simulate
+from auvsim.core.jit import COMPILED
+from auvsim.loop.simulate import simulate
 from auvsim.mpc import condensed
-from auvsim.plant import plant_step
+from auvsim.world.plant import plant_step
 from auvsim.scenario import scenario_from_dict
 from auvsim.seafloor import SinusoidFloor, TableFloor
 from auvsim.seafloor.base import profile_height, profile_slopes
-from auvsim.system import build
+from auvsim.loop.system import build
 from auvsim.vehicle import Dynamics, equations, load_vehicle, trim_propeller
 
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed: only the pure-Python path exists")
@@ -238,12 +238,12 @@ def test_pure_python_path_gives_the_same_run(tmp_path):
 
 
 def test_compiled_stop_check_agrees_with_check_state():
-    """auvsim.advance.state_ok (the loop's compiled path) is true exactly where
+    """auvsim.loop.between_steps.state_ok (the loop's compiled path) is true exactly where
     loop.check_state finds no reason to stop, also on each limit and just past it."""
     import math
 
-    from auvsim.advance import state_ok
-    from auvsim.loop import SANE, STALL_SPEED_MPS, check_state
+    from auvsim.loop.between_steps import state_ok
+    from auvsim.loop.simulate import SANE, STALL_SPEED_MPS, check_state
     from auvsim.vehicle.state import IK, IQ, ITH, IU, IW
 
     limits = (SANE["u_max_mps"], SANE["w_max_mps"], SANE["q_max_radps"], SANE["kappa_max_m"], STALL_SPEED_MPS)
@@ -269,7 +269,7 @@ def test_cache_is_warm_tells_a_cold_cache(tmp_path, monkeypatch):
     the same function, which loads it from the cache and does not compile."""
     import numba.core.config
 
-    from auvsim.jit import cache_is_warm, kernel
+    from auvsim.core.jit import cache_is_warm, kernel
 
     monkeypatch.setattr(numba.core.config, "CACHE_DIR", str(tmp_path))
 

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from auvsim.mpc.base import STATUS_NAMES, Status
-from auvsim.mpc.solver import DenseQP
-from auvsim.system import build
+from auvsim.mpc.piqp_backend import DenseQP
+from auvsim.loop.system import build
 
 SOLVED = Status.SOLVED
-from auvsim.plant import NZ
+from auvsim.world.plant import NZ
 from auvsim.scenario import scenario_from_dict
 from auvsim.vehicle import IK, ITH, NX, Dynamics, load_vehicle, trim_propeller, trim_state
 

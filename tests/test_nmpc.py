@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvsim.system import build
+from auvsim.loop.system import build
 from auvsim.vehicle.equations import f_cont
 from auvsim.scenario import scenario_from_dict
 from auvsim.vehicle import IK, NX

@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from auvsim import mpc, registry, seafloor
-from auvsim.cli import app
+from auvsim import mpc, seafloor
+from auvsim.core import registry
+from auvsim.app.cli import app
 from auvsim.mpc import ControllerSpecBase, StepInfo
 from auvsim.seafloor import ProfileFloor, pack_profile
 from auvsim.seafloor.spec import SeaFloorSpec

@@ -1,4 +1,4 @@
-"""The kernels a wheel carries (auvsim.prebuild, _build/auvsim_build.py): a first run loads them
+"""The kernels a wheel carries (auvsim.app.prebuild, _build/auvsim_build.py): a first run loads them
 and compiles nothing; a prebuilt folder of another numba, another target or with damaged files
 is passed over, and the kernel compiles as without one (with the CLI's one-line note).
 
@@ -21,14 +21,14 @@ from pathlib import Path
 
 import pytest
 
-from auvsim.jit import COMPILED, PREBUILT_DIR
+from auvsim.core.jit import COMPILED, PREBUILT_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba is not installed or AUVSIM_NUMBA=0")
 
 
 def _current_prebuilt() -> Path:
-    from auvsim.prebuild import is_current
+    from auvsim.app.prebuild import is_current
 
     if not is_current(PREBUILT_DIR):
         msg = f"no current prebuilt kernels in {PREBUILT_DIR} (pip install . makes them)"
@@ -67,7 +67,7 @@ def test_a_first_run_loads_every_kernel_and_compiles_none(tmp_path):
     """Two paper cases (LTV with the EKF, LTI with the truth estimator) in a process whose numba cache
     is empty: every kernel comes from the prebuilt folder, none compiles, no compile note."""
     _current_prebuilt()
-    code = ("import auvsim\nfrom auvsim.runner import compile_note\nnote = compile_note(['lti', 'ltv'])\n"
+    code = ("import auvsim\nfrom auvsim.app.runner import compile_note\nnote = compile_note(['lti', 'ltv'])\n"
             "for f in ('fig6_ltv_sdw_50m', 'fig3_lti_const_50m'):\n"
             "    sc = auvsim.variant(auvsim.load_scenario(f'scenarios/paper/{f}.yaml'), {'duration_s': 2})\n"
             "    if f.startswith('fig3'):\n"
@@ -115,7 +115,7 @@ def test_a_prebuilt_folder_that_does_not_fit_is_passed_over(tmp_path, damage):
     shutil.copytree(src, copy)
     {"another numba": _tamper_versions, "another target": _tamper_target,
      "truncated data": lambda r: _truncate(r, ".nbc"), "garbled index": lambda r: _truncate(r, ".nbi")}[damage](copy)
-    code = ("import json\nimport numpy as np\nfrom auvsim.runner import compile_note\nfrom auvsim.jit import python_of\n"
+    code = ("import json\nimport numpy as np\nfrom auvsim.app.runner import compile_note\nfrom auvsim.core.jit import python_of\n"
             "from auvsim.estimation.algebra import nees\n"
             "e = np.array([0.1, -0.2]); cov = np.array([[2.0, 0.3], [0.3, 1.0]])\n"
             "got = nees(e, cov, np.zeros((2, 2)), np.zeros(2))\n"
@@ -125,13 +125,13 @@ def test_a_prebuilt_folder_that_does_not_fit_is_passed_over(tmp_path, damage):
             "                  'hits': sum(nees.stats.cache_hits.values()), 'same': bool(got == want)}))")
     out = _python(code, tmp_path, AUVSIM_PREBUILT_DIR=str(copy))
     assert out["same"] and out["misses"] == 1 and out["hits"] == 0, out
-    from auvsim.runner import COMPILE_NOTE
+    from auvsim.app.runner import COMPILE_NOTE
 
     assert out["note"] == COMPILE_NOTE
 
 
 def test_prebuilt_folder_is_current_only_for_its_package_numba_and_python(tmp_path):
-    from auvsim.prebuild import MANIFEST, _identity, is_current
+    from auvsim.app.prebuild import MANIFEST, _identity, is_current
 
     assert not is_current(tmp_path)  # no manifest
     (tmp_path / MANIFEST).write_text("{not json", encoding="utf-8")

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from auvsim.loop import simulate
-from auvsim.system import build
+from auvsim.loop.simulate import simulate
+from auvsim.loop.system import build
 from auvsim.scenario import ScenarioError, scenario_from_dict
 from auvsim.vehicle import IK
 

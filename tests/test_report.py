@@ -112,7 +112,7 @@ def sweeps(tmp_path_factory):
     ``plain`` (1 seed), ``seeds2`` (--seeds 2), ``summary`` (--summary-only)."""
     from typer.testing import CliRunner
 
-    from auvsim.cli import app
+    from auvsim.app.cli import app
 
     d = tmp_path_factory.mktemp("report-sweeps")
     scen = {
@@ -283,9 +283,9 @@ def test_open_hands_the_report_to_the_browser(cli, runs, tmp_path, monkeypatch):
 
 # -- what a run file stores for its reader ------------------------------------------------------------
 def read_runs(*paths: Path) -> list:
-    """The report's reading of run files (:func:`auvsim.report.read.read_file`), without drawing."""
-    from auvsim.report.read import read_file
-    from auvsim.results import open_results
+    """The report's reading of run files (:func:`auvsim.app.report.read.read_file`), without drawing."""
+    from auvsim.app.report.read import read_file
+    from auvsim.results.runfile import open_results
 
     runs: list = []
     for p in paths:
@@ -324,7 +324,7 @@ def test_report_takes_the_bound_and_reference_from_the_attributes(bounded_run, m
     import matplotlib.axes
     import numpy as np
 
-    from auvsim.report import figures
+    from auvsim.app.report import figures
 
     hlines, lines = [], []
     real_axhline, real_plot = matplotlib.axes.Axes.axhline, matplotlib.axes.Axes.plot
@@ -376,7 +376,7 @@ def check_sweep_html(text: str, stem: str, rows: list[dict], expected_figs: set[
     tabs = html_tables(text)
     assert "Region of attraction per configuration" in tabs
     header, body = tabs["Region of attraction per configuration"]
-    # the same cells as the terminal table of `auvsim sweep` (auvsim.tables.roa_cells)
+    # the same cells as the terminal table of `auvsim sweep` (auvsim.app.tables.roa_cells)
     assert header[0] == "model" and "region" in header and "conv." in header and "safe" in header
     assert sorted(r[0] for r in body) == ["lti", "ltv"]
     ri, ci = header.index("region"), header.index("conv.")
@@ -588,7 +588,7 @@ def test_size_sweep_gets_the_oscillation_and_settling_against_size_figure(tmp_pa
     reports oscillation and settling time against the size; a sweep without one does not."""
     import yaml as _yaml
 
-    from auvsim.cli import app
+    from auvsim.app.cli import app
     from typer.testing import CliRunner
 
     scen = tmp_path / "s.yaml"

@@ -3,7 +3,7 @@ reported from its ``cases`` table without opening a per-case group; sizes are ch
 anything is read, and a crafted file beyond a bound is refused in one line (exit 2).
 
 No timing here (see benchmarks/report_scale.py): the tests count what is read and drawn.
-Sweep files are written directly in the layout of :class:`auvsim.sweep.SweepFile` (the
+Sweep files are written directly in the layout of :class:`auvsim.app.sweep.SweepFile` (the
 driver's journal round trip per case would take minutes for 20,000 cases); their case
 groups are hard links to one real case group, so that each name opens a group as in a
 file of the driver.
@@ -30,7 +30,7 @@ SCENARIO = {"name": "scale", "duration_s": 4.0, "dt_s": 0.2, "seed": 1, "initial
 
 
 def _summary(offset: float) -> dict:
-    from auvsim.sweep import ROW_FIGURES
+    from auvsim.app.sweep import ROW_FIGURES
 
     s = {f: 1.0 for f in ROW_FIGURES}
     s.update(verdict="converged" if abs(offset) < 30 else "diverged", headed_backward="no", qp_failures=0)
@@ -41,8 +41,8 @@ def build_sweep(path: Path, n_cfg: int, n_off: int, seeds: int = 1, summary_only
     """A complete sweep file of ``n_off`` offsets x ``n_cfg`` cruise speeds x ``seeds``, as the
     driver writes it (same attributes, table and groups), with synthetic summaries."""
     from auvsim import __version__
-    from auvsim.results import SCHEMA_VERSION
-    from auvsim.sweep import OFFSET_KEY, SweepFile, expand, load_sweep, make_row, row_dtype
+    from auvsim.results.runfile import SCHEMA_VERSION
+    from auvsim.app.sweep import OFFSET_KEY, SweepFile, expand, load_sweep, make_row, row_dtype
 
     sp = path.with_suffix(".yaml")
     sp.write_text(yaml.safe_dump(SCENARIO), encoding="utf-8")
@@ -81,7 +81,7 @@ def big(tmp_path_factory) -> Path:
 def cli():
     from typer.testing import CliRunner
 
-    from auvsim.cli import app
+    from auvsim.app.cli import app
 
     def run(*args):
         return CliRunner().invoke(app, [str(a) for a in args])
@@ -116,7 +116,7 @@ def _opens_under_cases_data():
 def test_20000_case_summary_only_sweep_reports_from_the_table_alone(big, tmp_path):
     import matplotlib.axes
 
-    from auvsim.report import write_report
+    from auvsim.app.report import write_report
 
     with h5py.File(big, "r") as f:
         assert f["cases"].shape == (20_000,) and len(f["cases_data"]) == 20_000
@@ -146,8 +146,8 @@ def test_20000_case_summary_only_sweep_reports_from_the_table_alone(big, tmp_pat
 def test_summary_only_solve_times_come_from_the_table(tmp_path):
     """The per-case medians of the table are the box plot's data: the same values the case
     groups hold."""
-    from auvsim.report.read import read_file
-    from auvsim.results import open_results, probe_hdf5
+    from auvsim.app.report.read import read_file
+    from auvsim.results.runfile import open_results, probe_hdf5
 
     p = build_sweep(tmp_path / "small.h5", 2, 5)
     assert probe_hdf5(p) == "table"
@@ -164,7 +164,7 @@ def test_summary_only_solve_times_come_from_the_table(tmp_path):
 def test_probe_modes(tmp_path):
     """Summary-only or more than DEEP_CASES case groups: the table alone; another sweep: the
     table and each case's solve times and summary; anything else: the whole file."""
-    from auvsim import probe
+    from auvsim.results import probe
 
     full = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
     assert probe.probe_hdf5(full) == "cases"
@@ -181,8 +181,8 @@ def test_probe_is_bounded_by_cpu_time_not_the_wall_clock(tmp_path):
     imports) is ended by its own RLIMIT_CPU and the file refused as one whose reading does not
     finish; the wall clock plays no part, so a loaded machine cannot make a good file look
     damaged (it had a 60 s wall-clock timeout)."""
-    from auvsim import probe
-    from auvsim.errors import ResultsError
+    from auvsim.results import probe
+    from auvsim.core.errors import ResultsError
 
     full = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
     assert probe.probe_hdf5(full, cpu_s=1) == "cases"  # a good file needs well under a second of CPU
@@ -193,7 +193,7 @@ def test_probe_is_bounded_by_cpu_time_not_the_wall_clock(tmp_path):
 
 def test_per_step_solve_times_of_a_small_full_sweep_are_read(tmp_path):
     """A sweep with per-step solve times and at most DEEP_CASES cases: the box plot draws them."""
-    from auvsim.report import write_report
+    from auvsim.app.report import write_report
 
     p = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
     with h5py.File(p, "a") as f:
@@ -208,7 +208,7 @@ def test_per_step_solve_times_of_a_small_full_sweep_are_read(tmp_path):
 
 def test_per_step_solve_times_are_bounded_in_all(cli, tmp_path):
     """Each case's per-step solve times within the bound, but more than it over all cases: refused."""
-    from auvsim import probe
+    from auvsim.results import probe
 
     p = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
     with h5py.File(p, "a") as f:
@@ -228,7 +228,7 @@ def test_external_link_on_the_read_path_of_a_case_is_refused(cli, tmp_path):
 
 
 def test_whole_file_probe_is_bounded_by_object_count(cli, tmp_path):
-    from auvsim import probe
+    from auvsim.results import probe
 
     p = build_sweep(tmp_path / "other.h5", 2, 3)
     with h5py.File(p, "a") as f:
@@ -239,7 +239,7 @@ def test_whole_file_probe_is_bounded_by_object_count(cli, tmp_path):
 
 
 def test_dataset_size_is_checked_before_reading(cli, tmp_path):
-    from auvsim import probe
+    from auvsim.results import probe
 
     p = build_sweep(tmp_path / "so.h5", 2, 3)
     with mock.patch.object(probe, "MAX_DATASET_BYTES", 1000):
@@ -247,7 +247,7 @@ def test_dataset_size_is_checked_before_reading(cli, tmp_path):
 
 
 def test_cases_table_rows_are_bounded(cli, tmp_path):
-    from auvsim.report import bounds
+    from auvsim.app.report import bounds
 
     p = build_sweep(tmp_path / "so.h5", 2, 3)
     with mock.patch.object(bounds, "MAX_REPORT_CASES", 5):
@@ -285,7 +285,7 @@ def test_crafted_seeds_are_refused(cli, tmp_path):
 
 
 def test_oversized_spec_text_is_refused_before_it_is_parsed(cli, tmp_path):
-    from auvsim.report import bounds
+    from auvsim.app.report import bounds
 
     p = build_sweep(tmp_path / "crafted.h5", 2, 3)
     with h5py.File(p, "a") as f:
@@ -297,7 +297,7 @@ def test_oversized_spec_text_is_refused_before_it_is_parsed(cli, tmp_path):
 def test_many_offsets_with_seeds_summarise_the_probability_table(cli, tmp_path):
     """More offsets than MAX_PROBABILITY_COLUMNS: no probability table (a note says so), the
     figure is still drawn."""
-    from auvsim.report.bounds import MAX_PROBABILITY_COLUMNS
+    from auvsim.app.report.bounds import MAX_PROBABILITY_COLUMNS
 
     p = build_sweep(tmp_path / "seeds.h5", 1, MAX_PROBABILITY_COLUMNS + 1, seeds=2)
     res = cli("report", p, "-o", tmp_path / "rep", "--format", "md")
@@ -318,8 +318,8 @@ def test_external_link_at_the_root_of_a_table_read_sweep_is_refused(cli, tmp_pat
 
 def test_roa_rows_are_grouped_in_one_pass(big):
     """roa_table_rows visits each case a bounded number of times, not once per configuration."""
-    from auvsim.results import open_results
-    from auvsim.sweep import load_sweep_state, roa, roa_table_rows
+    from auvsim.results.runfile import open_results
+    from auvsim.app.sweep import load_sweep_state, roa, roa_table_rows
 
     with open_results(big, deep_links=False) as f:
         state, _ = load_sweep_state(f, str(big))

@@ -11,11 +11,11 @@ import pytest
 import yaml
 
 import auvsim
-from auvsim.metrics import MetricSpec, settling_time, summarise
+from auvsim.results.metrics import MetricSpec, settling_time, summarise
 from auvsim.mpc.base import Status
 
 SOLVED, STATUS_NOT_RUN = Status.SOLVED, Status.NOT_RUN
-from auvsim.results import ResultsError, open_results
+from auvsim.results.runfile import ResultsError, open_results
 
 VERDICTS = {"converged", "converged, oscillating", "not converged", "diverged", "collision", "stalled", "unreliable"}
 STATE_COLUMNS = "u,w,q,theta,kappa,x_f"
@@ -76,7 +76,7 @@ def test_file_attributes(run):
 
         assert _s(f.attrs["vehicle_yaml"]) == default_vehicle_text()
         assert yaml.safe_load(_s(f.attrs["vehicle_yaml"]))
-        from auvsim.numerics import platform
+        from auvsim.core.numerics import platform
 
         assert _s(f.attrs["numerics_platform"]) == platform()  # the writer ran on this machine
 
@@ -353,7 +353,7 @@ def test_different_seed_different_noise(short_paper, cli, tmp_path):
 
 
 def test_failure_while_writing_leaves_no_file(short_paper, cli, tmp_path, tmp_leftovers, monkeypatch):
-    import auvsim.results as results
+    import auvsim.results.runfile as results
 
     seen = {}
 
@@ -377,7 +377,7 @@ def test_failure_while_writing_leaves_no_file(short_paper, cli, tmp_path, tmp_le
 
 
 def test_failure_while_writing_keeps_the_old_file_with_force(short_paper, cli, tmp_path, tmp_leftovers, monkeypatch):
-    import auvsim.results as results
+    import auvsim.results.runfile as results
 
     out = tmp_path / "run.h5"
     out.write_bytes(b"previous results")
@@ -393,7 +393,7 @@ def test_failure_while_writing_keeps_the_old_file_with_force(short_paper, cli, t
 
 
 def test_os_error_while_writing_is_bad_output(short_paper, cli, tmp_path, tmp_leftovers, monkeypatch):
-    import auvsim.results as results
+    import auvsim.results.runfile as results
 
     def full(g, *a, **k):
         g.create_dataset("time_s", data=[0.0])
@@ -411,8 +411,8 @@ def test_os_error_while_writing_is_bad_output(short_paper, cli, tmp_path, tmp_le
 @pytest.mark.parametrize("exc, code", [(RuntimeError("simulation blew up"), 1), (KeyboardInterrupt(), 130)],
                          ids=["error", "interrupt"])
 def test_failure_during_simulation_leaves_no_file(short_paper, cli, tmp_path, tmp_leftovers, monkeypatch, exc, code):
-    import auvsim.loop
-    import auvsim.runner
+    import auvsim.loop.simulate
+    import auvsim.app.runner
 
     calls = []
 
@@ -421,8 +421,8 @@ def test_failure_during_simulation_leaves_no_file(short_paper, cli, tmp_path, tm
         raise exc
 
     # the runner imported the loop's simulate by name (as simulate_loop); patch both places
-    monkeypatch.setattr(auvsim.loop, "simulate", dies_midway)
-    monkeypatch.setattr(auvsim.runner, "simulate_loop", dies_midway)
+    monkeypatch.setattr(auvsim.loop.simulate, "simulate", dies_midway)
+    monkeypatch.setattr(auvsim.app.runner, "simulate_loop", dies_midway)
     out = tmp_path / "deep" / "run.h5"
     res = cli("run", short_paper("fig2", duration_s=2), "-o", out, "-q")
     assert calls, "the patched simulate was not called"
@@ -591,7 +591,7 @@ def _smooth_and_chattering(n=1250, dt=0.2, seed=0):
 
 
 def test_oscillation_is_near_zero_for_smooth_inputs_and_large_for_chatter():
-    from auvsim.metrics import oscillation
+    from auvsim.results.metrics import oscillation
 
     sweep, bang, noisy, chatter = _smooth_and_chattering()
     assert oscillation(sweep, 0.5) == 0.0
@@ -628,7 +628,7 @@ def test_heading_backward_reads_pitch_modulo_two_pi():
 def test_put_attrs_writes_what_h5py_writes(tmp_path):
     """The fast attribute writer (summaries) gives the same HDF5 types and values as h5py's
     ``attrs[k] = v``, for every kind of value a summary holds and for the fallbacks."""
-    from auvsim import h5io
+    from auvsim.results import h5io
 
     values = {"f": 1.25, "nan": math.nan, "inf": -math.inf, "i": 7, "big": 2**40, "neg": -3, "b": True,
               "bf": False, "s": "converged", "u": "Ünïcode", "empty": "", "npf": np.float64(2.5),

@@ -2,7 +2,7 @@
 
 Each family of docs/robustness.md has its tests here. A check of an exit code, a message or the
 files left on disk runs the ``auvsim`` command in-process (the ``cmd`` fixture: typer's CliRunner
-on ``auvsim.cli.app``, the commands, the error mapping and the exit codes of the ``auvsim``
+on ``auvsim.app.cli.app``, the commands, the error mapping and the exit codes of the ``auvsim``
 script, in the test's ``tmp_path`` with the consoles a piped process gets). A real
 ``python -m auvsim`` child process (with this tree on PYTHONPATH) runs where the process is the
 point: an output locked by another process, two writers at once, signals and kills, helper
@@ -30,7 +30,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 VEHICLE = ROOT / "auvsim" / "data" / "remus100.yaml"
-LIFELINE = "AUVSIM_LIFELINE_PARENT"  # auvsim.sweep.lifeline.ENV
+LIFELINE = "AUVSIM_LIFELINE_PARENT"  # auvsim.app.sweep.lifeline.ENV
 
 SMALL = {
     "name": "small",
@@ -95,7 +95,7 @@ def cmd(cli, monkeypatch, tmp_path):
     child processes run it: in ``tmp_path`` (relative names land there), with consoles made afresh
     for this test with the 80 columns and no colour of a piped process, whatever the terminal or
     an earlier test left."""
-    from auvsim import cli as cli_module
+    from auvsim.app import cli as cli_module
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("COLUMNS", "80")
@@ -127,8 +127,8 @@ def cmd_all_stderr(cmd, capfd, monkeypatch):
 def no_work(monkeypatch):
     """A run's simulation and a sweep's cases fail at once if they start: a refusal that must come
     before any work fails on the spot (exit 1) if the work starts, instead of after hours."""
-    from auvsim import runner
-    from auvsim.sweep.executors import LocalExecutor
+    from auvsim.app import runner
+    from auvsim.app.sweep.executors import LocalExecutor
 
     def started(*args, **kw):
         raise AssertionError("the work started")
@@ -230,7 +230,7 @@ def test_markup_in_a_swept_value(tmp_path, cmd):
 
 
 def test_textsafe_helpers():
-    from auvsim.textsafe import markup_safe, md_cell, printable
+    from auvsim.core.textsafe import markup_safe, md_cell, printable
 
     assert printable("a\x1b[31m\x00\udcff\u009b") == "a\\x1b[31m\\x00\\udcff\\x9b"
     assert printable("a\nb") == "a\nb" and printable("a\nb", newlines=False) == "a\\x0ab"
@@ -260,7 +260,7 @@ def test_every_qp_failing_is_unreliable_not_converged(tmp_path, cmd):
     s = _run_fig2(cmd, tmp_path, "dt10.yaml", ("dt_s: 0.2", "dt_s: 10"), ("duration_s: 250", "duration_s: 100"))
     assert s["verdict"] == "unreliable" and s["qp_failure_share"] == 1.0
     assert s["reliability"].startswith("unreliable (QP failures 100%")
-    from auvsim.metrics import is_converged
+    from auvsim.results.metrics import is_converged
 
     assert not is_converged(s["verdict"])
 
@@ -281,7 +281,7 @@ def test_vacuous_rules_are_flagged(tmp_path, cmd):
 def test_zero_offset_is_not_vacuous():
     import numpy as np
 
-    from auvsim.metrics import MetricSpec, summarise
+    from auvsim.results.metrics import MetricSpec, summarise
 
     n = 50
     t = np.arange(n) * 0.2
@@ -302,7 +302,7 @@ def test_duplicate_yaml_key_is_an_error_at_its_line(tmp_path, cmd):
 
 
 def test_yaml_merge_keys_are_not_duplicates():
-    from auvsim import yamlsafe
+    from auvsim.core import yamlsafe
 
     assert yamlsafe.load("x: &x {a: 1}\ny:\n  <<: *x\n  a: 2\n") == {"x": {"a": 1}, "y": {"a": 2}}
 
@@ -329,9 +329,9 @@ def test_sweep_above_the_work_bound_is_refused(tmp_path, cmd, no_work):
 
 
 def test_work_estimate_and_allow_long():
-    from auvsim.errors import ScenarioError
+    from auvsim.core.errors import ScenarioError
     from auvsim.scenario import scenario_from_dict
-    from auvsim.workbound import WORK_BOUND, check_work, scenario_work
+    from auvsim.app.workbound import WORK_BOUND, check_work, scenario_work
 
     d = yaml.safe_load(yaml.safe_dump(SMALL))
     d.update(HUGE)
@@ -351,7 +351,7 @@ def run_file(tmp_path_factory):
     """A small real results file (written once for the module, by ``auvsim run`` in-process)."""
     from typer.testing import CliRunner
 
-    from auvsim.cli import app
+    from auvsim.app.cli import app
 
     d = tmp_path_factory.mktemp("runfile")
     ok(CliRunner().invoke(app, ["run", str(scenario(d)), "-o", str(d / "r.h5"), "-q"]))
@@ -437,7 +437,7 @@ def test_external_link_to_a_fifo_does_not_hang_report(tmp_path, cmd, run_file):
     with h5py.File(f5, "a") as f:
         f["plant/extra"] = h5py.ExternalLink(str(tmp_path / "fifo.h5"), "/x")
     exit2(cmd("report", f5, "-o", tmp_path / "rep"), "external link")
-    from auvsim.results import ResultsError, open_results
+    from auvsim.results.runfile import ResultsError, open_results
 
     with pytest.raises(ResultsError, match="external link"):
         open_results(f5)
@@ -520,8 +520,8 @@ def test_stale_lock_of_a_dead_process_is_taken_over(tmp_path, cmd):
 def test_lock_in_process():
     import tempfile
 
-    from auvsim.outlock import lock_path, output_lock
-    from auvsim.results import OutputError
+    from auvsim.results.outlock import lock_path, output_lock
+    from auvsim.results.runfile import OutputError
 
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "o.h5"
@@ -565,7 +565,7 @@ def grow(disk: Path, size: int) -> None:
 
 def helpers_of(pid: int) -> list[int]:
     """Processes started by the sweep ``pid`` (forkserver, workers, resource tracker): every
-    process whose environment names ``pid`` as its sweep (:mod:`auvsim.sweep.lifeline`)."""
+    process whose environment names ``pid`` as its sweep (:mod:`auvsim.app.sweep.lifeline`)."""
     mark = f"{LIFELINE}={pid}".encode()
     out = []
     for p in Path("/proc").iterdir():
@@ -693,7 +693,7 @@ def test_helpers_die_with_the_sweep(tmp_path, wait_until, sig):
 # the fork and the worker's initializer (the race CI met: the worker outlived the sweep)
 _ORPHAN = """
 import os, sys, time
-import auvsim.sweep.lifeline as lifeline
+import auvsim.app.sweep.lifeline as lifeline
 assert lifeline.SERVER_PID == os.getpid(), "the stand-in did not arm"
 pid = os.fork()
 if pid:
@@ -701,7 +701,7 @@ if pid:
     os._exit(0)
 while os.getppid() == lifeline.SERVER_PID:  # the stand-in forkserver is not gone yet
     time.sleep(0.01)
-from auvsim.sweep.executors import _worker_init
+from auvsim.app.sweep.executors import _worker_init
 _worker_init(int(sys.argv[1]))
 open(sys.argv[2], "w").write("survived")  # a worker would now wait for cases that never come
 """
@@ -738,7 +738,7 @@ _HALF_WRITTEN = r"""
 import fcntl, os, struct, sys, termios, time
 from concurrent.futures import ProcessPoolExecutor
 import multiprocessing as mp
-from auvsim.sweep.executors import _terminate
+from auvsim.app.sweep.executors import _terminate
 
 def half_a_result(mark):
     f = sys._getframe(1)
@@ -783,7 +783,7 @@ def _interrupted_sweep(cmd, monkeypatch, tmp_path, sp) -> list:
     (``SweepFile.add``); the sweep defers it to its next safe point, as in a process."""
     import h5py
 
-    from auvsim.sweep.store import SweepFile
+    from auvsim.app.sweep.store import SweepFile
 
     add, sent = SweepFile.add, []
 

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 import yaml
 
-from auvsim import sweep as sw
-from auvsim.sweep import executors
+from auvsim.app import sweep as sw
+from auvsim.app.sweep import executors
 from auvsim.scenario import ScenarioError
 
 OFF = sw.OFFSET_KEY
@@ -380,7 +380,7 @@ def test_results_file_and_table(cli, tmp_path):
     import auvsim
 
     assert attrs["auvsim_version"] == auvsim.__version__
-    from auvsim.numerics import platform
+    from auvsim.core.numerics import platform
 
     assert attrs["numerics_platform"] == platform()
     assert attrs["scenario_yaml"] == p.read_text(encoding="utf-8")
@@ -695,7 +695,7 @@ def test_resume_of_another_sweep_is_refused(cli, tmp_path):
 
 # == a case that raises ===========================================================================
 def test_case_that_raises_is_an_error_row(monkeypatch, tmp_path):
-    import auvsim.runner as runner
+    import auvsim.app.runner as runner
 
     real = runner.simulate_scenario
 
@@ -737,7 +737,7 @@ def test_case_that_raises_is_an_error_row(monkeypatch, tmp_path):
             assert row["error"] == b""
             assert "plant/state" in data[k]
     # the table counts the error
-    from auvsim.tables import roa_tables
+    from auvsim.app.tables import roa_tables
 
     (entry,) = sw.roa_table_rows(state)
     assert entry["errors"] == 1
@@ -824,7 +824,7 @@ def _fake_simulate(thr):
 
 def test_refine_end_to_end_with_a_fake_landscape(cli, monkeypatch, tmp_path):
     # the whole --refine path of the command, in-process, with a made-up verdict per offset
-    import auvsim.runner as runner
+    import auvsim.app.runner as runner
 
     monkeypatch.setattr(runner, "simulate_scenario", _fake_simulate(23.4))
     monkeypatch.setattr(executors, "LocalExecutor", lambda workers: SerialExecutor())  # where `auvsim sweep` takes it
@@ -919,7 +919,7 @@ def test_region_probabilities_and_grid_vs_refined(tmp_path):
     # the tables: the region per configuration and a probability table (seeds > 1)
     from rich.console import Console
 
-    from auvsim.tables import roa_tables
+    from auvsim.app.tables import roa_tables
 
     con = Console(width=200, record=True, file=io.StringIO())
     tables = roa_tables(state)
@@ -947,7 +947,7 @@ def test_safe_region_excludes_heading_backward_and_bound_violations(tmp_path):
     assert entry["roa_grid"][:2] == (-40.0, 40.0)
     assert entry["roa_safe"][:2] == (-20.0, 20.0)
     assert sw.is_safe(rows[next(c.key for c in sw.expand(spec) if c.values[0] == 0.0)])
-    from auvsim.tables import roa_cells
+    from auvsim.app.tables import roa_cells
 
     header, cells, _, _ = roa_cells(state)
     assert cells[0][header.index("safe")] == "[-20, 20]"
@@ -961,9 +961,9 @@ def test_monte_carlo_consistency_table_with_seeds(tmp_path):
     from scipy.stats import chi2
     from typer.testing import CliRunner
 
-    from auvsim.cli import app
-    from auvsim.sweep import load_sweep_state
-    from auvsim.sweep.roa import consistency_rows
+    from auvsim.app.cli import app
+    from auvsim.app.sweep import load_sweep_state
+    from auvsim.app.sweep.roa import consistency_rows
 
     p = tmp_path / "s.yaml"
     p.write_text(_yaml.safe_dump({"name": "mc", "duration_s": 8, "seafloor": {"model": "flat"}, "initial": {"offset_m": 5.0},

@@ -15,7 +15,7 @@ import scipy.linalg as sla
 import yaml
 from scipy import signal
 
-from auvsim.plant import NZ, Plant
+from auvsim.world.plant import NZ, Plant
 from auvsim.seafloor import FlatFloor
 from auvsim.vehicle import (
     IK,
@@ -415,7 +415,7 @@ def test_unit_scale_is_the_file_itself_and_both_vehicle_forms_validate():
     b = scenario_from_dict({**base, "vehicle": {"file": "default", "length_scale": 2.5}}, "s.yaml")
     assert a.vehicle_ref.file == b.vehicle_ref.file == "default"
     assert (a.vehicle_ref.length_scale, b.vehicle_ref.length_scale) == (1.0, 2.5)
-    from auvsim.errors import ScenarioError
+    from auvsim.core.errors import ScenarioError
 
     with pytest.raises(ScenarioError) as e:
         scenario_from_dict({**base, "vehicle": {"file": "default", "length_scale": 0}}, "s.yaml")
@@ -423,9 +423,9 @@ def test_unit_scale_is_the_file_itself_and_both_vehicle_forms_validate():
 
 
 def test_a_vehicle_whose_trim_is_not_an_equilibrium_is_refused(tmp_path, default_dict):
-    from auvsim.errors import ScenarioError
+    from auvsim.core.errors import ScenarioError
     from auvsim.scenario import scenario_from_dict
-    from auvsim.system import build
+    from auvsim.loop.system import build
 
     d = copy.deepcopy(default_dict)
     d["damping_Dh"][2][0] = 5.0  # a pitch moment proportional to u^2 at trim

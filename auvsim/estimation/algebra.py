@@ -1,12 +1,12 @@
 """The Kalman filter's algebra: covariance time update, Joseph-form measurement update with
-an innovation gate, and the positive-definiteness check. Compiled kernels (:mod:`auvsim.jit`)
+an innovation gate, and the positive-definiteness check. Compiled kernels (:mod:`auvsim.core.jit`)
 on preallocated arrays; nothing is allocated per call."""
 
 from __future__ import annotations
 
 import math
 
-from ..jit import kernel
+from ..core.jit import kernel
 
 # kf_update's outcomes
 APPLIED, GATED, NOT_FINITE, S_NOT_PD = 0, 1, 2, 3

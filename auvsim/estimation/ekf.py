@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import Arena, kernel, view1, view2, view3
+from ..core.jit import Arena, kernel, view1, view2, view3
 from ..vehicle.equations import euler_step_jac
 from ..vehicle.state import NX
 from . import algebra as _alg
@@ -164,7 +164,7 @@ class EKF:
 
     def nees_arrays(self) -> tuple:
         """``(x, cov, L, z, err)``: the estimate, its covariance and the scratch arrays of
-        :meth:`nees`, for compiled callers that compute it in place (:mod:`auvsim.advance`)."""
+        :meth:`nees`, for compiled callers that compute it in place (:mod:`auvsim.loop.between_steps`)."""
         return self.x, self.cov, self._L, self._z, self._err
 
     def nees(self, x_true: np.ndarray) -> float:

@@ -10,7 +10,7 @@ multiply. The paper's filter (eqs. 20-21, ``euler``) is :func:`auvsim.estimation
 
 from __future__ import annotations
 
-from ..jit import kernel
+from ..core.jit import kernel
 from ..vehicle.equations import derivatives, forces, jacobian
 from ..vehicle.state import IQ, IU, IW, NX
 from .algebra import cov_predict, matmul

@@ -34,7 +34,7 @@ def make_ekf(sc, dyn, sensors, x_trim: np.ndarray, floor) -> EKF:
     ekf = EKF.for_vehicle(dyn, h, H=sensors.H, R=sensors.R, Qn=Qn, x0=x_trim, cov0=cov0,
                           rk4_substeps=sc.simulation.substeps if rk4 else None)
     if sc.estimator.gate_probability is not None:
-        from ..chi2 import chi2_ppf
+        from ..core.chi2 import chi2_ppf
 
         ekf.gate = float(chi2_ppf(sc.estimator.gate_probability, len(sensors.names)))
     return ekf

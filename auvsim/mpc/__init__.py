@@ -34,7 +34,7 @@ CONTROLLERS: dict[str, ControllerModel] = {}
 
 def register(name: str, spec: type, factory: Callable, available: Callable | None = None) -> None:
     """Make a controller known to the scenario schema and the builder (re-registering replaces)."""
-    from .. import registry
+    from ..core import registry
 
     CONTROLLERS[name] = ControllerModel(name, spec, factory, available or (lambda spec=None: None))
     registry.changed()
@@ -42,7 +42,7 @@ def register(name: str, spec: type, factory: Callable, available: Callable | Non
 
 def build_controller(spec, ctx: ControllerContext) -> Controller:
     """The controller of a validated ``controller:`` spec (its ``available()`` checked by
-    :func:`auvsim.system.check` first)."""
+    :func:`auvsim.loop.system.check` first)."""
     return CONTROLLERS[spec.model].factory(spec, ctx)
 
 

@@ -1,4 +1,4 @@
-"""The QP backend of ``controller.qp_solver``: PIQP (:mod:`auvsim.mpc.solver`) or DAQP
+"""The QP backend of ``controller.qp_solver``: PIQP (:mod:`auvsim.mpc.piqp_backend`) or DAQP
 (:mod:`auvsim.mpc.daqp_backend`), imported when asked for (DAQP is optional)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ def qp_backend(name: str):
         from .daqp_backend import DaqpQP
 
         return DaqpQP
-    from .solver import DenseQP
+    from .piqp_backend import DenseQP
 
     return DenseQP
 

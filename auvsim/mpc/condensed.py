@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ..jit import kernel, unsigned, view1, view2, view2f, view3
+from ..core.jit import kernel, unsigned, view1, view2, view2f, view3
 from ..vehicle.equations import STEP_JACOBIAN_PATTERN, euler_step_jac
 from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF, NX
 
@@ -301,7 +301,7 @@ def input_weight(state_dependent, Pc, a, b, kappa_hat):
     return Pc
 
 
-# -- one step on the arenas of the controller and of its QP (auvsim.jit.Arena) ------------------
+# -- one step on the arenas of the controller and of its QP (auvsim.core.jit.Arena) ------------------
 # the controller's arrays, in the order of its slot table, and its parameter vector ``prm``
 MPC_SLOTS = ("plan", "tail", "bnom", "xnom", "A", "B", "Gam", "HGG", "dx", "dx2", "jr", "x_trim", "wdDtD", "zeros",
              "qw", "prm")

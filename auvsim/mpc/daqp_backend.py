@@ -1,5 +1,5 @@
 """The DAQP backend (dual active set, warm-started from the last active set): the same arrays
-and the same ``solve`` contract as :class:`auvsim.mpc.solver.DenseQP` (``controller.qp_solver:
+and the same ``solve`` contract as :class:`auvsim.mpc.piqp_backend.DenseQP` (``controller.qp_solver:
 daqp``). DAQP keeps its workspace between solves (``daqp.Model``: set up once, then updated),
 so a step whose active set barely changes costs a few iterations.
 """

@@ -17,7 +17,7 @@ from ..vehicle.state import NX
 from . import condensed as _c
 from .base import ControllerContext, Status, StepInfo, fallback
 from .cost import Cost
-from ..jit import Arena
+from ..core.jit import Arena
 from .backends import qp_backend
 
 

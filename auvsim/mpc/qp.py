@@ -1,6 +1,6 @@
 """The QP every backend solves, as arrays the controller fills in place (:class:`QPArrays`).
 
-The backends import it: :mod:`auvsim.mpc.solver` (PIQP) and :mod:`auvsim.mpc.daqp_backend`
+The backends import it: :mod:`auvsim.mpc.piqp_backend` (PIQP) and :mod:`auvsim.mpc.daqp_backend`
 (DAQP); :mod:`auvsim.mpc.backends`, above them, picks one by ``controller.qp_solver``.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..jit import Arena
+from ..core.jit import Arena
 
 
 class QPArrays:

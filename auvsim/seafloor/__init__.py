@@ -32,7 +32,7 @@ FLOORS: dict[str, FloorModel] = {}
 def register(name: str, spec: type, build: Callable) -> None:
     """Make a floor model known to the scenario schema and the builder (re-registering a
     name replaces it)."""
-    from .. import registry
+    from ..core import registry
 
     FLOORS[name] = FloorModel(name, spec, build)
     registry.changed()

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import numpy as np
 
-from ..jit import kernel
+from ..core.jit import kernel
 
 NO_PROFILE = np.zeros(2)  # no sinusoids, no cubic pieces: a state-driven floor
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ScenarioError
+from ..core.errors import ScenarioError
 from .base import SeaFloor, pack_profile
 
 
@@ -49,7 +49,7 @@ class TableFloor(ProfileFloor):
 def read_profile_csv(path) -> tuple[np.ndarray, np.ndarray]:
     """Read a two-column CSV (distance_m, height_m), optional header line; raise ValueError
     (or OSError) with a reason."""
-    from ..yamlsafe import read_bounded
+    from ..core.yamlsafe import read_bounded
 
     try:
         content = read_bounded(path, "profile file").decode("utf-8")

@@ -1,11 +1,11 @@
 """The vehicle's equations, written once: eqs. (1)-(13), (19)-(21) and their Jacobians.
 
-Plain Python on scalars and arrays, compiled by :func:`auvsim.jit.kernel`.
+Plain Python on scalars and arrays, compiled by :func:`auvsim.core.jit.kernel`.
 The same source serves three uses:
 
 * compiled (or interpreted) numbers: :func:`forces`, :func:`f_cont`,
   :func:`jac_cont`, :func:`euler_step_jac` and the plant's RK4
-  (:mod:`auvsim.plant`);
+  (:mod:`auvsim.world.plant`);
 * symbols: :mod:`auvsim.vehicle.symbolic` runs the uncompiled code of
   :func:`forces` and :func:`derivatives` on CasADi symbols for NMPC.
   Everything that differs between numbers and symbols is behind the module
@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ..jit import kernel
+from ..core.jit import kernel
 from .params import (P_AF, P_BF, P_CT, P_CXO, P_CZO, P_DAP, P_DAW, P_DH, P_JDEN, P_KDRAG, P_KLIFT, P_LX, P_MASS,
                      P_MINV, P_NORMAL, P_ODD, P_THRUST)
 from .state import IK, IQ, ITH, IU, IW, IXF, NX

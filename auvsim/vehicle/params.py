@@ -174,7 +174,7 @@ def load_vehicle(spec: str, base_dir: Path | None = None) -> tuple[VehicleParams
     """Load ``"default"`` or a vehicle YAML path; return the parameters and the file text."""
     import yaml
 
-    from .. import yamlsafe
+    from ..core import yamlsafe
 
     if spec == "default":
         text, source = default_vehicle_text(), "remus100.yaml (default)"
@@ -199,7 +199,7 @@ def _parsed(text: str):
     """The YAML document of a vehicle file's text, parsed once per process and text (about 10 ms
     of a sweep case's ~13 ms of set-up; keyed by the text itself, so an edited file is parsed
     again). Callers get a deep copy."""
-    from .. import yamlsafe
+    from ..core import yamlsafe
 
     return yamlsafe.load(text)
 

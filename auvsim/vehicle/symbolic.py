@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import types
 
-from ..jit import python_of
+from ..core.jit import python_of
 from . import equations as _eq
 from .state import IU, IW, IQ, NX
 

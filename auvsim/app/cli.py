@@ -1,0 +1,303 @@
+"""The ``auvsim`` command: thin Typer commands over the library.
+
+Exit codes: 0 a simulation completed (whatever its verdict), 2 bad input
+(scenario, options, output path, a full disk), 1 an internal error, 128 + the
+signal when stopped by SIGINT, SIGTERM or SIGHUP. No traceback unless
+``--debug``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
+                  help="MPC of an underwater vehicle following the sea floor (LTI / LTV internal models, PIQP).")
+
+
+class _Console:
+    """A Rich console made on first use: ``auvsim --help`` and completion never import Rich
+    (about a fifth of the command's start-up time)."""
+
+    def __init__(self, **kw):
+        self._kw, self._console = kw, None
+
+    @property
+    def console(self):
+        """The Rich ``Console`` itself (for Rich objects that need one)."""
+        if self._console is None:
+            from rich.console import Console
+
+            self._console = Console(emoji=False, **self._kw)
+        return self._console
+
+    def __getattr__(self, name):
+        return getattr(self.console, name)
+
+
+err = _Console(stderr=True)
+out = _Console()
+
+
+class BadInput(Exception):
+    """Bad command-line options; ``problems`` lists each (exit code 2)."""
+    def __init__(self, problems: list[str]):
+        super().__init__("\n".join(problems))
+        self.problems = problems
+
+
+def _fail_input(problems: list[str]):
+    from ..core.textsafe import markup_safe
+
+    for p in problems:  # messages quote user input: never read them as markup or control sequences
+        err.print(f"[bold red]error:[/] {markup_safe(p)}", highlight=False, markup=True, soft_wrap=True)
+    raise typer.Exit(2)
+
+
+def _version(value: bool):
+    if value:
+        from .. import __version__
+
+        out.print(f"auvsim {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _main(version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                                help="Print the version and exit.")] = False):
+    pass
+
+
+def _caused_by_interrupt(exc: BaseException) -> bool:
+    """A library that wraps a KeyboardInterrupt (e.g. in a SystemError) is still an interrupt."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _interrupted(what: str):
+    """One line and exit 128 + the signal (130 for Ctrl-C, 143 for SIGTERM)."""
+    from ..core import interrupt
+
+    name = interrupt.signal_name()
+    err.print(f"[bold red]interrupted[/]{'' if name == 'SIGINT' else f' by {name}'}: {what}", soft_wrap=True)
+    raise typer.Exit(interrupt.exit_code()) from None
+
+
+def _guard(fn, debug: bool, interrupted: str = "nothing was written under the output name"):
+    """Run ``fn`` mapping domain errors to exit 2 and anything else to exit 1."""
+    from ..core import interrupt
+    from ..results.runfile import OutputError, ResultsError
+    from ..scenario import ScenarioError
+
+    try:
+        with interrupt.deferred():
+            return fn()
+    except ScenarioError as exc:
+        _fail_input(exc.problems)
+    except (OutputError, ResultsError) as exc:
+        _fail_input([str(exc)])
+    except BadInput as exc:
+        _fail_input(exc.problems)
+    except KeyboardInterrupt:
+        _interrupted(interrupted)
+    except typer.Exit:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the one place that turns a bug into exit 1
+        if _caused_by_interrupt(exc):
+            _interrupted(interrupted)
+        if debug:
+            raise
+        from ..core.textsafe import markup_safe
+
+        err.print(f"[bold red]internal error:[/] {markup_safe(f'{type(exc).__name__}: {exc}')} (run with --debug for a "
+                  "traceback)", highlight=False, soft_wrap=True)
+        raise typer.Exit(1) from None
+
+
+ALLOW_LONG_HELP = "Run even when the estimated work is above the bound (see docs/robustness.md)."
+
+
+@app.command()
+def run(
+    scenarios: Annotated[list[str], typer.Argument(help="Scenario YAML file(s); each is run in turn.",
+                                                   show_default=False, metavar="SCENARIO...")],
+    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 results file [default: results/<scenario name>.h5].")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    allow_long: Annotated[bool, typer.Option("--allow-long", help=ALLOW_LONG_HELP)] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
+):
+    """Run closed-loop simulations: HDF5 results and a summary table per scenario."""
+    from .runner import run_scenario_file
+
+    def go():
+        if output is not None and len(scenarios) > 1:
+            raise BadInput([f"--output: one output file for {len(scenarios)} scenarios; give one scenario, "
+                            "or leave --output out (each goes to results/<name>.h5)"])
+        from .tables import summary_table
+        from ..core.textsafe import markup_safe
+
+        for scenario in scenarios:
+            summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err.console,
+                                              allow_long=allow_long)
+            out.print(summary_table(summary, title=markup_safe(f"{summary['_name']}  ->  {path}")))
+
+    _guard(go, debug)
+
+
+@app.command()
+def sweep(
+    scenario: Annotated[str, typer.Argument(help="Base scenario YAML file (may hold a 'sweep:' section).", show_default=False)],
+    offsets: Annotated[Optional[str], typer.Option("--offsets", help="Initial offsets START:STOP:STEP in m (STOP included when on the grid).")] = None,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=V1,V2,... sweeps a scenario key by dotted name; repeatable.")] = None,
+    seeds: Annotated[Optional[int], typer.Option("--seeds", help="Monte Carlo repetitions per case (seeds derived from the scenario seed).")] = None,
+    workers: Annotated[Optional[int], typer.Option("--workers", help="Local worker processes [default: number of cores].")] = None,
+    dask: Annotated[Optional[str], typer.Option("--dask", help="Run on an existing Dask cluster, e.g. tcp://HOST:PORT.")] = None,
+    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 file [default: results/<scenario name>-sweep.h5].")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Complete an interrupted sweep: run only the missing cases.")] = False,
+    refine: Annotated[bool, typer.Option("--refine", help="Bisect each region-of-attraction boundary to 1 m.")] = False,
+    summary_only: Annotated[bool, typer.Option("--summary-only", help="Keep only each case's summary (large sweeps).")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    allow_long: Annotated[bool, typer.Option("--allow-long", help=ALLOW_LONG_HELP)] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
+):
+    """Sweep initial offsets and scenario keys; map each controller's region of attraction."""
+
+    def go():
+        import os
+
+        from .sweep import load_sweep, run_sweep
+        from .sweep.executors import DaskExecutor, LocalExecutor
+        from .tables import roa_tables
+
+        from .sweep.executors import max_workers
+
+        problems = []
+        if workers is not None and not 1 <= workers <= max_workers():
+            problems.append(f"--workers: expected a whole number from 1 to {max_workers()} (4 x the cores, at most "
+                            f"256), got {workers}")
+        if workers is not None and dask is not None:
+            problems.append("--workers and --dask: give one or the other")
+        if resume and force:
+            problems.append("--resume and --force: give one or the other")
+        if problems:
+            raise BadInput(problems)
+        spec = load_sweep(Path(scenario), offsets, set_ or [], seeds)
+        name = spec.base.get("name") if isinstance(spec.base.get("name"), str) else Path(scenario).stem
+        out_path = output if output is not None else Path("results") / f"{name}-sweep.h5"
+        executor = DaskExecutor(dask) if dask else LocalExecutor(workers or os.cpu_count() or 1)
+        if quiet:
+            state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine, allow_long=allow_long)
+        else:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+            from .runner import announce_compile
+
+            announce_compile(err.console, spec.controller_models())
+            with Progress(TextColumn("[bold]sweep[/]"), BarColumn(), MofNCompleteColumn(), TextColumn("cases"),
+                          TextColumn("[red]{task.fields[failures]} not converged[/]"), TimeElapsedColumn(),
+                          TimeRemainingColumn(), console=err.console, transient=True) as prog:
+                task = prog.add_task("sweep", total=None, failures=0)
+                state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine,
+                                  progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f),
+                                  allow_long=allow_long)
+        from ..core.textsafe import markup_safe
+
+        for table in roa_tables(state, title_suffix=markup_safe(f"  ->  {out_path}")):
+            out.print(table)
+        for note in state.notes:
+            err.print(f"[bold]note:[/] {markup_safe(note)}", highlight=False, markup=True, soft_wrap=True)
+
+    _guard(go, debug, interrupted="the finished cases are kept; run the same command with --resume to complete the sweep")
+
+
+@app.command()
+def report(
+    results: Annotated[list[Path], typer.Argument(help="Run or sweep HDF5 files written by auvsim.", show_default=False)],
+    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Report folder [default: <first file>-report next to it].")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="html (one self-contained file) or md (Markdown and PNG files).")] = "html",
+    open_: Annotated[bool, typer.Option("--open", help="Open the report in a browser.")] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
+):
+    """Figures and tables from run and sweep files: the paper's figures, and beyond."""
+
+    def go():
+        from rich.table import Table
+
+        from .report import write_report
+        from ..core.textsafe import markup_safe as escape
+
+        target, sections = write_report(list(results), output, fmt)
+        for s in sections:
+            for caption, header, rows in s.tables:
+                t = Table(title=escape(f"{s.title}: {caption}"), header_style="bold")
+                for i, h in enumerate(header):
+                    t.add_column(escape(h), justify="left" if i == 0 else "right")
+                for r in rows:
+                    t.add_row(*(escape(x) for x in r))
+                out.print(t)
+            for n in s.notes:
+                if n.startswith("PARTIAL"):
+                    out.print(f"[bold red]{escape(n)}[/]", soft_wrap=True)
+        n_fig = sum(len(s.figures) for s in sections)
+        out.print(escape(f"report: {target} ({n_fig} figures)"), soft_wrap=True)
+        if open_:
+            import webbrowser
+
+            webbrowser.open(target.resolve().as_uri())
+
+    _guard(go, debug)
+
+
+@app.command()
+def schema(
+    kind: Annotated[str, typer.Argument(help="scenario or vehicle.")] = "scenario",
+):
+    """Print the JSON Schema of scenario (or vehicle) files, for editors and validators."""
+    import json
+
+    from .validate import json_schema
+
+    if kind not in ("scenario", "vehicle"):
+        _fail_input([f"schema: expected scenario or vehicle, got {kind!r}"])
+    sys.stdout.write(json.dumps(json_schema(kind), indent=2) + "\n")
+
+
+@app.command()
+def validate(
+    files: Annotated[list[Path], typer.Argument(help="Scenario or vehicle YAML files.", show_default=False)],
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
+):
+    """Check scenario and vehicle files without running them: every problem listed (exit 2), else exit 0."""
+
+    def go():
+        from .validate import validate_file
+
+        problems = []
+        for f in files:
+            found, kind = validate_file(f)
+            problems.extend(found)
+            if not found:
+                out.print(f"{f}: valid {kind} file", highlight=False, markup=False, soft_wrap=True)
+        if problems:
+            raise BadInput(problems)
+
+    _guard(go, debug)
+
+
+def main():  # console-script entry point
+    """The ``auvsim`` console script."""
+    app(prog_name="auvsim")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,224 @@
+"""``auvsim report``: figures and tables from run and sweep files, as HTML or Markdown.
+
+matplotlib (Agg backend) is imported only in :mod:`.figures`. Every file is read and
+checked first (:mod:`.read`), every figure is built in memory, and the files are written
+at the end, each under a temporary name and renamed (:mod:`.render`), so that a failed
+report leaves nothing half-written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+from pathlib import Path
+
+from ...results.metrics import FIELDS, format_value
+from ...results.runfile import READ_ERRORS, ResultsError, open_results, probe_hdf5
+from .figures import (DPI, FIGSIZE, PALETTE, VERDICT_COLOURS, Figure, fig_estimation, fig_pitch, fig_three_panel,
+                      fig_transient, sweep_figures)
+from .read import RUN_DATASETS, RUN_WIDTH, RunData, read_file, read_run_group
+from .render import CSS, Section, render_html, render_md, write_atomic
+from .size import size_figure
+
+
+def run_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str]]]:
+    """The summary figures of the runs side by side: (caption, header, rows)."""
+    keys = list(FIELDS)
+    header = ["figure"] + [r.label for r in runs]
+    rows = []
+    for k in keys:
+        label = FIELDS[k][0].strip()
+        vals = [format_value(k, r.summary[k]) if k in r.summary else "-" for r in runs]
+        rows.append([label] + vals)
+    return "Summary", header, rows
+
+
+def _difference(key: str, v, v0) -> str:
+    """``v - v0`` of one summary figure as text with its unit and sign; text figures: same / differs."""
+    import math
+
+    fmt = FIELDS[key][2]
+    if fmt == "s" or isinstance(v, str) or isinstance(v0, str):
+        return "same" if v == v0 else "differs"
+    if v is None or v0 is None or not (math.isfinite(v) and math.isfinite(v0)):
+        return "-" if v is None or v0 is None or (math.isnan(v) and math.isnan(v0)) else "n/a"
+    d = v - v0
+    mag = int(abs(d)) if fmt == "d" else float(abs(d))
+    return ("+" if d >= 0 else "-") + format_value(key, mag)
+
+
+def comparison_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str]]]:
+    """Run versus run: the summary figures of the runs side by side, each with its difference to the
+    first run: (caption, header, rows)."""
+    first = runs[0]
+    header = ["figure", first.label]
+    for r in runs[1:]:
+        header += [r.label, f"difference to {first.label}"]
+    rows = []
+    for k in FIELDS:
+        if k == "verdict_rule":
+            continue
+        row = [FIELDS[k][0].strip(), format_value(k, first.summary[k]) if k in first.summary else "-"]
+        for r in runs[1:]:
+            have = k in r.summary and k in first.summary
+            row += [format_value(k, r.summary[k]) if k in r.summary else "-",
+                    _difference(k, r.summary[k], first.summary[k]) if have else "-"]
+        rows.append(row)
+    return f"Run versus run: differences to {first.label}", header, rows
+
+
+def probability_columns(state, p_header: list[str]) -> int:
+    """The offsets (columns) of the convergence-probability table of ``state`` with header ``p_header``."""
+    from ..sweep import OFFSET_KEY
+
+    return len(p_header) - max(1, len([k for k in state.spec.axes if k != OFFSET_KEY]))
+
+
+def sweep_tables(state, roa_rows: list[dict] | None = None) -> list[tuple[str, list[str], list[list[str]]]]:
+    """The region-of-attraction table of a sweep, and its convergence probabilities where there are seeds
+    (and at most :data:`~.bounds.MAX_PROBABILITY_COLUMNS` offsets). ``roa_rows``: the
+    :func:`auvsim.app.sweep.roa_table_rows` of ``state`` when already computed."""
+    from ..tables import roa_cells
+
+    from .bounds import MAX_PROBABILITY_COLUMNS
+
+    header, rows, p_header, p_rows = roa_cells(state, roa_rows)
+    out = [("Region of attraction per configuration", header, rows)]
+    if p_rows and probability_columns(state, p_header) <= MAX_PROBABILITY_COLUMNS:
+        out.append(("Convergence probability per initial offset (m)", p_header, p_rows))
+    return out
+
+
+# -- assembling ------------------------------------------------------------------------------------
+def _stem(path: Path, used: set) -> str:
+    s = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in path.stem)
+    base, i = s, 2
+    while s in used:
+        s, i = f"{base}_{i}", i + 1
+    used.add(s)
+    return s
+
+
+def build_report(paths: list[Path]) -> list[Section]:
+    """Read every file (all checked before any figure is drawn) and build the sections."""
+    runs: list[RunData] = []
+    sweeps = []
+    files = []
+    try:
+        for p in paths:
+            mode = probe_hdf5(p) if p.is_file() else "full"  # open_results reports a missing file
+            f = open_results(p, deep_links=mode == "full")
+            files.append(f)
+            try:
+                read_file(p, f, runs, sweeps, mode)
+            except ResultsError:
+                raise
+            except READ_ERRORS as exc:
+                raise ResultsError(f"{p}: damaged or not a valid auvsim results file "
+                                   f"({type(exc).__name__}: {exc})") from None
+        try:
+            return _sections(runs, sweeps)
+        except READ_ERRORS as exc:
+            names = ", ".join(str(p) for p in paths)
+            raise ResultsError(f"{names}: a results file holds data that cannot be drawn "
+                               f"({type(exc).__name__}: {exc})") from None
+    finally:
+        for f in files:
+            f.close()
+
+
+def _sections(runs: list[RunData], sweeps: list) -> list[Section]:
+    from ..sweep import OFFSET_KEY, roa_table_rows
+    from ..tables import ROA_CAPTION
+    from .bounds import MAX_PROBABILITY_COLUMNS
+
+    sections = []
+    if runs:
+        colours = {r.label: PALETTE[i % len(PALETTE)] for i, r in enumerate(runs)}
+        sec = Section("Runs" if len(runs) > 1 else f"Run: {runs[0].label}")
+        for r in runs:
+            sec.notes.append(f"{r.label}: {r.path}, auvsim {r.attrs.get('auvsim_version')}, seed {r.attrs.get('seed')}, "
+                             f"created {r.attrs.get('created')}; verdict {r.summary.get('verdict')} "
+                             f"({r.summary.get('end_detail', '')})")
+        sec.tables.append(run_table(runs))
+        if len(runs) > 1:
+            sec.tables.append(comparison_table(runs))
+        used: set = set()
+        stems = [_stem(Path(r.path), used) for r in runs]
+        if len(runs) > 1:
+            sec.figures.append(fig_three_panel(runs, colours, "runs_overlay", "All runs, overlaid"))
+        for r, stem in zip(runs, stems):
+            sec.figures.append(fig_three_panel([r], colours, f"{stem}_three_panel", f"Run {r.label}"))
+        sec.figures.append(fig_transient(runs, colours))
+        sec.figures.append(fig_pitch(runs, colours))
+        for r, stem in zip(runs, stems):
+            sec.figures.append(fig_estimation(r, colours[r.label], f"{stem}_estimation"))
+        sections.append(sec)
+    used_s: set = set()
+    for p, f, state, facts in sweeps:
+        sec = Section(f"Sweep: {f.attrs.get('scenario_name', p.stem)}")
+        axes = ", ".join(f"{k} ({len(v)} values)" for k, v in state.spec.axes.items())
+        sec.notes.append(f"{p}: axes {axes}; {state.spec.seeds} seed(s) per case; auvsim {f.attrs.get('auvsim_version')}, "
+                         f"created {f.attrs.get('created')}")
+        if not facts["complete"]:
+            sec.notes.append(f"PARTIAL sweep: {facts['grid_done']} of {facts['grid_cases']} grid cases finished "
+                             f"(and {facts['refined_cases']} refined cases); run the same sweep with --resume to complete it. "
+                             "Everything below describes the finished cases only.")
+        roa_rows = roa_table_rows(state)  # once, for the tables and the figures
+        tables = sweep_tables(state, roa_rows)
+        sec.tables.extend(tables)
+        sec.notes.append(f"Table: {ROA_CAPTION}.")
+        if state.spec.seeds > 1 and len(tables) == 1 and len(state.spec.axes.get(OFFSET_KEY, [])) > 1:
+            sec.notes.append(f"The convergence probability is not tabulated: more than {MAX_PROBABILITY_COLUMNS} "
+                             "offsets (the figure shows it).")
+        stem = _stem(p, used_s)
+        sec.figures.extend(sweep_figures(state, f, stem, facts, roa_rows))
+        sec.figures.extend(fg for fg in [size_figure(state, stem)] if fg is not None)
+        sections.append(sec)
+    return sections
+
+
+def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Path, list[Section]]:
+    """Build the report of ``paths`` and write it (``fmt`` html or md) into ``out_dir``; return its path."""
+    from ...results.runfile import OutputError
+
+    if fmt not in ("html", "md"):
+        raise OutputError(f"--format: expected html or md, got {fmt!r}")
+    sections = build_report(paths)
+    out_dir = out_dir if out_dir is not None else paths[0].parent / f"{paths[0].stem}-report"
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"{out_dir}: exists and is not a directory")
+    created = not out_dir.exists()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{out_dir}: cannot create directory ({exc.strerror or exc})") from None
+    title = "auvsim report: " + ", ".join(p.name for p in paths)
+    # text read from the files may hold bytes that are not UTF-8 (h5py gives them as lone
+    # surrogates): in the report they are visible escapes (\udc80), never an internal error
+    if fmt == "html":
+        target = out_dir / "report.html"
+        files = {target: lambda: render_html(sections, title).encode("utf-8", "backslashreplace")}
+    else:
+        target = out_dir / "report.md"
+        files = {out_dir / f"{fg.name}.png": (lambda fg=fg: fg.png) for s in sections for fg in s.figures}
+        files[target] = lambda: render_md(sections, title).encode("utf-8", "backslashreplace")
+    written = []
+    try:
+        for path, data in files.items():
+            write_atomic(path, data())
+            written.append(path)
+    except OSError as exc:  # a full disk: remove what this report wrote, so no report is half there
+        for path in written:
+            path.unlink(missing_ok=True)
+        if created:
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()
+        raise OutputError(f"{out_dir}: cannot write the report ({exc.strerror or exc})") from None
+    return target, sections
+
+
+__all__ = ["CSS", "DPI", "FIGSIZE", "PALETTE", "RUN_DATASETS", "RUN_WIDTH", "VERDICT_COLOURS", "Figure", "RunData",
+           "Section", "build_report", "comparison_table", "fig_estimation", "fig_pitch", "fig_three_panel",
+           "fig_transient", "read_file", "read_run_group",
+           "render_html", "render_md", "run_table", "sweep_figures", "sweep_tables", "write_atomic", "write_report"]

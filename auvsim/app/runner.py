@@ -1,0 +1,145 @@
+"""One scenario to one result: build, simulate, summarise (shared by run and sweep), and write."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..loop.simulate import simulate as simulate_loop
+from ..results.metrics import MetricSpec, summarise_trajectory
+from ..results.outlock import output_lock
+from ..results.runfile import check_output_path
+from ..scenario import Scenario, load_with_origin
+from ..scenario import origin as _origin
+from ..loop.system import build
+
+
+def simulate_scenario(sc, base_dir: Path, source: str, progress=None, system=None):
+    """Run a validated scenario (on ``system`` if it is built already); return the trajectory,
+    its summary and the system."""
+    system = build(sc, base_dir, source) if system is None else system
+    tr = simulate_loop(system, progress=progress)
+    return tr, summarise_trajectory(tr, MetricSpec.from_scenario(sc)), system
+
+
+def named_inputs(sc, base_dir: Path) -> list[tuple[str, str, Path]]:
+    """``(role, name as the scenario gives it, path)`` of the vehicle file and the sea-floor
+    profile CSV a scenario reads (none for the built-in defaults)."""
+    out = []
+    for role, name in (("vehicle", sc.vehicle_ref.file if sc.vehicle_ref.file != "default" else None),
+                       ("seafloor profile", getattr(sc.seafloor, "csv", None))):
+        if isinstance(name, str):
+            p = Path(name)
+            out.append((role, name, p if p.is_absolute() else Path(base_dir) / p))
+    return out
+
+
+def input_paths(sc, base_dir: Path, source) -> list[Path]:
+    """The files a scenario reads: itself, its vehicle file and its sea-floor profile CSV."""
+    return [Path(source)] + [p for _, _, p in named_inputs(sc, base_dir)]
+
+
+@dataclass
+class Result:
+    """One simulated run: the scenario, its trajectory (:class:`auvsim.loop.simulate.Trajectory`,
+    time-major arrays of ``n`` rows), the summary figures (dict, SI units; keys as in the
+    results file's ``summary`` group) and the provenance (the results file's attributes)."""
+
+    scenario: Scenario
+    trajectory: object
+    summary: dict
+    provenance: dict
+
+    def save(self, path: str | Path, overwrite: bool = False) -> Path:
+        """Write the results file ``auvsim run`` writes (atomically); refuses an existing file
+        unless ``overwrite``. Returns the path."""
+        from ..results.runfile import check_output_path, write_run_file
+
+        path = Path(path)
+        check_output_path(path, overwrite)
+        sc = self.scenario
+        write_run_file(path, self.trajectory, dict(self.summary), self.provenance, sc.reference.altitude_m,
+                       sc.controller.beta_max_rad)
+        return path
+
+    def to_xarray(self):
+        """The run as an ``xarray.Dataset``, as :func:`open_run` reads it from the saved file."""
+        import tempfile
+
+        from ..results.readers import open_run
+
+        with tempfile.TemporaryDirectory() as d:
+            ds = open_run(self.save(Path(d) / "run.h5"))
+            return ds.load()
+
+
+def simulate(sc: Scenario, progress=None, system=None) -> Result:
+    """Run the closed loop of ``sc`` in this process. ``progress(k, n)`` is called every 100
+    steps; ``system`` (advanced): the loop already built by :func:`auvsim.loop.system.build`."""
+    from ..results.runfile import provenance
+
+    _data, text, base_dir, source = _origin(sc)
+    tr, summary, system = simulate_scenario(sc, base_dir, source, progress=progress, system=system)
+    attrs = provenance(text, sc, system.vehicle_text, system.nu_trim, system.vehicle)
+    return Result(sc, tr, summary, attrs)
+
+
+def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None, allow_long: bool = False):
+    """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input
+    (also work above the bound of :mod:`auvsim.app.workbound` unless ``allow_long``). The library API
+    underneath (:mod:`auvsim.api`): ``load_scenario``, :func:`simulate`, :meth:`Result.save`; one
+    writer per output (:mod:`auvsim.results.outlock`)."""
+    from .workbound import check_work
+
+    sc = load_with_origin(path)
+    check_work(sc, str(path), allow_long)
+    system = build(sc, path.parent, str(path))  # vehicle file, floor profile: fail before touching the output
+    out = output if output is not None else Path("results") / f"{sc.name}.h5"
+    inputs = input_paths(sc, path.parent, path)
+    check_output_path(out, force, inputs=inputs)
+    with output_lock(out):
+        check_output_path(out, force, inputs=inputs)  # another writer may have finished meanwhile
+        result = _simulate(sc, system, progress_console)
+        result.save(out, overwrite=True)  # the output path was checked above, under the lock
+    summary = dict(result.summary)
+    summary["_name"] = sc.name
+    return summary, out
+
+
+COMPILE_NOTE = "compiling the kernels for this machine (once after an install or an update, about a minute)"
+
+
+def compile_note(models) -> str:
+    """:data:`COMPILE_NOTE` if a run of these controller models will compile its kernels first
+    (numba's disk cache holds no version of them for this machine), else ``""``."""
+    from ..core.jit import cache_is_warm
+    from ..world.plant import plant_step
+
+    kernels = [plant_step]
+    if any(m in ("lti", "ltv") for m in models):  # the linear MPC's fused step
+        from ..loop.control_step import before_qp
+
+        kernels.append(before_qp)
+    return COMPILE_NOTE if any(cache_is_warm(k) is False for k in kernels) else ""
+
+
+def announce_compile(console, models) -> None:
+    """Print :func:`compile_note` of ``models`` on ``console`` (a Rich console), if any."""
+    note = compile_note(models)
+    if note:
+        console.print(f"[dim]{note}[/]", highlight=False, soft_wrap=True)
+
+
+def _simulate(sc, system, progress_console):
+    if progress_console is None:
+        return simulate(sc, system=system)
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from ..core.textsafe import markup_safe
+
+    announce_compile(progress_console, [sc.controller.model])
+    with Progress(TextColumn(f"[bold]{markup_safe(sc.name, False)}[/]"), BarColumn(),
+                  TextColumn("{task.completed}/{task.total} steps"), TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=progress_console, transient=True) as prog:
+        task = prog.add_task("run", total=sc.n_steps)
+        return simulate(sc, system=system, progress=lambda k, n: prog.update(task, completed=k))

@@ -1,0 +1,34 @@
+"""``auvsim sweep``: many closed loops of one scenario, to map regions of attraction.
+
+A sweep is a base scenario plus axes: the initial offsets, any scenario keys by
+dotted name (``--set``), and Monte Carlo repetitions (``--seeds``). The cases
+are the Cartesian product; every case is validated before any runs. Cases run
+in worker processes (or on a Dask cluster) with the same loop as ``auvsim run``
+(:func:`auvsim.app.runner.simulate_scenario`); only the parent writes the HDF5 file,
+as results arrive, with a journal for crash safety (see :mod:`.store`).
+
+One module per job: :mod:`.spec` (the axes and the cases), :mod:`.executors`
+(running cases), :mod:`.store` (the results file and its journal), :mod:`.roa`
+(regions of attraction and their refinement), :mod:`.driver` (the whole sweep,
+and its state read back from a file). The public names are re-exported here.
+"""
+
+from __future__ import annotations
+
+from .driver import case_from_row, load_sweep_state, run_sweep
+from .executors import FORKSERVER_PRELOAD, DaskExecutor, LocalExecutor, run_case
+from .roa import (REFINE_TOL_M, config_of, configurations, is_safe, median, offset_of, offset_verdicts, refinement_round,
+                  region, roa_table_rows, rows_by_config, with_offset)
+from .spec import (MAX_CASES, OFFSET_KEY, Case, SweepSpec, case_data, case_key, derive_seed, describe, expand,
+                   load_sweep, make_case, parse_offsets, parse_scalar, parse_set, set_dotted, validate_cases)
+from .store import ROW_FIGURES, Row, SweepFile, SweepState, field_units, make_row, row_dtype
+
+__all__ = [
+    "case_from_row", "load_sweep_state", "run_sweep",
+    "FORKSERVER_PRELOAD", "DaskExecutor", "LocalExecutor", "run_case",
+    "REFINE_TOL_M", "config_of", "configurations", "is_safe", "median", "offset_of", "offset_verdicts",
+    "refinement_round", "region", "roa_table_rows", "rows_by_config", "with_offset",
+    "MAX_CASES", "OFFSET_KEY", "Case", "SweepSpec", "case_data", "case_key", "derive_seed", "describe", "expand",
+    "load_sweep", "make_case", "parse_offsets", "parse_scalar", "parse_set", "set_dotted", "validate_cases",
+    "ROW_FIGURES", "Row", "SweepFile", "SweepState", "field_units", "make_row", "row_dtype",
+]

@@ -1,0 +1,201 @@
+"""Running the cases: one case in a worker, on local worker processes or on a Dask cluster.
+
+Cases run in worker processes (or on a Dask cluster) with the same loop as
+``auvsim run`` (:func:`auvsim.app.runner.simulate_scenario`); each result goes back
+to the parent, which alone writes the output.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+
+from ...core import interrupt
+from ...scenario import ScenarioError, scenario_from_dict
+
+# modules the forkserver imports once, before it forks the workers (fast start)
+# (auvsim.app.sweep.lifeline first: it makes the forkserver die with the sweep)
+FORKSERVER_PRELOAD = ["auvsim.app.sweep.lifeline", "auvsim.app.runner", "auvsim.world.plant", "auvsim.mpc.linear",
+                      "auvsim.estimation.ekf"]
+
+
+MAX_WORKERS = 256
+
+
+def max_workers() -> int:
+    """The most local worker processes a sweep may start: 4 x the cores, at most :data:`MAX_WORKERS`."""
+    return max(1, min(MAX_WORKERS, 4 * (os.cpu_count() or 1)))
+
+
+def run_case(payload: dict) -> dict:
+    """Run one case; never raises (an exception becomes an error result)."""
+    from ..runner import simulate_scenario
+
+    t0 = time.perf_counter()
+    out = {"key": payload["key"], "summary": None, "trajectory": None, "error": "", "wall_time_s": 0.0}
+    try:
+        sc = scenario_from_dict(payload["data"], payload["source"])
+        tr, summary, _system = simulate_scenario(sc, Path(payload["base_dir"]), payload["source"])
+        out["summary"] = summary
+        out["reference_altitude_m"] = sc.reference.altitude_m
+        out["beta_max_rad"] = sc.controller.beta_max_rad
+        if not payload["summary_only"]:
+            out["trajectory"] = tr
+    except Exception as exc:  # noqa: BLE001 - a case that raises is a recorded result
+        out["error"] = f"{type(exc).__name__}: {exc}"
+    out["wall_time_s"] = time.perf_counter() - t0
+    return out
+
+
+def _terminate(pool) -> None:
+    """Stop a process pool now: cancel what is queued and end its workers (the cases in flight
+    are not recorded; --resume runs them).
+
+    A worker ended while it writes its result leaves part of a message in the pool's result
+    pipe, and the pool's manager thread would wait for the rest for ever, and the interpreter's
+    exit with it (seen: 3 sweeps of 25 hung after Ctrl-C). Once the workers are gone, the
+    parent's own copy of the pipe's write end is the last one: closing it turns the wait into
+    end-of-file, which the manager handles as a broken pool and ends."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(5.0)
+    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
+    if writer is not None and not any(p.is_alive() for p in procs):
+        writer.close()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _worker_init(sweep_pid: int):
+    """Workers die with the forkserver (which dies with the sweep, :mod:`.lifeline`); leave
+    Ctrl-C to the parent, which stops the sweep and keeps what is finished; and run
+    single-threaded: the problems are small and the workers already fill the cores."""
+    import signal
+
+    from .lifeline import die_with_server
+
+    die_with_server()
+    try:
+        os.kill(sweep_pid, 0)
+    except ProcessLookupError:  # the sweep died (and was reaped) while this worker started
+        os._exit(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+class LocalExecutor:
+    """Spawned worker processes, ``2 x workers`` cases in flight so that no worker waits
+    while the parent writes a result. When a worker dies, the cases that were in flight
+    become suspects and are run again one at a time: a suspect that kills its worker
+    again is recorded as an error case, the others as usual."""
+
+    def __init__(self, workers: int):
+        self.workers = workers
+
+    def run(self, payloads: list[dict], on_result) -> None:
+        """Run every payload; call ``on_result`` in this process with each result as it arrives."""
+        import multiprocessing as mp
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        pending = list(reversed(payloads))
+        suspects: list[dict] = []
+        # forkserver: workers fork from a clean single-threaded server that has imported
+        # the simulator once (fast start, no fork of the parent's threads)
+        from .lifeline import arm_for_children
+
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(FORKSERVER_PRELOAD)
+        arm_for_children()
+        while pending or suspects:
+            pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_worker_init,
+                                       initargs=(os.getpid(),))
+            inflight: dict = {}
+            alone = False  # a suspect is running by itself
+            broken = False
+            try:
+                while (pending or suspects or inflight) and not broken:
+                    try:
+                        if suspects and not inflight:
+                            p = suspects.pop()
+                            alone = True
+                            inflight[pool.submit(run_case, p)] = p
+                        elif not suspects:
+                            while pending and len(inflight) < 2 * self.workers:
+                                p = pending.pop()
+                                inflight[pool.submit(run_case, p)] = p
+                    except BrokenProcessPool:  # the pool died before taking the case
+                        (suspects if alone else pending).append(p)
+                        if alone:  # that case breaks a fresh pool on its own: an error case
+                            suspects.pop()
+                            on_result({"key": p["key"], "summary": None, "trajectory": None,
+                                       "error": "the worker process died while starting this case",
+                                       "wall_time_s": math.nan})
+                        broken = True
+                        break
+                    if not inflight:
+                        break
+                    done, _ = wait(list(inflight), timeout=0.2, return_when=FIRST_COMPLETED)
+                    if interrupt.requested():
+                        _terminate(pool)
+                        raise KeyboardInterrupt
+                    for fut in done:
+                        p = inflight.pop(fut)
+                        try:
+                            result = fut.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            if alone:
+                                on_result({"key": p["key"], "summary": None, "trajectory": None,
+                                           "error": "the worker process died while running this case",
+                                           "wall_time_s": math.nan})
+                            else:
+                                suspects.append(p)
+                            continue
+                        on_result(result)
+                    if not inflight:
+                        alone = False
+                if broken:  # what was still in flight is suspect too
+                    suspects.extend(inflight.values())
+            except BaseException:  # the parent cannot go on (a full disk, Ctrl-C): stop the workers now
+                _terminate(pool)
+                raise
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor:
+    """The same cases on an existing Dask distributed cluster (Dask's own client and scheduler)."""
+
+    def __init__(self, address):
+        self.address = address
+
+    def run(self, payloads: list[dict], on_result) -> None:
+        """Run every payload on the cluster; call ``on_result`` in this process with each result."""
+        try:
+            from dask.distributed import Client, as_completed
+        except ImportError:
+            raise ScenarioError(["--dask: Dask is not installed; pip install 'auvsim[dask]'"]) from None
+        try:
+            client = Client(self.address, timeout="10s") if isinstance(self.address, str) else Client(self.address)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ScenarioError([f"--dask {self.address}: cannot connect to the scheduler ({exc})"]) from None
+        try:
+            futs = {client.submit(run_case, p, key=f"auvsim-{p['key']}-{os.getpid()}-{time.monotonic_ns()}", pure=False): p
+                    for p in payloads}
+            for fut in as_completed(futs):
+                interrupt.check()
+                p = futs[fut]
+                try:
+                    result = fut.result()
+                except Exception as exc:  # noqa: BLE001 - KilledWorker and the like
+                    result = {"key": p["key"], "summary": None, "trajectory": None,
+                              "error": f"{type(exc).__name__}: {exc}", "wall_time_s": math.nan}
+                on_result(result)
+        finally:
+            client.close()

@@ -1,0 +1,181 @@
+"""The region of attraction: per configuration of the other axes, the contiguous converged
+initial offsets, and the bisection that refines its edges (``--refine``)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from ...results.metrics import is_converged
+from .spec import OFFSET_KEY, Case, SweepSpec, make_case
+from .store import Row, SweepState
+
+REFINE_TOL_M = 1.0
+
+
+def configurations(spec: SweepSpec) -> list[tuple]:
+    """Every combination of the values of the axes other than the offset, in axis order."""
+    other = [v for k, v in spec.axes.items() if k != OFFSET_KEY]
+    return list(itertools.product(*other)) if other else [()]
+
+
+def config_of(spec: SweepSpec, case: Case) -> tuple:
+    """The configuration of ``case``: its values of the axes other than the offset."""
+    return tuple(v for k, v in zip(spec.axes, case.values) if k != OFFSET_KEY)
+
+
+def offset_of(spec: SweepSpec, case: Case) -> float:
+    """The initial offset of ``case`` (metres); the sweep must have the offset axis."""
+    return float(case.values[list(spec.axes).index(OFFSET_KEY)])
+
+
+def with_offset(spec: SweepSpec, config: tuple, offset: float) -> tuple:
+    """The axis values of the case of configuration ``config`` at initial offset ``offset``."""
+    vals, it = [], iter(config)
+    for k in spec.axes:
+        vals.append(float(offset) if k == OFFSET_KEY else next(it))
+    return tuple(vals)
+
+
+def is_safe(row: Row) -> bool:
+    """Converged without heading backward or violating a state bound."""
+    s = row.summary or {}
+    viol = s.get("state_bound_violation_max", math.nan)
+    back = s.get("backward_duration_s", 0.0)
+    return (is_converged(row.verdict) and not (back > 0)
+            and (viol is None or (isinstance(viol, float) and math.isnan(viol)) or viol <= 0))
+
+
+def offset_verdicts(spec: SweepSpec, rows: dict[str, Row], config: tuple, label=None) -> dict[float, list[str]]:
+    """Per offset of one configuration, the verdicts (or ``label(row)``) of its repetitions."""
+    out: dict[float, list[str]] = {}
+    i_off = list(spec.axes).index(OFFSET_KEY)
+    for row in rows.values():
+        if config_of(spec, row.case) == config:
+            out.setdefault(float(row.case.values[i_off]), []).append(row.verdict if label is None else label(row))
+    return dict(sorted(out.items()))
+
+
+def _by_offset(rows: list[Row], i_off: int, label) -> dict[float, list[str]]:
+    """:func:`offset_verdicts` of rows of one configuration already (no configuration test)."""
+    out: dict[float, list[str]] = {}
+    for row in rows:
+        out.setdefault(float(row.case.values[i_off]), []).append(label(row))
+    return dict(sorted(out.items()))
+
+
+def region(verdicts: dict[float, list[str]], ok=is_converged):
+    """The largest contiguous run of offsets whose every repetition is ``ok`` and that
+    contains the smallest |offset|; with the first failing offsets beyond it.
+    Returns ``(lo, hi, fail_below, fail_above)`` or ``None`` when the smallest |offset| fails."""
+    offs = sorted(verdicts)
+    if not offs:
+        return None
+    good = [all(ok(v) for v in verdicts[o]) for o in offs]
+    i0 = min(range(len(offs)), key=lambda i: (abs(offs[i]), offs[i]))
+    if not good[i0]:
+        return None
+    lo = hi = i0
+    while lo > 0 and good[lo - 1]:
+        lo -= 1
+    while hi < len(offs) - 1 and good[hi + 1]:
+        hi += 1
+    return offs[lo], offs[hi], (offs[lo - 1] if lo > 0 else None), (offs[hi + 1] if hi < len(offs) - 1 else None)
+
+
+def refinement_round(spec: SweepSpec, rows: dict[str, Row], tol: float = REFINE_TOL_M) -> list[Case]:
+    """Cases for the next bisection step of every open boundary bracket (wider than ``tol``)."""
+    if OFFSET_KEY not in spec.axes:
+        return []
+    new = []
+    grouped = rows_by_config(SweepState(spec, rows))
+    for config in configurations(spec):
+        r = region(offset_verdicts(spec, grouped.get(config, {}), config))
+        if r is None:
+            continue
+        lo, hi, below, above = r
+        for good, bad in ((lo, below), (hi, above)):
+            if bad is None or abs(bad - good) <= tol:
+                continue
+            mid = round(0.5 * (good + bad), 9)
+            for rep in range(spec.seeds):
+                c = make_case(spec, with_offset(spec, config, mid), rep, refined=True)
+                if c.key not in rows:
+                    new.append(c)
+    return new
+
+
+def rows_by_config(state: SweepState) -> dict[tuple, dict[str, Row]]:
+    """The finished cases grouped by configuration in one pass, by case key; configurations
+    without a case are absent."""
+    spec = state.spec
+    out: dict[tuple, dict[str, Row]] = {}
+    for k, r in state.rows.items():
+        out.setdefault(config_of(spec, r.case), {})[k] = r
+    return out
+
+
+def roa_table_rows(state: SweepState) -> list[dict]:
+    """One entry per configuration: region of attraction and medians."""
+    spec = state.spec
+    out = []
+    has_off = OFFSET_KEY in spec.axes
+    grouped = rows_by_config(state)
+    for config in configurations(spec):
+        by_key = grouped.get(config)
+        if not by_key:
+            continue
+        rows = list(by_key.values())
+        conv = [r for r in rows if is_converged(r.verdict)]
+        entry = {
+            "config": dict(zip([k for k in spec.axes if k != OFFSET_KEY], config)),
+            "cases": len(rows),
+            "converged_share": len(conv) / len(rows),
+            "median_settling_time_s": median([r.summary["settling_time_s"] for r in conv if r.summary]),
+            "median_tv_beta_rad": median([r.summary["tv_beta_rad"] for r in conv if r.summary]),
+            "errors": sum(r.verdict == "error" for r in rows),
+        }
+        if has_off:
+            i_off = list(spec.axes).index(OFFSET_KEY)
+            grid = _by_offset([r for r in rows if not r.case.refined], i_off, lambda r: r.verdict)
+            allv = _by_offset(rows, i_off, lambda r: r.verdict)
+            entry["roa_grid"] = region(grid)
+            entry["roa_refined"] = region(allv)
+            entry["roa_safe"] = region(_by_offset(rows, i_off, lambda r: "converged" if is_safe(r) else "unsafe"))
+            entry["roa_smooth"] = region(allv, ok=lambda v: v == "converged")
+            entry["probability"] = {o: sum(is_converged(v) for v in vs) / len(vs) for o, vs in allv.items()}
+        out.append(entry)
+    return out
+
+
+def median(vals) -> float:
+    """The median of the values that are numbers (not None, not NaN); NaN when there are none."""
+    vals = [v for v in vals if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    return float(np.median(vals)) if vals else math.nan
+
+
+def consistency_rows(state: SweepState) -> list[dict]:
+    """Monte Carlo consistency of the estimator per configuration (sweeps with ``--seeds`` > 1):
+    the mean over the configuration's runs of each run's mean NEES in the transient and in
+    cruise, against the 95 % band of an average of ``seeds`` six-state NEES, chi2(6 N) / N."""
+    from ...core.chi2 import chi2_ppf
+
+    spec = state.spec
+    if spec.seeds < 2:
+        return []
+    lo, hi = chi2_ppf([0.025, 0.975], 6 * spec.seeds) / spec.seeds
+    out = []
+    for config in configurations(spec):
+        rows = [r for r in state.rows.values() if config_of(spec, r.case) == config and r.summary]
+        if rows:
+            out.append({"config": dict(zip([k for k in spec.axes if k != OFFSET_KEY], config)), "runs": len(rows),
+                        "transient": _mean([r.summary.get("nees_mean_transient") for r in rows]),
+                        "cruise": _mean([r.summary.get("nees_mean_cruise") for r in rows]), "band": (lo, hi)})
+    return out
+
+
+def _mean(vals) -> float:
+    v = [x for x in vals if isinstance(x, (int, float)) and math.isfinite(x)]
+    return float(np.mean(v)) if v else math.nan

@@ -1,0 +1,142 @@
+"""What the closed loop does between two control steps, in compiled calls: the row of the true
+state, the stop check, the plant's RK4 period and the next measurement.
+
+Measured on fig. 5 (1,250 steps, 2 vCPUs): the case cost 1.47 x the sum of its control
+steps; of the ~82 us per step outside the step, the sensors' draw and product took 7 us,
+the stop check 7 us (``np.all(np.isfinite(z))`` and the Python comparisons), the top-of-step
+records about 5 us and the plant 14 us. Here the noise of every measurement and of the
+floor is drawn once per run, in one call per stream (a numpy ``Generator`` gives the same
+numbers drawn at once as drawn one at a time, so the results are bit-identical), and the
+rest is two kernel calls per step.
+
+The sensors' matrix ``H`` has one 1 per row (each sensor reads one state), so the row sum
+``sum_j H[i, j] x[j]`` is exact in any order: it equals ``np.dot`` bit for bit (NaN and
+infinities propagate the same way).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..estimation.algebra import nees
+from ..core.jit import kernel
+from ..world.plant import ITS, IX, IZ, Plant, plant_step
+from ..world.sensors import Sensors
+from ..vehicle.state import IK, ITH, IQ, IU, IW, NX
+
+# the stop rule's limits (auvsim.loop.simulate.check_state and the compiled state_ok below): a state beyond
+# them has diverged; a surge speed below the stall speed has stalled
+SANE = {"u_max_mps": 20.0, "w_max_mps": 20.0, "q_max_radps": 20.0, "kappa_max_m": 1e5}
+STALL_SPEED_MPS = 0.05  # eq. (4) is undefined at V = 0
+
+# the stock methods the compiled path stands in for (captured when the loop is imported)
+_STOCK = (Sensors.measure, Plant.step)
+
+
+@kernel(inline=True)
+def record_state(k, dt, z, y, time_s, state, position, floor_angle, measurement):
+    """Row ``k`` of the trajectory's true-state records (time, state, position, floor angle,
+    measurement)."""
+    time_s[k] = k * dt
+    for i in range(NX):
+        state[k, i] = z[i]
+    position[k, 0] = z[IX]
+    position[k, 1] = z[IZ]
+    floor_angle[k] = z[ITS]
+    for i in range(y.shape[0]):
+        measurement[k, i] = y[i]
+
+
+@kernel(inline=True)
+def state_ok(z, ref_alt, u_max, w_max, q_max, kappa_max, stall_speed):
+    """True when the run may go on at state ``z``: exactly the states for which
+    :func:`auvsim.loop.simulate.check_state` returns ``None``."""
+    for i in range(z.shape[0]):
+        if not math.isfinite(z[i]):
+            return False
+    u, w, q, th, kap = z[IU], z[IW], z[IQ], z[ITH], z[IK]
+    if abs(th) > math.pi:
+        return False
+    if abs(u) > u_max or abs(w) > w_max or abs(q) > q_max or abs(kap) > kappa_max:
+        return False
+    if kap + ref_alt <= 0.0:
+        return False
+    return not (u < stall_speed)
+
+
+@kernel
+def record_and_check(k, dt, z, y, time_s, state, position, floor_angle, measurement, ref_alt, limits):
+    """:func:`record_state` then :func:`state_ok` (``limits``: u, w, q, kappa maxima and the stall
+    speed)."""
+    record_state(k, dt, z, y, time_s, state, position, floor_angle, measurement)
+    return state_ok(z, ref_alt, limits[0], limits[1], limits[2], limits[3], limits[4])
+
+
+@kernel(inline=True)
+def measure_into(H, z, noise, y):
+    """``y = H z[:NX] + noise`` (one sensor per row of ``H``)."""
+    for i in range(H.shape[0]):
+        s = 0.0
+        for j in range(NX):
+            s += H[i, j] * z[j]
+        y[i] = s + noise[i]
+
+
+@kernel
+def advance(k, beta, z, P, dt, substeps, profiled, fp, work, jr, H, noise, xis, y, x_hat, cov, L, zs, err):
+    """The NEES of the estimate ``x_hat`` against the true state (as ``EKF.nees``; NaN when
+    ``x_hat`` is empty: no filter), then control period ``k`` of the plant
+    (:func:`auvsim.world.plant.plant_step`, floor noise ``xis[k]``) and measurement ``k + 1`` (noise
+    row ``k + 1``) into ``y``. Returns the NEES."""
+    out = math.nan
+    if x_hat.shape[0] == NX:
+        for i in range(NX):
+            err[i] = x_hat[i] - z[i]
+        out = nees(err, cov, L, zs)
+    plant_step(P, z, beta, xis[k], dt, substeps, profiled, fp, work, jr)
+    measure_into(H, z, noise[k + 1], y)
+    return out
+
+
+class Between:
+    """The loop's work between control steps for one run, with every random number of the run
+    drawn up front (``rows`` measurements, ``rows - 1`` floor-noise values)."""
+
+    def __init__(self, sys, rows: int, noise_scale: float):
+        sensors = sys.sensors
+        self.H = np.ascontiguousarray(sensors.H)
+        self.noise = sensors.rng.standard_normal((rows, len(sensors.names)))
+        self.noise *= sensors.std
+        xis = (sys.rng_floor.standard_normal(max(rows - 1, 0)) * noise_scale if noise_scale
+               else np.zeros(max(rows - 1, 0)))
+        self.y = np.zeros(len(sensors.names))
+        # the NEES of the filter's estimate is computed in the same call (``EKF.nees``'s arithmetic)
+        filt = (sys.ekf.nees_arrays() if sys.ekf is not None else
+                (np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros(0)))
+        self.args = (*sys.plant.kernel_args(), self.H, self.noise, xis, self.y, *filt)  # :func:`advance`'s, after z
+        self.limits = (float(SANE["u_max_mps"]), float(SANE["w_max_mps"]), float(SANE["q_max_radps"]),
+                       float(SANE["kappa_max_m"]), float(STALL_SPEED_MPS))
+
+    def first_measurement(self, z: np.ndarray) -> np.ndarray:
+        """The measurement of the initial state (row 0 of the drawn noise)."""
+        measure_into(self.H, z, self.noise[0], self.y)
+        return self.y
+
+    def record_ok(self, k: int, dt: float, z: np.ndarray, y: np.ndarray, tr, ref_alt: float) -> bool:
+        """Row ``k`` of ``tr``'s true-state records, and :func:`state_ok` with the loop's limits
+        (one call: :func:`record_and_check`)."""
+        return record_and_check(k, dt, z, y, tr.time_s, tr.state, tr.position_m, tr.floor_angle_rad,
+                                tr.measurement, ref_alt, self.limits)
+
+    def advance(self, k: int, z: np.ndarray, beta: float) -> float:
+        """The NEES of the filter's estimate at step ``k`` (NaN without a filter), then the plant
+        over period ``k`` with its floor noise and measurement ``k + 1`` (into :attr:`y`)."""
+        return advance(k, float(beta), z, *self.args)
+
+
+def applies(sys) -> bool:
+    """The compiled path stands in for ``Sensors.measure`` and ``Plant.step`` only where neither
+    was replaced (the fault-injection tests wrap them)."""
+    return (type(sys.sensors).measure, type(sys.plant).step) == _STOCK

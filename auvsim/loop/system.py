@@ -1,0 +1,107 @@
+"""Scenario -> system: every part of the closed loop built once from a validated scenario.
+
+One seed drives every random stream through independent generators spawned from
+``numpy.random.SeedSequence(seed)``: stream 0 the sea floor, stream 1 the sensors, stream 2
+the EKF's sampled initial error (``estimator.initial_estimate: sampled``).
+Sea floors and controllers come from their registries
+(:data:`auvsim.seafloor.FLOORS`, :data:`auvsim.mpc.CONTROLLERS`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..core.errors import ScenarioError
+from ..estimation import EKF, make_ekf
+from ..mpc import CONTROLLERS, Controller, ControllerContext, build_controller
+from ..world.plant import Plant
+from ..scenario import Scenario
+from ..seafloor import build_floor
+from ..world.sensors import Sensors
+from ..vehicle import Dynamics, VehicleError, load_vehicle, trim_propeller, trim_residual, trim_state
+from ..vehicle.params import VehicleParams, scaled
+
+SEED_STREAMS = ("seafloor", "sensors", "initial_estimate")
+
+
+@dataclass
+class System:
+    """The parts of one closed loop (algorithm 4.1), built by :func:`build`."""
+
+    scenario: Scenario
+    vehicle_text: str  # the vehicle file as read
+    vehicle: VehicleParams  # its parameters at the scenario's length_scale
+    nu_trim: float  # propeller speed at trim [rev/s]
+    dyn_plant: Dynamics  # the true vehicle, with the true floor's eq. (13)
+    dyn_model: Dynamics  # the internal model of the MPC and the EKF
+    floor: object  # auvsim.seafloor.base.SeaFloor
+    plant: Plant
+    sensors: Sensors
+    controller: Controller
+    ekf: EKF | None  # None: the controller sees the true state
+    rng_floor: np.random.Generator
+    x_trim: np.ndarray
+    rng_initial: np.random.Generator  # the EKF's sampled initial error
+
+
+def _inputs(sc: Scenario, base_dir: Path, source: str):
+    """The parts of a scenario that come from files or can fail on its values: the vehicle
+    (and its file text), the sea floor, the trim propeller speed; raises ``ScenarioError``."""
+    ref = sc.vehicle_ref
+    try:
+        with np.errstate(over="raise", invalid="raise"):  # 1e308 entries: an error naming the file, not an overflow later
+            vp, vtext = load_vehicle(ref.file, base_dir)
+            vp = scaled(vp, ref.length_scale)
+    except VehicleError as exc:
+        raise ScenarioError([f"{source}: vehicle: {p}" for p in exc.problems]) from None
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        raise ScenarioError([f"{source}: vehicle: {ref.file}: values too large or degenerate to use ({exc})"]) from None
+    try:
+        with np.errstate(over="raise", invalid="raise"):
+            floor = build_floor(sc.seafloor, base_dir)
+    except ScenarioError as exc:
+        raise ScenarioError([f"{source}: {p}" for p in exc.problems]) from None
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        raise ScenarioError([f"{source}: seafloor: {getattr(sc.seafloor, 'csv', None) or sc.seafloor.model}: "
+                             f"values too large or degenerate to use ({exc})"]) from None
+    try:
+        nu = trim_propeller(vp, sc.cruise_speed_mps)
+    except ValueError as exc:
+        raise ScenarioError([f"{source}: cruise_speed_mps: {exc}"]) from None
+    off = trim_residual(vp, nu, sc.cruise_speed_mps)
+    if off:
+        where = "the default vehicle" if ref.file == "default" else ref.file
+        raise ScenarioError([f"{source}: vehicle: {where}: the trim (u = {sc.cruise_speed_mps:g} m/s, w = q = beta = 0) "
+                             f"is not an equilibrium ({off}); eq. (25) linearises there"])
+    why = CONTROLLERS[sc.controller.model].available(sc.controller)
+    if why:
+        key = "controller.qp_solver" if "qp_solver" in why else "controller.model"
+        raise ScenarioError([f"{source}: {key}: {why}"])
+    return vp, vtext, floor, nu
+
+
+def check(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") -> None:
+    """Everything :func:`build` would refuse, without building the loop (vehicle file, floor
+    profile, trim, the controller's requirements); raises ``ScenarioError``."""
+    _inputs(sc, Path(base_dir), source)
+
+
+def build(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") -> System:
+    """Build every part of the loop from a validated scenario (may raise ``ScenarioError``
+    naming ``source`` and the key)."""
+    vp, vtext, floor, nu = _inputs(sc, Path(base_dir), source)
+    ss_floor, ss_sens, ss_init = np.random.SeedSequence(sc.seed).spawn(len(SEED_STREAMS))
+    sigma = floor.sigma_radps if floor.driven_by_noise else 0.0
+    dyn_plant = Dynamics(vp, nu, tau_f=floor.tau_s, sigma_f=sigma)
+    # the internal model (MPC and EKF) always uses eq. (13) with the scenario's tau_s
+    dyn_model = Dynamics(vp, nu, tau_f=sc.seafloor.tau_s, sigma_f=0.0)
+    x_trim = trim_state(sc.cruise_speed_mps)
+    plant = Plant(dyn_plant, floor, sc.dt_s, sc.simulation.substeps)
+    sensors = Sensors(sc.sensors, np.random.default_rng(ss_sens))
+    controller = build_controller(sc.controller, ControllerContext(dyn_model, sc.dt_s, x_trim, sc.reference.altitude_m))
+    ekf = make_ekf(sc, dyn_model, sensors, x_trim, floor) if sc.estimator.kind == "ekf" else None
+    return System(sc, vtext, vp, nu, dyn_plant, dyn_model, floor, plant, sensors, controller, ekf,
+                  np.random.default_rng(ss_floor), x_trim, np.random.default_rng(ss_init))

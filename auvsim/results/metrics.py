@@ -1,0 +1,276 @@
+"""Summary figures and the verdict of one run, computed from its records.
+
+Works on plain arrays, so that it serves a run in memory and a run read back
+from HDF5 alike.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..estimation.flags import FLAG_REJECTED, FLAG_REPAIRED
+from ..mpc.base import Status
+from ..mpc.cost import closed_loop_cost
+from ..vehicle.state import IK, ITH
+
+# key -> (label, unit, format)
+FIELDS: dict[str, tuple[str, str, str]] = {
+    "verdict": ("verdict", "", "s"),
+    "verdict_rule": ("rule", "", "s"),
+    "reliability": ("reliability", "", "s"),
+    "end_detail": ("ended because", "", "s"),
+    "end_time_s": ("ended at", "s", ".1f"),
+    "headed_backward": ("headed backward (|theta| > pi/2)", "", "s"),
+    "backward_first_time_s": ("  first time backward", "s", ".1f"),
+    "backward_duration_s": ("  time spent backward", "s", ".1f"),
+    "settling_time_s": ("settling time", "s", ".1f"),
+    "final_error_m": ("final tracking error", "m", ".3f"),
+    "rms_error_m": ("RMS tracking error", "m", ".3f"),
+    "iae_m_s": ("IAE", "m s", ".1f"),
+    "closed_loop_cost": ("closed-loop cost J (eq. 28 summed, true state)", "", ".4g"),
+    "max_abs_beta_rad": ("max |beta|", "rad", ".3f"),
+    "tv_beta_rad": ("total variation of beta", "rad", ".2f"),
+    "oscillation_rad": ("input oscillation (reversal amplitude)", "rad", ".2f"),
+    "time_at_bound_s": ("time at the beta bound", "s", ".1f"),
+    "min_altitude_m": ("min altitude", "m", ".2f"),
+    "max_abs_theta_rad": ("max |theta|", "rad", ".3f"),
+    "state_bound_violation_max": ("max state-bound violation (- = no bounds)", "rad or m", ".3g"),
+    "state_bound_violation_time_s": ("time violating state bounds", "s", ".1f"),
+    "qp_failures": ("QP failures", "steps", "d"),
+    "qp_failure_share": ("  share of control steps", "", ".1%"),
+    "measurements_rejected": ("measurements rejected (gate or not finite)", "steps", "d"),
+    "rejected_share": ("  share of measurement updates", "", ".1%"),
+    "covariance_repairs": ("EKF covariance repairs", "steps", "d"),
+    "nees_mean_transient": ("mean NEES, transient (6 states; 95 % band per step 1.24-14.45)", "", ".3g"),
+    "nees_mean_cruise": ("mean NEES, cruise", "", ".3g"),
+    "nees_in_band_share": ("share of steps with NEES in its 95 % band", "", ".2f"),
+    "nis_mean": ("mean NIS (normalised innovation squared)", "", ".3g"),
+    "solve_time_median_ms": ("PIQP solve median", "ms", ".3f"),
+    "solve_time_p95_ms": ("PIQP solve p95", "ms", ".3f"),
+    "solve_time_max_ms": ("PIQP solve max", "ms", ".3f"),
+    "step_time_median_ms": ("control step median", "ms", ".3f"),
+    "step_time_p95_ms": ("control step p95", "ms", ".3f"),
+    "step_time_max_ms": ("control step max", "ms", ".3f"),
+}
+
+
+@dataclass(frozen=True)
+class MetricSpec:
+    """What the summary needs of a scenario (SI units)."""
+    dt_s: float
+    duration_s: float
+    reference_altitude_m: float
+    beta_max_rad: float
+    settle_band_m: float
+    hold_s: float
+    pitch_max_rad: float | None = None
+    altitude_min_m: float | None = None
+    Rc: float = 10.0
+    oscillation_max_rad: float = 1.0
+    transient_s: float = 60.0
+    initial_offset_m: float = math.nan
+
+    @classmethod
+    def from_scenario(cls, sc) -> MetricSpec:
+        """The metric settings of a validated scenario."""
+        sb = sc.controller.state_bounds
+        return cls(sc.dt_s, sc.n_steps * sc.dt_s, sc.reference.altitude_m, sc.controller.beta_max_rad,
+                   sc.metrics.settle_band_m, sc.metrics.hold_s, sb.pitch_max_rad, sb.altitude_min_m,
+                   sc.controller.weights.Rc, sc.metrics.oscillation_max_rad, sc.metrics.transient_s,
+                   sc.initial.offset_m)
+
+
+def _pct(x: np.ndarray, q: float) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.percentile(x, q)) if x.size else math.nan
+
+
+def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
+    """First time after which ``|err| <= band`` holds to the last sample; NaN if the last is outside."""
+    out = ~(np.abs(err) <= band)
+    if out.size == 0 or out[-1]:
+        return math.nan
+    idx = np.flatnonzero(out)
+    return float(t[0]) if idx.size == 0 else float(t[idx[-1] + 1])
+
+
+CONVERGED = ("converged", "converged, oscillating")
+UNRELIABLE = "unreliable"
+QP_FAILURE_MAX_SHARE = 0.05  # more failed QPs than this share of the control steps: the run means nothing
+REJECTED_MAX_SHARE = 0.20  # more rejected measurements than this share of the updates: the estimate means nothing
+
+
+def is_converged(verdict: str) -> bool:
+    """True for both converged verdicts (smooth or oscillating): the region of attraction."""
+    return verdict in CONVERGED
+
+
+OSCILLATION_MIN_MOVE = 0.02  # of beta_max: reversals of smaller moves (sensor noise) are not counted
+
+
+def oscillation(beta: np.ndarray, beta_max: float) -> float:
+    """Input oscillation [rad]: over every reversal of the rudder's motion (consecutive moves
+    of opposite sign, both larger than ``OSCILLATION_MIN_MOVE * beta_max``), the sum of the
+    smaller of the two moves. A smooth manoeuvre reverses a few times, with small moves near
+    its extremes (a full-up, full-down sweep: about 0; bang-bang switching: 0); sampling-rate
+    chatter reverses every step with moves of the order of the bound (hundreds of rad over
+    a paper run). NaN entries are skipped."""
+    b = beta[np.isfinite(beta)]
+    if b.size < 3:
+        return 0.0
+    d = np.diff(b)
+    m = np.minimum(np.abs(d[:-1]), np.abs(d[1:]))
+    rev = (d[:-1] * d[1:] < 0) & (m > OSCILLATION_MIN_MOVE * beta_max)
+    return float(np.sum(m[rev]))
+
+
+def nees_figures(time_s: np.ndarray, nees: np.ndarray | None, nis: np.ndarray | None, transient_s: float,
+                 n_states: int = 6) -> dict:
+    """Mean NEES in the transient (t < ``transient_s``) and in cruise, the share of steps whose
+    NEES lies in the two-sided 95 % chi-square band of ``n_states`` degrees of freedom, and the
+    mean NIS; NaN without an estimator."""
+    out = {"nees_mean_transient": math.nan, "nees_mean_cruise": math.nan, "nees_in_band_share": math.nan,
+           "nis_mean": math.nan}
+    if nees is None or not np.isfinite(nees).any():
+        return out
+    from ..core.chi2 import chi2_ppf
+
+    ok = np.isfinite(nees)
+    lo, hi = chi2_ppf([0.025, 0.975], n_states)
+    for key, sel in (("nees_mean_transient", time_s < transient_s), ("nees_mean_cruise", time_s >= transient_s)):
+        v = nees[ok & sel]
+        out[key] = float(np.mean(v)) if v.size else math.nan
+    out["nees_in_band_share"] = float(np.mean((nees[ok] >= lo) & (nees[ok] <= hi)))
+    if nis is not None and np.isfinite(nis).any():
+        out["nis_mean"] = float(np.nanmean(nis))
+    return out
+
+
+def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason: str, end_time_s: float,
+              end_detail: str, spec: MetricSpec, est_flags=None, input_weight=None, nees=None, nis=None) -> dict:
+    """Every figure of the summary table (SI units, times in the ``_ms`` keys in milliseconds)."""
+    dt = spec.dt_s
+    kap = state[:, IK]
+    th = state[:, ITH]
+    finite = np.isfinite(kap)
+    alt = kap + spec.reference_altitude_m
+    b = beta[np.isfinite(beta)]
+    ran = status != Status.NOT_RUN
+    s: dict = {}
+
+    ts = settling_time(time_s[finite], kap[finite], spec.settle_band_m)
+    if end_reason != "completed":
+        verdict = end_reason
+        rule = {"diverged": "state non-finite, outside the sane range, or |theta| > pi",
+                "collision": "altitude reached 0 m", "stalled": "surge speed fell below 0.05 m/s"}[end_reason]
+    else:
+        ok = math.isfinite(ts) and ts <= spec.duration_s - spec.hold_s
+        verdict = "converged" if ok else "not converged"
+        rule = (f"|tracking error| <= {spec.settle_band_m:g} m from the settling time to the end, "
+                f"settled at least {spec.hold_s:g} s before the end")
+        if ok and oscillation(beta, spec.beta_max_rad) > spec.oscillation_max_rad:
+            verdict = "converged, oscillating"
+            rule += f"; oscillating: input oscillation > {spec.oscillation_max_rad:g} rad"
+    s["verdict"] = verdict
+    s["verdict_rule"] = rule
+    s["end_detail"] = end_detail or "ran for the whole duration"
+    s["end_time_s"] = float(end_time_s)
+
+    back = np.abs(np.mod(th + math.pi, 2 * math.pi) - math.pi) > math.pi / 2  # the heading, pitch modulo 2 pi
+    s["headed_backward"] = "yes" if back.any() else "no"
+    s["backward_first_time_s"] = float(time_s[np.argmax(back)]) if back.any() else math.nan
+    s["backward_duration_s"] = float(back.sum() * dt)
+    s["settling_time_s"] = ts
+    s["final_error_m"] = float(kap[finite][-1]) if finite.any() else math.nan
+    s["rms_error_m"] = float(np.sqrt(np.mean(kap[finite] ** 2))) if finite.any() else math.nan
+    s["iae_m_s"] = float(np.sum(np.abs(kap[finite])) * dt)
+    # the paper's J (eq. 28) accumulated over the run on the true state, with the weight each step used
+    if input_weight is not None:
+        s["closed_loop_cost"] = closed_loop_cost(spec.Rc, state, beta, input_weight)
+    else:
+        s["closed_loop_cost"] = math.nan
+    s["max_abs_beta_rad"] = float(np.max(np.abs(b))) if b.size else math.nan
+    s["tv_beta_rad"] = float(np.sum(np.abs(np.diff(b)))) if b.size > 1 else 0.0
+    s["oscillation_rad"] = oscillation(beta, spec.beta_max_rad)
+    s["time_at_bound_s"] = float(np.sum(np.abs(b) >= spec.beta_max_rad * (1 - 1e-3)) * dt)
+    s["min_altitude_m"] = float(np.min(alt[finite])) if finite.any() else math.nan
+    s["max_abs_theta_rad"] = float(np.max(np.abs(th[np.isfinite(th)]))) if np.isfinite(th).any() else math.nan
+
+    viol = np.zeros(kap.shape)
+    if spec.pitch_max_rad is not None:
+        viol = np.maximum(viol, np.nan_to_num(np.abs(th) - spec.pitch_max_rad, nan=0.0))
+    if spec.altitude_min_m is not None:
+        viol = np.maximum(viol, np.nan_to_num(spec.altitude_min_m - alt, nan=0.0))
+    bounded = spec.pitch_max_rad is not None or spec.altitude_min_m is not None
+    s["state_bound_violation_max"] = (float(viol.max()) if viol.size else 0.0) if bounded else math.nan
+    s["state_bound_violation_time_s"] = float(np.sum(viol > 0) * dt) if bounded else math.nan
+    s["qp_failures"] = int(np.sum(ran & (status != Status.SOLVED)))
+    fl = np.zeros(0, dtype=np.int8) if est_flags is None else np.asarray(est_flags)
+    s["measurements_rejected"] = int(np.sum((fl & FLAG_REJECTED) != 0))
+    s["covariance_repairs"] = int(np.sum((fl & FLAG_REPAIRED) != 0))
+    _reliability(s, spec, int(np.sum(ran)), int(np.sum(ran)) if fl.size else 0)
+    s.update(nees_figures(time_s, nees, nis, spec.transient_s))
+    sol, stp = solve_time_s[ran], step_time_s[ran]
+    for name, arr in (("solve_time", sol), ("step_time", stp)):
+        s[f"{name}_median_ms"] = _pct(arr, 50) * 1e3
+        s[f"{name}_p95_ms"] = _pct(arr, 95) * 1e3
+        s[f"{name}_max_ms"] = _pct(arr, 100) * 1e3
+    return s
+
+
+def _reliability(s: dict, spec: MetricSpec, n_ran: int, n_updates: int) -> None:
+    """The shares of failed QPs and rejected measurements, the ``reliability`` text, and the
+    verdict ``unreliable`` for a completed run past either limit (a run stopped by a physical
+    event keeps its verdict; ``reliability`` says it too). A vacuous verdict rule (the settle
+    band holds the initial offset, or the hold is not shorter than the run) is flagged in
+    ``reliability`` ("vacuous (...)") and leaves the verdict as it is."""
+    qp = s["qp_failures"] / n_ran if n_ran else math.nan
+    rej = s["measurements_rejected"] / n_updates if n_updates else math.nan
+    s["qp_failure_share"], s["rejected_share"] = float(qp), float(rej)
+    bad = []
+    if qp > QP_FAILURE_MAX_SHARE:
+        bad.append(f"QP failures {qp:.0%} of steps > {QP_FAILURE_MAX_SHARE:.0%}")
+    if rej > REJECTED_MAX_SHARE:
+        bad.append(f"measurements rejected {rej:.0%} > {REJECTED_MAX_SHARE:.0%}")
+    vacuous = []
+    off = spec.initial_offset_m
+    if math.isfinite(off) and off != 0 and spec.settle_band_m >= abs(off):
+        vacuous.append(f"settle band {spec.settle_band_m:g} m >= |initial offset| {abs(off):g} m")
+    if spec.hold_s >= spec.duration_s:
+        vacuous.append(f"hold {spec.hold_s:g} s >= duration {spec.duration_s:g} s: never converged")
+    parts = []
+    if bad:
+        parts.append(f"unreliable ({'; '.join(bad)})")
+        if s["verdict"] in (*CONVERGED, "not converged"):
+            s["verdict"] = UNRELIABLE
+            s["verdict_rule"] += (f"; unreliable: QP failures > {QP_FAILURE_MAX_SHARE:.0%} of the steps or rejected "
+                                  f"measurements > {REJECTED_MAX_SHARE:.0%} of the updates")
+    if vacuous:
+        parts.append(f"vacuous ({'; '.join(vacuous)})")
+    s["reliability"] = ", ".join(parts) or "reliable"
+
+
+def summarise_trajectory(tr, spec: MetricSpec) -> dict:
+    """The summary of an in-memory :class:`~auvsim.loop.simulate.Trajectory`."""
+    with np.errstate(over="ignore", invalid="ignore"):  # huge but finite states: inf figures, no warning
+        return _summarise_trajectory(tr, spec)
+
+
+def _summarise_trajectory(tr, spec: MetricSpec) -> dict:
+    return summarise(tr.time_s, tr.state, tr.beta_rad, tr.status, tr.solve_time_s, tr.step_time_s,
+                     tr.end_reason, tr.end_time_s, tr.end_detail, spec, tr.est_flags, tr.input_weight, tr.nees,
+                     tr.nis)
+
+
+def format_value(key: str, value) -> str:
+    """A summary figure as the table shows it, with its unit; NaN as '-'."""
+    _, unit, fmt = FIELDS[key]
+    if isinstance(value, float) and math.isnan(value):
+        return "-"
+    if fmt == "s":
+        return str(value)
+    text = format(value, fmt)
+    return f"{text} {unit}" if unit and unit != "steps" else text

@@ -2,10 +2,11 @@
 (exit 0) and its file is written; kills and interrupts never leave a partial file under
 the output name and never print a traceback.
 
-Faults are injected by wrapping the real code (``monkeypatch``) around the calls that
-``auvsim run`` makes in-process: the QP solver (failure codes, an exception inside PIQP),
-the sensors (NaN and outliers), the EKF covariance, the plant (a non-finite state, a
-stall), and the HDF5 writer (a full disk). Kills are real signals to real subprocesses.
+Faults reach the runs that ``auvsim run`` makes in-process through the loop's explicit hooks
+(:mod:`auvsim.loop.faults`: the sensors' NaN and outliers, the EKF covariance, the plant's
+non-finite state or stall, an observer of each control step); the QP solver (failure codes, an
+exception inside PIQP) and the HDF5 writer (a full disk) are wrapped (``monkeypatch``). Kills
+are real signals to real subprocesses.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import pytest
 import yaml
 
 from auvsim.estimation import FLAG_GATED, FLAG_NOT_FINITE, FLAG_REPAIRED
+from auvsim.loop.faults import Faults, injected
 from auvsim.loop.simulate import check_state
 from auvsim.mpc.base import Status
 
@@ -140,7 +142,6 @@ class _RaisingSolver:
 
 @pytest.mark.parametrize("stem", ["fig2", "fig4"], ids=["lti", "ltv"])
 def test_qp_failures_fall_back_to_the_shifted_tail(run_dict, monkeypatch, stem):
-    import auvsim.mpc.linear as controller
     import auvsim.mpc.piqp_backend as solver
 
     data = paper_dict(stem, duration_s=14)
@@ -151,7 +152,6 @@ def test_qp_failures_fall_back_to_the_shifted_tail(run_dict, monkeypatch, stem):
     plans: list[np.ndarray] = []
     calls = {"n": 0}
     real_solve = solver.DenseQP.solve
-    real_step = controller.MPC.step
 
     def solve(self, *a, **k):
         k_step = calls["n"]
@@ -168,14 +168,9 @@ def test_qp_failures_fall_back_to_the_shifted_tail(run_dict, monkeypatch, stem):
                 self._solver = real
         return fault
 
-    def step(self, x_hat):
-        info = real_step(self, x_hat)
-        plans.append(self.plan.copy())
-        return info
-
     monkeypatch.setattr(solver.DenseQP, "solve", solve)
-    monkeypatch.setattr(controller.MPC, "step", step)
-    res, out = run_dict(data, "faulty")
+    with injected(Faults(control=lambda k, ctrl: plans.append(ctrl.plan.copy()))):
+        res, out = run_dict(data, "faulty")
     r = completed(res, out)
     n = len(r["time_s"])
     assert n == 70 and calls["n"] == n  # one solve per step, all ran
@@ -219,32 +214,28 @@ def test_real_piqp_max_iterations_every_step(run_dict):
 # -- measurement faults ----------------------------------------------------------------------------
 
 
-def _corrupt_measurements(monkeypatch, faults: dict):
-    """Corrupt the altitude reading that step ``k`` sees (call ``k`` of ``Sensors.measure``)."""
-    import auvsim.world.sensors as sensors
-
-    real = sensors.Sensors.measure
+def _corrupt_measurements(faults: dict) -> tuple[Faults, dict]:
+    """Corrupt the altitude reading that step ``k`` sees (reading ``k``: 0 before the loop)."""
     calls = {"n": 0}
 
-    def measure(self, x):
-        y = real(self, x)
-        f = faults.get(calls["n"])
+    def measurement(j, y):
+        assert j == calls["n"]
         calls["n"] += 1
+        f = faults.get(j)
         if f is not None:
             y[IALT] = f(y[IALT])
-        return y
 
-    monkeypatch.setattr(sensors.Sensors, "measure", measure)
-    return calls
+    return Faults(measurement=measurement), calls
 
 
 NAN_STEP, OUTLIER_STEP = 15, 25
 
 
-def test_nan_and_outlier_measurements_are_rejected(run_dict, monkeypatch):
+def test_nan_and_outlier_measurements_are_rejected(run_dict):
     data = paper_dict("fig2", duration_s=10)
-    calls = _corrupt_measurements(monkeypatch, {NAN_STEP: lambda v: math.nan, OUTLIER_STEP: lambda v: v + 1000.0})
-    r = completed(*run_dict(data))
+    faults, calls = _corrupt_measurements({NAN_STEP: lambda v: math.nan, OUTLIER_STEP: lambda v: v + 1000.0})
+    with injected(faults):
+        r = completed(*run_dict(data))
     n = len(r["time_s"])
     assert calls["n"] == n + 1  # one reading before the loop, one after each step
     flags = r["estimate/flags"]
@@ -261,11 +252,11 @@ def test_nan_and_outlier_measurements_are_rejected(run_dict, monkeypatch):
     assert r["summary"]["end_time_s"] == pytest.approx(10.0)
 
 
-def test_without_the_gate_the_outlier_is_accepted(run_dict, monkeypatch):
+def test_without_the_gate_the_outlier_is_accepted(run_dict):
     data = paper_dict("fig2", duration_s=10)
     data["estimator"]["gate_probability"] = None
-    _corrupt_measurements(monkeypatch, {OUTLIER_STEP: lambda v: v + 1000.0})
-    r = completed(*run_dict(data))
+    with injected(_corrupt_measurements({OUTLIER_STEP: lambda v: v + 1000.0})[0]):
+        r = completed(*run_dict(data))
     k = OUTLIER_STEP
     assert r["estimate/flags"][k] == 0  # accepted: no flag
     assert r["summary"]["measurements_rejected"] == 0
@@ -277,31 +268,20 @@ def test_without_the_gate_the_outlier_is_accepted(run_dict, monkeypatch):
 # -- covariance faults --------------------------------------------------------------------------------
 
 
-def _break_covariance(monkeypatch, at: dict, skip_check: set = frozenset()):
-    """After predict call ``j`` (the time update of step ``j + 1``), apply ``at[j](P)``;
-    for the steps in ``skip_check`` the covariance check before the update is skipped."""
-    import auvsim.estimation.ekf as ekf
+def _break_covariance(at: dict, skip_check: set = frozenset()) -> tuple[Faults, dict]:
+    """After time update ``j`` (that of step ``j + 1``), apply ``at[j](P)``; for the updates in
+    ``skip_check`` the covariance check before the measurement update is skipped."""
+    calls = {"predict": 0}
 
-    real_predict, real_check = ekf.EKF.predict, ekf.EKF.check
-    calls = {"predict": 0, "check": 0}
-
-    def predict(self, beta):
-        real_predict(self, beta)
-        f = at.get(calls["predict"])
+    def covariance(j, P):
+        assert j == calls["predict"]
         calls["predict"] += 1
+        f = at.get(j)
         if f is not None:
-            f(self.cov)
+            f(P)
+        return j in skip_check
 
-    def check(self):
-        j = calls["check"]
-        calls["check"] += 1
-        if j in skip_check:
-            return False
-        return real_check(self)
-
-    monkeypatch.setattr(ekf.EKF, "predict", predict)
-    monkeypatch.setattr(ekf.EKF, "check", check)
-    return calls
+    return Faults(covariance=covariance), calls
 
 
 def _indefinite(P):
@@ -317,12 +297,13 @@ def _asymmetric(P):
 
 
 @pytest.mark.parametrize("skip", [False, True], ids=["repaired-by-check", "repaired-by-update"])
-def test_broken_covariance_is_repaired(run_dict, monkeypatch, skip):
+def test_broken_covariance_is_repaired(run_dict, skip):
     data = paper_dict("fig2", duration_s=12)
     breaks = {9: _indefinite, 24: _nan, 39: _asymmetric}
     # skip=True: the check is bypassed for the indefinite one, so the update finds S <= 0 (code 3)
-    calls = _break_covariance(monkeypatch, breaks, skip_check={9} if skip else set())
-    r = completed(*run_dict(data))
+    faults, calls = _break_covariance(breaks, skip_check={9} if skip else set())
+    with injected(faults):
+        r = completed(*run_dict(data))
     n = len(r["time_s"])
     assert calls["predict"] == n - 1
     flags = r["estimate/flags"]
@@ -378,25 +359,18 @@ def test_stall_is_stalled(run_dict):
 
 
 @pytest.mark.parametrize("fault", ["nan", "stall"])
-def test_plant_fault_mid_run(run_dict, monkeypatch, fault):
+def test_plant_fault_mid_run(run_dict, fault):
     """The plant's state made non-finite (or its surge speed killed) after step 24: stop at step 25."""
-    import auvsim.world.plant as plant
 
-    real = plant.Plant.step
-    calls = {"n": 0}
-
-    def step(self, z, beta, xi):
-        real(self, z, beta, xi)
-        if calls["n"] == 24:
+    def plant(k, z):
+        if k == 24:
             if fault == "nan":
                 z[1] = math.nan
             else:
                 z[IU] = 0.01
-        calls["n"] += 1
-        return z
 
-    monkeypatch.setattr(plant.Plant, "step", step)
-    r = completed(*run_dict(paper_dict("fig2", duration_s=20)))
+    with injected(Faults(plant=plant)):
+        r = completed(*run_dict(paper_dict("fig2", duration_s=20)))
     reason, words = ("diverged", "not finite") if fault == "nan" else ("stalled", "surge speed")
     assert_stopped(r, reason, 50.0, 0.2, words)
     assert len(r["time_s"]) == 26 and r["summary"]["end_time_s"] == pytest.approx(5.0)

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import auvsim.loop.control_step as fused_mod
 from auvsim.estimation import FLAG_NOT_FINITE, FLAG_REPAIRED
 from auvsim.estimation.ekf import REPAIR_THEN_DONE, REPAIR_THEN_UPDATE, ekf_cycle
-from auvsim.loop.simulate import simulate
+from auvsim.loop.faults import Faults, injected
+from auvsim.loop.simulate import compiled_form, simulate
 from auvsim.mpc.base import Status
 from auvsim.scenario import scenario_from_dict
 from auvsim.loop.system import build
@@ -52,17 +52,13 @@ def scenario(case: str, duration_s: float = 16.0):
     return scenario_from_dict({"name": case, "seed": 4, "duration_s": duration_s, "dt_s": 0.2, **d}, "test")
 
 
-def run(case: str, fused: bool, duration_s: float = 16.0):
+def run(case: str, fused: bool, duration_s: float = 16.0, faults=None):
+    """The case through the compiled loop (``fused``: the controller and the filter declare
+    their compiled forms) or every part through its Python methods."""
     system = build(scenario(case, duration_s))
-    assert fused_mod.fusable(system.controller, system.ekf)
-    if fused:
-        return simulate(system)
-    real = fused_mod.fusable
-    fused_mod.fusable = lambda ctrl, ekf: False  # the separate phases
-    try:
-        return simulate(system)
-    finally:
-        fused_mod.fusable = real
+    assert compiled_form(system.controller) is not None
+    assert system.ekf is None or compiled_form(system.ekf) is not None
+    return simulate(system, faults=faults, compiled=fused)
 
 
 def assert_same(a, b):
@@ -105,43 +101,31 @@ def test_qp_failures_through_the_fused_step(monkeypatch):
     assert np.isnan(a.slack[[10, 11, 20]]).all() and np.isfinite(a.input_weight[[10, 11, 20]]).all()
 
 
-def test_measurement_and_covariance_faults_through_the_fused_step(monkeypatch):
-    """A NaN altitude is rejected, a broken covariance is repaired, as in the separate phases."""
-    import auvsim.world.plant as plant
-    import auvsim.world.sensors as sensors
-
-    real_measure, real_step = sensors.Sensors.measure, plant.Plant.step
+def test_measurement_and_covariance_faults_through_the_fused_step():
+    """A NaN altitude is rejected, a broken covariance is repaired, as in the separate phases
+    (the faults through the hooks; the control step stays fused, its filter sees them)."""
     state = {}
 
-    def measure(self, x):
-        y = real_measure(self, x)
-        state["m"] = state.get("m", 0) + 1
-        if state["m"] == 8:
+    def measurement(j, y):
+        if j == 7:
             y[0] = math.nan
-        return y
 
-    def step(self, z, beta, xi):  # the covariance broken between two steps (after the records)
-        out = real_step(self, z, beta, xi)
-        state["p"] = state.get("p", 0) + 1
+    def plant(k, z):  # the covariance broken between two steps (after the records)
         ekf = state["ekf"]
-        if state["p"] == 15:
+        if k == 14:
             ekf.cov[IK, IK] = -1.0
-        elif state["p"] == 25:
+        elif k == 24:
             ekf.cov[0, 1] = math.nan
-        return out
 
-    monkeypatch.setattr(sensors.Sensors, "measure", measure)
-    monkeypatch.setattr(plant.Plant, "step", step)
     out = []
     for fused in (True, False):
-        state.clear()
         system = build(scenario("ltv-sdw"))
         state["ekf"] = system.ekf
-        if fused:
-            out.append(simulate(system))
-        else:
-            monkeypatch.setattr(fused_mod, "fusable", lambda ctrl, ekf: False)
-            out.append(simulate(system))
+        steps = []
+        with injected(Faults(measurement=measurement, plant=plant,
+                             control=lambda k, ctrl: steps.append(float(ctrl.u_prev)))):
+            out.append(simulate(system, compiled=fused))
+        assert len(steps) == out[-1].n and steps == list(out[-1].beta_rad)  # the control hook saw every step
     a, b = out
     assert_same(a, b)
     assert a.est_flags[7] & FLAG_NOT_FINITE
@@ -161,25 +145,40 @@ def test_ekf_cycle_asks_for_the_repairs():
     assert r == FLAG_REPAIRED | REPAIR_THEN_DONE
 
 
-def test_wrapped_phases_are_called(monkeypatch):
-    """A replaced EKF.predict or MPC.step (on the class or on the instance) disables the fused
-    step, so the wrapper runs."""
+def test_a_part_without_a_compiled_form_is_stepped_by_its_methods(monkeypatch):
+    """A controller or filter that declares no compiled form (a subclass that changes the step
+    says so with ``compiled()`` -> None) gets the separate phases: its methods run, and with
+    nothing changed the numbers are the fused step's bit for bit."""
     from auvsim.estimation.ekf import EKF
     from auvsim.mpc.linear import MPC
 
-    system = build(scenario("ltv-sdw"))
-    ctrl, ekf = system.controller, system.ekf
-    assert fused_mod.fusable(ctrl, ekf)
-    real_predict, real_step = EKF.predict, MPC.step
-    for cls, name, wrapper in ((EKF, "predict", lambda self, beta: real_predict(self, beta)),
-                               (MPC, "step", lambda self, x: real_step(self, x))):
+    ref = run("ltv-sdw", True)
+    for cls, name in ((EKF, "predict"), (MPC, "step")):
+        calls = {"n": 0}
+        real = getattr(cls, name)
+
+        def wrapper(self, *a, _real=real, _calls=calls):
+            _calls["n"] += 1
+            return _real(self, *a)
+
         monkeypatch.setattr(cls, name, wrapper)
-        assert not fused_mod.fusable(ctrl, ekf), name
+        monkeypatch.setattr(cls, "compiled", lambda self: None)
+        system = build(scenario("ltv-sdw"))
+        assert compiled_form(system.controller if cls is MPC else system.ekf) is None
+        tr = simulate(system)
+        assert calls["n"] == (tr.n if cls is MPC else tr.n - 1), name
+        assert_same(tr, ref)
         monkeypatch.undo()
-    ctrl.step = lambda x: real_step(ctrl, x)  # a wrapper on the instance (as benchmarks/peers.py times peers)
-    assert not fused_mod.fusable(ctrl, ekf)
-    del ctrl.step
-    assert fused_mod.fusable(ctrl, ekf)
+
+
+def test_the_covariance_hook_moves_the_filter_to_its_methods():
+    """With a covariance hook the filter is stepped by ``step_flags`` (the hook sees every time
+    update), while the controller's step stays compiled; a hook that changes nothing changes
+    no number."""
+    seen = []
+    tr = run("ltv-sdw", True, faults=Faults(covariance=lambda j, cov: seen.append(j) or False))
+    assert seen == list(range(tr.n - 1))
+    assert_same(tr, run("ltv-sdw", True))
 
 
 _PURE = """

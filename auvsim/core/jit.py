@@ -10,7 +10,8 @@ Kernels of one domain call kernels of another (the plant's RK4 calls the
 vehicle's equations). numba's own cache checks only the file of the function it
 compiled, so an edited equation in another file would leave a stale compiled
 caller behind. auvsim's kernels are therefore cached under one stamp: the hash
-of every source file that defines a kernel; any edit recompiles them all.
+of every source file of the layers a kernel can read (:data:`KERNEL_PACKAGES`); any edit
+recompiles them all.
 
 A wheel built by ``pip install .`` carries its kernels compiled for a generic CPU of
 the build machine's architecture (:mod:`auvsim.app.prebuild`, run by the build backend in
@@ -32,14 +33,18 @@ import numpy as np
 _PACKAGE = Path(__file__).resolve().parent.parent  # the auvsim package
 
 
+# the packages whose sources a kernel can read (kernels, the constants they freeze: state indices,
+# slot tables built by :func:`slot_index` from declarations such as auvsim.loop.records)
+KERNEL_PACKAGES = ("core", "vehicle", "seafloor", "estimation", "mpc", "world", "loop")
+
+
 def _package_stamp() -> str:
-    """SHA-256 over every auvsim source file that defines a kernel."""
+    """SHA-256 over every source file of :data:`KERNEL_PACKAGES`: any edit there recompiles
+    every kernel (a kernel freezes the globals it reads, wherever they are defined)."""
     h = hashlib.sha256()
-    for path in sorted(_PACKAGE.rglob("*.py")):
-        data = path.read_bytes()
-        if b"@kernel" in data:
-            h.update(str(path.relative_to(_PACKAGE)).encode())
-            h.update(data)
+    for path in sorted(p for pkg in KERNEL_PACKAGES for p in (_PACKAGE / pkg).rglob("*.py")):
+        h.update(str(path.relative_to(_PACKAGE)).encode())
+        h.update(path.read_bytes())
     return h.hexdigest()
 
 
@@ -240,6 +245,15 @@ class Arena:
             out[i, 0] = s
             out[i, 1 : 1 + len(shape)] = shape
         return out
+
+
+def slot_index(name: str, names):
+    """The positions of ``names`` in a slot table (:meth:`Arena.slots`) as a named tuple of ints,
+    ``S.cov == names.index("cov")``: compiled code freezes it as constants (``view2(buf, slots,
+    S.cov)``), so no index is kept in step with a list of names by hand."""
+    import collections
+
+    return collections.namedtuple(name, tuple(names))(*range(len(names)))
 
 
 @kernel(inline=True)

@@ -9,9 +9,11 @@ vehicle's Euler model (eqs. 20-21) as one compiled call.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from ..core.jit import Arena, kernel, view1, view2, view3
+from ..core.jit import Arena, kernel, slot_index, view1, view2, view3
 from ..vehicle.equations import euler_step_jac
 from ..vehicle.state import NX
 from . import algebra as _alg
@@ -24,8 +26,7 @@ FLAG_OF_OUTCOME = {GATED: FLAG_GATED, NOT_FINITE: FLAG_NOT_FINITE, S_NOT_PD: FLA
 # the filter's arrays, in the order of its slot table (``prm``: h, RK4 sub-steps or 0, h / sub-steps)
 EKF_SLOTS = ("x", "cov", "H", "R", "Qn", "innovation", "nis", "xp", "A", "B", "tmp", "IKH", "PHt", "S", "gain", "jr",
              "ks", "Ks", "xs", "M", "S2", "prm")
-(_X, _COV, _H, _R, _QN, _INNOV, _NIS, _XP, _A, _B, _TMP, _IKH, _PHT, _S, _GAIN, _JR, _KS, _KSS, _XS, _M, _S2,
- _PRM) = range(22)
+ES = slot_index("EkfSlot", EKF_SLOTS)  # ES.cov: the position of "cov" in the table
 # what ekf_cycle asks of the caller besides the flag bits: repair the covariance, then call
 # again from the update (stage 1) or with the filter's step done (stage 2)
 REPAIR_THEN_UPDATE, REPAIR_THEN_DONE = 8, 16
@@ -47,22 +48,22 @@ def ekf_cycle(stage, P, eb, es, beta, y, gate):
     flag bits, plus :data:`REPAIR_THEN_UPDATE` (the check failed: nothing after it done) or
     :data:`REPAIR_THEN_DONE` (S not positive definite), where :meth:`EKF.repair` is the
     caller's. Stage 1: the update alone (after a repair by the check)."""
-    x, cov = view1(eb, es, _X), view2(eb, es, _COV)
-    tmp = view2(eb, es, _TMP)
+    x, cov = view1(eb, es, ES.x), view2(eb, es, ES.cov)
+    tmp = view2(eb, es, ES.tmp)
     if stage == 0:
-        prm = view1(eb, es, _PRM)
+        prm = view1(eb, es, ES.prm)
         n = int(prm[1])
         if n > 0:
-            predict_rk4(P, x, beta, prm[2], n, cov, view2(eb, es, _QN), view2(eb, es, _A), view1(eb, es, _XP), tmp,
-                        view2(eb, es, _KS), view3(eb, es, _KSS), view1(eb, es, _XS), view2(eb, es, _M),
-                        view2(eb, es, _S2), view1(eb, es, _B), view2(eb, es, _JR))
+            predict_rk4(P, x, beta, prm[2], n, cov, view2(eb, es, ES.Qn), view2(eb, es, ES.A), view1(eb, es, ES.xp), tmp,
+                        view2(eb, es, ES.ks), view3(eb, es, ES.Ks), view1(eb, es, ES.xs), view2(eb, es, ES.M),
+                        view2(eb, es, ES.S2), view1(eb, es, ES.B), view2(eb, es, ES.jr))
         else:
-            predict_vehicle(P, x, beta, prm[0], cov, view2(eb, es, _QN), view2(eb, es, _A), view1(eb, es, _B),
-                            view1(eb, es, _XP), tmp, view2(eb, es, _JR))
+            predict_vehicle(P, x, beta, prm[0], cov, view2(eb, es, ES.Qn), view2(eb, es, ES.A), view1(eb, es, ES.B),
+                            view1(eb, es, ES.xp), tmp, view2(eb, es, ES.jr))
         if not _alg.is_spd(cov, tmp):
             return REPAIR_THEN_UPDATE
-    out = _alg.kf_update(x, cov, view2(eb, es, _H), view2(eb, es, _R), y, view1(eb, es, _INNOV), view2(eb, es, _PHT),
-                         view2(eb, es, _S), view2(eb, es, _GAIN), view2(eb, es, _IKH), tmp, gate, view1(eb, es, _NIS))
+    out = _alg.kf_update(x, cov, view2(eb, es, ES.H), view2(eb, es, ES.R), y, view1(eb, es, ES.innovation), view2(eb, es, ES.PHt),
+                         view2(eb, es, ES.S), view2(eb, es, ES.gain), view2(eb, es, ES.IKH), tmp, gate, view1(eb, es, ES.nis))
     if out == S_NOT_PD:
         return FLAG_REPAIRED | REPAIR_THEN_DONE
     if out == GATED:
@@ -70,6 +71,16 @@ def ekf_cycle(stage, P, eb, es, beta, y, gate):
     if out == NOT_FINITE:
         return FLAG_NOT_FINITE
     return 0
+
+
+@dataclass(frozen=True)
+class CompiledEKF:
+    """A vehicle filter's declared compiled form: what :func:`ekf_cycle` takes (the model's
+    parameters, the filter's arena and its slot table :data:`EKF_SLOTS`)."""
+
+    P: np.ndarray
+    buf: np.ndarray
+    slots: np.ndarray
 
 
 class EKF:
@@ -114,6 +125,14 @@ class EKF:
             ekf._rk4 = (int(rk4_substeps), a["ks"], a["Ks"], a["xs"], a["M"], a["S2"])
             a["prm"][1:] = int(rk4_substeps), float(h) / int(rk4_substeps)
         return ekf
+
+    def compiled(self) -> CompiledEKF | None:
+        """The filter's compiled form (:func:`ekf_cycle` on its arena) for a vehicle filter
+        (:meth:`for_vehicle`); None for a generic model. A subclass that changes the filter's
+        arithmetic (``predict``, ``check``, ``update``, ``step_flags``) declares None."""
+        if self._vehicle is None:
+            return None
+        return CompiledEKF(self._vehicle[0], self.arena.buf, self.slots)
 
     def predict(self, beta: float):
         """Time update with the input applied over the last period."""
@@ -172,12 +191,21 @@ class EKF:
         np.subtract(self.x, x_true, out=self._err)
         return _alg.nees(self._err, self.cov, self._L, self._z)
 
-    def step_flags(self, beta: float, y: np.ndarray) -> int:
+    def step_flags(self, beta: float, y: np.ndarray, after_predict=None) -> int:
         """One step of algorithm 4.1's estimator: predict with ``beta``, check the covariance,
-        update with ``y``; returns the step's flag bits (:data:`ESTIMATOR_FLAGS`)."""
+        update with ``y``; returns the step's flag bits (:data:`ESTIMATOR_FLAGS`).
+        ``after_predict(cov)`` (a fault hook, :mod:`auvsim.loop.faults`) sees the predicted
+        covariance; when it returns True the check is skipped."""
         self.predict(beta)
-        flags = FLAG_REPAIRED if self.check() else 0
+        skip = after_predict is not None and after_predict(self.cov)
+        flags = FLAG_REPAIRED if not skip and self.check() else 0
         outcome = self.update(y)
         if outcome != APPLIED:
             flags |= FLAG_OF_OUTCOME[outcome]
         return flags
+
+    def warm_up(self, y: np.ndarray) -> None:
+        """Compile the filter's kernels with one cycle on ``y``; its state is restored after."""
+        x, cov, nis = self.x.copy(), self.cov.copy(), self.nis.copy()
+        self.step_flags(0.0, y)
+        self.x[:], self.cov[:], self.nis[:] = x, cov, nis

@@ -21,30 +21,33 @@ import math
 import numpy as np
 
 from ..estimation.algebra import nees
-from ..core.jit import kernel
-from ..world.plant import ITS, IX, IZ, Plant, plant_step
-from ..world.sensors import Sensors
+from ..core.jit import kernel, slot_index, view1, view2
+from ..world.plant import ITS, IX, IZ, plant_step
 from ..vehicle.state import IK, ITH, IQ, IU, IW, NX
 
 # the stop rule's limits (auvsim.loop.simulate.check_state and the compiled state_ok below): a state beyond
 # them has diverged; a surge speed below the stall speed has stalled
 SANE = {"u_max_mps": 20.0, "w_max_mps": 20.0, "q_max_radps": 20.0, "kappa_max_m": 1e5}
 STALL_SPEED_MPS = 0.05  # eq. (4) is undefined at V = 0
+LIMITS = (SANE["u_max_mps"], SANE["w_max_mps"], SANE["q_max_radps"], SANE["kappa_max_m"], STALL_SPEED_MPS)  # state_ok's
 
-# the stock methods the compiled path stands in for (captured when the loop is imported)
-_STOCK = (Sensors.measure, Plant.step)
+# the trajectory's records of the true state at the top of a step (auvsim.loop.records)
+STATE_RECORDS = ("time_s", "state", "position_m", "floor_angle_rad", "measurement")
+SR = slot_index("StateRecord", STATE_RECORDS)
 
 
 @kernel(inline=True)
-def record_state(k, dt, z, y, time_s, state, position, floor_angle, measurement):
+def record_state(k, dt, z, y, rec):
     """Row ``k`` of the trajectory's true-state records (time, state, position, floor angle,
-    measurement)."""
-    time_s[k] = k * dt
+    measurement) into ``rec = (tb, ts)``: its float arena with the slots of :data:`STATE_RECORDS`."""
+    tb, ts = rec
+    view1(tb, ts, SR.time_s)[k] = k * dt
+    state, position, measurement = view2(tb, ts, SR.state), view2(tb, ts, SR.position_m), view2(tb, ts, SR.measurement)
     for i in range(NX):
         state[k, i] = z[i]
     position[k, 0] = z[IX]
     position[k, 1] = z[IZ]
-    floor_angle[k] = z[ITS]
+    view1(tb, ts, SR.floor_angle_rad)[k] = z[ITS]
     for i in range(y.shape[0]):
         measurement[k, i] = y[i]
 
@@ -67,10 +70,10 @@ def state_ok(z, ref_alt, u_max, w_max, q_max, kappa_max, stall_speed):
 
 
 @kernel
-def record_and_check(k, dt, z, y, time_s, state, position, floor_angle, measurement, ref_alt, limits):
+def record_and_check(k, dt, z, y, rec, ref_alt, limits):
     """:func:`record_state` then :func:`state_ok` (``limits``: u, w, q, kappa maxima and the stall
     speed)."""
-    record_state(k, dt, z, y, time_s, state, position, floor_angle, measurement)
+    record_state(k, dt, z, y, rec)
     return state_ok(z, ref_alt, limits[0], limits[1], limits[2], limits[3], limits[4])
 
 
@@ -85,11 +88,15 @@ def measure_into(H, z, noise, y):
 
 
 @kernel
-def advance(k, beta, z, P, dt, substeps, profiled, fp, work, jr, H, noise, xis, y, x_hat, cov, L, zs, err):
-    """The NEES of the estimate ``x_hat`` against the true state (as ``EKF.nees``; NaN when
-    ``x_hat`` is empty: no filter), then control period ``k`` of the plant
-    (:func:`auvsim.world.plant.plant_step`, floor noise ``xis[k]``) and measurement ``k + 1`` (noise
-    row ``k + 1``) into ``y``. Returns the NEES."""
+def advance(k, beta, z, plant, sensing, filt):
+    """The NEES of the estimate against the true state (as ``EKF.nees``; NaN when the estimate
+    is empty: no filter) with ``filt = (x_hat, cov, L, zs, err)``, then control period ``k`` of
+    the plant (:func:`auvsim.world.plant.plant_step` with ``plant = (P, dt, substeps, profiled,
+    fp, work, jr)``, floor noise ``xis[k]``) and measurement ``k + 1`` (noise row ``k + 1``) into
+    ``y``, with ``sensing = (H, noise, xis, y)``. Returns the NEES."""
+    x_hat, cov, L, zs, err = filt
+    P, dt, substeps, profiled, fp, work, jr = plant
+    H, noise, xis, y = sensing
     out = math.nan
     if x_hat.shape[0] == NX:
         for i in range(NX):
@@ -98,6 +105,11 @@ def advance(k, beta, z, P, dt, substeps, profiled, fp, work, jr, H, noise, xis, 
     plant_step(P, z, beta, xis[k], dt, substeps, profiled, fp, work, jr)
     measure_into(H, z, noise[k + 1], y)
     return out
+
+
+def state_records(tr) -> tuple:
+    """The trajectory ``tr`` as :func:`record_state` takes it."""
+    return tr.arena.buf, tr.arena.slots(STATE_RECORDS)
 
 
 class Between:
@@ -115,28 +127,15 @@ class Between:
         # the NEES of the filter's estimate is computed in the same call (``EKF.nees``'s arithmetic)
         filt = (sys.ekf.nees_arrays() if sys.ekf is not None else
                 (np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros(0)))
-        self.args = (*sys.plant.kernel_args(), self.H, self.noise, xis, self.y, *filt)  # :func:`advance`'s, after z
-        self.limits = (float(SANE["u_max_mps"]), float(SANE["w_max_mps"]), float(SANE["q_max_radps"]),
-                       float(SANE["kappa_max_m"]), float(STALL_SPEED_MPS))
+        self.args = (sys.plant.kernel_args(), (self.H, self.noise, xis, self.y), filt)  # :func:`advance`'s, after z
 
     def first_measurement(self, z: np.ndarray) -> np.ndarray:
         """The measurement of the initial state (row 0 of the drawn noise)."""
         measure_into(self.H, z, self.noise[0], self.y)
         return self.y
 
-    def record_ok(self, k: int, dt: float, z: np.ndarray, y: np.ndarray, tr, ref_alt: float) -> bool:
-        """Row ``k`` of ``tr``'s true-state records, and :func:`state_ok` with the loop's limits
-        (one call: :func:`record_and_check`)."""
-        return record_and_check(k, dt, z, y, tr.time_s, tr.state, tr.position_m, tr.floor_angle_rad,
-                                tr.measurement, ref_alt, self.limits)
-
     def advance(self, k: int, z: np.ndarray, beta: float) -> float:
         """The NEES of the filter's estimate at step ``k`` (NaN without a filter), then the plant
         over period ``k`` with its floor noise and measurement ``k + 1`` (into :attr:`y`)."""
         return advance(k, float(beta), z, *self.args)
 
-
-def applies(sys) -> bool:
-    """The compiled path stands in for ``Sensors.measure`` and ``Plant.step`` only where neither
-    was replaced (the fault-injection tests wrap them)."""
-    return (type(sys.sensors).measure, type(sys.plant).step) == _STOCK

@@ -8,70 +8,44 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from ..core import interrupt as _interrupt
-from .between_steps import SANE, STALL_SPEED_MPS, Between, applies
+from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF, NX
 from ..world.plant import ITS, IX, IZ, NZ
-from ..core.jit import Arena
+from . import faults as _faults
+from . import records
+from .between_steps import LIMITS, SANE, STALL_SPEED_MPS, Between, record_and_check, state_records
 from .system import System
-from ..vehicle.state import IK, ITH, IU, IW, IQ, IXF, NX
-
-# "sane range": beyond these the model (and any real vehicle) has left its domain
 
 
-@dataclass
 class Trajectory:
-    """Time-major records of one run; ``n`` rows are valid after :func:`simulate`."""
+    """Time-major records of one run: one array per record of :data:`auvsim.loop.records.RECORDS`,
+    as the attribute of its name (``tr.state``, ``tr.beta_rad``, ...); ``n`` rows are valid
+    after :func:`simulate`. The float records are views of :attr:`arena`'s buffer (the compiled
+    writers reach them by name through its slot table)."""
 
-    n: int
-    time_s: np.ndarray
-    state: np.ndarray
-    position_m: np.ndarray
-    floor_angle_rad: np.ndarray
-    estimate: np.ndarray
-    covariance_diag: np.ndarray
-    measurement: np.ndarray
-    beta_rad: np.ndarray
-    input_weight: np.ndarray
-    status: np.ndarray
-    iterations: np.ndarray
-    solve_time_s: np.ndarray
-    step_time_s: np.ndarray
-    slack: np.ndarray
-    est_flags: np.ndarray
-    nees: np.ndarray
-    nis: np.ndarray
-    sensor_names: list[str] = field(default_factory=list)
-    end_reason: str = "completed"
-    end_time_s: float = math.nan
-    end_detail: str = ""
-    arena: Arena | None = None  # the float arrays are views of its buffer (auvsim.loop.control_step writes rows)
+    def __init__(self, n: int, arrays: dict, sensor_names: list[str], arena=None, end_reason: str = "completed",
+                 end_time_s: float = math.nan, end_detail: str = ""):
+        self.__dict__.update(arrays)
+        self.n, self.sensor_names, self.arena = n, sensor_names, arena
+        self.end_reason, self.end_time_s, self.end_detail = end_reason, end_time_s, end_detail
 
     @classmethod
-    def allocate(cls, rows: int, n_sensors: int, sensor_names: list[str]) -> Trajectory:
-        """Buffers for ``rows`` steps, NaN (or 0) until written."""
-        floats = {"time_s": (rows,), "state": (rows, NX), "position_m": (rows, 2), "floor_angle_rad": (rows,),
-                  "estimate": (rows, NX), "covariance_diag": (rows, NX), "measurement": (rows, n_sensors),
-                  "beta_rad": (rows,), "input_weight": (rows,), "solve_time_s": (rows,), "step_time_s": (rows,),
-                  "slack": (rows, 2), "nees": (rows,), "nis": (rows,)}
-        arena = Arena(floats)
-        arena.buf[:] = math.nan
-        arena["time_s"][:] = 0.0
-        return cls(n=0, status=np.zeros(rows, dtype=np.int16), iterations=np.zeros(rows, dtype=np.int32),
-                   est_flags=np.zeros(rows, dtype=np.int8), sensor_names=sensor_names, arena=arena,
-                   **{k: arena[k] for k in floats})
+    def allocate(cls, rows: int, sensor_names: list[str]) -> Trajectory:
+        """Buffers for ``rows`` steps, NaN (or 0) until written (:func:`auvsim.loop.records.allocate`)."""
+        arrays, arena = records.allocate(rows, sensor_names)
+        return cls(0, arrays, list(sensor_names), arena)
+
+    def arrays(self) -> dict:
+        """The record arrays by name."""
+        return {r.name: getattr(self, r.name) for r in records.RECORDS}
 
     def trimmed(self) -> Trajectory:
-        """A view of the first ``n`` rows of every array."""
-        out = Trajectory(**{k: v for k, v in self.__dict__.items()})
-        for k, v in self.__dict__.items():
-            if isinstance(v, np.ndarray):
-                setattr(out, k, v[: self.n])
-        return out
+        """A view of the first ``n`` rows of every record."""
+        return Trajectory(self.n, {k: v[: self.n] for k, v in self.arrays().items()}, self.sensor_names, self.arena,
+                          self.end_reason, self.end_time_s, self.end_detail)
 
 
 def initial_plant_state(sys: System) -> np.ndarray:
@@ -115,83 +89,110 @@ PHASES = ("estimator", "linearise", "qp_build", "qp_solve_and_update", "recordin
 _warmed: set = set()
 
 
-def warm_up(sys: System, z: np.ndarray, fused=None) -> None:
-    """Compile the kernels of this kind of system before the timed loop (once per process and
-    kind): one plant step and one EKF cycle on copies, the controller's own ``warm_up``
-    (kernels on copies of its arrays) if it has one, and the fused step's. Nothing random is
-    drawn and no state of the run is touched."""
-    from ..core.jit import COMPILED
+def compiled_form(part):
+    """The compiled form a controller or an estimator declares (its ``compiled()``), or None."""
+    declare = getattr(part, "compiled", None)
+    return None if declare is None else declare()
 
-    ctrl = sys.controller
-    key = (type(ctrl).__name__, getattr(ctrl, "ltv", None), sys.plant.profiled, sys.ekf is None,
+
+def warm_up(sys: System, z: np.ndarray, fused, srec: tuple, crec: tuple) -> None:
+    """Compile the kernels of this kind of system before the timed loop (once per process and
+    kind): one plant step on a copy, the estimator's and the controller's own ``warm_up``
+    (kernels on copies of their arrays) where they have one, the fused step's, and the record
+    writers on copies. Nothing random is drawn and no state of the run is touched."""
+    from ..core.jit import COMPILED
+    from .control_step import OUTCOME, record_control
+
+    ctrl, ekf = sys.controller, sys.ekf
+    key = (type(ctrl).__name__, getattr(ctrl, "ltv", None), type(ekf).__name__, sys.plant.profiled,
            len(sys.sensors.names), fused is None)
-    if not COMPILED or key in _warmed or not hasattr(ctrl, "warm_up"):
+    if not COMPILED or key in _warmed:
         return
     _warmed.add(key)
     sys.plant.step(z.copy(), 0.0, 0.0)
-    ekf = sys.ekf
-    if ekf is not None:
-        x, cov = ekf.x.copy(), ekf.cov.copy()
-        ekf.step_flags(0.0, sys.sensors.H @ ekf.x)
-        ekf.x[:], ekf.cov[:] = x, cov
-    ctrl.warm_up(z[:NX].copy())
+    y = np.zeros(len(sys.sensors.names))
+    if ekf is not None and hasattr(ekf, "warm_up"):
+        ekf.warm_up(sys.sensors.H @ ekf.x)
+    if hasattr(ctrl, "warm_up"):
+        ctrl.warm_up(z[:NX].copy())
     if fused is not None:
-        fused.warm_up(np.zeros(len(sys.sensors.names)))
+        fused.warm_up(y)
+    tb, ts = srec
+    record_and_check(0, 0.0, z.copy(), y, (tb.copy(), ts), 0.0, LIMITS)
+    tb, ts, st, it = crec
+    record_control(0, z[:NX].copy(), np.zeros((0, 0)), np.zeros(len(OUTCOME)), (tb.copy(), ts, st.copy(), it.copy()))
 
 
-def _separate_step(k, beta, y, z, tr, ctrl, ekf, t0, phases):
-    """Control step ``k`` as separate phases (``ekf.step_flags``, ``ctrl.step``) with row ``k``
-    of the trajectory; returns the input and the end time of the step."""
+def _separate_step(k, beta, y, z, tr, ctrl, ekf, rec, t0, phases, faults):
+    """Control step ``k`` as separate phases (the estimator's ``step_flags``, the controller's
+    ``step``) with row ``k`` of the trajectory (``rec``: the recording's kernel and arrays);
+    returns the input and the end time of the step."""
     if ekf is None:
         xh = z[:NX]
     else:
         if k > 0:
-            tr.est_flags[k] = ekf.step_flags(beta, y)
+            hook = faults.covariance
+            tr.est_flags[k] = (ekf.step_flags(beta, y) if hook is None else
+                               ekf.step_flags(beta, y, after_predict=lambda cov: hook(k - 1, cov)))
         xh = ekf.x
     t_est = time.perf_counter()
     info = ctrl.step(xh)
     t_mpc = time.perf_counter()
-    tr.estimate[k] = xh
-    tr.covariance_diag[k] = 0.0 if ekf is None else np.diagonal(ekf.cov)
-    tr.beta_rad[k] = info.beta
-    tr.input_weight[k] = info.weight
-    tr.status[k] = info.status
-    tr.iterations[k] = info.iterations
-    tr.solve_time_s[k] = info.solve_time_s
-    tr.slack[k, 0] = info.slack_pitch
-    tr.slack[k, 1] = info.slack_altitude
+    record_info, crec, out, no_cov = rec
+    record_info(k, xh, no_cov if ekf is None else ekf.cov, info, out, crec)
     t1 = time.perf_counter()
     if phases is not None:
         phases[k, 0] = t_est - t0
         phases[k, 1:4] = ctrl.phase_s
         phases[k, 4] = t1 - t_mpc
+    if faults.control is not None:
+        faults.control(k, ctrl)
     return info.beta, t1
 
 
-def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.ndarray | None = None) -> Trajectory:
+def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.ndarray | None = None,
+             faults: _faults.Faults | None = None, compiled: bool = True) -> Trajectory:
     """Run the closed loop for the scenario's duration (or until it must stop).
 
     ``phases`` (n_steps, 6), if given, receives the wall time of each phase of each
     control step (see ``PHASES``; the PIQP solve alone is in the trajectory). The step is
-    :class:`auvsim.loop.control_step.FusedStep` where it applies (:func:`auvsim.loop.control_step.fusable`): then
-    its call before the QP is in ``qp_build`` (``estimator`` and ``linearise`` are NaN), the
-    QP solver call in ``qp_solve_and_update``, its call after the QP in ``recording``."""
+    :class:`auvsim.loop.control_step.FusedStep` where the controller and the estimator declare
+    their compiled forms (:func:`compiled_form`): then its call before the QP is in ``qp_build``
+    (``estimator`` and ``linearise`` are NaN), the QP solver call in ``qp_solve_and_update``,
+    its call after the QP in ``recording``. ``faults`` (default: those of
+    :func:`auvsim.loop.faults.injected`): a measurement or plant hook makes the work between
+    steps Python (``Plant.step``, ``Sensors.measure``), a covariance hook the estimator's step
+    (its ``step_flags``). ``compiled=False``: every part through its Python methods (the
+    reference the compiled step is tested against; the same numbers bit for bit)."""
+    from .control_step import OUTCOME, FusedStep, control_records, record_info  # loads the controllers' solvers
+
+    faults = faults or _faults.active() or _faults.Faults()
     sc = sys.scenario
     n = sc.n_steps
     dt = sc.dt_s
     ref = sc.reference.altitude_m
-    tr = Trajectory.allocate(n, len(sys.sensors.names), list(sys.sensors.names))
+    tr = Trajectory.allocate(n, list(sys.sensors.names))
     z = initial_plant_state(sys)
     plant, sensors, ctrl, ekf = sys.plant, sys.sensors, sys.controller, sys.ekf
     noise_scale = 1.0 / math.sqrt(dt) if sys.floor.driven_by_noise else 0.0
     rng_floor = sys.rng_floor
     truth = ekf is None
-    from .control_step import FusedStep, fusable  # loads the controllers' solvers: here, not at import
-
-    fused = FusedStep(ctrl, ekf, z[:NX] if truth else ekf.x, tr) if fusable(ctrl, ekf) else None
-    warm_up(sys, z, fused)
-    between = Between(sys, n + 1, noise_scale) if applies(sys) else None
-    y = sensors.measure(z[:NX]) if between is None else between.first_measurement(z)
+    srec, crec = state_records(tr), control_records(tr)
+    measure_hook, plant_hook = faults.measurement, faults.plant
+    form = compiled_form(ctrl) if compiled else None
+    ekf_form = None if truth or faults.covariance is not None else compiled_form(ekf)
+    fused = (FusedStep(form, ekf_form, ekf, z[:NX] if truth else ekf.x, crec, tr.est_flags)
+             if form is not None and (truth or ekf_form is not None) else None)
+    separate = (record_info, crec, np.zeros(len(OUTCOME)), np.zeros((0, 0)))
+    warm_up(sys, z, fused, srec, crec)
+    python_between = not compiled or measure_hook is not None or plant_hook is not None
+    between = None if python_between else Between(sys, n + 1, noise_scale)
+    if between is not None:
+        y = between.first_measurement(z)
+    else:
+        y = sensors.measure(z[:NX])
+        if measure_hook is not None:
+            measure_hook(0, y)
     if not truth:
         if sc.estimator.initial_estimate == "sampled":  # x_hat_0 ~ N(x_0, P_0): the Monte Carlo set-up
             ekf.x[:] = z[:NX] + np.linalg.cholesky(ekf.cov) @ sys.rng_initial.standard_normal(NX)
@@ -201,16 +202,7 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     tr.end_time_s = n * dt
     for k in range(n):
         tr.n = k + 1
-        if between is not None:
-            stop = None if between.record_ok(k, dt, z, y, tr, ref) else check_state(z, ref)
-        else:
-            tr.time_s[k] = k * dt
-            tr.state[k] = z[:NX]
-            tr.position_m[k, 0] = z[IX]
-            tr.position_m[k, 1] = z[IZ]
-            tr.floor_angle_rad[k] = z[ITS]
-            tr.measurement[k] = y
-            stop = check_state(z, ref)
+        stop = None if record_and_check(k, dt, z, y, srec, ref, LIMITS) else check_state(z, ref)
         if stop is not None:
             tr.end_reason, tr.end_detail = stop
             tr.end_time_s = k * dt
@@ -222,8 +214,10 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
             if phases is not None:
                 phases[k, :2] = math.nan
                 phases[k, 2:5] = fused.phase_s
+            if faults.control is not None:
+                faults.control(k, ctrl)
         else:
-            beta, t1 = _separate_step(k, beta, y, z, tr, ctrl, ekf, t0, phases)
+            beta, t1 = _separate_step(k, beta, y, z, tr, ctrl, ekf, separate, t0, phases, faults)
         tr.step_time_s[k] = t1 - t0
         if phases is not None:
             phases[k, 5] = t1 - t0
@@ -234,7 +228,11 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
             e = math.nan if truth else ekf.nees(z[:NX])
             xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
             plant.step(z, beta, xi)
+            if plant_hook is not None:
+                plant_hook(k, z)
             y = sensors.measure(z[:NX])
+            if measure_hook is not None:
+                measure_hook(k + 1, y)
         if not truth:  # consistency against the true state: diagnostics, outside the timed step
             tr.nees[k] = e
             tr.nis[k] = ekf.nis[0] if k > 0 else math.nan

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ..core.jit import kernel, unsigned, view1, view2, view2f, view3
+from ..core.jit import kernel, slot_index, unsigned, view1, view2, view2f, view3
 from ..vehicle.equations import STEP_JACOBIAN_PATTERN, euler_step_jac
 from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF, NX
 
@@ -305,56 +305,55 @@ def input_weight(state_dependent, Pc, a, b, kappa_hat):
 # the controller's arrays, in the order of its slot table, and its parameter vector ``prm``
 MPC_SLOTS = ("plan", "tail", "bnom", "xnom", "A", "B", "Gam", "HGG", "dx", "dx2", "jr", "x_trim", "wdDtD", "zeros",
              "qw", "prm")
-_PLAN, _TAIL, _BNOM, _XNOM, _A, _B, _GAM, _HGG, _DX, _DX2, _JR, _XTRIM, _WDDTD, _ZEROS, _QW, _PRM = range(16)
+MS = slot_index("MpcSlot", MPC_SLOTS)
 PRM = ("ltv", "free_response", "sparse", "state_dependent", "Pc", "a", "b", "beta_max", "wd", "trust", "pitch_max",
        "kappa_min", "rate", "rate_row", "dt", "j_pitch", "j_kappa")  # NaN: option off; j_*: slack index or -1
-(P_LTV, P_FREE, P_SPARSE, P_SD, P_PC, P_A, P_B, P_BMAX, P_WD, P_TRUST, P_PMAX, P_KMIN, P_RATE, P_RROW, P_DT, P_JP,
- P_JK) = range(17)
+PR = slot_index("MpcParameter", PRM)
 QP_SLOTS = ("H", "c", "G", "h_l", "h_u", "x_l", "x_u", "solution")
-_QH, _QC, _QG, _QHL, _QHU, _QXL, _QXU, _QSOL = range(8)
+QS = slot_index("QpSlot", QP_SLOTS)
 
 
 @kernel
 def mpc_prepare(mb, ms):
     """Step 2 of algorithm 4.1: the shifted tail of the last plan and (LTV) the linearisation
     point (the tail, or 0 about the free response)."""
-    prm = view1(mb, ms, _PRM)
-    tail = view1(mb, ms, _TAIL)
-    bnom = view1(mb, ms, _BNOM)
-    shift_tail(view1(mb, ms, _PLAN), tail)
-    if prm[P_LTV] != 0.0:
+    prm = view1(mb, ms, MS.prm)
+    tail = view1(mb, ms, MS.tail)
+    bnom = view1(mb, ms, MS.bnom)
+    shift_tail(view1(mb, ms, MS.plan), tail)
+    if prm[PR.ltv] != 0.0:
         for i in range(bnom.shape[0]):
-            bnom[i] = 0.0 if prm[P_FREE] != 0.0 else tail[i]
+            bnom[i] = 0.0 if prm[PR.free_response] != 0.0 else tail[i]
 
 
 @kernel
 def mpc_linearise(P, x_hat, mb, ms):
     """:func:`linearise_ltv` (LTV) or :func:`linearise_lti` (LTI) from ``x_hat``; False if the
     prediction is not finite."""
-    prm = view1(mb, ms, _PRM)
-    xnom = view2(mb, ms, _XNOM)
-    A = view3(mb, ms, _A)
-    if prm[P_LTV] != 0.0:
-        return linearise_ltv(P, x_hat, view1(mb, ms, _BNOM), prm[P_DT], xnom, A, view2(mb, ms, _B),
-                             view2(mb, ms, _JR))
-    return linearise_lti(A[0], view1(mb, ms, _XTRIM), x_hat, xnom, view1(mb, ms, _DX), view1(mb, ms, _DX2))
+    prm = view1(mb, ms, MS.prm)
+    xnom = view2(mb, ms, MS.xnom)
+    A = view3(mb, ms, MS.A)
+    if prm[PR.ltv] != 0.0:
+        return linearise_ltv(P, x_hat, view1(mb, ms, MS.bnom), prm[PR.dt], xnom, A, view2(mb, ms, MS.B),
+                             view2(mb, ms, MS.jr))
+    return linearise_lti(A[0], view1(mb, ms, MS.x_trim), x_hat, xnom, view1(mb, ms, MS.dx), view1(mb, ms, MS.dx2))
 
 
 @kernel
 def mpc_build(x_hat, mb, ms, qb, qs, qidx, u_prev, write_H):
     """The QP of the step into the QP's arena: :func:`build_qp` with the input weight of
     ``x_hat``, then :func:`qp_options`; returns P_c."""
-    prm = view1(mb, ms, _PRM)
-    ltv = prm[P_LTV] != 0.0
-    Pc = input_weight(prm[P_SD] != 0.0, prm[P_PC], prm[P_A], prm[P_B], x_hat[IK])
-    A, B, G = view3(mb, ms, _A), view2(mb, ms, _B), view3(mb, ms, _GAM)
-    xnom, bnom = view2(mb, ms, _XNOM), view1(mb, ms, _BNOM)
-    H, c, xl, xu = view2f(qb, qs, _QH), view1(qb, qs, _QC), view1(qb, qs, _QXL), view1(qb, qs, _QXU)
-    build_qp(A, B, G, view2(mb, ms, _HGG), xnom, bnom, ltv, prm[P_SPARSE] != 0.0, qidx, view1(mb, ms, _QW), Pc,
-             prm[P_BMAX], H, c, xl, xu, write_H)
-    qp_options(H, c, xl, xu, view2f(qb, qs, _QG), view1(qb, qs, _QHL), view1(qb, qs, _QHU), xnom, G,
-               bnom if ltv else view1(mb, ms, _ZEROS), u_prev, write_H, prm[P_WD], view2(mb, ms, _WDDTD),
-               prm[P_TRUST], prm[P_PMAX], prm[P_KMIN], prm[P_RATE], int(prm[P_RROW]))
+    prm = view1(mb, ms, MS.prm)
+    ltv = prm[PR.ltv] != 0.0
+    Pc = input_weight(prm[PR.state_dependent] != 0.0, prm[PR.Pc], prm[PR.a], prm[PR.b], x_hat[IK])
+    A, B, G = view3(mb, ms, MS.A), view2(mb, ms, MS.B), view3(mb, ms, MS.Gam)
+    xnom, bnom = view2(mb, ms, MS.xnom), view1(mb, ms, MS.bnom)
+    H, c, xl, xu = view2f(qb, qs, QS.H), view1(qb, qs, QS.c), view1(qb, qs, QS.x_l), view1(qb, qs, QS.x_u)
+    build_qp(A, B, G, view2(mb, ms, MS.HGG), xnom, bnom, ltv, prm[PR.sparse] != 0.0, qidx, view1(mb, ms, MS.qw), Pc,
+             prm[PR.beta_max], H, c, xl, xu, write_H)
+    qp_options(H, c, xl, xu, view2f(qb, qs, QS.G), view1(qb, qs, QS.h_l), view1(qb, qs, QS.h_u), xnom, G,
+               bnom if ltv else view1(mb, ms, MS.zeros), u_prev, write_H, prm[PR.wd], view2(mb, ms, MS.wdDtD),
+               prm[PR.trust], prm[PR.pitch_max], prm[PR.kappa_min], prm[PR.rate], int(prm[PR.rate_row]))
     return Pc
 
 
@@ -363,11 +362,11 @@ def mpc_finish(mb, ms, qb, qs, out):
     """After a solved QP: the plan (:func:`apply_plan` about the linearisation point, LTV, or 0)
     and its first move ``out[0]``; the slacks ``out[1]`` (pitch), ``out[2]`` (altitude), 0 if
     that bound is off."""
-    prm = view1(mb, ms, _PRM)
-    sol = view1(qb, qs, _QSOL)
-    base = view1(mb, ms, _BNOM) if prm[P_LTV] != 0.0 else view1(mb, ms, _ZEROS)
-    out[0] = apply_plan(base, sol, view1(mb, ms, _PLAN), prm[P_BMAX])
+    prm = view1(mb, ms, MS.prm)
+    sol = view1(qb, qs, QS.solution)
+    base = view1(mb, ms, MS.bnom) if prm[PR.ltv] != 0.0 else view1(mb, ms, MS.zeros)
+    out[0] = apply_plan(base, sol, view1(mb, ms, MS.plan), prm[PR.beta_max])
     for k in range(2):
-        j = int(prm[P_JP + k])
+        j = int(prm[PR.j_pitch + k])
         v = sol[j] if j >= 0 else 0.0
         out[1 + k] = v if v > 0.0 else 0.0

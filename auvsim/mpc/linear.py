@@ -9,6 +9,7 @@ solver is set up once and updated.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from time import perf_counter as _now
 
 import numpy as np
@@ -19,6 +20,20 @@ from .base import ControllerContext, Status, StepInfo, fallback
 from .cost import Cost
 from ..core.jit import Arena
 from .backends import qp_backend
+
+
+@dataclass(frozen=True)
+class CompiledMPC:
+    """A linear MPC's declared compiled form (:class:`auvsim.loop.control_step.FusedStep`): the
+    controller, and ``args = (P, mb, ms, qb, qs, qidx)``, what its ``mpc_*`` kernels of
+    :mod:`auvsim.mpc.condensed` take (the model's parameters, its arena and slots, its QP's)."""
+
+    ctrl: object
+    args: tuple
+
+    @property
+    def P(self):
+        return self.args[0]
 
 
 class MPC:
@@ -102,6 +117,13 @@ class MPC:
             self.B[:] = B0
             gamma(self.A, self.B, self.Gam)
             self._HGG[:] = self.cost.gamma_q_gamma(self.Gam)
+
+    def compiled(self) -> CompiledMPC | None:
+        """This controller's compiled form: its kernels on its arenas. None with SQP iterations
+        (their loop is :meth:`step`'s); a subclass that changes :meth:`step` declares None."""
+        if self.sqp_iterations != 1:
+            return None
+        return CompiledMPC(self, (self.dyn.P, self.arena.buf, self.slots, self.qp.arena.buf, self.qslots, self._qidx))
 
     # -- the phases of one step (separate for the benchmarks) -----------------------------
     def linearise(self, x_hat: np.ndarray) -> bool:

@@ -2,7 +2,7 @@
 table as a ``pandas.DataFrame`` (needs the optional extra ``api``: xarray, h5netcdf, pandas).
 
 Works for files of every auvsim version (0.1.0 files have no dimension scales: the dimensions
-come from :data:`auvsim.results.runfile.RUN_COLUMN_DIM` and the ``columns`` attributes). Variables are
+come from the records' declaration, :mod:`auvsim.loop.records`, and the ``columns`` attributes). Variables are
 named by their path in the file with ``/`` replaced by ``_`` (``plant/state`` -> ``plant_state``).
 """
 
@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .runfile import RUN_COLUMN_DIM, RUN_DIMS, RUN_LONG_NAMES, ResultsError, open_results
+from ..loop import records
+from .runfile import RUN_DIMS, ResultsError, open_results
 
 __all__ = ["open_run", "open_sweep", "SweepCases"]
 
@@ -42,16 +43,17 @@ def group_dataset(g, file_attrs: dict):
     xr = _import_xarray()
     if not isinstance(g.get("time_s"), h5py.Dataset):
         raise ResultsError(f"{g.file.filename}: {g.name}: no time_s dataset (not a run group)")
-    variables, coords = {}, {"time_s": ("time_s", g["time_s"][()], _attrs(g["time_s"], "time_s"))}
+    column_dim, long_names = records.column_dims(), records.long_names()
+    variables, coords = {}, {"time_s": ("time_s", g["time_s"][()], _attrs(g["time_s"], long_names.get("time_s")))}
 
     def visit(name, obj):
         if not isinstance(obj, h5py.Dataset) or name in _LABELS:
             return
         a = obj[()]
-        dims = ("time_s", RUN_COLUMN_DIM.get(name, f"{name.replace('/', '_')}_col"))[: a.ndim]
-        variables[name.replace("/", "_")] = (dims, a, _attrs(obj, name))
-        if name in RUN_COLUMN_DIM and "columns" in obj.attrs and RUN_COLUMN_DIM[name] not in coords:
-            coords[RUN_COLUMN_DIM[name]] = (RUN_COLUMN_DIM[name], str(_text(obj.attrs["columns"])).split(","))
+        dims = ("time_s", column_dim.get(name, f"{name.replace('/', '_')}_col"))[: a.ndim]
+        variables[name.replace("/", "_")] = (dims, a, _attrs(obj, long_names.get(name)))
+        if name in column_dim and "columns" in obj.attrs and column_dim[name] not in coords:
+            coords[column_dim[name]] = (column_dim[name], str(_text(obj.attrs["columns"])).split(","))
 
     g.visititems(visit)
     ds = xr.Dataset(variables, coords=coords)
@@ -67,11 +69,12 @@ def group_dataset(g, file_attrs: dict):
     return ds
 
 
-def _attrs(d, name: str) -> dict:
+def _attrs(d, long_name: str | None) -> dict:
+    """The dataset's attributes; its declared ``long_name`` where the file has none (0.1.0)."""
     skip = {"DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME", "DIMENSION_LABELS"}
     out = {k: _text(v) for k, v in d.attrs.items() if k not in skip}
-    if "long_name" not in out and name in RUN_LONG_NAMES:
-        out["long_name"] = RUN_LONG_NAMES[name]
+    if "long_name" not in out and long_name is not None:
+        out["long_name"] = long_name
     return out
 
 

@@ -61,8 +61,8 @@ from .. import __version__
 from ..core import interrupt
 from ..core.errors import OutputError, ResultsError
 from .probe import probe_hdf5  # noqa: F401  (untrusted files are read through it: report, readers)
-from ..world.sensors import SENSOR_UNITS
-from ..vehicle.state import IK, STATE_NAMES, STATE_UNITS
+from ..loop import records
+from ..vehicle.state import STATE_UNITS
 
 SCHEMA_VERSION = 1
 
@@ -72,29 +72,15 @@ SCHEMA_VERSION = 1
 READ_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError, AttributeError, IndexError, SystemError)
 
 
-# dimensions of a run group (netCDF-4 dimension scales): name -> labels; the time coordinate is time_s
-RUN_DIMS = {"state_var": STATE_NAMES, "position": ("x", "z"), "slack_bound": ("pitch", "altitude")}
-# the column dimension of each 2-D dataset of a run group (the first is time_s)
-RUN_COLUMN_DIM = {"plant/state": "state_var", "plant/position_m": "position", "measurement/y": "sensor",
-                  "estimate/state": "state_var", "estimate/covariance_diag": "state_var", "solver/slack": "slack_bound"}
-RUN_LONG_NAMES = {
-    "time_s": "time of the control step", "plant/state": "true state", "plant/altitude_m": "altitude above the sea floor",
-    "plant/position_m": "earth-frame position", "plant/floor_angle_rad": "sea-floor angle under the vehicle",
-    "seafloor/height_m": "sea-floor height under the vehicle", "measurement/y": "sensor readings",
-    "estimate/state": "state estimate", "estimate/covariance_diag": "diagonal of the estimate covariance",
-    "estimate/flags": "estimator flags", "estimate/nees": "normalised estimation error squared against the true state",
-    "estimate/nis": "normalised innovation squared of the step's update",
-    "control/beta_rad": "rudder angle applied over the step", "control/input_weight": "input weight P_c of the step",
-    "solver/status": "PIQP status code", "solver/iterations": "PIQP iterations",
-    "solver/solve_time_s": "wall time of the QP solve", "solver/slack": "slack of the softened pitch and altitude bounds",
-    "step_time_s": "wall time of the whole control step"}
+# the run group's column dimensions and long names follow the records' declaration (auvsim.loop.records)
+RUN_DIMS = records.DIMS
 
 
-def _ds(group, name, data, units, **attrs):
-    """One dataset with CF-style ``units`` and ``long_name`` (from :data:`RUN_LONG_NAMES`)."""
+def _ds(group, name, data, units, long_name, **attrs):
+    """One dataset with CF-style ``units`` and ``long_name``."""
     d = group.create_dataset(name, data=data)
     d.attrs["units"] = units
-    d.attrs["long_name"] = RUN_LONG_NAMES[name]
+    d.attrs["long_name"] = long_name
     for k, v in attrs.items():
         d.attrs[k] = v
     return d
@@ -115,13 +101,14 @@ def _dimension_scales(g, sensor_names) -> None:
 
 def attach_scales(g) -> None:
     """Make ``time_s`` and the label datasets of the run group ``g`` dimension scales and attach
-    them to every dataset (:data:`RUN_COLUMN_DIM`). Idempotent: references left stale by copying
+    them to every dataset (the records' columns, :mod:`auvsim.loop.records`). Idempotent: references left stale by copying
     the group to another file (``h5py`` ``copy`` does not re-point them) are replaced."""
     import h5py
 
     if "state_var" not in g:  # a group written by auvsim 0.1.0, or a summary-only case
         return
     dims = ("time_s", *RUN_DIMS, "sensor")
+    column_dim = records.column_dims()
     for name in dims:
         for a in ("REFERENCE_LIST", "CLASS", "NAME"):
             if a in g[name].attrs:
@@ -132,7 +119,7 @@ def attach_scales(g) -> None:
         if isinstance(obj, h5py.Dataset) and name not in dims:
             if "DIMENSION_LIST" in obj.attrs:
                 del obj.attrs["DIMENSION_LIST"]
-            cols = ("state_var",) if name == "state_units" else ("time_s", RUN_COLUMN_DIM.get(name))[: obj.ndim]
+            cols = ("state_var",) if name == "state_units" else ("time_s", column_dim.get(name))[: obj.ndim]
             for i, dim in enumerate(cols):
                 obj.dims[i].attach_scale(g[dim])
 
@@ -144,34 +131,18 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
     reader needs besides them: the end reason, the reference altitude and the rudder bound.
     The group is netCDF-4 compatible: dimension scales ``time_s``, ``state_var``, ``position``,
     ``sensor``, ``slack_bound`` and CF-style ``units`` and ``long_name`` on every variable."""
-    from ..estimation.flags import ESTIMATOR_FLAGS
-    from ..mpc.base import STATUS_NAMES
-
-    cols = ",".join(STATE_NAMES)
-    units = ",".join(STATE_UNITS)
-    alt = tr.state[:, IK] + reference_altitude_m
-    _ds(g, "time_s", tr.time_s, "s")
-    _dimension_scales(g, tr.sensor_names)
-    _ds(g, "plant/state", tr.state, units, columns=cols)
-    _ds(g, "plant/altitude_m", alt, "m")
-    _ds(g, "plant/position_m", tr.position_m, "m", columns="x,z", note="earth frame, x along track, z up")
-    _ds(g, "plant/floor_angle_rad", tr.floor_angle_rad, "rad")
-    _ds(g, "seafloor/height_m", tr.position_m[:, 1] - alt, "m", note="earth frame, up, under the vehicle")
-    _ds(g, "measurement/y", tr.measurement, ",".join(SENSOR_UNITS[n] for n in tr.sensor_names),
-        columns=",".join(tr.sensor_names), note="altitude reported as altitude minus reference")
-    _ds(g, "estimate/state", tr.estimate, units, columns=cols)
-    _ds(g, "estimate/covariance_diag", tr.covariance_diag, ",".join(f"({u})^2" for u in STATE_UNITS), columns=cols)
-    _ds(g, "estimate/flags", tr.est_flags, "1", codes=json.dumps({str(k): v for k, v in ESTIMATOR_FLAGS.items()}),
-        note="bit field per step")
-    _ds(g, "estimate/nees", tr.nees, "1")
-    _ds(g, "estimate/nis", tr.nis, "1")
-    _ds(g, "control/beta_rad", tr.beta_rad, "rad")
-    _ds(g, "control/input_weight", tr.input_weight, "m^2/rad^2")
-    _ds(g, "solver/status", tr.status, "1", codes=json.dumps(STATUS_NAMES))
-    _ds(g, "solver/iterations", tr.iterations, "1")
-    _ds(g, "solver/solve_time_s", tr.solve_time_s, "s")
-    _ds(g, "solver/slack", tr.slack, "rad,m", columns="pitch,altitude")
-    _ds(g, "step_time_s", tr.step_time_s, "s")
+    names = tr.sensor_names
+    derived = {}
+    for d in records.DERIVED:
+        derived.setdefault(d.after, []).append(d)
+    for r in records.RECORDS:
+        labels = r.labels(names)
+        _ds(g, r.path, getattr(tr, r.name), r.unit_text(names), r.long_name,
+            **({"columns": ",".join(labels)} if labels else {}), **r.attrs)
+        if r.name == "time_s":
+            _dimension_scales(g, names)
+        for d in derived.get(r.name, ()):
+            _ds(g, d.path, d.compute(tr, reference_altitude_m), d.units, d.long_name, **d.attrs)
     attach_scales(g)
     from .h5io import put_attrs
 

@@ -9,23 +9,20 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, PrivateAttr, Tag, ValidationError, create_model
+from pydantic import Discriminator, Field, PrivateAttr, Tag, ValidationError, create_model
+from .core.specs import Finite, NonNeg, Pos, Spec as _M
 
 from .core import registry
 from .core.errors import ScenarioError
+from .estimation import ESTIMATORS
+from .estimation.spec import EKFSpec
 from .mpc import CONTROLLERS
 from .seafloor import FLOORS, SeaFloorSpec
 
-Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
-Finite = Annotated[float, Field(allow_inf_nan=False)]
 
-
-class _M(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class Initial(_M):
@@ -77,58 +74,6 @@ class Sensors(_M):
     heave: SpeedSensor | None = None
 
 
-class StateStd(_M):
-    """Standard deviations per state, in the state's units (m/s, m/s, rad/s, rad, m, rad/s)."""
-
-    u: NonNeg
-    w: NonNeg
-    q: NonNeg
-    theta: NonNeg
-    kappa: NonNeg
-    x_f: NonNeg
-
-
-class ProcessStd(StateStd):
-    """Process noise per control step; ``null`` takes the discretisation's default
-    (:mod:`auvsim.estimation.setup`); ``x_f: null`` derives it from the sea-floor model
-    (``sigma_f sqrt(2 dt / tau_f)``, or a small floor for flat and profile floors)."""
-
-    u: NonNeg | None = None
-    w: NonNeg | None = None
-    q: NonNeg | None = None
-    theta: NonNeg | None = None
-    kappa: NonNeg | None = None
-    x_f: NonNeg | None = None
-
-
-class InitialStd(StateStd):
-    """Initial estimate uncertainty; ``kappa: null`` takes the altitude sensor's std,
-    ``x_f: null`` the sea floor's sigma_radps (or a small floor)."""
-
-    u: NonNeg = 0.1
-    w: NonNeg = 0.1
-    q: NonNeg = 0.05
-    theta: NonNeg = 0.2
-    kappa: NonNeg | None = None
-    x_f: NonNeg | None = None
-
-
-class Estimator(_M):
-    """The estimator: the EKF of step 1 of algorithm 4.1, or the true state."""
-
-    kind: Literal["ekf", "truth"] = "ekf"
-    discretisation: Literal["euler", "rk4"] = Field(
-        "euler", description="the EKF's model: euler (eqs. 20-21, the paper) or rk4 (the plant's sub-steps)")
-    initial_estimate: Literal["trim", "sampled"] = Field(
-        "trim", description="x_hat_0: the trim state, or the true state plus an error drawn from the initial "
-                            "covariance (the set-up of a Monte Carlo consistency test)")
-    # innovation gate: reject a measurement whose normalised innovation squared exceeds the
-    # chi-square quantile of this probability (null: no gate)
-    gate_probability: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] | None = 0.9999
-    process_std: ProcessStd = ProcessStd()
-    initial_std: InitialStd = InitialStd()
-
-
 class Metrics(_M):
     """The verdict rule: within the band from the settling time on, settled ``hold_s`` before the end;
     converged runs whose input oscillation exceeds ``oscillation_max_rad`` are "converged, oscillating"."""
@@ -145,8 +90,8 @@ class Simulation(_M):
 
 
 class _ScenarioFields(_M):
-    """The fields of a scenario, in file order; ``seafloor`` and ``controller`` are
-    placeholders that :func:`scenario_model` replaces by the registered models' specs."""
+    """The fields of a scenario, in file order; ``seafloor``, ``estimator`` and ``controller``
+    are placeholders that :func:`scenario_model` replaces by the registered models' specs."""
 
     name: Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9._-]+$")]
     description: str = ""
@@ -159,7 +104,7 @@ class _ScenarioFields(_M):
     reference: Reference = Reference()
     seafloor: SeaFloorSpec = SeaFloorSpec()
     sensors: Sensors = Sensors()
-    estimator: Estimator = Estimator()
+    estimator: EKFSpec = EKFSpec()
     controller: dict
     metrics: Metrics = Metrics()
     simulation: Simulation = Simulation()
@@ -189,29 +134,34 @@ class Scenario(_M):
         return int(round(self.duration_s / self.dt_s))
 
 
-_UNIONS = {"seafloor": FLOORS, "controller": CONTROLLERS}
+# the blocks chosen from a registry: block -> (registry, the key that names the choice)
+_UNIONS = {"seafloor": (FLOORS, "model"), "estimator": (ESTIMATORS, "kind"), "controller": (CONTROLLERS, "model")}
 _model_cache: dict = {}
 
 
-def _model_tag(v):
-    return v.get("model") if isinstance(v, dict) else getattr(v, "model", None)
+def _tag_of(key: str):
+    def tag(v):
+        return v.get(key) if isinstance(v, dict) else getattr(v, key, None)
+
+    return tag
 
 
-def _union(entries):
-    """A union tagged by the registered names (``model:``), each name its own member, so that
-    validation errors always carry the name as their second location element."""
+def _union(entries, key: str):
+    """A union tagged by the registered names (``key``, e.g. ``model:``), each name its own
+    member, so that validation errors always carry the name as their second location element."""
     members = [Annotated[e.spec, Tag(name)] for name, e in entries.items()]
     if len(members) == 1:
         return members[0]
-    return Annotated[Union[tuple(members)], Discriminator(_model_tag)]
+    return Annotated[Union[tuple(members)], Discriminator(_tag_of(key))]
 
 
 def scenario_model() -> type[Scenario]:
     """The scenario model for the sea floors and controllers registered now."""
+    registry.discover()  # the installed plug-ins (entry points), once per process
     if _model_cache.get("version") != registry.version():
         fields = {}
         for k, f in _ScenarioFields.model_fields.items():
-            fields[k] = (_union(_UNIONS[k]), f) if k in _UNIONS else (f.annotation, f)
+            fields[k] = (_union(*_UNIONS[k]), f) if k in _UNIONS else (f.annotation, f)
         if "controller" in fields:
             fields["controller"] = (fields["controller"][0], ...)
         _model_cache["model"] = create_model("Scenario", __base__=Scenario, __doc__=Scenario.__doc__, **fields)
@@ -265,15 +215,6 @@ def combination_problems(data: dict, bad: frozenset = frozenset()) -> list[str]:
     if ref is not None and amin is not None and amin >= ref:
         problems.append(f"controller.state_bounds.altitude_min_m: {amin:g} m must be below "
                         f"reference.altitude_m ({ref:g} m)")
-    ctrl = data.get("controller") if isinstance(data.get("controller"), dict) else {}
-    model = ctrl.get("model")
-    if model in ("lti", "nmpc"):
-        k = ctrl.get("sqp_iterations")
-        if isinstance(k, int) and not isinstance(k, bool) and k != 1:
-            problems.append(f"controller.sqp_iterations: {k} re-linearisations apply to model 'ltv' only, "
-                            f"not {model!r}")
-        if isinstance(ctrl.get("ltv"), dict) and ctrl["ltv"]:
-            problems.append(f"controller.ltv: options for model 'ltv', given with model {model!r}")
     dur, dt = num("duration_s"), num("dt_s")
     if dur is not None and dt is not None and dur > 0 and dt > 0:
         if dur < dt:
@@ -281,6 +222,19 @@ def combination_problems(data: dict, bad: frozenset = frozenset()) -> list[str]:
         elif dur / dt > 5e6:
             problems.append(f"duration_s: {dur:g} s at dt_s {dt:g} s is more than 5,000,000 steps")
     return problems
+
+
+def _unknown_key(loc, data) -> str:
+    """The message of a key the chosen model does not have: "unknown key", or which registered
+    models of the block have it (a key of model 'ltv' given with model 'lti')."""
+    if len(loc) < 2 or loc[0] not in _UNIONS or not isinstance(data.get(loc[0]), dict):
+        return "unknown key"
+    entries, tag = _UNIONS[loc[0]]
+    chosen = data[loc[0]].get(tag)
+    owners = [name for name, e in entries.items() if name != chosen and loc[1] in getattr(e.spec, "model_fields", {})]
+    if not owners:
+        return "unknown key"
+    return f"unknown key for {tag} {chosen!r}; it is a key of {tag} {_tags(dict.fromkeys(owners))}"
 
 
 def _fmt_loc(loc) -> str:
@@ -295,29 +249,32 @@ def scenario_from_dict(data, source: str) -> Scenario:
         raise ScenarioError([f"{source}: expected a mapping of scenario keys at the top level, got {type(data).__name__}"])
     problems = []
     bad = set()
-    sf = data.get("seafloor")
-    if isinstance(sf, dict) and "model" not in sf:  # the default floor model
-        data = {**data, "seafloor": {"model": SeaFloorSpec.model_fields["model"].default, **sf}}
+    for block, default in (("seafloor", SeaFloorSpec.model_fields["model"].default),
+                           ("estimator", EKFSpec.model_fields["kind"].default)):
+        given = data.get(block)
+        key = _UNIONS[block][1]
+        if isinstance(given, dict) and key not in given:  # the default model of the block
+            data = {**data, block: {key: default, **given}}
     try:
         sc = scenario_model().model_validate(data)
     except ValidationError as exc:
         sc = None
         for err in exc.errors(include_url=False):
             loc = list(err["loc"])
-            if loc and loc[0] in _UNIONS and len(loc) > 1 and _tagged(_UNIONS[loc[0]]):
+            if loc and loc[0] in _UNIONS and len(loc) > 1 and _tagged(_UNIONS[loc[0]][0]):
                 del loc[1]  # the member of the discriminated union: not a key of the file
             msg = err["msg"]
             if err["type"] == "extra_forbidden":
-                msg = "unknown key"
+                msg = _unknown_key(loc, data)
             elif err["type"] == "missing":
                 msg = "required key is missing"
             elif err["type"] == "value_error":
                 msg = msg.removeprefix("Value error, ")
             elif err["type"] == "union_tag_invalid":
-                loc.append("model")
-                msg = f"Input should be {_tags(_UNIONS[loc[0]])}"
+                loc.append(_UNIONS[loc[0]][1])
+                msg = f"Input should be {_tags(_UNIONS[loc[0]][0])}"
             elif err["type"] == "union_tag_not_found":
-                loc.append("model")
+                loc.append(_UNIONS[loc[0]][1])
                 msg = "required key is missing"
             bad.add(tuple(str(p) for p in loc))
             problems.append(f"{source}: {_fmt_loc(loc)}: {msg}")

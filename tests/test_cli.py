@@ -359,7 +359,7 @@ def test_a_cold_kernel_cache_is_announced(cli, short_paper, tmp_path, monkeypatc
     """A first run after an install or an update compiles the kernels for about a minute: the
     command says so in a line before its progress bar, and only then."""
     import auvsim.core.jit
-    from auvsim.loop.control_step import before_qp
+    from auvsim.mpc.condensed import mpc_build
     from auvsim.app.runner import COMPILE_NOTE, compile_note
 
     sp = short_paper("fig4", duration_s=2)
@@ -368,7 +368,7 @@ def test_a_cold_kernel_cache_is_announced(cli, short_paper, tmp_path, monkeypatc
     res = cli(command, sp, *extra, "-o", tmp_path / "cold.h5")
     assert res.exit_code == 0, res.stderr
     assert COMPILE_NOTE in res.stderr
-    monkeypatch.setattr(auvsim.core.jit, "cache_is_warm", lambda fn: fn is not before_qp)
+    monkeypatch.setattr(auvsim.core.jit, "cache_is_warm", lambda fn: fn is not mpc_build)
     assert compile_note(["ltv"]) == compile_note(["nmpc", "lti"]) == COMPILE_NOTE
     assert compile_note(["nmpc"]) == ""  # NMPC does not use the linear MPC's kernels
     monkeypatch.setattr(auvsim.core.jit, "cache_is_warm", lambda fn: None)  # cannot be known: no line

@@ -1,68 +1,60 @@
-"""A new controller and a new sea floor are one definition plus one registry line each.
+"""A plug-in for every part: a controller, a sea floor, an estimator and a QP backend are one
+module plus one registry line each.
 
-The test defines both here (nothing else in auvsim changes), registers them, and runs a
-scenario file that names them through ``auvsim run`` end to end; the results file must
-show the toy law and the toy floor exactly. The recipes are in docs/architecture.md.
+The four toys live in a small distribution, ``tests/plugin_dist`` (package ``auvsim_toys``, each
+module ending with its ``register`` line; one entry-point line each in its ``pyproject.toml``).
+In-process, importing a module registers it (nothing else in auvsim changes) and the tests run
+scenario files that name them through ``auvsim run``; the results file must show the toy law,
+the toy floor, the toy observer and the toy solver exactly. Installed into a fresh environment,
+the distribution is discovered through its entry points by the real ``auvsim run`` and a
+2-worker ``auvsim sweep``. The recipes are in docs/architecture.md.
 """
 
 from __future__ import annotations
 
-import math
-from typing import Literal
+import importlib
+import os
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from auvsim import mpc, seafloor
-from auvsim.core import registry
+from auvsim import estimation, mpc, seafloor
 from auvsim.app.cli import app
-from auvsim.mpc import ControllerSpecBase, StepInfo
-from auvsim.seafloor import ProfileFloor, pack_profile
-from auvsim.seafloor.spec import SeaFloorSpec
+from auvsim.core import registry
+from auvsim.mpc import backends
 from auvsim.vehicle import IK
 
-
-# -- a toy controller: a saturated proportional law on the estimated tracking error ---------------
-class ProportionalSpec(ControllerSpecBase):
-    model: Literal["toy_proportional"]
-    gain_radpm: float = 0.02  # rudder per metre of tracking error
-
-
-class Proportional:
-    """beta = clip(gain * kappa_hat, -beta_max, beta_max): positive beta pitches the nose down."""
-
-    def __init__(self, spec, ctx):
-        self.gain, self.beta_max = spec.gain_radpm, spec.beta_max_rad
-        self.info, self.phase_s = StepInfo(), np.zeros(3)
-        self.plan, self.tail, self.rate, self.u_prev = np.zeros(1), np.zeros(1), None, 0.0
-
-    def step(self, x_hat):
-        self.info.beta = self.u_prev = float(np.clip(self.gain * x_hat[IK], -self.beta_max, self.beta_max))
-        self.info.status, self.info.weight = 1, 0.0
-        return self.info
-
-
-# -- a toy sea floor: two superposed sinusoids ---------------------------------------------------
-class TwoWavesSpec(SeaFloorSpec):
-    model: Literal["toy_two_waves"]
-    amplitudes_m: list[float] = [3.0, 1.0]
-    wavelengths_m: list[float] = [400.0, 90.0]
-
-
-def two_waves(spec, base_dir):
-    return ProfileFloor(pack_profile(harmonics=[(a, 2 * math.pi / lam)
-                                                for a, lam in zip(spec.amplitudes_m, spec.wavelengths_m)]))
+DIST = Path(__file__).resolve().parent / "plugin_dist"
+TOYS = {"controller": (mpc.CONTROLLERS, "toy_proportional"), "seafloor": (seafloor.FLOORS, "toy_two_waves"),
+        "estimator": (estimation.ESTIMATORS, "toy_fixed_gain"), "qp_backend": (backends.QP_BACKENDS, "toy_box")}
 
 
 @pytest.fixture
-def plugins():
-    mpc.register("toy_proportional", ProportionalSpec, Proportional)
-    seafloor.register("toy_two_waves", TwoWavesSpec, two_waves)
+def plugins(monkeypatch):
+    """The four toys registered in this process (importing each module runs its register line)."""
+    monkeypatch.syspath_prepend(str(DIST))
+    for module in TOYS:
+        name = f"auvsim_toys.{module}"
+        importlib.reload(sys.modules[name]) if name in sys.modules else importlib.import_module(name)
     yield
-    del mpc.CONTROLLERS["toy_proportional"], seafloor.FLOORS["toy_two_waves"]
+    for table, name in TOYS.values():
+        del table[name]
     registry.changed()
+
+
+def run(tmp_path, text: str, name: str = "toy"):
+    scen = tmp_path / f"{name}.yaml"
+    scen.write_text(text)
+    out = tmp_path / f"{name}.h5"
+    res = CliRunner().invoke(app, ["run", str(scen), "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    return h5py.File(out)
 
 
 SCENARIO = """name: toy
@@ -76,12 +68,7 @@ controller: {model: toy_proportional, gain_radpm: 0.03, beta_max_rad: 0.2}
 
 
 def test_a_registered_controller_and_floor_run_from_a_scenario_file(plugins, tmp_path):
-    scen = tmp_path / "toy.yaml"
-    scen.write_text(SCENARIO)
-    out = tmp_path / "toy.h5"
-    res = CliRunner().invoke(app, ["run", str(scen), "-o", str(out), "-q"])
-    assert res.exit_code == 0, res.output
-    with h5py.File(out) as f:
+    with run(tmp_path, SCENARIO) as f:
         kappa = f["plant/state"][:, IK]
         beta = f["control/beta_rad"][:]
         x = f["plant/position_m"][:, 0]
@@ -114,3 +101,108 @@ def test_unregistered_models_are_unknown_again(tmp_path):
     scen.write_text(SCENARIO)
     res = CliRunner().invoke(app, ["run", str(scen), "-o", str(tmp_path / "t.h5"), "-q"])
     assert res.exit_code == 2 and "seafloor.model" in res.output and "controller.model" in res.output
+    assert "toy_box" not in backends.QP_BACKENDS and "toy_fixed_gain" not in estimation.ESTIMATORS
+
+
+PAPER_LTI = """name: toy-qp
+duration_s: 30
+seed: 2
+initial: {offset_m: 20}
+seafloor: {model: filtered_noise}
+controller: {model: lti, weights: {mode: state_dependent}, qp_solver: QP}
+"""
+
+
+def test_a_registered_qp_backend_solves_the_mpc_qp(plugins, tmp_path):
+    """The toy active-set solver gives PIQP's plan: the same rudder to 1e-6 rad (PIQP's
+    interior point stops at its tolerance), every step solved."""
+    with run(tmp_path, PAPER_LTI.replace("QP", "piqp"), "piqp") as f:
+        ref = f["control/beta_rad"][:]
+    with run(tmp_path, PAPER_LTI.replace("QP", "toy_box"), "box") as f:
+        beta, status, iters = f["control/beta_rad"][:], f["solver/status"][:], f["solver/iterations"][:]
+    assert len(beta) == 150 and np.all(status == 1) and np.all(iters >= 1)
+    assert np.any(np.abs(beta) == 0.5)  # the bound was active (the active set did its work)
+    np.testing.assert_allclose(beta, ref, atol=1e-6)
+
+
+def test_a_qp_backend_that_cannot_solve_is_a_recorded_result(plugins, tmp_path):
+    text = PAPER_LTI.replace("QP", "toy_box").replace("weights: {mode: state_dependent}",
+                                                       "weights: {mode: constant}, beta_rate_max_radps: 0.5")
+    with run(tmp_path, text, "rows") as f:
+        assert np.all(f["solver/status"][:] == -10)  # INVALID_SETTINGS: the toy takes no constraint rows
+        assert f["summary"].attrs["qp_failures"] == 150
+
+
+def test_a_registered_estimator_runs_from_a_scenario_file(plugins, tmp_path):
+    """Gain 1: the toy observer's tracking error is the altimeter's reading at every step; its
+    covariance is its fixed diagonal; the other states follow the internal model."""
+    text = SCENARIO.replace("estimator: {kind: truth}", "estimator: {kind: toy_fixed_gain, gain: 1.0, std: 0.5}")
+    with run(tmp_path, text) as f:
+        est, y, truth = f["estimate/state"][:], f["measurement/y"][:, 0], f["plant/state"][:]
+        cov, flags, nees = f["estimate/covariance_diag"][:], f["estimate/flags"][:], f["estimate/nees"][:]
+    np.testing.assert_allclose(est[:, IK], y, rtol=0, atol=1e-12)
+    assert np.all(cov == 0.25) and np.all(flags == 0) and np.all(np.isfinite(nees))
+    assert np.max(np.abs(est[:, 0] - truth[:, 0])) < 0.05  # surge from the model alone stays close
+    with pytest.raises(AssertionError):  # ... and it is not the true state
+        np.testing.assert_allclose(est[:, 1:4], truth[:, 1:4], atol=1e-9)
+
+
+def test_the_installed_distribution_is_discovered_by_the_command(tmp_path):
+    """``auvsim-toys`` installed by pip into a fresh environment (which sees this one's packages,
+    auvsim included, but not the toys' source folder): its entry points make the four toys
+    known to ``python -m auvsim run`` and to every worker of a 2-worker ``auvsim sweep``."""
+    env_dir = tmp_path / "fresh"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True, stdin=subprocess.DEVNULL)
+    py = env_dir / "bin" / "python"
+    site_dir = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                              capture_output=True, text=True, check=True).stdout.strip()
+    # this environment's packages, their .pth files processed (an editable auvsim is one)
+    Path(site_dir, "parent.pth").write_text(f"import site; site.addsitedir({sysconfig.get_paths()['purelib']!r})\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
+    src = tmp_path / "src"
+    import shutil
+
+    shutil.copytree(DIST, src, ignore=shutil.ignore_patterns("__pycache__", "build", "*.egg-info"))
+    res = subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-build-isolation", "--no-index", "-q",
+                          str(src)], capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert not any(Path(p, "auvsim_toys").exists() for p in sys.path if p)  # not importable here
+
+    text = SCENARIO.replace("estimator: {kind: truth}", "estimator: {kind: toy_fixed_gain, gain: 1.0}")
+    (tmp_path / "toy.yaml").write_text(text)
+    box = PAPER_LTI.replace("QP", "toy_box").replace("filtered_noise", "toy_two_waves")
+    (tmp_path / "box.yaml").write_text(box)
+    cmd = [str(py), "-m", "auvsim"]
+    res = subprocess.run([*cmd, "run", "toy.yaml", "-o", "toy.h5", "-q"], cwd=tmp_path, capture_output=True,
+                         text=True, env=env, stdin=subprocess.DEVNULL)
+    assert res.returncode == 0, res.stdout + res.stderr
+    with h5py.File(tmp_path / "toy.h5") as f:
+        beta = f["control/beta_rad"][:]
+        np.testing.assert_allclose(f["estimate/state"][:, IK], f["measurement/y"][:, 0], atol=1e-12)
+    assert len(beta) == 150
+    res = subprocess.run([*cmd, "sweep", "box.yaml", "--offsets", "0:40:10", "--workers", "2", "-o", "sweep.h5",
+                          "-q"], cwd=tmp_path, capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL)
+    assert res.returncode == 0, res.stdout + res.stderr
+    with h5py.File(tmp_path / "sweep.h5") as f:
+        table = f["cases"][()]
+        verdicts = [v.decode() if isinstance(v, bytes) else str(v) for v in table["verdict"]]
+    assert len(verdicts) == 5 and all(v for v in verdicts)
+    assert "failed to load" not in res.stderr
+    # the parent process never saw the toys
+    assert "toy_box" not in backends.QP_BACKENDS and "toy_fixed_gain" not in estimation.ESTIMATORS
+
+
+def test_a_plugin_that_fails_to_load_is_named_and_skipped(monkeypatch, capsys):
+    """An entry point whose module does not import: one line on stderr naming it, the group and
+    the error; auvsim's own models stay usable."""
+    from importlib import metadata
+
+    broken = metadata.EntryPoint(name="broken_law", value="auvsim_no_such_module", group="auvsim.controllers")
+    monkeypatch.setattr(metadata, "entry_points", lambda group: [broken] if group == "auvsim.controllers" else [])
+    monkeypatch.setattr(registry, "_discovered", False)
+    monkeypatch.setattr(registry, "failures", [])
+    registry.discover()
+    err = capsys.readouterr().err
+    assert "plug-in 'broken_law' (auvsim.controllers, auvsim_no_such_module" in err and "ModuleNotFoundError" in err
+    assert registry.failures and "lti" in mpc.CONTROLLERS

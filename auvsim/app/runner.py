@@ -115,11 +115,11 @@ def compile_note(models) -> str:
     from ..core.jit import cache_is_warm
     from ..world.plant import plant_step
 
-    kernels = [plant_step]
-    if any(m in ("lti", "ltv") for m in models):  # the linear MPC's fused step
-        from ..loop.control_step import before_qp
+    from ..mpc import CONTROLLERS
 
-        kernels.append(before_qp)
+    kernels = [plant_step]
+    for m in dict.fromkeys(models):  # the kernels each controller model declares
+        kernels.extend(CONTROLLERS[m].kernels() if m in CONTROLLERS else ())
     return COMPILE_NOTE if any(cache_is_warm(k) is False for k in kernels) else ""
 
 

@@ -18,7 +18,7 @@ WORK_BOUND = 10**10
 def scenario_work(sc) -> int:
     """The work units of one validated scenario (see the module docstring)."""
     ctrl = sc.controller
-    sqp = int(getattr(ctrl, "sqp_iterations", 1) or 1) if ctrl.model == "ltv" else 1
+    sqp = int(getattr(ctrl, "sqp_iterations", 1) or 1)  # a key of the models that re-linearise
     horizon = int(getattr(ctrl, "horizon_steps", 1) or 1)
     return int(sc.n_steps) * horizon * sqp * int(sc.simulation.substeps)
 
@@ -31,9 +31,11 @@ def check_work(sc, source: str, allow_long: bool, cases: int = 1, total: int | N
     total = one * cases if total is None else total
     if total > WORK_BOUND and not allow_long:
         ctrl = sc.controller
-        sqp = getattr(ctrl, "sqp_iterations", 1) if ctrl.model == "ltv" else 1
-        what = (f"duration_s / dt_s = {sc.n_steps} steps x controller.horizon_steps {ctrl.horizon_steps} x "
-                f"controller.sqp_iterations {sqp} x simulation.substeps {sc.simulation.substeps}")
+        what = f"duration_s / dt_s = {sc.n_steps} steps"
+        for key in ("horizon_steps", "sqp_iterations"):
+            if hasattr(ctrl, key):
+                what += f" x controller.{key} {getattr(ctrl, key)}"
+        what += f" x simulation.substeps {sc.simulation.substeps}"
         if cases > 1:
             what += f", over {cases} cases"
         raise ScenarioError([f"{source}: the estimated work, {total:.3g} units ({what}), is above the bound of "

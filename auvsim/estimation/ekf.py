@@ -15,7 +15,7 @@ import numpy as np
 
 from ..core.jit import Arena, kernel, slot_index, view1, view2, view3
 from ..vehicle.equations import euler_step_jac
-from ..vehicle.state import NX
+from ..vehicle.state import IK, NX
 from . import algebra as _alg
 from .algebra import APPLIED, GATED, NOT_FINITE, S_NOT_PD
 from .flags import FLAG_GATED, FLAG_NOT_FINITE, FLAG_REPAIRED
@@ -110,6 +110,8 @@ class EKF:
         self._err, self._L, self._z = a["err"], a["L"], a["z"]
         self._vehicle = None
         self._rk4 = None
+        self.sampled_start = False  # start(): x_hat_0 drawn about the true state (a Monte Carlo set-up)
+        self.start_index = None  # start(): the reading that gives kappa_hat_0 (the altimeter's)
 
     @classmethod
     def for_vehicle(cls, dyn, h: float, H, R, Qn, x0, cov0, rk4_substeps: int | None = None) -> EKF:
@@ -125,6 +127,15 @@ class EKF:
             ekf._rk4 = (int(rk4_substeps), a["ks"], a["Ks"], a["xs"], a["M"], a["S2"])
             a["prm"][1:] = int(rk4_substeps), float(h) / int(rk4_substeps)
         return ekf
+
+    def start(self, x_true: np.ndarray, y: np.ndarray, rng) -> None:
+        """The initial estimate, from the first reading ``y``: the trim state as built or, with
+        :attr:`sampled_start`, ``x_true`` plus an error drawn from the initial covariance; then
+        kappa from the altimeter (:attr:`start_index`)."""
+        if self.sampled_start:  # x_hat_0 ~ N(x_0, P_0)
+            self.x[:] = x_true + np.linalg.cholesky(self.cov) @ rng.standard_normal(x_true.shape[0])
+        if self.start_index is not None:
+            self.x[IK] = y[self.start_index]  # start from the first altitude measurement
 
     def compiled(self) -> CompiledEKF | None:
         """The filter's compiled form (:func:`ekf_cycle` on its arena) for a vehicle filter

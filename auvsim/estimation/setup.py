@@ -37,4 +37,6 @@ def make_ekf(sc, dyn, sensors, x_trim: np.ndarray, floor) -> EKF:
         from ..core.chi2 import chi2_ppf
 
         ekf.gate = float(chi2_ppf(sc.estimator.gate_probability, len(sensors.names)))
+    ekf.sampled_start = est.initial_estimate == "sampled"
+    ekf.start_index = sensors.names.index("altitude")
     return ekf

@@ -125,7 +125,9 @@ class Between:
                else np.zeros(max(rows - 1, 0)))
         self.y = np.zeros(len(sensors.names))
         # the NEES of the filter's estimate is computed in the same call (``EKF.nees``'s arithmetic)
-        filt = (sys.ekf.nees_arrays() if sys.ekf is not None else
+        # (an estimator without ``nees_arrays`` has its NEES computed by the loop, :attr:`nees_here` False)
+        self.nees_here = sys.ekf is not None and hasattr(sys.ekf, "nees_arrays")
+        filt = (sys.ekf.nees_arrays() if self.nees_here else
                 (np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros(0)))
         self.args = (sys.plant.kernel_args(), (self.H, self.noise, xis, self.y), filt)  # :func:`advance`'s, after z
 

@@ -193,10 +193,8 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
         y = sensors.measure(z[:NX])
         if measure_hook is not None:
             measure_hook(0, y)
-    if not truth:
-        if sc.estimator.initial_estimate == "sampled":  # x_hat_0 ~ N(x_0, P_0): the Monte Carlo set-up
-            ekf.x[:] = z[:NX] + np.linalg.cholesky(ekf.cov) @ sys.rng_initial.standard_normal(NX)
-        ekf.x[IK] = y[sensors.names.index("altitude")]  # start from the first altitude measurement
+    if not truth and hasattr(ekf, "start"):  # the initial estimate from the first reading
+        ekf.start(z[:NX].copy(), y, sys.rng_initial)
     beta = 0.0
     tr.end_reason = "completed"
     tr.end_time_s = n * dt
@@ -223,7 +221,9 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
             phases[k, 5] = t1 - t0
         # the NEES (of the state before the plant's step), the plant with its floor noise, the next measurement
         if between is not None:  # compiled
-            e = between.advance(k, z, beta)
+            e = math.nan if truth or between.nees_here else ekf.nees(z[:NX])
+            e2 = between.advance(k, z, beta)
+            e = e2 if between.nees_here else e
         else:
             e = math.nan if truth else ekf.nees(z[:NX])
             xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0

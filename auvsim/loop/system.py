@@ -3,8 +3,8 @@
 One seed drives every random stream through independent generators spawned from
 ``numpy.random.SeedSequence(seed)``: stream 0 the sea floor, stream 1 the sensors, stream 2
 the EKF's sampled initial error (``estimator.initial_estimate: sampled``).
-Sea floors and controllers come from their registries
-(:data:`auvsim.seafloor.FLOORS`, :data:`auvsim.mpc.CONTROLLERS`).
+Sea floors, estimators and controllers come from their registries (:data:`auvsim.seafloor.FLOORS`,
+:data:`auvsim.estimation.ESTIMATORS`, :data:`auvsim.mpc.CONTROLLERS`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import ScenarioError
-from ..estimation import EKF, make_ekf
+from ..estimation import EstimatorContext, build_estimator
 from ..mpc import CONTROLLERS, Controller, ControllerContext, build_controller
 from ..world.plant import Plant
 from ..scenario import Scenario
@@ -41,7 +41,7 @@ class System:
     plant: Plant
     sensors: Sensors
     controller: Controller
-    ekf: EKF | None  # None: the controller sees the true state
+    ekf: object | None  # the estimator (auvsim.estimation); None: the controller sees the true state
     rng_floor: np.random.Generator
     x_trim: np.ndarray
     rng_initial: np.random.Generator  # the EKF's sampled initial error
@@ -78,8 +78,8 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
                              f"is not an equilibrium ({off}); eq. (25) linearises there"])
     why = CONTROLLERS[sc.controller.model].available(sc.controller)
     if why:
-        key = "controller.qp_solver" if "qp_solver" in why else "controller.model"
-        raise ScenarioError([f"{source}: {key}: {why}"])
+        key, why = why if isinstance(why, tuple) else ("model", why)
+        raise ScenarioError([f"{source}: controller.{key}: {why}"])
     return vp, vtext, floor, nu
 
 
@@ -102,6 +102,6 @@ def build(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") 
     plant = Plant(dyn_plant, floor, sc.dt_s, sc.simulation.substeps)
     sensors = Sensors(sc.sensors, np.random.default_rng(ss_sens))
     controller = build_controller(sc.controller, ControllerContext(dyn_model, sc.dt_s, x_trim, sc.reference.altitude_m))
-    ekf = make_ekf(sc, dyn_model, sensors, x_trim, floor) if sc.estimator.kind == "ekf" else None
+    ekf = build_estimator(sc.estimator, EstimatorContext(sc, dyn_model, sensors, x_trim, floor))
     return System(sc, vtext, vp, nu, dyn_plant, dyn_model, floor, plant, sensors, controller, ekf,
                   np.random.default_rng(ss_floor), x_trim, np.random.default_rng(ss_init))

@@ -5,8 +5,11 @@ A controller is one module with a class that satisfies
 block (a subclass of :class:`~auvsim.mpc.spec.ControllerSpecBase` with
 ``model: Literal["name"]``) and a factory ``(spec, ctx) -> Controller``
 (``ctx`` a :class:`~auvsim.mpc.base.ControllerContext`); one :func:`register`
-line makes it known to the scenario schema and to the builder. Importing this
-package loads the specs only; the controllers (PIQP, numba, CasADi) load when built.
+line makes it known to the scenario schema and to the builder. A controller may
+declare its compiled form (``compiled()``, see :class:`auvsim.mpc.linear.CompiledMPC`)
+and a ``warm_up(x)``. QP backends have their own registry (:mod:`auvsim.mpc.backends`).
+Importing this package loads the specs only; the controllers (PIQP, numba, CasADi)
+load when built.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from typing import Callable
 
 from .base import STATUS_NAMES, Controller, ControllerContext, Status, StepInfo, fallback
 from .cost import Cost
-from .spec import ControllerSpec, ControllerSpecBase
+from .spec import ControllerSpecBase, LinearMPCSpec, LTISpec, LTVSpec, NMPCSpec
 
 
 @dataclass(frozen=True)
@@ -26,18 +29,22 @@ class ControllerModel:
     name: str
     spec: type
     factory: Callable
-    available: Callable = lambda spec=None: None  # (spec) -> None, or why it cannot run here
+    # (spec) -> None, or why it cannot run here: a message (about controller.model) or
+    # (key, message) about controller.<key>
+    available: Callable = lambda spec=None: None
+    kernels: Callable = lambda: ()  # () -> kernels whose disk cache tells whether a run compiles first
 
 
 CONTROLLERS: dict[str, ControllerModel] = {}
 
 
-def register(name: str, spec: type, factory: Callable, available: Callable | None = None) -> None:
+def register(name: str, spec: type, factory: Callable, available: Callable | None = None,
+             kernels: Callable | None = None) -> None:
     """Make a controller known to the scenario schema and the builder (re-registering replaces)."""
     from ..core import registry
 
-    CONTROLLERS[name] = ControllerModel(name, spec, factory, available or (lambda spec=None: None))
-    registry.changed()
+    registry.add(CONTROLLERS, ControllerModel(name, spec, factory, available or (lambda spec=None: None),
+                                              kernels or (lambda: ())))
 
 
 def build_controller(spec, ctx: ControllerContext) -> Controller:
@@ -67,12 +74,19 @@ def _nmpc_available(spec=None):
 def _linear_available(spec=None):
     from .backends import qp_available
 
-    return None if spec is None else qp_available(spec.qp_solver)
+    why = None if spec is None else qp_available(spec.qp_solver)
+    return None if why is None else ("qp_solver", why)
 
 
-register("lti", ControllerSpec, _linear, _linear_available)
-register("ltv", ControllerSpec, _linear, _linear_available)
-register("nmpc", ControllerSpec, _nmpc, _nmpc_available)
+def _linear_kernels():
+    from .condensed import mpc_build
+
+    return (mpc_build,)
+
+
+register("lti", LTISpec, _linear, _linear_available, _linear_kernels)
+register("ltv", LTVSpec, _linear, _linear_available, _linear_kernels)
+register("nmpc", NMPCSpec, _nmpc, _nmpc_available)
 
 def __getattr__(name: str):
     if name == "MPC":
@@ -83,4 +97,4 @@ def __getattr__(name: str):
 
 
 __all__ = ["CONTROLLERS", "ControllerModel", "register", "build_controller", "Controller", "ControllerContext",
-           "ControllerSpec", "ControllerSpecBase", "Cost", "MPC", "STATUS_NAMES", "Status", "StepInfo", "fallback"]
+           "ControllerSpecBase", "LinearMPCSpec", "LTISpec", "LTVSpec", "NMPCSpec", "Cost", "MPC", "STATUS_NAMES", "Status", "StepInfo", "fallback"]

@@ -1,18 +1,15 @@
-"""The ``controller:`` block of the built-in controllers (LTI, LTV, NMPC): pydantic specs."""
+"""The ``controller:`` block of the built-in controllers: one pydantic spec per model (LTI, LTV,
+NMPC), on the keys every controller has (:class:`ControllerSpecBase`)."""
 
 from __future__ import annotations
 
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
-
-Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+from pydantic import Field, field_validator
+from ..core.specs import NonNeg, Pos, Spec as _M
 
 
-class _M(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class Weights(_M):
@@ -42,14 +39,14 @@ class SolverSpec(_M):
     eps_rel: Pos = 1e-9
 
 
-class LTVSpec(_M):
+class LTVOptions(_M):
     """LTV options beyond the paper (remedies for input chatter)."""
 
     trust_region_rad: Pos | None = None  # |beta_i - beta*_i| <= this (the linearisation point)
     linearise_about: Literal["shifted_tail", "free_response"] = "shifted_tail"
 
 
-class NMPCSpec(_M):
+class NMPCOptions(_M):
     """IPOPT limits per NMPC step."""
 
     max_iter: Annotated[int, Field(ge=1, le=10000)] = 100  # IPOPT iterations per step
@@ -68,15 +65,54 @@ class ControllerSpecBase(_M):
     state_bounds: StateBounds = StateBounds()
 
 
-class ControllerSpec(ControllerSpecBase):
-    """The built-in controllers' options (defaults are the paper's)."""
+def _qp_backend_schema(schema: dict) -> None:
+    """The registered QP backends as the JSON schema's choices of ``qp_solver``."""
+    from .backends import QP_BACKENDS
 
-    model: Literal["lti", "ltv", "nmpc"]
+    schema["enum"] = list(QP_BACKENDS)
+
+
+class LinearMPCSpec(ControllerSpecBase):
+    """The keys of the linear MPCs (LTI, LTV; defaults are the paper's)."""
+
     horizon_steps: Annotated[int, Field(ge=1, le=500)] = 30
     beta_rate_max_radps: Pos | None = None  # |beta_i - beta_{i-1}| <= this * dt_s
-    sqp_iterations: Annotated[int, Field(ge=1, le=50)] = 1  # ltv: linearisations per step (1 = the paper)
     weights: Weights
-    qp_solver: Literal["piqp", "daqp"] = "piqp"  # the QP backend of lti/ltv (daqp: pip install 'auvsim[daqp]')
+    qp_solver: str = Field("piqp", json_schema_extra=_qp_backend_schema,
+                           description="the QP backend (auvsim.mpc.backends.QP_BACKENDS: piqp; daqp with "
+                                       "pip install 'auvsim[daqp]'; or a plug-in's)")
     solver: SolverSpec = SolverSpec()
-    ltv: LTVSpec = LTVSpec()
-    nmpc: NMPCSpec = NMPCSpec()
+
+    @field_validator("qp_solver")
+    @classmethod
+    def _registered_backend(cls, v: str) -> str:
+        from .backends import QP_BACKENDS
+
+        if v not in QP_BACKENDS:
+            names = ", ".join(repr(n) for n in QP_BACKENDS)
+            raise ValueError(f"{v!r} is not a registered QP backend; expected one of {names}")
+        return v
+
+
+class LTISpec(LinearMPCSpec):
+    """LTI MPC: the model linearised once at the trim (eq. 25)."""
+
+    model: Literal["lti"]
+
+
+class LTVSpec(LinearMPCSpec):
+    """LTV MPC: the model re-linearised along the shifted tail of the last plan (eqs. 26-27)."""
+
+    model: Literal["ltv"]
+    sqp_iterations: Annotated[int, Field(ge=1, le=50)] = 1  # linearisations per step (1 = the paper)
+    ltv: LTVOptions = LTVOptions()
+
+
+class NMPCSpec(ControllerSpecBase):
+    """Nonlinear MPC (eqs. 22-24) solved by IPOPT (needs CasADi)."""
+
+    model: Literal["nmpc"]
+    horizon_steps: Annotated[int, Field(ge=1, le=500)] = 30
+    beta_rate_max_radps: Pos | None = None  # |beta_i - beta_{i-1}| <= this * dt_s
+    weights: Weights
+    nmpc: NMPCOptions = NMPCOptions()

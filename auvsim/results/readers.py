@@ -13,17 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from ..loop import records
-from .runfile import RUN_DIMS, ResultsError, open_results
+from .runfile import RUN_DIMS, ResultsError, attr_value, open_results
 
 __all__ = ["open_run", "open_sweep", "SweepCases"]
 
 _LABELS = set(RUN_DIMS) | {"sensor", "state_units", "time_s"}
-
-
-def _text(v):
-    if isinstance(v, bytes):
-        return v.decode()
-    return v.item() if isinstance(v, np.generic) else v
 
 
 def _import_xarray():
@@ -53,7 +47,7 @@ def group_dataset(g, file_attrs: dict):
         dims = ("time_s", column_dim.get(name, f"{name.replace('/', '_')}_col"))[: a.ndim]
         variables[name.replace("/", "_")] = (dims, a, _attrs(obj, long_names.get(name)))
         if name in column_dim and "columns" in obj.attrs and column_dim[name] not in coords:
-            coords[column_dim[name]] = (column_dim[name], str(_text(obj.attrs["columns"])).split(","))
+            coords[column_dim[name]] = (column_dim[name], str(attr_value(obj.attrs["columns"])).split(","))
 
     g.visititems(visit)
     ds = xr.Dataset(variables, coords=coords)
@@ -61,10 +55,10 @@ def group_dataset(g, file_attrs: dict):
         from ..vehicle.state import STATE_UNITS
 
         ds = ds.assign_coords(state_units=("state_var", list(STATE_UNITS)))
-    attrs = {k: _text(v) for k, v in file_attrs.items()}
-    attrs.update({k: _text(v) for k, v in g.attrs.items() if k not in ("row",)})
+    attrs = {k: attr_value(v) for k, v in file_attrs.items()}
+    attrs.update({k: attr_value(v) for k, v in g.attrs.items() if k not in ("row",)})
     if isinstance(g.get("summary"), h5py.Group):
-        attrs.update({f"summary.{k}": _text(v) for k, v in g["summary"].attrs.items()})
+        attrs.update({f"summary.{k}": attr_value(v) for k, v in g["summary"].attrs.items()})
     ds.attrs.update(attrs)
     return ds
 
@@ -72,7 +66,7 @@ def group_dataset(g, file_attrs: dict):
 def _attrs(d, long_name: str | None) -> dict:
     """The dataset's attributes; its declared ``long_name`` where the file has none (0.1.0)."""
     skip = {"DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME", "DIMENSION_LABELS"}
-    out = {k: _text(v) for k, v in d.attrs.items() if k not in skip}
+    out = {k: attr_value(v) for k, v in d.attrs.items() if k not in skip}
     if "long_name" not in out and long_name is not None:
         out["long_name"] = long_name
     return out
@@ -84,7 +78,7 @@ def open_run(path: str | Path):
     ``long_name``; coordinates ``time_s`` (s), ``state_var``, ``position``, ``sensor``, ``slack_bound``."""
     f = open_results(path)
     try:
-        kind = _text(f.attrs.get("kind"))
+        kind = attr_value(f.attrs.get("kind"))
         if kind != "run":
             raise ResultsError(f"{path}: a {kind!r} file, not a run file (open_sweep reads sweeps)")
         return group_dataset(f, dict(f.attrs))
@@ -135,15 +129,15 @@ def open_sweep(path: str | Path):
         raise ImportError("auvsim.open_sweep needs pandas: pip install 'auvsim[api]'") from None
     f = open_results(path)
     try:
-        if _text(f.attrs.get("kind")) != "sweep":
+        if attr_value(f.attrs.get("kind")) != "sweep":
             raise ResultsError(f"{path}: not a sweep file (open_run reads runs)")
         table = f["cases"][:]
-        units = json.loads(_text(f["cases"].attrs.get("field_units", "{}")))
+        units = json.loads(attr_value(f["cases"].attrs.get("field_units", "{}")))
         keys_with_data = [k for k, g in f["cases_data"].items() if "time_s" in g]
-        attrs = {k: _text(v) for k, v in f.attrs.items()}
+        attrs = {k: attr_value(v) for k, v in f.attrs.items()}
     finally:
         f.close()
-    cols = {n: [_text(v) for v in table[n]] for n in table.dtype.names}
+    cols = {n: [attr_value(v) for v in table[n]] for n in table.dtype.names}
     df = pd.DataFrame(cols)
     df = df[df["key"] != ""].set_index("key")
     df.attrs.update({"path": str(path), "units": units, **attrs})

@@ -256,7 +256,8 @@ def write_run_file(path: Path, tr, summary: dict, attrs: dict, reference_altitud
             tmp.unlink()
 
 
-def _attr(v):
+def attr_value(v):
+    """An HDF5 attribute as Python: bytes decoded, numpy scalars as Python scalars."""
     if isinstance(v, bytes):
         return v.decode()
     if isinstance(v, np.generic):
@@ -266,7 +267,7 @@ def _attr(v):
 
 def read_summary(g) -> dict:
     """The summary attributes of a run group as Python values."""
-    return {k: _attr(v) for k, v in g["summary"].attrs.items()}
+    return {k: attr_value(v) for k, v in g["summary"].attrs.items()}
 
 
 def external_links(f, deep: bool = True) -> list[str]:

@@ -11,37 +11,25 @@ Importing this package loads the specs only; the models (and numba) load when bu
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass
 from typing import Callable
 
+from ..core import registry
 from .spec import SeaFloorSpec, Sinusoid
 
-
-@dataclass(frozen=True)
-class FloorModel:
-    """A registered floor model: its scenario spec and its builder."""
-
-    name: str
-    spec: type
-    build: Callable
-
-
+FloorModel = registry.Model  # a registered floor model: name, spec, factory ``(spec, base_dir) -> SeaFloor``
 FLOORS: dict[str, FloorModel] = {}
 
 
 def register(name: str, spec: type, build: Callable) -> None:
     """Make a floor model known to the scenario schema and the builder (re-registering a
     name replaces it)."""
-    from ..core import registry
-
-    FLOORS[name] = FloorModel(name, spec, build)
-    registry.changed()
+    registry.add(FLOORS, FloorModel(name, spec, build))
 
 
 def build_floor(spec, base_dir):
     """The floor (a :class:`~auvsim.seafloor.base.SeaFloor`) of a validated ``seafloor:`` spec
     (may raise ``ScenarioError``)."""
-    return FLOORS[spec.model].build(spec, base_dir)
+    return FLOORS[spec.model].factory(spec, base_dir)
 
 
 def _builtin(module: str, function: str) -> Callable:

@@ -17,10 +17,9 @@ from typing import Annotated, Literal
 
 import numpy as np
 from annotated_types import Len
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
+from ..core.specs import Finite, Pos, Spec as _M
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Row3 = Annotated[list[Finite], Len(3, 3)]
 Matrix3 = Annotated[list[Row3], Len(3, 3)]
 
@@ -32,9 +31,6 @@ class VehicleError(ValueError):
         super().__init__("\n".join(problems))
         self.problems = problems
 
-
-class _M(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class RudderSpec(_M):

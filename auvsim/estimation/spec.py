@@ -1,0 +1,75 @@
+"""The ``estimator:`` block of the built-in estimators (the EKF, the true state): pydantic specs."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field
+from ..core.specs import NonNeg, Spec as _M
+
+
+
+
+class StateStd(_M):
+    """Standard deviations per state, in the state's units (m/s, m/s, rad/s, rad, m, rad/s)."""
+
+    u: NonNeg
+    w: NonNeg
+    q: NonNeg
+    theta: NonNeg
+    kappa: NonNeg
+    x_f: NonNeg
+
+
+class ProcessStd(StateStd):
+    """Process noise per control step; ``null`` takes the discretisation's default
+    (:mod:`auvsim.estimation.setup`); ``x_f: null`` derives it from the sea-floor model
+    (``sigma_f sqrt(2 dt / tau_f)``, or a small floor for flat and profile floors)."""
+
+    u: NonNeg | None = None
+    w: NonNeg | None = None
+    q: NonNeg | None = None
+    theta: NonNeg | None = None
+    kappa: NonNeg | None = None
+    x_f: NonNeg | None = None
+
+
+class InitialStd(StateStd):
+    """Initial estimate uncertainty; ``kappa: null`` takes the altitude sensor's std,
+    ``x_f: null`` the sea floor's sigma_radps (or a small floor)."""
+
+    u: NonNeg = 0.1
+    w: NonNeg = 0.1
+    q: NonNeg = 0.05
+    theta: NonNeg = 0.2
+    kappa: NonNeg | None = None
+    x_f: NonNeg | None = None
+
+
+class EstimatorSpecBase(_M):
+    """What every estimator's spec has: its ``kind``. A new estimator's spec subclasses it with
+    ``kind: Literal["its name"]`` and its own keys."""
+
+    kind: str
+
+
+class TruthSpec(EstimatorSpecBase):
+    """No estimator: the controller sees the true state."""
+
+    kind: Literal["truth"]
+
+
+class EKFSpec(EstimatorSpecBase):
+    """The EKF of step 1 of algorithm 4.1."""
+
+    kind: Literal["ekf"] = "ekf"
+    discretisation: Literal["euler", "rk4"] = Field(
+        "euler", description="the EKF's model: euler (eqs. 20-21, the paper) or rk4 (the plant's sub-steps)")
+    initial_estimate: Literal["trim", "sampled"] = Field(
+        "trim", description="x_hat_0: the trim state, or the true state plus an error drawn from the initial "
+                            "covariance (the set-up of a Monte Carlo consistency test)")
+    # innovation gate: reject a measurement whose normalised innovation squared exceeds the
+    # chi-square quantile of this probability (null: no gate)
+    gate_probability: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] | None = 0.9999
+    process_std: ProcessStd = ProcessStd()
+    initial_std: InitialStd = InitialStd()

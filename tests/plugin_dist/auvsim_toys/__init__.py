@@ -1,0 +1,1 @@
+"""Toy plug-ins for auvsim: each module defines one and ends with its one ``register`` line."""

@@ -88,23 +88,28 @@ def measure_into(H, z, noise, y):
 
 
 @kernel
-def advance(k, beta, z, plant, sensing, filt):
-    """The NEES of the estimate against the true state (as ``EKF.nees``; NaN when the estimate
-    is empty: no filter) with ``filt = (x_hat, cov, L, zs, err)``, then control period ``k`` of
-    the plant (:func:`auvsim.world.plant.plant_step` with ``plant = (P, dt, substeps, profiled,
-    fp, work, jr)``, floor noise ``xis[k]``) and measurement ``k + 1`` (noise row ``k + 1``) into
-    ``y``, with ``sensing = (H, noise, xis, y)``. Returns the NEES."""
+def advance(k, beta, z, plant, sensing, filt, rec, rows, ref_alt, limits, out):
+    """The NEES of the estimate against the true state (as ``EKF.nees``, into ``out[0]``; NaN
+    when the estimate is empty: no filter) with ``filt = (x_hat, cov, L, zs, err)``, then control
+    period ``k`` of the plant (:func:`auvsim.world.plant.plant_step` with ``plant = (P, dt,
+    substeps, profiled, fp, work, jr)``, floor noise ``xis[k]``) and measurement ``k + 1`` (noise
+    row ``k + 1``) into ``y``, with ``sensing = (H, noise, xis, y)``; then, if the trajectory has
+    row ``k + 1`` (of ``rows``), that row of the true-state records and :func:`state_ok` (the
+    next step's top, in the same call). Returns whether the run may go on."""
     x_hat, cov, L, zs, err = filt
     P, dt, substeps, profiled, fp, work, jr = plant
     H, noise, xis, y = sensing
-    out = math.nan
+    out[0] = math.nan
     if x_hat.shape[0] == NX:
         for i in range(NX):
             err[i] = x_hat[i] - z[i]
-        out = nees(err, cov, L, zs)
+        out[0] = nees(err, cov, L, zs)
     plant_step(P, z, beta, xis[k], dt, substeps, profiled, fp, work, jr)
     measure_into(H, z, noise[k + 1], y)
-    return out
+    if k + 1 >= rows:
+        return True
+    record_state(k + 1, dt, z, y, rec)
+    return state_ok(z, ref_alt, limits[0], limits[1], limits[2], limits[3], limits[4])
 
 
 def state_records(tr) -> tuple:
@@ -116,7 +121,7 @@ class Between:
     """The loop's work between control steps for one run, with every random number of the run
     drawn up front (``rows`` measurements, ``rows - 1`` floor-noise values)."""
 
-    def __init__(self, sys, rows: int, noise_scale: float):
+    def __init__(self, sys, rows: int, noise_scale: float, rec: tuple):
         sensors = sys.sensors
         self.H = np.ascontiguousarray(sensors.H)
         self.noise = sensors.rng.standard_normal((rows, len(sensors.names)))
@@ -129,15 +134,19 @@ class Between:
         self.nees_here = sys.ekf is not None and hasattr(sys.ekf, "nees_arrays")
         filt = (sys.ekf.nees_arrays() if self.nees_here else
                 (np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros(0)))
-        self.args = (sys.plant.kernel_args(), (self.H, self.noise, xis, self.y), filt)  # :func:`advance`'s, after z
+        self.out = np.zeros(1)  # the NEES of the last call
+        # :func:`advance`'s arguments after z (``rec``: the trajectory's true-state records, rows - 1 steps)
+        self.args = (sys.plant.kernel_args(), (self.H, self.noise, xis, self.y), filt, rec, rows - 1,
+                     float(sys.scenario.reference.altitude_m), LIMITS, self.out)
 
     def first_measurement(self, z: np.ndarray) -> np.ndarray:
         """The measurement of the initial state (row 0 of the drawn noise)."""
         measure_into(self.H, z, self.noise[0], self.y)
         return self.y
 
-    def advance(self, k: int, z: np.ndarray, beta: float) -> float:
-        """The NEES of the filter's estimate at step ``k`` (NaN without a filter), then the plant
-        over period ``k`` with its floor noise and measurement ``k + 1`` (into :attr:`y`)."""
+    def advance(self, k: int, z: np.ndarray, beta: float) -> bool:
+        """The NEES of the filter's estimate at step ``k`` (into :attr:`out`; NaN without a
+        filter), the plant over period ``k`` with its floor noise, measurement ``k + 1`` (into
+        :attr:`y`), and the records and stop check of step ``k + 1``. Returns whether the run may
+        go on."""
         return advance(k, float(beta), z, *self.args)
-

@@ -186,7 +186,7 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     separate = (record_info, crec, np.zeros(len(OUTCOME)), np.zeros((0, 0)))
     warm_up(sys, z, fused, srec, crec)
     python_between = not compiled or measure_hook is not None or plant_hook is not None
-    between = None if python_between else Between(sys, n + 1, noise_scale)
+    between = None if python_between else Between(sys, n + 1, noise_scale, srec)
     if between is not None:
         y = between.first_measurement(z)
     else:
@@ -198,9 +198,10 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     beta = 0.0
     tr.end_reason = "completed"
     tr.end_time_s = n * dt
+    ok = record_and_check(0, dt, z, y, srec, ref, LIMITS)  # row k is recorded and checked with the work of step k - 1
     for k in range(n):
         tr.n = k + 1
-        stop = None if record_and_check(k, dt, z, y, srec, ref, LIMITS) else check_state(z, ref)
+        stop = None if ok else check_state(z, ref)
         if stop is not None:
             tr.end_reason, tr.end_detail = stop
             tr.end_time_s = k * dt
@@ -220,10 +221,12 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
         if phases is not None:
             phases[k, 5] = t1 - t0
         # the NEES (of the state before the plant's step), the plant with its floor noise, the next measurement
+        # then the next step's records and stop check
         if between is not None:  # compiled
             e = math.nan if truth or between.nees_here else ekf.nees(z[:NX])
-            e2 = between.advance(k, z, beta)
-            e = e2 if between.nees_here else e
+            ok = between.advance(k, z, beta)
+            if between.nees_here:
+                e = between.out[0]
         else:
             e = math.nan if truth else ekf.nees(z[:NX])
             xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
@@ -233,6 +236,7 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
             y = sensors.measure(z[:NX])
             if measure_hook is not None:
                 measure_hook(k + 1, y)
+            ok = k + 1 >= n or record_and_check(k + 1, dt, z, y, srec, ref, LIMITS)
         if not truth:  # consistency against the true state: diagnostics, outside the timed step
             tr.nees[k] = e
             tr.nis[k] = ekf.nis[0] if k > 0 else math.nan

@@ -1,6 +1,6 @@
 # Default vehicle of auvsim: a REMUS 100 class AUV (length about 1.6 m) mapped into
 # the structure of eqs. (1)-(17) of the seed paper. SI units throughout.
-# Sources (see ../shared/reference/vehicle-parameters.md and docs/model.md):
+# Sources (docs/vehicles.md maps every number to its source; frames in docs/model.md):
 #   T. Prestero, Verification of a six-degree of freedom simulation model for the
 #     REMUS AUV, MS thesis MIT/WHOI 2001 (masses, added masses, fin, lift, M_qq)
 #   B. Allen et al., REMUS: a small, low cost AUV, OCEANS 1997/2000 (axial drag)

@@ -179,7 +179,7 @@ BAD_VALUES = [
     ("controller.beta_max_rad", 2.0, "less than or equal to 1.5707963"),
     ("controller.beta_max_rad", 1.5708, "less than or equal to 1.5707963"),
     ("controller.beta_max_rad", 0, "greater than 0"),
-    ("controller.model", "pid", "'lti', 'ltv' or 'nmpc'"),
+    ("controller.model", "pid", "'lti', 'ltv', 'nmpc' or 'open_loop'"),
     ("controller.weights.mode", "adaptive", "'constant' or 'state_dependent'"),
     ("controller.weights.Pc", -1, "greater than 0"),
     ("controller.weights", [1, 2], "dictionary"),

@@ -19,6 +19,7 @@ from typing import Callable
 
 from .base import STATUS_NAMES, Controller, ControllerContext, Status, StepInfo, fallback
 from .cost import Cost
+from .open_loop import OpenLoopSpec
 from .spec import ControllerSpecBase, LinearMPCSpec, LTISpec, LTVSpec, NMPCSpec
 
 
@@ -65,6 +66,12 @@ def _nmpc(spec, ctx):
     return NMPC(spec, ctx)
 
 
+def _open_loop(spec, ctx):
+    from .open_loop import OpenLoop
+
+    return OpenLoop(spec, ctx)
+
+
 def _nmpc_available(spec=None):
     from .nmpc import have_casadi
 
@@ -87,6 +94,7 @@ def _linear_kernels():
 register("lti", LTISpec, _linear, _linear_available, _linear_kernels)
 register("ltv", LTVSpec, _linear, _linear_available, _linear_kernels)
 register("nmpc", NMPCSpec, _nmpc, _nmpc_available)
+register("open_loop", OpenLoopSpec, _open_loop)
 
 def __getattr__(name: str):
     if name == "MPC":

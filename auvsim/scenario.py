@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Annotated, Union
 
 import yaml
-from pydantic import Discriminator, Field, PrivateAttr, Tag, ValidationError, create_model
+from pydantic import Discriminator, Field, PrivateAttr, Tag, ValidationError, create_model, field_validator
 from .core.specs import Finite, NonNeg, Pos, Spec as _M
 
 from .core import registry
@@ -35,16 +35,29 @@ class Initial(_M):
 
 
 class VehicleRef(_M):
-    """A vehicle file and a size: ``length_scale`` L scales it by geometric similitude at the
-    same cruise speed (lengths x L, areas x L^2, mass x L^3; see docs/model.md)."""
+    """A vehicle model, its parameter file and a size: ``length_scale`` L scales it by geometric
+    similitude at the same cruise speed (lengths x L, areas x L^2, mass x L^3; see docs/model.md)."""
 
-    file: str = Field("default", description="'default' (REMUS 100 class) or a vehicle YAML path")
+    model: str = Field("remus100", description="the vehicle model (auvsim vehicles lists them; default remus100)")
+    file: str = Field("default", description="'default' (the model's own) or a vehicle YAML path")
+
+    @field_validator("model")
+    @classmethod
+    def _registered_model(cls, v: str) -> str:
+        from .vehicle.models import VEHICLES
+
+        if v not in VEHICLES:
+            raise ValueError(f"{v!r} is not a vehicle model; known: {', '.join(repr(n) for n in VEHICLES)} "
+                             "(auvsim vehicles lists them)")
+        return v
     length_scale: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = Field(
         1.0, description="vehicle size relative to the file's [1]")
 
 
-# top-level keys whose value may be a string standing for a mapping with one key
+# top-level keys whose value may be a string standing for a mapping with one key, and the
+# mapping's model name (pydantic's name of that member of the union)
 SHORTHANDS = {"vehicle": "file"}
+_SHORTHAND_FORMS = {"vehicle": "VehicleRef"}
 
 
 class Reference(_M):
@@ -98,7 +111,7 @@ class _ScenarioFields(_M):
     duration_s: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] = 250.0
     dt_s: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] = 0.2
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
-    vehicle: str | VehicleRef = Field("default", description="'default', a vehicle YAML path, or {file, length_scale}")
+    vehicle: str | VehicleRef = Field("default", description="'default', a vehicle YAML path, or {model, file, length_scale}")
     cruise_speed_mps: Pos = 1.5
     initial: Initial
     reference: Reference = Reference()
@@ -263,6 +276,12 @@ def scenario_from_dict(data, source: str) -> Scenario:
             loc = list(err["loc"])
             if loc and loc[0] in _UNIONS and len(loc) > 1 and _tagged(_UNIONS[loc[0]][0]):
                 del loc[1]  # the member of the discriminated union: not a key of the file
+            elif loc and loc[0] in SHORTHANDS and len(loc) > 1 and loc[1] in ("str", _SHORTHAND_FORMS[loc[0]]):
+                # a key that is a string or a mapping (vehicle: default | {model, file, ...}): only the
+                # complaints of the form the file used, without the form's name
+                if (loc[1] == "str") == isinstance(data.get(loc[0]), dict):
+                    continue
+                del loc[1]
             msg = err["msg"]
             if err["type"] == "extra_forbidden":
                 msg = _unknown_key(loc, data)

@@ -273,6 +273,24 @@ def schema(
 
 
 @app.command()
+def vehicles():
+    """List the vehicle models (vehicle: {model: NAME}) with their states, inputs and sources."""
+    from ..core import registry
+    from ..vehicle.models import VEHICLES
+
+    registry.discover()
+    for m in VEHICLES.values():
+        out.print(f"{m.name}: {m.title}", highlight=False, markup=False, soft_wrap=True)
+        for what, items in (("state", m.states), ("input", m.inputs)):
+            for q in items:
+                out.print(f"  {what} {q.name} [{q.unit}]: {q.meaning}", highlight=False, markup=False, soft_wrap=True)
+        out.print("  then auvsim's states kappa [m] (tracking error, eq. 17) and x_f [rad/s] (sea-floor filter, eq. 13)",
+                  highlight=False, markup=False, soft_wrap=True)
+        for src in m.sources:
+            out.print(f"  source: {src}", highlight=False, markup=False, soft_wrap=True)
+
+
+@app.command()
 def validate(
     files: Annotated[list[Path], typer.Argument(help="Scenario or vehicle YAML files.", show_default=False)],
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,

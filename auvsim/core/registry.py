@@ -1,7 +1,8 @@
 """What the plug-in registries share: a counter of registry changes (the scenario schema is
-rebuilt after a sea floor, an estimator, a controller or a QP backend is registered: see the
-``register`` functions of :mod:`auvsim.seafloor`, :mod:`auvsim.estimation`, :mod:`auvsim.mpc`
-and :mod:`auvsim.mpc.backends`) and the discovery of installed plug-ins.
+rebuilt after a vehicle model, a sea floor, an estimator, a controller or a QP backend is
+registered: see the ``register`` functions of :mod:`auvsim.vehicle.models`,
+:mod:`auvsim.seafloor`, :mod:`auvsim.estimation`, :mod:`auvsim.mpc` and
+:mod:`auvsim.mpc.backends`) and the discovery of installed plug-ins.
 
 An installed distribution adds plug-ins through the entry-point groups of :data:`GROUPS`. An
 entry point names a module, whose ``register(...)`` lines run when it is imported, or a function
@@ -21,7 +22,7 @@ import sys
 from dataclasses import dataclass
 from typing import Callable
 
-GROUPS = ("auvsim.seafloors", "auvsim.estimators", "auvsim.controllers", "auvsim.qp_backends")
+GROUPS = ("auvsim.vehicles", "auvsim.seafloors", "auvsim.estimators", "auvsim.controllers", "auvsim.qp_backends")
 
 _version = 0
 _discovered = False

@@ -21,7 +21,7 @@ from ..world.plant import Plant
 from ..scenario import Scenario
 from ..seafloor import build_floor
 from ..world.sensors import Sensors
-from ..vehicle import Dynamics, VehicleError, load_vehicle, trim_propeller, trim_residual, trim_state
+from ..vehicle import VEHICLES, Dynamics, VehicleError, trim_propeller, trim_residual, trim_state
 from ..vehicle.params import VehicleParams, scaled
 
 SEED_STREAMS = ("seafloor", "sensors", "initial_estimate")
@@ -53,7 +53,7 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
     ref = sc.vehicle_ref
     try:
         with np.errstate(over="raise", invalid="raise"):  # 1e308 entries: an error naming the file, not an overflow later
-            vp, vtext = load_vehicle(ref.file, base_dir)
+            vp, vtext = VEHICLES[ref.model].load(ref.file, base_dir)
             vp = scaled(vp, ref.length_scale)
     except VehicleError as exc:
         raise ScenarioError([f"{source}: vehicle: {p}" for p in exc.problems]) from None

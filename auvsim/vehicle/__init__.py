@@ -8,13 +8,15 @@ module                 holds
 ``equations``          the equations and Jacobians, written once (compiled kernels)
 ``symbolic``           the same equations on CasADi symbols (for NMPC)
 ``dynamics``           :class:`Dynamics` at one propeller speed, the trim
+``models``             the registry of vehicle models (``vehicle.model``)
 =====================  ===========================================================
 """
 
 from .dynamics import Dynamics, trim_propeller, trim_residual, trim_state
+from .models import VEHICLES, Quantity, VehicleModel, register
 from .params import VehicleError, VehicleParams, VehicleSpec, default_vehicle_text, load_vehicle, vehicle_from_dict
 from .state import IK, IQ, ITH, IU, IW, IXF, NX, STATE_NAMES, STATE_UNITS
 
-__all__ = ["Dynamics", "trim_propeller", "trim_residual", "trim_state", "VehicleError", "VehicleParams", "VehicleSpec",
+__all__ = ["VEHICLES", "Quantity", "VehicleModel", "register", "Dynamics", "trim_propeller", "trim_residual", "trim_state", "VehicleError", "VehicleParams", "VehicleSpec",
            "default_vehicle_text", "load_vehicle", "vehicle_from_dict", "IK", "IQ", "ITH", "IU", "IW", "IXF", "NX",
            "STATE_NAMES", "STATE_UNITS"]

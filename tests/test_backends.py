@@ -31,7 +31,10 @@ def _paper(stem, duration, **ctrl):
                          ids=["box", "rows"])
 def test_backends_give_the_same_plan(bounds):
     """One step from a spread of states, LTI and LTV, with box bounds only and with constraint
-    rows (softened pitch bound, rate bound): plans agree to 1e-5 rad (both solvers at 1e-8)."""
+    rows (softened pitch bound, rate bound): both solvers at eps_abs 1e-10 give the same plan to
+    1e-6 rad. (At the default 1e-8 PIQP's interior point stops up to 1.3e-5 rad from DAQP's
+    active-set solution on one of these states, the slack weight 1e4 against a tracking weight
+    of order 1; at 1e-11 the two agree to 1.4e-9.)"""
     rng = np.random.default_rng(3)
     for model in ("lti", "ltv"):
         for _ in range(5):
@@ -40,11 +43,12 @@ def test_backends_give_the_same_plan(bounds):
             x[4] = rng.uniform(-60, 60)
             plans = {}
             for solver in ("piqp", "daqp"):
-                ctrl = build(_paper("fig5", 1.0, model=model, qp_solver=solver, **bounds)).controller
+                ctrl = build(_paper("fig5", 1.0, model=model, qp_solver=solver, solver={"eps_abs": 1e-10, "eps_rel": 1e-11},
+                                    **bounds)).controller
                 info = ctrl.step(x.copy())
                 assert info.status == Status.SOLVED, (solver, info.status)
                 plans[solver] = ctrl.plan.copy()
-            np.testing.assert_allclose(plans["daqp"], plans["piqp"], atol=1e-5)
+            np.testing.assert_allclose(plans["daqp"], plans["piqp"], atol=1e-6)
 
 
 def test_backends_give_the_same_closed_loop():

@@ -368,12 +368,104 @@ def test_fallback_on_non_finite_estimate(model):
     assert mpc.step(x).status == SOLVED
 
 
-def test_slack_penalty_is_the_cost_modules_in_the_qp():
-    """The soft-bound penalty w (s + s^2) of auvsim.mpc.cost is what the condensed QP minimises
-    (1/2 H s^2 + c s) and what NMPC adds: one function, the same weight on both terms."""
-    mpc = build(scenario("ltv", N=10, beta_max=0.5, state_bounds={"pitch_max_rad": 0.3, "slack_weight": 50.0})).controller
+def _ltv_with_everything():
+    """An LTV controller with both soft bounds, the input-rate weight and the state-dependent
+    weight, its QP built at a manoeuvring state (linearised along a non-zero tail)."""
+    sc = scenario("ltv", N=10, mode="state_dependent", beta_max=0.5,
+                  state_bounds={"pitch_max_rad": 0.3, "altitude_min_m": 45.0, "slack_weight": 50.0},
+                  weights={"mode": "state_dependent", "dbeta": 20.0})
+    system = build(sc)
+    mpc = system.controller
+    x = system.x_trim.copy()
+    x[IK], x[ITH] = 3.0, 0.2
+    mpc.plan[:] = np.linspace(0.2, -0.1, mpc.N)  # a previous plan: its shifted tail is the point
+    mpc.u_prev = 0.15
+    from auvsim.mpc import condensed as _c
+
+    _c.mpc_prepare(mpc.arena.buf, mpc.slots)
+    assert mpc.linearise(x)
+    Pc = mpc.build_qp(x)
+    return system, mpc, x, Pc
+
+
+def _paper_cost_on_prediction(mpc, Pc, z):
+    """J (eq. 28 with the rate weight and the slack penalty, from auvsim.mpc.cost, the functions
+    NMPC builds its objective from) of the QP's decision ``z`` on the QP's own linear prediction."""
+    N, cost = mpc.N, mpc.cost
+    dz, s = z[:N], z[N:]
+    beta = mpc.bnom + dz
+    x = mpc.xnom[1:] + np.einsum("ijk,k->ij", mpc.Gam, dz)
+    J = sum(cost.stage_state(x[i]) for i in range(N)) + Pc * np.sum(beta**2)
+    J += cost.dbeta * np.sum(np.diff(np.r_[mpc.u_prev, beta]) ** 2)
+    return J + sum(cost.slack_penalty(v) for v in s)
+
+
+def test_the_qp_minimises_half_the_paper_cost():
+    """The condensed QP's whole objective 1/2 z'Hz + c'z is J / 2 up to a constant, for every
+    decision (moves and slacks): tracking, input weight, rate weight and slack penalty all at
+    the same relative weight as in J (the slacks were at twice it)."""
+    _system, mpc, _x, Pc = _ltv_with_everything()
+    H, c = mpc.qp.H, mpc.qp.c
+    assert mpc.n_slack == 2
+
+    def qp(z):
+        return 0.5 * z @ H @ z + c @ z
+
+    rng = np.random.default_rng(7)
+    z0 = np.zeros(mpc.N + 2)
+    for _ in range(6):
+        z = np.r_[rng.normal(0, 0.1, mpc.N), rng.uniform(0, 2, 2)]
+        lhs = qp(z) - qp(z0)
+        rhs = 0.5 * (_paper_cost_on_prediction(mpc, Pc, z) - _paper_cost_on_prediction(mpc, Pc, z0))
+        assert lhs == pytest.approx(rhs, rel=1e-9, abs=1e-9)
+
+
+def test_the_qp_and_nmpc_weigh_a_slack_against_tracking_alike():
+    """On the same plan (the LTV's linearisation point, where the QP's prediction is the Euler
+    model's, the one NMPC uses) the slacks change NMPC's objective J by twice what they change
+    the QP's J / 2, and the plan's moves change both in the same ratio."""
+    pytest.importorskip("casadi")
+    from auvsim.mpc.nmpc import NMPC
+
+    system, mpc, x, Pc = _ltv_with_everything()
+    sc = system.scenario
+    spec = sc.controller.model_dump()
+    spec.update(model="nmpc")
+    for k in ("qp_solver", "solver", "sqp_iterations", "ltv"):
+        spec.pop(k, None)
+    from auvsim.mpc.base import ControllerContext
+    from auvsim.mpc.spec import NMPCSpec
+
+    nm = NMPC(NMPCSpec.model_validate(spec), ControllerContext(system.dyn_model, sc.dt_s, system.x_trim,
+                                                               sc.reference.altitude_m))
     N = mpc.N
-    for s in (0.0, 0.1, 1.7):
-        qp_pen = 0.5 * mpc.qp.H[N, N] * s * s + mpc.qp.c[N] * s
-        assert qp_pen == pytest.approx(mpc.cost.slack_penalty(s), rel=1e-15)
-    assert mpc.cost.slack_penalty(1.0) == 100.0
+
+    def nmpc_J(beta, s):
+        X = np.zeros((N + 1, NX))
+        X[0] = x
+        for i in range(N):
+            X[i + 1] = nm.dyn.euler_step(X[i], beta[i], sc.dt_s)
+        zz = np.r_[X.reshape(-1), beta, s]  # column-major X (NX, N+1) flattened = row-major (N+1, NX)
+        return float(nm.objective(zz, np.array([Pc, mpc.u_prev])))
+
+    X = np.zeros((N + 1, NX))
+    X[0] = x
+    for i in range(N):
+        X[i + 1] = nm.dyn.euler_step(X[i], mpc.bnom[i], sc.dt_s)
+    np.testing.assert_allclose(mpc.xnom, X, rtol=1e-12, atol=1e-12)  # the QP's prediction at z = 0 is NMPC's
+    H, c = mpc.qp.H, mpc.qp.c
+
+    def qp(z):
+        return 0.5 * z @ H @ z + c @ z
+
+    zero = np.zeros(N)
+    for s in ([0.5, 0.0], [0.0, 1.3], [2.0, 0.7]):
+        s = np.array(s)
+        d_nmpc = nmpc_J(mpc.bnom, s) - nmpc_J(mpc.bnom, np.zeros(2))
+        d_qp = qp(np.r_[zero, s]) - qp(np.r_[zero, 0.0, 0.0])
+        assert d_nmpc == pytest.approx(2.0 * d_qp, rel=1e-12)
+    # a small change of the moves: the same ratio, to first order (the QP's model is the linearisation)
+    dz = 1e-4 * np.linspace(1, -1, N)
+    d_nmpc = nmpc_J(mpc.bnom + dz, np.zeros(2)) - nmpc_J(mpc.bnom, np.zeros(2))
+    d_qp = qp(np.r_[dz, 0.0, 0.0]) - qp(np.zeros(N + 2))
+    assert d_nmpc == pytest.approx(2.0 * d_qp, rel=1e-3)

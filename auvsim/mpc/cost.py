@@ -1,6 +1,7 @@
 """The cost of eqs. (23)/(28) in one place: state weights Q, input weight P_c (constant or
-eq. 30), input-rate weight and soft-bound slack penalty. The condensed QP, NMPC and the
-summary's closed-loop cost all read it from here.
+eq. 30), input-rate weight and soft-bound slack penalty. The condensed QP (which minimises
+J / 2, every term halved), NMPC (which minimises J) and the summary's closed-loop cost all read
+it from here.
 
     J = sum_{i=1..N} x_i' Q x_i + sum_{i=0..N-1} P_c beta_i^2 + w_d (beta_i - beta_{i-1})^2
         + sum_j (w_s s_j + w_s s_j^2),     Q = diag(0, 0, 0, R_c, 1, 0)
@@ -69,8 +70,12 @@ class Cost:
         return self.slack_weight * (s + s * s)
 
     def slack_qp_terms(self) -> tuple[float, float]:
-        """The same penalty as ``1/2 H s^2 + c s`` of the QP: ``(H, c) = (2 w_s, w_s)``."""
-        return 2.0 * self.slack_weight, self.slack_weight
+        """The penalty's share of the condensed QP, ``1/2 H s^2 + c s`` with ``(H, c) = (w_s,
+        w_s / 2)``: the QP's objective ``1/2 z'Hz + c'z`` is half of J (its input block is
+        ``Gamma'Q Gamma + P_c I``, half the Hessian of J), so the slacks enter at half weight too,
+        ``w_s (s + s^2) / 2``, and the QP and NMPC (which minimises J) weigh a slack against the
+        tracking alike."""
+        return self.slack_weight, 0.5 * self.slack_weight
 
     def stage_state(self, x):
         """``x' Q x`` of one predicted state (numbers or CasADi symbols)."""

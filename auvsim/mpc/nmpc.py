@@ -104,6 +104,8 @@ class NMPC:
             cost += cost_.slack_penalty(S[j])
         z = ca.vertcat(ca.reshape(X, -1, 1), U, S)
         nlp = {"x": z, "f": cost, "g": ca.vertcat(*g), "p": ca.vertcat(Pc, up)}
+        # J of a decision vector (states, moves, slacks) at parameters (P_c, u_prev): what IPOPT minimises
+        self.objective = ca.Function("objective", [z, nlp["p"]], [cost])
         ns_ = spec.nmpc
         opts = {"print_time": False, "error_on_fail": False,
                 "ipopt": {"print_level": 0, "sb": "yes", "max_iter": ns_.max_iter, "max_wall_time": ns_.max_time_s,

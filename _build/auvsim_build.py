@@ -7,6 +7,9 @@ for a generic CPU into ``auvsim/_kernel_cache`` (package data of the wheel), so 
 the build environment needs auvsim's own dependencies: :func:`get_requires_for_build_wheel` adds
 ``[project].dependencies`` of pyproject.toml to setuptools' requirements.
 
+The wheel also carries the shipped scenarios and schemas (``auvsim/_data``, staged from the
+repository's ``scenarios/`` and ``schemas/`` for the build).
+
 ``AUVSIM_PREBUILD=0`` builds a wheel without prebuilt kernels (they then compile on first use, as
 they do for an editable install).
 """
@@ -39,7 +42,33 @@ def get_requires_for_build_wheel(config_settings=None):
     return list(_setuptools.get_requires_for_build_wheel(config_settings)) + extra
 
 
+def _staged_data():
+    """Copies of ``scenarios/`` and ``schemas/`` in ``auvsim/_data`` while the wheel is built (package
+    data: ``auvsim run paper/fig6`` and ``auvsim scenarios`` work after ``pip install .`` from any
+    directory, the files' ``$schema`` comments still point at the schema beside them)."""
+    import contextlib
+    import shutil
+
+    @contextlib.contextmanager
+    def staged():
+        data = ROOT / "auvsim" / "_data"
+        shutil.rmtree(data, ignore_errors=True)
+        try:
+            for name in ("scenarios", "schemas"):
+                shutil.copytree(ROOT / name, data / name)
+            yield
+        finally:
+            shutil.rmtree(data, ignore_errors=True)
+
+    return staged()
+
+
 def build_wheel(wheel_directory, config_settings=None, metadata_directory=None):
+    with _staged_data():
+        return _build_wheel(wheel_directory, config_settings, metadata_directory)
+
+
+def _build_wheel(wheel_directory, config_settings=None, metadata_directory=None):
     if _prebuild_wanted():
         # a process of its own: the kernels compile with NUMBA_CPU_NAME=generic set before numba loads
         subprocess.run([sys.executable, "-m", "auvsim.app.prebuild"], cwd=ROOT, check=True, stdin=subprocess.DEVNULL,

@@ -127,7 +127,8 @@ ALLOW_LONG_HELP = "Run even when the estimated work is above the bound (see docs
 
 @app.command()
 def run(
-    scenarios: Annotated[list[str], typer.Argument(help="Scenario YAML file(s); each is run in turn.",
+    scenarios: Annotated[list[str], typer.Argument(help="Scenario YAML file(s), or shipped scenarios by name "
+                                                        "(paper/fig6; auvsim scenarios lists them); each is run in turn.",
                                                    show_default=False, metavar="SCENARIO...")],
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 results file [default: results/<scenario name>.h5].")] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
@@ -145,8 +146,11 @@ def run(
         from .tables import summary_table
         from ..core.textsafe import markup_safe
 
-        for scenario in scenarios:
-            summary, path = run_scenario_file(Path(scenario), output, force, progress_console=None if quiet else err.console,
+        from .builtin import resolve
+
+        files = [resolve(s) for s in scenarios]  # a file, or a shipped scenario's name (paper/fig6)
+        for scenario in files:
+            summary, path = run_scenario_file(scenario, output, force, progress_console=None if quiet else err.console,
                                               allow_long=allow_long)
             out.print(summary_table(summary, title=markup_safe(f"{summary['_name']}  ->  {path}")))
 
@@ -155,7 +159,7 @@ def run(
 
 @app.command()
 def sweep(
-    scenario: Annotated[str, typer.Argument(help="Base scenario YAML file (may hold a 'sweep:' section).", show_default=False)],
+    scenario: Annotated[str, typer.Argument(help="Base scenario YAML file (may hold a 'sweep:' section), or a shipped scenario by name (paper/fig5).", show_default=False)],
     offsets: Annotated[Optional[str], typer.Option("--offsets", help="Initial offsets START:STOP:STEP in m (STOP included when on the grid).")] = None,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=V1,V2,... sweeps a scenario key by dotted name; repeatable.")] = None,
     seeds: Annotated[Optional[int], typer.Option("--seeds", help="Monte Carlo repetitions per case (seeds derived from the scenario seed).")] = None,
@@ -191,8 +195,11 @@ def sweep(
             problems.append("--resume and --force: give one or the other")
         if problems:
             raise BadInput(problems)
-        spec = load_sweep(Path(scenario), offsets, set_ or [], seeds)
-        name = spec.base.get("name") if isinstance(spec.base.get("name"), str) else Path(scenario).stem
+        from .builtin import resolve
+
+        path = resolve(scenario)  # a file, or a shipped scenario's name (paper/fig5)
+        spec = load_sweep(path, offsets, set_ or [], seeds)
+        name = spec.base.get("name") if isinstance(spec.base.get("name"), str) else path.stem
         out_path = output if output is not None else Path("results") / f"{name}-sweep.h5"
         executor = DaskExecutor(dask) if dask else LocalExecutor(workers or os.cpu_count() or 1)
         if quiet:
@@ -270,6 +277,15 @@ def schema(
     if kind not in ("scenario", "vehicle"):
         _fail_input([f"schema: expected scenario or vehicle, got {kind!r}"])
     sys.stdout.write(json.dumps(json_schema(kind), indent=2) + "\n")
+
+
+@app.command()
+def scenarios():
+    """List the scenarios that ship with auvsim (auvsim run NAME runs one from any directory)."""
+    from .builtin import builtin_scenarios, description
+
+    for name, path in builtin_scenarios().items():
+        out.print(f"{name}: {description(path)}", highlight=False, markup=False, soft_wrap=True)
 
 
 @app.command()

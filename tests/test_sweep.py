@@ -984,3 +984,38 @@ def test_monte_carlo_consistency_table_with_seeds(tmp_path):
         sel = [x for x in rows if x["estimator.discretisation"].decode() == disc]
         assert got[disc]["runs"] == 3
         assert got[disc]["transient"] == pytest.approx(np.mean([x["nees_mean_transient"] for x in sel]))
+
+
+def test_an_invalid_base_is_refused_before_the_grid_is_made(cli, tmp_path, monkeypatch):
+    """199,999 repetitions of a base that is invalid by itself: refused (exit 2, naming the key)
+    from the base alone; the grid is never expanded."""
+    import auvsim.app.sweep.driver as driver
+
+    data = yaml.safe_load((Path(__file__).resolve().parents[1] / "scenarios/paper/fig2_lti_const_20m.yaml").read_text())
+    data["duration_s"] = -1
+    sp = tmp_path / "bad.yaml"
+    sp.write_text(yaml.safe_dump(data))
+
+    def no_expand(spec):
+        raise AssertionError("the grid was expanded before the base was checked")
+
+    monkeypatch.setattr(driver, "expand", no_expand)
+    res = cli("sweep", sp, "--offsets", "0:0:10", "--seeds", "199999", "-o", tmp_path / "s.h5", "-q")
+    assert res.exit_code == 2, res.stderr
+    assert f"{sp}: duration_s: Input should be greater than 0" in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "s.h5").exists()
+
+
+def test_repetitions_are_validated_once_and_counted_each(tmp_path):
+    """The work of a combination counts once per repetition; its scenario is validated once."""
+    from auvsim.app.sweep.spec import expand, load_sweep, validate_cases
+    from auvsim.app.workbound import scenario_work
+
+    sp = tmp_path / "s.yaml"
+    sp.write_text(yaml.safe_dump({"name": "reps", "duration_s": 4, "initial": {"offset_m": 0.0},
+                                  "controller": {"model": "lti", "weights": {"mode": "constant"}}}))
+    spec = load_sweep(sp, "0:10:10", [], 5)
+    cases = expand(spec)
+    assert len(cases) == 10
+    total, worst, _inputs = validate_cases(spec, cases)
+    assert total == 10 * scenario_work(worst)

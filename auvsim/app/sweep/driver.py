@@ -10,7 +10,7 @@ from pathlib import Path
 from ...results.metrics import is_converged
 from ...results.outlock import output_lock
 from .roa import refinement_round
-from .spec import Case, SweepSpec, case_data, expand, parse_scalar, validate_cases
+from .spec import Case, SweepSpec, case_data, expand, make_case, parse_scalar, validate_cases
 from .store import ROW_FIGURES, Row, SweepFile, SweepState, check_journal, make_row, row_dtype
 
 
@@ -23,6 +23,9 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     from ..runner import input_paths
     from ..workbound import check_work
 
+    # the base with the first value of every axis before the grid is made: a base that is invalid
+    # by itself is refused at once, whatever the number of cases
+    validate_cases(spec, [make_case(spec, tuple(v[0] for v in spec.axes.values()), 0)])
     cases = expand(spec)
     work, costliest, inputs = validate_cases(spec, cases)
     if costliest is not None:

@@ -239,7 +239,9 @@ def describe(spec: SweepSpec, case: Case) -> str:
 def validate_cases(spec: SweepSpec, cases: list[Case]):
     """Validate every case before any runs; all problems at once (deduplicated). Returns the
     total work units of the cases, the costliest case's scenario (:mod:`auvsim.app.workbound`) and
-    the input files the cases read (:mod:`.inputs`: vehicle files, sea-floor profiles)."""
+    the input files the cases read (:mod:`.inputs`: vehicle files, sea-floor profiles). The
+    repetitions of one combination differ only in their derived seed (always valid): each
+    combination is validated once and its work counted once per repetition."""
     from ...loop.system import check
     from ..workbound import scenario_work
     from .inputs import scenario_inputs
@@ -249,7 +251,11 @@ def validate_cases(spec: SweepSpec, cases: list[Case]):
     seen = set()
     built: set[str] = set()
     inputs: dict = {}
+    repetitions: dict[tuple, list[Case]] = {}
     for case in cases:
+        repetitions.setdefault(case.values, []).append(case)
+    for group in repetitions.values():
+        case = group[0]
         try:
             try:
                 data = case_data(spec, case)
@@ -257,7 +263,7 @@ def validate_cases(spec: SweepSpec, cases: list[Case]):
                 raise ScenarioError([f"{spec.source}: sweep key {p}" for p in exc.problems]) from None
             sc = scenario_from_dict(data, spec.source)
             w = scenario_work(sc)
-            total += w
+            total += w * len(group)
             if w > worst:
                 worst, worst_sc = w, sc
             # vehicle file, sea-floor profile, trim, controller: check once per distinct combination

@@ -255,3 +255,28 @@ def test_chi2_quantiles_equal_scipy_stats_bit_for_bit():
         for df in (1, 2, 3, 5, 6, 12, 60, 600):
             assert chi2_ppf(q, df) == chi2.ppf(q, df), (q, df)
     assert (chi2_ppf([0.025, 0.975], 6) == chi2.ppf([0.025, 0.975], 6)).all()
+
+
+def test_a_gate_probability_whose_threshold_underflows_is_refused():
+    """1e-300 made the chi-square threshold 0, read as "no gate": nothing was rejected. Below the
+    smallest probability whose threshold is a normal double for one sensor it is refused, naming
+    the key and the range; at that bound the gate exists (and rejects every reading)."""
+    import sys
+
+    from auvsim.core.chi2 import chi2_ppf
+    from auvsim.core.errors import ScenarioError
+    from auvsim.estimation.spec import GATE_PROBABILITY_MIN
+    from auvsim.scenario import scenario_from_dict
+
+    assert chi2_ppf(GATE_PROBABILITY_MIN, 1) >= 0.999 * sys.float_info.min
+    assert chi2_ppf(GATE_PROBABILITY_MIN / 10, 1) < sys.float_info.min  # below it: not a normal number
+    base = {"name": "g", "initial": {"offset_m": 0.0}, "controller": {"model": "lti", "weights": {"mode": "constant"}}}
+    for p in (1e-300, 1e-160):
+        with pytest.raises(ScenarioError) as exc:
+            scenario_from_dict({**base, "estimator": {"gate_probability": p}}, "s.yaml")
+        msg = "\n".join(exc.value.problems)
+        assert "s.yaml: estimator.gate_probability:" in msg and "underflows" in msg and "null for no gate" in msg
+    from auvsim.loop.system import build
+
+    sc = scenario_from_dict({**base, "estimator": {"gate_probability": 2 * GATE_PROBABILITY_MIN}}, "s.yaml")
+    assert build(sc).ekf.gate > 0.0

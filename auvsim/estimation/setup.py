@@ -37,6 +37,8 @@ def make_ekf(sc, dyn, sensors, x_trim: np.ndarray, floor) -> EKF:
         from ..core.chi2 import chi2_ppf
 
         ekf.gate = float(chi2_ppf(sc.estimator.gate_probability, len(sensors.names)))
+        # the spec refuses probabilities whose threshold underflows: a gate of 0 would mean "no gate"
+        assert ekf.gate > 0.0, (sc.estimator.gate_probability, ekf.gate)
     ekf.sampled_start = est.initial_estimate == "sampled"
     ekf.start_index = sensors.names.index("altitude")
     return ekf

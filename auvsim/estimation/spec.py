@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+import sys
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from ..core.specs import NonNeg, Spec as _M
 
 
@@ -46,6 +48,13 @@ class InitialStd(StateStd):
     x_f: NonNeg | None = None
 
 
+# The smallest gate probability whose chi-square threshold is a normal double for one sensor (the
+# fewest a scenario has, and the smallest quantile): near 0 the quantile of 1 degree of freedom
+# is pi q^2 / 2, so below sqrt(2 x_min / pi) = 1.19e-154 it underflows (to 0 from about 1e-162,
+# which the filter would read as "no gate").
+GATE_PROBABILITY_MIN = math.sqrt(2.0 * sys.float_info.min / math.pi)
+
+
 class EstimatorSpecBase(_M):
     """What every estimator's spec has: its ``kind``. A new estimator's spec subclasses it with
     ``kind: Literal["its name"]`` and its own keys."""
@@ -73,3 +82,12 @@ class EKFSpec(EstimatorSpecBase):
     gate_probability: Annotated[float, Field(gt=0, lt=1, allow_inf_nan=False)] | None = 0.9999
     process_std: ProcessStd = ProcessStd()
     initial_std: InitialStd = InitialStd()
+
+    @field_validator("gate_probability")
+    @classmethod
+    def _gate_threshold_representable(cls, v: float | None) -> float | None:
+        if v is not None and v < GATE_PROBABILITY_MIN:
+            raise ValueError(f"{v:g} is below {GATE_PROBABILITY_MIN:.3g}, where the gate's chi-square threshold "
+                             "underflows (it would read as no gate, though such a gate rejects every measurement); "
+                             f"give at least {GATE_PROBABILITY_MIN:.3g}, or null for no gate")
+        return v

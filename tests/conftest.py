@@ -40,6 +40,23 @@ MINIMAL = {
 }
 
 
+def fresh_venv(where: Path) -> tuple[Path, Path]:
+    """A new virtual environment at ``where`` without pip of its own that sees this environment's
+    packages (auvsim, pip, setuptools; their .pth files processed, so an editable auvsim is one)
+    after its own: returns its python and its site-packages folder. Packages pip-installed into
+    it are its alone."""
+    import subprocess
+    import sys
+    import sysconfig
+
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(where)], check=True, stdin=subprocess.DEVNULL)
+    py = where / "bin" / "python"
+    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    Path(site, "parent.pth").write_text(f"import site; site.addsitedir({sysconfig.get_paths()['purelib']!r})\n")
+    return py, Path(site)
+
+
 def minimal_dict() -> dict:
     """A fresh deep copy of :data:`MINIMAL` (tests may mutate it)."""
     return yaml.safe_load(yaml.safe_dump(MINIMAL))

@@ -7,7 +7,6 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
-import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -16,6 +15,7 @@ import pytest
 
 from auvsim.app.builtin import builtin_scenarios, resolve
 from auvsim.core.errors import ScenarioError
+from conftest import fresh_venv
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -78,12 +78,7 @@ def test_the_wheel_carries_the_scenarios_and_finds_them(tmp_path):
     assert "auvsim/_data/schemas/scenario.schema.json" in names
     assert not (src / "auvsim" / "_data").exists()  # the staged copies are gone after the build
 
-    fresh = tmp_path / "fresh"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(fresh)], check=True, stdin=subprocess.DEVNULL)
-    py = fresh / "bin" / "python"
-    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                          capture_output=True, text=True, check=True).stdout.strip()
-    Path(site, "parent.pth").write_text(f"import site; site.addsitedir({sysconfig.get_paths()['purelib']!r})\n")
+    py, site = fresh_venv(tmp_path / "fresh")
     res = subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-index", "-q", str(wheel)],
                          capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL)
     assert res.returncode == 0, res.stdout + res.stderr

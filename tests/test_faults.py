@@ -27,6 +27,7 @@ import yaml
 
 from auvsim.estimation import FLAG_GATED, FLAG_NOT_FINITE, FLAG_REPAIRED
 from auvsim.loop.faults import Faults, injected
+from auvsim.results.runfile import attr_value as _s
 from auvsim.loop.simulate import check_state
 from auvsim.mpc.base import Status
 
@@ -47,14 +48,6 @@ def paper_dict(stem: str, duration_s: float | None = None) -> dict:
     if duration_s is not None:
         d["duration_s"] = duration_s
     return d
-
-
-def _s(v):
-    if isinstance(v, bytes):
-        return v.decode()
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
 
 
 def read_run(path: Path) -> dict:

@@ -16,7 +16,6 @@ import importlib
 import os
 import subprocess
 import sys
-import sysconfig
 from pathlib import Path
 
 import h5py
@@ -29,6 +28,7 @@ from auvsim.app.cli import app
 from auvsim.core import registry
 from auvsim.mpc import backends
 from auvsim.vehicle import IK
+from conftest import fresh_venv
 
 DIST = Path(__file__).resolve().parent / "plugin_dist"
 TOYS = {"controller": (mpc.CONTROLLERS, "toy_proportional"), "seafloor": (seafloor.FLOORS, "toy_two_waves"),
@@ -151,13 +151,7 @@ def test_the_installed_distribution_is_discovered_by_the_command(tmp_path):
     """``auvsim-toys`` installed by pip into a fresh environment (which sees this one's packages,
     auvsim included, but not the toys' source folder): its entry points make the four toys
     known to ``python -m auvsim run`` and to every worker of a 2-worker ``auvsim sweep``."""
-    env_dir = tmp_path / "fresh"
-    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True, stdin=subprocess.DEVNULL)
-    py = env_dir / "bin" / "python"
-    site_dir = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                              capture_output=True, text=True, check=True).stdout.strip()
-    # this environment's packages, their .pth files processed (an editable auvsim is one)
-    Path(site_dir, "parent.pth").write_text(f"import site; site.addsitedir({sysconfig.get_paths()['purelib']!r})\n")
+    py, _site = fresh_venv(tmp_path / "fresh")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
     src = tmp_path / "src"

@@ -79,7 +79,7 @@ def test_the_wheel_carries_the_scenarios_and_finds_them(tmp_path):
     assert not (src / "auvsim" / "_data").exists()  # the staged copies are gone after the build
 
     py, site = fresh_venv(tmp_path / "fresh")
-    res = subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-index", "-q", str(wheel)],
+    res = subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-index", "--ignore-installed", "-q", str(wheel)],
                          capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL)
     assert res.returncode == 0, res.stdout + res.stderr
     code = "from auvsim.app.builtin import resolve; print(resolve('paper/fig6'))"

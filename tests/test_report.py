@@ -622,3 +622,25 @@ def test_text_that_is_not_utf8_is_shown_escaped(cli, runs, fmt):
     target = h5.parent / "fig3-report" / f"report.{fmt}"
     shown = "conv\\udc80erged" if fmt == "html" else "conv\\\\udc80erged"  # Markdown escapes the backslash
     assert shown in target.read_text(encoding="utf-8")
+
+
+def test_a_damaged_axis_value_in_a_sweep_table_names_the_file(cli, tmp_path):
+    """A text axis value of the cases table with a NUL byte (a bit flip the fuzzer found): the
+    report names the file, the column and the row, exit 2 (it said "--set: invalid YAML")."""
+    sc = yaml.safe_load((Path(__file__).resolve().parents[1] / "scenarios/paper/fig2_lti_const_20m.yaml").read_text())
+    sc["duration_s"] = 2
+    sp = tmp_path / "s.yaml"
+    sp.write_text(yaml.safe_dump(sc))
+    out = tmp_path / "sw.h5"
+    res = cli("sweep", sp, "--offsets", "0:10:10", "--set", "controller.model=lti,ltv", "--workers", "1", "-o", out, "-q")
+    assert res.exit_code == 0, res.stderr
+    with h5py.File(out, "r+") as f:
+        t = f["cases"][:]
+        col = t["controller.model"].copy()
+        col[0] = b"l\x00i"
+        t["controller.model"] = col
+        f["cases"][...] = t
+    res = cli("report", out, "-o", tmp_path / "rep")
+    assert res.exit_code == 2
+    assert f"{out}: a sweep file with missing or damaged parts (cases table: column 'controller.model'" in res.stderr
+    assert "Traceback" not in res.stderr

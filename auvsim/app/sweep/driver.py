@@ -7,6 +7,7 @@ import json
 import math
 from pathlib import Path
 
+from ...core.errors import ScenarioError
 from ...results.metrics import is_converged
 from ...results.outlock import output_lock
 from .roa import refinement_round
@@ -172,7 +173,11 @@ def case_from_row(spec: SweepSpec, r: dict) -> Case:
     for k in spec.axes:
         v = r[k]
         if isinstance(v, str):
-            v = parse_scalar(v)
+            try:
+                v = parse_scalar(v)
+            except ScenarioError as exc:
+                why = "; ".join(p.split(": ", 1)[-1] for p in exc.problems)
+                raise ScenarioError([f"column {k!r} of row {r.get('key')!r}: {why}"]) from None
         vals.append(v)
     return Case(r["key"], tuple(vals), int(r["rep"]), int(r["seed"]), bool(r["refined"]))
 
@@ -205,7 +210,11 @@ def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
         r = dict(zip(names, rec))
         if not r["key"]:  # a row whose write was cut short by a kill (--resume removes it)
             continue
-        c = case_from_row(spec, r)
+        try:
+            c = case_from_row(spec, r)
+        except ScenarioError as exc:  # a damaged axis value in the table (it is text parsed again)
+            raise ResultsError(f"{source}: a sweep file with missing or damaged parts (cases table: "
+                               f"{'; '.join(exc.problems)})") from None
         state.rows[c.key] = Row(c, r["verdict"], {k: r.get(k, math.nan) for k in ROW_FIGURES}, r["error"],
                                 r["wall_time_s"])
     grid = int(f.attrs.get("n_grid_cases", 0))

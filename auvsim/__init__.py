@@ -6,7 +6,7 @@ The public API (docs/api.md) is imported lazily, so that ``import auvsim`` stays
 :class:`Scenario`, :class:`ScenarioError`, :class:`SweepCases`.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 _API = {"load_scenario": "api", "make_scenario": "api", "variant": "api", "simulate": "api", "Result": "api",
         "run_sweep": "api", "json_schema": "api", "Scenario": "api", "ScenarioError": "core.errors",

@@ -181,7 +181,8 @@ def test_the_installed_distribution_is_discovered_by_the_command(tmp_path):
     with h5py.File(tmp_path / "sweep.h5") as f:
         table = f["cases"][()]
         verdicts = [v.decode() if isinstance(v, bytes) else str(v) for v in table["verdict"]]
-    assert len(verdicts) == 5 and all(v for v in verdicts)
+    assert len(verdicts) == 5 and "error" not in verdicts
+    assert np.all(table["qp_failures"] == 0)  # every worker solved with the toy backend it discovered
     assert "failed to load" not in res.stderr
     # the parent process never saw the toys
     assert "toy_box" not in backends.QP_BACKENDS and "toy_fixed_gain" not in estimation.ESTIMATORS

@@ -23,11 +23,18 @@ def _run(cli, tmp_path, name: str, vehicle_block):
     return cli("run", sp, "-o", out, "-q"), sp, out
 
 
+TIMING = ("solver/solve_time_s", "step_time_s")
+
+
 def _datasets(path) -> dict:
+    """Every dataset of a run file but the wall times."""
     out = {}
     with h5py.File(path) as f:
-        f.visititems(lambda n, o: out.__setitem__(n, o[()]) if isinstance(o, h5py.Dataset) and "time_s" not in n[1:]
-                     and not n.startswith("summary") else None)
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset) and name not in TIMING:
+                out[name] = obj[()]
+
+        f.visititems(visit)
     return out
 
 
@@ -50,9 +57,9 @@ def test_naming_the_model_changes_no_number(cli, tmp_path):
     assert a[0].exit_code == 0 and b[0].exit_code == 0, (a[0].stderr, b[0].stderr)
     da, db = _datasets(a[2]), _datasets(b[2])
     assert set(da) == set(db)
+    assert "plant/state" in da and "time_s" in da
     for k in da:
-        if k not in ("solver/solve_time_s", "step_time_s"):
-            np.testing.assert_array_equal(da[k], db[k], err_msg=k)
+        np.testing.assert_array_equal(da[k], db[k], err_msg=k)
 
 
 def test_an_unknown_model_names_the_file_the_key_and_the_known_models(cli, tmp_path):

@@ -7,7 +7,8 @@ the stop check 7 us (``np.all(np.isfinite(z))`` and the Python comparisons), the
 records about 5 us and the plant 14 us. Here the noise of every measurement and of the
 floor is drawn once per run, in one call per stream (a numpy ``Generator`` gives the same
 numbers drawn at once as drawn one at a time, so the results are bit-identical), and the
-rest is two kernel calls per step.
+rest is one kernel call per step (:func:`advance`: the NEES, the plant, the next measurement,
+and the next step's records and stop check).
 
 The sensors' matrix ``H`` has one 1 per row (each sensor reads one state), so the row sum
 ``sum_j H[i, j] x[j]`` is exact in any order: it equals ``np.dot`` bit for bit (NaN and
@@ -106,10 +107,7 @@ def advance(k, beta, z, plant, sensing, filt, rec, rows, ref_alt, limits, out):
         out[0] = nees(err, cov, L, zs)
     plant_step(P, z, beta, xis[k], dt, substeps, profiled, fp, work, jr)
     measure_into(H, z, noise[k + 1], y)
-    if k + 1 >= rows:
-        return True
-    record_state(k + 1, dt, z, y, rec)
-    return state_ok(z, ref_alt, limits[0], limits[1], limits[2], limits[3], limits[4])
+    return k + 1 >= rows or record_and_check(k + 1, dt, z, y, rec, ref_alt, limits)
 
 
 def state_records(tr) -> tuple:

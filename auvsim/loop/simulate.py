@@ -145,8 +145,6 @@ def _separate_step(k, beta, y, z, tr, ctrl, ekf, rec, t0, phases, faults):
         phases[k, 0] = t_est - t0
         phases[k, 1:4] = ctrl.phase_s
         phases[k, 4] = t1 - t_mpc
-    if faults.control is not None:
-        faults.control(k, ctrl)
     return info.beta, t1
 
 
@@ -187,6 +185,7 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     warm_up(sys, z, fused, srec, crec)
     python_between = not compiled or measure_hook is not None or plant_hook is not None
     between = None if python_between else Between(sys, n + 1, noise_scale, srec)
+    nees_compiled = between is not None and between.nees_here  # the NEES in advance's call
     if between is not None:
         y = between.first_measurement(z)
     else:
@@ -213,22 +212,21 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
             if phases is not None:
                 phases[k, :2] = math.nan
                 phases[k, 2:5] = fused.phase_s
-            if faults.control is not None:
-                faults.control(k, ctrl)
         else:
             beta, t1 = _separate_step(k, beta, y, z, tr, ctrl, ekf, separate, t0, phases, faults)
         tr.step_time_s[k] = t1 - t0
         if phases is not None:
             phases[k, 5] = t1 - t0
+        if faults.control is not None:
+            faults.control(k, ctrl)
         # the NEES (of the state before the plant's step), the plant with its floor noise, the next measurement
         # then the next step's records and stop check
+        e = math.nan if truth or nees_compiled else ekf.nees(z[:NX])
         if between is not None:  # compiled
-            e = math.nan if truth or between.nees_here else ekf.nees(z[:NX])
             ok = between.advance(k, z, beta)
-            if between.nees_here:
+            if nees_compiled:
                 e = between.out[0]
         else:
-            e = math.nan if truth else ekf.nees(z[:NX])
             xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
             plant.step(z, beta, xi)
             if plant_hook is not None:

@@ -72,12 +72,18 @@ def _qp_backend_schema(schema: dict) -> None:
     schema["enum"] = list(QP_BACKENDS)
 
 
-class LinearMPCSpec(ControllerSpecBase):
-    """The keys of the linear MPCs (LTI, LTV; defaults are the paper's)."""
+class PredictiveSpec(ControllerSpecBase):
+    """The keys of the predictive controllers (LTI, LTV, NMPC; defaults are the paper's): the
+    horizon, the input-rate bound, and the cost's weights, which they must be given."""
 
     horizon_steps: Annotated[int, Field(ge=1, le=500)] = 30
     beta_rate_max_radps: Pos | None = None  # |beta_i - beta_{i-1}| <= this * dt_s
     weights: Weights
+
+
+class LinearMPCSpec(PredictiveSpec):
+    """The keys of the linear MPCs (LTI, LTV): the QP backend and its settings."""
+
     qp_solver: str = Field("piqp", json_schema_extra=_qp_backend_schema,
                            description="the QP backend (auvsim.mpc.backends.QP_BACKENDS: piqp; daqp with "
                                        "pip install 'auvsim[daqp]'; or a plug-in's)")
@@ -108,11 +114,8 @@ class LTVSpec(LinearMPCSpec):
     ltv: LTVOptions = LTVOptions()
 
 
-class NMPCSpec(ControllerSpecBase):
+class NMPCSpec(PredictiveSpec):
     """Nonlinear MPC (eqs. 22-24) solved by IPOPT (needs CasADi)."""
 
     model: Literal["nmpc"]
-    horizon_steps: Annotated[int, Field(ge=1, le=500)] = 30
-    beta_rate_max_radps: Pos | None = None  # |beta_i - beta_{i-1}| <= this * dt_s
-    weights: Weights
     nmpc: NMPCOptions = NMPCOptions()

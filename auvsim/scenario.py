@@ -112,7 +112,8 @@ class _ScenarioFields(_M):
     dt_s: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] = 0.2
     seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
     vehicle: str | VehicleRef = Field("default", description="'default', a vehicle YAML path, or {model, file, length_scale}")
-    cruise_speed_mps: Pos = 1.5
+    cruise_speed_mps: Pos = Field(1.5, description="cruise speed [m/s] (the operating point of eq. 25); default "
+                                                  "the vehicle model's own (remus100: 1.5, dsrv: 4.11)")
     initial: Initial
     reference: Reference = Reference()
     seafloor: SeaFloorSpec = SeaFloorSpec()
@@ -298,9 +299,31 @@ def scenario_from_dict(data, source: str) -> Scenario:
             bad.add(tuple(str(p) for p in loc))
             problems.append(f"{source}: {_fmt_loc(loc)}: {msg}")
     problems.extend(f"{source}: {p}" for p in combination_problems(data, frozenset(bad)))
+    if not problems:
+        problems = [f"{source}: {p}" for p in _vehicle_defaults(sc, data)]
     if problems:
         raise ScenarioError(problems)
     return sc
+
+
+def _vehicle_defaults(sc: Scenario, data: dict) -> list[str]:
+    """The chosen vehicle model's defaults for the keys the file leaves open (``cruise_speed_mps``:
+    the model's cruise speed; ``controller.beta_max_rad``: its input bound), set on the validated
+    scenario; returns the problems of keys that do not fit the model."""
+    from .vehicle.models import VEHICLES
+
+    model = VEHICLES[sc.vehicle_ref.model]
+    if "cruise_speed_mps" not in data and model.cruise_speed_mps is not None \
+            and sc.cruise_speed_mps != model.cruise_speed_mps:
+        object.__setattr__(sc, "cruise_speed_mps", float(model.cruise_speed_mps))
+    ctrl = data.get("controller")
+    if (isinstance(ctrl, dict) and "beta_max_rad" not in ctrl and model.input_bound is not None
+            and getattr(sc.controller, "beta_max_rad", model.input_bound) != model.input_bound):
+        object.__setattr__(sc.controller, "beta_max_rad", float(model.input_bound))
+    if "u" not in {q.name for q in model.states} and sc.initial.surge_mps is not None:
+        return [f"initial.surge_mps: the {model.name} model holds the surge constant at cruise_speed_mps "
+                f"({sc.cruise_speed_mps:g} m/s); set cruise_speed_mps instead"]
+    return []
 
 
 def parse_yaml(text: str, source: str):

@@ -1,7 +1,7 @@
-"""A plug-in for every part: a controller, a sea floor, an estimator and a QP backend are one
-module plus one registry line each.
+"""A plug-in for every part: a controller, a sea floor, an estimator, a QP backend and a vehicle
+model are one module plus one registry line each.
 
-The four toys live in a small distribution, ``tests/plugin_dist`` (package ``auvsim_toys``, each
+The five toys live in a small distribution, ``tests/plugin_dist`` (package ``auvsim_toys``, each
 module ending with its ``register`` line; one entry-point line each in its ``pyproject.toml``).
 In-process, importing a module registers it (nothing else in auvsim changes) and the tests run
 scenario files that name them through ``auvsim run``; the results file must show the toy law,
@@ -27,17 +27,18 @@ from auvsim import estimation, mpc, seafloor
 from auvsim.app.cli import app
 from auvsim.core import registry
 from auvsim.mpc import backends
-from auvsim.vehicle import IK
+from auvsim.vehicle import IK, VEHICLES
 from conftest import fresh_venv
 
 DIST = Path(__file__).resolve().parent / "plugin_dist"
 TOYS = {"controller": (mpc.CONTROLLERS, "toy_proportional"), "seafloor": (seafloor.FLOORS, "toy_two_waves"),
-        "estimator": (estimation.ESTIMATORS, "toy_fixed_gain"), "qp_backend": (backends.QP_BACKENDS, "toy_box")}
+        "estimator": (estimation.ESTIMATORS, "toy_fixed_gain"), "qp_backend": (backends.QP_BACKENDS, "toy_box"),
+        "vehicle": (VEHICLES, "toy_glider")}
 
 
 @pytest.fixture
 def plugins(monkeypatch):
-    """The four toys registered in this process (importing each module runs its register line)."""
+    """The five toys registered in this process (importing each module runs its register line)."""
     monkeypatch.syspath_prepend(str(DIST))
     for module in TOYS:
         name = f"auvsim_toys.{module}"
@@ -147,6 +148,27 @@ def test_a_registered_estimator_runs_from_a_scenario_file(plugins, tmp_path):
         np.testing.assert_allclose(est[:, 1:4], truth[:, 1:4], atol=1e-9)
 
 
+GLIDER = """name: glider
+duration_s: 40
+vehicle: {model: toy_glider}
+initial: {offset_m: 6.0}
+controller: {model: ltv, weights: {mode: state_dependent}}
+"""
+
+
+def test_a_registered_vehicle_model_runs_under_mpc_and_ekf(plugins, tmp_path):
+    """The toy glider (two linear equations, its surge held at its cruise speed) tracks the
+    reference under LTV MPC with the EKF: its own states in the file, its defaults applied."""
+    with run(tmp_path, GLIDER, "glider") as f:
+        names = [n.decode() for n in f["state_var"][()]]
+        assert names == ["u", "w", "q", "theta", "kappa", "x_f"]
+        state = f["plant/state"][:]
+        assert np.all(state[:, 0] == 1.0)  # u held at the model's cruise speed
+        assert abs(state[0, IK]) == 6.0 and np.max(np.abs(state[-25:, IK])) < 0.5
+        assert np.max(np.abs(f["control/beta_rad"][:])) <= 0.3 + 1e-12  # the model's input bound
+        assert np.all(f["solver/status"][:] == 1)
+
+
 def test_the_installed_distribution_is_discovered_by_the_command(tmp_path):
     """``auvsim-toys`` installed by pip into a fresh environment (which sees this one's packages,
     auvsim included, but not the toys' source folder): its entry points make the four toys
@@ -175,6 +197,12 @@ def test_the_installed_distribution_is_discovered_by_the_command(tmp_path):
         beta = f["control/beta_rad"][:]
         np.testing.assert_allclose(f["estimate/state"][:, IK], f["measurement/y"][:, 0], atol=1e-12)
     assert len(beta) == 150
+    (tmp_path / "glider.yaml").write_text(GLIDER)
+    res = subprocess.run([*cmd, "run", "glider.yaml", "-o", "glider.h5", "-q"], cwd=tmp_path, capture_output=True,
+                         text=True, env=env, stdin=subprocess.DEVNULL)
+    assert res.returncode == 0, res.stdout + res.stderr
+    with h5py.File(tmp_path / "glider.h5") as f:
+        assert np.max(np.abs(f["plant/state"][-25:, IK])) < 0.5
     res = subprocess.run([*cmd, "sweep", "box.yaml", "--offsets", "0:40:10", "--workers", "2", "-o", "sweep.h5",
                           "-q"], cwd=tmp_path, capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL)
     assert res.returncode == 0, res.stdout + res.stderr
@@ -186,6 +214,7 @@ def test_the_installed_distribution_is_discovered_by_the_command(tmp_path):
     assert "failed to load" not in res.stderr
     # the parent process never saw the toys
     assert "toy_box" not in backends.QP_BACKENDS and "toy_fixed_gain" not in estimation.ESTIMATORS
+    assert "toy_glider" not in VEHICLES
 
 
 def test_a_plugin_that_fails_to_load_is_named_and_skipped(monkeypatch, capsys):

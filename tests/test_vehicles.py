@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import h5py
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ import yaml
 
 from auvsim import vehicle
 from auvsim.core import registry
-from auvsim.vehicle.models import VEHICLES, VehicleModel
+from auvsim.vehicle.models import VEHICLES
 
 SCENARIO = {"name": "veh", "duration_s": 6, "seed": 2, "initial": {"offset_m": 10.0},
             "controller": {"model": "ltv", "weights": {"mode": "state_dependent"}}}
@@ -42,13 +44,19 @@ def test_the_default_model_is_remus100_and_lists_itself(cli):
     res = cli("vehicles")
     assert res.exit_code == 0, res.stderr
     assert "remus100: REMUS 100 class AUV" in res.stdout
-    for name, unit in (("u", "m/s"), ("w", "m/s"), ("q", "rad/s"), ("theta", "rad")):
+    for name, unit in (("u", "m/s"), ("w", "m/s"), ("q", "rad/s")):
         assert f"state {name} [{unit}]" in res.stdout
-    assert "input beta [rad]" in res.stdout and "kappa [m]" in res.stdout and "Prestero" in res.stdout
-    m = VEHICLES["remus100"]
-    # the model's states, then auvsim's kappa and x_f, are the state vector the kernels use
-    assert [q.name for q in m.states] + ["kappa", "x_f"] == list(vehicle.STATE_NAMES)
-    assert [q.unit for q in m.states] + ["m", "rad/s"] == list(vehicle.STATE_UNITS)
+    assert ("state vector: u [m/s], w [m/s], q [rad/s], theta [rad], kappa [m], x_f [rad/s] (auvsim's"
+            in res.stdout)
+    assert "input beta [rad]" in res.stdout and "Prestero" in res.stdout
+    assert "dsrv: NPS DSRV" in res.stdout and "input delta_c [rad]" in res.stdout
+    assert ("state vector: u [m/s], w [m/s], q [rad/s], theta [rad], kappa [m], x_f [rad/s], delta [rad]"
+            in res.stdout) and "u held at cruise_speed_mps" in res.stdout
+    from auvsim.vehicle.composed import Layout
+
+    # the model's states composed with auvsim's are the state vector the compiled kernels use
+    lay = Layout(VEHICLES["remus100"])
+    assert lay.names == vehicle.STATE_NAMES and lay.units == vehicle.STATE_UNITS and not lay.constant_roles
 
 
 def test_naming_the_model_changes_no_number(cli, tmp_path):
@@ -65,7 +73,7 @@ def test_naming_the_model_changes_no_number(cli, tmp_path):
 def test_an_unknown_model_names_the_file_the_key_and_the_known_models(cli, tmp_path):
     res, sp, out = _run(cli, tmp_path, "bad", {"model": "torpedo9"})
     assert res.exit_code == 2
-    assert f"{sp}: vehicle.model: 'torpedo9' is not a vehicle model; known: 'remus100'" in res.stderr
+    assert f"{sp}: vehicle.model: 'torpedo9' is not a vehicle model; known: 'remus100', 'dsrv'" in res.stderr
     assert "Traceback" not in res.stderr and not out.exists()
 
 
@@ -79,8 +87,8 @@ def test_a_registered_model_can_be_chosen(cli, tmp_path, monkeypatch):
         return VEHICLES["remus100"].load(file, base_dir)
 
     try:
-        vehicle.register(VehicleModel("remus_twin", "REMUS again", VEHICLES["remus100"].states,
-                                      VEHICLES["remus100"].inputs, load, ("the same sources",)))
+        vehicle.register(dataclasses.replace(VEHICLES["remus100"], name="remus_twin", title="REMUS again", load=load,
+                                             sources=("the same sources",)))
         assert "remus_twin: REMUS again" in cli("vehicles").stdout
         res, _sp, out = _run(cli, tmp_path, "twin", {"model": "remus_twin"})
         assert res.exit_code == 0, res.stderr

@@ -294,16 +294,29 @@ def vehicles():
     from ..core import registry
     from ..vehicle.models import VEHICLES
 
+    from ..vehicle.composed import Layout
+
     registry.discover()
+
+    def say(text):
+        out.print(text, highlight=False, markup=False, soft_wrap=True)
+
     for m in VEHICLES.values():
-        out.print(f"{m.name}: {m.title}", highlight=False, markup=False, soft_wrap=True)
+        say(f"{m.name}: {m.title}")
         for what, items in (("state", m.states), ("input", m.inputs)):
             for q in items:
-                out.print(f"  {what} {q.name} [{q.unit}]: {q.meaning}", highlight=False, markup=False, soft_wrap=True)
-        out.print("  then auvsim's states kappa [m] (tracking error, eq. 17) and x_f [rad/s] (sea-floor filter, eq. 13)",
-                  highlight=False, markup=False, soft_wrap=True)
+                say(f"  {what} {q.name} [{q.unit}]: {q.meaning}")
+        lay = Layout(m)
+        held = "".join(f"; {r} held at {'cruise_speed_mps' if r == 'u' else '0'}" for r in lay.constant_roles)
+        say(f"  state vector: {', '.join(f'{n} [{u}]' for n, u in zip(lay.names, lay.units))} (auvsim's: theta, the "
+            f"pitch relative to the floor, eq. 15; kappa, the tracking error, eq. 17; x_f, the sea-floor filter, "
+            f"eq. 13{held})")
+        defaults = [f"cruise_speed_mps {m.cruise_speed_mps:g}" if m.cruise_speed_mps is not None else "",
+                    f"controller.beta_max_rad {m.input_bound:.6g}" if m.input_bound is not None else ""]
+        if any(defaults):
+            say(f"  defaults: {', '.join(d for d in defaults if d)}")
         for src in m.sources:
-            out.print(f"  source: {src}", highlight=False, markup=False, soft_wrap=True)
+            say(f"  source: {src}")
 
 
 @app.command()

@@ -110,6 +110,7 @@ class EKF:
         self._err, self._L, self._z = a["err"], a["L"], a["z"]
         self._vehicle = None
         self._rk4 = None
+        self._discrete = None  # a composed model's (x, beta) -> (x+, A)
         self.sampled_start = False  # start(): x_hat_0 drawn about the true state (a Monte Carlo set-up)
         self.start_index = None  # start(): the reading that gives kappa_hat_0 (the altimeter's)
 
@@ -120,6 +121,11 @@ class EKF:
         (:mod:`auvsim.estimation.rk4`)."""
         ekf = cls(step=lambda x, b, out: dyn.euler_step(x, b, h, out),
                   jac=lambda x, b, A, B: dyn.euler_jacobians(x, b, h, A, B), H=H, R=R, Qn=Qn, x0=x0, cov0=cov0)
+        if not getattr(dyn, "compiled", True):  # a composed model: its CasADi step and Jacobian in one call
+            n = int(rk4_substeps) if rk4_substeps is not None else 0
+            ekf._discrete = (dyn.discrete_rk4(float(h) / n, n) if n else
+                             (lambda x, b: dyn.euler_all(x, b, float(h))[:2]))
+            return ekf
         a = ekf.arena
         ekf._vehicle = (dyn.P, float(h), a["jr"])
         a["prm"][0] = float(h)
@@ -156,6 +162,12 @@ class EKF:
         if self._vehicle is not None:
             P, h, jr = self._vehicle
             predict_vehicle(P, self.x, float(beta), h, self.cov, self.Qn, self._A, self._B, self._xp, self._tmp, jr)
+            return
+        if self._discrete is not None:
+            xp, A = self._discrete(self.x, float(beta))
+            self._A[:] = np.asarray(A)
+            self.x[:] = np.asarray(xp).reshape(self.x.shape)
+            _alg.cov_predict(self._A, self.cov, self.Qn, self._tmp)
             return
         self.jac(self.x, beta, self._A, self._B)
         self.step(self.x, beta, self._xp)

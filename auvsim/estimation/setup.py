@@ -11,8 +11,9 @@ from .ekf import EKF
 # The paper's Euler filter keeps 0.1's values (its model error is large in manoeuvres: no
 # value is consistent both there and in cruise); the RK4 filter's model is the plant's, so
 # only the floor noise entering through x_f remains: see docs/reproduction.md.
-EULER_PROCESS_STD = {"u": 1e-3, "w": 1e-3, "q": 1e-3, "theta": 1e-4, "kappa": 1e-3}
-RK4_PROCESS_STD = {"u": 1e-5, "w": 1e-5, "q": 1e-5, "theta": 1e-5, "kappa": 1e-4}
+# A vehicle model's further states (an actuator, ``extra``) get the std of the body velocities.
+EULER_PROCESS_STD = {"u": 1e-3, "w": 1e-3, "q": 1e-3, "theta": 1e-4, "kappa": 1e-3, "extra": 1e-3}
+RK4_PROCESS_STD = {"u": 1e-5, "w": 1e-5, "q": 1e-5, "theta": 1e-5, "kappa": 1e-4, "extra": 1e-5}
 
 
 def make_ekf(sc, dyn, sensors, x_trim: np.ndarray, floor) -> EKF:
@@ -25,12 +26,17 @@ def make_ekf(sc, dyn, sensors, x_trim: np.ndarray, floor) -> EKF:
     ps, is_ = est.process_std, est.initial_std
     rk4 = est.discretisation == "rk4"
     defaults = RK4_PROCESS_STD if rk4 else EULER_PROCESS_STD
-    std = [defaults[k] if getattr(ps, k) is None else getattr(ps, k) for k in ("u", "w", "q", "theta", "kappa")]
+    # a state the vehicle model holds constant (the DSRV's surge) is known: no noise, no initial error
+    const = set(getattr(dyn, "constants", {}))
+    std = [0.0 if k in const and getattr(ps, k) is None else defaults[k] if getattr(ps, k) is None else getattr(ps, k)
+           for k in ("u", "w", "q", "theta", "kappa")]
     xf_proc = ps.x_f if ps.x_f is not None else floor.process_std_xf(h)
-    Qn = np.diag(np.array([*std, xf_proc]) ** 2)
+    extras = tuple(dyn.names[6:])  # a model's further states (actuators): modelled exactly, known at the start
+    Qn = np.diag(np.array([*std, xf_proc, *(defaults["extra"] for _ in extras)]) ** 2)
     k0 = is_.kappa if is_.kappa is not None else sc.sensors.altitude.std_m
     xf0 = is_.x_f if is_.x_f is not None else floor.initial_std_xf()
-    cov0 = np.diag(np.maximum(np.array([is_.u, is_.w, is_.q, is_.theta, k0, xf0]), 1e-9) ** 2)
+    init = [0.0 if k in const else getattr(is_, k) for k in ("u", "w", "q", "theta")]
+    cov0 = np.diag(np.maximum(np.array([*init, k0, xf0, *(0.0 for _ in extras)]), 1e-9) ** 2)
     ekf = EKF.for_vehicle(dyn, h, H=sensors.H, R=sensors.R, Qn=Qn, x0=x_trim, cov0=cov0,
                           rk4_substeps=sc.simulation.substeps if rk4 else None)
     if sc.estimator.gate_probability is not None:

@@ -23,8 +23,8 @@ import numpy as np
 
 from ..estimation.algebra import nees
 from ..core.jit import kernel, slot_index, view1, view2
-from ..world.plant import ITS, IX, IZ, plant_step
-from ..vehicle.state import IK, ITH, IQ, IU, IW, NX
+from ..world.plant import plant_step
+from ..vehicle.state import IK, ITH, IQ, IU, IW
 
 # the stop rule's limits (auvsim.loop.simulate.check_state and the compiled state_ok below): a state beyond
 # them has diverged; a surge speed below the stall speed has stalled
@@ -44,11 +44,12 @@ def record_state(k, dt, z, y, rec):
     tb, ts = rec
     view1(tb, ts, SR.time_s)[k] = k * dt
     state, position, measurement = view2(tb, ts, SR.state), view2(tb, ts, SR.position_m), view2(tb, ts, SR.measurement)
-    for i in range(NX):
+    n = state.shape[1]  # the vehicle's state, then X, Z, theta* (auvsim.world.plant)
+    for i in range(n):
         state[k, i] = z[i]
-    position[k, 0] = z[IX]
-    position[k, 1] = z[IZ]
-    view1(tb, ts, SR.floor_angle_rad)[k] = z[ITS]
+    position[k, 0] = z[n]
+    position[k, 1] = z[n + 1]
+    view1(tb, ts, SR.floor_angle_rad)[k] = z[n + 2]
     for i in range(y.shape[0]):
         measurement[k, i] = y[i]
 
@@ -80,10 +81,10 @@ def record_and_check(k, dt, z, y, rec, ref_alt, limits):
 
 @kernel(inline=True)
 def measure_into(H, z, noise, y):
-    """``y = H z[:NX] + noise`` (one sensor per row of ``H``)."""
+    """``y = H z[:n] + noise`` (one sensor per row of ``H``, ``n`` its columns)."""
     for i in range(H.shape[0]):
         s = 0.0
-        for j in range(NX):
+        for j in range(H.shape[1]):
             s += H[i, j] * z[j]
         y[i] = s + noise[i]
 
@@ -101,8 +102,8 @@ def advance(k, beta, z, plant, sensing, filt, rec, rows, ref_alt, limits, out):
     P, dt, substeps, profiled, fp, work, jr = plant
     H, noise, xis, y = sensing
     out[0] = math.nan
-    if x_hat.shape[0] == NX:
-        for i in range(NX):
+    if x_hat.shape[0] > 0:
+        for i in range(x_hat.shape[0]):
             err[i] = x_hat[i] - z[i]
         out[0] = nees(err, cov, L, zs)
     plant_step(P, z, beta, xis[k], dt, substeps, profiled, fp, work, jr)

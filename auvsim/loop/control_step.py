@@ -28,7 +28,6 @@ from ..estimation.flags import FLAG_REPAIRED
 from ..core.jit import kernel, slot_index, view1, view2
 from ..mpc import condensed as _c
 from ..mpc.base import Status, fallback
-from ..vehicle.state import NX
 
 NOT_FINITE = 32  # before_qp: the prediction is not finite, no QP was built
 _REPAIR = REPAIR_THEN_UPDATE | REPAIR_THEN_DONE
@@ -69,7 +68,7 @@ def record_control(k, x_hat, cov, out, rec):
     its status and iteration rows)."""
     tb, ts, st_row, it_row = rec
     est, covd, slack = view2(tb, ts, CR.estimate), view2(tb, ts, CR.covariance_diag), view2(tb, ts, CR.slack)
-    for i in range(NX):
+    for i in range(est.shape[1]):
         est[k, i] = x_hat[i]
         covd[k, i] = cov[i, i] if cov.shape[0] > 0 else 0.0
     view1(tb, ts, CR.beta_rad)[k] = out[OC.beta]

@@ -9,8 +9,8 @@ its units, long name, column labels and dimension scales; the readers (:mod:`auv
 take the column dimensions and long names from here. Adding a dataset is one :class:`Record` line
 (``tests/test_records.py`` adds one and finds it in the trajectory and in the file).
 
-Columns: ``None`` one value per step; a dimension of :data:`DIMS` (``"state_var"`` the six
-states, ``"position"``, ``"slack_bound"``) or ``"sensor"`` (one column per sensor of the run).
+Columns: ``None`` one value per step; a dimension of :data:`DIMS` (``"state_var"`` the
+vehicle's states, ``"position"``, ``"slack_bound"``) or ``"sensor"`` (one column per sensor of the run).
 Units: CF text; ``STATE`` the state's units column by column, ``STATE_SQUARED`` their
 squares, ``SENSORS`` the units of the run's sensors.
 """
@@ -29,8 +29,10 @@ from ..vehicle.state import IK, STATE_NAMES, STATE_UNITS
 from ..world.sensors import SENSOR_UNITS
 
 # the column dimensions of a run group (netCDF-4 dimension scales) with their labels; "sensor"'s
-# labels are the run's sensors
+# labels are the run's sensors, "state_var"'s the run's vehicle's states (the paper's six lead,
+# auvsim.vehicle.composed; these labels are the default vehicle's)
 DIMS = {"state_var": STATE_NAMES, "position": ("x", "z"), "slack_bound": ("pitch", "altitude")}
+PAPER_STATE_NAMES, PAPER_STATE_UNITS = STATE_NAMES, STATE_UNITS
 STATE, STATE_SQUARED, SENSORS = "<state>", "<state^2>", "<sensors>"
 
 
@@ -46,26 +48,30 @@ class Record:
     dtype: type = np.float64  # float records share the trajectory's arena; integer ones are arrays of their own
     attrs: dict = field(default_factory=dict)  # further attributes of the dataset (notes, codes)
 
-    def width(self, n_sensors: int) -> int | None:
-        """Columns per step (None: one value)."""
+    def width(self, n_sensors: int, n_states: int = len(STATE_NAMES)) -> int | None:
+        """Columns per step (None: one value); ``n_states`` the vehicle's state vector's length."""
         if self.columns is None:
             return None
+        if self.columns == "state_var":
+            return n_states
         return n_sensors if self.columns == "sensor" else len(DIMS[self.columns])
 
-    def unit_text(self, sensor_names) -> str:
+    def unit_text(self, sensor_names, state_units=STATE_UNITS) -> str:
         """The dataset's ``units`` attribute (one unit per column, comma separated)."""
         if self.units == STATE:
-            return ",".join(STATE_UNITS)
+            return ",".join(state_units)
         if self.units == STATE_SQUARED:
-            return ",".join(f"({u})^2" for u in STATE_UNITS)
+            return ",".join(f"({u})^2" for u in state_units)
         if self.units == SENSORS:
             return ",".join(SENSOR_UNITS[n] for n in sensor_names)
         return self.units
 
-    def labels(self, sensor_names) -> tuple[str, ...]:
+    def labels(self, sensor_names, state_names=STATE_NAMES) -> tuple[str, ...]:
         """The column labels (the dataset's ``columns`` attribute); () for one value per step."""
         if self.columns is None:
             return ()
+        if self.columns == "state_var":
+            return tuple(state_names)
         return tuple(sensor_names) if self.columns == "sensor" else DIMS[self.columns]
 
 
@@ -121,13 +127,13 @@ DERIVED = (
 )
 
 
-def allocate(rows: int, sensor_names) -> tuple[dict, object]:
+def allocate(rows: int, sensor_names, n_states: int = len(STATE_NAMES)) -> tuple[dict, object]:
     """The arrays of every record for ``rows`` steps: ``(arrays by name, arena)``. Floats are
     NaN until written (``time_s`` 0), integers 0; the float ones are views of the arena."""
     from ..core.jit import Arena
 
     n_s = len(sensor_names)
-    floats = {r.name: (rows,) if r.width(n_s) is None else (rows, r.width(n_s)) for r in RECORDS
+    floats = {r.name: (rows,) if r.width(n_s, n_states) is None else (rows, r.width(n_s, n_states)) for r in RECORDS
               if r.dtype == np.float64}
     arena = Arena(floats)
     arena.buf[:] = math.nan
@@ -137,7 +143,7 @@ def allocate(rows: int, sensor_names) -> tuple[dict, object]:
         if r.dtype == np.float64:
             arrays[r.name] = arena[r.name]
         else:
-            w = r.width(n_s)
+            w = r.width(n_s, n_states)
             arrays[r.name] = np.zeros((rows,) if w is None else (rows, w), dtype=r.dtype)
     return arrays, arena
 

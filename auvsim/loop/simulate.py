@@ -12,8 +12,7 @@ import time
 import numpy as np
 
 from ..core import interrupt as _interrupt
-from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF, NX
-from ..world.plant import ITS, IX, IZ, NZ
+from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF
 from . import faults as _faults
 from . import records
 from .between_steps import LIMITS, SANE, STALL_SPEED_MPS, Between, record_and_check, state_records
@@ -27,16 +26,19 @@ class Trajectory:
     writers reach them by name through its slot table)."""
 
     def __init__(self, n: int, arrays: dict, sensor_names: list[str], arena=None, end_reason: str = "completed",
-                 end_time_s: float = math.nan, end_detail: str = ""):
+                 end_time_s: float = math.nan, end_detail: str = "", state_names=records.PAPER_STATE_NAMES,
+                 state_units=records.PAPER_STATE_UNITS):
         self.__dict__.update(arrays)
         self.n, self.sensor_names, self.arena = n, sensor_names, arena
+        self.state_names, self.state_units = tuple(state_names), tuple(state_units)
         self.end_reason, self.end_time_s, self.end_detail = end_reason, end_time_s, end_detail
 
     @classmethod
-    def allocate(cls, rows: int, sensor_names: list[str]) -> Trajectory:
+    def allocate(cls, rows: int, sensor_names: list[str], state_names=records.PAPER_STATE_NAMES,
+                 state_units=records.PAPER_STATE_UNITS) -> Trajectory:
         """Buffers for ``rows`` steps, NaN (or 0) until written (:func:`auvsim.loop.records.allocate`)."""
-        arrays, arena = records.allocate(rows, sensor_names)
-        return cls(0, arrays, list(sensor_names), arena)
+        arrays, arena = records.allocate(rows, sensor_names, len(state_names))
+        return cls(0, arrays, list(sensor_names), arena, state_names=state_names, state_units=state_units)
 
     def arrays(self) -> dict:
         """The record arrays by name."""
@@ -45,15 +47,19 @@ class Trajectory:
     def trimmed(self) -> Trajectory:
         """A view of the first ``n`` rows of every record."""
         return Trajectory(self.n, {k: v[: self.n] for k, v in self.arrays().items()}, self.sensor_names, self.arena,
-                          self.end_reason, self.end_time_s, self.end_detail)
+                          self.end_reason, self.end_time_s, self.end_detail, self.state_names, self.state_units)
 
 
 def initial_plant_state(sys: System) -> np.ndarray:
-    """The plant state (9,) at t = 0 from the scenario's ``initial`` block and the floor."""
+    """The plant state (nx + 3,) at t = 0 from the scenario's ``initial`` block and the floor: the
+    vehicle's state (its further states, actuators, at 0), then X, Z (up) and theta*."""
     sc, fl = sys.scenario, sys.floor
-    z = np.zeros(NZ)
+    nx = sys.dyn_plant.nx
+    IX, IZ, ITS = nx, nx + 1, nx + 2
+    z = np.zeros(nx + 3)
     ini = sc.initial
-    z[IU] = ini.surge_mps if ini.surge_mps is not None else sc.cruise_speed_mps
+    z[IU] = ini.surge_mps if ini.surge_mps is not None and "u" not in getattr(sys.dyn_plant, "constants", {}) \
+        else sys.x_trim[IU]
     z[IW] = ini.heave_mps
     z[IQ] = ini.pitch_rate_radps
     z[ITH] = ini.pitch_rad
@@ -114,13 +120,14 @@ def warm_up(sys: System, z: np.ndarray, fused, srec: tuple, crec: tuple) -> None
     if ekf is not None and hasattr(ekf, "warm_up"):
         ekf.warm_up(sys.sensors.H @ ekf.x)
     if hasattr(ctrl, "warm_up"):
-        ctrl.warm_up(z[:NX].copy())
+        ctrl.warm_up(z[: sys.x_trim.size].copy())
     if fused is not None:
         fused.warm_up(y)
     tb, ts = srec
     record_and_check(0, 0.0, z.copy(), y, (tb.copy(), ts), 0.0, LIMITS)
     tb, ts, st, it = crec
-    record_control(0, z[:NX].copy(), np.zeros((0, 0)), np.zeros(len(OUTCOME)), (tb.copy(), ts, st.copy(), it.copy()))
+    record_control(0, z[: sys.x_trim.size].copy(), np.zeros((0, 0)), np.zeros(len(OUTCOME)),
+                   (tb.copy(), ts, st.copy(), it.copy()))
 
 
 def _separate_step(k, beta, y, z, tr, ctrl, ekf, rec, t0, phases, faults):
@@ -128,7 +135,7 @@ def _separate_step(k, beta, y, z, tr, ctrl, ekf, rec, t0, phases, faults):
     ``step``) with row ``k`` of the trajectory (``rec``: the recording's kernel and arrays);
     returns the input and the end time of the step."""
     if ekf is None:
-        xh = z[:NX]
+        xh = z[: tr.state.shape[1]]
     else:
         if k > 0:
             hook = faults.covariance
@@ -169,8 +176,10 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     n = sc.n_steps
     dt = sc.dt_s
     ref = sc.reference.altitude_m
-    tr = Trajectory.allocate(n, list(sys.sensors.names))
+    dyn = sys.dyn_plant
+    tr = Trajectory.allocate(n, list(sys.sensors.names), dyn.names, dyn.units)
     z = initial_plant_state(sys)
+    NX = dyn.nx
     plant, sensors, ctrl, ekf = sys.plant, sys.sensors, sys.controller, sys.ekf
     noise_scale = 1.0 / math.sqrt(dt) if sys.floor.driven_by_noise else 0.0
     rng_floor = sys.rng_floor
@@ -183,7 +192,7 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
              if form is not None and (truth or ekf_form is not None) else None)
     separate = (record_info, crec, np.zeros(len(OUTCOME)), np.zeros((0, 0)))
     warm_up(sys, z, fused, srec, crec)
-    python_between = not compiled or measure_hook is not None or plant_hook is not None
+    python_between = not compiled or measure_hook is not None or plant_hook is not None or not plant.compiled
     between = None if python_between else Between(sys, n + 1, noise_scale, srec)
     nees_compiled = between is not None and between.nees_here  # the NEES in advance's call
     if between is not None:

@@ -9,6 +9,7 @@ Sea floors, estimators and controllers come from their registries (:data:`auvsim
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,12 +18,12 @@ import numpy as np
 from ..core.errors import ScenarioError
 from ..estimation import EstimatorContext, build_estimator
 from ..mpc import CONTROLLERS, Controller, ControllerContext, build_controller
-from ..world.plant import Plant
+from ..world.plant import make_plant
 from ..scenario import Scenario
 from ..seafloor import build_floor
 from ..world.sensors import Sensors
-from ..vehicle import VEHICLES, Dynamics, VehicleError, trim_propeller, trim_residual, trim_state
-from ..vehicle.params import VehicleParams, scaled
+from ..vehicle import VEHICLES, Dynamics, VehicleError, trim_state
+from ..vehicle.composed import ComposedDynamics, trim_state_of
 
 SEED_STREAMS = ("seafloor", "sensors", "initial_estimate")
 
@@ -33,12 +34,12 @@ class System:
 
     scenario: Scenario
     vehicle_text: str  # the vehicle file as read
-    vehicle: VehicleParams  # its parameters at the scenario's length_scale
-    nu_trim: float  # propeller speed at trim [rev/s]
-    dyn_plant: Dynamics  # the true vehicle, with the true floor's eq. (13)
+    vehicle: object  # its parameters at the scenario's length_scale (the model's own type)
+    nu_trim: float  # propeller speed at trim [rev/s] (NaN for a model without a propeller speed)
+    dyn_plant: Dynamics  # the true vehicle, with the true floor's eq. (13) (or a ComposedDynamics)
     dyn_model: Dynamics  # the internal model of the MPC and the EKF
     floor: object  # auvsim.seafloor.base.SeaFloor
-    plant: Plant
+    plant: object  # auvsim.world.plant.Plant or GenericPlant
     sensors: Sensors
     controller: Controller
     ekf: object | None  # the estimator (auvsim.estimation); None: the controller sees the true state
@@ -49,12 +50,15 @@ class System:
 
 def _inputs(sc: Scenario, base_dir: Path, source: str):
     """The parts of a scenario that come from files or can fail on its values: the vehicle
-    (and its file text), the sea floor, the trim propeller speed; raises ``ScenarioError``."""
+    (and its file text), the sea floor, the maker of the vehicle's dynamics ``(tau_f, sigma_f) ->
+    dynamics`` and the operating point; raises ``ScenarioError``."""
     ref = sc.vehicle_ref
+    model = VEHICLES[ref.model]
+    where = "the default vehicle" if ref.file == "default" else ref.file
     try:
         with np.errstate(over="raise", invalid="raise"):  # 1e308 entries: an error naming the file, not an overflow later
-            vp, vtext = VEHICLES[ref.model].load(ref.file, base_dir)
-            vp = scaled(vp, ref.length_scale)
+            vp, vtext = model.load(ref.file, base_dir)
+            vp = model.scale(vp, ref.length_scale)
     except VehicleError as exc:
         raise ScenarioError([f"{source}: vehicle: {p}" for p in exc.problems]) from None
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
@@ -67,20 +71,38 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         raise ScenarioError([f"{source}: seafloor: {getattr(sc.seafloor, 'csv', None) or sc.seafloor.model}: "
                              f"values too large or degenerate to use ({exc})"]) from None
+    u0 = sc.cruise_speed_mps
+    if model.dynamics is not None:  # the model's own compiled dynamics (remus100)
+        try:
+            make = model.dynamics(vp, u0)
+        except ValueError as exc:
+            raise ScenarioError([f"{source}: cruise_speed_mps: {exc}"]) from None
+        x_trim = trim_state(u0)
+        trim_what = f"u = {u0:g} m/s, w = q = beta = 0"
+    else:  # the model's equations composed with the paper's states (auvsim.vehicle.composed)
+        constants = {"u": u0, "w": 0.0, "q": 0.0}
+
+        def make(tau_f, sigma_f):
+            return ComposedDynamics(model, vp, constants, tau_f, sigma_f)
+
+        x_trim = None
+        trim_what = f"u = {u0:g} m/s, every other state and the input 0"
     try:
-        nu = trim_propeller(vp, sc.cruise_speed_mps)
-    except ValueError as exc:
-        raise ScenarioError([f"{source}: cruise_speed_mps: {exc}"]) from None
-    off = trim_residual(vp, nu, sc.cruise_speed_mps)
+        probe = make(math.inf, 0.0)
+        if x_trim is None:
+            x_trim = trim_state_of(probe.layout, probe.constants, u0)
+        with np.errstate(over="raise", invalid="raise"):
+            off = probe.trim_residual(x_trim)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError, RuntimeError) as exc:
+        raise ScenarioError([f"{source}: vehicle: {where}: its equations cannot be evaluated at the trim ({exc})"]) from None
     if off:
-        where = "the default vehicle" if ref.file == "default" else ref.file
-        raise ScenarioError([f"{source}: vehicle: {where}: the trim (u = {sc.cruise_speed_mps:g} m/s, w = q = beta = 0) "
+        raise ScenarioError([f"{source}: vehicle: {where}: the trim ({trim_what}) "
                              f"is not an equilibrium ({off}); eq. (25) linearises there"])
     why = CONTROLLERS[sc.controller.model].available(sc.controller)
     if why:
         key, why = why if isinstance(why, tuple) else ("model", why)
         raise ScenarioError([f"{source}: controller.{key}: {why}"])
-    return vp, vtext, floor, nu
+    return vp, vtext, floor, make, x_trim, getattr(probe, "nu", math.nan)
 
 
 def check(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") -> None:
@@ -92,15 +114,14 @@ def check(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") 
 def build(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") -> System:
     """Build every part of the loop from a validated scenario (may raise ``ScenarioError``
     naming ``source`` and the key)."""
-    vp, vtext, floor, nu = _inputs(sc, Path(base_dir), source)
+    vp, vtext, floor, make, x_trim, nu = _inputs(sc, Path(base_dir), source)
     ss_floor, ss_sens, ss_init = np.random.SeedSequence(sc.seed).spawn(len(SEED_STREAMS))
     sigma = floor.sigma_radps if floor.driven_by_noise else 0.0
-    dyn_plant = Dynamics(vp, nu, tau_f=floor.tau_s, sigma_f=sigma)
+    dyn_plant = make(floor.tau_s, sigma)
     # the internal model (MPC and EKF) always uses eq. (13) with the scenario's tau_s
-    dyn_model = Dynamics(vp, nu, tau_f=sc.seafloor.tau_s, sigma_f=0.0)
-    x_trim = trim_state(sc.cruise_speed_mps)
-    plant = Plant(dyn_plant, floor, sc.dt_s, sc.simulation.substeps)
-    sensors = Sensors(sc.sensors, np.random.default_rng(ss_sens))
+    dyn_model = make(sc.seafloor.tau_s, 0.0)
+    plant = make_plant(dyn_plant, floor, sc.dt_s, sc.simulation.substeps)
+    sensors = Sensors(sc.sensors, np.random.default_rng(ss_sens), dyn_model.nx)
     controller = build_controller(sc.controller, ControllerContext(dyn_model, sc.dt_s, x_trim, sc.reference.altitude_m))
     ekf = build_estimator(sc.estimator, EstimatorContext(sc, dyn_model, sensors, x_trim, floor))
     return System(sc, vtext, vp, nu, dyn_plant, dyn_model, floor, plant, sensors, controller, ekf,

@@ -50,17 +50,18 @@ def linearise_ltv(P, x0, bnom, h, xnom, A, B, jr):
 def linearise_lti(A0, x_trim, x0, xnom, dx, tmp):
     """The free response of eq. (25) from ``x0``. Returns False if it is not finite."""
     N = xnom.shape[0] - 1
-    for i in range(NX):
+    n = x0.shape[0]
+    for i in range(n):
         xnom[0, i] = x0[i]
         dx[i] = x0[i] - x_trim[i]
     ok = True
     for k in range(N):
-        for i in range(NX):
+        for i in range(n):
             s = 0.0
-            for j in range(NX):
+            for j in range(n):
                 s += A0[i, j] * dx[j]
             tmp[i] = s
-        for i in range(NX):
+        for i in range(n):
             dx[i] = tmp[i]
             xnom[k + 1, i] = x_trim[i] + dx[i]
             if not math.isfinite(xnom[k + 1, i]):

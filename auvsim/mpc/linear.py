@@ -14,7 +14,6 @@ from time import perf_counter as _now
 
 import numpy as np
 
-from ..vehicle.state import NX
 from . import condensed as _c
 from .base import ControllerContext, Status, StepInfo, fallback
 from .cost import Cost
@@ -44,6 +43,9 @@ class MPC:
         self.dyn, self.spec, self.dt = dyn, spec, dt
         self.ltv = spec.model == "ltv"
         N = self.N = spec.horizon_steps
+        NX = self.nx = dyn.nx
+        self.compiled_model = getattr(dyn, "compiled", True)  # False: a composed model, linearised through its methods
+        self._P = dyn.P if self.compiled_model else np.zeros(1)  # what the kernels take (unused for a composed LTI)
         self.beta_max = spec.beta_max_rad
         self.cost = Cost.from_spec(spec.weights, spec.state_bounds)
         self._qidx, self._qw = self.cost.state_index, self.cost.state_weight
@@ -71,7 +73,7 @@ class MPC:
         self.A, self.B, self.Gam = ar["A"], ar["B"], ar["Gam"]
         self._write_H = True
         self.phase_s = np.zeros(3)
-        gamma, kind = _c.sensitivity_kernel(lambda x: dyn.euler_jacobians(x, 0.0, dt)[0].copy(), _probe_states(ctx))
+        gamma, kind = _c.sensitivity_kernel(lambda x: dyn.euler_jacobians(x, 0.0, dt)[0].copy(), _probe_states(ctx, NX))
         self._sparse = kind == "sparse"
 
         sb = spec.state_bounds
@@ -121,7 +123,7 @@ class MPC:
     def compiled(self) -> CompiledMPC | None:
         """This controller's compiled form: its kernels on its arenas. None with SQP iterations
         (their loop is :meth:`step`'s); a subclass that changes :meth:`step` declares None."""
-        if self.sqp_iterations != 1:
+        if self.sqp_iterations != 1 or not self.compiled_model:
             return None
         return CompiledMPC(self, (self.dyn.P, self.arena.buf, self.slots, self.qp.arena.buf, self.qslots, self._qidx))
 
@@ -130,7 +132,18 @@ class MPC:
         """The internal model's response along the linearisation point ``bnom`` (LTV: rollout
         and Jacobians, steps 2-3 of algorithm 4.1; LTI: free response of eq. 25).
         Returns False if the prediction is not finite."""
-        return _c.mpc_linearise(self.dyn.P, x_hat, self.arena.buf, self.slots)
+        if self.ltv and not self.compiled_model:
+            return self._linearise_composed(x_hat)
+        return _c.mpc_linearise(self._P, x_hat, self.arena.buf, self.slots)
+
+    def _linearise_composed(self, x_hat: np.ndarray) -> bool:
+        """:func:`auvsim.mpc.condensed.linearise_ltv` for a composed model: the Euler rollout
+        along ``bnom`` and its Jacobians from the model's CasADi step."""
+        xnom, A, B, bnom, dyn, h = self.xnom, self.A, self.B, self.bnom, self.dyn, self.dt
+        xnom[0] = x_hat
+        for i in range(self.N):
+            xnom[i + 1], A[i], B[i] = dyn.euler_all(xnom[i], float(bnom[i]), h)
+        return bool(np.all(np.isfinite(xnom)))
 
     def build_qp(self, x_hat: np.ndarray) -> float:
         """Fill the QP's arrays for this step (:func:`auvsim.mpc.condensed.mpc_build`); return
@@ -144,7 +157,8 @@ class MPC:
         run and nothing of the QP solver changes."""
         mb, qb = self.arena.buf.copy(), self.qp.arena.buf.copy()
         _c.mpc_prepare(mb, self.slots)
-        _c.mpc_linearise(self.dyn.P, x_hat, mb, self.slots)
+        if self.compiled_model or not self.ltv:
+            _c.mpc_linearise(self._P, x_hat, mb, self.slots)
         _c.mpc_build(x_hat, mb, self.slots, qb, self.qslots, self._qidx, 0.0, True)
         _c.mpc_finish(mb, self.slots, qb, self.qslots, self._finish.copy())
 
@@ -205,12 +219,13 @@ class MPC:
         return status
 
 
-def _probe_states(ctx: ControllerContext) -> list[np.ndarray]:
+def _probe_states(ctx: ControllerContext, nx: int) -> list[np.ndarray]:
     """States at which the internal model's Jacobian structure is checked: the trim and a
-    fixed spread of manoeuvring states around it."""
+    fixed spread of manoeuvring states around it (a model's further states by 0.1)."""
     rng = np.random.default_rng(0)
     out = [ctx.x_trim.copy()]
+    spread = np.array([0.5, 0.3, 0.5, 0.8, 20.0, 1e-3] + [0.1] * (nx - 6))
     for _ in range(4):
-        x = ctx.x_trim + rng.uniform(-1, 1, NX) * np.array([0.5, 0.3, 0.5, 0.8, 20.0, 1e-3])
+        x = ctx.x_trim + rng.uniform(-1, 1, nx) * spread
         out.append(x)
     return out

@@ -7,8 +7,9 @@ constraint), warm-started from the shifted previous solution, with a per-step
 iteration and wall-time limit. CasADi is an optional extra
 (``pip install 'auvsim[nmpc]'``).
 
-The model is :func:`auvsim.vehicle.symbolic.casadi_f`: the vehicle's equations
-run on CasADi symbols from the same source as the compiled kernels; the cost is
+The model is the internal model's ``casadi_f`` (:func:`auvsim.vehicle.symbolic.casadi_f` for the
+default vehicle, from the same source as its compiled kernels; any other vehicle model's
+composed equations, :mod:`auvsim.vehicle.composed`); the cost is
 :class:`auvsim.mpc.cost.Cost`'s.
 """
 
@@ -18,8 +19,7 @@ from time import perf_counter as _now
 
 import numpy as np
 
-from ..vehicle.state import IK, ITH, NX
-from ..vehicle.symbolic import casadi_f
+from ..vehicle.state import IK, ITH
 from .base import Status, StepInfo, fallback
 from .cost import Cost
 
@@ -66,9 +66,10 @@ class NMPC:
         self.tail = np.zeros(N)
         self.u_prev = 0.0
 
+        NX = self.nx = dyn.nx
         x = ca.SX.sym("x", NX)
         b = ca.SX.sym("b")
-        F = ca.Function("F", [x, b], [x + dt * casadi_f(ca, dyn.P, x, b)])
+        F = ca.Function("F", [x, b], [x + dt * dyn.casadi_f(ca, x, b)])
         X = ca.SX.sym("X", NX, N + 1)
         U = ca.SX.sym("U", N)
         ns = int(self.pitch_max is not None) + int(self.kappa_min is not None)
@@ -111,7 +112,7 @@ class NMPC:
                 "ipopt": {"print_level": 0, "sb": "yes", "max_iter": ns_.max_iter, "max_wall_time": ns_.max_time_s,
                           "tol": ns_.tol}}
         self._solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
-        self._nx_all = NX * (N + 1)
+        self._nx_all = self.nx * (N + 1)
         nz = self._nx_all + N + ns
         self.lbx = np.full(nz, -np.inf)
         self.ubx = np.full(nz, np.inf)
@@ -128,7 +129,7 @@ class NMPC:
     def _guess(self, x_hat):
         """Warm start: the shifted previous solution, or (first step) the free response."""
         N, nxa = self.N, self._nx_all
-        Xg = self.z0[:nxa].reshape(N + 1, NX)  # view, row i = state i (column-major reshape of X)
+        Xg = self.z0[:nxa].reshape(N + 1, self.nx)  # view, row i = state i (column-major reshape of X)
         if not self._have_guess:
             x = np.array(x_hat, dtype=float)
             for i in range(N + 1):
@@ -153,8 +154,8 @@ class NMPC:
             return fallback(self, Status.NUMERICS)
         Pc = self.cost.input_weight(float(x_hat[IK]))
         info.weight = Pc
-        self.lbx[:NX] = x_hat
-        self.ubx[:NX] = x_hat
+        self.lbx[: self.nx] = x_hat
+        self.ubx[: self.nx] = x_hat
         self._guess(x_hat)
         t1 = _now()
         try:

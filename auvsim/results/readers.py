@@ -51,10 +51,12 @@ def group_dataset(g, file_attrs: dict):
 
     g.visititems(visit)
     ds = xr.Dataset(variables, coords=coords)
-    if "state_var" in ds.dims:
+    if "state_var" in ds.dims:  # the file's units of the state columns (0.1.0 files: the default vehicle's)
         from ..vehicle.state import STATE_UNITS
 
-        ds = ds.assign_coords(state_units=("state_var", list(STATE_UNITS)))
+        units = ([str(attr_value(v)) for v in g["state_units"][()]] if isinstance(g.get("state_units"), h5py.Dataset)
+                 else list(STATE_UNITS))
+        ds = ds.assign_coords(state_units=("state_var", units))
     attrs = {k: attr_value(v) for k, v in file_attrs.items()}
     attrs.update({k: attr_value(v) for k, v in g.attrs.items() if k not in ("row",)})
     if isinstance(g.get("summary"), h5py.Group):

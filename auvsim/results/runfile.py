@@ -86,11 +86,13 @@ def _ds(group, name, data, units, long_name, **attrs):
     return d
 
 
-def _dimension_scales(g, sensor_names) -> None:
+def _dimension_scales(g, sensor_names, state_names=records.PAPER_STATE_NAMES,
+                      state_units=records.PAPER_STATE_UNITS) -> None:
     """The coordinates of a run group: ``time_s`` (written by the caller), and one label dataset
     per column dimension (state_var, position, sensor, slack_bound)."""
     g["time_s"].attrs["axis"] = "T"
-    labels = {**RUN_DIMS, "sensor": tuple(sensor_names), "state_units": STATE_UNITS}
+    labels = {**RUN_DIMS, "state_var": tuple(state_names), "sensor": tuple(sensor_names),
+              "state_units": tuple(state_units)}
     for dim, names in labels.items():
         # fixed-length UTF-8 (``_Encoding``: xarray decodes it to text): the same bytes in every file
         d = g.create_dataset(dim, data=np.array([n.encode() for n in names]))
@@ -132,15 +134,17 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
     The group is netCDF-4 compatible: dimension scales ``time_s``, ``state_var``, ``position``,
     ``sensor``, ``slack_bound`` and CF-style ``units`` and ``long_name`` on every variable."""
     names = tr.sensor_names
+    snames = getattr(tr, "state_names", records.PAPER_STATE_NAMES)
+    sunits = getattr(tr, "state_units", records.PAPER_STATE_UNITS)
     derived = {}
     for d in records.DERIVED:
         derived.setdefault(d.after, []).append(d)
     for r in records.RECORDS:
-        labels = r.labels(names)
-        _ds(g, r.path, getattr(tr, r.name), r.unit_text(names), r.long_name,
+        labels = r.labels(names, snames)
+        _ds(g, r.path, getattr(tr, r.name), r.unit_text(names, sunits), r.long_name,
             **({"columns": ",".join(labels)} if labels else {}), **r.attrs)
         if r.name == "time_s":
-            _dimension_scales(g, names)
+            _dimension_scales(g, names, snames, sunits)
         for d in derived.get(r.name, ()):
             _ds(g, d.path, d.compute(tr, reference_altitude_m), d.units, d.long_name, **d.attrs)
     attach_scales(g)
@@ -153,12 +157,15 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
 
 
 def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float, vehicle=None) -> dict:
-    """File attributes that make a run reproducible: versions, scenario and vehicle text, seeds."""
+    """File attributes that make a run reproducible: versions, scenario and vehicle text, seeds;
+    ``vehicle`` the parameters in use (the vehicle model's ``as_dict`` of them)."""
     import piqp
 
     from ..core.numerics import platform as numerics_platform
     from ..loop.system import SEED_STREAMS
-    from ..vehicle.params import as_dict
+    from ..vehicle.models import VEHICLES
+
+    as_dict = VEHICLES[sc.vehicle_ref.model].as_dict
 
     return {
         "auvsim_version": __version__,

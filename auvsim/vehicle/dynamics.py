@@ -9,7 +9,7 @@ import numpy as np
 
 from . import equations as _eq
 from .params import VehicleParams, pack_params
-from .state import IQ, IU, IW, NX
+from .state import IQ, IU, IW, NX, STATE_NAMES, STATE_UNITS
 
 
 class Dynamics:
@@ -21,6 +21,10 @@ class Dynamics:
     ``sigma_f = 0`` give a floor that keeps its current slope rate). The arithmetic
     is in :mod:`auvsim.vehicle.equations`.
     """
+
+    compiled = True  # the compiled kernels of auvsim.vehicle.equations take ``P``
+    nx = NX
+    names, units = STATE_NAMES, STATE_UNITS
 
     def __init__(self, p: VehicleParams, nu: float, tau_f: float = 20.0, sigma_f: float = 0.0):
         self.p = p
@@ -45,6 +49,16 @@ class Dynamics:
         B = np.zeros(NX) if B is None else B
         _eq.jac_cont(self.P, np.asarray(x, dtype=float), float(beta), A, B, self._jr)
         return A, B
+
+    def casadi_f(self, ca, x, beta, xi=0.0):
+        """Symbolic ``x_dot`` (:func:`auvsim.vehicle.symbolic.casadi_f`) for NMPC."""
+        from .symbolic import casadi_f
+
+        return casadi_f(ca, self.P, x, beta, xi)
+
+    def trim_residual(self, x_trim: np.ndarray) -> str:
+        """Why ``x_trim`` with beta = 0 is not an equilibrium of eq. (1), or "" (see :func:`trim_residual`)."""
+        return trim_residual(self.p, self.nu, float(x_trim[IU]))
 
     def euler_step(self, x, beta: float, h: float, out: np.ndarray | None = None) -> np.ndarray:
         """``x_{k+1} = x_k + h f(x_k, beta_k, 0)`` (eqs. 20-21)."""

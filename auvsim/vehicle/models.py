@@ -1,12 +1,17 @@
 """The registry of vehicle models: what each declares of itself (its states, inputs, parameter
-file and sources), chosen in a scenario by ``vehicle: {model: NAME}``.
+file, equations and sources), chosen in a scenario by ``vehicle: {model: NAME}``.
 
-A vehicle model's own states come first in auvsim's state vector; the states the paper adds,
-the tracking error ``kappa`` and the sea-floor filter ``x_f`` (eqs. 13, 17), are auvsim's and
-follow them. Today one model is built in, ``remus100`` (the REMUS 100 class AUV mapped into the
-paper's eqs. 1-17, :mod:`auvsim.vehicle.equations`); its equations are the ones auvsim's plant,
-EKF and MPC kernels are written for. An installed package can add a model through the
-entry-point group ``auvsim.vehicles`` (:mod:`auvsim.core.registry`).
+A model's own states are placed in auvsim's composed state vector
+``(u, w, q, theta, kappa, x_f, <other states>)`` (:mod:`auvsim.vehicle.composed`): the body
+velocities ``u``, ``w``, ``q`` where the model has them (a model that holds one constant gets it
+carried with a zero rate), the pitch relative to the floor ``theta``, the tracking error
+``kappa`` and the sea-floor filter ``x_f`` (eqs. 13, 15, 17) are auvsim's, the model's further
+states (actuators) follow. A model's ``rates`` are its equations of motion, written once on a
+math namespace; every Jacobian is CasADi's automatic derivative of them. Built in: ``remus100``
+(the REMUS 100 class AUV in the paper's eqs. 1-17, which also declares compiled kernels,
+:mod:`auvsim.vehicle.equations`, the fast path of the default vehicle) and ``dsrv`` (the NPS DSRV,
+:mod:`auvsim.vehicle.dsrv`). An installed package adds a model through the entry-point group
+``auvsim.vehicles`` (:mod:`auvsim.core.registry`); docs/architecture.md has the recipe.
 """
 
 from __future__ import annotations
@@ -15,7 +20,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 from ..core import registry
-from .state import STATE_NAMES, STATE_UNITS
 
 
 @dataclass(frozen=True)
@@ -27,11 +31,36 @@ class Quantity:
     meaning: str
 
 
+def _no_scaling(p, length_scale: float):
+    from .params import VehicleError
+
+    if float(length_scale) != 1.0:
+        raise VehicleError([f"length_scale: this model has no scaling law; expected 1, got {length_scale:g}"])
+    return p
+
+
+def _as_dict(p) -> dict:
+    dump = getattr(p, "model_dump", None)
+    return dump() if dump is not None else dict(vars(p))
+
+
 @dataclass(frozen=True)
 class VehicleModel:
-    """A registered vehicle model. ``load(file, base_dir) -> (parameters, file text)`` reads a
-    parameter file of the model (``"default"``: the model's own); ``sources`` name where its
-    equations and numbers come from (docs/vehicles.md has the mapping)."""
+    """A registered vehicle model.
+
+    ``load(file, base_dir) -> (parameters, file text)`` reads a parameter file of the model
+    (``"default"``: the model's own; raise :class:`auvsim.vehicle.VehicleError` naming the key);
+    ``states`` are the model's own states (those named ``u``, ``w``, ``q`` take those roles);
+    ``rates(m, p, s, u) -> {state: derivative}`` its equations of motion on the math namespace
+    ``m`` (``m.sin``, ``m.cos``, ``m.sqrt``, ``m.fmin``, ``m.fmax``, ``m.if_else``, ...) for the
+    parameters ``p``, the composed state ``s`` by name (``s["theta"]`` the absolute pitch; a role
+    the model holds constant at its value) and the input ``u``; ``input_bound`` the input's
+    physical bound (the default ``controller.beta_max_rad``; None: the scenario's default);
+    ``cruise_speed_mps`` the default ``cruise_speed_mps`` (None: the scenario's); ``scale(p, L)``
+    the parameters at ``vehicle.length_scale``; ``as_dict(p)`` them for the results file;
+    ``dynamics(p, cruise_speed)``, if given, makes the model's own compiled dynamics (remus100's:
+    a maker ``(tau_f, sigma_f) -> Dynamics``) instead of the composed CasADi model. ``sources`` name where its equations and
+    numbers come from (docs/vehicles.md has the mapping)."""
 
     name: str
     title: str
@@ -39,6 +68,12 @@ class VehicleModel:
     inputs: tuple[Quantity, ...]
     load: Callable
     sources: tuple[str, ...]
+    rates: Callable | None = None
+    input_bound: float | None = None
+    cruise_speed_mps: float | None = None
+    scale: Callable = _no_scaling
+    as_dict: Callable = _as_dict
+    dynamics: Callable | None = None
 
 
 VEHICLES: dict[str, VehicleModel] = {}
@@ -56,16 +91,85 @@ def _load_remus100(file: str, base_dir=None):
     return load_vehicle(file, base_dir)
 
 
-_REMUS_STATES = ("surge speed", "heave speed (body z down)", "pitch rate, positive nose up",
-                 "pitch relative to the floor (eq. 15), positive nose up")
+def _scale_remus100(p, length_scale: float):
+    from .params import scaled
+
+    return scaled(p, length_scale)
+
+
+def _remus100_as_dict(p) -> dict:
+    from .params import as_dict
+
+    return as_dict(p)
+
+
+def _remus100_rates(m, P, s: dict, beta):
+    """REMUS 100's eq. (1) on the math namespace ``m`` from the one source of the compiled kernels
+    (:func:`auvsim.vehicle.symbolic.body_rates`); ``P`` is the packed parameter vector."""
+    from .symbolic import body_rates
+
+    du, dw, dq = body_rates(m, P, s["u"], s["w"], s["q"], beta)
+    return {"u": du, "w": dw, "q": dq}
+
+
+def _remus100_dynamics(p, cruise_speed_mps: float):
+    """The maker ``(tau_f, sigma_f) -> Dynamics`` of the compiled model at the trim propeller speed
+    (raises ValueError when no propeller speed reaches the cruise speed)."""
+    from .dynamics import Dynamics, trim_propeller
+
+    nu = trim_propeller(p, cruise_speed_mps)
+    return lambda tau_f, sigma_f: Dynamics(p, nu, tau_f=tau_f, sigma_f=sigma_f)
+
+
+def _load_dsrv(file: str, base_dir=None):
+    from .dsrv import load
+
+    return load(file, base_dir)
+
+
+def _dsrv_rates(m, p, s, u):
+    from .dsrv import rates
+
+    return rates(m, p, s, u)
+
+
+def _dsrv_scale(p, length_scale: float):
+    from .dsrv import scale
+
+    return scale(p, length_scale)
+
+
 register(VehicleModel(
     name="remus100",
     title="REMUS 100 class AUV (about 1.6 m) in the seed paper's eqs. (1)-(17)",
-    states=tuple(Quantity(n, u, m) for n, u, m in zip(STATE_NAMES, STATE_UNITS, _REMUS_STATES)),
+    states=(Quantity("u", "m/s", "surge speed"), Quantity("w", "m/s", "heave speed (body z down)"),
+            Quantity("q", "rad/s", "pitch rate, positive nose up")),
     inputs=(Quantity("beta", "rad", "stern-plane angle, positive trailing edge down; |beta| <= controller.beta_max_rad"),),
     load=_load_remus100,
     sources=("T. Prestero, MS thesis MIT/WHOI 2001 (masses, added masses, fins, M_qq)",
              "B. Allen et al., OCEANS 1997/2000 (axial drag)",
              "T. I. Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2021; "
              "Python Vehicle Simulator remus100.py (rho, propeller)"),
+    rates=_remus100_rates,
+    input_bound=0.5,
+    cruise_speed_mps=1.5,
+    scale=_scale_remus100,
+    as_dict=_remus100_as_dict,
+    dynamics=_remus100_dynamics,
+))
+
+register(VehicleModel(
+    name="dsrv",
+    title="NPS DSRV (5.0 m), Healey 1992, as in Fossen's Python Vehicle Simulator",
+    states=(Quantity("w", "m/s", "heave speed (body z down)"), Quantity("q", "rad/s", "pitch rate, positive nose up"),
+            Quantity("delta", "rad", "actual stern-plane angle, positive trailing edge down (nose down moment)")),
+    inputs=(Quantity("delta_c", "rad", "stern-plane command; the plane follows with T = 1 s and saturates at 20 deg"),),
+    load=_load_dsrv,
+    sources=("A. J. Healey, Marine Vehicle Dynamics Lecture Notes, Naval Postgraduate School, 1992",
+             "T. I. Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2021; "
+             "Python Vehicle Simulator DSRV.py (coefficients as published)"),
+    rates=_dsrv_rates,
+    input_bound=0.3490658503988659,
+    cruise_speed_mps=4.11,
+    scale=_dsrv_scale,
 ))

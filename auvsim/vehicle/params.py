@@ -143,37 +143,43 @@ def _message(err) -> str:
     return err["msg"]
 
 
-def vehicle_from_dict(data, source: str = "<vehicle>") -> VehicleParams:
-    """Validate a vehicle mapping (the layout of ``remus100.yaml``) and build the parameters."""
+def validated(spec_cls, data, source: str):
+    """``data`` validated by the pydantic spec ``spec_cls``; every problem as ``source: key: message``
+    (raises :class:`VehicleError`)."""
     if not isinstance(data, dict):
         raise VehicleError([f"{source}: <top>: expected a mapping, got {type(data).__name__}"])
     try:
-        spec = VehicleSpec.model_validate(data)
+        return spec_cls.model_validate(data)
     except ValidationError as exc:
         probs = []
         for err in exc.errors(include_url=False):
             loc = ".".join(str(p) for p in err["loc"] if not isinstance(p, int)) or "<top>"
             probs.append(f"{source}: {loc}: {_message(err)}")
         raise VehicleError(list(dict.fromkeys(probs))) from None
+
+
+def vehicle_from_dict(data, source: str = "<vehicle>") -> VehicleParams:
+    """Validate a vehicle mapping (the layout of ``remus100.yaml``) and build the parameters."""
+    spec = validated(VehicleSpec, data, source)
     MI = np.array(spec.inertia_MI, dtype=float)
     if not np.allclose(MI, MI.T) or np.any(np.linalg.eigvalsh(0.5 * (MI + MI.T)) <= 0):
         raise VehicleError([f"{source}: inertia_MI: must be symmetric positive definite"])
     return VehicleParams.from_spec(spec)
 
 
-def default_vehicle_text() -> str:
-    """The text of the default vehicle file (REMUS 100 class)."""
-    return resources.files("auvsim").joinpath("data/remus100.yaml").read_text()
+def default_vehicle_text(resource: str = "remus100.yaml") -> str:
+    """The text of a model's own parameter file (default: the REMUS 100 class vehicle's)."""
+    return resources.files("auvsim").joinpath(f"data/{resource}").read_text()
 
 
-def load_vehicle(spec: str, base_dir: Path | None = None) -> tuple[VehicleParams, str]:
-    """Load ``"default"`` or a vehicle YAML path; return the parameters and the file text."""
+def read_vehicle_file(spec: str, base_dir: Path | None = None, resource: str = "remus100.yaml"):
+    """``"default"`` (the packaged ``resource``) or a vehicle YAML path: ``(mapping, text, source)``."""
     import yaml
 
     from ..core import yamlsafe
 
     if spec == "default":
-        text, source = default_vehicle_text(), "remus100.yaml (default)"
+        text, source = default_vehicle_text(resource), f"{resource} (default)"
     else:
         path = Path(spec)
         if base_dir is not None and not path.is_absolute():
@@ -187,6 +193,12 @@ def load_vehicle(spec: str, base_dir: Path | None = None) -> tuple[VehicleParams
         data = copy.deepcopy(_parsed(text))
     except yaml.YAMLError as exc:
         raise VehicleError([f"{source}: invalid YAML: {yamlsafe.error_text(exc, text)}"]) from None
+    return data, text, source
+
+
+def load_vehicle(spec: str, base_dir: Path | None = None) -> tuple[VehicleParams, str]:
+    """Load ``"default"`` or a vehicle YAML path; return the parameters and the file text."""
+    data, text, source = read_vehicle_file(spec, base_dir)
     return vehicle_from_dict(data, source), text
 
 

@@ -89,6 +89,8 @@ class Plant:
     All work arrays are allocated once; the arithmetic is :func:`plant_step`.
     """
 
+    compiled = True
+
     def __init__(self, dyn: Dynamics, floor: SeaFloor, dt: float, substeps: int):
         self.dyn, self.floor = dyn, floor
         self.dt, self.substeps = float(dt), int(substeps)
@@ -106,3 +108,58 @@ class Plant:
         """What :func:`plant_step` takes after ``beta`` and ``xi``, with the parameters first:
         ``(P, dt, substeps, profiled, fp, work, jr)`` (for compiled callers, e.g. :mod:`auvsim.loop.between_steps`)."""
         return (self.dyn.P, self.dt, self.substeps, self.profiled, self.fp, self._work, self._jr)
+
+
+class GenericPlant:
+    """The plant of a composed vehicle model (:class:`auvsim.vehicle.composed.ComposedDynamics`):
+    the same RK4 over one control period in ``substeps`` steps, the floor noise held, with the
+    state ``z = (x, X, Z, theta*)`` (nx + 3). A floor that obeys eq. (13) is one CasADi call per
+    period; for a profile floor ``x_f`` is algebraic (set from the profile at every stage, as
+    :func:`plant_deriv` does) and the stages are evaluated one by one."""
+
+    compiled = False
+
+    def __init__(self, dyn, floor: SeaFloor, dt: float, substeps: int):
+        self.dyn, self.floor = dyn, floor
+        self.dt, self.substeps = float(dt), int(substeps)
+        self.profiled = floor.is_profile
+        self.fp = floor.profile()
+        self.nx = dyn.nx
+        if self.profiled:
+            self._deriv = dyn.plant_derivative()
+        else:
+            self._period = dyn.plant_period(self.dt, self.substeps)
+
+    def _algebraic_xf(self, z: np.ndarray) -> None:
+        nx = self.nx
+        thc = z[ITH] + z[nx + 2]
+        z[IXF] = floor_term(self.fp, z[nx], z[IU] * math.cos(thc) + z[IW] * math.sin(thc))
+
+    def step(self, z: np.ndarray, beta: float, xi: float) -> np.ndarray:
+        """Advance ``z`` in place by one control period; returns ``z``."""
+        if not self.profiled:
+            z[:] = np.asarray(self._period(z, float(beta), float(xi))).reshape(z.shape)
+            return z
+        h = self.dt / self.substeps
+        d = self._deriv
+
+        def rate(zs):
+            zs = zs.copy()
+            self._algebraic_xf(zs)
+            k = np.asarray(d(zs, float(beta), float(xi))).reshape(z.shape)
+            k[IXF] = 0.0  # x_f is algebraic for a profile floor
+            return k
+
+        for _ in range(self.substeps):
+            k1 = rate(z)
+            k2 = rate(z + 0.5 * h * k1)
+            k3 = rate(z + 0.5 * h * k2)
+            k4 = rate(z + h * k3)
+            z += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        self._algebraic_xf(z)
+        return z
+
+
+def make_plant(dyn, floor: SeaFloor, dt: float, substeps: int):
+    """:class:`Plant` for the compiled model (``dyn.compiled``), else :class:`GenericPlant`."""
+    return (Plant if getattr(dyn, "compiled", False) else GenericPlant)(dyn, floor, dt, substeps)

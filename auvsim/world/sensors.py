@@ -18,7 +18,7 @@ SENSOR_UNITS = {"altitude": "m", "pitch": "rad", "pitch_rate": "rad/s", "surge":
 
 class Sensors:
     """The sensors of a scenario (eq. 18): ``y = H x + eta`` with independent Gaussian noise."""
-    def __init__(self, spec, rng: np.random.Generator):
+    def __init__(self, spec, rng: np.random.Generator, nx: int = NX):
         self.names: list[str] = []
         stds = []
         for name in SENSOR_STATE:
@@ -28,7 +28,7 @@ class Sensors:
             self.names.append(name)
             stds.append(float(next(iter(s.model_dump().values()))))
         self.std = np.array(stds)
-        self.H = np.zeros((len(self.names), NX))
+        self.H = np.zeros((len(self.names), nx))  # the paper's states lead every vehicle's layout
         for i, name in enumerate(self.names):
             self.H[i, SENSOR_STATE[name]] = 1.0
         self.R = np.diag(np.maximum(self.std, 1e-6) ** 2)

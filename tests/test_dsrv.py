@@ -1,0 +1,235 @@
+"""The NPS DSRV, the second built-in vehicle model (``vehicle: {model: dsrv}``): its published
+open-loop behaviour against an independent integration written here, the composed model's
+automatic Jacobians against finite differences, the composed machinery against the compiled
+default vehicle, and every controller on it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import yaml
+from scipy.integrate import solve_ivp
+
+from auvsim.vehicle import VEHICLES, register
+from auvsim.vehicle.composed import ComposedDynamics
+from auvsim.core import registry
+
+STEP = """name: dsrv-step
+duration_s: 80
+dt_s: 0.2
+vehicle: {model: dsrv}
+initial: {offset_m: 0}
+seafloor: {model: flat}
+estimator: {kind: truth}
+controller:
+  model: open_loop
+  steps: [[0, 0.3490658504], [30, 0.1745329252], [50, 0.0]]
+"""
+
+# the published model (Fossen's DSRV.py, Healey 1992), transcribed here from the issue's text
+U0, T_DELTA, DELTA_MAX = 4.11, 1.0, math.radians(20.0)
+IY, M, MQDOT, ZQDOT, MWDOT, ZWDOT = 0.001925, 0.036391, -0.001573, -0.000130, -0.000146, -0.031545
+MQ, ZQ, MW, ZW, MDELTA, ZDELTA = -0.01131, -0.017455, 0.011175, -0.043938, -0.012797, 0.027695
+
+
+def published_rhs(t, y, delta_c):
+    """(w, q, theta, delta, x, z_down): the source's equations, NED kinematics (z down)."""
+    w, q, th, delta, _x, _z = y
+    m11, m12, m22, m21 = M - ZWDOT, -ZQDOT, IY - MQDOT, -MWDOT
+    det = m11 * m22 - m12 * m21
+    U = math.sqrt(U0**2 + w**2)
+    Mth = -0.156276 / U**2
+    d = max(-DELTA_MAX, min(DELTA_MAX, delta))
+    Z = ZQ * q + ZW * w + ZDELTA * d
+    Mm = MQ * q + MW * w + Mth * th + MDELTA * d
+    return [(m22 * Z - m12 * Mm) / det, (-m21 * Z + m11 * Mm) / det, q, (delta_c - d) / T_DELTA,
+            U0 * math.cos(th) + w * math.sin(th), -U0 * math.sin(th) + w * math.cos(th)]
+
+
+def published_step_response(t_eval):
+    """solve_ivp over each constant-command segment (20 deg to 30 s, 10 deg to 50 s, then 0)."""
+    segments = [(0.0, 30.0, 0.3490658504), (30.0, 50.0, 0.1745329252), (50.0, t_eval[-1], 0.0)]
+    y = [0.0] * 6
+    out = np.full((len(t_eval), 6), np.nan)
+    for t0, t1, dc in segments:
+        sel = (t_eval >= t0 - 1e-9) & (t_eval <= t1 + 1e-9)
+        sol = solve_ivp(published_rhs, (t0, t1), y, args=(dc,), t_eval=t_eval[sel], rtol=1e-10, atol=1e-12,
+                        method="DOP853")
+        out[sel] = sol.y.T
+        y = solve_ivp(published_rhs, (t0, t1), y, args=(dc,), rtol=1e-10, atol=1e-12, method="DOP853").y[:, -1]
+    return out
+
+
+@pytest.fixture(scope="module")
+def step_run(tmp_path_factory):
+    pytest.importorskip("xarray")
+    import auvsim
+    from auvsim.app.cli import app
+    from typer.testing import CliRunner
+
+    d = tmp_path_factory.mktemp("dsrv")
+    (d / "step.yaml").write_text(STEP)
+    res = CliRunner().invoke(app, ["run", str(d / "step.yaml"), "-o", str(d / "step.h5"), "-q"])
+    assert res.exit_code == 0, res.output
+    return auvsim.open_run(d / "step.h5")
+
+
+def test_the_step_response_agrees_with_an_independent_integration(step_run):
+    """Every recorded step within 0.5 % of each signal's range (pitch, heave, pitch rate, plane,
+    depth) of solve_ivp on the published equations."""
+    r = step_run
+    t = r["time_s"].values
+    assert len(t) == 400 and r.attrs["end_reason"] == "completed"
+    ref = published_step_response(t)
+    st = r["plant_state"]
+    z_up = r["plant_position_m"].sel(position="z").values
+    ours = {"w": st.sel(state_var="w").values, "q": st.sel(state_var="q").values,
+            "theta": st.sel(state_var="theta").values, "delta": st.sel(state_var="delta").values,
+            "depth": z_up[0] - z_up}
+    theirs = {"w": ref[:, 0], "q": ref[:, 1], "theta": ref[:, 2], "delta": ref[:, 3], "depth": ref[:, 5]}
+    for k in ours:
+        span = np.ptp(theirs[k])
+        assert span > 0, k
+        err = np.max(np.abs(ours[k] - theirs[k])) / span
+        assert err <= 5e-3, (k, err)
+    # the published behaviour: nose down and diving under the 20 deg plane, level again at the end
+    assert theirs["theta"][149] < -0.2 and theirs["depth"][149] > 30
+    assert abs(ours["theta"][-1]) < 1e-3 and np.all(st.sel(state_var="u").values == U0)
+
+
+def _dsrv_dyn(tau_f=20.0):
+    spec, _ = VEHICLES["dsrv"].load("default")
+    return ComposedDynamics(VEHICLES["dsrv"], spec, {"u": U0}, tau_f, 0.0)
+
+
+def test_the_automatic_jacobians_match_finite_differences():
+    """df/dx and df/du of the composed DSRV (CasADi's AD) against central differences, at states
+    off the trim, and the Euler and RK4 steps' Jacobians likewise (rtol 1e-6)."""
+    dyn = _dsrv_dyn()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        x = np.array([U0, 0.3, 0.1, 0.2, 5.0, 1e-3, 0.1]) * rng.uniform(-1, 1, 7)
+        x[0] = U0
+        u = float(rng.uniform(-0.3, 0.3))
+        A, B = dyn.jacobians(x, u)
+        eps = 1e-6
+        Afd = np.column_stack([(dyn.f(x + eps * e, u) - dyn.f(x - eps * e, u)) / (2 * eps) for e in np.eye(7)])
+        Bfd = (dyn.f(x, u + eps) - dyn.f(x, u - eps)) / (2 * eps)
+        np.testing.assert_allclose(A, Afd, rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(B, Bfd, rtol=1e-6, atol=1e-8)
+        Ae, _ = dyn.euler_jacobians(x, u, 0.2)
+        np.testing.assert_allclose(Ae, np.eye(7) + 0.2 * A, rtol=1e-12, atol=1e-14)
+        step = dyn.discrete_rk4(0.02, 10)
+        xp, Phi = (np.asarray(v) for v in step(x, u))
+        Pfd = np.column_stack([(np.asarray(step(x + eps * e, u)[0]) - np.asarray(step(x - eps * e, u)[0])).ravel()
+                               / (2 * eps) for e in np.eye(7)])
+        np.testing.assert_allclose(Phi, Pfd, rtol=1e-6, atol=1e-8)
+
+
+def test_the_composed_remus100_equals_its_compiled_kernels():
+    """The default vehicle's equations run through the composed model (its ``rates`` from the same
+    source) give the compiled kernels' derivative and hand-written Jacobians to rounding."""
+    from auvsim.vehicle import Dynamics, load_vehicle, trim_propeller
+
+    vp, _ = load_vehicle("default")
+    nu = trim_propeller(vp, 1.5)
+    ref = Dynamics(vp, nu, tau_f=20.0)
+    comp = ComposedDynamics(VEHICLES["remus100"], ref.P, {}, 20.0, 0.0)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        x = np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0]) + rng.uniform(-1, 1, 6) * np.array([0.5, 0.3, 0.5, 0.8, 20, 1e-3])
+        b = float(rng.uniform(-0.5, 0.5))
+        np.testing.assert_allclose(comp.f(x, b), ref.f(x, b), rtol=1e-12, atol=1e-13)
+        for got, want in zip(comp.jacobians(x, b), ref.jacobians(x, b)):
+            np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
+
+
+@pytest.fixture
+def remus_composed():
+    """remus100 registered again without its compiled kernels: every part through the composed model."""
+    from auvsim.vehicle import load_vehicle, trim_propeller
+    from auvsim.vehicle.params import pack_params
+
+    def load(file, base_dir=None):
+        vp, text = load_vehicle(file, base_dir)
+        return pack_params(vp, trim_propeller(vp, 1.5), math.inf, 0.0), text
+
+    register(dataclasses.replace(VEHICLES["remus100"], name="remus_composed", load=load, dynamics=None,
+                                 scale=lambda p, L: p, as_dict=lambda p: {"P": [float(v) for v in p]}))
+    yield
+    del VEHICLES["remus_composed"]
+    registry.changed()
+
+
+@pytest.mark.parametrize("model", ["ltv", "lti"])
+def test_the_composed_loop_follows_the_compiled_loop(remus_composed, model):
+    """A closed loop of the default vehicle (noisy floor and altimeter, EKF, MPC) through the composed
+    plant, filter and linearisation gives the compiled loop's trajectory to 1e-6."""
+    from auvsim.loop.simulate import simulate
+    from auvsim.loop.system import build
+    from auvsim.scenario import scenario_from_dict
+
+    base = {"name": "twin", "duration_s": 20, "seed": 4, "initial": {"offset_m": 8.0},
+            "controller": {"model": model, "weights": {"mode": "state_dependent"}}}
+    runs = {}
+    for veh in ("default", {"model": "remus_composed"}):
+        sys_ = build(scenario_from_dict({**base, "vehicle": veh}, "test"))
+        runs[str(veh)] = simulate(sys_)
+    a, b = runs.values()
+    assert a.n == b.n == 100
+    np.testing.assert_allclose(b.state, a.state, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(b.beta_rad, a.beta_rad, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(b.estimate, a.estimate, rtol=0, atol=1e-6)
+
+
+DSRV_MPC = {"name": "dsrv-mpc", "duration_s": 60, "vehicle": {"model": "dsrv"}, "initial": {"offset_m": 10.0}}
+
+
+@pytest.mark.parametrize("model", ["lti", "ltv", "nmpc"])
+def test_every_controller_brings_the_dsrv_to_the_reference(cli, tmp_path, model):
+    import h5py
+
+    if model == "nmpc":
+        pytest.importorskip("casadi")
+    sc = {**DSRV_MPC, "controller": {"model": model, "weights": {"mode": "state_dependent"}}}
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(sc))
+    res = cli("run", tmp_path / "s.yaml", "-o", tmp_path / "s.h5", "-q")
+    assert res.exit_code == 0, res.stderr
+    with h5py.File(tmp_path / "s.h5") as f:
+        g = f["runs/0"] if "runs" in f else f
+        kappa = f["plant/state"][:, 4] if "plant" in f else g["plant/state"][:, 4]
+        beta = f["control/beta_rad"][:]
+        assert f.attrs["beta_max_rad"] == pytest.approx(math.radians(20)) if "beta_max_rad" in f.attrs else True
+    assert abs(kappa[0]) == pytest.approx(10.0) and np.max(np.abs(kappa[-50:])) < 1.0
+    assert np.max(np.abs(beta)) <= math.radians(20) + 1e-9  # the DSRV's plane bound is the default input bound
+
+
+@pytest.mark.parametrize("change, key, words", [
+    ({"vehicle": {"model": "dsrv", "length_scale": 2.0}}, "vehicle: length_scale", "expected 1"),
+    ({"initial": {"offset_m": 5.0, "surge_mps": 3.0}}, "initial.surge_mps", "holds the surge constant"),
+])
+def test_what_does_not_fit_the_dsrv_is_refused_naming_the_key(cli, tmp_path, change, key, words):
+    sc = {**DSRV_MPC, "controller": {"model": "lti", "weights": {"mode": "constant"}}, **change}
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(sc))
+    res = cli("run", path, "-o", tmp_path / "bad.h5", "-q")
+    assert res.exit_code == 2
+    assert key in res.stderr and words in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "bad.h5").exists()
+
+
+def test_a_bad_dsrv_parameter_file_names_the_file_and_the_key(cli, tmp_path):
+    from auvsim.vehicle.params import default_vehicle_text
+
+    data = yaml.safe_load(default_vehicle_text("dsrv.yaml"))
+    data["derivatives"]["Mq"] = "fast"
+    data["mass"].pop("Iy")
+    (tmp_path / "dsrv_bad.yaml").write_text(yaml.safe_dump(data))
+    sc = {**DSRV_MPC, "controller": {"model": "lti", "weights": {"mode": "constant"}}, "vehicle": {"model": "dsrv", "file": "dsrv_bad.yaml"}}
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(sc))
+    res = cli("run", tmp_path / "s.yaml", "-o", tmp_path / "s.h5", "-q")
+    assert res.exit_code == 2, res.stderr
+    assert "dsrv_bad.yaml: derivatives.Mq" in res.stderr and "dsrv_bad.yaml: mass.Iy: missing" in res.stderr

@@ -109,23 +109,25 @@ def test_the_automatic_jacobians_match_finite_differences():
     """df/dx and df/du of the composed DSRV (CasADi's AD) against central differences, at states
     off the trim, and the Euler and RK4 steps' Jacobians likewise (rtol 1e-6)."""
     dyn = _dsrv_dyn()
+    assert dyn.names == ("u", "w", "q", "theta", "kappa", "x_f", "theta_floor", "delta")
     rng = np.random.default_rng(3)
+    n = dyn.nx
     for _ in range(5):
-        x = np.array([U0, 0.3, 0.1, 0.2, 5.0, 1e-3, 0.1]) * rng.uniform(-1, 1, 7)
+        x = np.array([U0, 0.3, 0.1, 0.2, 5.0, 1e-3, 0.05, 0.1]) * rng.uniform(-1, 1, n)
         x[0] = U0
         u = float(rng.uniform(-0.3, 0.3))
         A, B = dyn.jacobians(x, u)
         eps = 1e-6
-        Afd = np.column_stack([(dyn.f(x + eps * e, u) - dyn.f(x - eps * e, u)) / (2 * eps) for e in np.eye(7)])
+        Afd = np.column_stack([(dyn.f(x + eps * e, u) - dyn.f(x - eps * e, u)) / (2 * eps) for e in np.eye(n)])
         Bfd = (dyn.f(x, u + eps) - dyn.f(x, u - eps)) / (2 * eps)
         np.testing.assert_allclose(A, Afd, rtol=1e-6, atol=1e-8)
         np.testing.assert_allclose(B, Bfd, rtol=1e-6, atol=1e-8)
         Ae, _ = dyn.euler_jacobians(x, u, 0.2)
-        np.testing.assert_allclose(Ae, np.eye(7) + 0.2 * A, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(Ae, np.eye(n) + 0.2 * A, rtol=1e-12, atol=1e-14)
         step = dyn.discrete_rk4(0.02, 10)
         xp, Phi = (np.asarray(v) for v in step(x, u))
         Pfd = np.column_stack([(np.asarray(step(x + eps * e, u)[0]) - np.asarray(step(x - eps * e, u)[0])).ravel()
-                               / (2 * eps) for e in np.eye(7)])
+                               / (2 * eps) for e in np.eye(n)])
         np.testing.assert_allclose(Phi, Pfd, rtol=1e-6, atol=1e-8)
 
 
@@ -233,3 +235,38 @@ def test_a_bad_dsrv_parameter_file_names_the_file_and_the_key(cli, tmp_path):
     res = cli("run", tmp_path / "s.yaml", "-o", tmp_path / "s.h5", "-q")
     assert res.exit_code == 2, res.stderr
     assert "dsrv_bad.yaml: derivatives.Mq" in res.stderr and "dsrv_bad.yaml: mass.Iy: missing" in res.stderr
+
+
+def test_the_floor_angle_state_is_what_keeps_the_filter_consistent(monkeypatch):
+    """The DSRV's restoring moment reads the absolute pitch theta + theta*. On the paper's sloping
+    floor (filtered noise) an internal model without theta* as a state sees the restoring moment of
+    the wrong pitch: the EKF's NEES leaves its band by orders of magnitude and its gate rejects the
+    altimeter; with the state (the default) it is consistent and rejects nothing. On a flat floor
+    (theta* = 0) both are consistent, which places the cause in the floor angle."""
+    from auvsim.loop.simulate import simulate
+    from auvsim.loop.system import build
+    from auvsim.results.metrics import nees_figures
+    from auvsim.scenario import scenario_from_dict
+    from auvsim.vehicle import composed
+
+    base = {"name": "fa", "duration_s": 150, "seed": 2, "vehicle": {"model": "dsrv"}, "initial": {"offset_m": 20.0},
+            "seafloor": {"model": "filtered_noise", "tau_s": 20, "sigma_radps": 5.0e-4},
+            "controller": {"model": "lti", "weights": {"mode": "constant"}}}
+
+    def run(floor_state: bool, floor: dict | None = None):
+        with monkeypatch.context() as m:
+            if not floor_state:
+                m.setattr(composed, "reads_absolute_pitch", lambda model, params: False)
+            sc = scenario_from_dict({**base, **({"seafloor": floor} if floor else {})}, "test")
+            sys_ = build(sc)
+            assert ("theta_floor" in sys_.dyn_model.names) == floor_state
+            tr = simulate(sys_)
+        gated = float(np.mean((tr.est_flags[1:] & 1) != 0))
+        return nees_figures(tr.time_s, tr.nees, tr.nis, 60.0, tr.state.shape[1])["nees_mean_cruise"], gated
+
+    nees_with, gated_with = run(True)
+    nees_without, gated_without = run(False)
+    assert nees_with < 10 and gated_with == 0.0
+    assert nees_without > 100 and gated_without > 0.2
+    flat = {"model": "flat"}
+    assert run(False, flat)[0] < 10 and run(True, flat)[0] < 10

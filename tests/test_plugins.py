@@ -161,7 +161,7 @@ def test_a_registered_vehicle_model_runs_under_mpc_and_ekf(plugins, tmp_path):
     reference under LTV MPC with the EKF: its own states in the file, its defaults applied."""
     with run(tmp_path, GLIDER, "glider") as f:
         names = [n.decode() for n in f["state_var"][()]]
-        assert names == ["u", "w", "q", "theta", "kappa", "x_f"]
+        assert names == ["u", "w", "q", "theta", "kappa", "x_f", "theta_floor"]  # its pitch stiffness reads theta
         state = f["plant/state"][:]
         assert np.all(state[:, 0] == 1.0)  # u held at the model's cruise speed
         assert abs(state[0, IK]) == 6.0 and np.max(np.abs(state[-25:, IK])) < 0.5

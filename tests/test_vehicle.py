@@ -1,6 +1,6 @@
 """Tests of auvsim/vehicle.py: Jacobians, trim, open-loop figures, step response, file errors.
 
-Reference figures are those of /work/shared/reference/vehicle-parameters.md
+Reference figures are those of docs/vehicles.md
 (REMUS 100 class default vehicle, cruise u0 = 1.5 m/s).
 """
 

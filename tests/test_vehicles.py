@@ -50,7 +50,7 @@ def test_the_default_model_is_remus100_and_lists_itself(cli):
             in res.stdout)
     assert "input beta [rad]" in res.stdout and "Prestero" in res.stdout
     assert "dsrv: NPS DSRV" in res.stdout and "input delta_c [rad]" in res.stdout
-    assert ("state vector: u [m/s], w [m/s], q [rad/s], theta [rad], kappa [m], x_f [rad/s], delta [rad]"
+    assert ("state vector: u [m/s], w [m/s], q [rad/s], theta [rad], kappa [m], x_f [rad/s], theta_floor [rad], delta [rad]"
             in res.stdout) and "u held at cruise_speed_mps" in res.stdout
     from auvsim.vehicle.composed import Layout
 

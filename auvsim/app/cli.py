@@ -294,7 +294,7 @@ def vehicles():
     from ..core import registry
     from ..vehicle.models import VEHICLES
 
-    from ..vehicle.composed import Layout
+    from ..vehicle.composed import Layout, reads_absolute_pitch
 
     registry.discover()
 
@@ -306,11 +306,14 @@ def vehicles():
         for what, items in (("state", m.states), ("input", m.inputs)):
             for q in items:
                 say(f"  {what} {q.name} [{q.unit}]: {q.meaning}")
-        lay = Layout(m)
+        try:
+            lay = Layout(m, m.rates is not None and m.dynamics is None and reads_absolute_pitch(m, m.load("default")[0]))
+        except Exception:  # noqa: BLE001 - a plug-in whose default file cannot be read is still listed
+            lay = Layout(m)
         held = "".join(f"; {r} held at {'cruise_speed_mps' if r == 'u' else '0'}" for r in lay.constant_roles)
         say(f"  state vector: {', '.join(f'{n} [{u}]' for n, u in zip(lay.names, lay.units))} (auvsim's: theta, the "
             f"pitch relative to the floor, eq. 15; kappa, the tracking error, eq. 17; x_f, the sea-floor filter, "
-            f"eq. 13{held})")
+            f"eq. 13{'; theta_floor, the floor angle theta*, which its equations need' if 'theta_floor' in lay.names else ''}{held})")
         defaults = [f"cruise_speed_mps {m.cruise_speed_mps:g}" if m.cruise_speed_mps is not None else "",
                     f"controller.beta_max_rad {m.input_bound:.6g}" if m.input_bound is not None else ""]
         if any(defaults):

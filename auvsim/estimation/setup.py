@@ -16,6 +16,9 @@ EULER_PROCESS_STD = {"u": 1e-3, "w": 1e-3, "q": 1e-3, "theta": 1e-4, "kappa": 1e
 RK4_PROCESS_STD = {"u": 1e-5, "w": 1e-5, "q": 1e-5, "theta": 1e-5, "kappa": 1e-4, "extra": 1e-5}
 
 
+FLOOR_ANGLE_STD0 = 0.01  # initial std of the floor angle theta* where a vehicle model carries it [rad]
+
+
 def make_ekf(sc, dyn, sensors, x_trim: np.ndarray, floor) -> EKF:
     """The EKF on the internal model ``dyn`` (eqs. 20-21) with process noise ``estimator.process_std``
     and initial uncertainty ``estimator.initial_std``; where those leave ``x_f`` (or ``kappa``) open,
@@ -32,11 +35,13 @@ def make_ekf(sc, dyn, sensors, x_trim: np.ndarray, floor) -> EKF:
            for k in ("u", "w", "q", "theta", "kappa")]
     xf_proc = ps.x_f if ps.x_f is not None else floor.process_std_xf(h)
     extras = tuple(dyn.names[6:])  # a model's further states (actuators): modelled exactly, known at the start
-    Qn = np.diag(np.array([*std, xf_proc, *(defaults["extra"] for _ in extras)]) ** 2)
+    Qn = np.diag(np.array([*std, xf_proc, *(defaults["theta" if n == "theta_floor" else "extra"] for n in extras)]) ** 2)
     k0 = is_.kappa if is_.kappa is not None else sc.sensors.altitude.std_m
     xf0 = is_.x_f if is_.x_f is not None else floor.initial_std_xf()
     init = [0.0 if k in const else getattr(is_, k) for k in ("u", "w", "q", "theta")]
-    cov0 = np.diag(np.maximum(np.array([*init, k0, xf0, *(0.0 for _ in extras)]), 1e-9) ** 2)
+    # the floor angle theta* (a composed model's state): the floor's initial slope is not known to the filter
+    cov0 = np.diag(np.maximum(np.array([*init, k0, xf0, *(FLOOR_ANGLE_STD0 if n == "theta_floor" else 0.0
+                                                         for n in extras)]), 1e-9) ** 2)
     ekf = EKF.for_vehicle(dyn, h, H=sensors.H, R=sensors.R, Qn=Qn, x0=x_trim, cov0=cov0,
                           rk4_substeps=sc.simulation.substeps if rk4 else None)
     if sc.estimator.gate_probability is not None:

@@ -65,6 +65,9 @@ def initial_plant_state(sys: System) -> np.ndarray:
     z[ITH] = ini.pitch_rad
     z[IK] = ini.offset_m
     z[ITS] = fl.slope0()
+    fa = getattr(sys.dyn_plant, "floor_angle_index", None)
+    if fa is not None:  # a composed model that carries the floor angle as a state (auvsim.vehicle.composed)
+        z[fa] = z[ITS]
     z[IX] = 0.0
     z[IZ] = fl.height0() + sc.reference.altitude_m + ini.offset_m
     f = fl.f_of_position(0.0, z[IU] * math.cos(z[ITH] + z[ITS]) + z[IW] * math.sin(z[ITH] + z[ITS]))

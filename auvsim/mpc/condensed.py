@@ -46,11 +46,10 @@ def linearise_ltv(P, x0, bnom, h, xnom, A, B, jr):
     return ok
 
 
-@kernel
-def linearise_lti(A0, x_trim, x0, xnom, dx, tmp):
-    """The free response of eq. (25) from ``x0``. Returns False if it is not finite."""
+@kernel(inline=True)
+def _free_response(A0, x_trim, x0, xnom, dx, tmp, n):
+    """:func:`linearise_lti` for ``n`` states (inlined: a constant ``n`` lets the compiler unroll)."""
     N = xnom.shape[0] - 1
-    n = x0.shape[0]
     for i in range(n):
         xnom[0, i] = x0[i]
         dx[i] = x0[i] - x_trim[i]
@@ -67,6 +66,16 @@ def linearise_lti(A0, x_trim, x0, xnom, dx, tmp):
             if not math.isfinite(xnom[k + 1, i]):
                 ok = False
     return ok
+
+
+@kernel
+def linearise_lti(A0, x_trim, x0, xnom, dx, tmp):
+    """The free response of eq. (25) from ``x0``. Returns False if it is not finite. The paper's
+    six states (the default vehicle) take a copy with the size a constant (measured: a runtime
+    size made the call 0.5 us slower, 1.4 -> 1.9 us); any other model's size is read from ``x0``."""
+    if x0.shape[0] == NX:
+        return _free_response(A0, x_trim, x0, xnom, dx, tmp, NX)
+    return _free_response(A0, x_trim, x0, xnom, dx, tmp, x0.shape[0])
 
 
 @kernel(inline=True)

@@ -46,6 +46,7 @@ class MPC:
         NX = self.nx = dyn.nx
         self.compiled_model = getattr(dyn, "compiled", True)  # False: a composed model, linearised through its methods
         self._P = dyn.P if self.compiled_model else np.zeros(1)  # what the kernels take (unused for a composed LTI)
+        self._rollout = None  # a composed model's LTV rollout (its CasADi function, made on first use)
         self.beta_max = spec.beta_max_rad
         self.cost = Cost.from_spec(spec.weights, spec.state_bounds)
         self._qidx, self._qw = self.cost.state_index, self.cost.state_weight
@@ -139,11 +140,10 @@ class MPC:
     def _linearise_composed(self, x_hat: np.ndarray) -> bool:
         """:func:`auvsim.mpc.condensed.linearise_ltv` for a composed model: the Euler rollout
         along ``bnom`` and its Jacobians from the model's CasADi step."""
-        xnom, A, B, bnom, dyn, h = self.xnom, self.A, self.B, self.bnom, self.dyn, self.dt
-        xnom[0] = x_hat
-        for i in range(self.N):
-            xnom[i + 1], A[i], B[i] = dyn.euler_all(xnom[i], float(bnom[i]), h)
-        return bool(np.all(np.isfinite(xnom)))
+        if self._rollout is None:
+            self._rollout = self.dyn.rollout(self.N, self.dt)
+        self.xnom[:], self.A[:], self.B[:] = self._rollout(np.asarray(x_hat, dtype=float), self.bnom)
+        return bool(np.all(np.isfinite(self.xnom)))
 
     def build_qp(self, x_hat: np.ndarray) -> float:
         """Fill the QP's arrays for this step (:func:`auvsim.mpc.condensed.mpc_build`); return

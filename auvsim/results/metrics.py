@@ -44,7 +44,8 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "measurements_rejected": ("measurements rejected (gate or not finite)", "steps", "d"),
     "rejected_share": ("  share of measurement updates", "", ".1%"),
     "covariance_repairs": ("EKF covariance repairs", "steps", "d"),
-    "nees_mean_transient": ("mean NEES, transient (6 states; 95 % band per step 1.24-14.45)", "", ".3g"),
+    "nees_mean_transient": ("mean NEES, transient (95 % band per step: chi-square, one degree per state; "
+                            "6 states 1.24-14.45)", "", ".3g"),
     "nees_mean_cruise": ("mean NEES, cruise", "", ".3g"),
     "nees_in_band_share": ("share of steps with NEES in its 95 % band", "", ".2f"),
     "nis_mean": ("mean NIS (normalised innovation squared)", "", ".3g"),
@@ -212,7 +213,7 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
     s["measurements_rejected"] = int(np.sum((fl & FLAG_REJECTED) != 0))
     s["covariance_repairs"] = int(np.sum((fl & FLAG_REPAIRED) != 0))
     _reliability(s, spec, int(np.sum(ran)), int(np.sum(ran)) if fl.size else 0)
-    s.update(nees_figures(time_s, nees, nis, spec.transient_s))
+    s.update(nees_figures(time_s, nees, nis, spec.transient_s, state.shape[1] if state.ndim == 2 else 6))
     sol, stp = solve_time_s[ran], step_time_s[ran]
     for name, arr in (("solve_time", sol), ("step_time", stp)):
         s[f"{name}_median_ms"] = _pct(arr, 50) * 1e3

@@ -20,10 +20,20 @@ def lock_path(output: Path) -> Path:
 
 
 def _holder(fd: int) -> str:
-    try:
-        text = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
-    except OSError:
-        return "unknown pid"
+    """The pid the holder wrote into the lock file. A holder writes it just after taking the lock,
+    so a reader that finds the file empty looks again a few times (up to about 0.1 s) before it
+    says "unknown pid" (two runs started at once met exactly there)."""
+    import time
+
+    text = ""
+    for _ in range(20):
+        try:
+            text = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
+        except OSError:
+            return "unknown pid"
+        if text:
+            break
+        time.sleep(0.005)
     return f"pid {text}" if text.isdigit() else "unknown pid"
 
 

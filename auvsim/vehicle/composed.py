@@ -12,8 +12,10 @@ states where it has them; a model that holds one of them constant (the DSRV's su
 its value and auvsim carries it with a zero rate. ``theta`` is the pitch relative to the floor
 (eq. 15, ``theta_dot = q + x_f``), ``kappa`` the tracking error (eq. 17, ``kappa_dot = u sin theta
 - w cos theta``), ``x_f`` the floor filter (eq. 13); the model's other states (actuators) follow.
-The model's ``rates`` see the absolute pitch ``theta + theta*``: the plant knows the floor angle
-``theta*``, the internal model (MPC, EKF) does not and takes ``theta*`` = 0.
+The model's ``rates`` see the absolute pitch ``theta + theta*``. Where they depend on it (a
+hydrostatic restoring moment, as the DSRV's) the floor angle theta* is a state too, ``theta_floor``
+after ``x_f`` (``theta*_dot = -x_f``): without it the internal model (MPC, EKF) would see the
+restoring moment of the wrong pitch whenever the floor slopes (docs/vehicles.md measures this).
 
 Every Jacobian is CasADi's automatic derivative of the same expressions: the Euler model of
 eqs. (20)-(21) and its Jacobians (eq. 27), the RK4 model of the plant's sub-steps and the
@@ -48,15 +50,33 @@ def filter_coefficients(tau_f: float, sigma_f: float) -> tuple[float, float]:
     return -1.0 / tau_f, sigma_f * math.sqrt(2.0 / tau_f)
 
 
-class Layout:
-    """The composed state vector of a vehicle model: names, units, and which roles it holds constant."""
+FLOOR_ANGLE = "theta_floor"  # the floor angle theta* [rad], a state of models whose equations read the absolute pitch
 
-    def __init__(self, model):
+
+def reads_absolute_pitch(model, params) -> bool:
+    """Whether the model's ``rates`` depend on the (absolute) pitch: a restoring moment, as the
+    DSRV's. Then the floor angle theta* is a state of its composed model (the internal model needs
+    it: ``theta + theta*`` is the pitch the hydrostatics see; the paper's theta is relative to the
+    floor). Found from the equations themselves (CasADi's dependency test)."""
+    import casadi as ca
+
+    th = ca.SX.sym("theta")
+    s = {n: ca.SX.sym(n) for n in ("u", "w", "q", "kappa", "x_f") + tuple(q.name for q in model.states)}
+    s["theta"] = th
+    rates = model.rates(_namespace(ca), params, s, ca.SX.sym("input"))
+    return any(ca.depends_on(ca.SX(v), th) for v in rates.values() if isinstance(v, ca.SX))
+
+
+class Layout:
+    """The composed state vector of a vehicle model: names, units, and which roles it holds constant.
+    ``floor_angle``: the floor angle theta* is a state (:func:`reads_absolute_pitch`), after x_f."""
+
+    def __init__(self, model, floor_angle: bool = False):
         own = [s.name for s in model.states]  # placed by name: their order in the model does not matter
-        self.extras = tuple(n for n in own if n not in ROLES)
+        self.extras = ((FLOOR_ANGLE,) if floor_angle else ()) + tuple(n for n in own if n not in ROLES)
         self.names = PAPER_STATES + self.extras
         self.constant_roles = tuple(r for r in ROLES if r not in own)
-        units = {"u": "m/s", "w": "m/s", "q": "rad/s", "theta": "rad", "kappa": "m", "x_f": "rad/s"}
+        units = {"u": "m/s", "w": "m/s", "q": "rad/s", "theta": "rad", "kappa": "m", "x_f": "rad/s", FLOOR_ANGLE: "rad"}
         units.update({s.name: s.unit for s in model.states})
         self.units = tuple(units[n] for n in self.names)
         self.nx = len(self.names)
@@ -78,7 +98,8 @@ class ComposedDynamics:
 
         self.ca = ca
         self.model, self.params = model, params
-        self.layout = lay = Layout(model)
+        self.layout = lay = Layout(model, reads_absolute_pitch(model, params))
+        self.floor_angle_index = lay.index.get(FLOOR_ANGLE)  # None: the equations do not read the pitch
         self.nx, self.names, self.units = lay.nx, lay.names, lay.units
         self.constants = {r: float(constants[r]) for r in lay.constant_roles}
         self.a_f, self.b_f = filter_coefficients(tau_f, sigma_f)
@@ -100,13 +121,15 @@ class ComposedDynamics:
     # -- the model on symbols ------------------------------------------------------------------
     def casadi_f(self, ca, x, u, xi=0.0, floor_angle=0.0):
         """Symbolic ``x_dot`` for the CasADi vector ``x`` (nx) and input ``u``; the model's rates
-        see the absolute pitch ``theta + floor_angle``."""
+        see the absolute pitch ``theta + theta*``, theta* the state :data:`FLOOR_ANGLE` where the
+        layout has it, else ``floor_angle`` (the plant's; 0 in the internal model, which then
+        does not need it)."""
         lay = self.layout
         s = {n: x[i] for i, n in enumerate(lay.names)}
         for r, v in self.constants.items():
             s[r] = v
         inner = dict(s)
-        inner["theta"] = s["theta"] + floor_angle
+        inner["theta"] = s["theta"] + (s[FLOOR_ANGLE] if FLOOR_ANGLE in s else floor_angle)
         rates = self.model.rates(_namespace(ca), self.params, inner, u)
         missing = [st.name for st in self.model.states if st.name not in rates]
         if missing:
@@ -119,7 +142,7 @@ class ComposedDynamics:
         out[IK] = s["u"] * ca.sin(th) - s["w"] * ca.cos(th)
         out[IXF] = self.a_f * s["x_f"] + self.b_f * xi
         for n in lay.extras:
-            out[lay.index[n]] = rates[n]
+            out[lay.index[n]] = -s["x_f"] if n == FLOOR_ANGLE else rates[n]  # theta*_dot = -x_f (eq. 15)
         return ca.vertcat(*out)
 
     # -- numbers ------------------------------------------------------------------------------
@@ -150,6 +173,28 @@ class ComposedDynamics:
         """``(x+, A, B)`` of the Euler model from one evaluation (the LTV rollout's step)."""
         xe, Ad, Bd = self._euler(x, beta, h)
         return np.asarray(xe).reshape(self.nx), np.asarray(Ad), np.asarray(Bd).reshape(self.nx)
+
+    def rollout(self, N: int, h: float):
+        """The function ``(x0, beta*) -> (xnom, A, B)`` of the LTV linearisation (steps 2-3 of
+        algorithm 4.1): the Euler model rolled out from ``x0`` along ``beta*`` (N,) and its
+        Jacobians at every point, one CasADi call (the Euler step mapped with its state carried:
+        the same numbers as N calls of :meth:`euler_all`). ``xnom`` is (N + 1, nx), ``A`` (N, nx,
+        nx), ``B`` (N, nx)."""
+        key = ("rollout", int(N), float(h))
+        if key not in self._rk4:
+            roll = self._euler.mapaccum("rollout", int(N))
+            hs = np.full(int(N), float(h))
+            nx = self.nx
+
+            def run(x0, bnom):
+                X, A, B = roll(x0, bnom, hs)
+                xnom = np.empty((int(N) + 1, nx))
+                xnom[0] = x0
+                xnom[1:] = np.asarray(X).T
+                return xnom, np.asarray(A).reshape(nx, int(N), nx).transpose(1, 0, 2), np.asarray(B).T
+
+            self._rk4[key] = run
+        return self._rk4[key]
 
     def discrete_rk4(self, h: float, n: int):
         """The function ``(x, u) -> (x+, Phi)``: ``n`` RK4 sub-steps of ``h`` (input held,

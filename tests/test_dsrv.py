@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -270,3 +271,23 @@ def test_the_floor_angle_state_is_what_keeps_the_filter_consistent(monkeypatch):
     assert nees_without > 100 and gated_without > 0.2
     flat = {"model": "flat"}
     assert run(False, flat)[0] < 10 and run(True, flat)[0] < 10
+
+
+def test_the_dsrv_stays_where_its_linearisation_holds():
+    """Why the paper's fig. 3 claim (LTI fails from 50 m) fails on the DSRV (docs/reproduction.md):
+    LTI converges from 100 m because the 20 deg plane caps the pitch at 0.244 rad, where
+    sin(theta) is theta to 1 %: the model linearised at the origin stays right."""
+    from auvsim.loop.simulate import simulate
+    from auvsim.loop.system import build
+    from auvsim.results.metrics import MetricSpec, summarise_trajectory
+    from auvsim.scenario import load_with_origin
+
+    sc = load_with_origin(Path(__file__).resolve().parent.parent / "scenarios" / "dsrv" / "fig3_lti_const_50m.yaml")
+    sc = sc.variant({"initial.offset_m": 100.0, "duration_s": 160.0})
+    tr = simulate(build(sc))
+    s = summarise_trajectory(tr, MetricSpec.from_scenario(sc))
+    assert s["verdict"] == "converged", s["verdict"]
+    th = tr.state[:, 3]
+    assert np.max(np.abs(th)) <= 0.245
+    big = np.abs(th) > 1e-3
+    assert np.all(np.abs(np.sin(th[big]) - th[big]) <= 0.01 * np.abs(th[big]))

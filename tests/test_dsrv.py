@@ -208,6 +208,10 @@ def test_every_controller_brings_the_dsrv_to_the_reference(cli, tmp_path, model)
         assert f.attrs["beta_max_rad"] == pytest.approx(math.radians(20)) if "beta_max_rad" in f.attrs else True
     assert abs(kappa[0]) == pytest.approx(10.0) and np.max(np.abs(kappa[-50:])) < 1.0
     assert np.max(np.abs(beta)) <= math.radians(20) + 1e-9  # the DSRV's plane bound is the default input bound
+    if model == "lti":  # the report reads a file with the DSRV's eight state columns
+        res = cli("report", tmp_path / "s.h5", "-o", tmp_path / "rep", "--format", "md")
+        assert res.exit_code == 0, res.stderr
+        assert (tmp_path / "rep" / "report.md").is_file() and len(list((tmp_path / "rep").glob("*.png"))) >= 3
 
 
 @pytest.mark.parametrize("change, key, words", [
@@ -291,3 +295,22 @@ def test_the_dsrv_stays_where_its_linearisation_holds():
     assert np.max(np.abs(th)) <= 0.245
     big = np.abs(th) > 1e-3
     assert np.all(np.abs(np.sin(th[big]) - th[big]) <= 0.01 * np.abs(th[big]))
+
+
+def test_validate_knows_a_dsrv_parameter_file(cli, tmp_path):
+    """``auvsim validate`` tells a DSRV parameter file by its keys and checks it with the model's loader."""
+    from auvsim.vehicle.params import default_vehicle_text
+
+    good = tmp_path / "dsrv.yaml"
+    good.write_text(default_vehicle_text("dsrv.yaml"))
+    res = cli("validate", good)
+    assert res.exit_code == 0 and "valid vehicle file" in res.stdout, res.stderr
+    data = yaml.safe_load(good.read_text())
+    data["mass"]["m"] = -1.0
+    data["derivatives"]["Mbogus"] = 1.0
+    bad = tmp_path / "dsrv_bad.yaml"
+    bad.write_text(yaml.safe_dump(data))
+    res = cli("validate", bad)
+    assert res.exit_code == 2
+    assert f"{bad}: mass.m: Input should be greater than 0" in res.stderr
+    assert f"{bad}: derivatives.Mbogus: unknown key" in res.stderr

@@ -1,7 +1,8 @@
 """``auvsim validate``: scenario and vehicle files checked without running them.
 
-A file is taken for a vehicle file when its top-level keys are those of a vehicle
-(:class:`auvsim.vehicle.VehicleSpec`) rather than of a scenario; everything
+A file is taken for a vehicle file when its top-level keys are those of a vehicle model's
+parameter spec (``VehicleModel.spec``: remus100's :class:`auvsim.vehicle.VehicleSpec`, the DSRV's,
+a plug-in's) rather than of a scenario; everything
 :func:`auvsim.loop.system.check` would refuse (vehicle file, floor profile, trim) is checked too.
 """
 
@@ -12,16 +13,30 @@ from pathlib import Path
 from ..core.errors import ScenarioError
 
 
-def file_kind(data) -> str:
-    """"vehicle" when most top-level keys of the mapping ``data`` are vehicle keys, else "scenario"."""
+def vehicle_model_of(data) -> str | None:
+    """The vehicle model whose parameter file the mapping ``data`` is (most of its top-level keys
+    are that model's ``spec`` fields, more than are scenario keys), or None: a scenario."""
+    from ..core import registry
     from ..scenario import _ScenarioFields
-    from ..vehicle import VehicleSpec
+    from ..vehicle.models import VEHICLES
 
     if not isinstance(data, dict):
-        return "scenario"
+        return None
+    registry.discover()
     keys = set(map(str, data))
-    veh, scen = len(keys & set(VehicleSpec.model_fields)), len(keys & set(_ScenarioFields.model_fields))
-    return "vehicle" if veh > scen else "scenario"
+    scen = len(keys & set(_ScenarioFields.model_fields))
+    best, hits = None, 0
+    for m in VEHICLES.values():
+        fields = set(getattr(m.spec, "model_fields", {}) or {})
+        n = len(keys & fields)
+        if n > hits:
+            best, hits = m.name, n
+    return best if hits > scen else None
+
+
+def file_kind(data) -> str:
+    """"vehicle" when the mapping ``data`` is a vehicle model's parameter file, else "scenario"."""
+    return "scenario" if vehicle_model_of(data) is None else "vehicle"
 
 
 def validate_file(path: Path) -> tuple[list[str], str]:
@@ -33,11 +48,13 @@ def validate_file(path: Path) -> tuple[list[str], str]:
         data = parse_yaml(read_text(path), str(path))
     except ScenarioError as exc:
         return exc.problems, "scenario"
-    if file_kind(data) == "vehicle":
-        from ..vehicle import VehicleError, vehicle_from_dict
+    model = vehicle_model_of(data)
+    if model is not None:  # a vehicle model's parameter file, checked by the model's own loader
+        from ..vehicle import VehicleError
+        from ..vehicle.models import VEHICLES
 
         try:
-            vehicle_from_dict(data, str(path))
+            VEHICLES[model].load(str(path.resolve()))
         except VehicleError as exc:
             return exc.problems, "vehicle"
         return [], "vehicle"

@@ -79,6 +79,9 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
             raise ScenarioError([f"{source}: cruise_speed_mps: {exc}"]) from None
         x_trim = trim_state(u0)
         trim_what = f"u = {u0:g} m/s, w = q = beta = 0"
+    elif model.rates is None:
+        raise ScenarioError([f"{source}: vehicle.model: the {model.name} model declares no equations of motion "
+                             "(its VehicleModel has neither rates nor dynamics)"])
     else:  # the model's equations composed with the paper's states (auvsim.vehicle.composed)
         constants = {"u": u0, "w": 0.0, "q": 0.0}
 

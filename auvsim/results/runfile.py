@@ -62,7 +62,6 @@ from ..core import interrupt
 from ..core.errors import OutputError, ResultsError
 from .probe import probe_hdf5  # noqa: F401  (untrusted files are read through it: report, readers)
 from ..loop import records
-from ..vehicle.state import STATE_UNITS
 
 SCHEMA_VERSION = 1
 

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from typing import Callable
 
 from ..core import registry
+from .dsrv import DSRVSpec
+from .params import VehicleSpec
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,7 @@ class VehicleModel:
     scale: Callable = _no_scaling
     as_dict: Callable = _as_dict
     dynamics: Callable | None = None
+    spec: type | None = None  # the parameter file's spec class (auvsim validate tells its files by its keys)
 
 
 VEHICLES: dict[str, VehicleModel] = {}
@@ -156,6 +159,7 @@ register(VehicleModel(
     scale=_scale_remus100,
     as_dict=_remus100_as_dict,
     dynamics=_remus100_dynamics,
+    spec=VehicleSpec,
 ))
 
 register(VehicleModel(
@@ -172,4 +176,5 @@ register(VehicleModel(
     input_bound=0.3490658503988659,
     cruise_speed_mps=4.11,
     scale=_dsrv_scale,
+    spec=DSRVSpec,
 ))

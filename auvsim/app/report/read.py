@@ -36,7 +36,25 @@ RUN_DATASETS = ("time_s", "plant/state", "plant/altitude_m", "plant/position_m",
                 "solver/status", "solver/solve_time_s", "step_time_s")
 
 
-RUN_WIDTH = {"plant/state": 6, "plant/position_m": 2, "estimate/state": 6, "estimate/covariance_diag": 6}
+# the columns of each 2-D dataset; "state" is the run's state count: the paper's six, or the length of the
+# file's state_var labels (a vehicle model with further states: the paper's six lead, auvsim.vehicle.composed)
+RUN_WIDTH = {"plant/state": "state", "plant/position_m": 2, "estimate/state": "state",
+             "estimate/covariance_diag": "state"}
+PAPER_STATES = 6
+MAX_STATES = 64  # more state columns than any vehicle model would have: a damaged label dataset
+
+
+def _state_width(g, path: str) -> int:
+    """The run's number of state columns: its ``state_var`` labels' length (6 for files without them)."""
+    import h5py
+
+    labels = g.get("state_var")
+    if not isinstance(labels, h5py.Dataset):
+        return PAPER_STATES
+    if labels.ndim != 1 or not PAPER_STATES <= labels.shape[0] <= MAX_STATES:
+        raise ResultsError(f"{path}: dataset state_var has shape {labels.shape}, expected {PAPER_STATES} to "
+                           f"{MAX_STATES} state labels")
+    return int(labels.shape[0])
 
 
 def read_run_group(g, path: str) -> dict:
@@ -56,8 +74,10 @@ def read_run_group(g, path: str) -> dict:
                                f"at most {MAX_DATASET_BYTES})")
     d = {n: np.asarray(g[n][()]) for n in RUN_DATASETS}
     n = d["time_s"].shape[0] if d["time_s"].ndim == 1 else -1
+    nx = _state_width(g, path)
     for name, a in d.items():
-        want = (n, RUN_WIDTH[name]) if name in RUN_WIDTH else (n,)
+        w = RUN_WIDTH.get(name)
+        want = (n, nx if w == "state" else w) if w is not None else (n,)
         if n < 1 or a.shape != want or a.dtype.kind not in "fiu":
             raise ResultsError(f"{path}: dataset {name} has shape {a.shape} ({a.dtype}), expected {want} numbers")
     return d

@@ -18,17 +18,8 @@ from auvsim.vehicle import VEHICLES, register
 from auvsim.vehicle.composed import ComposedDynamics
 from auvsim.core import registry
 
-STEP = """name: dsrv-step
-duration_s: 80
-dt_s: 0.2
-vehicle: {model: dsrv}
-initial: {offset_m: 0}
-seafloor: {model: flat}
-estimator: {kind: truth}
-controller:
-  model: open_loop
-  steps: [[0, 0.3490658504], [30, 0.1745329252], [50, 0.0]]
-"""
+# the issue's scenario, shipped (scenarios/dsrv/step_response.yaml); its body is the issue's text
+STEP = (Path(__file__).resolve().parent.parent / "scenarios" / "dsrv" / "step_response.yaml").read_text()
 
 # the published model (Fossen's DSRV.py, Healey 1992), transcribed here from the issue's text
 U0, T_DELTA, DELTA_MAX = 4.11, 1.0, math.radians(20.0)

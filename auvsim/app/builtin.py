@@ -54,11 +54,18 @@ def resolve(arg: str | Path) -> Path:
 
 
 def description(path: Path) -> str:
-    """The ``description`` of a shipped scenario file (one line), or ""."""
+    """The ``description`` of a shipped scenario file (one line); without one, its first comment
+    line after the schema line (a scenario kept exactly as an issue gave it); else ""."""
     import yaml
 
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        data = yaml.safe_load(text)
     except (OSError, yaml.YAMLError):
         return ""
-    return str(data.get("description", "")) if isinstance(data, dict) else ""
+    if isinstance(data, dict) and data.get("description"):
+        return str(data["description"])
+    for line in text.splitlines():
+        if line.startswith("#") and "yaml-language-server" not in line:
+            return line.lstrip("# ").strip()
+    return ""

@@ -1,6 +1,6 @@
 """Draw docs/figures/dsrv/dsrv_step.png: the NPS DSRV's open-loop response to the stern-plane
 steps of Fossen's DSRV.py (20 deg until 30 s, 10 deg until 50 s, then 0), from ``auvsim run``
-of the scenario below (the one of tests/test_dsrv.py).
+of scenarios/dsrv/step_response.yaml (the issue's scenario, the one of tests/test_dsrv.py).
 
     python docs/figures/dsrv_step.py
 """
@@ -20,24 +20,14 @@ import numpy as np  # noqa: E402
 
 import auvsim  # noqa: E402
 
-SCENARIO = """name: dsrv-step
-duration_s: 80
-dt_s: 0.2
-vehicle: {model: dsrv}
-initial: {offset_m: 0}
-seafloor: {model: flat}
-estimator: {kind: truth}
-controller:
-  model: open_loop
-  steps: [[0, 0.3490658504], [30, 0.1745329252], [50, 0.0]]
-"""
+SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "dsrv" / "step_response.yaml"
 
 
 def main() -> None:
     out = Path(__file__).resolve().parent / "dsrv" / "dsrv_step.png"
     with tempfile.TemporaryDirectory() as d:
-        (Path(d) / "step.yaml").write_text(SCENARIO)
-        subprocess.run([sys.executable, "-m", "auvsim", "run", "step.yaml", "-o", "step.h5", "-q"], cwd=d, check=True)
+        subprocess.run([sys.executable, "-m", "auvsim", "run", str(SCENARIO), "-o", "step.h5", "-q"], cwd=d, check=True,
+                       stdout=subprocess.DEVNULL)
         r = auvsim.open_run(Path(d) / "step.h5")
         t = r["time_s"].values
         st = r["plant_state"]

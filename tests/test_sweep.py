@@ -1019,3 +1019,51 @@ def test_repetitions_are_validated_once_and_counted_each(tmp_path):
     assert len(cases) == 10
     total, worst, _inputs = validate_cases(spec, cases)
     assert total == 10 * scenario_work(worst)
+
+
+def _state_of(tmp_path, verdict_at):
+    """A one-configuration sweep over 0..100 m by 20 with the verdict ``verdict_at(offset)``."""
+    spec = sw.load_sweep(small(tmp_path), "0:100:20", [], None)
+    rows = {c.key: sw.Row(c, verdict_at(c.values[0]), {"settling_time_s": 10.0, "tv_beta_rad": 1.0,
+                                                     "backward_duration_s": 0.0}, "", 0.0)
+            for c in sw.expand(spec)}
+    return sw.SweepState(spec, rows)
+
+
+@pytest.mark.parametrize("verdict_at, attraction, smooth, paper", [
+    # smooth only at 40-100 m: the smooth region does not contain the smallest offset (issue 22's case)
+    (lambda o: "converged, oscillating" if o < 40 else "converged", [(0.0, 100.0)], [(40.0, 100.0)], "C/-/S"),
+    # two separate intervals of attraction
+    (lambda o: "not converged" if o in (40.0, 60.0) else "converged", [(0.0, 20.0), (80.0, 100.0)],
+     [(0.0, 20.0), (80.0, 100.0)], "S/-/S"),
+    # none
+    (lambda o: "diverged", [], [], "F/-/F"),
+])
+def test_regions_are_sets_of_intervals(tmp_path, verdict_at, attraction, smooth, paper):
+    """Regions (attraction, safe, smooth) as sets of intervals, in the table, the file and the API,
+    with the paper's offsets' membership (synthetic verdicts)."""
+    from auvsim.app.tables import intervals_text, roa_cells
+
+    state = _state_of(tmp_path, verdict_at)
+    (entry,) = sw.roa_table_rows(state)
+    assert entry["regions"]["attraction"] == attraction and entry["regions"]["smooth"] == smooth
+    assert entry["regions"]["safe"] == attraction
+    header, cells, _, _ = roa_cells(state)
+    row = dict(zip(header, cells[0]))
+    assert row["region"] == intervals_text(attraction) and row["smooth"] == intervals_text(smooth)
+    assert row["paper"] == paper
+    assert intervals_text([]) == "none" and intervals_text([(0.0, 20.0), (80.0, 100.0)]) == "[0, 20] + [80, 100]"
+    (rec,) = sw.regions_record(state)
+    assert rec["smooth"] == [list(iv) for iv in smooth] and rec["paper_offsets"]["100"] in ("smooth", "fails")
+
+
+def test_a_sweep_file_and_the_api_carry_the_regions(tmp_path):
+    pytest.importorskip("pandas")
+    import auvsim
+
+    df = auvsim.run_sweep(small(tmp_path), offsets="-10:10:10", workers=1, output=tmp_path / "r.h5",
+                          summary_only=True)
+    (reg,) = df.attrs["regions"]
+    assert reg["attraction"] and all(len(iv) == 2 for iv in reg["attraction"])
+    assert set(reg) == {"config", "attraction", "safe", "smooth", "paper_offsets"}
+    assert reg["paper_offsets"]["20"] == "-"  # not on this grid

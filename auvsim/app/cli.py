@@ -241,16 +241,18 @@ def report(
         from rich.table import Table
 
         from .report import write_report
+        from .tables import REGION_COLUMNS
         from ..core.textsafe import markup_safe as escape
 
         target, sections = write_report(list(results), output, fmt)
         for s in sections:
             for caption, header, rows in s.tables:
                 t = Table(title=escape(f"{s.title}: {caption}"), header_style="bold")
-                for i, h in enumerate(header):
-                    t.add_column(escape(h), justify="left" if i == 0 else "right")
+                sets = {i for i, h in enumerate(header) if h in REGION_COLUMNS}
+                for i, h in enumerate(header):  # a region's intervals one per line, never wrapped inside
+                    t.add_column(escape(h), justify="left" if i == 0 else "right", no_wrap=i in sets)
                 for r in rows:
-                    t.add_row(*(escape(x) for x in r))
+                    t.add_row(*(escape(x.replace(" + ", "\n") if i in sets else x) for i, x in enumerate(r)))
                 out.print(t)
             for n in s.notes:
                 if n.startswith("PARTIAL"):

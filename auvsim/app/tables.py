@@ -40,10 +40,19 @@ def _fmt(v, fmt=".1f", unit=""):
     return f"{format(v, fmt)}{unit}"
 
 
-ROA_CAPTION = ("region: the contiguous converged offsets around the smallest |offset| (m); fails: the nearest "
-               "failing grid offsets below / above; refined: the region after --refine; safe: the region of "
-               "convergence without heading backward or violating a state bound; conv.: cases converged / cases; "
-               "settle, TV: median settling time and median total variation of beta, of converged cases")
+ROA_CAPTION = ("region: the converged offsets (m), every interval of them; fails: the nearest failing grid "
+               "offsets below / above the interval around the smallest |offset|; refined: that interval after "
+               "--refine; safe: the offsets converged without heading backward or violating a state bound; "
+               "smooth: converged without oscillating; paper: the paper's offsets 20/50/100 m, S smooth, C converged "
+               "(oscillating), F fails, - not run; conv.: cases converged / cases; settle, TV: median settling "
+               "time and median total variation of beta, of converged cases")
+MEMBERSHIP_CODE = {"smooth": "S", "converged": "C", "fails": "F", "-": "-"}
+REGION_COLUMNS = ("region", "fails", "refined", "safe", "smooth")  # cells of offsets and intervals (m)
+
+
+def intervals_text(ivs) -> str:
+    """A region as text: its intervals joined by ' + ' ("[-40, 20] + [40, 100]"), or "none"."""
+    return " + ".join(f"[{lo:g}, {hi:g}]" for lo, hi in ivs) if ivs else "none"
 
 
 def roa_cells(state, rows: list[dict] | None = None) -> tuple[list[str], list[list[str]], list[str], list[list[str]]]:
@@ -58,23 +67,23 @@ def roa_cells(state, rows: list[dict] | None = None) -> tuple[list[str], list[li
     has_off = OFFSET_KEY in spec.axes
     header = [k.rsplit(".", 1)[-1] for k in keys] or ["case"]
     if has_off:
-        header += ["region", "fails", "refined", "safe", "smooth"]
+        header += ["region", "fails", "refined", "safe", "smooth", "paper"]
     header += ["conv.", "settle s", "TV rad"]
     out = []
     for r in rows:
         cells = [str(v) for v in r["config"].values()] or ["base"]
         if has_off:
-            g, ref, safe = r["roa_grid"], r["roa_refined"], r["roa_safe"]
+            g, ref, regions = r["roa_grid"], r["roa_refined"], r["regions"]
+            cells.append(intervals_text(r["grid_regions"]))
             if g is None:
-                cells += ["none", "-", "-"]
+                cells += ["-", "-"]
             else:
                 lo, hi, below, above = g
-                cells.append(f"[{lo:g}, {hi:g}]")
                 cells.append(f"{'-' if below is None else format(below, 'g')} / {'-' if above is None else format(above, 'g')}")
                 cells.append("-" if ref is None or ref[:2] == g[:2] else f"[{ref[0]:g}, {ref[1]:g}]")
-            cells.append("none" if safe is None else f"[{safe[0]:g}, {safe[1]:g}]")
-            smooth = r["roa_smooth"]
-            cells.append("none" if smooth is None else f"[{smooth[0]:g}, {smooth[1]:g}]")
+            cells.append(intervals_text(regions["safe"]))
+            cells.append(intervals_text(regions["smooth"]))
+            cells.append("/".join(MEMBERSHIP_CODE[m] for m in r["paper_offsets"].values()))
         share = f"{round(r['converged_share'] * r['cases'])}/{r['cases']}"
         if r["errors"]:
             share += f", {r['errors']} err"
@@ -107,9 +116,12 @@ def roa_tables(state, title_suffix: str = "") -> list[Table]:
     t.add_column("\n".join(markup_safe(h, False) for h in header[:n_cfg]))
     for i in keep[n_cfg:]:
         h = header[i]
-        t.add_column(markup_safe(h, False), justify="center" if h in ("region", "fails", "refined", "safe") else "right", no_wrap=True)
-    for r in rows:
-        t.add_row("\n".join(markup_safe(c, False) for c in r[:n_cfg]), *[markup_safe(r[i], False) for i in keep[n_cfg:]])
+        t.add_column(markup_safe(h, False), justify="center" if h in ("region", "fails", "refined", "safe", "smooth")
+                     else "right", no_wrap=True)
+    sets = {i for i, h in enumerate(header) if h in REGION_COLUMNS}
+    for r in rows:  # a region's intervals one per line, never wrapped inside
+        cells = [r[i].replace(" + ", "\n") if i in sets else r[i] for i in keep[n_cfg:]]
+        t.add_row("\n".join(markup_safe(c, False) for c in r[:n_cfg]), *[markup_safe(c, False) for c in cells])
         t.add_section()
     tables = [t]
     if p_rows:

@@ -121,7 +121,9 @@ class SweepCases:
 def open_sweep(path: str | Path):
     """A sweep file as ``(cases, data)``: ``cases`` a ``pandas.DataFrame`` of the case table (one
     row per finished case, indexed by case key: the axes by dotted name, ``rep``, ``seed``,
-    ``verdict``, the summary figures; units in ``cases.attrs["units"]``), ``data`` a
+    ``verdict``, the summary figures; units in ``cases.attrs["units"]``; the regions of attraction,
+    safe and smooth of every configuration as lists of ``[lo, hi]`` intervals, with the paper's
+    offsets' membership, in ``cases.attrs["regions"]``), ``data`` a
     :class:`SweepCases` giving each case's run group as an ``xarray.Dataset``."""
     import json
 
@@ -143,4 +145,9 @@ def open_sweep(path: str | Path):
     df = pd.DataFrame(cols)
     df = df[df["key"] != ""].set_index("key")
     df.attrs.update({"path": str(path), "units": units, **attrs})
+    if isinstance(attrs.get("regions_json"), str):  # regions as interval lists per configuration (auvsim >= 0.2.1)
+        try:
+            df.attrs["regions"] = json.loads(attrs["regions_json"])
+        except ValueError:
+            raise ResultsError(f"{path}: attribute regions_json is not JSON; the file is damaged") from None
     return df, SweepCases(Path(path), [k for k in df.index if k in set(keys_with_data)])

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 from .driver import case_from_row, load_sweep_state, run_sweep
 from .executors import FORKSERVER_PRELOAD, DaskExecutor, LocalExecutor, run_case
-from .roa import (REFINE_TOL_M, config_of, configurations, is_safe, median, offset_of, offset_verdicts, refinement_round,
+from .roa import (PAPER_OFFSETS_M, REFINE_TOL_M, config_of, configurations, in_intervals, intervals, is_safe, median,
+                  membership, offset_of, offset_verdicts, refinement_round, regions_record,
                   region, roa_table_rows, rows_by_config, with_offset)
 from .spec import (MAX_CASES, OFFSET_KEY, Case, SweepSpec, case_data, case_key, derive_seed, describe, expand,
                    load_sweep, make_case, parse_offsets, parse_scalar, parse_set, set_dotted, validate_cases)
@@ -27,7 +28,8 @@ __all__ = [
     "case_from_row", "load_sweep_state", "run_sweep",
     "FORKSERVER_PRELOAD", "DaskExecutor", "LocalExecutor", "run_case",
     "REFINE_TOL_M", "config_of", "configurations", "is_safe", "median", "offset_of", "offset_verdicts",
-    "refinement_round", "region", "roa_table_rows", "rows_by_config", "with_offset",
+    "refinement_round", "region", "roa_table_rows", "rows_by_config", "with_offset", "PAPER_OFFSETS_M", "in_intervals",
+    "intervals", "membership", "regions_record",
     "MAX_CASES", "OFFSET_KEY", "Case", "SweepSpec", "case_data", "case_key", "derive_seed", "describe", "expand",
     "load_sweep", "make_case", "parse_offsets", "parse_scalar", "parse_set", "set_dotted", "validate_cases",
     "ROW_FIGURES", "Row", "SweepFile", "SweepState", "field_units", "make_row", "row_dtype",

@@ -10,7 +10,7 @@ from pathlib import Path
 from ...core.errors import ScenarioError
 from ...results.metrics import is_converged
 from ...results.outlock import output_lock
-from .roa import refinement_round
+from .roa import refinement_round, regions_record
 from .spec import Case, SweepSpec, case_data, expand, make_case, parse_scalar, validate_cases
 from .store import ROW_FIGURES, Row, SweepFile, SweepState, check_journal, make_row, row_dtype
 
@@ -126,6 +126,7 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
             validate_cases(spec, batch)
             counter["total"] += len(batch)
             handle(batch)
+        sf.set_attr("regions_json", json.dumps(regions_record(state)))  # the regions, for readers of the file
         complete = True
     except OSError:
         if not failed:

@@ -1,5 +1,6 @@
-"""The region of attraction: per configuration of the other axes, the contiguous converged
-initial offsets, and the bisection that refines its edges (``--refine``)."""
+"""The region of attraction: per configuration of the other axes, the converged initial offsets as a
+set of intervals (and the one around the smallest |offset|, whose edges the bisection of
+``--refine`` sharpens), the safe and the smooth regions likewise, and the paper's offsets."""
 
 from __future__ import annotations
 
@@ -85,6 +86,41 @@ def region(verdicts: dict[float, list[str]], ok=is_converged):
     return offs[lo], offs[hi], (offs[lo - 1] if lo > 0 else None), (offs[hi + 1] if hi < len(offs) - 1 else None)
 
 
+def intervals(verdicts: dict[float, list[str]], ok=is_converged) -> list[tuple[float, float]]:
+    """The region as a set: every maximal run of consecutive offsets whose every repetition is
+    ``ok``, as ``(lo, hi)`` in increasing order ([] when none is)."""
+    out: list[tuple[float, float]] = []
+    run: list[float] = []
+    for o in sorted(verdicts):
+        if all(ok(v) for v in verdicts[o]):
+            run.append(o)
+        elif run:
+            out.append((run[0], run[-1]))
+            run = []
+    if run:
+        out.append((run[0], run[-1]))
+    return out
+
+
+def in_intervals(offset: float, ivs: list[tuple[float, float]]) -> bool:
+    """Whether ``offset`` lies in one of the intervals ``ivs``."""
+    return any(lo <= offset <= hi for lo, hi in ivs)
+
+
+PAPER_OFFSETS_M = (20.0, 50.0, 100.0)  # the seed paper's initial offsets (figs. 2-7)
+
+
+def membership(offset: float, verdicts: dict[float, list[str]]) -> str:
+    """How an offset fares in a configuration: "smooth" (every repetition converged without
+    oscillating), "converged" (every one converged, some oscillating), "fails", or "-" (not run)."""
+    vs = verdicts.get(float(offset))
+    if not vs:
+        return "-"
+    if all(v == "converged" for v in vs):
+        return "smooth"
+    return "converged" if all(is_converged(v) for v in vs) else "fails"
+
+
 def refinement_round(spec: SweepSpec, rows: dict[str, Row], tol: float = REFINE_TOL_M) -> list[Case]:
     """Cases for the next bisection step of every open boundary bracket (wider than ``tol``)."""
     if OFFSET_KEY not in spec.axes:
@@ -142,11 +178,29 @@ def roa_table_rows(state: SweepState) -> list[dict]:
             grid = _by_offset([r for r in rows if not r.case.refined], i_off, lambda r: r.verdict)
             allv = _by_offset(rows, i_off, lambda r: r.verdict)
             entry["roa_grid"] = region(grid)
+            entry["grid_regions"] = intervals(grid)  # the region of attraction on the grid, every interval
             entry["roa_refined"] = region(allv)
-            entry["roa_safe"] = region(_by_offset(rows, i_off, lambda r: "converged" if is_safe(r) else "unsafe"))
+            safe_v = _by_offset(rows, i_off, lambda r: "converged" if is_safe(r) else "unsafe")
+            entry["roa_safe"] = region(safe_v)
             entry["roa_smooth"] = region(allv, ok=lambda v: v == "converged")
+            # the regions as sets of intervals (all cases, refined ones included)
+            entry["regions"] = {"attraction": intervals(allv), "safe": intervals(safe_v),
+                                "smooth": intervals(allv, ok=lambda v: v == "converged")}
+            entry["paper_offsets"] = {o: membership(o, allv) for o in PAPER_OFFSETS_M}
             entry["probability"] = {o: sum(is_converged(v) for v in vs) / len(vs) for o, vs in allv.items()}
         out.append(entry)
+    return out
+
+
+def regions_record(state: SweepState) -> list[dict]:
+    """The regions of every configuration for the sweep file and the API (``regions_json``): its
+    axis values, the regions of attraction, safe and smooth as lists of ``[lo, hi]`` intervals (m),
+    and the paper's offsets' membership."""
+    out = []
+    for r in roa_table_rows(state):
+        if "regions" in r:
+            out.append({"config": r["config"], **{k: [list(iv) for iv in v] for k, v in r["regions"].items()},
+                        "paper_offsets": {f"{o:g}": m for o, m in r["paper_offsets"].items()}})
     return out
 
 

@@ -343,6 +343,10 @@ class SweepFile:
             d.resize((n,))
             raise
 
+    def set_attr(self, name: str, value) -> None:
+        """A file attribute of the open output (the sweep's regions, written when it ends)."""
+        self.f.attrs[name] = value
+
     def close(self, complete: bool):
         """Mark the output complete or not and close it; a complete sweep's journal is removed
         (its case files, then the folder if nothing else is in it; never through a link)."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 import math
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -596,11 +597,38 @@ def test_oscillation_is_near_zero_for_smooth_inputs_and_large_for_chatter():
     sweep, bang, noisy, chatter = _smooth_and_chattering()
     assert oscillation(sweep, 0.5) == 0.0
     assert oscillation(bang, 0.5) == 0.0
-    assert oscillation(noisy, 0.5) < 0.1
+    assert oscillation(noisy, 0.5) == 0.0
     # 200 steps of +-0.5: 198 reversals of moves of 1 rad, and one of the last 1 rad move against the
-    # 0.5 rad move back to 0
-    assert oscillation(chatter, 0.5) == pytest.approx(198.5)
+    # 0.5 rad move back to 0; each counts by what exceeds the noise floor of 0.05 rad
+    assert oscillation(chatter, 0.5) == pytest.approx(198 * 0.95 + 0.45)
     assert oscillation(np.array([0.0, np.nan, 0.2]), 0.5) == 0.0  # NaN steps skipped, too short
+
+
+@pytest.mark.parametrize("std_rad, below", [(0.01, 0.01), (0.02, 0.5)])
+def test_white_noise_on_the_rudder_stays_below_the_oscillation_threshold(std_rad, below):
+    """A rudder of pure white noise (a whole paper run, 1,250 steps, the worst of 20 draws): 10 mrad
+    scored 4.0 rad with the old measure, above the 1 rad threshold of 'oscillating'; now under
+    0.01 rad (measured 0.004), and 20 mrad under 0.5 rad (measured 0.29)."""
+    from auvsim.results.metrics import oscillation
+
+    rng = np.random.default_rng(11)
+    worst = max(oscillation(std_rad * rng.standard_normal(1250), 0.5) for _ in range(20))
+    assert worst < below, worst
+
+
+def test_the_chattering_ltv_input_scores_far_above_the_threshold():
+    """The paper's fig. 6 on the 1.6 m vehicle (LTV, state-dependent weight, 50 m): its input
+    chatters at the sampling rate; over the first 60 s it scores tens of rad, against the
+    1 rad threshold."""
+    from auvsim.loop.simulate import simulate
+    from auvsim.loop.system import build
+    from auvsim.results.metrics import oscillation
+    from auvsim.scenario import load_with_origin
+
+    sc = load_with_origin(Path(__file__).resolve().parent.parent / "scenarios" / "paper" / "fig6_ltv_sdw_50m.yaml")
+    sc = sc.variant({"duration_s": 60.0})
+    tr = simulate(build(sc))
+    assert oscillation(tr.beta_rad, 0.5) > 20.0
 
 
 def test_verdict_separates_smooth_and_oscillating_convergence():

@@ -109,22 +109,25 @@ def is_converged(verdict: str) -> bool:
     return verdict in CONVERGED
 
 
-OSCILLATION_MIN_MOVE = 0.02  # of beta_max: reversals of smaller moves (sensor noise) are not counted
+OSCILLATION_NOISE_FLOOR = 0.1  # of beta_max: the part of each reversal's moves that is not counted
 
 
 def oscillation(beta: np.ndarray, beta_max: float) -> float:
-    """Input oscillation [rad]: over every reversal of the rudder's motion (consecutive moves
-    of opposite sign, both larger than ``OSCILLATION_MIN_MOVE * beta_max``), the sum of the
-    smaller of the two moves. A smooth manoeuvre reverses a few times, with small moves near
-    its extremes (a full-up, full-down sweep: about 0; bang-bang switching: 0); sampling-rate
-    chatter reverses every step with moves of the order of the bound (hundreds of rad over
-    a paper run). NaN entries are skipped."""
+    """Input oscillation [rad]: over every reversal of the rudder's motion (consecutive moves of
+    opposite sign), the amount by which the smaller of the two moves exceeds a noise floor of
+    ``OSCILLATION_NOISE_FLOOR * beta_max``, summed. Chatter reverses every step with moves of the
+    order of the bound and scores nearly the full move each time (hundreds of rad over a paper
+    run); noise that reaches the rudder through the estimate reverses as often but with moves of a
+    few mrad, under the floor (white noise of 10 mrad std scores 0; of 20 mrad, hundredths of a
+    rad); a smooth manoeuvre reverses a few times with small moves near its extremes (a full-up,
+    full-down sweep: 0; bang-bang switching: 0). NaN entries are skipped. docs/model.md has the
+    definition and why the floor sits where it does."""
     b = beta[np.isfinite(beta)]
     if b.size < 3:
         return 0.0
     d = np.diff(b)
-    m = np.minimum(np.abs(d[:-1]), np.abs(d[1:]))
-    rev = (d[:-1] * d[1:] < 0) & (m > OSCILLATION_MIN_MOVE * beta_max)
+    m = np.minimum(np.abs(d[:-1]), np.abs(d[1:])) - OSCILLATION_NOISE_FLOOR * beta_max
+    rev = (d[:-1] * d[1:] < 0) & (m > 0.0)
     return float(np.sum(m[rev]))
 
 

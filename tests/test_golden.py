@@ -14,7 +14,9 @@ since an interior-point solve is equal only to its own tolerance.
 What is compared is what 0.1.0 wrote: datasets and figures added later are not in
 the golden data. One figure changed meaning by design, listed in
 :data:`REFINED`: the verdict of a converged run whose input chatters became
-"converged, oscillating" (issue 11); everything else must be equal.
+"converged, oscillating" (issue 11); everything else must be equal. The oscillation figure
+itself changed by design once more (a noise floor, issue 22): recordings made before say so by
+lacking ``oscillation_measure`` and are compared with that change only (:data:`MEASURE_1_REFINED`).
 
 Bit for bit holds on one numerics platform (:func:`auvsim.core.numerics.platform`: the
 code paths PIQP, OpenBLAS and NumPy pick for the CPU). 0.1.0 was recorded with
@@ -186,14 +188,27 @@ def golden():
     data = json.loads(GOLDEN.read_text())
     own = json.loads(PLATFORMS.read_text()).get(platform()) if PLATFORMS.exists() else None
     if own is not None:
-        return {**data, **platform_record(own), "exact": True}
-    return {**data, "exact": False}
+        refined = REFINED if own.get("oscillation_measure") == OSCILLATION_MEASURE else {**REFINED, **MEASURE_1_REFINED}
+        return {**data, **platform_record(own), "exact": True, "refined": refined}
+    return {**data, "exact": False, "refined": REFINED}
 
 
 # figure -> test(0.1.0 value, value now): refinements by design (see the module docstring)
 REFINED = {
     "verdict": lambda old, new: new == old or (old == "converged" and new == "converged, oscillating"),
     "verdict_rule": lambda old, new: new in (old, f"{old}; oscillating: input oscillation > 1 rad"),
+}
+# the oscillation measure of the platform recordings made from now on (a record says so in its key
+# "oscillation_measure"): 2 counts each reversal above a noise floor of 10 % of beta_max (issue 22).
+# A recording of measure 1 (the whole move above 2 %, before) is compared with that change only: the
+# new figure cannot exceed the old one (the floor only takes away), and a verdict may move between
+# converged and converged, oscillating; everything else bit for bit.
+OSCILLATION_MEASURE = 2
+_RULE_SUFFIX = "; oscillating: input oscillation > 1 rad"
+MEASURE_1_REFINED = {
+    "oscillation_rad": lambda old, new: new <= old,
+    "verdict": lambda old, new: new == old or {old, new} == {"converged", "converged, oscillating"},
+    "verdict_rule": lambda old, new: new == old or new.removesuffix(_RULE_SUFFIX) == old.removesuffix(_RULE_SUFFIX),
 }
 
 
@@ -205,9 +220,9 @@ def _rounding(old, new) -> bool:
             and abs(new - old) <= ROUNDING * max(1.0, abs(old)))
 
 
-def _same_figures(got: dict, want: dict, where: str, exact: bool = True):
+def _same_figures(got: dict, want: dict, where: str, exact: bool = True, refined: dict = REFINED):
     for k, v in want.items():
-        same = REFINED.get(k, (lambda old, new: old == new) if exact else _rounding)
+        same = refined.get(k, (lambda old, new: old == new) if exact else _rounding)
         assert same(v, got.get(k)), f"{where}: {k} is {got.get(k)!r}, was {v!r}"
 
 
@@ -219,12 +234,12 @@ def _bitwise(got: dict, want: dict) -> bool:
     return True
 
 
-def _compare(got: dict, want: dict, where: str, exact: bool):
+def _compare(got: dict, want: dict, where: str, exact: bool, refined: dict = REFINED):
     """Figures and dataset hashes equal; with ``exact`` False (another platform's recording),
     equal or else the figures to :data:`ROUNDING`."""
     if not exact and _bitwise(got, want):
         return
-    _same_figures(got["summary"], want["summary"], f"{where}: summary", exact)
+    _same_figures(got["summary"], want["summary"], f"{where}: summary", exact, refined)
     if exact:
         for k, h in want["datasets"].items():
             assert got["datasets"].get(k) == h, f"{where}: dataset {k} differs"
@@ -232,13 +247,13 @@ def _compare(got: dict, want: dict, where: str, exact: bool):
 
 @pytest.mark.parametrize("name", [p.stem for p in sorted(PAPER.glob("*.yaml"))])
 def test_paper_scenarios_bit_identical(name, golden, tmp_path):
-    _compare(paper_run(name, tmp_path), golden["paper"][name], name, golden["exact"])
+    _compare(paper_run(name, tmp_path), golden["paper"][name], name, golden["exact"], golden["refined"])
 
 
 @pytest.mark.parametrize("name", list(PURE))
 def test_pure_python_path_bit_identical(name, golden, tmp_path):
     _compare(pure_run(name, PURE[name], tmp_path), golden["pure_python"][name], f"pure-Python {name}",
-             golden["exact"])
+             golden["exact"], golden["refined"])
 
 
 def test_sweep_bit_identical(golden, tmp_path):
@@ -246,8 +261,8 @@ def test_sweep_bit_identical(golden, tmp_path):
     want = golden["sweep"]
     assert set(got) == set(want), "the sweep's case keys differ"
     for key in want:
-        _same_figures(got[key]["row"], want[key]["row"], f"sweep case {key}: row", golden["exact"])
-        _compare(got[key], want[key], f"sweep case {key}", golden["exact"])
+        _same_figures(got[key]["row"], want[key]["row"], f"sweep case {key}: row", golden["exact"], golden["refined"])
+        _compare(got[key], want[key], f"sweep case {key}", golden["exact"], golden["refined"])
 
 
 def test_the_comparison_across_platforms_is_rounding_and_no_more():
@@ -267,6 +282,30 @@ def test_the_comparison_across_platforms_is_rounding_and_no_more():
     for k, v in (("verdict", "diverged"), ("n", 8)):  # not floats: equal on every platform
         with pytest.raises(AssertionError, match=k):
             _compare({"summary": {**want["summary"], k: v}, "datasets": {}}, want, "w", False)
+
+
+def test_a_recording_of_the_old_oscillation_measure_is_compared_with_that_change_only():
+    """The AVX2 platform's recording predates the noise floor of the oscillation measure (issue 22):
+    against it, this platform's recording (the new measure) agrees under MEASURE_1_REFINED (every
+    oscillation figure at most the old one, verdicts at most moving between converged and converged,
+    oscillating, every other figure to ROUNDING), and fails without it wherever the measure moved."""
+    rec = json.loads(PLATFORMS.read_text())
+    old = [v for v in rec.values() if v.get("oscillation_measure") is None]
+    new = [v for v in rec.values() if v.get("oscillation_measure") == OSCILLATION_MEASURE]
+    if not old or not new:
+        pytest.skip("needs a recording of each measure")
+    o, n = old[0], new[0]
+    moved = 0
+    for sec in ("paper", "pure_python"):
+        for name in o[sec]:
+            _same_figures(n[sec][name]["summary"], o[sec][name]["summary"], name, False, {**REFINED, **MEASURE_1_REFINED})
+            moved += n[sec][name]["summary"].get("oscillation_rad") != o[sec][name]["summary"].get("oscillation_rad")
+    for key in o["sweep"]:
+        _same_figures(n["sweep"][key]["row"], o["sweep"][key]["row"], key, False, {**REFINED, **MEASURE_1_REFINED})
+    assert moved > 0
+    with pytest.raises(AssertionError, match="oscillation_rad"):
+        _same_figures(n["paper"]["fig6_ltv_sdw_50m"]["summary"], o["paper"]["fig6_ltv_sdw_50m"]["summary"], "fig6",
+                      False, REFINED)
 
 
 def test_the_numerics_platform_names_the_code_paths_loaded():
@@ -325,7 +364,7 @@ def record_platform(tmp: Path) -> str:
     for key, fp in data["sweep"].items():
         _same_figures(fp["row"], base["sweep"][key]["row"], f"sweep {key}", exact=False)
         _same_figures(fp["summary"], base["sweep"][key]["summary"], f"sweep {key}", exact=False)
-    have[here] = data
+    have[here] = {**data, "oscillation_measure": OSCILLATION_MEASURE}
     PLATFORMS.write_text(json.dumps(have, indent=1, sort_keys=True) + "\n")
     return here
 

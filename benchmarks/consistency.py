@@ -7,7 +7,8 @@ rk4: the plant's sub-steps), runs ``--seeds`` seeds with the initial estimate dr
 initial covariance (``estimator.initial_estimate: sampled``) against the real plant, averages
 the per-step NEES over the seeds, and prints its mean in the transient (t < 60 s) and in cruise,
 with the 95 % band for an average of that many seeds (chi2(6 N) / N), and the same for the
-three states that carry noise (theta, kappa, x_f; band chi2(3 N) / N).
+NEES of the states that carry noise with their full covariance block (``estimate/nees_noise_states``:
+theta, kappa, x_f on the default vehicle; band chi2(3 N) / N).
 """
 
 from __future__ import annotations
@@ -35,9 +36,8 @@ def mc(path: Path, disc: str, seeds: int, duration: float):
     for s in range(seeds):
         d = dict(base, seed=1000 + s, estimator={"kind": "ekf", "discretisation": disc, "initial_estimate": "sampled"})
         tr = simulate(build(scenario_from_dict(d, str(path))))
-        e = tr.estimate - tr.state
         nees.append(tr.nees)
-        noisy.append(sum(e[:, i] ** 2 / tr.covariance_diag[:, i] for i in (3, 4, 5)))
+        noisy.append(tr.nees_noise_states)  # the states that carry noise, their full covariance block
     n = min(len(a) for a in nees)  # a diverged run ends early
     t = tr.time_s[:n] if len(tr.time_s) >= n else np.arange(n) * base.get("dt_s", 0.2)
     a = np.nanmean(np.array([x[:n] for x in nees]), axis=0)

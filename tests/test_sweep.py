@@ -46,6 +46,7 @@ RUN_DATASETS = {"time_s", "plant/state", "plant/altitude_m", "plant/position_m",
                 "seafloor/height_m", "measurement/y", "estimate/state", "estimate/covariance_diag", "estimate/flags",
                 "control/beta_rad", "control/input_weight", "solver/status", "solver/iterations",
                 "solver/solve_time_s", "solver/slack", "step_time_s", "estimate/nees", "estimate/nis",
+                "estimate/nees_noise_states",
                 "state_var", "position", "sensor", "slack_bound", "state_units"}
 SCALE_ATTRS = ("DIMENSION_LIST", "REFERENCE_LIST")  # dimension-scale references, compared by scale name
 

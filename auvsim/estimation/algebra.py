@@ -168,3 +168,18 @@ def nees(e, cov, L, z):
         z[i] = s / L[i, i]
         out += z[i] * z[i]
     return out
+
+
+@kernel
+def nees_block(e, cov, idx, eb, cb, L, z):
+    """:func:`nees` of the states ``idx`` alone: ``e_s' C_ss^-1 e_s`` with ``C_ss`` their full
+    covariance block (into ``cb`` (m, m)), ``e_s`` into ``eb`` (m,); ``L`` (m, m), ``z`` (m,)
+    scratch; NaN if there are none or the block is not positive definite."""
+    m = idx.shape[0]
+    if m == 0:
+        return math.nan
+    for a in range(m):
+        eb[a] = e[idx[a]]
+        for b in range(m):
+            cb[a, b] = cov[idx[a], idx[b]]
+    return nees(eb, cb, L, z)

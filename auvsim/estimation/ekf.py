@@ -108,6 +108,7 @@ class EKF:
         self.nis = a["nis"]  # normalised innovation squared of the last update
         self.nis[0] = np.nan
         self._err, self._L, self._z = a["err"], a["L"], a["z"]
+        self.set_consistency_states(())
         self._vehicle = None
         self._rk4 = None
         self._discrete = None  # a composed model's (x, beta) -> (x+, A)
@@ -204,15 +205,30 @@ class EKF:
         cov[:] = (V * np.maximum(w, floor)) @ V.T
         cov[:] = 0.5 * (cov + cov.T)
 
+    def set_consistency_states(self, idx) -> None:
+        """The states whose estimation error carries noise (:func:`auvsim.estimation.setup.noise_states`):
+        :meth:`nees_block` is the NEES of their full covariance block."""
+        m = len(idx)
+        self.consistency_states = np.array(idx, dtype=np.int64)
+        self._block = (self.consistency_states, np.zeros(m), np.zeros((m, m)), np.zeros((m, m)), np.zeros(m))
+
     def nees_arrays(self) -> tuple:
-        """``(x, cov, L, z, err)``: the estimate, its covariance and the scratch arrays of
-        :meth:`nees`, for compiled callers that compute it in place (:mod:`auvsim.loop.between_steps`)."""
-        return self.x, self.cov, self._L, self._z, self._err
+        """``(x, cov, L, z, err, idx, eb, cb, Lb, zb)``: the estimate, its covariance and the scratch
+        arrays of :meth:`nees` and of :meth:`nees_block`, for compiled callers that compute them in
+        place (:mod:`auvsim.loop.between_steps`)."""
+        return (self.x, self.cov, self._L, self._z, self._err) + self._block
 
     def nees(self, x_true: np.ndarray) -> float:
         """Normalised estimation error squared of the current estimate against the true state."""
         np.subtract(self.x, x_true, out=self._err)
         return _alg.nees(self._err, self.cov, self._L, self._z)
+
+    def nees_block(self, x_true: np.ndarray) -> float:
+        """The NEES of the states that carry noise (:attr:`consistency_states`) with their full
+        covariance block; NaN when none are set."""
+        np.subtract(self.x, x_true, out=self._err)
+        idx, eb, cb, Lb, zb = self._block
+        return _alg.nees_block(self._err, self.cov, idx, eb, cb, Lb, zb)
 
     def step_flags(self, beta: float, y: np.ndarray, after_predict=None) -> int:
         """One step of algorithm 4.1's estimator: predict with ``beta``, check the covariance,

@@ -19,6 +19,30 @@ RK4_PROCESS_STD = {"u": 1e-5, "w": 1e-5, "q": 1e-5, "theta": 1e-5, "kappa": 1e-4
 FLOOR_ANGLE_STD0 = 0.01  # initial std of the floor angle theta* where a vehicle model carries it [rad]
 
 
+def noise_states(dyn, x_trim: np.ndarray) -> tuple[int, ...]:
+    """The states whose estimation error carries noise: the sea-floor filter x_f, driven by the
+    floor's white noise, and every state it reaches through the internal model's dynamics (a
+    structural non-zero of ``df/dx`` at the trim or near it), with kappa, which the altimeter's
+    noise enters. The rest (for the default vehicle u, w, q: the filter knows the rudder, and no
+    noise drives them) have errors that only decay, and whose normalised squares tend to 0: summed
+    into the NEES they pull it below its band (docs/model.md)."""
+    from ..vehicle.state import IK, IXF
+
+    n = x_trim.shape[0]
+    A0 = np.abs(dyn.jacobians(x_trim, 0.0)[0])
+    x1 = x_trim + 1e-3 * np.linspace(1.0, 2.0, n)
+    reach = (A0 + np.abs(dyn.jacobians(x1, 0.01)[0])) > 0.0  # reach[i, j]: state j drives state i
+    got = {IXF, IK}
+    todo = [IXF, IK]
+    while todo:
+        j = todo.pop()
+        for i in np.flatnonzero(reach[:, j]):
+            if int(i) not in got:
+                got.add(int(i))
+                todo.append(int(i))
+    return tuple(sorted(got))
+
+
 def make_ekf(sc, dyn, sensors, x_trim: np.ndarray, floor) -> EKF:
     """The EKF on the internal model ``dyn`` (eqs. 20-21) with process noise ``estimator.process_std``
     and initial uncertainty ``estimator.initial_std``; where those leave ``x_f`` (or ``kappa``) open,
@@ -50,6 +74,7 @@ def make_ekf(sc, dyn, sensors, x_trim: np.ndarray, floor) -> EKF:
         ekf.gate = float(chi2_ppf(sc.estimator.gate_probability, len(sensors.names)))
         # the spec refuses probabilities whose threshold underflows: a gate of 0 would mean "no gate"
         assert ekf.gate > 0.0, (sc.estimator.gate_probability, ekf.gate)
+    ekf.set_consistency_states(noise_states(dyn, x_trim))
     ekf.sampled_start = est.initial_estimate == "sampled"
     ekf.start_index = sensors.names.index("altitude")
     return ekf

@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ..estimation.algebra import nees
+from ..estimation.algebra import nees, nees_block
 from ..core.jit import kernel, slot_index, view1, view2
 from ..world.plant import plant_step
 from ..vehicle.state import IK, ITH, IQ, IU, IW
@@ -91,21 +91,24 @@ def measure_into(H, z, noise, y):
 
 @kernel
 def advance(k, beta, z, plant, sensing, filt, rec, rows, ref_alt, limits, out):
-    """The NEES of the estimate against the true state (as ``EKF.nees``, into ``out[0]``; NaN
-    when the estimate is empty: no filter) with ``filt = (x_hat, cov, L, zs, err)``, then control
+    """The NEES of the estimate against the true state (as ``EKF.nees``, into ``out[0]``, and
+    ``EKF.nees_block``, the states that carry noise, into ``out[1]``; NaN when the estimate is empty:
+    no filter) with ``filt = (x_hat, cov, L, zs, err, idx, eb, cb, Lb, zb)``, then control
     period ``k`` of the plant (:func:`auvsim.world.plant.plant_step` with ``plant = (P, dt,
     substeps, profiled, fp, work, jr)``, floor noise ``xis[k]``) and measurement ``k + 1`` (noise
     row ``k + 1``) into ``y``, with ``sensing = (H, noise, xis, y)``; then, if the trajectory has
     row ``k + 1`` (of ``rows``), that row of the true-state records and :func:`state_ok` (the
     next step's top, in the same call). Returns whether the run may go on."""
-    x_hat, cov, L, zs, err = filt
+    x_hat, cov, L, zs, err, idx, eb, cb, Lb, zb = filt
     P, dt, substeps, profiled, fp, work, jr = plant
     H, noise, xis, y = sensing
     out[0] = math.nan
+    out[1] = math.nan
     if x_hat.shape[0] > 0:
         for i in range(x_hat.shape[0]):
             err[i] = x_hat[i] - z[i]
         out[0] = nees(err, cov, L, zs)
+        out[1] = nees_block(err, cov, idx, eb, cb, Lb, zb)
     plant_step(P, z, beta, xis[k], dt, substeps, profiled, fp, work, jr)
     measure_into(H, z, noise[k + 1], y)
     return k + 1 >= rows or record_and_check(k + 1, dt, z, y, rec, ref_alt, limits)
@@ -132,8 +135,9 @@ class Between:
         # (an estimator without ``nees_arrays`` has its NEES computed by the loop, :attr:`nees_here` False)
         self.nees_here = sys.ekf is not None and hasattr(sys.ekf, "nees_arrays")
         filt = (sys.ekf.nees_arrays() if self.nees_here else
-                (np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros(0)))
-        self.out = np.zeros(1)  # the NEES of the last call
+                (np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64),
+                 np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0)))
+        self.out = np.zeros(2)  # the NEES of the last call: all states, the states that carry noise
         # :func:`advance`'s arguments after z (``rec``: the trajectory's true-state records, rows - 1 steps)
         self.args = (sys.plant.kernel_args(), (self.H, self.noise, xis, self.y), filt, rec, rows - 1,
                      float(sys.scenario.reference.altitude_m), LIMITS, self.out)

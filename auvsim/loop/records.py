@@ -111,6 +111,8 @@ RECORDS = (
       attrs={"codes": json.dumps({str(k): v for k, v in ESTIMATOR_FLAGS.items()}), "note": "bit field per step"}),
     R("nees", "estimate/nees", "1", "normalised estimation error squared against the true state"),
     R("nis", "estimate/nis", "1", "normalised innovation squared of the step's update"),
+    R("nees_noise_states", "estimate/nees_noise_states", "1",
+      "NEES of the states that carry noise, with their full covariance block (the group attribute noise_states)"),
     R("beta_rad", "control/beta_rad", "rad", "rudder angle applied over the step"),
     R("input_weight", "control/input_weight", "m^2/rad^2", "input weight P_c of the step"),
     R("status", "solver/status", "1", "PIQP status code", dtype=np.int16, attrs={"codes": json.dumps(STATUS_NAMES)}),

@@ -31,6 +31,7 @@ class Trajectory:
         self.__dict__.update(arrays)
         self.n, self.sensor_names, self.arena = n, sensor_names, arena
         self.state_names, self.state_units = tuple(state_names), tuple(state_units)
+        self.noise_states: tuple[str, ...] = ()  # the states of nees_noise_states (the estimator's)
         self.end_reason, self.end_time_s, self.end_detail = end_reason, end_time_s, end_detail
 
     @classmethod
@@ -46,8 +47,10 @@ class Trajectory:
 
     def trimmed(self) -> Trajectory:
         """A view of the first ``n`` rows of every record."""
-        return Trajectory(self.n, {k: v[: self.n] for k, v in self.arrays().items()}, self.sensor_names, self.arena,
-                          self.end_reason, self.end_time_s, self.end_detail, self.state_names, self.state_units)
+        t = Trajectory(self.n, {k: v[: self.n] for k, v in self.arrays().items()}, self.sensor_names, self.arena,
+                       self.end_reason, self.end_time_s, self.end_detail, self.state_names, self.state_units)
+        t.noise_states = self.noise_states
+        return t
 
 
 def initial_plant_state(sys: System) -> np.ndarray:
@@ -184,6 +187,7 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     z = initial_plant_state(sys)
     NX = dyn.nx
     plant, sensors, ctrl, ekf = sys.plant, sys.sensors, sys.controller, sys.ekf
+    tr.noise_states = tuple(dyn.names[i] for i in getattr(ekf, "consistency_states", ()))
     noise_scale = 1.0 / math.sqrt(dt) if sys.floor.driven_by_noise else 0.0
     rng_floor = sys.rng_floor
     truth = ekf is None
@@ -234,10 +238,11 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
         # the NEES (of the state before the plant's step), the plant with its floor noise, the next measurement
         # then the next step's records and stop check
         e = math.nan if truth or nees_compiled else ekf.nees(z[:NX])
+        eb = math.nan if truth or nees_compiled or not hasattr(ekf, "nees_block") else ekf.nees_block(z[:NX])
         if between is not None:  # compiled
             ok = between.advance(k, z, beta)
             if nees_compiled:
-                e = between.out[0]
+                e, eb = between.out[0], between.out[1]
         else:
             xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
             plant.step(z, beta, xi)
@@ -249,6 +254,7 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
             ok = k + 1 >= n or record_and_check(k + 1, dt, z, y, srec, ref, LIMITS)
         if not truth:  # consistency against the true state: diagnostics, outside the timed step
             tr.nees[k] = e
+            tr.nees_noise_states[k] = eb
             tr.nis[k] = ekf.nis[0] if k > 0 else math.nan
         if _interrupt.requested():
             raise KeyboardInterrupt

@@ -48,6 +48,9 @@ FIELDS: dict[str, tuple[str, str, str]] = {
                             "6 states 1.24-14.45)", "", ".3g"),
     "nees_mean_cruise": ("mean NEES, cruise", "", ".3g"),
     "nees_in_band_share": ("share of steps with NEES in its 95 % band", "", ".2f"),
+    "estimator_check": ("estimator consistency (NEES of the states that carry noise)", "", "s"),
+    "nees_noise_mean_transient": ("  their mean NEES, transient", "", ".3g"),
+    "nees_noise_mean_cruise": ("  their mean NEES, cruise", "", ".3g"),
     "nis_mean": ("mean NIS (normalised innovation squared)", "", ".3g"),
     "solve_time_median_ms": ("PIQP solve median", "ms", ".3f"),
     "solve_time_p95_ms": ("PIQP solve p95", "ms", ".3f"),
@@ -153,8 +156,44 @@ def nees_figures(time_s: np.ndarray, nees: np.ndarray | None, nis: np.ndarray | 
     return out
 
 
+NEES_BAND_SHARE_MIN = 0.75  # a consistent filter keeps its NEES in its 95 % band in 95 % of the steps
+
+
+def consistency_figures(time_s: np.ndarray, nees_noise: np.ndarray | None, names, transient_s: float) -> dict:
+    """The NEES of the states that carry noise (``names``, their full covariance block): its mean in
+    the transient and in cruise and the verdict ``estimator_check``: "consistent" when it lies in its
+    95 % chi-square band (one degree per state) in at least :data:`NEES_BAND_SHARE_MIN` of the steps
+    of both the transient and the cruise, else "inconsistent", naming the part and the share; "-"
+    without an estimator."""
+    out = {"estimator_check": "-", "nees_noise_mean_transient": math.nan, "nees_noise_mean_cruise": math.nan}
+    if nees_noise is None or not names or not np.isfinite(nees_noise).any():
+        return out
+    from ..core.chi2 import chi2_ppf
+
+    m = len(names)
+    lo, hi = (float(v) for v in chi2_ppf([0.025, 0.975], m))
+    ok = np.isfinite(nees_noise)
+    shares = {}
+    for part, sel in (("transient", time_s < transient_s), ("cruise", time_s >= transient_s)):
+        v = nees_noise[ok & sel]
+        out[f"nees_noise_mean_{part}"] = float(np.mean(v)) if v.size else math.nan
+        if v.size:
+            shares[part] = float(np.mean((v >= lo) & (v <= hi)))
+    states = ", ".join(names)
+    band = f"95 % band {lo:.2f}-{hi:.2f}, {m} states"
+    bad = [(p, s) for p, s in shares.items() if s < NEES_BAND_SHARE_MIN]
+    if bad:
+        out["estimator_check"] = "inconsistent: NEES of " + states + " in its band " + ", ".join(
+            f"{s:.0%} of the {p}" for p, s in bad) + f" ({band}; a consistent filter: 95 %)"
+    else:
+        out["estimator_check"] = f"consistent ({states}: in band " + ", ".join(
+            f"{s:.0%} of the {p}" for p, s in shares.items()) + f"; {band})"
+    return out
+
+
 def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason: str, end_time_s: float,
-              end_detail: str, spec: MetricSpec, est_flags=None, input_weight=None, nees=None, nis=None) -> dict:
+              end_detail: str, spec: MetricSpec, est_flags=None, input_weight=None, nees=None, nis=None,
+              nees_noise=None, noise_states=()) -> dict:
     """Every figure of the summary table (SI units, times in the ``_ms`` keys in milliseconds)."""
     dt = spec.dt_s
     kap = state[:, IK]
@@ -217,6 +256,7 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
     s["covariance_repairs"] = int(np.sum((fl & FLAG_REPAIRED) != 0))
     _reliability(s, spec, int(np.sum(ran)), int(np.sum(ran)) if fl.size else 0)
     s.update(nees_figures(time_s, nees, nis, spec.transient_s, state.shape[1] if state.ndim == 2 else 6))
+    s.update(consistency_figures(time_s, nees_noise, noise_states, spec.transient_s))
     sol, stp = solve_time_s[ran], step_time_s[ran]
     for name, arr in (("solve_time", sol), ("step_time", stp)):
         s[f"{name}_median_ms"] = _pct(arr, 50) * 1e3
@@ -266,7 +306,7 @@ def summarise_trajectory(tr, spec: MetricSpec) -> dict:
 def _summarise_trajectory(tr, spec: MetricSpec) -> dict:
     return summarise(tr.time_s, tr.state, tr.beta_rad, tr.status, tr.solve_time_s, tr.step_time_s,
                      tr.end_reason, tr.end_time_s, tr.end_detail, spec, tr.est_flags, tr.input_weight, tr.nees,
-                     tr.nis)
+                     tr.nis, getattr(tr, "nees_noise_states", None), getattr(tr, "noise_states", ()))
 
 
 def format_value(key: str, value) -> str:

@@ -151,6 +151,7 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
 
     put_attrs(g.create_group("summary"), summary)
     g.attrs["end_reason"] = tr.end_reason
+    g.attrs["noise_states"] = ",".join(getattr(tr, "noise_states", ()))  # the states of estimate/nees_noise_states
     g.attrs["reference_altitude_m"] = float(reference_altitude_m)
     g.attrs["beta_max_rad"] = float(beta_max_rad)
 

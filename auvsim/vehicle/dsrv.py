@@ -77,14 +77,6 @@ def load(file: str, base_dir=None):
     return spec, text
 
 
-def scale(p: DSRVSpec, length_scale: float) -> DSRVSpec:
-    """The DSRV has no scaling law here (its coefficients are non-dimensional at its own size):
-    only ``length_scale`` 1."""
-    if float(length_scale) != 1.0:
-        raise VehicleError([f"length_scale: the dsrv model is used at its published size; expected 1, got {length_scale:g}"])
-    return p
-
-
 def rates(m, p: DSRVSpec, s: dict, delta_c):
     """The time derivatives of the DSRV's own states (``w``, ``q``, ``delta``) at the composed
     state ``s`` (``theta``: the absolute pitch; ``u``: the constant surge U0) and command ``delta_c``."""

@@ -20,8 +20,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from ..core import registry
-from .dsrv import DSRVSpec
-from .params import VehicleSpec
+from . import dsrv, params
 
 
 @dataclass(frozen=True)
@@ -88,24 +87,6 @@ def register(model: VehicleModel) -> None:
     registry.add(VEHICLES, model)
 
 
-def _load_remus100(file: str, base_dir=None):
-    from .params import load_vehicle
-
-    return load_vehicle(file, base_dir)
-
-
-def _scale_remus100(p, length_scale: float):
-    from .params import scaled
-
-    return scaled(p, length_scale)
-
-
-def _remus100_as_dict(p) -> dict:
-    from .params import as_dict
-
-    return as_dict(p)
-
-
 def _remus100_rates(m, P, s: dict, beta):
     """REMUS 100's eq. (1) on the math namespace ``m`` from the one source of the compiled kernels
     (:func:`auvsim.vehicle.symbolic.body_rates`); ``P`` is the packed parameter vector."""
@@ -124,31 +105,13 @@ def _remus100_dynamics(p, cruise_speed_mps: float):
     return lambda tau_f, sigma_f: Dynamics(p, nu, tau_f=tau_f, sigma_f=sigma_f)
 
 
-def _load_dsrv(file: str, base_dir=None):
-    from .dsrv import load
-
-    return load(file, base_dir)
-
-
-def _dsrv_rates(m, p, s, u):
-    from .dsrv import rates
-
-    return rates(m, p, s, u)
-
-
-def _dsrv_scale(p, length_scale: float):
-    from .dsrv import scale
-
-    return scale(p, length_scale)
-
-
 register(VehicleModel(
     name="remus100",
     title="REMUS 100 class AUV (about 1.6 m) in the seed paper's eqs. (1)-(17)",
     states=(Quantity("u", "m/s", "surge speed"), Quantity("w", "m/s", "heave speed (body z down)"),
             Quantity("q", "rad/s", "pitch rate, positive nose up")),
     inputs=(Quantity("beta", "rad", "stern-plane angle, positive trailing edge down; |beta| <= controller.beta_max_rad"),),
-    load=_load_remus100,
+    load=params.load_vehicle,
     sources=("T. Prestero, MS thesis MIT/WHOI 2001 (masses, added masses, fins, M_qq)",
              "B. Allen et al., OCEANS 1997/2000 (axial drag)",
              "T. I. Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2021; "
@@ -156,10 +119,10 @@ register(VehicleModel(
     rates=_remus100_rates,
     input_bound=0.5,
     cruise_speed_mps=1.5,
-    scale=_scale_remus100,
-    as_dict=_remus100_as_dict,
+    scale=params.scaled,
+    as_dict=params.as_dict,
     dynamics=_remus100_dynamics,
-    spec=VehicleSpec,
+    spec=params.VehicleSpec,
 ))
 
 register(VehicleModel(
@@ -168,13 +131,12 @@ register(VehicleModel(
     states=(Quantity("w", "m/s", "heave speed (body z down)"), Quantity("q", "rad/s", "pitch rate, positive nose up"),
             Quantity("delta", "rad", "actual stern-plane angle, positive trailing edge down (nose down moment)")),
     inputs=(Quantity("delta_c", "rad", "stern-plane command; the plane follows with T = 1 s and saturates at 20 deg"),),
-    load=_load_dsrv,
+    load=dsrv.load,
     sources=("A. J. Healey, Marine Vehicle Dynamics Lecture Notes, Naval Postgraduate School, 1992",
              "T. I. Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2021; "
              "Python Vehicle Simulator DSRV.py (coefficients as published)"),
-    rates=_dsrv_rates,
+    rates=dsrv.rates,
     input_bound=0.3490658503988659,
     cruise_speed_mps=4.11,
-    scale=_dsrv_scale,
-    spec=DSRVSpec,
+    spec=dsrv.DSRVSpec,
 ))

@@ -1068,3 +1068,40 @@ def test_a_sweep_file_and_the_api_carry_the_regions(tmp_path):
     assert reg["attraction"] and all(len(iv) == 2 for iv in reg["attraction"])
     assert set(reg) == {"config", "attraction", "safe", "smooth", "paper_offsets"}
     assert reg["paper_offsets"]["20"] == "-"  # not on this grid
+
+
+# == the library's run_sweep from a plain script (issue 23, item 1) ============================
+PLAIN_SCRIPT = '''import sys
+import auvsim
+# no `if __name__ == "__main__":` guard, as in a notebook-style script
+kw = {"dask_client": sys.argv[3]} if len(sys.argv) > 3 else {"workers": 2}
+df = auvsim.run_sweep(sys.argv[1], offsets="10:30:20", output=sys.argv[2], summary_only=True, **kw)
+print("CASES", len(df), sorted(set(df["verdict"])), "ERRORS", int((df["error"] != "").sum()))
+'''
+
+
+@pytest.mark.parametrize("where", ["local", "dask"])
+def test_run_sweep_works_from_a_script_without_a_main_guard(short_paper, tmp_path, where):
+    """A real ``python script.py`` calling run_sweep at its top level: with local workers (which
+    used to import the script again and die on the output lock) and with a Dask cluster."""
+    import subprocess
+    import sys
+
+    sp = short_paper("fig4", duration_s=8)
+    script = tmp_path / "plain.py"
+    script.write_text(PLAIN_SCRIPT)
+    args = [sys.executable, str(script), str(sp), str(tmp_path / "out.h5")]
+    cluster = None
+    if where == "dask":
+        from dask.distributed import LocalCluster
+
+        cluster = LocalCluster(n_workers=2, processes=True, threads_per_worker=1, **FREE_PORTS)
+        args.append(cluster.scheduler_address)
+    try:
+        res = subprocess.run(args, capture_output=True, text=True, timeout=600, cwd=tmp_path, stdin=subprocess.DEVNULL)
+    finally:
+        if cluster is not None:
+            cluster.close()
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "CASES 2" in res.stdout and "ERRORS 0" in res.stdout, res.stdout + res.stderr[-2000:]
+    assert "Traceback" not in res.stderr and "died" not in res.stderr

@@ -88,6 +88,28 @@ def _worker_init(sweep_pid: int):
         os.environ.setdefault(var, "1")
 
 
+class _main_script_hidden:
+    """While a sweep starts its workers, the parent's ``__main__`` module has no ``__file__``: the
+    forkserver (and a spawned worker) would otherwise import the user's script again to rebuild
+    ``__main__``, and a script that calls ``auvsim.run_sweep`` at its top level, without an
+    ``if __name__ == "__main__":`` guard, would start the sweep again in every worker (each one
+    then found the output locked and died). The workers need nothing of ``__main__``: the cases
+    they run are plain dicts and auvsim's own functions."""
+
+    def __enter__(self):
+        import sys
+
+        self.main = sys.modules.get("__main__")
+        self.had = self.main is not None and "__file__" in vars(self.main)
+        self.file = vars(self.main).pop("__file__", None) if self.had else None
+        return self
+
+    def __exit__(self, *exc):
+        if self.had:
+            self.main.__file__ = self.file
+        return False
+
+
 class LocalExecutor:
     """Spawned worker processes, ``2 x workers`` cases in flight so that no worker waits
     while the parent writes a result. When a worker dies, the cases that were in flight
@@ -100,8 +122,6 @@ class LocalExecutor:
     def run(self, payloads: list[dict], on_result) -> None:
         """Run every payload; call ``on_result`` in this process with each result as it arrives."""
         import multiprocessing as mp
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-        from concurrent.futures.process import BrokenProcessPool
 
         pending = list(reversed(payloads))
         suspects: list[dict] = []
@@ -112,6 +132,13 @@ class LocalExecutor:
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(FORKSERVER_PRELOAD)
         arm_for_children()
+        with _main_script_hidden():
+            self._run(ctx, pending, suspects, on_result)
+
+    def _run(self, ctx, pending: list, suspects: list, on_result) -> None:
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from concurrent.futures.process import BrokenProcessPool
+
         while pending or suspects:
             pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_worker_init,
                                        initargs=(os.getpid(),))

@@ -97,6 +97,7 @@ def run_sweep(sc_or_path, offsets=None, set: dict | None = None, seeds: int | No
     else:
         executor = LocalExecutor(workers or os.cpu_count() or 1)
     out = Path(output) if output is not None else Path(tempfile.mkdtemp(prefix="auvsim-sweep-")) / "sweep.h5"
-    _run(spec, out, executor, summary_only, False, overwrite, refine)
+    _run(spec, out, executor, summary_only, False, overwrite, refine,
+         option_names=("the command auvsim sweep --resume", "overwrite=True"))
     df, _cases = open_sweep(out)
     return df

@@ -238,17 +238,87 @@ def combination_problems(data: dict, bad: frozenset = frozenset()) -> list[str]:
     return problems
 
 
+# the unit a key's name ends with (docs: SI units, the unit in the name)
+UNIT_SUFFIXES = (("_radps", "rad/s"), ("_rad", "rad"), ("_mps", "m/s"), ("_m", "m"), ("_s", "s"))
+_RANGE_ERRORS = ("less_than", "less_than_equal", "greater_than", "greater_than_equal")
+
+
+def _unit_hint(loc, err, msg: str) -> str:
+    """``msg`` with what a value in the key's unit looks like: a number given with a unit
+    ("20s": write the number alone, in seconds), a number outside the range of a key in radians
+    that reads as degrees (30: 0.5236 rad)."""
+    import math
+    import re
+
+    key = str(loc[-1]) if loc else ""
+    unit = next((u for sfx, u in UNIT_SUFFIXES if key.endswith(sfx)), None)
+    if unit is None:
+        return msg
+    v = err.get("input")
+    names = {"s": "seconds", "m": "metres", "rad": "radians", "m/s": "m/s", "rad/s": "rad/s"}
+    if isinstance(v, str) and re.fullmatch(r"\s*[-+]?[0-9.]+(e[-+]?[0-9]+)?\s*[a-zA-Z/°]+\s*", v):
+        number = re.match(r"\s*([-+]?[0-9.]+(e[-+]?[0-9]+)?)", v).group(1)
+        return f"{msg}; the key is in {names[unit]}: write the number alone ({number})"
+    if err["type"] in _RANGE_ERRORS and unit in ("rad", "rad/s") and isinstance(v, (int, float)) \
+            and not isinstance(v, bool) and 1.0 < abs(v) <= 360.0:
+        return f"{msg}; the key is in {names[unit]}: {v:g} deg is {math.radians(v):.4g} {unit}"
+    if err["type"] in _RANGE_ERRORS:
+        return f"{msg} (the key is in {names[unit]})"
+    return msg
+
+
+def _model_in(annotation):
+    """The pydantic model an annotation holds (``X``, ``X | None``, ``Annotated[X, ...]``), or None."""
+    import typing
+
+    from pydantic import BaseModel
+
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        m = _model_in(arg)
+        if m is not None:
+            return m
+    return None
+
+
+def _keys_at(loc, data) -> list[str]:
+    """The valid keys of the block at ``loc`` (a path of keys from the top; a registry's block:
+    the chosen model's keys), or [] where it cannot be told."""
+    model, d = scenario_model(), data
+    for i, part in enumerate(loc):
+        if i == 0 and part in _UNIONS:
+            entries, tag = _UNIONS[part]
+            chosen = d.get(part, {}).get(tag) if isinstance(d.get(part), dict) else None
+            model = getattr(entries.get(chosen), "spec", None) if chosen in entries else None
+        else:
+            field = getattr(model, "model_fields", {}).get(part)
+            model = None if field is None else _model_in(field.annotation)
+        if model is None:
+            return []
+        d = d.get(part, {}) if isinstance(d, dict) else {}
+    return list(model.model_fields)
+
+
 def _unknown_key(loc, data) -> str:
-    """The message of a key the chosen model does not have: "unknown key", or which registered
-    models of the block have it (a key of model 'ltv' given with model 'lti')."""
-    if len(loc) < 2 or loc[0] not in _UNIONS or not isinstance(data.get(loc[0]), dict):
-        return "unknown key"
-    entries, tag = _UNIONS[loc[0]]
-    chosen = data[loc[0]].get(tag)
-    owners = [name for name, e in entries.items() if name != chosen and loc[1] in getattr(e.spec, "model_fields", {})]
-    if not owners:
-        return "unknown key"
-    return f"unknown key for {tag} {chosen!r}; it is a key of {tag} {_tags(dict.fromkeys(owners))}"
+    """The message of a key the chosen model does not have: "unknown key" with the nearest valid
+    key ("did you mean ..."), or which registered models of the block have it (a key of model
+    'ltv' given with model 'lti')."""
+    import difflib
+
+    if len(loc) == 2 and loc[0] in _UNIONS and isinstance(data.get(loc[0]), dict):  # a key of the block itself
+        entries, tag = _UNIONS[loc[0]]
+        chosen = data[loc[0]].get(tag)
+        owners = [name for name, e in entries.items()
+                  if name != chosen and loc[1] in getattr(e.spec, "model_fields", {})]
+        if owners:
+            return f"unknown key for {tag} {chosen!r}; it is a key of {tag} {_tags(dict.fromkeys(owners))}"
+    try:
+        keys = _keys_at([str(p) for p in loc[:-1]], data)
+    except Exception:  # noqa: BLE001 - a hint only: never in the way of the message itself
+        keys = []
+    near = difflib.get_close_matches(str(loc[-1]), keys, n=1, cutoff=0.6) if loc else []
+    return f"unknown key; did you mean {near[0]!r}?" if near else "unknown key"
 
 
 def _fmt_loc(loc) -> str:
@@ -296,6 +366,7 @@ def scenario_from_dict(data, source: str) -> Scenario:
             elif err["type"] == "union_tag_not_found":
                 loc.append(_UNIONS[loc[0]][1])
                 msg = "required key is missing"
+            msg = _unit_hint(loc, err, msg)
             bad.add(tuple(str(p) for p in loc))
             problems.append(f"{source}: {_fmt_loc(loc)}: {msg}")
     problems.extend(f"{source}: {p}" for p in combination_problems(data, frozenset(bad)))
@@ -401,17 +472,30 @@ def origin(sc: Scenario) -> tuple:
     return data, yaml.safe_dump(data, sort_keys=False), Path("."), "<scenario>"
 
 
+def _leaves(changes: dict, prefix: str = ""):
+    """``(dotted key, value)`` of every leaf of ``changes``: a mapping value is merged key by key
+    (``{"controller": {"horizon_steps": 12}}`` sets ``controller.horizon_steps`` and keeps the
+    block's other keys); an empty mapping is set as it is."""
+    for k, v in changes.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and v:
+            yield from _leaves(v, key + ".")
+        else:
+            yield key, v
+
+
 def variant(sc: Scenario, changes: dict) -> Scenario:
-    """``sc`` with ``changes`` (dotted key -> value) set, validated again like a sweep's case:
-    every problem at once as a ``ScenarioError``."""
+    """``sc`` with ``changes`` set, validated again like a sweep's case: every problem at once as a
+    ``ScenarioError``. ``changes``: dotted key -> value, or nested mappings, which are merged into
+    the scenario's blocks key by key."""
     import copy
 
     data, _text, base_dir, source = origin(sc)
     data = copy.deepcopy(data)
     problems = []
-    for k, v in changes.items():
+    for k, v in _leaves(changes):
         try:
-            set_dotted(data, str(k), v)
+            set_dotted(data, k, v)
         except ScenarioError as exc:
             problems.extend(f"{source}: {p}" for p in exc.problems)
     if problems:

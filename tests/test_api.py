@@ -200,3 +200,73 @@ def test_help_lists_the_commands_and_completion():
     assert res.returncode == 0
     for word in ("run", "sweep", "report", "schema", "validate", "--install-completion", "--show-completion"):
         assert word in res.stdout, word
+
+
+# -- issue 23, item 4: the API frictions, one test each ------------------------------------------
+def test_simulate_takes_a_path_as_run_sweep_does(tmp_path):
+    import auvsim
+
+    r = auvsim.simulate(ROOT / "scenarios" / "dsrv" / "step_response.yaml")
+    assert r.trajectory.n == 400 and r.trajectory.end_reason == "completed"
+    assert auvsim.simulate(str(ROOT / "scenarios" / "dsrv" / "step_response.yaml")).trajectory.n == 400
+
+
+def test_a_nested_variant_merges_into_the_block():
+    import auvsim
+
+    sc = auvsim.load_scenario(ROOT / "scenarios" / "paper" / "fig6_ltv_sdw_50m.yaml")
+    v = sc.variant({"controller": {"horizon_steps": 12, "weights": {"Pc": 10.0}}})
+    assert v.controller.horizon_steps == 12 and v.controller.model == "ltv"
+    assert v.controller.weights.Pc == 10.0 and v.controller.weights.mode == "state_dependent"
+
+
+def test_the_api_names_its_own_overwrite_argument(tmp_path):
+    import auvsim
+
+    sc = auvsim.make_scenario({"name": "x", "duration_s": 1, "initial": {"offset_m": 1.0},
+                               "controller": {"model": "lti", "weights": {"mode": "constant"}}})
+    r = auvsim.simulate(sc)
+    r.save(tmp_path / "r.h5")
+    with pytest.raises(Exception, match=r"use overwrite=True to overwrite") as ei:
+        r.save(tmp_path / "r.h5")
+    assert "--force" not in str(ei.value)
+    out = tmp_path / "s.h5"
+    out.write_bytes(b"")
+    with pytest.raises(Exception, match=r"overwrite=True to start again") as ei:
+        auvsim.run_sweep(sc, offsets=[0.0], workers=1, output=out)
+    assert "--force" not in str(ei.value)
+
+
+@pytest.mark.parametrize("data, key, near", [
+    ({"controller": {"model": "ltv", "horizon_step": 10, "weights": {"mode": "constant"}}}, "controller.horizon_step",
+     "horizon_steps"),
+    ({"controller": {"model": "ltv", "weights": {"mode": "constant", "Pcc": 1.0}}}, "controller.weights.Pcc", "Pc"),
+    ({"seafloor": {"model": "flat", "tua_s": 3.0}}, "seafloor.tua_s", "tau_s"),
+    ({"durations_s": 3.0}, "durations_s", "duration_s"),
+    ({"estimator": {"kind": "ekf", "process_std": {"thetaa": 1e-4}}}, "estimator.process_std.thetaa", "theta"),
+])
+def test_an_unknown_key_gets_the_nearest_valid_key(data, key, near):
+    import auvsim
+
+    base = {"name": "x", "initial": {"offset_m": 1.0}, "controller": {"model": "lti", "weights": {"mode": "constant"}}}
+    with pytest.raises(auvsim.ScenarioError) as ei:
+        auvsim.make_scenario({**base, **data})
+    assert f"<scenario>: {key}: unknown key; did you mean {near!r}?" in ei.value.problems
+
+
+@pytest.mark.parametrize("data, key, words", [
+    ({"seafloor": {"model": "filtered_noise", "tau_s": "20s"}}, "seafloor.tau_s",
+     "the key is in seconds: write the number alone (20)"),
+    ({"dt_s": "0.2 s"}, "dt_s", "write the number alone (0.2)"),
+    ({"controller": {"model": "lti", "beta_max_rad": 30, "weights": {"mode": "constant"}}}, "controller.beta_max_rad",
+     "the key is in radians: 30 deg is 0.5236 rad"),
+    ({"duration_s": -5.0}, "duration_s", "(the key is in seconds)"),
+])
+def test_a_value_in_the_wrong_unit_says_the_keys_unit(data, key, words):
+    import auvsim
+
+    base = {"name": "x", "initial": {"offset_m": 1.0}, "controller": {"model": "lti", "weights": {"mode": "constant"}}}
+    with pytest.raises(auvsim.ScenarioError) as ei:
+        auvsim.make_scenario({**base, **data})
+    (p,) = [p for p in ei.value.problems if p.startswith(f"<scenario>: {key}:")]
+    assert words in p, p

@@ -56,7 +56,7 @@ class Result:
         from ..results.runfile import check_output_path, write_run_file
 
         path = Path(path)
-        check_output_path(path, overwrite)
+        check_output_path(path, overwrite, force_name="overwrite=True")
         sc = self.scenario
         write_run_file(path, self.trajectory, dict(self.summary), self.provenance, sc.reference.altitude_m,
                        sc.controller.beta_max_rad)
@@ -73,10 +73,16 @@ class Result:
             return ds.load()
 
 
-def simulate(sc: Scenario, progress=None, system=None) -> Result:
-    """Run the closed loop of ``sc`` in this process. ``progress(k, n)`` is called every 100
+def simulate(sc: Scenario | str | Path, progress=None, system=None) -> Result:
+    """Run the closed loop of ``sc`` (a :class:`Scenario`, or the path of a scenario file, as
+    :func:`auvsim.load_scenario` reads it) in this process. ``progress(k, n)`` is called every 100
     steps; ``system`` (advanced): the loop already built by :func:`auvsim.loop.system.build`."""
     from ..results.runfile import provenance
+
+    if isinstance(sc, (str, Path)):
+        from ..scenario import load_with_origin
+
+        sc = load_with_origin(Path(sc))
 
     _data, text, base_dir, source = _origin(sc)
     tr, summary, system = simulate_scenario(sc, base_dir, source, progress=progress, system=system)

@@ -205,7 +205,7 @@ def _same_file(a: Path, b) -> bool:
         return False
 
 
-def check_output_path(path: Path, force: bool, inputs=()) -> None:
+def check_output_path(path: Path, force: bool, inputs=(), force_name: str = "--force") -> None:
     """Refuse an existing file without ``force``; refuse what is not a regular file (a device, a
     FIFO, a symbolic link, a folder), one of the ``inputs``, or a name too long for the file
     system once auvsim's temporary prefix and suffixes are added; create missing directories;
@@ -224,7 +224,7 @@ def check_output_path(path: Path, force: bool, inputs=()) -> None:
         raise OutputError(f"{path}: exists and is not a regular file (a device, FIFO or link); auvsim only "
                           "replaces regular files")
     if st is not None and not force:
-        raise OutputError(f"{path}: already exists; use --force to overwrite")
+        raise OutputError(f"{path}: already exists; use {force_name} to overwrite")
     for inp in inputs:
         if inp is not None and _same_file(path, inp):
             raise OutputError(f"{path}: is an input of this command ({inp}); choose another output")

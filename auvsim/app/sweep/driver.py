@@ -16,7 +16,8 @@ from .store import ROW_FIGURES, Row, SweepFile, SweepState, check_journal, make_
 
 
 def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resume: bool, force: bool,
-              refine: bool, progress=None, allow_long: bool = False) -> SweepState:
+              refine: bool, progress=None, allow_long: bool = False,
+              option_names: tuple[str, str] = ("--resume", "--force")) -> SweepState:
     """Run the sweep and write ``output``. ``progress(done, total, failures)`` if given;
     ``allow_long``: run above the work bound (:mod:`auvsim.app.workbound`). One writer per output:
     the output's lock (:mod:`auvsim.results.outlock`) is held from before the first case to the end."""
@@ -34,7 +35,9 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     check_output_path(output, True, inputs=input_paths(costliest, spec.base_dir, spec.source) if costliest else ())
     with output_lock(output):
         if output.exists() and not (resume or force):
-            raise OutputError(f"{output}: already exists; use --resume to complete it or --force to start again")
+            resume_name, force_name = option_names
+            raise OutputError(f"{output}: already exists; use {resume_name} to complete it or {force_name} to start "
+                              "again")
         return _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs)
 
 

@@ -1105,3 +1105,23 @@ def test_run_sweep_works_from_a_script_without_a_main_guard(short_paper, tmp_pat
     assert res.returncode == 0, res.stderr[-3000:]
     assert "CASES 2" in res.stdout and "ERRORS 0" in res.stdout, res.stdout + res.stderr[-2000:]
     assert "Traceback" not in res.stderr and "died" not in res.stderr
+
+
+def test_the_issues_smooth_region_sweep_prints_forty_to_a_hundred(cli, tmp_path):
+    """Issue 22's case: at L = 3, state-dependent weight, true state, flat floor, 20:100:20 oscillates
+    at 20 m only; the smooth region is [40, 100] (it printed 'none' when a region had to contain the
+    smallest offset)."""
+    root = Path(__file__).resolve().parents[1]
+    res = cli("sweep", root / "scenarios" / "paper" / "fig5_ltv_const_50m.yaml", "--offsets", "20:100:20",
+              "--set", "vehicle.length_scale=3", "--set", "controller.weights.mode=state_dependent",
+              "--set", "estimator.kind=truth", "--set", "seafloor.model=flat", "--summary-only", "-q",
+              "-o", tmp_path / "s.h5")
+    assert res.exit_code == 0, res.stderr
+    import auvsim
+
+    df, _ = auvsim.open_sweep(tmp_path / "s.h5")
+    (reg,) = df.attrs["regions"]
+    assert reg["smooth"] == [[40.0, 100.0]] and reg["attraction"] == [[20.0, 100.0]]
+    assert reg["paper_offsets"] == {"20": "converged", "50": "-", "100": "smooth"}
+    line = next(ln for ln in res.stdout.splitlines() if "[40, 100]" in ln)
+    assert "[20, 100]" in line

@@ -27,19 +27,22 @@ from .seafloor import FLOORS, SeaFloorSpec
 
 class Initial(_M):
     """The state at t = 0."""
-    offset_m: Finite = Field(description="tracking error at t = 0 [m], positive = above the reference")
-    pitch_rad: Annotated[float, Field(ge=-math.pi, le=math.pi, allow_inf_nan=False)] = 0.0
-    surge_mps: Pos | None = Field(None, description="initial surge speed; default the cruise speed")
-    heave_mps: Finite = 0.0
-    pitch_rate_radps: Finite = 0.0
+    offset_m: Finite = Field(description="tracking error kappa at t = 0 [m] (altitude - reference, positive = above "
+                                         "the reference); required")
+    pitch_rad: Annotated[float, Field(ge=-math.pi, le=math.pi, allow_inf_nan=False)] = Field(
+        0.0, description="pitch theta at t = 0, relative to the floor (eq. 15), nose up positive [rad]; default 0")
+    surge_mps: Pos | None = Field(None, description="surge speed u at t = 0 [m/s]; default null: the cruise speed")
+    heave_mps: Finite = Field(0.0, description="heave speed w at t = 0, body z down [m/s]; default 0")
+    pitch_rate_radps: Finite = Field(0.0, description="pitch rate q at t = 0, nose up positive [rad/s]; default 0")
 
 
 class VehicleRef(_M):
     """A vehicle model, its parameter file and a size: ``length_scale`` L scales it by geometric
     similitude at the same cruise speed (lengths x L, areas x L^2, mass x L^3; see docs/model.md)."""
 
-    model: str = Field("remus100", description="the vehicle model (auvsim vehicles lists them; default remus100)")
-    file: str = Field("default", description="'default' (the model's own) or a vehicle YAML path")
+    model: str = Field("remus100", description="the vehicle model (auvsim vehicles lists them); default remus100")
+    file: str = Field("default", description="'default' (the model's own parameters) or a vehicle YAML path, relative "
+                                             "to the scenario file; default 'default'")
 
     @field_validator("model")
     @classmethod
@@ -51,7 +54,7 @@ class VehicleRef(_M):
                              "(auvsim vehicles lists them)")
         return v
     length_scale: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = Field(
-        1.0, description="vehicle size relative to the file's [1]")
+        1.0, description="size L relative to the file's [1]: lengths x L, areas x L^2, mass x L^3; default 1")
 
 
 # top-level keys whose value may be a string standing for a mapping with one key, and the
@@ -62,13 +65,15 @@ _SHORTHAND_FORMS = {"vehicle": "VehicleRef"}
 
 class Reference(_M):
     """The reference altitude above the floor."""
-    altitude_m: Pos = 50.0
+    altitude_m: Pos = Field(50.0, description="reference altitude above the floor [m] (kappa = altitude - this); "
+                                              "default 50")
 
 
 def _noise(name: str, key: str, default: float, unit: str, what: str) -> type[_M]:
     """A sensor's block: its Gaussian noise std under the key ``key`` (``y = H x + eta``, eq. 18)."""
     return create_model(name, __base__=_M, __doc__=f"{what}: Gaussian noise std [{unit}]",
-                        **{key: (NonNeg, Field(default, description=f"noise std [{unit}]"))})
+                        **{key: (NonNeg, Field(default, description=f"{what}: Gaussian noise std [{unit}]; "
+                                                                    f"default {default:g}"))})
 
 
 AltitudeSensor = _noise("AltitudeSensor", "std_m", 0.05, "m", "altimeter (eq. 18), reported as altitude - reference")
@@ -80,48 +85,67 @@ SpeedSensor = _noise("SpeedSensor", "std_mps", 0.01, "m/s", "surge or heave spee
 class Sensors(_M):
     """The sensors: the altimeter always; pitch, pitch rate, surge, heave if given."""
 
-    altitude: AltitudeSensor = AltitudeSensor()
-    pitch: PitchSensor | None = None
-    pitch_rate: PitchRateSensor | None = None
-    surge: SpeedSensor | None = None
-    heave: SpeedSensor | None = None
+    altitude: AltitudeSensor = Field(AltitudeSensor(), description="the altimeter, always present; default "
+                                                                   "{std_m: 0.05}")
+    pitch: PitchSensor | None = Field(None, description="pitch sensor (theta, relative to the floor); default null: "
+                                                        "none (give {} for std_rad 0.0035)")
+    pitch_rate: PitchRateSensor | None = Field(None, description="pitch-rate sensor (q); default null: none (give {} "
+                                                                 "for std_radps 0.002)")
+    surge: SpeedSensor | None = Field(None, description="surge-speed sensor (u); default null: none (give {} for "
+                                                        "std_mps 0.01)")
+    heave: SpeedSensor | None = Field(None, description="heave-speed sensor (w); default null: none (give {} for "
+                                                        "std_mps 0.01)")
 
 
 class Metrics(_M):
     """The verdict rule: within the band from the settling time on, settled ``hold_s`` before the end;
     converged runs whose input oscillation exceeds ``oscillation_max_rad`` are "converged, oscillating"."""
 
-    settle_band_m: Pos = 1.0
-    hold_s: NonNeg = 20.0
-    oscillation_max_rad: Pos = Field(1.0, description="input oscillation above which a converged run is oscillating [rad]")
-    transient_s: NonNeg = Field(60.0, description="NEES statistics: the transient is t < transient_s [s]")
+    settle_band_m: Pos = Field(1.0, description="converged: |tracking error| <= this from the settling time to the "
+                                                "end [m]; default 1")
+    hold_s: NonNeg = Field(20.0, description="converged: settled at least this long before the end [s]; default 20")
+    oscillation_max_rad: Pos = Field(1.0, description="input oscillation above which a converged run is "
+                                                      "'converged, oscillating' [rad]; default 1")
+    transient_s: NonNeg = Field(60.0, description="NEES statistics: the transient is t < transient_s, cruise after "
+                                                  "[s]; default 60")
 
 
 class Simulation(_M):
     """The plant's integration: RK4 sub-steps per control period."""
-    substeps: Annotated[int, Field(ge=1, le=1000)] = 10
+    substeps: Annotated[int, Field(ge=1, le=1000)] = Field(
+        10, description="RK4 sub-steps of the plant per control period (also the rk4 EKF's) [1]; default 10")
 
 
 class _ScenarioFields(_M):
     """The fields of a scenario, in file order; ``seafloor``, ``estimator`` and ``controller``
     are placeholders that :func:`scenario_model` replaces by the registered models' specs."""
 
-    name: Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9._-]+$")]
-    description: str = ""
-    duration_s: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] = 250.0
-    dt_s: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] = 0.2
-    seed: Annotated[int, Field(ge=0, lt=2**63)] = 0
-    vehicle: str | VehicleRef = Field("default", description="'default', a vehicle YAML path, or {model, file, length_scale}")
+    name: Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9._-]+$")] = Field(
+        description="the scenario's name (letters, digits, . _ -): the default output results/<name>.h5; required")
+    description: str = Field("", description="one line of free text (auvsim scenarios shows it); default empty")
+    duration_s: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] = Field(
+        250.0, description="simulated time [s] (round(duration_s / dt_s) control steps); default 250")
+    dt_s: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] = Field(
+        0.2, description="control period: one MPC and EKF step [s]; default 0.2")
+    seed: Annotated[int, Field(ge=0, lt=2**63)] = Field(
+        0, description="seed of every random stream (sea floor, sensors, sampled initial estimate); default 0")
+    vehicle: str | VehicleRef = Field("default", description="'default', a vehicle YAML path, or {model, file, "
+                                                             "length_scale}; default 'default' (remus100)")
     cruise_speed_mps: Pos = Field(1.5, description="cruise speed [m/s] (the operating point of eq. 25); default "
                                                   "the vehicle model's own (remus100: 1.5, dsrv: 4.11)")
-    initial: Initial
-    reference: Reference = Reference()
-    seafloor: SeaFloorSpec = SeaFloorSpec()
-    sensors: Sensors = Sensors()
-    estimator: EKFSpec = EKFSpec()
-    controller: dict
-    metrics: Metrics = Metrics()
-    simulation: Simulation = Simulation()
+    initial: Initial = Field(description="the state at t = 0 (offset_m required, the rest default to the trim); "
+                                         "required")
+    reference: Reference = Field(Reference(), description="the reference altitude; default {altitude_m: 50}")
+    seafloor: SeaFloorSpec = Field(SeaFloorSpec(), description="the sea floor (eq. 13 or a height profile); default "
+                                                               "filtered_noise, tau_s 20, sigma_radps 5e-4")
+    sensors: Sensors = Field(Sensors(), description="the sensors (eq. 18); default the altimeter only (std_m 0.05)")
+    estimator: EKFSpec = Field(EKFSpec(), description="the estimator: kind ekf (default, the EKF) or truth (the "
+                                                      "controller sees the true state)")
+    controller: dict = Field(description="the controller: model lti | ltv | nmpc | open_loop (or a plug-in's) and "
+                                         "its keys; required")
+    metrics: Metrics = Field(Metrics(), description="the verdict rule and NEES windows; default settle_band_m 1, "
+                                                    "hold_s 20")
+    simulation: Simulation = Field(Simulation(), description="the plant's integration; default {substeps: 10}")
 
 
 class Scenario(_M):
@@ -177,7 +201,8 @@ def scenario_model() -> type[Scenario]:
         for k, f in _ScenarioFields.model_fields.items():
             fields[k] = (_union(*_UNIONS[k]), f) if k in _UNIONS else (f.annotation, f)
         if "controller" in fields:
-            fields["controller"] = (fields["controller"][0], ...)
+            fields["controller"] = (fields["controller"][0],
+                                    Field(description=_ScenarioFields.model_fields["controller"].description))
         _model_cache["model"] = create_model("Scenario", __base__=Scenario, __doc__=Scenario.__doc__, **fields)
         _model_cache["version"] = registry.version()
     return _model_cache["model"]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Literal, Optional
 
 import typer
 
@@ -19,8 +19,9 @@ app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_e
 
 
 class _Console:
-    """A Rich console made on first use: ``auvsim --help`` and completion never import Rich
-    (about a fifth of the command's start-up time)."""
+    """A Rich console made on first use: ``auvsim --help`` and completion never make one (Rich's
+    console is about a fifth of the command's start-up time; ``--set`` completion imports only
+    ``rich.markup``, for its help text)."""
 
     def __init__(self, **kw):
         self._kw, self._console = kw, None
@@ -124,6 +125,88 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
 
 ALLOW_LONG_HELP = "Run even when the estimated work is above the bound (see docs/robustness.md)."
 
+ReportFormat = Literal["html", "md"]  # auvsim report --format (its help and completion show the choices)
+SchemaKind = Literal["scenario", "vehicle"]  # auvsim schema KIND
+
+
+def _scalar_members(node: dict, defs: dict) -> list[dict]:
+    """The members of a schema node (``$ref``, ``anyOf``/``oneOf`` resolved), flattened."""
+    while "$ref" in node:
+        node = defs[node["$ref"].rsplit("/", 1)[-1]]
+    members = node.get("anyOf") or node.get("oneOf")
+    if members:
+        return [m for sub in members for m in _scalar_members(sub, defs)]
+    return [node]
+
+
+def set_keys() -> dict[str, tuple[str, list]]:
+    """The keys ``sweep --set KEY=...`` can set: every dotted key of the scenario schema
+    (:func:`auvsim.app.validate.json_schema`, with the registered controllers, floors, estimators)
+    that takes a scalar, mapped to (its description, its fixed values: an enum's, or the registered
+    models' names of ``controller.model`` / ``estimator.kind``; [] when free). A key of several
+    models with different words takes its block's description. ``sweep:`` is not a scenario key."""
+    from .validate import json_schema
+
+    schema = json_schema("scenario")
+    defs = schema.get("$defs", {})
+    keys: dict[str, tuple[str, list]] = {}
+
+    def walk(props: dict, prefix: str, block: str) -> None:
+        for name, prop in props.items():
+            key = prefix + name
+            if key == "sweep":
+                continue
+            members = _scalar_members(prop, defs)
+            scalars = [m for m in members if "properties" not in m and m.get("type") not in ("null", "array", "object")]
+            if scalars:
+                desc = prop.get("description", "")
+                old_desc, values = keys.get(key, (desc, []))
+                if old_desc != desc:  # a key of several registered models, each its own words: the block's
+                    desc = block
+                for m in scalars:
+                    values += [v for v in m.get("enum", [m["const"]] if "const" in m else []) if v not in values]
+                keys[key] = (desc, values)
+            for m in members:
+                if "properties" in m:
+                    walk(m["properties"], key + ".", prop.get("description", ""))
+
+    walk(schema["properties"], "", "")
+    return keys
+
+
+def _short_help(text: str, width: int = 60) -> str:
+    """``text`` on one short line for a completion menu (Typer wraps longer help at the terminal's
+    width, and fish would read the wrapped rest as a candidate of its own): cut at a word, the
+    closing "default ..." kept."""
+    if len(text) <= width:
+        return text
+    head, sep, tail = text.rpartition("; default ")
+    tail = f"; default {tail}" if sep and len(tail) < width // 2 else ""
+    cut = text if not tail else head
+    cut = cut[:max(width - len(tail) - 3, 10)].rsplit(" ", 1)[0].rstrip(" ,;:(")
+    return f"{cut}...{tail}"
+
+
+def complete_set(incomplete: str) -> list[tuple[str, str]]:
+    """Shell completion of ``--set``: the dotted scenario keys as ``KEY=`` (with their
+    descriptions), and after ``KEY=`` (or ``KEY=V1,``) the key's fixed values."""
+    try:
+        keys = set_keys()
+    except Exception:  # noqa: BLE001 - completion never fails the shell; no candidates instead
+        return []
+    from ..core.textsafe import markup_safe  # Typer renders completion help as Rich markup: keep "[s]"
+
+    if "=" in incomplete:
+        key, _, vals = incomplete.partition("=")
+        desc, values = keys.get(key.strip(), ("", []))
+        head, _, last = vals.rpartition(",")
+        given = set(head.split(",")) if head else set()
+        prefix = f"{key}={head}," if head else f"{key}="
+        return [(f"{prefix}{v}", markup_safe(_short_help(desc), False)) for v in map(str, values)
+                if v.startswith(last) and v not in given]
+    return [(f"{k}=", markup_safe(_short_help(desc), False)) for k, (desc, _) in keys.items()
+            if k.startswith(incomplete)]
+
 
 @app.command()
 def run(
@@ -161,7 +244,8 @@ def run(
 def sweep(
     scenario: Annotated[str, typer.Argument(help="Base scenario YAML file (may hold a 'sweep:' section), or a shipped scenario by name (paper/fig5).", show_default=False)],
     offsets: Annotated[Optional[str], typer.Option("--offsets", help="Initial offsets START:STOP:STEP in m (STOP included when on the grid).")] = None,
-    set_: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=V1,V2,... sweeps a scenario key by dotted name; repeatable.")] = None,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=V1,V2,... sweeps a scenario key by dotted name; repeatable.",
+                                                      metavar="KEY=V1,V2,...", autocompletion=complete_set)] = None,
     seeds: Annotated[Optional[int], typer.Option("--seeds", help="Monte Carlo repetitions per case (seeds derived from the scenario seed).")] = None,
     workers: Annotated[Optional[int], typer.Option("--workers", help="Local worker processes [default: number of cores].")] = None,
     dask: Annotated[Optional[str], typer.Option("--dask", help="Run on an existing Dask cluster, e.g. tcp://HOST:PORT.")] = None,
@@ -231,7 +315,7 @@ def sweep(
 def report(
     results: Annotated[list[Path], typer.Argument(help="Run or sweep HDF5 files written by auvsim.", show_default=False)],
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Report folder [default: <first file>-report next to it].")] = None,
-    fmt: Annotated[str, typer.Option("--format", help="html (one self-contained file) or md (Markdown and PNG files).")] = "html",
+    fmt: Annotated[ReportFormat, typer.Option("--format", help="html (one self-contained file) or md (Markdown and PNG files).")] = "html",
     open_: Annotated[bool, typer.Option("--open", help="Open the report in a browser.")] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
 ):
@@ -269,15 +353,13 @@ def report(
 
 @app.command()
 def schema(
-    kind: Annotated[str, typer.Argument(help="scenario or vehicle.")] = "scenario",
+    kind: Annotated[SchemaKind, typer.Argument(help="scenario or vehicle.")] = "scenario",
 ):
     """Print the JSON Schema of scenario (or vehicle) files, for editors and validators."""
     import json
 
     from .validate import json_schema
 
-    if kind not in ("scenario", "vehicle"):
-        _fail_input([f"schema: expected scenario or vehicle, got {kind!r}"])
     sys.stdout.write(json.dumps(json_schema(kind), indent=2) + "\n")
 
 

@@ -24,10 +24,11 @@ class OpenLoopSpec(ControllerSpecBase):
     """An input schedule: ``steps`` the ``[time_s, input_rad]`` pairs, times >= 0 and strictly
     increasing, each input within ``beta_max_rad``."""
 
-    model: Literal["open_loop"]
+    model: Literal["open_loop"] = Field(description="open_loop: a piecewise-constant input schedule (steps); required")
     steps: list[list[Finite]] = Field(
         json_schema_extra={"minItems": 1, "items": {"type": "array", "items": {"type": "number"}, **_PAIR_SCHEMA}},
-        description="[time_s, input_rad] pairs: the input from that time on (0 before the first time)")
+        description="[time_s, input_rad] pairs [s, rad]: the input from that time on (0 before the first "
+                    "time); required")
 
     @field_validator("steps")
     @classmethod

@@ -16,7 +16,7 @@ import auvsim
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper"
-TIMING = ("solver/solve_time_s", "step_time_s")
+TIMING = ("solver/solve_time_s", "step_time_s", "solve_time")  # solve_time: the CF layer's copy
 V010 = ROOT / "tests" / "data" / "run_v0.1.0.h5"
 ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
@@ -97,8 +97,8 @@ def test_in_process_simulate_is_bit_identical_to_auvsim_run(run_file, tmp_path):
 
 def test_plain_xarray_opens_a_run_file(run_file):
     _scen, out = run_file
-    root = xr.open_dataset(out, engine="h5netcdf")
-    assert root["time_s"].attrs["units"] == "s" and root["time_s"].dims == ("time_s",)
+    root = xr.open_dataset(out, engine="h5netcdf", decode_times=False)  # a CF time in seconds from the run's start
+    assert root["time_s"].attrs["units"] == "seconds since 1970-01-01 00:00:00" and root["time_s"].dims == ("time_s",)
     assert list(root["state_var"].values) == ["u", "w", "q", "theta", "kappa", "x_f"]
     assert list(root["position"].values) == ["x", "z"]
     plant = xr.open_dataset(out, engine="h5netcdf", group="plant")

@@ -51,7 +51,7 @@ PLATFORMS = ROOT / "tests" / "data" / "golden_platforms.json"
 # across numerics platforms: |new - old| <= ROUNDING * max(1, |old|) for a float figure
 # (measured between an AVX-512 and an AVX2 machine: at most 6.3e-13)
 ROUNDING = 1e-9
-TIMING = ("solver/solve_time_s", "step_time_s")
+TIMING = ("solver/solve_time_s", "step_time_s", "solve_time")  # solve_time: the CF layer's copy
 SWEEP_ARGS = ["--offsets", "-40:150:10", "--set", "controller.model=lti,ltv",
               "--set", "controller.weights.mode=constant,state_dependent", "--workers", "2", "-q"]
 # pure-Python path (AUVSIM_NUMBA=0): short versions of two paper cases

@@ -23,7 +23,7 @@ def _datasets(path):
     out = {}
     with h5py.File(path, "r") as f:
         def visit(name, obj):
-            if isinstance(obj, h5py.Dataset) and name not in ("solver/solve_time_s", "step_time_s") and not name.startswith("summary"):
+            if isinstance(obj, h5py.Dataset) and name not in ("solver/solve_time_s", "step_time_s", "solve_time") and not name.startswith("summary"):
                 out[name] = obj[()]
 
         f.visititems(visit)

@@ -20,7 +20,7 @@ from auvsim.results.runfile import ResultsError, open_results
 
 VERDICTS = {"converged", "converged, oscillating", "not converged", "diverged", "collision", "stalled", "unreliable"}
 STATE_COLUMNS = "u,w,q,theta,kappa,x_f"
-TIMING_DATASETS = {"solver/solve_time_s", "step_time_s"}
+TIMING_DATASETS = {"solver/solve_time_s", "step_time_s", "solve_time"}  # solve_time: the CF layer's copy
 TIMING_SUMMARY = {f"{a}_{b}_ms" for a in ("solve_time", "step_time") for b in ("median", "p95", "max")}
 
 REQUIRED_FILE_ATTRS = {"auvsim_version", "schema_version", "kind", "scenario_yaml", "seed", "created", "vehicle_yaml"}
@@ -118,7 +118,7 @@ def test_every_dataset_has_units(run):
         assert len(ds) >= len(REQUIRED_DATASETS)
         no_units = [name for name, d in ds.items() if "units" not in d.attrs or not _s(d.attrs["units"])]
         assert not no_units, no_units
-        assert _s(f["time_s"].attrs["units"]) == "s"
+        assert _s(f["time_s"].attrs["units"]) == "seconds since 1970-01-01 00:00:00"  # CF: seconds from the start
         assert _s(f["plant/altitude_m"].attrs["units"]) == "m"
         assert _s(f["control/beta_rad"].attrs["units"]) == "rad"
         assert _s(f["plant/state"].attrs["units"]).split(",")[4] == "m"

@@ -39,7 +39,7 @@ SMALL = {
     "controller": {"model": "ltv", "horizon_steps": 10, "weights": {"mode": "constant"}},
 }
 
-TIMING_DATASETS = {"solver/solve_time_s", "step_time_s"}
+TIMING_DATASETS = {"solver/solve_time_s", "step_time_s", "solve_time"}  # solve_time: the CF layer's copy
 ROW_FIELDS_REQUIRED = ("key", "seed", "verdict", "settling_time_s", "iae_m_s", "max_abs_beta_rad", "tv_beta_rad",
                        "min_altitude_m", "qp_failures", "wall_time_s")
 RUN_DATASETS = {"time_s", "plant/state", "plant/altitude_m", "plant/position_m", "plant/floor_angle_rad",
@@ -47,7 +47,10 @@ RUN_DATASETS = {"time_s", "plant/state", "plant/altitude_m", "plant/position_m",
                 "control/beta_rad", "control/input_weight", "solver/status", "solver/iterations",
                 "solver/solve_time_s", "solver/slack", "step_time_s", "estimate/nees", "estimate/nis",
                 "estimate/nees_noise_states",
-                "state_var", "position", "sensor", "slack_bound", "state_units"}
+                "state_var", "position", "sensor", "slack_bound", "state_units",
+                # the CF layer (auvsim.results.runfile.FLAT and the state by component)
+                "u", "w", "q", "theta", "kappa", "x_f", "estimate_u", "estimate_w", "estimate_q", "estimate_theta",
+                "estimate_kappa", "estimate_x_f", "altitude", "x", "z", "floor_angle", "beta", "solve_time", "nees"}
 SCALE_ATTRS = ("DIMENSION_LIST", "REFERENCE_LIST")  # dimension-scale references, compared by scale name
 
 

@@ -25,7 +25,7 @@ def _run(cli, tmp_path, name: str, vehicle_block):
     return cli("run", sp, "-o", out, "-q"), sp, out
 
 
-TIMING = ("solver/solve_time_s", "step_time_s")
+TIMING = ("solver/solve_time_s", "step_time_s", "solve_time")  # solve_time: the CF layer's copy
 
 
 def _datasets(path) -> dict:

@@ -34,6 +34,8 @@ from ..world.sensors import SENSOR_UNITS
 DIMS = {"state_var": STATE_NAMES, "position": ("x", "z"), "slack_bound": ("pitch", "altitude")}
 PAPER_STATE_NAMES, PAPER_STATE_UNITS = STATE_NAMES, STATE_UNITS
 STATE, STATE_SQUARED, SENSORS = "<state>", "<state^2>", "<sensors>"
+# CF 1.8 (section 4.4): a time coordinate's units are "<unit> since <epoch>"; t = 0 is the run's start
+TIME_UNITS = "seconds since 1970-01-01 00:00:00"
 
 
 @dataclass(frozen=True)
@@ -98,7 +100,9 @@ def _floor_height(tr, ref_alt: float) -> np.ndarray:
 
 R = Record
 RECORDS = (
-    R("time_s", "time_s", "s", "time of the control step"),
+    R("time_s", "time_s", TIME_UNITS, "time of the control step",
+      attrs={"standard_name": "time", "calendar": "standard",
+             "comment": "simulated time in seconds from the start of the run; the epoch of the units is nominal"}),
     R("state", "plant/state", STATE, "true state", "state_var"),
     R("position_m", "plant/position_m", "m", "earth-frame position", "position",
       attrs={"note": "earth frame, x along track, z up"}),

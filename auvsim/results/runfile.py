@@ -127,6 +127,39 @@ def attach_scales(g) -> None:
     g.visititems(visit)
 
 
+# the CF layer of a run group: one variable per physical quantity over time_s, beside the grouped
+# datasets (so that xarray.open_dataset(path) shows them flat); per state column and these
+STATE_MEANING = {"u": "surge speed", "w": "heave speed (body z down)", "q": "pitch rate, positive nose up",
+                 "theta": "pitch relative to the sea floor, positive nose up",
+                 "kappa": "tracking error: altitude minus the reference altitude", "x_f": "sea-floor filter state",
+                 "theta_floor": "sea-floor angle under the vehicle", "delta": "actual stern-plane angle"}
+FLAT = (  # (name, source dataset, column or None, units or None: the source's, long name, standard name or "")
+    ("altitude", "plant/altitude_m", None, "m", "altitude above the sea floor", "height_above_sea_floor"),
+    ("x", "plant/position_m", 0, "m", "earth-frame position along track", ""),
+    ("z", "plant/position_m", 1, "m", "earth-frame height of the vehicle, up", ""),
+    ("floor_angle", "plant/floor_angle_rad", None, "rad", "sea-floor angle under the vehicle", ""),
+    ("beta", "control/beta_rad", None, "rad", "input applied over the step (rudder, stern-plane command)", ""),
+    ("solve_time", "solver/solve_time_s", None, "s", "wall time of the QP solve", ""),
+    ("nees", "estimate/nees", None, "1", "normalised estimation error squared", ""),
+)
+
+
+def _flat_layer(g, tr, reference_altitude_m: float) -> None:
+    """One variable per physical quantity, each with one UDUNITS ``units``, ``long_name`` and a
+    CF ``standard_name`` where the CF table has one, over the run group's ``time_s``: the true and
+    the estimated state by component, and :data:`FLAT`. CF 1.8 readers and ``xarray.open_dataset``
+    see these; auvsim's own readers use the grouped datasets."""
+    names = getattr(tr, "state_names", records.PAPER_STATE_NAMES)
+    units = getattr(tr, "state_units", records.PAPER_STATE_UNITS)
+    for j, (n, u) in enumerate(zip(names, units)):
+        meaning = STATE_MEANING.get(n, n)
+        _ds(g, n, tr.state[:, j], u, f"true {meaning}")
+        _ds(g, f"estimate_{n}", tr.estimate[:, j], u, f"estimated {meaning}")
+    for name, src, col, unit, long_name, std in FLAT:
+        a = g[src][()]
+        _ds(g, name, a if col is None else a[:, col], unit, long_name, **({"standard_name": std} if std else {}))
+
+
 def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_rad: float) -> None:
     """Write the datasets of one run into the h5py group ``g``, and as attributes of ``g`` what a
     reader needs besides them: the end reason, the reference altitude and the rudder bound.
@@ -146,6 +179,7 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
             _dimension_scales(g, names, snames, sunits)
         for d in derived.get(r.name, ()):
             _ds(g, d.path, d.compute(tr, reference_altitude_m), d.units, d.long_name, **d.attrs)
+    _flat_layer(g, tr, reference_altitude_m)
     attach_scales(g)
     from .h5io import put_attrs
 
@@ -167,14 +201,24 @@ def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float, vehicl
 
     as_dict = VEHICLES[sc.vehicle_ref.model].as_dict
 
+    created = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    what = f"auvsim run of the scenario {sc.name}" + (f": {sc.description}" if getattr(sc, "description", "") else "")
     return {
+        # CF 1.8 (section 2.6) global attributes
+        "Conventions": "CF-1.8",
+        "title": what,
+        "history": f"{created} auvsim {__version__}: closed-loop simulation of {sc.name}",
+        "source": f"auvsim {__version__}, closed-loop MPC simulation of an underwater vehicle (vehicle model "
+                  f"{sc.vehicle_ref.model})",
+        "references": "Model Predictive Control with State Dependent Input Weight: an Application to Underwater "
+                      "Vehicles (the seed paper); docs/model.md of auvsim",
         "auvsim_version": __version__,
         "schema_version": SCHEMA_VERSION,
         "scenario_yaml": scenario_text,
         "scenario_name": sc.name,
         "seed": int(sc.seed),
         "seed_streams": "numpy.random.SeedSequence(seed).spawn(%d): %s" % (len(SEED_STREAMS), ", ".join(SEED_STREAMS)),
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": created,
         "vehicle_yaml": vehicle_text,
         "piqp_version": piqp.__version__,
         "numerics_platform": numerics_platform(),

@@ -116,6 +116,13 @@ class Simulation(_M):
         10, description="RK4 sub-steps of the plant per control period (also the rk4 EKF's) [1]; default 10")
 
 
+class Output(_M):
+    """What a run records beyond the closed loop's time series."""
+    predictions: bool = Field(False, description="record each step's plan: the planned inputs and the predicted "
+                                                 "states over the horizon (prediction/beta_rad, prediction/state) "
+                                                 "[true/false]; default false")
+
+
 class _ScenarioFields(_M):
     """The fields of a scenario, in file order; ``seafloor``, ``estimator`` and ``controller``
     are placeholders that :func:`scenario_model` replaces by the registered models' specs."""
@@ -146,6 +153,8 @@ class _ScenarioFields(_M):
     metrics: Metrics = Field(Metrics(), description="the verdict rule and NEES windows; default settle_band_m 1, "
                                                     "hold_s 20")
     simulation: Simulation = Field(Simulation(), description="the plant's integration; default {substeps: 10}")
+    output: Output = Field(Output(), description="what a run records beyond the time series (output.predictions); "
+                                                 "default {predictions: false}")
 
 
 class Scenario(_M):

@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from ..core import interrupt as _interrupt
+from ..mpc.base import Status
 from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF
 from . import faults as _faults
 from . import records
@@ -32,6 +33,7 @@ class Trajectory:
         self.n, self.sensor_names, self.arena = n, sensor_names, arena
         self.state_names, self.state_units = tuple(state_names), tuple(state_units)
         self.noise_states: tuple[str, ...] = ()  # the states of nees_noise_states (the estimator's)
+        self.predictions: dict | None = None  # output.predictions: {"beta_rad": (n, N), "state": (n, N, nx)}
         self.end_reason, self.end_time_s, self.end_detail = end_reason, end_time_s, end_detail
 
     @classmethod
@@ -50,6 +52,7 @@ class Trajectory:
         t = Trajectory(self.n, {k: v[: self.n] for k, v in self.arrays().items()}, self.sensor_names, self.arena,
                        self.end_reason, self.end_time_s, self.end_detail, self.state_names, self.state_units)
         t.noise_states = self.noise_states
+        t.predictions = None if self.predictions is None else {k: v[: self.n] for k, v in self.predictions.items()}
         return t
 
 
@@ -95,6 +98,7 @@ def check_state(z: np.ndarray, ref_alt: float) -> tuple[str, str] | None:
     return None
 
 
+SOLVED = int(Status.SOLVED)
 PHASES = ("estimator", "linearise", "qp_build", "qp_solve_and_update", "recording", "whole_step")
 
 
@@ -184,6 +188,10 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     ref = sc.reference.altitude_m
     dyn = sys.dyn_plant
     tr = Trajectory.allocate(n, list(sys.sensors.names), dyn.names, dyn.units)
+    pred = tr.predictions = None
+    if sc.output.predictions and hasattr(sys.controller, "prediction") and hasattr(sys.controller, "N"):
+        N = int(sys.controller.N)
+        pred = tr.predictions = {"beta_rad": np.full((n, N), math.nan), "state": np.full((n, N, dyn.nx), math.nan)}
     z = initial_plant_state(sys)
     NX = dyn.nx
     plant, sensors, ctrl, ekf = sys.plant, sys.sensors, sys.controller, sys.ekf
@@ -233,6 +241,8 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
         tr.step_time_s[k] = t1 - t0
         if phases is not None:
             phases[k, 5] = t1 - t0
+        if pred is not None and tr.status[k] == SOLVED:  # output.predictions: the step's plan, outside its time
+            pred["beta_rad"][k], pred["state"][k] = ctrl.prediction()
         if faults.control is not None:
             faults.control(k, ctrl)
         # the NEES (of the state before the plant's step), the plant with its floor noise, the next measurement

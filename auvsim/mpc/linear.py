@@ -200,6 +200,13 @@ class MPC:
         self.u_prev = info.beta
         return info
 
+    def prediction(self) -> tuple[np.ndarray, np.ndarray]:
+        """The last solved step's plan: the planned inputs (N,) and the states the internal model
+        predicts for them, ``x_{i+1} = xnom_{i+1} + Gamma_i z`` (N, nx), from the QP's solution
+        (``z``: the moves about the linearisation point, LTV; the inputs, LTI)."""
+        z = self.qp.solution[: self.N]
+        return self.plan.copy(), self.xnom[1:] + np.einsum("irj,j->ir", self.Gam, z)
+
     def solve_qp(self) -> int:
         """The QP solver on the QP built by :meth:`build_qp`; returns its status."""
         return self.qp.solve(update_H=self._write_H, **self.qp_updates)

@@ -188,3 +188,8 @@ class NMPC:
             info.slack_altitude = max(0.0, float(s[j]))
         self.u_prev = info.beta
         return info
+
+    def prediction(self) -> tuple[np.ndarray, np.ndarray]:
+        """The last solved step's plan: the planned inputs (N,) and IPOPT's predicted states (N, nx)."""
+        nxa = self.nx * (self.N + 1)
+        return self.plan.copy(), self.z0[:nxa].reshape(self.N + 1, self.nx)[1:].copy()

@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from ..loop import records
-from .runfile import RUN_DIMS, ResultsError, attr_value, open_results
+from .runfile import PREDICTION_DIMS, RUN_DIMS, ResultsError, attr_value, open_results
 
 __all__ = ["open_run", "open_sweep", "SweepCases"]
 
-_LABELS = set(RUN_DIMS) | {"sensor", "state_units", "time_s"}
+_LABELS = set(RUN_DIMS) | {"sensor", "state_units", "time_s", "horizon_step"}
 
 
 def _import_xarray():
@@ -44,12 +44,14 @@ def group_dataset(g, file_attrs: dict):
         if not isinstance(obj, h5py.Dataset) or name in _LABELS:
             return
         a = obj[()]
-        dims = ("time_s", column_dim.get(name, f"{name.replace('/', '_')}_col"))[: a.ndim]
+        dims = PREDICTION_DIMS.get(name) or ("time_s", column_dim.get(name, f"{name.replace('/', '_')}_col"))[: a.ndim]
         variables[name.replace("/", "_")] = (dims, a, _attrs(obj, long_names.get(name)))
         if name in column_dim and "columns" in obj.attrs and column_dim[name] not in coords:
             coords[column_dim[name]] = (column_dim[name], str(attr_value(obj.attrs["columns"])).split(","))
 
     g.visititems(visit)
+    if isinstance(g.get("horizon_step"), h5py.Dataset):  # output.predictions: the plan's steps ahead
+        coords["horizon_step"] = ("horizon_step", g["horizon_step"][()])
     ds = xr.Dataset(variables, coords=coords)
     if "state_var" in ds.dims:  # the file's units of the state columns (0.1.0 files: the default vehicle's)
         from ..vehicle.state import STATE_UNITS

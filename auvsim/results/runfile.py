@@ -108,7 +108,7 @@ def attach_scales(g) -> None:
 
     if "state_var" not in g:  # a group written by auvsim 0.1.0, or a summary-only case
         return
-    dims = ("time_s", *RUN_DIMS, "sensor")
+    dims = ("time_s", *RUN_DIMS, "sensor") + (("horizon_step",) if "horizon_step" in g else ())
     column_dim = records.column_dims()
     for name in dims:
         for a in ("REFERENCE_LIST", "CLASS", "NAME"):
@@ -120,7 +120,8 @@ def attach_scales(g) -> None:
         if isinstance(obj, h5py.Dataset) and name not in dims:
             if "DIMENSION_LIST" in obj.attrs:
                 del obj.attrs["DIMENSION_LIST"]
-            cols = ("state_var",) if name == "state_units" else ("time_s", column_dim.get(name))[: obj.ndim]
+            cols = (("state_var",) if name == "state_units" else PREDICTION_DIMS.get(name)
+                    or ("time_s", column_dim.get(name))[: obj.ndim])
             for i, dim in enumerate(cols):
                 obj.dims[i].attach_scale(g[dim])
 
@@ -160,6 +161,28 @@ def _flat_layer(g, tr, reference_altitude_m: float) -> None:
         _ds(g, name, a if col is None else a[:, col], unit, long_name, **({"standard_name": std} if std else {}))
 
 
+# the plan of each step (output.predictions): datasets over (time_s, horizon_step[, state_var])
+PREDICTION_DIMS = {"prediction/beta_rad": ("time_s", "horizon_step"),
+                   "prediction/state": ("time_s", "horizon_step", "state_var")}
+
+
+def _predictions(g, tr) -> None:
+    """``prediction/beta_rad`` (n, N) and ``prediction/state`` (n, N, nx) with the horizon's dimension
+    scale ``horizon_step`` (1 .. N: the plan's step i is applied over [t + (i-1) dt, t + i dt), its
+    state is predicted at t + i dt), when the run recorded them; NaN where the step's QP was not solved."""
+    pred = getattr(tr, "predictions", None)
+    if not pred:
+        return
+    N = pred["beta_rad"].shape[1]
+    d = g.create_dataset("horizon_step", data=np.arange(1, N + 1, dtype=np.int32))
+    d.attrs["long_name"] = "steps ahead in the plan"
+    d.attrs["units"] = "1"
+    units = getattr(tr, "state_units", records.PAPER_STATE_UNITS)
+    _ds(g, "prediction/beta_rad", pred["beta_rad"], "rad", "planned input, i steps ahead (the step's QP solution)")
+    _ds(g, "prediction/state", pred["state"], ",".join(units), "predicted state, i steps ahead (the internal model)",
+        columns=",".join(getattr(tr, "state_names", records.PAPER_STATE_NAMES)))
+
+
 def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_rad: float) -> None:
     """Write the datasets of one run into the h5py group ``g``, and as attributes of ``g`` what a
     reader needs besides them: the end reason, the reference altitude and the rudder bound.
@@ -180,6 +203,7 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
         for d in derived.get(r.name, ()):
             _ds(g, d.path, d.compute(tr, reference_altitude_m), d.units, d.long_name, **d.attrs)
     _flat_layer(g, tr, reference_altitude_m)
+    _predictions(g, tr)
     attach_scales(g)
     from .h5io import put_attrs
 

@@ -120,6 +120,7 @@ def fig_estimation(r: RunData, colour: str, name: str) -> Figure:
 
 
 TRANSIENT_S = 30.0  # the zoomed view of the transient: the first 30 s
+PLAN_FAN_EVERY = 5  # the transient view draws the predicted tracking error of every 5th step's plan
 
 
 def fig_transient(runs: list[RunData], colours: dict[str, str], t_max_s: float = TRANSIENT_S) -> Figure:
@@ -134,6 +135,12 @@ def fig_transient(runs: list[RunData], colours: dict[str, str], t_max_s: float =
         ax[0].step(t[sel], r.d["control/beta_rad"][sel], where="post", color=c, lw=0.9, label=r.label)
         ax[0].plot(t[sel], r.d["control/beta_rad"][sel], ".", color=c, ms=2.5)
         ax[1].step(t[sel], r.d["plant/state"][sel, 4], where="post", color=c, lw=1.0, label=r.label)
+        fan = r.d.get("prediction/state")
+        if fan is not None and fan.ndim == 3 and fan.shape[0] == t.size:  # output.predictions: the plan fan
+            dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+            ahead = dt * np.arange(1, fan.shape[1] + 1)
+            for k in np.flatnonzero(sel)[::PLAN_FAN_EVERY]:
+                ax[1].plot(t[k] + ahead, fan[k, :, 4], color=c, lw=0.5, alpha=0.45)
     bmax = max(r.beta_max_rad for r in runs)
     for s in (-1, 1):
         ax[0].axhline(s * bmax, color="k", lw=0.6, ls=":")
@@ -143,7 +150,9 @@ def fig_transient(runs: list[RunData], colours: dict[str, str], t_max_s: float =
     ax[0].legend(loc="upper right", ncol=min(3, len(runs)))
     return Figure("transient", f"Transient (first {t_max_s:g} s)",
                   "Rudder (one step per control period, dots at the step times; bounds dotted) and tracking error "
-                  f"over the first {t_max_s:g} s: the input's oscillation in the transient.", _png(fig))
+                  f"over the first {t_max_s:g} s: the input's oscillation in the transient. Runs that recorded "
+                  f"their plans (output.predictions) show the tracking error each {PLAN_FAN_EVERY}th step's plan "
+                  "predicted over its horizon (thin lines: the plan fan).", _png(fig))
 
 
 # -- sweep figures --------------------------------------------------------------------------------

@@ -80,6 +80,10 @@ def read_run_group(g, path: str) -> dict:
         want = (n, nx if w == "state" else w) if w is not None else (n,)
         if n < 1 or a.shape != want or a.dtype.kind not in "fiu":
             raise ResultsError(f"{path}: dataset {name} has shape {a.shape} ({a.dtype}), expected {want} numbers")
+    fan = g.get("prediction/state")  # output.predictions (optional): drawn when its shape fits
+    if isinstance(fan, h5py.Dataset) and fan.ndim == 3 and fan.dtype.kind == "f" \
+            and math.prod(fan.shape) * fan.dtype.itemsize <= MAX_DATASET_BYTES:
+        d["prediction/state"] = np.asarray(fan[()])
     return d
 
 

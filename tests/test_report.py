@@ -644,3 +644,28 @@ def test_a_damaged_axis_value_in_a_sweep_table_names_the_file(cli, tmp_path):
     assert res.exit_code == 2
     assert f"{out}: a sweep file with missing or damaged parts (cases table: column 'controller.model'" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_the_region_map_labels_marks_and_legends(cli, tmp_path, monkeypatch):
+    """Issue 23, item 6: rows labelled only by the axes that vary (no 'duration_s=60'); no
+    'refined case' legend without --refine; an edge at the grid's end with no failure beyond it is
+    marked (the region may go on); the settling/TV legend sits outside the axes."""
+    from auvsim.app.report import figures as F
+    from auvsim.app.sweep import load_sweep_state
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "s.h5"
+    res = cli("sweep", root / "scenarios" / "paper" / "fig5_ltv_const_50m.yaml", "--offsets", "0:20:20",
+              "--set", "duration_s=40", "--set", "controller.model=lti,ltv", "--summary-only", "-q", "-o", out)
+    assert res.exit_code == 0, res.stderr
+    drawn = []
+    monkeypatch.setattr(F, "_png", lambda fig, tight=True: drawn.append(fig) or b"")
+    with h5py.File(out) as f:
+        state, facts = load_sweep_state(f, str(out))
+        F.sweep_figures(state, f, "s", facts)
+    roa, settle = drawn[0], drawn[1]
+    labels = [t.get_text() for t in roa.axes[0].get_yticklabels()]
+    assert labels == ["model=lti", "model=ltv"], labels
+    legend = [t.get_text() for lg in roa.legends for t in lg.get_texts()]
+    assert "refined case" not in legend and "region goes on past the grid" in legend
+    assert settle.legends and not settle.axes[0].get_legend()  # the figure's legend, not one on the data

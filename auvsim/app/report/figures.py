@@ -156,6 +156,10 @@ def fig_transient(runs: list[RunData], colours: dict[str, str], t_max_s: float =
 
 
 # -- sweep figures --------------------------------------------------------------------------------
+MARKERS = ("o", "s", "^", "v", "D", "P")  # overlaid lines stay apart: a marker and a line style each
+LINESTYLES = ("-", "--", ":", "-.")
+
+
 def _cfg_label(cfg: dict) -> str:
     return ", ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in cfg.items()) or "base"
 
@@ -176,7 +180,8 @@ def sweep_figures(state, f, stem: str, facts: dict, roa_rows: list[dict] | None 
     keys = [k for k in spec.axes if k != OFFSET_KEY]
     grouped = rows_by_config(state)  # one pass over the cases
     configs, more = shown(configurations(spec))
-    labels = [_cfg_label(dict(zip(keys, c))) for c in configs]
+    varied = [i for i, k in enumerate(keys) if len(spec.axes[k]) > 1]  # an axis of one value labels nothing
+    labels = [_cfg_label({keys[i]: c[i] for i in varied}) if varied else "base" for c in configs]
     colours = {c: PALETTE[i % len(PALETTE)] for i, c in enumerate(configs)}
     rows_by_cfg = {c: list(grouped.get(c, {}).values()) for c in configs}
     has_off = OFFSET_KEY in spec.axes
@@ -198,20 +203,31 @@ def sweep_figures(state, f, stem: str, facts: dict, roa_rows: list[dict] | None 
             ax.scatter(xs, ys, c=VERDICT_COLOURS.get(v, "#000"), marker="D" if refined else "o",
                        s=22 if refined else 34, edgecolors="none", label=None if v in seen else v, zorder=3)
             seen.add(v)
+        past = False
         for yi, c in enumerate(configs):
             ref = entries.get(c, {}).get("roa_refined")
             if ref is not None:
                 for edge in ref[:2]:
                     ax.plot([edge, edge], [yi - 0.35, yi + 0.35], color="k", lw=1.5, zorder=4)
+                # an edge at the grid's end with no failure beyond it: the region may go on past the grid
+                for edge, beyond, marker in ((ref[0], ref[2], "<"), (ref[1], ref[3], ">")):
+                    if beyond is None:
+                        ax.scatter([edge], [yi], marker=marker, s=70, c="k", zorder=5)
+                        past = True
         ax.set_yticks(range(len(configs)), labels)
         ax.set_ylim(-0.6, len(configs) - 0.4)
         ax.set(xlabel="initial offset [m] (positive = above the reference)", title="region of attraction")
-        ax.scatter([], [], marker="D", c="grey", s=22, label="refined case")
+        if any(refined for _v, refined in groups):
+            ax.scatter([], [], marker="D", c="grey", s=22, label="refined case")
         ax.plot([], [], color="k", lw=1.5, label="region boundary")
+        if past:
+            ax.scatter([], [], marker=">", c="k", s=50, label="region goes on past the grid")
         fig.legend(loc="outside lower center", ncol=5, fontsize=8)
         figs.append(Figure(f"{stem}_roa", "Region of attraction",
                            "Each case coloured by verdict (diamonds: cases added by --refine); black bars: the edges "
-                           "of the converged interval around the smallest |offset|." + more, _png(fig, legend)))
+                           "of the converged interval around the smallest |offset|; black arrows: an edge at the "
+                           "grid's end with no failure beyond it (the region may go on past the grid). Rows are "
+                           "labelled by the axes with more than one value." + more, _png(fig, legend)))
 
         fig, ax = plt.subplots(2, 1, figsize=(8.0, 6.0), constrained_layout=True, sharex=True)
         drawn = False
@@ -221,17 +237,19 @@ def sweep_figures(state, f, stem: str, facts: dict, roa_rows: list[dict] | None 
             conv = [(o, s) for o, s, v in pts if is_converged(v)]
             if conv:
                 drawn = True
-                ax[0].plot([o for o, _ in conv], [s["settling_time_s"] for _, s in conv], "o-", ms=3, lw=1,
-                           color=colours[c], label=lab)
-                ax[1].plot([o for o, _ in conv], [s["tv_beta_rad"] for _, s in conv], "o-", ms=3, lw=1,
-                           color=colours[c], label=lab)
+                style = dict(color=colours[c], label=lab, ms=4, lw=1.2, alpha=0.85,
+                             marker=MARKERS[len(ax[0].lines) % len(MARKERS)],
+                             ls=LINESTYLES[(len(ax[0].lines) // len(MARKERS)) % len(LINESTYLES)])
+                ax[0].plot([o for o, _ in conv], [s["settling_time_s"] for _, s in conv], **style)
+                ax[1].plot([o for o, _ in conv], [s["tv_beta_rad"] for _, s in conv], **style)
         ax[0].set(ylabel="settling time [s]", title="settling time of converged cases")
         ax[1].set(ylabel="total variation of beta [rad]", xlabel="initial offset [m]",
                   title="input oscillation (total variation of beta) of converged cases")
         if not drawn:
             ax[0].text(0.5, 0.5, "no converged case", transform=ax[0].transAxes, ha="center")
-        elif legend:
-            ax[0].legend(loc="upper left", ncol=2)
+        elif legend:  # beside the data, never on it
+            fig.legend(*ax[0].get_legend_handles_labels(), loc="outside lower center", ncol=min(4, len(configs)),
+                       fontsize=8)
         figs.append(Figure(f"{stem}_settling_tv", "Settling time and input oscillation",
                            "Per configuration, over the initial offset; converged cases only." + more + no_legend,
                            _png(fig, legend)))

@@ -131,8 +131,8 @@ def test_20000_case_summary_only_sweep_reports_from_the_table_alone(big, tmp_pat
     with patch, mock.patch.object(matplotlib.axes.Axes, "scatter", scatter):
         target, sections = write_report([big], tmp_path / "rep", "md")
     assert opened == []  # not one per-case group was opened
-    # one scatter per (verdict, refined) group (2 verdicts here) and one for the legend's diamond
-    assert calls["scatter"] == 3
+    # one scatter per (verdict, refined) group (2 verdicts here); no legend diamond: nothing was refined
+    assert calls["scatter"] == 2
     sec = sections[0]
     assert [fg.name for fg in sec.figures] == ["big_roa", "big_settling_tv", "big_solve_time"]
     roa = sec.tables[0]

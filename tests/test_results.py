@@ -301,7 +301,7 @@ def _content(path):
                 data[name] = (a.dtype.str, a.shape, a.tobytes())
         def grab(name, obj):
             for k, v in obj.attrs.items():
-                if (name, k) in {("/", "created")} or (name == "summary" and k in TIMING_SUMMARY):
+                if (name, k) in {("/", "created"), ("/", "history")} or (name == "summary" and k in TIMING_SUMMARY):
                     continue
                 if k in ("DIMENSION_LIST", "REFERENCE_LIST"):  # dimension scales: references, compared by name
                     attrs[(name, k)] = [[sc.name for sc in dim.values()] for dim in obj.dims] if k == "DIMENSION_LIST" else ""

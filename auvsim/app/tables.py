@@ -55,6 +55,16 @@ def intervals_text(ivs) -> str:
     return " + ".join(f"[{lo:g}, {hi:g}]" for lo, hi in ivs) if ivs else "none"
 
 
+def config_keys(spec) -> list[str]:
+    """The configuration columns of a sweep's tables: the axes other than the offset with more than
+    one value (an axis of one value names no row and only widens the table); a sweep of one
+    configuration keeps its axes."""
+    from .sweep import OFFSET_KEY
+
+    every = [k for k in spec.axes if k != OFFSET_KEY]
+    return [k for k in every if len(spec.axes[k]) > 1] or every
+
+
 def roa_cells(state, rows: list[dict] | None = None) -> tuple[list[str], list[list[str]], list[str], list[list[str]]]:
     """The region-of-attraction table as text cells (shared by the terminal and the report),
     and the convergence-probability table (empty when there is one seed). ``rows``: the
@@ -63,7 +73,7 @@ def roa_cells(state, rows: list[dict] | None = None) -> tuple[list[str], list[li
 
     rows = roa_table_rows(state) if rows is None else rows
     spec = state.spec
-    keys = [k for k in spec.axes if k != OFFSET_KEY]
+    keys = config_keys(spec)
     has_off = OFFSET_KEY in spec.axes
     header = [k.rsplit(".", 1)[-1] for k in keys] or ["case"]
     if has_off:
@@ -71,7 +81,7 @@ def roa_cells(state, rows: list[dict] | None = None) -> tuple[list[str], list[li
     header += ["conv.", "settle s", "TV rad"]
     out = []
     for r in rows:
-        cells = [str(v) for v in r["config"].values()] or ["base"]
+        cells = [str(r["config"][k]) for k in keys] or ["base"]
         if has_off:
             g, ref, regions = r["roa_grid"], r["roa_refined"], r["regions"]
             cells.append(intervals_text(r["grid_regions"]))
@@ -95,7 +105,7 @@ def roa_cells(state, rows: list[dict] | None = None) -> tuple[list[str], list[li
         p_header = [k.rsplit(".", 1)[-1] for k in keys] or ["case"]
         p_header += [f"{o:g}" for o in offs]
         for r in rows:
-            p_rows.append(([str(v) for v in r["config"].values()] or ["base"])
+            p_rows.append(([str(r["config"][k]) for k in keys] or ["base"])
                           + [_fmt(r["probability"].get(o), ".2f") for o in offs])
     return header, out, p_header, p_rows
 
@@ -103,11 +113,10 @@ def roa_cells(state, rows: list[dict] | None = None) -> tuple[list[str], list[li
 def roa_tables(state, title_suffix: str = "") -> list[Table]:
     """The region-of-attraction table of a sweep, and convergence probabilities where seeds > 1.
     Laid out for an 80-column terminal: one line per configuration value, intervals never
-    wrapped, and 'fails' replaced by 'refined' when the sweep was refined (the report has both)."""
-    from .sweep import OFFSET_KEY
-
+    wrapped, and 'fails' replaced by 'refined' when the sweep was refined (the report has both);
+    only the axes with more than one value name the configurations."""
     header, rows, p_header, p_rows = roa_cells(state)
-    n_cfg = max(1, len([k for k in state.spec.axes if k != OFFSET_KEY]))
+    n_cfg = max(1, len(config_keys(state.spec)))
     refined = any(r.case.refined for r in state.rows.values())
     drop = {"fails"} if refined else {"refined"}
     keep = [i for i, h in enumerate(header) if i < n_cfg or h not in drop]

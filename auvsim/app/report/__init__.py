@@ -69,9 +69,9 @@ def comparison_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str
 
 def probability_columns(state, p_header: list[str]) -> int:
     """The offsets (columns) of the convergence-probability table of ``state`` with header ``p_header``."""
-    from ..sweep import OFFSET_KEY
+    from ..tables import config_keys
 
-    return len(p_header) - max(1, len([k for k in state.spec.axes if k != OFFSET_KEY]))
+    return len(p_header) - max(1, len(config_keys(state.spec)))
 
 
 def sweep_tables(state, roa_rows: list[dict] | None = None) -> list[tuple[str, list[str], list[list[str]]]]:

@@ -52,15 +52,25 @@ def _png(fig, tight: bool = True) -> bytes:
 
 
 # -- run figures ---------------------------------------------------------------------------------
+MARKERS = ("o", "s", "^", "v", "D", "P")  # overlaid lines stay apart: a marker and a line style each
+LINESTYLES = ("-", "--", ":", "-.")
+
+
+def _legend_below(fig, ax, n: int) -> None:
+    """The legend of ``ax`` below the figure's axes, never on the data (several runs overlaid)."""
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=min(4, max(1, n)))
+
+
 def fig_three_panel(runs: list[RunData], colours: dict[str, str], name: str, title: str) -> Figure:
     """The paper's figure: rudder, tracking error, trajectory in the vertical plane."""
     plt = _plt()
     fig, ax = plt.subplots(3, 1, figsize=FIGSIZE, constrained_layout=True)
-    for r in runs:
+    for i, r in enumerate(runs):
         c = colours[r.label]
         t = r.d["time_s"]
-        ax[0].step(t, r.d["control/beta_rad"], where="post", color=c, lw=0.9, label=r.label)
-        ax[1].plot(t, r.d["plant/state"][:, 4], color=c, lw=1.2, label=r.label)
+        ls = LINESTYLES[i % len(LINESTYLES)]  # overlaid runs stay apart where they coincide
+        ax[0].step(t, r.d["control/beta_rad"], where="post", color=c, lw=0.9, ls=ls, alpha=0.85, label=r.label)
+        ax[1].plot(t, r.d["plant/state"][:, 4], color=c, lw=1.2, ls=ls, alpha=0.85, label=r.label)
         x, z = r.d["plant/position_m"][:, 0], r.d["plant/position_m"][:, 1]
         floor = r.d["seafloor/height_m"]
         ax[2].plot(x, z, color=c, lw=1.4, label=f"{r.label}: vehicle")
@@ -75,7 +85,7 @@ def fig_three_panel(runs: list[RunData], colours: dict[str, str], name: str, tit
     ax[1].set(ylabel="tracking error kappa [m]", xlabel="time [s]", title="tracking error (altitude - reference)")
     ax[2].set(xlabel="distance along track x [m]", ylabel="height z [m]",
               title="vertical plane: vehicle (solid), reference (dashed), sea floor (shaded)")
-    ax[0].legend(loc="upper right", ncol=min(3, len(runs)))
+    _legend_below(fig, ax[0], len(runs))
     cap = ("Rudder angle (bounds dotted), tracking error, and the trajectory in the vertical plane with the "
            "sea floor and the reference line, as in the paper's figs. 2-7.")
     return Figure(name, title, cap, _png(fig))
@@ -91,7 +101,7 @@ def fig_pitch(runs: list[RunData], colours) -> Figure:
         ax.axhline(s * math.pi / 2, color="k", lw=0.7, ls=":")
     ax.set(xlabel="time [s]", ylabel="pitch theta [rad]",
            title="pitch relative to the sea floor (dotted: |theta| = pi/2, heading backward beyond)")
-    ax.legend(loc="lower right", ncol=min(3, len(runs)))
+    _legend_below(fig, ax, len(runs))
     return Figure("pitch", "Pitch", "Pitch relative to the floor; beyond the dotted lines the vehicle heads backward.",
                   _png(fig))
 
@@ -147,7 +157,7 @@ def fig_transient(runs: list[RunData], colours: dict[str, str], t_max_s: float =
     ax[1].axhline(0.0, color="k", lw=0.6)
     ax[0].set(ylabel="rudder beta [rad]", title=f"transient, first {t_max_s:g} s: rudder per control step")
     ax[1].set(ylabel="tracking error kappa [m]", xlabel="time [s]", title="tracking error")
-    ax[0].legend(loc="upper right", ncol=min(3, len(runs)))
+    _legend_below(fig, ax[0], len(runs))
     return Figure("transient", f"Transient (first {t_max_s:g} s)",
                   "Rudder (one step per control period, dots at the step times; bounds dotted) and tracking error "
                   f"over the first {t_max_s:g} s: the input's oscillation in the transient. Runs that recorded "
@@ -156,8 +166,6 @@ def fig_transient(runs: list[RunData], colours: dict[str, str], t_max_s: float =
 
 
 # -- sweep figures --------------------------------------------------------------------------------
-MARKERS = ("o", "s", "^", "v", "D", "P")  # overlaid lines stay apart: a marker and a line style each
-LINESTYLES = ("-", "--", ":", "-.")
 
 
 def _cfg_label(cfg: dict) -> str:

@@ -18,7 +18,6 @@ import math
 from collections import defaultdict
 
 import h5py
-import numpy as np
 
 OFF, SIZE, MODEL, MODE = "initial.offset_m", "vehicle.length_scale", "controller.model", "controller.weights.mode"
 CONV = ("converged", "converged, oscillating")

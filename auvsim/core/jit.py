@@ -98,7 +98,11 @@ def _cache_class():
                 folder, self._impl.filename_base, stamp)
 
         def _load_overload(self, sig, target_context):
-            data = super()._load_overload(sig, target_context)
+            try:
+                data = super()._load_overload(sig, target_context)
+            except Exception as exc:  # noqa: BLE001 - a cache file that cannot be read: set aside, compile again
+                _set_aside(self._cache_file, exc)
+                data = None
             if data is not None or not self._enabled or self.prebuilt is None:
                 return data
             key = self._index_key(sig, target_context.codegen())
@@ -109,6 +113,34 @@ def _cache_class():
                 return None
 
     return StampedFunctionCache
+
+
+_SET_ASIDE: set = set()
+
+
+def _set_aside(cache_file, exc: Exception) -> None:
+    """A compiled-kernel cache whose index or data cannot be read (garbled, truncated: numba raises
+    whatever its unpickling meets) is renamed ``*.damaged`` (index and data files of that kernel), so
+    that the kernel compiles again and numba writes a fresh cache; one line on stderr says so. Never
+    an error of the user's input: before this, the failure surfaced inside the first kernel call and
+    was blamed on the scenario key being computed (``cruise_speed_mps: 'utf-8' codec ...``)."""
+    import sys
+
+    index = Path(getattr(cache_file, "_index_path", "") or "")
+    folder = index.parent if index.name else None
+    if folder is None or index in _SET_ASIDE:
+        return
+    _SET_ASIDE.add(index)
+    stem = index.name[: -len(".nbi")] if index.name.endswith(".nbi") else index.stem
+    moved = []
+    for f in [index, *folder.glob(f"{stem}.*.nbc")]:
+        try:
+            os.replace(f, f.with_name(f.name + ".damaged"))
+            moved.append(f.name)
+        except OSError:
+            pass
+    print(f"auvsim: a damaged compiled-kernel cache ({folder / stem}.*: {type(exc).__name__}) was set aside as "
+          f"*.damaged; the kernel is compiled again", file=sys.stderr)
 
 
 def _prebuild_locator(caching, root: Path, stamp: str):

@@ -76,7 +76,8 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
         try:
             make = model.dynamics(vp, u0)
         except ValueError as exc:
-            raise ScenarioError([f"{source}: cruise_speed_mps: {exc}"]) from None
+            scale = "" if ref.length_scale == 1.0 else f" (the vehicle at vehicle.length_scale {ref.length_scale:g})"
+            raise ScenarioError([f"{source}: cruise_speed_mps: {exc}{scale}"]) from None
         x_trim = trim_state(u0)
         trim_what = f"u = {u0:g} m/s, w = q = beta = 0"
     elif model.rates is None:

@@ -1128,3 +1128,28 @@ def test_the_issues_smooth_region_sweep_prints_forty_to_a_hundred(cli, tmp_path)
     assert reg["paper_offsets"] == {"20": "converged", "50": "-", "100": "smooth"}
     line = next(ln for ln in res.stdout.splitlines() if "[40, 100]" in ln)
     assert "[20, 100]" in line
+
+
+@pytest.mark.parametrize("began, resumed", [(False, True), (True, False)])
+@pytest.mark.parametrize("lose_output", [False, True])
+def test_resume_with_the_other_summary_only_is_refused(cli, tmp_path, began, resumed, lose_output):
+    """Issue 25, item 7: '--resume --summary-only' of a full sweep (or the reverse) left
+    summary_only=False in a file whose new cases had no trajectories. The mix is refused (exit 2,
+    both from the output and from the journal alone), and the same flag resumes."""
+    p = small(tmp_path)
+    out = tmp_path / "o.h5"
+    spec = sw.load_sweep(p, "-10:20:5", [], None)
+    with pytest.raises(Interrupted):
+        sw.run_sweep(spec, out, SerialExecutor(stop_after=2), began, False, False, False)
+    if lose_output:
+        out.unlink()
+    flag = ["--summary-only"] if resumed else []
+    res = cli("sweep", p, "--offsets", "-10:20:5", "--resume", *flag, "-o", out, "-q", "--workers", "1")
+    assert res.exit_code == 2, res.stderr
+    no_traceback(res)
+    assert f"began {'with' if began else 'without'} --summary-only" in res.stderr
+    same = ["--summary-only"] if began else []
+    res = cli("sweep", p, "--offsets", "-10:20:5", "--resume", *same, "-o", out, "-q", "--workers", "1")
+    assert res.exit_code == 0, res.stderr
+    with h5py.File(out) as f:
+        assert bool(f.attrs["summary_only"]) == began and f.attrs["complete"]

@@ -215,6 +215,10 @@ class SweepFile:
                 "scenario_yaml"]:
             raise ResultsError(f"{where}: was written by a different sweep (scenario or axes differ); "
                                "cannot --resume it (use --force to start again)")
+        if "summary_only" in stored and bool(stored["summary_only"]) != bool(self.attrs["summary_only"]):
+            began = "with" if bool(stored["summary_only"]) else "without"
+            raise ResultsError(f"{where}: the sweep began {began} --summary-only; resume it {began} it (its cases "
+                               "must all keep or all lack their trajectories), or use --force to start again")
         changed = changed_inputs(stored.get("inputs_json"), self.inputs)
         if changed:
             raise ResultsError(f"{where}: the sweep's input files changed since it began ({'; '.join(changed)}); "
@@ -223,6 +227,7 @@ class SweepFile:
     def _write_manifest(self) -> None:
         """What identifies this sweep, beside its journal (for a resume without the output)."""
         data = {k: self.attrs[k] for k in ("sweep_spec", "scenario_yaml", "inputs_json")}
+        data["summary_only"] = bool(self.attrs.get("summary_only", False))
         tmp = self.journal / f".{MANIFEST}.tmp"
         try:
             tmp.write_text(json.dumps(data), encoding="utf-8")

@@ -1153,3 +1153,18 @@ def test_resume_with_the_other_summary_only_is_refused(cli, tmp_path, began, res
     assert res.exit_code == 0, res.stderr
     with h5py.File(out) as f:
         assert bool(f.attrs["summary_only"]) == began and f.attrs["complete"]
+
+
+@pytest.mark.parametrize("value", [{"a": 1}, [1, 2], 10 ** 400])
+def test_a_sweep_axis_value_that_is_no_plain_value_is_refused(cli, tmp_path, value):
+    """Found by the fuzz run of test_sweep_specs in CI: a mapping as an axis value crashed the
+    validation ('unhashable type: dict'), an integer beyond any float the normalisation
+    (OverflowError); both are exit 2 naming the key."""
+    data = yaml.safe_load(small(tmp_path).read_text())
+    data["sweep"] = {"set": {"name": [value]}}
+    p = tmp_path / "bad.yaml"
+    p.write_text(yaml.safe_dump(data))
+    res = cli("sweep", p, "-o", tmp_path / "o.h5", "-q")
+    assert res.exit_code == 2, res.stderr
+    no_traceback(res)
+    assert f"{p}: sweep.set.name: values must be plain numbers, strings or booleans" in res.stderr

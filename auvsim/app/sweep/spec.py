@@ -166,8 +166,10 @@ def load_sweep(path: Path, offsets: str | None, sets: list[str], seeds: int | No
             del axes[k]
             continue
         try:
+            if any(isinstance(v, (dict, list, tuple)) for v in vals):  # a mapping or a list is no axis value
+                raise TypeError
             norm = [json.dumps(_jsonable(v), allow_nan=False) for v in vals]
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):  # OverflowError: an integer beyond any float
             problems.append(f"{where}: values must be plain numbers, strings or booleans")
             del axes[k]
             continue

@@ -193,10 +193,9 @@ def test_every_controller_brings_the_dsrv_to_the_reference(cli, tmp_path, model)
     res = cli("run", tmp_path / "s.yaml", "-o", tmp_path / "s.h5", "-q")
     assert res.exit_code == 0, res.stderr
     with h5py.File(tmp_path / "s.h5") as f:
-        g = f["runs/0"] if "runs" in f else f
-        kappa = f["plant/state"][:, 4] if "plant" in f else g["plant/state"][:, 4]
+        kappa = f["plant/state"][:, 4]
         beta = f["control/beta_rad"][:]
-        assert f.attrs["beta_max_rad"] == pytest.approx(math.radians(20)) if "beta_max_rad" in f.attrs else True
+        assert f.attrs["beta_max_rad"] == pytest.approx(math.radians(20))  # the DSRV's default bound, recorded
     assert abs(kappa[0]) == pytest.approx(10.0) and np.max(np.abs(kappa[-50:])) < 1.0
     assert np.max(np.abs(beta)) <= math.radians(20) + 1e-9  # the DSRV's plane bound is the default input bound
     if model == "lti":  # the report reads a file with the DSRV's eight state columns

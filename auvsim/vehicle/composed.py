@@ -30,7 +30,8 @@ import types
 
 import numpy as np
 
-from .state import IK, IQ, ITH, IU, IW, IXF, STATE_NAMES
+from .params import filter_coefficients
+from .state import IK, ITH, IU, IW, IXF, STATE_NAMES
 
 ROLES = ("u", "w", "q")  # the body velocities a model has as states or holds constant
 PAPER_STATES = STATE_NAMES  # (u, w, q, theta, kappa, x_f): positions 0..5 for every model
@@ -41,13 +42,6 @@ def _namespace(ca) -> types.SimpleNamespace:
     return types.SimpleNamespace(sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt, asin=ca.asin, atan2=ca.atan2, fabs=ca.fabs,
                                  fmin=ca.fmin, fmax=ca.fmax, if_else=ca.if_else, tanh=ca.tanh, exp=ca.exp,
                                  pi=math.pi)
-
-
-def filter_coefficients(tau_f: float, sigma_f: float) -> tuple[float, float]:
-    """``(a_f, b_f)`` of eq. (13), ``x_f_dot = a_f x_f + b_f xi``; ``tau_f = inf``: (0, 0)."""
-    if not math.isfinite(tau_f):
-        return 0.0, 0.0
-    return -1.0 / tau_f, sigma_f * math.sqrt(2.0 / tau_f)
 
 
 FLOOR_ANGLE = "theta_floor"  # the floor angle theta* [rad], a state of models whose equations read the absolute pitch
@@ -115,8 +109,8 @@ class ComposedDynamics:
         xe = x + h * f0
         self._euler = ca.Function("euler", [x, u, h], [xe, ca.jacobian(xe, x), ca.jacobian(xe, u)])
         self._sym = (x, u, xi, ts, f)
-        self._rk4 = {}
-        self._plant = {}
+        self._f0 = ca.Function("f0", [x, u], [f0])  # xi = 0, floor angle 0: the internal model
+        self._made = {}  # the functions made on first use, by what they are for: rollout, rk4, plant
 
     # -- the model on symbols ------------------------------------------------------------------
     def casadi_f(self, ca, x, u, xi=0.0, floor_angle=0.0):
@@ -181,7 +175,7 @@ class ComposedDynamics:
         the same numbers as N calls of :meth:`euler_all`). ``xnom`` is (N + 1, nx), ``A`` (N, nx,
         nx), ``B`` (N, nx)."""
         key = ("rollout", int(N), float(h))
-        if key not in self._rk4:
+        if key not in self._made:
             roll = self._euler.mapaccum("rollout", int(N))
             hs = np.full(int(N), float(h))
             nx = self.nx
@@ -193,17 +187,17 @@ class ComposedDynamics:
                 xnom[1:] = np.asarray(X).T
                 return xnom, np.asarray(A).reshape(nx, int(N), nx).transpose(1, 0, 2), np.asarray(B).T
 
-            self._rk4[key] = run
-        return self._rk4[key]
+            self._made[key] = run
+        return self._made[key]
 
     def discrete_rk4(self, h: float, n: int):
         """The function ``(x, u) -> (x+, Phi)``: ``n`` RK4 sub-steps of ``h`` (input held,
         ``xi = 0``) and the Jacobian of the whole step (the EKF's ``rk4`` model)."""
-        key = (float(h), int(n))
-        if key not in self._rk4:
+        key = ("rk4", float(h), int(n))
+        if key not in self._made:
             ca = self.ca
-            x, u, xi, ts, f = self._sym
-            f0 = ca.Function("f0", [x, u], [ca.substitute(f, ca.vertcat(xi, ts), ca.DM.zeros(2))])
+            x, u = self._sym[:2]
+            f0 = self._f0
             xs = x
             for _ in range(int(n)):
                 k1 = f0(xs, u)
@@ -211,15 +205,15 @@ class ComposedDynamics:
                 k3 = f0(xs + 0.5 * h * k2, u)
                 k4 = f0(xs + h * k3, u)
                 xs = xs + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            self._rk4[key] = ca.Function("rk4", [x, u], [xs, ca.jacobian(xs, x)])
-        return self._rk4[key]
+            self._made[key] = ca.Function("rk4", [x, u], [xs, ca.jacobian(xs, x)])
+        return self._made[key]
 
     def plant_period(self, dt: float, substeps: int):
         """The function ``(z, u, xi) -> z+``: one control period of the plant state ``z = (x, X, Z,
         theta*)`` (nx + 3) by ``substeps`` RK4 steps with the floor noise ``xi`` held, for a floor
         whose ``x_f`` obeys eq. (13)."""
-        key = (float(dt), int(substeps))
-        if key not in self._plant:
+        key = ("plant", float(dt), int(substeps))
+        if key not in self._made:
             ca = self.ca
             dz = self.plant_derivative()
             z = ca.SX.sym("z", self.nx + 3)
@@ -233,13 +227,13 @@ class ComposedDynamics:
                 k3 = dz(zs + 0.5 * h * k2, u, xi)
                 k4 = dz(zs + h * k3, u, xi)
                 zs = zs + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            self._plant[key] = ca.Function("plant", [z, u, xi], [zs])
-        return self._plant[key]
+            self._made[key] = ca.Function("plant", [z, u, xi], [zs])
+        return self._made[key]
 
     def plant_derivative(self):
         """The function ``(z, u, xi) -> z_dot`` of the plant state ``z = (x, X, Z, theta*)``:
         the model with the absolute pitch, X and Z (up) by eq. (2), ``theta*_dot = -x_f``."""
-        if "deriv" not in self._plant:
+        if "plant_deriv" not in self._made:
             ca = self.ca
             nx = self.nx
             z = ca.SX.sym("z", nx + 3)
@@ -251,8 +245,8 @@ class ComposedDynamics:
             ww = self.constants.get("w", x[IW])
             fx = self.casadi_f(ca, x, u, xi, z[nx + 2])
             dz = ca.vertcat(fx, uu * ca.cos(thc) + ww * ca.sin(thc), uu * ca.sin(thc) - ww * ca.cos(thc), -x[IXF])
-            self._plant["deriv"] = ca.Function("plant_deriv", [z, u, xi], [dz])
-        return self._plant["deriv"]
+            self._made["plant_deriv"] = ca.Function("plant_deriv", [z, u, xi], [dz])
+        return self._made["plant_deriv"]
 
     def trim_residual(self, x_trim: np.ndarray, tol: float = 1e-6) -> str:
         """Why ``x_trim`` with input 0 is not an equilibrium of the model's own states, or ""."""
@@ -280,4 +274,4 @@ def trim_state_of(layout: Layout, constants: dict, cruise_speed_mps: float) -> n
     return x
 
 
-__all__ = ["ComposedDynamics", "Layout", "ROLES", "filter_coefficients", "trim_state_of", "IU", "IW", "IQ"]
+__all__ = ["ComposedDynamics", "Layout", "ROLES", "filter_coefficients", "reads_absolute_pitch", "trim_state_of"]

@@ -242,7 +242,12 @@ def pack_params(p: VehicleParams, nu: float, tau_f: float, sigma_f: float) -> np
     P[P_JDEN] = abs(nu * p.Dp)
     P[P_CT:P_CT + 4] = p.Ct
     P[P_DAP] = p.Dap
-    if math.isfinite(tau_f):
-        P[P_AF] = -1.0 / tau_f
-        P[P_BF] = sigma_f * math.sqrt(2.0 / tau_f)
+    P[P_AF], P[P_BF] = filter_coefficients(tau_f, sigma_f)
     return P
+
+
+def filter_coefficients(tau_f: float, sigma_f: float) -> tuple[float, float]:
+    """``(a_f, b_f)`` of eq. (13), ``x_f_dot = a_f x_f + b_f xi``; ``tau_f = inf``: (0, 0)."""
+    if not math.isfinite(tau_f):
+        return 0.0, 0.0
+    return -1.0 / tau_f, sigma_f * math.sqrt(2.0 / tau_f)

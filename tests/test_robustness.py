@@ -694,6 +694,8 @@ def test_helpers_die_with_the_sweep(tmp_path, wait_until, sig):
 _ORPHAN = """
 import os, sys, time
 import auvsim.app.sweep.lifeline as lifeline
+assert lifeline.SERVER_PID is None, "armed outside a forkserver"
+lifeline.arm_server()
 assert lifeline.SERVER_PID == os.getpid(), "the stand-in did not arm"
 pid = os.fork()
 if pid:

@@ -7,6 +7,7 @@ import json
 import math
 from pathlib import Path
 
+from ...core import interrupt
 from ...core.errors import ScenarioError
 from ...results.metrics import is_converged
 from ...results.outlock import output_lock
@@ -33,12 +34,20 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     if costliest is not None:
         check_work(costliest, spec.source, allow_long, len(cases), work)
     check_output_path(output, True, inputs=input_paths(costliest, spec.base_dir, spec.source) if costliest else ())
+    interrupt.check()  # a signal while the cases were checked: nothing is written
     with output_lock(output):
         if output.exists() and not (resume or force):
             resume_name, force_name = option_names
             raise OutputError(f"{output}: already exists; use {resume_name} to complete it or {force_name} to start "
                               "again")
-        return _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs)
+        try:
+            state = _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs)
+        finally:  # one worker pool (or Dask client) served the grid and every refine round
+            close = getattr(executor, "close", None)
+            if close is not None:
+                close()
+    interrupt.check()  # a signal while the file was closed: it is complete, and the command ends 128 + n
+    return state
 
 
 def _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs) -> SweepState:

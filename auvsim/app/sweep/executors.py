@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import time
 from pathlib import Path
 
@@ -53,21 +54,49 @@ def _terminate(pool) -> None:
     """Stop a process pool now: cancel what is queued and end its workers (the cases in flight
     are not recorded; --resume runs them).
 
-    A worker ended while it writes its result leaves part of a message in the pool's result
-    pipe, and the pool's manager thread would wait for the rest for ever, and the interpreter's
-    exit with it (seen: 3 sweeps of 25 hung after Ctrl-C). Once the workers are gone, the
-    parent's own copy of the pipe's write end is the last one: closing it turns the wait into
-    end-of-file, which the manager handles as a broken pool and ends."""
+    The workers are sent ``SIGKILL``, which also ends a worker that is stopped (``SIGSTOP``,
+    Ctrl-Z): a ``SIGTERM`` stays pending in a stopped process, and the parent then waited for it
+    for ever (issue 25: "interrupted by SIGTERM", then no exit). A worker ended while it writes
+    its result leaves part of a message in the pool's result pipe, and the pool's manager thread
+    would wait for the rest for ever, and the interpreter's exit with it (seen: 3 sweeps of 25
+    hung after Ctrl-C). Once the workers are gone, the parent's own copy of the pipe's write end
+    is the last one: closing it turns the wait into end-of-file, which the manager handles as a
+    broken pool and ends."""
     procs = list((getattr(pool, "_processes", None) or {}).values())
     for proc in procs:
         if proc.is_alive():
-            proc.terminate()
-    for proc in procs:
-        proc.join(5.0)
+            proc.kill()
+    if not _joined(procs, 5.0):
+        # a worker's end reaches the parent through the forkserver, which reaps it: a stopped
+        # forkserver never tells, and the parent's exit waited for ever. Ended too, its pipes
+        # close and every worker reads as ended; the next pool starts a new one.
+        _kill_forkserver()
+        _joined(procs, 5.0)
     writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
     if writer is not None and not any(p.is_alive() for p in procs):
         writer.close()
     pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _joined(procs, timeout_s: float) -> bool:
+    """Wait (at most ``timeout_s`` in all) for the processes to end; whether every one did."""
+    deadline = time.monotonic() + timeout_s
+    for proc in procs:
+        proc.join(max(0.0, deadline - time.monotonic()))
+    return not any(proc.is_alive() for proc in procs)
+
+
+def _kill_forkserver() -> None:
+    """End this process's forkserver (multiprocessing keeps its pid; it starts a new one when
+    asked for the next worker)."""
+    from multiprocessing import forkserver
+
+    pid = getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None)
+    if pid:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
 
 
 def _worker_init(sweep_pid: int):
@@ -110,119 +139,210 @@ class _main_script_hidden:
         return False
 
 
+# the signals a terminal or a service manager sends to the whole process group; the sweep's
+# helpers (resource tracker, forkserver and so every worker) are started with them blocked
+HELPERS_BLOCK = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _start_helpers() -> None:
+    """Start multiprocessing's resource tracker and the forkserver (if they are not running) with
+    :data:`HELPERS_BLOCK` blocked, a mask they and every worker keep: a signal to the process
+    group is the sweep's alone to handle, and it ends its workers itself (``SIGKILL``).
+    Measured before: ``SIGHUP`` to the group while the pool started killed the resource tracker
+    (which ignores only SIGINT and SIGTERM); the sweep relaunched it, whose first messages were
+    5 ``KeyError`` tracebacks; ``SIGTERM`` to the group killed the forkserver in its preload
+    list. The parent blocks them only while it starts the two (a signal in that moment is
+    delivered to it right after)."""
+    from multiprocessing import forkserver
+
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, HELPERS_BLOCK)
+    try:
+        forkserver.ensure_running()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+
 class LocalExecutor:
-    """Spawned worker processes, ``2 x workers`` cases in flight so that no worker waits
-    while the parent writes a result. When a worker dies, the cases that were in flight
-    become suspects and are run again one at a time: a suspect that kills its worker
-    again is recorded as an error case, the others as usual."""
+    """Worker processes, ``2 x workers`` cases in flight so that no worker waits while the
+    parent writes a result. One pool serves every :meth:`run` (a sweep's grid and each of its
+    refine rounds) until :meth:`close`: a refine round's cases cost what grid cases cost, not a
+    new pool's start (measured before: 0.7-1.0 s per refined case against 0.1 s). When a worker
+    dies, the cases that were in flight become suspects and are run again one at a time, on a
+    new pool: a suspect that kills its worker again is recorded as an error case, the others as
+    usual."""
 
     def __init__(self, workers: int):
         self.workers = workers
+        self._pool = None
+        self._ctx = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
 
     def run(self, payloads: list[dict], on_result) -> None:
-        """Run every payload; call ``on_result`` in this process with each result as it arrives."""
-        import multiprocessing as mp
-
+        """Run every payload; call ``on_result`` in this process with each result as it arrives.
+        Whatever fails once a signal has come (the forkserver ended by a Ctrl-C to the process
+        group while it starts: ``EOFError``) is that signal: ``KeyboardInterrupt``."""
         pending = list(reversed(payloads))
         suspects: list[dict] = []
+        try:
+            with _main_script_hidden():
+                self._run(pending, suspects, on_result)
+        except KeyboardInterrupt:
+            self.close()
+            raise
+        except BaseException:
+            self.close()
+            if interrupt.requested():
+                raise KeyboardInterrupt from None
+            raise
+
+    def close(self) -> None:
+        """End the pool's workers now: a signal, a full disk (the parent cannot go on), or the
+        sweep's end (every case was collected; an idle worker, even a stopped one, has nothing
+        to lose, and waiting for a stopped one would never end)."""
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            _terminate(pool)
+
+    def _new_pool(self):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
         # forkserver: workers fork from a clean single-threaded server that has imported
         # the simulator once (fast start, no fork of the parent's threads)
         from .lifeline import arm_for_children
 
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(FORKSERVER_PRELOAD)
+        if self._ctx is None:
+            self._ctx = mp.get_context("forkserver")
+            self._ctx.set_forkserver_preload(FORKSERVER_PRELOAD)
         arm_for_children()
-        with _main_script_hidden():
-            self._run(ctx, pending, suspects, on_result)
+        _start_helpers()
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx, initializer=_worker_init,
+                                   initargs=(os.getpid(),))
 
-    def _run(self, ctx, pending: list, suspects: list, on_result) -> None:
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    def _run(self, pending: list, suspects: list, on_result) -> None:
+        from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
 
         while pending or suspects:
-            pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_worker_init,
-                                       initargs=(os.getpid(),))
+            interrupt.check()
+            if self._pool is None:
+                self._pool = self._new_pool()
+            pool = self._pool
             inflight: dict = {}
             alone = False  # a suspect is running by itself
             broken = False
-            try:
-                while (pending or suspects or inflight) and not broken:
-                    try:
-                        if suspects and not inflight:
-                            p = suspects.pop()
-                            alone = True
+            while (pending or suspects or inflight) and not broken:
+                try:
+                    if suspects and not inflight:
+                        p = suspects.pop()
+                        alone = True
+                        inflight[pool.submit(run_case, p)] = p
+                    elif not suspects:
+                        while pending and len(inflight) < 2 * self.workers:
+                            p = pending.pop()
                             inflight[pool.submit(run_case, p)] = p
-                        elif not suspects:
-                            while pending and len(inflight) < 2 * self.workers:
-                                p = pending.pop()
-                                inflight[pool.submit(run_case, p)] = p
-                    except BrokenProcessPool:  # the pool died before taking the case
-                        (suspects if alone else pending).append(p)
-                        if alone:  # that case breaks a fresh pool on its own: an error case
-                            suspects.pop()
-                            on_result({"key": p["key"], "summary": None, "trajectory": None,
-                                       "error": "the worker process died while starting this case",
-                                       "wall_time_s": math.nan})
+                except BrokenProcessPool:  # the pool died before taking the case
+                    (suspects if alone else pending).append(p)
+                    if alone:  # that case breaks a fresh pool on its own: an error case
+                        suspects.pop()
+                        on_result({"key": p["key"], "summary": None, "trajectory": None,
+                                   "error": "the worker process died while starting this case",
+                                   "wall_time_s": math.nan})
+                    broken = True
+                    break
+                if not inflight:
+                    break
+                done, _ = wait(list(inflight), timeout=0.2, return_when=FIRST_COMPLETED)
+                interrupt.check()
+                for fut in done:
+                    p = inflight.pop(fut)
+                    try:
+                        result = fut.result()
+                    except BrokenProcessPool:
                         broken = True
-                        break
-                    if not inflight:
-                        break
-                    done, _ = wait(list(inflight), timeout=0.2, return_when=FIRST_COMPLETED)
-                    if interrupt.requested():
-                        _terminate(pool)
-                        raise KeyboardInterrupt
-                    for fut in done:
-                        p = inflight.pop(fut)
-                        try:
-                            result = fut.result()
-                        except BrokenProcessPool:
-                            broken = True
-                            if alone:
-                                on_result({"key": p["key"], "summary": None, "trajectory": None,
-                                           "error": "the worker process died while running this case",
-                                           "wall_time_s": math.nan})
-                            else:
-                                suspects.append(p)
-                            continue
-                        on_result(result)
-                    if not inflight:
-                        alone = False
-                if broken:  # what was still in flight is suspect too
-                    suspects.extend(inflight.values())
-            except BaseException:  # the parent cannot go on (a full disk, Ctrl-C): stop the workers now
-                _terminate(pool)
-                raise
-            finally:
+                        if alone:
+                            on_result({"key": p["key"], "summary": None, "trajectory": None,
+                                       "error": "the worker process died while running this case",
+                                       "wall_time_s": math.nan})
+                        else:
+                            suspects.append(p)
+                        continue
+                    on_result(result)
+                if not inflight:
+                    alone = False
+            if broken:  # what was still in flight is suspect too; the next round has a new pool
+                suspects.extend(inflight.values())
+                self._pool = None
                 pool.shutdown(wait=True, cancel_futures=True)
 
 
 class DaskExecutor:
-    """The same cases on an existing Dask distributed cluster (Dask's own client and scheduler)."""
+    """The same cases on an existing Dask distributed cluster (Dask's own client and scheduler).
+    One client serves every :meth:`run` (the grid and each refine round) until :meth:`close`."""
 
     def __init__(self, address):
         self.address = address
+        self._client = None
 
-    def run(self, payloads: list[dict], on_result) -> None:
-        """Run every payload on the cluster; call ``on_result`` in this process with each result."""
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    def _connect(self):
         try:
-            from dask.distributed import Client, as_completed
+            from dask.distributed import Client
         except ImportError:
             raise ScenarioError(["--dask: Dask is not installed; pip install 'auvsim[dask]'"]) from None
+        if self._client is None:
+            try:
+                self._client = (Client(self.address, timeout="10s") if isinstance(self.address, str)
+                                else Client(self.address))
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise ScenarioError([f"--dask {self.address}: cannot connect to the scheduler ({exc})"]) from None
+        return self._client
+
+    def run(self, payloads: list[dict], on_result) -> None:
+        """Run every payload on the cluster; call ``on_result`` in this process with each result.
+        A signal is honoured within 0.1 s whatever the cases' length: the cases still on the
+        cluster are cancelled."""
+        from dask.distributed import as_completed
+
+        client = self._connect()
+        futs = {client.submit(run_case, p, key=f"auvsim-{p['key']}-{os.getpid()}-{time.monotonic_ns()}", pure=False): p
+                for p in payloads}
         try:
-            client = Client(self.address, timeout="10s") if isinstance(self.address, str) else Client(self.address)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ScenarioError([f"--dask {self.address}: cannot connect to the scheduler ({exc})"]) from None
-        try:
-            futs = {client.submit(run_case, p, key=f"auvsim-{p['key']}-{os.getpid()}-{time.monotonic_ns()}", pure=False): p
-                    for p in payloads}
-            for fut in as_completed(futs):
-                interrupt.check()
-                p = futs[fut]
-                try:
-                    result = fut.result()
-                except Exception as exc:  # noqa: BLE001 - KilledWorker and the like
-                    result = {"key": p["key"], "summary": None, "trajectory": None,
-                              "error": f"{type(exc).__name__}: {exc}", "wall_time_s": math.nan}
-                on_result(result)
-        finally:
+            ac = as_completed(futs)
+            while not ac.is_empty():
+                batch = ac.next_batch(block=False)
+                if not batch:
+                    interrupt.check()
+                    time.sleep(0.1)
+                    continue
+                for fut in batch:
+                    interrupt.check()
+                    p = futs[fut]
+                    try:
+                        result = fut.result()
+                    except Exception as exc:  # noqa: BLE001 - KilledWorker and the like
+                        result = {"key": p["key"], "summary": None, "trajectory": None,
+                                  "error": f"{type(exc).__name__}: {exc}", "wall_time_s": math.nan}
+                    on_result(result)
+        except BaseException:
+            client.cancel(list(futs))
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Close the client (the cluster goes on; it is the user's)."""
+        client, self._client = self._client, None
+        if client is not None:
             client.close()

@@ -10,7 +10,8 @@ each worker when the forkserver dies. The resource tracker ends by itself
 once every holder of its pipe is gone.
 
 This module is in the forkserver's preload list: importing it there arms the
-forkserver. Imported anywhere else it does nothing (the sweep's process
+forkserver, and makes it (and so every worker it forks) ignore SIGINT: Ctrl-C is the
+sweep's to handle. Imported anywhere else it does nothing (the sweep's process
 names its own pid in ``AUVSIM_LIFELINE_PARENT`` before the forkserver starts,
 and only a process whose parent is that pid arms itself on import).
 """
@@ -60,12 +61,39 @@ def die_with_server() -> bool:
     return die_with_parent(SERVER_PID if SERVER_PID is not None else os.getppid())
 
 
+def _in_forkserver() -> bool:
+    """Whether this import runs inside multiprocessing's forkserver (its ``main`` imports the
+    preload list). A child of the sweep's process is not enough: a process that ran a sweep
+    in-process keeps :data:`ENV` in its environment, and any program it starts afterwards, an
+    ``auvsim sweep`` among them, is its child (seen: such a sweep armed itself on importing
+    this module, and then ignored Ctrl-C)."""
+    frame = sys._getframe()
+    tail = os.path.join("multiprocessing", "forkserver.py")
+    while frame is not None:
+        if frame.f_code.co_name == "main" and frame.f_code.co_filename.endswith(tail):
+            return True
+        frame = frame.f_back
+    return False
+
+
 def _arm_if_forkserver() -> None:
+    if _in_forkserver():
+        arm_server()
+
+
+def arm_server() -> None:
+    """Arm this process as the sweep's forkserver if its parent is the sweep :data:`ENV` names
+    (done on import inside the forkserver; a test's stand-in calls it)."""
     global SERVER_PID
     parent = os.environ.get(ENV, "")
     if parent.isdigit() and os.getppid() == int(parent) and os.getpid() != int(parent):
         die_with_parent(int(parent))
         SERVER_PID = os.getpid()
+        # a Ctrl-C to the process group while the forkserver imports its preload list ended it
+        # with a traceback, and the sweep with "EOFError: unexpected EOF" (issue 25); the server
+        # ignores SIGINT only once that list is imported. Ignored from here, it is ignored in the
+        # workers too from their first instruction (they start with the server's handlers).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 _arm_if_forkserver()

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...core import interrupt
 from ...scenario import ScenarioError, parse_yaml, read_text, scenario_from_dict, set_dotted
 
 OFFSET_KEY = "initial.offset_m"
@@ -257,6 +258,7 @@ def validate_cases(spec: SweepSpec, cases: list[Case]):
     for case in cases:
         repetitions.setdefault(case.values, []).append(case)
     for group in repetitions.values():
+        interrupt.check()  # thousands of combinations take seconds: a signal ends the check
         case = group[0]
         try:
             try:

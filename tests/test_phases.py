@@ -1,0 +1,262 @@
+"""Every phase of a sweep ends on a signal (issue 25, item 1): the checks before any case, the
+worker pool's start, the cases, a refine round, the final write; with workers stopped
+(SIGSTOP) too. Real ``auvsim sweep`` processes and real signals, to the sweep alone or to its
+process group (as a terminal's Ctrl-C is).
+
+A phase is reached without a clock: a wrapper script makes the sweep touch a file when it gets
+there and, where the phase would otherwise be over before the test could signal it, hold there
+until the signal has come (``interrupt.requested()``) or the test lets it go on (a ``go`` file).
+The tests then wait for the process's end however slow the machine (pytest-timeout ends a hang).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import pytest
+
+from test_robustness import _kill_all, env, helpers_of, scenario
+
+SIGNALS = {"SIGINT": signal.SIGINT, "SIGTERM": signal.SIGTERM, "SIGHUP": signal.SIGHUP}
+
+_MAIN = """
+from auvsim.app.cli import main
+sys.argv = ["auvsim"] + sys.argv[1:]
+main()
+"""
+
+# the forkserver holds in its preload list, after auvsim's own modules (the pool is starting: no
+# worker exists yet) until the test touches ``go``
+PRELOAD_HOLD = """
+import os, time
+from pathlib import Path
+Path("preloading").touch()
+while not Path("go").exists():
+    time.sleep(0.01)
+"""
+HOLD_POOL_START = """
+import sys, os
+sys.path.insert(0, os.getcwd())
+import auvsim.app.sweep.executors as ex
+ex.FORKSERVER_PRELOAD.append("phase_preload_hold")
+""" + _MAIN
+
+# the sweep holds in its checks of the cases (before anything is written) until the signal comes
+HOLD_CHECKS = """
+import sys, time
+from pathlib import Path
+import auvsim.core.interrupt as interrupt
+import auvsim.app.sweep.driver as d
+real = d.validate_cases
+def held(*a, **k):
+    Path("checking").touch()
+    while not interrupt.requested():
+        time.sleep(0.01)
+    return real(*a, **k)
+d.validate_cases = held
+""" + _MAIN
+
+# the executor's second round is the first refine round: the sweep holds as it begins, until the
+# signal comes (the pool's workers are alive and idle)
+HOLD_REFINE = """
+import sys, time
+from pathlib import Path
+import auvsim.core.interrupt as interrupt
+from auvsim.app.sweep.executors import LocalExecutor
+real = LocalExecutor.run
+rounds = [0]
+def run(self, *a, **k):
+    rounds[0] += 1
+    if rounds[0] == 2:
+        Path("refining").touch()
+        while not interrupt.requested():
+            time.sleep(0.01)
+    return real(self, *a, **k)
+LocalExecutor.run = run
+""" + _MAIN
+
+# the sweep holds as it closes its complete output, until the signal comes
+HOLD_CLOSE = """
+import sys, time
+from pathlib import Path
+import auvsim.core.interrupt as interrupt
+from auvsim.app.sweep.store import SweepFile
+real = SweepFile.close
+def close(self, complete):
+    if complete:
+        Path("closing").touch()
+        while not interrupt.requested():
+            time.sleep(0.01)
+    return real(self, complete)
+SweepFile.close = close
+""" + _MAIN
+
+
+def _start(code: str, *args, cwd: Path) -> subprocess.Popen:
+    """A wrapped ``auvsim`` (``code`` then the CLI) in its own process group."""
+    return subprocess.Popen([sys.executable, "-c", "import sys\n" + code, *map(str, args)], cwd=cwd, env=env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
+
+
+def _send(proc: subprocess.Popen, sig: int, to_group: bool) -> None:
+    if to_group:
+        os.killpg(proc.pid, sig)
+    else:
+        os.kill(proc.pid, sig)
+
+
+def _ended_by(proc: subprocess.Popen, sig: int, wait_until) -> str:
+    """The process ends with 128 + ``sig`` and one line naming the signal, no traceback, and no
+    helper process of it is left; returns its stderr."""
+    try:
+        _, errb = proc.communicate()  # EOF on both pipes: nobody holds them any more
+        wait_until(lambda: helpers_of(proc.pid) == [], what="every helper of the sweep ended")
+    except BaseException:
+        _kill_all(proc, helpers_of(proc.pid))
+        raise
+    err = errb.decode("utf-8", "replace")
+    assert proc.returncode == 128 + sig, (proc.returncode, err[-3000:])
+    assert "Traceback" not in err and "EOFError" not in err and "internal error" not in err, err[-3000:]
+    assert "interrupted" in err, err[-3000:]
+    if sig != signal.SIGINT:
+        assert signal.Signals(sig).name in err, err
+    return err
+
+
+def _wait_file(proc, path: Path, wait_until, what: str) -> None:
+    try:
+        wait_until(path.exists, proc, what)
+    except BaseException:
+        _kill_all(proc, helpers_of(proc.pid))
+        raise
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:  # it has ended
+        return b""
+
+
+def _table(path: Path) -> list:
+    with h5py.File(path, "r") as f:
+        assert f.attrs["complete"]
+        t = f["cases"][:]
+    return sorted(zip(t["key"].tolist(), t["verdict"].tolist(), t["closed_loop_cost"].tolist()))
+
+
+SWEEP = ("sweep", "s.yaml", "--offsets", "0:6:2", "--workers", "2", "-o", "o.h5", "-q")
+
+
+@pytest.mark.parametrize("sig,to_group", [("SIGINT", True), ("SIGTERM", True), ("SIGHUP", True),
+                                          ("SIGINT", False), ("SIGTERM", False)],
+                         ids=["SIGINT-group", "SIGTERM-group", "SIGHUP-group", "SIGINT", "SIGTERM"])
+def test_signal_while_the_pool_starts(tmp_path, wait_until, sig, to_group):
+    """The forkserver is importing its preload list (no worker yet): the sweep ends with
+    128 + n and the resume hint. Before: Ctrl-C to the group ended the forkserver with a
+    traceback and the sweep with exit 1 ``internal error: EOFError: unexpected EOF``."""
+    scenario(tmp_path, duration_s=4.0)
+    (tmp_path / "phase_preload_hold.py").write_text(PRELOAD_HOLD, encoding="utf-8")
+    proc = _start(HOLD_POOL_START, *SWEEP, cwd=tmp_path)
+    _wait_file(proc, tmp_path / "preloading", wait_until, "the forkserver began its preload list")
+    _send(proc, SIGNALS[sig], to_group)
+    (tmp_path / "go").touch()
+    err = _ended_by(proc, SIGNALS[sig], wait_until)
+    assert "--resume" in err
+    with h5py.File(tmp_path / "o.h5", "r") as f:  # a readable sweep file, no case in it, marked incomplete
+        assert f.attrs["kind"] == "sweep" and not f.attrs["complete"] and f["cases"].shape == (0,)
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGHUP"])
+def test_signal_while_the_cases_are_checked_writes_nothing(tmp_path, wait_until, sig):
+    """Before the first case, while the sweep checks its cases: 128 + n, and nothing on disk."""
+    scenario(tmp_path, duration_s=4.0)
+    proc = _start(HOLD_CHECKS, *SWEEP, cwd=tmp_path)
+    _wait_file(proc, tmp_path / "checking", wait_until, "the sweep began checking its cases")
+    _send(proc, SIGNALS[sig], to_group=True)
+    _ended_by(proc, SIGNALS[sig], wait_until)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checking", "s.yaml"]
+
+
+@pytest.mark.parametrize("stop", ["one-worker", "all-workers", "forkserver-and-workers"])
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+def test_signal_with_stopped_workers_ends(tmp_path, wait_until, sig, stop):
+    """Workers (or the forkserver too) stopped by SIGSTOP, then
+    the signal to the sweep: it still ends with 128 + n and no process of it is left. Before: the
+    sweep printed "interrupted by SIGTERM" and waited for ever for its stopped worker."""
+    scenario(tmp_path, duration_s=4000.0)  # long cases: they are running when the workers stop
+    proc = _start(_MAIN, "sweep", "s.yaml", "--offsets", "0:10:1", "--workers", "2", "-o", "o.h5", "-q",
+                  cwd=tmp_path)
+
+    def workers() -> list[int]:  # the forkserver's children
+        out = []
+        for pid in helpers_of(proc.pid):
+            try:
+                ppid = int(Path(f"/proc/{pid}/stat").read_text().split(") ")[-1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            if ppid != proc.pid:
+                out.append(pid)
+        return out
+
+    def started() -> bool:
+        if proc.poll() is not None:
+            pytest.fail(f"the sweep ended (exit code {proc.returncode}) before its workers started")
+        return len(workers()) >= 2
+
+    try:
+        wait_until(started, what="two workers started")
+        server = [pid for pid in helpers_of(proc.pid) if pid not in workers() and b"forkserver" in _cmdline(pid)]
+        targets = {"one-worker": workers()[:1], "all-workers": workers(),
+                   "forkserver-and-workers": workers() + server}[stop]
+        for pid in targets:
+            os.kill(pid, signal.SIGSTOP)
+    except BaseException:
+        _kill_all(proc, helpers_of(proc.pid))
+        raise
+    os.kill(proc.pid, SIGNALS[sig])
+    _ended_by(proc, SIGNALS[sig], wait_until)
+    with h5py.File(tmp_path / "o.h5", "r") as f:
+        assert f.attrs["kind"] == "sweep" and not f.attrs["complete"]
+
+
+@pytest.mark.parametrize("sig,to_group", [("SIGINT", True), ("SIGTERM", False)], ids=["SIGINT-group", "SIGTERM"])
+def test_signal_in_a_refine_round_then_resume(tmp_path, wait_until, sig, to_group):
+    """As the first refine round begins (the grid is done, the pool's workers idle): 128 + n, the
+    grid's cases kept; ``--resume`` then completes the sweep with exactly the cases of an
+    uninterrupted one."""
+    sp = scenario(tmp_path, duration_s=40.0, controller={"model": "lti", "horizon_steps": 10,
+                                                        "weights": {"mode": "constant"}})
+    args = ("sweep", sp.name, "--offsets", "-40:200:20", "--refine", "--workers", "2", "-q", "--summary-only")
+    proc = _start(HOLD_REFINE, *args, "-o", "o.h5", cwd=tmp_path)
+    _wait_file(proc, tmp_path / "refining", wait_until, "the first refine round began")
+    _send(proc, SIGNALS[sig], to_group)
+    assert "--resume" in _ended_by(proc, SIGNALS[sig], wait_until)
+    with h5py.File(tmp_path / "o.h5", "r") as f:
+        refined = f["cases"]["refined"][:]
+        assert not f.attrs["complete"] and refined.size == 13 and not refined.any()
+    for extra in (("-o", "o.h5", "--resume"), ("-o", "ref.h5")):
+        done = subprocess.run([sys.executable, "-m", "auvsim", *args, *extra], cwd=tmp_path, env=env(),
+                              capture_output=True, stdin=subprocess.DEVNULL)
+        assert done.returncode == 0, done.stderr.decode(errors="replace")[-3000:]
+    resumed, reference = _table(tmp_path / "o.h5"), _table(tmp_path / "ref.h5")
+    assert resumed == reference and len(reference) > 13  # the refine rounds ran after the resume
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_signal_while_the_output_is_closed(tmp_path, wait_until, sig):
+    """As the complete output is being closed: the close finishes (nothing half-written: the file
+    is complete, its journal gone) and the command ends with 128 + n, not with its tables."""
+    scenario(tmp_path, duration_s=4.0)
+    proc = _start(HOLD_CLOSE, *SWEEP, cwd=tmp_path)
+    _wait_file(proc, tmp_path / "closing", wait_until, "the sweep began closing its output")
+    _send(proc, SIGNALS[sig], to_group=True)
+    _ended_by(proc, SIGNALS[sig], wait_until)
+    assert len(_table(tmp_path / "o.h5")) == 4
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["closing", "o.h5", "s.yaml"]

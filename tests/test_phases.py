@@ -260,3 +260,43 @@ def test_signal_while_the_output_is_closed(tmp_path, wait_until, sig):
     _ended_by(proc, SIGNALS[sig], wait_until)
     assert len(_table(tmp_path / "o.h5")) == 4
     assert sorted(p.name for p in tmp_path.iterdir()) == ["closing", "o.h5", "s.yaml"]
+
+
+# the sweep holds after its first result until the test touches ``go``
+HOLD_FIRST_RESULT = """
+import sys, time
+from pathlib import Path
+from auvsim.app.sweep.executors import LocalExecutor
+real = LocalExecutor.run
+def run(self, payloads, on_result):
+    def first(result, seen=[0]):
+        on_result(result)
+        seen[0] += 1
+        if seen[0] == 1:
+            Path("first-result").touch()
+            while not Path("go").exists():
+                time.sleep(0.01)
+    return real(self, payloads, first)
+LocalExecutor.run = run
+""" + _MAIN
+
+
+@pytest.mark.parametrize("sig", ["SIGHUP", "SIGINT"])
+def test_a_signal_ignored_at_start_stays_ignored(tmp_path, wait_until, sig):
+    """A sweep started with the signal ignored, as ``nohup`` starts it (SIGHUP) or a shell its
+    background job (SIGINT), keeps ignoring it: the terminal's hang-up does not stop it. Before,
+    auvsim's deferral replaced the inherited SIG_IGN, and the sweep ended with 129."""
+    scenario(tmp_path, duration_s=4.0)
+
+    def ignore():
+        signal.signal(SIGNALS[sig], signal.SIG_IGN)
+
+    proc = subprocess.Popen([sys.executable, "-c", "import sys\n" + HOLD_FIRST_RESULT, *SWEEP], cwd=tmp_path,
+                            env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
+                            start_new_session=True, preexec_fn=ignore)
+    _wait_file(proc, tmp_path / "first-result", wait_until, "the first case finished")
+    os.killpg(proc.pid, SIGNALS[sig])
+    (tmp_path / "go").touch()
+    _, errb = proc.communicate()
+    assert proc.returncode == 0, errb.decode(errors="replace")[-3000:]
+    assert len(_table(tmp_path / "o.h5")) == 4

@@ -48,13 +48,17 @@ def _handler(signum, frame):  # noqa: ARG001
 @contextlib.contextmanager
 def deferred():
     """Defer SIGINT, SIGTERM and SIGHUP to :func:`check` points (main thread only; elsewhere a
-    no-op). :func:`exit_code` tells which one came, after the block too."""
+    no-op); one that is ignored (``SIG_IGN``, inherited from the parent) stays ignored.
+    :func:`exit_code` tells which one came, after the block too."""
     global _requested, _signum
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     _requested, _signum = False, 0
-    old = {s: signal.signal(s, _handler) for s in DEFERRED}
+    # a signal this process was started with ignored stays ignored: ``nohup`` (SIGHUP) and a
+    # shell's background job (SIGINT) rely on it, and a sweep under nohup stopped when its
+    # terminal closed
+    old = {s: signal.signal(s, _handler) for s in DEFERRED if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         yield
     finally:

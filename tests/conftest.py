@@ -194,3 +194,23 @@ def wait_until():
             time.sleep(0.01)
 
     return _wait
+
+
+# -- the thorough profile ------------------------------------------------------------------------
+# A real-process test family (signals at every phase, side files, edges) has more variants than
+# the everyday suite needs to catch a regression: the further signals, timings and targets are
+# marked ``thorough`` and skipped unless asked for: ``python -m pytest -m thorough`` runs them
+# alone, ``python -m pytest -m "thorough or not thorough"`` everything. The everyday suite keeps
+# at least one variant of every family.
+def pytest_configure(config):
+    config.addinivalue_line("markers", "thorough: a further variant of a real-process test family; run with "
+                            "python -m pytest -m thorough")
+
+
+def pytest_collection_modifyitems(config, items):
+    if "thorough" in (config.getoption("markexpr") or ""):
+        return
+    skip = pytest.mark.skip(reason="thorough profile: python -m pytest -m thorough")
+    for item in items:
+        if "thorough" in item.keywords:
+            item.add_marker(skip)

@@ -154,9 +154,10 @@ def _table(path: Path) -> list:
 SWEEP = ("sweep", "s.yaml", "--offsets", "0:6:2", "--workers", "2", "-o", "o.h5", "-q")
 
 
-@pytest.mark.parametrize("sig,to_group", [("SIGINT", True), ("SIGTERM", True), ("SIGHUP", True),
-                                          ("SIGINT", False), ("SIGTERM", False)],
-                         ids=["SIGINT-group", "SIGTERM-group", "SIGHUP-group", "SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("sig,to_group", [
+    pytest.param("SIGINT", True, id="SIGINT-group"), pytest.param("SIGTERM", True, id="SIGTERM-group"),
+    pytest.param("SIGHUP", True, id="SIGHUP-group"), pytest.param("SIGINT", False, id="SIGINT", marks=pytest.mark.thorough),
+    pytest.param("SIGTERM", False, id="SIGTERM", marks=pytest.mark.thorough)])
 def test_signal_while_the_pool_starts(tmp_path, wait_until, sig, to_group):
     """The forkserver is importing its preload list (no worker yet): the sweep ends with
     128 + n and the resume hint. Before: Ctrl-C to the group ended the forkserver with a
@@ -184,8 +185,11 @@ def test_signal_while_the_cases_are_checked_writes_nothing(tmp_path, wait_until,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["checking", "s.yaml"]
 
 
-@pytest.mark.parametrize("stop", ["one-worker", "all-workers", "forkserver-and-workers"])
-@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT"])
+@pytest.mark.parametrize("sig,stop", [
+    ("SIGTERM", "one-worker"), ("SIGINT", "all-workers"), ("SIGTERM", "forkserver-and-workers"),
+    pytest.param("SIGINT", "one-worker", marks=pytest.mark.thorough),
+    pytest.param("SIGTERM", "all-workers", marks=pytest.mark.thorough),
+    pytest.param("SIGINT", "forkserver-and-workers", marks=pytest.mark.thorough)])
 def test_signal_with_stopped_workers_ends(tmp_path, wait_until, sig, stop):
     """Workers (or the forkserver too) stopped by SIGSTOP, then
     the signal to the sweep: it still ends with 128 + n and no process of it is left. Before: the
@@ -226,7 +230,8 @@ def test_signal_with_stopped_workers_ends(tmp_path, wait_until, sig, stop):
         assert f.attrs["kind"] == "sweep" and not f.attrs["complete"]
 
 
-@pytest.mark.parametrize("sig,to_group", [("SIGINT", True), ("SIGTERM", False)], ids=["SIGINT-group", "SIGTERM"])
+@pytest.mark.parametrize("sig,to_group", [pytest.param("SIGINT", True, id="SIGINT-group"),
+                                          pytest.param("SIGTERM", False, id="SIGTERM", marks=pytest.mark.thorough)])
 def test_signal_in_a_refine_round_then_resume(tmp_path, wait_until, sig, to_group):
     """As the first refine round begins (the grid is done, the pool's workers idle): 128 + n, the
     grid's cases kept; ``--resume`` then completes the sweep with exactly the cases of an
@@ -249,7 +254,7 @@ def test_signal_in_a_refine_round_then_resume(tmp_path, wait_until, sig, to_grou
     assert resumed == reference and len(reference) > 13  # the refine rounds ran after the resume
 
 
-@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("sig", [pytest.param("SIGINT", marks=pytest.mark.thorough), "SIGTERM"])
 def test_signal_while_the_output_is_closed(tmp_path, wait_until, sig):
     """As the complete output is being closed: the close finishes (nothing half-written: the file
     is complete, its journal gone) and the command ends with 128 + n, not with its tables."""
@@ -281,7 +286,7 @@ LocalExecutor.run = run
 """ + _MAIN
 
 
-@pytest.mark.parametrize("sig", ["SIGHUP", "SIGINT"])
+@pytest.mark.parametrize("sig", ["SIGHUP", pytest.param("SIGINT", marks=pytest.mark.thorough)])
 def test_a_signal_ignored_at_start_stays_ignored(tmp_path, wait_until, sig):
     """A sweep started with the signal ignored, as ``nohup`` starts it (SIGHUP) or a shell its
     background job (SIGINT), keeps ignoring it: the terminal's hang-up does not stop it. Before,

@@ -2,14 +2,15 @@
 
 The public API (docs/api.md) is imported lazily, so that ``import auvsim`` stays fast:
 :func:`load_scenario`, :func:`make_scenario`, :func:`variant`, :func:`simulate` (a
-:class:`Result`), :func:`run_sweep`, :func:`open_run`, :func:`open_sweep`, :func:`json_schema`,
-:class:`Scenario`, :class:`ScenarioError`, :class:`SweepCases`.
+:class:`Result`), :func:`run_sweep`, :func:`region_maps`, :func:`open_run`, :func:`open_sweep`,
+:func:`json_schema`, :class:`Scenario`, :class:`ScenarioError`, :class:`SweepCases`.
 """
 
 __version__ = "0.2.0"
 
 _API = {"load_scenario": "api", "make_scenario": "api", "variant": "api", "simulate": "api", "Result": "api",
-        "run_sweep": "api", "json_schema": "api", "Scenario": "api", "ScenarioError": "core.errors",
+        "run_sweep": "api", "region_maps": "api", "json_schema": "api", "Scenario": "api",
+        "ScenarioError": "core.errors",
         "open_run": "results.readers", "open_sweep": "results.readers",
         "SweepCases": "results.readers"}
 __all__ = ["__version__", *_API]

@@ -305,3 +305,36 @@ def test_a_signal_ignored_at_start_stays_ignored(tmp_path, wait_until, sig):
     _, errb = proc.communicate()
     assert proc.returncode == 0, errb.decode(errors="replace")[-3000:]
     assert len(_table(tmp_path / "o.h5")) == 4
+
+
+# ``auvsim run`` holds once its results file is in place (its last safe point is behind it) until
+# the signal comes
+HOLD_AFTER_WRITE = """
+import sys, time
+from pathlib import Path
+import auvsim.core.interrupt as interrupt
+import auvsim.results.runfile as runfile
+real = runfile.write_run_file
+def write(*a, **k):
+    out = real(*a, **k)
+    Path("written").touch()
+    while not interrupt.requested():
+        time.sleep(0.01)
+    return out
+runfile.write_run_file = write
+""" + _MAIN
+
+
+def test_signal_after_a_run_wrote_its_file(tmp_path, wait_until):
+    """A signal once ``auvsim run`` has its file in place: the file stays whole and the command
+    ends with 128 + n, saying its work had completed (before: exit 0, as if no signal had come)."""
+    scenario(tmp_path, duration_s=4.0)
+    proc = _start(HOLD_AFTER_WRITE, "run", "s.yaml", "-o", "r.h5", "-q", cwd=tmp_path)
+    _wait_file(proc, tmp_path / "written", wait_until, "the run wrote its file")
+    os.kill(proc.pid, signal.SIGTERM)
+    _, errb = proc.communicate()
+    err = errb.decode("utf-8", "replace")
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "interrupted by SIGTERM: the command had completed" in err and "Traceback" not in err, err
+    with h5py.File(tmp_path / "r.h5", "r") as f:
+        assert f.attrs["kind"] == "run"

@@ -1,18 +1,57 @@
 """The ``auvsim`` command: thin Typer commands over the library.
 
 Exit codes: 0 a simulation completed (whatever its verdict), 2 bad input
-(scenario, options, output path, a full disk), 1 an internal error, 128 + the
-signal when stopped by SIGINT, SIGTERM or SIGHUP. No traceback unless
-``--debug``.
+(scenario, options, output path, a name too long, a damaged results file, a full
+disk), 1 an internal error, 3 the command completed and wrote its files but what it
+prints could not all be written (a full device, a closed descriptor), 141 the same
+because the reader of its output went away (``| head -1``), 128 + the signal when
+stopped by SIGINT, SIGTERM or SIGHUP. No traceback unless ``--debug``
+(docs/robustness.md, "Exit codes").
 """
 
 from __future__ import annotations
 
+import errno
+import signal
 import sys
-from pathlib import Path
-from typing import Annotated, Literal, Optional
+import threading
 
-import typer
+# A signal that comes before a command defers it (the interpreter's imports, the options) is kept
+# for the command (:func:`_guard`), so that Ctrl-C at start-up ends it with 128 + n and one line,
+# not a traceback from whatever module was importing. Installed here, before the slow imports,
+# when this process is the ``auvsim`` command; else by :func:`main`; never when a program
+# imports the module (its signals stay its own).
+_EARLY: list[int] = []  # the signals received outside the command's deferral, in order
+_DEFERRED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _early(signum, frame):  # noqa: ARG001
+    _EARLY.append(signum)
+
+
+def _defer_start_up() -> None:
+    if threading.current_thread() is threading.main_thread():
+        for s in _DEFERRED:
+            if signal.getsignal(s) is not signal.SIG_IGN:  # ignored at start (nohup): stays ignored
+                signal.signal(s, _early)
+
+
+def _is_the_command() -> bool:
+    """True in ``python -m auvsim`` and in the ``auvsim`` console script."""
+    main_module = sys.modules.get("__main__")
+    spec = getattr(main_module, "__spec__", None)
+    if getattr(spec, "name", None) == "auvsim.__main__":
+        return True
+    return spec is None and bool(sys.argv) and sys.argv[0].rsplit("/", 1)[-1] == "auvsim"
+
+
+if _is_the_command():
+    _defer_start_up()
+
+from pathlib import Path  # noqa: E402 - after the signals are deferred
+from typing import Annotated, Literal, Optional  # noqa: E402
+
+import typer  # noqa: E402
 
 app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
                   help="MPC of an underwater vehicle following the sea floor (LTI / LTV internal models, PIQP).")
@@ -92,6 +131,19 @@ def _interrupted(what: str):
     raise typer.Exit(interrupt.exit_code()) from None
 
 
+def _name_too_long(exc: OSError) -> str:
+    """The message of an ``ENAMETOOLONG`` error: the name, and whether a part of it or the whole path
+    is beyond the system's limit (:func:`.report.render.name_too_long`)."""
+    import os
+
+    from .report.render import name_too_long
+
+    name = exc.filename if exc.filename is not None else exc.filename2
+    if name is None:
+        return f"a file name is too long ({exc.strerror})"
+    return f"{os.fsdecode(name)}: name too long ({name_too_long(Path(os.fsdecode(name))) or exc.strerror})"
+
+
 def _guard(fn, debug: bool, interrupted: str = "nothing was written under the output name"):
     """Run ``fn`` mapping domain errors to exit 2 and anything else to exit 1."""
     from ..core import interrupt
@@ -100,7 +152,14 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
 
     try:
         with interrupt.deferred():
-            return fn()
+            if _EARLY:  # a signal during the start-up: delivered again, now deferred, and the command ends here
+                signal.raise_signal(_EARLY[0])
+                _EARLY.clear()
+                interrupt.check()
+            result = fn()
+            if interrupt.requested():  # the signal came after the command's last safe point: its work is whole
+                _interrupted("the command had completed (its files are written)")
+            return result
     except ScenarioError as exc:
         _fail_input(exc.problems)
     except (OutputError, ResultsError) as exc:
@@ -114,6 +173,8 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
     except Exception as exc:  # noqa: BLE001 - the one place that turns a bug into exit 1
         if _caused_by_interrupt(exc):
             _interrupted(interrupted)
+        if isinstance(exc, OSError) and exc.errno == errno.ENAMETOOLONG:  # a name given (or made from one) is bad input
+            _fail_input([_name_too_long(exc)])
         if debug:
             raise
         from ..core.textsafe import markup_safe
@@ -251,7 +312,11 @@ def sweep(
     dask: Annotated[Optional[str], typer.Option("--dask", help="Run on an existing Dask cluster, e.g. tcp://HOST:PORT.")] = None,
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 file [default: results/<scenario name>-sweep.h5].")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="Complete an interrupted sweep: run only the missing cases.")] = False,
-    refine: Annotated[bool, typer.Option("--refine", help="Bisect each region-of-attraction boundary to 1 m.")] = False,
+    refine: Annotated[bool, typer.Option("--refine", help="Bisect each region-of-attraction boundary to --resolution (1 m by default).")] = False,
+    resolution: Annotated[Optional[list[str]], typer.Option("--resolution", help="What --refine refines to: R, the offset's resolution in m (default 1); KEY=R for an initial-state key swept with --set (initial.pitch_rad=0.05) maps the region over the offset and KEY in two dimensions, refined adaptively. Repeatable, or comma-separated: --resolution 0.5,initial.pitch_rad=0.05.",
+                                                            metavar="R|KEY=R")] = None,
+    refine_regions: Annotated[Optional[str], typer.Option("--refine-regions", help="Whose boundaries --refine follows: attraction (the default), safe, smooth, comma-separated, or all.",
+                                                          metavar="REGIONS")] = None,
     summary_only: Annotated[bool, typer.Option("--summary-only", help="Keep only each case's summary (large sweeps).")] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
@@ -277,17 +342,27 @@ def sweep(
             problems.append("--workers and --dask: give one or the other")
         if resume and force:
             problems.append("--resume and --force: give one or the other")
+        if resolution and not refine:
+            problems.append("--resolution: the resolution that --refine refines to; give --refine too")
+        if refine_regions is not None and not refine:
+            problems.append("--refine-regions: the regions whose boundaries --refine follows; give --refine too")
         if problems:
             raise BadInput(problems)
         from .builtin import resolve
+        from .sweep import Resolution, parse_resolution
+        from .sweep.roa2d import REGIONS, parse_regions
 
         path = resolve(scenario)  # a file, or a shipped scenario's name (paper/fig5)
         spec = load_sweep(path, offsets, set_ or [], seeds)
+        follow = parse_regions(refine_regions) if refine_regions is not None else REGIONS[:1]
+        res = ((parse_resolution(resolution, spec, follow=follow) if resolution else Resolution(follow=follow))
+               if refine else None)
         name = spec.base.get("name") if isinstance(spec.base.get("name"), str) else path.stem
         out_path = output if output is not None else Path("results") / f"{name}-sweep.h5"
         executor = DaskExecutor(dask) if dask else LocalExecutor(workers or os.cpu_count() or 1)
         if quiet:
-            state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine, allow_long=allow_long)
+            state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine, allow_long=allow_long,
+                              resolution=res)
         else:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -300,10 +375,10 @@ def sweep(
                 task = prog.add_task("sweep", total=None, failures=0)
                 state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine,
                                   progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f),
-                                  allow_long=allow_long)
+                                  allow_long=allow_long, resolution=res)
         from ..core.textsafe import markup_safe
 
-        for table in roa_tables(state, title_suffix=markup_safe(f"  ->  {out_path}")):
+        for table in roa_tables(state, title_suffix=markup_safe(f"  ->  {out_path}"), resolution=res):
             out.print(table)
         for note in state.notes:
             err.print(f"[bold]note:[/] {markup_safe(note)}", highlight=False, markup=True, soft_wrap=True)
@@ -343,12 +418,16 @@ def report(
                     out.print(f"[bold red]{escape(n)}[/]", soft_wrap=True)
         n_fig = sum(len(s.figures) for s in sections)
         out.print(escape(f"report: {target} ({n_fig} figures)"), soft_wrap=True)
+        from ..core import interrupt
+
+        if interrupt.requested():  # the signal came once the report had its name: it is whole, the command ends 128 + n
+            _interrupted(f"the report was complete before the signal came: {escape(str(target))}")
         if open_:
             import webbrowser
 
             webbrowser.open(target.resolve().as_uri())
 
-    _guard(go, debug)
+    _guard(go, debug, interrupted="nothing was written under the report's name")
 
 
 @app.command()
@@ -429,8 +508,29 @@ def validate(
 
 
 def main():  # console-script entry point
-    """The ``auvsim`` console script."""
-    app(prog_name="auvsim")
+    """The ``auvsim`` console script: the command, then its exit code (the module's notes), also when
+    what it prints could not be written (:mod:`.stdio`) or a signal came outside its deferral (one
+    that defers none, as ``auvsim scenarios``, or after its work)."""
+    from . import stdio
+
+    _defer_start_up()
+    stdio.guard()
+    try:
+        app(prog_name="auvsim")
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    if code == 0 and _EARLY:
+        name = signal.Signals(_EARLY[0]).name
+        err.print(f"[bold red]interrupted[/]{'' if name == 'SIGINT' else f' by {name}'}: the command had completed",
+                  soft_wrap=True)
+        code = 128 + _EARLY[0]
+    code, say = stdio.finish(code)
+    if say:
+        from ..core.textsafe import markup_safe
+
+        err.print(f"[bold red]error:[/] {markup_safe(say)}", highlight=False, soft_wrap=True)
+    sys.exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover

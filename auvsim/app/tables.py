@@ -110,11 +110,80 @@ def roa_cells(state, rows: list[dict] | None = None) -> tuple[list[str], list[li
     return header, out, p_header, p_rows
 
 
-def roa_tables(state, title_suffix: str = "") -> list[Table]:
+REFINEMENT_CAPTION = ("boundaries of: the regions whose boundaries were refined; cases: the sweep's cases (grid and "
+                      "refined, every seed); full grid: the cases of a grid at the resolution over the sweep's span "
+                      "(the other axes and seeds as they are)")
+MAP_CAPTION = ("area of each region over the plane (offset x the second axis), with its bounds in parentheses: the "
+               "cells wholly in it, and those plus the cells its boundary crosses; cell: the largest cell a refined "
+               "boundary crosses (the resolution reached; the other regions' boundaries are as fine only where they "
+               "run along a refined one); cases: run for this configuration; full grid: at the resolution")
+MAP_CAPTION_SHORT = "area (bounds): estimate (cells wholly in the region - those plus the cells its boundary crosses)"
+
+
+def refinement_cells(state, res) -> tuple[str, list[str], list[list[str]]]:
+    """What the refinement of a sweep took: its resolution, the cases it ran and a full grid's at that
+    resolution, as (caption, header, rows)."""
+    from .sweep import grid_equivalent
+
+    n, grid = len(state.rows), grid_equivalent(state.spec, res)
+    share = f"{100 * n / grid:.1f} %" if grid else "-"
+    return (REFINEMENT_CAPTION, ["resolution", "boundaries of", "cases", "full grid", "share"],
+            [[res.text(), ", ".join(res.follow), str(n), str(grid), share]])
+
+
+def _area(t) -> str:
+    est, lo, hi = t
+    return f"{est:.3g} ({lo:.3g}-{hi:.3g})"
+
+
+def refinement_line(state, res) -> str:
+    """What the refinement took, in one line: "refined to 0.1 m: 39 cases; a grid at that
+    resolution: 2401 (1.6 %)"."""
+    _caption, _header, ((text, follows, n, grid, share),) = refinement_cells(state, res)
+    which = "" if res.follow == ("attraction",) else f" (the boundaries of {follows})"
+    return f"refined to {text}{which}: {n} cases; a grid at that resolution: {grid} ({share})"
+
+
+def map_cells(state, res, maps=None) -> tuple[str, list[str], list[list[str]]]:
+    """The two-dimensional regions of a sweep per configuration: the areas of the regions of
+    attraction, safe and smooth (with bounds), the cell the boundary reached, the cases and a full
+    grid's, as (caption, header, rows). ``maps``: :func:`auvsim.app.sweep.region_maps` when computed."""
+    from .sweep import region_maps
+    from .sweep.roa2d import plane_config_keys, unit_of
+
+    spec = state.spec
+    maps = region_maps(spec, state.rows, res) if maps is None else maps
+    every = plane_config_keys(spec, res.key)
+    keys = [k for k in every if len(spec.axes[k]) > 1] or every
+    area_unit = f"m {unit_of(res.key)}"  # the offset's unit times the second axis' unit
+    header = ([k.rsplit(".", 1)[-1] for k in keys] or ["case"]) + [
+        f"attraction [{area_unit}]", f"safe [{area_unit}]", f"smooth [{area_unit}]", "cell", "cases", "full grid"]
+    rows = []
+    for m in maps:
+        cell = f"{m.cell_size[0]:.4g} m x {m.cell_size[1]:.4g} {unit_of(res.key)}" if m.cell_size[0] else "-"
+        rows.append(([str(m.config[k]) for k in keys] or ["base"])
+                    + [_area(m.areas[r]) for r in ("attraction", "safe", "smooth")]
+                    + [cell, str(m.cases), str(m.grid_cases)])
+    return MAP_CAPTION, header, rows
+
+
+def _plain_table(title: str, caption: str, header: list[str], rows: list[list[str]]) -> Table:
+    t = Table(title=title, caption=caption, header_style="bold", box=None, padding=(0, 1), collapse_padding=True)
+    for i, h in enumerate(header):
+        t.add_column(markup_safe(h, False), justify="left" if i == 0 else "right")
+    for r in rows:
+        t.add_row(*(markup_safe(c, False) for c in r))
+    return t
+
+
+def roa_tables(state, title_suffix: str = "", resolution=None) -> list[Table]:
     """The region-of-attraction table of a sweep, and convergence probabilities where seeds > 1.
     Laid out for an 80-column terminal: one line per configuration value, intervals never
     wrapped, and 'fails' replaced by 'refined' when the sweep was refined (the report has both);
-    only the axes with more than one value name the configurations."""
+    only the axes with more than one value name the configurations. With ``resolution`` (a
+    refined sweep's :class:`auvsim.app.sweep.Resolution`): what the refinement took; for a region
+    over two axes, the regions' areas per configuration instead of the intervals (the report has
+    both)."""
     header, rows, p_header, p_rows = roa_cells(state)
     n_cfg = max(1, len(config_keys(state.spec)))
     refined = any(r.case.refined for r in state.rows.values())
@@ -142,7 +211,18 @@ def roa_tables(state, title_suffix: str = "") -> list[Table]:
         for r in p_rows:
             p.add_row("\n".join(markup_safe(c, False) for c in r[:n_cfg]), *(markup_safe(c, False) for c in r[n_cfg:]))
         tables.append(p)
+    if resolution is not None and resolution.plane:
+        # a region over two axes: its areas; the intervals per grid value of the second axis (a row
+        # each, too wide for 80 columns) and the probabilities per offset are the report's
+        _caption, header, rows = map_cells(state, resolution)
+        keep = [i for i, h in enumerate(header) if h != "cell"]  # the report has it; 80 columns do not
+        tables = [_plain_table(f"regions over the offset and {resolution.key}{title_suffix}", MAP_CAPTION_SHORT,
+                               [header[i] for i in keep], [[r[i] for i in keep] for r in rows])]
     tables.extend(consistency_table(state))
+    if resolution is not None:
+        line = Table.grid()
+        line.add_row(markup_safe(refinement_line(state, resolution), False))
+        tables.append(line)
     return tables
 
 

@@ -139,21 +139,41 @@ def probe_hdf5(path: Path, cpu_s: int = PROBE_CPU_S) -> str:
     its ``cases`` table alone: no per-case group may be opened) or ``"full"``. Raises
     ResultsError when the child dies or does not finish, on an external link, or when an
     object is beyond a bound. Mode ``"cases"``: a sweep whose case groups the report may open
-    for their solve times and summaries only."""
+    for their solve times and summaries only. A signal the command deferred
+    (:mod:`auvsim.core.interrupt`) ends the probe within 0.05 s: the child is killed and
+    ``KeyboardInterrupt`` raised (also when the child itself was ended by it: Ctrl-C reaches the
+    whole process group)."""
     import signal
     import subprocess
     import sys
+    import time
 
+    from ..core import interrupt
     from ..core.errors import ResultsError
     from ..core.textsafe import printable
 
     endless = ResultsError(f"{path}: reading it does not finish (damaged HDF5 metadata)")
-    try:
-        res = subprocess.run([sys.executable, "-c", _PROBE, str(path), str(MAX_OBJECTS), str(MAX_DATASET_BYTES),
-                              str(DEEP_CASES), str(int(cpu_s))], capture_output=True, timeout=PROBE_WALL_S,
-                             stdin=subprocess.DEVNULL)
-    except subprocess.TimeoutExpired:
-        raise endless from None
+    proc = subprocess.Popen([sys.executable, "-c", _PROBE, str(path), str(MAX_OBJECTS), str(MAX_DATASET_BYTES),
+                             str(DEEP_CASES), str(int(cpu_s))], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            stdin=subprocess.DEVNULL)
+    end = time.monotonic() + PROBE_WALL_S
+    try:  # a signal deferred by the command (interrupt.check) ends the probe at once, not when the child is done
+        while True:
+            try:
+                out, _ = proc.communicate(timeout=0.05)
+                break
+            except subprocess.TimeoutExpired:
+                if interrupt.requested():
+                    raise KeyboardInterrupt from None
+                if time.monotonic() > end:
+                    raise endless from None
+    finally:
+        if proc.returncode is None:
+            proc.kill()
+            proc.communicate()
+    res = subprocess.CompletedProcess(proc.args, proc.returncode, out)
+    if res.returncode < 0 and interrupt.requested():  # the child ended by the signal too (Ctrl-C reaches its group)
+        raise KeyboardInterrupt
     if res.returncode == -signal.SIGXCPU:
         raise endless
     said = printable(res.stdout.decode("utf-8", "replace"), newlines=False)[:300]

@@ -2,20 +2,22 @@
 
 matplotlib (Agg backend) is imported only in :mod:`.figures`. Every file is read and
 checked first (:mod:`.read`), every figure is built in memory, and the files are written
-at the end, each under a temporary name and renamed (:mod:`.render`), so that a failed
-report leaves nothing half-written.
+at the end, into a temporary folder that then takes the report's name (:func:`.render.write_folder`),
+so that a failed or interrupted report leaves nothing half-written. A signal (deferred by the
+command, :mod:`auvsim.core.interrupt`) ends the report before the next file is read, the next
+figure is drawn or rendered, or the next file is written.
 """
 
 from __future__ import annotations
 
-import contextlib
-
+import errno
+import os
 from pathlib import Path
 
 from ...results.metrics import FIELDS, format_value
 from ...results.runfile import READ_ERRORS, ResultsError, open_results, probe_hdf5
-from .figures import (DPI, FIGSIZE, PALETTE, VERDICT_COLOURS, Figure, fig_estimation, fig_pitch, fig_three_panel,
-                      fig_transient, sweep_figures)
+from .figures import (DPI, FIGSIZE, PALETTE, VERDICT_COLOURS, Figure, fig_estimation, fig_pitch, fig_region_map,
+                      fig_three_panel, fig_transient, sweep_figures)
 from .read import RUN_DATASETS, RUN_WIDTH, RunData, read_file, read_run_group
 from .render import CSS, Section, render_html, render_md, write_atomic
 from .size import size_figure
@@ -90,8 +92,13 @@ def sweep_tables(state, roa_rows: list[dict] | None = None) -> list[tuple[str, l
 
 
 # -- assembling ------------------------------------------------------------------------------------
+MAX_STEM = 100  # bytes of a file's name in its figures' names: NAME_three_panel.png fits any file system
+
+
 def _stem(path: Path, used: set) -> str:
     s = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in path.stem)
+    while len(os.fsencode(s)) > MAX_STEM:
+        s = s[:-1]
     base, i = s, 2
     while s in used:
         s, i = f"{base}_{i}", i + 1
@@ -104,9 +111,17 @@ def build_report(paths: list[Path]) -> list[Section]:
     runs: list[RunData] = []
     sweeps = []
     files = []
+    from ...core import interrupt
+
     try:
         for p in paths:
-            mode = probe_hdf5(p) if p.is_file() else "full"  # open_results reports a missing file
+            interrupt.check()
+            try:
+                mode = probe_hdf5(p) if p.is_file() else "full"  # open_results reports a missing file
+            except ResultsError:
+                interrupt.check()  # the probe child ended by the signal (Ctrl-C reaches its group): the signal
+                raise
+            interrupt.check()
             f = open_results(p, deep_links=mode == "full")
             files.append(f)
             try:
@@ -116,6 +131,7 @@ def build_report(paths: list[Path]) -> list[Section]:
             except READ_ERRORS as exc:
                 raise ResultsError(f"{p}: damaged or not a valid auvsim results file "
                                    f"({type(exc).__name__}: {exc})") from None
+        interrupt.check()
         try:
             return _sections(runs, sweeps)
         except READ_ERRORS as exc:
@@ -174,51 +190,86 @@ def _sections(runs: list[RunData], sweeps: list) -> list[Section]:
         stem = _stem(p, used_s)
         sec.figures.extend(sweep_figures(state, f, stem, facts, roa_rows))
         sec.figures.extend(fg for fg in [size_figure(state, stem)] if fg is not None)
+        _refinement_parts(sec, p, f, state, stem)
         sections.append(sec)
     return sections
 
 
+def _refinement_parts(sec: Section, p: Path, f, state, stem: str) -> None:
+    """A refined sweep's parts of its section: what the refinement took and, for a region over two
+    axes, the regions' areas per configuration and their map."""
+    from ..sweep import region_maps
+    from ..sweep.roa2d import stored_resolution
+    from ..tables import map_cells, refinement_cells
+    from .figures import fig_region_map
+
+    try:
+        res = stored_resolution(f.attrs.get("refine_resolution_json"), state.spec)
+    except ValueError as exc:
+        raise ResultsError(f"{p}: {exc}; the file is damaged") from None
+    if res is None:
+        return
+    if res.plane:
+        maps = region_maps(state.spec, state.rows, res)
+        caption, header, rows = map_cells(state, res, maps)
+        sec.tables.append((f"Regions over the offset and {res.key} per configuration", header, rows))
+        sec.notes.append(f"Regions table: {caption}.")
+        if maps:
+            sec.figures.append(fig_region_map(maps, res, stem))
+    caption, header, rows = refinement_cells(state, res)
+    sec.tables.append(("Refinement", header, rows))
+    sec.notes.append(f"Refinement table: {caption}.")
+
+
 def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Path, list[Section]]:
-    """Build the report of ``paths`` and write it (``fmt`` html or md) into ``out_dir``; return its path."""
+    """Build the report of ``paths`` and write it (``fmt`` html or md) into ``out_dir``; return its path.
+    Every name is checked before anything is read; the report is written all or nothing
+    (:func:`.render.write_folder`), and a signal ends it (``KeyboardInterrupt``) at the next figure
+    or file, with nothing under its name."""
     from ...results.runfile import OutputError
+    from .render import FolderError, name_too_long, staging_name, write_folder
 
     if fmt not in ("html", "md"):
         raise OutputError(f"--format: expected html or md, got {fmt!r}")
-    sections = build_report(paths)
+    for p in paths:
+        why = name_too_long(p)
+        if why:
+            raise ResultsError(f"{p}: name too long ({why})")
+    made_from = None if out_dir is not None else paths[0]
     out_dir = out_dir if out_dir is not None else paths[0].parent / f"{paths[0].stem}-report"
+    extra = len(os.fsencode(staging_name(out_dir).name)) - len(os.fsencode(out_dir.name))
+    why = name_too_long(out_dir, extra)
+    if why:
+        hint = f"; the report folder is named after {made_from.name}: give another with -o" if made_from else ""
+        raise OutputError(f"{out_dir}: name too long ({why}){hint}")
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(f"{out_dir}: exists and is not a directory")
-    created = not out_dir.exists()
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{out_dir}: cannot create directory ({exc.strerror or exc})") from None
+    above = out_dir.parent
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():  # a regular file where a folder must be made: said before anything is drawn
+        raise OutputError(f"{out_dir}: cannot create directory ({os.strerror(errno.ENOTDIR)}: {above})")
+    sections = build_report(paths)
     title = "auvsim report: " + ", ".join(p.name for p in paths)
     # text read from the files may hold bytes that are not UTF-8 (h5py gives them as lone
     # surrogates): in the report they are visible escapes (\udc80), never an internal error
     if fmt == "html":
         target = out_dir / "report.html"
-        files = {target: lambda: render_html(sections, title).encode("utf-8", "backslashreplace")}
+        files = {target.name: lambda: render_html(sections, title).encode("utf-8", "backslashreplace")}
     else:
         target = out_dir / "report.md"
-        files = {out_dir / f"{fg.name}.png": (lambda fg=fg: fg.png) for s in sections for fg in s.figures}
-        files[target] = lambda: render_md(sections, title).encode("utf-8", "backslashreplace")
-    written = []
+        files = {f"{fg.name}.png": (lambda fg=fg: fg.png) for s in sections for fg in s.figures}
+        files[target.name] = lambda: render_md(sections, title).encode("utf-8", "backslashreplace")
     try:
-        for path, data in files.items():
-            write_atomic(path, data())
-            written.append(path)
-    except OSError as exc:  # a full disk: remove what this report wrote, so no report is half there
-        for path in written:
-            path.unlink(missing_ok=True)
-        if created:
-            with contextlib.suppress(OSError):
-                out_dir.rmdir()
+        write_folder(out_dir, files)
+    except FolderError as exc:
+        raise OutputError(f"{exc.filename}: cannot create directory ({exc.strerror or exc})") from None
+    except OSError as exc:  # a full disk: nothing of this report is left (write_folder removed it)
         raise OutputError(f"{out_dir}: cannot write the report ({exc.strerror or exc})") from None
     return target, sections
 
 
 __all__ = ["CSS", "DPI", "FIGSIZE", "PALETTE", "RUN_DATASETS", "RUN_WIDTH", "VERDICT_COLOURS", "Figure", "RunData",
-           "Section", "build_report", "comparison_table", "fig_estimation", "fig_pitch", "fig_three_panel",
+           "Section", "build_report", "comparison_table", "fig_estimation", "fig_pitch", "fig_region_map", "fig_three_panel",
            "fig_transient", "read_file", "read_run_group",
            "render_html", "render_md", "run_table", "sweep_figures", "sweep_tables", "write_atomic", "write_report"]

@@ -41,7 +41,11 @@ def check_sweep(f, path: str) -> None:
     """Refuse (``ResultsError``, exit 2) the open sweep file ``f`` when its table has more rows
     than :data:`MAX_REPORT_CASES`, its stored spec or scenario text is larger than
     :data:`MAX_SPEC_BYTES`, or its axes describe more cases than an ``auvsim sweep`` writes;
-    all checked before the table is read and before any text is parsed."""
+    all checked before the table is read and before any text is parsed. A stored spec that an
+    ``auvsim sweep`` cannot have written (attribute ``sweep_spec`` missing or not JSON, axes that
+    hold lists, mappings or nothing, keys or seeds of the wrong type: :func:`auvsim.app.sweep.spec.stored_axes`;
+    an axis its table lacks; ``n_grid_cases`` other than the cases its axes describe) is
+    "damaged sweep file" naming the attribute: never a sweep of "0 of 0 grid cases"."""
     from ...results.runfile import ResultsError
     from ..sweep import MAX_CASES
 
@@ -53,22 +57,42 @@ def check_sweep(f, path: str) -> None:
         if size > MAX_SPEC_BYTES:
             raise ResultsError(f"{path}: too large to report: attribute {name} of {size} bytes "
                                f"(at most {MAX_SPEC_BYTES})")
+    from ..sweep.spec import stored_axes
+
+    def damaged(attr: str, why: str) -> ResultsError:
+        return ResultsError(f"{path}: damaged sweep file: attribute {attr}: {why}")
+
+    if "sweep_spec" not in f.attrs:
+        raise damaged("sweep_spec", "missing")
+    text = f.attrs["sweep_spec"]
     try:
-        meta = json.loads(f.attrs["sweep_spec"])
-        axes = meta["axes"]
-        seeds = meta["seeds"]
-        lengths = {str(k): len(v) for k, v in axes.items()}
-    except (KeyError, ValueError, TypeError, AttributeError):
-        return  # load_sweep_state reports a damaged spec
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_CASES:
-        raise ResultsError(f"{path}: cannot report: {seeds!r} seeds per case in its spec (expected a whole "
-                           f"number from 1 to {MAX_CASES})")
+        meta = json.loads(text.decode("utf-8") if isinstance(text, bytes) else text)
+    except (ValueError, TypeError) as exc:  # TypeError: not text at all (a number, an array)
+        raise damaged("sweep_spec", f"not JSON text ({exc})") from None
+    try:
+        axes, seeds = stored_axes(meta)
+    except ValueError as exc:
+        raise damaged("sweep_spec", str(exc)) from None
+    lengths = {k: len(v) for k, v in axes.items()}
+    columns = f["cases"].dtype.names or ()
+    lacking = [k for k in axes if k not in columns]
+    if lacking:
+        raise damaged("sweep_spec", f"axis {lacking[0][:60]!r} is not a column of its cases table")
     total = math.prod(lengths.values()) * seeds
     if total > MAX_CASES:
         named = [f"{v} ({k[:60]})" for k, v in lengths.items()]
         sizes = " x ".join(named[:6]) + (f" x ... ({len(named)} axes)" if len(named) > 6 else "")
         raise ResultsError(f"{path}: too large to report: its axes describe {total} cases ({sizes} values, "
                            f"{seeds} seed(s)); auvsim sweep writes at most {MAX_CASES}")
+    import numpy as np
+
+    grid = f.attrs.get("n_grid_cases")
+    grid = grid.item() if isinstance(grid, np.generic) else grid
+    if isinstance(grid, bool) or not isinstance(grid, int):
+        raise damaged("n_grid_cases", f"{'missing' if grid is None else repr(grid)[:60]}, expected the number "
+                                      "of the grid's cases")
+    if grid != total:  # what the driver writes: the grid is every combination of the axes, times the seeds
+        raise damaged("n_grid_cases", f"{grid} grid cases, where the axes of sweep_spec describe {total}")
 
 
 def shown(items: list, what: str = "configurations") -> tuple[list, str]:

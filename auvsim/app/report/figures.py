@@ -30,6 +30,9 @@ class Figure:
 
 
 def _plt():
+    from ...core import interrupt
+
+    interrupt.check()  # each figure begins here: a signal ends the report between figures
     import matplotlib
 
     matplotlib.use("Agg")
@@ -43,11 +46,16 @@ def _plt():
 def _png(fig, tight: bool = True) -> bytes:
     """The figure as PNG bytes; ``tight`` false skips the extra drawing pass of a tight bounding
     box (large sweep figures: their constrained layout already fits them)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, **({"bbox_inches": "tight"} if tight else {}))
     import matplotlib.pyplot as plt
 
-    plt.close(fig)
+    from ...core import interrupt
+
+    buf = io.BytesIO()
+    try:
+        interrupt.check()  # drawn, not yet rendered (the costly part): a signal ends the report here
+        fig.savefig(buf, format="png", dpi=DPI, **({"bbox_inches": "tight"} if tight else {}))
+    finally:
+        plt.close(fig)
     return buf.getvalue()
 
 
@@ -314,3 +322,79 @@ def sweep_figures(state, f, stem: str, facts: dict, roa_rows: list[dict] | None 
                        "(PIQP's solve(), or IPOPT for NMPC)." + more,
                        _png(fig, legend)))
     return figs
+
+
+# -- two-dimensional regions ------------------------------------------------------------------------
+MAP_CLASS_COLOURS = {"safe and smooth": "#2ca02c", "safe": "#17becf", "smooth": "#1f77b4", "converged": "#bcbd22",
+                     "failed": "#d62728", "boundary": "#c7c7c7", "unknown": "#ffffff"}
+MAP_BOUNDARY_STYLES = {"attraction": ("-", 1.6), "safe": ("--", 1.1), "smooth": (":", 1.3)}
+MAX_MAP_PANELS = 6  # configurations drawn as panels of one region-map figure
+
+
+def _axis_label(key: str) -> str:
+    from ..sweep.roa2d import unit_of
+
+    name = key.split(".", 1)[-1].rsplit("_", 1)[0].replace("_", " ")
+    return f"initial {name} [{unit_of(key)}]"
+
+
+def fig_region_map(maps, res, stem: str) -> Figure:
+    """The regions over two axes (:func:`auvsim.app.sweep.region_maps`), one panel per
+    configuration: the refined cells filled by the class of their cases (grey: cells a boundary
+    crosses), every case as a dot, and the boundaries of the regions of attraction (solid), safe
+    (dashed) and smooth (dotted) as the segments that cross their cells."""
+    from matplotlib.collections import LineCollection, PolyCollection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from ..sweep.roa2d import unit_of
+
+    plt = _plt()
+    shown_maps = maps[:MAX_MAP_PANELS]
+    n = max(1, len(shown_maps))
+    cols = 1 if n == 1 else 2
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(8.0, 1.2 + 3.4 * rows), constrained_layout=True, squeeze=False)
+    area_unit = f"m {unit_of(res.key)}"
+    varied = [k for k in (maps[0].config if maps else {}) if len({str(m.config[k]) for m in maps}) > 1]
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    for ax, m in zip(axes.flat, shown_maps):
+        polys = [[(x0, y0), (x1, y0), (x1, y1), (x0, y1)] for x0, x1, y0, y1 in m.cells]
+        ax.add_collection(PolyCollection(polys, facecolors=[MAP_CLASS_COLOURS[c] for c in m.cell_classes()],
+                                         edgecolors="none", alpha=0.35, zorder=1))
+        by_class: dict[str, list] = {}
+        for p in m.points:
+            by_class.setdefault(m.point_class(p), []).append(p)
+        for c, pts in by_class.items():
+            ax.scatter([p[0] for p in pts], [p[1] for p in pts], s=5, c=MAP_CLASS_COLOURS[c], edgecolors="none",
+                       zorder=2)
+        for region, (ls, lw) in MAP_BOUNDARY_STYLES.items():
+            if m.boundary[region]:
+                ax.add_collection(LineCollection(m.boundary[region], colors="k", linestyles=ls, linewidths=lw,
+                                                 zorder=3))
+        xs = [v for r in m.cells for v in r[:2]] or [0.0]
+        ys = [v for r in m.cells for v in r[2:]] or [0.0]
+        ax.set_xlim(min(xs), max(xs))
+        ax.set_ylim(min(ys), max(ys))
+        ax.grid(False)
+        est = m.areas["attraction"][0]
+        label = _cfg_label({k: m.config[k] for k in varied}) if varied else ""
+        ax.set(xlabel="initial offset [m]", ylabel=_axis_label(res.key),
+               title=(f"{label}: " if label else "") + f"area of attraction {est:.3g} {area_unit}")
+    handles = [Patch(facecolor=MAP_CLASS_COLOURS[c], label=c, alpha=0.7)
+               for c in ("safe and smooth", "safe", "smooth", "converged", "failed", "boundary")]
+    handles[-1].set_label("cell a boundary crosses")
+    handles += [Line2D([], [], color="k", ls=ls, lw=lw, label=f"{region} boundary")
+                for region, (ls, lw) in MAP_BOUNDARY_STYLES.items()]
+    fig.legend(handles=handles, loc="outside lower center", ncol=5, fontsize=8)
+    more = (f" Only the first {MAX_MAP_PANELS} of {len(maps)} configurations are drawn (the table lists them all)."
+            if len(maps) > MAX_MAP_PANELS else "")
+    return Figure(f"{stem}_region_map", "Regions over two axes",
+                  f"The regions over the initial offset and {res.key}, the boundaries of {', '.join(res.follow)} "
+                  f"refined to {res.text()}: every case a dot, "
+                  "coloured by the class of its cases (every repetition converged without heading backward or "
+                  "violating a state bound: safe; without oscillating: smooth; converged otherwise; failed), the "
+                  "refined cells filled by the class their cases share (grey: a boundary crosses the cell); black: "
+                  "the boundaries of the regions of attraction (solid), safe (dashed) and smooth (dotted)." + more,
+                  _png(fig))

@@ -84,6 +84,87 @@ def render_md(sections: list[Section], title: str) -> str:
     return "\n".join(out)
 
 
+def name_too_long(path: Path, extra: int = 0) -> str | None:
+    """Why ``path`` cannot name a file (None: it can): a part of it longer than its file system
+    allows (the last part with ``extra`` bytes more, what a temporary name adds to it), or the
+    whole name longer than the system takes."""
+    raw = os.fsencode(path)
+    parts = raw.split(b"/")
+    folder = os.path.dirname(os.path.abspath(raw)) or b"/"
+    while not os.path.isdir(folder) and folder != os.path.dirname(folder):
+        folder = os.path.dirname(folder)
+    try:
+        name_max, path_max = os.pathconf(folder, "PC_NAME_MAX"), os.pathconf(folder, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = 255, 4096
+    for i, part in enumerate(parts):
+        more = extra if i == len(parts) - 1 else 0
+        if len(part) + more > name_max:
+            added = f" with the {more} bytes of auvsim's temporary name" if more else ""
+            return f"a part of it is {len(part) + more} bytes long{added}, the file system allows {name_max}"
+    if len(raw) + extra >= path_max:
+        return f"the path is {len(raw) + extra} bytes long, the system allows {path_max - 1}"
+    return None
+
+
+class FolderError(OSError):
+    """A folder of the report (or above it) that cannot be created."""
+
+
+def staging_name(out_dir: Path) -> Path:
+    """The temporary folder a report is written into before it takes the name ``out_dir``."""
+    return out_dir.with_name(f".{out_dir.name}.tmp-{os.getpid()}")
+
+
+def write_folder(out_dir: Path, files: dict) -> None:
+    """Write ``files`` (file name -> a function that makes its bytes) into the folder ``out_dir``,
+    all or nothing: into a temporary folder beside it first (:func:`staging_name`; a signal is
+    honoured before each file, :func:`auvsim.core.interrupt.check`), then into place at once:
+    the temporary folder is renamed ``out_dir`` when that does not exist, else its files are
+    moved into ``out_dir`` one by one (no signal is honoured between the moves). A failure or a
+    signal before then removes the temporary folder and the folders made for it, so nothing is
+    left under the report's name. Raises ``OSError`` or ``KeyboardInterrupt``."""
+    import contextlib
+
+    from ...core import interrupt
+
+    tmp = staging_name(out_dir)
+    missing = []  # the folders above out_dir that do not exist yet, outermost first
+    a = out_dir.parent
+    while not a.exists() and a != a.parent:
+        missing.insert(0, a)
+        a = a.parent
+    made: list[Path] = []
+    written: list[Path] = []
+    try:
+        for folder in [*missing, tmp]:
+            try:
+                folder.mkdir()
+            except OSError as exc:
+                raise FolderError(exc.errno, exc.strerror, str(folder)) from None
+            made.append(folder)
+        for name, data in files.items():
+            interrupt.check()
+            path = tmp / name
+            written.append(path)
+            path.write_bytes(data())
+        interrupt.check()  # the last point: from here on the report takes its name whatever comes
+        if not os.path.lexists(out_dir):
+            os.rename(tmp, out_dir)
+            return
+        for name in files:
+            os.replace(tmp / name, out_dir / name)
+        tmp.rmdir()
+    except BaseException:
+        for path in written:
+            with contextlib.suppress(OSError):
+                path.unlink(missing_ok=True)
+        for folder in reversed(made):
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        raise
+
+
 def write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to a temporary file beside ``path`` and rename it; never leaves a partial file."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")

@@ -9,7 +9,8 @@ as results arrive, with a journal for crash safety (see :mod:`.store`).
 
 One module per job: :mod:`.spec` (the axes and the cases), :mod:`.executors`
 (running cases), :mod:`.store` (the results file and its journal), :mod:`.roa`
-(regions of attraction and their refinement), :mod:`.driver` (the whole sweep,
+(regions of attraction and their refinement), :mod:`.roa2d` (regions over two initial-state
+axes, their adaptive refinement, and the resolution of ``--refine``), :mod:`.driver` (the whole sweep,
 and its state read back from a file). The public names are re-exported here.
 """
 
@@ -20,6 +21,8 @@ from .executors import FORKSERVER_PRELOAD, DaskExecutor, LocalExecutor, run_case
 from .roa import (PAPER_OFFSETS_M, REFINE_TOL_M, config_of, configurations, in_intervals, intervals, is_safe, median,
                   membership, offset_of, offset_verdicts, refinement_round, regions_record,
                   region, roa_table_rows, rows_by_config, with_offset)
+from .roa2d import (Plane, Resolution, grid_equivalent, maps_record, parse_resolution, plane_refinement_round,
+                    region_maps)
 from .spec import (MAX_CASES, OFFSET_KEY, Case, SweepSpec, case_data, case_key, derive_seed, describe, expand,
                    load_sweep, make_case, parse_offsets, parse_scalar, parse_set, set_dotted, validate_cases)
 from .store import ROW_FIGURES, Row, SweepFile, SweepState, field_units, make_row, row_dtype
@@ -30,6 +33,7 @@ __all__ = [
     "REFINE_TOL_M", "config_of", "configurations", "is_safe", "median", "offset_of", "offset_verdicts",
     "refinement_round", "region", "roa_table_rows", "rows_by_config", "with_offset", "PAPER_OFFSETS_M", "in_intervals",
     "intervals", "membership", "regions_record",
+    "Plane", "Resolution", "grid_equivalent", "maps_record", "parse_resolution", "plane_refinement_round", "region_maps",
     "MAX_CASES", "OFFSET_KEY", "Case", "SweepSpec", "case_data", "case_key", "derive_seed", "describe", "expand",
     "load_sweep", "make_case", "parse_offsets", "parse_scalar", "parse_set", "set_dotted", "validate_cases",
     "ROW_FIGURES", "Row", "SweepFile", "SweepState", "field_units", "make_row", "row_dtype",

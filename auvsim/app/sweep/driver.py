@@ -12,14 +12,18 @@ from ...core.errors import ScenarioError
 from ...results.metrics import is_converged
 from ...results.outlock import output_lock
 from .roa import refinement_round, regions_record
+from .roa2d import Resolution, grid_equivalent, maps_record, plane_refinement_round, refined_cap_note, region_maps
 from .spec import Case, SweepSpec, case_data, expand, make_case, parse_scalar, validate_cases
 from .store import ROW_FIGURES, Row, SweepFile, SweepState, check_journal, make_row, row_dtype
 
 
 def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resume: bool, force: bool,
               refine: bool, progress=None, allow_long: bool = False,
-              option_names: tuple[str, str] = ("--resume", "--force")) -> SweepState:
+              option_names: tuple[str, str] = ("--resume", "--force"),
+              resolution: Resolution | None = None) -> SweepState:
     """Run the sweep and write ``output``. ``progress(done, total, failures)`` if given;
+    ``resolution``: what ``refine`` refines to (:class:`.roa2d.Resolution`: the offset's resolution,
+    default :data:`.roa.REFINE_TOL_M`, and the second axis of a two-dimensional region);
     ``allow_long``: run above the work bound (:mod:`auvsim.app.workbound`). One writer per output:
     the output's lock (:mod:`auvsim.results.outlock`) is held from before the first case to the end."""
     from ...results.runfile import OutputError, check_output_path
@@ -41,7 +45,8 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
             raise OutputError(f"{output}: already exists; use {resume_name} to complete it or {force_name} to start "
                               "again")
         try:
-            state = _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs)
+            state = _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs,
+                                resolution or Resolution())
         finally:  # one worker pool (or Dask client) served the grid and every refine round
             close = getattr(executor, "close", None)
             if close is not None:
@@ -50,7 +55,8 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     return state
 
 
-def _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs) -> SweepState:
+def _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs,
+                resolution: Resolution) -> SweepState:
     """The sweep once its output is locked (see :func:`run_sweep`)."""
     from ... import __version__
     from ...results.runfile import SCHEMA_VERSION
@@ -128,17 +134,29 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
             if payloads:
                 executor.run(payloads, on_result)
 
+        if refine:  # what --refine refines to, from the start: a partial sweep's report maps it too
+            sf.set_attr("refine_resolution_json", resolution.to_json())
         if progress is not None:
             progress(counter["done"], counter["total"], counter["failures"])
         handle(todo)
-        while refine:
-            batch = refinement_round(spec, state.rows)
+        while refine:  # each round from the cases that ran (so --resume goes on where it stopped)
+            batch = (plane_refinement_round(spec, state.rows, resolution) if resolution.plane
+                     else refinement_round(spec, state.rows, resolution.offset, resolution.follow))
             if not batch:
+                break
+            note = refined_cap_note(sum(r.case.refined for r in state.rows.values()) + len(batch))
+            if note is not None:
+                state.notes.append(note)
                 break
             validate_cases(spec, batch)
             counter["total"] += len(batch)
             handle(batch)
         sf.set_attr("regions_json", json.dumps(regions_record(state)))  # the regions, for readers of the file
+        if refine:  # the cases it took, against a full grid at the resolution; a plane's maps
+            sf.set_attr("n_cases", len(state.rows))
+            sf.set_attr("n_grid_equivalent_cases", grid_equivalent(spec, resolution))
+            if resolution.plane:
+                sf.set_attr("region_maps_json", json.dumps(maps_record(region_maps(spec, state.rows, resolution))))
         complete = True
     except OSError:
         if not failed:

@@ -121,25 +121,43 @@ def membership(offset: float, verdicts: dict[float, list[str]]) -> str:
     return "converged" if all(is_converged(v) for v in vs) else "fails"
 
 
-def refinement_round(spec: SweepSpec, rows: dict[str, Row], tol: float = REFINE_TOL_M) -> list[Case]:
-    """Cases for the next bisection step of every open boundary bracket (wider than ``tol``)."""
+def region_labels(rows: list[Row], i_off: int, name: str) -> dict[float, list[str]]:
+    """Per offset of rows of one configuration, a label per repetition that :func:`region` reads for
+    the region ``name``: "attraction" (the verdicts), "safe" or "smooth" ("converged" where the
+    case is in it)."""
+    if name == "safe":
+        return _by_offset(rows, i_off, lambda r: "converged" if is_safe(r) else "unsafe")
+    if name == "smooth":
+        return _by_offset(rows, i_off, lambda r: "converged" if r.verdict == "converged" else "not smooth")
+    return _by_offset(rows, i_off, lambda r: r.verdict)
+
+
+def refinement_round(spec: SweepSpec, rows: dict[str, Row], tol: float = REFINE_TOL_M,
+                     regions: tuple[str, ...] = ("attraction",)) -> list[Case]:
+    """Cases for the next bisection step of every open boundary bracket (wider than ``tol``) of the
+    interval around the smallest |offset| of each region in ``regions`` ("attraction", "safe",
+    "smooth")."""
     if OFFSET_KEY not in spec.axes:
         return []
-    new = []
+    i_off = list(spec.axes).index(OFFSET_KEY)
+    new, seen = [], set()
     grouped = rows_by_config(SweepState(spec, rows))
     for config in configurations(spec):
-        r = region(offset_verdicts(spec, grouped.get(config, {}), config))
-        if r is None:
-            continue
-        lo, hi, below, above = r
-        for good, bad in ((lo, below), (hi, above)):
-            if bad is None or abs(bad - good) <= tol:
+        rs = list(grouped.get(config, {}).values())
+        for name in regions:
+            r = region(region_labels(rs, i_off, name))
+            if r is None:
                 continue
-            mid = round(0.5 * (good + bad), 9)
-            for rep in range(spec.seeds):
-                c = make_case(spec, with_offset(spec, config, mid), rep, refined=True)
-                if c.key not in rows:
-                    new.append(c)
+            lo, hi, below, above = r
+            for good, bad in ((lo, below), (hi, above)):
+                if bad is None or abs(bad - good) <= tol:
+                    continue
+                mid = round(0.5 * (good + bad), 9)
+                for rep in range(spec.seeds):
+                    c = make_case(spec, with_offset(spec, config, mid), rep, refined=True)
+                    if c.key not in rows and c.key not in seen:
+                        new.append(c)
+                        seen.add(c.key)
     return new
 
 

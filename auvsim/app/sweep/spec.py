@@ -187,6 +187,61 @@ def load_sweep(path: Path, offsets: str | None, sets: list[str], seeds: int | No
     return SweepSpec(str(path), text, data, path.parent, axes, n_seeds)
 
 
+def _plain(v) -> bool:
+    """An axis value as :func:`load_sweep` takes one: a number (finite, within a float's range), a
+    string, a boolean or null; never a list or a mapping."""
+    if v is None or isinstance(v, (bool, str)):
+        return True
+    if isinstance(v, int):
+        try:
+            float(v)
+        except OverflowError:
+            return False
+        return True
+    return isinstance(v, float) and math.isfinite(v)
+
+
+def stored_axes(meta) -> tuple[dict[str, list], int]:
+    """The axes and seeds of the sweep spec ``meta`` that a sweep file stores (the parsed JSON of
+    :meth:`SweepSpec.to_json`), checked as :func:`load_sweep` checks what it makes: a mapping with
+    ``axes`` (each a dotted scenario key, not ``seed``, with a list of one or more distinct plain
+    values: numbers, strings, booleans or null; finite numbers for the offsets) and ``seeds`` (a
+    whole number from 1 to :data:`MAX_CASES`). Other keys are left alone. Raises ``ValueError``
+    naming the first thing that is wrong; the number of cases is not bounded here."""
+    def short(v) -> str:
+        text = repr(v)
+        return text if len(text) <= 60 else text[:57] + "..."
+
+    if not isinstance(meta, dict):
+        raise ValueError(f"expected a mapping with axes and seeds, got {type(meta).__name__}")
+    missing = [k for k in ("axes", "seeds") if k not in meta]
+    if missing:
+        raise ValueError(f"key {' and '.join(missing)} missing")
+    axes, seeds = meta["axes"], meta["seeds"]
+    if not isinstance(axes, dict):
+        raise ValueError(f"axes: expected a mapping of dotted keys to lists of values, got {type(axes).__name__}")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_CASES:
+        raise ValueError(f"{short(seeds)} seeds per case (expected a whole number from 1 to {MAX_CASES})")
+    for k, vals in axes.items():
+        name = short(k)
+        if not isinstance(k, str) or not k or any(not p for p in k.split(".")) or k == "seed":
+            raise ValueError(f"axes: {name} is not a dotted scenario key")
+        if not isinstance(vals, list):
+            raise ValueError(f"axes.{name}: expected a list of values, got {type(vals).__name__}")
+        if not vals:
+            raise ValueError(f"axes.{name}: no values")
+        for v in vals:
+            if not _plain(v):
+                what = {dict: "a mapping", list: "a list"}.get(type(v), short(v))
+                raise ValueError(f"axes.{name}: holds {what}; expected plain numbers, strings, booleans or null")
+            if k == OFFSET_KEY and (v is None or isinstance(v, (bool, str))):
+                raise ValueError(f"axes.{name}: holds {short(v)}; expected offsets in m (numbers)")
+        norm = [json.dumps(_jsonable(v)) for v in vals]
+        if len(set(norm)) != len(norm):
+            raise ValueError(f"axes.{name}: values repeat")
+    return {k: list(v) for k, v in axes.items()}, seeds
+
+
 def derive_seed(base_seed: int, rep: int) -> int:
     """Repetition 0 keeps the scenario seed; repetition i > 0 a seed derived from it."""
     if rep == 0:

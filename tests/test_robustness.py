@@ -169,12 +169,16 @@ def ok(res) -> Outcome:
 
 
 def _lock_pid(lock: Path) -> int | None:
-    """The pid written in an output's lock file (None: no lock file, or no pid in it yet)."""
+    """The pid written in an output's lock file, on its line ``pid N`` after the signature (None: no
+    lock file, or no pid in it yet)."""
+    import re
+
     try:
-        text = lock.read_text().strip()
+        text = lock.read_text()
     except OSError:
         return None
-    return int(text) if text.isdigit() else None
+    m = re.fullmatch(r"auvsim output lock\npid ([0-9]+)\n", text)
+    return int(m.group(1)) if m else None
 
 
 # -- 1. exit 2 where 2 is right; no markup or control sequences from input ------------------------
@@ -526,7 +530,7 @@ def test_lock_in_process():
     with tempfile.TemporaryDirectory() as d:
         out = Path(d) / "o.h5"
         with output_lock(out):
-            assert lock_path(out).read_text().strip() == str(os.getpid())
+            assert lock_path(out).read_text() == f"auvsim output lock\npid {os.getpid()}\n"  # signed, then the pid
             with pytest.raises(OutputError, match=f"pid {os.getpid()}"):
                 with output_lock(out):
                     pass

@@ -6,9 +6,19 @@ ignored" traceback for every object it deallocates and the interpreter can
 segfault at exit (measured on a 1 MB tmpfs: exit 139 in ``File.close`` after a
 sweep case). Every file auvsim writes is therefore opened through h5py's
 file-object driver on an *unbuffered* Python file: each write HDF5 makes is
-one ``FileIO.write`` call, a full disk is an ordinary ``OSError`` at the call
-that wrote, and the file can be closed afterwards. Readers keep the default
-driver (nothing is written).
+one ``FileIO.write`` call, a full disk is an ordinary ``OSError``, and the file
+can be closed afterwards. Readers keep the default driver (nothing is written).
+
+The error is remembered, not raised inside HDF5's call: h5py's driver leaves a
+raised exception set while HDF5 goes on writing the other entries of the same
+flush, so the next call into Python failed with ``SystemError ... returned a
+result with an exception set``, objects deallocated then printed "Exception
+ignored" and the garbage collector segfaulted later (measured: a summary-only
+sweep whose disk filled in the flush of a batch of rows: the table's chunk
+failed first, then the metadata). HDF5 is told every write succeeded; once one
+has failed, the rest are not attempted (the file is lost anyway), and
+:func:`close` raises the first failure, as does a caller that checks
+:func:`write_error` after a flush.
 """
 
 from __future__ import annotations
@@ -21,32 +31,37 @@ _RAW = {}  # id(h5py.File) -> the _Raw file under it
 
 
 class _Raw:
-    """An unbuffered file that remembers the first error of a write (h5py's driver can replace
-    it by a later, unrelated one while it unwinds)."""
+    """An unbuffered file that remembers the first error of a write and reports success to HDF5
+    (see the module's notes): :func:`close` and :func:`write_error` give the error."""
 
     def __init__(self, path: Path, mode: str):
         self._f = open(path, mode, buffering=0)  # noqa: SIM115 (closed by close())
         self.error: OSError | None = None
 
     def write(self, data) -> int:
-        """Write all of ``data`` (a short write is retried; an error is remembered and raised)."""
+        """Write all of ``data`` (a short write is retried); after a failed write nothing more is
+        written. Never raises into HDF5."""
+        view = memoryview(data)
+        if self.error is not None:
+            return view.nbytes
         try:
-            view = memoryview(data)
             done = 0
-            while done < len(view):
+            while done < view.nbytes:
                 done += self._f.write(view[done:])
             return done
         except OSError as exc:
-            self.error = self.error or exc
-            raise
+            self.error = exc
+            return view.nbytes
 
     def truncate(self, size=None) -> int:
-        """Truncate (or extend) the file; an error is remembered and raised."""
+        """Truncate (or extend) the file; a failure is remembered (see :meth:`write`)."""
+        if self.error is not None:
+            return size if size is not None else self._f.tell()
         try:
             return self._f.truncate(size)
         except OSError as exc:
-            self.error = self.error or exc
-            raise
+            self.error = exc
+            return size if size is not None else self._f.tell()
 
     def flush(self) -> None:
         """Nothing is buffered."""
@@ -55,16 +70,18 @@ class _Raw:
         return getattr(self._f, name)
 
 
-def open_write(path: Path, mode: str = "w"):
+def open_write(path: Path, mode: str = "w", userblock_size: int = 0):
     """An ``h5py.File`` on ``path`` for writing: ``mode`` ``"w"`` (create or truncate) or ``"r+"``
-    (an existing file). Close it with :func:`close` (or use :func:`writing`)."""
+    (an existing file); ``userblock_size`` (``"w"`` only): bytes kept free at the start of the file,
+    which HDF5 never writes (a sweep's journal signs its case files there). Close it with
+    :func:`close` (or use :func:`writing`)."""
     import h5py
 
     if mode not in ("w", "r+"):
         raise ValueError(f"mode must be 'w' or 'r+', not {mode!r}")
     raw = _Raw(path, "w+b" if mode == "w" else "r+b")
     try:
-        f = h5py.File(raw, mode)
+        f = h5py.File(raw, mode, **({"userblock_size": userblock_size} if userblock_size else {}))
     except BaseException:
         raw.close()
         raise
@@ -91,10 +108,10 @@ def close(f) -> None:
 
 
 @contextlib.contextmanager
-def writing(path: Path, mode: str = "w"):
+def writing(path: Path, mode: str = "w", userblock_size: int = 0):
     """``with writing(path) as f:`` an ``h5py.File`` opened by :func:`open_write`, closed on exit
     (also when the body raised; the body's exception wins)."""
-    f = open_write(path, mode)
+    f = open_write(path, mode, userblock_size)
     try:
         yield f
     except BaseException as exc:
@@ -108,7 +125,8 @@ def writing(path: Path, mode: str = "w"):
 
 
 def write_error(f) -> OSError | None:
-    """The first failed write under ``f`` (opened by :func:`open_write`), if any."""
+    """The first failed write under ``f`` (opened by :func:`open_write`), if any: check it after a
+    flush, since HDF5 itself is never told (see the module's notes)."""
     raw = _RAW.get(id(f))
     return raw.error if raw is not None else None
 

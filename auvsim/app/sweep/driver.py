@@ -25,8 +25,9 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     ``resolution``: what ``refine`` refines to (:class:`.roa2d.Resolution`: the offset's resolution,
     default :data:`.roa.REFINE_TOL_M`, and the second axis of a two-dimensional region);
     ``allow_long``: run above the work bound (:mod:`auvsim.app.workbound`). One writer per output:
-    the output's lock (:mod:`auvsim.results.outlock`) is held from before the first case to the end."""
-    from ...results.runfile import OutputError, check_output_path
+    the output's lock and its journal's (:mod:`auvsim.results.outlock`) are held from before the first
+    case to the end."""
+    from ...results.runfile import OutputError, check_output_path, journal_path
     from ..runner import input_paths
     from ..workbound import check_work
 
@@ -39,7 +40,8 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
         check_work(costliest, spec.source, allow_long, len(cases), work)
     check_output_path(output, True, inputs=input_paths(costliest, spec.base_dir, spec.source) if costliest else ())
     interrupt.check()  # a signal while the cases were checked: nothing is written
-    with output_lock(output):
+    # the journal's name too: no other auvsim writer may take OUT.journal as its output meanwhile
+    with output_lock(output), output_lock(journal_path(output)):
         if output.exists() and not (resume or force):
             resume_name, force_name = option_names
             raise OutputError(f"{output}: already exists; use {resume_name} to complete it or {force_name} to start "

@@ -1,0 +1,363 @@
+"""Issue 24, item 3: the sweep's parent keeps up. A summary-only case is one record of the
+journal's log (``OUT.journal/cases.log``) and reaches the output in batches; crash safety and
+``--resume`` stay as they were: a case is in the journal before it is in the output, and a sweep
+killed (SIGKILL, a real process) at any moment, also in the middle of a record or of a batch,
+resumes to the table of an uninterrupted sweep. The parent's CPU per case is measured by
+``benchmarks/parent_cpu.py`` (docs/performance.md), never asserted here."""
+
+from __future__ import annotations
+
+import os
+import signal
+import struct
+import subprocess
+import sys
+import zlib
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from auvsim.app import sweep as sw
+from auvsim.app.sweep import store
+
+ROOT = Path(__file__).resolve().parents[1]
+# about 0.05 s a case: 40 cases, long enough to be killed several times on the way
+SMALL = {"name": "small", "duration_s": 20, "dt_s": 0.2, "seed": 1, "initial": {"offset_m": 5.0},
+         "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
+         "metrics": {"hold_s": 4, "settle_band_m": 1.0},
+         "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}}}
+OFFSETS = "-20:19:1"  # 40 cases
+TIMING = ("wall_time_s", "solve_time_median_ms", "step_time_median_ms", "step_time_p95_ms")
+
+
+def scenario(tmp_path: Path) -> Path:
+    p = tmp_path / "s.yaml"
+    p.write_text(yaml.safe_dump(SMALL), encoding="utf-8")
+    return p
+
+
+def env() -> dict:
+    """A child's environment: this tree on its path, no sweep's lifeline variable of this process."""
+    e = {k: v for k, v in os.environ.items() if k not in ("AUVSIM_LIFELINE_PARENT", "PYTHONWARNINGS")}
+    e["PYTHONPATH"] = str(ROOT) + (os.pathsep + e["PYTHONPATH"] if e.get("PYTHONPATH") else "")
+    return e
+
+
+def log_keys(journal: Path) -> list[str]:
+    """The keys of the whole records of a journal's log, read by its documented layout (two
+    signature lines, then per record: b"AVR1", payload length and CRC-32 as little-endian uint32,
+    the payload: key length (uint8), key, row length (uint32), row, JSON)."""
+    try:
+        data = (journal / store.LOG).read_bytes()
+    except FileNotFoundError:
+        return []
+    pos = data.find(b"\n", len(store.LOG_SIGNATURE)) + 1
+    keys = []
+    while pos + 12 <= len(data):
+        magic, n, crc = struct.unpack_from("<4sII", data, pos)
+        payload = data[pos + 12: pos + 12 + n]
+        if magic != b"AVR1" or len(payload) != n or zlib.crc32(payload) != crc:
+            break
+        keys.append(payload[1: 1 + payload[0]].decode())
+        pos += 12 + n
+    return keys
+
+
+def table(path: Path) -> dict:
+    """key -> the row's fields but the timings, and its case group's attributes and summary
+    (names, HDF5 types and values; timing figures left out)."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        assert bool(f.attrs["complete"])
+        rows = f["cases"][:]
+        assert len({r["key"] for r in rows}) == len(rows)
+        for r in rows:
+            key = r["key"].decode()
+            g = f["cases_data"][key]
+            group = {a: (repr(g.attrs[a]) if a != "row" else None, g.attrs.get_id(a).dtype.str) for a in g.attrs}
+            summ = {a: (repr(g["summary"].attrs[a]), g["summary"].attrs.get_id(a).dtype.str)
+                    for a in g["summary"].attrs if not a.startswith(("solve_time", "step_time"))}
+            out[key] = ({n: repr(r[n]) for n in rows.dtype.names if n not in TIMING}, group, summ, sorted(g))
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted summary-only sweep (in-process, one worker) and its table."""
+    from typer.testing import CliRunner
+
+    from auvsim.app.cli import app
+
+    d = tmp_path_factory.mktemp("ref")
+    out = d / "ref.h5"
+    res = CliRunner().invoke(app, ["sweep", str(scenario(d)), "--offsets", OFFSETS, "--workers", "1",
+                                   "--summary-only", "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.stderr
+    return table(out)
+
+
+def _start(code: str | None, *args, cwd: Path) -> subprocess.Popen:
+    """``python -m auvsim ARGS`` (or ``python -c CODE ARGS``, CODE ending by calling the command) in its
+    own session, so that a kill of its process group takes the workers too."""
+    head = [sys.executable, "-m", "auvsim"] if code is None else [sys.executable, "-c", code]
+    return subprocess.Popen([*head, *map(str, args)], cwd=cwd, env=env(), start_new_session=True,
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def _kill(proc: subprocess.Popen) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()
+    proc.stderr.close()
+
+
+def _args(sp: Path, out: Path, *extra) -> list:
+    return ["sweep", sp, "--offsets", OFFSETS, "--workers", "1", "--summary-only", "-o", out, "-q", *extra]
+
+
+MAIN = "\nimport sys\nfrom auvsim.app.cli import main\nsys.argv = ['auvsim'] + sys.argv[1:]\nmain()\n"
+# the sweep kills itself in the middle of writing its 6th log record: half of it is written
+KILL_IN_RECORD = """
+import os, signal
+from auvsim.app.sweep import store
+real, seen = store._write_all, [0]
+def half_then_kill(fd, data):
+    if data[:4] == store.RECORD_MAGIC:
+        seen[0] += 1
+        if seen[0] == 6:
+            os.write(fd, data[: len(data) // 2])
+            os.kill(os.getpid(), signal.SIGKILL)
+    real(fd, data)
+store._write_all = half_then_kill
+""" + MAIN
+# the resumed sweep kills itself while it writes its first batch of new rows into the output (the
+# table grown, the rows not yet written); its first batch is the journal's cases it imports
+KILL_IN_BATCH = """
+import os, signal
+import h5py
+real, seen = h5py.Dataset.write_direct, [0]
+def kill(self, *a, **k):
+    if self.name == "/cases":
+        seen[0] += 1
+        if seen[0] == 2:
+            os.kill(os.getpid(), signal.SIGKILL)
+    return real(self, *a, **k)
+h5py.Dataset.write_direct = kill
+""" + MAIN
+
+
+def test_killed_several_times_resumes_to_the_uninterrupted_table(tmp_path, cli, wait_until, reference):
+    """A real summary-only sweep SIGKILLed (its process group) once 3 of its cases are journaled;
+    its ``--resume`` (a real process) killed once 10 more are; then a process that kills itself in
+    the middle of a log record; then one that kills itself while it writes rows into the output;
+    then ``--resume`` to the end (in-process). Each kill leaves the marker; each resume rebuilds the
+    output from the journal and runs only the missing cases. The final table, case groups and
+    summaries equal the uninterrupted sweep's (timings aside), and the journal is gone."""
+    sp = scenario(tmp_path)
+    out = tmp_path / "o.h5"
+    journal = out.with_name(out.name + ".journal")
+    seen = []
+    for extra, until in (((), 3), (("--resume",), 10)):
+        before = len(log_keys(journal))
+        proc = _start(None, *_args(sp, out, *extra), cwd=tmp_path)
+        try:
+            wait_until(lambda: len(log_keys(journal)) >= before + until, proc, f"{until} more cases were journaled")
+        finally:
+            _kill(proc)
+        assert proc.returncode == -signal.SIGKILL
+        assert (journal / store.WRITING).is_file() and not list(journal.glob("c*.h5"))
+        seen.append(len(log_keys(journal)))
+    for code in (KILL_IN_RECORD, KILL_IN_BATCH):
+        proc = _start(code, *_args(sp, out, "--resume"), cwd=tmp_path)
+        try:
+            proc.wait()
+        finally:
+            _kill(proc)
+        assert proc.returncode == -signal.SIGKILL, proc.returncode
+        seen.append(len(log_keys(journal)))
+    assert seen[0] >= 3 and seen[1] >= seen[0] + 10 and seen[2] == seen[1] + 5 and seen[3] > seen[2], seen
+    res = cli(*_args(sp, out, "--resume"))
+    assert res.exit_code == 0, res.stderr
+    assert "was not closed by its writer" in res.stderr
+    assert table(out) == reference
+    assert not journal.exists()
+    # each kill set one untrusted output aside, none replaced another
+    asides = sorted(p.name for p in tmp_path.glob("o.h5.unreadable*"))
+    assert asides == ["o.h5.unreadable"] + [f"o.h5.unreadable.{n}" for n in range(2, len(asides) + 1)]
+    assert len(asides) == 4
+
+
+class Recorded:
+    """An executor that runs each case once in this process and replays it (fast, deterministic);
+    ``stop_after``: raise ``Stop`` after that many results (as a failed sweep would)."""
+
+    cache: dict = {}
+
+    def __init__(self, stop_after: int | None = None):
+        self.stop_after, self.n = stop_after, 0
+
+    def run(self, payloads, on_result):
+        for p in payloads:
+            if self.stop_after is not None and self.n >= self.stop_after:
+                raise Stop
+            if p["key"] not in self.cache:
+                self.cache[p["key"]] = sw.run_case(p)
+            self.n += 1
+            on_result(dict(self.cache[p["key"]]))
+
+
+class Stop(Exception):
+    pass
+
+
+def test_rows_reach_the_output_in_batches_after_the_journal(tmp_path, monkeypatch):
+    """40 cases with batches of 16 (no time limit): the table grows 3 times (16, 16, then 8 at the
+    close), each batch's cases are in the log before the batch is written, no journal file per case."""
+    monkeypatch.setattr(store, "BATCH_CASES", 16)
+    monkeypatch.setattr(store, "BATCH_S", float("inf"))
+    spec = sw.load_sweep(scenario(tmp_path), OFFSETS, [], None)
+    out = tmp_path / "o.h5"
+    journal = out.with_name(out.name + ".journal")
+    grown, real = [], store.SweepFile._write_batch
+
+    def write_batch(self):
+        pending = [p[0] for p in self._pending]
+        if pending:
+            assert set(pending) <= set(log_keys(journal)), "a case reached the output before the journal"
+            assert not list(journal.glob("c*.h5"))
+            grown.append(len(pending))
+        real(self)
+
+    monkeypatch.setattr(store.SweepFile, "_write_batch", write_batch)
+    state = sw.run_sweep(spec, out, Recorded(), True, False, False, False)
+    assert len(state.rows) == 40 and grown == [16, 16, 8]
+    assert not journal.exists()
+
+
+@pytest.mark.parametrize("damage", ["cut", "crc", "magic", "head"])
+def test_a_damaged_last_record_is_dropped_and_its_case_runs_again(tmp_path, damage, reference):
+    """An interrupted sweep's log whose last record is cut short, fails its CRC, lost its magic, or
+    whose last record is only part of its head (a kill in the middle of the write): ``--resume``
+    imports the whole records before it and cuts the log back to them, so that the records it
+    appends are read by the next resume (interrupted again after 5 cases); the table then equals
+    the uninterrupted sweep's."""
+    spec = sw.load_sweep(scenario(tmp_path), OFFSETS, [], None)
+    out = tmp_path / "o.h5"
+    log = out.with_name(out.name + ".journal") / store.LOG
+    with pytest.raises(Stop):
+        sw.run_sweep(spec, out, Recorded(stop_after=7), True, False, False, False)
+    data = log.read_bytes()
+    last = data.rfind(b"AVR1")
+    if damage == "cut":
+        data = data[:-5]
+    elif damage == "crc":
+        data = data[:-1] + bytes([data[-1] ^ 1])
+    elif damage == "magic":
+        data = data[:last] + b"XVR1" + data[last + 4:]
+    else:
+        data += b"AVR1\x10"
+    log.write_bytes(data)
+    marker = store.MARKER_SIGNATURE + b"pid 1\n"  # as a kill leaves it
+    (log.parent / store.WRITING).write_bytes(marker)
+    whole = 7 if damage == "head" else 6
+    assert len(log_keys(log.parent)) == whole
+    with pytest.raises(Stop):
+        sw.run_sweep(spec, out, Recorded(stop_after=5), True, True, False, False)
+    assert len(log_keys(log.parent)) == whole + 5
+    (log.parent / store.WRITING).write_bytes(marker)
+    ex = Recorded()
+    state = sw.run_sweep(spec, out, ex, True, True, False, False)
+    assert ex.n == 40 - whole - 5
+    assert len(state.rows) == 40
+    assert table(out) == reference
+
+
+def test_the_log_keeps_what_the_output_gets(tmp_path):
+    """A summary value that is a numpy scalar is journaled as its plain value, and the output gets
+    the value as the log holds it (what a resume reads back), so a rebuilt output cannot differ."""
+    spec = sw.load_sweep(scenario(tmp_path), "0:1:1", [], None)
+    sf = store.SweepFile(tmp_path / "o.h5", spec, True, {"sweep_spec": spec.to_json(), "scenario_yaml": spec.text,
+                                                         "summary_only": True},
+                         sw.row_dtype(spec, dict(spec.axes)))
+    sf.create()
+    case = sw.expand(spec)[0]
+    result = sw.run_case({"key": case.key, "data": sw.case_data(spec, case), "source": spec.source,
+                          "base_dir": str(spec.base_dir), "summary_only": True})
+    result["summary"] = dict(result["summary"], qp_failures=np.int64(3), iae_m_s=np.float64(1.5))
+    sf.add(sw.make_row(sf.dtype, spec, case, result), result)
+    sf.close(False)
+    with h5py.File(tmp_path / "o.h5", "r") as f:
+        s = f["cases_data"][case.key]["summary"].attrs
+        assert s["qp_failures"] == 3 and s.get_id("qp_failures").dtype == np.int64
+        assert s["iae_m_s"] == 1.5 and s.get_id("iae_m_s").dtype == np.float64
+    import json
+
+    (rec,) = sf._log_records()
+    logged = json.loads(rec[2])["summary"]
+    assert rec[0] == case.key and logged["qp_failures"] == 3 and isinstance(logged["qp_failures"], int)
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """``tmpfs(size) -> Path``: a real tmpfs of ``size`` bytes under ``tmp_path`` (root only), unmounted
+    at the end; ``tmpfs.grow(path, size)`` remounts it bigger."""
+    import shutil
+
+    if os.geteuid() != 0 or not shutil.which("mount"):
+        pytest.skip("mounting a tmpfs needs root and mount(8)")
+    mounts = []
+
+    def make(size: int) -> Path:
+        d = tmp_path / f"disk{len(mounts)}"
+        d.mkdir()
+        res = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(d)], capture_output=True)
+        if res.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {res.stderr.decode().strip()}")
+        mounts.append(d)
+        return d
+
+    def grow(d: Path, size: int) -> None:
+        subprocess.run(["mount", "-o", f"remount,size={size}", str(d)], check=True, capture_output=True)
+
+    make.grow = grow
+    yield make
+    for d in mounts:
+        subprocess.run(["umount", "-l", str(d)], capture_output=True)
+
+
+@pytest.mark.parametrize("size, journaled", [(320 << 10, 32), (420 << 10, 40)])
+def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(tmp_path, tmpfs, cli, reference, monkeypatch,
+                                                                 size, journaled):
+    """A summary-only sweep (batches of 16 cases, no time limit, so that the disk fills at a known
+    batch: the output and log take about 260 KB after 16 cases, 390 KB after 32, 450 KB after 40)
+    whose disk fills in the flush of its second batch (320 KB) or of the last one, at the close
+    (420 KB): exit 2 in one line, no "Exception ignored", the output removed, the journal kept
+    with every case journaled before the failure; once there is space, ``--resume`` creates the
+    output again from the log and ends with the uninterrupted table. (A batch's flush writes the
+    table's chunk and then the metadata; a failed write raised inside HDF5 used to leave the
+    exception set for the writes after it, and the garbage collector segfaulted.)"""
+    monkeypatch.setattr(store, "BATCH_CASES", 16)
+    monkeypatch.setattr(store, "BATCH_S", float("inf"))
+    disk = tmpfs(size)
+    sp = scenario(tmp_path)
+    res = cli(*_args(sp, disk / "o.h5"))
+    assert res.exit_code == 2, res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert "No space left on device" in res.stderr and "--resume completes the sweep" in res.stderr, res.stderr
+    assert f"after {journaled} of 40 cases" in res.stderr, res.stderr
+    journal = disk / "o.h5.journal"
+    assert sorted(p.name for p in disk.iterdir()) == ["o.h5.journal"]
+    assert len(log_keys(journal)) == journaled
+    import gc
+
+    gc.collect()  # what the failed write left is collected here, not at some later test
+    tmpfs.grow(disk, 16 << 20)
+    res = cli(*_args(sp, disk / "o.h5", "--resume"))
+    assert res.exit_code == 0, res.stderr
+    assert table(disk / "o.h5") == reference
+    assert sorted(p.name for p in disk.iterdir()) == ["o.h5"]

@@ -19,6 +19,7 @@ import h5py
 import numpy as np
 import pytest
 import yaml
+from test_robustness import grow, small_disk  # noqa: F401 - small_disk is a fixture
 
 from auvsim.app import sweep as sw
 from auvsim.app.sweep import store
@@ -303,31 +304,14 @@ def test_the_log_keeps_what_the_output_gets(tmp_path):
 
 
 @pytest.fixture
-def tmpfs(tmp_path):
-    """``tmpfs(size) -> Path``: a real tmpfs of ``size`` bytes under ``tmp_path`` (root only), unmounted
-    at the end; ``tmpfs.grow(path, size)`` remounts it bigger."""
-    import shutil
-
-    if os.geteuid() != 0 or not shutil.which("mount"):
-        pytest.skip("mounting a tmpfs needs root and mount(8)")
-    mounts = []
-
+def tmpfs(small_disk):
+    """``tmpfs(size) -> Path``: a real tmpfs of ``size`` bytes (test_robustness's ``small_disk``: root
+    only, unmounted at the end); ``tmpfs.grow(path, size)`` remounts it bigger."""
     def make(size: int) -> Path:
-        d = tmp_path / f"disk{len(mounts)}"
-        d.mkdir()
-        res = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(d)], capture_output=True)
-        if res.returncode != 0:
-            pytest.skip(f"cannot mount a tmpfs here: {res.stderr.decode().strip()}")
-        mounts.append(d)
-        return d
-
-    def grow(d: Path, size: int) -> None:
-        subprocess.run(["mount", "-o", f"remount,size={size}", str(d)], check=True, capture_output=True)
+        return small_disk(size)
 
     make.grow = grow
-    yield make
-    for d in mounts:
-        subprocess.run(["umount", "-l", str(d)], capture_output=True)
+    return make
 
 
 @pytest.mark.parametrize("size, journaled", [(320 << 10, 32), (420 << 10, 40)])

@@ -21,6 +21,7 @@ import yaml
 from auvsim.app import sweep as sw
 from auvsim.app.sweep import executors, roa2d
 from test_sweep import SMALL as SWEEP_SMALL
+from test_sweep import Interrupted, SerialExecutor
 from auvsim.scenario import ScenarioError
 
 OFF, PITCH = sw.OFFSET_KEY, "initial.pitch_rad"
@@ -345,25 +346,6 @@ def test_resolution_record_round_trip_and_damage():
 
 
 # == the command, on a made-up landscape ==========================================================
-class Interrupted(Exception):
-    pass
-
-
-class SerialExecutor:
-    """In-process executor (monkeypatches apply); raises ``Interrupted`` after ``stop_after`` cases."""
-
-    def __init__(self, stop_after: int | None = None):
-        self.ran: list[str] = []
-        self.stop_after = stop_after
-
-    def run(self, payloads, on_result):
-        for p in payloads:
-            if self.stop_after is not None and len(self.ran) >= self.stop_after:
-                raise Interrupted
-            self.ran.append(p["key"])
-            on_result(sw.run_case(p))
-
-
 def fake_simulate(edge):
     """A verdict by the offset and the initial pitch: converged where offset < edge(pitch)."""
     def fake(sc, base_dir, source, progress=None):

@@ -137,7 +137,8 @@ def did_its_work(name: str, here: Path) -> None:
         assert (here / "rep" / "report.html").read_bytes().rstrip().endswith(b"</html>")
 
 
-@pytest.mark.parametrize("name", list(COMMANDS))
+@pytest.mark.parametrize("name", [n if n in ("run", "sweep", "report", "scenarios") else
+                                  pytest.param(n, marks=pytest.mark.thorough) for n in COMMANDS])
 def test_stdout_to_a_full_device(here, name):
     """``> /dev/full``: the work is done, one line on stderr, exit 3 (not 1, not a traceback)."""
     with open("/dev/full", "wb") as full:
@@ -296,7 +297,7 @@ LONG = "a" * 300  # one part beyond any file system's 255 bytes
 DEEP = "/".join(["d" * 200] * 21)  # every part fine, the whole beyond PATH_MAX (4096)
 
 
-@pytest.mark.parametrize("where", ["part", "path"])
+@pytest.mark.parametrize("where", ["part", pytest.param("path", marks=pytest.mark.thorough)])
 def test_overlong_report_input_and_output(here, where):
     name = LONG if where == "part" else DEEP + "/x"
     too_long(auvsim("report", f"{name}.h5", cwd=here), f"{name}.h5")
@@ -320,7 +321,8 @@ def test_report_folder_that_fits_only_without_the_temporary_name(here):
     assert "temporary name" in d.err, d
 
 
-@pytest.mark.parametrize("stem", ["c" * 250, "é" * 125], ids=["ascii", "two-byte"])
+@pytest.mark.parametrize("stem", [pytest.param("c" * 250, id="ascii", marks=pytest.mark.thorough),
+                                  pytest.param("é" * 125, id="two-byte")])
 def test_report_folder_named_after_a_long_input(here, stem):
     """The default folder ``<input>-report`` of a 253-byte input is beyond 255: exit 2, the hint to
     give -o; with -o the same input reports, and its figures' names (from the input's name) fit."""

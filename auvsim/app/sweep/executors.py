@@ -192,12 +192,9 @@ class LocalExecutor:
         try:
             with _main_script_hidden():
                 self._run(pending, suspects, on_result)
-        except KeyboardInterrupt:
+        except BaseException as exc:
             self.close()
-            raise
-        except BaseException:
-            self.close()
-            if interrupt.requested():
+            if interrupt.requested() and not isinstance(exc, KeyboardInterrupt):
                 raise KeyboardInterrupt from None
             raise
 

@@ -17,9 +17,10 @@ from ...core import interrupt
 from ...scenario import ScenarioError, scenario_from_dict
 
 # modules the forkserver imports once, before it forks the workers (fast start)
-# (auvsim.app.sweep.lifeline first: it makes the forkserver die with the sweep)
+# (auvsim.app.sweep.lifeline first: it makes the forkserver die with the sweep; auvsim.app.sweep.warm
+# last: it runs one short closed loop there, so that the workers start warm)
 FORKSERVER_PRELOAD = ["auvsim.app.sweep.lifeline", "auvsim.app.runner", "auvsim.world.plant", "auvsim.mpc.linear",
-                      "auvsim.estimation.ekf"]
+                      "auvsim.estimation.ekf", "auvsim.app.sweep.warm"]
 
 
 MAX_WORKERS = 256

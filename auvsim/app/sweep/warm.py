@@ -1,0 +1,43 @@
+"""The forkserver warms the simulator once, so that every worker it forks starts warm.
+
+A worker's first case used to take about 0.85 s against 0.01-0.02 s for the next ones
+(measured on a 2-core AMD EPYC: fig. 5 at 25 s): loading the compiled kernels and the parts
+of numba, scipy and the estimator that a closed loop first touches. Every new pool paid it in
+each of its workers, which took about 1 s from a sweep's start to its first result even with
+the forkserver running, and cost a fifth of a 400-case sweep of 25 s cases (issue 24, item 3).
+
+This module is the last of the forkserver's preload list: imported inside the sweep's armed
+forkserver (:data:`.lifeline.SERVER_PID` is this process) it runs one short closed loop,
+:data:`.prebuild.BASE` (two control periods of LTI, constant weight), which loads every part
+the cases share; the forked workers inherit them. Imported anywhere else it does nothing. The
+warm-up changes no result: the workers run the same compiled code, loaded once instead of in
+each worker, and the loop draws from its own seeded generators only.
+"""
+
+from __future__ import annotations
+
+import os
+
+from . import lifeline
+
+WARMED = False  # whether this process ran the warm-up (the forkserver, and so its workers)
+
+
+def warm() -> None:
+    """Run :data:`..prebuild.BASE` once. A failure is left to the workers: each then loads what
+    it needs itself, as without the warm-up, and a case that fails records its own error."""
+    global WARMED
+    from ...loop.simulate import simulate
+    from ...loop.system import build
+    from ...scenario import scenario_from_dict
+    from ..prebuild import scenario_data
+
+    try:
+        simulate(build(scenario_from_dict(scenario_data({}), "auvsim.app.sweep.warm")))
+    except Exception:  # noqa: BLE001, S110 - an optimisation only (see above)
+        return
+    WARMED = True
+
+
+if lifeline.SERVER_PID is not None and lifeline.SERVER_PID == os.getpid():
+    warm()

@@ -7,6 +7,7 @@ resumes to the table of an uninterrupted sweep. The parent's CPU per case is mea
 
 from __future__ import annotations
 
+import errno
 import os
 import signal
 import struct
@@ -19,10 +20,11 @@ import h5py
 import numpy as np
 import pytest
 import yaml
-from test_robustness import grow, small_disk  # noqa: F401 - small_disk is a fixture
+from test_robustness import small_disk  # noqa: F401 - a fixture
 
 from auvsim.app import sweep as sw
 from auvsim.app.sweep import store
+from auvsim.results.readers import SUMMARY_TABLE, case_summaries
 
 ROOT = Path(__file__).resolve().parents[1]
 # about 0.05 s a case: 40 cases, long enough to be killed several times on the way
@@ -68,20 +70,24 @@ def log_keys(journal: Path) -> list[str]:
 
 
 def table(path: Path) -> dict:
-    """key -> the row's fields but the timings, and its case group's attributes and summary
-    (names, HDF5 types and values; timing figures left out)."""
+    """key -> the row's fields but the timings, its summary (values and the HDF5 types of its
+    record; timing figures left out) and its case group's attributes and members, if it has one."""
     out = {}
     with h5py.File(path, "r") as f:
         assert bool(f.attrs["complete"])
         rows = f["cases"][:]
         assert len({r["key"] for r in rows}) == len(rows)
+        summaries = case_summaries(f)
+        records = f[SUMMARY_TABLE]
+        assert len(records) == len({k for k in records["key"]}) == len(summaries)
         for r in rows:
             key = r["key"].decode()
-            g = f["cases_data"][key]
-            group = {a: (repr(g.attrs[a]) if a != "row" else None, g.attrs.get_id(a).dtype.str) for a in g.attrs}
-            summ = {a: (repr(g["summary"].attrs[a]), g["summary"].attrs.get_id(a).dtype.str)
-                    for a in g["summary"].attrs if not a.startswith(("solve_time", "step_time"))}
-            out[key] = ({n: repr(r[n]) for n in rows.dtype.names if n not in TIMING}, group, summ, sorted(g))
+            g = f["cases_data"].get(key)
+            group = None if g is None else (
+                {a: (repr(g.attrs[a]) if a != "row" else None, g.attrs.get_id(a).dtype.str) for a in g.attrs}, sorted(g))
+            summ = {a: (repr(v), records.dtype[a].str) for a, v in summaries[key].items()
+                    if not a.startswith(("solve_time", "step_time"))}
+            out[key] = ({n: repr(r[n]) for n in rows.dtype.names if n not in TIMING}, summ, group)
     return out
 
 
@@ -293,9 +299,9 @@ def test_the_log_keeps_what_the_output_gets(tmp_path):
     sf.add(sw.make_row(sf.dtype, spec, case, result), result)
     sf.close(False)
     with h5py.File(tmp_path / "o.h5", "r") as f:
-        s = f["cases_data"][case.key]["summary"].attrs
-        assert s["qp_failures"] == 3 and s.get_id("qp_failures").dtype == np.int64
-        assert s["iae_m_s"] == 1.5 and s.get_id("iae_m_s").dtype == np.float64
+        s = case_summaries(f)[case.key]
+        assert s["qp_failures"] == 3 and f[SUMMARY_TABLE].dtype["qp_failures"] == np.int64
+        assert s["iae_m_s"] == 1.5 and f[SUMMARY_TABLE].dtype["iae_m_s"] == np.float64
     import json
 
     (rec,) = sf._log_records()
@@ -303,31 +309,47 @@ def test_the_log_keeps_what_the_output_gets(tmp_path):
     assert rec[0] == case.key and logged["qp_failures"] == 3 and isinstance(logged["qp_failures"], int)
 
 
-@pytest.fixture
-def tmpfs(small_disk):
-    """``tmpfs(size) -> Path``: a real tmpfs of ``size`` bytes (test_robustness's ``small_disk``: root
-    only, unmounted at the end); ``tmpfs.grow(path, size)`` remounts it bigger."""
-    def make(size: int) -> Path:
-        return small_disk(size)
+def fill(path: Path) -> None:
+    """Write ``path`` until its file system is full (``ENOSPC``)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL)
+    try:
+        for chunk in (1 << 20, 4096, 1):
+            block = b"\0" * chunk
+            while True:
+                try:
+                    if os.write(fd, block) < chunk:
+                        break
+                except OSError as exc:
+                    assert exc.errno == errno.ENOSPC
+                    break
+    finally:
+        os.close(fd)
 
-    make.grow = grow
-    return make
 
-
-@pytest.mark.parametrize("size, journaled", [(320 << 10, 32), (420 << 10, 40)])
-def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(tmp_path, tmpfs, cli, reference, monkeypatch,
-                                                                 size, journaled):
-    """A summary-only sweep (batches of 16 cases, no time limit, so that the disk fills at a known
-    batch: the output and log take about 260 KB after 16 cases, 390 KB after 32, 450 KB after 40)
-    whose disk fills in the flush of its second batch (320 KB) or of the last one, at the close
-    (420 KB): exit 2 in one line, no "Exception ignored", the output removed, the journal kept
-    with every case journaled before the failure; once there is space, ``--resume`` creates the
-    output again from the log and ends with the uninterrupted table. (A batch's flush writes the
-    table's chunk and then the metadata; a failed write raised inside HDF5 used to leave the
-    exception set for the writes after it, and the garbage collector segfaulted.)"""
+@pytest.mark.parametrize("batch, journaled", [(2, 32), (3, 40)], ids=["second batch", "at the close"])
+def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(tmp_path, small_disk, cli, reference, monkeypatch,
+                                                                 batch, journaled):
+    """A summary-only sweep (batches of 16 cases, no time limit, chunks of 16 records, so that
+    each batch writes new chunks of both tables) whose real tmpfs is filled by another file right
+    before its second batch is written, or its last one (8 cases), at the close: exit 2 in one
+    line, no "Exception ignored", the output removed, the journal kept with every case journaled
+    before the failure; once there is space, ``--resume`` creates the output again from the log
+    and ends with the uninterrupted table. (A batch's flush writes the tables' chunks and then the
+    metadata; a failed write raised inside HDF5 used to leave the exception set for the writes
+    after it, and the garbage collector segfaulted.)"""
     monkeypatch.setattr(store, "BATCH_CASES", 16)
     monkeypatch.setattr(store, "BATCH_S", float("inf"))
-    disk = tmpfs(size)
+    monkeypatch.setattr(store, "TABLE_CHUNK", 16)
+    disk = small_disk(2 << 20)
+    write, calls = store._write_cases, []
+
+    def filled_then_written(f, pending, dtype):
+        calls.append(len(pending))
+        if len(calls) == batch:
+            fill(disk / "filler")
+        write(f, pending, dtype)
+
+    monkeypatch.setattr(store, "_write_cases", filled_then_written)
     sp = scenario(tmp_path)
     res = cli(*_args(sp, disk / "o.h5"))
     assert res.exit_code == 2, res.stderr
@@ -335,12 +357,14 @@ def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(tmp_path, tmpfs,
     assert "No space left on device" in res.stderr and "--resume completes the sweep" in res.stderr, res.stderr
     assert f"after {journaled} of 40 cases" in res.stderr, res.stderr
     journal = disk / "o.h5.journal"
-    assert sorted(p.name for p in disk.iterdir()) == ["o.h5.journal"]
+    assert calls == [16, 16, 8][:batch]
+    assert sorted(p.name for p in disk.iterdir()) == ["filler", "o.h5.journal"]
     assert len(log_keys(journal)) == journaled
     import gc
 
     gc.collect()  # what the failed write left is collected here, not at some later test
-    tmpfs.grow(disk, 16 << 20)
+    (disk / "filler").unlink()
+    monkeypatch.setattr(store, "_write_cases", write)
     res = cli(*_args(sp, disk / "o.h5", "--resume"))
     assert res.exit_code == 0, res.stderr
     assert table(disk / "o.h5") == reference

@@ -420,8 +420,7 @@ def test_sweep_with_seeds_has_the_probability_figure(cli, sweep_copy):
 def test_summary_only_sweep(cli, sweep_copy, tmp_path):
     h5 = sweep_copy("summary")
     with h5py.File(h5, "r") as f:  # the fixture really is summary-only: no per-step data
-        g = next(iter(f["cases_data"].values()))
-        assert "summary" in g and "solver/solve_time_s" not in g
+        assert len(f["cases_data"]) == 0 and len(f["cases_summary"]) == len(f["cases"])
     rows = sweep_rows(h5)
     res = cli("report", h5)
     assert res.exit_code == 0, (res.stdout, res.stderr)

@@ -21,6 +21,7 @@ import yaml
 
 from auvsim.app import sweep as sw
 from auvsim.app.sweep import executors
+from auvsim.results.readers import case_summaries
 from auvsim.scenario import ScenarioError
 
 OFF = sw.OFFSET_KEY
@@ -493,12 +494,17 @@ def test_summary_only(cli, tmp_path):
     assert res.exit_code == 0, res.stderr
     attrs, rows, data = read_sweep(out)
     assert attrs["summary_only"] == True  # noqa: E712
-    assert len(rows) == 3 and len(data) == 3
+    assert len(rows) == 3 and data == {}  # no case group: the summaries are records of a table
     with h5py.File(out, "r") as f:
-        for key, g in f["cases_data"].items():
-            assert list(g.keys()) == ["summary"]
-            assert not [n for n in data[key] if "@" not in n]  # no dataset at all
-            assert g["summary"].attrs["verdict"] in ("converged", "converged, oscillating", "not converged")
+        table = f[sw.store.SUMMARY_TABLE]
+        assert [k.decode() for k in table["key"]] == [r["key"].decode() for r in rows]
+        assert table.dtype["verdict"].kind == "O" and table.dtype["qp_failures"] == np.int64
+        assert json.loads(table.attrs["field_units"])["settling_time_s"] == "s"
+        summaries = case_summaries(f)
+    for r in rows:
+        s = summaries[r["key"].decode()]
+        assert s["verdict"] == r["verdict"].decode()
+        assert len(s) == 39 and all(s[k] == r[k] or math.isnan(r[k]) and math.isnan(s[k]) for k in sw.ROW_FIGURES)
     assert {r["verdict"].decode() for r in rows} <= {"converged", "converged, oscillating", "not converged"}
 
 

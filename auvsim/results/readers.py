@@ -18,6 +18,7 @@ from .runfile import PREDICTION_DIMS, RUN_DIMS, ResultsError, attr_value, open_r
 __all__ = ["open_run", "open_sweep", "SweepCases"]
 
 _LABELS = set(RUN_DIMS) | {"sensor", "state_units", "time_s", "horizon_step"}
+SUMMARY_TABLE = "cases_summary"  # a summary-only sweep's summaries, a record each (auvsim >= 0.2.1)
 
 
 def _import_xarray():
@@ -153,3 +154,22 @@ def open_sweep(path: str | Path):
         except ValueError:
             raise ResultsError(f"{path}: attribute regions_json is not JSON; the file is damaged") from None
     return df, SweepCases(Path(path), [k for k in df.index if k in set(keys_with_data)])
+
+
+def case_summaries(f) -> dict[str, dict]:
+    """Every case's summary in an open sweep file, by key: a record of :data:`SUMMARY_TABLE`, or
+    the attributes of the case group's ``summary`` (a case with data, an error case, a file of
+    auvsim 0.2). A case without a summary is left out."""
+    out: dict[str, dict] = {}
+    d = f.get(SUMMARY_TABLE)
+    if d is not None:
+        table = d[:]
+        names = table.dtype.names[1:]
+        cols = [[v.decode() if isinstance(v, bytes) else v for v in table[n].tolist()] for n in names]
+        for key, *vals in zip(table["key"].tolist(), *cols):
+            out[key.decode()] = dict(zip(names, vals))
+    for key, g in f["cases_data"].items():
+        if key not in out and "summary" in g:
+            out[key] = {k: (v.decode() if isinstance(v, bytes) else v.item() if hasattr(v, "item") else v)
+                        for k, v in g["summary"].attrs.items()}
+    return out

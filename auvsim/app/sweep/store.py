@@ -1,6 +1,16 @@
 """The sweep's results file: one row per case in a table, each case's data in a group,
 and a journal beside it.
 
+A summary-only case with a summary has no group: its whole summary is a record of the table
+``cases_summary`` (the case key, then one field per figure of the summary: ``f8``, ``i8``, ``?``
+or variable-length UTF-8 text, units in its ``field_units``), written a batch at a time. Its
+cases are those of ``cases`` that have a summary, in the same order. A case without a summary (an
+error case), or whose summary does not fit the table's fields, keeps a group (its row and error
+as attributes, its summary as the attributes of ``summary``), as every summary-only case had up to
+auvsim 0.2: 39 attributes written one by one cost the parent about 1.3 ms a case, a fifth of
+the CPU of a short case on two cores (issue 24, item 3); a record of the table costs a few
+microseconds. :func:`auvsim.results.readers.case_summaries` reads both layouts.
+
 Crash safety: each finished case is first written to the journal folder beside the output
 (``OUT.h5.journal/``), then added to the output file. A case with its trajectories is one small
 HDF5 file of the journal (``c<key>.h5``, written under a temporary name and renamed), copied into
@@ -45,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...results.readers import SUMMARY_TABLE
 from ...results.runfile import MANIFEST, journal_path, new_temp, read_manifest, replace_with_temp
 from .inputs import InputFile, changed_inputs, inputs_json, write_inputs
 from .spec import OFFSET_KEY, Case, SweepSpec
@@ -58,6 +69,7 @@ CASE_SIGNATURE = b"auvsim sweep journal case 1\n"
 USERBLOCK = 512  # bytes before a journal case file's HDF5 superblock: its signature
 RECORD = struct.Struct("<4sII")  # a log record's head: magic, length of the payload, its CRC-32
 RECORD_MAGIC = b"AVR1"
+TABLE_CHUNK = 256  # records per chunk of the tables (cases, cases_summary)
 BATCH_CASES = 64  # summary-only rows reach the output at least this often ...
 BATCH_S = 1.0  # ... and at least this often (seconds)
 IMPORT_BATCH = 1024  # a resume imports the log's cases into the output this many at a time
@@ -201,7 +213,7 @@ class SweepFile:
                     f.attrs[k] = v
                 f.attrs["complete"] = False
                 f.create_group("cases_data")
-                d = f.create_dataset("cases", shape=(0,), maxshape=(None,), dtype=self.dtype, chunks=(256,))
+                d = f.create_dataset("cases", shape=(0,), maxshape=(None,), dtype=self.dtype, chunks=(TABLE_CHUNK,))
                 d.attrs["units"] = "per field: see the attribute 'field_units'"
                 d.attrs["field_units"] = json.dumps(field_units(self.dtype))
                 d.make_scale("cases")  # netCDF-4 readers (h5netcdf) see a dimension, not an unlabelled array
@@ -570,16 +582,25 @@ class SweepFile:
         return key, row, rest["error"], rest["summary"]
 
     def _drop_bad_rows(self, f, keys: set[str]) -> set[str]:
-        """Rows without a key or without their case group (a write cut short) are removed."""
+        """Rows without a key or without their case group or summary record (a write cut short) are
+        removed, and so are summary records without a row."""
         d = f["cases"]
         rows = d[:]
-        good = np.array([bool(k) and k.decode() in f["cases_data"] for k in rows["key"]], dtype=bool)
-        if good.all():
-            return keys
-        kept = rows[good]
-        d.resize((kept.shape[0],))
-        d[:] = kept
-        return {k.decode() for k in kept["key"]}
+        summaries = f.get(SUMMARY_TABLE)
+        recorded = set() if summaries is None else {k.decode() for k in summaries["key"]}
+        cd = f["cases_data"]
+        good = np.array([bool(k) and (k.decode() in recorded or k.decode() in cd) for k in rows["key"]], dtype=bool)
+        if not good.all():
+            kept = rows[good]
+            d.resize((kept.shape[0],))
+            d[:] = kept
+            keys = {k.decode() for k in kept["key"]}
+        if recorded - keys:
+            table = summaries[:]
+            table = table[np.array([k.decode() in keys for k in table["key"]], dtype=bool)]
+            summaries.resize((table.shape[0],))
+            summaries[:] = table
+        return keys
 
     def rows_from_file(self) -> list[dict]:
         """The rows of the open output file's table, as dicts (text fields decoded)."""
@@ -731,7 +752,11 @@ def _write_cases(f, pending: list, dtype) -> None:
     from ...results import h5io
 
     cd = f["cases_data"]
+    tabled = _append_summaries(f, [(key, summary) for key, _row, error, summary in pending
+                                   if summary is not None and not error])
     for key, row, error, summary in pending:
+        if key in tabled:
+            continue
         if key in cd:  # left by a batch that failed part way
             del cd[key]
         g = cd.create_group(key)
@@ -749,6 +774,73 @@ def _write_cases(f, pending: list, dtype) -> None:
         d.resize((n,))
         raise
     _flush(f)
+
+
+def summary_dtype(summary: dict) -> np.dtype | None:
+    """The record of :data:`SUMMARY_TABLE` for summaries like ``summary``: the key, then a field per
+    figure (numbers ``f8``, whole numbers ``i8``, booleans ``?``, text variable-length UTF-8);
+    ``None`` if a figure is none of these."""
+    import h5py
+
+    fields = [("key", "S17")]
+    for k, v in summary.items():
+        if isinstance(v, (bool, np.bool_)):
+            fields.append((k, "?"))
+        elif isinstance(v, (int, np.integer)):
+            fields.append((k, "i8"))
+        elif isinstance(v, (float, np.floating)):
+            fields.append((k, "f8"))
+        elif isinstance(v, str):
+            fields.append((k, h5py.string_dtype()))
+        else:
+            return None
+    return np.dtype(fields)
+
+
+def _fits(dtype: np.dtype, summary: dict) -> bool:
+    """Whether ``summary`` has exactly the figures of the table's ``dtype``, each of its kind."""
+    names = dtype.names[1:]
+    if tuple(summary) != names:
+        return False
+    for k in names:
+        kind, v = dtype[k].kind, summary[k]
+        ok = (isinstance(v, (bool, np.bool_)) if kind == "b" else
+              isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) if kind == "i" else
+              isinstance(v, (float, np.floating)) if kind == "f" else isinstance(v, str))
+        if not ok:
+            return False
+    return True
+
+
+def _append_summaries(f, items: list[tuple[str, dict]]) -> set[str]:
+    """Append the summaries that fit :data:`SUMMARY_TABLE` (made by the first one) as its records;
+    returns their keys (the others keep a group)."""
+    if not items:
+        return set()
+    d = f.get(SUMMARY_TABLE)
+    if d is None:
+        dtype = summary_dtype(items[0][1])
+        if dtype is None:
+            return set()
+        d = f.create_dataset(SUMMARY_TABLE, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(TABLE_CHUNK,))
+        d.attrs["units"] = "per field: see the attribute 'field_units'"
+        d.attrs["field_units"] = json.dumps(field_units(dtype))
+    dtype = d.dtype
+    fit = [(k, s) for k, s in items if _fits(dtype, s)]
+    if not fit:
+        return set()
+    rec = np.zeros(len(fit), dtype=dtype)
+    rec["key"] = [k.encode() for k, _ in fit]
+    for name in dtype.names[1:]:
+        rec[name] = [s[name] for _, s in fit]
+    n = d.shape[0]
+    d.resize((n + len(fit),))
+    try:
+        d[n:] = rec
+    except BaseException:  # never leave empty records behind
+        d.resize((n,))
+        raise
+    return {k for k, _ in fit}
 
 
 def _flush(f) -> None:

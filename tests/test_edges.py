@@ -151,7 +151,7 @@ def test_stdout_to_a_full_device(here, name):
     did_its_work(name, here)
 
 
-@pytest.mark.parametrize("name", ["run", "report", "help"])
+@pytest.mark.parametrize("name", ["run", pytest.param("report", marks=pytest.mark.thorough), "help"])
 def test_stdout_closed(here, name):
     """``>&-``: as a full device (exit 3, one line); the command's own files never take descriptor 1."""
     done = shell(cmd_line(*COMMANDS[name]) + " >&-", here)
@@ -200,8 +200,9 @@ def test_bad_input_keeps_exit_2_when_stdout_is_full(here):
     assert done.code == 2, done
 
 
-@pytest.mark.parametrize("name,stream,code", [("run", "stdout", 141), ("run-progress", "stderr", 141),
-                                              ("vehicles", "stdout", 141), ("vehicles", "stderr", 0)])
+@pytest.mark.parametrize("name,stream,code", [
+    ("run", "stdout", 141), pytest.param("run-progress", "stderr", 141, marks=pytest.mark.thorough),
+    pytest.param("vehicles", "stdout", 141, marks=pytest.mark.thorough), ("vehicles", "stderr", 0)])
 def test_a_reader_that_went_away(here, name, stream, code):
     """A pipe whose reader is gone (as ``| head -1`` leaves it once head has its line): 141 = 128 +
     SIGPIPE, quietly, as any program in a pipeline; the run's file is written. A stream the command
@@ -266,7 +267,7 @@ def test_ascii_locale_escapes_non_ascii_keys_in_errors(here):
     assert done.code == 2 and "nosuch\\xe9.yaml: no such file" in done.err, done
 
 
-@pytest.mark.parametrize("locale_env", [{"LANG": "C"}, {"LC_ALL": "C", "LANG": "C"}],
+@pytest.mark.parametrize("locale_env", [{"LANG": "C"}, pytest.param({"LC_ALL": "C", "LANG": "C"}, marks=pytest.mark.thorough)],
                          ids=["LANG=C", "LC_ALL=C"])
 def test_c_locale_without_pythonioencoding(here, locale_env):
     """The C locale (PYTHONIOENCODING unset): Python's UTF-8 mode, names shown as they are."""
@@ -298,16 +299,18 @@ DEEP = "/".join(["d" * 200] * 21)  # every part fine, the whole beyond PATH_MAX 
 
 
 @pytest.mark.parametrize("where", ["part", pytest.param("path", marks=pytest.mark.thorough)])
-def test_overlong_report_input_and_output(here, where):
+def test_overlong_report_input_and_output(here, cli, where):
+    """Each command given a name beyond the limit: exit 2 in one line. The first as a process, the
+    others in this process (:func:`in_process`: the same code path to the same exit code)."""
     name = LONG if where == "part" else DEEP + "/x"
     too_long(auvsim("report", f"{name}.h5", cwd=here), f"{name}.h5")
-    too_long(auvsim("report", "r.h5", "-o", name, cwd=here), name)
-    too_long(auvsim("report", "r.h5", "-o", f"x/{name}/y", "--format", "md", cwd=here), name)
-    too_long(auvsim("run", f"{name}.yaml", "-q", cwd=here), f"{name}.yaml")
-    too_long(auvsim("sweep", f"{name}.yaml", "--offsets", "0:1:1", "-q", cwd=here), f"{name}.yaml")
+    too_long(in_process(cli, here, "report", "r.h5", "-o", name), name)
+    too_long(in_process(cli, here, "report", "r.h5", "-o", f"x/{name}/y", "--format", "md"), name)
+    too_long(in_process(cli, here, "run", f"{name}.yaml", "-q"), f"{name}.yaml")
+    too_long(in_process(cli, here, "sweep", f"{name}.yaml", "--offsets", "0:1:1", "-q"), f"{name}.yaml")
     for args in (("run", "s.yaml", "-o", f"{name}.h5", "-q"),
                  ("sweep", "s.yaml", "--offsets", "0:1:1", "-o", f"{name}.h5", "-q")):
-        d = auvsim(*args, cwd=here)
+        d = in_process(cli, here, *args)
         assert d.code == 2 and "too long" in d.err and f"{name}.h5" in d.err, d
         clean(d)
     assert sorted(p.name for p in here.iterdir()) == ["r.h5", "s.yaml", "w.h5"]

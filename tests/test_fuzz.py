@@ -79,10 +79,10 @@ MAX_STEPS = 5
 
 # -- profiles -----------------------------------------------------------------------------------
 EXAMPLES = {
-    "ci": {"mutate": 300, "random_doc": 200, "text": 200, "tags": 60, "bombs": 80, "names": 40,
-           "sweep": 150, "report": 60},
+    "ci": {"mutate": 150, "random_doc": 200, "text": 200, "tags": 60, "bombs": 80, "names": 40,
+           "sweep": 150, "report": 30},
 }
-EXAMPLES["thorough"] = {k: 10 * v for k, v in EXAMPLES["ci"].items()}
+EXAMPLES["thorough"] = {k: 10 * v for k, v in EXAMPLES["ci"].items()} | {"mutate": 3000, "report": 600}
 _HEALTH = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much,
            HealthCheck.function_scoped_fixture]
 # no example database: nothing is written into the work tree; a failure prints its reproduce blob.

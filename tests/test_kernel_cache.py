@@ -30,8 +30,10 @@ def _run(folder: Path):
                           env=env, stdin=subprocess.DEVNULL)
 
 
-@pytest.mark.parametrize("damage", ["garble", "truncate", "empty"])
-@pytest.mark.parametrize("which", ["nbi", "nbc"])
+@pytest.mark.parametrize("which,damage", [
+    ("nbi", "garble"), ("nbc", "truncate"), *(pytest.param(w, d, marks=pytest.mark.thorough)
+                                              for w, d in (("nbi", "truncate"), ("nbi", "empty"), ("nbc", "garble"),
+                                                           ("nbc", "empty")))])
 def test_a_damaged_cache_is_set_aside_and_rebuilt(tmp_path, damage, which):
     (tmp_path / "kmod.py").write_text(MODULE)
     first = _run(tmp_path)

@@ -155,7 +155,7 @@ SWEEP = ("sweep", "s.yaml", "--offsets", "0:6:2", "--workers", "2", "-o", "o.h5"
 
 
 @pytest.mark.parametrize("sig,to_group", [
-    pytest.param("SIGINT", True, id="SIGINT-group"), pytest.param("SIGTERM", True, id="SIGTERM-group"),
+    pytest.param("SIGINT", True, id="SIGINT-group"), pytest.param("SIGTERM", True, id="SIGTERM-group", marks=pytest.mark.thorough),
     pytest.param("SIGHUP", True, id="SIGHUP-group"), pytest.param("SIGINT", False, id="SIGINT", marks=pytest.mark.thorough),
     pytest.param("SIGTERM", False, id="SIGTERM", marks=pytest.mark.thorough)])
 def test_signal_while_the_pool_starts(tmp_path, wait_until, sig, to_group):
@@ -174,7 +174,8 @@ def test_signal_while_the_pool_starts(tmp_path, wait_until, sig, to_group):
         assert f.attrs["kind"] == "sweep" and not f.attrs["complete"] and f["cases"].shape == (0,)
 
 
-@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGHUP"])
+@pytest.mark.parametrize("sig", ["SIGINT", pytest.param("SIGTERM", marks=pytest.mark.thorough),
+                                 pytest.param("SIGHUP", marks=pytest.mark.thorough)])
 def test_signal_while_the_cases_are_checked_writes_nothing(tmp_path, wait_until, sig):
     """Before the first case, while the sweep checks its cases: 128 + n, and nothing on disk."""
     scenario(tmp_path, duration_s=4.0)
@@ -186,7 +187,8 @@ def test_signal_while_the_cases_are_checked_writes_nothing(tmp_path, wait_until,
 
 
 @pytest.mark.parametrize("sig,stop", [
-    ("SIGTERM", "one-worker"), ("SIGINT", "all-workers"), ("SIGTERM", "forkserver-and-workers"),
+    ("SIGTERM", "one-worker"), pytest.param("SIGINT", "all-workers", marks=pytest.mark.thorough),
+    ("SIGTERM", "forkserver-and-workers"),
     pytest.param("SIGINT", "one-worker", marks=pytest.mark.thorough),
     pytest.param("SIGTERM", "all-workers", marks=pytest.mark.thorough),
     pytest.param("SIGINT", "forkserver-and-workers", marks=pytest.mark.thorough)])

@@ -203,10 +203,15 @@ def nothing_written(folder: Path) -> None:
 
 CASES = [(sig, group) for sig in SIGNALS for group in (True, False) if (sig, group) != ("SIGHUP", False)]
 IDS = [f"{sig}-{'group' if group else 'alone'}" for sig, group in CASES]
+# the everyday suite: each phase once, each signal and each target (group, the report alone) at
+# least once; the probe with the report alone (its child must be ended too); the rest is thorough
+EVERYDAY = {("start", "SIGINT-group"), ("probe", "SIGTERM-alone"), ("read", "SIGHUP-group"), ("render", "SIGINT-alone")}
+PHASE_CASES = [pytest.param(phase, sig, group, id=f"{i}-{phase}",
+                            marks=() if (phase, i) in EVERYDAY else pytest.mark.thorough)
+               for phase in ("start", "probe", "read", "render") for (sig, group), i in zip(CASES, IDS)]
 
 
-@pytest.mark.parametrize("phase", ["start", "probe", "read", "render"])
-@pytest.mark.parametrize("sig,to_group", CASES, ids=IDS)
+@pytest.mark.parametrize("phase,sig,to_group", PHASE_CASES)
 def test_signal_before_anything_is_written(here, start, wait_until, phase, sig, to_group):
     """At the start, in the probe of a file, reading it, rendering a figure: 128 + n, one line, and
     no report folder, no temporary. A signal to the report alone while its probe child holds ends
@@ -219,7 +224,8 @@ def test_signal_before_anything_is_written(here, start, wait_until, phase, sig, 
     nothing_written(here)
 
 
-@pytest.mark.parametrize("sig,to_group", [("SIGINT", True), ("SIGTERM", False), ("SIGHUP", True)],
+@pytest.mark.parametrize("sig,to_group", [("SIGINT", True), pytest.param("SIGTERM", False, marks=pytest.mark.thorough),
+                                         pytest.param("SIGHUP", True, marks=pytest.mark.thorough)],
                          ids=["SIGINT-group", "SIGTERM-alone", "SIGHUP-group"])
 def test_signal_while_the_files_are_written(here, start, wait_until, sig, to_group):
     """--format md, its figures already in the temporary folder, report.md being made: the
@@ -248,7 +254,8 @@ def test_an_interrupted_report_leaves_the_old_one_alone(here, start, wait_until)
     assert sorted(p.name for p in here.iterdir() if not p.name.startswith("at-")) == ["r.h5", "rep", "w.h5"]
 
 
-@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM", "SIGHUP"])
+@pytest.mark.parametrize("sig", [pytest.param("SIGINT", marks=pytest.mark.thorough), "SIGTERM",
+                                 pytest.param("SIGHUP", marks=pytest.mark.thorough)])
 def test_signal_once_the_report_has_its_name(here, start, wait_until, sig):
     """The report is whole when the signal comes: it stays, and the command still ends 128 + n,
     saying so (its tables are not printed)."""

@@ -448,7 +448,7 @@ def test_external_link_to_a_fifo_does_not_hang_report(tmp_path, cmd, run_file):
 
 
 # -- 5. two writers ------------------------------------------------------------------------------------
-@pytest.mark.parametrize("second", ["sweep", "resume", "run"])
+@pytest.mark.parametrize("second", ["sweep", pytest.param("resume", marks=pytest.mark.thorough), "run"])
 def test_second_writer_is_refused_naming_the_first(tmp_path, cmd, wait_until, second):
     """A second writer (in-process) while a first sweep, a real process, writes the output: refused
     naming the first's pid, the first's output not renamed, and the first completes. The first is
@@ -657,7 +657,8 @@ def _kill_all(proc, pids) -> None:
     proc.communicate()
 
 
-@pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM", "SIGHUP", "SIGINT"])
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM", pytest.param("SIGHUP", marks=pytest.mark.thorough),
+                                 pytest.param("SIGINT", marks=pytest.mark.thorough)])
 def test_helpers_die_with_the_sweep(tmp_path, wait_until, sig):
     """Workers, forkserver and resource tracker die with the sweep: a reader of the sweep's output
     (a pipe the workers inherited) sees its end, and then no helper is left. No clock: a helper that

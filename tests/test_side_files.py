@@ -15,6 +15,10 @@ certain however slow the machine; SIGKILL), and variants beyond the issue's exam
   paused at its lock, its open output, its third case), ``run -o b.journal``, outputs inside a
   journal, named like an auvsim lock or temporary file, and ``OUT.unreadable``.
 
+A command that must be refused before it does any work runs in this process (``refused``): what
+it meets, the other auvsim process, its lock, its journal, is real; only the refused command saves
+a process start (the module took 97 s with a process for each, 61 s so).
+
 No check waits on a clock: a test waits on progress (a file, a lock's pid, a journal's cases) and
 pytest-timeout ends a hang. The everyday suite keeps at least one variant of each family; the
 further ones are marked ``thorough`` (``python -m pytest -m thorough tests/test_side_files.py``).
@@ -83,6 +87,19 @@ def finish(proc: subprocess.Popen) -> Outcome:
 
 def run(*args, cwd: Path) -> Outcome:
     return finish(start(*args, cwd=cwd))
+
+
+def refused(*args, cwd: Path) -> Outcome:
+    """``auvsim ARGS`` in ``cwd``, in this process: for a command that must be refused (exit 2)
+    before it does any work. What it meets (another auvsim's lock, journal, paused process) is
+    real; only the refused command itself saves a process start (about 2 s of CPU a command)."""
+    from typer.testing import CliRunner
+
+    from auvsim.app.cli import app
+
+    with contextlib.chdir(cwd):
+        res = CliRunner().invoke(app, [str(a) for a in args])
+    return Outcome(res.exit_code, res.stdout, res.stderr)
 
 
 def kill(proc: subprocess.Popen) -> None:
@@ -203,7 +220,7 @@ def test_a_users_file_under_the_lock_name_is_refused_untouched(tmp_path, result_
     before = snapshot(lock)
     args = ["run", sp, "-o", "OUT", "-q"] + (["--force"] if "force" in command else []) if command != "sweep" \
         else ["sweep", sp, "-o", "OUT", *SWEEP]
-    exit2(run(*args, cwd=tmp_path), "OUT.lock", "not an auvsim lock file")
+    exit2(refused(*args, cwd=tmp_path), "OUT.lock", "not an auvsim lock file")
     assert snapshot(lock) == before
     assert not (tmp_path / "OUT").exists() and not (tmp_path / "OUT.journal").exists()
     assert not list(tmp_path.glob(".*tmp*"))
@@ -221,8 +238,8 @@ def test_a_result_named_like_a_lock_is_never_destroyed(tmp_path, wait_until):
     slow = scenario(tmp_path, "slow.yaml", duration_s=200.0, simulation={"substeps": 1000})
     ok(run("run", sp, "-o", "x.h5.lock", "-q", cwd=tmp_path))
     result = snapshot(tmp_path / "x.h5.lock")
-    exit2(run("run", sp, "-o", "x.h5", "-q", cwd=tmp_path), "x.h5.lock", "not an auvsim lock file")
-    exit2(run("run", sp, "-o", "x.h5", "--force", "-q", cwd=tmp_path), "x.h5.lock")
+    exit2(refused("run", sp, "-o", "x.h5", "-q", cwd=tmp_path), "x.h5.lock", "not an auvsim lock file")
+    exit2(refused("run", sp, "-o", "x.h5", "--force", "-q", cwd=tmp_path), "x.h5.lock")
     assert snapshot(tmp_path / "x.h5.lock") == result and not (tmp_path / "x.h5").exists()
     (tmp_path / "x.h5.lock").unlink()
 
@@ -231,7 +248,7 @@ def test_a_result_named_like_a_lock_is_never_destroyed(tmp_path, wait_until):
                 wait_until):
         lock = snapshot(tmp_path / "x.h5.lock")
         for extra in ([], ["--force"]):
-            exit2(run("run", sp, "-o", "x.h5.lock", *extra, "-q", cwd=tmp_path), "x.h5.lock",
+            exit2(refused("run", sp, "-o", "x.h5.lock", *extra, "-q", cwd=tmp_path), "x.h5.lock",
                   "lock file of another auvsim output")
         assert snapshot(tmp_path / "x.h5.lock") == lock
     ok(finish(first))
@@ -275,7 +292,7 @@ def test_a_stale_auvsim_lock_is_taken_over_and_a_live_one_named(tmp_path, wait_u
     slow = scenario(tmp_path, "slow.yaml", duration_s=200.0, simulation={"substeps": 1000})
     first = start("run", slow, "-o", "r.h5", "-q", cwd=tmp_path)
     with paused(first, lambda: lock_pid(tmp_path / "r.h5.lock") == first.pid, "the run held its lock", wait_until):
-        exit2(run("run", scenario(tmp_path), "-o", "r.h5", "--force", "-q", cwd=tmp_path),
+        exit2(refused("run", scenario(tmp_path), "-o", "r.h5", "--force", "-q", cwd=tmp_path),
               "in use by another auvsim process", f"pid {first.pid}")
         kill(first)
     assert lock_pid(tmp_path / "r.h5.lock") == first.pid  # left by the kill
@@ -328,7 +345,7 @@ def reference_rows(tmp_path_factory):
 
 
 @pytest.mark.parametrize("when, summary_only", [
-    pytest.param("while-it-runs", True, id="while-it-runs-summary-only"),
+    pytest.param("while-it-runs", True, id="while-it-runs-summary-only", marks=THOROUGH),
     pytest.param("after-a-kill", False, id="after-a-kill-full"),
     pytest.param("while-it-runs", False, id="while-it-runs-full", marks=THOROUGH),
     pytest.param("after-a-kill", True, id="after-a-kill-summary-only", marks=THOROUGH)])
@@ -387,7 +404,7 @@ def test_a_folder_auvsim_did_not_make_is_refused_when_it_holds_a_journal_name(tm
     journal.mkdir()
     (journal / name).write_text("mine")
     before = snapshot(journal, journal / name)
-    exit2(run("sweep", sweep_scenario(tmp_path), "-o", "o.h5", *SWEEP, "--summary-only", cwd=tmp_path), "o.h5.journal",
+    exit2(refused("sweep", sweep_scenario(tmp_path), "-o", "o.h5", *SWEEP, "--summary-only", cwd=tmp_path), "o.h5.journal",
           name, "auvsim did not make")
     assert snapshot(journal, journal / name) == before and not (tmp_path / "o.h5").exists()
 
@@ -407,7 +424,7 @@ def test_a_users_file_as_the_log_or_marker_of_an_auvsim_journal_is_refused(tmp_p
         if mine.exists():
             mine.rename(kept)
         mine.write_text("mine")
-        exit2(run("sweep", sp, "-o", "o.h5", *SWEEP, "--summary-only", "--resume", cwd=tmp_path), name,
+        exit2(refused("sweep", sp, "-o", "o.h5", *SWEEP, "--summary-only", "--resume", cwd=tmp_path), name,
               "not the")
         assert mine.read_text() == "mine"
         mine.unlink()
@@ -418,12 +435,14 @@ def test_a_users_file_as_the_log_or_marker_of_an_auvsim_journal_is_refused(tmp_p
 
 
 # == 3. names two outputs share ==================================================================
-def test_sweeps_on_b_and_b_journal_at_once(tmp_path):
+@pytest.mark.parametrize("attempts", [1, pytest.param(3, marks=THOROUGH)])
+def test_sweeps_on_b_and_b_journal_at_once(tmp_path, attempts):
     """The issue's example (``sweep -o b`` and ``sweep -o b.journal`` together ended one with exit 1,
-    NotADirectoryError), both real processes started at once, three times: exactly one exits 0,
-    the other exit 2 naming b.journal; never 1; the winner's output is complete."""
+    NotADirectoryError), both real processes started at once, once (three times in the thorough
+    profile): exactly one exits 0, the other exit 2 naming b.journal; never 1; the winner's output
+    is complete."""
     sp = sweep_scenario(tmp_path)
-    for attempt in range(3):
+    for attempt in range(attempts):
         procs = {name: start("sweep", sp, "-o", name, *SWEEP, cwd=tmp_path) for name in ("b", "b.journal")}
         outs = {name: finish(p) for name, p in procs.items()}
         codes = sorted(o.code for o in outs.values())
@@ -448,7 +467,7 @@ def _held(out: Path, point: str):
 
 
 @pytest.mark.parametrize("first, point", [
-    pytest.param(f, pt, marks=() if (f, pt) in {("b", "open"), ("b.journal", "locked")} else THOROUGH)
+    pytest.param(f, pt, marks=() if (f, pt) == ("b", "open") else THOROUGH)
     for f in ("b", "b.journal") for pt in ("locked", "open", "third-case")])
 def test_sweeps_on_b_and_b_journal_with_one_paused(tmp_path, wait_until, first, point):
     """``sweep -o b`` and ``sweep -o b.journal`` with the first paused once it holds its locks, has
@@ -459,7 +478,7 @@ def test_sweeps_on_b_and_b_journal_with_one_paused(tmp_path, wait_until, first, 
     proc = start("sweep", sp, "-o", first, *SWEEP, cwd=tmp_path)
     with paused(proc, _held(tmp_path / first, point), f"the first sweep was {point}", wait_until):
         names = sorted(os.listdir(tmp_path))
-        exit2(run("sweep", sp, "-o", second, *SWEEP, cwd=tmp_path), "b.journal")
+        exit2(refused("sweep", sp, "-o", second, *SWEEP, cwd=tmp_path), "b.journal")
         assert sorted(os.listdir(tmp_path)) == names
     ok(finish(proc))
     assert len(rows(tmp_path / first)) == 8
@@ -479,7 +498,7 @@ def test_outputs_on_a_running_sweeps_names_are_refused(tmp_path, wait_until, poi
     proc = start("sweep", sp, "-o", "b", *SWEEP, cwd=tmp_path)
     with paused(proc, _held(tmp_path / "b", point), f"the sweep was {point}", wait_until):
         for extra in ([], ["--force"]):
-            err = exit2(run("run", sp, "-o", "b.journal", *extra, "-q", cwd=tmp_path), "b.journal")
+            err = exit2(refused("run", sp, "-o", "b.journal", *extra, "-q", cwd=tmp_path), "b.journal")
             assert f"in use by another auvsim process (pid {proc.pid}" in err or "is a directory" in err, err
         if point == "open":
             marker = snapshot(journal / "writing", journal / "manifest.json", tmp_path / "b.lock")
@@ -488,7 +507,7 @@ def test_outputs_on_a_running_sweeps_names_are_refused(tmp_path, wait_until, poi
                                   ("b.journal/x.h5", ("inside the journal folder",)),
                                   ("b.lock", ("lock file of another auvsim output",)),
                                   (f".b.tmp-{proc.pid}", ("temporary files",))):
-                exit2(run("run", sp, "-o", target, "--force", "-q", cwd=tmp_path), target.split("/")[-1], *words)
+                exit2(refused("run", sp, "-o", target, "--force", "-q", cwd=tmp_path), target.split("/")[-1], *words)
             assert snapshot(*marker) == marker
             assert not (journal / "x.h5").exists() and not list(tmp_path.glob(".b.tmp-*"))
     ok(finish(proc))
@@ -499,7 +518,7 @@ def test_outputs_on_a_running_sweeps_names_are_refused(tmp_path, wait_until, poi
         proc = start("sweep", sp, "-o", "b", *SWEEP, cwd=tmp_path)
         with paused(proc, lambda: len(list(journal.glob("c*.h5"))) >= 1, "a case was journaled", wait_until):
             kill(proc)
-        exit2(run("run", sp, "-o", "b.journal", "--force", "-q", cwd=tmp_path), "b.journal", "is a directory")
+        exit2(refused("run", sp, "-o", "b.journal", "--force", "-q", cwd=tmp_path), "b.journal", "is a directory")
 
 
 def test_a_users_file_under_the_temporary_name_is_never_truncated(tmp_path, cli):

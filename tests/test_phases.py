@@ -166,6 +166,8 @@ def test_signal_while_the_pool_starts(tmp_path, wait_until, sig, to_group):
     (tmp_path / "phase_preload_hold.py").write_text(PRELOAD_HOLD, encoding="utf-8")
     proc = _start(HOLD_POOL_START, *SWEEP, cwd=tmp_path)
     _wait_file(proc, tmp_path / "preloading", wait_until, "the forkserver began its preload list")
+    # the forkserver starts while the sweep checks its cases: the sweep waits for it once its output is open
+    _wait_file(proc, tmp_path / "o.h5.journal" / "writing", wait_until, "the sweep opened its output")
     _send(proc, SIGNALS[sig], to_group)
     (tmp_path / "go").touch()
     err = _ended_by(proc, SIGNALS[sig], wait_until)

@@ -31,6 +31,9 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     from ..runner import input_paths
     from ..workbound import check_work
 
+    prepare = getattr(executor, "prepare", None)
+    if prepare is not None:  # local workers: their forkserver imports and warms while the cases are checked
+        prepare()
     # the base with the first value of every axis before the grid is made: a base that is invalid
     # by itself is refused at once, whatever the number of cases
     validate_cases(spec, [make_case(spec, tuple(v[0] for v in spec.axes.values()), 0)])

@@ -199,6 +199,15 @@ class LocalExecutor:
                 raise KeyboardInterrupt from None
             raise
 
+    def prepare(self) -> None:
+        """Start the forkserver now: it imports the simulator and warms it (:mod:`.warm`) on
+        another core while the sweep checks its cases, so the pool starts at once (measured on 2
+        cores, an 8-case sweep of 4 s cases with one worker: 4.3-5.0 -> 3.6-3.9 s). A sweep
+        refused by its checks leaves it to die with this process (:mod:`.lifeline`), or to serve
+        the next sweep of this process."""
+        with _main_script_hidden():
+            self._start_server()
+
     def close(self) -> None:
         """End the pool's workers now: a signal, a full disk (the parent cannot go on), or the
         sweep's end (every case was collected; an idle worker, even a stopped one, has nothing
@@ -207,12 +216,12 @@ class LocalExecutor:
         if pool is not None:
             _terminate(pool)
 
-    def _new_pool(self):
+    def _start_server(self) -> None:
+        """The forkserver (and the resource tracker), started if they are not running: workers
+        fork from a clean single-threaded server that has imported the simulator once (fast
+        start, no fork of the parent's threads)."""
         import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
 
-        # forkserver: workers fork from a clean single-threaded server that has imported
-        # the simulator once (fast start, no fork of the parent's threads)
         from .lifeline import arm_for_children
 
         if self._ctx is None:
@@ -220,6 +229,11 @@ class LocalExecutor:
             self._ctx.set_forkserver_preload(FORKSERVER_PRELOAD)
         arm_for_children()
         _start_helpers()
+
+    def _new_pool(self):
+        from concurrent.futures import ProcessPoolExecutor
+
+        self._start_server()
         return ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx, initializer=_worker_init,
                                    initargs=(os.getpid(),))
 

@@ -12,7 +12,9 @@
    (fig. 5's scenario, offsets x ``controller.model`` x ``controller.weights.mode``) with 1
    and 2 local workers, in this process (``run_sweep``; the parent's CPU is this process's
    ``process_time``, the workers' is not in it), the median wall time of ``--repeat`` runs,
-   and the speed-up.
+   and the speed-up: the median of the ratios of the runs made one after the other (1, 2, 1,
+   2, ...), so that a drift of the machine's speed over the benchmark (seen here: 15 % in a
+   minute) falls on both alike.
 """
 
 from __future__ import annotations
@@ -116,8 +118,9 @@ def main():
         walls = {}
         workers = [int(x) for x in args.workers.split(",")]
         end_to_end(spec, workers[0], tmp)  # warm: the forkserver's imports, numba's cache
+        interleaved = [{w: end_to_end(spec, w, tmp) for w in workers} for _ in range(args.repeat)]
         for w in workers:
-            runs = [end_to_end(spec, w, tmp) for _ in range(args.repeat)]
+            runs = [r[w] for r in interleaved]
             wall = statistics.median(r[0] for r in runs)
             cpu = statistics.median(r[1] for r in runs)
             bound = statistics.median(r[2] for r in runs)
@@ -126,7 +129,9 @@ def main():
                   f"{1e3 * cpu / n:.2f} ms a case; cases' own wall times / workers {bound:.2f} s (sweep / that = "
                   f"{wall / bound:.2f}) (all walls: {', '.join(f'{r[0]:.2f}' for r in runs)})")
         if 1 in walls and 2 in walls:
-            print(f"speed-up 1 -> 2 workers: {walls[1] / walls[2]:.2f}")
+            ratios = sorted(r[1][0] / r[2][0] for r in interleaved)
+            print(f"speed-up 1 -> 2 workers: {statistics.median(ratios):.2f} (median of the {len(ratios)} pairs; "
+                  f"all: {', '.join(f'{x:.2f}' for x in ratios)}; ratio of the medians {walls[1] / walls[2]:.2f})")
 
 
 if __name__ == "__main__":

@@ -234,13 +234,23 @@ def test_head_of_a_listing(here):
 
 # -- a locale that cannot encode a name -------------------------------------------------------------
 def test_ascii_locale_escapes_non_ascii_names(here):
-    """``PYTHONIOENCODING=ascii`` and non-ASCII names in tables, messages and files: printed as
+    """``PYTHONIOENCODING=ascii`` and non-ASCII names in a table, a message and a file: printed as
     ``\\xe9``, the commands succeed, the files have their real names."""
     ascii_env = {"PYTHONIOENCODING": "ascii"}
     done = auvsim("run", "s.yaml", "-o", "ré.h5", "-q", cwd=here, **ascii_env)
     assert done.code == 0, done
     assert "small  ->  r\\xe9.h5" in done.out and done.out_b.isascii(), done
     run_file_ok(here / "ré.h5")
+    shutil.copy(here / "s.yaml", here / "sé.yaml")
+    done = auvsim("validate", "sé.yaml", cwd=here, **ascii_env)
+    assert done.code == 0 and done.out.strip() == "s\\xe9.yaml: valid scenario file", done
+
+
+@pytest.mark.thorough
+def test_ascii_locale_escapes_non_ascii_names_in_a_sweep_and_a_report(here):
+    """The same for a sweep's table (a swept text value) and a report's folder."""
+    ascii_env = {"PYTHONIOENCODING": "ascii"}
+    shutil.copy(here / "r.h5", here / "ré.h5")
     done = auvsim("sweep", "s.yaml", "--offsets", "0:1:1", "--set", "description=été,ünter", "--workers", "1",
                   "-o", "wé.h5", "-q", cwd=here, **ascii_env)
     assert done.code == 0, done
@@ -249,9 +259,6 @@ def test_ascii_locale_escapes_non_ascii_names(here):
     assert done.code == 0, done
     assert "report: rapport-\\xe9/report.html" in done.out, done
     assert (here / "rapport-é" / "report.html").is_file()
-    shutil.copy(here / "s.yaml", here / "sé.yaml")
-    done = auvsim("validate", "sé.yaml", cwd=here, **ascii_env)
-    assert done.code == 0 and done.out.strip() == "s\\xe9.yaml: valid scenario file", done
 
 
 def test_ascii_locale_escapes_non_ascii_keys_in_errors(here):

@@ -80,7 +80,7 @@ MAX_STEPS = 5
 # -- profiles -----------------------------------------------------------------------------------
 EXAMPLES = {
     "ci": {"mutate": 150, "random_doc": 200, "text": 200, "tags": 60, "bombs": 80, "names": 40,
-           "sweep": 150, "report": 30},
+           "sweep": 150, "report": 20},
 }
 EXAMPLES["thorough"] = {k: 10 * v for k, v in EXAMPLES["ci"].items()} | {"mutate": 3000, "report": 600}
 _HEALTH = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much,

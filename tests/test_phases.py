@@ -344,7 +344,7 @@ def test_signal_after_a_run_wrote_its_file(tmp_path, wait_until):
         assert f.attrs["kind"] == "run"
 
 
-# the case at offset 3 m ends its worker process (as a crash in a native library would), every time
+# the case at offset 20 m ends its worker process (as a crash in a native library would), every time
 CRASH_CASE = """
 import os
 import auvsim.app.sweep.executors as ex
@@ -353,7 +353,7 @@ _real = ex.run_case
 
 
 def run_case(payload):
-    if payload["data"]["initial"]["offset_m"] == 3.0:
+    if payload["data"]["initial"]["offset_m"] == 20.0:
         os._exit(7)
     return _real(payload)
 
@@ -371,12 +371,12 @@ ex.FORKSERVER_PRELOAD.append("crash_case")
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_case_that_kills_its_worker_is_an_error_row_and_the_others_run(tmp_path, workers):
     """A case whose worker process dies (``os._exit`` in the worker, real processes): the cases in
-    flight with it become suspects and run again one at a time on a new pool; the one that kills
-    its worker again is recorded as an error case, every other case as usual, and the sweep
-    completes (exit 0)."""
+    flight with it (by then in chunks of several short cases) become suspects and run again one at
+    a time on a new pool; the one that kills its worker again is recorded as an error case, every
+    other case as usual, and the sweep completes (exit 0)."""
     scenario(tmp_path, duration_s=4.0)
     (tmp_path / "crash_case.py").write_text(CRASH_CASE, encoding="utf-8")
-    proc = _start(WITH_CRASH_CASE, "sweep", "s.yaml", "--offsets", "0:7:1", "--workers", workers, "-o", "o.h5",
+    proc = _start(WITH_CRASH_CASE, "sweep", "s.yaml", "--offsets", "0:39:1", "--workers", workers, "-o", "o.h5",
                   "-q", cwd=tmp_path)
     out, err = proc.communicate()
     assert proc.returncode == 0, err.decode(errors="replace")[-3000:]
@@ -384,6 +384,6 @@ def test_a_case_that_kills_its_worker_is_an_error_row_and_the_others_run(tmp_pat
         assert f.attrs["complete"]
         t = f["cases"][:]
     rows = {float(r["initial.offset_m"]): (r["verdict"].decode(), r["error"].decode()) for r in t}
-    assert sorted(rows) == [float(x) for x in range(8)]
-    assert rows.pop(3.0) == ("error", "the worker process died while running this case")
+    assert sorted(rows) == [float(x) for x in range(40)]
+    assert rows.pop(20.0) == ("error", "the worker process died while running this case")
     assert all(v != "error" and not e for v, e in rows.values()), rows

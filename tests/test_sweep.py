@@ -1191,3 +1191,24 @@ def test_the_forkserver_warms_the_workers_and_the_parent_stays_cold():
         ex.close()
     assert warm.WARMED is False
     assert executors.FORKSERVER_PRELOAD[-1] == "auvsim.app.sweep.warm"
+
+
+def test_short_cases_go_to_the_workers_in_chunks():
+    """One case a task until a case has finished; then about CHUNK_S of work a task by the recent
+    cases' median time, at most MAX_CHUNK, one for long cases, and small chunks for the last cases
+    so that they still spread over the workers."""
+    ex = sw.LocalExecutor(2)
+    pending = [{}] * 100
+    assert ex._chunk(pending) == 1
+    for _ in range(5):
+        ex._learn({"wall_time_s": 0.01})
+    ex._learn({"wall_time_s": math.nan})  # a case whose worker died: no time
+    assert ex._chunk(pending) == executors.MAX_CHUNK == 8
+    assert ex._chunk(pending[:20]) == 2 and ex._chunk(pending[:5]) == 1
+    for _ in range(40):
+        ex._learn({"wall_time_s": 0.03})
+    assert ex._chunk(pending) == 3 and len(ex._case_s) == 32
+    for _ in range(32):
+        ex._learn({"wall_time_s": 2.5})
+    assert ex._chunk(pending) == 1
+    assert executors.run_cases([]) == []

@@ -51,6 +51,18 @@ def run_case(payload: dict) -> dict:
     return out
 
 
+def run_cases(payloads: list[dict]) -> list[dict]:
+    """Run a chunk of cases one after the other in one worker (:func:`run_case` each)."""
+    return [run_case(p) for p in payloads]
+
+
+# short cases go to a worker in chunks of about CHUNK_S seconds of work (at most MAX_CHUNK cases):
+# each task costs the parent about 0.4 ms of CPU in the pool's machinery (measured: 1000 tasks
+# of 4 ms on 2 workers), a tenth of a short case's own time on two cores (issue 24, item 3)
+CHUNK_S = 0.1
+MAX_CHUNK = 8
+
+
 def _terminate(pool) -> None:
     """Stop a process pool now: cancel what is queued and end its workers (the cases in flight
     are not recorded; --resume runs them).
@@ -164,8 +176,8 @@ def _start_helpers() -> None:
 
 
 class LocalExecutor:
-    """Worker processes, ``2 x workers`` cases in flight so that no worker waits while the
-    parent writes a result. One pool serves every :meth:`run` (a sweep's grid and each of its
+    """Worker processes, ``2 x workers`` tasks in flight so that no worker waits while the
+    parent writes a result; a task is one case, or a chunk of short ones (:meth:`_chunk`). One pool serves every :meth:`run` (a sweep's grid and each of its
     refine rounds) until :meth:`close`: a refine round's cases cost what grid cases cost, not a
     new pool's start (measured before: 0.7-1.0 s per refined case against 0.1 s). When a worker
     dies, the cases that were in flight become suspects and are run again one at a time, on a
@@ -176,6 +188,25 @@ class LocalExecutor:
         self.workers = workers
         self._pool = None
         self._ctx = None
+        self._case_s: list[float] = []  # the wall times of the last cases (for the chunk size)
+
+    def _chunk(self, pending: list) -> int:
+        """How many cases the next task takes: about :data:`CHUNK_S` of work by the recent
+        cases' median wall time (one until a case has finished: a long case is never held back
+        with others, and a kill loses at most that much finished work), at most
+        :data:`MAX_CHUNK`, and small enough that the last cases still spread over the workers."""
+        times = sorted(self._case_s[-32:])
+        if not times:
+            return 1
+        per = times[len(times) // 2]
+        k = int(CHUNK_S / per) if per > 0 else MAX_CHUNK
+        return max(1, min(MAX_CHUNK, k, len(pending) // (4 * self.workers)))
+
+    def _learn(self, result: dict) -> None:
+        t = result.get("wall_time_s")
+        if isinstance(t, float) and math.isfinite(t):
+            self._case_s.append(t)
+            del self._case_s[:-32]
 
     def __enter__(self):
         return self
@@ -252,20 +283,20 @@ class LocalExecutor:
             while (pending or suspects or inflight) and not broken:
                 try:
                     if suspects and not inflight:
-                        p = suspects.pop()
+                        chunk = [suspects.pop()]
                         alone = True
-                        inflight[pool.submit(run_case, p)] = p
+                        inflight[pool.submit(run_cases, chunk)] = chunk
                     elif not suspects:
                         while pending and len(inflight) < 2 * self.workers:
-                            p = pending.pop()
-                            inflight[pool.submit(run_case, p)] = p
-                except BrokenProcessPool:  # the pool died before taking the case
-                    (suspects if alone else pending).append(p)
+                            chunk = [pending.pop() for _ in range(self._chunk(pending))]
+                            inflight[pool.submit(run_cases, chunk)] = chunk
+                except BrokenProcessPool:  # the pool died before taking the chunk
                     if alone:  # that case breaks a fresh pool on its own: an error case
-                        suspects.pop()
-                        on_result({"key": p["key"], "summary": None, "trajectory": None,
+                        on_result({"key": chunk[0]["key"], "summary": None, "trajectory": None,
                                    "error": "the worker process died while starting this case",
                                    "wall_time_s": math.nan})
+                    else:
+                        pending.extend(reversed(chunk))
                     broken = True
                     break
                 if not inflight:
@@ -273,23 +304,26 @@ class LocalExecutor:
                 done, _ = wait(list(inflight), timeout=0.2, return_when=FIRST_COMPLETED)
                 interrupt.check()
                 for fut in done:
-                    p = inflight.pop(fut)
+                    chunk = inflight.pop(fut)
                     try:
-                        result = fut.result()
+                        results = fut.result()
                     except BrokenProcessPool:
                         broken = True
                         if alone:
-                            on_result({"key": p["key"], "summary": None, "trajectory": None,
+                            on_result({"key": chunk[0]["key"], "summary": None, "trajectory": None,
                                        "error": "the worker process died while running this case",
                                        "wall_time_s": math.nan})
                         else:
-                            suspects.append(p)
+                            suspects.extend(chunk)
                         continue
-                    on_result(result)
+                    for result in results:
+                        self._learn(result)
+                        on_result(result)
                 if not inflight:
                     alone = False
             if broken:  # what was still in flight is suspect too; the next round has a new pool
-                suspects.extend(inflight.values())
+                for chunk in inflight.values():
+                    suspects.extend(chunk)
                 self._pool = None
                 pool.shutdown(wait=True, cancel_futures=True)
 

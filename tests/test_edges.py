@@ -274,7 +274,8 @@ def test_ascii_locale_escapes_non_ascii_keys_in_errors(here):
     assert done.code == 2 and "nosuch\\xe9.yaml: no such file" in done.err, done
 
 
-@pytest.mark.parametrize("locale_env", [{"LANG": "C"}, pytest.param({"LC_ALL": "C", "LANG": "C"}, marks=pytest.mark.thorough)],
+@pytest.mark.parametrize("locale_env", [{"LANG": "C"},
+                                        pytest.param({"LC_ALL": "C", "LANG": "C"}, marks=pytest.mark.thorough)],
                          ids=["LANG=C", "LC_ALL=C"])
 def test_c_locale_without_pythonioencoding(here, locale_env):
     """The C locale (PYTHONIOENCODING unset): Python's UTF-8 mode, names shown as they are."""

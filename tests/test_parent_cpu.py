@@ -84,7 +84,8 @@ def table(path: Path) -> dict:
             key = r["key"].decode()
             g = f["cases_data"].get(key)
             group = None if g is None else (
-                {a: (repr(g.attrs[a]) if a != "row" else None, g.attrs.get_id(a).dtype.str) for a in g.attrs}, sorted(g))
+                {a: (repr(g.attrs[a]) if a != "row" else None, g.attrs.get_id(a).dtype.str) for a in g.attrs},
+                sorted(g))
             summ = {a: (repr(v), records.dtype[a].str) for a, v in summaries[key].items()
                     if not a.startswith(("solve_time", "step_time"))}
             out[key] = ({n: repr(r[n]) for n in rows.dtype.names if n not in TIMING}, summ, group)

@@ -155,8 +155,10 @@ SWEEP = ("sweep", "s.yaml", "--offsets", "0:6:2", "--workers", "2", "-o", "o.h5"
 
 
 @pytest.mark.parametrize("sig,to_group", [
-    pytest.param("SIGINT", True, id="SIGINT-group"), pytest.param("SIGTERM", True, id="SIGTERM-group", marks=pytest.mark.thorough),
-    pytest.param("SIGHUP", True, id="SIGHUP-group"), pytest.param("SIGINT", False, id="SIGINT", marks=pytest.mark.thorough),
+    pytest.param("SIGINT", True, id="SIGINT-group"),
+    pytest.param("SIGTERM", True, id="SIGTERM-group", marks=pytest.mark.thorough),
+    pytest.param("SIGHUP", True, id="SIGHUP-group"),
+    pytest.param("SIGINT", False, id="SIGINT", marks=pytest.mark.thorough),
     pytest.param("SIGTERM", False, id="SIGTERM", marks=pytest.mark.thorough)])
 def test_signal_while_the_pool_starts(tmp_path, wait_until, sig, to_group):
     """The forkserver is importing its preload list (no worker yet): the sweep ends with

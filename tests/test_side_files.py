@@ -404,8 +404,8 @@ def test_a_folder_auvsim_did_not_make_is_refused_when_it_holds_a_journal_name(tm
     journal.mkdir()
     (journal / name).write_text("mine")
     before = snapshot(journal, journal / name)
-    exit2(refused("sweep", sweep_scenario(tmp_path), "-o", "o.h5", *SWEEP, "--summary-only", cwd=tmp_path), "o.h5.journal",
-          name, "auvsim did not make")
+    exit2(refused("sweep", sweep_scenario(tmp_path), "-o", "o.h5", *SWEEP, "--summary-only", cwd=tmp_path),
+          "o.h5.journal", name, "auvsim did not make")
     assert snapshot(journal, journal / name) == before and not (tmp_path / "o.h5").exists()
 
 

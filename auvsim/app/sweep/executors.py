@@ -177,8 +177,9 @@ def _start_helpers() -> None:
 
 class LocalExecutor:
     """Worker processes, ``2 x workers`` tasks in flight so that no worker waits while the
-    parent writes a result; a task is one case, or a chunk of short ones (:meth:`_chunk`). One pool serves every :meth:`run` (a sweep's grid and each of its
-    refine rounds) until :meth:`close`: a refine round's cases cost what grid cases cost, not a
+    parent writes a result; a task is one case, or a chunk of short ones (:meth:`_chunk`). One
+    pool serves every :meth:`run` (a sweep's grid and each of its refine rounds) until
+    :meth:`close`: a refine round's cases cost what grid cases cost, not a
     new pool's start (measured before: 0.7-1.0 s per refined case against 0.1 s). When a worker
     dies, the cases that were in flight become suspects and are run again one at a time, on a
     new pool: a suspect that kills its worker again is recorded as an error case, the others as

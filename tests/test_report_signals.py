@@ -45,6 +45,22 @@ def wait_for_the_signal():
         time.sleep(0.01)
 """
 
+
+
+def _held(module: str, name: str, phase: str, after: bool = False) -> str:
+    """A wrapper script that replaces ``module.name`` by a function that touches ``at-PHASE`` and
+    holds until the signal has come, before the real call (or ``after`` it)."""
+    hold = f'    Path("at-{phase}").touch()\n    wait_for_the_signal()\n'
+    body = f"    out = real(*a, **k)\n{hold}    return out\n" if after else f"{hold}    return real(*a, **k)\n"
+    return _WAIT + f"""
+from pathlib import Path
+import {module} as target
+real = target.{name}
+def held(*a, **k):
+{body}target.{name} = held
+"""
+
+
 HOLDS = {
     # the command has started (its signals deferred from here), nothing is parsed or read yet
     "start": """
@@ -66,16 +82,7 @@ probe._PROBE = ("from pathlib import Path\\nimport time\\nPath('at-probe').touch
                 "while True:\\n    time.sleep(0.01)\\n") + probe._PROBE
 """,
     # the report reads the first file (after its probe)
-    "read": _WAIT + """
-from pathlib import Path
-import auvsim.app.report as report
-real = report.read_file
-def held(*a, **k):
-    Path("at-read").touch()
-    wait_for_the_signal()
-    return real(*a, **k)
-report.read_file = held
-""",
+    "read": _held("auvsim.app.report", "read_file", "read"),
     # the second figure is drawn and about to be rendered
     "render": _WAIT + """
 from pathlib import Path
@@ -91,28 +98,9 @@ def held(*a, **k):
 figures._png = held
 """,
     # --format md: every figure is written (into the temporary folder), report.md is being made
-    "write": _WAIT + """
-from pathlib import Path
-import auvsim.app.report as report
-real = report.render_md
-def held(*a, **k):
-    Path("at-write").touch()
-    wait_for_the_signal()
-    return real(*a, **k)
-report.render_md = held
-""",
+    "write": _held("auvsim.app.report", "render_md", "write"),
     # the report has its name; the command has not printed its tables yet
-    "written": _WAIT + """
-from pathlib import Path
-import auvsim.app.report as report
-real = report.write_report
-def held(*a, **k):
-    out = real(*a, **k)
-    Path("at-written").touch()
-    wait_for_the_signal()
-    return out
-report.write_report = held
-""",
+    "written": _held("auvsim.app.report", "write_report", "written", after=True),
 }
 
 

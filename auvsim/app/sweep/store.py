@@ -776,40 +776,35 @@ def _write_cases(f, pending: list, dtype) -> None:
     _flush(f)
 
 
+def _kind(v) -> str | None:
+    """The numpy kind of a summary figure's field: ``b`` boolean, ``i`` whole number, ``f`` number,
+    ``O`` text; ``None`` for anything else."""
+    if isinstance(v, (bool, np.bool_)):
+        return "b"
+    if isinstance(v, (int, np.integer)):
+        return "i"
+    if isinstance(v, (float, np.floating)):
+        return "f"
+    return "O" if isinstance(v, str) else None
+
+
 def summary_dtype(summary: dict) -> np.dtype | None:
     """The record of :data:`SUMMARY_TABLE` for summaries like ``summary``: the key, then a field per
     figure (numbers ``f8``, whole numbers ``i8``, booleans ``?``, text variable-length UTF-8);
     ``None`` if a figure is none of these."""
     import h5py
 
-    fields = [("key", "S17")]
-    for k, v in summary.items():
-        if isinstance(v, (bool, np.bool_)):
-            fields.append((k, "?"))
-        elif isinstance(v, (int, np.integer)):
-            fields.append((k, "i8"))
-        elif isinstance(v, (float, np.floating)):
-            fields.append((k, "f8"))
-        elif isinstance(v, str):
-            fields.append((k, h5py.string_dtype()))
-        else:
-            return None
-    return np.dtype(fields)
+    field = {"b": "?", "i": "i8", "f": "f8", "O": h5py.string_dtype()}
+    kinds = [_kind(v) for v in summary.values()]
+    if None in kinds:
+        return None
+    return np.dtype([("key", "S17")] + [(k, field[c]) for k, c in zip(summary, kinds)])
 
 
 def _fits(dtype: np.dtype, summary: dict) -> bool:
     """Whether ``summary`` has exactly the figures of the table's ``dtype``, each of its kind."""
     names = dtype.names[1:]
-    if tuple(summary) != names:
-        return False
-    for k in names:
-        kind, v = dtype[k].kind, summary[k]
-        ok = (isinstance(v, (bool, np.bool_)) if kind == "b" else
-              isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) if kind == "i" else
-              isinstance(v, (float, np.floating)) if kind == "f" else isinstance(v, str))
-        if not ok:
-            return False
-    return True
+    return tuple(summary) == names and all(_kind(summary[k]) == dtype[k].kind for k in names)
 
 
 def _append_summaries(f, items: list[tuple[str, dict]]) -> set[str]:

@@ -370,3 +370,39 @@ def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(tmp_path, small_
     assert res.exit_code == 0, res.stderr
     assert table(disk / "o.h5") == reference
     assert sorted(p.name for p in disk.iterdir()) == ["o.h5"]
+
+
+def test_case_summaries_reads_the_table_and_0_2_s_summary_groups(tmp_path):
+    """A file with both layouts (a 0.2 summary-only sweep resumed by this version): a case's summary
+    from its record of ``cases_summary``, another's from the attributes of its group's ``summary``
+    (text decoded, numbers as Python numbers); an error case's group without a summary is left out."""
+    recorded = {"verdict": "converged", "qp_failures": 2, "iae_m_s": 1.5}
+    with h5py.File(tmp_path / "w.h5", "w") as f:
+        cd = f.create_group("cases_data")
+        old = cd.create_group("cold").create_group("summary")
+        old.attrs["verdict"], old.attrs["qp_failures"], old.attrs["iae_m_s"] = "diverged", np.int64(0), np.float64(7.0)
+        cd.create_group("cerror").attrs["error"] = "RuntimeError: boom"
+        store._append_summaries(f, [("cnew", recorded)])
+    with h5py.File(tmp_path / "w.h5", "r") as f:
+        got = case_summaries(f)
+    assert got == {"cnew": recorded, "cold": {"verdict": "diverged", "qp_failures": 0, "iae_m_s": 7.0}}
+    assert all(type(v) is type(recorded[k]) for s in got.values() for k, v in s.items())
+
+
+@pytest.mark.parametrize("lost", ["row", "record"])
+def test_resume_drops_a_row_without_its_summary_and_a_summary_without_its_row(tmp_path, reference, lost):
+    """A closed, incomplete summary-only output whose last case lost its table row (its summary
+    record left) or its summary record (its row left): ``--resume`` drops the other half too, runs
+    the case again from the journal, and ends with the uninterrupted table, each case once."""
+    spec = sw.load_sweep(scenario(tmp_path), OFFSETS, [], None)
+    out = tmp_path / "o.h5"
+    with pytest.raises(Stop):
+        sw.run_sweep(spec, out, Recorded(stop_after=7), True, False, False, False)
+    with h5py.File(out, "r+") as f:  # closed by its writer: trusted by --resume, then repaired
+        name = "cases" if lost == "row" else SUMMARY_TABLE
+        d = f[name]
+        assert d.shape == (7,)
+        d.resize((6,))
+    state = sw.run_sweep(spec, out, Recorded(), True, True, False, False)
+    assert len(state.rows) == 40
+    assert table(out) == reference

@@ -196,7 +196,7 @@ class LocalExecutor:
         cases' median wall time (one until a case has finished: a long case is never held back
         with others, and a kill loses at most that much finished work), at most
         :data:`MAX_CHUNK`, and small enough that the last cases still spread over the workers."""
-        times = sorted(self._case_s[-32:])
+        times = sorted(self._case_s)
         if not times:
             return 1
         per = times[len(times) // 2]

@@ -389,3 +389,38 @@ def test_a_case_that_kills_its_worker_is_an_error_row_and_the_others_run(tmp_pat
     assert sorted(rows) == [float(x) for x in range(40)]
     assert rows.pop(20.0) == ("error", "the worker process died while running this case")
     assert all(v != "error" and not e for v, e in rows.values()), rows
+
+
+# a fresh process starts the sweep's helpers; prints the blocked-signal masks (``SigBlk`` of
+# /proc/<pid>/status) of the resource tracker, the forkserver and itself, before and after
+HELPER_MASKS = """
+import json, os
+from multiprocessing import forkserver, resource_tracker
+from auvsim.app.sweep.executors import LocalExecutor
+def mask(pid):
+    for line in open(f"/proc/{pid}/status"):
+        if line.startswith("SigBlk:"):
+            return int(line.split()[1], 16)
+before = mask(os.getpid())
+LocalExecutor(1).prepare()
+print(json.dumps({"tracker": mask(resource_tracker._resource_tracker._pid),
+                  "server": mask(forkserver._forkserver._forkserver_pid),
+                  "before": before, "after": mask(os.getpid())}))
+"""
+
+
+def test_the_helpers_start_with_the_group_signals_blocked(tmp_path):
+    """The resource tracker and the forkserver start with SIGINT, SIGTERM and SIGHUP blocked
+    (every worker inherits the mask), and the sweep's own mask is as it was. Before:
+    multiprocessing unblocks SIGINT and SIGTERM in the parent right after it spawns the resource
+    tracker, so the forkserver, spawned next, started with them open, and a Ctrl-C to the group
+    while it imported ended it with a ``KeyboardInterrupt`` traceback (CI, stop 30)."""
+    import json
+
+    out = subprocess.run([sys.executable, "-c", HELPER_MASKS], cwd=tmp_path, env=env(), capture_output=True,
+                         text=True, check=True, stdin=subprocess.DEVNULL).stdout
+    masks = json.loads(out.splitlines()[-1])
+    group = sum(1 << (int(s) - 1) for s in SIGNALS.values())
+    assert masks["tracker"] & group == group, masks
+    assert masks["server"] & group == group, masks
+    assert masks["after"] == masks["before"], masks

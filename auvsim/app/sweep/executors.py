@@ -165,11 +165,16 @@ def _start_helpers() -> None:
     (which ignores only SIGINT and SIGTERM); the sweep relaunched it, whose first messages were
     5 ``KeyError`` tracebacks; ``SIGTERM`` to the group killed the forkserver in its preload
     list. The parent blocks them only while it starts the two (a signal in that moment is
-    delivered to it right after)."""
-    from multiprocessing import forkserver
+    delivered to it right after). The tracker is started first and the mask set again: its
+    ``ensure_running`` unblocks SIGINT and SIGTERM in the parent after it spawns the tracker,
+    so the forkserver, spawned next, started with them open (a Ctrl-C to the group while it
+    imported ended it with a traceback: CI, stop 30)."""
+    from multiprocessing import forkserver, resource_tracker
 
     held = signal.pthread_sigmask(signal.SIG_BLOCK, HELPERS_BLOCK)
     try:
+        resource_tracker.ensure_running()
+        signal.pthread_sigmask(signal.SIG_BLOCK, HELPERS_BLOCK)
         forkserver.ensure_running()
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, held)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-
 from ..loop import records
 from .runfile import PREDICTION_DIMS, RUN_DIMS, ResultsError, attr_value, open_results
 

@@ -391,6 +391,52 @@ def test_a_case_that_kills_its_worker_is_an_error_row_and_the_others_run(tmp_pat
     assert all(v != "error" and not e for v, e in rows.values()), rows
 
 
+# the case at 0 m ends its worker once the case at 1 m has begun in the other worker; the case at
+# 1 m holds for ever the first time (until its worker is ended) and runs as usual the second
+BUSY_BESIDE_CRASH = """
+import os, time
+from pathlib import Path
+import auvsim.app.sweep.executors as ex
+
+_real = ex.run_case
+
+
+def run_case(payload):
+    offset = payload["data"]["initial"]["offset_m"]
+    if offset == 0.0:
+        while not Path("holding").exists():
+            time.sleep(0.01)
+        os._exit(7)
+    if offset == 1.0 and not Path("holding").exists():
+        Path("holding").touch()
+        while True:
+            time.sleep(0.05)
+    return _real(payload)
+
+
+ex.run_case = run_case
+"""
+
+
+def test_a_worker_busy_when_another_dies_is_ended_too(tmp_path):
+    """One worker dies while the other is inside a case that would not end: the sweep ends the
+    busy worker (``SIGKILL``), runs both cases again one at a time, records the one that kills
+    its worker as an error and the other as usual. Before: the broken pool's own shutdown sent
+    ``SIGTERM``, which the workers keep blocked, and waited for the busy worker for ever (seen in
+    the suite: a worker blocked writing its result)."""
+    scenario(tmp_path, duration_s=4.0)
+    (tmp_path / "crash_case.py").write_text(BUSY_BESIDE_CRASH, encoding="utf-8")
+    proc = _start(WITH_CRASH_CASE, "sweep", "s.yaml", "--offsets", "0:1:1", "--workers", 2, "-o", "o.h5", "-q",
+                  cwd=tmp_path)
+    out, err = proc.communicate()
+    assert proc.returncode == 0, err.decode(errors="replace")[-3000:]
+    with h5py.File(tmp_path / "o.h5", "r") as f:
+        t = f["cases"][:]
+    rows = {float(r["initial.offset_m"]): (r["verdict"].decode(), r["error"].decode()) for r in t}
+    assert rows[0.0] == ("error", "the worker process died while running this case")
+    assert rows[1.0][0] != "error" and not rows[1.0][1], rows
+
+
 # a fresh process starts the sweep's helpers; prints the blocked-signal masks (``SigBlk`` of
 # /proc/<pid>/status) of the resource tracker, the forkserver and itself, before and after
 HELPER_MASKS = """

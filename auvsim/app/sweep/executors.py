@@ -331,7 +331,7 @@ class LocalExecutor:
                 for chunk in inflight.values():
                     suspects.extend(chunk)
                 self._pool = None
-                pool.shutdown(wait=True, cancel_futures=True)
+                _terminate(pool)  # SIGKILL: the pool's own end of a broken pool (SIGTERM) is blocked
 
 
 class DaskExecutor:

@@ -52,8 +52,9 @@ PLATFORMS = ROOT / "tests" / "data" / "golden_platforms.json"
 # (measured between an AVX-512 and an AVX2 machine: at most 6.3e-13)
 ROUNDING = 1e-9
 TIMING = ("solver/solve_time_s", "step_time_s", "solve_time")  # solve_time: the CF layer's copy
-SWEEP_ARGS = ["--offsets", "-40:150:10", "--set", "controller.model=lti,ltv",
-              "--set", "controller.weights.mode=constant,state_dependent", "--workers", "2", "-q"]
+SWEEP_OFFSETS = "-40:150:10"  # the recorded grid: 20 offsets x 4 configurations
+SWEEP_ARGS = ["--set", "controller.model=lti,ltv", "--set", "controller.weights.mode=constant,state_dependent",
+              "--workers", "2", "-q"]
 # pure-Python path (AUVSIM_NUMBA=0): short versions of two paper cases
 PURE = {"fig4_ltv_const_20m": 12, "fig6_ltv_sdw_50m": 12, "fig3_lti_const_50m": 12}
 NMPC_DURATION_S = 20
@@ -128,11 +129,11 @@ def pure_run(name: str, duration: float, tmp: Path) -> dict:
         return _fingerprint_group(f)
 
 
-def sweep_run(tmp: Path) -> dict:
+def sweep_run(tmp: Path, offsets: str = SWEEP_OFFSETS) -> dict:
     import h5py
 
     out = tmp / "sweep.h5"
-    _auvsim(["sweep", str(PAPER / "fig5_ltv_const_50m.yaml"), *SWEEP_ARGS, "-o", str(out)])
+    _auvsim(["sweep", str(PAPER / "fig5_ltv_const_50m.yaml"), "--offsets", offsets, *SWEEP_ARGS, "-o", str(out)])
     res = {}
     with h5py.File(out) as f:
         rows = f["cases"][:]
@@ -256,11 +257,18 @@ def test_pure_python_path_bit_identical(name, golden, tmp_path):
              golden["exact"], golden["refined"])
 
 
-def test_sweep_bit_identical(golden, tmp_path):
-    got = sweep_run(tmp_path)
+@pytest.mark.parametrize("offsets,cases", [
+    pytest.param("-40:150:60", 16, id="every-60-m"),  # -40, 20, 80, 140 m: a fifth of the recorded grid
+    pytest.param(SWEEP_OFFSETS, 80, id="recorded-grid", marks=pytest.mark.thorough)])
+def test_sweep_bit_identical(golden, tmp_path, offsets, cases):
+    """The sweep (its command, 2 workers, 4 configurations) against the recorded one: every case
+    it runs, bit for bit. The everyday suite runs every sixth offset of the recorded grid."""
+    got = sweep_run(tmp_path, offsets)
     want = golden["sweep"]
-    assert set(got) == set(want), "the sweep's case keys differ"
-    for key in want:
+    assert len(got) == cases and set(got) <= set(want), ("the sweep's case keys differ", sorted(set(got) - set(want)))
+    if offsets == SWEEP_OFFSETS:
+        assert set(got) == set(want), "the sweep's case keys differ"
+    for key in got:
         _same_figures(got[key]["row"], want[key]["row"], f"sweep case {key}: row", golden["exact"], golden["refined"])
         _compare(got[key], want[key], f"sweep case {key}", golden["exact"], golden["refined"])
 

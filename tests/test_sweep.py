@@ -517,9 +517,20 @@ FREE_PORTS = {"scheduler_port": 0, "dashboard_address": "127.0.0.1:0", "worker_d
               "scheduler_kwargs": {"dashboard": False}}
 
 
-def test_local_and_dask_results_are_identical(cli, short_paper, tmp_path):
+@pytest.fixture(scope="module")
+def dask_cluster():
+    """One LocalCluster (2 worker processes) for this module's Dask tests: starting one, and its
+    workers' first import of auvsim, is most of such a test's time."""
     from dask.distributed import LocalCluster
 
+    cluster = LocalCluster(n_workers=2, processes=True, threads_per_worker=1, **FREE_PORTS)
+    try:
+        yield cluster
+    finally:
+        cluster.close()
+
+
+def test_local_and_dask_results_are_identical(cli, short_paper, tmp_path, dask_cluster):
     sp = short_paper("fig4", duration_s=8)
     args = ["sweep", sp, "--offsets", "10:50:20", "--set", "controller.model=lti,ltv", "-q"]
     o2, o1, od = tmp_path / "w2.h5", tmp_path / "w1.h5", tmp_path / "dask.h5"
@@ -527,26 +538,22 @@ def test_local_and_dask_results_are_identical(cli, short_paper, tmp_path):
     assert r.exit_code == 0, r.stderr
     r = cli(*args, "--workers", "1", "-o", o1)
     assert r.exit_code == 0, r.stderr
-    cluster = LocalCluster(n_workers=2, processes=True, threads_per_worker=1, **FREE_PORTS)
-    try:
-        r = cli(*args, "--dask", cluster.scheduler_address, "-o", od)
-        assert r.exit_code == 0, r.stderr
-        # the executor directly, given the cluster object
-        spec = sw.load_sweep(sp, "10:50:20", ["controller.model=lti,ltv"], None)
-        od2 = tmp_path / "dask2.h5"
-        sw.run_sweep(spec, od2, sw.DaskExecutor(cluster), False, False, False, False)
-        # the library API with a Dask client (issue 13): the same cases as the command
-        from dask.distributed import Client
+    r = cli(*args, "--dask", dask_cluster.scheduler_address, "-o", od)
+    assert r.exit_code == 0, r.stderr
+    # the executor directly, given the cluster object
+    spec = sw.load_sweep(sp, "10:50:20", ["controller.model=lti,ltv"], None)
+    od2 = tmp_path / "dask2.h5"
+    sw.run_sweep(spec, od2, sw.DaskExecutor(dask_cluster), False, False, False, False)
+    # the library API with a Dask client (issue 13): the same cases as the command
+    from dask.distributed import Client
 
-        import auvsim
+    import auvsim
 
-        od3 = tmp_path / "dask3.h5"
-        with Client(cluster) as client:
-            df = auvsim.run_sweep(sp, offsets="10:50:20", set={"controller.model": ["lti", "ltv"]},
-                                  dask_client=client, output=od3)
-        assert len(df) == 6 and df.attrs["path"] == str(od3)
-    finally:
-        cluster.close()
+    od3 = tmp_path / "dask3.h5"
+    with Client(dask_cluster) as client:
+        df = auvsim.run_sweep(sp, offsets="10:50:20", set={"controller.model": ["lti", "ltv"]},
+                              dask_client=client, output=od3)
+    assert len(df) == 6 and df.attrs["path"] == str(od3)
     _, rows, data = read_sweep(o2)
     assert len(rows) == 6 and len(data) == 6
     assert all("plant/state" in d for d in data.values())
@@ -1090,7 +1097,7 @@ print("CASES", len(df), sorted(set(df["verdict"])), "ERRORS", int((df["error"] !
 
 
 @pytest.mark.parametrize("where", ["local", "dask"])
-def test_run_sweep_works_from_a_script_without_a_main_guard(short_paper, tmp_path, where):
+def test_run_sweep_works_from_a_script_without_a_main_guard(short_paper, tmp_path, where, request):
     """A real ``python script.py`` calling run_sweep at its top level: with local workers (which
     used to import the script again and die on the output lock) and with a Dask cluster."""
     import subprocess
@@ -1100,17 +1107,9 @@ def test_run_sweep_works_from_a_script_without_a_main_guard(short_paper, tmp_pat
     script = tmp_path / "plain.py"
     script.write_text(PLAIN_SCRIPT)
     args = [sys.executable, str(script), str(sp), str(tmp_path / "out.h5")]
-    cluster = None
     if where == "dask":
-        from dask.distributed import LocalCluster
-
-        cluster = LocalCluster(n_workers=2, processes=True, threads_per_worker=1, **FREE_PORTS)
-        args.append(cluster.scheduler_address)
-    try:
-        res = subprocess.run(args, capture_output=True, text=True, timeout=600, cwd=tmp_path, stdin=subprocess.DEVNULL)
-    finally:
-        if cluster is not None:
-            cluster.close()
+        args.append(request.getfixturevalue("dask_cluster").scheduler_address)
+    res = subprocess.run(args, capture_output=True, text=True, timeout=600, cwd=tmp_path, stdin=subprocess.DEVNULL)
     assert res.returncode == 0, res.stderr[-3000:]
     assert "CASES 2" in res.stdout and "ERRORS 0" in res.stdout, res.stdout + res.stderr[-2000:]
     assert "Traceback" not in res.stderr and "died" not in res.stderr

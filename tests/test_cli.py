@@ -391,3 +391,28 @@ def test_message_lines_are_whole_however_long_the_path(cli, short_paper, paper_r
     res = cli("report", h5, "-o", target)
     assert res.exit_code == 0, res.stderr
     assert any(line.startswith(f"report: {target}") and line.endswith("figures)") for line in res.stdout.splitlines())
+
+
+# the command in a fresh interpreter; prints whether the simulator's compiled part (numba) was
+# imported by the time it exited
+_IMPORTED_NUMBA = """
+import atexit, sys
+atexit.register(lambda: print("numba imported:", "numba" in sys.modules))
+from auvsim.app.cli import main
+sys.argv = ["auvsim"] + sys.argv[1:]
+main()
+"""
+
+
+@pytest.mark.parametrize("args", [["run", "bad.yaml", "-o", "b.h5"], ["report", "missing.h5"],
+                                  ["sweep", "bad.yaml", "--offsets", "0:10:5", "-o", "b.h5"]],
+                         ids=["refused-run", "missing-report", "refused-sweep"])
+def test_a_command_that_refuses_its_input_does_not_load_the_simulator(tmp_path, args):
+    """A bad scenario or a missing results file is refused before the simulator and its compiled
+    kernels are imported (measured: a refused ``auvsim run`` 1.04 -> 0.70 s of CPU)."""
+    (tmp_path / "bad.yaml").write_text("name: [\n", encoding="utf-8")
+    res = subprocess.run([sys.executable, "-c", _IMPORTED_NUMBA, *args], capture_output=True, text=True,
+                         cwd=tmp_path, stdin=subprocess.DEVNULL)
+    assert res.returncode == 2, res.stderr
+    assert "numba imported: False" in res.stdout, (res.stdout, res.stderr)
+    assert not (tmp_path / "b.h5").exists()

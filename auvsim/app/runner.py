@@ -5,18 +5,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..loop.simulate import simulate as simulate_loop
-from ..results.metrics import MetricSpec, summarise_trajectory
 from ..results.outlock import output_lock
 from ..results.runfile import check_output_path
 from ..scenario import Scenario, load_with_origin
 from ..scenario import origin as _origin
-from ..loop.system import build
+
+# the simulator (the loop, the compiled kernels it loads) is imported where a scenario is built: a
+# command that refuses its input before then does not pay for it (about 0.4 s)
 
 
 def simulate_scenario(sc, base_dir: Path, source: str, progress=None, system=None):
     """Run a validated scenario (on ``system`` if it is built already); return the trajectory,
     its summary and the system."""
+    from ..loop.simulate import simulate as simulate_loop
+    from ..loop.system import build
+    from ..results.metrics import MetricSpec, summarise_trajectory
+
     system = build(sc, base_dir, source) if system is None else system
     tr = simulate_loop(system, progress=progress)
     return tr, summarise_trajectory(tr, MetricSpec.from_scenario(sc)), system
@@ -99,6 +103,8 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
 
     sc = load_with_origin(path)
     check_work(sc, str(path), allow_long)
+    from ..loop.system import build
+
     system = build(sc, path.parent, str(path))  # vehicle file, floor profile: fail before touching the output
     out = output if output is not None else Path("results") / f"{sc.name}.h5"
     inputs = input_paths(sc, path.parent, path)

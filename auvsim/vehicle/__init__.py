@@ -12,7 +12,6 @@ module                 holds
 =====================  ===========================================================
 """
 
-from .dynamics import Dynamics, trim_propeller, trim_residual, trim_state
 from .models import VEHICLES, Quantity, VehicleModel, register
 from .params import VehicleError, VehicleParams, VehicleSpec, default_vehicle_text, load_vehicle, vehicle_from_dict
 from .state import IK, IQ, ITH, IU, IW, IXF, NX, STATE_NAMES, STATE_UNITS
@@ -20,3 +19,15 @@ from .state import IK, IQ, ITH, IU, IW, IXF, NX, STATE_NAMES, STATE_UNITS
 __all__ = ["VEHICLES", "Quantity", "VehicleModel", "register", "Dynamics", "trim_propeller", "trim_residual", "trim_state", "VehicleError", "VehicleParams", "VehicleSpec",
            "default_vehicle_text", "load_vehicle", "vehicle_from_dict", "IK", "IQ", "ITH", "IU", "IW", "IXF", "NX",
            "STATE_NAMES", "STATE_UNITS"]
+
+# the compiled equations (numba) load when first asked for: a command that only reads files or
+# refuses its input (``auvsim report``, a bad scenario) does not pay for them (about 0.3 s)
+_LAZY = {"Dynamics", "trim_propeller", "trim_residual", "trim_state"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        from . import dynamics
+
+        return getattr(dynamics, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -421,9 +421,8 @@ def test_failure_during_simulation_leaves_no_file(short_paper, cli, tmp_path, tm
         calls.append(system)
         raise exc
 
-    # the runner imported the loop's simulate by name (as simulate_loop); patch both places
+    # the runner imports the loop's simulate where it builds a scenario: patched where it lives
     monkeypatch.setattr(auvsim.loop.simulate, "simulate", dies_midway)
-    monkeypatch.setattr(auvsim.app.runner, "simulate_loop", dies_midway)
     out = tmp_path / "deep" / "run.h5"
     res = cli("run", short_paper("fig2", duration_s=2), "-o", out, "-q")
     assert calls, "the patched simulate was not called"

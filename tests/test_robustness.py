@@ -735,6 +735,68 @@ def test_worker_started_after_its_forkserver_died_exits(tmp_path, wait_until):
     assert not survived.exists(), "the worker went on after its forkserver had died"
 
 
+# a worker's start (its initializer) in a process that can start no other: prints whether it asked
+# the kernel for SIGKILL at its parent's death (PR_GET_PDEATHSIG)
+_NO_CHILD = """
+import ctypes, os, subprocess
+def refused(*a, **k):
+    raise AssertionError("the worker's start ran a child process")
+os.fork = os.posix_spawn = subprocess.Popen = refused
+import ctypes.util
+ctypes.util.find_library = refused
+from auvsim.app.sweep.executors import _worker_init
+_worker_init(os.getppid())
+got = ctypes.c_int(0)
+ctypes.CDLL(None).prctl(2, ctypes.byref(got), 0, 0, 0)
+print("pdeathsig", got.value)
+"""
+
+
+def test_a_worker_starts_without_a_child_process():
+    """The worker's initializer asks for ``SIGKILL`` at its forkserver's death without starting a
+    process. Before: ``ctypes.util.find_library("c")`` ran ``ldconfig -p`` in every starting worker;
+    the suite stopped that child (SIGSTOP) before its exec, the worker waited in ``vfork`` for ever,
+    and the child outlived the sweep holding its pipes (test_signal_with_stopped_workers_ends hung)."""
+    res = subprocess.run([sys.executable, "-c", _NO_CHILD], env=env(), capture_output=True, text=True,
+                         stdin=subprocess.DEVNULL)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split() == ["pdeathsig", str(int(signal.SIGKILL))], res.stdout
+
+
+# a process of the sweep's forkserver that no pool knows (as a worker forked while the server was
+# stopped), stopped itself; the sweep then ends its forkserver: prints once that process has ended
+_UNKNOWN_CHILD = """
+import os, signal, time
+from pathlib import Path
+import multiprocessing as mp
+from auvsim.app.sweep.executors import LocalExecutor, _kill_forkserver
+ex = LocalExecutor(1)
+ex.prepare()
+child = ex._ctx.Process(target=time.sleep, args=(3600,))
+child.start()
+os.kill(child.pid, signal.SIGSTOP)
+_kill_forkserver()
+def state():
+    try:
+        return Path(f"/proc/{child.pid}/stat").read_text().split(") ")[-1].split()[0]
+    except OSError:
+        return "gone"
+while state() not in ("Z", "X", "gone"):  # no clock: pytest-timeout ends a hang
+    time.sleep(0.01)
+print("ended")
+"""
+
+
+def test_ending_the_forkserver_ends_a_stopped_child_no_pool_knows():
+    """Before: the forkserver was killed alone; a child it had forked and that had not yet asked to
+    die with it (stopped before its initializer, its pid not yet sent to the pool) was left behind
+    for ever, holding the sweep's pipes."""
+    res = subprocess.run([sys.executable, "-c", _UNKNOWN_CHILD], env=env(), capture_output=True, text=True,
+                         stdin=subprocess.DEVNULL)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split() == ["ended"], res.stdout
+
+
 # a pool whose worker is ended half-way through writing its result (the race behind a sweep that hung
 # after Ctrl-C: 3 of 25 before the fix): the worker writes the header and the first bytes of a result
 # straight into the pool's result pipe, says so, and waits; once the pool's manager thread has read

@@ -7,6 +7,7 @@ to the parent, which alone writes the output.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -100,16 +101,45 @@ def _joined(procs, timeout_s: float) -> bool:
 
 
 def _kill_forkserver() -> None:
-    """End this process's forkserver (multiprocessing keeps its pid; it starts a new one when
-    asked for the next worker)."""
+    """End this process's forkserver and every process it has forked (multiprocessing keeps its
+    pid; it starts a new one when asked for the next worker). The server is stopped first, so that
+    it forks no more, then its children are ended, then the server: a worker it forked while it
+    was stopped (the pool never learnt its pid), and stopped itself before it asked to die with the
+    server (:func:`.lifeline.die_with_server`), would otherwise be left behind."""
     from multiprocessing import forkserver
 
     pid = getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None)
-    if pid:
+    if not pid:
+        return
+    try:
+        os.kill(pid, signal.SIGSTOP)
+        for child in _children_of(pid):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(child, signal.SIGKILL)
+        os.kill(pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
+def _children_of(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (Linux: from /proc; elsewhere none are known)."""
+    out = []
+    try:
+        entries = os.listdir("/proc")
+    except OSError:
+        return out
+    for name in entries:
+        if not name.isdigit():
+            continue
         try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+            with open(f"/proc/{name}/stat", "rb") as fh:
+                stat = fh.read()
+        except OSError:  # ended meanwhile
+            continue
+        fields = stat[stat.rfind(b")") + 2:].split()  # after "pid (comm) ": state, ppid, ...
+        if len(fields) > 1 and fields[1] == str(pid).encode():
+            out.append(int(name))
+    return out
 
 
 def _worker_init(sweep_pid: int):

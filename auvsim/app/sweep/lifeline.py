@@ -19,7 +19,6 @@ and only a process whose parent is that pid arms itself on import).
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 import signal
 import sys
@@ -31,16 +30,32 @@ _PR_SET_PDEATHSIG = 1
 SERVER_PID: int | None = None
 
 
+_LIBC: list = []  # the C library's handle, once loaded (the forkserver's is inherited by its workers)
+
+
+def _prctl():
+    """``prctl`` of the C library this process runs on, looked up in the process's own symbols
+    (``dlopen(NULL)``), without ``ctypes.util.find_library``: that runs ``ldconfig -p`` in a child
+    process, in every worker as it started, and a child stopped (``SIGSTOP``) before its exec held
+    its worker in ``vfork`` for ever, and was left behind holding the sweep's output pipes (seen
+    in the suite: test_signal_with_stopped_workers_ends hung). None where there is none."""
+    if not _LIBC:
+        try:
+            _LIBC.append(ctypes.CDLL(None, use_errno=True).prctl)
+        except (OSError, AttributeError):
+            _LIBC.append(None)
+    return _LIBC[0]
+
+
 def die_with_parent(parent_pid: int) -> bool:
     """Ask for ``SIGKILL`` when this process's parent dies; exit now if ``parent_pid`` (the
     expected parent) is already gone. Returns False where the kernel has no such request."""
     if not sys.platform.startswith("linux"):
         return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        ok = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
-    except (OSError, AttributeError):
+    prctl = _prctl()
+    if prctl is None:
         return False
+    ok = prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
     if os.getppid() != parent_pid:  # the parent died before the request was made
         os._exit(1)
     return ok

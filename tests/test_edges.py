@@ -89,13 +89,17 @@ def clean(d: Done) -> None:
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory) -> Path:
     """A folder with the scenario ``s.yaml``, a real run file ``r.h5`` and a real sweep file ``w.h5``
-    (three offsets), made once."""
+    (three offsets), made once, in this process (they are the tests' inputs, not under test)."""
+    from typer.testing import CliRunner
+
+    from auvsim.app.cli import app
+
     d = tmp_path_factory.mktemp("edges")
     (d / "s.yaml").write_text(yaml.safe_dump(SMALL, sort_keys=False), encoding="utf-8")
-    for args in (("run", "s.yaml", "-o", "r.h5", "-q"),
-                 ("sweep", "s.yaml", "--offsets", "0:2:1", "--workers", "1", "-o", "w.h5", "-q")):
-        done = auvsim(*args, cwd=d)
-        assert done.code == 0, done
+    for args in (["run", d / "s.yaml", "-o", d / "r.h5", "-q"],
+                 ["sweep", d / "s.yaml", "--offsets", "0:2:1", "--workers", "1", "-o", d / "w.h5", "-q"]):
+        res = CliRunner().invoke(app, [str(a) for a in args])
+        assert res.exit_code == 0, (res.stdout, res.stderr)
     return d
 
 

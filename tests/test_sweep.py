@@ -94,6 +94,15 @@ def read_sweep(path: Path):
         attrs = {k: v for k, v in f.attrs.items()}
         rows = f["cases"][:]
         data = {}
+        names: dict = {}  # a scale's address in the file -> its name: h5py's .name takes 2 ms in a sweep file
+
+        def scale_name(ref) -> str:
+            scale = f[ref]
+            addr = h5py.h5o.get_info(scale.id).addr
+            if addr not in names:
+                names[addr] = scale.name.rsplit("/", 1)[-1]
+            return names[addr]
+
         for key, g in f["cases_data"].items():
             items = {}
 
@@ -102,7 +111,7 @@ def read_sweep(path: Path):
                     items[name] = obj[()]
                 for ak in obj.attrs:
                     if ak == "DIMENSION_LIST":  # references: compared by the names of the scales
-                        av = repr([[sc.name.rsplit("/", 1)[-1] for sc in dim.values()] for dim in obj.dims])
+                        av = repr([[scale_name(r) for r in dim] for dim in obj.attrs[ak]])
                     elif ak == "REFERENCE_LIST":  # back references of a scale: present, not compared
                         av = ""
                     else:

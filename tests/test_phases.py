@@ -238,10 +238,10 @@ def test_signal_with_stopped_workers_ends(tmp_path, wait_until, sig, stop):
 
 @pytest.mark.parametrize("sig,to_group", [pytest.param("SIGINT", True, id="SIGINT-group"),
                                           pytest.param("SIGTERM", False, id="SIGTERM", marks=pytest.mark.thorough)])
-def test_signal_in_a_refine_round_then_resume(tmp_path, wait_until, sig, to_group):
+def test_signal_in_a_refine_round_then_resume(tmp_path, wait_until, cli, sig, to_group):
     """As the first refine round begins (the grid is done, the pool's workers idle): 128 + n, the
     grid's cases kept; ``--resume`` then completes the sweep with exactly the cases of an
-    uninterrupted one."""
+    uninterrupted one (the resume and the uninterrupted sweep in this process)."""
     sp = scenario(tmp_path, duration_s=40.0, controller={"model": "lti", "horizon_steps": 10,
                                                         "weights": {"mode": "constant"}})
     args = ("sweep", sp.name, "--offsets", "-40:200:20", "--refine", "--workers", "2", "-q", "--summary-only")
@@ -252,10 +252,10 @@ def test_signal_in_a_refine_round_then_resume(tmp_path, wait_until, sig, to_grou
     with h5py.File(tmp_path / "o.h5", "r") as f:
         refined = f["cases"]["refined"][:]
         assert not f.attrs["complete"] and refined.size == 13 and not refined.any()
-    for extra in (("-o", "o.h5", "--resume"), ("-o", "ref.h5")):
-        done = subprocess.run([sys.executable, "-m", "auvsim", *args, *extra], cwd=tmp_path, env=env(),
-                              capture_output=True, stdin=subprocess.DEVNULL)
-        assert done.returncode == 0, done.stderr.decode(errors="replace")[-3000:]
+    here = ("sweep", sp, *args[2:])
+    for extra in (("-o", tmp_path / "o.h5", "--resume"), ("-o", tmp_path / "ref.h5")):
+        res = cli(*here, *extra)
+        assert res.exit_code == 0, res.stderr[-3000:]
     resumed, reference = _table(tmp_path / "o.h5"), _table(tmp_path / "ref.h5")
     assert resumed == reference and len(reference) > 13  # the refine rounds ran after the resume
 

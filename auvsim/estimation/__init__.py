@@ -17,11 +17,11 @@ Importing the package loads the flags and specs only; the filter loads when buil
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from typing import Callable
 
 from ..core import registry
+from ..core.lazy import lazy_attributes
 from .flags import ESTIMATOR_FLAGS, FLAG_GATED, FLAG_NOT_FINITE, FLAG_REJECTED, FLAG_REPAIRED
 from .spec import EKFSpec, EstimatorSpecBase, TruthSpec
 
@@ -67,11 +67,7 @@ register("truth", TruthSpec, _truth)
 
 _LAZY = {"EKF": "ekf", "make_ekf": "setup"}
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _LAZY)
 
 
 __all__ = ["EKF", "make_ekf", "ESTIMATORS", "EstimatorModel", "EstimatorContext", "register", "build_estimator",

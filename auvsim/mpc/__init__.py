@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+from ..core.lazy import lazy_attributes
 from .base import STATUS_NAMES, Controller, ControllerContext, Status, StepInfo, fallback
 from .cost import Cost
 from .open_loop import OpenLoopSpec
@@ -96,12 +97,7 @@ register("ltv", LTVSpec, _linear, _linear_available, _linear_kernels)
 register("nmpc", NMPCSpec, _nmpc, _nmpc_available)
 register("open_loop", OpenLoopSpec, _open_loop)
 
-def __getattr__(name: str):
-    if name == "MPC":
-        from .linear import MPC
-
-        return MPC
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, {"MPC": "linear"})
 
 
 __all__ = ["CONTROLLERS", "ControllerModel", "register", "build_controller", "Controller", "ControllerContext",

@@ -14,6 +14,7 @@ import importlib
 from typing import Callable
 
 from ..core import registry
+from ..core.lazy import lazy_attributes
 from .spec import SeaFloorSpec, Sinusoid
 
 FloorModel = registry.Model  # a registered floor model: name, spec, factory ``(spec, base_dir) -> SeaFloor``
@@ -48,11 +49,7 @@ _LAZY = {"SeaFloor": "base", "NO_PROFILE": "base", "pack_profile": "base", "Flat
          "FilteredNoiseFloor": "noise", "ProfileFloor": "profile", "SinusoidFloor": "profile", "TableFloor": "profile",
          "read_profile_csv": "profile"}
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _LAZY)
 
 
 __all__ = ["FLOORS", "FloorModel", "register", "build_floor", "SeaFloorSpec", "Sinusoid", *_LAZY]

@@ -12,6 +12,7 @@ module                 holds
 =====================  ===========================================================
 """
 
+from ..core.lazy import lazy_attributes
 from .models import VEHICLES, Quantity, VehicleModel, register
 from .params import VehicleError, VehicleParams, VehicleSpec, default_vehicle_text, load_vehicle, vehicle_from_dict
 from .state import IK, IQ, ITH, IU, IW, IXF, NX, STATE_NAMES, STATE_UNITS
@@ -22,12 +23,5 @@ __all__ = ["VEHICLES", "Quantity", "VehicleModel", "register", "Dynamics", "trim
 
 # the compiled equations (numba) load when first asked for: a command that only reads files or
 # refuses its input (``auvsim report``, a bad scenario) does not pay for them (about 0.3 s)
-_LAZY = {"Dynamics", "trim_propeller", "trim_residual", "trim_state"}
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        from . import dynamics
-
-        return getattr(dynamics, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, dict.fromkeys(("Dynamics", "trim_propeller", "trim_residual", "trim_state"),
+                                                    "dynamics"))

@@ -149,10 +149,8 @@ def vehicle_model(scenario: dict):
     from auvsim.mpc.base import Status
     from auvsim.scenario import scenario_from_dict
     from auvsim.loop.system import build
-    from auvsim.vehicle.symbolic import casadi_f
-
-    P = np.array(build(scenario_from_dict(scenario, "<peers>")).dyn_model.P, dtype=float)
-    return P, (lambda ca, x, beta: casadi_f(ca, P, x, beta)), int(Status.SOLVED)
+    dyn = build(scenario_from_dict(scenario, "<peers>")).dyn_model
+    return np.array(dyn.P, dtype=float), dyn.casadi_f, int(Status.SOLVED)
 
 
 # =============================================================================================

@@ -14,9 +14,8 @@ import pytest
 import yaml
 from scipy.integrate import solve_ivp
 
-from auvsim.vehicle import VEHICLES, register
-from auvsim.vehicle.composed import ComposedDynamics
-from auvsim.core import registry
+from auvsim.vehicle import VEHICLES
+from auvsim.vehicle.dynamics import Dynamics
 
 # the issue's scenario, shipped (scenarios/dsrv/step_response.yaml); its body is the issue's text
 STEP = (Path(__file__).resolve().parent.parent / "scenarios" / "dsrv" / "step_response.yaml").read_text()
@@ -94,7 +93,7 @@ def test_the_step_response_agrees_with_an_independent_integration(step_run):
 
 def _dsrv_dyn(tau_f=20.0):
     spec, _ = VEHICLES["dsrv"].load("default")
-    return ComposedDynamics(VEHICLES["dsrv"], spec, {"u": U0}, tau_f, 0.0)
+    return Dynamics(VEHICLES["dsrv"], spec, {"u": U0}, tau_f, 0.0)
 
 
 def test_the_automatic_jacobians_match_finite_differences():
@@ -116,67 +115,21 @@ def test_the_automatic_jacobians_match_finite_differences():
         np.testing.assert_allclose(B, Bfd, rtol=1e-6, atol=1e-8)
         Ae, _ = dyn.euler_jacobians(x, u, 0.2)
         np.testing.assert_allclose(Ae, np.eye(n) + 0.2 * A, rtol=1e-12, atol=1e-14)
-        step = dyn.discrete_rk4(0.02, 10)
-        xp, Phi = (np.asarray(v) for v in step(x, u))
-        Pfd = np.column_stack([(np.asarray(step(x + eps * e, u)[0]) - np.asarray(step(x - eps * e, u)[0])).ravel()
-                               / (2 * eps) for e in np.eye(n)])
+        xp, Phi = _rk4(dyn, x, u)
+        Pfd = np.column_stack([(_rk4(dyn, x + eps * e, u)[0] - _rk4(dyn, x - eps * e, u)[0]) / (2 * eps)
+                               for e in np.eye(n)])
         np.testing.assert_allclose(Phi, Pfd, rtol=1e-6, atol=1e-8)
 
 
-def test_the_composed_remus100_equals_its_compiled_kernels():
-    """The default vehicle's equations run through the composed model (its ``rates`` from the same
-    source) give the compiled kernels' derivative and hand-written Jacobians to rounding."""
-    from auvsim.vehicle import Dynamics, load_vehicle, trim_propeller
+def _rk4(dyn, x, u, h=0.02, n=10):
+    """The EKF's RK4 model of the DSRV (its generated ``stage`` kernel): the step and its Jacobian."""
+    from auvsim.estimation.rk4 import rk4_step_jac
 
-    vp, _ = load_vehicle("default")
-    nu = trim_propeller(vp, 1.5)
-    ref = Dynamics(vp, nu, tau_f=20.0)
-    comp = ComposedDynamics(VEHICLES["remus100"], ref.P, {}, 20.0, 0.0)
-    rng = np.random.default_rng(5)
-    for _ in range(5):
-        x = np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0]) + rng.uniform(-1, 1, 6) * np.array([0.5, 0.3, 0.5, 0.8, 20, 1e-3])
-        b = float(rng.uniform(-0.5, 0.5))
-        np.testing.assert_allclose(comp.f(x, b), ref.f(x, b), rtol=1e-12, atol=1e-13)
-        for got, want in zip(comp.jacobians(x, b), ref.jacobians(x, b)):
-            np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12)
-
-
-@pytest.fixture
-def remus_composed():
-    """remus100 registered again without its compiled kernels: every part through the composed model."""
-    from auvsim.vehicle import load_vehicle, trim_propeller
-    from auvsim.vehicle.params import pack_params
-
-    def load(file, base_dir=None):
-        vp, text = load_vehicle(file, base_dir)
-        return pack_params(vp, trim_propeller(vp, 1.5), math.inf, 0.0), text
-
-    register(dataclasses.replace(VEHICLES["remus100"], name="remus_composed", load=load, dynamics=None,
-                                 scale=lambda p, L: p, as_dict=lambda p: {"P": [float(v) for v in p]}))
-    yield
-    del VEHICLES["remus_composed"]
-    registry.changed()
-
-
-@pytest.mark.parametrize("model", ["ltv", "lti"])
-def test_the_composed_loop_follows_the_compiled_loop(remus_composed, model):
-    """A closed loop of the default vehicle (noisy floor and altimeter, EKF, MPC) through the composed
-    plant, filter and linearisation gives the compiled loop's trajectory to 1e-6."""
-    from auvsim.loop.simulate import simulate
-    from auvsim.loop.system import build
-    from auvsim.scenario import scenario_from_dict
-
-    base = {"name": "twin", "duration_s": 20, "seed": 4, "initial": {"offset_m": 8.0},
-            "controller": {"model": model, "weights": {"mode": "state_dependent"}}}
-    runs = {}
-    for veh in ("default", {"model": "remus_composed"}):
-        sys_ = build(scenario_from_dict({**base, "vehicle": veh}, "test"))
-        runs[str(veh)] = simulate(sys_)
-    a, b = runs.values()
-    assert a.n == b.n == 100
-    np.testing.assert_allclose(b.state, a.state, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(b.beta_rad, a.beta_rad, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(b.estimate, a.estimate, rtol=0, atol=1e-6)
+    nx = dyn.nx
+    out, Phi = np.zeros(nx), np.zeros((nx, nx))
+    rk4_step_jac(dyn.vm, np.ascontiguousarray(x, dtype=float), u, h, n, out, Phi, np.zeros((4, nx)),
+                 np.zeros((4, nx, nx)), np.zeros(nx), np.zeros((nx, nx)), np.zeros((nx, nx)))
+    return out, Phi
 
 
 DSRV_MPC = {"name": "dsrv-mpc", "duration_s": 60, "vehicle": {"model": "dsrv"}, "initial": {"offset_m": 10.0}}
@@ -242,7 +195,6 @@ def test_the_floor_angle_state_is_what_keeps_the_filter_consistent(monkeypatch):
     from auvsim.loop.system import build
     from auvsim.results.metrics import nees_figures
     from auvsim.scenario import scenario_from_dict
-    from auvsim.vehicle import composed
 
     base = {"name": "fa", "duration_s": 150, "seed": 2, "vehicle": {"model": "dsrv"}, "initial": {"offset_m": 20.0},
             "seafloor": {"model": "filtered_noise", "tau_s": 20, "sigma_radps": 5.0e-4},
@@ -250,8 +202,8 @@ def test_the_floor_angle_state_is_what_keeps_the_filter_consistent(monkeypatch):
 
     def run(floor_state: bool, floor: dict | None = None):
         with monkeypatch.context() as m:
-            if not floor_state:
-                m.setattr(composed, "reads_absolute_pitch", lambda model, params: False)
+            if not floor_state:  # the DSRV declared without the floor-angle state
+                m.setitem(VEHICLES, "dsrv", dataclasses.replace(VEHICLES["dsrv"], floor_angle=False))
             sc = scenario_from_dict({**base, **({"seafloor": floor} if floor else {})}, "test")
             sys_ = build(sc)
             assert ("theta_floor" in sys_.dyn_model.names) == floor_state

@@ -9,7 +9,10 @@ import numpy as np
 import pytest
 
 from auvsim.estimation.ekf import EKF
-from auvsim.vehicle import IK, ITH, NX, Dynamics, load_vehicle, trim_propeller, trim_state
+from auvsim.vehicle.remus100 import dynamics as remus
+from auvsim.vehicle import IK, ITH, NX, load_vehicle, trim_propeller, trim_state
+
+NZ = NX + 3  # the plant state: the vehicle's six, X, Z, theta* (auvsim.world.plant)
 
 
 # -- linear plant: the EKF is the Kalman filter -----------------------------------------------
@@ -118,7 +121,7 @@ def vehicle_run():
     filter's noise model is exactly right); a slow rudder sinusoid for excitation. The estimate
     starts 0.15 rad off in pitch. Fixed seed."""
     p, _ = load_vehicle("default")
-    d = Dynamics(p, trim_propeller(p, 1.5), tau_f=20.0)
+    d = remus(p, trim_propeller(p, 1.5), tau_f=20.0)
     Qn = np.diag(QN_STD**2)
     R = np.array([[R_STD**2]])
     H = np.zeros((1, NX))
@@ -176,15 +179,15 @@ def test_vehicle_ekf_nees_consistent(vehicle_run):
 # -- the RK4 filter and its consistency against the real plant --------------------------------------
 def test_rk4_step_jacobian_matches_finite_differences():
     from auvsim.estimation.rk4 import rk4_step_jac
-    from auvsim.vehicle import Dynamics, load_vehicle, trim_propeller
+    from auvsim.vehicle import load_vehicle, trim_propeller
 
     p, _ = load_vehicle("default")
-    P = Dynamics(p, trim_propeller(p, 1.5), 20.0, 0.0).P
+    vm = remus(p, trim_propeller(p, 1.5), 20.0, 0.0).vm
 
     def step(x):
         out, Phi = np.zeros(6), np.zeros((6, 6))
-        rk4_step_jac(P, x, 0.2, 0.02, 10, out, Phi, np.zeros((4, 6)), np.zeros((4, 6, 6)), np.zeros(6),
-                     np.zeros((6, 6)), np.zeros((6, 6)), np.zeros(6), np.zeros((3, 4)))
+        rk4_step_jac(vm, x, 0.2, 0.02, 10, out, Phi, np.zeros((4, 6)), np.zeros((4, 6, 6)), np.zeros(6),
+                     np.zeros((6, 6)), np.zeros((6, 6)))
         return out, Phi
 
     x = np.array([1.4, 0.12, -0.2, 0.3, 7.0, 2e-4])
@@ -197,12 +200,12 @@ def test_rk4_step_jacobian_matches_finite_differences():
         fd[:, j] = (step(x + e)[0] - step(x - e)[0]) / (2 * h)
     np.testing.assert_allclose(Phi, fd, rtol=0, atol=1e-6 * max(1.0, np.max(np.abs(fd))))
     # and the state is the plant's RK4 of the same model
-    from auvsim.world.plant import NZ, Plant
+    from auvsim.world.plant import Plant
     from auvsim.seafloor import FlatFloor
 
     z = np.zeros(NZ)
     z[:6] = x
-    Plant(Dynamics(p, trim_propeller(p, 1.5), 20.0, 0.0), FlatFloor(), 0.2, 10).step(z, 0.2, 0.0)
+    Plant(remus(p, trim_propeller(p, 1.5), 20.0, 0.0), FlatFloor(), 0.2, 10).step(z, 0.2, 0.0)
     np.testing.assert_allclose(out[:5], z[:5], rtol=0, atol=1e-12)
 
 

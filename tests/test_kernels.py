@@ -21,7 +21,9 @@ from auvsim.scenario import scenario_from_dict
 from auvsim.seafloor import SinusoidFloor, TableFloor
 from auvsim.seafloor.base import profile_height, profile_slopes
 from auvsim.loop.system import build
-from auvsim.vehicle import Dynamics, equations, load_vehicle, trim_propeller
+from auvsim.vehicle import load_vehicle, trim_propeller
+from auvsim.vehicle.dynamics import model_cont, model_euler
+from auvsim.vehicle.remus100 import dynamics as remus
 
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed: only the pure-Python path exists")
 
@@ -30,8 +32,9 @@ RTOL = 1e-12
 
 @pytest.fixture(scope="module")
 def P():
+    """The default vehicle as the kernels take it: its parameters and generated kernels ``(P, fns)``."""
     p, _ = load_vehicle("default")
-    return Dynamics(p, trim_propeller(p, 1.5), 20.0, 5e-4).P
+    return remus(p, trim_propeller(p, 1.5), 20.0, 5e-4).vm
 
 
 def _states(n, seed=0):
@@ -68,23 +71,21 @@ def _same(o1, o2):
 
 
 def test_dynamics_kernels_match_python(P):
+    """The generated kernels compiled (C functions called by address) against their Python twins."""
     xs, bs = _states(20)
     for x, b in zip(xs, bs):
-        jr = np.zeros((3, 4))
-        _same(*_both(equations.f_cont, P, x, b, 0.3, np.zeros(6), jr))
-        _same(*_both(equations.jac_cont, P, x, b, np.zeros((6, 6)), np.zeros(6), jr))
-        _same(*_both(equations.euler_step_jac, P, x, b, 0.2, np.zeros(6), np.zeros((6, 6)), np.zeros(6), jr))
+        _same(*_both(model_cont, P, x, b, 0.3, np.zeros(6), np.zeros((6, 6)), np.zeros(6)))
+        _same(*_both(model_euler, P, x, b, 0.2, np.zeros(6), np.zeros((6, 6)), np.zeros(6)))
 
 
 def test_euler_step_is_the_continuous_model_stepped(P):
     """x+ = x + h f(x) and its Jacobians I + h A, h B, against the continuous kernels."""
     xs, bs = _states(10, seed=3)
-    jr = np.zeros((3, 4))
     for x, b in zip(xs, bs):
         out, A, B = np.zeros(6), np.zeros((6, 6)), np.zeros(6)
-        equations.euler_step_jac(P, x, b, 0.2, out, A, B, jr)
-        f = equations.f_cont(P, x, b, 0.0, np.zeros(6), jr)
-        Ac, Bc = equations.jac_cont(P, x, b, np.zeros((6, 6)), np.zeros(6), jr)
+        model_euler(P, x, b, 0.2, out, A, B)
+        f, Ac, Bc = np.zeros(6), np.zeros((6, 6)), np.zeros(6)
+        model_cont(P, x, b, 0.0, f, Ac, Bc)
         np.testing.assert_allclose(out, x + 0.2 * f, rtol=1e-14, atol=1e-15)
         np.testing.assert_allclose(A, np.eye(6) + 0.2 * Ac, rtol=1e-14, atol=1e-15)
         np.testing.assert_allclose(B, 0.2 * Bc, rtol=1e-14, atol=1e-15)
@@ -100,7 +101,7 @@ def test_plant_step_matches_python(P, floor):
         d = np.linspace(0, 400, 9)
         profiled, fp = True, TableFloor(d, 3.0 * np.sin(d / 60.0)).profile()
     z = np.array([1.5, 0.1, -0.05, 0.2, 10.0, 2e-4, 37.0, 60.0, 0.01])
-    _same(*_both(plant_step, P, z, 0.3, 0.7, 0.2, 10, profiled, fp, np.zeros((7, 9)), np.zeros((3, 4))))
+    _same(*_both(plant_step, P, z, 0.3, 0.7, 0.2, 10, profiled, fp, np.zeros((6, 9))))
 
 
 def test_profile_evaluation_matches_scipy_and_the_sinusoid():
@@ -136,10 +137,10 @@ def test_mpc_kernels_match_python_and_dense_recursion(P):
     bnom = np.zeros(N)
     condensed.shift_tail(plan, bnom)
     np.testing.assert_array_equal(bnom, np.append(plan[1:], 0.0))
-    args = (P, x0, bnom, 0.2, np.zeros((N + 1, 6)), np.zeros((N, 6, 6)), np.zeros((N, 6)), np.zeros((3, 4)))
+    args = (P, x0, bnom, 0.2, np.zeros((N + 1, 6)), np.zeros((N, 6, 6)), np.zeros((N, 6)))
     o1, o2 = _both(condensed.linearise_ltv, *args)
     _same(o1, o2)
-    _, (_, _, _, _, xnom, A, B, _) = o1
+    _, (_, _, _, _, xnom, A, B) = o1
     G = np.zeros((N, 6, N))
     HGG = np.zeros((N, N))
     H = np.zeros((N, N), order="F")
@@ -174,7 +175,7 @@ def test_ekf_kernels_match_python(P):
     Qn = np.diag(rng.uniform(1e-6, 1e-3, 6))
     x = np.array([1.4, 0.1, 0.0, 0.2, 3.0, 1e-4])
     _same(*_both(ekf.predict_vehicle, P, x, 0.2, 0.2, Pm, Qn, np.zeros((6, 6)), np.zeros(6), np.zeros(6),
-                 np.zeros((6, 6)), np.zeros((3, 4))))
+                 np.zeros((6, 6))))
     H = rng.normal(size=(2, 6))
     R = np.array([[0.01, 0.002], [0.002, 0.02]])
     o1, o2 = _both(algebra.kf_update, x, Pm, H, R, np.array([0.3, -0.1]), np.zeros(2), np.zeros((6, 2)), np.zeros((2, 2)),

@@ -17,14 +17,16 @@ from auvsim.mpc.piqp_backend import DenseQP
 from auvsim.loop.system import build
 
 SOLVED = Status.SOLVED
-from auvsim.world.plant import NZ
 from auvsim.scenario import scenario_from_dict
-from auvsim.vehicle import IK, ITH, NX, Dynamics, load_vehicle, trim_propeller, trim_state
+from auvsim.vehicle.remus100 import dynamics as remus
+from auvsim.vehicle import IK, ITH, NX, load_vehicle, trim_propeller, trim_state
 
 U0 = 1.5
 DT = 0.2
 ATOL, RTOL = 1e-6, 1e-5
 BOUND_TOL = 1e-6
+
+NZ = NX + 3  # the plant state: the vehicle's six, X, Z, theta* (auvsim.world.plant)
 
 
 def scenario(model="lti", N=30, mode="constant", beta_max=0.5, state_bounds=None, weights=None):
@@ -50,7 +52,7 @@ def scenario(model="lti", N=30, mode="constant", beta_max=0.5, state_bounds=None
 def euler_lin():
     """The Euler linearisation at trim, built independently of the controller."""
     p, _ = load_vehicle("default")
-    d = Dynamics(p, trim_propeller(p, U0), tau_f=20.0)  # the model's default tau_s
+    d = remus(p, trim_propeller(p, U0), tau_f=20.0)  # the model's default tau_s
     return d.euler_jacobians(trim_state(U0), 0.0, DT)
 
 

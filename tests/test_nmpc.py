@@ -7,14 +7,12 @@ import numpy as np
 import pytest
 
 from auvsim.loop.system import build
-from auvsim.vehicle.equations import f_cont
 from auvsim.scenario import scenario_from_dict
 from auvsim.vehicle import IK, NX
 
 ca = pytest.importorskip("casadi")
 
 from auvsim.mpc.nmpc import NMPC  # noqa: E402
-from auvsim.vehicle.symbolic import casadi_f  # noqa: E402
 
 
 def scen(model="nmpc", N=15, **ctrl):
@@ -25,17 +23,19 @@ def scen(model="nmpc", N=15, **ctrl):
 
 
 def test_symbolic_model_equals_the_compiled_kernel():
+    """NMPC's model (the composition on CasADi symbols with the vehicle's numbers) against the
+    generated kernels (the same composition with the parameters as symbols, compiled)."""
     system = build(scen())
-    P = system.dyn_model.P
+    dyn = system.dyn_model
     x = ca.SX.sym("x", NX)
     b = ca.SX.sym("b")
-    f = ca.Function("f", [x, b], [casadi_f(ca, P, x, b)])
+    f = ca.Function("f", [x, b], [dyn.casadi_f(ca, x, b)])
     rng = np.random.default_rng(1)
     for _ in range(30):
         xv = np.array([rng.uniform(0.5, 3), rng.uniform(-1, 1), rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5),
                        rng.uniform(-50, 50), rng.uniform(-1e-3, 1e-3)])
         bv = rng.uniform(-0.5, 0.5)
-        ref = f_cont(P, xv, bv, 0.0, np.zeros(6), np.zeros((3, 4)))
+        ref = dyn.f(xv, bv)
         np.testing.assert_allclose(np.asarray(f(xv, bv)).ravel(), ref, rtol=1e-12, atol=1e-13)
 
 

@@ -15,15 +15,15 @@ import scipy.linalg as sla
 import yaml
 from scipy import signal
 
-from auvsim.world.plant import NZ, Plant
+from auvsim.world.plant import Plant
 from auvsim.seafloor import FlatFloor
+from auvsim.vehicle.remus100 import dynamics as remus
 from auvsim.vehicle import (
     IK,
     IQ,
     ITH,
     IU,
     NX,
-    Dynamics,
     VehicleError,
     default_vehicle_text,
     load_vehicle,
@@ -38,6 +38,8 @@ U0 = 1.5
 # h_j = 1e-6 * max(1, |x_j|) (truncation ~1e-12, round-off ~1e-9 at these scales);
 # the analytic Jacobian must agree entrywise to JAC_TOL * max(1, max|J_fd|).
 JAC_TOL = 1e-6
+
+NZ = NX + 3  # the plant state: the vehicle's six, X, Z, theta* (auvsim.world.plant)
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +70,7 @@ def nu0(p_odd):
 
 @pytest.fixture(scope="module")
 def dyn(p_odd, nu0):
-    return Dynamics(p_odd, nu0, tau_f=20.0)
+    return remus(p_odd, nu0, tau_f=20.0)
 
 
 def _fd_jac(fun, x, beta):
@@ -120,17 +122,17 @@ def _check(J, Jfd):
 def test_literal_variant_differs_from_odd(p_odd, p_literal, nu0):
     """Guard: the two quadratic-lift variants really are different models (so both get tested)."""
     x = np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0])
-    fo = Dynamics(p_odd, nu0).f(x, -0.3)
-    fl = Dynamics(p_literal, nu0).f(x, -0.3)
+    fo = remus(p_odd, nu0).f(x, -0.3)
+    fl = remus(p_literal, nu0).f(x, -0.3)
     assert abs(fo[1] - fl[1]) > 1e-3
     # for positive incidence both readings coincide
-    np.testing.assert_allclose(Dynamics(p_odd, nu0).f(x, 0.3), Dynamics(p_literal, nu0).f(x, 0.3), rtol=1e-12)
+    np.testing.assert_allclose(remus(p_odd, nu0).f(x, 0.3), remus(p_literal, nu0).f(x, 0.3), rtol=1e-12)
 
 
 @pytest.mark.parametrize("variant", ["odd", "literal"])
 def test_jacobians_match_finite_differences(variant, p_odd, p_literal, nu0):
     p = p_odd if variant == "odd" else p_literal
-    d = Dynamics(p, nu0, tau_f=20.0)
+    d = remus(p, nu0, tau_f=20.0)
     cases = [(trim_state(U0), 0.0)] + CASES
     assert len(cases) >= 21
     assert any(b > 0 for _, b in cases) and any(b < 0 for _, b in cases)
@@ -144,7 +146,7 @@ def test_jacobians_match_finite_differences(variant, p_odd, p_literal, nu0):
 @pytest.mark.parametrize("variant", ["odd", "literal"])
 def test_euler_jacobians_match_finite_differences(variant, p_odd, p_literal, nu0):
     p = p_odd if variant == "odd" else p_literal
-    d = Dynamics(p, nu0, tau_f=20.0)
+    d = remus(p, nu0, tau_f=20.0)
     h = 0.2
     for x, beta in [(trim_state(U0), 0.0)] + CASES:
         A, B = d.euler_jacobians(x, beta, h)
@@ -176,7 +178,7 @@ def test_trim_propeller_default(p_odd, nu0):
 def test_trim_state_is_equilibrium(p_odd, nu0):
     x = trim_state(U0)
     np.testing.assert_array_equal(x, [U0, 0, 0, 0, 0, 0])
-    f = Dynamics(p_odd, nu0).f(x, 0.0)
+    f = remus(p_odd, nu0).f(x, 0.0)
     assert np.max(np.abs(f)) < 1e-10
 
 
@@ -184,10 +186,10 @@ def test_trim_state_is_equilibrium(p_odd, nu0):
 def test_trim_is_computed_for_other_speeds(p_odd, nu0, u0):
     nu = trim_propeller(p_odd, u0)
     assert abs(nu - nu0) > 1.0  # not the constant of 1.5 m/s
-    f = Dynamics(p_odd, nu).f(trim_state(u0), 0.0)
+    f = remus(p_odd, nu).f(trim_state(u0), 0.0)
     assert abs(f[IU]) < 1e-10
     # and the 1.5 m/s propeller speed does not balance this speed
-    assert abs(Dynamics(p_odd, nu0).f(trim_state(u0), 0.0)[IU]) > 1e-3
+    assert abs(remus(p_odd, nu0).f(trim_state(u0), 0.0)[IU]) > 1e-3
 
 
 def test_trim_rejects_nonpositive_speed(p_odd):
@@ -260,7 +262,7 @@ def test_beta_to_kappa_transfer_zeros(lin):
 @pytest.fixture(scope="module")
 def step_response(p_odd, nu0):
     dt, T = 0.01, 5.0
-    plant = Plant(Dynamics(p_odd, nu0, tau_f=math.inf), FlatFloor(), dt, 10)
+    plant = Plant(remus(p_odd, nu0, tau_f=math.inf), FlatFloor(), dt, 10)
     z = np.zeros(NZ)
     z[:NX] = trim_state(U0)
     n = int(round(T / dt))
@@ -395,8 +397,8 @@ def test_scaled_vehicle_time_constants_grow_with_length(L):
     nu1, nuL = trim_propeller(p, U0), trim_propeller(q, U0)
     assert nuL == pytest.approx(nu1 / L, rel=1e-9)
     assert trim_residual(q, nuL, U0) == ""
-    ev1 = np.sort(np.linalg.eigvals(Dynamics(p, nu1, math.inf).jacobians(trim_state(U0), 0.0)[0][:3, :3]).real)
-    evL = np.sort(np.linalg.eigvals(Dynamics(q, nuL, math.inf).jacobians(trim_state(U0), 0.0)[0][:3, :3]).real)
+    ev1 = np.sort(np.linalg.eigvals(remus(p, nu1, math.inf).jacobians(trim_state(U0), 0.0)[0][:3, :3]).real)
+    evL = np.sort(np.linalg.eigvals(remus(q, nuL, math.inf).jacobians(trim_state(U0), 0.0)[0][:3, :3]).real)
     np.testing.assert_allclose(evL * L, ev1, rtol=1e-9)
     assert q.m == pytest.approx(p.m * L**3) and q.Sw == pytest.approx(p.Sw * L**2) and q.Dp == pytest.approx(p.Dp * L)
     assert q.MI[2, 2] == pytest.approx(p.MI[2, 2] * L**5) and q.MI[1, 2] == pytest.approx(p.MI[1, 2] * L**4)

@@ -470,7 +470,7 @@ def vehicles():
             for q in items:
                 say(f"  {what} {q.name} [{q.unit}]: {q.meaning}")
         try:
-            lay = Layout(m, m.rates is not None and m.dynamics is None and reads_absolute_pitch(m, m.load("default")[0]))
+            lay = Layout(m, m.rates is not None and reads_absolute_pitch(m, m.load("default")[0]))
         except Exception:  # noqa: BLE001 - a plug-in whose default file cannot be read is still listed
             lay = Layout(m)
         held = "".join(f"; {r} held at {'cruise_speed_mps' if r == 'u' else '0'}" for r in lay.constant_roles)

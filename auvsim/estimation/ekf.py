@@ -4,7 +4,8 @@ Generic over the model: ``step(x, beta, out)`` gives ``x_{k+1}`` and
 ``jac(x, beta, A, B)`` its Jacobian ``A``; measurements are linear, ``y = H x + v``
 (all of auvsim's sensors are). On a linear model the filter is exactly the
 linear Kalman filter. :meth:`EKF.for_vehicle` runs the time update on the
-vehicle's Euler model (eqs. 20-21) as one compiled call.
+vehicle's Euler model (eqs. 20-21) as one compiled call, for every vehicle model (its generated
+kernel, :mod:`auvsim.vehicle.codegen`, called by address).
 """
 
 from __future__ import annotations
@@ -13,9 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.fnptr import call
 from ..core.jit import Arena, kernel, slot_index, view1, view2, view3
-from ..vehicle.equations import euler_step_jac
-from ..vehicle.state import IK, NX
+from ..vehicle.codegen import K_EULER
+from ..vehicle.state import IK
 from . import algebra as _alg
 from .algebra import APPLIED, GATED, NOT_FINITE, S_NOT_PD
 from .flags import FLAG_GATED, FLAG_NOT_FINITE, FLAG_REPAIRED
@@ -24,7 +26,7 @@ from .rk4 import predict_rk4
 FLAG_OF_OUTCOME = {GATED: FLAG_GATED, NOT_FINITE: FLAG_NOT_FINITE, S_NOT_PD: FLAG_REPAIRED}
 
 # the filter's arrays, in the order of its slot table (``prm``: h, RK4 sub-steps or 0, h / sub-steps)
-EKF_SLOTS = ("x", "cov", "H", "R", "Qn", "innovation", "nis", "xp", "A", "B", "tmp", "IKH", "PHt", "S", "gain", "jr",
+EKF_SLOTS = ("x", "cov", "H", "R", "Qn", "innovation", "nis", "xp", "A", "B", "tmp", "IKH", "PHt", "S", "gain",
              "ks", "Ks", "xs", "M", "S2", "prm")
 ES = slot_index("EkfSlot", EKF_SLOTS)  # ES.cov: the position of "cov" in the table
 # what ekf_cycle asks of the caller besides the flag bits: repair the covariance, then call
@@ -32,17 +34,19 @@ ES = slot_index("EkfSlot", EKF_SLOTS)  # ES.cov: the position of "cov" in the ta
 REPAIR_THEN_UPDATE, REPAIR_THEN_DONE = 8, 16
 
 @kernel
-def predict_vehicle(P, x, beta, h, cov, Qn, A, B, xp, tmp, jr):
+def predict_vehicle(vm, x, beta, h, cov, Qn, A, B, xp, tmp):
     """EKF time update on the vehicle's Euler model in one pass: ``x <- F(x, beta)``,
-    ``cov <- A cov A' + Qn`` with ``A`` the Jacobian at the old ``x`` (eqs. 20-21, 27)."""
-    euler_step_jac(P, x, beta, h, xp, A, B, jr)
-    for i in range(NX):
+    ``cov <- A cov A' + Qn`` with ``A`` the Jacobian at the old ``x`` (eqs. 20-21, 27);
+    ``vm = (P, fns)``: the model (:attr:`auvsim.vehicle.dynamics.Dynamics.vm`)."""
+    P, fns = vm
+    call(fns[K_EULER], (P, x, beta, h, xp, A, B))
+    for i in range(x.shape[0]):
         x[i] = xp[i]
     _alg.cov_predict(A, cov, Qn, tmp)
 
 
 @kernel
-def ekf_cycle(stage, P, eb, es, beta, y, gate):
+def ekf_cycle(stage, vm, eb, es, beta, y, gate):
     """:meth:`EKF.step_flags` of a vehicle filter on its arena (``eb``, ``es``): from ``stage``
     0 predict with ``beta`` and check the covariance, then update with ``y``; returns the
     flag bits, plus :data:`REPAIR_THEN_UPDATE` (the check failed: nothing after it done) or
@@ -54,12 +58,12 @@ def ekf_cycle(stage, P, eb, es, beta, y, gate):
         prm = view1(eb, es, ES.prm)
         n = int(prm[1])
         if n > 0:
-            predict_rk4(P, x, beta, prm[2], n, cov, view2(eb, es, ES.Qn), view2(eb, es, ES.A), view1(eb, es, ES.xp), tmp,
+            predict_rk4(vm, x, beta, prm[2], n, cov, view2(eb, es, ES.Qn), view2(eb, es, ES.A), view1(eb, es, ES.xp), tmp,
                         view2(eb, es, ES.ks), view3(eb, es, ES.Ks), view1(eb, es, ES.xs), view2(eb, es, ES.M),
-                        view2(eb, es, ES.S2), view1(eb, es, ES.B), view2(eb, es, ES.jr))
+                        view2(eb, es, ES.S2))
         else:
-            predict_vehicle(P, x, beta, prm[0], cov, view2(eb, es, ES.Qn), view2(eb, es, ES.A), view1(eb, es, ES.B),
-                            view1(eb, es, ES.xp), tmp, view2(eb, es, ES.jr))
+            predict_vehicle(vm, x, beta, prm[0], cov, view2(eb, es, ES.Qn), view2(eb, es, ES.A), view1(eb, es, ES.B),
+                            view1(eb, es, ES.xp), tmp)
         if not _alg.is_spd(cov, tmp):
             return REPAIR_THEN_UPDATE
     out = _alg.kf_update(x, cov, view2(eb, es, ES.H), view2(eb, es, ES.R), y, view1(eb, es, ES.innovation), view2(eb, es, ES.PHt),
@@ -75,10 +79,10 @@ def ekf_cycle(stage, P, eb, es, beta, y, gate):
 
 @dataclass(frozen=True)
 class CompiledEKF:
-    """A vehicle filter's declared compiled form: what :func:`ekf_cycle` takes (the model's
-    parameters, the filter's arena and its slot table :data:`EKF_SLOTS`)."""
+    """A vehicle filter's declared compiled form: what :func:`ekf_cycle` takes (the model ``vm =
+    (P, fns)``, the filter's arena and its slot table :data:`EKF_SLOTS`)."""
 
-    P: np.ndarray
+    vm: tuple
     buf: np.ndarray
     slots: np.ndarray
 
@@ -94,7 +98,7 @@ class EKF:
         self.arena = Arena({"x": (n,), "cov": (n, n), "H": (m, n), "R": (m, m), "Qn": (n, n), "innovation": (m,),
                             "nis": (1,), "xp": (n,), "A": (n, n), "B": (n,), "tmp": (n, n), "IKH": (n, n),
                             "PHt": (n, m), "S": (m, m), "gain": (n, m), "err": (n,), "L": (n, n), "z": (n,),
-                            "jr": (3, 4), "ks": (4, n), "Ks": (4, n, n), "xs": (n,), "M": (n, n), "S2": (n, n),
+                            "ks": (4, n), "Ks": (4, n, n), "xs": (n,), "M": (n, n), "S2": (n, n),
                             "prm": (3,)})
         self.slots = self.arena.slots(EKF_SLOTS)
         a = self.arena
@@ -111,7 +115,6 @@ class EKF:
         self.set_consistency_states(())
         self._vehicle = None
         self._rk4 = None
-        self._discrete = None  # a composed model's (x, beta) -> (x+, A)
         self.sampled_start = False  # start(): x_hat_0 drawn about the true state (a Monte Carlo set-up)
         self.start_index = None  # start(): the reading that gives kappa_hat_0 (the altimeter's)
 
@@ -122,13 +125,8 @@ class EKF:
         (:mod:`auvsim.estimation.rk4`)."""
         ekf = cls(step=lambda x, b, out: dyn.euler_step(x, b, h, out),
                   jac=lambda x, b, A, B: dyn.euler_jacobians(x, b, h, A, B), H=H, R=R, Qn=Qn, x0=x0, cov0=cov0)
-        if not getattr(dyn, "compiled", True):  # a composed model: its CasADi step and Jacobian in one call
-            n = int(rk4_substeps) if rk4_substeps is not None else 0
-            ekf._discrete = (dyn.discrete_rk4(float(h) / n, n) if n else
-                             (lambda x, b: dyn.euler_all(x, b, float(h))[:2]))
-            return ekf
         a = ekf.arena
-        ekf._vehicle = (dyn.P, float(h), a["jr"])
+        ekf._vehicle = (dyn.vm, float(h))
         a["prm"][0] = float(h)
         if rk4_substeps is not None:
             ekf._rk4 = (int(rk4_substeps), a["ks"], a["Ks"], a["xs"], a["M"], a["S2"])
@@ -146,7 +144,7 @@ class EKF:
 
     def compiled(self) -> CompiledEKF | None:
         """The filter's compiled form (:func:`ekf_cycle` on its arena) for a vehicle filter
-        (:meth:`for_vehicle`); None for a generic model. A subclass that changes the filter's
+        (:meth:`for_vehicle`); None for a filter on other step functions. A subclass that changes the filter's
         arithmetic (``predict``, ``check``, ``update``, ``step_flags``) declares None."""
         if self._vehicle is None:
             return None
@@ -155,20 +153,14 @@ class EKF:
     def predict(self, beta: float):
         """Time update with the input applied over the last period."""
         if self._rk4 is not None:
-            P, h, jr = self._vehicle
+            vm, h = self._vehicle
             n, ks, Ks, xs, M, S = self._rk4
-            predict_rk4(P, self.x, float(beta), h / n, n, self.cov, self.Qn, self._A, self._xp, self._tmp, ks, Ks, xs, M,
-                        S, self._B, jr)
+            predict_rk4(vm, self.x, float(beta), h / n, n, self.cov, self.Qn, self._A, self._xp, self._tmp, ks, Ks, xs, M,
+                        S)
             return
         if self._vehicle is not None:
-            P, h, jr = self._vehicle
-            predict_vehicle(P, self.x, float(beta), h, self.cov, self.Qn, self._A, self._B, self._xp, self._tmp, jr)
-            return
-        if self._discrete is not None:
-            xp, A = self._discrete(self.x, float(beta))
-            self._A[:] = np.asarray(A)
-            self.x[:] = np.asarray(xp).reshape(self.x.shape)
-            _alg.cov_predict(self._A, self.cov, self.Qn, self._tmp)
+            vm, h = self._vehicle
+            predict_vehicle(vm, self.x, float(beta), h, self.cov, self.Qn, self._A, self._B, self._xp, self._tmp)
             return
         self.jac(self.x, beta, self._A, self._B)
         self.step(self.x, beta, self._xp)

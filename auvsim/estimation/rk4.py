@@ -10,25 +10,25 @@ multiply. The paper's filter (eqs. 20-21, ``euler``) is :func:`auvsim.estimation
 
 from __future__ import annotations
 
+from ..core.fnptr import call
 from ..core.jit import kernel
-from ..vehicle.equations import derivatives, forces, jacobian
-from ..vehicle.state import IQ, IU, IW, NX
+from ..vehicle.codegen import K_STAGE
 from .algebra import cov_predict, matmul
 
 
-@kernel
-def _stage(P, x, beta, k, A, B, jr):
-    """``k = f(x, beta, 0)`` and ``A = df/dx`` at ``x`` (``B`` scratch)."""
-    r0, r1, r2 = forces(P, x[IU], x[IW], x[IQ], beta, jr, True)
-    derivatives(P, x, r0, r1, r2, 0.0, k)
-    jacobian(P, x, jr, A, B)
+@kernel(inline=True)
+def _stage(vm, x, beta, k, A):
+    """``k = f(x, beta, 0)`` and ``A = df/dx`` at ``x``: the vehicle model's ``stage`` kernel."""
+    P, fns = vm
+    call(fns[K_STAGE], (P, x, beta, k, A))
 
 
 @kernel
-def rk4_step_jac(P, x, beta, h, n, out, Phi, ks, Ks, xs, M, S, B, jr):
+def rk4_step_jac(vm, x, beta, h, n, out, Phi, ks, Ks, xs, M, S):
     """``n`` RK4 sub-steps of length ``h`` from ``x`` into ``out`` and the Jacobian of the whole
-    step into ``Phi`` (6, 6). Scratch: ``ks`` (4, 6), ``Ks`` (4, 6, 6), ``xs`` (6,), ``M``,
-    ``S`` (6, 6), ``B`` (6,)."""
+    step into ``Phi`` (nx, nx) for the vehicle model ``vm = (P, fns)``. Scratch: ``ks`` (4, nx),
+    ``Ks`` (4, nx, nx), ``xs`` (nx,), ``M``, ``S`` (nx, nx)."""
+    NX = x.shape[0]
     for i in range(NX):
         out[i] = x[i]
         for j in range(NX):
@@ -38,7 +38,7 @@ def rk4_step_jac(P, x, beta, h, n, out, Phi, ks, Ks, xs, M, S, B, jr):
             c = 0.0 if s == 0 else (h if s == 3 else 0.5 * h)
             for i in range(NX):
                 xs[i] = out[i] + (c * ks[s - 1, i] if s > 0 else 0.0)
-            _stage(P, xs, beta, ks[s], M, B, jr)  # M = A at the stage point
+            _stage(vm, xs, beta, ks[s], M)  # M = A at the stage point
             if s == 0:
                 for i in range(NX):
                     for j in range(NX):
@@ -60,9 +60,9 @@ def rk4_step_jac(P, x, beta, h, n, out, Phi, ks, Ks, xs, M, S, B, jr):
 
 
 @kernel
-def predict_rk4(P, x, beta, h, n, cov, Qn, Phi, xp, tmp, ks, Ks, xs, M, S, B, jr):
+def predict_rk4(vm, x, beta, h, n, cov, Qn, Phi, xp, tmp, ks, Ks, xs, M, S):
     """EKF time update on the RK4 model: ``x <- F(x, beta)``, ``cov <- Phi cov Phi' + Qn``."""
-    rk4_step_jac(P, x, beta, h, n, xp, Phi, ks, Ks, xs, M, S, B, jr)
-    for i in range(NX):
+    rk4_step_jac(vm, x, beta, h, n, xp, Phi, ks, Ks, xs, M, S)
+    for i in range(x.shape[0]):
         x[i] = xp[i]
     cov_predict(Phi, cov, Qn, tmp)

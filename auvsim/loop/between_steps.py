@@ -94,13 +94,13 @@ def advance(k, beta, z, plant, sensing, filt, rec, rows, ref_alt, limits, out):
     """The NEES of the estimate against the true state (as ``EKF.nees``, into ``out[0]``, and
     ``EKF.nees_block``, the states that carry noise, into ``out[1]``; NaN when the estimate is empty:
     no filter) with ``filt = (x_hat, cov, L, zs, err, idx, eb, cb, Lb, zb)``, then control
-    period ``k`` of the plant (:func:`auvsim.world.plant.plant_step` with ``plant = (P, dt,
-    substeps, profiled, fp, work, jr)``, floor noise ``xis[k]``) and measurement ``k + 1`` (noise
+    period ``k`` of the plant (:func:`auvsim.world.plant.plant_step` with ``plant = (vm, dt,
+    substeps, profiled, fp, work)``, floor noise ``xis[k]``) and measurement ``k + 1`` (noise
     row ``k + 1``) into ``y``, with ``sensing = (H, noise, xis, y)``; then, if the trajectory has
     row ``k + 1`` (of ``rows``), that row of the true-state records and :func:`state_ok` (the
     next step's top, in the same call). Returns whether the run may go on."""
     x_hat, cov, L, zs, err, idx, eb, cb, Lb, zb = filt
-    P, dt, substeps, profiled, fp, work, jr = plant
+    vm, dt, substeps, profiled, fp, work = plant
     H, noise, xis, y = sensing
     out[0] = math.nan
     out[1] = math.nan
@@ -109,7 +109,7 @@ def advance(k, beta, z, plant, sensing, filt, rec, rows, ref_alt, limits, out):
             err[i] = x_hat[i] - z[i]
         out[0] = nees(err, cov, L, zs)
         out[1] = nees_block(err, cov, idx, eb, cb, Lb, zb)
-    plant_step(P, z, beta, xis[k], dt, substeps, profiled, fp, work, jr)
+    plant_step(vm, z, beta, xis[k], dt, substeps, profiled, fp, work)
     measure_into(H, z, noise[k + 1], y)
     return k + 1 >= rows or record_and_check(k + 1, dt, z, y, rec, ref_alt, limits)
 

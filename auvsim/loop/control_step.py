@@ -42,9 +42,9 @@ OC = slot_index("Outcome", OUTCOME)
 @kernel
 def before_qp(stage, est, beta, y, gate, x_hat, mpc, u_prev, write_H, out):
     """From the measurement ``y`` to the QP: ``stage`` 0 the filter's cycle (1: from its update,
-    2: none; see :func:`~auvsim.estimation.ekf.ekf_cycle`) on ``est = (P, eb, es)``, then the
+    2: none; see :func:`~auvsim.estimation.ekf.ekf_cycle`) on ``est = (vm, eb, es)``, then the
     controller's ``mpc_prepare``, ``mpc_linearise`` and ``mpc_build`` from ``x_hat`` on ``mpc =
-    (P, mb, ms, qb, qs, qidx)`` (P_c into ``out[OC.weight]``). Returns the filter's bits (when it
+    (vm, mb, ms, qb, qs, qidx)`` (``vm``: the vehicle model, :attr:`auvsim.vehicle.dynamics.Dynamics.vm`) (P_c into ``out[OC.weight]``). Returns the filter's bits (when it
     asks for a repair, nothing after it is done), plus :data:`NOT_FINITE` if the prediction is
     not finite (no QP built)."""
     r = 0
@@ -52,9 +52,9 @@ def before_qp(stage, est, beta, y, gate, x_hat, mpc, u_prev, write_H, out):
         r = ekf_cycle(stage, est[0], est[1], est[2], beta, y, gate)
         if r & (REPAIR_THEN_UPDATE | REPAIR_THEN_DONE):
             return r
-    P, mb, ms, qb, qs, qidx = mpc
+    vm, mb, ms, qb, qs, qidx = mpc
     _c.mpc_prepare(mb, ms)
-    if not _c.mpc_linearise(P, x_hat, mb, ms):
+    if not _c.mpc_linearise(vm, x_hat, mb, ms):
         return r | NOT_FINITE
     out[OC.weight] = _c.mpc_build(x_hat, mb, ms, qb, qs, qidx, u_prev, write_H)
     return r
@@ -116,9 +116,9 @@ class FusedStep:
     def __init__(self, form, ekf_form, ekf, x_hat: np.ndarray, rec: tuple, flags: np.ndarray):
         self.ctrl, self.ekf, self.x_hat, self.rec, self.flags = form.ctrl, ekf, x_hat, rec, flags
         if ekf_form is not None:
-            self.est, self.cov = (ekf_form.P, ekf_form.buf, ekf_form.slots), ekf.cov
+            self.est, self.cov = (ekf_form.vm, ekf_form.buf, ekf_form.slots), ekf.cov
         else:
-            self.est, self.cov = (form.P, np.zeros(1), np.zeros((1, 4), dtype=np.int64)), np.zeros((0, 0))
+            self.est, self.cov = (form.vm, np.zeros(1), np.zeros((1, 4), dtype=np.int64)), np.zeros((0, 0))
         self.out = np.zeros(len(OUTCOME))
         self.phase_s = np.zeros(3)  # before_qp, the QP solver call, after_qp
         self.mpc = form.args
@@ -127,8 +127,8 @@ class FusedStep:
 
     def warm_up(self, y: np.ndarray) -> None:
         """Compile both kernels on copies of every array (nothing of the run changes)."""
-        P, mb, ms, qb, qs, qidx = self.mpc
-        mpc = (P, mb.copy(), ms, qb.copy(), qs, qidx)
+        vm, mb, ms, qb, qs, qidx = self.mpc
+        mpc = (vm, mb.copy(), ms, qb.copy(), qs, qidx)
         est = (self.est[0], self.est[1].copy(), self.est[2])
         tb, ts, st, it = self.rec
         before_qp(0 if self.ekf is not None else 2, est, 0.0, y.copy(), 0.0, self.x_hat.copy(), mpc, 0.0, True,

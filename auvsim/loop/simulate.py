@@ -207,7 +207,7 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
              if form is not None and (truth or ekf_form is not None) else None)
     separate = (record_info, crec, np.zeros(len(OUTCOME)), np.zeros((0, 0)))
     warm_up(sys, z, fused, srec, crec)
-    python_between = not compiled or measure_hook is not None or plant_hook is not None or not plant.compiled
+    python_between = not compiled or measure_hook is not None or plant_hook is not None
     between = None if python_between else Between(sys, n + 1, noise_scale, srec)
     nees_compiled = between is not None and between.nees_here  # the NEES in advance's call
     if between is not None:

@@ -22,8 +22,9 @@ from ..world.plant import make_plant
 from ..scenario import Scenario
 from ..seafloor import build_floor
 from ..world.sensors import Sensors
-from ..vehicle import VEHICLES, Dynamics, VehicleError, trim_state
-from ..vehicle.composed import ComposedDynamics, trim_state_of
+from ..vehicle import VEHICLES, VehicleError
+from ..vehicle.codegen import ModelCodeError
+from ..vehicle.dynamics import Dynamics, trim_state_of, trimmed
 
 SEED_STREAMS = ("seafloor", "sensors", "initial_estimate")
 
@@ -36,10 +37,10 @@ class System:
     vehicle_text: str  # the vehicle file as read
     vehicle: object  # its parameters at the scenario's length_scale (the model's own type)
     nu_trim: float  # propeller speed at trim [rev/s] (NaN for a model without a propeller speed)
-    dyn_plant: Dynamics  # the true vehicle, with the true floor's eq. (13) (or a ComposedDynamics)
+    dyn_plant: Dynamics  # the true vehicle, with the true floor's eq. (13)
     dyn_model: Dynamics  # the internal model of the MPC and the EKF
     floor: object  # auvsim.seafloor.base.SeaFloor
-    plant: object  # auvsim.world.plant.Plant or GenericPlant
+    plant: object  # auvsim.world.plant.Plant
     sensors: Sensors
     controller: Controller
     ekf: object | None  # the estimator (auvsim.estimation); None: the controller sees the true state
@@ -72,31 +73,31 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
         raise ScenarioError([f"{source}: seafloor: {getattr(sc.seafloor, 'csv', None) or sc.seafloor.model}: "
                              f"values too large or degenerate to use ({exc})"]) from None
     u0 = sc.cruise_speed_mps
-    if model.dynamics is not None:  # the model's own compiled dynamics (remus100)
-        try:
-            make = model.dynamics(vp, u0)
-        except ValueError as exc:
-            scale = "" if ref.length_scale == 1.0 else f" (the vehicle at vehicle.length_scale {ref.length_scale:g})"
-            raise ScenarioError([f"{source}: cruise_speed_mps: {exc}{scale}"]) from None
-        x_trim = trim_state(u0)
-        trim_what = f"u = {u0:g} m/s, w = q = beta = 0"
-    elif model.rates is None:
+    if model.rates is None:
         raise ScenarioError([f"{source}: vehicle.model: the {model.name} model declares no equations of motion "
-                             "(its VehicleModel has neither rates nor dynamics)"])
-    else:  # the model's equations composed with the paper's states (auvsim.vehicle.composed)
-        constants = {"u": u0, "w": 0.0, "q": 0.0}
+                             "(its VehicleModel has no rates)"])
+    constants = {"u": u0, "w": 0.0, "q": 0.0}  # the values of the roles a model holds constant
+    try:
+        with np.errstate(over="raise", invalid="raise"):
+            vp = trimmed(model, vp, u0)
+    except ModelCodeError as exc:
+        raise ScenarioError([f"{source}: vehicle: {exc}"]) from None
+    except (ArithmeticError, ValueError) as exc:
+        scale = "" if ref.length_scale == 1.0 else f" (the vehicle at vehicle.length_scale {ref.length_scale:g})"
+        raise ScenarioError([f"{source}: cruise_speed_mps: {exc}{scale}"]) from None
 
-        def make(tau_f, sigma_f):
-            return ComposedDynamics(model, vp, constants, tau_f, sigma_f)
+    def make(tau_f, sigma_f):
+        return Dynamics(model, vp, constants, tau_f, sigma_f)
 
-        x_trim = None
-        trim_what = f"u = {u0:g} m/s, every other state and the input 0"
+    trim_what = (f"u = {u0:g} m/s, w = q = beta = 0" if model.trim is not None
+                 else f"u = {u0:g} m/s, every other state and the input 0")
     try:
         probe = make(math.inf, 0.0)
-        if x_trim is None:
-            x_trim = trim_state_of(probe.layout, probe.constants, u0)
+        x_trim = trim_state_of(probe, u0)
         with np.errstate(over="raise", invalid="raise"):
             off = probe.trim_residual(x_trim)
+    except ModelCodeError as exc:
+        raise ScenarioError([f"{source}: vehicle: {exc}"]) from None
     except (ArithmeticError, ValueError, np.linalg.LinAlgError, RuntimeError) as exc:
         raise ScenarioError([f"{source}: vehicle: {where}: its equations cannot be evaluated at the trim ({exc})"]) from None
     if off:
@@ -106,7 +107,7 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
     if why:
         key, why = why if isinstance(why, tuple) else ("model", why)
         raise ScenarioError([f"{source}: controller.{key}: {why}"])
-    return vp, vtext, floor, make, x_trim, getattr(probe, "nu", math.nan)
+    return vp, vtext, floor, make, x_trim, probe.nu
 
 
 def check(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") -> None:

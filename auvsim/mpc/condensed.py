@@ -13,12 +13,20 @@ import math
 
 import numpy as np
 
+from ..core.fnptr import call
 from ..core.jit import kernel, slot_index, unsigned, view1, view2, view2f, view3
-from ..vehicle.equations import STEP_JACOBIAN_PATTERN, euler_step_jac
+from ..vehicle.codegen import K_EULER
 from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF, NX
 
-# the structure :func:`build_gamma_sparse` is written for: the vehicle's Euler-step Jacobian
-SPARSE_PATTERN = STEP_JACOBIAN_PATTERN.copy()
+# the structure :func:`build_gamma_sparse` is written for, that of the paper's six states with
+# body velocities (the REMUS 100's Euler step, eq. 27): u, w, q depend on u, w, q; theta on q,
+# theta, x_f; kappa on u, w, theta, kappa; x_f on x_f. :func:`sensitivity_kernel` checks a model
+# against it at run time; any other model gets :func:`build_gamma_dense`.
+SPARSE_PATTERN = np.zeros((NX, NX), dtype=np.bool_)
+SPARSE_PATTERN[:3, :3] = True
+SPARSE_PATTERN[ITH, [IQ, ITH, IXF]] = True
+SPARSE_PATTERN[IK, [IU, IW, ITH, IK]] = True
+SPARSE_PATTERN[IXF, IXF] = True
 
 
 @kernel(inline=True)
@@ -31,16 +39,19 @@ def shift_tail(plan, bnom):
 
 
 @kernel
-def linearise_ltv(P, x0, bnom, h, xnom, A, B, jr):
-    """Steps 2-3 of algorithm 4.1: roll the Euler model out from ``x0`` along ``bnom`` and
-    take the Jacobians (27) at every point. Returns False if the rollout is not finite."""
+def linearise_ltv(vm, x0, bnom, h, xnom, A, B):
+    """Steps 2-3 of algorithm 4.1: roll the Euler model of the vehicle ``vm = (P, fns)`` (its
+    generated ``euler`` kernel) out from ``x0`` along ``bnom`` and take the Jacobians (27) at
+    every point. Returns False if the rollout is not finite."""
+    P, fns = vm
     N = bnom.shape[0]
-    for i in range(NX):
+    n = x0.shape[0]
+    for i in range(n):
         xnom[0, i] = x0[i]
     ok = True
     for i in range(N):
-        euler_step_jac(P, xnom[i], bnom[i], h, xnom[i + 1], A[i], B[i], jr)
-        for j in range(NX):
+        call(fns[K_EULER], (P, xnom[i], bnom[i], h, xnom[i + 1], A[i], B[i]))
+        for j in range(n):
             if not math.isfinite(xnom[i + 1, j]):
                 ok = False
     return ok
@@ -313,7 +324,7 @@ def input_weight(state_dependent, Pc, a, b, kappa_hat):
 
 # -- one step on the arenas of the controller and of its QP (auvsim.core.jit.Arena) ------------------
 # the controller's arrays, in the order of its slot table, and its parameter vector ``prm``
-MPC_SLOTS = ("plan", "tail", "bnom", "xnom", "A", "B", "Gam", "HGG", "dx", "dx2", "jr", "x_trim", "wdDtD", "zeros",
+MPC_SLOTS = ("plan", "tail", "bnom", "xnom", "A", "B", "Gam", "HGG", "dx", "dx2", "x_trim", "wdDtD", "zeros",
              "qw", "prm")
 MS = slot_index("MpcSlot", MPC_SLOTS)
 PRM = ("ltv", "free_response", "sparse", "state_dependent", "Pc", "a", "b", "beta_max", "wd", "trust", "pitch_max",
@@ -337,15 +348,14 @@ def mpc_prepare(mb, ms):
 
 
 @kernel
-def mpc_linearise(P, x_hat, mb, ms):
+def mpc_linearise(vm, x_hat, mb, ms):
     """:func:`linearise_ltv` (LTV) or :func:`linearise_lti` (LTI) from ``x_hat``; False if the
     prediction is not finite."""
     prm = view1(mb, ms, MS.prm)
     xnom = view2(mb, ms, MS.xnom)
     A = view3(mb, ms, MS.A)
     if prm[PR.ltv] != 0.0:
-        return linearise_ltv(P, x_hat, view1(mb, ms, MS.bnom), prm[PR.dt], xnom, A, view2(mb, ms, MS.B),
-                             view2(mb, ms, MS.jr))
+        return linearise_ltv(vm, x_hat, view1(mb, ms, MS.bnom), prm[PR.dt], xnom, A, view2(mb, ms, MS.B))
     return linearise_lti(A[0], view1(mb, ms, MS.x_trim), x_hat, xnom, view1(mb, ms, MS.dx), view1(mb, ms, MS.dx2))
 
 

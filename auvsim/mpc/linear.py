@@ -24,14 +24,14 @@ from .backends import qp_backend
 @dataclass(frozen=True)
 class CompiledMPC:
     """A linear MPC's declared compiled form (:class:`auvsim.loop.control_step.FusedStep`): the
-    controller, and ``args = (P, mb, ms, qb, qs, qidx)``, what its ``mpc_*`` kernels of
-    :mod:`auvsim.mpc.condensed` take (the model's parameters, its arena and slots, its QP's)."""
+    controller, and ``args = (vm, mb, ms, qb, qs, qidx)``, what its ``mpc_*`` kernels of
+    :mod:`auvsim.mpc.condensed` take (the vehicle model ``(P, fns)``, its arena and slots, its QP's)."""
 
     ctrl: object
     args: tuple
 
     @property
-    def P(self):
+    def vm(self):
         return self.args[0]
 
 
@@ -44,16 +44,14 @@ class MPC:
         self.ltv = spec.model == "ltv"
         N = self.N = spec.horizon_steps
         NX = self.nx = dyn.nx
-        self.compiled_model = getattr(dyn, "compiled", True)  # False: a composed model, linearised through its methods
-        self._P = dyn.P if self.compiled_model else np.zeros(1)  # what the kernels take (unused for a composed LTI)
-        self._rollout = None  # a composed model's LTV rollout (its CasADi function, made on first use)
+        self._vm = dyn.vm  # the vehicle model as the kernels take it: its parameters and generated kernels
         self.beta_max = spec.beta_max_rad
         self.cost = Cost.from_spec(spec.weights, spec.state_bounds)
         self._qidx, self._qw = self.cost.state_index, self.cost.state_weight
 
         # every array of the controller is a view of one buffer (one argument of the fused step)
         self.arena = Arena({"plan": (N,), "tail": (N,), "bnom": (N,), "xnom": (N + 1, NX), "A": (N, NX, NX),
-                            "B": (N, NX), "Gam": (N, NX, N), "HGG": (N, N), "dx": (NX,), "dx2": (NX,), "jr": (3, 4),
+                            "B": (N, NX), "Gam": (N, NX, N), "HGG": (N, N), "dx": (NX,), "dx2": (NX,),
                             "x_trim": (NX,), "wdDtD": (N, N), "zeros": (N,), "qw": (self._qw.size,),
                             "prm": (len(_c.PRM),)})
         ar = self.arena
@@ -124,26 +122,16 @@ class MPC:
     def compiled(self) -> CompiledMPC | None:
         """This controller's compiled form: its kernels on its arenas. None with SQP iterations
         (their loop is :meth:`step`'s); a subclass that changes :meth:`step` declares None."""
-        if self.sqp_iterations != 1 or not self.compiled_model:
+        if self.sqp_iterations != 1:
             return None
-        return CompiledMPC(self, (self.dyn.P, self.arena.buf, self.slots, self.qp.arena.buf, self.qslots, self._qidx))
+        return CompiledMPC(self, (self._vm, self.arena.buf, self.slots, self.qp.arena.buf, self.qslots, self._qidx))
 
     # -- the phases of one step (separate for the benchmarks) -----------------------------
     def linearise(self, x_hat: np.ndarray) -> bool:
         """The internal model's response along the linearisation point ``bnom`` (LTV: rollout
         and Jacobians, steps 2-3 of algorithm 4.1; LTI: free response of eq. 25).
         Returns False if the prediction is not finite."""
-        if self.ltv and not self.compiled_model:
-            return self._linearise_composed(x_hat)
-        return _c.mpc_linearise(self._P, x_hat, self.arena.buf, self.slots)
-
-    def _linearise_composed(self, x_hat: np.ndarray) -> bool:
-        """:func:`auvsim.mpc.condensed.linearise_ltv` for a composed model: the Euler rollout
-        along ``bnom`` and its Jacobians from the model's CasADi step."""
-        if self._rollout is None:
-            self._rollout = self.dyn.rollout(self.N, self.dt)
-        self.xnom[:], self.A[:], self.B[:] = self._rollout(np.asarray(x_hat, dtype=float), self.bnom)
-        return bool(np.all(np.isfinite(self.xnom)))
+        return _c.mpc_linearise(self._vm, x_hat, self.arena.buf, self.slots)
 
     def build_qp(self, x_hat: np.ndarray) -> float:
         """Fill the QP's arrays for this step (:func:`auvsim.mpc.condensed.mpc_build`); return
@@ -157,8 +145,7 @@ class MPC:
         run and nothing of the QP solver changes."""
         mb, qb = self.arena.buf.copy(), self.qp.arena.buf.copy()
         _c.mpc_prepare(mb, self.slots)
-        if self.compiled_model or not self.ltv:
-            _c.mpc_linearise(self._P, x_hat, mb, self.slots)
+        _c.mpc_linearise(self._vm, x_hat, mb, self.slots)
         _c.mpc_build(x_hat, mb, self.slots, qb, self.qslots, self._qidx, 0.0, True)
         _c.mpc_finish(mb, self.slots, qb, self.qslots, self._finish.copy())
 

@@ -7,9 +7,9 @@ constraint), warm-started from the shifted previous solution, with a per-step
 iteration and wall-time limit. CasADi is an optional extra
 (``pip install 'auvsim[nmpc]'``).
 
-The model is the internal model's ``casadi_f`` (:func:`auvsim.vehicle.symbolic.casadi_f` for the
-default vehicle, from the same source as its compiled kernels; any other vehicle model's
-composed equations, :mod:`auvsim.vehicle.composed`); the cost is
+The model is the internal model's :meth:`auvsim.vehicle.dynamics.Dynamics.casadi_f`: the vehicle
+model's composed equations (:mod:`auvsim.vehicle.composed`), the same source its compiled kernels
+are generated from, on the run's numbers; the cost is
 :class:`auvsim.mpc.cost.Cost`'s.
 """
 

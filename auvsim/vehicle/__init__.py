@@ -4,11 +4,12 @@
 module                 holds
 =====================  ===========================================================
 ``state``              the state vector's names, units and indices
-``params``             the vehicle file schema, loading, the packed parameter vector
-``equations``          the equations and Jacobians, written once (compiled kernels)
-``symbolic``           the same equations on CasADi symbols (for NMPC)
-``dynamics``           :class:`Dynamics` at one propeller speed, the trim
+``params``             the REMUS 100 vehicle file schema, loading, scaling
 ``models``             the registry of vehicle models (``vehicle.model``)
+``remus100``, ``dsrv``  the built-in models' equations (``rates``) and trim
+``composed``           a model's states composed with the paper's (the layout, the composition)
+``codegen``            compiled kernels generated from a model's equations, cached per model
+``dynamics``           :class:`Dynamics`: a model at one set of parameters, the trim
 =====================  ===========================================================
 """
 
@@ -17,11 +18,13 @@ from .models import VEHICLES, Quantity, VehicleModel, register
 from .params import VehicleError, VehicleParams, VehicleSpec, default_vehicle_text, load_vehicle, vehicle_from_dict
 from .state import IK, IQ, ITH, IU, IW, IXF, NX, STATE_NAMES, STATE_UNITS
 
-__all__ = ["VEHICLES", "Quantity", "VehicleModel", "register", "Dynamics", "trim_propeller", "trim_residual", "trim_state", "VehicleError", "VehicleParams", "VehicleSpec",
+__all__ = ["VEHICLES", "Quantity", "VehicleModel", "register", "Dynamics", "trim_state_of", "trimmed", "trim_propeller",
+           "trim_state", "trim_residual", "VehicleError",
+           "VehicleParams", "VehicleSpec",
            "default_vehicle_text", "load_vehicle", "vehicle_from_dict", "IK", "IQ", "ITH", "IU", "IW", "IXF", "NX",
            "STATE_NAMES", "STATE_UNITS"]
 
-# the compiled equations (numba) load when first asked for: a command that only reads files or
+# the compiled dynamics (numba) load when first asked for: a command that only reads files or
 # refuses its input (``auvsim report``, a bad scenario) does not pay for them (about 0.3 s)
-__getattr__ = lazy_attributes(__name__, dict.fromkeys(("Dynamics", "trim_propeller", "trim_residual", "trim_state"),
-                                                    "dynamics"))
+__getattr__ = lazy_attributes(__name__, {**dict.fromkeys(("Dynamics", "trim_state_of", "trimmed"), "dynamics"),
+                                         **dict.fromkeys(("trim_propeller", "trim_state", "trim_residual"), "remus100")})

@@ -7,10 +7,10 @@ velocities ``u``, ``w``, ``q`` where the model has them (a model that holds one 
 carried with a zero rate), the pitch relative to the floor ``theta``, the tracking error
 ``kappa`` and the sea-floor filter ``x_f`` (eqs. 13, 15, 17) are auvsim's, the model's further
 states (actuators) follow. A model's ``rates`` are its equations of motion, written once on a
-math namespace; every Jacobian is CasADi's automatic derivative of them. Built in: ``remus100``
-(the REMUS 100 class AUV in the paper's eqs. 1-17, which also declares compiled kernels,
-:mod:`auvsim.vehicle.equations`, the fast path of the default vehicle) and ``dsrv`` (the NPS DSRV,
-:mod:`auvsim.vehicle.dsrv`). An installed package adds a model through the entry-point group
+math namespace; every Jacobian is CasADi's automatic derivative of them, and every kernel a step
+needs is generated from them (:mod:`auvsim.vehicle.codegen`), the same way for every model. Built
+in: ``remus100`` (the REMUS 100 class AUV in the paper's eqs. 1-17, :mod:`auvsim.vehicle.remus100`)
+and ``dsrv`` (the NPS DSRV, :mod:`auvsim.vehicle.dsrv`). An installed package adds a model through the entry-point group
 ``auvsim.vehicles`` (:mod:`auvsim.core.registry`); docs/architecture.md has the recipe.
 """
 
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from ..core import registry
-from . import dsrv, params
+from . import dsrv, params, remus100
 
 
 @dataclass(frozen=True)
@@ -59,9 +59,12 @@ class VehicleModel:
     physical bound (the default ``controller.beta_max_rad``; None: the scenario's default);
     ``cruise_speed_mps`` the default ``cruise_speed_mps`` (None: the scenario's); ``scale(p, L)``
     the parameters at ``vehicle.length_scale``; ``as_dict(p)`` them for the results file;
-    ``dynamics(p, cruise_speed)``, if given, makes the model's own compiled dynamics (remus100's:
-    a maker ``(tau_f, sigma_f) -> Dynamics``) instead of the composed CasADi model. ``sources`` name where its equations and
-    numbers come from (docs/vehicles.md has the mapping)."""
+    ``trim(p, cruise_speed_mps, surge_rate) -> p``, if given, the parameters at the operating
+    point for a model with a parameter the trim sets (remus100's propeller speed: ``surge_rate(p)``
+    is the model's u_dot at the cruise speed, everything else 0); ``floor_angle``, whether the floor
+    angle theta* is a state of its composed model (None, the default: where its ``rates`` read the
+    pitch, :func:`auvsim.vehicle.composed.reads_absolute_pitch`). ``sources`` name where its
+    equations and numbers come from (docs/vehicles.md has the mapping)."""
 
     name: str
     title: str
@@ -74,7 +77,8 @@ class VehicleModel:
     cruise_speed_mps: float | None = None
     scale: Callable = _no_scaling
     as_dict: Callable = _as_dict
-    dynamics: Callable | None = None
+    trim: Callable | None = None
+    floor_angle: bool | None = None  # theta* a state of the composed model (None: if the rates read the pitch)
     spec: type | None = None  # the parameter file's spec class (auvsim validate tells its files by its keys)
 
 
@@ -85,24 +89,6 @@ def register(model: VehicleModel) -> None:
     """Make a vehicle model known to the scenario schema (``vehicle.model``) and to ``auvsim
     vehicles`` (re-registering a name replaces it)."""
     registry.add(VEHICLES, model)
-
-
-def _remus100_rates(m, P, s: dict, beta):
-    """REMUS 100's eq. (1) on the math namespace ``m`` from the one source of the compiled kernels
-    (:func:`auvsim.vehicle.symbolic.body_rates`); ``P`` is the packed parameter vector."""
-    from .symbolic import body_rates
-
-    du, dw, dq = body_rates(m, P, s["u"], s["w"], s["q"], beta)
-    return {"u": du, "w": dw, "q": dq}
-
-
-def _remus100_dynamics(p, cruise_speed_mps: float):
-    """The maker ``(tau_f, sigma_f) -> Dynamics`` of the compiled model at the trim propeller speed
-    (raises ValueError when no propeller speed reaches the cruise speed)."""
-    from .dynamics import Dynamics, trim_propeller
-
-    nu = trim_propeller(p, cruise_speed_mps)
-    return lambda tau_f, sigma_f: Dynamics(p, nu, tau_f=tau_f, sigma_f=sigma_f)
 
 
 register(VehicleModel(
@@ -116,12 +102,12 @@ register(VehicleModel(
              "B. Allen et al., OCEANS 1997/2000 (axial drag)",
              "T. I. Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2021; "
              "Python Vehicle Simulator remus100.py (rho, propeller)"),
-    rates=_remus100_rates,
+    rates=remus100.rates,
     input_bound=0.5,
     cruise_speed_mps=1.5,
     scale=params.scaled,
     as_dict=params.as_dict,
-    dynamics=_remus100_dynamics,
+    trim=remus100.trim,
     spec=params.VehicleSpec,
 ))
 

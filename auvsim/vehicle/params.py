@@ -1,4 +1,4 @@
-"""Vehicle parameter files: the schema (pydantic), loading, and the packed parameter vector.
+"""Vehicle parameter files: the schema (pydantic), loading and scaling of the REMUS 100 model's.
 
 A vehicle file (``auvsim/data/remus100.yaml`` is the default) holds the
 parameters of eqs. (1)-(12) in SI units. It is validated at the boundary: every
@@ -86,6 +86,7 @@ class VehicleParams:
     Ct: tuple[float, float, float, float]
     Cn: float
     Dap: float  # m, signed x position of the propeller
+    nu: float = 0.0  # rev/s, the propeller speed: set by the trim (auvsim.vehicle.remus100.trim)
     MI_inv: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -210,40 +211,6 @@ def _parsed(text: str):
     from ..core import yamlsafe
 
     return yamlsafe.load(text)
-
-
-# -- the packed parameter vector of the kernels -------------------------------------------------
-# name -> index (or first index) in the vector; the kernels read it through these names
-P_MASS, P_MINV, P_DH = 0, 1, 10            # m [kg]; M_I^-1 (9, row-major); D_h (9, row-major)
-P_KLIFT, P_KDRAG, P_CZO, P_CXO = 19, 20, 21, 22  # 0.5 rho S_w; c_w C_zow^2 / (2 pi b_w); C_zow; C_xow
-P_LX, P_DAW, P_ODD = 23, 24, 25            # 0.2 c_w [m]; d_aw [m]; 1 if the quadratic lift is odd
-P_THRUST, P_NORMAL, P_JDEN = 26, 27, 28    # rho |nu| nu D_p^4; rho |nu| D_p^3 C_n; |nu D_p|
-P_CT, P_DAP = 29, 33                       # C_t0..C_t3; D_ap [m]
-P_AF, P_BF = 34, 35                        # a_f = -1/tau_f [1/s]; b_f = sigma_f sqrt(2/tau_f) (eq. 13)
-NP = 36
-
-
-def pack_params(p: VehicleParams, nu: float, tau_f: float, sigma_f: float) -> np.ndarray:
-    """The parameter vector (float64, length :data:`NP`) of the kernels at propeller speed ``nu``
-    [rev/s], with the sea-floor filter of eq. (13) (``tau_f = inf``: no filter dynamics)."""
-    P = np.zeros(NP)
-    P[P_MASS] = p.m
-    P[P_MINV:P_MINV + 9] = np.asarray(p.MI_inv, dtype=float).reshape(9)
-    P[P_DH:P_DH + 9] = np.asarray(p.Dh, dtype=float).reshape(9)
-    P[P_KLIFT] = 0.5 * p.rho * p.bw * p.cw
-    P[P_KDRAG] = p.cw * p.Czo**2 / (2.0 * math.pi * p.bw)
-    P[P_CZO] = p.Czo
-    P[P_CXO] = p.Cxo
-    P[P_LX] = 0.2 * p.cw
-    P[P_DAW] = p.daw
-    P[P_ODD] = 1.0 if p.quadratic_lift_odd else 0.0
-    P[P_THRUST] = p.rho * abs(nu) * nu * p.Dp**4
-    P[P_NORMAL] = p.rho * abs(nu) * p.Dp**3 * p.Cn
-    P[P_JDEN] = abs(nu * p.Dp)
-    P[P_CT:P_CT + 4] = p.Ct
-    P[P_DAP] = p.Dap
-    P[P_AF], P[P_BF] = filter_coefficients(tau_f, sigma_f)
-    return P
 
 
 def filter_coefficients(tau_f: float, sigma_f: float) -> tuple[float, float]:

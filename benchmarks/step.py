@@ -116,9 +116,11 @@ def load_model_file(path: Path) -> list[str]:
 def worker(spec: dict) -> None:
     """One repetition of the models table in this process: every configuration in turn (a
     warm-up run each first), one JSON line per configuration on stdout."""
+    import auvsim
     from auvsim.loop.simulate import simulate as sim
     from auvsim.loop.system import build as bld
 
+    print(json.dumps({"auvsim_file": auvsim.__file__}), flush=True)
     for item in spec["configs"]:
         if item.get("file"):
             load_model_file(Path(item["file"]))
@@ -163,7 +165,11 @@ def run_worker(tree: Path, spec: dict) -> list[dict]:
                           capture_output=True, text=True, env=env, cwd=tree)
     if done.returncode != 0:
         raise SystemExit(f"benchmark worker in {tree} failed:\n{done.stderr[-3000:]}")
-    return [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
+    lines = [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
+    where = Path(lines[0]["auvsim_file"]).resolve()
+    if not where.is_relative_to(tree.resolve()):  # an installed auvsim would shadow the tree measured
+        raise SystemExit(f"benchmark worker for {tree} imported auvsim from {where}")
+    return lines[1:]
 
 
 def models_table(args) -> None:

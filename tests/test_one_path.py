@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "tests" / "data" / "dsrv_reference.npz"
@@ -67,6 +68,81 @@ def test_the_dsrv_agrees_with_the_casadi_path(case):
         scale = np.max(np.abs(w), axis=0)
         rel = np.max(np.abs(g - w), axis=0) / np.where(scale > 0.0, scale, 1.0)
         assert float(rel.max(initial=0.0)) <= RTOL, (d, float(rel.max()))
+
+
+def _generated_files(cache: Path) -> dict:
+    """Every file under the generated models' cache: its size and modification time [ns]."""
+    return {str(f.relative_to(cache)): (f.stat().st_size, f.stat().st_mtime_ns)
+            for f in sorted((cache / "models").rglob("*")) if f.is_file()}
+
+
+def _run(cache: Path, scenario: Path, *args: str):
+    import os
+    import subprocess
+
+    env = {**os.environ, "AUVSIM_CACHE_DIR": str(cache)}
+    return subprocess.run([sys.executable, "-m", "auvsim", *args, str(scenario), "-q"], env=env, cwd=scenario.parent,
+                          capture_output=True, text=True)
+
+
+def test_parameters_are_data_and_the_cache_serves_runs_and_sweep_workers(tmp_path):
+    """Issue 32, item 3: a run in a new cache generates and compiles the model's kernels once; a
+    second run with another parameter file and another length_scale, and a 2-worker sweep over
+    length_scale, neither add nor rewrite a file of the cache (numba rewrites its index when it
+    compiles, so an unchanged mtime means the cache served)."""
+    cache = tmp_path / "cache"
+    base = yaml.safe_load((ROOT / "scenarios" / "paper" / "fig3_lti_const_50m.yaml").read_text())
+    base["duration_s"] = 2.0
+    first = tmp_path / "first.yaml"
+    first.write_text(yaml.safe_dump(base))
+    r = _run(cache, first, "run", "-o", str(tmp_path / "first.h5"))
+    assert r.returncode == 0, r.stderr
+    files = _generated_files(cache)
+    generated = [f for f in files if f.endswith(".py")]
+    assert len(generated) == 1 and Path(generated[0]).name.startswith("remus100_"), files
+    assert any(f.endswith(".nbi") for f in files) and any(f.endswith(".nbc") for f in files), files
+
+    vehicle = yaml.safe_load((ROOT / "auvsim" / "data" / "remus100.yaml").read_text())
+    vehicle["mass_kg"] = 31.0
+    vehicle["rudder"]["C_zow_per_rad"] = 3.3
+    (tmp_path / "heavier.yaml").write_text(yaml.safe_dump(vehicle))
+    second = tmp_path / "second.yaml"
+    second.write_text(yaml.safe_dump({**base, "vehicle": {"file": "heavier.yaml", "length_scale": 1.3}}))
+    r = _run(cache, second, "run", "-o", str(tmp_path / "second.h5"))
+    assert r.returncode == 0, r.stderr
+    assert _generated_files(cache) == files
+
+    r = _run(cache, first, "sweep", "--offsets", "0:10:10", "--set", "vehicle.length_scale=1,1.5", "--workers", "2",
+             "-o", str(tmp_path / "sweep.h5"))
+    assert r.returncode == 0, r.stderr
+    assert _generated_files(cache) == files
+
+    import h5py
+
+    with h5py.File(tmp_path / "first.h5") as a, h5py.File(tmp_path / "second.h5") as b:
+        assert not np.array_equal(a["control/beta_rad"][()], b["control/beta_rad"][()])
+
+
+def test_the_cache_key_follows_the_model_source_not_its_numbers():
+    """A changed parameter (file, --set, length_scale) keeps the generated module; a changed
+    model source or structural value (the lift shape) makes another."""
+    import dataclasses
+
+    from auvsim.vehicle import codegen, params
+    from auvsim.vehicle.models import VEHICLES
+
+    m = VEHICLES["remus100"]
+    p = params.load_vehicle("default")[0]
+    key = codegen._compute_key(m, codegen.parameter_leaves(p)[1], (), True)
+    for other in (params.scaled(p, 1.7), dataclasses.replace(p, m=40.0, Czo=2.5)):
+        assert codegen._compute_key(m, codegen.parameter_leaves(other)[1], (), True) == key
+    literal = dataclasses.replace(p, quadratic_lift_odd=False)
+    assert codegen._compute_key(m, codegen.parameter_leaves(literal)[1], (), True) != key
+
+    def rates(mm, pp, s, u):  # same name, another source
+        return m.rates(mm, pp, s, u)
+
+    assert codegen._compute_key(dataclasses.replace(m, rates=rates), codegen.parameter_leaves(p)[1], (), True) != key
 
 
 if __name__ == "__main__":

@@ -299,6 +299,7 @@ def _compute_key(model, structure, constant_roles, compiled: bool) -> str:
         h.update(numba.__version__.encode())
     except ImportError:
         pass
+    h.update(_casadi_version().encode())
     h.update(sys.version.split()[0].encode())
     return h.hexdigest()[:20]
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from auvsim.estimation.ekf import EKF
-from auvsim.vehicle.remus100 import dynamics as remus
+from auvsim.vehicle.default import dynamics as remus
 from auvsim.vehicle import IK, ITH, NX, load_vehicle, trim_propeller, trim_state
 
 NZ = NX + 3  # the plant state: the vehicle's six, X, Z, theta* (auvsim.world.plant)

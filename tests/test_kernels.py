@@ -23,7 +23,7 @@ from auvsim.seafloor.base import profile_height, profile_slopes
 from auvsim.loop.system import build
 from auvsim.vehicle import load_vehicle, trim_propeller
 from auvsim.vehicle.dynamics import model_cont, model_euler
-from auvsim.vehicle.remus100 import dynamics as remus
+from auvsim.vehicle.default import dynamics as remus
 
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed: only the pure-Python path exists")
 

@@ -18,7 +18,7 @@ from auvsim.loop.system import build
 
 SOLVED = Status.SOLVED
 from auvsim.scenario import scenario_from_dict
-from auvsim.vehicle.remus100 import dynamics as remus
+from auvsim.vehicle.default import dynamics as remus
 from auvsim.vehicle import IK, ITH, NX, load_vehicle, trim_propeller, trim_state
 
 U0 = 1.5

@@ -17,7 +17,7 @@ from scipy import signal
 
 from auvsim.world.plant import Plant
 from auvsim.seafloor import FlatFloor
-from auvsim.vehicle.remus100 import dynamics as remus
+from auvsim.vehicle.default import dynamics as remus
 from auvsim.vehicle import (
     IK,
     IQ,

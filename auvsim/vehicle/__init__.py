@@ -10,6 +10,7 @@ module                 holds
 ``composed``           a model's states composed with the paper's (the layout, the composition)
 ``codegen``            compiled kernels generated from a model's equations, cached per model
 ``dynamics``           :class:`Dynamics`: a model at one set of parameters, the trim
+``default``            the default vehicle in one call (its ``Dynamics``, trim propeller and state)
 =====================  ===========================================================
 """
 
@@ -27,4 +28,4 @@ __all__ = ["VEHICLES", "Quantity", "VehicleModel", "register", "Dynamics", "trim
 # the compiled dynamics (numba) load when first asked for: a command that only reads files or
 # refuses its input (``auvsim report``, a bad scenario) does not pay for them (about 0.3 s)
 __getattr__ = lazy_attributes(__name__, {**dict.fromkeys(("Dynamics", "trim_state_of", "trimmed"), "dynamics"),
-                                         **dict.fromkeys(("trim_propeller", "trim_state", "trim_residual"), "remus100")})
+                                         **dict.fromkeys(("trim_propeller", "trim_state", "trim_residual"), "default")})

@@ -27,8 +27,6 @@ from __future__ import annotations
 import math
 import types
 
-import numpy as np
-
 from .params import filter_coefficients
 from .state import IK, ITH, IXF, STATE_NAMES
 

@@ -76,37 +76,3 @@ def trim(p, cruise_speed_mps: float, surge_rate):
         if hi > 1e4:
             raise ValueError(f"no propeller speed up to 1e4 rev/s reaches {u0} m/s")
     return dataclasses.replace(p, nu=float(brentq(rate, 0.0, hi, xtol=1e-12, rtol=1e-14)))
-
-
-# -- the default vehicle in one call (the paper's six states; tests, examples, benchmarks) -----------------
-def dynamics(p, nu: float, tau_f: float = 20.0, sigma_f: float = 0.0):
-    """The REMUS 100 model's :class:`auvsim.vehicle.dynamics.Dynamics` for the parameters ``p`` at
-    the propeller speed ``nu`` [rev/s], with the floor filter of eq. (13)."""
-    import dataclasses
-
-    from .dynamics import Dynamics
-    from .models import VEHICLES
-
-    return Dynamics(VEHICLES["remus100"], dataclasses.replace(p, nu=float(nu)), {}, tau_f, sigma_f)
-
-
-def trim_propeller(p, u0: float) -> float:
-    """The propeller speed [rev/s] of the trim at ``u0`` [m/s] (:func:`trim`)."""
-    from .dynamics import trimmed
-    from .models import VEHICLES
-
-    return trimmed(VEHICLES["remus100"], p, u0).nu
-
-
-def trim_state(u0: float):
-    """The operating point of eq. (25): surge ``u0``, everything else zero (six states)."""
-    import numpy as np
-
-    x = np.zeros(6)
-    x[0] = u0
-    return x
-
-
-def trim_residual(p, nu: float, u0: float) -> str:
-    """Why the trim at ``u0`` with the propeller at ``nu`` is not an equilibrium, or ""."""
-    return dynamics(p, nu, math.inf).trim_residual(trim_state(u0))

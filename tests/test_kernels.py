@@ -146,18 +146,21 @@ def test_mpc_kernels_match_python_and_dense_recursion(P):
     H = np.zeros((N, N), order="F")
     c, xl, xu = np.zeros(N), np.zeros(N), np.zeros(N)
     qidx, qw = np.array([4, 3]), np.array([1.0, 10.0])
-    _same(*_both(condensed.build_qp, A, B, G, HGG, xnom, bnom, True, True, qidx, qw, 150.0, 0.5, H, c, xl, xu, True))
-    condensed.build_qp(A, B, G, HGG, xnom, bnom, True, True, qidx, qw, 150.0, 0.5, H, c, xl, xu, True)
-    G2 = np.zeros_like(G)  # the dense recursion, for any Jacobian structure
-    condensed.build_gamma_dense(A, B, G2)
-    np.testing.assert_allclose(G2, G, rtol=1e-13, atol=1e-15)
-    # the sparse recursion equals the dense one
+    _same(*_both(condensed.build_qp, P, A, B, G, HGG, xnom, bnom, True, qidx, qw, 150.0, 0.5, H, c, xl, xu, True))
+    condensed.build_qp(P, A, B, G, HGG, xnom, bnom, True, qidx, qw, 150.0, 0.5, H, c, xl, xu, True)
+    # the model's generated recursion is the dense one in the same order, bit for bit: each entry
+    # the sum over the Jacobian's row in ascending columns (its structural zeros add nothing)
     Gd = np.zeros((N, 6, N))
     Gd[0, :, 0] = B[0]
     for i in range(1, N):
-        Gd[i] = A[i] @ Gd[i - 1]
+        for j in range(i):
+            for r in range(6):
+                s = 0.0
+                for t in range(6):
+                    s += A[i, r, t] * Gd[i - 1, t, j]
+                Gd[i, r, j] = s
         Gd[i, :, i] = B[i]
-    np.testing.assert_allclose(G, Gd, rtol=1e-13, atol=1e-15)
+    np.testing.assert_array_equal(G, Gd)
     Q = np.diag([0, 0, 0, 10.0, 1.0, 0])
     Gs = Gd.transpose(0, 2, 1)  # (N, N, 6): stage, move, state
     Hd = sum(Gs[i] @ Q @ Gs[i].T for i in range(N)) + 150.0 * np.eye(N)

@@ -70,6 +70,41 @@ def test_the_dsrv_agrees_with_the_casadi_path(case):
         assert float(rel.max(initial=0.0)) <= RTOL, (d, float(rel.max()))
 
 
+@pytest.mark.parametrize("name", ["remus100", "dsrv"])
+def test_the_generated_sensitivity_recursion_is_the_dense_one(name):
+    """The condensed QP's Gamma recursion, generated per model over its Euler Jacobian's structure,
+    equals the dense recursion (each entry summed over its row, columns ascending) bit for bit, on
+    the model's own Jacobians along a random rollout."""
+    from auvsim.mpc.condensed import build_gamma
+    from auvsim.vehicle.dynamics import Dynamics, trimmed
+    from auvsim.vehicle.models import VEHICLES
+
+    model = VEHICLES[name]
+    dyn = Dynamics(model, trimmed(model, model.load("default", None)[0], 1.5), {"u": 1.5}, 20.0, 0.0)
+    n, N = dyn.nx, 25
+    rng = np.random.default_rng(3)
+    x = np.zeros(n)
+    x[0] = 1.5
+    A, B = np.zeros((N, n, n)), np.zeros((N, n))
+    for i in range(N):
+        xi = x + rng.normal(size=n) * 0.2
+        A[i], B[i] = dyn.euler_jacobians(xi, float(rng.uniform(-0.5, 0.5)), 0.2)
+    G = np.zeros((N, n, N))
+    build_gamma(dyn.vm, A, B, G)
+    Gd = np.zeros((N, n, N))
+    Gd[0, :, 0] = B[0]
+    for i in range(1, N):
+        for j in range(i):
+            for r in range(n):
+                s = 0.0
+                for c in range(n):
+                    s += A[i, r, c] * Gd[i - 1, c, j]
+                Gd[i, r, j] = s
+        Gd[i, :, i] = B[i]
+    assert np.count_nonzero(A[1:] == 0.0) > 0  # a structure to exploit
+    np.testing.assert_array_equal(G, Gd)
+
+
 def _generated_files(cache: Path) -> dict:
     """Every file under the generated models' cache: its size and modification time [ns]."""
     return {str(f.relative_to(cache)): (f.stat().st_size, f.stat().st_mtime_ns)

@@ -56,7 +56,7 @@ def before_qp(stage, est, beta, y, gate, x_hat, mpc, u_prev, write_H, out):
     _c.mpc_prepare(mb, ms)
     if not _c.mpc_linearise(vm, x_hat, mb, ms):
         return r | NOT_FINITE
-    out[OC.weight] = _c.mpc_build(x_hat, mb, ms, qb, qs, qidx, u_prev, write_H)
+    out[OC.weight] = _c.mpc_build(vm, x_hat, mb, ms, qb, qs, qidx, u_prev, write_H)
     return r
 
 

@@ -11,23 +11,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ..core.fnptr import call
 from ..core.jit import kernel, slot_index, unsigned, view1, view2, view2f, view3
-from ..vehicle.codegen import K_EULER
-from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF, NX
-
-# the structure :func:`build_gamma_sparse` is written for, that of the paper's six states with
-# body velocities (the REMUS 100's Euler step, eq. 27): u, w, q depend on u, w, q; theta on q,
-# theta, x_f; kappa on u, w, theta, kappa; x_f on x_f. :func:`sensitivity_kernel` checks a model
-# against it at run time; any other model gets :func:`build_gamma_dense`.
-SPARSE_PATTERN = np.zeros((NX, NX), dtype=np.bool_)
-SPARSE_PATTERN[:3, :3] = True
-SPARSE_PATTERN[ITH, [IQ, ITH, IXF]] = True
-SPARSE_PATTERN[IK, [IU, IW, ITH, IK]] = True
-SPARSE_PATTERN[IXF, IXF] = True
-
+from ..vehicle.codegen import K_EULER, K_GAMMA
+from ..vehicle.state import IK, ITH, NX
 
 @kernel(inline=True)
 def shift_tail(plan, bnom):
@@ -107,67 +94,17 @@ def gamma_start(B, G, zero):
 
 
 @kernel
-def build_gamma_sparse(A, B, G, zero=True):
-    """Sensitivities ``Gamma_i = A_i Gamma_{i-1} + B_i e_i^T`` into ``G`` (N, 6, N) for Jacobians
-    with the structure :data:`SPARSE_PATTERN` (the vehicle's Euler step); B has no x_f entry,
-    so x_f stays 0. ``zero`` False: the entries above the recursion's (``G[i, :, j]``, j > i)
-    are zero already (a ``G`` this recursion filled before). :func:`sensitivity_kernel` picks
-    this or :func:`build_gamma_dense`."""
+def build_gamma(vm, A, B, G, zero=True):
+    """Sensitivities ``Gamma_i = A_i Gamma_{i-1} + B_i e_i^T`` into ``G`` (N, n, N): ``Gamma_0``
+    here, the rest by the vehicle model's generated ``gamma`` kernel (``vm = (P, fns)``), unrolled
+    over its Euler Jacobian's structure (:mod:`auvsim.vehicle.codegen`). ``zero`` False: the entries
+    above the recursion's (``G[i, :, j]``, j > i) are zero already (a ``G`` this filled before)."""
     N = gamma_start(B, G, zero)
-    for i in range(1, N):
-        a = A[i]  # its entries as locals: the stores into G cannot change them
-        uu, uw, uq = a[IU, IU], a[IU, IW], a[IU, IQ]
-        wu, ww, wq = a[IW, IU], a[IW, IW], a[IW, IQ]
-        qu, qw, qq = a[IQ, IU], a[IQ, IW], a[IQ, IQ]
-        tq, tt, tf = a[ITH, IQ], a[ITH, ITH], a[ITH, IXF]
-        ku, kw, kt, kk = a[IK, IU], a[IK, IW], a[IK, ITH], a[IK, IK]
-        ff = a[IXF, IXF]
-        for j in range(i):
-            gu = G[i - 1, IU, j]
-            gw = G[i - 1, IW, j]
-            gq = G[i - 1, IQ, j]
-            gt = G[i - 1, ITH, j]
-            gk = G[i - 1, IK, j]
-            gf = G[i - 1, IXF, j]
-            G[i, IU, j] = uu * gu + uw * gw + uq * gq
-            G[i, IW, j] = wu * gu + ww * gw + wq * gq
-            G[i, IQ, j] = qu * gu + qw * gw + qq * gq
-            G[i, ITH, j] = tq * gq + tt * gt + tf * gf
-            G[i, IK, j] = ku * gu + kw * gw + kt * gt + kk * gk
-            G[i, IXF, j] = ff * gf
-        for r in range(NX):
-            G[i, r, i] = B[i, r]
+    call(vm[1][K_GAMMA], (A, B, G, N))
 
 
 @kernel
-def build_gamma_dense(A, B, G, zero=True):
-    """The same recursion as :func:`build_gamma_sparse` for Jacobians of any structure."""
-    N = gamma_start(B, G, zero)
-    n = B.shape[1]
-    for i in range(1, N):
-        for j in range(i):
-            for r in range(n):
-                s = 0.0
-                for t in range(n):
-                    s += A[i, r, t] * G[i - 1, t, j]
-                G[i, r, j] = s
-        for r in range(n):
-            G[i, r, i] = B[i, r]
-
-
-def sensitivity_kernel(jacobian_at, states) -> tuple:
-    """The Gamma recursion for an internal model: :func:`build_gamma_sparse` if the model's
-    step Jacobians ``jacobian_at(x)`` (n, n) at every state of ``states`` vanish outside
-    :data:`SPARSE_PATTERN`, else :func:`build_gamma_dense`. Returns ``(kernel, name)``."""
-    for x in states:
-        A = jacobian_at(x)
-        if A.shape != SPARSE_PATTERN.shape or np.any(A[~SPARSE_PATTERN] != 0.0):
-            return build_gamma_dense, "dense"
-    return build_gamma_sparse, "sparse"
-
-
-@kernel
-def build_qp(A, B, G, HGG, xnom, bnom, ltv, sparse, qidx, qw, Pc, beta_max, H, c, xl, xu, write_H):
+def build_qp(vm, A, B, G, HGG, xnom, bnom, ltv, qidx, qw, Pc, beta_max, H, c, xl, xu, write_H):
     """The condensed QP of one step (``1/2 z'Hz + c'z``, ``xl <= z <= xu`` on the moves):
     for LTV the sensitivities and ``HGG = Gamma'QGamma`` are rebuilt first (for LTI they are
     fixed). ``H[:N, :N] = HGG + Pc I`` is written when ``write_H``; ``c = Gamma'Q xnom + Pc beta*``
@@ -179,10 +116,7 @@ def build_qp(A, B, G, HGG, xnom, bnom, ltv, sparse, qidx, qw, Pc, beta_max, H, c
     N = B.shape[0]
     nq = qidx.shape[0]
     if ltv:
-        if sparse:
-            build_gamma_sparse(A, B, G, False)
-        else:
-            build_gamma_dense(A, B, G, False)
+        build_gamma(vm, A, B, G, False)
         S = H.T if write_H else HGG  # both C-ordered
         for a in range(N):
             for b in range(N):
@@ -327,7 +261,7 @@ def input_weight(state_dependent, Pc, a, b, kappa_hat):
 MPC_SLOTS = ("plan", "tail", "bnom", "xnom", "A", "B", "Gam", "HGG", "dx", "dx2", "x_trim", "wdDtD", "zeros",
              "qw", "prm")
 MS = slot_index("MpcSlot", MPC_SLOTS)
-PRM = ("ltv", "free_response", "sparse", "state_dependent", "Pc", "a", "b", "beta_max", "wd", "trust", "pitch_max",
+PRM = ("ltv", "free_response", "state_dependent", "Pc", "a", "b", "beta_max", "wd", "trust", "pitch_max",
        "kappa_min", "rate", "rate_row", "dt", "j_pitch", "j_kappa")  # NaN: option off; j_*: slack index or -1
 PR = slot_index("MpcParameter", PRM)
 QP_SLOTS = ("H", "c", "G", "h_l", "h_u", "x_l", "x_u", "solution")
@@ -360,7 +294,7 @@ def mpc_linearise(vm, x_hat, mb, ms):
 
 
 @kernel
-def mpc_build(x_hat, mb, ms, qb, qs, qidx, u_prev, write_H):
+def mpc_build(vm, x_hat, mb, ms, qb, qs, qidx, u_prev, write_H):
     """The QP of the step into the QP's arena: :func:`build_qp` with the input weight of
     ``x_hat``, then :func:`qp_options`; returns P_c."""
     prm = view1(mb, ms, MS.prm)
@@ -369,7 +303,7 @@ def mpc_build(x_hat, mb, ms, qb, qs, qidx, u_prev, write_H):
     A, B, G = view3(mb, ms, MS.A), view2(mb, ms, MS.B), view3(mb, ms, MS.Gam)
     xnom, bnom = view2(mb, ms, MS.xnom), view1(mb, ms, MS.bnom)
     H, c, xl, xu = view2f(qb, qs, QS.H), view1(qb, qs, QS.c), view1(qb, qs, QS.x_l), view1(qb, qs, QS.x_u)
-    build_qp(A, B, G, view2(mb, ms, MS.HGG), xnom, bnom, ltv, prm[PR.sparse] != 0.0, qidx, view1(mb, ms, MS.qw), Pc,
+    build_qp(vm, A, B, G, view2(mb, ms, MS.HGG), xnom, bnom, ltv, qidx, view1(mb, ms, MS.qw), Pc,
              prm[PR.beta_max], H, c, xl, xu, write_H)
     qp_options(H, c, xl, xu, view2f(qb, qs, QS.G), view1(qb, qs, QS.h_l), view1(qb, qs, QS.h_u), xnom, G,
                bnom if ltv else view1(mb, ms, MS.zeros), u_prev, write_H, prm[PR.wd], view2(mb, ms, MS.wdDtD),

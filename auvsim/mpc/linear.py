@@ -72,8 +72,6 @@ class MPC:
         self.A, self.B, self.Gam = ar["A"], ar["B"], ar["Gam"]
         self._write_H = True
         self.phase_s = np.zeros(3)
-        gamma, kind = _c.sensitivity_kernel(lambda x: dyn.euler_jacobians(x, 0.0, dt)[0].copy(), _probe_states(ctx, NX))
-        self._sparse = kind == "sparse"
 
         sb = spec.state_bounds
         self.pitch_max = sb.pitch_max_rad
@@ -100,7 +98,7 @@ class MPC:
         j_pitch = N if self.pitch_max is not None else -1
         j_kappa = N + int(self.pitch_max is not None) if self.kappa_min is not None else -1
         cost = self.cost
-        prm = dict(ltv=self.ltv, free_response=self.free_response, sparse=self._sparse,
+        prm = dict(ltv=self.ltv, free_response=self.free_response,
                    state_dependent=cost.mode == "state_dependent", Pc=cost.Pc, a=cost.a, b=cost.b,
                    beta_max=self.beta_max, wd=self.wd, trust=nan if self.trust is None else self.trust,
                    pitch_max=nan if self.pitch_max is None else self.pitch_max,
@@ -116,7 +114,7 @@ class MPC:
             A0, B0 = dyn.euler_jacobians(ctx.x_trim, 0.0, dt)
             self.A[:] = A0
             self.B[:] = B0
-            gamma(self.A, self.B, self.Gam)
+            _c.build_gamma(self._vm, self.A, self.B, self.Gam)
             self._HGG[:] = self.cost.gamma_q_gamma(self.Gam)
 
     def compiled(self) -> CompiledMPC | None:
@@ -137,7 +135,7 @@ class MPC:
         """Fill the QP's arrays for this step (:func:`auvsim.mpc.condensed.mpc_build`); return
         the input weight P_c."""
         write_H = self._write_H = self._always_H or not self.qp.ready
-        return _c.mpc_build(x_hat, self.arena.buf, self.slots, self.qp.arena.buf, self.qslots, self._qidx,
+        return _c.mpc_build(self._vm, x_hat, self.arena.buf, self.slots, self.qp.arena.buf, self.qslots, self._qidx,
                             float(self.u_prev), write_H)
 
     def warm_up(self, x_hat: np.ndarray) -> None:
@@ -146,7 +144,7 @@ class MPC:
         mb, qb = self.arena.buf.copy(), self.qp.arena.buf.copy()
         _c.mpc_prepare(mb, self.slots)
         _c.mpc_linearise(self._vm, x_hat, mb, self.slots)
-        _c.mpc_build(x_hat, mb, self.slots, qb, self.qslots, self._qidx, 0.0, True)
+        _c.mpc_build(self._vm, x_hat, mb, self.slots, qb, self.qslots, self._qidx, 0.0, True)
         _c.mpc_finish(mb, self.slots, qb, self.qslots, self._finish.copy())
 
     # -- one step -----------------------------------------------------------------------
@@ -212,14 +210,3 @@ class MPC:
         info.beta, info.slack_pitch, info.slack_altitude = float(out[0]), float(out[1]), float(out[2])
         return status
 
-
-def _probe_states(ctx: ControllerContext, nx: int) -> list[np.ndarray]:
-    """States at which the internal model's Jacobian structure is checked: the trim and a
-    fixed spread of manoeuvring states around it (a model's further states by 0.1)."""
-    rng = np.random.default_rng(0)
-    out = [ctx.x_trim.copy()]
-    spread = np.array([0.5, 0.3, 0.5, 0.8, 20.0, 1e-3] + [0.1] * (nx - 6))
-    for _ in range(4):
-        x = ctx.x_trim + rng.uniform(-1, 1, nx) * spread
-        out.append(x)
-    return out

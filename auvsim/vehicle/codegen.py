@@ -16,6 +16,11 @@ kernel     computes (``P``: the parameter vector, :func:`parameter_vector`)
 ``plant``  ``(P, z, beta, xi, dz)``: the plant state's derivative, ``z = (x, X, Z, theta*)``
            (eq. 2 with the absolute pitch, ``theta*_dot = -x_f``), floor noise ``xi``
 ``cont``   ``(P, x, beta, xi, f, A, B)``: ``f(x, beta, xi)`` and ``df/dx``, ``df/dbeta`` at ``xi = 0``
+``gamma``  ``(A, B, G, N)``: the condensed QP's sensitivities ``Gamma_i = A_i Gamma_{i-1} + B_i e_i^T``
+           for ``i = 1 .. N-1`` (``A`` (N, n, n) the Euler Jacobians, ``G`` (N, n, N); ``Gamma_0``
+           and the zeros above the recursion are the caller's), unrolled over the structural
+           nonzeros of the Euler Jacobian (CasADi's sparsity of ``A``): each entry is the sum of
+           its row's products in ascending column order, the order of a dense product
 =========  ======================================================================================
 
 Arrays are flat, row-major (``A[i, j]`` is ``A[i * nx + j]``); inputs and outputs must not alias.
@@ -60,9 +65,9 @@ import numpy as np
 
 from .state import ITH, IU, IW, IXF
 
-GENERATOR_VERSION = "1"
-KERNELS = ("euler", "stage", "plant", "cont")
-K_EULER, K_STAGE, K_PLANT, K_CONT = range(4)
+GENERATOR_VERSION = "2"
+KERNELS = ("euler", "stage", "plant", "cont", "gamma")
+K_EULER, K_STAGE, K_PLANT, K_CONT, K_GAMMA = range(5)
 
 
 class ModelCodeError(ValueError):
@@ -270,6 +275,29 @@ def _function_source(name: str, args: list[tuple[str, int]], body: list[str], co
 _KEYS: dict = {}
 
 
+def _gamma_source(nx: int, pattern: list[tuple[int, int]], compiled: bool) -> str:
+    """The ``gamma`` kernel (see the module docstring) for the Euler Jacobian's structural nonzeros
+    ``pattern`` ``(row, column)``: the Jacobian's entries of stage i as locals, then, for every
+    earlier move j, each row of ``Gamma_i[:, j]`` as the sum of its products, columns ascending."""
+    cols = {r: sorted(c for rr, c in pattern if rr == r) for r in range(nx)}
+    used = sorted({c for _, c in pattern})
+    body = ["n = int(N)", f"nn = {nx} * n", "for i in range(1, n):", f"    oa = i * {nx * nx}"]
+    body += [f"    a{r}_{c} = A[oa + {r * nx + c}]" for r, c in sorted(pattern)]
+    body += ["    op = (i - 1) * nn", "    oc = i * nn", "    for j in range(i):"]
+    body += [f"        g{c} = G[op + {c} * n + j]" for c in used]
+    body += [f"        G[oc + {r} * n + j] = {' + '.join(f'a{r}_{c} * g{c}' for c in cols[r]) or '0.0'}"
+             for r in range(nx)]
+    body += [f"    for r in range({nx}):", f"        G[oc + r * n + i] = B[i * {nx} + r]"]
+    out = "def gamma_py(A, B, G, N):\n    A, B, G = A.reshape(-1), B.reshape(-1), G.reshape(-1)\n"
+    out += "".join(f"    {line}\n" for line in body)
+    if compiled:
+        out += ("\n\n@cfunc(types.void(_p, _p, _p, _d), cache=True, error_model='numpy')\ndef gamma(A_, B_, G_, N):\n"
+                f"    A = carray(A_, (int(N) * {nx * nx},))\n    B = carray(B_, (int(N) * {nx},))\n"
+                f"    G = carray(G_, (int(N) * {nx} * int(N),))\n")
+        out += "".join(f"    {line}\n" for line in body)
+    return out
+
+
 def _key(model, structure, constant_roles, compiled: bool) -> str:
     """The cache key of a model's generated module (see the module docstring); computed once per
     process for a model and parameter structure."""
@@ -360,9 +388,11 @@ def generate_source(model, params, constant_roles, key: str, compiled: bool) -> 
                            floor_angle=layout.index.get("theta_floor"), constants=roles, compiled=compiled)]
     if compiled:
         text.append("from numba import carray, cfunc, types\n\n_p = types.CPointer(types.float64)\n_d = types.float64\n")
-    for kname in KERNELS:
+    for kname in KERNELS[:-1]:
         fn, args = functions[kname]
         text.append("\n" + _function_source(kname, args, emit(ca, fn, kname, args, name), compiled))
+    rows, cols = functions["euler"][0].sparsity_out(1).get_triplet()
+    text.append("\n" + _gamma_source(nx, list(zip(rows, cols)), compiled))
     return "\n".join(text)
 
 

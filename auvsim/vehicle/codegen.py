@@ -281,19 +281,19 @@ def _gamma_source(nx: int, pattern: list[tuple[int, int]], compiled: bool) -> st
     earlier move j, each row of ``Gamma_i[:, j]`` as the sum of its products, columns ascending."""
     cols = {r: sorted(c for rr, c in pattern if rr == r) for r in range(nx)}
     used = sorted({c for _, c in pattern})
-    body = ["n = int(N)", f"nn = {nx} * n", "for i in range(1, n):", f"    oa = i * {nx * nx}"]
-    body += [f"    a{r}_{c} = A[oa + {r * nx + c}]" for r, c in sorted(pattern)]
-    body += ["    op = (i - 1) * nn", "    oc = i * nn", "    for j in range(i):"]
-    body += [f"        g{c} = G[op + {c} * n + j]" for c in used]
-    body += [f"        G[oc + {r} * n + j] = {' + '.join(f'a{r}_{c} * g{c}' for c in cols[r]) or '0.0'}"
-             for r in range(nx)]
-    body += [f"    for r in range({nx}):", f"        G[oc + r * n + i] = B[i * {nx} + r]"]
-    out = "def gamma_py(A, B, G, N):\n    A, B, G = A.reshape(-1), B.reshape(-1), G.reshape(-1)\n"
+    body = ["for i in range(1, n):", "    a = A[i]", "    gp = G[i - 1]", "    gi = G[i]"]
+    body += [f"    a{r}_{c} = a[{r}, {c}]" for r, c in sorted(pattern)]
+    body += ["    for j in range(i):"]
+    body += [f"        g{c} = gp[{c}, j]" for c in used]
+    body += [f"        gi[{r}, j] = {' + '.join(f'a{r}_{c} * g{c}' for c in cols[r]) or '0.0'}" for r in range(nx)]
+    body += [f"    for r in range({nx}):", "        gi[r, i] = B[i, r]"]
+    out = ("def gamma_py(A, B, G, N):\n    n = int(N)\n"
+           f"    A, B, G = A.reshape(n, {nx}, {nx}), B.reshape(n, {nx}), G.reshape(n, {nx}, n)\n")
     out += "".join(f"    {line}\n" for line in body)
     if compiled:
         out += ("\n\n@cfunc(types.void(_p, _p, _p, _d), cache=True, error_model='numpy')\ndef gamma(A_, B_, G_, N):\n"
-                f"    A = carray(A_, (int(N) * {nx * nx},))\n    B = carray(B_, (int(N) * {nx},))\n"
-                f"    G = carray(G_, (int(N) * {nx} * int(N),))\n")
+                f"    n = int(N)\n    A = carray(A_, (n, {nx}, {nx}))\n    B = carray(B_, (n, {nx}))\n"
+                f"    G = carray(G_, (n, {nx}, n))\n")
         out += "".join(f"    {line}\n" for line in body)
     return out
 

@@ -26,7 +26,7 @@ def _osc(changes: dict, reading=None) -> float:
     sc = load_with_origin(FIG6).variant({"vehicle.length_scale": 3, **changes})
     faults = None if reading is None else Faults(measurement=reading)
     tr = simulate(build(sc), faults=faults)
-    return oscillation(tr.beta_rad, 0.5)
+    return oscillation(tr.beta_rad, 0.5, 0.2)
 
 
 ALTIMETER_CLEAN = {"seafloor.model": "flat", "sensors.altitude.std_m": 0.0, "estimator.discretisation": "rk4"}
@@ -63,4 +63,4 @@ def test_at_three_times_the_size_noise_with_power_at_the_sampling_rate_starts_th
 
 def test_at_four_times_the_size_the_papers_noise_leaves_it_smooth():
     sc = load_with_origin(FIG6).variant({"vehicle.length_scale": 4})
-    assert oscillation(simulate(build(sc)).beta_rad, 0.5) < 0.1
+    assert oscillation(simulate(build(sc)).beta_rad, 0.5, 0.2) < 0.1

@@ -280,12 +280,14 @@ def test_fig4_ltv_20m_converges(paper_run):
         s = {k: _s(v) for k, v in f["summary"].attrs.items()}
         n = f["time_s"].shape[0]
         kappa = f["plant/state"][:, 4]
-    # converged, with the rudder chattering at the sampling rate on the default vehicle
-    assert s["verdict"] == "converged, oscillating" and s["oscillation_rad"] > 10 * 1.0
+    # converged: the rudder chatters at the sampling rate on the default vehicle in the dive (tens of
+    # rad of hunting travel before the judged window) and is smooth over the last 20 s (issue 33)
+    assert s["verdict"] == "converged" and s["oscillation_transient_rad"] > 10 * 1.0
+    assert s["oscillation_steady_rad"] == 0.0 and s["oscillation_window_start_s"] == pytest.approx(230.0)
     assert n == 1250
     assert math.isfinite(s["settling_time_s"]) and s["settling_time_s"] <= 250 - 20
     assert abs(kappa[-1]) <= 1.0
-    assert "converged, oscillating" in res.stdout and "not converged" not in res.stdout
+    assert "converged" in res.stdout and "not converged" not in res.stdout
 
 
 # -- determinism ---------------------------------------------------------------------------------
@@ -594,24 +596,25 @@ def test_oscillation_is_near_zero_for_smooth_inputs_and_large_for_chatter():
     from auvsim.results.metrics import oscillation
 
     sweep, bang, noisy, chatter = _smooth_and_chattering()
-    assert oscillation(sweep, 0.5) == 0.0
-    assert oscillation(bang, 0.5) == 0.0
-    assert oscillation(noisy, 0.5) == 0.0
-    # 200 steps of +-0.5: 198 reversals of moves of 1 rad, and one of the last 1 rad move against the
-    # 0.5 rad move back to 0; each counts by what exceeds the noise floor of 0.05 rad
-    assert oscillation(chatter, 0.5) == pytest.approx(198 * 0.95 + 0.45)
-    assert oscillation(np.array([0.0, np.nan, 0.2]), 0.5) == 0.0  # NaN steps skipped, too short
+    assert oscillation(sweep, 0.5, 0.2) == 0.0
+    assert oscillation(bang, 0.5, 0.2) == 0.0  # half-cycles of 10 s: a manoeuvre's
+    assert oscillation(noisy, 0.5, 0.2) == 0.0
+    # 200 steps of +-0.5: 199 half-cycles of 1 rad (99 closed cycles and a half-cycle, each step's
+    # move once) and the half-cycle of 0.5 rad back to 0: the rudder's whole travel
+    assert oscillation(chatter, 0.5, 0.2) == pytest.approx(199 * 1.0 + 0.5)
+    assert oscillation(np.array([0.0, np.nan, 0.2]), 0.5, 0.2) == 0.0  # NaN steps skipped, under the floor
 
 
-@pytest.mark.parametrize("std_rad, below", [(0.01, 0.01), (0.02, 0.5)])
+@pytest.mark.parametrize("std_rad, below", [(0.01, 1e-12), (0.02, 0.5)])
 def test_white_noise_on_the_rudder_stays_below_the_oscillation_threshold(std_rad, below):
     """A rudder of pure white noise (a whole paper run, 1,250 steps, the worst of 20 draws): 10 mrad
-    scored 4.0 rad with the old measure, above the 1 rad threshold of 'oscillating'; now under
-    0.01 rad (measured 0.004), and 20 mrad under 0.5 rad (measured 0.29)."""
+    scored 4.0 rad with the measure of issue 11 and 0.004 with issue 22's; with hunting cycles above
+    20 % of beta_max, 0 (its largest short cycle: 64 mrad against the floor's 100), and 20 mrad
+    under 0.5 rad."""
     from auvsim.results.metrics import oscillation
 
     rng = np.random.default_rng(11)
-    worst = max(oscillation(std_rad * rng.standard_normal(1250), 0.5) for _ in range(20))
+    worst = max(oscillation(std_rad * rng.standard_normal(1250), 0.5, 0.2) for _ in range(20))
     assert worst < below, worst
 
 
@@ -627,7 +630,7 @@ def test_the_chattering_ltv_input_scores_far_above_the_threshold():
     sc = load_with_origin(Path(__file__).resolve().parent.parent / "scenarios" / "paper" / "fig6_ltv_sdw_50m.yaml")
     sc = sc.variant({"duration_s": 60.0})
     tr = simulate(build(sc))
-    assert oscillation(tr.beta_rad, 0.5) > 20.0
+    assert oscillation(tr.beta_rad, 0.5, 0.2) > 20.0
 
 
 def test_verdict_separates_smooth_and_oscillating_convergence():
@@ -635,12 +638,17 @@ def test_verdict_separates_smooth_and_oscillating_convergence():
     kappa = 20.0 * np.exp(-np.arange(1250) * 0.2 / 10.0)
     smooth = _summ(kappa, beta=sweep)
     assert smooth["verdict"] == "converged" and smooth["oscillation_rad"] == 0.0
-    osc = _summ(kappa, beta=chatter)
-    assert osc["verdict"] == "converged, oscillating" and osc["oscillation_rad"] > 1.0
-    assert "input oscillation > 1 rad" in osc["verdict_rule"]
-    assert _summ(kappa, beta=chatter, oscillation_max_rad=500.0)["verdict"] == "converged"
+    # chatter in the first 40 s only: a transient, reported, and the run is not called oscillating
+    burst = _summ(kappa, beta=chatter)
+    assert burst["verdict"] == "converged" and burst["oscillation_transient_rad"] == pytest.approx(199.5)
+    assert burst["oscillation_steady_rad"] == 0.0
+    forever = np.where(np.arange(1250) % 2 == 0, 0.5, -0.5)  # chatter to the end
+    osc = _summ(kappa, beta=forever)
+    assert osc["verdict"] == "converged, oscillating" and osc["oscillation_steady_rad"] == pytest.approx(99.0)
+    assert "input oscillation over the last 20 s > 1 rad" in osc["verdict_rule"]
+    assert _summ(kappa, beta=forever, oscillation_max_rad=500.0)["verdict"] == "converged"
     # a run that does not converge is not called oscillating
-    assert _summ(np.full(1250, 3.0), beta=chatter)["verdict"] == "not converged"
+    assert _summ(np.full(1250, 3.0), beta=forever)["verdict"] == "not converged"
 
 
 def test_heading_backward_reads_pitch_modulo_two_pi():

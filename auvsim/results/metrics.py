@@ -33,7 +33,10 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "closed_loop_cost": ("closed-loop cost J (eq. 28 summed, true state)", "", ".4g"),
     "max_abs_beta_rad": ("max |beta|", "rad", ".3f"),
     "tv_beta_rad": ("total variation of beta", "rad", ".2f"),
-    "oscillation_rad": ("input oscillation (reversal amplitude)", "rad", ".2f"),
+    "oscillation_rad": ("input oscillation (rudder travel in hunting cycles), whole run", "rad", ".2f"),
+    "oscillation_transient_rad": ("  before the judged window (transient)", "rad", ".2f"),
+    "oscillation_steady_rad": ("  in the judged window (steady part: the last 20 s)", "rad", ".2f"),
+    "oscillation_window_start_s": ("  judged window from", "s", ".1f"),
     "time_at_bound_s": ("time at the beta bound", "s", ".1f"),
     "min_altitude_m": ("min altitude", "m", ".2f"),
     "max_abs_theta_rad": ("max |theta|", "rad", ".3f"),
@@ -112,26 +115,75 @@ def is_converged(verdict: str) -> bool:
     return verdict in CONVERGED
 
 
-OSCILLATION_NOISE_FLOOR = 0.1  # of beta_max: the part of each reversal's moves that is not counted
+OSCILLATION_NOISE_FLOOR = 0.2  # of beta_max: a rudder cycle whose range is not above it is noise
+HUNTING_HALF_PERIOD_S = 5.0  # a rudder half-cycle (one extreme to the next) this short or shorter is hunting
+OSCILLATION_WINDOW_S = 20.0  # the verdict judges the input over the last this many seconds of the run
 
 
-def oscillation(beta: np.ndarray, beta_max: float) -> float:
-    """Input oscillation [rad]: over every reversal of the rudder's motion (consecutive moves of
-    opposite sign), the amount by which the smaller of the two moves exceeds a noise floor of
-    ``OSCILLATION_NOISE_FLOOR * beta_max``, summed. Chatter reverses every step with moves of the
-    order of the bound and scores nearly the full move each time (hundreds of rad over a paper
-    run); noise that reaches the rudder through the estimate reverses as often but with moves of a
-    few mrad, under the floor (white noise of 10 mrad std scores 0; of 20 mrad, hundredths of a
-    rad); a smooth manoeuvre reverses a few times with small moves near its extremes (a full-up,
-    full-down sweep: 0; bang-bang switching: 0). NaN entries are skipped. docs/model.md has the
-    definition and why the floor sits where it does."""
+def hunting_cycles(beta: np.ndarray, beta_max: float, dt_s: float) -> list[tuple[float, float, int, int]]:
+    """The rudder's hunting cycles: the rainflow cycles (ASTM E1049, the ``rainflow`` package) of
+    ``beta`` whose range exceeds ``OSCILLATION_NOISE_FLOOR * beta_max``, whose half-period (the time
+    from one of its extremes to the other) is at most :data:`HUNTING_HALF_PERIOD_S`, and which are
+    not alone: another such cycle has an extreme within that time of one of its own (the rudder
+    turns back; a single fast move, a step or a kick, is a manoeuvre). As ``(range [rad], count,
+    i_start, i_end)``: count 1 for a closed cycle, 0.5 for a half-cycle, the indices those of the
+    extremes in ``beta`` with its NaN entries dropped. An extreme is dated as rainflow dates it, at
+    the last sample of a hold (so a half-cycle's time includes the hold at its far end), except the
+    signal's first and last samples, which rainflow takes as extremes: the first is dated where the
+    signal first leaves its initial value and the last where it reaches its final value (a rest
+    before the first move or after the last is no part of a cycle)."""
+    import rainflow
+
     b = beta[np.isfinite(beta)]
-    if b.size < 3:
-        return 0.0
-    d = np.diff(b)
-    m = np.minimum(np.abs(d[:-1]), np.abs(d[1:])) - OSCILLATION_NOISE_FLOOR * beta_max
-    rev = (d[:-1] * d[1:] < 0) & (m > 0.0)
-    return float(np.sum(m[rev]))
+    if b.size < 2:
+        return []
+    moved = np.flatnonzero(b != b[0])
+    if moved.size == 0:
+        return []
+    first, last = int(moved[0]) - 1, int(np.flatnonzero(b != b[-1])[-1]) + 1
+    floor = OSCILLATION_NOISE_FLOOR * beta_max
+    longest = HUNTING_HALF_PERIOD_S / dt_s + 1e-9
+    n = b.size - 1
+    cycles = ((float(r), float(c), first if i0 == 0 else int(i0), last if i1 == n else int(i1))
+              for r, _mean, c, i0, i1 in rainflow.extract_cycles(b.tolist()))
+    short = [cy for cy in cycles if cy[0] > floor and (cy[3] - cy[2]) <= longest]
+    if len(short) < 2:
+        return []
+    ends = np.array([(i, k) for k, (_r, _c, i0, i1) in enumerate(short) for i in (i0, i1)])
+    ends = ends[np.argsort(ends[:, 0], kind="stable")]
+    near = np.zeros(len(short), dtype=bool)
+    for lag in (1, 2):  # each cycle has two extremes: another cycle's nearest is at most two places away
+        gap = ends[lag:, 0] - ends[:-lag, 0]
+        other = (ends[lag:, 1] != ends[:-lag, 1]) & (gap <= longest)
+        near[ends[lag:, 1][other]] = True
+        near[ends[:-lag, 1][other]] = True
+    return [c for c, keep in zip(short, near) if keep]
+
+
+def oscillation(beta: np.ndarray, beta_max: float, dt_s: float) -> float:
+    """Input oscillation [rad]: the rudder's travel in hunting, the sum over
+    :func:`hunting_cycles` of twice the range of a closed cycle and the range of a half-cycle. A
+    limit cycle scores its whole travel whatever its hold time (a +-0.5 rad square wave held 2
+    steps: 1 rad per 0.4 s); sensor-scale noise cycles under the noise floor (white noise of
+    10 mrad std: 0), a manoeuvre's half-cycles take longer than the hunting time scale (a 40 s
+    sine, one up-down sweep, a step: 0). NaN entries are skipped. docs/model.md has the definition
+    and why each constant sits where it does."""
+    return float(sum(2.0 * c * r for r, c, _i0, _i1 in hunting_cycles(beta, beta_max, dt_s)))
+
+
+def oscillation_figures(time_s: np.ndarray, beta: np.ndarray, beta_max: float, dt_s: float, end_time_s: float,
+                        window_s: float = OSCILLATION_WINDOW_S) -> dict:
+    """The input oscillation over the whole run, over the judged window (the last ``window_s``
+    seconds before ``end_time_s``, the steady part of a converged run) and before it (the
+    transient), each counted on its own samples, and the window's start time."""
+    ok = np.isfinite(beta)
+    t, b = time_s[ok], beta[ok]
+    start = max(float(t[0]) if t.size else 0.0, end_time_s - window_s)
+    steady = t >= start - 1e-9 * max(1.0, abs(start))
+    return {"oscillation_rad": oscillation(b, beta_max, dt_s),
+            "oscillation_transient_rad": oscillation(b[~steady], beta_max, dt_s),
+            "oscillation_steady_rad": oscillation(b[steady], beta_max, dt_s),
+            "oscillation_window_start_s": start}
 
 
 def nees_figures(time_s: np.ndarray, nees: np.ndarray | None, nis: np.ndarray | None, transient_s: float,
@@ -205,6 +257,8 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
     s: dict = {}
 
     ts = settling_time(time_s[finite], kap[finite], spec.settle_band_m)
+    osc = oscillation_figures(np.asarray(time_s, dtype=float)[: len(beta)], np.asarray(beta, dtype=float), spec.beta_max_rad,
+                              dt, float(end_time_s))
     if end_reason != "completed":
         verdict = end_reason
         rule = {"diverged": "state non-finite, outside the sane range, or |theta| > pi",
@@ -214,9 +268,10 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
         verdict = "converged" if ok else "not converged"
         rule = (f"|tracking error| <= {spec.settle_band_m:g} m from the settling time to the end, "
                 f"settled at least {spec.hold_s:g} s before the end")
-        if ok and oscillation(beta, spec.beta_max_rad) > spec.oscillation_max_rad:
+        if ok and osc["oscillation_steady_rad"] > spec.oscillation_max_rad:
             verdict = "converged, oscillating"
-            rule += f"; oscillating: input oscillation > {spec.oscillation_max_rad:g} rad"
+            rule += (f"; oscillating: input oscillation over the last {OSCILLATION_WINDOW_S:g} s "
+                     f"> {spec.oscillation_max_rad:g} rad")
     s["verdict"] = verdict
     s["verdict_rule"] = rule
     s["end_detail"] = end_detail or "ran for the whole duration"
@@ -237,7 +292,7 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
         s["closed_loop_cost"] = math.nan
     s["max_abs_beta_rad"] = float(np.max(np.abs(b))) if b.size else math.nan
     s["tv_beta_rad"] = float(np.sum(np.abs(np.diff(b)))) if b.size > 1 else 0.0
-    s["oscillation_rad"] = oscillation(beta, spec.beta_max_rad)
+    s.update(osc)
     s["time_at_bound_s"] = float(np.sum(np.abs(b) >= spec.beta_max_rad * (1 - 1e-3)) * dt)
     s["min_altitude_m"] = float(np.min(alt[finite])) if finite.any() else math.nan
     s["max_abs_theta_rad"] = float(np.max(np.abs(th[np.isfinite(th)]))) if np.isfinite(th).any() else math.nan

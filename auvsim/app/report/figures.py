@@ -88,6 +88,9 @@ def fig_three_panel(runs: list[RunData], colours: dict[str, str], name: str, tit
     bmax = max(r.beta_max_rad for r in runs)
     for s in (-1, 1):
         ax[0].axhline(s * bmax, color="k", lw=0.6, ls=":")
+    judged = _judged_windows(runs)
+    for lo, hi in judged:  # the part of the rudder trace the oscillating verdict judges
+        ax[0].axvspan(lo, hi, color="0.5", alpha=0.15, lw=0)
     ax[0].set(ylabel="rudder beta [rad]", xlabel="time [s]", title="controlled input")
     ax[1].axhline(0.0, color="k", lw=0.6)
     ax[1].set(ylabel="tracking error kappa [m]", xlabel="time [s]", title="tracking error (altitude - reference)")
@@ -96,7 +99,29 @@ def fig_three_panel(runs: list[RunData], colours: dict[str, str], name: str, tit
     _legend_below(fig, ax[0], len(runs))
     cap = ("Rudder angle (bounds dotted), tracking error, and the trajectory in the vertical plane with the "
            "sea floor and the reference line, as in the paper's figs. 2-7.")
+    if judged:
+        cap += (" Shaded on the rudder panel: the window the oscillating verdict judges (the last 20 s of the run; "
+                + "; ".join(_judged_text(r) for r in runs if _judged_window(r)) + ").")
     return Figure(name, title, cap, _png(fig))
+
+
+def _judged_window(r: RunData) -> tuple[float, float] | None:
+    """The judged window of a run's oscillation verdict (``oscillation_window_start_s`` to the end),
+    None for a file written before issue 33."""
+    lo, hi = r.summary.get("oscillation_window_start_s"), r.summary.get("end_time_s")
+    if lo is None or hi is None or not (np.isfinite(lo) and np.isfinite(hi)):
+        return None
+    return float(lo), float(hi)
+
+
+def _judged_windows(runs: list[RunData]) -> list[tuple[float, float]]:
+    return sorted({w for w in map(_judged_window, runs) if w is not None})
+
+
+def _judged_text(r: RunData) -> str:
+    lo, hi = _judged_window(r)
+    steady, transient = r.summary.get("oscillation_steady_rad"), r.summary.get("oscillation_transient_rad")
+    return (f"{r.label}: {lo:g}-{hi:g} s, oscillation there {steady:.2f} rad, before it {transient:.2f} rad")
 
 
 def fig_pitch(runs: list[RunData], colours) -> Figure:

@@ -197,9 +197,11 @@ def roa_tables(state, title_suffix: str = "", resolution=None) -> list[Table]:
         t.add_column(markup_safe(h, False), justify="center" if h in ("region", "fails", "refined", "safe", "smooth")
                      else "right", no_wrap=True)
     sets = {i for i, h in enumerate(header) if h in REGION_COLUMNS}
-    for r in rows:  # a region's intervals one per line, never wrapped inside
-        cells = [r[i].replace(" + ", "\n") if i in sets else r[i] for i in keep[n_cfg:]]
-        t.add_row("\n".join(markup_safe(c, False) for c in r[:n_cfg]), *[markup_safe(c, False) for c in cells])
+    for r in rows:  # a region's intervals one per line, never wrapped inside (each made safe, then joined:
+        # a newline made safe would print as a literal \x0a)
+        cells = ["\n".join(markup_safe(p, False) for p in r[i].split(" + ")) if i in sets else markup_safe(r[i], False)
+                 for i in keep[n_cfg:]]
+        t.add_row("\n".join(markup_safe(c, False) for c in r[:n_cfg]), *cells)
         t.add_section()
     tables = [t]
     if p_rows:

@@ -8,7 +8,13 @@ SWEEP.h5 is an ``auvsim sweep`` of fig. 5's scenario over ``initial.offset_m`` (
 ``seafloor.model``): one table per combination of the further axes, one row per claim, one
 column per size; then, per claim, the smallest size at which it holds and whether it holds at
 every larger size too. A cell: "holds" or "fails", the verdict when it is not the claim's, and
-(settling time s / input oscillation rad).
+(settling time s / input oscillation rad, over the whole run).
+
+The paper's oscillation claims (figs. 5-7 and the conclusion) are about the input on the way to
+the reference, so they are judged on the whole run's oscillation (``oscillation_rad``, the
+measure of docs/model.md) against the verdict's threshold, not on the verdict, which since
+issue 33 judges only the last 20 s (a run that hunts in the dive and is smooth at the end is
+"converged").
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ import h5py
 
 OFF, SIZE, MODEL, MODE = "initial.offset_m", "vehicle.length_scale", "controller.model", "controller.weights.mode"
 CONV = ("converged", "converged, oscillating")
+OSCILLATION_MAX_RAD = 1.0  # the verdict's threshold (metrics.oscillation_max_rad, its default)
 
 
 def _s(v):
@@ -59,18 +66,22 @@ def claims(c: dict, L: float) -> list[tuple[str, bool, str]]:
     def verdict(r):
         return _s(r["verdict"]) if r is not None else "missing"
 
+    def oscillates(r):
+        return r is not None and float(r["oscillation_rad"]) > OSCILLATION_MAX_RAD
+
     out = []
     for text, (model, mode, off), test in (
-            ("fig. 2: LTI converges from 20 m", ("lti", "constant", 20.0), lambda v: v in CONV),
-            ("fig. 3: LTI fails from 50 m", ("lti", "constant", 50.0), lambda v: v not in CONV),
-            ("fig. 4: LTV converges from 20 m", ("ltv", "constant", 20.0), lambda v: v in CONV),
+            ("fig. 2: LTI converges from 20 m", ("lti", "constant", 20.0), lambda r: verdict(r) in CONV),
+            ("fig. 3: LTI fails from 50 m", ("lti", "constant", 50.0), lambda r: verdict(r) not in CONV),
+            ("fig. 4: LTV converges from 20 m", ("ltv", "constant", 20.0), lambda r: verdict(r) in CONV),
             ("fig. 5: LTV constant weight converges from 50 m, input oscillates", ("ltv", "constant", 50.0),
-             lambda v: v == "converged, oscillating"),
+             lambda r: verdict(r) in CONV and oscillates(r)),
             ("fig. 6: LTV state-dependent weight from 50 m, no oscillation", ("ltv", "state_dependent", 50.0),
-             lambda v: v == "converged"),
-            ("fig. 7: same from 100 m", ("ltv", "state_dependent", 100.0), lambda v: v == "converged")):
+             lambda r: verdict(r) in CONV and not oscillates(r)),
+            ("fig. 7: same from 100 m", ("ltv", "state_dependent", 100.0),
+             lambda r: verdict(r) in CONV and not oscillates(r))):
         r = row(model, mode, off)
-        ok = r is not None and test(verdict(r))
+        ok = r is not None and test(r)
         out.append((text, ok, _cell(r, ok, "oscillat" in text or "no osc" in text)))
     offs = sorted({k[3] for k in c if k[0] == L})
     conv = {(m, w): [o for o in offs if verdict(row(m, w, o)) in CONV] for m in ("lti", "ltv")
@@ -80,7 +91,7 @@ def claims(c: dict, L: float) -> list[tuple[str, bool, str]]:
     span = lambda xs: f"[{min(xs):g}, {max(xs):g}]" if xs else "none"  # noqa: E731
     out.append(("conclusion: larger region of attraction (LTV state-dependent vs LTI constant)", ok,
                 f"{'holds' if ok else 'fails'} ({span(a)} vs {span(b)})"))
-    smooth = [o for o in offs if verdict(row("ltv", "state_dependent", o)) == "converged"]
+    smooth = [o for o in a if not oscillates(row("ltv", "state_dependent", o))]
     ok = bool(a) and smooth == a
     out.append(("conclusion: no oscillation (LTV state-dependent, every converged offset)", ok,
                 f"{'holds' if ok else 'fails'} (smooth {span(smooth)} of converged {span(a)})"))

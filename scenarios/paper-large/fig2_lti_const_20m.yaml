@@ -1,7 +1,7 @@
 # yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 2: lti internal model, constant input weight, initial tracking error 20 m.
 # The paper reports: the LTI controller converges from 20 m (it does so only from up to about 70 m above the bottom).
-# auvsim shows (size x4, seed of this file): converged (settling 117.4 s, oscillation 0.04 rad): the claim holds.
+# auvsim shows (size x4, seed of this file): converged (settling 117.4 s, oscillation 0.00 rad): the claim holds.
 # Parameters are the paper's (section 5): h = 0.2 s, |beta| <= 0.5 rad, P_c = 150,
 # R_c = 10 (constant weight), a = 0.2, b = 5 (state-dependent weight, eq. 30).
 # The paper does not give the horizon N_p. We use N = 30 steps = 6 s: several

@@ -1,7 +1,7 @@
 # yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 5: ltv internal model, constant input weight, initial tracking error 50 m.
 # The paper reports: the tracking error converges, but the input shows large oscillations that could damage the actuators.
-# auvsim shows (size x4, seed of this file): converged, oscillating (settling 141.8 s, oscillation 35.9 rad, TV 43 rad): the claim holds.
+# auvsim shows (size x4, seed of this file): converged (settling 141.8 s; oscillation 39.9 rad on the way, none in the last 20 s; TV 43 rad): the claim holds.
 # Parameters are the paper's (section 5): h = 0.2 s, |beta| <= 0.5 rad, P_c = 150,
 # R_c = 10 (constant weight), a = 0.2, b = 5 (state-dependent weight, eq. 30).
 # The paper does not give the horizon N_p. We use N = 30 steps = 6 s: several

@@ -1,7 +1,7 @@
 # yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 6: ltv internal model, state_dependent input weight, initial tracking error 50 m.
 # The paper reports: converges, and the input does not oscillate (improved over fig. 5).
-# auvsim shows (size x4, seed of this file): converged without oscillation (settling 48.8 s, oscillation 0.43 rad, TV 7.0 rad): the claim holds, as it does not on the 1.6 m default vehicle.
+# auvsim shows (size x4, seed of this file): converged without oscillation (settling 48.8 s, oscillation 0.00 rad, TV 7.0 rad): the claim holds, as it does not on the 1.6 m default vehicle.
 # Parameters are the paper's (section 5): h = 0.2 s, |beta| <= 0.5 rad, P_c = 150,
 # R_c = 10 (constant weight), a = 0.2, b = 5 (state-dependent weight, eq. 30).
 # The paper does not give the horizon N_p. We use N = 30 steps = 6 s: several

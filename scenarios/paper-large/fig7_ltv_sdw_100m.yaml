@@ -1,7 +1,7 @@
 # yaml-language-server: $schema=../../schemas/scenario.schema.json
 # Seed paper, fig. 7: ltv internal model, state_dependent input weight, initial tracking error 100 m.
 # The paper reports: converges from 100 m: a larger region of attraction, no input oscillation.
-# auvsim shows (size x4, seed of this file): converged without oscillation from 100 m (settling 87.8 s, oscillation 0.75 rad): the claim holds.
+# auvsim shows (size x4, seed of this file): converged without oscillation from 100 m (settling 87.8 s, oscillation 0.00 rad): the claim holds.
 # Parameters are the paper's (section 5): h = 0.2 s, |beta| <= 0.5 rad, P_c = 150,
 # R_c = 10 (constant weight), a = 0.2, b = 5 (state-dependent weight, eq. 30).
 # The paper does not give the horizon N_p. We use N = 30 steps = 6 s: several

@@ -17,6 +17,14 @@ the golden data. One figure changed meaning by design, listed in
 "converged, oscillating" (issue 11); everything else must be equal. The oscillation figure
 itself changed by design once more (a noise floor, issue 22): recordings made before say so by
 lacking ``oscillation_measure`` and are compared with that change only (:data:`MEASURE_1_REFINED`).
+It changed a third time, with the verdict (issue 33: hunting cycles, judged over the last 20 s):
+``python tests/test_golden.py --record-verdicts`` reruns every case on this platform and, in
+golden.json and in every platform recording alike, replaces the figures of :data:`VERDICT_KEYS`
+by today's and stamps ``oscillation_measure`` 3, after checking that every other figure agrees with
+that recording to :data:`ROUNDING` (the runs are the same runs; only their judgement changed).
+Against a recording of measure 3 the verdicts are compared exactly and the oscillation figures
+to :data:`ROUNDING` (they were computed on one platform for every recording); against an older
+one with that change only (:func:`refined_for`).
 
 Bit for bit holds on one numerics platform (:func:`auvsim.core.numerics.platform`: the
 code paths PIQP, OpenBLAS and NumPy pick for the CPU). 0.1.0 was recorded with
@@ -183,15 +191,14 @@ def platform_record(data: dict) -> dict:
 @pytest.fixture(scope="module")
 def golden():
     """The cases' reference and whether it is this platform's own recording: a dict like
-    golden.json's with the key ``"exact"``."""
+    golden.json's with the key ``"exact"`` and the figures' refinements (``"refined"``)."""
     from auvsim.core.numerics import platform
 
     data = json.loads(GOLDEN.read_text())
     own = json.loads(PLATFORMS.read_text()).get(platform()) if PLATFORMS.exists() else None
     if own is not None:
-        refined = REFINED if own.get("oscillation_measure") == OSCILLATION_MEASURE else {**REFINED, **MEASURE_1_REFINED}
-        return {**data, **platform_record(own), "exact": True, "refined": refined}
-    return {**data, "exact": False, "refined": REFINED}
+        return {**data, **platform_record(own), "exact": True, "refined": refined_for(own.get("oscillation_measure"))}
+    return {**data, "exact": False, "refined": refined_for(data.get("oscillation_measure"))}
 
 
 # figure -> test(0.1.0 value, value now): refinements by design (see the module docstring)
@@ -199,18 +206,40 @@ REFINED = {
     "verdict": lambda old, new: new == old or (old == "converged" and new == "converged, oscillating"),
     "verdict_rule": lambda old, new: new in (old, f"{old}; oscillating: input oscillation > 1 rad"),
 }
-# the oscillation measure of the platform recordings made from now on (a record says so in its key
-# "oscillation_measure"): 2 counts each reversal above a noise floor of 10 % of beta_max (issue 22).
-# A recording of measure 1 (the whole move above 2 %, before) is compared with that change only: the
-# new figure cannot exceed the old one (the floor only takes away), and a verdict may move between
-# converged and converged, oscillating; everything else bit for bit.
-OSCILLATION_MEASURE = 2
+# the oscillation measure of the recordings made from now on (a record says so in its key
+# "oscillation_measure"): 3 counts hunting cycles and the verdict judges the last 20 s (issue 33);
+# 2 counted each reversal above a noise floor of 10 % of beta_max (issue 22), 1 (no key) the whole
+# move above 2 %. A recording of measure 1 is compared with the change to 2 only: the new figure
+# cannot exceed the old one (the floor only takes away), and a verdict may move between converged
+# and converged, oscillating; everything else bit for bit.
+OSCILLATION_MEASURE = 3
 _RULE_SUFFIX = "; oscillating: input oscillation > 1 rad"
+_RULE_SUFFIX_3 = "; oscillating: input oscillation over the last 20 s > 1 rad"
 MEASURE_1_REFINED = {
     "oscillation_rad": lambda old, new: new <= old,
     "verdict": lambda old, new: new == old or {old, new} == {"converged", "converged, oscillating"},
     "verdict_rule": lambda old, new: new == old or new.removesuffix(_RULE_SUFFIX) == old.removesuffix(_RULE_SUFFIX),
 }
+# the figures issue 33 changed by design, which --record-verdicts replaces in every recording
+VERDICT_KEYS = ("verdict", "verdict_rule", "oscillation_rad", "oscillation_transient_rad", "oscillation_steady_rad",
+                "oscillation_window_start_s")
+
+
+def _verdict_rule_core(rule: str) -> str:
+    return rule.removesuffix(_RULE_SUFFIX_3).removesuffix(_RULE_SUFFIX)
+
+
+def refined_for(measure) -> dict:
+    """The refinements a recording of oscillation measure ``measure`` is compared with. Measure 3
+    (today's): the verdict exactly, the oscillation figures to ROUNDING (recomputed on one
+    platform for every recording by --record-verdicts). Older: the oscillation figures are not
+    comparable, a verdict may move between converged and converged, oscillating and its rule by
+    its oscillating suffix; every other figure as it was."""
+    if measure == OSCILLATION_MEASURE:
+        return {k: _rounding for k in VERDICT_KEYS if k.startswith("oscillation")}
+    return {"oscillation_rad": lambda old, new: True,
+            "verdict": MEASURE_1_REFINED["verdict"],
+            "verdict_rule": lambda old, new: _verdict_rule_core(old) == _verdict_rule_core(new)}
 
 
 def _rounding(old, new) -> bool:
@@ -292,28 +321,35 @@ def test_the_comparison_across_platforms_is_rounding_and_no_more():
             _compare({"summary": {**want["summary"], k: v}, "datasets": {}}, want, "w", False)
 
 
-def test_a_recording_of_the_old_oscillation_measure_is_compared_with_that_change_only():
-    """The AVX2 platform's recording predates the noise floor of the oscillation measure (issue 22):
-    against it, this platform's recording (the new measure) agrees under MEASURE_1_REFINED (every
-    oscillation figure at most the old one, verdicts at most moving between converged and converged,
-    oscillating, every other figure to ROUNDING), and fails without it wherever the measure moved."""
-    rec = json.loads(PLATFORMS.read_text())
-    old = [v for v in rec.values() if v.get("oscillation_measure") is None]
-    new = [v for v in rec.values() if v.get("oscillation_measure") == OSCILLATION_MEASURE]
-    if not old or not new:
-        pytest.skip("needs a recording of each measure")
-    o, n = old[0], new[0]
-    moved = 0
-    for sec in ("paper", "pure_python"):
-        for name in o[sec]:
-            _same_figures(n[sec][name]["summary"], o[sec][name]["summary"], name, False, {**REFINED, **MEASURE_1_REFINED})
-            moved += n[sec][name]["summary"].get("oscillation_rad") != o[sec][name]["summary"].get("oscillation_rad")
-    for key in o["sweep"]:
-        _same_figures(n["sweep"][key]["row"], o["sweep"][key]["row"], key, False, {**REFINED, **MEASURE_1_REFINED})
-    assert moved > 0
-    with pytest.raises(AssertionError, match="oscillation_rad"):
-        _same_figures(n["paper"]["fig6_ltv_sdw_50m"]["summary"], o["paper"]["fig6_ltv_sdw_50m"]["summary"], "fig6",
-                      False, REFINED)
+def test_a_recording_of_an_older_oscillation_measure_is_compared_with_that_change_only():
+    """Against a recording of an older measure (no key, 1 or 2) a verdict may move between converged
+    and converged, oscillating, its rule by the oscillating suffix, the oscillation figure is not
+    compared; against one of measure 3 the verdict is exact and the oscillation figures agree to
+    ROUNDING; every other figure is compared as before either way."""
+    old = {"verdict": "converged, oscillating", "oscillation_rad": 231.1, "cost": 1.5,
+           "verdict_rule": "|tracking error| <= 1 m; oscillating: input oscillation > 1 rad"}
+    now = {"verdict": "converged", "oscillation_rad": 242.8, "oscillation_steady_rad": 0.0, "cost": 1.5,
+           "verdict_rule": "|tracking error| <= 1 m"}
+    for measure in (None, 1, 2):
+        _same_figures(now, old, "w", True, refined_for(measure))
+        with pytest.raises(AssertionError, match="cost"):
+            _same_figures({**now, "cost": 1.6}, old, "w", True, refined_for(measure))
+        with pytest.raises(AssertionError, match="verdict"):
+            _same_figures({**now, "verdict": "not converged"}, old, "w", True, refined_for(measure))
+    three = refined_for(OSCILLATION_MEASURE)
+    _same_figures(now, now, "w", True, three)
+    _same_figures({**now, "oscillation_rad": 242.8 * (1 + ROUNDING / 2)}, now, "w", True, three)
+    for k, v in (("verdict", "converged, oscillating"), ("oscillation_rad", 242.9), ("verdict_rule", "x")):
+        with pytest.raises(AssertionError, match=k):
+            _same_figures({**now, k: v}, now, "w", True, three)
+
+
+def test_every_recording_is_of_todays_oscillation_measure():
+    """--record-verdicts stamped golden.json and every platform recording; a new one made by
+    --record-platform is stamped too."""
+    assert json.loads(GOLDEN.read_text()).get("oscillation_measure") == OSCILLATION_MEASURE
+    for name, rec in json.loads(PLATFORMS.read_text()).items():
+        assert rec.get("oscillation_measure") == OSCILLATION_MEASURE, name
 
 
 def test_the_numerics_platform_names_the_code_paths_loaded():
@@ -347,8 +383,8 @@ def test_nmpc_equal_to_ipopt_tolerance(golden, tmp_path):
     got, want = nmpc_run(tmp_path), golden["nmpc"]
     np.testing.assert_allclose(got["beta"], want["beta"], rtol=0, atol=1e-6)
     for k, v in want["summary"].items():
-        if k in REFINED:
-            assert REFINED[k](v, got["summary"][k]), k
+        if k in golden["refined"]:
+            assert golden["refined"][k](v, got["summary"][k]), k
         elif isinstance(v, float):
             assert got["summary"][k] == pytest.approx(v, rel=1e-6, abs=1e-6), k
         else:
@@ -366,15 +402,71 @@ def record_platform(tmp: Path) -> str:
         sys.exit(f"{PLATFORMS}: {here!r} is recorded already; a difference from it is a changed result")
     data = platform_record(record(tmp))
     base = json.loads(GOLDEN.read_text())
+    refined = refined_for(base.get("oscillation_measure"))
     for sec in ("paper", "pure_python"):
         for name, fp in data[sec].items():
-            _same_figures(fp["summary"], base[sec][name]["summary"], f"{sec} {name}", exact=False)
+            _same_figures(fp["summary"], base[sec][name]["summary"], f"{sec} {name}", False, refined)
     for key, fp in data["sweep"].items():
-        _same_figures(fp["row"], base["sweep"][key]["row"], f"sweep {key}", exact=False)
-        _same_figures(fp["summary"], base["sweep"][key]["summary"], f"sweep {key}", exact=False)
+        _same_figures(fp["row"], base["sweep"][key]["row"], f"sweep {key}", False, refined)
+        _same_figures(fp["summary"], base["sweep"][key]["summary"], f"sweep {key}", False, refined)
     have[here] = {**data, "oscillation_measure": OSCILLATION_MEASURE}
     PLATFORMS.write_text(json.dumps(have, indent=1, sort_keys=True) + "\n")
     return here
+
+
+def _rejudge(fresh: dict, rec: dict, where: str, bad: list, changed: list) -> dict:
+    """``rec`` (a case's figures in a recording) with :data:`VERDICT_KEYS` from ``fresh`` (the same
+    case run today), after checking every other figure against it to ROUNDING; appends to ``bad``
+    what disagrees and to ``changed`` a verdict that moved."""
+    for k, v in rec.items():
+        if k not in VERDICT_KEYS and not _rounding(v, fresh.get(k)):
+            bad.append(f"{where}: {k} is {fresh.get(k)!r}, recorded {v!r}")
+    if "verdict" in rec and rec["verdict"] != fresh.get("verdict"):
+        changed.append((where, f"{rec['verdict']} -> {fresh.get('verdict')}"))
+    return {**rec, **{k: fresh[k] for k in VERDICT_KEYS if k in fresh}}
+
+
+def record_verdicts(tmp: Path) -> list[str]:
+    """Issue 33's re-recording (see the module docstring): every case rerun on this platform, the
+    figures of :data:`VERDICT_KEYS` replaced in golden.json and in every platform recording, each
+    stamped with :data:`OSCILLATION_MEASURE`; refuses (writing nothing) when any other figure
+    differs from a recording by more than ROUNDING. Returns the verdicts that changed."""
+    fresh = record(tmp)
+    base = json.loads(GOLDEN.read_text())
+    plats = json.loads(PLATFORMS.read_text()) if PLATFORMS.exists() else {}
+    bad: list[str] = []
+    changed: list[str] = []
+
+    def case(key: str) -> str:
+        row = fresh["sweep"][key]["row"]
+        return (f"sweep {row['controller.model']}/{row['controller.weights.mode']} "
+                f"{row['initial.offset_m']:g} m")
+
+    for label, rec in (("golden.json", base), *((f"platform {k}", v) for k, v in plats.items())):
+        moved: list = []
+        for sec in ("paper", "pure_python"):
+            for name, fp in rec[sec].items():
+                fp["summary"] = _rejudge(fresh[sec][name]["summary"], fp["summary"], f"{label} {sec} {name}", bad,
+                                         moved)
+        for key, fp in rec["sweep"].items():
+            fp["row"] = _rejudge(fresh["sweep"][key]["row"], fp["row"], f"{label} {case(key)} row", bad, [])
+            fp["summary"] = _rejudge(fresh["sweep"][key]["summary"], fp["summary"], f"{label} {case(key)}", bad,
+                                     moved)
+        changed.extend(f"{where}: {what}" for where, what in sorted(moved))
+        if "nmpc" in rec:
+            got = fresh["nmpc"]["summary"]
+            for k, v in rec["nmpc"]["summary"].items():  # IPOPT's tolerance, as test_nmpc_equal_to_ipopt_tolerance
+                if k not in VERDICT_KEYS and not (v == got.get(k) or (isinstance(v, float) and isinstance(got.get(k), float)
+                                                                        and abs(v - got[k]) <= 1e-6 * max(1.0, abs(v)))):
+                    bad.append(f"{label} nmpc: {k} is {got.get(k)!r}, recorded {v!r}")
+            rec["nmpc"]["summary"] = {**rec["nmpc"]["summary"], **{k: got[k] for k in VERDICT_KEYS if k in got}}
+        rec["oscillation_measure"] = OSCILLATION_MEASURE
+    if bad:
+        sys.exit("not re-recorded: other figures differ from the recordings (a changed result, not a changed "
+                 "judgement):\n" + "\n".join(bad[:40]))
+    GOLDEN.write_text(json.dumps(base, indent=1, sort_keys=True) + "\n")
+    PLATFORMS.write_text(json.dumps(plats, indent=1, sort_keys=True) + "\n")
+    return changed
 
 
 if __name__ == "__main__":  # pragma: no cover
@@ -384,9 +476,17 @@ if __name__ == "__main__":  # pragma: no cover
         with tempfile.TemporaryDirectory() as d:
             print(f"recorded {record_platform(Path(d))!r} in {PLATFORMS}")
         sys.exit(0)
+    if sys.argv[1:] == ["--record-verdicts"]:
+        with tempfile.TemporaryDirectory() as d:
+            moved = record_verdicts(Path(d))
+        print(f"re-judged every recording in {GOLDEN} and {PLATFORMS} (oscillation measure {OSCILLATION_MEASURE}); "
+              f"verdicts changed: {len(moved)}")
+        print("\n".join(moved))
+        sys.exit(0)
     if "--record" not in sys.argv:
         sys.exit("usage: python tests/test_golden.py --record   (only on the main that defines the results)\n"
-                 "       python tests/test_golden.py --record-platform   (a new numerics platform)")
+                 "       python tests/test_golden.py --record-platform   (a new numerics platform)\n"
+                 "       python tests/test_golden.py --record-verdicts   (issue 33: re-judge every recording)")
     with tempfile.TemporaryDirectory() as d:
         GOLDEN.parent.mkdir(parents=True, exist_ok=True)
         GOLDEN.write_text(json.dumps(record(Path(d)), indent=1, sort_keys=True) + "\n")

@@ -347,6 +347,8 @@ def _unknown_key(loc, data) -> str:
                   if name != chosen and loc[1] in getattr(e.spec, "model_fields", {})]
         if owners:
             return f"unknown key for {tag} {chosen!r}; it is a key of {tag} {_tags(dict.fromkeys(owners))}"
+    if [str(p) for p in loc] == ["sweep"]:
+        return "a section of auvsim sweep's scenario files (auvsim sweep FILE reads it; a single run does not)"
     try:
         keys = _keys_at([str(p) for p in loc[:-1]], data)
     except Exception:  # noqa: BLE001 - a hint only: never in the way of the message itself

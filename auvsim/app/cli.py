@@ -455,9 +455,9 @@ def scenarios():
 def vehicles():
     """List the vehicle models (vehicle: {model: NAME}) with their states, inputs and sources."""
     from ..core import registry
-    from ..vehicle.models import VEHICLES
-
+    from ..vehicle.blame import describe, symbols_refuse_float
     from ..vehicle.composed import Layout, reads_absolute_pitch
+    from ..vehicle.models import VEHICLES
 
     registry.discover()
 
@@ -469,14 +469,22 @@ def vehicles():
         for what, items in (("state", m.states), ("input", m.inputs)):
             for q in items:
                 say(f"  {what} {q.name} [{q.unit}]: {q.meaning}")
-        try:
-            lay = Layout(m, m.rates is not None and reads_absolute_pitch(m, m.load("default")[0]))
-        except Exception:  # noqa: BLE001 - a plug-in whose default file cannot be read is still listed
+        unknown = ""
+        try:  # the floor angle is a state when the equations read the pitch: found from the default parameters
+            with symbols_refuse_float():
+                lay = Layout(m, m.rates is not None and (m.floor_angle if m.floor_angle is not None
+                                                         else reads_absolute_pitch(m, m.load("default", None)[0])))
+        except Exception as exc:  # noqa: BLE001 - a plug-in whose default file cannot be read is still listed
             lay = Layout(m)
+            probs = getattr(exc, "problems", None)
+            why = (f"{probs[0]}{f' and {len(probs) - 1} more' if len(probs) > 1 else ''}" if probs else
+                   describe(exc, m, 'its load("default", None) or rates') or f"{type(exc).__name__}: {exc}")
+            unknown = (f"; whether theta_floor is a state is not known: its default parameters cannot be "
+                       f"evaluated ({why})")
         held = "".join(f"; {r} held at {'cruise_speed_mps' if r == 'u' else '0'}" for r in lay.constant_roles)
         say(f"  state vector: {', '.join(f'{n} [{u}]' for n, u in zip(lay.names, lay.units))} (auvsim's: theta, the "
             f"pitch relative to the floor, eq. 15; kappa, the tracking error, eq. 17; x_f, the sea-floor filter, "
-            f"eq. 13{'; theta_floor, the floor angle theta*, which its equations need' if 'theta_floor' in lay.names else ''}{held})")
+            f"eq. 13{'; theta_floor, the floor angle theta*, which its equations need' if 'theta_floor' in lay.names else ''}{held}{unknown})")
         defaults = [f"cruise_speed_mps {m.cruise_speed_mps:g}" if m.cruise_speed_mps is not None else "",
                     f"controller.beta_max_rad {m.input_bound:.6g}" if m.input_bound is not None else ""]
         if any(defaults):

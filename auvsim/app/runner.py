@@ -115,6 +115,7 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
         result.save(out, overwrite=True)  # the output path was checked above, under the lock
     summary = dict(result.summary)
     summary["_name"] = sc.name
+    summary["_n_states"] = system.dyn_model.nx  # the NEES band of the summary table
     return summary, out
 
 

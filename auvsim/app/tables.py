@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from rich.table import Table
 
-from ..results.metrics import CONVERGED, FIELDS, format_value, is_converged
+from ..results.metrics import CONVERGED, FIELDS, format_value, is_converged, label as field_label
 from ..core.textsafe import markup_safe
 
 
-def summary_table(summary: dict, title: str = "") -> Table:
-    """The summary of one run as a Rich table: every figure of :data:`auvsim.results.metrics.FIELDS` with its unit."""
+def summary_table(summary: dict, title: str = "", n_states: int | None = None) -> Table:
+    """The summary of one run as a Rich table: every figure of :data:`auvsim.results.metrics.FIELDS` with its unit
+    (``n_states``, the run's state count, gives the NEES's band; default ``summary["_n_states"]``)."""
+    n_states = n_states or summary.get("_n_states")
     t = Table(title=title, show_header=True, header_style="bold",
               caption=markup_safe(f"verdict rule: {summary.get('verdict_rule', '')}") if "verdict_rule" in summary else None)
     t.add_column("figure")
@@ -28,7 +30,7 @@ def summary_table(summary: dict, title: str = "") -> Table:
             style = "bold green" if summary[key] == "converged" else ("bold yellow" if is_converged(summary[key]) else "bold red")
         if key == "reliability" and summary[key] != "reliable":
             style = "bold red"
-        t.add_row(label, markup_safe(format_value(key, summary[key])), style=style)
+        t.add_row(field_label(key, n_states), markup_safe(format_value(key, summary[key])), style=style)
     return t
 
 
@@ -234,12 +236,15 @@ def consistency_table(state) -> list[Table]:
     rows = [r for r in consistency_rows(state) if r["transient"] == r["transient"]]
     if not rows:
         return []
+    bands = {tuple(round(float(b), 2) for b in r["band"]) for r in rows}  # one per state count of the vehicles
     lo, hi = rows[0]["band"]
-    t = Table(title=f"estimator consistency: mean NEES over the seeds (95 % band of the average "
-                    f"[{lo:.2f}, {hi:.2f}])", header_style="bold", box=None, padding=(0, 1), collapse_padding=True)
-    for h in ("configuration", "runs", "transient", "cruise"):
+    title = f" [{lo:.2f}, {hi:.2f}]" if len(bands) == 1 else ": each configuration's, by its vehicle's state count"
+    t = Table(title=f"estimator consistency: mean NEES over the seeds (95 % band of the average{title})",
+              header_style="bold", box=None, padding=(0, 1), collapse_padding=True)
+    for h in ("configuration", "runs", "transient", "cruise") + (("band",) if len(bands) > 1 else ()):
         t.add_column(h, justify="left" if h == "configuration" else "right")
     for r in rows:
+        band = (f"{r['band'][0]:.2f}-{r['band'][1]:.2f}",) if len(bands) > 1 else ()
         t.add_row(", ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in r["config"].items()) or "base", str(r["runs"]),
-                  _fmt(r["transient"], ".3g"), _fmt(r["cruise"], ".3g"))
+                  _fmt(r["transient"], ".3g"), _fmt(r["cruise"], ".3g"), *band)
     return [t]

@@ -40,7 +40,9 @@ def file_kind(data) -> str:
 
 
 def validate_file(path: Path) -> tuple[list[str], str]:
-    """The problems of one file (empty: valid) and what it was taken for ("scenario" or "vehicle")."""
+    """The problems of one file (empty: valid) and what it was taken for ("scenario" or "vehicle").
+    A scenario with a ``sweep:`` section is a sweep's file: the section is checked as ``auvsim
+    sweep`` reads it, the rest as the base scenario."""
     from ..scenario import parse_yaml, read_text
 
     path = Path(path)
@@ -48,25 +50,59 @@ def validate_file(path: Path) -> tuple[list[str], str]:
         data = parse_yaml(read_text(path), str(path))
     except ScenarioError as exc:
         return exc.problems, "scenario"
+    from ..vehicle.models import VEHICLES
+
     model = vehicle_model_of(data)
     if model is not None:  # a vehicle model's parameter file, checked by the model's own loader
-        from ..vehicle import VehicleError
-        from ..vehicle.models import VEHICLES
-
-        try:
-            VEHICLES[model].load(str(path.resolve()))
-        except VehicleError as exc:
-            return exc.problems, "vehicle"
-        return [], "vehicle"
-    from ..scenario import load_with_origin as load_scenario
+        return vehicle_problems(VEHICLES[model], path), "vehicle"
+    from ..scenario import _ScenarioFields, load_with_origin as load_scenario
     from ..loop.system import check
 
+    swept: list[str] = []
     try:
-        sc = load_scenario(path)
+        if isinstance(data, dict) and "sweep" in data:  # a sweep's file: its section, and its base scenario
+            from ..scenario import scenario_from_dict, with_origin
+            from .sweep.spec import load_sweep
+
+            try:
+                load_sweep(path, None, [], None)
+            except ScenarioError as exc:
+                swept = exc.problems
+            base = {k: v for k, v in data.items() if k != "sweep"}
+            sc = with_origin(scenario_from_dict(base, str(path)), base, read_text(path), path.parent, str(path))
+        else:
+            sc = load_scenario(path)
         check(sc, path.parent, str(path))
     except ScenarioError as exc:
-        return exc.problems, "scenario"
-    return [], "scenario"
+        exc.problems[:0] = swept
+        # a model that declares no spec cannot be told by its keys: its loader is asked instead
+        unspecified = [m for m in VEHICLES.values() if m.spec is None]
+        if unspecified and isinstance(data, dict) and not set(map(str, data)) & (set(_ScenarioFields.model_fields)
+                                                                                 - {"name"}):
+            found = min((vehicle_problems(m, path) for m in unspecified), key=len)  # the model it fits best
+            if len(found) < len(exc.problems):
+                return found, "vehicle"
+        hint = [f"{path}: <top>: taken for a scenario; a vehicle file is told by its model's keys "
+                f"(VehicleModel(spec=...)), which {', '.join(repr(m.name) for m in unspecified)} do not declare"] \
+            if unspecified else []
+        return exc.problems + hint, "scenario"
+    return swept, "scenario"
+
+
+def vehicle_problems(model, path: Path) -> list[str]:
+    """The problems of ``path`` as a parameter file of the vehicle ``model`` (its own ``load``):
+    its ``file: key: problem`` lines, or the line of the model's code that failed."""
+    from ..vehicle import VehicleError
+    from ..vehicle.blame import describe
+
+    try:
+        model.load(str(Path(path).resolve()), Path(path).resolve().parent)
+    except VehicleError as exc:
+        return exc.problems
+    except Exception as exc:  # noqa: BLE001 - a model's own code failing: named with its line
+        said = describe(exc, model, "its load")
+        return [f"{path}: {said or f'vehicle model {model.name!r} cannot load it ({type(exc).__name__}: {exc})'}"]
+    return []
 
 
 def json_schema(kind: str = "scenario") -> dict:

@@ -23,6 +23,7 @@ from ..scenario import Scenario
 from ..seafloor import build_floor
 from ..world.sensors import Sensors
 from ..vehicle import VEHICLES, VehicleError
+from ..vehicle.blame import describe
 from ..vehicle.codegen import ModelCodeError
 from ..vehicle.dynamics import Dynamics, trim_state_of, trimmed
 
@@ -55,14 +56,19 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
     dynamics`` and the operating point; raises ``ScenarioError``."""
     ref = sc.vehicle_ref
     model = VEHICLES[ref.model]
-    where = "the default vehicle" if ref.file == "default" else ref.file
+    where = f"model {model.name!r}, " + ("its default parameters" if ref.file == "default" else ref.file)
     try:
         with np.errstate(over="raise", invalid="raise"):  # 1e308 entries: an error naming the file, not an overflow later
             vp, vtext = model.load(ref.file, base_dir)
             vp = model.scale(vp, ref.length_scale)
     except VehicleError as exc:
         raise ScenarioError([f"{source}: vehicle: {p}" for p in exc.problems]) from None
-    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+    except Exception as exc:  # noqa: BLE001 - a model's own code failing is bad input naming its line
+        said = None if isinstance(exc, (ArithmeticError, np.linalg.LinAlgError)) else describe(exc, model, "its load")
+        if said:
+            raise ScenarioError([f"{source}: vehicle: {'' if ref.file == 'default' else ref.file + ': '}{said}"]) from None
+        if not isinstance(exc, (ArithmeticError, ValueError, np.linalg.LinAlgError)):
+            raise
         raise ScenarioError([f"{source}: vehicle: {ref.file}: values too large or degenerate to use ({exc})"]) from None
     try:
         with np.errstate(over="raise", invalid="raise"):

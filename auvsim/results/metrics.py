@@ -44,8 +44,8 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "measurements_rejected": ("measurements rejected (gate or not finite)", "steps", "d"),
     "rejected_share": ("  share of measurement updates", "", ".1%"),
     "covariance_repairs": ("EKF covariance repairs", "steps", "d"),
-    "nees_mean_transient": ("mean NEES, transient (95 % band per step: chi-square, one degree per state; "
-                            "6 states 1.24-14.45)", "", ".3g"),
+    "nees_mean_transient": ("mean NEES, transient (95 % band per step: chi-square, one degree per state)", "",
+                            ".3g"),  # the table adds the run's band: label(key, n_states)
     "nees_mean_cruise": ("mean NEES, cruise", "", ".3g"),
     "nees_in_band_share": ("share of steps with NEES in its 95 % band", "", ".2f"),
     "estimator_check": ("estimator consistency (NEES of the states that carry noise)", "", "s"),
@@ -307,6 +307,18 @@ def _summarise_trajectory(tr, spec: MetricSpec) -> dict:
     return summarise(tr.time_s, tr.state, tr.beta_rad, tr.status, tr.solve_time_s, tr.step_time_s,
                      tr.end_reason, tr.end_time_s, tr.end_detail, spec, tr.est_flags, tr.input_weight, tr.nees,
                      tr.nis, getattr(tr, "nees_noise_states", None), getattr(tr, "noise_states", ()))
+
+
+def label(key: str, n_states: int | None = None) -> str:
+    """The label of a summary figure; the NEES's with the 95 % band of a run of ``n_states`` states
+    (its model's state count: 6 for the paper's vehicle, 8 for the DSRV)."""
+    text = FIELDS[key][0]
+    if key == "nees_mean_transient" and n_states:
+        from ..core.chi2 import chi2_ppf
+
+        lo, hi = (float(v) for v in chi2_ppf([0.025, 0.975], int(n_states)))
+        text = text[:-1] + f"; {int(n_states)} states {lo:.2f}-{hi:.2f})"
+    return text
 
 
 def format_value(key: str, value) -> str:

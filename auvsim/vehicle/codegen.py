@@ -229,7 +229,7 @@ def emit(ca, fn, name: str, args: list[tuple[str, int]], model_name: str) -> lis
         else:
             raise ModelCodeError(f"vehicle model {model_name!r}: its equations use CasADi's operation "
                                  f"{names.get(op, op)}, which auvsim's code generator does not emit "
-                                 "(use the math namespace's functions: docs/architecture.md)")
+                                 "(use the math namespace's functions: docs/vehicles.md)")
     return lines
 
 
@@ -343,6 +343,8 @@ def generate_source(model, params, constant_roles, key: str, compiled: bool) -> 
     except ModelCodeError:
         raise
     except Exception as exc:  # noqa: BLE001 - a model's own code: say whose and where
+        from .blame import model_error
+
         raise ModelCodeError(model_error(model, exc)) from None
     xe = x + h * f0
     functions = {
@@ -364,30 +366,6 @@ def generate_source(model, params, constant_roles, key: str, compiled: bool) -> 
         fn, args = functions[kname]
         text.append("\n" + _function_source(kname, args, emit(ca, fn, kname, args, name), compiled))
     return "\n".join(text)
-
-
-def model_error(model, exc: BaseException) -> str:
-    """What a model's own code got wrong, naming the model, the file and line of its code where it
-    failed (the innermost frame outside CasADi and auvsim), and the remedy for a branch on a state."""
-    import traceback
-
-    where = ""
-    auvsim_dir = str(Path(__file__).resolve().parent.parent)
-    for frame in reversed(traceback.extract_tb(exc.__traceback__)):
-        f = str(Path(frame.filename).resolve())
-        if "casadi" not in f and not f.startswith(auvsim_dir):
-            where = f" at {frame.filename}:{frame.lineno} ({frame.line})"
-            break
-    else:
-        tb = traceback.extract_tb(exc.__traceback__)
-        if tb:
-            where = f" at {tb[-1].filename}:{tb[-1].lineno}"
-    text = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-    hint = ""
-    if "truth value" in text and ("SX" in text or "symbolic" in text):
-        hint = ("; a Python `if` (or `and`/`or`/`min`/`max`) on a state or a parameter cannot be compiled: "
-                "use m.if_else(condition, a, b), m.fmin, m.fmax")
-    return f"vehicle model {model.name!r}: its equations cannot be compiled{where}: {type(exc).__name__}: {text}{hint}"
 
 
 _LOADED: dict = {}
@@ -416,7 +394,11 @@ def generated_module(model, params, constant_roles=()):
 
         path = cache_path("models") / f"{_safe(model.name)}_{key}.py"
         if not path.exists():
-            _write_atomic(path, generate_source(model, params, constant_roles, key, COMPILED))
+            from .blame import symbols_refuse_float
+
+            with symbols_refuse_float():  # Python's math on a symbol: an error naming the line, not a NaN
+                text = generate_source(model, params, constant_roles, key, COMPILED)
+            _write_atomic(path, text)
         name = f"auvsim_generated_{path.stem}"
         spec = importlib.util.spec_from_file_location(name, path)
         mod = importlib.util.module_from_spec(spec)

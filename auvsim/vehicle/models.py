@@ -11,7 +11,7 @@ math namespace; every Jacobian is CasADi's automatic derivative of them, and eve
 needs is generated from them (:mod:`auvsim.vehicle.codegen`), the same way for every model. Built
 in: ``remus100`` (the REMUS 100 class AUV in the paper's eqs. 1-17, :mod:`auvsim.vehicle.remus100`)
 and ``dsrv`` (the NPS DSRV, :mod:`auvsim.vehicle.dsrv`). An installed package adds a model through the entry-point group
-``auvsim.vehicles`` (:mod:`auvsim.core.registry`); docs/architecture.md has the recipe.
+``auvsim.vehicles`` (:mod:`auvsim.core.registry`); docs/vehicles.md has the recipe.
 """
 
 from __future__ import annotations

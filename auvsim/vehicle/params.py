@@ -136,9 +136,32 @@ def as_dict(p: VehicleParams) -> dict:
             "propeller": {"diameter_Dp_m": p.Dp, "Ct": list(p.Ct), "C_n": p.Cn, "D_ap_m": p.Dap}}
 
 
-def _message(err) -> str:
+def _known_keys(spec_cls, loc) -> list[str]:
+    """The keys of the block of ``spec_cls`` at ``loc`` (a dotted location's parts), or []."""
+    import typing
+
+    model = spec_cls
+    for part in loc:
+        field = getattr(model, "model_fields", {}).get(part)
+        todo, model = [getattr(field, "annotation", None)], None
+        while todo and model is None:
+            t = todo.pop()
+            if isinstance(t, type) and hasattr(t, "model_fields"):
+                model = t
+            else:
+                todo.extend(typing.get_args(t))
+        if model is None:
+            return []
+    return list(getattr(model, "model_fields", {}))
+
+
+def _message(err, spec_cls=None) -> str:
     if err["type"] == "extra_forbidden":
-        return "unknown key"
+        import difflib
+
+        loc = [str(p) for p in err["loc"] if not isinstance(p, int)]
+        near = difflib.get_close_matches(loc[-1], _known_keys(spec_cls, loc[:-1]), n=1, cutoff=0.6) if loc else []
+        return f"unknown key; did you mean {near[0]!r}?" if near else "unknown key"
     if err["type"] == "missing":
         return "missing"
     return err["msg"]
@@ -155,7 +178,7 @@ def validated(spec_cls, data, source: str):
         probs = []
         for err in exc.errors(include_url=False):
             loc = ".".join(str(p) for p in err["loc"] if not isinstance(p, int)) or "<top>"
-            probs.append(f"{source}: {loc}: {_message(err)}")
+            probs.append(f"{source}: {loc}: {_message(err, spec_cls)}")
         raise VehicleError(list(dict.fromkeys(probs))) from None
 
 

@@ -14,7 +14,7 @@ import errno
 import os
 from pathlib import Path
 
-from ...results.metrics import FIELDS, format_value
+from ...results.metrics import FIELDS, format_value, label as field_label
 from ...results.runfile import READ_ERRORS, ResultsError, open_results, probe_hdf5
 from .figures import (DPI, FIGSIZE, PALETTE, VERDICT_COLOURS, Figure, fig_estimation, fig_pitch, fig_region_map,
                       fig_three_panel, fig_transient, sweep_figures)
@@ -23,13 +23,20 @@ from .render import CSS, Section, render_html, render_md, write_atomic
 from .size import size_figure
 
 
+def _n_states(runs: list[RunData]) -> int | None:
+    """The state count of the runs (their NEES band), None when they differ or are unknown."""
+    counts = {r.d["plant/state"].shape[1] for r in runs
+              if getattr(r.d.get("plant/state"), "ndim", 0) == 2}
+    return counts.pop() if len(counts) == 1 else None
+
+
 def run_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str]]]:
     """The summary figures of the runs side by side: (caption, header, rows)."""
     keys = list(FIELDS)
     header = ["figure"] + [r.label for r in runs]
     rows = []
     for k in keys:
-        label = FIELDS[k][0].strip()
+        label = field_label(k, _n_states(runs)).strip()
         vals = [format_value(k, r.summary[k]) if k in r.summary else "-" for r in runs]
         rows.append([label] + vals)
     return "Summary", header, rows
@@ -60,7 +67,7 @@ def comparison_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str
     for k in FIELDS:
         if k == "verdict_rule":
             continue
-        row = [FIELDS[k][0].strip(), format_value(k, first.summary[k]) if k in first.summary else "-"]
+        row = [field_label(k, _n_states(runs)).strip(), format_value(k, first.summary[k]) if k in first.summary else "-"]
         for r in runs[1:]:
             have = k in r.summary and k in first.summary
             row += [format_value(k, r.summary[k]) if k in r.summary else "-",

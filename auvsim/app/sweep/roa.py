@@ -231,21 +231,43 @@ def median(vals) -> float:
 def consistency_rows(state: SweepState) -> list[dict]:
     """Monte Carlo consistency of the estimator per configuration (sweeps with ``--seeds`` > 1):
     the mean over the configuration's runs of each run's mean NEES in the transient and in
-    cruise, against the 95 % band of an average of ``seeds`` six-state NEES, chi2(6 N) / N."""
+    cruise, against the 95 % band of an average of ``seeds`` NEES of n states (the vehicle model's
+    state count: six for the paper's vehicle), chi2(n N) / N."""
     from ...core.chi2 import chi2_ppf
 
     spec = state.spec
     if spec.seeds < 2:
         return []
-    lo, hi = chi2_ppf([0.025, 0.975], 6 * spec.seeds) / spec.seeds
     out = []
     for config in configurations(spec):
         rows = [r for r in state.rows.values() if config_of(spec, r.case) == config and r.summary]
         if rows:
+            n = state_count(spec, rows[0].case)
+            lo, hi = chi2_ppf([0.025, 0.975], n * spec.seeds) / spec.seeds
             out.append({"config": dict(zip([k for k in spec.axes if k != OFFSET_KEY], config)), "runs": len(rows),
                         "transient": _mean([r.summary.get("nees_mean_transient") for r in rows]),
                         "cruise": _mean([r.summary.get("nees_mean_cruise") for r in rows]), "band": (lo, hi)})
     return out
+
+
+def state_count(spec: SweepSpec, case: Case) -> int:
+    """The number of states of the case's vehicle model (6 when it cannot be told): the paper's six,
+    the floor angle where the model's equations read the pitch, the model's further states."""
+    try:
+        from ...scenario import scenario_from_dict
+        from ...vehicle import VEHICLES
+        from ...vehicle.composed import Layout, reads_absolute_pitch
+        from .spec import case_data
+
+        ref = scenario_from_dict(case_data(spec, case), spec.source).vehicle_ref
+        model = VEHICLES[ref.model]
+        if model.rates is None:
+            return 6
+        p = model.scale(model.load(ref.file, spec.base_dir)[0], ref.length_scale)
+        floor_angle = model.floor_angle if model.floor_angle is not None else reads_absolute_pitch(model, p)
+        return Layout(model, floor_angle).nx
+    except Exception:  # noqa: BLE001 - the band of a table only: never in the way of the sweep's results
+        return 6
 
 
 def _mean(vals) -> float:

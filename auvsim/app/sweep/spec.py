@@ -8,6 +8,7 @@ are the Cartesian product; every case is validated before any runs.
 from __future__ import annotations
 
 import copy
+import difflib
 import hashlib
 import json
 import math
@@ -115,7 +116,9 @@ def load_sweep(path: Path, offsets: str | None, sets: list[str], seeds: int | No
         raise ScenarioError([f"{path}: sweep: expected a mapping with offsets, set, seeds"])
     for k in section:
         if k not in ("offsets", "set", "seeds"):
-            problems.append(f"{path}: sweep.{k}: unknown key (expected offsets, set, seeds)")
+            near = difflib.get_close_matches(str(k), ("offsets", "set", "seeds"), n=1, cutoff=0.6)
+            problems.append(f"{path}: sweep.{k}: unknown key"
+                            + (f"; did you mean {near[0]!r}?" if near else " (expected offsets, set, seeds)"))
     axes: dict[str, list] = {}
     file_offsets = section.get("offsets")
     try:

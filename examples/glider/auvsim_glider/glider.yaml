@@ -1,0 +1,10 @@
+name: glider
+Zw: -0.8
+Zww: -1.5
+Zdelta: 0.3
+Mw: 0.2
+Mq: -1.5
+Mdelta: -0.6
+restoring_per_s2: 0.4
+plane_time_constant_s: 0.5
+plane_max_rad: 0.35

@@ -5,10 +5,11 @@ with the file of ``examples/glider/`` it belongs to: the blocks must be those fi
 byte, and run as written (written out as a package in a temporary folder, the docs' unmarked
 Python block executed in a real interpreter). The example package, installed by pip into a fresh
 environment, is found by its entry point by the real ``auvsim vehicles``, ``validate``, ``run``
-and a 2-worker ``sweep``. The mistakes a new user makes (a Python ``if`` on a state, Python's
-``math`` on a symbol, ``m.tan``, a ``load`` that unpacks two of ``read_vehicle_file``'s three
-values, a misspelt key) are exit 2, one line naming the model, the line of the user's code and the
-remedy or the key it resembles.
+and a 2-worker ``sweep``; the run compiles the model's generated kernels into an empty cache, and
+the sweep after it writes nothing there (no process of the sweep compiled). The mistakes a new
+user makes (a Python ``if`` on a state, Python's ``math`` on a symbol, ``m.tan``, a ``load`` that
+unpacks two of ``read_vehicle_file``'s three values, a misspelt key) are exit 2, one line naming
+the model, the line of the user's code and the remedy or the key it resembles.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+import hashlib
 
 import h5py
 import numpy as np
@@ -57,6 +60,18 @@ def env_without_paths() -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
     return env
+
+
+KERNELS = ("euler", "stage", "plant", "cont")  # auvsim.vehicle.codegen.KERNELS: one numba cfunc each
+
+
+def model_cache(root: Path) -> dict[str, tuple[int, int, str]]:
+    """Every file of the generated vehicle kernels' cache under ``root`` (``AUVSIM_CACHE_DIR``): the
+    generated modules and numba's compiled code beside them, as (mtime in ns, size, sha256). A
+    process that generates or compiles a model's kernels writes here (numba writes the index and
+    the code of each kernel it compiles, also when it compiles one again)."""
+    return {str(f.relative_to(root)): (f.stat().st_mtime_ns, f.stat().st_size, hashlib.sha256(f.read_bytes()).hexdigest())
+            for f in sorted((root / "models").rglob("*")) if f.is_file()}
 
 
 def write_package(where: Path, files: dict[str, str]) -> Path:
@@ -117,6 +132,9 @@ def test_the_example_installed_is_found_by_run_sweep_vehicles_and_validate(tmp_p
     runs it (the NEES band of the 8-state model) and sweeps it with 2 workers."""
     py, _site = fresh_venv(tmp_path / "fresh")
     env = env_without_paths()
+    cache = tmp_path / "cache"  # an empty auvsim cache: the first run must generate and compile the model
+    env["AUVSIM_CACHE_DIR"] = str(cache)
+    env.pop("NUMBA_CACHE_DIR", None)  # numba then keeps the generated module's compiled code beside it, in cache
     src = tmp_path / "src"
     shutil.copytree(EXAMPLE, src, ignore=shutil.ignore_patterns("__pycache__", "build", "*.egg-info"))
     res = subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-build-isolation", "--no-index", "-q",
@@ -148,8 +166,16 @@ def test_the_example_installed_is_found_by_run_sweep_vehicles_and_validate(tmp_p
 
     scen = (EXAMPLE / "glider_dive.yaml").read_text().replace("duration_s: 60", "duration_s: 12")
     (work / "dive.yaml").write_text(scen)
+    assert model_cache(cache) == {}  # vehicles and validate trace the equations, they do not compile them
     res = auvsim("run", "dive.yaml", "-o", "dive.h5")
     assert res.returncode == 0, res.stdout + res.stderr
+    compiled = model_cache(cache)
+    modules = [p for p in compiled if p.startswith("models/glider_") and p.endswith(".py")]
+    assert len(modules) == 1, sorted(compiled)  # the first run generated the glider's module
+    stem = Path(modules[0]).stem
+    for k in KERNELS:  # and numba compiled each of its kernels, and cached it there
+        assert [p for p in compiled if Path(p).name.startswith(f"{stem}.{k}-") and p.endswith(".nbi")], (k, compiled)
+        assert [p for p in compiled if Path(p).name.startswith(f"{stem}.{k}-") and p.endswith(".nbc")], (k, compiled)
     assert "8 states 2.18-17.53" in res.stdout and "6 states" not in res.stdout  # chi-square(8) 2.5 %, 97.5 %
     with h5py.File(work / "dive.h5") as f:
         names = [n.decode() for n in f["state_var"][()]]
@@ -162,6 +188,9 @@ def test_the_example_installed_is_found_by_run_sweep_vehicles_and_validate(tmp_p
     res = auvsim("sweep", "dive.yaml", "--offsets", "0:10:10", "--seeds", "2", "--workers", "2", "-o", "sweep.h5",
                  "-q")
     assert res.returncode == 0, res.stdout + res.stderr
+    # no process of the sweep (its parent's checks, either worker) generated or compiled the model:
+    # every file of the cache is the first run's, byte for byte, with the first run's mtime
+    assert model_cache(cache) == compiled
     with h5py.File(work / "sweep.h5") as f:
         table = f["cases"][()]
     verdicts = [v.decode() if isinstance(v, bytes) else str(v) for v in table["verdict"]]

@@ -31,12 +31,16 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     from ..runner import input_paths
     from ..workbound import check_work
 
+    first = make_case(spec, tuple(v[0] for v in spec.axes.values()), 0)
     prepare = getattr(executor, "prepare", None)
     if prepare is not None:  # local workers: their forkserver imports and warms while the cases are checked
-        prepare()
+        from .warm import vehicle_of
+
+        with vehicle_of(case_data(spec, first), spec.base_dir):  # warmed with the sweep's own vehicle
+            prepare()
     # the base with the first value of every axis before the grid is made: a base that is invalid
     # by itself is refused at once, whatever the number of cases
-    validate_cases(spec, [make_case(spec, tuple(v[0] for v in spec.axes.values()), 0)])
+    validate_cases(spec, [first])
     cases = expand(spec)
     work, costliest, inputs = validate_cases(spec, cases)
     if costliest is not None:

@@ -8,19 +8,44 @@ the forkserver running, and cost a fifth of a 400-case sweep of 25 s cases (issu
 
 This module is the last of the forkserver's preload list: imported inside the sweep's armed
 forkserver (:data:`.lifeline.SERVER_PID` is this process) it runs one short closed loop,
-:data:`.prebuild.BASE` (two control periods of LTI, constant weight), which loads every part
-the cases share; the forked workers inherit them. Imported anywhere else it does nothing. The
-warm-up changes no result: the workers run the same compiled code, loaded once instead of in
-each worker, and the loop draws from its own seeded generators only.
+:data:`.prebuild.BASE` (two control periods of LTI, constant weight) with the vehicle of the
+sweep's first case (:func:`vehicle_of`: its model's generated kernels, loaded once for every
+worker; a sweep of a user's model does not load, nor compile into an empty cache, the default
+vehicle's), which loads every part the cases share; the forked workers inherit them. Imported
+anywhere else it does nothing. The warm-up changes no result: the workers run the same compiled
+code, loaded once instead of in each worker, and the loop draws from its own seeded generators only.
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 
 from . import lifeline
 
 WARMED = False  # whether this process ran the warm-up (the forkserver, and so its workers)
+VEHICLE_ENV = "AUVSIM_SWEEP_WARM_VEHICLE"  # the sweep's vehicle for the forkserver it starts (JSON)
+
+
+@contextlib.contextmanager
+def vehicle_of(case: dict, base_dir):
+    """While the sweep starts its forkserver (which inherits the environment): the vehicle block,
+    cruise speed and folder of the sweep's first case ``case`` (a scenario mapping), which the
+    warm-up then runs."""
+    keys = {k: case[k] for k in ("vehicle", "cruise_speed_mps") if k in case}
+    before = os.environ.get(VEHICLE_ENV)
+    try:
+        os.environ[VEHICLE_ENV] = json.dumps({"keys": keys, "base_dir": str(base_dir)})
+    except (TypeError, ValueError):  # a value JSON cannot carry: the default vehicle is warmed
+        os.environ.pop(VEHICLE_ENV, None)
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(VEHICLE_ENV, None)
+        else:
+            os.environ[VEHICLE_ENV] = before
 
 
 def warm() -> None:
@@ -33,7 +58,9 @@ def warm() -> None:
     from ..prebuild import scenario_data
 
     try:
-        simulate(build(scenario_from_dict(scenario_data({}), "auvsim.app.sweep.warm")))
+        given = json.loads(os.environ.get(VEHICLE_ENV) or "{}")
+        data = {**scenario_data({}), **given.get("keys", {})}
+        simulate(build(scenario_from_dict(data, "auvsim.app.sweep.warm"), given.get("base_dir", ".")))
     except Exception:  # noqa: BLE001, S110 - an optimisation only (see above)
         return
     WARMED = True

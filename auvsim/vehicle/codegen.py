@@ -58,6 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .blame import model_error, symbols_refuse_float  # a model's own errors: one wording for every caller
 from .state import ITH, IU, IW, IXF
 
 GENERATOR_VERSION = "1"
@@ -343,8 +344,6 @@ def generate_source(model, params, constant_roles, key: str, compiled: bool) -> 
     except ModelCodeError:
         raise
     except Exception as exc:  # noqa: BLE001 - a model's own code: say whose and where
-        from .blame import model_error
-
         raise ModelCodeError(model_error(model, exc)) from None
     xe = x + h * f0
     functions = {
@@ -394,8 +393,6 @@ def generated_module(model, params, constant_roles=()):
 
         path = cache_path("models") / f"{_safe(model.name)}_{key}.py"
         if not path.exists():
-            from .blame import symbols_refuse_float
-
             with symbols_refuse_float():  # Python's math on a symbol: an error naming the line, not a NaN
                 text = generate_source(model, params, constant_roles, key, COMPILED)
             _write_atomic(path, text)

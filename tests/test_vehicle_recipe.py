@@ -244,7 +244,7 @@ def test_an_exception_in_the_models_load_names_the_model_and_the_line(tmp_path):
     res = auvsim_with_module(tmp_path / "pkg", "vehicles", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     listed = " ".join(res.stdout[res.stdout.index("glider: "):].split())
-    assert f"whether theta_floor is a state is not known" in listed and f"{module}:{line}" in listed
+    assert "whether theta_floor is a state is not known" in listed and f"{module}:{line}" in listed
 
 
 @pytest.mark.parametrize("where", ["top", "nested"])

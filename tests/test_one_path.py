@@ -105,36 +105,44 @@ def test_the_generated_sensitivity_recursion_is_the_dense_one(name):
     np.testing.assert_array_equal(G, Gd)
 
 
-def _generated_files(cache: Path) -> dict:
-    """Every file under the generated models' cache: its size and modification time [ns]."""
-    return {str(f.relative_to(cache)): (f.stat().st_size, f.stat().st_mtime_ns)
-            for f in sorted((cache / "models").rglob("*")) if f.is_file()}
+def _module_files() -> dict:
+    """The files of the default vehicle's generated module in the cache (the module, numba's index
+    and code files, anything else named by its key): size and modification time [ns]."""
+    from auvsim.core.cachedir import cache_path
+    from auvsim.core.jit import COMPILED
+    from auvsim.vehicle import codegen
+    from auvsim.vehicle.composed import constant_roles
+    from auvsim.vehicle.models import VEHICLES
+
+    m = VEHICLES["remus100"]
+    key = codegen._key(m, codegen.parameter_leaves(m.load("default", None)[0])[1], constant_roles(m), COMPILED)
+    root = cache_path("models")
+    return {str(f.relative_to(root)): (f.stat().st_size, f.stat().st_mtime_ns)
+            for f in sorted(root.rglob(f"*{key}*")) if f.is_file()}
 
 
-def _run(cache: Path, scenario: Path, *args: str):
-    import os
+def _run(scenario: Path, *args: str):
     import subprocess
 
-    env = {**os.environ, "AUVSIM_CACHE_DIR": str(cache)}
-    return subprocess.run([sys.executable, "-m", "auvsim", *args, str(scenario), "-q"], env=env, cwd=scenario.parent,
+    return subprocess.run([sys.executable, "-m", "auvsim", *args, str(scenario), "-q"], cwd=scenario.parent,
                           capture_output=True, text=True)
 
 
 def test_parameters_are_data_and_the_cache_serves_runs_and_sweep_workers(tmp_path):
-    """Issue 32, item 3: a run in a new cache generates and compiles the model's kernels once; a
-    second run with another parameter file and another length_scale, and a 2-worker sweep over
-    length_scale, neither add nor rewrite a file of the cache (numba rewrites its index when it
-    compiles, so an unchanged mtime means the cache served)."""
-    cache = tmp_path / "cache"
+    """Issue 32, item 3: after a run of the default vehicle (which compiles its generated kernels if
+    the cache has none), a run with another parameter file and another length_scale, and a
+    2-worker sweep over length_scale, neither add nor rewrite a file of that module in the cache
+    (numba rewrites its index when it compiles, so an unchanged mtime means the cache served).
+    The cache is the suite's own (the first compile is paid once per machine;
+    tests/test_vehicle_recipe.py starts a model from an empty one)."""
     base = yaml.safe_load((ROOT / "scenarios" / "paper" / "fig3_lti_const_50m.yaml").read_text())
     base["duration_s"] = 2.0
     first = tmp_path / "first.yaml"
     first.write_text(yaml.safe_dump(base))
-    r = _run(cache, first, "run", "-o", str(tmp_path / "first.h5"))
+    r = _run(first, "run", "-o", str(tmp_path / "first.h5"))
     assert r.returncode == 0, r.stderr
-    files = _generated_files(cache)
-    generated = [f for f in files if f.endswith(".py")]
-    assert len(generated) == 1 and Path(generated[0]).name.startswith("remus100_"), files
+    files = _module_files()
+    assert len([f for f in files if f.endswith(".py")]) == 1, files
     assert any(f.endswith(".nbi") for f in files) and any(f.endswith(".nbc") for f in files), files
 
     vehicle = yaml.safe_load((ROOT / "auvsim" / "data" / "remus100.yaml").read_text())
@@ -143,14 +151,14 @@ def test_parameters_are_data_and_the_cache_serves_runs_and_sweep_workers(tmp_pat
     (tmp_path / "heavier.yaml").write_text(yaml.safe_dump(vehicle))
     second = tmp_path / "second.yaml"
     second.write_text(yaml.safe_dump({**base, "vehicle": {"file": "heavier.yaml", "length_scale": 1.3}}))
-    r = _run(cache, second, "run", "-o", str(tmp_path / "second.h5"))
+    r = _run(second, "run", "-o", str(tmp_path / "second.h5"))
     assert r.returncode == 0, r.stderr
-    assert _generated_files(cache) == files
+    assert _module_files() == files
 
-    r = _run(cache, first, "sweep", "--offsets", "0:10:10", "--set", "vehicle.length_scale=1,1.5", "--workers", "2",
+    r = _run(first, "sweep", "--offsets", "0:10:10", "--set", "vehicle.length_scale=1,1.5", "--workers", "2",
              "-o", str(tmp_path / "sweep.h5"))
     assert r.returncode == 0, r.stderr
-    assert _generated_files(cache) == files
+    assert _module_files() == files
 
     import h5py
 

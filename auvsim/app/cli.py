@@ -387,14 +387,50 @@ def sweep(
 
 
 @app.command()
+def tune(
+    scenario: Annotated[str, typer.Argument(help="Scenario YAML file (may hold a 'tune:' block), or a shipped scenario by name (paper/fig7).", show_default=False)],
+    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="The study's SQLite file [default: results/<scenario name>-tune.db]; each trial's sweep goes to OUT.trials/.")] = None,
+    trials: Annotated[Optional[int], typer.Option("--trials", help="Trials in the study (finished or failed; a resumed study goes on to this many) [default: 20].")] = None,
+    param: Annotated[Optional[list[str]], typer.Option("--param", help="A searched scenario key: KEY=LOW:HIGH[:log] or KEY=V1,V2,...; repeatable [default: the weights the scenario's weights.mode reads].",
+                                                       metavar="KEY=LOW:HIGH[:log]", autocompletion=complete_set)] = None,
+    objectives: Annotated[Optional[str], typer.Option("--objectives", help="Comma-separated: region, settling, oscillation, effort [default: region,settling,oscillation].")] = None,
+    offsets: Annotated[Optional[str], typer.Option("--offsets", help="Each trial's region sweep START:STOP:STEP in m [default: -40:150:10].")] = None,
+    resolution: Annotated[Optional[float], typer.Option("--resolution", help="The region's edges are bisected to this many m [default: 1].")] = None,
+    sampler: Annotated[Optional[str], typer.Option("--sampler", help="optuna's multi-objective sampler: nsga2 or tpe [default: nsga2].")] = None,
+    seed: Annotated[Optional[int], typer.Option("--seed", help="The sampler's seed: the same seed gives the same trials [default: 0].")] = None,
+    workers: Annotated[Optional[int], typer.Option("--workers", help="Local worker processes [default: number of cores].")] = None,
+    dask: Annotated[Optional[str], typer.Option("--dask", help="Run the cases on an existing Dask cluster, e.g. tcp://HOST:PORT.")] = None,
+    resume: Annotated[bool, typer.Option("--resume", help="Go on with the study of OUT: no finished trial runs again.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Replace the study of OUT.")] = False,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the cases of a trial and an estimate of the study's time; run nothing.")] = False,
+    export: Annotated[Optional[int], typer.Option("--export", help="Write the scenario with trial N's values (of the study OUT) and run nothing.", metavar="N")] = None,
+    export_to: Annotated[Optional[Path], typer.Option("--export-to", help="The file --export writes [default: standard output].")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,
+    allow_long: Annotated[bool, typer.Option("--allow-long", help=ALLOW_LONG_HELP)] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
+):
+    """Search the controller's weights for the region of attraction, settling and smoothness: a Pareto front."""
+
+    def go():
+        from .tune.command import tune_command
+
+        tune_command(scenario=scenario, output=output, trials=trials, params=param or [], objectives=objectives,
+                     offsets=offsets, resolution=resolution, sampler=sampler, seed=seed, workers=workers, dask=dask,
+                     resume=resume, force=force, dry_run=dry_run, export=export, export_to=export_to, quiet=quiet,
+                     allow_long=allow_long, out=out, err=err, bad_input=BadInput)
+
+    _guard(go, debug, interrupted="the finished trials are kept; run the same command with --resume to go on")
+
+
+@app.command()
 def report(
-    results: Annotated[list[Path], typer.Argument(help="Run or sweep HDF5 files written by auvsim.", show_default=False)],
+    results: Annotated[list[Path], typer.Argument(help="Run or sweep HDF5 files written by auvsim, or the study file of auvsim tune.", show_default=False)],
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Report folder [default: <first file>-report next to it].")] = None,
     fmt: Annotated[ReportFormat, typer.Option("--format", help="html (one self-contained file) or md (Markdown and PNG files).")] = "html",
     open_: Annotated[bool, typer.Option("--open", help="Open the report in a browser.")] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
 ):
-    """Figures and tables from run and sweep files: the paper's figures, and beyond."""
+    """Figures and tables from run and sweep files (the paper's figures, and beyond), or a tune study's front."""
 
     def go():
         from rich.table import Table
@@ -403,7 +439,14 @@ def report(
         from .tables import REGION_COLUMNS
         from ..core.textsafe import markup_safe as escape
 
-        target, sections = write_report(list(results), output, fmt)
+        from .tune.study import is_study_file
+
+        if len(results) == 1 and is_study_file(results[0]):  # a study of auvsim tune: its front
+            from .tune.report import write_study_report
+
+            target, sections = write_study_report(results[0], output, fmt)
+        else:
+            target, sections = write_report(list(results), output, fmt)
         for s in sections:
             for caption, header, rows in s.tables:
                 t = Table(title=escape(f"{s.title}: {caption}"), header_style="bold")

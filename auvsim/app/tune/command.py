@@ -75,7 +75,9 @@ def tune_command(*, scenario, output, trials, params, objectives, offsets, resol
         return
 
     from ..sweep.executors import DaskExecutor, LocalExecutor
-    from .study import Progress, run_tune
+    from .study import Progress, check_study_file, run_tune
+
+    check_study_file(spec, study_path, resume, force)  # before any bar: a file that cannot take the study is one line
 
     executor = DaskExecutor(dask) if dask else LocalExecutor(n_workers)
     if quiet:
@@ -116,7 +118,7 @@ def tune_command(*, scenario, output, trials, params, objectives, offsets, resol
     for r in rows:
         t.add_row(*map(markup_safe, r))
     out.print(t)
-    say = (f"{counts['run']} trials finished, {counts['failed']} failed"
+    say = (f"this run: {counts['run']} trials finished, {counts['failed']} failed"
            + (f" ({counts['resumed']} resumed where an interrupted tune left them)" if counts["resumed"] else "")
-           + f"; the study holds {counts['total']}; auvsim report {study_path} draws the front")
+           + f"; the study holds {counts['total']} trials; auvsim report {study_path} draws the front")
     err.print(f"[bold]note:[/] {markup_safe(say)}", highlight=False, markup=True, soft_wrap=True)

@@ -22,6 +22,7 @@ class TrialRow:
     role: str  # "scenario", "paper" or ""
     reason: str  # why it failed
     front: bool
+    at_top: bool = False  # its region reaches the top of the offset grid: the true edge may lie above
 
 
 @dataclass
@@ -61,7 +62,8 @@ def load_front(path: Path) -> Front:
         if t.values:
             vals.update(dict(zip(objectives, t.values)))
         rows.append(TrialRow(t.number, t.state.name, dict(t.params), vals, str(t.user_attrs.get("role", "")),
-                             str(t.user_attrs.get("fail_reason", "")), t.number in front))
+                             str(t.user_attrs.get("fail_reason", "")), t.number in front,
+                             bool(t.user_attrs.get("region_at_grid_top", False))))
     return Front(path, objectives, params, float(rec.get("own_offset_m", math.nan)), str(rec.get("source", "")), rows)
 
 
@@ -91,7 +93,9 @@ def front_table(f: Front) -> tuple[str, list[str], list[list[str]]]:
     for t in sorted((t for t in f.trials if t.front), key=lambda t: [(-1 if OBJECTIVES[o][0] == "maximize" else 1) *
                                                                       t.values.get(o, math.nan) for o in f.objectives]):
         rows.append([str(t.number)] + [_v(t.values.get(o, math.nan)) for o in f.objectives]
-                    + [_v(t.params.get(k, "")) for k in f.params] + [_role(f, t)])
+                    + [_v(t.params.get(k, "")) for k in f.params]
+                    + ["; ".join(x for x in (_role(f, t), "region reaches the grid's top (an edge at least this high)"
+                                            if t.at_top and "region" in f.objectives else "") if x)])
     n_done = len(f.finished())
     caption = (f"Pareto front: {len(rows)} non-dominated of {n_done} finished trials"
                f" ({sum(t.state == 'FAIL' for t in f.trials)} failed)")
@@ -118,7 +122,7 @@ def fig_front(f: Front):
         x = [t.values["region"] for t in done]
         y = [t.values["settling"] for t in done]
         c = [t.values["oscillation"] for t in done]
-        sc = ax.scatter(x, y, c=c, cmap="viridis", s=28, zorder=2)
+        sc = ax.scatter(x, y, c=c, cmap="viridis", vmin=0.0, vmax=max(max(c), 1e-3), s=28, zorder=2)
         fig.colorbar(sc, ax=ax, label="input oscillation at the scenario's offset [rad]")
         fr = sorted((t for t in done if t.front), key=lambda t: t.values["region"])
         if fr:
@@ -135,7 +139,7 @@ def fig_front(f: Front):
         ax.legend(loc="best")
     else:
         ax.text(0.5, 0.5, "no finished trial", ha="center", va="center", transform=ax.transAxes)
-    ax.set_xlabel("region of attraction: upper edge over the offset [m] (max)")
+    ax.set_xlabel("region of attraction over the offset: its upper edge (or measure) [m] (max)")
     ax.set_ylabel(f"settling time at the offset {f.own_offset_m:g} m [s] (min)")
     objectives = ", ".join(f"{o} ({OBJECTIVES[o][0]})" for o in f.objectives)
     return Figure("pareto_front", "Pareto front of the study",

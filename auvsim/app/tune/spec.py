@@ -267,6 +267,8 @@ def load_tune(path: Path, params: list[str], objectives: str | None, offsets: st
                 what = "choice" if p.kind == "choice" else ("LOW" if v == p.low else "HIGH")
                 first = exc.problems[0]
                 first = first[len(f"{path}: "):] if first.startswith(f"{path}: ") else first
+                if first.split(": ", 1)[-1].startswith("unknown key"):
+                    raise ScenarioError([f"{where}: not a key of this scenario ({first})"]) from None
                 raise ScenarioError([f"{where}: {what} {v!r} is outside the scenario schema ({first})"]) from None
 
     # the objectives

@@ -127,46 +127,65 @@ def _in_range(p: Param, v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and p.low <= v <= p.high
 
 
-def open_study(spec: TuneSpec, path: Path, resume: bool, force: bool):
-    """Create the study file, or open it for ``--resume`` after checking it is this tune's
-    (another study's file is refused, ``OutputError``, before anything is written). A new study is
-    given the scenario's own values of the parameters as its first trial, and the paper's weights
-    (:data:`.spec.PAPER_WEIGHTS`) as its second when they differ and lie in the ranges."""
+def check_study_file(spec: TuneSpec, path: Path, resume: bool, force: bool) -> dict | None:
+    """Refuse (``OutputError``, exit 2) what ``-o`` names when it cannot take this tune, writing
+    nothing: an existing file without ``--resume`` or ``--force``, a file that is not an optuna
+    storage (optuna would add its tables to it), a storage of another study, a study of this
+    command's scenario with other parameters, objectives, offsets, seed or sampler. Returns the
+    stored record of the study that ``--resume`` goes on with (None for a new study)."""
     from ...results.runfile import check_output_path
 
-    identity = spec.identity()
-    if path.exists():
-        if not (resume or force):
-            raise OutputError(f"{path}: already exists; use --resume to go on with its study or --force to start again")
-        names = study_names(path)
-        if resume:
-            if names != [STUDY_NAME]:
-                raise OutputError(f"{path}: a storage of another study ({', '.join(map(repr, names)) or 'no study'}); "
-                                  "give another -o")
-            stored = json.loads(_optuna().load_study(study_name=STUDY_NAME, storage=_storage(path))
-                                .user_attrs.get(SPEC_ATTR, "null") or "null")
-            if not isinstance(stored, dict):
-                raise OutputError(f"{path}: a study without auvsim tune's record; give another -o")
-            differ = [k for k in identity if stored.get("identity", {}).get(k) != identity[k]]
-            if differ:
-                raise OutputError(f"{path}: a study of another tune (its {', '.join(differ)} differ from this "
-                                  "command's); give the same scenario and options, or another -o")
-            storage = _storage(path)
-            return _optuna().load_study(study_name=STUDY_NAME, storage=storage), storage, stored["population"]
-        # --force: the study and its trials' sweep files go; nothing else of the folder
+    if not path.exists():
+        check_output_path(path, False)
+        return None
+    if not (resume or force):
+        raise OutputError(f"{path}: already exists; use --resume to go on with its study or --force to start again")
+    names = study_names(path)
+    if not resume:
         check_output_path(path, True)
+        return None
+    if names != [STUDY_NAME]:
+        raise OutputError(f"{path}: a storage of another study ({', '.join(map(repr, names)) or 'no study'}); "
+                          "give another -o")
+    try:
+        con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+        try:
+            row = con.execute("select a.value_json from study_user_attributes a join studies s on a.study_id = "
+                              "s.study_id where s.study_name = ? and a.key = ?", (STUDY_NAME, SPEC_ATTR)).fetchone()
+        finally:
+            con.close()
+        stored = json.loads(json.loads(row[0])) if row else None
+    except (sqlite3.Error, ValueError, TypeError) as exc:
+        raise OutputError(f"{path}: cannot read the study file ({exc})") from None
+    if not isinstance(stored, dict) or not isinstance(stored.get("identity"), dict):
+        raise OutputError(f"{path}: a study without auvsim tune's record; give another -o")
+    identity = spec.identity()
+    differ = [k for k in identity if stored["identity"].get(k) != identity[k]]
+    if differ:
+        raise OutputError(f"{path}: a study of another tune (its {', '.join(differ)} differ from this command's); "
+                          "give the same scenario and options, or another -o")
+    return stored
+
+
+def open_study(spec: TuneSpec, path: Path, resume: bool, force: bool):
+    """Create the study file, or open it for ``--resume`` (:func:`check_study_file` first). A new
+    study is given the scenario's own values of the parameters as its first trial, and the paper's
+    weights (:data:`.spec.PAPER_WEIGHTS`) as its second when they differ and lie in the ranges."""
+    stored = check_study_file(spec, path, resume, force)
+    optuna = _optuna()
+    if stored is not None:
+        storage = _storage(path)
+        return optuna.load_study(study_name=STUDY_NAME, storage=storage), storage, int(stored["population"])
+    if path.exists():  # --force: the study and its trials' sweep files go; nothing else of the folder
         path.unlink()
         folder = trials_dir(path)
         if folder.is_dir():
             for f in folder.iterdir():
                 if f.name.startswith("trial-") and f.is_file():
                     f.unlink()
-    else:
-        check_output_path(path, False)
-    optuna = _optuna()
     storage = _storage(path)
     study = optuna.create_study(study_name=STUDY_NAME, storage=storage, directions=spec.directions())
-    study.set_user_attr(SPEC_ATTR, json.dumps({"identity": identity, "population": spec.population,
+    study.set_user_attr(SPEC_ATTR, json.dumps({"identity": spec.identity(), "population": spec.population,
                                                "source": spec.source, "text": spec.text,
                                                "own_offset_m": spec.own_offset_m, "own_values": spec.own_values,
                                                "duration_s": spec.base.get("duration_s")}))
@@ -231,7 +250,9 @@ def objectives_of(spec: TuneSpec, state) -> tuple[list[float], dict]:
     if bad:
         raise TrialFailed(f"the run at the scenario's own offset has no {', '.join(bad)} ({own[0].verdict})")
     simulated = sum(float((r.summary or {}).get("end_time_s", 0.0) or 0.0) for r in state.rows.values())
+    top = max(float(r.case.values[0]) for r in state.rows.values())
     facts = {"regions": json.dumps(entry["regions"]), "own_verdict": own[0].verdict, "cases": len(state.rows),
+             "region_at_grid_top": bool(ivs) and float(ivs[-1][1]) >= top,
              "simulated_s": simulated, "all_values": json.dumps(values)}
     return out, facts
 

@@ -250,6 +250,11 @@ def load_tune(path: Path, params: list[str], objectives: str | None, offsets: st
         for w in MODE_WEIGHTS[mode]:
             lo, hi = DEFAULT_RANGES[WEIGHTS + w]
             plist.append((Param(WEIGHTS + w, "float", lo, hi, True), f"the default parameter {WEIGHTS + w}"))
+    dumped = base.model_dump(mode="json")
+    # a range written in whole numbers is an integer range only for a key that holds an integer
+    # (controller.horizon_steps); Rc: [2, 50] is a float range
+    plist = [(Param(p.key, "float", float(p.low), float(p.high), p.log)
+              if p.kind == "int" and isinstance(_get_dotted(dumped, p.key), float) else p, where) for p, where in plist]
     seen = set()
     for p, where in plist:
         if p.key in seen:
@@ -269,7 +274,8 @@ def load_tune(path: Path, params: list[str], objectives: str | None, offsets: st
                 first = first[len(f"{path}: "):] if first.startswith(f"{path}: ") else first
                 if first.split(": ", 1)[-1].startswith("unknown key"):
                     raise ScenarioError([f"{where}: not a key of this scenario ({first})"]) from None
-                raise ScenarioError([f"{where}: {what} {v!r} is outside the scenario schema ({first})"]) from None
+                shown = f"{v:g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else repr(v)
+                raise ScenarioError([f"{where}: {what} {shown} is outside the scenario schema ({first})"]) from None
 
     # the objectives
     if objectives is not None:
@@ -321,7 +327,6 @@ def load_tune(path: Path, params: list[str], objectives: str | None, offsets: st
         raise ScenarioError([f"{smwhere}: unknown sampler {sm!r} (expected {', '.join(SAMPLERS)})"])
     params_only = [p for p, _ in plist]
     own = {}
-    dumped = base.model_dump(mode="json")
     for p in params_only:
         v = _get_dotted(dumped, p.key)
         own[p.key] = v

@@ -1,0 +1,275 @@
+"""``auvsim tune`` (issue 36): the search, its study file, resume, failed trials, bad input, the
+cost up front, the front's report and the export. Tiny studies (a few trials of a few short
+runs on a flat floor), in this process: no test here times anything."""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+from pathlib import Path
+
+import pytest
+import yaml
+
+from auvsim.app import sweep as sw
+from auvsim.app.tune import study as ts
+from auvsim.app.tune.spec import load_tune
+from auvsim.core.errors import OutputError, ScenarioError
+
+# a short flat-floor LTI dive: a case costs a few hundredths of a second
+TINY = {
+    "name": "tiny", "duration_s": 40.0, "dt_s": 0.2, "seed": 3,
+    "initial": {"offset_m": 4.0}, "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
+    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant", "Pc": 150, "Rc": 10}},
+}
+OFFSETS, RES = "-4:12:8", 4.0  # offsets -4, 4, 12, bisected to 4 m
+
+
+class Serial:
+    """The sweep's cases one after the other in this process; ``fail(payload)`` may turn a case into
+    an error result (a run that raised), ``stop_after`` raises KeyboardInterrupt (a Ctrl-C) once
+    that many cases ran."""
+
+    def __init__(self, fail=None, stop_after: int | None = None):
+        self.fail, self.stop_after, self.ran = fail, stop_after, 0
+
+    def run(self, payloads, on_result):
+        for p in payloads:
+            if self.stop_after is not None and self.ran >= self.stop_after:
+                raise KeyboardInterrupt
+            self.ran += 1
+            if self.fail is not None and self.fail(p):
+                on_result({"key": p["key"], "summary": None, "trajectory": None,
+                           "error": "RuntimeError: the plant blew up", "wall_time_s": 0.0})
+            else:
+                on_result(sw.run_case(p))
+
+
+@pytest.fixture
+def tiny(tmp_path):
+    p = tmp_path / "tiny.yaml"
+    p.write_text(yaml.safe_dump(TINY))
+    return p
+
+
+def _spec(path, trials=3, seed=0, params=("controller.weights.Pc=20:1500:log", "controller.weights.Rc=1:100:log")):
+    return load_tune(path, list(params), None, OFFSETS, RES, trials, seed, None)
+
+
+def _trials(db: Path):
+    con = sqlite3.connect(db)
+    try:
+        rows = con.execute("select trial_id, number, state, datetime_complete from trials order by number").fetchall()
+        params = {}
+        for tid, name, value in con.execute("select trial_id, param_name, param_value from trial_params"):
+            params.setdefault(tid, {})[name] = value
+    finally:
+        con.close()
+    return [(n, state, done, params.get(tid, {})) for tid, n, state, done in rows]
+
+
+# -- bad input: exit 2, one line, before any case runs, nothing written -------------------------
+
+@pytest.mark.parametrize("args, says", [
+    (["--param", "controller.weights.Pz=1:2"], "--param controller.weights.Pz: not a key of this scenario"),
+    (["--param", "controller.weights.Pc=5:1"], "the range is empty"),
+    (["--param", "controller.weights.Pc=-1:10"], "LOW -1 is outside the scenario schema"),
+    (["--param", "controller.horizon_steps=5:900"], "HIGH 900 is outside the scenario schema"),
+    (["--param", "controller.weights.Pc=0:10:log"], "a log range needs LOW > 0"),
+    (["--param", "initial.offset_m=1:9"], "not a parameter"),
+    (["--param", "controller.model=lti,fancy"], "choice 'fancy' is outside the scenario schema"),
+    (["--objectives", "region,speed"], "unknown objective 'speed'"),
+    (["--sampler", "grid"], "unknown sampler 'grid'"),
+    (["--offsets", "3:3:1"], "two or more offsets"),
+    (["--resolution", "0"], "--resolution: expected a number of metres > 0"),
+    (["--export-to", "x.yaml"], "give --export N too"),
+])
+def test_bad_input_is_one_line_and_exit_2_with_nothing_written(cli, tiny, tmp_path, args, says):
+    db = tmp_path / "s.db"
+    res = cli("tune", tiny, "-o", db, "--trials", 2, *args)
+    assert res.exit_code == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and says in lines[0], res.stderr
+    assert not db.exists() and not ts.trials_dir(db).exists()
+
+
+def test_a_file_that_cannot_take_the_study_is_refused_untouched(cli, tiny, tmp_path):
+    other = tmp_path / "other.db"
+    con = sqlite3.connect(other)
+    con.execute("create table notes (text)")
+    con.commit()
+    con.close()
+    text = tmp_path / "notes.txt"
+    text.write_text("mine\n")
+    before = other.read_bytes()
+    for target, says in ((other, "an SQLite file that is not an optuna study"), (text, "not an SQLite file")):
+        res = cli("tune", tiny, "-o", target, "--resume", "--offsets", OFFSETS)
+        assert res.exit_code == 2 and says in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
+    assert other.read_bytes() == before and text.read_text() == "mine\n"
+    # an optuna study of someone else's: named, refused, untouched
+    import optuna
+
+    foreign = tmp_path / "foreign.db"
+    optuna.create_study(study_name="theirs", storage=f"sqlite:///{foreign}")
+    before = foreign.read_bytes()
+    res = cli("tune", tiny, "-o", foreign, "--resume", "--offsets", OFFSETS)
+    assert res.exit_code == 2 and "a storage of another study ('theirs')" in res.stderr, res.stderr
+    assert foreign.read_bytes() == before
+
+
+def test_the_tune_block_is_read_and_checked(tmp_path):
+    data = dict(TINY, tune={"params": {"controller.weights.Rc": [2, 50, "log"],
+                                       "controller.horizon_steps": {"low": 5, "high": 20}},
+                            "objectives": ["region", "effort"], "offsets": "-4:12:8", "resolution": 2,
+                            "trials": 7, "seed": 11, "sampler": "tpe"})
+    p = tmp_path / "t.yaml"
+    p.write_text(yaml.safe_dump(data, sort_keys=False))
+    spec = load_tune(p, [], None, None, None, None, None, None)
+    assert [(q.key, q.kind, q.low, q.high, q.log) for q in spec.params] == [
+        ("controller.weights.Rc", "float", 2.0, 50.0, True), ("controller.horizon_steps", "int", 5, 20, False)]
+    assert (spec.objectives, spec.offsets, spec.resolution_m, spec.trials, spec.seed, spec.sampler) == (
+        ["region", "effort"], [-4.0, 4.0, 12.0], 2.0, 7, 11, "tpe")
+    assert spec.own_values == {"controller.weights.Rc": 10.0, "controller.horizon_steps": 10}
+    # the command line wins over the block
+    spec = load_tune(p, ["controller.weights.Pc=10:20"], "settling", None, None, 3, None, None)
+    assert [q.key for q in spec.params] == ["controller.weights.Pc"] and spec.objectives == ["settling"]
+    # without parameters: the weights the scenario's mode reads
+    p.write_text(yaml.safe_dump(dict(TINY, controller=dict(TINY["controller"], weights={"mode": "state_dependent"}))))
+    assert [q.key for q in load_tune(p, [], None, None, None, None, None, None).params] == [
+        "controller.weights.Rc", "controller.weights.a", "controller.weights.b"]
+    data["tune"]["samples"] = 3
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(ScenarioError, match=r"tune\.samples: unknown key"):
+        load_tune(p, [], None, None, None, None, None, None)
+
+
+# -- the study ----------------------------------------------------------------------------------
+
+def test_a_study_of_three_trials(tiny, tmp_path):
+    spec = _spec(tiny)
+    db = tmp_path / "s.db"
+    counts = ts.run_tune(spec, db, Serial(), False, False)
+    assert counts == {"run": 3, "failed": 0, "resumed": 0, "total": 3}
+    rows = _trials(db)
+    assert [r[1] for r in rows] == ["COMPLETE"] * 3
+    assert rows[0][3] == {"controller.weights.Pc": 150.0, "controller.weights.Rc": 10.0}  # the scenario's own first
+    from auvsim.app.tune.report import load_front
+
+    front = load_front(db)
+    own = front.trials[0]
+    assert own.role == "scenario" and own.front is not None
+    # the objectives are what the trial's sweep file says
+    import h5py
+
+    with h5py.File(db.parent / "s.db.trials" / "trial-00000.h5", "r") as f:
+        state, _ = sw.load_sweep_state(f, "trial-00000.h5")
+        offs = {sw.offset_of(state.spec, r.case): r for r in state.rows.values()}
+        regions = json.loads(f.attrs["regions_json"])[0]["attraction"]
+    assert set(offs) >= {-4.0, 4.0, 12.0}  # the grid, and the bisection's cases
+    hi = regions[0][1] if len(regions) == 1 else sum(b - a for a, b in regions)
+    assert own.values["region"] == pytest.approx(hi if regions else 0.0)
+    r4 = offs[4.0]
+    assert r4.verdict == "converged"  # the paper's weights from 4 m: the settling time is the run's
+    assert own.values["settling"] == pytest.approx(r4.summary["settling_time_s"]) and math.isfinite(own.values["settling"])
+    assert own.values["oscillation"] == pytest.approx(r4.summary["oscillation_rad"])
+
+
+def test_the_same_seed_gives_the_same_trials(tiny, tmp_path):
+    a, b, c = (tmp_path / n for n in ("a.db", "b.db", "c.db"))
+    ts.run_tune(_spec(tiny, trials=3, seed=5), a, Serial(), False, False)
+    ts.run_tune(_spec(tiny, trials=3, seed=5), b, Serial(), False, False)
+    ts.run_tune(_spec(tiny, trials=3, seed=6), c, Serial(), False, False)
+    pa, pb, pc = ([r[3] for r in _trials(x)] for x in (a, b, c))
+    assert pa == pb
+    assert pa[0] == pc[0] and pa[1:] != pc[1:]  # the scenario's own first, then the seed's draws
+
+
+def test_a_trial_whose_runs_fail_is_recorded_and_the_study_goes_on(tiny, tmp_path):
+    db = tmp_path / "s.db"
+    spec = _spec(tiny, trials=4, seed=1, params=("controller.weights.Pc=20:1500:log",))
+
+    def fail(p):  # the runs of large input weights raise
+        return p["data"]["controller"]["weights"]["Pc"] > 300
+
+    counts = ts.run_tune(spec, db, Serial(fail=fail), False, False)
+    rows = _trials(db)
+    assert counts["total"] == 4 and counts["run"] + counts["failed"] == 4
+    failed = [r for r in rows if r[3]["controller.weights.Pc"] > 300]
+    assert failed and counts["failed"] == len(failed)  # the seed draws some: the test is not vacuous
+    assert all(r[1] == "FAIL" for r in failed) and all(r[1] == "COMPLETE" for r in rows if r not in failed)
+    from auvsim.app.tune.report import load_front
+
+    reasons = {t.number: t.reason for t in load_front(db).trials if t.state == "FAIL"}
+    assert all("RuntimeError: the plant blew up" in why and "failed" in why for why in reasons.values())
+
+
+def test_an_interrupted_study_resumes_without_losing_a_trial(tiny, tmp_path):
+    db = tmp_path / "s.db"
+    spec = _spec(tiny, trials=4, seed=2)
+    ref = tmp_path / "ref.db"
+    ts.run_tune(_spec(tiny, trials=4, seed=2), ref, Serial(), False, False)
+    with pytest.raises(KeyboardInterrupt):  # a Ctrl-C in the middle of the second trial's sweep
+        ts.run_tune(spec, db, Serial(stop_after=6), False, False)
+    before = _trials(db)
+    assert [r[1] for r in before] == ["COMPLETE", "RUNNING"]
+    counts = ts.run_tune(_spec(tiny, trials=4, seed=2), db, Serial(), True, False)
+    after = _trials(db)
+    assert counts["resumed"] == 1 and [r[1] for r in after] == ["COMPLETE"] * 4
+    assert after[0] == before[0]  # the finished trial was not run again
+    assert after[1][3] == before[1][3]  # the interrupted one ran again with its own values, under its number
+    # the interrupted trial's values are those an uninterrupted study found for it
+    assert [r[3] for r in _trials(ref)][:2] == [r[3] for r in after][:2]
+    # resuming with other options is another tune: refused, the study untouched
+    with pytest.raises(OutputError, match="a study of another tune \\(its offsets differ"):
+        ts.run_tune(load_tune(tiny, ["controller.weights.Pc=20:1500:log", "controller.weights.Rc=1:100:log"], None,
+                              "-4:20:8", RES, 4, 2, None), db, Serial(), True, False)
+    assert _trials(db) == after
+
+
+# -- the cost up front, the report, the export ----------------------------------------------------
+
+def test_dry_run_says_the_cases_of_a_trial_and_runs_nothing(cli, tiny, tmp_path):
+    db = tmp_path / "s.db"
+    res = cli("tune", tiny, "-o", db, "--trials", 5, "--offsets", "-4:28:8", "--resolution", 1, "--dry-run")
+    assert res.exit_code == 0, res.stderr
+    # 5 offsets (the scenario's 4 m among them), each edge bisected from 8 m to 1 m: 3 rounds x 2 edges
+    assert "a trial: 11 cases (5 on the offset grid, up to 6 bisecting" in res.stdout
+    assert "5 trials to run" in res.stdout and "the study: about" in res.stdout
+    assert not db.exists()
+    res = cli("tune", tiny, "-o", db, "--param", "initial.pitch_rad=0:0.1", "--offsets", "0:30:10", "--resolution",
+              1, "--dry-run")
+    # 0, 10, 20, 30 and the scenario's 4 m; the widest gap, 10 m, bisected to 1 m: 4 rounds x 2 edges
+    assert res.exit_code == 0 and "a trial: 13 cases (5 on the offset grid, up to 8" in res.stdout, res.stdout
+
+
+def test_the_report_of_a_study_and_the_export_of_a_trial(cli, tiny, tmp_path):
+    db = tmp_path / "s.db"
+    ts.run_tune(_spec(tiny, trials=3, seed=0), db, Serial(), False, False)
+    res = cli("report", db, "--format", "md", "-o", tmp_path / "rep")
+    assert res.exit_code == 0, res.stderr
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "Pareto front:" in md and "| trial | region [m] (max)".replace("[", "\\[").replace("]", "\\]") in md
+    assert "the scenario's own (the paper's)" in md  # Pc 150, Rc 10: the paper's weights
+    assert (tmp_path / "rep" / "pareto_front.png").read_bytes()[:4] == b"\x89PNG"
+    res = cli("report", db, "-o", tmp_path / "rep-html")
+    assert res.exit_code == 0 and "data:image/png;base64," in (tmp_path / "rep-html" / "report.html").read_text()
+
+    rows = _trials(db)
+    res = cli("tune", tiny, "-o", db, "--offsets", OFFSETS, "--resolution", RES, "--param",
+              "controller.weights.Pc=20:1500:log", "--param", "controller.weights.Rc=1:100:log", "--export", 2)
+    assert res.exit_code == 0, res.stderr
+    exported = yaml.safe_load(res.stdout)
+    assert exported["controller"]["weights"]["Pc"] == rows[2][3]["controller.weights.Pc"]
+    assert exported["controller"]["weights"]["Rc"] == rows[2][3]["controller.weights.Rc"]
+    assert {k: v for k, v in exported.items() if k != "controller"} == {k: v for k, v in TINY.items() if k != "controller"}
+    out = tmp_path / "trial2.yaml"
+    res = cli("tune", tiny, "-o", db, "--offsets", OFFSETS, "--resolution", RES, "--param",
+              "controller.weights.Pc=20:1500:log", "--param", "controller.weights.Rc=1:100:log", "--export", 2,
+              "--export-to", out)
+    assert res.exit_code == 0 and yaml.safe_load(out.read_text()) == exported
+    res = cli("validate", out)
+    assert res.exit_code == 0, res.stderr
+    res = cli("tune", tiny, "-o", db, "--param", "controller.weights.Pc=20:1500:log", "--param",
+              "controller.weights.Rc=1:100:log", "--export", 9)
+    assert res.exit_code == 2 and "has no trial 9 (it has 0 to 2)" in res.stderr

@@ -205,7 +205,7 @@ def set_keys() -> dict[str, tuple[str, list]]:
     (:func:`auvsim.app.validate.json_schema`, with the registered controllers, floors, estimators)
     that takes a scalar, mapped to (its description, its fixed values: an enum's, or the registered
     models' names of ``controller.model`` / ``estimator.kind``; [] when free). A key of several
-    models with different words takes its block's description. ``sweep:`` is not a scenario key."""
+    models with different words takes its block's description. ``sweep:`` and ``tune:`` are not scenario keys."""
     from .validate import json_schema
 
     schema = json_schema("scenario")
@@ -215,7 +215,7 @@ def set_keys() -> dict[str, tuple[str, list]]:
     def walk(props: dict, prefix: str, block: str) -> None:
         for name, prop in props.items():
             key = prefix + name
-            if key == "sweep":
+            if key in ("sweep", "tune"):
                 continue
             members = _scalar_members(prop, defs)
             scalars = [m for m in members if "properties" not in m and m.get("type") not in ("null", "array", "object")]

@@ -84,6 +84,21 @@ def json_schema(kind: str = "scenario") -> dict:
                                        "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "number"}}]},
                            "set": {"type": "object", "description": "dotted scenario key -> list of values"},
                            "seeds": {"type": "integer", "minimum": 1, "description": "repetitions per case"}}}
+        schema["properties"]["tune"] = {
+            "type": "object", "additionalProperties": False,
+            "description": "what `auvsim tune` searches and against what (the command line overrides it)",
+            "properties": {
+                "params": {"type": "object", "description": "dotted scenario key -> [LOW, HIGH], [LOW, HIGH, log], "
+                                                            "{low, high, log} or {choices: [...]}"},
+                "objectives": {"type": "array", "items": {"enum": ["region", "settling", "oscillation", "effort"]},
+                               "description": "objectives of the search; default region, settling, oscillation"},
+                "offsets": {"description": "each trial's region sweep [m]: START:STOP:STEP or a list; default -40:150:10",
+                            "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "number"}}]},
+                "resolution": {"type": "number", "exclusiveMinimum": 0,
+                               "description": "the region's edges are bisected to this [m]; default 1"},
+                "trials": {"type": "integer", "minimum": 1, "description": "trials of the study; default 20"},
+                "seed": {"type": "integer", "minimum": 0, "description": "the sampler's seed; default 0"},
+                "sampler": {"enum": ["nsga2", "tpe"], "description": "optuna's sampler; default nsga2"}}}
     elif kind == "vehicle":
         from ..vehicle import VehicleSpec
 

@@ -250,7 +250,7 @@ def test_the_report_of_a_study_and_the_export_of_a_trial(cli, tiny, tmp_path):
     assert res.exit_code == 0, res.stderr
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "Pareto front:" in md and "| trial | region [m] (max)".replace("[", "\\[").replace("]", "\\]") in md
-    assert "the scenario's own (the paper's)" in md  # Pc 150, Rc 10: the paper's weights
+    assert "scenario's own (paper's)" in md  # Pc 150, Rc 10: the paper's weights
     assert (tmp_path / "rep" / "pareto_front.png").read_bytes()[:4] == b"\x89PNG"
     res = cli("report", db, "-o", tmp_path / "rep-html")
     assert res.exit_code == 0 and "data:image/png;base64," in (tmp_path / "rep-html" / "report.html").read_text()

@@ -29,7 +29,7 @@ tune:
     controller.weights.a: [0.02, 2, log]
     controller.weights.b: [0.5, 50, log]
   objectives: [region, settling, oscillation]
-  offsets: -40:150:10                     # each trial's sweep; its region's edges bisected to...
+  offsets: -40:400:20                     # each trial's sweep (fig. 7's region reaches 280 m); its edges to...
   resolution: 2                           # ... 2 m
   trials: 40
   seed: 0

@@ -81,8 +81,8 @@ def _role(f: Front, t: TrialRow) -> str:
     if t.role == "scenario":
         paper = all(math.isclose(float(t.params.get(k, math.nan)), v) for k, v in PAPER_WEIGHTS.items()
                     if k in t.params) and any(k in t.params for k in PAPER_WEIGHTS)
-        return "the scenario's own (the paper's)" if paper else "the scenario's own"
-    return "the paper's weights" if t.role == "paper" else ""
+        return "scenario's own (paper's)" if paper else "scenario's own"
+    return "paper's weights" if t.role == "paper" else ""
 
 
 def front_table(f: Front) -> tuple[str, list[str], list[list[str]]]:
@@ -94,7 +94,7 @@ def front_table(f: Front) -> tuple[str, list[str], list[list[str]]]:
                                                                       t.values.get(o, math.nan) for o in f.objectives]):
         rows.append([str(t.number)] + [_v(t.values.get(o, math.nan)) for o in f.objectives]
                     + [_v(t.params.get(k, "")) for k in f.params]
-                    + ["; ".join(x for x in (_role(f, t), "region reaches the grid's top (an edge at least this high)"
+                    + ["; ".join(x for x in (_role(f, t), "region at the grid's top: at least"
                                             if t.at_top and "region" in f.objectives else "") if x)])
     n_done = len(f.finished())
     caption = (f"Pareto front: {len(rows)} non-dominated of {n_done} finished trials"

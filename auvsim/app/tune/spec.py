@@ -27,7 +27,10 @@ OBJECTIVES: dict[str, tuple[str, str, str]] = {
 }
 DEFAULT_OBJECTIVES = ("region", "settling", "oscillation")
 SAMPLERS = ("nsga2", "tpe")
-DEFAULT_OFFSETS = "-40:150:10"  # the grid of the paper's sweeps (docs/reproduction.md)
+# the paper's sweeps' grid (-40:150:10) stops below the region of its state-dependent weight (fig. 7's
+# reaches 280 m in 250 s: a sweep -40:600:40 measured it), where every trial's region would be cut
+# at the top: the default goes to 400 m, in steps of 20 m (the bisection refines the edges)
+DEFAULT_OFFSETS = "-40:400:20"
 DEFAULT_TRIALS = 20
 
 # the weights of the cost (eqs. 28-30) and the ranges searched by default, a decade or more on

@@ -372,9 +372,11 @@ def run_tune(spec: TuneSpec, path: Path, executor, resume: bool, force: bool, al
 # -- the cost up front ------------------------------------------------------------------------
 
 # seconds of one work unit (:mod:`auvsim.app.workbound`) of a case in a worker, measured on the
-# 2-core machine of docs/performance.md ("auvsim tune") beside other work: fig. 7's run (250 s,
-# horizon 30, 10 sub-steps: 375,000 units) took 1.9 s
-SECONDS_PER_UNIT = 1.9 / 375_000
+# 2-core machine of docs/tune.md beside other work: trials of fig. 7 (250 s, horizon 30, 10
+# sub-steps: 375,000 units a case) took 5.5-5.7 s for 20 cases on 2 workers, 0.56 s a case; and
+# the start of the workers (the forkserver's imports and warm-up, the first pool) 8 s, once
+SECONDS_PER_UNIT = 0.56 / 375_000
+START_S = 8.0
 
 
 def cost_estimate(spec: TuneSpec, workers: int, path: Path | None = None) -> dict:
@@ -392,7 +394,7 @@ def cost_estimate(spec: TuneSpec, workers: int, path: Path | None = None) -> dic
     widest = max(b - a for a, b in zip(offs, offs[1:]))
     rounds = max(0, math.ceil(math.log2(widest / spec.resolution_m))) if widest > spec.resolution_m else 0
     per_case_s = work / len(cases) * SECONDS_PER_UNIT
-    basis = "the measured cost of a case on a 2-core machine (docs/performance.md)"
+    basis = "the measured cost of a case on a 2-core machine (docs/tune.md), and 8 s to start the workers"
     remaining = spec.trials
     if path is not None and path.exists():
         try:
@@ -410,4 +412,4 @@ def cost_estimate(spec: TuneSpec, workers: int, path: Path | None = None) -> dic
                         "basis": f"the mean of the study's {len(ts)} finished trials"}
     trial_s = per_case_s * (math.ceil(len(cases) / max(1, workers)) + rounds * math.ceil(2 / max(1, workers)))
     return {"grid_cases": len(cases), "refine_cases": 2 * rounds, "cases_per_trial": len(cases) + 2 * rounds,
-            "trial_s": trial_s, "trials": remaining, "total_s": trial_s * remaining, "basis": basis}
+            "trial_s": trial_s, "trials": remaining, "total_s": START_S + trial_s * remaining, "basis": basis}

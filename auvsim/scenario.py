@@ -114,6 +114,9 @@ class Simulation(_M):
     """The plant's integration: RK4 sub-steps per control period."""
     substeps: Annotated[int, Field(ge=1, le=1000)] = Field(
         10, description="RK4 sub-steps of the plant per control period (also the rk4 EKF's) [1]; default 10")
+    stop_when_decided: bool = Field(False, description="end a run once converged: within metrics.settle_band_m for "
+                                                       "metrics.hold_s after settling [true/false]; default false "
+                                                       "(auvsim tune: true)")
 
 
 class Output(_M):

@@ -9,6 +9,7 @@ import math
 import sqlite3
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -273,3 +274,75 @@ def test_the_report_of_a_study_and_the_export_of_a_trial(cli, tiny, tmp_path):
     res = cli("tune", tiny, "-o", db, "--param", "controller.weights.Pc=20:1500:log", "--param",
               "controller.weights.Rc=1:100:log", "--export", 9)
     assert res.exit_code == 2 and "has no trial 9 (it has 0 to 2)" in res.stderr
+
+
+# -- runs that stop once decided (simulation.stop_when_decided) ----------------------------------
+
+def _both_ways(data: dict):
+    from auvsim.app.runner import simulate
+    from auvsim.scenario import scenario_from_dict
+
+    runs = []
+    for stop in (False, True):
+        d = json.loads(json.dumps(data))
+        d.setdefault("simulation", {})["stop_when_decided"] = stop
+        runs.append(simulate(scenario_from_dict(d, "<test>")))
+    return runs
+
+
+def test_a_time_invariant_loop_stopped_once_decided_is_the_full_run_cut_short():
+    # the true state, a flat floor: nothing in the loop depends on time
+    data = dict(TINY, duration_s=60.0, estimator={"kind": "truth"}, metrics={"hold_s": 8.0})
+    full, stopped = _both_ways(data)
+    assert full.summary["verdict"] == stopped.summary["verdict"] == "converged"
+    assert full.summary["end_detail"] == "ran for the whole duration" and full.summary["end_time_s"] == 60.0
+    ts = full.summary["settling_time_s"]
+    assert stopped.summary["settling_time_s"] == ts
+    assert stopped.summary["end_time_s"] == pytest.approx(ts + 8.0)  # the hold window after settling, no more
+    assert stopped.summary["end_detail"].startswith("stopped once decided (simulation.stop_when_decided): within 1 m "
+                                                     f"for 8 s after settling at {ts:.1f} s")
+    n = stopped.trajectory.n
+    assert n < full.trajectory.n
+    for name in ("state", "beta_rad"):  # the same run, bit for bit, up to where it stopped
+        a, b = np.asarray(getattr(full.trajectory, name)), np.asarray(getattr(stopped.trajectory, name))
+        np.testing.assert_array_equal(a[: n - 1], b[: n - 1])
+
+
+def test_a_run_that_does_not_settle_runs_its_whole_duration_and_auvsim_run_does_not_stop(cli, tmp_path):
+    # large input weight: from 12 m the dive is too slow to settle in 20 s; both ways run 20 s
+    data = dict(TINY, initial={"offset_m": 12.0}, controller=dict(TINY["controller"], weights={"mode": "constant",
+                                                                                              "Pc": 1500, "Rc": 10}))
+    full, stopped = _both_ways(dict(data, duration_s=20.0))
+    assert full.summary["verdict"] == stopped.summary["verdict"] == "not converged"
+    assert stopped.summary["end_time_s"] == full.summary["end_time_s"] == 20.0
+    # auvsim run: off unless the scenario says so
+    p = tmp_path / "run.yaml"
+    p.write_text(yaml.safe_dump(dict(TINY, estimator={"kind": "truth"})))
+    res = cli("run", p, "-q", "-o", tmp_path / "run.h5")
+    assert res.exit_code == 0, res.stderr
+    import h5py
+
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        assert f["summary"].attrs["end_detail"] == "ran for the whole duration"
+
+
+def test_tune_runs_stop_once_decided(tiny, tmp_path):
+    db = tmp_path / "s.db"
+    ts.run_tune(_spec(tiny, trials=1), db, Serial(), False, False)
+    (trial,) = ts.load_study(db).get_trials(deepcopy=False)
+    regions = json.loads(trial.user_attrs["regions"])["attraction"]
+    assert regions  # some cases converged: they stopped once decided, so the trial simulated less
+    assert trial.user_attrs["simulated_s"] < trial.user_attrs["cases"] * TINY["duration_s"]
+
+
+@pytest.mark.thorough
+def test_stopped_runs_give_the_full_runs_verdicts_on_the_paper_sweeps(tmp_path):
+    """Every case of the paper's fig. 3-7 sweeps (offsets -40:150:10) and of fig. 3's map over the
+    offset and the initial pitch, full and stopped: the same verdict in every case (minutes of
+    runs: the thorough profile; benchmarks/stop_when_decided.py prints the numbers)."""
+    import runpy
+
+    mod = runpy.run_path(str(Path(__file__).resolve().parents[1] / "benchmarks" / "stop_when_decided.py"))
+    assert mod["main"](["--map", "--json", str(tmp_path / "out.json")]) == 0
+    rows = json.loads((tmp_path / "out.json").read_text())
+    assert sum(r["cases"] for r in rows) >= 5 * 20 + 7 * 25

@@ -86,10 +86,11 @@ def json_schema(kind: str = "scenario") -> dict:
                            "seeds": {"type": "integer", "minimum": 1, "description": "repetitions per case"}}}
         schema["properties"]["tune"] = {
             "type": "object", "additionalProperties": False,
-            "description": "what `auvsim tune` searches and against what (the command line overrides it)",
+            "description": "what `auvsim tune` searches and against what (the command line overrides it); default none",
             "properties": {
                 "params": {"type": "object", "description": "dotted scenario key -> [LOW, HIGH], [LOW, HIGH, log], "
-                                                            "{low, high, log} or {choices: [...]}"},
+                                                            "{low, high, log} or {choices: [...]}; default the weights "
+                                                            "weights.mode reads"},
                 "objectives": {"type": "array", "items": {"enum": ["region", "settling", "oscillation", "effort"]},
                                "description": "objectives of the search; default region, settling, oscillation"},
                 "offsets": {"description": "each trial's region sweep [m]: START:STOP:STEP or a list; default -40:150:10",

@@ -165,6 +165,33 @@ def _separate_step(k, beta, y, z, tr, ctrl, ekf, rec, t0, phases, faults):
     return info.beta, t1
 
 
+class Decided:
+    """``simulation.stop_when_decided``: a run has converged once the tracking error (of the true
+    state) has stayed within ``metrics.settle_band_m`` for ``metrics.hold_s`` since it last left the
+    band; the verdict rule (:func:`auvsim.results.metrics.summarise`: within the band from the
+    settling time to the end, settled ``hold_s`` before the end) then holds of the run up to here.
+    For a time-invariant loop (the true state or no noise, a flat floor) the run after that stays in
+    the band, so the full run's verdict is the same; for a noisy loop that is an empirical rule
+    (docs/model.md, "Runs that stop once decided"). A run that leaves the sane states stops at
+    once as before (:func:`check_state`)."""
+
+    def __init__(self, sc):
+        self.band = sc.metrics.settle_band_m
+        self.dt = sc.dt_s
+        self.hold_steps = max(1, math.ceil(sc.metrics.hold_s / sc.dt_s - 1e-9))
+        self.out = -1  # the last row outside the band (-1: none yet)
+
+    def converged(self, k: int, kappa: float) -> bool:
+        if not abs(kappa) <= self.band:
+            self.out = k
+            return False
+        return k - (self.out + 1) >= self.hold_steps
+
+    def detail(self, k: int) -> str:
+        return (f"stopped once decided (simulation.stop_when_decided): within {self.band:g} m for "
+                f"{self.hold_steps * self.dt:g} s after settling at {(self.out + 1) * self.dt:.1f} s")
+
+
 def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.ndarray | None = None,
              faults: _faults.Faults | None = None, compiled: bool = True) -> Trajectory:
     """Run the closed loop for the scenario's duration (or until it must stop).
@@ -222,11 +249,16 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     tr.end_reason = "completed"
     tr.end_time_s = n * dt
     ok = record_and_check(0, dt, z, y, srec, ref, LIMITS)  # row k is recorded and checked with the work of step k - 1
+    decide = Decided(sc) if sc.simulation.stop_when_decided else None
     for k in range(n):
         tr.n = k + 1
         stop = None if ok else check_state(z, ref)
         if stop is not None:
             tr.end_reason, tr.end_detail = stop
+            tr.end_time_s = k * dt
+            break
+        if decide is not None and decide.converged(k, z[IK]):
+            tr.end_detail = decide.detail(k)
             tr.end_time_s = k * dt
             break
         t0 = time.perf_counter()

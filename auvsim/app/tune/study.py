@@ -261,6 +261,9 @@ def _sweep_spec(spec: TuneSpec, values: dict):
     from ..sweep import OFFSET_KEY, SweepSpec
 
     base = spec.scenario_with(values)
+    sim = base.setdefault("simulation", {})
+    if isinstance(sim, dict):  # runs that stop once decided, unless the scenario says otherwise
+        sim.setdefault("stop_when_decided", True)
     return SweepSpec(spec.source, spec.text, base, spec.base_dir, {OFFSET_KEY: spec.offsets_of_trial()}, 1)
 
 

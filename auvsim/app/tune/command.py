@@ -62,12 +62,17 @@ def tune_command(*, scenario, output, trials, params, objectives, offsets, resol
     if dry_run:
         from .study import cost_estimate
 
+        if not quiet:  # the estimate times one run here: its kernels may compile first
+            from ..runner import announce_compile
+
+            announce_compile(err.console, {str(spec.base.get("controller", {}).get("model", ""))})
         est = cost_estimate(spec, n_workers, study_path if resume else None)
         lines = [f"tune {spec.source}: {est['trials']} trials to run, {len(spec.params)} parameters "
                  f"({'; '.join(p.describe() for p in spec.params)}), objectives {', '.join(spec.objectives)}",
                  f"a trial: {est['cases_per_trial']} cases ({est['grid_cases']} on the offset grid, up to "
                  f"{est['refine_cases']} bisecting the region's edges to {spec.resolution_m:g} m), about "
-                 f"{_fmt_s(est['trial_s'])} on {n_workers if dask is None else 'the cluster''s'} workers",
+                 f"{_fmt_s(est['trial_s'])} on {n_workers} workers" + (" (estimated for local workers: the cluster's are "
+                                                         "its own)" if dask is not None else ""),
                  f"the study: about {_fmt_s(est['total_s'])} ({est['trials']} x {_fmt_s(est['trial_s'])}; by "
                  f"{est['basis']})"]
         for line in lines:

@@ -374,30 +374,47 @@ def run_tune(spec: TuneSpec, path: Path, executor, resume: bool, force: bool, al
 
 # -- the cost up front ------------------------------------------------------------------------
 
-# seconds of one work unit (:mod:`auvsim.app.workbound`) of a case in a worker, measured on the
-# 2-core machine of docs/tune.md beside other work: trials of fig. 7 (250 s, horizon 30, 10
-# sub-steps: 375,000 units a case) took 5.5-5.7 s for 20 cases on 2 workers, 0.56 s a case; and
-# the start of the workers (the forkserver's imports and warm-up, the first pool) 8 s, once
-SECONDS_PER_UNIT = 0.56 / 375_000
-START_S = 8.0
+# the share of its duration a case of a tune simulates, its runs stopping once decided: measured on
+# fig. 7's tune (docs/tune.md: trials of 27 cases of 250 s simulated 4349-5442 s, 64-81 %); the
+# cases above the region run their whole duration, the converged ones stop
+SIMULATED_SHARE = 0.75
+CALIBRATION_SHARE = 0.2  # the dry run times a run of the scenario over this share of its duration
+START_S = 12.0  # the command's start (its imports, the forkserver's warm-up, the first pool), measured
 
 
-def cost_estimate(spec: TuneSpec, workers: int, path: Path | None = None) -> dict:
+def time_a_case(spec: TuneSpec) -> float:
+    """The wall time of one whole case of ``spec`` on this machine now: a run of the scenario with its
+    own values over :data:`CALIBRATION_SHARE` of its duration, timed the second time (the first
+    builds and warms what every worker has warm), scaled to the whole duration."""
+    from ...scenario import scenario_from_dict
+    from ..runner import simulate_scenario
+
+    data = spec.scenario_with({p.key: spec.own_values.get(p.key) for p in spec.params})
+    full = float(data.get("duration_s", 0.0) or 0.0)
+    data["duration_s"] = max(float(data.get("dt_s", 0.2)) * 10, CALIBRATION_SHARE * full)
+    sc = scenario_from_dict(data, spec.source)
+    simulate_scenario(sc, spec.base_dir, spec.source)
+    t0 = time.perf_counter()
+    simulate_scenario(sc, spec.base_dir, spec.source)
+    return (time.perf_counter() - t0) * full / data["duration_s"]
+
+
+def cost_estimate(spec: TuneSpec, workers: int, path: Path | None = None, case_s: float | None = None) -> dict:
     """How many cases a trial costs and what the study should take: the grid (the offsets, with
     the scenario's own) and the bisection of the region's two edges to the resolution (one case
-    per edge per round, the rounds one after the other), at the measured cost of a case
-    (:data:`SECONDS_PER_UNIT`, or the mean of a resumed study's finished trials)."""
+    per edge per round, the rounds one after the other), at the cost of a case: for ``--resume``
+    the mean of the study's finished trials, else one run timed on this machine now
+    (:func:`time_a_case`, or ``case_s``) times :data:`SIMULATED_SHARE`."""
     from ..sweep import validate_cases
     from ..sweep.spec import expand
 
     sweep = _sweep_spec(spec, {p.key: spec.own_values.get(p.key) for p in spec.params})
     cases = expand(sweep)
-    work, costliest, _ = validate_cases(sweep, cases)
+    validate_cases(sweep, cases)
     offs = spec.offsets_of_trial()
     widest = max(b - a for a, b in zip(offs, offs[1:]))
     rounds = max(0, math.ceil(math.log2(widest / spec.resolution_m))) if widest > spec.resolution_m else 0
-    per_case_s = work / len(cases) * SECONDS_PER_UNIT
-    basis = "the measured cost of a case on a 2-core machine (docs/tune.md), and 8 s to start the workers"
+    out = {"grid_cases": len(cases), "refine_cases": 2 * rounds, "cases_per_trial": len(cases) + 2 * rounds}
     remaining = spec.trials
     if path is not None and path.exists():
         try:
@@ -405,14 +422,18 @@ def cost_estimate(spec: TuneSpec, workers: int, path: Path | None = None) -> dic
         except Exception:  # noqa: BLE001 - a file that is no study: --resume will say so; estimate afresh
             study = None
         if study is not None:
-            ts = [t for t in study.get_trials(deepcopy=False) if "wall_time_s" in t.user_attrs and "cases" in t.user_attrs]
-            done = sum(t.state.is_finished() for t in study.get_trials(deepcopy=False))
-            remaining = max(0, spec.trials - done)
-            if ts:
-                trial_s = float(np.mean([t.user_attrs["wall_time_s"] for t in ts]))
-                return {"grid_cases": len(cases), "refine_cases": 2 * rounds, "cases_per_trial": len(cases) + 2 * rounds,
-                        "trial_s": trial_s, "trials": remaining, "total_s": trial_s * remaining,
-                        "basis": f"the mean of the study's {len(ts)} finished trials"}
-    trial_s = per_case_s * (math.ceil(len(cases) / max(1, workers)) + rounds * math.ceil(2 / max(1, workers)))
-    return {"grid_cases": len(cases), "refine_cases": 2 * rounds, "cases_per_trial": len(cases) + 2 * rounds,
-            "trial_s": trial_s, "trials": remaining, "total_s": START_S + trial_s * remaining, "basis": basis}
+            trials = study.get_trials(deepcopy=False)
+            timed = [t for t in trials if "wall_time_s" in t.user_attrs and "cases" in t.user_attrs]
+            remaining = max(0, spec.trials - sum(t.state.is_finished() for t in trials))
+            if timed:
+                trial_s = float(np.mean([t.user_attrs["wall_time_s"] for t in timed]))
+                return {**out, "trial_s": trial_s, "trials": remaining, "total_s": START_S + trial_s * remaining,
+                        "basis": f"the mean of the study's {len(timed)} finished trials"}
+    one = time_a_case(spec) if case_s is None else case_s
+    per_case_s = one * SIMULATED_SHARE
+    slots = math.ceil(len(cases) / max(1, workers)) + rounds * math.ceil(2 / max(1, workers))
+    trial_s = per_case_s * slots
+    return {**out, "trial_s": trial_s, "trials": remaining, "total_s": START_S + trial_s * remaining,
+            "basis": (f"a run of the scenario timed here now, {one:.2f} s for its {spec.base.get('duration_s')} s, "
+                      f"{SIMULATED_SHARE:.0%} of which a case simulates on average (runs stop once decided), "
+                      f"{slots} case times a trial on {workers} workers, and {START_S:g} s to start")}

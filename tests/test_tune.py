@@ -219,8 +219,11 @@ def test_an_interrupted_study_resumes_without_losing_a_trial(tiny, tmp_path):
     assert counts["resumed"] == 1 and [r[1] for r in after] == ["COMPLETE"] * 4
     assert after[0] == before[0]  # the finished trial was not run again
     assert after[1][3] == before[1][3]  # the interrupted one ran again with its own values, under its number
-    # the interrupted trial's values are those an uninterrupted study found for it
-    assert [r[3] for r in _trials(ref)][:2] == [r[3] for r in after][:2]
+    # the trials are those of the uninterrupted study: values, and objectives
+    assert [r[3] for r in _trials(ref)] == [r[3] for r in after]
+    from auvsim.app.tune.report import load_front
+
+    assert [t.values for t in load_front(ref).trials] == [t.values for t in load_front(db).trials]
     # resuming with other options is another tune: refused, the study untouched
     with pytest.raises(OutputError, match="a study of another tune \\(its offsets differ"):
         ts.run_tune(load_tune(tiny, ["controller.weights.Pc=20:1500:log", "controller.weights.Rc=1:100:log"], None,

@@ -6,10 +6,10 @@ bisection of the region's edges) into a sweep file of its own beside the study.
 Resumable: a trial left running by an interrupted tune (Ctrl-C, a kill) is run again with the
 same parameters on ``--resume``, its sweep resumed from its journal (its finished cases are
 kept), and told to the study under its own number; finished trials are never run again.
-Reproducible: the sampler is seeded (the study's seed; a resumed study's sampler from the seed
-and the number of trials it already holds), trials run one after the other (each one's cases in
-parallel), and every case of a trial has the scenario's seed, so the same seed gives the same
-trials.
+Reproducible: the sampler that asks for each trial is seeded from the study's seed and the number
+of trials so far, trials run one after the other (each one's cases in parallel), and every case of
+a trial has the scenario's seed, so the same seed gives the same trials, interrupted and resumed or
+not.
 """
 
 from __future__ import annotations
@@ -102,8 +102,8 @@ def load_study(path: Path):
 
 
 def _sampler(spec: TuneSpec, population: int, n_existing: int):
-    """The seeded sampler; a resumed study's seed is derived from the study's and the number of
-    trials it holds, so a resumed run does not repeat the first run's random draws."""
+    """The sampler that asks for trial ``n_existing``: seeded from the study's seed and that number
+    (optuna's samplers keep nothing else between trials that the storage does not hold)."""
     optuna = _optuna()
     seed = spec.seed if n_existing == 0 else int(
         np.random.SeedSequence(entropy=spec.seed, spawn_key=(n_existing,)).generate_state(1)[0])
@@ -330,7 +330,6 @@ def run_tune(spec: TuneSpec, path: Path, executor, resume: bool, force: bool, al
             # trials left running by an interrupted tune: run again with their own numbers and values
             stale = [t for t in existing if t.state == TS.RUNNING]
             finished = sum(t.state in (TS.COMPLETE, TS.FAIL, TS.PRUNED) for t in existing)
-            study.sampler = _sampler(spec, population, len(existing))
             total = max(spec.trials, finished + len(stale))
             if progress.study:
                 progress.study(finished, total, best_so_far(spec, study))
@@ -344,6 +343,10 @@ def run_tune(spec: TuneSpec, path: Path, executor, resume: bool, force: bool, al
                 else:
                     if finished >= total:
                         break
+                    # a sampler seeded from the study's seed and the number of trials so far, made
+                    # anew for each trial: what it draws depends on the study's history alone, so
+                    # a resumed study asks what the uninterrupted one would have
+                    study.sampler = _sampler(spec, population, len(study.get_trials(deepcopy=False)))
                     trial = study.ask({p.key: distribution(p) for p in spec.params})
                     number, values = trial.number, dict(trial.params)
                     again = False

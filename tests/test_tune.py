@@ -349,3 +349,20 @@ def test_stopped_runs_give_the_full_runs_verdicts_on_the_paper_sweeps(tmp_path):
     assert mod["main"](["--map", "--json", str(tmp_path / "out.json")]) == 0
     rows = json.loads((tmp_path / "out.json").read_text())
     assert sum(r["cases"] for r in rows) >= 5 * 20 + 7 * 25
+
+
+def test_other_objectives_and_the_tpe_sampler(tiny, tmp_path):
+    db = tmp_path / "s.db"
+    spec = load_tune(tiny, ["controller.weights.Pc=20:1500:log"], "effort,region", OFFSETS, RES, 2, 4, "tpe")
+    assert spec.directions() == ["minimize", "maximize"]
+    assert type(ts._sampler(spec, spec.population, 0)).__name__ == "TPESampler"
+    ts.run_tune(spec, db, Serial(), False, False)
+    trials = ts.load_study(db).get_trials(deepcopy=False)
+    assert [t.state.name for t in trials] == ["COMPLETE", "COMPLETE"]
+    for t in trials:
+        every = json.loads(t.user_attrs["all_values"])
+        assert t.values == [every["effort"], every["region"]] and every["effort"] > 0
+    from auvsim.app.tune.report import front_table, load_front
+
+    caption, header, rows = front_table(load_front(db))
+    assert header[:3] == ["trial", "effort [rad] (min)", "region [m] (max)"] and rows

@@ -4,7 +4,8 @@ verdicts compared case by case (the smooth/oscillating part included); with the 
 seconds and wall time of each way side by side.
 
     python benchmarks/stop_when_decided.py [--figs fig3,fig4,fig5,fig6,fig7] [--offsets -40:150:10]
-                                           [--map] [--map-pitch -0.6:0.6:0.1] [--workers 2] [--json OUT]
+                                           [--map] [--map-pitch -0.6,...,0.6] [--workers 2] [--repeat 1]
+                                           [--json OUT]
 
 Each sweep runs twice through the sweep's own driver and local pool (``run_sweep``,
 ``--summary-only``), once with ``--set simulation.stop_when_decided=false`` and once with
@@ -50,9 +51,20 @@ def one_way(path: Path, offsets: str, sets: list[str], stop: bool, workers: int,
     return keys, cases, wall
 
 
-def compare(name: str, path: Path, offsets: str, sets: list[str], workers: int, tmp: Path) -> dict:
-    keys, full, wall_full = one_way(path, offsets, sets, False, workers, tmp / f"{name}-full.h5")
-    _, stopped, wall_stop = one_way(path, offsets, sets, True, workers, tmp / f"{name}-stopped.h5")
+def compare(name: str, path: Path, offsets: str, sets: list[str], workers: int, tmp: Path, repeat: int = 1) -> dict:
+    """Both ways, ``repeat`` times in turn (full, stopped, full, ...): the verdicts of the first, the
+    median wall times."""
+    import statistics
+
+    walls_full, walls_stop = [], []
+    for i in range(repeat):
+        keys, f, w = one_way(path, offsets, sets, False, workers, tmp / f"{name}-full-{i}.h5")
+        walls_full.append(w)
+        full = f if i == 0 else full
+        _, st, w = one_way(path, offsets, sets, True, workers, tmp / f"{name}-stopped-{i}.h5")
+        walls_stop.append(w)
+        stopped = st if i == 0 else stopped
+    wall_full, wall_stop = statistics.median(walls_full), statistics.median(walls_stop)
     differ = [{"case": dict(zip(keys, k)), "full": full[k][0], "stopped": stopped[k][0], "stop": stopped[k][2]}
               for k in full if full[k][0] != stopped[k][0]]
     return {"sweep": name, "scenario": str(path.relative_to(ROOT)), "offsets": offsets, "set": sets,
@@ -72,6 +84,7 @@ def main(argv=None) -> int:
     ap.add_argument("--map-pitch", default="-0.6,-0.4,-0.2,0,0.2,0.4,0.6")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--repeat", type=int, default=1, help="run each sweep both ways this many times (median wall)")
     a = ap.parse_args(argv)
     for line in machine_lines():
         print(line)
@@ -82,7 +95,7 @@ def main(argv=None) -> int:
         if a.map:
             jobs.append(("fig3-map", paper("fig3"), a.map_offsets, [f"initial.pitch_rad={a.map_pitch}"]))
         for name, path, offs, sets in jobs:
-            r = compare(name, path, offs, sets, a.workers, tmp)
+            r = compare(name, path, offs, sets, a.workers, tmp, a.repeat)
             rows.append(r)
             print(f"{name}: {r['cases']} cases, verdicts {', '.join(r['verdicts'])}; differ {len(r['differ'])}; "
                   f"simulated {r['simulated_full_s']:.0f} s full, {r['simulated_stopped_s']:.0f} s stopped "

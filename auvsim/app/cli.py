@@ -394,7 +394,7 @@ def tune(
     param: Annotated[Optional[list[str]], typer.Option("--param", help="A searched scenario key: KEY=LOW:HIGH[:log] or KEY=V1,V2,...; repeatable [default: the weights the scenario's weights.mode reads].",
                                                        metavar="KEY=LOW:HIGH[:log]", autocompletion=complete_set)] = None,
     objectives: Annotated[Optional[str], typer.Option("--objectives", help="Comma-separated: region, settling, oscillation, effort [default: region,settling,oscillation].")] = None,
-    offsets: Annotated[Optional[str], typer.Option("--offsets", help="Each trial's region sweep START:STOP:STEP in m [default: -40:150:10].")] = None,
+    offsets: Annotated[Optional[str], typer.Option("--offsets", help="Each trial's region sweep START:STOP:STEP in m [default: -40:400:20].")] = None,
     resolution: Annotated[Optional[float], typer.Option("--resolution", help="The region's edges are bisected to this many m [default: 1].")] = None,
     sampler: Annotated[Optional[str], typer.Option("--sampler", help="optuna's multi-objective sampler: nsga2 or tpe [default: nsga2].")] = None,
     seed: Annotated[Optional[int], typer.Option("--seed", help="The sampler's seed: the same seed gives the same trials [default: 0].")] = None,

@@ -366,3 +366,22 @@ def test_other_objectives_and_the_tpe_sampler(tiny, tmp_path):
 
     caption, header, rows = front_table(load_front(db))
     assert header[:3] == ["trial", "effort [rad] (min)", "region [m] (max)"] and rows
+
+
+def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path):
+    db = tmp_path / "s.db"
+    res = cli("tune", tiny, "-o", db, "--trials", 2, "--offsets", OFFSETS, "--resolution", RES, "--workers", 2,
+              "--param", "controller.weights.Pc=20:1500:log")
+    assert res.exit_code == 0, res.stderr
+    assert "Pareto front:" in res.stdout
+    assert "this run: 2 trials finished, 0 failed; the study holds 2 trials" in res.stderr
+    rows = _trials(db)
+    assert [r[1] for r in rows] == ["COMPLETE", "COMPLETE"] and rows[0][3] == {"controller.weights.Pc": 150.0}
+    assert sorted(p.name for p in ts.trials_dir(db).iterdir()) == ["trial-00000.h5", "trial-00001.h5"]
+    # the same command again: the file exists; --resume with as many trials runs nothing more
+    res = cli("tune", tiny, "-o", db, "--trials", 2, "--offsets", OFFSETS, "--resolution", RES, "--param",
+              "controller.weights.Pc=20:1500:log")
+    assert res.exit_code == 2 and "already exists; use --resume" in res.stderr
+    res = cli("tune", tiny, "-o", db, "--trials", 2, "--offsets", OFFSETS, "--resolution", RES, "--param",
+              "controller.weights.Pc=20:1500:log", "--resume", "-q")
+    assert res.exit_code == 0 and "this run: 0 trials finished" in res.stderr and _trials(db) == rows

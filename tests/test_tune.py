@@ -385,3 +385,16 @@ def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path)
     res = cli("tune", tiny, "-o", db, "--trials", 2, "--offsets", OFFSETS, "--resolution", RES, "--param",
               "controller.weights.Pc=20:1500:log", "--resume", "-q")
     assert res.exit_code == 0 and "this run: 0 trials finished" in res.stderr and _trials(db) == rows
+
+
+def test_force_replaces_the_study_and_its_trials_files_only(tiny, tmp_path):
+    db = tmp_path / "s.db"
+    ts.run_tune(_spec(tiny, trials=3), db, Serial(), False, False)
+    folder = ts.trials_dir(db)
+    (folder / "notes.txt").write_text("mine\n")
+    (folder / "trial-7.h5").write_text("not one of auvsim's names\n")
+    with pytest.raises(OutputError, match="already exists; use --resume"):
+        ts.run_tune(_spec(tiny, trials=1), db, Serial(), False, False)
+    ts.run_tune(_spec(tiny, trials=1), db, Serial(), False, True)
+    assert [r[1] for r in _trials(db)] == ["COMPLETE"]
+    assert sorted(p.name for p in folder.iterdir()) == ["notes.txt", "trial-00000.h5", "trial-7.h5"]

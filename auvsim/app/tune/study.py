@@ -177,11 +177,13 @@ def open_study(spec: TuneSpec, path: Path, resume: bool, force: bool):
         storage = _storage(path)
         return optuna.load_study(study_name=STUDY_NAME, storage=storage), storage, int(stored["population"])
     if path.exists():  # --force: the study and its trials' sweep files go; nothing else of the folder
+        import re
+
         path.unlink()
         folder = trials_dir(path)
         if folder.is_dir():
-            for f in folder.iterdir():
-                if f.name.startswith("trial-") and f.is_file():
+            for f in folder.iterdir():  # the names this module gives (trial_file), regular files only
+                if re.fullmatch(r"trial-\d{5}\.h5", f.name) and f.is_file() and not f.is_symlink():
                     f.unlink()
     storage = _storage(path)
     study = optuna.create_study(study_name=STUDY_NAME, storage=storage, directions=spec.directions())

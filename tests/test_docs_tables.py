@@ -36,7 +36,8 @@ REFERENCE = {
                       "| name (beside the output `OUT`) | what auvsim writes there | how it knows it is its own |",
                       "| code | meaning | what is on disk |"},
     # the vehicle files' values and their sources (inputs, not results)
-    "vehicles.md": {"| key of the file | value | source and mapping |",
+    "vehicles.md": {"| name (from `auvsim.vehicle`) | defined in | what |",  # the recipe's API
+                    "| key of the file | value | source and mapping |",
                     "| key of the file | value | meaning (the source's name) |"},
 }
 # tables of figures whose doc another change owns: named in their text, not yet marked

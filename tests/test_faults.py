@@ -391,8 +391,8 @@ def test_heading_backward_is_flagged_without_stopping(run_dict):
 
 # The wrapped commands below are ``auvsim`` itself (``auvsim.app.cli.main``, what the console script
 # runs) with one product function wrapped to say, through a file in the working folder, that a phase
-# has been reached; the test waits on that file, never for a fixed time. ``-c``: multiprocessing's
-# forkserver does not run the code again in the sweep's helper processes.
+# has been reached; the test waits on that file, never for a fixed time. ``-c``: the pool's workers
+# do not run the code again (they do not import the parent's ``__main__``).
 _MAIN = """
 from auvsim.app.cli import main
 sys.argv = ["auvsim"] + sys.argv[1:]

@@ -30,8 +30,8 @@ sys.argv = ["auvsim"] + sys.argv[1:]
 main()
 """
 
-# the forkserver holds in its preload list, after auvsim's own modules (the pool is starting: no
-# worker exists yet) until the test touches ``go``
+# each worker holds in its preload list, after auvsim's own modules (the pool is starting: no
+# worker has taken a case yet) until the test touches ``go``
 PRELOAD_HOLD = """
 import os, time
 from pathlib import Path
@@ -43,7 +43,7 @@ HOLD_POOL_START = """
 import sys, os
 sys.path.insert(0, os.getcwd())
 import auvsim.app.sweep.executors as ex
-ex.FORKSERVER_PRELOAD.append("phase_preload_hold")
+ex.WORKER_PRELOAD.append("phase_preload_hold")
 """ + _MAIN
 
 # the sweep holds in its checks of the cases (before anything is written) until the signal comes
@@ -161,14 +161,14 @@ SWEEP = ("sweep", "s.yaml", "--offsets", "0:6:2", "--workers", "2", "-o", "o.h5"
     pytest.param("SIGINT", False, id="SIGINT", marks=pytest.mark.thorough),
     pytest.param("SIGTERM", False, id="SIGTERM", marks=pytest.mark.thorough)])
 def test_signal_while_the_pool_starts(tmp_path, wait_until, sig, to_group):
-    """The forkserver is importing its preload list (no worker yet): the sweep ends with
-    128 + n and the resume hint. Before: Ctrl-C to the group ended the forkserver with a
-    traceback and the sweep with exit 1 ``internal error: EOFError: unexpected EOF``."""
+    """The workers are importing their preload list (no case has begun): the sweep ends with
+    128 + n and the resume hint. Before (a forkserver): Ctrl-C to the group ended the forkserver
+    with a traceback and the sweep with exit 1 ``internal error: EOFError: unexpected EOF``."""
     scenario(tmp_path, duration_s=4.0)
     (tmp_path / "phase_preload_hold.py").write_text(PRELOAD_HOLD, encoding="utf-8")
     proc = _start(HOLD_POOL_START, *SWEEP, cwd=tmp_path)
-    _wait_file(proc, tmp_path / "preloading", wait_until, "the forkserver began its preload list")
-    # the forkserver starts while the sweep checks its cases: the sweep waits for it once its output is open
+    _wait_file(proc, tmp_path / "preloading", wait_until, "a worker began its preload list")
+    # the pool starts while the sweep checks its cases: the sweep waits for it once its output is open
     _wait_file(proc, tmp_path / "o.h5.journal" / "writing", wait_until, "the sweep opened its output")
     _send(proc, SIGNALS[sig], to_group)
     (tmp_path / "go").touch()
@@ -192,39 +192,30 @@ def test_signal_while_the_cases_are_checked_writes_nothing(tmp_path, wait_until,
 
 @pytest.mark.parametrize("sig,stop", [
     ("SIGTERM", "one-worker"), pytest.param("SIGINT", "all-workers", marks=pytest.mark.thorough),
-    ("SIGTERM", "forkserver-and-workers"),
+    ("SIGTERM", "trackers-and-workers"),
     pytest.param("SIGINT", "one-worker", marks=pytest.mark.thorough),
     pytest.param("SIGTERM", "all-workers", marks=pytest.mark.thorough),
-    pytest.param("SIGINT", "forkserver-and-workers", marks=pytest.mark.thorough)])
+    pytest.param("SIGINT", "trackers-and-workers", marks=pytest.mark.thorough)])
 def test_signal_with_stopped_workers_ends(tmp_path, wait_until, sig, stop):
-    """Workers (or the forkserver too) stopped by SIGSTOP, then
+    """Workers (or the resource trackers too) stopped by SIGSTOP, then
     the signal to the sweep: it still ends with 128 + n and no process of it is left. Before: the
     sweep printed "interrupted by SIGTERM" and waited for ever for its stopped worker."""
     scenario(tmp_path, duration_s=4000.0)  # long cases: they are running when the workers stop
     proc = _start(_MAIN, "sweep", "s.yaml", "--offsets", "0:10:1", "--workers", "2", "-o", "o.h5", "-q",
                   cwd=tmp_path)
 
-    def workers() -> list[int]:  # the forkserver's children
-        out = []
-        for pid in helpers_of(proc.pid):
-            try:
-                ppid = int(Path(f"/proc/{pid}/stat").read_text().split(") ")[-1].split()[1])
-            except (OSError, ValueError, IndexError):
-                continue
-            if ppid != proc.pid:
-                out.append(pid)
-        return out
+    def workers() -> list[int]:  # the pool's workers (loky's worker module)
+        return [pid for pid in helpers_of(proc.pid) if b"popen_loky" in _cmdline(pid)]
 
     def started() -> bool:
         if proc.poll() is not None:
             pytest.fail(f"the sweep ended (exit code {proc.returncode}) before its workers started")
-        return len(workers()) >= 2
+        return len(workers()) >= 2 and (tmp_path / "o.h5.journal" / "writing").exists()
 
-    try:
-        wait_until(started, what="two workers started")
-        server = [pid for pid in helpers_of(proc.pid) if pid not in workers() and b"forkserver" in _cmdline(pid)]
+    try:  # the pool starts while the sweep checks its cases: the cases run once the output is open
+        wait_until(started, what="two workers started and the output open")
         targets = {"one-worker": workers()[:1], "all-workers": workers(),
-                   "forkserver-and-workers": workers() + server}[stop]
+                   "trackers-and-workers": helpers_of(proc.pid)}[stop]
         for pid in targets:
             os.kill(pid, signal.SIGSTOP)
     except BaseException:
@@ -366,7 +357,7 @@ WITH_CRASH_CASE = """
 import sys, os
 sys.path.insert(0, os.getcwd())
 import auvsim.app.sweep.executors as ex
-ex.FORKSERVER_PRELOAD.append("crash_case")
+ex.WORKER_PRELOAD.append("crash_case")
 """ + _MAIN
 
 
@@ -437,36 +428,46 @@ def test_a_worker_busy_when_another_dies_is_ended_too(tmp_path):
     assert rows[1.0][0] != "error" and not rows[1.0][1], rows
 
 
-# a fresh process starts the sweep's helpers; prints the blocked-signal masks (``SigBlk`` of
-# /proc/<pid>/status) of the resource tracker, the forkserver and itself, before and after
+# a fresh process starts a pool and waits for its worker; prints the signals blocked or ignored
+# (``SigBlk``, ``SigIgn`` of /proc/<pid>/status) of every helper (workers and resource trackers), and
+# those blocked in itself, before and after
 HELPER_MASKS = """
 import json, os
-from multiprocessing import forkserver, resource_tracker
-from auvsim.app.sweep.executors import LocalExecutor
-def mask(pid):
+from auvsim.app.sweep.executors import LocalExecutor, helpers
+def mask(pid, which=("SigBlk:",)):
+    out = 0
     for line in open(f"/proc/{pid}/status"):
-        if line.startswith("SigBlk:"):
-            return int(line.split()[1], 16)
+        if line.startswith(which):
+            out |= int(line.split()[1], 16)
+    return out
+def shielded(pid):  # blocked or ignored
+    return mask(pid, ("SigBlk:", "SigIgn:"))
 before = mask(os.getpid())
-LocalExecutor(1).prepare()
-print(json.dumps({"tracker": mask(resource_tracker._resource_tracker._pid),
-                  "server": mask(forkserver._forkserver._forkserver_pid),
+ex = LocalExecutor(1)
+ex.prepare()
+ex.run([], print)
+ex._pool.submit(os.getpid).result()  # the worker has started
+print(json.dumps({"helpers": {" ".join(p.cmdline())[:80]: shielded(p.pid) for p in helpers()},
                   "before": before, "after": mask(os.getpid())}))
+ex.close()
 """
 
 
 def test_the_helpers_start_with_the_group_signals_blocked(tmp_path):
-    """The resource tracker and the forkserver start with SIGINT, SIGTERM and SIGHUP blocked
-    (every worker inherits the mask), and the sweep's own mask is as it was. Before:
-    multiprocessing unblocks SIGINT and SIGTERM in the parent right after it spawns the resource
-    tracker, so the forkserver, spawned next, started with them open, and a Ctrl-C to the group
-    while it imported ended it with a ``KeyboardInterrupt`` traceback (CI, stop 30)."""
+    """The workers start with SIGINT, SIGTERM and SIGHUP blocked (and keep them so), the resource
+    trackers too (each then ignores SIGINT and SIGTERM itself), and the sweep's own mask is as it
+    was. Before: multiprocessing unblocks SIGINT and SIGTERM in the parent
+    right after it spawns the resource tracker, so the forkserver, spawned next, started with them
+    open, and a Ctrl-C to the group while it imported ended it with a ``KeyboardInterrupt``
+    traceback (CI, stop 30)."""
     import json
 
     out = subprocess.run([sys.executable, "-c", HELPER_MASKS], cwd=tmp_path, env=env(), capture_output=True,
                          text=True, check=True, stdin=subprocess.DEVNULL).stdout
     masks = json.loads(out.splitlines()[-1])
     group = sum(1 << (int(s) - 1) for s in SIGNALS.values())
-    assert masks["tracker"] & group == group, masks
-    assert masks["server"] & group == group, masks
+    assert any("popen_loky" in cmd for cmd in masks["helpers"]), masks  # the worker
+    assert any("resource_tracker" in cmd for cmd in masks["helpers"]), masks
+    for cmd, m in masks["helpers"].items():
+        assert m & group == group, (cmd, masks)
     assert masks["after"] == masks["before"], masks

@@ -568,7 +568,7 @@ def grow(disk: Path, size: int) -> None:
 
 
 def helpers_of(pid: int) -> list[int]:
-    """Processes started by the sweep ``pid`` (forkserver, workers, resource tracker): every
+    """Processes started by the sweep ``pid`` (workers, resource trackers): every
     process whose environment names ``pid`` as its sweep (:mod:`auvsim.app.sweep.lifeline`)."""
     mark = f"{LIFELINE}={pid}".encode()
     out = []
@@ -625,7 +625,7 @@ def test_sweep_to_a_full_disk_is_exit_2_and_resumes(tmp_path, small_disk, cmd, w
     first = _start(*args, cwd=tmp_path)
     _, errb = first.communicate()
     err = full_disk(subprocess.CompletedProcess(args, first.returncode, b"", errb), disk)
-    # no forkserver, worker or tracker left behind: each held the sweep's stderr, so at its EOF each
+    # no worker or tracker left behind: each held the sweep's stderr, so at its EOF each
     # has closed it; what is left is the kernel ending them (a helper that stays is a hang)
     wait_until(lambda: helpers_of(first.pid) == [], what="the sweep's helper processes ended")
     if size < 64 << 10:  # the output could not even be created: nothing to resume
@@ -660,7 +660,7 @@ def _kill_all(proc, pids) -> None:
 @pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM", pytest.param("SIGHUP", marks=pytest.mark.thorough),
                                  pytest.param("SIGINT", marks=pytest.mark.thorough)])
 def test_helpers_die_with_the_sweep(tmp_path, wait_until, sig):
-    """Workers, forkserver and resource tracker die with the sweep: a reader of the sweep's output
+    """Workers and resource trackers die with the sweep: a reader of the sweep's output
     (a pipe the workers inherited) sees its end, and then no helper is left. No clock: a helper that
     stays alive holds the pipe or stays in the process table, a hang that pytest-timeout ends."""
     sp = scenario(tmp_path, duration_s=4000.0)  # long cases: the sweep is still running when the signal comes
@@ -668,15 +668,15 @@ def test_helpers_die_with_the_sweep(tmp_path, wait_until, sig):
     helpers: list[int] = []
     errb = b""
 
-    def started() -> bool:  # forkserver, resource tracker and two workers
+    def started() -> bool:  # two workers, loky's resource tracker and multiprocessing's
         if proc.poll() is not None:
             out, err = proc.communicate()
             pytest.fail(f"the sweep ended (exit code {proc.returncode}) before its four helpers started: "
                         f"{err.decode(errors='replace')[-3000:]} {out.decode(errors='replace')[-1000:]}")
-        return len(helpers_of(proc.pid)) >= 4
+        return len(helpers_of(proc.pid)) >= 4 and (tmp_path / "k.h5.journal" / "writing").exists()
 
-    try:
-        wait_until(started, what="the sweep's four helpers started")
+    try:  # the pool starts while the sweep checks its cases: the cases run once the output is open
+        wait_until(started, what="the sweep's four helpers started and its output open")
         helpers = helpers_of(proc.pid)
         os.kill(proc.pid, getattr(signal, sig))
         _, errb = proc.communicate()  # EOF on both pipes: nobody holds them any more
@@ -693,28 +693,24 @@ def test_helpers_die_with_the_sweep(tmp_path, wait_until, sig):
             assert f.attrs["kind"] == "sweep" and not f.attrs["complete"]
 
 
-# a forkserver stand-in: arms itself (this test's process is its sweep), forks a worker and dies
-# at once; the worker starts only after that, as a worker does when the sweep is killed between
-# the fork and the worker's initializer (the race CI met: the worker outlived the sweep)
+# a sweep stand-in: forks a worker and dies at once; the worker starts (its initializer) only
+# after that, as a worker does when the sweep is killed between its start and its initializer
 _ORPHAN = """
 import os, sys, time
-import auvsim.app.sweep.lifeline as lifeline
-assert lifeline.SERVER_PID is None, "armed outside a forkserver"
-lifeline.arm_server()
-assert lifeline.SERVER_PID == os.getpid(), "the stand-in did not arm"
+sweep = os.getpid()
 pid = os.fork()
 if pid:
     print(pid, flush=True)
     os._exit(0)
-while os.getppid() == lifeline.SERVER_PID:  # the stand-in forkserver is not gone yet
+while os.getppid() == sweep:  # the stand-in sweep is not gone yet
     time.sleep(0.01)
 from auvsim.app.sweep.executors import _worker_init
-_worker_init(int(sys.argv[1]))
+_worker_init(sweep)
 open(sys.argv[2], "w").write("survived")  # a worker would now wait for cases that never come
 """
 
 
-def test_worker_started_after_its_forkserver_died_exits(tmp_path, wait_until):
+def test_worker_started_after_its_sweep_died_exits(tmp_path, wait_until):
     survived = tmp_path / "survived"
     server = subprocess.run([sys.executable, "-c", _ORPHAN, str(os.getpid()), str(survived)],
                             env={**env(), LIFELINE: str(os.getpid())}, capture_output=True, text=True)
@@ -732,7 +728,7 @@ def test_worker_started_after_its_forkserver_died_exits(tmp_path, wait_until):
     # the worker held the stand-in's pipes: subprocess.run returned at their EOF, once the worker
     # had finished (exited, or written "survived"); what is left is its exit
     wait_until(lambda: not running(), what="the orphaned worker ended")
-    assert not survived.exists(), "the worker went on after its forkserver had died"
+    assert not survived.exists(), "the worker went on after its sweep had died"
 
 
 # a worker's start (its initializer) in a process that can start no other: prints whether it asked
@@ -753,7 +749,7 @@ print("pdeathsig", got.value)
 
 
 def test_a_worker_starts_without_a_child_process():
-    """The worker's initializer asks for ``SIGKILL`` at its forkserver's death without starting a
+    """The worker's initializer asks for ``SIGKILL`` at its sweep's death without starting a
     process. Before: ``ctypes.util.find_library("c")`` ran ``ldconfig -p`` in every starting worker;
     the suite stopped that child (SIGSTOP) before its exec, the worker waited in ``vfork`` for ever,
     and the child outlived the sweep holding its pipes (test_signal_with_stopped_workers_ends hung)."""
@@ -763,86 +759,43 @@ def test_a_worker_starts_without_a_child_process():
     assert res.stdout.split() == ["pdeathsig", str(int(signal.SIGKILL))], res.stdout
 
 
-# a process of the sweep's forkserver that no pool knows (as a worker forked while the server was
-# stopped), stopped itself; the sweep then ends its forkserver: prints once that process has ended
-_UNKNOWN_CHILD = """
-import os, signal, time
-from pathlib import Path
-import multiprocessing as mp
-from auvsim.app.sweep.executors import LocalExecutor, _kill_forkserver
-ex = LocalExecutor(1)
-ex.prepare()
-child = ex._ctx.Process(target=time.sleep, args=(3600,))
-child.start()
-os.kill(child.pid, signal.SIGSTOP)
-_kill_forkserver()
-def state():
-    try:
-        return Path(f"/proc/{child.pid}/stat").read_text().split(") ")[-1].split()[0]
-    except OSError:
-        return "gone"
-while state() not in ("Z", "X", "gone"):  # no clock: pytest-timeout ends a hang
-    time.sleep(0.01)
-print("ended")
-"""
+# a result longer than one atomic pipe write travels as a file of the pool's folder: a worker stopped
+# or killed half-way through a long write left the pool's reader waiting for the rest for ever
+# (before: 3 of 25 sweeps hung after Ctrl-C); a short one travels as it is, in one write
+def test_long_results_travel_as_files_and_short_ones_in_one_pipe_write(tmp_path, monkeypatch):
+    import pickle
+
+    from auvsim.app.sweep import executors
+
+    short = {"key": "c0", "summary": {"verdict": "converged"}, "trajectory": None, "error": "", "wall_time_s": 0.1}
+    long = dict(short, key="c1", trajectory={"t": list(range(5000))})
+    monkeypatch.setattr(executors, "run_case", lambda p: p["result"])
+    got = executors.run_cases([{"result": short}], str(tmp_path))
+    assert got == [short] and len(pickle.dumps(got)) <= executors.INLINE_BYTES <= select_pipe_buf() // 2
+    got = executors.run_cases([{"result": short}, {"result": long}], str(tmp_path))
+    assert isinstance(got, str) and Path(got).parent == tmp_path and len(got) < 200
+    assert executors._load_results(got) == [short, long]
+    assert list(tmp_path.iterdir()) == []  # read, then removed
+    assert executors.run_cases([{"result": long}]) == [long]  # no folder: as it is
 
 
-def test_ending_the_forkserver_ends_a_stopped_child_no_pool_knows():
-    """Before: the forkserver was killed alone; a child it had forked and that had not yet asked to
-    die with it (stopped before its initializer, its pid not yet sent to the pool) was left behind
-    for ever, holding the sweep's pipes."""
-    res = subprocess.run([sys.executable, "-c", _UNKNOWN_CHILD], env=env(), capture_output=True, text=True,
-                         stdin=subprocess.DEVNULL)
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert res.stdout.split() == ["ended"], res.stdout
+def select_pipe_buf() -> int:
+    import select
+
+    return getattr(select, "PIPE_BUF", 512)
 
 
-# a pool whose worker is ended half-way through writing its result (the race behind a sweep that hung
-# after Ctrl-C: 3 of 25 before the fix): the worker writes the header and the first bytes of a result
-# straight into the pool's result pipe, says so, and waits; once the pool's manager thread has read
-# those bytes (none left unread in the pipe: it waits for the rest), the parent stops the pool as a
-# Ctrl-C does, then waits for the manager thread to end. Made certain here: the partial message is
-# written on purpose, not by chance, and each step waits for the one before it, never for a time.
-_HALF_WRITTEN = r"""
-import fcntl, os, struct, sys, termios, time
-from concurrent.futures import ProcessPoolExecutor
-import multiprocessing as mp
-from auvsim.app.sweep.executors import _terminate
+def test_a_real_sweep_with_trajectories_is_whole(tmp_path, cmd):
+    """Results through files (trajectories) and through the pipe (summaries) give the same cases."""
+    import h5py
 
-def half_a_result(mark):
-    f = sys._getframe(1)
-    while "result_queue" not in f.f_locals:  # the worker loop of concurrent.futures holds the pipe
-        f = f.f_back
-    os.write(f.f_locals["result_queue"]._writer.fileno(), struct.pack("!i", 1 << 20) + b"x" * 10)
-    open(mark, "w").close()
-    time.sleep(600)
-
-def unread(conn):
-    return struct.unpack("i", fcntl.ioctl(conn.fileno(), termios.FIONREAD, b"\0" * 4))[0]
-
-if __name__ == "__main__":
-    mark = os.path.abspath("half-written")
-    pool = ProcessPoolExecutor(1, mp_context=mp.get_context(sys.argv[1]))
-    pool.submit(half_a_result, mark)
-    while not os.path.exists(mark):  # the worker has written the header and 10 bytes of the body
-        time.sleep(0.01)
-    while unread(pool._result_queue._reader):  # the manager thread has read them and waits for the rest
-        time.sleep(0.01)
-    manager = pool._executor_manager_thread
-    _terminate(pool)
-    manager.join()  # the old code waits here for ever (a hang: pytest-timeout ends the test)
-    print("ended", flush=True)
-    os._exit(0)
-"""
-
-
-@pytest.mark.parametrize("method", ["fork", "forkserver"])
-def test_stopping_a_pool_whose_worker_half_wrote_its_result_ends(tmp_path, method):
-    script = tmp_path / "half.py"
-    script.write_text(_HALF_WRITTEN, encoding="utf-8")
-    res = subprocess.run([sys.executable, str(script), method], env=env(), capture_output=True, text=True,
-                         cwd=tmp_path)
-    assert res.returncode == 0 and res.stdout.strip() == "ended", (res.returncode, res.stdout, res.stderr)
+    sp = scenario(tmp_path, duration_s=4.0)
+    ok(cmd("sweep", sp, "--offsets", "0:3:1", "--workers", "2", "-o", "full.h5", "-q"))
+    ok(cmd("sweep", sp, "--offsets", "0:3:1", "--workers", "2", "-o", "summ.h5", "-q", "--summary-only"))
+    with h5py.File(tmp_path / "full.h5", "r") as f, h5py.File(tmp_path / "summ.h5", "r") as g:
+        a, b = f["cases"][:], g["cases"][:]
+        assert len(f["cases_data"]) == 4
+    assert sorted(a["closed_loop_cost"].tolist()) == sorted(b["closed_loop_cost"].tolist())
 
 
 # -- 8. a resume never mixes inputs ------------------------------------------------------------------

@@ -1184,21 +1184,21 @@ def test_a_sweep_axis_value_that_is_no_plain_value_is_refused(cli, tmp_path, val
     assert f"{p}: sweep.set.name: values must be plain numbers, strings or booleans" in res.stderr
 
 
-def test_the_forkserver_warms_the_workers_and_the_parent_stays_cold():
-    """The pool's workers fork from a forkserver that ran :mod:`auvsim.app.sweep.warm`'s short
-    closed loop (their first case is then as fast as the next ones); the sweep's own process,
-    which imports the module too, runs nothing."""
+def test_the_workers_warm_before_their_first_case_and_the_parent_stays_cold():
+    """Each worker ran :mod:`auvsim.app.sweep.warm`'s short closed loop in its initializer (its
+    first case is then as fast as the next ones); the sweep's own process, which imports the
+    module too, runs nothing."""
     from auvsim.app.sweep import warm
 
     ex = sw.LocalExecutor(1)
-    ex._pool = ex._new_pool()
+    ex.prepare()
     try:
         probe = "__import__('auvsim.app.sweep.warm', fromlist=['WARMED']).WARMED"
         assert ex._pool.submit(eval, probe).result() is True
     finally:
         ex.close()
     assert warm.WARMED is False
-    assert executors.FORKSERVER_PRELOAD[-1] == "auvsim.app.sweep.warm"
+    assert executors.WORKER_PRELOAD[-1] == "auvsim.app.sweep.warm"
 
 
 def test_short_cases_go_to_the_workers_in_chunks():

@@ -27,13 +27,27 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     ``allow_long``: run above the work bound (:mod:`auvsim.app.workbound`). One writer per output:
     the output's lock and its journal's (:mod:`auvsim.results.outlock`) are held from before the first
     case to the end."""
+    try:
+        state = _run_checked(spec, output, executor, summary_only, resume, force, refine, progress, allow_long,
+                             option_names, resolution)
+    finally:  # one worker pool (or Dask client) served the grid and every refine round, or the checks refused
+        close = getattr(executor, "close", None)
+        if close is not None:
+            close()
+    interrupt.check()  # a signal while the file was closed: it is complete, and the command ends 128 + n
+    return state
+
+
+def _run_checked(spec, output, executor, summary_only, resume, force, refine, progress, allow_long, option_names,
+                 resolution):
+    """:func:`run_sweep` once its pool is starting: the checks, then the sweep under its locks."""
     from ...results.runfile import OutputError, check_output_path, journal_path
     from ..runner import input_paths
     from ..workbound import check_work
 
     first = make_case(spec, tuple(v[0] for v in spec.axes.values()), 0)
     prepare = getattr(executor, "prepare", None)
-    if prepare is not None:  # local workers: their forkserver imports and warms while the cases are checked
+    if prepare is not None:  # local workers: they import and warm while the cases are checked
         from .warm import vehicle_of
 
         with vehicle_of(case_data(spec, first), spec.base_dir):  # warmed with the sweep's own vehicle
@@ -53,15 +67,8 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
             resume_name, force_name = option_names
             raise OutputError(f"{output}: already exists; use {resume_name} to complete it or {force_name} to start "
                               "again")
-        try:
-            state = _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs,
-                                resolution or Resolution())
-        finally:  # one worker pool (or Dask client) served the grid and every refine round
-            close = getattr(executor, "close", None)
-            if close is not None:
-                close()
-    interrupt.check()  # a signal while the file was closed: it is complete, and the command ends 128 + n
-    return state
+        return _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs,
+                           resolution or Resolution())
 
 
 def _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs,

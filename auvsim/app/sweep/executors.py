@@ -17,11 +17,11 @@ from pathlib import Path
 from ...core import interrupt
 from ...scenario import ScenarioError, scenario_from_dict
 
-# modules the forkserver imports once, before it forks the workers (fast start)
-# (auvsim.app.sweep.lifeline first: it makes the forkserver die with the sweep; auvsim.app.sweep.warm
-# last: it runs one short closed loop there, so that the workers start warm)
-FORKSERVER_PRELOAD = ["auvsim.app.sweep.lifeline", "auvsim.app.runner", "auvsim.world.plant", "auvsim.mpc.linear",
-                      "auvsim.estimation.ekf", "auvsim.app.sweep.warm"]
+# modules every worker imports as it starts, before its first case (auvsim.app.sweep.warm last: the
+# worker then runs one short closed loop, so that its first case is as fast as the next ones)
+WORKER_PRELOAD = ["auvsim.app.runner", "auvsim.world.plant", "auvsim.mpc.linear", "auvsim.estimation.ekf",
+                  "auvsim.app.sweep.warm"]
+FORKSERVER_PRELOAD = WORKER_PRELOAD  # its name up to auvsim 0.4 (a forkserver imported it)
 
 
 MAX_WORKERS = 256
@@ -52,9 +52,50 @@ def run_case(payload: dict) -> dict:
     return out
 
 
-def run_cases(payloads: list[dict]) -> list[dict]:
-    """Run a chunk of cases one after the other in one worker (:func:`run_case` each)."""
-    return [run_case(p) for p in payloads]
+# a chunk's results travel back through the pool's result pipe only when they fit in one write
+# that the kernel does whole (POSIX: at most PIPE_BUF, 4096 bytes on Linux, with the pool's
+# framing): a worker stopped (SIGSTOP) or killed half-way through a longer write left the pool's
+# reader waiting for the rest for ever, and the sweep's exit with it. Longer results (a case's
+# trajectories) are written to a file of the pool's own folder, and the file's name travels.
+INLINE_BYTES = 2048
+
+
+def run_cases(payloads: list[dict], spill_dir: str | None = None):
+    """Run a chunk of cases one after the other in one worker (:func:`run_case` each); the list of
+    results, or (results longer than :data:`INLINE_BYTES` pickled, with ``spill_dir``) the name
+    of the file in ``spill_dir`` that holds them (:func:`_load_results`)."""
+    import pickle
+    import tempfile
+
+    results = [run_case(p) for p in payloads]
+    if spill_dir is None:
+        return results
+    data = pickle.dumps(results, protocol=pickle.HIGHEST_PROTOCOL)
+    if len(data) <= INLINE_BYTES:
+        return results
+    fd, name = tempfile.mkstemp(prefix=".r", suffix=".pickle", dir=spill_dir)
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(data)
+    return name
+
+
+def _load_results(got) -> list[dict]:
+    """What :func:`run_cases` returned, as the list of results (a file is read, then removed)."""
+    import pickle
+
+    if not isinstance(got, str):
+        return got
+    try:
+        with open(got, "rb") as fh:
+            return pickle.load(fh)
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(got)
+
+
+def _started() -> int:
+    """A task that makes the pool start its workers (they run their initializer first)."""
+    return os.getpid()
 
 
 # short cases go to a worker in chunks of about CHUNK_S seconds of work (at most MAX_CHUNK cases):
@@ -63,107 +104,116 @@ def run_cases(payloads: list[dict]) -> list[dict]:
 CHUNK_S = 0.1
 MAX_CHUNK = 8
 
-
-def _terminate(pool) -> None:
-    """Stop a process pool now: cancel what is queued and end its workers (the cases in flight
-    are not recorded; --resume runs them).
-
-    The workers are sent ``SIGKILL``, which also ends a worker that is stopped (``SIGSTOP``,
-    Ctrl-Z): a ``SIGTERM`` stays pending in a stopped process, and the parent then waited for it
-    for ever (issue 25: "interrupted by SIGTERM", then no exit). A worker ended while it writes
-    its result leaves part of a message in the pool's result pipe, and the pool's manager thread
-    would wait for the rest for ever, and the interpreter's exit with it (seen: 3 sweeps of 25
-    hung after Ctrl-C). Once the workers are gone, the parent's own copy of the pipe's write end
-    is the last one: closing it turns the wait into end-of-file, which the manager handles as a
-    broken pool and ends."""
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    for proc in procs:
-        if proc.is_alive():
-            proc.kill()
-    if not _joined(procs, 5.0):
-        # a worker's end reaches the parent through the forkserver, which reaps it: a stopped
-        # forkserver never tells, and the parent's exit waited for ever. Ended too, its pipes
-        # close and every worker reads as ended; the next pool starts a new one.
-        _kill_forkserver()
-        _joined(procs, 5.0)
-    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)
-    if writer is not None and not any(p.is_alive() for p in procs):
-        writer.close()
-    pool.shutdown(wait=False, cancel_futures=True)
+# the signals a terminal or a service manager sends to the whole process group; the sweep's
+# helpers (loky's resource tracker, the workers) are started with them blocked, a mask they keep:
+# a signal to the process group is the sweep's alone to handle, and it ends its workers itself
+HELPERS_BLOCK = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def _joined(procs, timeout_s: float) -> bool:
-    """Wait (at most ``timeout_s`` in all) for the processes to end; whether every one did."""
-    deadline = time.monotonic() + timeout_s
-    for proc in procs:
-        proc.join(max(0.0, deadline - time.monotonic()))
-    return not any(proc.is_alive() for proc in procs)
+def _worker_init(sweep_pid: int, preload=()) -> None:
+    """In a worker as it starts: die with the sweep (:mod:`.lifeline`), leave Ctrl-C to the parent
+    (it stops the sweep and keeps what is finished), import :data:`WORKER_PRELOAD` and warm the
+    simulator (:mod:`.warm`). The worker runs single-threaded (:data:`THREAD_VARS`, set before
+    numpy loads): the problems are small and the workers already fill the cores."""
+    import importlib
+
+    from .lifeline import die_with_parent
+
+    die_with_parent(sweep_pid)
+    for sig in HELPERS_BLOCK:
+        signal.signal(sig, signal.SIG_IGN)
+    for name in preload:
+        importlib.import_module(name)
+    if "auvsim.app.sweep.warm" in preload:
+        from . import warm
+
+        warm.warm()
 
 
-def _kill_forkserver() -> None:
-    """End this process's forkserver and every process it has forked (multiprocessing keeps its
-    pid; it starts a new one when asked for the next worker). The server is stopped first, so that
-    it forks no more, then its children are ended, then the server: a worker it forked while it
-    was stopped (the pool never learnt its pid), and stopped itself before it asked to die with the
-    server (:func:`.lifeline.die_with_server`), would otherwise be left behind."""
-    from multiprocessing import forkserver
+@contextlib.contextmanager
+def _spawning():
+    """While the pool starts processes: :data:`HELPERS_BLOCK` blocked (the mask they inherit; the
+    trackers then ignore SIGINT and SIGTERM themselves, and keep SIGHUP blocked) and
+    this process named as their sweep in the environment they inherit (:data:`.lifeline.ENV`:
+    how :func:`helpers` knows them); both as they were afterwards (a signal that came meanwhile
+    is delivered right after)."""
+    from .lifeline import ENV
 
-    pid = getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None)
-    if not pid:
-        return
+    from multiprocessing import resource_tracker
+
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, HELPERS_BLOCK)
+    before = os.environ.get(ENV)
+    os.environ[ENV] = str(os.getpid())
     try:
-        os.kill(pid, signal.SIGSTOP)
-        for child in _children_of(pid):
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(child, signal.SIGKILL)
-        os.kill(pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
+        # loky's workers share multiprocessing's resource tracker too; started by loky as a worker
+        # starts, its start unblocks SIGINT and SIGTERM in this thread (Python 3.11 to 3.13) and the
+        # worker then started with them open (a Ctrl-C to the group while it imported ended it with
+        # a traceback). Started here, the mask is set again before any worker starts.
+        resource_tracker.ensure_running()
+        signal.pthread_sigmask(signal.SIG_BLOCK, HELPERS_BLOCK)
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(ENV, None)
+        else:
+            os.environ[ENV] = before
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
 
-def _children_of(pid: int) -> list[int]:
-    """The processes whose parent is ``pid`` (Linux: from /proc; elsewhere none are known)."""
+def helpers() -> list:
+    """This process's helper processes (``psutil.Process``): its descendants whose environment
+    names it as their sweep (:func:`_spawning`): the pool's workers and the resource trackers."""
+    import psutil
+
+    from .lifeline import ENV
+
+    me = str(os.getpid())
     out = []
     try:
-        entries = os.listdir("/proc")
-    except OSError:
+        children = psutil.Process().children(recursive=True)
+    except psutil.Error:
         return out
-    for name in entries:
-        if not name.isdigit():
-            continue
+    for p in children:
         try:
-            with open(f"/proc/{name}/stat", "rb") as fh:
-                stat = fh.read()
-        except OSError:  # ended meanwhile
+            if p.environ().get(ENV) == me:
+                out.append(p)
+        except psutil.Error:  # ended meanwhile, or not ours to read
             continue
-        fields = stat[stat.rfind(b")") + 2:].split()  # after "pid (comm) ": state, ppid, ...
-        if len(fields) > 1 and fields[1] == str(pid).encode():
-            out.append(int(name))
     return out
 
 
-def _worker_init(sweep_pid: int):
-    """Workers die with the forkserver (which dies with the sweep, :mod:`.lifeline`); leave
-    Ctrl-C to the parent, which stops the sweep and keeps what is finished; and run
-    single-threaded: the problems are small and the workers already fill the cores."""
-    import signal
+def _is_worker(p) -> bool:
+    import psutil
 
-    from .lifeline import die_with_server
-
-    die_with_server()
     try:
-        os.kill(sweep_pid, 0)
-    except ProcessLookupError:  # the sweep died (and was reaped) while this worker started
-        os._exit(1)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
+        return any("popen_loky" in part for part in p.cmdline())
+    except psutil.Error:
+        return False
+
+
+def end_helpers() -> None:
+    """Leave no helper process stopped or working: every worker is sent ``SIGKILL`` (which ends a
+    stopped one too: a ``SIGTERM`` stays pending in a stopped process), every other helper (the
+    resource trackers) ``SIGCONT``: a tracker stopped by ``SIGSTOP`` never read the end of its
+    pipe and stayed behind for ever, stopped (issue 34); running, it ends by itself once this
+    process and its workers are gone, and releases what they left."""
+    import psutil
+
+    for p in helpers():
+        try:
+            if _is_worker(p):
+                p.kill()
+            elif p.status() == psutil.STATUS_STOPPED:
+                p.resume()
+        except psutil.Error:
+            continue
 
 
 class _main_script_hidden:
-    """While a sweep starts its workers, the parent's ``__main__`` module has no ``__file__``: the
-    forkserver (and a spawned worker) would otherwise import the user's script again to rebuild
-    ``__main__``, and a script that calls ``auvsim.run_sweep`` at its top level, without an
+    """While a sweep starts its workers, the parent's ``__main__`` module has no ``__file__``: a
+    spawned worker would otherwise import the user's script again to rebuild ``__main__``, and
+    a script that calls ``auvsim.run_sweep`` at its top level, without an
     ``if __name__ == "__main__":`` guard, would start the sweep again in every worker (each one
     then found the output locked and died). The workers need nothing of ``__main__``: the cases
     they run are plain dicts and auvsim's own functions."""
@@ -182,49 +232,23 @@ class _main_script_hidden:
         return False
 
 
-# the signals a terminal or a service manager sends to the whole process group; the sweep's
-# helpers (resource tracker, forkserver and so every worker) are started with them blocked
-HELPERS_BLOCK = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-
-
-def _start_helpers() -> None:
-    """Start multiprocessing's resource tracker and the forkserver (if they are not running) with
-    :data:`HELPERS_BLOCK` blocked, a mask they and every worker keep: a signal to the process
-    group is the sweep's alone to handle, and it ends its workers itself (``SIGKILL``).
-    Measured before: ``SIGHUP`` to the group while the pool started killed the resource tracker
-    (which ignores only SIGINT and SIGTERM); the sweep relaunched it, whose first messages were
-    5 ``KeyError`` tracebacks; ``SIGTERM`` to the group killed the forkserver in its preload
-    list. The parent blocks them only while it starts the two (a signal in that moment is
-    delivered to it right after). The tracker is started first and the mask set again: its
-    ``ensure_running`` unblocks SIGINT and SIGTERM in the parent after it spawns the tracker,
-    so the forkserver, spawned next, started with them open (a Ctrl-C to the group while it
-    imported ended it with a traceback: CI, stop 30)."""
-    from multiprocessing import forkserver, resource_tracker
-
-    held = signal.pthread_sigmask(signal.SIG_BLOCK, HELPERS_BLOCK)
-    try:
-        resource_tracker.ensure_running()
-        signal.pthread_sigmask(signal.SIG_BLOCK, HELPERS_BLOCK)
-        forkserver.ensure_running()
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, held)
-
-
 class LocalExecutor:
-    """Worker processes, ``2 x workers`` tasks in flight so that no worker waits while the
-    parent writes a result; a task is one case, or a chunk of short ones (:meth:`_chunk`). One
-    pool serves every :meth:`run` (a sweep's grid and each of its refine rounds) until
-    :meth:`close`: a refine round's cases cost what grid cases cost, not a
-    new pool's start (measured before: 0.7-1.0 s per refined case against 0.1 s). When a worker
-    dies, the cases that were in flight become suspects and are run again one at a time, on a
-    new pool: a suspect that kills its worker again is recorded as an error case, the others as
-    usual."""
+    """Worker processes of a `loky <https://loky.readthedocs.io>`_ pool (a maintained
+    ``ProcessPoolExecutor``: it notices a worker that dies, kills its workers on
+    ``shutdown(kill_workers=True)``), ``2 x workers`` tasks in flight so that no worker waits
+    while the parent writes a result; a task is one case, or a chunk of short ones
+    (:meth:`_chunk`). One pool serves every :meth:`run` (a sweep's grid and each of its refine
+    rounds) until :meth:`close`: a refine round's cases cost what grid cases cost, not a new
+    pool's start. When a worker dies, the cases that were in flight become suspects and are run
+    again one at a time, on a new pool: a suspect that kills its worker again is recorded as an
+    error case, the others as usual."""
 
     def __init__(self, workers: int):
         self.workers = workers
         self._pool = None
-        self._ctx = None
+        self._spill: str | None = None  # the pool's folder for long results (run_cases)
         self._case_s: list[float] = []  # the wall times of the last cases (for the chunk size)
+        self._warm_vehicle: str | None = None  # the sweep's vehicle for the warm-up (.warm.vehicle_of)
 
     def _chunk(self, pending: list) -> int:
         """How many cases the next task takes: about :data:`CHUNK_S` of work by the recent
@@ -253,8 +277,7 @@ class LocalExecutor:
 
     def run(self, payloads: list[dict], on_result) -> None:
         """Run every payload; call ``on_result`` in this process with each result as it arrives.
-        Whatever fails once a signal has come (the forkserver ended by a Ctrl-C to the process
-        group while it starts: ``EOFError``) is that signal: ``KeyboardInterrupt``."""
+        Whatever fails once a signal has come is that signal: ``KeyboardInterrupt``."""
         pending = list(reversed(payloads))
         suspects: list[dict] = []
         try:
@@ -267,42 +290,53 @@ class LocalExecutor:
             raise
 
     def prepare(self) -> None:
-        """Start the forkserver now: it imports the simulator and warms it (:mod:`.warm`) on
-        another core while the sweep checks its cases, so the pool starts at once (measured on 2
-        cores, an 8-case sweep of 4 s cases with one worker: 4.3-5.0 -> 3.6-3.9 s). A sweep
-        refused by its checks leaves it to die with this process (:mod:`.lifeline`), or to serve
-        the next sweep of this process."""
-        with _main_script_hidden():
-            self._start_server()
+        """Start the pool now: its workers import the simulator and warm it (:mod:`.warm`) on the
+        other cores while the sweep checks its cases. A sweep refused by its checks closes it
+        (:func:`.driver.run_sweep`)."""
+        if self._pool is None:
+            with _main_script_hidden():
+                self._pool = self._new_pool()
 
     def close(self) -> None:
         """End the pool's workers now: a signal, a full disk (the parent cannot go on), or the
         sweep's end (every case was collected; an idle worker, even a stopped one, has nothing
-        to lose, and waiting for a stopped one would never end)."""
+        to lose, and waiting for a stopped one would never end). A stopped resource tracker is
+        continued (:func:`end_helpers`)."""
         pool, self._pool = self._pool, None
         if pool is not None:
-            _terminate(pool)
+            _shutdown(pool)
+        spill, self._spill = self._spill, None
+        if spill is not None:
+            import shutil
 
-    def _start_server(self) -> None:
-        """The forkserver (and the resource tracker), started if they are not running: workers
-        fork from a clean single-threaded server that has imported the simulator once (fast
-        start, no fork of the parent's threads)."""
-        import multiprocessing as mp
-
-        from .lifeline import arm_for_children
-
-        if self._ctx is None:
-            self._ctx = mp.get_context("forkserver")
-            self._ctx.set_forkserver_preload(FORKSERVER_PRELOAD)
-        arm_for_children()
-        _start_helpers()
+            shutil.rmtree(spill, ignore_errors=True)
 
     def _new_pool(self):
-        from concurrent.futures import ProcessPoolExecutor
+        import tempfile
 
-        self._start_server()
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx, initializer=_worker_init,
-                                   initargs=(os.getpid(),))
+        from loky import ProcessPoolExecutor
+
+        from .lifeline import ENV
+
+        if self._spill is None:
+            self._spill = tempfile.mkdtemp(prefix="auvsim-pool-")
+        from .warm import VEHICLE_ENV
+
+        env = {var: "1" for var in THREAD_VARS if var not in os.environ}
+        env[ENV] = str(os.getpid())
+        if os.environ.get(VEHICLE_ENV):  # the sweep's vehicle (.warm.vehicle_of), kept for the pools after a break
+            self._warm_vehicle = os.environ[VEHICLE_ENV]
+        if self._warm_vehicle is not None:
+            env[VEHICLE_ENV] = self._warm_vehicle
+        with _spawning():  # the pool's resource tracker starts with the pool, its workers at the first task
+            pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_worker_init,
+                                       initargs=(os.getpid(), tuple(WORKER_PRELOAD)), env=env)
+            pool.submit(_started)
+        return pool
+
+    def _submit(self, pool, chunk: list):
+        with _spawning():  # the pool starts a worker again after one died
+            return pool.submit(run_cases, chunk, self._spill)
 
     def _run(self, pending: list, suspects: list, on_result) -> None:
         from concurrent.futures import FIRST_COMPLETED, wait
@@ -321,11 +355,11 @@ class LocalExecutor:
                     if suspects and not inflight:
                         chunk = [suspects.pop()]
                         alone = True
-                        inflight[pool.submit(run_cases, chunk)] = chunk
+                        inflight[self._submit(pool, chunk)] = chunk
                     elif not suspects:
                         while pending and len(inflight) < 2 * self.workers:
                             chunk = [pending.pop() for _ in range(self._chunk(pending))]
-                            inflight[pool.submit(run_cases, chunk)] = chunk
+                            inflight[self._submit(pool, chunk)] = chunk
                 except BrokenProcessPool:  # the pool died before taking the chunk
                     if alone:  # that case breaks a fresh pool on its own: an error case
                         on_result({"key": chunk[0]["key"], "summary": None, "trajectory": None,
@@ -342,7 +376,7 @@ class LocalExecutor:
                 for fut in done:
                     chunk = inflight.pop(fut)
                     try:
-                        results = fut.result()
+                        results = _load_results(fut.result())
                     except BrokenProcessPool:
                         broken = True
                         if alone:
@@ -361,7 +395,16 @@ class LocalExecutor:
                 for chunk in inflight.values():
                     suspects.extend(chunk)
                 self._pool = None
-                _terminate(pool)  # SIGKILL: the pool's own end of a broken pool (SIGTERM) is blocked
+                _shutdown(pool)
+
+
+def _shutdown(pool) -> None:
+    """End a pool now: its workers are killed (:func:`end_helpers` first: a stopped worker too,
+    whatever loky's manager thread is doing), what is queued is cancelled, and loky's manager
+    thread is joined (it reaps the workers); the cases in flight are not recorded (--resume runs
+    them)."""
+    end_helpers()
+    pool.shutdown(wait=True, kill_workers=True)
 
 
 class DaskExecutor:

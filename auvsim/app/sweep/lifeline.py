@@ -1,19 +1,14 @@
 """Helper processes die with the sweep that started them.
 
-A sweep's local workers are forked by multiprocessing's forkserver, which the
-sweep's process starts. Measured on 0.1: after ``kill -9`` of the sweep, the
-forkserver and the workers stayed alive for minutes (blocked on a pipe),
-holding the resource tracker with them. On Linux each of them now asks the
-kernel for ``SIGKILL`` when its parent dies (``prctl(PR_SET_PDEATHSIG)``):
-the forkserver when the sweep dies (by any signal, ``SIGKILL`` included),
-each worker when the forkserver dies. The resource tracker ends by itself
-once every holder of its pipe is gone.
+A sweep's local workers are started by its loky pool (:mod:`.executors`). Measured on 0.1: after
+``kill -9`` of the sweep, its workers stayed alive for minutes (blocked on a pipe), holding the
+resource tracker with them. On Linux each worker now asks the kernel for ``SIGKILL`` when its
+parent, the sweep, dies (``prctl(PR_SET_PDEATHSIG)``, from the worker's initializer); the resource
+tracker ends by itself once every holder of its pipe is gone.
 
-This module is in the forkserver's preload list: importing it there arms the
-forkserver, and makes it (and so every worker it forks) ignore SIGINT: Ctrl-C is the
-sweep's to handle. Imported anywhere else it does nothing (the sweep's process
-names its own pid in ``AUVSIM_LIFELINE_PARENT`` before the forkserver starts,
-and only a process whose parent is that pid arms itself on import).
+The sweep names itself in :data:`ENV` in the environment of every process its pool starts
+(workers and resource trackers): how the sweep (:func:`.executors.helpers`) and the tests find
+them.
 """
 
 from __future__ import annotations
@@ -26,11 +21,7 @@ import sys
 ENV = "AUVSIM_LIFELINE_PARENT"
 _PR_SET_PDEATHSIG = 1
 
-# the forkserver's pid, set in the forkserver when it arms itself; its forked workers inherit it
-SERVER_PID: int | None = None
-
-
-_LIBC: list = []  # the C library's handle, once loaded (the forkserver's is inherited by its workers)
+_LIBC: list = []  # the C library's handle, once loaded
 
 
 def _prctl():
@@ -59,56 +50,3 @@ def die_with_parent(parent_pid: int) -> bool:
     if os.getppid() != parent_pid:  # the parent died before the request was made
         os._exit(1)
     return ok
-
-
-def arm_for_children() -> None:
-    """Name this process as the parent whose death ends the forkserver it is about to start."""
-    os.environ[ENV] = str(os.getpid())
-
-
-def die_with_server() -> bool:
-    """In a worker forked by the armed forkserver: ask for ``SIGKILL`` when the forkserver dies,
-    and exit now if it is gone already. The expected parent is the pid the forkserver recorded
-    when it armed, not ``os.getppid()`` at this call: a worker whose forkserver died between the
-    fork and this call has been re-parented already, and would otherwise outlive the sweep
-    (seen in CI: after ``kill -9`` of the sweep, such a worker waited on its own task queue and
-    held the sweep's output pipe past the test's 30 s timeout)."""
-    return die_with_parent(SERVER_PID if SERVER_PID is not None else os.getppid())
-
-
-def _in_forkserver() -> bool:
-    """Whether this import runs inside multiprocessing's forkserver (its ``main`` imports the
-    preload list). A child of the sweep's process is not enough: a process that ran a sweep
-    in-process keeps :data:`ENV` in its environment, and any program it starts afterwards, an
-    ``auvsim sweep`` among them, is its child (seen: such a sweep armed itself on importing
-    this module, and then ignored Ctrl-C)."""
-    frame = sys._getframe()
-    tail = os.path.join("multiprocessing", "forkserver.py")
-    while frame is not None:
-        if frame.f_code.co_name == "main" and frame.f_code.co_filename.endswith(tail):
-            return True
-        frame = frame.f_back
-    return False
-
-
-def _arm_if_forkserver() -> None:
-    if _in_forkserver():
-        arm_server()
-
-
-def arm_server() -> None:
-    """Arm this process as the sweep's forkserver if its parent is the sweep :data:`ENV` names
-    (done on import inside the forkserver; a test's stand-in calls it)."""
-    global SERVER_PID
-    parent = os.environ.get(ENV, "")
-    if parent.isdigit() and os.getppid() == int(parent) and os.getpid() != int(parent):
-        die_with_parent(int(parent))
-        SERVER_PID = os.getpid()
-        # a Ctrl-C to the process group while the forkserver imports its preload list ended it
-        # with a traceback, and the sweep with "EOFError: unexpected EOF" (issue 25); the server
-        # ignores SIGINT only once that list is imported. Ignored from here, it is ignored in the
-        # workers too from their first instruction (they start with the server's handlers).
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-_arm_if_forkserver()

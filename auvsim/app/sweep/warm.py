@@ -1,4 +1,4 @@
-"""The forkserver warms the simulator once, so that every worker it forks starts warm.
+"""Each worker warms the simulator as it starts, so that its first case is as fast as the next.
 
 A worker's first case used to take about 0.85 s against 0.01-0.02 s for the next ones
 (measured on a 2-core AMD EPYC: fig. 5 at 25 s): loading the compiled kernels and the parts
@@ -6,14 +6,14 @@ of numba, scipy and the estimator that a closed loop first touches. Every new po
 each of its workers, which took about 1 s from a sweep's start to its first result even with
 the forkserver running, and cost a fifth of a 400-case sweep of 25 s cases (issue 24, item 3).
 
-This module is the last of the forkserver's preload list: imported inside the sweep's armed
-forkserver (:data:`.lifeline.SERVER_PID` is this process) it runs one short closed loop,
-:data:`.prebuild.BASE` (two control periods of LTI, constant weight) with the vehicle of the
-sweep's first case (:func:`vehicle_of`: its model's generated kernels, loaded once for every
-worker; a sweep of a user's model does not load, nor compile into an empty cache, the default
-vehicle's), which loads every part the cases share; the forked workers inherit them. Imported
-anywhere else it does nothing. The warm-up changes no result: the workers run the same compiled
-code, loaded once instead of in each worker, and the loop draws from its own seeded generators only.
+This module is the last of the workers' preload list (:data:`.executors.WORKER_PRELOAD`): a
+worker's initializer calls :func:`warm`, one short closed loop, :data:`.prebuild.BASE` (two control
+periods of LTI, constant weight) with the vehicle of the sweep's first case (:func:`vehicle_of`:
+its model's generated kernels; a sweep of a user's model does not load, nor compile into an empty
+cache, the default vehicle's), which loads every part the cases share, while the sweep's parent
+checks its cases (the pool starts first). Importing the module runs nothing. The warm-up changes
+no result: the workers run the same compiled code, loaded before their first case instead of in
+it, and the loop draws from its own seeded generators only.
 """
 
 from __future__ import annotations
@@ -22,15 +22,14 @@ import contextlib
 import json
 import os
 
-from . import lifeline
-
-WARMED = False  # whether this process ran the warm-up (the forkserver, and so its workers)
-VEHICLE_ENV = "AUVSIM_SWEEP_WARM_VEHICLE"  # the sweep's vehicle for the forkserver it starts (JSON)
+WARMED = False  # whether this process ran the warm-up (a worker)
+VEHICLE_ENV = "AUVSIM_SWEEP_WARM_VEHICLE"  # the sweep's vehicle for the workers it starts (JSON)
 
 
 @contextlib.contextmanager
 def vehicle_of(case: dict, base_dir):
-    """While the sweep starts its forkserver (which inherits the environment): the vehicle block,
+    """While the sweep starts its pool (:meth:`.executors.LocalExecutor.prepare` gives it to its
+    workers' environment, and to every pool it starts later): the vehicle block,
     cruise speed and folder of the sweep's first case ``case`` (a scenario mapping), which the
     warm-up then runs."""
     keys = {k: case[k] for k in ("vehicle", "cruise_speed_mps") if k in case}
@@ -65,6 +64,3 @@ def warm() -> None:
         return
     WARMED = True
 
-
-if lifeline.SERVER_PID is not None and lifeline.SERVER_PID == os.getpid():
-    warm()

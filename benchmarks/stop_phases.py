@@ -1,8 +1,9 @@
 """Issue 34's first table: every helper of a sweep stopped (SIGSTOP), then SIGTERM to the sweep.
 
-    python benchmarks/stop_phases.py [--at 0.5,1,1.5,2,3,4,8] [--repeat 1] [--tree DIR]
+    python benchmarks/stop_phases.py [--at 0.5,1,1.5,2,3,4,8] [--repeat 1] [--tree DIR] [--duration 250]
 
-For each time T: ``auvsim sweep`` of the fig4 scenario made 250 s long over
+For each time T: ``auvsim sweep`` of the fig4 scenario made 250 s long (``--duration``: shorter
+cases have finished by the later times, so the journal has cases to keep) over
 ``--offsets -40:200:1 --workers 2`` in its own session (process group), every process of that
 group but the sweep itself given SIGSTOP T seconds after the start, then SIGTERM to the sweep.
 Prints, per try: the exit code (or "alive" if the sweep had not ended 10 s after the SIGTERM),
@@ -60,9 +61,9 @@ def cases_in(out: Path) -> str:
     return f"{n} cases, complete={complete}, journal {'kept' if journal.exists() else 'absent'}"
 
 
-def one(at: float, tree: Path, tmp: Path) -> dict:
+def one(at: float, tree: Path, tmp: Path, duration: float = 250.0) -> dict:
     data = yaml.safe_load(SCENARIO.read_text())
-    data["duration_s"] = 250.0
+    data["duration_s"] = duration
     sp = tmp / "fig4_250.yaml"
     sp.write_text(yaml.safe_dump(data))
     out = tmp / f"stop-{at}.h5"
@@ -111,12 +112,13 @@ def main() -> None:
     ap.add_argument("--at", default="0.5,1,1.5,2,3,4,8")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--tree", type=Path, default=ROOT)
+    ap.add_argument("--duration", type=float, default=250.0)
     args = ap.parse_args()
-    print(f"tree {args.tree}; python {sys.version.split()[0]}; {os.cpu_count()} cores; load {os.getloadavg()[0]:.2f}")
+    print(f"tree {args.tree}; cases of {args.duration:g} s; python {sys.version.split()[0]}; {os.cpu_count()} cores; load {os.getloadavg()[0]:.2f}")
     with tempfile.TemporaryDirectory() as d:
         for _ in range(args.repeat):
             for at in [float(x) for x in args.at.split(",")]:
-                r = one(at, args.tree, Path(d))
+                r = one(at, args.tree, Path(d), args.duration)
                 took = f"{r['took']:.1f} s" if r["took"] is not None else "-"
                 print(f"{r['at']:>4} s: {r['stopped']} stopped; exit {r['rc']} after {took}; "
                       f"{len(r['left'])} left; {r['cases']}; {' '.join(r['err'])}")

@@ -156,3 +156,55 @@ def test_the_cycle_finder_on_a_small_package(tmp_path, ok):
     graph = import_graph(pkg)
     assert graph["toy.a"] == {"toy.sub.b"} and graph["toy.sub.b"] == {"toy.c"}
     assert cycles(graph) == ([] if ok else [["toy.a", "toy.c", "toy.sub.b"]])
+
+
+# -- the pool's libraries are used through their public names only (issue 34, item 1) ----------------
+POOL_LIBRARIES = ("multiprocessing", "concurrent.futures", "loky")
+
+
+def private_uses(source: str) -> list[str]:
+    """Where ``source`` reads or writes a private name (``._x``, one underscore) of an object that is
+    not its own (``self``, ``cls``; ``os._exit`` is public), or imports one from the pool's
+    libraries: ``line: text`` each."""
+    out = []
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__"):
+            base = node.value
+            if isinstance(base, ast.Name) and (base.id in ("self", "cls") or (base.id, node.attr) == ("os", "_exit")):
+                continue
+            out.append(f"{node.lineno}: {ast.unparse(node)}")
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith(POOL_LIBRARIES):
+            names = [node.module, *(a.name for a in node.names)]
+            if any(part.startswith("_") and not part.startswith("__") for n in names for part in n.split(".")):
+                out.append(f"{node.lineno}: from {node.module} import {', '.join(a.name for a in node.names)}")
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith(POOL_LIBRARIES) and any(p.startswith("_") for p in a.name.split(".")):
+                    out.append(f"{node.lineno}: import {a.name}")
+    return out
+
+
+def test_no_private_attribute_of_the_pool_libraries_is_used():
+    """No module of auvsim that uses multiprocessing, concurrent.futures or loky touches a private
+    name (``\\._[a-z]``) of an object that is not its own: the supervision that read
+    ``pool._processes``, ``pool._result_queue._writer`` and the forkserver's
+    ``_forkserver._forkserver_pid`` broke at a new timing each round, and a private name can change
+    in any Python release."""
+    users = [p for p in PACKAGE.rglob("*.py")
+             if any(lib in p.read_text(encoding="utf-8") for lib in POOL_LIBRARIES)]
+    assert any(p.name == "executors.py" for p in users), users  # the pool's module is looked at
+    found = {str(p.relative_to(ROOT)): private_uses(p.read_text(encoding="utf-8")) for p in users}
+    assert not any(found.values()), found
+
+
+@pytest.mark.parametrize("bad", [
+    "procs = list(pool._processes.values())",
+    "w = pool._result_queue._writer",
+    "from multiprocessing import forkserver\npid = forkserver._forkserver._forkserver_pid",
+    "from loky.process_executor import _ExecutorFlags",
+    "import multiprocessing._private",
+    "f = sys._getframe()"])
+def test_the_private_name_check_finds_what_the_old_pool_did(bad):
+    assert private_uses(bad), bad
+    assert not private_uses("self._pool = None\nos._exit(1)\npool.shutdown(wait=True, kill_workers=True)")

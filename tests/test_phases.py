@@ -378,7 +378,7 @@ def test_a_case_that_kills_its_worker_is_an_error_row_and_the_others_run(tmp_pat
         t = f["cases"][:]
     rows = {float(r["initial.offset_m"]): (r["verdict"].decode(), r["error"].decode()) for r in t}
     assert sorted(rows) == [float(x) for x in range(40)]
-    assert rows.pop(20.0) == ("error", "the worker process died while running this case")
+    assert rows.pop(20.0) == ("error", "the worker process died while running this case (exit code {EXIT(7)})")
     assert all(v != "error" and not e for v, e in rows.values()), rows
 
 
@@ -424,7 +424,7 @@ def test_a_worker_busy_when_another_dies_is_ended_too(tmp_path):
     with h5py.File(tmp_path / "o.h5", "r") as f:
         t = f["cases"][:]
     rows = {float(r["initial.offset_m"]): (r["verdict"].decode(), r["error"].decode()) for r in t}
-    assert rows[0.0] == ("error", "the worker process died while running this case")
+    assert rows[0.0] == ("error", "the worker process died while running this case (exit code {EXIT(7)})")
     assert rows[1.0][0] != "error" and not rows[1.0][1], rows
 
 

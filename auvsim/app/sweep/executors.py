@@ -360,10 +360,10 @@ class LocalExecutor:
                         while pending and len(inflight) < 2 * self.workers:
                             chunk = [pending.pop() for _ in range(self._chunk(pending))]
                             inflight[self._submit(pool, chunk)] = chunk
-                except BrokenProcessPool:  # the pool died before taking the chunk
+                except BrokenProcessPool as exc:  # the pool died before taking the chunk
                     if alone:  # that case breaks a fresh pool on its own: an error case
                         on_result({"key": chunk[0]["key"], "summary": None, "trajectory": None,
-                                   "error": "the worker process died while starting this case",
+                                   "error": _died("the worker process died while starting this case", exc),
                                    "wall_time_s": math.nan})
                     else:
                         pending.extend(reversed(chunk))
@@ -377,11 +377,11 @@ class LocalExecutor:
                     chunk = inflight.pop(fut)
                     try:
                         results = _load_results(fut.result())
-                    except BrokenProcessPool:
+                    except BrokenProcessPool as exc:
                         broken = True
                         if alone:
                             on_result({"key": chunk[0]["key"], "summary": None, "trajectory": None,
-                                       "error": "the worker process died while running this case",
+                                       "error": _died("the worker process died while running this case", exc),
                                        "wall_time_s": math.nan})
                         else:
                             suspects.extend(chunk)
@@ -396,6 +396,15 @@ class LocalExecutor:
                     suspects.extend(chunk)
                 self._pool = None
                 _shutdown(pool)
+
+
+def _died(what: str, exc: BaseException) -> str:
+    """The error of a case whose worker died: ``what`` and how the worker ended, as loky's
+    message gives it (``The exit codes of the workers are {SIGKILL(-9)}``), where it does."""
+    import re
+
+    m = re.search(r"exit codes of the workers are (\{[^}]*\})", str(exc))
+    return f"{what} ({'exit code ' + m.group(1) if m else type(exc).__name__})"
 
 
 def _shutdown(pool) -> None:

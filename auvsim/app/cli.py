@@ -147,6 +147,7 @@ def _name_too_long(exc: OSError) -> str:
 def _guard(fn, debug: bool, interrupted: str = "nothing was written under the output name"):
     """Run ``fn`` mapping domain errors to exit 2 and anything else to exit 1."""
     from ..core import interrupt
+    from ..core.guest import PluginError
     from ..results.runfile import OutputError, ResultsError
     from ..scenario import ScenarioError
 
@@ -166,6 +167,11 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
         _fail_input([str(exc)])
     except BadInput as exc:
         _fail_input(exc.problems)
+    except PluginError as exc:  # a plug-in failed in the loop: one line naming it, the call and the step
+        from ..core.textsafe import markup_safe
+
+        err.print(f"[bold red]error:[/] {markup_safe(str(exc))}", highlight=False, markup=True, soft_wrap=True)
+        raise typer.Exit(1) from None
     except KeyboardInterrupt:
         _interrupted(interrupted)
     except typer.Exit:

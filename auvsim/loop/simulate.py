@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from ..core import guest as _guest
 from ..core import interrupt as _interrupt
 from ..mpc.base import Status
 from ..vehicle.state import IK, IQ, ITH, IU, IW, IXF
@@ -244,64 +245,71 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
         if measure_hook is not None:
             measure_hook(0, y)
     if not truth and hasattr(ekf, "start"):  # the initial estimate from the first reading
-        ekf.start(z[:NX].copy(), y, sys.rng_initial)
+        try:
+            ekf.start(z[:NX].copy(), y, sys.rng_initial)
+        except _guest.PluginError as exc:
+            raise exc.at("the start (t = 0 s)") from None
     beta = 0.0
     tr.end_reason = "completed"
     tr.end_time_s = n * dt
     ok = record_and_check(0, dt, z, y, srec, ref, LIMITS)  # row k is recorded and checked with the work of step k - 1
     decide = Decided(sc) if sc.simulation.stop_when_decided else None
-    for k in range(n):
-        tr.n = k + 1
-        stop = None if ok else check_state(z, ref)
-        if stop is not None:
-            tr.end_reason, tr.end_detail = stop
-            tr.end_time_s = k * dt
-            break
-        if decide is not None and decide.converged(k, z[IK]):
-            tr.end_detail = decide.detail(k)
-            tr.end_time_s = k * dt
-            break
-        t0 = time.perf_counter()
-        if fused is not None:
-            beta = fused.step(k, beta, y)
-            t1 = time.perf_counter()
+    k = 0
+    try:
+        for k in range(n):
+            tr.n = k + 1
+            stop = None if ok else check_state(z, ref)
+            if stop is not None:
+                tr.end_reason, tr.end_detail = stop
+                tr.end_time_s = k * dt
+                break
+            if decide is not None and decide.converged(k, z[IK]):
+                tr.end_detail = decide.detail(k)
+                tr.end_time_s = k * dt
+                break
+            t0 = time.perf_counter()
+            if fused is not None:
+                beta = fused.step(k, beta, y)
+                t1 = time.perf_counter()
+                if phases is not None:
+                    phases[k, :2] = math.nan
+                    phases[k, 2:5] = fused.phase_s
+            else:
+                beta, t1 = _separate_step(k, beta, y, z, tr, ctrl, ekf, separate, t0, phases, faults)
+            tr.step_time_s[k] = t1 - t0
             if phases is not None:
-                phases[k, :2] = math.nan
-                phases[k, 2:5] = fused.phase_s
-        else:
-            beta, t1 = _separate_step(k, beta, y, z, tr, ctrl, ekf, separate, t0, phases, faults)
-        tr.step_time_s[k] = t1 - t0
-        if phases is not None:
-            phases[k, 5] = t1 - t0
-        if pred is not None and tr.status[k] == SOLVED:  # output.predictions: the step's plan, outside its time
-            pred["beta_rad"][k], pred["state"][k] = ctrl.prediction()
-        if faults.control is not None:
-            faults.control(k, ctrl)
-        # the NEES (of the state before the plant's step), the plant with its floor noise, the next measurement
-        # then the next step's records and stop check
-        e = math.nan if truth or nees_compiled else ekf.nees(z[:NX])
-        eb = math.nan if truth or nees_compiled or not hasattr(ekf, "nees_block") else ekf.nees_block(z[:NX])
-        if between is not None:  # compiled
-            ok = between.advance(k, z, beta)
-            if nees_compiled:
-                e, eb = between.out[0], between.out[1]
-        else:
-            xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
-            plant.step(z, beta, xi)
-            if plant_hook is not None:
-                plant_hook(k, z)
-            y = sensors.measure(z[:NX])
-            if measure_hook is not None:
-                measure_hook(k + 1, y)
-            ok = k + 1 >= n or record_and_check(k + 1, dt, z, y, srec, ref, LIMITS)
-        if not truth:  # consistency against the true state: diagnostics, outside the timed step
-            tr.nees[k] = e
-            tr.nees_noise_states[k] = eb
-            tr.nis[k] = ekf.nis[0] if k > 0 else math.nan
-        if _interrupt.requested():
-            raise KeyboardInterrupt
-        if progress is not None and (k + 1) % progress_every == 0:
-            progress(k + 1, n)
+                phases[k, 5] = t1 - t0
+            if pred is not None and tr.status[k] == SOLVED:  # output.predictions: the step's plan, outside its time
+                pred["beta_rad"][k], pred["state"][k] = ctrl.prediction()
+            if faults.control is not None:
+                faults.control(k, ctrl)
+            # the NEES (of the state before the plant's step), the plant with its floor noise, the next measurement
+            # then the next step's records and stop check
+            e = math.nan if truth or nees_compiled else ekf.nees(z[:NX])
+            eb = math.nan if truth or nees_compiled or not hasattr(ekf, "nees_block") else ekf.nees_block(z[:NX])
+            if between is not None:  # compiled
+                ok = between.advance(k, z, beta)
+                if nees_compiled:
+                    e, eb = between.out[0], between.out[1]
+            else:
+                xi = rng_floor.standard_normal() * noise_scale if noise_scale else 0.0
+                plant.step(z, beta, xi)
+                if plant_hook is not None:
+                    plant_hook(k, z)
+                y = sensors.measure(z[:NX])
+                if measure_hook is not None:
+                    measure_hook(k + 1, y)
+                ok = k + 1 >= n or record_and_check(k + 1, dt, z, y, srec, ref, LIMITS)
+            if not truth:  # consistency against the true state: diagnostics, outside the timed step
+                tr.nees[k] = e
+                tr.nees_noise_states[k] = eb
+                tr.nis[k] = ekf.nis[0] if k > 0 else math.nan
+            if _interrupt.requested():
+                raise KeyboardInterrupt
+            if progress is not None and (k + 1) % progress_every == 0:
+                progress(k + 1, n)
+    except _guest.PluginError as exc:  # a plug-in's call failed: the step and the time it failed at
+        raise exc.at(f"step {k} (t = {k * dt:g} s)") from None
     if progress is not None:
         progress(n, n)
     return tr.trimmed()

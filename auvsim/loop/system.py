@@ -9,12 +9,14 @@ Sea floors, estimators and controllers come from their registries (:data:`auvsim
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..core import guest
 from ..core.errors import ScenarioError
 from ..estimation import EstimatorContext, build_estimator
 from ..mpc import CONTROLLERS, Controller, ControllerContext, build_controller
@@ -51,6 +53,58 @@ class System:
 
 
 def _inputs(sc: Scenario, base_dir: Path, source: str):
+    """:func:`_inputs_of`, a plug-in's broken contract named with ``source`` (exit 2)."""
+    try:
+        return _inputs_of(sc, base_dir, source)
+    except guest.ContractError as exc:
+        raise exc.named(source) from None
+
+
+def _vehicle_calls(model):
+    """The vehicle model's ``load`` and ``scale``, behind their guard where the model is a plug-in."""
+    if not guest.is_guest(model.load):
+        return model.load, model.scale
+    module = guest.module_of(model.load)
+
+    def load(file, base_dir):
+        return guest.at_load("vehicle", model.name, module, f"load({file!r}, base_dir)", model.load, file, base_dir,
+                             key="vehicle.model")
+
+    def scale(p, length_scale):
+        return guest.at_load("vehicle", model.name, module, f"scale(p, {length_scale!r})", model.scale, p,
+                             length_scale, key="vehicle.length_scale")
+
+    return load, scale
+
+
+def _floor(sc: Scenario, base_dir: Path):
+    """The sea floor; a plug-in's built behind its guard and checked (a SeaFloor whose set-up
+    calls give numbers) before the run."""
+    from ..seafloor import FLOORS
+    from ..seafloor.base import SeaFloor
+
+    factory = FLOORS[sc.seafloor.model].factory
+    if not guest.is_guest(factory):
+        return build_floor(sc.seafloor, base_dir)
+    name, module = sc.seafloor.model, guest.module_of(factory)
+    floor = guest.at_load("seafloor", name, module, "build(spec, base_dir)", factory, sc.seafloor, base_dir,
+                          key="seafloor.model")
+    if not isinstance(floor, SeaFloor):
+        raise guest.contract("seafloor", name, module, "build(spec, base_dir)",
+                             f"built a {type(floor).__name__}; expected a subclass of auvsim.seafloor.base.SeaFloor",
+                             key="seafloor.model")
+    module = guest.module_of(type(floor)) if guest.is_guest(type(floor)) else module
+    for call, fn, args in (("slope0()", floor.slope0, ()), ("height0()", floor.height0, ()),
+                           ("process_std_xf(dt_s)", floor.process_std_xf, (sc.dt_s,)),
+                           ("initial_std_xf()", floor.initial_std_xf, ())):
+        v = guest.at_load("seafloor", name, module, call, fn, *args, key="seafloor.model")
+        if not guest.is_real(v):
+            raise guest.contract("seafloor", name, module, call, f"returned {v!r:.60} (a {type(v).__name__}); "
+                                 "expected a real number", key="seafloor.model")
+    return floor
+
+
+def _inputs_of(sc: Scenario, base_dir: Path, source: str):
     """The parts of a scenario that come from files or can fail on its values: the vehicle
     (and its file text), the sea floor, the maker of the vehicle's dynamics ``(tau_f, sigma_f) ->
     dynamics`` and the operating point; raises ``ScenarioError``."""
@@ -59,8 +113,9 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
     where = f"model {model.name!r}, " + ("its default parameters" if ref.file == "default" else ref.file)
     try:
         with np.errstate(over="raise", invalid="raise"):  # 1e308 entries: an error naming the file, not an overflow later
-            vp, vtext = model.load(ref.file, base_dir)
-            vp = model.scale(vp, ref.length_scale)
+            load, scale = _vehicle_calls(model)
+            vp, vtext = load(ref.file, base_dir)
+            vp = scale(vp, ref.length_scale)
     except VehicleError as exc:
         raise ScenarioError([f"{source}: vehicle: {p}" for p in exc.problems]) from None
     except Exception as exc:  # noqa: BLE001 - a model's own code failing is bad input naming its line
@@ -72,7 +127,7 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
         raise ScenarioError([f"{source}: vehicle: {ref.file}: values too large or degenerate to use ({exc})"]) from None
     try:
         with np.errstate(over="raise", invalid="raise"):
-            floor = build_floor(sc.seafloor, base_dir)
+            floor = _floor(sc, base_dir)
     except ScenarioError as exc:
         raise ScenarioError([f"{source}: {p}" for p in exc.problems]) from None
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
@@ -122,6 +177,38 @@ def check(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") 
     _inputs(sc, Path(base_dir), source)
 
 
+def _controller(sc: Scenario, ctx: ControllerContext):
+    """The controller; a plug-in's built behind its guard, checked, and stepped through
+    :class:`auvsim.core.guest.GuardedController`."""
+    factory = CONTROLLERS[sc.controller.model].factory
+    if not guest.is_guest(factory):
+        return build_controller(sc.controller, ctx)
+    name, module = sc.controller.model, guest.module_of(factory)
+    ctx = dataclasses.replace(ctx, x_trim=guest.read_only(ctx.x_trim))  # the trim is the loop's, not the guest's
+    ctrl = guest.at_load("controller", name, module, "factory(spec, ctx)", factory, sc.controller, ctx,
+                         key="controller.model")
+    guest.check_controller(ctrl, name, module)
+    return guest.GuardedController(ctrl, name, module)
+
+
+def _estimator(sc: Scenario, ctx: EstimatorContext, nx: int):
+    """The estimator; a plug-in's built behind its guard, checked, and stepped through
+    :class:`auvsim.core.guest.GuardedEstimator`."""
+    from ..estimation import ESTIMATORS
+
+    factory = ESTIMATORS[sc.estimator.kind].factory
+    if not guest.is_guest(factory):
+        return build_estimator(sc.estimator, ctx)
+    name, module = sc.estimator.kind, guest.module_of(factory)
+    ctx = dataclasses.replace(ctx, x_trim=guest.read_only(ctx.x_trim))
+    est = guest.at_load("estimator", name, module, "factory(spec, ctx)", factory, sc.estimator, ctx,
+                        key="estimator.kind")
+    if est is None:  # the true state
+        return None
+    guest.check_estimator(est, nx, name, module)
+    return guest.GuardedEstimator(est, name, module)
+
+
 def build(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") -> System:
     """Build every part of the loop from a validated scenario (may raise ``ScenarioError``
     naming ``source`` and the key)."""
@@ -133,7 +220,10 @@ def build(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") 
     dyn_model = make(sc.seafloor.tau_s, 0.0)
     plant = make_plant(dyn_plant, floor, sc.dt_s, sc.simulation.substeps)
     sensors = Sensors(sc.sensors, np.random.default_rng(ss_sens), dyn_model.nx)
-    controller = build_controller(sc.controller, ControllerContext(dyn_model, sc.dt_s, x_trim, sc.reference.altitude_m))
-    ekf = build_estimator(sc.estimator, EstimatorContext(sc, dyn_model, sensors, x_trim, floor))
+    try:
+        controller = _controller(sc, ControllerContext(dyn_model, sc.dt_s, x_trim, sc.reference.altitude_m))
+        ekf = _estimator(sc, EstimatorContext(sc, dyn_model, sensors, x_trim, floor), dyn_model.nx)
+    except guest.ContractError as exc:
+        raise exc.named(source) from None
     return System(sc, vtext, vp, nu, dyn_plant, dyn_model, floor, plant, sensors, controller, ekf,
                   np.random.default_rng(ss_floor), x_trim, np.random.default_rng(ss_init))

@@ -79,8 +79,7 @@ class MPC:
         self.n_slack = int(self.pitch_max is not None) + int(self.kappa_min is not None)
         m_state = N * (2 * int(self.pitch_max is not None) + int(self.kappa_min is not None))
         m = m_state + (N if self.rate is not None else 0)
-        self.qp = qp_backend(spec.qp_solver)(N + self.n_slack, m, spec.solver.max_iter, spec.solver.eps_abs,
-                                             spec.solver.eps_rel)
+        self.qp = _make_qp(spec, N + self.n_slack, m)
         qp = self.qp
         D = np.eye(N) - np.eye(N, k=-1)  # (D beta)_i = beta_i - beta_{i-1}; row 0 against u_prev
         self.arena["wdDtD"][:] = self.wd * (D.T @ D)
@@ -210,3 +209,36 @@ class MPC:
         info.beta, info.slack_pitch, info.slack_altitude = float(out[0]), float(out[1]), float(out[2])
         return status
 
+
+
+def _make_qp(spec, nz: int, m: int):
+    """The QP of ``controller.qp_solver``: a backend plug-in's built at load behind its guard
+    (:func:`auvsim.core.guest.guard_qp`); its failure to load or build, or an object that is not
+    on :class:`auvsim.mpc.qp.QPArrays`, is exit 2 naming it."""
+    from ..core import guest
+    from .backends import QP_BACKENDS
+    from .qp import QPArrays
+
+    name = spec.qp_solver
+    load = QP_BACKENDS[name].load
+    if not guest.is_guest(load):
+        cls = load()
+        if guest.is_guest(cls):  # a plug-in's class behind an auvsim-made loader (backends._lazy)
+            return _guest_qp(spec, cls, name, nz, m, QPArrays)
+        return cls(nz, m, spec.solver.max_iter, spec.solver.eps_abs, spec.solver.eps_rel)
+    cls = guest.at_load("QP backend", name, guest.module_of(load), "load()", load, key="controller.qp_solver")
+    return _guest_qp(spec, cls, name, nz, m, QPArrays)
+
+
+def _guest_qp(spec, cls, name, nz, m, QPArrays):
+    from ..core import guest
+
+    module = guest.module_of(cls)
+    qp = guest.at_load("QP backend", name, module, "cls(nz, m, max_iter, eps_abs, eps_rel)", cls, nz, m,
+                       spec.solver.max_iter, spec.solver.eps_abs, spec.solver.eps_rel, key="controller.qp_solver")
+    if not isinstance(qp, QPArrays):
+        raise guest.contract("QP backend", name, module, "cls(nz, m, max_iter, eps_abs, eps_rel)",
+                             f"built a {type(qp).__name__}; expected a subclass of auvsim.mpc.qp.QPArrays",
+                             key="controller.qp_solver")
+    guest.guard_qp(qp, name, module, Status)
+    return qp

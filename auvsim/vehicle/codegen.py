@@ -63,6 +63,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import composed
 from .blame import model_error, symbols_refuse_float  # a model's own errors: one wording for every caller
 from .state import ITH, IU, IW, IXF
 
@@ -71,9 +72,7 @@ KERNELS = ("euler", "stage", "plant", "cont", "gamma")
 K_EULER, K_STAGE, K_PLANT, K_CONT, K_GAMMA = range(5)
 
 
-class ModelCodeError(ValueError):
-    """A vehicle model whose equations cannot be turned into compiled code; the message names the
-    model and the construct."""
+ModelCodeError = composed.ModelCodeError  # where it is defined: composed.py (which checks a model's rates)
 
 
 # -- parameters: the leaves of the model's parameter object --------------------------------------------

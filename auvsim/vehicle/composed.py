@@ -24,6 +24,8 @@ on numbers (NMPC) or on symbols (the generator).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import math
 import types
 
@@ -41,6 +43,39 @@ def _namespace(ca) -> types.SimpleNamespace:
                                  pi=math.pi)
 
 
+class ModelCodeError(ValueError):
+    """A vehicle model whose equations cannot be turned into compiled code; the message names the
+    model and the construct."""
+
+
+def model_rates(ca, model, params, s: dict, u) -> dict:
+    """``model.rates(m, params, s, u)``, checked against the model's contract: a mapping with a
+    derivative of each of its declared states and no other key, each a number or a CasADi
+    expression; anything else is a ``ModelCodeError`` naming the model, its module and what
+    ``rates`` returned (exit 2 before the run)."""
+    from numbers import Real
+
+    rates = model.rates(_namespace(ca), params, s, u)
+    module = getattr(model.rates, "__module__", None) or "?"
+    who = f"vehicle model {model.name!r} (module {module}): rates(m, p, s, u)"
+    declared = [st.name for st in model.states]
+    if not isinstance(rates, Mapping):
+        raise ModelCodeError(f"{who} returned a {type(rates).__name__}; expected a mapping of each of its states "
+                             f"({', '.join(declared)}) to its derivative")
+    extra = [k for k in rates if k not in declared]
+    if extra:
+        raise ModelCodeError(f"{who} returned the key(s) {', '.join(map(repr, extra))}, not among its declared states "
+                             f"({', '.join(declared)})")
+    missing = [n for n in declared if n not in rates]
+    if missing:
+        raise ModelCodeError(f"{who} gave no derivative of {', '.join(missing)}")
+    for k, v in rates.items():
+        if isinstance(v, (str, bytes, bool)) or not isinstance(v, (Real, ca.SX, ca.MX, ca.DM)):
+            raise ModelCodeError(f"{who} returned {k} = {v!r:.60} (a {type(v).__name__}); expected a number or an "
+                                 "expression of the math namespace")
+    return rates
+
+
 FLOOR_ANGLE = "theta_floor"  # the floor angle theta* [rad], a state of models whose equations read the absolute pitch
 
 
@@ -54,7 +89,7 @@ def reads_absolute_pitch(model, params) -> bool:
     th = ca.SX.sym("theta")
     s = {n: ca.SX.sym(n) for n in ("u", "w", "q", "kappa", "x_f") + tuple(q.name for q in model.states)}
     s["theta"] = th
-    rates = model.rates(_namespace(ca), params, s, ca.SX.sym("input"))
+    rates = model_rates(ca, model, params, s, ca.SX.sym("input"))
     return any(ca.depends_on(ca.SX(v), th) for v in rates.values() if isinstance(v, ca.SX))
 
 
@@ -87,13 +122,7 @@ def compose(ca, model, params, layout: Layout, constants: dict, a_f, b_f, x, u, 
         s[r] = v
     inner = dict(s)
     inner["theta"] = s["theta"] + (s[FLOOR_ANGLE] if FLOOR_ANGLE in s else floor_angle)
-    rates = model.rates(_namespace(ca), params, inner, u)
-    if not isinstance(rates, dict):
-        raise TypeError(f"vehicle model {model.name!r}: rates() must return a mapping state name -> derivative, "
-                        f"got {type(rates).__name__}")
-    missing = [st.name for st in model.states if st.name not in rates]
-    if missing:
-        raise ValueError(f"vehicle model {model.name!r}: rates() gave no derivative of {', '.join(missing)}")
+    rates = model_rates(ca, model, params, inner, u)
     out = [None] * lay.nx
     for r in ROLES:
         out[lay.index[r]] = rates[r] if r in rates and r not in constants else 0.0

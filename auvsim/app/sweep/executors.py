@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from ...core import interrupt
+from ...core.guest import PluginError
 from ...scenario import ScenarioError, scenario_from_dict
 
 # modules every worker imports as it starts, before its first case (auvsim.app.sweep.warm last: the
@@ -46,6 +47,8 @@ def run_case(payload: dict) -> dict:
         out["beta_max_rad"] = sc.controller.beta_max_rad
         if not payload["summary_only"]:
             out["trajectory"] = tr
+    except PluginError as exc:  # a plug-in failed: the line names it, the call and the step
+        out["error"] = str(exc)
     except Exception as exc:  # noqa: BLE001 - a case that raises is a recorded result
         out["error"] = f"{type(exc).__name__}: {exc}"
     out["wall_time_s"] = time.perf_counter() - t0

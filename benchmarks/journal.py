@@ -189,8 +189,9 @@ def main() -> None:
         kind = "summary-only" if summary_only else "with trajectories"
         with tempfile.TemporaryDirectory() as d:
             w = run(_TODAY_WRITE, "today", n, int(summary_only), d, SCENARIO)
-            r = run(_TODAY_RESUME, "today", n, int(summary_only), d, SCENARIO)
+            # the journal as the kill left it (the resume folds it into the output and removes it)
             jbytes = sum(p.stat().st_size for p in Path(d, "o.h5.journal").rglob("*") if p.is_file())
+            r = run(_TODAY_RESUME, "today", n, int(summary_only), d, SCENARIO)
             print(f"{n} cases {kind}, today's journal: {n / w['write_s']:.0f} cases/s written "
                   f"(parent's whole write path); resume {r['resume_s']:.2f} s; journal {jbytes / 1e6:.1f} MB", flush=True)
         for sync in ("NORMAL", "FULL"):

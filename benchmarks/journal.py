@@ -109,7 +109,7 @@ def new_output(path):
     f.create_dataset("cases", shape=(0,), maxshape=(None,), dtype=dtype, chunks=(1024,))
     return f
 
-def add_traj_case(f, k, row, err, summary, tr):
+def add_traj_case(f, k, row, err, summary, tr, flush=True):
     g = f["cases_data"].create_group(k)
     g.attrs["row"] = np.void(row)
     g.attrs["error"] = err
@@ -118,7 +118,8 @@ def add_traj_case(f, k, row, err, summary, tr):
     m = d.shape[0]
     d.resize((m + 1,))
     d.write_direct(np.frombuffer(row, dtype=dtype), dest_sel=np.s_[m:m + 1])
-    f.flush()
+    if flush:
+        f.flush()
 
 # the parent's whole write path, as today's: the journal first (one committed row), then the output
 # (summary-only rows in batches of 64, one flush each; a case with trajectories written and flushed)
@@ -155,10 +156,10 @@ if summary_only:
     pending = [(k, row, err, json.loads(s)) for k, row, err, s, _t in got]
     for i in range(0, len(pending), 64):
         _write_cases(f, pending[i:i + 64], dtype)
-else:
+else:  # one flush at the end, as today's resume does its copies (the output is trusted only once closed)
     for k, row, err, s, t in got:
         arrays = dict(np.load(io.BytesIO(t)))  # decoded as a resume must (written below from the prototype)
-        add_traj_case(f, k, row, err, json.loads(s), proto["trajectory"])
+        add_traj_case(f, k, row, err, json.loads(s), proto["trajectory"], flush=False)
 f.close()
 resume_s = time.perf_counter() - t0
 print(json.dumps({"write_s": write_s, "resume_s": resume_s, "cases": len(got),
@@ -178,6 +179,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", type=int, default=10000)
     ap.add_argument("--traj-cases", type=int, default=1000)
+    ap.add_argument("--kinds", default="summary,traj", help="which halves to run: summary (summary-only), traj")
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from _machine import machine_lines
@@ -185,7 +187,10 @@ def main() -> None:
     for line in machine_lines():
         print(line)
     print(f"load {os.getloadavg()[0]:.2f}")
+    kinds = args.kinds.split(",")
     for summary_only, n in ((True, args.cases), (False, args.traj_cases)):
+        if ("summary" if summary_only else "traj") not in kinds:
+            continue
         kind = "summary-only" if summary_only else "with trajectories"
         with tempfile.TemporaryDirectory() as d:
             w = run(_TODAY_WRITE, "today", n, int(summary_only), d, SCENARIO)

@@ -147,19 +147,28 @@ def _broken_load(file, base_dir=None):
     raise KeyError("mass")
 
 
-for _name, _rates, _load_fn in (("bad_zeta", _zeta, _load), ("bad_list", _list, _load),
-                                 ("bad_load", _zeta, _broken_load)):
+def _good(m, p, s, u):
+    return {"w": -s["w"] + 0.5 * u, "q": -s["q"] - 0.4 * s["theta"] - 0.6 * u}
+
+
+def _broken_trim(p, cruise_speed_mps, surge_rate):
+    raise LookupError("no trim table")
+
+
+for _name, _rates, _load_fn, _trim in (("bad_zeta", _zeta, _load, None), ("bad_list", _list, _load, None),
+                                       ("bad_load", _zeta, _broken_load, None),
+                                       ("bad_trim", _good, _load, _broken_trim)):
     register_vehicle(VehicleModel(
         name=_name, title="a glider that breaks its contract",
         states=(Quantity("w", "m/s", "heave"), Quantity("q", "rad/s", "pitch rate")),
         inputs=(Quantity("plane", "rad", "plane"),), load=_load_fn, sources=("tests",), rates=_rates,
-        input_bound=0.3, cruise_speed_mps=1.0))
+        input_bound=0.3, cruise_speed_mps=1.0, trim=_trim))
 '''
 
 NAMES = {"controller": (mpc.CONTROLLERS, ("bad_div", "bad_beta", "bad_write", "bad_none")),
          "estimator": (estimation.ESTIMATORS, ("bad_flags", "bad_y")),
          "seafloor": (seafloor.FLOORS, ("bad_floor",)), "qp": (backends.QP_BACKENDS, ("bad_raise", "bad_status")),
-         "vehicle": (VEHICLES, ("bad_zeta", "bad_list", "bad_load"))}
+         "vehicle": (VEHICLES, ("bad_zeta", "bad_list", "bad_load", "bad_trim"))}
 
 SCENARIO = """name: guest
 duration_s: 20
@@ -226,6 +235,14 @@ def test_a_controller_cannot_write_into_the_estimate(bad, estimator):
              "wrote into an array it is given read-only")
 
 
+def test_a_controller_without_prediction_runs_with_predictions_asked_for(bad):
+    """``output.predictions`` asks a controller for its plan only where it has one: the guard
+    does not make a guest seem to have methods it lacks."""
+    res, _ = run(bad, SCENARIO.replace("bad_div", "bad_beta").replace("duration_s: 20", "duration_s: 1")
+                 + "output: {predictions: true}\n")
+    assert res.exit_code == 0, res.output
+
+
 def test_a_controller_without_step_is_exit_2_before_the_run(bad):
     res, scen = run(bad, SCENARIO.replace("bad_div", "bad_none"))
     one_line(res, 2, f"{scen}: controller.model: controller plug-in 'bad_none' (module auvsim_bad)",
@@ -280,11 +297,13 @@ controller: {model: ltv, weights: {mode: constant}}
     ("bad_zeta", "returned the key(s) 'zeta', not among its declared states (w, q)"),
     ("bad_list", "returned a list; expected a mapping of each of its states (w, q) to its derivative"),
     ("bad_load", "vehicle.model: vehicle plug-in 'bad_load' (module auvsim_bad): load('default', base_dir): "
-                 "raised KeyError: 'mass'")])
+                 "raised KeyError: 'mass'"),
+    ("bad_trim", "vehicle.model: vehicle plug-in 'bad_trim' (module auvsim_bad): "
+                 "trim(p, cruise_speed_mps, surge_rate): raised LookupError: no trim table")])
 def test_a_vehicle_that_breaks_its_contract_is_exit_2(bad, model, words):
     res, scen = run(bad, VEHICLE.replace("MODEL", model))
     out = one_line(res, 2, str(scen), f"'{model}'", "auvsim_bad", words)
-    assert "rates(m, p, s, u)" in out or model == "bad_load"
+    assert "rates(m, p, s, u)" in out or model in ("bad_load", "bad_trim")
 
 
 # the sweep, its workers and the plug-ins: the workers import auvsim_bad (its register lines) first

@@ -61,7 +61,8 @@ class PluginError(Exception):
         return self
 
 
-def _raised(exc: BaseException) -> str:
+def raised(exc: BaseException) -> str:
+    """What a guest's exception says: its type and message; a write into a read-only view named as such."""
     text = f"{type(exc).__name__}: {exc}"
     if isinstance(exc, ValueError) and "read-only" in str(exc):
         return f"wrote into an array it is given read-only, which belongs to another part ({text})"
@@ -84,7 +85,7 @@ def at_load(kind: str, name: str, module: str, call: str, fn, *args, key: str = 
     except ScenarioError:
         raise
     except Exception as exc:  # noqa: BLE001 - a guest's failure, named
-        raise contract(kind, name, module, call, _raised(exc), key=key) from None
+        raise contract(kind, name, module, call, raised(exc), key=key) from None
 
 
 def contract(kind: str, name: str, module: str, call: str, what: str, key: str = "") -> ContractError:
@@ -153,6 +154,9 @@ class GuardedController:
         self.__dict__["_inner"] = inner
         self.__dict__["_who"] = label("controller", name, module)
         self.__dict__["_views"] = _Views()
+        for optional in ("prediction", "warm_up"):  # the loop asks whether it has them (hasattr)
+            if callable(getattr(inner, optional, None)):
+                self.__dict__[optional] = getattr(self, "_" + optional)
 
     def __getattr__(self, attr):
         return getattr(self._inner, attr)
@@ -164,7 +168,7 @@ class GuardedController:
         try:
             info = self._inner.step(self._views.of(x_hat, 0))
         except Exception as exc:  # noqa: BLE001 - a guest's failure, named
-            raise PluginError(self._who, "step(x_hat)", _raised(exc)) from None
+            raise PluginError(self._who, "step(x_hat)", raised(exc)) from None
         for f in STEP_INFO_REALS + STEP_INFO_INTS:
             v = getattr(info, f, _MISSING)
             if v is _MISSING:
@@ -177,11 +181,17 @@ class GuardedController:
                                   f"expected {expected}")
         return info
 
-    def prediction(self):
+    def _prediction(self):
         try:
             return self._inner.prediction()
         except Exception as exc:  # noqa: BLE001
-            raise PluginError(self._who, "prediction()", _raised(exc)) from None
+            raise PluginError(self._who, "prediction()", raised(exc)) from None
+
+    def _warm_up(self, x):
+        try:
+            return self._inner.warm_up(read_only(x))
+        except Exception as exc:  # noqa: BLE001
+            raise PluginError(self._who, "warm_up(x)", raised(exc), "the warm-up before the run") from None
 
 
 _MISSING = object()
@@ -209,7 +219,7 @@ class GuardedEstimator:
         try:
             return fn(*args, **kw)
         except Exception as exc:  # noqa: BLE001 - a guest's failure, named
-            raise PluginError(self._who, call, _raised(exc)) from None
+            raise PluginError(self._who, call, raised(exc)) from None
 
     def _start(self, x_true, y, rng):
         return self._call("start(x_true, y, rng)", self._inner.start, read_only(x_true), self._views.of(y, 0), rng)
@@ -278,7 +288,7 @@ def guard_qp(qp, name: str, module: str, statuses) -> None:
         try:
             status = solve(update_H, update_G, update_bounds)
         except Exception as exc:  # noqa: BLE001 - a guest's failure, named
-            raise PluginError(who, call, _raised(exc)) from None
+            raise PluginError(who, call, raised(exc)) from None
         if not is_int(status) or int(status) not in statuses:
             raise PluginError(who, call, f"returned {_shown(status)} (a {type(status).__name__}); expected a status "
                               "of auvsim.mpc.Status")

@@ -146,6 +146,11 @@ def _inputs_of(sc: Scenario, base_dir: Path, source: str):
     except (ArithmeticError, ValueError) as exc:
         scale = "" if ref.length_scale == 1.0 else f" (the vehicle at vehicle.length_scale {ref.length_scale:g})"
         raise ScenarioError([f"{source}: cruise_speed_mps: {exc}{scale}"]) from None
+    except Exception as exc:  # a plug-in's trim: named; auvsim's own failures stay internal errors
+        if model.trim is None or not guest.is_guest(model.trim):
+            raise
+        raise guest.contract("vehicle", model.name, guest.module_of(model.trim),
+                             "trim(p, cruise_speed_mps, surge_rate)", guest.raised(exc), key="vehicle.model") from None
 
     def make(tau_f, sigma_f):
         return Dynamics(model, vp, constants, tau_f, sigma_f)

@@ -246,7 +246,8 @@ def test_a_worker_killed_mid_case(tmp_path, kills):
     else:
         assert verdict == "error" and "worker process died while running this case" in error, error
         assert "SIGKILL" in error, error  # the reason: how the worker ended
-    assert all(v != "error" and not e for v, e in rows.values()), rows
+    bad = {k: r for k, r in rows.items() if r[0] == "error" or r[1]}
+    assert not bad, (bad, _lines(tmp_path / "ran.log"))
 
 
 def test_the_sweep_killed_then_resume_loses_and_repeats_nothing(tmp_path):

@@ -359,7 +359,7 @@ class LocalExecutor:
                         chunk = [suspects.pop()]
                         alone = True
                         inflight[self._submit(pool, chunk)] = chunk
-                    elif not suspects:
+                    elif not suspects and not alone:  # nothing beside a suspect running alone (the last one too)
                         while pending and len(inflight) < 2 * self.workers:
                             chunk = [pending.pop() for _ in range(self._chunk(pending))]
                             inflight[self._submit(pool, chunk)] = chunk

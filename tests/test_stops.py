@@ -4,7 +4,8 @@ Real ``auvsim sweep`` processes in their own process group (as a shell or a batc
 them) and real signals:
 
 * every process of the group but the sweep given ``SIGSTOP`` at 0.5, 1, 2, 4 and 8 s after the
-  start (the pool starting, the cases running), then ``SIGTERM`` to the sweep: it exits with 143,
+  start (the pool starting, the cases running), and once both workers are in their start (reached
+  by progress: a busy machine moves the times' phases), then ``SIGTERM`` to the sweep: it exits with 143,
   nothing of its process group is left (no stopped, orphaned or zombie process, the resource
   tracker included) and its output holds every case whose result it had received;
 * ``SIGKILL`` to the worker running a case: the case runs again once; killed again, it is
@@ -81,6 +82,8 @@ import sys, os
 sys.path.insert(0, os.environ["AUVSIM_TEST_DIR"])
 import auvsim.app.sweep.executors as ex
 ex.WORKER_PRELOAD.append("stop_worker_log")
+if os.environ.get("AUVSIM_TEST_HOLD_START"):  # each worker holds in its start (after its imports)
+    ex.WORKER_PRELOAD.insert(len(ex.WORKER_PRELOAD) - 2, "stop_preload_hold")
 real = ex.LocalExecutor.run
 def run(self, payloads, on_result):
     def logged(result):
@@ -92,10 +95,23 @@ ex.LocalExecutor.run = run
 """ + _MAIN
 
 
-def _start(tmp_path: Path, *args) -> subprocess.Popen:
+# in a worker's start, before the warm-up: says so (a file per worker) and holds until the worker ends
+PRELOAD_HOLD = """
+import os, time
+from pathlib import Path
+Path(os.environ["AUVSIM_TEST_DIR"], f"starting-{os.getpid()}").touch()
+while True:
+    time.sleep(0.05)
+"""
+
+
+def _start(tmp_path: Path, *args, hold_start: bool = False) -> subprocess.Popen:
     (tmp_path / "stop_worker_log.py").write_text(WORKER_LOG, encoding="utf-8")
+    (tmp_path / "stop_preload_hold.py").write_text(PRELOAD_HOLD, encoding="utf-8")
     e = env()
     e["AUVSIM_TEST_DIR"] = str(tmp_path)
+    if hold_start:
+        e["AUVSIM_TEST_HOLD_START"] = "1"
     err = open(tmp_path / "sweep.err", "wb")  # a file, not a pipe: a helper left behind holds no pipe of ours
     try:
         return subprocess.Popen([sys.executable, "-c", "import sys\n" + WITH_LOGS, "sweep", "s.yaml", *map(str, args)],
@@ -199,6 +215,30 @@ def test_helpers_stopped_then_sigterm_ends_cleanly(tmp_path, at):
     stored = _stored_keys(tmp_path / "o.h5")
     assert len(stored) == len(set(stored)), "a case is stored twice"
     assert delivered <= set(stored), sorted(delivered - set(stored))  # every finished case is kept
+
+
+def test_helpers_stopped_while_the_pool_starts_then_sigterm_ends_cleanly(tmp_path):
+    """The pool's start reached by progress, not by a clock: both workers are in their start
+    (their initializer, after the imports) and the output is open; every helper is stopped, then
+    SIGTERM to the sweep: 143, nothing of its group left, no case in the output."""
+    scenario(tmp_path, duration_s=4.0)
+    proc = _start(tmp_path, "--offsets", "0:19:1", "--workers", "2", "-o", "o.h5", "-q", hold_start=True)
+    try:
+        _wait(lambda: len(list(tmp_path.glob("starting-*"))) >= 2 and (tmp_path / "o.h5.journal" / "writing").exists(),
+              proc, "both workers were starting and the output was open", tmp_path)
+        stopped = [pid for pid, _s, _c in group(proc.pid) if pid != proc.pid]
+        for pid in stopped:
+            os.kill(pid, signal.SIGSTOP)
+        os.kill(proc.pid, signal.SIGTERM)
+        rc = proc.wait(60.0)  # the issue's 10 s, with room for a busy machine
+        _group_gone(proc)
+    finally:
+        _kill_group(proc.pid)
+        proc.wait()
+    err = _err(tmp_path)
+    assert len(stopped) >= 3, stopped  # the two workers and the resource tracker at least
+    assert rc == 143 and "Traceback" not in err and "SIGTERM" in err, (rc, err[-3000:])
+    assert _stored_keys(tmp_path / "o.h5") == []
 
 
 def _wait(pred, proc: subprocess.Popen, what: str, tmp_path: Path) -> None:

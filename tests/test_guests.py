@@ -296,8 +296,7 @@ controller: {model: ltv, weights: {mode: constant}}
 @pytest.mark.parametrize("model,words", [
     ("bad_zeta", "returned the key(s) 'zeta', not among its declared states (w, q)"),
     ("bad_list", "returned a list; expected a mapping of each of its states (w, q) to its derivative"),
-    ("bad_load", "vehicle.model: vehicle plug-in 'bad_load' (module auvsim_bad): load('default', base_dir): "
-                 "raised KeyError: 'mass'"),
+    ("bad_load", "vehicle: vehicle model 'bad_load': its load raised KeyError"),
     ("bad_trim", "vehicle.model: vehicle plug-in 'bad_trim' (module auvsim_bad): "
                  "trim(p, cruise_speed_mps, surge_rate): raised LookupError: no trim table")])
 def test_a_vehicle_that_breaks_its_contract_is_exit_2(bad, model, words):

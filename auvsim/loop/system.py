@@ -60,23 +60,6 @@ def _inputs(sc: Scenario, base_dir: Path, source: str):
         raise exc.named(source) from None
 
 
-def _vehicle_calls(model):
-    """The vehicle model's ``load`` and ``scale``, behind their guard where the model is a plug-in."""
-    if not guest.is_guest(model.load):
-        return model.load, model.scale
-    module = guest.module_of(model.load)
-
-    def load(file, base_dir):
-        return guest.at_load("vehicle", model.name, module, f"load({file!r}, base_dir)", model.load, file, base_dir,
-                             key="vehicle.model")
-
-    def scale(p, length_scale):
-        return guest.at_load("vehicle", model.name, module, f"scale(p, {length_scale!r})", model.scale, p,
-                             length_scale, key="vehicle.length_scale")
-
-    return load, scale
-
-
 def _floor(sc: Scenario, base_dir: Path):
     """The sea floor; a plug-in's built behind its guard and checked (a SeaFloor whose set-up
     calls give numbers) before the run."""
@@ -113,9 +96,8 @@ def _inputs_of(sc: Scenario, base_dir: Path, source: str):
     where = f"model {model.name!r}, " + ("its default parameters" if ref.file == "default" else ref.file)
     try:
         with np.errstate(over="raise", invalid="raise"):  # 1e308 entries: an error naming the file, not an overflow later
-            load, scale = _vehicle_calls(model)
-            vp, vtext = load(ref.file, base_dir)
-            vp = scale(vp, ref.length_scale)
+            vp, vtext = model.load(ref.file, base_dir)  # a plug-in's failure: named with its line (blame.describe)
+            vp = model.scale(vp, ref.length_scale)
     except VehicleError as exc:
         raise ScenarioError([f"{source}: vehicle: {p}" for p in exc.problems]) from None
     except Exception as exc:  # noqa: BLE001 - a model's own code failing is bad input naming its line

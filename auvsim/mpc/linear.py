@@ -18,7 +18,6 @@ from . import condensed as _c
 from .base import ControllerContext, Status, StepInfo, fallback
 from .cost import Cost
 from ..core.jit import Arena
-from .backends import qp_backend
 
 
 @dataclass(frozen=True)

@@ -513,7 +513,8 @@ def test_summary_only(cli, tmp_path):
     for r in rows:
         s = summaries[r["key"].decode()]
         assert s["verdict"] == r["verdict"].decode()
-        assert len(s) == 39 and all(s[k] == r[k] or math.isnan(r[k]) and math.isnan(s[k]) for k in sw.ROW_FIGURES)
+        # 42 figures: issue 33 added the oscillation's transient and steady parts and the judged window's start
+        assert len(s) == 42 and all(s[k] == r[k] or math.isnan(r[k]) and math.isnan(s[k]) for k in sw.ROW_FIGURES)
     assert {r["verdict"].decode() for r in rows} <= {"converged", "converged, oscillating", "not converged"}
 
 
@@ -1124,10 +1125,13 @@ def test_run_sweep_works_from_a_script_without_a_main_guard(short_paper, tmp_pat
     assert "Traceback" not in res.stderr and "died" not in res.stderr
 
 
-def test_the_issues_smooth_region_sweep_prints_forty_to_a_hundred(cli, tmp_path):
-    """Issue 22's case: at L = 3, state-dependent weight, true state, flat floor, 20:100:20 oscillates
-    at 20 m only; the smooth region is [40, 100] (it printed 'none' when a region had to contain the
-    smallest offset)."""
+def test_the_issues_smooth_region_sweep_hunts_only_in_its_transient(cli, tmp_path):
+    """Issue 22's case: at L = 3, state-dependent weight, true state, flat floor, 20:100:20. Before
+    issue 33 it was judged on the whole run and oscillated at 20 m only (smooth region [40, 100]);
+    judged on its steady part (the last 20 s), the 20 m case hunts in its transient only (34 rad
+    of hunting travel before the window, none in it), so every offset is smooth. The region of a
+    smooth set without the smallest offset is tested on synthetic verdicts
+    (test_regions_are_sets_of_intervals)."""
     root = Path(__file__).resolve().parents[1]
     res = cli("sweep", root / "scenarios" / "paper" / "fig5_ltv_const_50m.yaml", "--offsets", "20:100:20",
               "--set", "vehicle.length_scale=3", "--set", "controller.weights.mode=state_dependent",
@@ -1135,13 +1139,17 @@ def test_the_issues_smooth_region_sweep_prints_forty_to_a_hundred(cli, tmp_path)
               "-o", tmp_path / "s.h5")
     assert res.exit_code == 0, res.stderr
     import auvsim
+    from auvsim.results.readers import case_summaries
 
     df, _ = auvsim.open_sweep(tmp_path / "s.h5")
     (reg,) = df.attrs["regions"]
-    assert reg["smooth"] == [[40.0, 100.0]] and reg["attraction"] == [[20.0, 100.0]]
-    assert reg["paper_offsets"] == {"20": "converged", "50": "-", "100": "smooth"}
-    line = next(ln for ln in res.stdout.splitlines() if "[40, 100]" in ln)
-    assert "[20, 100]" in line
+    assert reg["smooth"] == [[20.0, 100.0]] and reg["attraction"] == [[20.0, 100.0]]
+    assert reg["paper_offsets"] == {"20": "smooth", "50": "-", "100": "smooth"}
+    with h5py.File(tmp_path / "s.h5") as f:
+        s = case_summaries(f)
+    by_offset = {float(o): s[k] for o, k in zip(df["initial.offset_m"], df.index)}
+    assert by_offset[20.0]["oscillation_transient_rad"] > 1.0 and by_offset[20.0]["oscillation_steady_rad"] == 0.0
+    assert all(by_offset[o]["oscillation_rad"] == 0.0 for o in (40.0, 60.0, 80.0, 100.0))
 
 
 @pytest.mark.parametrize("began, resumed", [(False, True), (True, False)])

@@ -10,8 +10,14 @@ the build environment needs auvsim's own dependencies: :func:`get_requires_for_b
 The wheel also carries the shipped scenarios and schemas (``auvsim/_data``, staged from the
 repository's ``scenarios/`` and ``schemas/`` for the build).
 
-``AUVSIM_PREBUILD=0`` builds a wheel without prebuilt kernels (they then compile on first use, as
-they do for an editable install).
+A wheel with prebuilt kernels carries machine code for one interpreter and one platform, so it is
+tagged for them (``cp311-cp311-linux_x86_64``; :class:`bdist_wheel`, named in pyproject.toml's
+``[tool.setuptools] cmdclass``), the way a wheel with a compiled extension is: an index or a cache
+that trusts the tag never serves it to another machine. (The runtime checks in
+:mod:`auvsim.core.jit` still refuse a prebuilt kernel of another numba, Python or target triple.)
+
+``AUVSIM_PREBUILD=0`` builds a pure ``py3-none-any`` wheel without prebuilt kernels (they then
+compile on first use, as they do for an editable install).
 """
 
 from __future__ import annotations
@@ -24,12 +30,23 @@ from pathlib import Path
 
 from setuptools import build_meta as _setuptools
 from setuptools.build_meta import *  # noqa: F401,F403  (every hook this module does not override)
+from setuptools.command.bdist_wheel import bdist_wheel as _bdist_wheel
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _prebuild_wanted() -> bool:
     return os.environ.get("AUVSIM_PREBUILD", "1") != "0"
+
+
+class bdist_wheel(_bdist_wheel):
+    """setuptools' wheel command; not pure when the wheel carries prebuilt kernels, so that its tag is
+    computed by setuptools for the build machine's interpreter, ABI and platform."""
+
+    def finalize_options(self):
+        super().finalize_options()
+        if _prebuild_wanted():
+            self.root_is_pure = False
 
 
 def _dependencies() -> list[str]:

@@ -61,10 +61,12 @@ step "twine check, check-wheel-contents and the wheel's tag hold"
 "$WORK/user/bin/python" -m pip install -q "$WHEEL"
 step "the wheel installed into a fresh venv"
 
-PKG=$("$WORK/user/bin/python" -c "import auvsim, os; print(os.path.dirname(auvsim.__file__))")
+mkdir "$WORK/empty"
+# (from the empty folder: from here, this tree's auvsim/ would be imported instead)
+PKG=$(cd "$WORK/empty" && "$WORK/user/bin/python" -c "import auvsim, os; print(os.path.dirname(auvsim.__file__))")
+case "$PKG" in "$WORK"/user/*) ;; *) echo "release_check: auvsim imported from $PKG, not the fresh venv" >&2; exit 1 ;; esac
 listing() { (cd "$PKG" && find . -type f ! -name '*.pyc' -printf '%p %s\n' | sort); }
 listing > "$WORK/before.txt"
-mkdir "$WORK/empty"
 (cd "$WORK/empty" && AUVSIM_CACHE_DIR="$WORK/cache" "$WORK/user/bin/auvsim" run paper-large/fig6)
 test -s "$WORK/empty/results/fig6-ltv-sdw-50m-large.h5" \
     || { echo "release_check: the quick start wrote no results/fig6-ltv-sdw-50m-large.h5" >&2; exit 1; }

@@ -558,6 +558,34 @@ def validate(
     _guard(go, debug)
 
 
+cache_app = typer.Typer(no_args_is_help=True, help="Show or empty auvsim's caches (compiled kernels, generated "
+                        "vehicle modules), which live in the user's cache directory (AUVSIM_CACHE_DIR sets it).")
+app.add_typer(cache_app, name="cache")
+
+
+@cache_app.command("info")
+def cache_info():
+    """Where each cache lives, its size and file count."""
+    from .cache import info_lines
+
+    for line in info_lines():
+        out.print(line, highlight=False, markup=False, soft_wrap=True)
+
+
+@cache_app.command("clear")
+def cache_clear():
+    """Remove the compiled kernels and generated modules of the user cache (the next run compiles again)."""
+    from .cache import clear
+
+    said, problems = clear()
+    for line in said or ["nothing to clear"]:
+        out.print(line, highlight=False, markup=False, soft_wrap=True)
+    for p in problems:
+        err.print(f"error: {p}", highlight=False, markup=False, soft_wrap=True)
+    if problems:
+        raise typer.Exit(1)
+
+
 def main():  # console-script entry point
     """The ``auvsim`` console script: the command, then its exit code (the module's notes), also when
     what it prints could not be written (:mod:`.stdio`) or a signal came outside its deferral (one

@@ -18,7 +18,10 @@ the build machine's architecture (:mod:`auvsim.app.prebuild`, run by the build b
 ``_build/``) in ``auvsim/_kernel_cache``. Numba's own cache is looked up first (a
 version for this very CPU); where it has none, the prebuilt version is loaded if it
 was made under the same stamp, by the same numba and Python, for the same target
-triple. Anything else compiles as before, into numba's own cache.
+triple. Anything else compiles as before, into numba's cache of auvsim's kernels, which lives in
+the user's cache directory (``cache_path("kernels")`` of :mod:`auvsim.core.cachedir`;
+``NUMBA_CACHE_DIR`` where set), never under the installed package. Every cache file, written or
+shipped, carries a sha256 digest checked before numba reads it (:mod:`auvsim.core.kernelcache`).
 """
 
 from __future__ import annotations
@@ -72,37 +75,52 @@ def _cache_dir_of(root: Path, py_file: str) -> str | None:
 def _cache_class():
     """numba's function cache with every locator stamped by :func:`_package_stamp`, which falls
     back to the prebuilt kernels of :data:`PREBUILT_DIR` (None if numba's caching internals are
-    not the ones this was written for)."""
+    not the ones this was written for). The kernels of the package are cached in the user's cache
+    directory (``cache_path("kernels")``, laid out as the package), never beside their sources
+    under site-packages; ``NUMBA_CACHE_DIR``, where set, still comes first. Every file it writes or
+    reads carries a sha256 digest (:mod:`auvsim.core.kernelcache`)."""
     try:
         from numba.core import caching
     except ImportError:  # pragma: no cover
         return None
+    from .kernelcache import digested_file_class, install_guard, loading_guarded
+
     stamp = _package_stamp()
     names = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")
     needed = names + ("CompileResultCacheImpl", "FunctionCache", "IndexDataCacheFile", "_CacheLocator")
     if not all(hasattr(caching, n) for n in needed):
         return None  # pragma: no cover
-    locators = [type(f"Stamped{n}", (getattr(caching, n),), {"get_source_stamp": lambda self: stamp})
-                for n in names]
+    install_guard()  # numba's cache=True under auvsim's cache root: digested too
+    stamped = {n: type(f"Stamped{n}", (getattr(caching, n),), {"get_source_stamp": lambda self: stamp})
+               for n in names}
+    user_kernels = _folder_locator(caching, lambda: _user_kernel_root(), stamp)
+    # a file of the package: never beside it (in-tree), but in the user cache, or numba's user-wide one
+
+    class OutOfPackageInTreeLocator(stamped["InTreeCacheLocator"]):
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            return None if _cache_dir_of(_PACKAGE, py_file) else super().from_function(py_func, py_file)
+
+    in_tree = OutOfPackageInTreeLocator
+    locators = [stamped["UserProvidedCacheLocator"], user_kernels, in_tree, stamped["UserWideCacheLocator"]]
     if _PREBUILD_INTO:  # auvsim's kernels into the new prebuilt folder (any other: as usual)
-        locators.insert(0, _prebuild_locator(caching, Path(_PREBUILD_INTO), stamp))
+        locators.insert(0, _folder_locator(caching, lambda: Path(_PREBUILD_INTO), stamp))
     impl = type("StampedCacheImpl", (caching.CompileResultCacheImpl,), {"_locator_classes": locators})
+    digested = digested_file_class(caching)
+    prebuilt_file = type("PrebuiltCacheFile", (digested,), {"writable": False})
 
     class StampedFunctionCache(caching.FunctionCache):
         _impl_class = impl
 
         def __init__(self, py_func):
             super().__init__(py_func)
+            self._cache_file = digested(self._cache_path, self._impl.filename_base, stamp)
             folder = None if _PREBUILD_INTO else _cache_dir_of(PREBUILT_DIR, inspect.getfile(py_func))
-            self.prebuilt = None if folder is None else caching.IndexDataCacheFile(
-                folder, self._impl.filename_base, stamp)
+            self.prebuilt = None if folder is None else prebuilt_file(folder, self._impl.filename_base, stamp)
 
         def _load_overload(self, sig, target_context):
-            try:
-                data = super()._load_overload(sig, target_context)
-            except Exception as exc:  # noqa: BLE001 - a cache file that cannot be read: set aside, compile again
-                _set_aside(self._cache_file, exc)
-                data = None
+            data = loading_guarded(lambda: super(StampedFunctionCache, self)._load_overload(sig, target_context),
+                                   self._cache_file)
             if data is not None or not self._enabled or self.prebuilt is None:
                 return data
             key = self._index_key(sig, target_context.codegen())
@@ -115,42 +133,23 @@ def _cache_class():
     return StampedFunctionCache
 
 
-_SET_ASIDE: set = set()
+def _user_kernel_root() -> Path:
+    """Where numba's cache of auvsim's kernels lives: ``cache_path("kernels")`` of the user cache."""
+    from .cachedir import cache_path
+
+    return cache_path("kernels")
 
 
-def _set_aside(cache_file, exc: Exception) -> None:
-    """A compiled-kernel cache whose index or data cannot be read (garbled, truncated: numba raises
-    whatever its unpickling meets) is renamed ``*.damaged`` (index and data files of that kernel), so
-    that the kernel compiles again and numba writes a fresh cache; one line on stderr says so. Never
-    an error of the user's input: before this, the failure surfaced inside the first kernel call and
-    was blamed on the scenario key being computed (``cruise_speed_mps: 'utf-8' codec ...``)."""
-    import sys
+def _folder_locator(caching, root_of, stamp: str):
+    """A locator that puts every kernel of the package below the folder ``root_of()`` (the layout of
+    :func:`_cache_dir_of`), for the prebuilt folder and for the user cache; None (numba's next
+    locator) for a file outside the package or a folder that cannot be written."""
 
-    index = Path(getattr(cache_file, "_index_path", "") or "")
-    folder = index.parent if index.name else None
-    if folder is None or index in _SET_ASIDE:
-        return
-    _SET_ASIDE.add(index)
-    stem = index.name[: -len(".nbi")] if index.name.endswith(".nbi") else index.stem
-    moved = []
-    for f in [index, *folder.glob(f"{stem}.*.nbc")]:
-        try:
-            os.replace(f, f.with_name(f.name + ".damaged"))
-            moved.append(f.name)
-        except OSError:
-            pass
-    print(f"auvsim: a damaged compiled-kernel cache ({folder / stem}.*: {type(exc).__name__}) was set aside as "
-          f"*.damaged; the kernel is compiled again", file=sys.stderr)
-
-
-def _prebuild_locator(caching, root: Path, stamp: str):
-    """A locator that puts every kernel in ``root`` (the prebuilt layout of :func:`_cache_dir_of`)."""
-
-    class PrebuildLocator(caching._CacheLocator):
-        def __init__(self, py_func, py_file):
+    class FolderLocator(caching._CacheLocator):
+        def __init__(self, py_func, py_file, path):
             self._py_file = py_file
             self._lineno = py_func.__code__.co_firstlineno
-            self._cache_path = _cache_dir_of(root, py_file)
+            self._cache_path = path
 
         def get_cache_path(self):
             return self._cache_path
@@ -163,13 +162,16 @@ def _prebuild_locator(caching, root: Path, stamp: str):
 
         @classmethod
         def from_function(cls, py_func, py_file):
-            if _cache_dir_of(root, py_file) is None:
+            if _cache_dir_of(_PACKAGE, py_file) is None:
                 return None  # not one of auvsim's kernels: numba's next locator
-            self = cls(py_func, py_file)
-            self.ensure_cache_path()
+            try:
+                self = cls(py_func, py_file, _cache_dir_of(root_of(), py_file))
+                self.ensure_cache_path()
+            except OSError:
+                return None
             return self
 
-    return PrebuildLocator
+    return FolderLocator
 
 
 try:  # pragma: no cover - exercised in both states by the test suite

@@ -6,6 +6,8 @@
   overwritten at its start, middle or end, truncated, emptied, its digest missing, written by
   another numba, another kernel's file copied over it) is removed with one line on stderr naming
   it, the kernel compiles again, and the numbers are those of an undamaged cache;
+- the generated vehicle modules (:mod:`auvsim.vehicle.codegen`) carry a digest too, and numba's
+  cache of their ``cfunc`` kernels is digested wherever it lies (``NUMBA_CACHE_DIR`` included);
 - ``auvsim cache info`` and ``auvsim cache clear`` show and empty the caches.
 
 Two layers, to keep it fast: whole ``auvsim run`` processes of one small scenario (2 s) for the
@@ -270,9 +272,11 @@ print("TINY", json.dumps(out))
 """
 
 
-def _tiny(root: Path, names: list, folders: list):
+def _tiny(root: Path, names: list, folders: list, numba_cache_dir: Path | None = None):
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "AUVSIM_NUMBA")}
     env.update(AUVSIM_CACHE_DIR=str(root / "cache"), PYTHONDONTWRITEBYTECODE="1")
+    if numba_cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = str(numba_cache_dir)
     res = subprocess.run([sys.executable, "-c", _TINY_RUN, "|".join(map(str, folders)), *names], capture_output=True,
                          text=True, env=env, cwd=root, stdin=subprocess.DEVNULL)
     assert res.returncode == 0, res.stderr
@@ -338,6 +342,56 @@ def test_an_undamaged_small_kernel_loads_from_its_cache_without_a_word(tiny_matr
         assert value == before and hits == 1, way
     # one line for each damaged file, and none besides
     assert len([ln for ln in stderr.splitlines() if "compiled-kernel cache file" in ln]) == len(found), stderr
+
+
+def test_with_numba_cache_dir_set_the_caches_are_digested_too(tmp_path):
+    """``NUMBA_CACHE_DIR`` moves numba's cache files out of auvsim's cache root (a generated vehicle
+    module's ``cfunc`` cache among them): they are digested and checked all the same."""
+    import hashlib
+
+    numba_dir = tmp_path / "numba"
+    cases = {("kernel", "nbc"): "tiny_nd_kernel", ("cfunc", "nbc"): "tiny_nd_cfunc", ("cfunc", "nbi"): "tiny_nd_cfunc_i"}
+    for i, ((way, _kind), name) in enumerate(cases.items()):
+        folder, source, call = TINY[way]
+        (tmp_path / folder).mkdir(parents=True, exist_ok=True)
+        (tmp_path / folder / f"{name}.py").write_text(source.format(k=i + 7) + f"CALL = {call!r}\n")
+    folders = sorted({tmp_path / TINY[way][0] for way, _ in cases})
+    first, _ = _tiny(tmp_path, list(cases.values()), folders, numba_dir)
+    targets = {}
+    for (way, kind), name in cases.items():
+        found = [f for f in numba_dir.rglob(f"{name}.*") if f.suffix == f".{kind}"]
+        assert len(found) == 1 and Path(f"{found[0]}.sha256").is_file(), (name, found)
+        targets[name] = found[0]
+        _damage(found[0], "64@middle")
+    after, stderr = _tiny(tmp_path, list(cases.values()), folders, numba_dir)
+    assert "Traceback" not in stderr
+    for name, target in targets.items():
+        assert after[name] == [first[name][0], 0], name  # the same number, compiled again
+        assert len([ln for ln in stderr.splitlines() if str(target) in ln]) == 1, stderr
+        assert Path(f"{target}.sha256").read_text().split()[0] == hashlib.sha256(target.read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize("how", ["64@middle", "empty", "no digest"])
+def test_a_damaged_generated_vehicle_module_is_generated_again(pristine, tmp_path, how):
+    """The vehicle model's generated module (codegen, under ``cache/models``) carries a digest too:
+    damaged, emptied or without its digest, it is removed with one line, generated again, and the
+    run gives the same numbers."""
+    import hashlib
+
+    work, cache, prebuilt, _files, golden = pristine
+    mine = tmp_path / "cache"
+    shutil.copytree(cache, mine)
+    modules = sorted((mine / "models").glob("*.py"))
+    assert modules and all(Path(f"{m}.sha256").is_file() for m in modules), modules
+    target = modules[0]
+    _damage(target, how)
+    res = _run(work, mine, prebuilt, f"{tmp_path.name}.h5")
+    assert res.returncode == 0, res.stderr
+    lines = [ln for ln in res.stderr.splitlines() if "compiled-kernel cache" in ln]
+    assert len(lines) == 1 and str(target) in lines[0] and "Traceback" not in res.stderr, res.stderr
+    _same_numbers(golden, work / f"{tmp_path.name}.h5")
+    assert Path(f"{target}.sha256").read_text().split()[:2] == [hashlib.sha256(target.read_bytes()).hexdigest(),
+                                                                 target.name]
 
 
 def test_a_damaged_prebuilt_file_is_passed_over_not_removed(pristine, tmp_path):

@@ -20,9 +20,11 @@ a second time after a short pause before the file is taken for damaged.
 What is checked: every cache file of :func:`auvsim.core.jit.kernel` (wherever it lies), and every
 numba cache file under auvsim's cache root (:func:`auvsim.core.cachedir.cache_root`), whatever
 compiled it: :func:`install_guard` makes numba's ``cache=True`` (``njit`` and ``cfunc``) use
-:func:`guarded_cache_class`, which checks the files of a cache under that root (the generated
-vehicle modules of ``cache_path("models")``, whose numba cache lies beside them) and leaves every
-other numba cache of the process as numba has it. A digest names its file, so a cache file copied
+:func:`guarded_cache_class`, which checks the files of a cache under that root, or of a function
+whose source lies under it (the generated vehicle modules of ``cache_path("models")``, whose numba
+cache lies beside them, or under ``NUMBA_CACHE_DIR`` where that is set), and leaves every other
+numba cache of the process as numba has it. The generated modules themselves are digested the
+same way (:mod:`auvsim.vehicle.codegen`). A digest names its file, so a cache file copied
 over another with its own digest is refused too.
 """
 
@@ -30,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import inspect
 import io
 import os
 import pickle
@@ -44,9 +47,11 @@ _REPORTED: set = set()
 
 def identity() -> str:
     """The compilers a cache file is valid for (written in its digest file, checked on load)."""
-    import llvmlite
-    import numba
-
+    try:
+        import llvmlite
+        import numba
+    except ImportError:  # pure Python (a generated vehicle module is digested all the same)
+        return "numba none"
     return f"numba {numba.__version__} llvmlite {llvmlite.__version__}"
 
 
@@ -194,7 +199,10 @@ def guarded_cache_class(caching):
     class GuardedFunctionCache(caching.FunctionCache):
         def __init__(self, py_func):
             super().__init__(py_func)
-            if under(self._cache_path, cache_root()):
+            root = cache_root()
+            # a source under the root (a generated vehicle module; its cache may lie in NUMBA_CACHE_DIR),
+            # or a cache under it
+            if under(self._cache_path, root) or under(inspect.getfile(py_func), root):
                 self._cache_file = digested(self._cache_path, self._impl.filename_base,
                                             self._impl.locator.get_source_stamp())
 

@@ -46,7 +46,11 @@ so a second run, and every sweep worker after the first, loads it. Its name carr
 generator's source, the model's source file, the parameters' structure and structural values, the
 roles held constant, and the numba, CasADi and Python versions: a model whose source changes is
 generated again. The file is written under a temporary name and renamed (two processes may race:
-both write the same text).
+both write the same text), then its sha256 digest beside it, the same way
+(:mod:`auvsim.core.kernelcache`); the module is executed from bytes whose digest held, so a
+damaged, truncated, emptied or foreign file (or one without a digest) is removed with one line
+naming it and generated again, never imported. numba's cache of its ``cfunc`` kernels is digested
+too (:func:`auvsim.core.kernelcache.install_guard`).
 """
 
 from __future__ import annotations
@@ -401,10 +405,20 @@ _LOADED: dict = {}
 _LOCK = threading.Lock()
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def _write_atomic(path: Path, text: str) -> bytes:
+    """``text`` into ``path`` (a temporary name, then ``os.replace``), then its digest (the same
+    way); the bytes written."""
+    from ..core.kernelcache import write_digest
+
+    data = text.encode("utf-8")
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    write_digest(path, hashlib.sha256(data).hexdigest())
+    return data
 
 
 def generated_module(model, params, constant_roles=()):
@@ -421,17 +435,20 @@ def generated_module(model, params, constant_roles=()):
             return mod
         from ..core.cachedir import cache_path
 
+        from ..core.kernelcache import read_verified
+
         path = cache_path("models") / f"{_safe(model.name)}_{key}.py"
-        if not path.exists():
+        data = read_verified(path)  # None: not there, or damaged (then removed, with one line)
+        if data is None:
             with symbols_refuse_float():  # Python's math on a symbol: an error naming the line, not a NaN
                 text = generate_source(model, params, constant_roles, key, COMPILED)
-            _write_atomic(path, text)
+            data = _write_atomic(path, text)
         name = f"auvsim_generated_{path.stem}"
         spec = importlib.util.spec_from_file_location(name, path)
         mod = importlib.util.module_from_spec(spec)
         sys.modules[name] = mod  # numba's cache finds a module's globals by its name
-        try:
-            spec.loader.exec_module(mod)
+        try:  # the verified bytes, not the file again (another process may replace it meanwhile)
+            exec(compile(data, str(path), "exec", dont_inherit=True), vars(mod))
         except Exception as exc:  # noqa: BLE001 - numba refused the generated code
             sys.modules.pop(name, None)
             raise ModelCodeError(f"vehicle model {model.name!r}: its generated kernels ({path}) do not compile: "

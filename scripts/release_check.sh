@@ -7,12 +7,14 @@
 #   3. `twine check` on both artefacts, `check-wheel-contents` on the wheel, the wheel's tag against
 #      what it carries (prebuilt machine code: not py3-none-any);
 #   4. the wheel installed into a fresh venv, and the README's quick start
-#      (`auvsim run paper-large/fig6`) run in an empty folder, with auvsim's cache in a folder of its
-#      own; nothing may be written under the installed package by the run.
+#      (`auvsim run paper-large/fig6`) run in an empty folder, with auvsim's cache in an empty folder
+#      of its own (a fresh machine: each step's time is the first run's, then a warm run's); nothing
+#      may be written under the installed package by the runs.
 #
 #   scripts/release_check.sh [OUTDIR]    # OUTDIR: keep the sdist and the wheel there
 #
-# PYTHON names the interpreter (default python3). Exit 0 when every step held; the first failing
+# PYTHON names the interpreter (default python3); AUVSIM_PREBUILD=0 builds the pure wheel without
+# prebuilt kernels instead (the build backend reads it), for the comparison of docs/performance.md. Exit 0 when every step held; the first failing
 # step's output and a non-zero exit otherwise. Prints each step's time and the total.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -67,13 +69,22 @@ PKG=$(cd "$WORK/empty" && "$WORK/user/bin/python" -c "import auvsim, os; print(o
 case "$PKG" in "$WORK"/user/*) ;; *) echo "release_check: auvsim imported from $PKG, not the fresh venv" >&2; exit 1 ;; esac
 listing() { (cd "$PKG" && find . -type f ! -name '*.pyc' -printf '%p %s\n' | sort); }
 listing > "$WORK/before.txt"
-(cd "$WORK/empty" && AUVSIM_CACHE_DIR="$WORK/cache" "$WORK/user/bin/auvsim" run paper-large/fig6)
+# as on a fresh machine: an empty user cache of its own, none of auvsim's or numba's cache settings
+quick_start() {
+    (cd "$WORK/empty" && env -u NUMBA_CACHE_DIR -u AUVSIM_PREBUILT_DIR -u AUVSIM_PREBUILD_INTO -u AUVSIM_NUMBA \
+        AUVSIM_CACHE_DIR="$WORK/cache" "$WORK/user/bin/auvsim" run "$@" paper-large/fig6)
+}
+quick_start
 test -s "$WORK/empty/results/fig6-ltv-sdw-50m-large.h5" \
     || { echo "release_check: the quick start wrote no results/fig6-ltv-sdw-50m-large.h5" >&2; exit 1; }
+step "the README's quick start ran from an empty folder, first run"
+quick_start --force -q > /dev/null
+step "the quick start again, warm"
 listing > "$WORK/after.txt"
 diff "$WORK/before.txt" "$WORK/after.txt" \
-    || { echo "release_check: the run wrote under the installed package $PKG" >&2; exit 1; }
-step "the README's quick start ran from an empty folder; nothing written under $PKG"
+    || { echo "release_check: the runs wrote under the installed package $PKG" >&2; exit 1; }
+"$WORK/user/bin/auvsim" cache info > /dev/null
+step "nothing written under $PKG; auvsim cache info"
 
 if [ -n "$KEEP" ]; then
     mkdir -p "$KEEP" && cp "$SDIST" "$WHEEL" "$KEEP"/

@@ -275,6 +275,8 @@ def run(
                                                         "(paper/fig6; auvsim scenarios lists them); each is run in turn.",
                                                    show_default=False, metavar="SCENARIO...")],
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 results file [default: results/<scenario name>.h5].")] = None,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=V sets a scenario key by dotted name for this run (the keys of sweep --set, one value); repeatable; recorded in the results file.",
+                                                      metavar="KEY=V", autocompletion=complete_set)] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     allow_long: Annotated[bool, typer.Option("--allow-long", help=ALLOW_LONG_HELP)] = False,
@@ -287,6 +289,11 @@ def run(
         if output is not None and len(scenarios) > 1:
             raise BadInput([f"--output: one output file for {len(scenarios)} scenarios; give one scenario, "
                             "or leave --output out (each goes to results/<name>.h5)"])
+        sets = {}
+        if set_:
+            from .sweep.spec import parse_run_sets  # the sweep's parser of --set (imported only when given)
+
+            sets = parse_run_sets(set_)
         from .tables import summary_table
         from ..core.textsafe import markup_safe
 
@@ -295,7 +302,7 @@ def run(
         files = [resolve(s) for s in scenarios]  # a file, or a shipped scenario's name (paper/fig6)
         for scenario in files:
             summary, path = run_scenario_file(scenario, output, force, progress_console=None if quiet else err.console,
-                                              allow_long=allow_long)
+                                              allow_long=allow_long, sets=sets)
             out.print(summary_table(summary, title=markup_safe(f"{summary['_name']}  ->  {path}")))
 
     _guard(go, debug)

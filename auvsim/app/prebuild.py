@@ -30,6 +30,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -118,7 +119,10 @@ def build_prebuilt(dest: Path = DEFAULT_DEST, log=print) -> Path:
     env = {k: v for k, v in os.environ.items()
            if k not in ("AUVSIM_NUMBA", "NUMBA_DISABLE_JIT", "NUMBA_CACHE_DIR", "NUMBA_CPU_FEATURES",
                         "AUVSIM_PREBUILT_DIR")}
-    env.update(NUMBA_CPU_NAME="generic", AUVSIM_PREBUILD_INTO=str(tmp),
+    # the generated vehicle modules the cases compile go to a cache of the child's own, removed after:
+    # the build writes nothing into the builder's user cache
+    scratch = tempfile.mkdtemp(prefix="auvsim-prebuild-cache-")
+    env.update(NUMBA_CPU_NAME="generic", AUVSIM_PREBUILD_INTO=str(tmp), AUVSIM_CACHE_DIR=scratch,
                PYTHONPATH=os.pathsep.join([str(_PACKAGE.parent)] + [p for p in [env.get("PYTHONPATH")] if p]))
     try:
         subprocess.run([sys.executable, "-c", "from auvsim.app.prebuild import _compile_all; _compile_all()"],
@@ -135,6 +139,7 @@ def build_prebuilt(dest: Path = DEFAULT_DEST, log=print) -> Path:
         shutil.rmtree(old, ignore_errors=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+        shutil.rmtree(scratch, ignore_errors=True)
     log(f"auvsim.app.prebuild: {n} kernels compiled for a generic CPU into {dest} in {time.perf_counter() - t0:.0f} s")
     return dest
 

@@ -94,14 +94,36 @@ def simulate(sc: Scenario | str | Path, progress=None, system=None) -> Result:
     return Result(sc, tr, summary, attrs)
 
 
-def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None, allow_long: bool = False):
+def with_sets(sc: Scenario, sets: dict) -> Scenario:
+    """``sc`` with the dotted keys of ``sets`` (``auvsim run --set``) set and validated again; the
+    scenario keeps its file's text (the run file records ``sets`` beside it: ``scenario_set_json``).
+    A problem is a ``ScenarioError`` naming the file, the key and what it expects, and the ``--set``
+    items it came from."""
+    from ..scenario import ScenarioError, variant, with_origin
+
+    if not sets:
+        return sc
+    _data, text, base_dir, source = _origin(sc)
+    given = ", ".join(f"{k}={v}" for k, v in sets.items())
+    try:
+        out = variant(sc, sets)
+    except ScenarioError as exc:
+        raise ScenarioError([f"{p} (--set {given})" for p in exc.problems]) from None
+    return with_origin(out, _origin(out)[0], text, base_dir, source)
+
+
+def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None, allow_long: bool = False,
+                      sets: dict | None = None):
     """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input
-    (also work above the bound of :mod:`auvsim.app.workbound` unless ``allow_long``). The library API
-    underneath (:mod:`auvsim.api`): ``load_scenario``, :func:`simulate`, :meth:`Result.save`; one
-    writer per output (:mod:`auvsim.results.outlock`)."""
+    (also work above the bound of :mod:`auvsim.app.workbound` unless ``allow_long``). ``sets``:
+    dotted scenario keys to set for this run (``--set``: :func:`with_sets`), recorded in the run
+    file (``scenario_set_json``). The library API underneath (:mod:`auvsim.api`): ``load_scenario``,
+    :func:`simulate`, :meth:`Result.save`; one writer per output (:mod:`auvsim.results.outlock`)."""
+    import json
+
     from .workbound import check_work
 
-    sc = load_with_origin(path)
+    sc = with_sets(load_with_origin(path), sets or {})
     check_work(sc, str(path), allow_long)
     from ..loop.system import build
 
@@ -112,6 +134,8 @@ def run_scenario_file(path: Path, output: Path | None, force: bool, progress_con
     with output_lock(out):
         check_output_path(out, force, inputs=inputs)  # another writer may have finished meanwhile
         result = _simulate(sc, system, progress_console)
+        if sets:
+            result.provenance["scenario_set_json"] = json.dumps(sets, sort_keys=True)
         result.save(out, overwrite=True)  # the output path was checked above, under the lock
     summary = dict(result.summary)
     summary["_name"] = sc.name

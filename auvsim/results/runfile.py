@@ -44,7 +44,8 @@ File attributes: ``auvsim_version``, ``schema_version``, ``kind`` ("run"),
 ``scenario_yaml``, ``scenario_name``, ``seed``, ``seed_streams``, ``created``,
 ``vehicle_yaml``, ``piqp_version``, ``numerics_platform`` (:func:`auvsim.core.numerics.platform`:
 the library code paths that decide the last bits), ``nu_trim_revps``, ``vehicle_length_scale`` and
-``vehicle_params_json`` (the parameters actually simulated, after scaling).
+``vehicle_params_json`` (the parameters actually simulated, after scaling); ``scenario_set_json``
+(a JSON object of dotted key -> value) when ``auvsim run --set`` changed keys of ``scenario_yaml``.
 """
 
 from __future__ import annotations

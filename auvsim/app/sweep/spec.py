@@ -103,6 +103,32 @@ def parse_set(item: str) -> tuple[str, list]:
     return key, [parse_scalar(t, key) for t in tokens]
 
 
+def parse_run_sets(items: list[str]) -> dict:
+    """``auvsim run --set KEY=V`` items as ``{dotted key: value}``: each read by :func:`parse_set`,
+    the sweep's parser (the same keys, values and messages), with one value per key (a run is one
+    case; several are a sweep). Every problem at once as a ``ScenarioError``."""
+    sets: dict = {}
+    problems: list[str] = []
+    for item in items:
+        try:
+            k, vals = parse_set(item)
+        except ScenarioError as exc:
+            problems.extend(exc.problems)
+            continue
+        if len(vals) != 1:
+            problems.append(f"--set {k}: a run takes one value, got {len(vals)} ({item.partition('=')[2]}); "
+                            "several values are a sweep: auvsim sweep --set")
+        elif k in sets:
+            problems.append(f"--set {k}: given twice")
+        elif k == "sweep" or k.startswith("sweep."):
+            problems.append(f"--set {k}: sweep is not a scenario key of a run")
+        else:
+            sets[k] = vals[0]
+    if problems:
+        raise ScenarioError(problems)
+    return sets
+
+
 def load_sweep(path: Path, offsets: str | None, sets: list[str], seeds: int | None) -> SweepSpec:
     """Read the base scenario and its optional ``sweep:`` section; the command line overrides it."""
     text = read_text(path)

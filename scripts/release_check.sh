@@ -32,7 +32,8 @@ step() {
 
 "$PY" -m venv "$WORK/tools"
 "$WORK/tools/bin/python" -m pip install -q --upgrade pip
-"$WORK/tools/bin/python" -m pip install -q build twine check-wheel-contents
+# twine 6.1: the first to read Metadata-Version 2.4 (PEP 639 license-files)
+"$WORK/tools/bin/python" -m pip install -q "build>=1.2" "twine>=6.1" "check-wheel-contents>=0.6"
 step "tools installed: build, twine, check-wheel-contents"
 
 # without a folder argument `build` makes the sdist, then the wheel from the unpacked sdist

@@ -437,3 +437,25 @@ def test_cache_info_and_clear(cli, tmp_path, monkeypatch):
     assert keep.read_text() == "mine"
     assert "nothing to clear" in cli("cache", "clear").stdout
     assert "kernels: " in cli("cache", "info").stdout and "not there" in cli("cache", "info").stdout
+
+
+def test_cache_clear_names_a_file_it_could_not_remove(cli, tmp_path, monkeypatch):
+    import auvsim.app.cache as cache
+
+    monkeypatch.setenv("AUVSIM_CACHE_DIR", str(tmp_path / "c"))
+    (tmp_path / "c" / "kernels").mkdir(parents=True)
+    (tmp_path / "c" / "kernels" / "a.nbi").write_bytes(b"x")
+    stuck = tmp_path / "c" / "kernels" / "a.nbi"
+
+    def rmtree(path, onexc=None, onerror=None):  # as on a read-only file system
+        exc = PermissionError(13, "Permission denied")
+        if onexc is not None:
+            onexc(os.unlink, str(stuck), exc)
+        else:
+            onerror(os.unlink, str(stuck), (PermissionError, exc, None))
+
+    monkeypatch.setattr(cache.shutil, "rmtree", rmtree)
+    res = cli("cache", "clear")
+    assert res.exit_code == 2, (res.stdout, res.stderr)
+    assert res.stderr.strip() == f"error: {stuck}: could not be removed (Permission denied)", res.stderr
+    assert res.stdout.strip() == f"kernels: removed 0 files of 1 from {tmp_path / 'c' / 'kernels'}", res.stdout

@@ -97,5 +97,7 @@ def clear() -> tuple[list[str], list[str]]:
             shutil.rmtree(c.path, onexc=failed)
         else:  # pragma: no cover - 3.11
             shutil.rmtree(c.path, onerror=failed)
-        said.append(f"{c.name}: removed {files} files ({human(size)}) from {c.path}")
+        left, _ = c.usage()
+        said.append(f"{c.name}: removed {files - left} files" + (f" of {files}" if left else f" ({human(size)})")
+                    + f" from {c.path}")
     return said, problems

@@ -581,7 +581,8 @@ def cache_info():
 
 @cache_app.command("clear")
 def cache_clear():
-    """Remove the compiled kernels and generated modules of the user cache (the next run compiles again)."""
+    """Remove the compiled kernels and generated modules of the user cache (the next run compiles again).
+    Exit 2 when a file could not be removed (each named), as for a full disk."""
     from .cache import clear
 
     said, problems = clear()
@@ -590,7 +591,7 @@ def cache_clear():
     for p in problems:
         err.print(f"error: {p}", highlight=False, markup=False, soft_wrap=True)
     if problems:
-        raise typer.Exit(1)
+        raise typer.Exit(2)
 
 
 def main():  # console-script entry point

@@ -15,7 +15,7 @@ the installed package) is only read: a bad file there is passed over, never remo
 
 Two processes that compile the same kernel at once (the workers of a sweep) each replace the file
 and then its digest; a reader between the two sees a mismatch for an instant, so a mismatch is read
-a second time after a short pause before the file is taken for damaged.
+again after a short pause, twice (0.05 s, then 0.25 s), before the file is taken for damaged.
 
 What is checked: every cache file of :func:`auvsim.core.jit.kernel` (wherever it lies), and every
 numba cache file under auvsim's cache root (:func:`auvsim.core.cachedir.cache_root`), whatever
@@ -41,7 +41,7 @@ import time
 from pathlib import Path
 
 SUFFIX = ".sha256"
-_RETRY_PAUSE_S = 0.05
+_RETRY_PAUSES_S = (0.05, 0.25)  # a mismatch is read again after each pause (a writer between file and digest)
 _REPORTED: set = set()
 
 
@@ -95,7 +95,7 @@ def read_verified(path, *, writable: bool = True) -> bytes | None:
     """The bytes of the cache file ``path`` if its digest holds; None if it is missing, or if it does
     not hold: then the file is removed with its digest (``writable``; else passed over) and one line
     on stderr names it."""
-    for attempt in (0, 1):
+    for pause in (*_RETRY_PAUSES_S, None):
         try:
             data = Path(path).read_bytes()
         except FileNotFoundError:
@@ -106,8 +106,8 @@ def read_verified(path, *, writable: bool = True) -> bytes | None:
         reason = mismatch(path, data)
         if reason is None:
             return data
-        if attempt == 0:
-            time.sleep(_RETRY_PAUSE_S)  # a writer between the file and its digest: read again
+        if pause is not None:
+            time.sleep(pause)  # a writer between the file and its digest: read again
     reject(path, reason, writable=writable)
     return None
 

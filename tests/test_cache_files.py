@@ -221,7 +221,8 @@ def _damage(path: Path, how: str, other: Path | None = None) -> None:
 OVERWRITES = [f"{n}@{where}" for n in (8, 64, 4096) for where in ("start", "middle", "end")]
 DAMAGE = [*OVERWRITES, "truncate", "empty", "no digest", "other numba", "foreign"]
 # through whole `auvsim run`s: the damage that crashed runs before digests (issue 34), on both kinds
-RUN_CASES = [("nbc", "64@middle"), ("nbi", "8@start"), ("nbc", "4096@end")]
+RUN_CASES = [("nbc", "64@middle"), ("nbi", "8@start"),
+             pytest.param("nbc", "4096@end", marks=pytest.mark.thorough)]  # each a run; the matrix below has all
 
 
 @pytest.mark.parametrize("kind,how", RUN_CASES)
@@ -240,7 +241,7 @@ def test_a_damaged_cache_file_is_removed_and_the_run_gives_the_same_numbers(pris
     # compiled again into the user cache, with a fresh digest, and nothing written under the package
     assert _listing(PACKAGE) == before, "a run wrote under the package"
     assert target.is_file() and Path(f"{target}.sha256").is_file()
-    if (kind, how) == RUN_CASES[0]:  # the next run loads it without a word
+    if (kind, how) == ("nbc", "64@middle"):  # the next run loads it without a word
         again = _run(work, mine, prebuilt, f"{tmp_path.name}.h5")
         assert again.returncode == 0 and "compiled-kernel cache" not in again.stderr, again.stderr
 
@@ -371,7 +372,7 @@ def test_with_numba_cache_dir_set_the_caches_are_digested_too(tmp_path):
         assert Path(f"{target}.sha256").read_text().split()[0] == hashlib.sha256(target.read_bytes()).hexdigest()
 
 
-@pytest.mark.parametrize("how", ["64@middle", "empty", "no digest"])
+@pytest.mark.parametrize("how", ["64@middle", *(pytest.param(h, marks=pytest.mark.thorough) for h in ("empty", "no digest"))])
 def test_a_damaged_generated_vehicle_module_is_generated_again(pristine, tmp_path, how):
     """The vehicle model's generated module (codegen, under ``cache/models``) carries a digest too:
     damaged, emptied or without its digest, it is removed with one line, generated again, and the

@@ -77,7 +77,11 @@ def test_a_first_run_loads_every_kernel_and_compiles_none(tmp_path):
     out = _python(code, tmp_path)
     assert out["misses"] == 0 and out["hits"] >= 10, out
     assert out["note"] == ""
-    assert not list((tmp_path / "numba-cache").rglob("*.nbi"))  # nothing compiled, so nothing saved
+    # nothing of auvsim's kernels compiled, so nothing saved; the vehicle model's generated kernels are
+    # not prebuilt (auvsim.vehicle.codegen compiles them per model; numba caches them in NUMBA_CACHE_DIR
+    # under a folder named after the user cache's "models" folder)
+    saved = list((tmp_path / "numba-cache").rglob("*.nbi"))
+    assert saved == [p for p in saved if p.parent.name.startswith("models")], saved
 
 
 def _tamper_versions(root: Path):

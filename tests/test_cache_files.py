@@ -163,10 +163,13 @@ def pristine(tmp_path_factory):
         return sum(f.stat().st_size for f in files) if files else 1 << 60
 
     index, in_prebuilt = min(hit, key=size)
-    if not Path(index).exists():  # it came from the prebuilt copy: take it out, so that it compiles
+    # not in the prebuilt copy (where a wheel's prebuilt kernels are, as under CI): a damaged file of it in
+    # the user cache must make it compile, not load the prebuilt version
+    if in_prebuilt and Path(in_prebuilt).exists():
         for f in [Path(in_prebuilt), *data_of(in_prebuilt)]:
             for g in (f, Path(f"{f}.sha256")):
                 g.unlink(missing_ok=True)
+    if not Path(index).exists():  # it came from the prebuilt copy: it compiles into the user cache now
         again = _run(work, cache, prebuilt, "golden.h5")
         assert again.returncode == 0, again.stderr
     files = {"nbi": Path(index), "nbc": data_of(index)[0]}

@@ -157,21 +157,26 @@ def pristine(tmp_path_factory):
     def data_of(index):
         return sorted(Path(index).parent.glob(Path(index).name[: -len(".nbi")] + ".*.nbc"))
 
-    def size(pair):
+    def size(pair):  # a kernel of one data file (one signature, one CPU), the smallest
         index = Path(pair[0]) if Path(pair[0]).exists() else Path(pair[1] or "")
         files = data_of(index) if index.name else []
-        return sum(f.stat().st_size for f in files) if files else 1 << 60
+        return sum(f.stat().st_size for f in files) if len(files) == 1 else 1 << 60
 
     index, in_prebuilt = min(hit, key=size)
+    assert size((index, in_prebuilt)) < 1 << 60, hit
     # not in the prebuilt copy (where a wheel's prebuilt kernels are, as under CI): a damaged file of it in
     # the user cache must make it compile, not load the prebuilt version
-    if in_prebuilt and Path(in_prebuilt).exists():
+    held = bool(in_prebuilt) and Path(in_prebuilt).exists()
+    if held:
         for f in [Path(in_prebuilt), *data_of(in_prebuilt)]:
             for g in (f, Path(f"{f}.sha256")):
                 g.unlink(missing_ok=True)
-    if not Path(index).exists():  # it came from the prebuilt copy: it compiles into the user cache now
+    if held or not Path(index).exists():
+        # it may have come from the prebuilt copy (the user cache's index, if any, of another signature):
+        # a run compiles it into the user cache now, or loads it from there
         again = _run(work, cache, prebuilt, "golden.h5")
         assert again.returncode == 0, again.stderr
+    assert len(data_of(index)) == 1, data_of(index)  # the one data file the runs load
     files = {"nbi": Path(index), "nbc": data_of(index)[0]}
     assert all(f.is_file() and Path(f"{f}.sha256").is_file() for f in files.values()), files
     assert "compiled-kernel cache" not in probe.stderr, probe.stderr

@@ -232,17 +232,16 @@ class GuardedEstimator:
         return r
 
     def nees(self, x_true):
-        r = self._call("nees(x_true)", self._inner.nees, read_only(x_true))
-        if not is_real(r):
-            raise PluginError(self._who, "nees(x_true)", f"returned {_shown(r)} (a {type(r).__name__}); "
-                              "expected a real number")
-        return r
+        return self._real("nees(x_true)", self._inner.nees, x_true)
 
     def _nees_block(self, x_true):
-        r = self._call("nees_block(x_true)", self._inner.nees_block, read_only(x_true))
+        return self._real("nees_block(x_true)", self._inner.nees_block, x_true)
+
+    def _real(self, call: str, fn, x_true):
+        """``fn(x_true)`` on a read-only view, which must return a real number."""
+        r = self._call(call, fn, read_only(x_true))
         if not is_real(r):
-            raise PluginError(self._who, "nees_block(x_true)", f"returned {_shown(r)} (a {type(r).__name__}); "
-                              "expected a real number")
+            raise PluginError(self._who, call, f"returned {_shown(r)} (a {type(r).__name__}); expected a real number")
         return r
 
     def _repair(self):

@@ -234,7 +234,7 @@ def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Pat
     (:func:`.render.write_folder`), and a signal ends it (``KeyboardInterrupt``) at the next figure
     or file, with nothing under its name."""
     from ...results.runfile import OutputError
-    from .render import FolderError, name_too_long, staging_name, write_folder
+    from .render import name_too_long, staging_name
 
     if fmt not in ("html", "md"):
         raise OutputError(f"--format: expected html or md, got {fmt!r}")
@@ -257,7 +257,16 @@ def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Pat
     if not above.is_dir():  # a regular file where a folder must be made: said before anything is drawn
         raise OutputError(f"{out_dir}: cannot create directory ({os.strerror(errno.ENOTDIR)}: {above})")
     sections = build_report(paths)
-    title = "auvsim report: " + ", ".join(p.name for p in paths)
+    return write_sections(out_dir, sections, "auvsim report: " + ", ".join(p.name for p in paths), fmt), sections
+
+
+def write_sections(out_dir: Path, sections, title: str, fmt: str) -> Path:
+    """Write a report's ``sections`` into ``out_dir`` all or nothing: ``report.html``, or
+    ``report.md`` with its figures as PNG files; returns the report's path. ``OutputError`` when
+    the folder cannot be made or written (a full disk: nothing of this report is left)."""
+    from ...results.runfile import OutputError
+    from .render import FolderError, write_folder
+
     # text read from the files may hold bytes that are not UTF-8 (h5py gives them as lone
     # surrogates): in the report they are visible escapes (\udc80), never an internal error
     if fmt == "html":
@@ -271,9 +280,9 @@ def write_report(paths: list[Path], out_dir: Path | None, fmt: str) -> tuple[Pat
         write_folder(out_dir, files)
     except FolderError as exc:
         raise OutputError(f"{exc.filename}: cannot create directory ({exc.strerror or exc})") from None
-    except OSError as exc:  # a full disk: nothing of this report is left (write_folder removed it)
+    except OSError as exc:  # write_folder removed what it had written
         raise OutputError(f"{out_dir}: cannot write the report ({exc.strerror or exc})") from None
-    return target, sections
+    return target
 
 
 __all__ = ["CSS", "DPI", "FIGSIZE", "PALETTE", "RUN_DATASETS", "RUN_WIDTH", "VERDICT_COLOURS", "Figure", "RunData",

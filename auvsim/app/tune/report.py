@@ -169,7 +169,7 @@ def study_sections(path: Path):
 def write_study_report(path: Path, out_dir: Path | None, fmt: str):
     """The report of a study: the front figure and the tables, html or md, written all or nothing."""
     from ...results.runfile import OutputError
-    from ..report.render import FolderError, render_html, render_md, write_folder
+    from ..report import write_sections
 
     if fmt not in ("html", "md"):
         raise OutputError(f"--format: expected html or md, got {fmt!r}")
@@ -177,21 +177,7 @@ def write_study_report(path: Path, out_dir: Path | None, fmt: str):
     if out_dir.exists() and not out_dir.is_dir():
         raise OutputError(f"{out_dir}: exists and is not a directory")
     sections = study_sections(path)
-    title = f"auvsim report: {path.name}"
-    if fmt == "html":
-        target = out_dir / "report.html"
-        files = {target.name: lambda: render_html(sections, title).encode("utf-8", "backslashreplace")}
-    else:
-        target = out_dir / "report.md"
-        files = {f"{fg.name}.png": (lambda fg=fg: fg.png) for s in sections for fg in s.figures}
-        files[target.name] = lambda: render_md(sections, title).encode("utf-8", "backslashreplace")
-    try:
-        write_folder(out_dir, files)
-    except FolderError as exc:
-        raise OutputError(f"{exc.filename}: cannot create directory ({exc.strerror or exc})") from None
-    except OSError as exc:
-        raise OutputError(f"{out_dir}: cannot write the report ({exc.strerror or exc})") from None
-    return target, sections
+    return write_sections(out_dir, sections, f"auvsim report: {path.name}", fmt), sections
 
 
 def export_trial(spec, path: Path, number: int) -> str:

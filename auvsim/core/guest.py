@@ -145,16 +145,19 @@ STEP_INFO_REALS = ("beta", "slack_pitch", "slack_altitude", "weight", "solve_tim
 STEP_INFO_INTS = ("status", "iterations")
 
 
-class GuardedController:
-    """A controller plug-in behind its guard: ``step`` gets a read-only view of the estimate and
-    must return a step info (:class:`auvsim.mpc.base.StepInfo`: ``beta`` and the other figures
-    real numbers, ``status`` and ``iterations`` integers); anything else is reached through."""
+class _Guard:
+    """A plug-in behind its guard: attributes read and written reach the plug-in itself; each of
+    the ``OPTIONAL`` methods the plug-in has is offered through the guard's ``_<name>`` (the loop
+    asks whether it has them, by hasattr); ``_who`` names it in every message."""
+
+    KIND: str = ""
+    OPTIONAL: tuple[str, ...] = ()
 
     def __init__(self, inner, name: str, module: str):
         self.__dict__["_inner"] = inner
-        self.__dict__["_who"] = label("controller", name, module)
+        self.__dict__["_who"] = label(self.KIND, name, module)
         self.__dict__["_views"] = _Views()
-        for optional in ("prediction", "warm_up"):  # the loop asks whether it has them (hasattr)
+        for optional in self.OPTIONAL:
             if callable(getattr(inner, optional, None)):
                 self.__dict__[optional] = getattr(self, "_" + optional)
 
@@ -163,6 +166,14 @@ class GuardedController:
 
     def __setattr__(self, attr, value):
         setattr(self._inner, attr, value)
+
+
+class GuardedController(_Guard):
+    """A controller plug-in behind its guard: ``step`` gets a read-only view of the estimate and
+    must return a step info (:class:`auvsim.mpc.base.StepInfo`: ``beta`` and the other figures
+    real numbers, ``status`` and ``iterations`` integers); anything else is reached through."""
+
+    KIND, OPTIONAL = "controller", ("prediction", "warm_up")
 
     def step(self, x_hat):
         try:
@@ -197,23 +208,11 @@ class GuardedController:
 _MISSING = object()
 
 
-class GuardedEstimator:
+class GuardedEstimator(_Guard):
     """An estimator plug-in behind its guard: the measurement and the true state reach it as
     read-only views; ``step_flags`` must return an integer (the flags), ``nees`` a real number."""
 
-    def __init__(self, inner, name: str, module: str):
-        self.__dict__["_inner"] = inner
-        self.__dict__["_who"] = label("estimator", name, module)
-        self.__dict__["_views"] = _Views()
-        for optional in ("start", "nees_block", "repair"):  # the loop asks whether it has them (hasattr)
-            if callable(getattr(inner, optional, None)):
-                self.__dict__[optional] = getattr(self, "_" + optional)
-
-    def __getattr__(self, attr):
-        return getattr(self._inner, attr)
-
-    def __setattr__(self, attr, value):
-        setattr(self._inner, attr, value)
+    KIND, OPTIONAL = "estimator", ("start", "nees_block", "repair")
 
     def _call(self, call: str, fn, *args, **kw):
         try:

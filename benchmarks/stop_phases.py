@@ -31,7 +31,8 @@ SCENARIO = ROOT / "scenarios/paper/fig4_ltv_const_20m.yaml"
 
 
 def group_of(pgid: int) -> list[tuple[int, str, str]]:
-    """(pid, state, command) of every process of the process group ``pgid``."""
+    """(pid, state, command) of every process of the process group ``pgid`` (zombies included;
+    tests/test_stops.py uses it too)."""
     out = []
     for p in Path("/proc").iterdir():
         if not p.name.isdigit():
@@ -44,7 +45,7 @@ def group_of(pgid: int) -> list[tuple[int, str, str]]:
             cmd = (p / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
         except (OSError, ValueError, IndexError):
             continue
-        out.append((int(p.name), fields[0], cmd[:90]))
+        out.append((int(p.name), fields[0], cmd[:120]))
     return out
 
 

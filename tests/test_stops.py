@@ -36,6 +36,9 @@ import pytest
 
 from test_robustness import env, scenario
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from stop_phases import group_of as group  # noqa: E402  (the benchmark's reader of a process group, /proc)
+
 _MAIN = """
 from auvsim.app.cli import main
 sys.argv = ["auvsim"] + sys.argv[1:]
@@ -119,24 +122,6 @@ def _start(tmp_path: Path, *args, hold_start: bool = False) -> subprocess.Popen:
                                 start_new_session=True)
     finally:
         err.close()
-
-
-def group(pgid: int) -> list[tuple[int, str, str]]:
-    """(pid, state, command) of every process of the process group ``pgid`` (zombies included)."""
-    out = []
-    for p in Path("/proc").iterdir():
-        if not p.name.isdigit():
-            continue
-        try:
-            stat = (p / "stat").read_text()
-            fields = stat[stat.rfind(")") + 2:].split()
-            if int(fields[2]) != pgid:
-                continue
-            cmd = (p / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
-        except (OSError, ValueError, IndexError):
-            continue
-        out.append((int(p.name), fields[0], cmd[:120]))
-    return out
 
 
 def _kill_group(pgid: int) -> None:

@@ -8,11 +8,21 @@ The public API (docs/api.md) is imported lazily, so that ``import auvsim`` stays
 
 __version__ = "0.2.0"
 
-_API = {"load_scenario": "api", "make_scenario": "api", "variant": "api", "simulate": "api", "Result": "api",
-        "run_sweep": "api", "region_maps": "api", "json_schema": "api", "Scenario": "api",
-        "ScenarioError": "core.errors",
-        "open_run": "results.readers", "open_sweep": "results.readers",
-        "SweepCases": "results.readers"}
+_API = {
+    "load_scenario": "api",
+    "make_scenario": "api",
+    "variant": "api",
+    "simulate": "api",
+    "Result": "api",
+    "run_sweep": "api",
+    "region_maps": "api",
+    "json_schema": "api",
+    "Scenario": "api",
+    "ScenarioError": "core.errors",
+    "open_run": "results.readers",
+    "open_sweep": "results.readers",
+    "SweepCases": "results.readers",
+}
 __all__ = ["__version__", *_API]
 
 

@@ -17,8 +17,18 @@ from .scenario import Scenario, load_with_origin, variant
 from .scenario import origin as _origin
 from .scenario import with_origin as _with_origin
 
-__all__ = ["Result", "ScenarioError", "Scenario", "load_scenario", "make_scenario", "variant", "simulate",
-           "run_sweep", "region_maps", "json_schema"]
+__all__ = [
+    "Result",  # noqa: F822 (lazy: the module's __getattr__ imports the runner on first use)
+    "ScenarioError",
+    "Scenario",
+    "load_scenario",
+    "make_scenario",
+    "variant",
+    "simulate",  # noqa: F822 (lazy, as Result)
+    "run_sweep",
+    "region_maps",
+    "json_schema",
+]
 # one scenario to one result: auvsim.app.runner's, imported on first use (it loads the closed loop and numba)
 _RUNNER = ("Result", "simulate")
 
@@ -54,7 +64,9 @@ def _axes(offsets, set_: dict | None) -> dict:
 
     axes = {}
     if offsets is not None:
-        axes[OFFSET_KEY] = parse_offsets(offsets, "offsets") if isinstance(offsets, str) else [float(v) for v in offsets]
+        axes[OFFSET_KEY] = (
+            parse_offsets(offsets, "offsets") if isinstance(offsets, str) else [float(v) for v in offsets]
+        )
     for k, v in (set_ or {}).items():
         axes[str(k)] = list(v) if isinstance(v, (list, tuple)) else [v]
     return axes
@@ -69,14 +81,28 @@ def _resolution_items(resolution) -> list[str]:
         return [repr(float(resolution))]
     if isinstance(resolution, str):
         return [resolution]
-    raise ScenarioError([f"resolution: expected a number (m), a mapping of axis to resolution or text such as "
-                         f"'0.5,initial.pitch_rad=0.05', got {resolution!r}"])
+    raise ScenarioError(
+        [
+            f"resolution: expected a number (m), a mapping of axis to resolution or text such as "
+            f"'0.5,initial.pitch_rad=0.05', got {resolution!r}"
+        ]
+    )
 
 
-def run_sweep(sc_or_path, offsets=None, set: dict | None = None, seeds: int | None = None,  # noqa: A002
-              workers: int | None = None, dask_client=None, output: str | Path | None = None,
-              refine: bool = False, summary_only: bool = False, overwrite: bool = False, resolution=None,
-              refine_regions=None):
+def run_sweep(
+    sc_or_path,
+    offsets=None,
+    set: dict | None = None,
+    seeds: int | None = None,  # noqa: A002
+    workers: int | None = None,
+    dask_client=None,
+    output: str | Path | None = None,
+    refine: bool = False,
+    summary_only: bool = False,
+    overwrite: bool = False,
+    resolution=None,
+    refine_regions=None,
+):
     """Run a sweep like ``auvsim sweep`` and return its cases as a ``pandas.DataFrame`` (one row per
     case: the axes, seed, verdict and summary figures; ``df.attrs["path"]`` the file).
 
@@ -92,10 +118,10 @@ def run_sweep(sc_or_path, offsets=None, set: dict | None = None, seeds: int | No
     import os
     import tempfile
 
-    from .results.readers import open_sweep
     from .app.sweep import run_sweep as _run
     from .app.sweep.executors import DaskExecutor, LocalExecutor
     from .app.sweep.spec import OFFSET_KEY, SweepSpec, load_sweep
+    from .results.readers import open_sweep
 
     if isinstance(sc_or_path, Scenario):
         data, text, base_dir, source = _origin(sc_or_path)
@@ -113,11 +139,17 @@ def run_sweep(sc_or_path, offsets=None, set: dict | None = None, seeds: int | No
     if refine:
         from .app.sweep.roa2d import REGIONS, Resolution, parse_regions, parse_resolution
 
-        names = refine_regions if isinstance(refine_regions, str) or refine_regions is None else ",".join(
-            map(str, refine_regions))
+        names = (
+            refine_regions
+            if isinstance(refine_regions, str) or refine_regions is None
+            else ",".join(map(str, refine_regions))
+        )
         follow = REGIONS[:1] if names is None else parse_regions(names, "refine_regions")
-        res = (Resolution(follow=follow) if resolution is None
-               else parse_resolution(_resolution_items(resolution), spec, "resolution", follow))
+        res = (
+            Resolution(follow=follow)
+            if resolution is None
+            else parse_resolution(_resolution_items(resolution), spec, "resolution", follow)
+        )
     if workers is not None and dask_client is not None:
         raise ScenarioError(["workers and dask_client: give one or the other"])
     if dask_client is not None:
@@ -126,8 +158,17 @@ def run_sweep(sc_or_path, offsets=None, set: dict | None = None, seeds: int | No
     else:
         executor = LocalExecutor(workers or os.cpu_count() or 1)
     out = Path(output) if output is not None else Path(tempfile.mkdtemp(prefix="auvsim-sweep-")) / "sweep.h5"
-    _run(spec, out, executor, summary_only, False, overwrite, refine,
-         option_names=("the command auvsim sweep --resume", "overwrite=True"), resolution=res)
+    _run(
+        spec,
+        out,
+        executor,
+        summary_only,
+        False,
+        overwrite,
+        refine,
+        option_names=("the command auvsim sweep --resume", "overwrite=True"),
+        resolution=res,
+    )
     df, _cases = open_sweep(out)
     return df
 
@@ -169,21 +210,32 @@ def region_maps(sweep) -> list[dict]:
     else:
         raise TypeError(f"region_maps: expected a sweep file or the DataFrame of a sweep, got {type(sweep).__name__}")
     if not isinstance(text, str):
-        raise ResultsError(f"{where}: no regions over two axes (a complete sweep run with --refine --resolution "
-                           "KEY=R, KEY an initial-state axis, has them)")
+        raise ResultsError(
+            f"{where}: no regions over two axes (a complete sweep run with --refine --resolution "
+            "KEY=R, KEY an initial-state axis, has them)"
+        )
     try:
         out = []
         for m in json.loads(text):
             regions = m["regions"]
-            out.append({"config": dict(m["config"]), "axes": tuple(m["axes"]), "units": tuple(m["units"]),
-                        "area_units": str(m["area_units"]), "resolution": np.asarray(m["resolution"], dtype=float),
-                        "cell": np.asarray(m["cell"], dtype=float), "follow": tuple(m["follow"]),
-                        "cases": int(m["cases"]), "grid_cases": int(m["grid_cases"]),
-                        "area": {r: float(regions[r]["area"]) for r in REGIONS},
-                        "area_bounds": {r: np.array([regions[r]["area_min"], regions[r]["area_max"]], dtype=float)
-                                        for r in REGIONS},
-                        "boundary": {r: np.asarray(regions[r]["boundary"], dtype=float).reshape(-1, 2, 2)
-                                     for r in REGIONS}})
+            out.append(
+                {
+                    "config": dict(m["config"]),
+                    "axes": tuple(m["axes"]),
+                    "units": tuple(m["units"]),
+                    "area_units": str(m["area_units"]),
+                    "resolution": np.asarray(m["resolution"], dtype=float),
+                    "cell": np.asarray(m["cell"], dtype=float),
+                    "follow": tuple(m["follow"]),
+                    "cases": int(m["cases"]),
+                    "grid_cases": int(m["grid_cases"]),
+                    "area": {r: float(regions[r]["area"]) for r in REGIONS},
+                    "area_bounds": {
+                        r: np.array([regions[r]["area_min"], regions[r]["area_max"]], dtype=float) for r in REGIONS
+                    },
+                    "boundary": {r: np.asarray(regions[r]["boundary"], dtype=float).reshape(-1, 2, 2) for r in REGIONS},
+                }
+            )
     except (ValueError, KeyError, TypeError) as exc:
         raise ResultsError(f"{where}: attribute region_maps_json is damaged ({type(exc).__name__}: {exc})") from None
     return out

@@ -13,24 +13,26 @@ from typing import Annotated, Union
 
 import yaml
 from pydantic import Discriminator, Field, PrivateAttr, Tag, ValidationError, create_model, field_validator
-from .core.specs import Finite, NonNeg, Pos, Spec as _M
 
 from .core import registry
 from .core.errors import ScenarioError
+from .core.specs import Finite, NonNeg, Pos
+from .core.specs import Spec as _M
 from .estimation import ESTIMATORS
 from .estimation.spec import EKFSpec
 from .mpc import CONTROLLERS
 from .seafloor import FLOORS, SeaFloorSpec
 
 
-
-
 class Initial(_M):
     """The state at t = 0."""
-    offset_m: Finite = Field(description="tracking error kappa at t = 0 [m] (altitude - reference, positive = above "
-                                         "the reference); required")
+
+    offset_m: Finite = Field(
+        description="tracking error kappa at t = 0 [m] (altitude - reference, positive = above the reference); required"
+    )
     pitch_rad: Annotated[float, Field(ge=-math.pi, le=math.pi, allow_inf_nan=False)] = Field(
-        0.0, description="pitch theta at t = 0, relative to the floor (eq. 15), nose up positive [rad]; default 0")
+        0.0, description="pitch theta at t = 0, relative to the floor (eq. 15), nose up positive [rad]; default 0"
+    )
     surge_mps: Pos | None = Field(None, description="surge speed u at t = 0 [m/s]; default null: the cruise speed")
     heave_mps: Finite = Field(0.0, description="heave speed w at t = 0, body z down [m/s]; default 0")
     pitch_rate_radps: Finite = Field(0.0, description="pitch rate q at t = 0, nose up positive [rad/s]; default 0")
@@ -41,8 +43,11 @@ class VehicleRef(_M):
     similitude at the same cruise speed (lengths x L, areas x L^2, mass x L^3; see docs/model.md)."""
 
     model: str = Field("remus100", description="the vehicle model (auvsim vehicles lists them); default remus100")
-    file: str = Field("default", description="'default' (the model's own parameters) or a vehicle YAML path, relative "
-                                             "to the scenario file; default 'default'")
+    file: str = Field(
+        "default",
+        description="'default' (the model's own parameters) or a vehicle YAML path, relative "
+        "to the scenario file; default 'default'",
+    )
 
     @field_validator("model")
     @classmethod
@@ -50,11 +55,15 @@ class VehicleRef(_M):
         from .vehicle.models import VEHICLES
 
         if v not in VEHICLES:
-            raise ValueError(f"{v!r} is not a vehicle model; known: {', '.join(repr(n) for n in VEHICLES)} "
-                             "(auvsim vehicles lists them)")
+            raise ValueError(
+                f"{v!r} is not a vehicle model; known: {', '.join(repr(n) for n in VEHICLES)} "
+                "(auvsim vehicles lists them)"
+            )
         return v
+
     length_scale: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)] = Field(
-        1.0, description="size L relative to the file's [1]: lengths x L, areas x L^2, mass x L^3; default 1")
+        1.0, description="size L relative to the file's [1]: lengths x L, areas x L^2, mass x L^3; default 1"
+    )
 
 
 # top-level keys whose value may be a string standing for a mapping with one key, and the
@@ -65,15 +74,20 @@ _SHORTHAND_FORMS = {"vehicle": "VehicleRef"}
 
 class Reference(_M):
     """The reference altitude above the floor."""
-    altitude_m: Pos = Field(50.0, description="reference altitude above the floor [m] (kappa = altitude - this); "
-                                              "default 50")
+
+    altitude_m: Pos = Field(
+        50.0, description="reference altitude above the floor [m] (kappa = altitude - this); default 50"
+    )
 
 
 def _noise(name: str, key: str, default: float, unit: str, what: str) -> type[_M]:
     """A sensor's block: its Gaussian noise std under the key ``key`` (``y = H x + eta``, eq. 18)."""
-    return create_model(name, __base__=_M, __doc__=f"{what}: Gaussian noise std [{unit}]",
-                        **{key: (NonNeg, Field(default, description=f"{what}: Gaussian noise std [{unit}]; "
-                                                                    f"default {default:g}"))})
+    return create_model(
+        name,
+        __base__=_M,
+        __doc__=f"{what}: Gaussian noise std [{unit}]",
+        **{key: (NonNeg, Field(default, description=f"{what}: Gaussian noise std [{unit}]; default {default:g}"))},
+    )
 
 
 AltitudeSensor = _noise("AltitudeSensor", "std_m", 0.05, "m", "altimeter (eq. 18), reported as altitude - reference")
@@ -85,45 +99,62 @@ SpeedSensor = _noise("SpeedSensor", "std_mps", 0.01, "m/s", "surge or heave spee
 class Sensors(_M):
     """The sensors: the altimeter always; pitch, pitch rate, surge, heave if given."""
 
-    altitude: AltitudeSensor = Field(AltitudeSensor(), description="the altimeter, always present; default "
-                                                                   "{std_m: 0.05}")
-    pitch: PitchSensor | None = Field(None, description="pitch sensor (theta, relative to the floor); default null: "
-                                                        "none (give {} for std_rad 0.0035)")
-    pitch_rate: PitchRateSensor | None = Field(None, description="pitch-rate sensor (q); default null: none (give {} "
-                                                                 "for std_radps 0.002)")
-    surge: SpeedSensor | None = Field(None, description="surge-speed sensor (u); default null: none (give {} for "
-                                                        "std_mps 0.01)")
-    heave: SpeedSensor | None = Field(None, description="heave-speed sensor (w); default null: none (give {} for "
-                                                        "std_mps 0.01)")
+    altitude: AltitudeSensor = Field(
+        AltitudeSensor(), description="the altimeter, always present; default {std_m: 0.05}"
+    )
+    pitch: PitchSensor | None = Field(
+        None, description="pitch sensor (theta, relative to the floor); default null: none (give {} for std_rad 0.0035)"
+    )
+    pitch_rate: PitchRateSensor | None = Field(
+        None, description="pitch-rate sensor (q); default null: none (give {} for std_radps 0.002)"
+    )
+    surge: SpeedSensor | None = Field(
+        None, description="surge-speed sensor (u); default null: none (give {} for std_mps 0.01)"
+    )
+    heave: SpeedSensor | None = Field(
+        None, description="heave-speed sensor (w); default null: none (give {} for std_mps 0.01)"
+    )
 
 
 class Metrics(_M):
     """The verdict rule: within the band from the settling time on, settled ``hold_s`` before the end;
     converged runs whose input oscillation exceeds ``oscillation_max_rad`` are "converged, oscillating"."""
 
-    settle_band_m: Pos = Field(1.0, description="converged: |tracking error| <= this from the settling time to the "
-                                                "end [m]; default 1")
+    settle_band_m: Pos = Field(
+        1.0, description="converged: |tracking error| <= this from the settling time to the end [m]; default 1"
+    )
     hold_s: NonNeg = Field(20.0, description="converged: settled at least this long before the end [s]; default 20")
-    oscillation_max_rad: Pos = Field(1.0, description="input oscillation above which a converged run is "
-                                                      "'converged, oscillating' [rad]; default 1")
-    transient_s: NonNeg = Field(60.0, description="NEES statistics: the transient is t < transient_s, cruise after "
-                                                  "[s]; default 60")
+    oscillation_max_rad: Pos = Field(
+        1.0, description="input oscillation above which a converged run is 'converged, oscillating' [rad]; default 1"
+    )
+    transient_s: NonNeg = Field(
+        60.0, description="NEES statistics: the transient is t < transient_s, cruise after [s]; default 60"
+    )
 
 
 class Simulation(_M):
     """The plant's integration: RK4 sub-steps per control period."""
+
     substeps: Annotated[int, Field(ge=1, le=1000)] = Field(
-        10, description="RK4 sub-steps of the plant per control period (also the rk4 EKF's) [1]; default 10")
-    stop_when_decided: bool = Field(False, description="end a run once converged: within metrics.settle_band_m for "
-                                                       "metrics.hold_s after settling [true/false]; default false "
-                                                       "(auvsim tune: true)")
+        10, description="RK4 sub-steps of the plant per control period (also the rk4 EKF's) [1]; default 10"
+    )
+    stop_when_decided: bool = Field(
+        False,
+        description="end a run once converged: within metrics.settle_band_m for "
+        "metrics.hold_s after settling [true/false]; default false "
+        "(auvsim tune: true)",
+    )
 
 
 class Output(_M):
     """What a run records beyond the closed loop's time series."""
-    predictions: bool = Field(False, description="record each step's plan: the planned inputs and the predicted "
-                                                 "states over the horizon (prediction/beta_rad, prediction/state) "
-                                                 "[true/false]; default false")
+
+    predictions: bool = Field(
+        False,
+        description="record each step's plan: the planned inputs and the predicted "
+        "states over the horizon (prediction/beta_rad, prediction/state) "
+        "[true/false]; default false",
+    )
 
 
 class _ScenarioFields(_M):
@@ -131,33 +162,51 @@ class _ScenarioFields(_M):
     are placeholders that :func:`scenario_model` replaces by the registered models' specs."""
 
     name: Annotated[str, Field(min_length=1, max_length=200, pattern=r"^[A-Za-z0-9._-]+$")] = Field(
-        description="the scenario's name (letters, digits, . _ -): the default output results/<name>.h5; required")
+        description="the scenario's name (letters, digits, . _ -): the default output results/<name>.h5; required"
+    )
     description: str = Field("", description="one line of free text (auvsim scenarios shows it); default empty")
     duration_s: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] = Field(
-        250.0, description="simulated time [s] (round(duration_s / dt_s) control steps); default 250")
+        250.0, description="simulated time [s] (round(duration_s / dt_s) control steps); default 250"
+    )
     dt_s: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] = Field(
-        0.2, description="control period: one MPC and EKF step [s]; default 0.2")
+        0.2, description="control period: one MPC and EKF step [s]; default 0.2"
+    )
     seed: Annotated[int, Field(ge=0, lt=2**63)] = Field(
-        0, description="seed of every random stream (sea floor, sensors, sampled initial estimate); default 0")
-    vehicle: str | VehicleRef = Field("default", description="'default', a vehicle YAML path, or {model, file, "
-                                                             "length_scale}; default 'default' (remus100)")
-    cruise_speed_mps: Pos = Field(1.5, description="cruise speed [m/s] (the operating point of eq. 25); default "
-                                                  "the vehicle model's own (remus100: 1.5, dsrv: 4.11)")
-    initial: Initial = Field(description="the state at t = 0 (offset_m required, the rest default to the trim); "
-                                         "required")
+        0, description="seed of every random stream (sea floor, sensors, sampled initial estimate); default 0"
+    )
+    vehicle: str | VehicleRef = Field(
+        "default",
+        description="'default', a vehicle YAML path, or {model, file, length_scale}; default 'default' (remus100)",
+    )
+    cruise_speed_mps: Pos = Field(
+        1.5,
+        description="cruise speed [m/s] (the operating point of eq. 25); default "
+        "the vehicle model's own (remus100: 1.5, dsrv: 4.11)",
+    )
+    initial: Initial = Field(
+        description="the state at t = 0 (offset_m required, the rest default to the trim); required"
+    )
     reference: Reference = Field(Reference(), description="the reference altitude; default {altitude_m: 50}")
-    seafloor: SeaFloorSpec = Field(SeaFloorSpec(), description="the sea floor (eq. 13 or a height profile); default "
-                                                               "filtered_noise, tau_s 20, sigma_radps 5e-4")
+    seafloor: SeaFloorSpec = Field(
+        SeaFloorSpec(),
+        description="the sea floor (eq. 13 or a height profile); default filtered_noise, tau_s 20, sigma_radps 5e-4",
+    )
     sensors: Sensors = Field(Sensors(), description="the sensors (eq. 18); default the altimeter only (std_m 0.05)")
-    estimator: EKFSpec = Field(EKFSpec(), description="the estimator: kind ekf (default, the EKF) or truth (the "
-                                                      "controller sees the true state)")
-    controller: dict = Field(description="the controller: model lti | ltv | nmpc | open_loop (or a plug-in's) and "
-                                         "its keys; required")
-    metrics: Metrics = Field(Metrics(), description="the verdict rule and NEES windows; default settle_band_m 1, "
-                                                    "hold_s 20")
+    estimator: EKFSpec = Field(
+        EKFSpec(),
+        description="the estimator: kind ekf (default, the EKF) or truth (the controller sees the true state)",
+    )
+    controller: dict = Field(
+        description="the controller: model lti | ltv | nmpc | open_loop (or a plug-in's) and its keys; required"
+    )
+    metrics: Metrics = Field(
+        Metrics(), description="the verdict rule and NEES windows; default settle_band_m 1, hold_s 20"
+    )
     simulation: Simulation = Field(Simulation(), description="the plant's integration; default {substeps: 10}")
-    output: Output = Field(Output(), description="what a run records beyond the time series (output.predictions); "
-                                                 "default {predictions: false}")
+    output: Output = Field(
+        Output(),
+        description="what a run records beyond the time series (output.predictions); default {predictions: false}",
+    )
 
 
 class Scenario(_M):
@@ -202,7 +251,8 @@ def _union(entries, key: str):
     members = [Annotated[e.spec, Tag(name)] for name, e in entries.items()]
     if len(members) == 1:
         return members[0]
-    return Annotated[Union[tuple(members)], Discriminator(_tag_of(key))]
+    # Union of a runtime tuple (no `|` spelling exists for it): ruff's UP007 fix would make it a tuple
+    return Annotated[Union[tuple(members)], Discriminator(_tag_of(key))]  # noqa: UP007
 
 
 def scenario_model() -> type[Scenario]:
@@ -213,8 +263,10 @@ def scenario_model() -> type[Scenario]:
         for k, f in _ScenarioFields.model_fields.items():
             fields[k] = (_union(*_UNIONS[k]), f) if k in _UNIONS else (f.annotation, f)
         if "controller" in fields:
-            fields["controller"] = (fields["controller"][0],
-                                    Field(description=_ScenarioFields.model_fields["controller"].description))
+            fields["controller"] = (
+                fields["controller"][0],
+                Field(description=_ScenarioFields.model_fields["controller"].description),
+            )
         _model_cache["model"] = create_model("Scenario", __base__=Scenario, __doc__=Scenario.__doc__, **fields)
         _model_cache["version"] = registry.version()
     return _model_cache["model"]
@@ -260,12 +312,15 @@ def combination_problems(data: dict, bad: frozenset = frozenset()) -> list[str]:
     ref = num("reference", "altitude_m")
     off = num("initial", "offset_m")
     if ref is not None and ref > 0 and off is not None and off <= -ref:
-        problems.append(f"initial.offset_m: {off:g} m puts the vehicle at or below the floor "
-                        f"(reference.altitude_m is {ref:g}); it must be greater than {-ref:g}")
+        problems.append(
+            f"initial.offset_m: {off:g} m puts the vehicle at or below the floor "
+            f"(reference.altitude_m is {ref:g}); it must be greater than {-ref:g}"
+        )
     amin = num("controller", "state_bounds", "altitude_min_m")
     if ref is not None and amin is not None and amin >= ref:
-        problems.append(f"controller.state_bounds.altitude_min_m: {amin:g} m must be below "
-                        f"reference.altitude_m ({ref:g} m)")
+        problems.append(
+            f"controller.state_bounds.altitude_min_m: {amin:g} m must be below reference.altitude_m ({ref:g} m)"
+        )
     dur, dt = num("duration_s"), num("dt_s")
     if dur is not None and dt is not None and dur > 0 and dt > 0:
         if dur < dt:
@@ -296,8 +351,13 @@ def _unit_hint(loc, err, msg: str) -> str:
     if isinstance(v, str) and re.fullmatch(r"\s*[-+]?[0-9.]+(e[-+]?[0-9]+)?\s*[a-zA-Z/°]+\s*", v):
         number = re.match(r"\s*([-+]?[0-9.]+(e[-+]?[0-9]+)?)", v).group(1)
         return f"{msg}; the key is in {names[unit]}: write the number alone ({number})"
-    if err["type"] in _RANGE_ERRORS and unit in ("rad", "rad/s") and isinstance(v, (int, float)) \
-            and not isinstance(v, bool) and 1.0 < abs(v) <= 360.0:
+    if (
+        err["type"] in _RANGE_ERRORS
+        and unit in ("rad", "rad/s")
+        and isinstance(v, (int, float))
+        and not isinstance(v, bool)
+        and 1.0 < abs(v) <= 360.0
+    ):
         return f"{msg}; the key is in {names[unit]}: {v:g} deg is {math.radians(v):.4g} {unit}"
     if err["type"] in _RANGE_ERRORS:
         return f"{msg} (the key is in {names[unit]})"
@@ -346,8 +406,9 @@ def _unknown_key(loc, data) -> str:
     if len(loc) == 2 and loc[0] in _UNIONS and isinstance(data.get(loc[0]), dict):  # a key of the block itself
         entries, tag = _UNIONS[loc[0]]
         chosen = data[loc[0]].get(tag)
-        owners = [name for name, e in entries.items()
-                  if name != chosen and loc[1] in getattr(e.spec, "model_fields", {})]
+        owners = [
+            name for name, e in entries.items() if name != chosen and loc[1] in getattr(e.spec, "model_fields", {})
+        ]
         if owners:
             return f"unknown key for {tag} {chosen!r}; it is a key of {tag} {_tags(dict.fromkeys(owners))}"
     if [str(p) for p in loc] == ["sweep"]:
@@ -369,11 +430,15 @@ def scenario_from_dict(data, source: str) -> Scenario:
     if data is None:
         raise ScenarioError([f"{source}: the file is empty; expected a scenario mapping"])
     if not isinstance(data, dict):
-        raise ScenarioError([f"{source}: expected a mapping of scenario keys at the top level, got {type(data).__name__}"])
+        raise ScenarioError(
+            [f"{source}: expected a mapping of scenario keys at the top level, got {type(data).__name__}"]
+        )
     problems = []
     bad = set()
-    for block, default in (("seafloor", SeaFloorSpec.model_fields["model"].default),
-                           ("estimator", EKFSpec.model_fields["kind"].default)):
+    for block, default in (
+        ("seafloor", SeaFloorSpec.model_fields["model"].default),
+        ("estimator", EKFSpec.model_fields["kind"].default),
+    ):
         given = data.get(block)
         key = _UNIONS[block][1]
         if isinstance(given, dict) and key not in given:  # the default model of the block
@@ -423,16 +488,25 @@ def _vehicle_defaults(sc: Scenario, data: dict) -> list[str]:
     from .vehicle.models import VEHICLES
 
     model = VEHICLES[sc.vehicle_ref.model]
-    if "cruise_speed_mps" not in data and model.cruise_speed_mps is not None \
-            and sc.cruise_speed_mps != model.cruise_speed_mps:
+    if (
+        "cruise_speed_mps" not in data
+        and model.cruise_speed_mps is not None
+        and sc.cruise_speed_mps != model.cruise_speed_mps
+    ):
         object.__setattr__(sc, "cruise_speed_mps", float(model.cruise_speed_mps))
     ctrl = data.get("controller")
-    if (isinstance(ctrl, dict) and "beta_max_rad" not in ctrl and model.input_bound is not None
-            and getattr(sc.controller, "beta_max_rad", model.input_bound) != model.input_bound):
+    if (
+        isinstance(ctrl, dict)
+        and "beta_max_rad" not in ctrl
+        and model.input_bound is not None
+        and getattr(sc.controller, "beta_max_rad", model.input_bound) != model.input_bound
+    ):
         object.__setattr__(sc.controller, "beta_max_rad", float(model.input_bound))
     if "u" not in {q.name for q in model.states} and sc.initial.surge_mps is not None:
-        return [f"initial.surge_mps: the {model.name} model holds the surge constant at cruise_speed_mps "
-                f"({sc.cruise_speed_mps:g} m/s); set cruise_speed_mps instead"]
+        return [
+            f"initial.surge_mps: the {model.name} model holds the surge constant at cruise_speed_mps "
+            f"({sc.cruise_speed_mps:g} m/s); set cruise_speed_mps instead"
+        ]
     return []
 
 

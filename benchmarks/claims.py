@@ -60,6 +60,7 @@ def _cell(r, holds: bool, show_verdict: bool) -> str:
 
 def claims(c: dict, L: float) -> list[tuple[str, bool, str]]:
     """Every claim at size L: (claim, holds, cell)."""
+
     def row(model, mode, off):
         return c.get((L, model, mode, off))
 
@@ -71,36 +72,64 @@ def claims(c: dict, L: float) -> list[tuple[str, bool, str]]:
 
     out = []
     for text, (model, mode, off), test in (
-            ("fig. 2: LTI converges from 20 m", ("lti", "constant", 20.0), lambda r: verdict(r) in CONV),
-            ("fig. 3: LTI fails from 50 m", ("lti", "constant", 50.0), lambda r: verdict(r) not in CONV),
-            ("fig. 4: LTV converges from 20 m", ("ltv", "constant", 20.0), lambda r: verdict(r) in CONV),
-            ("fig. 5: LTV constant weight converges from 50 m, input oscillates", ("ltv", "constant", 50.0),
-             lambda r: verdict(r) in CONV and oscillates(r)),
-            ("fig. 6: LTV state-dependent weight from 50 m, no oscillation", ("ltv", "state_dependent", 50.0),
-             lambda r: verdict(r) in CONV and not oscillates(r)),
-            ("fig. 7: same from 100 m", ("ltv", "state_dependent", 100.0),
-             lambda r: verdict(r) in CONV and not oscillates(r))):
+        ("fig. 2: LTI converges from 20 m", ("lti", "constant", 20.0), lambda r: verdict(r) in CONV),
+        ("fig. 3: LTI fails from 50 m", ("lti", "constant", 50.0), lambda r: verdict(r) not in CONV),
+        ("fig. 4: LTV converges from 20 m", ("ltv", "constant", 20.0), lambda r: verdict(r) in CONV),
+        (
+            "fig. 5: LTV constant weight converges from 50 m, input oscillates",
+            ("ltv", "constant", 50.0),
+            lambda r: verdict(r) in CONV and oscillates(r),
+        ),
+        (
+            "fig. 6: LTV state-dependent weight from 50 m, no oscillation",
+            ("ltv", "state_dependent", 50.0),
+            lambda r: verdict(r) in CONV and not oscillates(r),
+        ),
+        (
+            "fig. 7: same from 100 m",
+            ("ltv", "state_dependent", 100.0),
+            lambda r: verdict(r) in CONV and not oscillates(r),
+        ),
+    ):
         r = row(model, mode, off)
         ok = r is not None and test(r)
         out.append((text, ok, _cell(r, ok, "oscillat" in text or "no osc" in text)))
     offs = sorted({k[3] for k in c if k[0] == L})
-    conv = {(m, w): [o for o in offs if verdict(row(m, w, o)) in CONV] for m in ("lti", "ltv")
-            for w in ("constant", "state_dependent")}
+    conv = {
+        (m, w): [o for o in offs if verdict(row(m, w, o)) in CONV]
+        for m in ("lti", "ltv")
+        for w in ("constant", "state_dependent")
+    }
     a, b = conv[("ltv", "state_dependent")], conv[("lti", "constant")]
     ok = len(a) > len(b) and set(b) <= set(a)
     span = lambda xs: f"[{min(xs):g}, {max(xs):g}]" if xs else "none"  # noqa: E731
-    out.append(("conclusion: larger region of attraction (LTV state-dependent vs LTI constant)", ok,
-                f"{'holds' if ok else 'fails'} ({span(a)} vs {span(b)})"))
+    out.append(
+        (
+            "conclusion: larger region of attraction (LTV state-dependent vs LTI constant)",
+            ok,
+            f"{'holds' if ok else 'fails'} ({span(a)} vs {span(b)})",
+        )
+    )
     smooth = [o for o in a if not oscillates(row("ltv", "state_dependent", o))]
     ok = bool(a) and smooth == a
-    out.append(("conclusion: no oscillation (LTV state-dependent, every converged offset)", ok,
-                f"{'holds' if ok else 'fails'} (smooth {span(smooth)} of converged {span(a)})"))
+    out.append(
+        (
+            "conclusion: no oscillation (LTV state-dependent, every converged offset)",
+            ok,
+            f"{'holds' if ok else 'fails'} (smooth {span(smooth)} of converged {span(a)})",
+        )
+    )
     rs, rc = row("ltv", "state_dependent", 50.0), row("ltv", "constant", 50.0)
     ts = float(rs["settling_time_s"]) if rs is not None and verdict(rs) in CONV else math.nan
     tc = float(rc["settling_time_s"]) if rc is not None and verdict(rc) in CONV else math.nan
     ok = math.isfinite(ts) and (not math.isfinite(tc) or ts < tc)
-    out.append(("conclusion: shorter convergence (state-dependent vs constant, 50 m)", ok,
-                f"{'holds' if ok else 'fails'} ({ts:.1f} vs {'none' if not math.isfinite(tc) else format(tc, '.1f')} s)"))
+    out.append(
+        (
+            "conclusion: shorter convergence (state-dependent vs constant, 50 m)",
+            ok,
+            f"{'holds' if ok else 'fails'} ({ts:.1f} vs {'none' if not math.isfinite(tc) else format(tc, '.1f')} s)",
+        )
+    )
     return out
 
 
@@ -122,10 +151,12 @@ def main():
         for i, (text, _, _) in enumerate(table[sizes[0]]):
             holds = [L for L in sizes if table[L][i][1]]
             first = min(holds) if holds else None
-            every = first is not None and all(table[L][i][1] for L in sizes if L >= first)
+            every = first is not None and all(table[L][i][1] for L in sizes if first <= L)
             summary.setdefault(text, {})[title] = "never" if first is None else f"{first:g}" + ("" if every else "*")
     print("\n### Smallest size at which each claim holds (* = not at every larger size)\n")
-    titles = [", ".join(f"{n.rsplit('.', 1)[-1]} {v}" for n, v in zip(extra, ex)) or "the sweep" for ex in sorted(cases)]
+    titles = [
+        ", ".join(f"{n.rsplit('.', 1)[-1]} {v}" for n, v in zip(extra, ex)) or "the sweep" for ex in sorted(cases)
+    ]
     print("| claim | " + " | ".join(titles) + " |")
     print("|---|" + "---|" * len(titles))
     for text, by in summary.items():

@@ -25,8 +25,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from auvsim.loop.simulate import simulate  # noqa: E402
-from auvsim.scenario import scenario_from_dict  # noqa: E402
 from auvsim.loop.system import build  # noqa: E402
+from auvsim.scenario import scenario_from_dict  # noqa: E402
 
 
 def mc(path: Path, disc: str, seeds: int, duration: float):
@@ -42,8 +42,10 @@ def mc(path: Path, disc: str, seeds: int, duration: float):
     t = tr.time_s[:n] if len(tr.time_s) >= n else np.arange(n) * base.get("dt_s", 0.2)
     a = np.nanmean(np.array([x[:n] for x in nees]), axis=0)
     b = np.nanmean(np.array([x[:n] for x in noisy]), axis=0)
-    return {w: (float(np.nanmean(a[sel])), float(np.nanmean(b[sel]))) for w, sel in
-            (("transient", t < 60), ("cruise", t >= 60))}
+    return {
+        w: (float(np.nanmean(a[sel])), float(np.nanmean(b[sel])))
+        for w, sel in (("transient", t < 60), ("cruise", t >= 60))
+    }
 
 
 def main():
@@ -54,16 +56,23 @@ def main():
     a = ap.parse_args()
     n = a.seeds
     b6, b3 = chi2.ppf([0.025, 0.975], 6 * n) / n, chi2.ppf([0.025, 0.975], 3 * n) / n
-    print(f"{n} seeds; 95 % band of the average: 6 states [{b6[0]:.2f}, {b6[1]:.2f}], "
-          f"theta+kappa+x_f [{b3[0]:.2f}, {b3[1]:.2f}]")
-    print(f"{'scenario':22s} {'filter':6s} {'NEES6 transient':>16s} {'NEES6 cruise':>13s} {'NEES3 transient':>16s} "
-          f"{'NEES3 cruise':>13s}")
+    print(
+        f"{n} seeds; 95 % band of the average: 6 states [{b6[0]:.2f}, {b6[1]:.2f}], "
+        f"theta+kappa+x_f [{b3[0]:.2f}, {b3[1]:.2f}]"
+    )
+    print(
+        f"{'scenario':22s} {'filter':6s} {'NEES6 transient':>16s} {'NEES6 cruise':>13s} {'NEES3 transient':>16s} "
+        f"{'NEES3 cruise':>13s}"
+    )
     for stem in a.scenarios.split(","):
         path = next((ROOT / "scenarios" / "paper").glob(f"{stem}_*.yaml"))
         for disc in ("euler", "rk4"):
             r = mc(path, disc, n, a.duration_s)
-            print(f"{path.stem:22s} {disc:6s} {r['transient'][0]:16.3g} {r['cruise'][0]:13.3g} "
-                  f"{r['transient'][1]:16.3g} {r['cruise'][1]:13.3g}", flush=True)
+            print(
+                f"{path.stem:22s} {disc:6s} {r['transient'][0]:16.3g} {r['cruise'][0]:13.3g} "
+                f"{r['transient'][1]:16.3g} {r['cruise'][1]:13.3g}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -25,8 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_lines  # noqa: E402
 
 from auvsim.app.runner import simulate_scenario  # noqa: E402
-from auvsim.scenario import scenario_from_dict  # noqa: E402
 from auvsim.app.sweep import LocalExecutor, SweepSpec, roa_table_rows, run_sweep  # noqa: E402
+from auvsim.scenario import scenario_from_dict  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = sorted((ROOT / "scenarios/paper").glob("fig*.yaml"))
@@ -73,7 +73,9 @@ def main():
     for line in machine_lines():
         print(line)
     print()
-    print("| scenario | configuration | verdict | settling [s] | J | TV beta [rad] | step median [ms] | step p95 [ms] |")
+    print(
+        "| scenario | configuration | verdict | settling [s] | J | TV beta [rad] | step median [ms] | step p95 [ms] |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     per_cfg: dict[str, list[dict]] = {n: [] for n in names}
     for path in PAPER:
@@ -82,8 +84,11 @@ def main():
             sc = scenario_from_dict(apply(base, CONFIGS[n]), str(path))
             _, s, _ = simulate_scenario(sc, path.parent, str(path))
             per_cfg[n].append(s)
-            print(f"| {path.stem} | {n} | {s['verdict']} | {fmt(s['settling_time_s'])} | {fmt(s['closed_loop_cost'], '.4g')} "
-                  f"| {fmt(s['tv_beta_rad'])} | {fmt(s['step_time_median_ms'], '.3f')} | {fmt(s['step_time_p95_ms'], '.3f')} |")
+            print(
+                f"| {path.stem} | {n} | {s['verdict']} | {fmt(s['settling_time_s'])} "
+                f"| {fmt(s['closed_loop_cost'], '.4g')} | {fmt(s['tv_beta_rad'])} "
+                f"| {fmt(s['step_time_median_ms'], '.3f')} | {fmt(s['step_time_p95_ms'], '.3f')} |"
+            )
     print()
     base_path = ROOT / "scenarios/paper/fig5_ltv_const_50m.yaml"
     base = yaml.safe_load(base_path.read_text())
@@ -91,31 +96,57 @@ def main():
 
     offsets = parse_offsets(args.offsets)
     print(f"sweep of fig5's scenario over offsets {args.offsets} m ({len(offsets)} offsets per configuration):")
-    print("| configuration | region [m] | converged | median settling [s] | median J | median TV [rad] | median step [ms] |")
+    print(
+        "| configuration | region [m] | converged | median settling [s] | median J | median TV [rad] "
+        "| median step [ms] |"
+    )
     print("|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for n in names:
-            spec = SweepSpec(str(base_path), base_path.read_text(), apply(base, CONFIGS[n]), base_path.parent,
-                             {OFFSET_KEY: offsets}, 1)
-            state = run_sweep(spec, Path(tmp) / f"{len(n)}-{abs(hash(n))}.h5", LocalExecutor(args.workers),
-                              summary_only=True, resume=False, force=True, refine=False)
+            spec = SweepSpec(
+                str(base_path),
+                base_path.read_text(),
+                apply(base, CONFIGS[n]),
+                base_path.parent,
+                {OFFSET_KEY: offsets},
+                1,
+            )
+            state = run_sweep(
+                spec,
+                Path(tmp) / f"{len(n)}-{abs(hash(n))}.h5",
+                LocalExecutor(args.workers),
+                summary_only=True,
+                resume=False,
+                force=True,
+                refine=False,
+            )
             (e,) = roa_table_rows(state)
             g = e["roa_grid"]
             conv = [r.summary for r in state.rows.values() if r.verdict == "converged"]
-            med = (lambda k: statistics.median([s[k] for s in conv]) if conv else float("nan"))
+
+            def med(k, conv=conv):
+                return statistics.median([s[k] for s in conv]) if conv else float("nan")
+
             steps = statistics.median([r.summary["step_time_median_ms"] for r in state.rows.values() if r.summary])
-            print(f"| {n} | {'none' if g is None else f'[{g[0]:g}, {g[1]:g}]'} | {sum(1 for _ in conv)}/{len(state.rows)} "
-                  f"| {fmt(med('settling_time_s'))} | {fmt(med('closed_loop_cost'), '.4g')} | {fmt(med('tv_beta_rad'))} "
-                  f"| {steps:.3f} |")
+            print(
+                f"| {n} | {'none' if g is None else f'[{g[0]:g}, {g[1]:g}]'} "
+                f"| {len(conv)}/{len(state.rows)} "
+                f"| {fmt(med('settling_time_s'))} | {fmt(med('closed_loop_cost'), '.4g')} | {fmt(med('tv_beta_rad'))} "
+                f"| {steps:.3f} |"
+            )
     if "NMPC" in per_cfg and "LTV" in per_cfg:
         print()
-        print("NMPC against LTV (K = 1), per paper scenario: step-time ratio (medians) and closed-loop cost gap "
-              "(J_LTV - J_NMPC) / J_NMPC:")
+        print(
+            "NMPC against LTV (K = 1), per paper scenario: step-time ratio (medians) and closed-loop cost gap "
+            "(J_LTV - J_NMPC) / J_NMPC:"
+        )
         for path, sn, sl in zip(PAPER, per_cfg["NMPC"], per_cfg["LTV"]):
             ratio = sn["step_time_median_ms"] / sl["step_time_median_ms"]
             gap = (sl["closed_loop_cost"] - sn["closed_loop_cost"]) / sn["closed_loop_cost"]
-            print(f"  {path.stem}: NMPC / LTV step time = {ratio:.1f}; cost gap = {gap * 100:+.1f} % "
-                  f"(NMPC {sn['verdict']}, LTV {sl['verdict']})")
+            print(
+                f"  {path.stem}: NMPC / LTV step time = {ratio:.1f}; cost gap = {gap * 100:+.1f} % "
+                f"(NMPC {sn['verdict']}, LTV {sl['verdict']})"
+            )
 
 
 if __name__ == "__main__":

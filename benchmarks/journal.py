@@ -57,7 +57,9 @@ assert not proto["error"], proto["error"]
 out = tmp / "o.h5"
 """
 
-_TODAY_WRITE = _COMMON + r"""
+_TODAY_WRITE = (
+    _COMMON
+    + r"""
 class Instant:
     def run(self, payloads, on_result):
         t0 = time.perf_counter()
@@ -69,8 +71,11 @@ class Instant:
 
 run_sweep(spec, out, Instant(), summary_only=summary_only, resume=False, force=True, refine=False, allow_long=True)
 """
+)
 
-_TODAY_RESUME = _COMMON + r"""
+_TODAY_RESUME = (
+    _COMMON
+    + r"""
 class Nothing:
     def run(self, payloads, on_result):
         assert not payloads, len(payloads)
@@ -82,8 +87,11 @@ dt = time.perf_counter() - t0
 assert len(state.rows) == n, len(state.rows)
 print(json.dumps({"resume_s": dt, "notes": state.notes[:1]}), flush=True)
 """
+)
 
-_SQLITE = _COMMON + r"""
+_SQLITE = (
+    _COMMON
+    + r"""
 import io, sqlite3
 import h5py
 from auvsim.app.sweep.store import _write_cases, make_row, row_dtype
@@ -165,6 +173,7 @@ resume_s = time.perf_counter() - t0
 print(json.dumps({"write_s": write_s, "resume_s": resume_s, "cases": len(got),
                   "db_bytes": db.stat().st_size + sum(p.stat().st_size for p in tmp.glob(db.name + "-*"))}))
 """
+)
 
 
 def run(code: str, *args) -> dict:
@@ -197,13 +206,19 @@ def main() -> None:
             # the journal as the kill left it (the resume folds it into the output and removes it)
             jbytes = sum(p.stat().st_size for p in Path(d, "o.h5.journal").rglob("*") if p.is_file())
             r = run(_TODAY_RESUME, "today", n, int(summary_only), d, SCENARIO)
-            print(f"{n} cases {kind}, today's journal: {n / w['write_s']:.0f} cases/s written "
-                  f"(parent's whole write path); resume {r['resume_s']:.2f} s; journal {jbytes / 1e6:.1f} MB", flush=True)
+            print(
+                f"{n} cases {kind}, today's journal: {n / w['write_s']:.0f} cases/s written "
+                f"(parent's whole write path); resume {r['resume_s']:.2f} s; journal {jbytes / 1e6:.1f} MB",
+                flush=True,
+            )
         for sync in ("NORMAL", "FULL"):
             with tempfile.TemporaryDirectory() as d:
                 s = run(_SQLITE, "sqlite", n, int(summary_only), d, SCENARIO, sync)
-            print(f"{n} cases {kind}, SQLite WAL synchronous={sync}: {n / s['write_s']:.0f} cases/s written "
-                  f"(the same write path); resume {s['resume_s']:.2f} s; database {s['db_bytes'] / 1e6:.1f} MB", flush=True)
+            print(
+                f"{n} cases {kind}, SQLite WAL synchronous={sync}: {n / s['write_s']:.0f} cases/s written "
+                f"(the same write path); resume {s['resume_s']:.2f} s; database {s['db_bytes'] / 1e6:.1f} MB",
+                flush=True,
+            )
     print(f"load {os.getloadavg()[0]:.2f}")
 
 

@@ -44,18 +44,32 @@ def main():
     for line in machine_lines():
         print(line)
     n_off = args.cases // 4
-    spec = load_sweep(ROOT / "scenarios/paper/fig5_ltv_const_50m.yaml", f"-40:{-40 + (n_off - 1) * 0.4:.1f}:0.4",
-                      ["controller.model=lti,ltv", "controller.weights.mode=constant,state_dependent"]
-                      + ([f"duration_s={args.duration_s:g}"] if args.duration_s else []), None)
+    spec = load_sweep(
+        ROOT / "scenarios/paper/fig5_ltv_const_50m.yaml",
+        f"-40:{-40 + (n_off - 1) * 0.4:.1f}:0.4",
+        ["controller.model=lti,ltv", "controller.weights.mode=constant,state_dependent"]
+        + ([f"duration_s={args.duration_s:g}"] if args.duration_s else []),
+        None,
+    )
     print(f"parent peak RSS before: {vm('VmHWM'):.0f} MB")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        state = run_sweep(spec, Path(tmp) / "big.h5", LocalExecutor(args.workers), summary_only=True, resume=False,
-                          force=True, refine=False)
+        state = run_sweep(
+            spec,
+            Path(tmp) / "big.h5",
+            LocalExecutor(args.workers),
+            summary_only=True,
+            resume=False,
+            force=True,
+            refine=False,
+        )
         wall = time.perf_counter() - t0
         size = (Path(tmp) / "big.h5").stat().st_size / 1e6
     print(f"{len(state.rows)} cases in {wall:.1f} s with {args.workers} workers; file {size:.1f} MB")
-    print(f"{len(state.rows) / wall:.1f} cases/s; sum of case wall times {sum(r.wall_time_s for r in state.rows.values()):.1f} s")
+    print(
+        f"{len(state.rows) / wall:.1f} cases/s; "
+        f"sum of case wall times {sum(r.wall_time_s for r in state.rows.values()):.1f} s"
+    )
     print(f"parent peak RSS after: {vm('VmHWM'):.0f} MB (current {vm('VmRSS'):.0f} MB)")
 
 

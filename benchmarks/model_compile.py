@@ -75,8 +75,9 @@ def main() -> None:
             with tempfile.TemporaryDirectory(prefix="auvsim-compile-") as cache:
                 first, second = probe(m, cache), probe(m, cache)
             assert not first["cached"] and second["cached"], (first, second)
-            rows.setdefault(m, []).append((first["generate_s"], first["compile_s"], second["compile_s"] + second["generate_s"],
-                                           first["lines"]))
+            rows.setdefault(m, []).append(
+                (first["generate_s"], first["compile_s"], second["compile_s"] + second["generate_s"], first["lines"])
+            )
     print(f"{'model':<12}{'lines':>7}{'generate s':>20}{'compile s':>20}{'first total s':>20}{'load s':>20}")
 
     def cell(v):

@@ -49,12 +49,22 @@ def parent_cpu(spec, n: int, tmp: Path) -> dict:
     grid = expand(spec)
     recorded = []
     for c in grid[:8]:  # a handful of real results (each configuration twice)
-        payload = {"key": c.key, "data": case_data(spec, c), "source": spec.source, "base_dir": str(spec.base_dir),
-                   "summary_only": True}
+        payload = {
+            "key": c.key,
+            "data": case_data(spec, c),
+            "source": spec.source,
+            "base_dir": str(spec.base_dir),
+            "summary_only": True,
+        }
         recorded.append((c, run_case(payload)))
     dtype = row_dtype(spec, {k: list(v) for k, v in spec.axes.items()})
-    attrs = {"auvsim_version": "bench", "schema_version": 1, "scenario_yaml": spec.text, "sweep_spec": spec.to_json(),
-             "summary_only": True}
+    attrs = {
+        "auvsim_version": "bench",
+        "schema_version": 1,
+        "scenario_yaml": spec.text,
+        "sweep_spec": spec.to_json(),
+        "summary_only": True,
+    }
     out = tmp / "parent.h5"
     sf = SweepFile(out, spec, True, attrs, dtype)
     sf.create()
@@ -74,9 +84,14 @@ def parent_cpu(spec, n: int, tmp: Path) -> dict:
     sf.close(True)
     t_close = time.process_time() - t0
     per.sort()
-    return {"mean_ms": 1e3 * (t_add + t_close) / n, "add_mean_ms": 1e3 * t_add / n,
-            "median_ms": 1e3 * per[len(per) // 2], "p95_ms": 1e3 * per[int(0.95 * len(per))],
-            "close_ms": 1e3 * t_close, "case_s": statistics.median(r["wall_time_s"] for _, r in recorded)}
+    return {
+        "mean_ms": 1e3 * (t_add + t_close) / n,
+        "add_mean_ms": 1e3 * t_add / n,
+        "median_ms": 1e3 * per[len(per) // 2],
+        "p95_ms": 1e3 * per[int(0.95 * len(per))],
+        "close_ms": 1e3 * t_close,
+        "case_s": statistics.median(r["wall_time_s"] for _, r in recorded),
+    }
 
 
 def end_to_end(spec, workers: int, tmp: Path) -> tuple[float, float, float]:
@@ -106,15 +121,19 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         p = parent_cpu(spec, args.cases, tmp)
-        print(f"parent CPU per summary-only case (make_row + SweepFile.add, {args.cases} keys; the close shared out): "
-              f"{p['mean_ms']:.2f} ms (add: mean {p['add_mean_ms']:.2f}, median {p['median_ms']:.2f}, "
-              f"p95 {p['p95_ms']:.2f} ms; close {p['close_ms']:.1f} ms); a case's own wall time "
-              f"{1e3 * p['case_s']:.1f} ms")
+        print(
+            f"parent CPU per summary-only case (make_row + SweepFile.add, {args.cases} keys; the close shared out): "
+            f"{p['mean_ms']:.2f} ms (add: mean {p['add_mean_ms']:.2f}, median {p['median_ms']:.2f}, "
+            f"p95 {p['p95_ms']:.2f} ms; close {p['close_ms']:.1f} ms); a case's own wall time "
+            f"{1e3 * p['case_s']:.1f} ms"
+        )
         if args.skip_sweep:
             return
         n = len(expand(spec))
-        print(f"end to end: in-process run_sweep, {n} summary-only cases of {args.duration_s:g} s "
-              f"(median of {args.repeat}; the pool's start included):")
+        print(
+            f"end to end: in-process run_sweep, {n} summary-only cases of {args.duration_s:g} s "
+            f"(median of {args.repeat}; the pool's start included):"
+        )
         walls = {}
         workers = [int(x) for x in args.workers.split(",")]
         end_to_end(spec, workers[0], tmp)  # warm: the forkserver's imports, numba's cache
@@ -125,13 +144,17 @@ def main():
             cpu = statistics.median(r[1] for r in runs)
             bound = statistics.median(r[2] for r in runs)
             walls[w] = wall
-            print(f"  workers={w}: {wall:.2f} s = {n / wall:.0f} cases/s; parent CPU {cpu:.2f} s = "
-                  f"{1e3 * cpu / n:.2f} ms a case; cases' own wall times / workers {bound:.2f} s (sweep / that = "
-                  f"{wall / bound:.2f}) (all walls: {', '.join(f'{r[0]:.2f}' for r in runs)})")
+            print(
+                f"  workers={w}: {wall:.2f} s = {n / wall:.0f} cases/s; parent CPU {cpu:.2f} s = "
+                f"{1e3 * cpu / n:.2f} ms a case; cases' own wall times / workers {bound:.2f} s (sweep / that = "
+                f"{wall / bound:.2f}) (all walls: {', '.join(f'{r[0]:.2f}' for r in runs)})"
+            )
         if 1 in walls and 2 in walls:
             ratios = sorted(r[1][0] / r[2][0] for r in interleaved)
-            print(f"speed-up 1 -> 2 workers: {statistics.median(ratios):.2f} (median of the {len(ratios)} pairs; "
-                  f"all: {', '.join(f'{x:.2f}' for x in ratios)}; ratio of the medians {walls[1] / walls[2]:.2f})")
+            print(
+                f"speed-up 1 -> 2 workers: {statistics.median(ratios):.2f} (median of the {len(ratios)} pairs; "
+                f"all: {', '.join(f'{x:.2f}' for x in ratios)}; ratio of the medians {walls[1] / walls[2]:.2f})"
+            )
 
 
 if __name__ == "__main__":

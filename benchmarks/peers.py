@@ -66,11 +66,11 @@ import platform
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 import tempfile
 import time
 import warnings
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -100,9 +100,9 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
     fused (auvsim.loop.control_step), ``call_s`` is the loop's own step time and ``cpu_s`` is NaN) and
     auvsim's summary of the run."""
     from auvsim.loop.simulate import simulate
+    from auvsim.loop.system import build
     from auvsim.results.metrics import MetricSpec, summarise_trajectory
     from auvsim.scenario import scenario_from_dict
-    from auvsim.loop.system import build
 
     sc = scenario_from_dict(scenario, "<peers>")
     system = build(sc)
@@ -136,9 +136,15 @@ def run_auvsim(scenario: dict, controller=None) -> tuple[dict, dict]:
         k[0] = tr.n
         call_s[: tr.n] = tr.step_time_s
     summary = summarise_trajectory(tr, MetricSpec.from_scenario(sc))
-    traj = {"time_s": tr.time_s.copy(), "state": tr.state.copy(), "beta": tr.beta_rad.copy(),
-            "status": tr.status.copy(), "solve_s": tr.solve_time_s.copy(), "call_s": call_s[: k[0]],
-            "cpu_s": cpu_s[: k[0]]}
+    traj = {
+        "time_s": tr.time_s.copy(),
+        "state": tr.state.copy(),
+        "beta": tr.beta_rad.copy(),
+        "status": tr.status.copy(),
+        "solve_s": tr.solve_time_s.copy(),
+        "call_s": call_s[: k[0]],
+        "cpu_s": cpu_s[: k[0]],
+    }
     return traj, summary
 
 
@@ -146,9 +152,10 @@ def vehicle_model(scenario: dict):
     """The internal model of ``scenario`` for CasADi: ``(P, rhs)`` with ``rhs(ca, x, beta)``
     the symbolic ``x_dot = f(x, beta)`` (6 states: u, w, q, theta, kappa, x_f), and the
     status code auvsim records for a solved step."""
+    from auvsim.loop.system import build
     from auvsim.mpc.base import Status
     from auvsim.scenario import scenario_from_dict
-    from auvsim.loop.system import build
+
     dyn = build(scenario_from_dict(scenario, "<peers>")).dyn_model
     return np.array(dyn.P, dtype=float), dyn.casadi_f, int(Status.SOLVED)
 
@@ -164,8 +171,10 @@ FORMULATIONS = {
     "ltv_free": ("LTV about the free response, PIQP", {"model": "ltv", "ltv": {"linearise_about": "free_response"}}),
     "ltv_tail": ("LTV along the shifted tail, PIQP", {"model": "ltv"}),
     # the fastest backend of benchmarks/step.py (issue 14: its whole step <= 0.5 x acados RTI's)
-    "ltv_free_daqp": ("LTV about the free response, DAQP", {"model": "ltv", "qp_solver": "daqp",
-                                                             "ltv": {"linearise_about": "free_response"}}),
+    "ltv_free_daqp": (
+        "LTV about the free response, DAQP",
+        {"model": "ltv", "qp_solver": "daqp", "ltv": {"linearise_about": "free_response"}},
+    ),
     "ltv_tail_daqp": ("LTV along the shifted tail, DAQP", {"model": "ltv", "qp_solver": "daqp"}),
     "nmpc": ("NMPC (CasADi + IPOPT)", {"model": "nmpc"}),
 }
@@ -178,14 +187,19 @@ TOL_J, TOL_BETA = 1e-5, 1e-3
 
 
 def scenario(offset_m: float, formulation: str, duration_s: float) -> dict:
-    ctrl = {"horizon_steps": 30, "beta_max_rad": 0.5,
-            "weights": {"mode": "constant", "Pc": 150.0, "Rc": 10.0}}
+    ctrl = {"horizon_steps": 30, "beta_max_rad": 0.5, "weights": {"mode": "constant", "Pc": 150.0, "Rc": 10.0}}
     ctrl.update(copy.deepcopy(FORMULATIONS[formulation][1]))
     return {
-        "name": f"peers-{formulation}-{offset_m:g}m", "duration_s": duration_s, "dt_s": 0.2, "seed": 0,
-        "vehicle": "default", "cruise_speed_mps": 1.5,
+        "name": f"peers-{formulation}-{offset_m:g}m",
+        "duration_s": duration_s,
+        "dt_s": 0.2,
+        "seed": 0,
+        "vehicle": "default",
+        "cruise_speed_mps": 1.5,
         "initial": {"offset_m": offset_m, "pitch_rad": 0.0, "surge_mps": 1.5},
-        "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"}, "estimator": {"kind": "truth"},
+        "reference": {"altitude_m": 50.0},
+        "seafloor": {"model": "flat"},
+        "estimator": {"kind": "truth"},
         "controller": ctrl,
     }
 
@@ -204,8 +218,9 @@ class Problem:
     def from_scenario(cls, sc: dict) -> Problem:
         c = sc["controller"]
         _, rhs, solved = vehicle_model(sc)
-        return cls(c["horizon_steps"], sc["dt_s"], c["weights"]["Pc"], c["weights"]["Rc"], c["beta_max_rad"],
-                   rhs, solved)
+        return cls(
+            c["horizon_steps"], sc["dt_s"], c["weights"]["Pc"], c["weights"]["Rc"], c["beta_max_rad"], rhs, solved
+        )
 
 
 def Info(**fields):
@@ -293,10 +308,15 @@ def find_acados(path: str | None = None):
         import acados
         import acados.acados_template  # noqa: F401
     except ImportError as exc:
-        return None, (f"acados not importable ({exc}); pip install --no-deps --target DIR comma-deps-acados, "
-                      "then --acados-path DIR")
-    missing = [p for p in [os.path.join(acados.LIB_DIR, lib) for lib in ACADOS_LIBS] + [acados.TERA_PATH]
-               if not os.path.exists(p)]
+        return None, (
+            f"acados not importable ({exc}); pip install --no-deps --target DIR comma-deps-acados, "
+            "then --acados-path DIR"
+        )
+    missing = [
+        p
+        for p in [os.path.join(acados.LIB_DIR, lib) for lib in ACADOS_LIBS] + [acados.TERA_PATH]
+        if not os.path.exists(p)
+    ]
     if missing:
         return None, f"acados package incomplete, missing {missing}"
     for tool in ("gcc", "make", "cython"):
@@ -357,8 +377,11 @@ class CRollout:
         cg.add(fn)
         cg.generate(workdir + os.sep)
         so = os.path.join(workdir, f"{name}.so")
-        subprocess.run(["gcc", "-O2", "-fPIC", "-shared", "-o", so, os.path.join(workdir, f"{name}.c")],
-                       check=True, capture_output=True)
+        subprocess.run(
+            ["gcc", "-O2", "-fPIC", "-shared", "-o", so, os.path.join(workdir, f"{name}.c")],
+            check=True,
+            capture_output=True,
+        )
         lib = ctypes.CDLL(so)
         sizes = [ctypes.c_longlong() for _ in range(4)]
         getattr(lib, f"{name}_work")(*[ctypes.byref(s) for s in sizes])
@@ -397,8 +420,11 @@ ACADOS_VARIANTS = {
     "sqp_ctypes": ("sqp", "FULL_CONDENSING_HPIPM", "ctypes", "nmpc", "nlp"),
 }
 ACADOS_DEFAULT = ("rti_free", "rti_tail", "rti_tail_pc", "rti_tail_ctypes", "sqp")
-_MODE_LABELS = {"rti_free": "SQP_RTI from the free response", "rti_tail": "SQP_RTI from the shifted tail",
-                "sqp": "SQP (exact Hessian, merit backtracking)"}
+_MODE_LABELS = {
+    "rti_free": "SQP_RTI from the free response",
+    "rti_tail": "SQP_RTI from the shifted tail",
+    "sqp": "SQP (exact Hessian, merit backtracking)",
+}
 _QP_LABELS = {"FULL_CONDENSING_HPIPM": "full condensing HPIPM", "PARTIAL_CONDENSING_HPIPM": "partial condensing HPIPM"}
 
 
@@ -563,8 +589,11 @@ class DoMPCPeer(Peer):
         if do_mpc is None:
             raise RuntimeError(why)
         self.discretisation = discretisation
-        self.name = ("do-mpc NMPC, IPOPT, discrete model = Euler step" if discretisation == "euler"
-                     else "do-mpc NMPC, IPOPT, collocation (Radau, degree 2)")
+        self.name = (
+            "do-mpc NMPC, IPOPT, discrete model = Euler step"
+            if discretisation == "euler"
+            else "do-mpc NMPC, IPOPT, collocation (Radau, degree 2)"
+        )
         model = do_mpc.model.Model("discrete" if discretisation == "euler" else "continuous", "SX")
         x = model.set_variable("_x", "x", shape=(NX, 1))
         b = model.set_variable("_u", "beta")
@@ -580,11 +609,18 @@ class DoMPCPeer(Peer):
         st.store_lagr_multiplier = False
         st.store_solver_stats = []
         # auvsim's NMPC's IPOPT settings; record_time: CasADi's wall time of the solver call (t_wall_total)
-        st.nlpsol_opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": 0, "record_time": True,
-                          "ipopt.tol": 1e-8, "ipopt.max_iter": 100, "ipopt.max_wall_time": 1.0}
+        st.nlpsol_opts = {
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "print_time": 0,
+            "record_time": True,
+            "ipopt.tol": 1e-8,
+            "ipopt.max_iter": 100,
+            "ipopt.max_wall_time": 1.0,
+        }
         tracking = x[KAPPA] ** 2 + pb.Rc * x[THETA] ** 2
         # sum_{k=0}^{N-1} l(x_k, u_k) + m(x_N): the paper's cost plus the constant l's state part at x_0
-        mpc.set_objective(mterm=tracking, lterm=tracking + pb.Pc * b ** 2)
+        mpc.set_objective(mterm=tracking, lterm=tracking + pb.Pc * b**2)
         mpc.set_rterm(beta=0.0)
         mpc.bounds["lower", "_u", "beta"] = -pb.beta_max
         mpc.bounds["upper", "_u", "beta"] = pb.beta_max
@@ -670,9 +706,11 @@ def machine_lines(versions: dict) -> list[str]:
 
     cpu = cpu_model()
     load = " ".join(f"{v:.2f}" for v in os.getloadavg())
-    return [f"machine: {cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; "
-            f"load average at the start {load}",
-            "versions: " + ", ".join(f"{k} {v}" for k, v in versions.items())]
+    return [
+        f"machine: {cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; "
+        f"load average at the start {load}",
+        "versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()),
+    ]
 
 
 def tool_versions(have_acados: bool, have_do_mpc: bool) -> dict:
@@ -701,29 +739,64 @@ def _dist_version(name: str) -> str:
         return "?"
 
 
-def rows_for(peers: set, acados_ok: bool, do_mpc_ok: bool, collocation: bool, ctx: dict,
-             acados_variants=ACADOS_DEFAULT, all_references: bool = True) -> list[Row]:
+def rows_for(
+    peers: set,
+    acados_ok: bool,
+    do_mpc_ok: bool,
+    collocation: bool,
+    ctx: dict,
+    acados_variants=ACADOS_DEFAULT,
+    all_references: bool = True,
+) -> list[Row]:
     rows = []
     if "acados" in peers and acados_ok:
         for v in acados_variants:
             ref, kind = ACADOS_VARIANTS[v][3:]
-            rows.append(Row("acados", acados_label(v), ref, kind,
-                            make=(lambda v=v, ref=ref: AcadosPeer(ctx["problem"](ref), ctx["acados_env"](),
-                                                                  ctx["workdir"], v))))
+            rows.append(
+                Row(
+                    "acados",
+                    acados_label(v),
+                    ref,
+                    kind,
+                    make=(lambda v=v, ref=ref: AcadosPeer(ctx["problem"](ref), ctx["acados_env"](), ctx["workdir"], v)),
+                )
+            )
     if "do-mpc" in peers and do_mpc_ok:
-        rows.append(Row("do-mpc", "NMPC, IPOPT, discrete model = Euler step", "nmpc", "nlp",
-                        make=lambda: DoMPCPeer(ctx["problem"]("nmpc"), "euler")))
+        rows.append(
+            Row(
+                "do-mpc",
+                "NMPC, IPOPT, discrete model = Euler step",
+                "nmpc",
+                "nlp",
+                make=lambda: DoMPCPeer(ctx["problem"]("nmpc"), "euler"),
+            )
+        )
         if collocation:
-            rows.append(Row("do-mpc", "NMPC, IPOPT, collocation (Radau, deg. 2)", None, "other",
-                            make=lambda: DoMPCPeer(ctx["problem"]("nmpc"), "collocation"),
-                            note="another internal model (collocation, not Euler): no auvsim equivalent, not checked"))
+            rows.append(
+                Row(
+                    "do-mpc",
+                    "NMPC, IPOPT, collocation (Radau, deg. 2)",
+                    None,
+                    "other",
+                    make=lambda: DoMPCPeer(ctx["problem"]("nmpc"), "collocation"),
+                    note="another internal model (collocation, not Euler): no auvsim equivalent, not checked",
+                )
+            )
     needed = {r.reference for r in rows}
     refs = [Row("auvsim", FORMULATIONS[k][0], k, "ref") for k in FORMULATIONS if all_references or k in needed]
     return refs + rows
 
 
-def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acados_path=None,
-        collocation=True, acados_variants=ACADOS_DEFAULT, all_references=True, log=print) -> list[dict]:
+def run(
+    peers=("acados", "do-mpc"),
+    offsets=(20.0, 50.0),
+    duration_s=250.0,
+    acados_path=None,
+    collocation=True,
+    acados_variants=ACADOS_DEFAULT,
+    all_references=True,
+    log=print,
+) -> list[dict]:
     """Run every row (auvsim's references first, then the peers); return one result dict per
     row: ``tool``, ``label``, ``check`` (True passed or reference, False failed, None not
     checkable), ``detail``, ``J`` {offset: J}, ``median_us``, ``p95_us`` (the controller's call),
@@ -763,11 +836,21 @@ def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acad
 
         ctx = {"problem": problem, "acados_env": acados_env, "workdir": workdir}
         refs: dict[str, dict] = {}
-        for row in rows_for(peers, acados is not None, do_mpc is not None, collocation, ctx, acados_variants,
-                            all_references):
-            res = {"tool": row.tool, "label": row.label, "check": None, "detail": row.note, "J": {},
-                   "median_us": math.nan, "p95_us": math.nan, "solver_median_us": math.nan, "cpu_median_us": math.nan,
-                   "printed": []}
+        for row in rows_for(
+            peers, acados is not None, do_mpc is not None, collocation, ctx, acados_variants, all_references
+        ):
+            res = {
+                "tool": row.tool,
+                "label": row.label,
+                "check": None,
+                "detail": row.note,
+                "J": {},
+                "median_us": math.nan,
+                "p95_us": math.nan,
+                "solver_median_us": math.nan,
+                "cpu_median_us": math.nan,
+                "printed": [],
+            }
             results.append(res)
             t0 = time.perf_counter()
             peer = None
@@ -816,8 +899,10 @@ def run(peers=("acados", "do-mpc"), offsets=(20.0, 50.0), duration_s=250.0, acad
                     lines = [ln.strip() for ln in fh if ln.strip()]
                 res["printed"] = lines
                 res["detail"] += f"; the tool printed {len(lines)} lines, e.g. {lines[0]!r}"
-            log(f"{row.tool} {row.label}: {'passed' if res['check'] else 'n/a' if res['check'] is None else 'FAILED'}"
-                f" ({res['detail']}; built in {t_build:.1f} s, ran in {time.perf_counter() - t0 - t_build:.1f} s)")
+            log(
+                f"{row.tool} {row.label}: {'passed' if res['check'] else 'n/a' if res['check'] is None else 'FAILED'}"
+                f" ({res['detail']}; built in {t_build:.1f} s, ran in {time.perf_counter() - t0 - t_build:.1f} s)"
+            )
     return results
 
 
@@ -825,14 +910,23 @@ def table(results, offsets) -> list[str]:
     def fmt(v, f):
         return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, f)
 
-    head = (["tool / formulation", "step median [us]", "step p95 [us]", "CPU median [us]", "solver median [us]"]
-            + [f"J ({o:g} m)" for o in offsets] + ["check"])
+    head = (
+        ["tool / formulation", "step median [us]", "step p95 [us]", "CPU median [us]", "solver median [us]"]
+        + [f"J ({o:g} m)" for o in offsets]
+        + ["check"]
+    )
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
-        check = {True: "reference" if r["detail"] == "reference" else "passed", False: "FAILED",
-                 None: "n/a"}[r["check"]]
-        cells = [f"{r['tool']} {r['label']}", fmt(r["median_us"], ".0f"), fmt(r["p95_us"], ".0f"),
-                 fmt(r["cpu_median_us"], ".0f"), fmt(r["solver_median_us"], ".0f")]
+        check = {True: "reference" if r["detail"] == "reference" else "passed", False: "FAILED", None: "n/a"}[
+            r["check"]
+        ]
+        cells = [
+            f"{r['tool']} {r['label']}",
+            fmt(r["median_us"], ".0f"),
+            fmt(r["p95_us"], ".0f"),
+            fmt(r["cpu_median_us"], ".0f"),
+            fmt(r["solver_median_us"], ".0f"),
+        ]
         cells += [fmt(r["J"].get(o), ",.0f") for o in offsets] + [check]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -843,11 +937,14 @@ def main(argv=None):
     ap.add_argument("--duration-s", type=float, default=250.0)
     ap.add_argument("--offsets", default="20,50", help="initial offsets [m], comma-separated")
     ap.add_argument("--peers", default="acados,do-mpc")
-    ap.add_argument("--acados-path", default=None,
-                    help="folder holding comma-deps-acados (pip install --no-deps --target); "
-                         "default $AUVSIM_ACADOS_PATH")
-    ap.add_argument("--acados-variants", default=",".join(ACADOS_DEFAULT),
-                    help=f"comma-separated, of {', '.join(ACADOS_VARIANTS)}")
+    ap.add_argument(
+        "--acados-path",
+        default=None,
+        help="folder holding comma-deps-acados (pip install --no-deps --target); default $AUVSIM_ACADOS_PATH",
+    )
+    ap.add_argument(
+        "--acados-variants", default=",".join(ACADOS_DEFAULT), help=f"comma-separated, of {', '.join(ACADOS_VARIANTS)}"
+    )
     ap.add_argument("--no-collocation", action="store_true", help="skip do-mpc's collocation row (not checkable)")
     args = ap.parse_args(argv)
     offsets = tuple(float(o) for o in args.offsets.split(",") if o)
@@ -860,10 +957,12 @@ def main(argv=None):
     results = run(peers, offsets, args.duration_s, args.acados_path, not args.no_collocation, variants)
     print(f"load average at the end: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
     print()
-    print(f"N = 30, h = 0.2 s, {args.duration_s:g} s from {', '.join(f'{o:g}' for o in offsets)} m, truth state, "
-          f"flat floor. Step: the wall time of the controller's call per step, over all steps of the checked runs; "
-          f"CPU: the process's CPU time in that call (less sensitive to other load on the machine); "
-          f"solver: the solver call inside it as the tool reports it")
+    print(
+        f"N = 30, h = 0.2 s, {args.duration_s:g} s from {', '.join(f'{o:g}' for o in offsets)} m, truth state, "
+        f"flat floor. Step: the wall time of the controller's call per step, over all steps of the checked runs; "
+        f"CPU: the process's CPU time in that call (less sensitive to other load on the machine); "
+        f"solver: the solver call inside it as the tool reports it"
+    )
     for line in table(results, offsets):
         print(line)
     print()

@@ -25,7 +25,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,16 +87,26 @@ def main() -> None:
     rows = []
     for i in range(args.repeat):
         with tempfile.TemporaryDirectory() as d:
-            out = subprocess.run([sys.executable, "-c", _ONE, str(args.workers), str(args.duration), d, str(SCENARIO)],
-                                 capture_output=True, text=True, check=True, cwd=d).stdout
+            out = subprocess.run(
+                [sys.executable, "-c", _ONE, str(args.workers), str(args.duration), d, str(SCENARIO)],
+                capture_output=True,
+                text=True,
+                check=True,
+                cwd=d,
+            ).stdout
         r = json.loads(out.strip().splitlines()[-1])
         rows.append(r)
-        print(f"try {i + 1}: pool start {r['start_s']:.2f} s; 13 cases in {r['wall_s']:.2f} s (their own time "
-              f"{r['own_s']:.2f} s on {args.workers} workers): overhead {r['overhead_ms']:.1f} ms a case, parent CPU "
-              f"{r['parent_cpu_ms']:.1f} ms a case", flush=True)
+        print(
+            f"try {i + 1}: pool start {r['start_s']:.2f} s; 13 cases in {r['wall_s']:.2f} s (their own time "
+            f"{r['own_s']:.2f} s on {args.workers} workers): overhead {r['overhead_ms']:.1f} ms a case, parent CPU "
+            f"{r['parent_cpu_ms']:.1f} ms a case",
+            flush=True,
+        )
     med = {k: statistics.median(r[k] for r in rows) for k in ("start_s", "overhead_ms", "parent_cpu_ms")}
-    print(f"median of {args.repeat}: pool start {med['start_s']:.2f} s; overhead {med['overhead_ms']:.1f} ms a case; "
-          f"parent CPU {med['parent_cpu_ms']:.1f} ms a case; load {os.getloadavg()[0]:.2f}")
+    print(
+        f"median of {args.repeat}: pool start {med['start_s']:.2f} s; overhead {med['overhead_ms']:.1f} ms a case; "
+        f"parent CPU {med['parent_cpu_ms']:.1f} ms a case; load {os.getloadavg()[0]:.2f}"
+    )
 
 
 if __name__ == "__main__":

@@ -40,8 +40,14 @@ def one(executor, out: Path) -> dict:
     conv = [v.decode().startswith("converged") for v in t["verdict"]]
     grid = [w for w, r, c in zip(t["wall_time_s"], t["refined"], conv) if c and not r]
     ref = [w for w, r, c in zip(t["wall_time_s"], t["refined"], conv) if c and r]
-    return {"wall": wall, "sum": float(t["wall_time_s"].sum()), "grid": grid, "refined": ref, "n": len(t),
-            "n_ref": int(t["refined"].sum())}
+    return {
+        "wall": wall,
+        "sum": float(t["wall_time_s"].sum()),
+        "grid": grid,
+        "refined": ref,
+        "n": len(t),
+        "n_ref": int(t["refined"].sum()),
+    }
 
 
 def main() -> None:
@@ -60,16 +66,21 @@ def main() -> None:
         print(f"Dask LocalCluster, {args.workers} worker processes")
     else:
         print(f"local workers: {args.workers}")
-    print("| repeat | cases (refined) | median converged grid case [s] | median converged refined case [s] | "
-          "refined / grid | sweep wall [s] | sum of cases / workers [s] |")
+    print(
+        "| repeat | cases (refined) | median converged grid case [s] | median converged refined case [s] | "
+        "refined / grid | sweep wall [s] | sum of cases / workers [s] |"
+    )
     print("|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.repeats):
             ex = DaskExecutor(cluster) if cluster is not None else LocalExecutor(args.workers)
             r = one(ex, Path(tmp) / f"s{i}.h5")
             g, f = statistics.median(r["grid"]), statistics.median(r["refined"]) if r["refined"] else float("nan")
-            print(f"| {i + 1} | {r['n']} ({r['n_ref']}) | {g:.3f} | {f:.3f} | {f / g:.2f} | {r['wall']:.2f} | "
-                  f"{r['sum'] / args.workers:.2f} |", flush=True)
+            print(
+                f"| {i + 1} | {r['n']} ({r['n_ref']}) | {g:.3f} | {f:.3f} | {f / g:.2f} | {r['wall']:.2f} | "
+                f"{r['sum'] / args.workers:.2f} |",
+                flush=True,
+            )
     if cluster is not None:
         cluster.close()
 

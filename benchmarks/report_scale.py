@@ -14,7 +14,6 @@ the temporary folder whose name is printed).
 
 from __future__ import annotations
 
-import math
 import sys
 import tempfile
 import time
@@ -33,17 +32,33 @@ class FakeExecutor:
             off = p["data"]["initial"]["offset_m"]
             s = {f: 1.0 for f in ROW_FIGURES}
             s.update(verdict="converged" if abs(off) < 30 else "diverged", headed_backward="no", qp_failures=0)
-            on_result({"key": p["key"], "summary": s, "trajectory": None, "error": "", "wall_time_s": 0.0,
-                       "reference_altitude_m": 50.0, "beta_max_rad": 0.5})
+            on_result(
+                {
+                    "key": p["key"],
+                    "summary": s,
+                    "trajectory": None,
+                    "error": "",
+                    "wall_time_s": 0.0,
+                    "reference_altitude_m": 50.0,
+                    "beta_max_rad": 0.5,
+                }
+            )
 
 
 def build(d: Path, n_cfg: int, n_off: int) -> tuple[Path, float]:
     """The sweep file of ``n_cfg`` x ``n_off`` cases in ``d`` and the seconds its build took."""
     from auvsim.app.sweep import load_sweep, run_sweep
 
-    sc = {"name": "scale", "duration_s": 4.0, "dt_s": 0.2, "seed": 1, "initial": {"offset_m": 5.0},
-          "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
-          "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}}}
+    sc = {
+        "name": "scale",
+        "duration_s": 4.0,
+        "dt_s": 0.2,
+        "seed": 1,
+        "initial": {"offset_m": 5.0},
+        "reference": {"altitude_m": 50.0},
+        "seafloor": {"model": "flat"},
+        "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
+    }
     (d / "s.yaml").write_text(yaml.safe_dump(sc))
     vals = ",".join(str(1.0 + i / 100) for i in range(n_cfg))
     spec = load_sweep(d / "s.yaml", f"-40:{-40 + 0.4 * (n_off - 1):g}:0.4", [f"cruise_speed_mps={vals}"], None)
@@ -89,8 +104,12 @@ def main(n_cfg: int = 100, n_off: int = 200, file: str | None = None) -> None:
         t_report = time.perf_counter() - t0
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "auvsim", "report", str(h5), "-o", str(d / "cli")], env=env,
-                            stdout=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "auvsim", "report", str(h5), "-o", str(d / "cli")],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stdin=subprocess.DEVNULL,
+    )
     # the peak memory of the report's process: its VmHWM, polled (the rusage of a child would
     # count the image of this process, which it was forked from before its exec)
     peak_kb = 0
@@ -105,9 +124,11 @@ def main(n_cfg: int = 100, n_off: int = 200, file: str | None = None) -> None:
     if proc.returncode != 0:
         raise SystemExit(f"auvsim report failed (exit {proc.returncode})")
     peak_mb = peak_kb / 1024
-    print(f"cases {n_cases}: {built}report {t_report:.1f} s in process (scatter calls {calls['scatter']}, "
-          f"case groups opened {calls['case_groups']}); auvsim report (html) {t_cli:.1f} s, peak memory "
-          f"{peak_mb:.0f} MB")
+    print(
+        f"cases {n_cases}: {built}report {t_report:.1f} s in process (scatter calls {calls['scatter']}, "
+        f"case groups opened {calls['case_groups']}); auvsim report (html) {t_cli:.1f} s, peak memory "
+        f"{peak_mb:.0f} MB"
+    )
 
 
 if __name__ == "__main__":
@@ -116,5 +137,5 @@ if __name__ == "__main__":
     if "--file" in args:
         i = args.index("--file")
         path = args[i + 1]
-        del args[i:i + 2]
+        del args[i : i + 2]
     main(*(int(a) for a in args[:2]), file=path)

@@ -36,14 +36,23 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_lines  # noqa: E402
 
-from auvsim.app.sweep import (OFFSET_KEY, LocalExecutor, load_sweep, parse_resolution, region_maps,  # noqa: E402
-                              roa_table_rows, run_sweep)
+from auvsim.app.sweep import (
+    OFFSET_KEY,
+    LocalExecutor,
+    load_sweep,
+    parse_resolution,
+    region_maps,  # noqa: E402
+    roa_table_rows,
+    run_sweep,
+)
 from auvsim.app.sweep.roa2d import REGIONS, _Index, _memberships, grid_equivalent  # noqa: E402
 from auvsim.results.metrics import is_converged  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = {"fig3": ROOT / "scenarios/paper/fig3_lti_const_50m.yaml",
-             "fig6": ROOT / "scenarios/paper/fig6_ltv_sdw_50m.yaml"}
+SCENARIOS = {
+    "fig3": ROOT / "scenarios/paper/fig3_lti_const_50m.yaml",
+    "fig6": ROOT / "scenarios/paper/fig6_ltv_sdw_50m.yaml",
+}
 OFFSETS = "-40:200:10"
 PITCH_KEY = "initial.pitch_rad"
 PITCHES = [round(-0.6 + 0.1 * i, 9) for i in range(13)]
@@ -64,8 +73,16 @@ def sweep(path: Path, out: Path, workers: int, offsets, sets=(), resolution=None
         spec.axes = {OFFSET_KEY: [float(v) for v in offsets], **{k: v for k, v in spec.axes.items() if k != OFFSET_KEY}}
     res = parse_resolution(resolution, spec, follow=follow) if resolution else None
     t0 = time.perf_counter()
-    state = run_sweep(spec, out, LocalExecutor(workers), summary_only=True, resume=False, force=True,
-                      refine=res is not None, resolution=res)
+    state = run_sweep(
+        spec,
+        out,
+        LocalExecutor(workers),
+        summary_only=True,
+        resume=False,
+        force=True,
+        refine=res is not None,
+        resolution=res,
+    )
     return state, time.perf_counter() - t0, spec, res
 
 
@@ -88,11 +105,15 @@ def one_d(name, path, tmp, workers) -> None:
     (fentry,) = roa_table_rows(full)
     grid_n = len(full.rows)
     assert grid_n == grid_equivalent(spec, res)
-    log(f"{name} 1-D at {RES_1D} m, attraction: {n} cases in {wall:.1f} s; full grid {grid_n} cases in "
-        f"{full_wall:.1f} s: {n / grid_n:.1%} of the cases, {wall / full_wall:.1%} of the wall time")
-    log(f"  region of attraction: adaptive {_iv(entry['roa_refined'])} (failing {below} / {above}), "
+    log(
+        f"{name} 1-D at {RES_1D} m, attraction: {n} cases in {wall:.1f} s; full grid {grid_n} cases in "
+        f"{full_wall:.1f} s: {n / grid_n:.1%} of the cases, {wall / full_wall:.1%} of the wall time"
+    )
+    log(
+        f"  region of attraction: adaptive {_iv(entry['roa_refined'])} (failing {below} / {above}), "
         f"grid {_iv(fentry['roa_grid'])} (failing {fentry['roa_grid'][2] if fentry['roa_grid'] else None} / "
-        f"{fentry['roa_grid'][3] if fentry['roa_grid'] else None})")
+        f"{fentry['roa_grid'][3] if fentry['roa_grid'] else None})"
+    )
     for edge, beyond in ((lo, below), (hi, above)):
         if beyond is None:
             log(f"  edge {edge:g}: no failure beyond it on the grid (nothing to check)")
@@ -104,15 +125,20 @@ def one_d(name, path, tmp, workers) -> None:
         trans = _transitions(win)
         near = min(trans, key=lambda t: abs(0.5 * (t[0] + t[1]) - mid)) if trans else None
         err = abs(0.5 * (near[0] + near[1]) - mid) if near else math.nan
-        log(f"  edge bracket [{min(edge, beyond):g}, {max(edge, beyond):g}] (midpoint {mid:.4f}); 0.05 m grid "
+        log(
+            f"  edge bracket [{min(edge, beyond):g}, {max(edge, beyond):g}] (midpoint {mid:.4f}); 0.05 m grid "
             f"{offs[0]:g}..{offs[-1]:g} ({len(offs)} cases, {win_wall:.1f} s): transitions (converged, not) "
-            f"{[(round(a, 4), round(b, 4)) for a, b in trans]}; the nearest one's midpoint is {err:.3f} m away")
-    allr, wall_all, _s, _r = sweep(path, tmp / f"{name}-1d-all.h5", workers, OFFSETS, resolution=[str(RES_1D)],
-                                   follow=REGIONS)
+            f"{[(round(a, 4), round(b, 4)) for a, b in trans]}; the nearest one's midpoint is {err:.3f} m away"
+        )
+    allr, wall_all, _s, _r = sweep(
+        path, tmp / f"{name}-1d-all.h5", workers, OFFSETS, resolution=[str(RES_1D)], follow=REGIONS
+    )
     (aentry,) = roa_table_rows(allr)
-    log(f"{name} 1-D at {RES_1D} m, all three regions: {len(allr.rows)} cases in {wall_all:.1f} s "
+    log(
+        f"{name} 1-D at {RES_1D} m, all three regions: {len(allr.rows)} cases in {wall_all:.1f} s "
         f"({len(allr.rows) / grid_n:.1%} of the grid's cases); safe {_iv(aentry['roa_safe'])} vs the grid's "
-        f"{_iv(fentry['roa_safe'])}, smooth {_iv(aentry['roa_smooth'])} vs {_iv(fentry['roa_smooth'])}")
+        f"{_iv(fentry['roa_safe'])}, smooth {_iv(aentry['roa_smooth'])} vs {_iv(fentry['roa_smooth'])}"
+    )
 
 
 def _locator(cells):
@@ -164,10 +190,12 @@ def two_d(name, path, tmp, workers, full: bool, sample: int) -> None:
         n, grid_n = len(state.rows), grid_equivalent(spec, res)
         maps[follow] = (m, n, wall)
         areas = ", ".join(f"{r} {m.areas[r][0]:.4g} [{m.areas[r][1]:.4g}, {m.areas[r][2]:.4g}]" for r in REGIONS)
-        log(f"{name} 2-D at {res.text()}, boundaries of {', '.join(follow)}: {n} cases ({n_coarse} grid, "
+        log(
+            f"{name} 2-D at {res.text()}, boundaries of {', '.join(follow)}: {n} cases ({n_coarse} grid, "
             f"{n - n_coarse} refined) in {wall:.1f} s; a full grid at the resolution: {grid_n} cases "
             f"({n / grid_n:.1%}); areas [m rad]: {areas}; largest crossed cell {m.cell_size[0]:g} m x "
-            f"{m.cell_size[1]:g} rad")
+            f"{m.cell_size[1]:g} rad"
+        )
     if not full:
         return
     nx = math.ceil(240 / RES_2D[0] - 1e-9) + 1
@@ -177,8 +205,13 @@ def two_d(name, path, tmp, workers, full: bool, sample: int) -> None:
     t0 = time.perf_counter()
     rows = []
     if not sample:
-        g, _w, _s, _r = sweep(path, tmp / f"{name}-2d-grid.h5", workers, f"-40:200:{RES_2D[0]}",
-                              [f"{PITCH_KEY}={','.join(f'{y:g}' for y in ys)}"])
+        g, _w, _s, _r = sweep(
+            path,
+            tmp / f"{name}-2d-grid.h5",
+            workers,
+            f"-40:200:{RES_2D[0]}",
+            [f"{PITCH_KEY}={','.join(f'{y:g}' for y in ys)}"],
+        )
         rows = list(g.rows.values())
     else:  # one sweep per pitch value of the sample, each over its own offsets
         by_pitch: dict[float, list[float]] = {}
@@ -192,12 +225,17 @@ def two_d(name, path, tmp, workers, full: bool, sample: int) -> None:
     truth = {(round(r.case.values[0], 9), round(r.case.values[1], 9)): _memberships([r]) for r in rows}
     box = 240 * 1.2
     areas = ", ".join(f"{r} {sum(t[r] for t in truth.values()) / len(truth) * box:.4g}" for r in REGIONS)
-    what = (f"{len(rows)} of its points at random in {grid_wall:.1f} s, the whole grid scaled to "
-            f"{grid_wall * scale:.0f} s" if sample else f"the full grid: {len(rows)} cases in {grid_wall:.1f} s")
+    what = (
+        f"{len(rows)} of its points at random in {grid_wall:.1f} s, the whole grid scaled to {grid_wall * scale:.0f} s"
+        if sample
+        else f"the full grid: {len(rows)} cases in {grid_wall:.1f} s"
+    )
     log(f"  {what}; its shares x the box [m rad]: {areas}")
     for follow, (m, n, wall) in maps.items():
-        log(f"  boundaries of {', '.join(follow)}: {n / (nx * ny):.1%} of the cases, "
-            f"{wall / (grid_wall * scale):.1%} of the wall time; against the grid: {_check_map(m, truth)}")
+        log(
+            f"  boundaries of {', '.join(follow)}: {n / (nx * ny):.1%} of the cases, "
+            f"{wall / (grid_wall * scale):.1%} of the wall time; against the grid: {_check_map(m, truth)}"
+        )
 
 
 def main():

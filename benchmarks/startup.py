@@ -48,8 +48,9 @@ def empty_numba_cache() -> int:
     import auvsim
     from auvsim.core.jit import PREBUILT_DIR
 
-    roots = [Path(auvsim.__file__).parent] + ([Path(os.environ["NUMBA_CACHE_DIR"])]
-                                              if os.environ.get("NUMBA_CACHE_DIR") else [])
+    roots = [Path(auvsim.__file__).parent] + (
+        [Path(os.environ["NUMBA_CACHE_DIR"])] if os.environ.get("NUMBA_CACHE_DIR") else []
+    )
     n = 0
     for root in roots:
         for p in list(root.rglob("*.nbi")) + list(root.rglob("*.nbc")):
@@ -66,10 +67,29 @@ def dask_first_case(exe: str, tmp: str, env: dict) -> tuple[float, float]:
 
     short = Path(tmp) / "f7-100s.yaml"
     short.write_text(SCENARIO.read_text().replace("duration_s: 250", "duration_s: 100"), encoding="utf-8")
-    with LocalCluster(n_workers=1, processes=True, threads_per_worker=1, dashboard_address=":0",
-                      scheduler_port=0) as cluster:
-        return tuple(timed([exe, "sweep", str(short), "--offsets", "50:50:10", "--dask", cluster.scheduler_address,
-                            "--summary-only", "-o", f"d{i}.h5", "-q"], tmp, env) for i in range(2))
+    with LocalCluster(
+        n_workers=1, processes=True, threads_per_worker=1, dashboard_address=":0", scheduler_port=0
+    ) as cluster:
+        return tuple(
+            timed(
+                [
+                    exe,
+                    "sweep",
+                    str(short),
+                    "--offsets",
+                    "50:50:10",
+                    "--dask",
+                    cluster.scheduler_address,
+                    "--summary-only",
+                    "-o",
+                    f"d{i}.h5",
+                    "-q",
+                ],
+                tmp,
+                env,
+            )
+            for i in range(2)
+        )
 
 
 def main():
@@ -91,16 +111,21 @@ def main():
         if args.without_prebuilt:
             env["AUVSIM_PREBUILT_DIR"] = str(Path(tmp) / "no-prebuilt-kernels")
         helps = [timed([exe, "--help"], tmp, env) for _ in range(args.repeat)]
-        runs = [timed([exe, "run", str(SCENARIO), "-o", "f7.h5", "--force", "-q"], tmp, env)
-                for _ in range(args.repeat)]
+        runs = [
+            timed([exe, "run", str(SCENARIO), "-o", "f7.h5", "--force", "-q"], tmp, env) for _ in range(args.repeat)
+        ]
         dask = dask_first_case(exe, tmp, env) if args.dask else None
     what = "without prebuilt kernels" if args.without_prebuilt else "with the wheel's prebuilt kernels"
     print(f"auvsim --help: median {statistics.median(helps):.3f} s  (all: {', '.join(f'{t:.3f}' for t in helps)})")
-    print(f"auvsim run {SCENARIO.name} ({what}{', numba cache empty at first' if cold else ''}): "
-          f"median {statistics.median(runs):.3f} s  (first {runs[0]:.3f} s; all: {', '.join(f'{t:.3f}' for t in runs)})")
+    print(
+        f"auvsim run {SCENARIO.name} ({what}{', numba cache empty at first' if cold else ''}): "
+        f"median {statistics.median(runs):.3f} s  (first {runs[0]:.3f} s; all: {', '.join(f'{t:.3f}' for t in runs)})"
+    )
     if dask is not None:
-        print(f"one-case Dask sweep, 100 s of fig. 7: first case on a new worker {dask[0]:.2f} s, "
-              f"on the warm worker {dask[1]:.2f} s")
+        print(
+            f"one-case Dask sweep, 100 s of fig. 7: first case on a new worker {dask[0]:.2f} s, "
+            f"on the warm worker {dask[1]:.2f} s"
+        )
 
 
 if __name__ == "__main__":

@@ -16,8 +16,8 @@ REF (a temporary worktree) in the same run, interleaved, and prints the whole st
 Ratios printed: step / own PIQP solve, step minus solve (and the DSRV's and the user's against
 remus100's), and with DAQP, the step against PIQP's solve of the same model.
 
-**Phases table** (``--phases``). Per-phase cost: for LTI and LTV, constant and state-dependent weight, and each horizon, one
-closed-loop run of the paper's set-up (LTV from 50 m, LTI from 20 m: the
+**Phases table** (``--phases``). Per-phase cost: for LTI and LTV, constant and state-dependent
+weight, and each horizon, one closed-loop run of the paper's set-up (LTV from 50 m, LTI from 20 m: the
 largest paper offset each converges from, so the rudder bound is active for a
 good share of the steps) with the real loop (auvsim.loop.simulate.simulate) recording
 the wall time of each phase. Prints medians and p95 in microseconds and the
@@ -52,12 +52,23 @@ from auvsim.scenario import scenario_from_dict  # noqa: E402
 
 
 def scenario(model, mode, N, duration, qp_solver="piqp"):
-    return scenario_from_dict({
-        "name": f"bench-{model}-{mode}-{N}", "seed": 5, "duration_s": duration, "dt_s": 0.2,
-        "initial": {"offset_m": 50.0 if model == "ltv" else 20.0},
-        "controller": {"model": model, "horizon_steps": N, "beta_max_rad": 0.5, "qp_solver": qp_solver,
-                       "weights": {"mode": mode, "Pc": 150, "Rc": 10, "a": 0.2, "b": 5}},
-    }, "benchmark")
+    return scenario_from_dict(
+        {
+            "name": f"bench-{model}-{mode}-{N}",
+            "seed": 5,
+            "duration_s": duration,
+            "dt_s": 0.2,
+            "initial": {"offset_m": 50.0 if model == "ltv" else 20.0},
+            "controller": {
+                "model": model,
+                "horizon_steps": N,
+                "beta_max_rad": 0.5,
+                "qp_solver": qp_solver,
+                "weights": {"mode": mode, "Pc": 150, "Rc": 10, "a": 0.2, "b": 5},
+            },
+        },
+        "benchmark",
+    )
 
 
 def measure(model, mode, N, duration, qp_solver="piqp"):
@@ -70,20 +81,33 @@ def measure(model, mode, N, duration, qp_solver="piqp"):
 
 
 ROOT = Path(__file__).resolve().parent.parent
-USER_FILES = (ROOT / "examples" / "glider" / "auvsim_glider" / "glider.py",
-              ROOT / "tests" / "plugin_dist" / "auvsim_toys" / "vehicle.py")
+USER_FILES = (
+    ROOT / "examples" / "glider" / "auvsim_glider" / "glider.py",
+    ROOT / "tests" / "plugin_dist" / "auvsim_toys" / "vehicle.py",
+)
 CONFIGS = (("ltv", "state_dependent", 50.0), ("lti", "constant", 20.0))
 
 
 def model_scenario(vehicle, model, mode, offset, duration, qp_solver):
     """The benchmark's closed loop for a vehicle model: the paper's floor, altimeter, EKF and
     weights, the model's own input bound, N = 30."""
-    return scenario_from_dict({
-        "name": f"bench-{vehicle}-{model}-{mode}", "seed": 5, "duration_s": duration, "dt_s": 0.2,
-        "vehicle": {"model": vehicle}, "initial": {"offset_m": offset},
-        "controller": {"model": model, "horizon_steps": 30, "qp_solver": qp_solver,
-                       "weights": {"mode": mode, "Pc": 150, "Rc": 10, "a": 0.2, "b": 5}},
-    }, "benchmark")
+    return scenario_from_dict(
+        {
+            "name": f"bench-{vehicle}-{model}-{mode}",
+            "seed": 5,
+            "duration_s": duration,
+            "dt_s": 0.2,
+            "vehicle": {"model": vehicle},
+            "initial": {"offset_m": offset},
+            "controller": {
+                "model": model,
+                "horizon_steps": 30,
+                "qp_solver": qp_solver,
+                "weights": {"mode": mode, "Pc": 150, "Rc": 10, "a": 0.2, "b": 5},
+            },
+        },
+        "benchmark",
+    )
 
 
 _LOADED_FILES: dict = {}
@@ -124,14 +148,22 @@ def worker(spec: dict) -> None:
     for item in spec["configs"]:
         if item.get("file"):
             load_model_file(Path(item["file"]))
-        sc = model_scenario(item["vehicle"], item["model"], item["mode"], item["offset"], spec["duration"],
-                            item["qp"])
+        sc = model_scenario(item["vehicle"], item["model"], item["mode"], item["offset"], spec["duration"], item["qp"])
         sim(bld(sc))  # warm-up (numba's cache, PIQP's first factorisation)
         ph = np.full((sc.n_steps, len(PHASES)), np.nan)
         tr = sim(bld(sc), phases=ph)
         n = tr.n
-        print(json.dumps({**item, "step": float(np.nanmedian(ph[:n, 5])),
-                          "solve": float(np.nanmedian(tr.solve_time_s[:n])), "end": tr.end_reason}), flush=True)
+        print(
+            json.dumps(
+                {
+                    **item,
+                    "step": float(np.nanmedian(ph[:n, 5])),
+                    "solve": float(np.nanmedian(tr.solve_time_s[:n])),
+                    "end": tr.end_reason,
+                }
+            ),
+            flush=True,
+        )
 
 
 def resolve_models(names: str) -> list[tuple[str, str | None, str]]:
@@ -148,21 +180,38 @@ def resolve_models(names: str) -> list[tuple[str, str | None, str]]:
         else:
             out.append((entry, None, entry))
             continue
-        probe = subprocess.run([sys.executable, "-c", "import sys; sys.path.insert(0, sys.argv[1]); "
-                                "from step import load_model_file; from pathlib import Path; "
-                                "print(load_model_file(Path(sys.argv[2]))[0])", str(Path(__file__).parent), str(path)],
-                               capture_output=True, text=True, check=True)
+        probe = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                "import sys; sys.path.insert(0, sys.argv[1]); "
+                "from step import load_model_file; from pathlib import Path; "
+                "print(load_model_file(Path(sys.argv[2]))[0])",
+                str(Path(__file__).parent),
+                str(path),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         out.append((probe.stdout.strip(), str(path), f"user ({probe.stdout.strip()})"))
     return out
 
 
 def run_worker(tree: Path, spec: dict) -> list[dict]:
     """A repetition in a fresh process importing auvsim from ``tree``."""
-    code = ("import json, sys; sys.path.insert(0, sys.argv[1]); sys.path.insert(1, sys.argv[2]); "
-            "from step import worker; worker(json.loads(sys.argv[3]))")
+    code = (
+        "import json, sys; sys.path.insert(0, sys.argv[1]); sys.path.insert(1, sys.argv[2]); "
+        "from step import worker; worker(json.loads(sys.argv[3]))"
+    )
     env = {**os.environ, "PYTHONPATH": str(tree) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    done = subprocess.run([sys.executable, "-c", code, str(tree), str(Path(__file__).parent), json.dumps(spec)],
-                          capture_output=True, text=True, env=env, cwd=tree)
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(tree), str(Path(__file__).parent), json.dumps(spec)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tree,
+    )
     if done.returncode != 0:
         raise SystemExit(f"benchmark worker in {tree} failed:\n{done.stderr[-3000:]}")
     lines = [json.loads(line) for line in done.stdout.splitlines() if line.startswith("{")]
@@ -175,14 +224,19 @@ def run_worker(tree: Path, spec: dict) -> list[dict]:
 def models_table(args) -> None:
     solvers = [q for q in args.qp_solvers.split(",") if q != "daqp" or importlib.util.find_spec("daqp")]
     models = resolve_models(args.models)
-    configs = [{"vehicle": v, "file": f, "label": lab, "model": m, "mode": mode, "offset": off, "qp": q}
-               for v, f, lab in models for m, mode, off in CONFIGS for q in solvers]
+    configs = [
+        {"vehicle": v, "file": f, "label": lab, "model": m, "mode": mode, "offset": off, "qp": q}
+        for v, f, lab in models
+        for m, mode, off in CONFIGS
+        for q in solvers
+    ]
     trees = [("new", ROOT, configs)]
     tmp = None
     if args.baseline:
         tmp = tempfile.mkdtemp(prefix="auvsim-baseline-")
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", tmp, args.baseline], check=True,
-                       capture_output=True)
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", tmp, args.baseline], check=True, capture_output=True
+        )
         trees.append(("baseline", Path(tmp), [c for c in configs if c["vehicle"] == "remus100"]))
     rows: dict = {}
     try:
@@ -194,12 +248,19 @@ def models_table(args) -> None:
     finally:
         if tmp:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", tmp], check=False)
-    med = {k: (float(np.median([r["step"] for r in v])), float(np.median([r["solve"] for r in v]))) for k, v in rows.items()}
+    med = {
+        k: (float(np.median([r["step"] for r in v])), float(np.median([r["solve"] for r in v])))
+        for k, v in rows.items()
+    }
     rng = {k: (min(r["step"] for r in v), max(r["step"] for r in v)) for k, v in rows.items()}
-    print(f"{args.reps} repetitions interleaved, 250 s runs of dt 0.2 s, N = 30; us = microseconds, median over the"
-          " repetitions of each run's median (step range over the repetitions)")
-    print(f"{'model':<22}{'config':<6}{'qp':<6}{'step us':>20}{'solve us':>10}{'step/solve':>11}{'minus us':>10}"
-          f"{'minus/remus':>12}{'vs PIQP':>9}")
+    print(
+        f"{args.reps} repetitions interleaved, 250 s runs of dt 0.2 s, N = 30; us = microseconds, median over the"
+        " repetitions of each run's median (step range over the repetitions)"
+    )
+    print(
+        f"{'model':<22}{'config':<6}{'qp':<6}{'step us':>20}{'solve us':>10}{'step/solve':>11}{'minus us':>10}"
+        f"{'minus/remus':>12}{'vs PIQP':>9}"
+    )
     for (tag, label, model, qp), (step, solve) in med.items():
         if tag != "new":
             continue
@@ -208,13 +269,17 @@ def models_table(args) -> None:
         vs = step / med[("new", label, model, "piqp")][1] if qp != "piqp" else float("nan")
         lo, hi = rng[(tag, label, model, qp)]
         rel = minus / (rem[0] - rem[1]) if rem else float("nan")
-        print(f"{label:<22}{model:<6}{qp:<6}{f'{step * 1e6:.1f} ({lo * 1e6:.0f}-{hi * 1e6:.0f})':>20}{solve * 1e6:10.1f}"
-              f"{step / solve:11.2f}{minus * 1e6:10.1f}{rel:12.2f}{vs:9.2f}")
+        print(
+            f"{label:<22}{model:<6}{qp:<6}{f'{step * 1e6:.1f} ({lo * 1e6:.0f}-{hi * 1e6:.0f})':>20}{solve * 1e6:10.1f}"
+            f"{step / solve:11.2f}{minus * 1e6:10.1f}{rel:12.2f}{vs:9.2f}"
+        )
     for (tag, label, model, qp), (step, _) in med.items():
         if tag == "baseline":
             new = med[("new", label, model, qp)][0]
-            print(f"remus100 {model} {qp}: whole step {new * 1e6:.1f} us here, {step * 1e6:.1f} us on {args.baseline}"
-                  f" (this / baseline = {new / step:.3f})")
+            print(
+                f"remus100 {model} {qp}: whole step {new * 1e6:.1f} us here, {step * 1e6:.1f} us on {args.baseline}"
+                f" (this / baseline = {new / step:.3f})"
+            )
 
 
 def main():
@@ -233,8 +298,10 @@ def main():
         models_table(args)
         return
     cols = ["estimator", "linearise", "qp_build|before_qp", "update+plan", "qp_solve", "recording", "whole_step"]
-    print("median / p95 per phase in microseconds; ratio = median whole step / median QP solve of the same run;"
-          " vs PIQP = median whole step / median PIQP solve of the PIQP run")
+    print(
+        "median / p95 per phase in microseconds; ratio = median whole step / median QP solve of the same run;"
+        " vs PIQP = median whole step / median PIQP solve of the PIQP run"
+    )
     solvers = [q for q in args.qp_solvers.split(",") if q != "daqp" or importlib.util.find_spec("daqp")]
     piqp_solve = {}
     print(f"{'config':<33}" + "".join(f"{c:>18}" for c in cols) + f"{'ratio':>8}{'vs PIQP':>9}")
@@ -245,12 +312,18 @@ def main():
                 piqp_solve.setdefault((model, mode, N), np.nanmedian(solve))
                 upd = ph[:, 3] - solve  # mpc.solve() minus the PIQP solve() call
                 table = [ph[:, 0], ph[:, 1], ph[:, 2], upd, solve, ph[:, 4], ph[:, 5]]
-                cells = "".join(f"{np.nanmedian(a) * 1e6:9.1f}/{np.nanpercentile(a, 95) * 1e6:<8.1f}"
-                                if np.isfinite(a).any() else f"{'-':>9} {'':<8}" for a in table)
+                cells = "".join(
+                    f"{np.nanmedian(a) * 1e6:9.1f}/{np.nanpercentile(a, 95) * 1e6:<8.1f}"
+                    if np.isfinite(a).any()
+                    else f"{'-':>9} {'':<8}"
+                    for a in table
+                )
                 ratio = np.nanmedian(ph[:, 5]) / np.nanmedian(solve)
                 vs = np.nanmedian(ph[:, 5]) / piqp_solve[(model, mode, N)]
-                print(f"{model + ' ' + mode + ' N=' + str(N) + ' ' + qs:<33}{cells}{ratio:8.2f}{vs:9.2f}"
-                      + ("" if end == "completed" else f"  ({end})"))
+                print(
+                    f"{model + ' ' + mode + ' N=' + str(N) + ' ' + qs:<33}{cells}{ratio:8.2f}{vs:9.2f}"
+                    + ("" if end == "completed" else f"  ({end})")
+                )
 
 
 if __name__ == "__main__":

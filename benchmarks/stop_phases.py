@@ -16,6 +16,7 @@ an older commit.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import subprocess
@@ -39,7 +40,7 @@ def group_of(pgid: int) -> list[tuple[int, str, str]]:
             continue
         try:
             stat = (p / "stat").read_text()
-            fields = stat[stat.rfind(")") + 2:].split()
+            fields = stat[stat.rfind(")") + 2 :].split()
             if int(fields[2]) != pgid:
                 continue
             cmd = (p / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
@@ -70,17 +71,34 @@ def one(at: float, tree: Path, tmp: Path, duration: float = 250.0) -> dict:
     out = tmp / f"stop-{at}.h5"
     env = dict(os.environ, PYTHONPATH=str(tree))
     env.pop("AUVSIM_LIFELINE_PARENT", None)
-    errf = open(tmp / f"stop-{at}.err", "w+b")  # a file: a helper left behind would hold a pipe open
-    proc = subprocess.Popen([sys.executable, "-m", "auvsim", "sweep", str(sp), "--offsets", "-40:200:1", "--workers",
-                             "2", "-o", str(out), "-q"], cwd=tmp, env=env, stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=errf, start_new_session=True)
+    errf = open(tmp / f"stop-{at}.err", "w+b")  # a file: a helper left behind would hold a pipe open  # noqa: SIM115 (the child's stderr: it outlives this function, closed by the caller)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "auvsim",
+            "sweep",
+            str(sp),
+            "--offsets",
+            "-40:200:1",
+            "--workers",
+            "2",
+            "-o",
+            str(out),
+            "-q",
+        ],
+        cwd=tmp,
+        env=env,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=errf,
+        start_new_session=True,
+    )
     time.sleep(at)
     stopped = [pid for pid, _s, _c in group_of(proc.pid) if pid != proc.pid]
     for pid in stopped:
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGSTOP)
-        except ProcessLookupError:
-            pass
     t0 = time.monotonic()
     os.kill(proc.pid, signal.SIGTERM)
     try:
@@ -99,13 +117,10 @@ def one(at: float, tree: Path, tmp: Path, duration: float = 250.0) -> dict:
     err = errf.read().decode(errors="replace").strip().splitlines()[-1:] if rc != "alive" else []
     errf.close()
     for pid, _s, _c in group_of(proc.pid):
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
     proc.wait()
-    return {"at": at, "stopped": len(stopped), "rc": rc, "took": took, "left": left, "err": err,
-            "cases": cases_in(out)}
+    return {"at": at, "stopped": len(stopped), "rc": rc, "took": took, "left": left, "err": err, "cases": cases_in(out)}
 
 
 def main() -> None:
@@ -115,14 +130,19 @@ def main() -> None:
     ap.add_argument("--tree", type=Path, default=ROOT)
     ap.add_argument("--duration", type=float, default=250.0)
     args = ap.parse_args()
-    print(f"tree {args.tree}; cases of {args.duration:g} s; python {sys.version.split()[0]}; {os.cpu_count()} cores; load {os.getloadavg()[0]:.2f}")
+    print(
+        f"tree {args.tree}; cases of {args.duration:g} s; python {sys.version.split()[0]}; "
+        f"{os.cpu_count()} cores; load {os.getloadavg()[0]:.2f}"
+    )
     with tempfile.TemporaryDirectory() as d:
         for _ in range(args.repeat):
             for at in [float(x) for x in args.at.split(",")]:
                 r = one(at, args.tree, Path(d), args.duration)
                 took = f"{r['took']:.1f} s" if r["took"] is not None else "-"
-                print(f"{r['at']:>4} s: {r['stopped']} stopped; exit {r['rc']} after {took}; "
-                      f"{len(r['left'])} left; {r['cases']}; {' '.join(r['err'])}")
+                print(
+                    f"{r['at']:>4} s: {r['stopped']} stopped; exit {r['rc']} after {took}; "
+                    f"{len(r['left'])} left; {r['cases']}; {' '.join(r['err'])}"
+                )
                 for pid, state, cmd in r["left"]:
                     print(f"        left: {pid} {state} {cmd}")
                 sys.stdout.flush()

@@ -56,23 +56,35 @@ def compare(name: str, path: Path, offsets: str, sets: list[str], workers: int, 
     median wall times."""
     import statistics
 
-    walls_full, walls_stop = [], []
+    walls_full, walls_stop, fulls, stops = [], [], [], []
     for i in range(repeat):
         keys, f, w = one_way(path, offsets, sets, False, workers, tmp / f"{name}-full-{i}.h5")
         walls_full.append(w)
-        full = f if i == 0 else full
+        fulls.append(f)
         _, st, w = one_way(path, offsets, sets, True, workers, tmp / f"{name}-stopped-{i}.h5")
         walls_stop.append(w)
-        stopped = st if i == 0 else stopped
+        stops.append(st)
+    full, stopped = fulls[0], stops[0]
     wall_full, wall_stop = statistics.median(walls_full), statistics.median(walls_stop)
-    differ = [{"case": dict(zip(keys, k)), "full": full[k][0], "stopped": stopped[k][0], "stop": stopped[k][2]}
-              for k in full if full[k][0] != stopped[k][0]]
-    return {"sweep": name, "scenario": str(path.relative_to(ROOT)), "offsets": offsets, "set": sets,
-            "cases": len(full), "differ": differ,
-            "simulated_full_s": sum(v[1] for v in full.values()), "simulated_stopped_s": sum(v[1] for v in stopped.values()),
-            "stopped_early": sum(1 for k in stopped if stopped[k][2].startswith("stopped once decided")),
-            "wall_full_s": wall_full, "wall_stopped_s": wall_stop,
-            "verdicts": sorted({v[0] for v in full.values()})}
+    differ = [
+        {"case": dict(zip(keys, k)), "full": full[k][0], "stopped": stopped[k][0], "stop": stopped[k][2]}
+        for k in full
+        if full[k][0] != stopped[k][0]
+    ]
+    return {
+        "sweep": name,
+        "scenario": str(path.relative_to(ROOT)),
+        "offsets": offsets,
+        "set": sets,
+        "cases": len(full),
+        "differ": differ,
+        "simulated_full_s": sum(v[1] for v in full.values()),
+        "simulated_stopped_s": sum(v[1] for v in stopped.values()),
+        "stopped_early": sum(1 for k in stopped if stopped[k][2].startswith("stopped once decided")),
+        "wall_full_s": wall_full,
+        "wall_stopped_s": wall_stop,
+        "verdicts": sorted({v[0] for v in full.values()}),
+    }
 
 
 def main(argv=None) -> int:
@@ -97,20 +109,27 @@ def main(argv=None) -> int:
         for name, path, offs, sets in jobs:
             r = compare(name, path, offs, sets, a.workers, tmp, a.repeat)
             rows.append(r)
-            print(f"{name}: {r['cases']} cases, verdicts {', '.join(r['verdicts'])}; differ {len(r['differ'])}; "
-                  f"simulated {r['simulated_full_s']:.0f} s full, {r['simulated_stopped_s']:.0f} s stopped "
-                  f"({r['simulated_full_s'] / max(r['simulated_stopped_s'], 1e-9):.2f}x, {r['stopped_early']} stopped "
-                  f"early); wall {r['wall_full_s']:.1f} s full, {r['wall_stopped_s']:.1f} s stopped", flush=True)
+            print(
+                f"{name}: {r['cases']} cases, verdicts {', '.join(r['verdicts'])}; differ {len(r['differ'])}; "
+                f"simulated {r['simulated_full_s']:.0f} s full, {r['simulated_stopped_s']:.0f} s stopped "
+                f"({r['simulated_full_s'] / max(r['simulated_stopped_s'], 1e-9):.2f}x, {r['stopped_early']} stopped "
+                f"early); wall {r['wall_full_s']:.1f} s full, {r['wall_stopped_s']:.1f} s stopped",
+                flush=True,
+            )
             for dcase in r["differ"]:
                 print(f"  DIFFERS {dcase}", flush=True)
-    print("\n| sweep | cases | verdicts that differ | simulated s, full | simulated s, stopped | factor | wall s, full "
-          "| wall s, stopped | factor |")
+    print(
+        "\n| sweep | cases | verdicts that differ | simulated s, full | simulated s, stopped | factor | wall s, full "
+        "| wall s, stopped | factor |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['sweep']} `{r['offsets']}`{' ' + ' '.join(r['set']) if r['set'] else ''} | {r['cases']} | "
-              f"{len(r['differ'])} | {r['simulated_full_s']:.0f} | {r['simulated_stopped_s']:.0f} | "
-              f"{r['simulated_full_s'] / max(r['simulated_stopped_s'], 1e-9):.2f} | {r['wall_full_s']:.1f} | "
-              f"{r['wall_stopped_s']:.1f} | {r['wall_full_s'] / max(r['wall_stopped_s'], 1e-9):.2f} |")
+        print(
+            f"| {r['sweep']} `{r['offsets']}`{' ' + ' '.join(r['set']) if r['set'] else ''} | {r['cases']} | "
+            f"{len(r['differ'])} | {r['simulated_full_s']:.0f} | {r['simulated_stopped_s']:.0f} | "
+            f"{r['simulated_full_s'] / max(r['simulated_stopped_s'], 1e-9):.2f} | {r['wall_full_s']:.1f} | "
+            f"{r['wall_stopped_s']:.1f} | {r['wall_full_s'] / max(r['wall_stopped_s'], 1e-9):.2f} |"
+        )
     if a.json is not None:
         a.json.write_text(json.dumps(rows, indent=1))
     return 1 if any(r["differ"] for r in rows) else 0

@@ -31,9 +31,24 @@ def run_cli(scenario, offsets, workers, out) -> float:
     import subprocess
 
     exe = shutil.which("auvsim", path=str(Path(sys.executable).parent)) or "auvsim"
-    cmd = [exe, "sweep", scenario, "--offsets", offsets, "--set", "controller.model=lti,ltv",
-           "--set", "controller.weights.mode=constant,state_dependent", "--workers", str(workers),
-           "-o", str(out), "--force", "-q", "--summary-only"]
+    cmd = [
+        exe,
+        "sweep",
+        scenario,
+        "--offsets",
+        offsets,
+        "--set",
+        "controller.model=lti,ltv",
+        "--set",
+        "controller.weights.mode=constant,state_dependent",
+        "--workers",
+        str(workers),
+        "-o",
+        str(out),
+        "--force",
+        "-q",
+        "--summary-only",
+    ]
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
@@ -48,8 +63,12 @@ def main():
     args = ap.parse_args()
     for line in machine_lines():
         print(line)
-    spec = load_sweep(Path(args.scenario), args.offsets,
-                      ["controller.model=lti,ltv", "controller.weights.mode=constant,state_dependent"], None)
+    spec = load_sweep(
+        Path(args.scenario),
+        args.offsets,
+        ["controller.model=lti,ltv", "controller.weights.mode=constant,state_dependent"],
+        None,
+    )
     workers = [int(x) for x in args.workers.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
         print("in-process run_sweep (the pool's start is paid once per process, by the first sweep):")
@@ -63,16 +82,21 @@ def main():
             n = len(state.rows)
             case_sum = sum(r.wall_time_s for r in state.rows.values())
             inproc[w] = wall
-            print(f"  workers={w}: {n} cases in {wall:.2f} s = {n / wall:.1f} cases/s; sum of case wall times / "
-                  f"workers = {case_sum / w:.2f} s (sweep / that = {wall / (case_sum / w):.2f})")
-        print("end to end, `auvsim sweep ... --summary-only -q` in a fresh process "
-              f"(median of {args.repeat}):")
+            print(
+                f"  workers={w}: {n} cases in {wall:.2f} s = {n / wall:.1f} cases/s; sum of case wall times / "
+                f"workers = {case_sum / w:.2f} s (sweep / that = {wall / (case_sum / w):.2f})"
+            )
+        print(f"end to end, `auvsim sweep ... --summary-only -q` in a fresh process (median of {args.repeat}):")
         e2e = {}
         for w in workers:
-            times = sorted(run_cli(args.scenario, args.offsets, w, Path(tmp) / f"cli-{w}.h5") for _ in range(args.repeat))
+            times = sorted(
+                run_cli(args.scenario, args.offsets, w, Path(tmp) / f"cli-{w}.h5") for _ in range(args.repeat)
+            )
             e2e[w] = times[len(times) // 2]
-            print(f"  workers={w}: {e2e[w]:.2f} s = {len(spec.axes[next(iter(spec.axes))]) * 4 / e2e[w]:.1f} cases/s "
-                  f"(all: {', '.join(f'{t:.2f}' for t in times)})")
+            print(
+                f"  workers={w}: {e2e[w]:.2f} s = {len(spec.axes[next(iter(spec.axes))]) * 4 / e2e[w]:.1f} cases/s "
+                f"(all: {', '.join(f'{t:.2f}' for t in times)})"
+            )
     if 1 in inproc and 2 in inproc:
         print(f"speed-up 1 -> 2 workers: {inproc[1] / inproc[2]:.2f} in process, {e2e[1] / e2e[2]:.2f} end to end")
 

@@ -57,8 +57,10 @@ def main() -> None:
     for line in machine_lines():
         print(line)
     print()
-    print("| scenario | offset [m] | PIQP verdict | DAQP verdict | max abs d beta [rad] | CPU PIQP / DAQP [s] | "
-          "solve median PIQP / DAQP [ms] |")
+    print(
+        "| scenario | offset [m] | PIQP verdict | DAQP verdict | max abs d beta [rad] | CPU PIQP / DAQP [s] | "
+        "solve median PIQP / DAQP [ms] |"
+    )
     print("|---|---|---|---|---|---|---|")
     totals = []
     for fig in [f for f in args.figs.split(",") if f]:
@@ -82,18 +84,33 @@ def main() -> None:
             dmax.append(d)
             if sp["verdict"] != sd["verdict"]:
                 differ.append(off)
-            print(f"| {fig} | {off:g} | {sp['verdict']} | {sd['verdict']} | {d:.2e} | {cp:.3f} / {cd:.3f} | "
-                  f"{sp['solve_time_median_ms']:.4f} / {sd['solve_time_median_ms']:.4f} |", flush=True)
-        totals.append((fig, fmt_iv(intervals(verdicts["piqp"], is_converged)),
-                       fmt_iv(intervals(verdicts["daqp"], is_converged)), differ, cpu["piqp"], cpu["daqp"],
-                       float(np.nanmedian(dmax))))
+            print(
+                f"| {fig} | {off:g} | {sp['verdict']} | {sd['verdict']} | {d:.2e} | {cp:.3f} / {cd:.3f} | "
+                f"{sp['solve_time_median_ms']:.4f} / {sd['solve_time_median_ms']:.4f} |",
+                flush=True,
+            )
+        totals.append(
+            (
+                fig,
+                fmt_iv(intervals(verdicts["piqp"], is_converged)),
+                fmt_iv(intervals(verdicts["daqp"], is_converged)),
+                differ,
+                cpu["piqp"],
+                cpu["daqp"],
+                float(np.nanmedian(dmax)),
+            )
+        )
     print()
-    print("| scenario | region PIQP [m] | region DAQP [m] | verdicts that differ | CPU PIQP / DAQP [s] | ratio | "
-          "median of max abs d beta [rad] |")
+    print(
+        "| scenario | region PIQP [m] | region DAQP [m] | verdicts that differ | CPU PIQP / DAQP [s] | ratio | "
+        "median of max abs d beta [rad] |"
+    )
     print("|---|---|---|---|---|---|---|")
     for fig, rp, rd, differ, cp, cd, dmed in totals:
-        print(f"| {fig} | {rp} | {rd} | {', '.join(f'{o:g}' for o in differ) or 'none'} | {cp:.2f} / {cd:.2f} | "
-              f"{cd / cp:.2f} | {dmed:.1e} |")
+        print(
+            f"| {fig} | {rp} | {rd} | {', '.join(f'{o:g}' for o in differ) or 'none'} | {cp:.2f} / {cd:.2f} | "
+            f"{cd / cp:.2f} | {dmed:.1e} |"
+        )
 
 
 if __name__ == "__main__":

@@ -46,9 +46,12 @@ def case_against_steps(repeat: int) -> None:
         sums.append(steps)
         ratios.append(wall / steps)
     n = res.trajectory.n
-    print(f"case of {n} steps (fig. 5, LTV, 250 s), median of {repeat}: whole case {statistics.median(walls) * 1e3:.1f} ms, "
-          f"sum of its steps {statistics.median(sums) * 1e3:.1f} ms, ratio {statistics.median(ratios):.3f} "
-          f"(all: {', '.join(f'{r:.3f}' for r in ratios)}; target <= 1.2)")
+    print(
+        f"case of {n} steps (fig. 5, LTV, 250 s), median of {repeat}: "
+        f"whole case {statistics.median(walls) * 1e3:.1f} ms, "
+        f"sum of its steps {statistics.median(sums) * 1e3:.1f} ms, ratio {statistics.median(ratios):.3f} "
+        f"(all: {', '.join(f'{r:.3f}' for r in ratios)}; target <= 1.2)"
+    )
 
 
 def _spec(cases: int):
@@ -85,8 +88,10 @@ def throughput(cases: int, workers: list[int], executors: list[str]) -> None:
                         cluster.close()
                 case_sum = sum(r.wall_time_s for r in state.rows.values())
                 rate[kind, w] = len(state.rows) / wall
-                print(f"  {kind:5s} workers={w}: {len(state.rows)} cases in {wall:.1f} s = {rate[kind, w]:.2f} cases/s; "
-                      f"sum of case times / workers = {case_sum / w:.1f} s (sweep / that = {wall / (case_sum / w):.2f})")
+                print(
+                    f"  {kind:5s} workers={w}: {len(state.rows)} cases in {wall:.1f} s = {rate[kind, w]:.2f} cases/s; "
+                    f"sum of case times / workers = {case_sum / w:.1f} s (sweep / that = {wall / (case_sum / w):.2f})"
+                )
             if (kind, 1) in rate and (kind, 2) in rate:
                 print(f"  {kind}: speed-up 1 -> 2 workers = {rate[kind, 2] / rate[kind, 1]:.2f} (target >= 1.8)")
 

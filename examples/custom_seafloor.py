@@ -30,20 +30,32 @@ def main(argv=None):
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     x, h = floor_profile(1.5 * a.duration_s + 100.0)  # beyond the distance covered at 1.5 m/s
-    np.savetxt(a.out / "floor.csv", np.column_stack([x, h]), delimiter=",", header="distance_m,height_m",
-               comments="")
-    sc = auvsim.make_scenario({
-        "name": "custom-floor", "duration_s": a.duration_s, "dt_s": 0.2, "seed": 3,
-        "initial": {"offset_m": 10.0}, "reference": {"altitude_m": 30.0},
-        "seafloor": {"model": "profile", "csv": "floor.csv"},
-        "controller": {"model": "ltv", "horizon_steps": 30,
-                       "weights": {"mode": "state_dependent", "Pc": 150, "Rc": 10, "a": 0.2, "b": 5}},
-    }, base_dir=a.out, source="custom_seafloor.py")
+    np.savetxt(a.out / "floor.csv", np.column_stack([x, h]), delimiter=",", header="distance_m,height_m", comments="")
+    sc = auvsim.make_scenario(
+        {
+            "name": "custom-floor",
+            "duration_s": a.duration_s,
+            "dt_s": 0.2,
+            "seed": 3,
+            "initial": {"offset_m": 10.0},
+            "reference": {"altitude_m": 30.0},
+            "seafloor": {"model": "profile", "csv": "floor.csv"},
+            "controller": {
+                "model": "ltv",
+                "horizon_steps": 30,
+                "weights": {"mode": "state_dependent", "Pc": 150, "Rc": 10, "a": 0.2, "b": 5},
+            },
+        },
+        base_dir=a.out,
+        source="custom_seafloor.py",
+    )
     result = auvsim.simulate(sc)
     result.save(a.out / "custom_seafloor.h5", overwrite=True)
     ds = auvsim.open_run(a.out / "custom_seafloor.h5")
-    print(f"verdict: {result.summary['verdict']}; settling time {result.summary['settling_time_s']:.1f} s; "
-          f"min altitude {result.summary['min_altitude_m']:.2f} m")
+    print(
+        f"verdict: {result.summary['verdict']}; settling time {result.summary['settling_time_s']:.1f} s; "
+        f"min altitude {result.summary['min_altitude_m']:.2f} m"
+    )
     import matplotlib
 
     matplotlib.use("Agg")
@@ -53,8 +65,14 @@ def main(argv=None):
     fig, ax = plt.subplots(figsize=(8, 3.5), constrained_layout=True)
     ax.plot(pos.sel(position="x"), pos.sel(position="z"), label="vehicle")
     ax.plot(pos.sel(position="x"), ds["seafloor_height_m"] + 30.0, "--", label="reference (30 m above)")
-    ax.fill_between(pos.sel(position="x"), ds["seafloor_height_m"], float(ds["seafloor_height_m"].min()) - 5,
-                    color="tan", alpha=0.5, label="sea floor")
+    ax.fill_between(
+        pos.sel(position="x"),
+        ds["seafloor_height_m"],
+        float(ds["seafloor_height_m"].min()) - 5,
+        color="tan",
+        alpha=0.5,
+        label="sea floor",
+    )
     ax.set(xlabel="distance along track x [m]", ylabel="height z [m]", title="following a custom profile")
     ax.legend(loc="best")
     fig.savefig(a.out / "custom_seafloor.png", dpi=110)

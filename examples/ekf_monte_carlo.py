@@ -29,8 +29,7 @@ def main(argv=None):
     ap.add_argument("--scenario", type=Path, default=BASE, help="base scenario file")
     ap.add_argument("--out", type=Path, default=Path("results/ekf_mc"), help="output folder")
     a = ap.parse_args(argv)
-    sc = auvsim.load_scenario(a.scenario).variant({"duration_s": a.duration_s,
-                                                   "estimator.initial_estimate": "sampled"})
+    sc = auvsim.load_scenario(a.scenario).variant({"duration_s": a.duration_s, "estimator.initial_estimate": "sampled"})
     a.out.mkdir(parents=True, exist_ok=True)
     cases = auvsim.run_sweep(sc, seeds=a.seeds, workers=a.workers, output=a.out / "ekf_mc.h5", overwrite=True)
     _, data = auvsim.open_sweep(cases.attrs["path"])
@@ -43,8 +42,10 @@ def main(argv=None):
     lo, hi = chi2.ppf([0.025, 0.975], 6 * n) / n
     inside = float(np.mean((mean >= lo) & (mean <= hi)))
     print(f"{n} seeds; 95 % band of the mean NEES {lo:.2f}-{hi:.2f}; share of steps inside {inside:.2f}")
-    print(f"nees_mean_transient per seed: median {cases['nees_mean_transient'].median():.3g}; "
-          f"nees_mean_cruise: median {cases['nees_mean_cruise'].median():.3g}")
+    print(
+        f"nees_mean_transient per seed: median {cases['nees_mean_transient'].median():.3g}; "
+        f"nees_mean_cruise: median {cases['nees_mean_cruise'].median():.3g}"
+    )
     import matplotlib
 
     matplotlib.use("Agg")
@@ -53,8 +54,12 @@ def main(argv=None):
     fig, ax = plt.subplots(figsize=(8, 3.5), constrained_layout=True)
     ax.fill_between(t, lo, hi, color="tab:green", alpha=0.25, label=f"95 % band ({n} seeds)")
     ax.plot(t, mean, lw=1, label="mean NEES")
-    ax.set(yscale="log", xlabel="time [s]", ylabel="NEES (6 states)",
-           title=f"EKF consistency, {sc.name}: {inside:.0%} of steps inside the band")
+    ax.set(
+        yscale="log",
+        xlabel="time [s]",
+        ylabel="NEES (6 states)",
+        title=f"EKF consistency, {sc.name}: {inside:.0%} of steps inside the band",
+    )
     ax.legend()
     fig.savefig(a.out / "ekf_monte_carlo.png", dpi=110)
     print(f"wrote {a.out / 'ekf_monte_carlo.png'}")

@@ -31,11 +31,21 @@ def main(argv=None):
     for n in range(start, stop + 1, step):
         r = auvsim.simulate(base.variant({"controller.horizon_steps": n}))
         s = r.summary
-        rows.append({"N": n, "verdict": s["verdict"], "settling_time_s": s["settling_time_s"],
-                     "step_time_median_ms": s["step_time_median_ms"], "step_time_p95_ms": s["step_time_p95_ms"],
-                     "tv_beta_rad": s["tv_beta_rad"]})
-        print(f"N={n:3d}  {s['verdict']:24s} settling {s['settling_time_s']:8.1f} s  "
-              f"step median {s['step_time_median_ms']:.3f} ms  p95 {s['step_time_p95_ms']:.3f} ms", flush=True)
+        rows.append(
+            {
+                "N": n,
+                "verdict": s["verdict"],
+                "settling_time_s": s["settling_time_s"],
+                "step_time_median_ms": s["step_time_median_ms"],
+                "step_time_p95_ms": s["step_time_p95_ms"],
+                "tv_beta_rad": s["tv_beta_rad"],
+            }
+        )
+        print(
+            f"N={n:3d}  {s['verdict']:24s} settling {s['settling_time_s']:8.1f} s  "
+            f"step median {s['step_time_median_ms']:.3f} ms  p95 {s['step_time_p95_ms']:.3f} ms",
+            flush=True,
+        )
     a.out.mkdir(parents=True, exist_ok=True)
     with open(a.out / "horizon_study.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))

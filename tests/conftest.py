@@ -17,9 +17,21 @@ import yaml
 # Rich prints (colour, width) or where numba compiles and loads auvsim's kernels are not passed on
 # to the code under test nor to the processes it starts. (AUVSIM_NUMBA=0 is kept: it runs the
 # suite on the pure-Python path on purpose.)
-for _var in ("FORCE_COLOR", "NO_COLOR", "CLICOLOR_FORCE", "COLUMNS", "LINES", "TTY_COMPATIBLE", "TTY_INTERACTIVE",
-             "AUVSIM_PREBUILT_DIR", "AUVSIM_PREBUILD_INTO", "NUMBA_DISABLE_JIT", "NUMBA_CACHE_DIR", "NUMBA_CPU_NAME",
-             "NUMBA_CPU_FEATURES"):
+for _var in (
+    "FORCE_COLOR",
+    "NO_COLOR",
+    "CLICOLOR_FORCE",
+    "COLUMNS",
+    "LINES",
+    "TTY_COMPATIBLE",
+    "TTY_INTERACTIVE",
+    "AUVSIM_PREBUILT_DIR",
+    "AUVSIM_PREBUILD_INTO",
+    "NUMBA_DISABLE_JIT",
+    "NUMBA_CACHE_DIR",
+    "NUMBA_CPU_NAME",
+    "NUMBA_CPU_FEATURES",
+):
     os.environ.pop(_var, None)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,8 +63,12 @@ def fresh_venv(where: Path) -> tuple[Path, Path]:
 
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(where)], check=True, stdin=subprocess.DEVNULL)
     py = where / "bin" / "python"
-    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
-                          capture_output=True, text=True, check=True).stdout.strip()
+    site = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     Path(site, "parent.pth").write_text(f"import site; site.addsitedir({sysconfig.get_paths()['purelib']!r})\n")
     return py, Path(site)
 
@@ -203,8 +219,9 @@ def wait_until():
 # alone, ``python -m pytest -m "thorough or not thorough"`` everything. The everyday suite keeps
 # at least one variant of every family.
 def pytest_configure(config):
-    config.addinivalue_line("markers", "thorough: a further variant of a real-process test family; run with "
-                            "python -m pytest -m thorough")
+    config.addinivalue_line(
+        "markers", "thorough: a further variant of a real-process test family; run with python -m pytest -m thorough"
+    )
 
 
 def pytest_collection_modifyitems(config, items):

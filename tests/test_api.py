@@ -38,8 +38,14 @@ def run_file(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("run")
     scen = _short(tmp)
     out = tmp / "run.h5"
-    res = subprocess.run([sys.executable, "-m", "auvsim", "run", str(scen), "-o", str(out), "-q"], env=ENV,
-                         capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [sys.executable, "-m", "auvsim", "run", str(scen), "-o", str(out), "-q"],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stderr
     return scen, out
 
@@ -67,9 +73,15 @@ def test_variant_validates_like_the_cli(tmp_path):
 
 
 def test_make_scenario_from_a_mapping():
-    sc = auvsim.make_scenario({"name": "m", "duration_s": 2, "initial": {"offset_m": 3},
-                               "seafloor": {"model": "flat"}, "controller": {"model": "lti", "horizon_steps": 10,
-                                                                             "weights": {"mode": "constant"}}})
+    sc = auvsim.make_scenario(
+        {
+            "name": "m",
+            "duration_s": 2,
+            "initial": {"offset_m": 3},
+            "seafloor": {"model": "flat"},
+            "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
+        }
+    )
     r = auvsim.simulate(sc)
     assert r.trajectory.n == 10 and r.summary["verdict"]
     with pytest.raises(auvsim.ScenarioError) as exc:
@@ -153,8 +165,9 @@ def test_shipped_schemas_are_up_to_date(kind):
 
     shipped = json.loads((ROOT / "schemas" / f"{kind}.schema.json").read_text())
     assert shipped == auvsim.json_schema(kind), f"regenerate: auvsim schema {kind} > schemas/{kind}.schema.json"
-    res = subprocess.run([sys.executable, "-m", "auvsim", "schema", kind], env=ENV, capture_output=True, text=True,
-                         timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-m", "auvsim", "schema", kind], env=ENV, capture_output=True, text=True, timeout=120
+    )
     assert res.returncode == 0 and json.loads(res.stdout) == shipped
 
 
@@ -183,8 +196,16 @@ def test_validate_command(tmp_path):
     badv = tmp_path / "veh.yaml"
     badv.write_text("name: v\nmass_kg: -1\n")
     good = [str(p) for p in sorted(PAPER.glob("*.yaml"))] + [str(ROOT / "auvsim" / "data" / "remus100.yaml")]
-    run = lambda *a: subprocess.run([sys.executable, "-m", "auvsim", "validate", *a], env=ENV,  # noqa: E731
-                                    capture_output=True, text=True, timeout=300)
+
+    def run(*a):
+        return subprocess.run(
+            [sys.executable, "-m", "auvsim", "validate", *a],
+            env=ENV,  # noqa: E731
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+
     res = run(*good)
     assert res.returncode == 0, res.stderr
     assert "valid vehicle file" in res.stdout and res.stdout.count("valid scenario file") == len(good) - 1
@@ -195,8 +216,9 @@ def test_validate_command(tmp_path):
 
 
 def test_help_lists_the_commands_and_completion():
-    res = subprocess.run([sys.executable, "-m", "auvsim", "--help"], env=ENV, capture_output=True, text=True,
-                         timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-m", "auvsim", "--help"], env=ENV, capture_output=True, text=True, timeout=120
+    )
     assert res.returncode == 0
     for word in ("run", "sweep", "report", "schema", "validate", "--install-completion", "--show-completion"):
         assert word in res.stdout, word
@@ -223,8 +245,14 @@ def test_a_nested_variant_merges_into_the_block():
 def test_the_api_names_its_own_overwrite_argument(tmp_path):
     import auvsim
 
-    sc = auvsim.make_scenario({"name": "x", "duration_s": 1, "initial": {"offset_m": 1.0},
-                               "controller": {"model": "lti", "weights": {"mode": "constant"}}})
+    sc = auvsim.make_scenario(
+        {
+            "name": "x",
+            "duration_s": 1,
+            "initial": {"offset_m": 1.0},
+            "controller": {"model": "lti", "weights": {"mode": "constant"}},
+        }
+    )
     r = auvsim.simulate(sc)
     r.save(tmp_path / "r.h5")
     with pytest.raises(Exception, match=r"use overwrite=True to overwrite") as ei:
@@ -237,14 +265,20 @@ def test_the_api_names_its_own_overwrite_argument(tmp_path):
     assert "--force" not in str(ei.value)
 
 
-@pytest.mark.parametrize("data, key, near", [
-    ({"controller": {"model": "ltv", "horizon_step": 10, "weights": {"mode": "constant"}}}, "controller.horizon_step",
-     "horizon_steps"),
-    ({"controller": {"model": "ltv", "weights": {"mode": "constant", "Pcc": 1.0}}}, "controller.weights.Pcc", "Pc"),
-    ({"seafloor": {"model": "flat", "tua_s": 3.0}}, "seafloor.tua_s", "tau_s"),
-    ({"durations_s": 3.0}, "durations_s", "duration_s"),
-    ({"estimator": {"kind": "ekf", "process_std": {"thetaa": 1e-4}}}, "estimator.process_std.thetaa", "theta"),
-])
+@pytest.mark.parametrize(
+    "data, key, near",
+    [
+        (
+            {"controller": {"model": "ltv", "horizon_step": 10, "weights": {"mode": "constant"}}},
+            "controller.horizon_step",
+            "horizon_steps",
+        ),
+        ({"controller": {"model": "ltv", "weights": {"mode": "constant", "Pcc": 1.0}}}, "controller.weights.Pcc", "Pc"),
+        ({"seafloor": {"model": "flat", "tua_s": 3.0}}, "seafloor.tua_s", "tau_s"),
+        ({"durations_s": 3.0}, "durations_s", "duration_s"),
+        ({"estimator": {"kind": "ekf", "process_std": {"thetaa": 1e-4}}}, "estimator.process_std.thetaa", "theta"),
+    ],
+)
 def test_an_unknown_key_gets_the_nearest_valid_key(data, key, near):
     import auvsim
 
@@ -254,14 +288,23 @@ def test_an_unknown_key_gets_the_nearest_valid_key(data, key, near):
     assert f"<scenario>: {key}: unknown key; did you mean {near!r}?" in ei.value.problems
 
 
-@pytest.mark.parametrize("data, key, words", [
-    ({"seafloor": {"model": "filtered_noise", "tau_s": "20s"}}, "seafloor.tau_s",
-     "the key is in seconds: write the number alone (20)"),
-    ({"dt_s": "0.2 s"}, "dt_s", "write the number alone (0.2)"),
-    ({"controller": {"model": "lti", "beta_max_rad": 30, "weights": {"mode": "constant"}}}, "controller.beta_max_rad",
-     "the key is in radians: 30 deg is 0.5236 rad"),
-    ({"duration_s": -5.0}, "duration_s", "(the key is in seconds)"),
-])
+@pytest.mark.parametrize(
+    "data, key, words",
+    [
+        (
+            {"seafloor": {"model": "filtered_noise", "tau_s": "20s"}},
+            "seafloor.tau_s",
+            "the key is in seconds: write the number alone (20)",
+        ),
+        ({"dt_s": "0.2 s"}, "dt_s", "write the number alone (0.2)"),
+        (
+            {"controller": {"model": "lti", "beta_max_rad": 30, "weights": {"mode": "constant"}}},
+            "controller.beta_max_rad",
+            "the key is in radians: 30 deg is 0.5236 rad",
+        ),
+        ({"duration_s": -5.0}, "duration_s", "(the key is in seconds)"),
+    ],
+)
 def test_a_value_in_the_wrong_unit_says_the_keys_unit(data, key, words):
     import auvsim
 

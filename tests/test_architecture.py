@@ -107,8 +107,9 @@ def _lint_imports(cwd: Path, pythonpath: Path | None = None):
         import os
 
         env = dict(os.environ, PYTHONPATH=str(pythonpath))
-    return subprocess.run([exe, "--no-cache"], cwd=cwd, capture_output=True, text=True, env=env,
-                          stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        [exe, "--no-cache"], cwd=cwd, capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL
+    )
 
 
 def _package_copy(tmp_path: Path) -> Path:
@@ -135,8 +136,10 @@ def test_both_checks_catch_one_upward_import_inside_a_function(tmp_path):
     import-linter reports the contract broken, and the graph has a cycle through it."""
     pkg = _package_copy(tmp_path)
     loop = pkg / "loop" / "simulate.py"
-    loop.write_text(loop.read_text(encoding="utf-8") + "\n\ndef _upward():\n    from ..app.cli import app\n\n    return app\n",
-                    encoding="utf-8")
+    loop.write_text(
+        loop.read_text(encoding="utf-8") + "\n\ndef _upward():\n    from ..app.cli import app\n\n    return app\n",
+        encoding="utf-8",
+    )
     found = cycles(import_graph(pkg))
     assert any("auvsim.loop.simulate" in c and "auvsim.app.cli" in c for c in found), found
     res = _lint_imports(tmp_path, pythonpath=tmp_path)
@@ -191,20 +194,23 @@ def test_no_private_attribute_of_the_pool_libraries_is_used():
     ``pool._processes``, ``pool._result_queue._writer`` and the forkserver's
     ``_forkserver._forkserver_pid`` broke at a new timing each round, and a private name can change
     in any Python release."""
-    users = [p for p in PACKAGE.rglob("*.py")
-             if any(lib in p.read_text(encoding="utf-8") for lib in POOL_LIBRARIES)]
+    users = [p for p in PACKAGE.rglob("*.py") if any(lib in p.read_text(encoding="utf-8") for lib in POOL_LIBRARIES)]
     assert any(p.name == "executors.py" for p in users), users  # the pool's module is looked at
     found = {str(p.relative_to(ROOT)): private_uses(p.read_text(encoding="utf-8")) for p in users}
     assert not any(found.values()), found
 
 
-@pytest.mark.parametrize("bad", [
-    "procs = list(pool._processes.values())",
-    "w = pool._result_queue._writer",
-    "from multiprocessing import forkserver\npid = forkserver._forkserver._forkserver_pid",
-    "from loky.process_executor import _ExecutorFlags",
-    "import multiprocessing._private",
-    "f = sys._getframe()"])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        "procs = list(pool._processes.values())",
+        "w = pool._result_queue._writer",
+        "from multiprocessing import forkserver\npid = forkserver._forkserver._forkserver_pid",
+        "from loky.process_executor import _ExecutorFlags",
+        "import multiprocessing._private",
+        "f = sys._getframe()",
+    ],
+)
 def test_the_private_name_check_finds_what_the_old_pool_did(bad):
     assert private_uses(bad), bad
     assert not private_uses("self._pool = None\nos._exit(1)\npool.shutdown(wait=True, kill_workers=True)")

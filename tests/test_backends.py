@@ -9,13 +9,13 @@ import yaml
 
 pytest.importorskip("daqp")
 
+from pathlib import Path  # noqa: E402
+
 from auvsim.loop.simulate import simulate  # noqa: E402
+from auvsim.loop.system import build  # noqa: E402
 from auvsim.mpc.base import Status  # noqa: E402
 from auvsim.scenario import scenario_from_dict  # noqa: E402
-from auvsim.loop.system import build  # noqa: E402
 from auvsim.vehicle import ITH, trim_state  # noqa: E402
-
-from pathlib import Path  # noqa: E402
 
 PAPER = Path(__file__).resolve().parents[1] / "scenarios" / "paper"
 
@@ -27,8 +27,9 @@ def _paper(stem, duration, **ctrl):
     return scenario_from_dict(d, stem)
 
 
-@pytest.mark.parametrize("bounds", [{}, {"state_bounds": {"pitch_max_rad": 0.3}, "beta_rate_max_radps": 1.0}],
-                         ids=["box", "rows"])
+@pytest.mark.parametrize(
+    "bounds", [{}, {"state_bounds": {"pitch_max_rad": 0.3}, "beta_rate_max_radps": 1.0}], ids=["box", "rows"]
+)
 def test_backends_give_the_same_plan(bounds):
     """One step from a spread of states, LTI and LTV, with box bounds only and with constraint
     rows (softened pitch bound, rate bound): both solvers at eps_abs 1e-10 give the same plan to
@@ -43,8 +44,16 @@ def test_backends_give_the_same_plan(bounds):
             x[4] = rng.uniform(-60, 60)
             plans = {}
             for solver in ("piqp", "daqp"):
-                ctrl = build(_paper("fig5", 1.0, model=model, qp_solver=solver, solver={"eps_abs": 1e-10, "eps_rel": 1e-11},
-                                    **bounds)).controller
+                ctrl = build(
+                    _paper(
+                        "fig5",
+                        1.0,
+                        model=model,
+                        qp_solver=solver,
+                        solver={"eps_abs": 1e-10, "eps_rel": 1e-11},
+                        **bounds,
+                    )
+                ).controller
                 info = ctrl.step(x.copy())
                 assert info.status == Status.SOLVED, (solver, info.status)
                 plans[solver] = ctrl.plan.copy()
@@ -83,8 +92,22 @@ def test_qp_solver_is_a_scenario_key_and_a_sweep_axis(tmp_path):
     d["duration_s"] = 2
     p = tmp_path / "s.yaml"
     p.write_text(yaml.safe_dump(d))
-    r = CliRunner().invoke(app, ["sweep", str(p), "--offsets", "10:20:10", "--set", "controller.qp_solver=piqp,daqp",
-                                 "--workers", "1", "-q", "-o", str(tmp_path / "w.h5")])
+    r = CliRunner().invoke(
+        app,
+        [
+            "sweep",
+            str(p),
+            "--offsets",
+            "10:20:10",
+            "--set",
+            "controller.qp_solver=piqp,daqp",
+            "--workers",
+            "1",
+            "-q",
+            "-o",
+            str(tmp_path / "w.h5"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     d["controller"]["qp_solver"] = "osqp"
     p.write_text(yaml.safe_dump(d))

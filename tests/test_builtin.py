@@ -12,10 +12,10 @@ from pathlib import Path
 
 import h5py
 import pytest
+from conftest import fresh_venv
 
 from auvsim.app.builtin import builtin_scenarios, resolve
 from auvsim.core.errors import ScenarioError
-from conftest import fresh_venv
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,7 +24,9 @@ def test_every_shipped_scenario_is_listed(cli):
     res = cli("scenarios")
     assert res.exit_code == 0, res.stderr
     names = [line.split(":")[0] for line in res.stdout.splitlines() if line.strip()]
-    files = sorted(p.relative_to(ROOT / "scenarios").with_suffix("").as_posix() for p in (ROOT / "scenarios").rglob("*.yaml"))
+    files = sorted(
+        p.relative_to(ROOT / "scenarios").with_suffix("").as_posix() for p in (ROOT / "scenarios").rglob("*.yaml")
+    )
     assert sorted(names) == files and len(names) >= 12
     assert "paper/fig6_ltv_sdw_50m: LTV internal model, state-dependent input weight" in res.stdout
 
@@ -69,8 +71,24 @@ def test_the_wheel_carries_the_scenarios_and_finds_them(tmp_path):
     for name in ("_build", "auvsim", "scenarios", "schemas"):
         shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "_kernel_cache", "_data"))
     env = {"AUVSIM_PREBUILD": "0", "PIP_DISABLE_PIP_VERSION_CHECK": "1", "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
-    res = subprocess.run([sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "--no-build-isolation", "-q",
-                          "-w", str(tmp_path / "dist")], capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            str(src),
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path / "dist"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     wheel = next((tmp_path / "dist").glob("auvsim-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
@@ -79,14 +97,28 @@ def test_the_wheel_carries_the_scenarios_and_finds_them(tmp_path):
     assert not (src / "auvsim" / "_data").exists()  # the staged copies are gone after the build
 
     py, site = fresh_venv(tmp_path / "fresh")
-    res = subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-index", "--ignore-installed", "-q", str(wheel)],
-                         capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [str(py), "-m", "pip", "install", "--no-deps", "--no-index", "--ignore-installed", "-q", str(wheel)],
+        capture_output=True,
+        text=True,
+        env=env,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     code = "from auvsim.app.builtin import resolve; print(resolve('paper/fig6'))"
-    where = subprocess.run([str(py), "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env,
-                           stdin=subprocess.DEVNULL)
+    where = subprocess.run(
+        [str(py), "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env, stdin=subprocess.DEVNULL
+    )
     assert where.returncode == 0, where.stderr
-    assert where.stdout.strip() == str(Path(site) / "auvsim" / "_data" / "scenarios" / "paper" / "fig6_ltv_sdw_50m.yaml")
-    listed = subprocess.run([str(py), "-m", "auvsim", "scenarios"], capture_output=True, text=True, cwd=tmp_path,
-                            env=env, stdin=subprocess.DEVNULL)
+    assert where.stdout.strip() == str(
+        Path(site) / "auvsim" / "_data" / "scenarios" / "paper" / "fig6_ltv_sdw_50m.yaml"
+    )
+    listed = subprocess.run(
+        [str(py), "-m", "auvsim", "scenarios"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        stdin=subprocess.DEVNULL,
+    )
     assert listed.returncode == 0 and "paper-large/fig6_ltv_sdw_50m" in listed.stdout, listed.stderr

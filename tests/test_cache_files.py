@@ -37,8 +37,13 @@ pytestmark = pytest.mark.skipif(not COMPILED, reason="numba is not installed or 
 
 PACKAGE = Path(__import__("auvsim").__file__).resolve().parent
 SCENARIO = {
-    "name": "cachecase", "duration_s": 2.0, "dt_s": 0.2, "seed": 3,
-    "initial": {"offset_m": 5.0}, "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
+    "name": "cachecase",
+    "duration_s": 2.0,
+    "dt_s": 0.2,
+    "seed": 3,
+    "initial": {"offset_m": 5.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
     "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
 }
 # runs the command in-process, then prints which kernels came from a disk cache (one JSON line)
@@ -65,22 +70,27 @@ print("PROBE", json.dumps({"code": code, "hit": sorted(set(map(tuple, hit)))}))
 def _env(cache: Path, prebuilt: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "AUVSIM_NUMBA")}
     # Python's own bytecode elsewhere: what is left under the package is auvsim's doing
-    env.update(AUVSIM_CACHE_DIR=str(cache), AUVSIM_PREBUILT_DIR=str(prebuilt),
-               PYTHONPYCACHEPREFIX=str(cache.parent / "pyc"))
+    env.update(
+        AUVSIM_CACHE_DIR=str(cache), AUVSIM_PREBUILT_DIR=str(prebuilt), PYTHONPYCACHEPREFIX=str(cache.parent / "pyc")
+    )
     return env
 
 
 def _run(workdir: Path, cache: Path, prebuilt: Path, out: str, probe: bool = False):
     args = ["run", str(workdir / "scenario.yaml"), "-o", str(workdir / out), "--force", "-q"]
     cmd = [sys.executable, "-c", _PROBE, *args] if probe else [sys.executable, "-m", "auvsim", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, env=_env(cache, prebuilt), cwd=workdir,
-                          stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        cmd, capture_output=True, text=True, env=_env(cache, prebuilt), cwd=workdir, stdin=subprocess.DEVNULL
+    )
 
 
 def _listing(root: Path) -> dict:
     """Every file under ``root`` but Python's bytecode, with its size and mtime."""
-    return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
-            for p in root.rglob("*") if p.is_file() and p.suffix != ".pyc"}
+    return {
+        str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in root.rglob("*")
+        if p.is_file() and p.suffix != ".pyc"
+    }
 
 
 def _datasets(h5: Path) -> dict:
@@ -229,8 +239,11 @@ def _damage(path: Path, how: str, other: Path | None = None) -> None:
 OVERWRITES = [f"{n}@{where}" for n in (8, 64, 4096) for where in ("start", "middle", "end")]
 DAMAGE = [*OVERWRITES, "truncate", "empty", "no digest", "other numba", "foreign"]
 # through whole `auvsim run`s: the damage that crashed runs before digests (issue 34), on both kinds
-RUN_CASES = [("nbc", "64@middle"), ("nbi", "8@start"),
-             pytest.param("nbc", "4096@end", marks=pytest.mark.thorough)]  # each a run; the matrix below has all
+RUN_CASES = [
+    ("nbc", "64@middle"),
+    ("nbi", "8@start"),
+    pytest.param("nbc", "4096@end", marks=pytest.mark.thorough),
+]  # each a run; the matrix below has all
 
 
 @pytest.mark.parametrize("kind,how", RUN_CASES)
@@ -260,12 +273,22 @@ def test_a_damaged_cache_file_is_removed_and_the_run_gives_the_same_numbers(pris
 # so that two processes serve the whole matrix: one compiles every kernel, the damage is done, one
 # loads them all.
 TINY = {
-    "kernel": ("src", "from auvsim.core.jit import kernel\n\n@kernel\ndef f(x):\n    return {k}.0 * x + 0.25\n",
-               "f(1.5)"),
-    "njit": ("cache/models", "import numba\nimport auvsim.core.jit\n\n@numba.njit(cache=True)\n"
-             "def f(x):\n    return {k}.0 * x + 0.25\n", "f(1.5)"),
-    "cfunc": ("cache/models", "import numba\nimport auvsim.core.jit\n\n@numba.cfunc('float64(float64)', cache=True)\n"
-              "def f(x):\n    return {k}.0 * x + 0.25\n", "f.ctypes(1.5)"),
+    "kernel": (
+        "src",
+        "from auvsim.core.jit import kernel\n\n@kernel\ndef f(x):\n    return {k}.0 * x + 0.25\n",
+        "f(1.5)",
+    ),
+    "njit": (
+        "cache/models",
+        "import numba\nimport auvsim.core.jit\n\n@numba.njit(cache=True)\ndef f(x):\n    return {k}.0 * x + 0.25\n",
+        "f(1.5)",
+    ),
+    "cfunc": (
+        "cache/models",
+        "import numba\nimport auvsim.core.jit\n\n@numba.cfunc('float64(float64)', cache=True)\n"
+        "def f(x):\n    return {k}.0 * x + 0.25\n",
+        "f.ctypes(1.5)",
+    ),
 }
 MATRIX = [(way, kind, how) for way in TINY for kind in ("nbi", "nbc") for how in DAMAGE]
 _TINY_RUN = """
@@ -286,8 +309,14 @@ def _tiny(root: Path, names: list, folders: list, numba_cache_dir: Path | None =
     env.update(AUVSIM_CACHE_DIR=str(root / "cache"), PYTHONDONTWRITEBYTECODE="1")
     if numba_cache_dir is not None:
         env["NUMBA_CACHE_DIR"] = str(numba_cache_dir)
-    res = subprocess.run([sys.executable, "-c", _TINY_RUN, "|".join(map(str, folders)), *names], capture_output=True,
-                         text=True, env=env, cwd=root, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [sys.executable, "-c", _TINY_RUN, "|".join(map(str, folders)), *names],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=root,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stderr
     return json.loads(res.stdout.split("TINY ", 1)[1]), res.stderr
 
@@ -324,8 +353,10 @@ def tiny_matrix(tmp_path_factory):
         cases[case] = (target, first[name][0])
     after, stderr = _tiny(root, list(names.values()), folders)
     lines = stderr.splitlines()
-    found = {case: (target, value, after[names[case]], [ln for ln in lines if str(target) in ln])
-             for case, (target, value) in cases.items()}
+    found = {
+        case: (target, value, after[names[case]], [ln for ln in lines if str(target) in ln])
+        for case, (target, value) in cases.items()
+    }
     controls = {way: (first[names[(way, None, None)]][0], after[names[(way, None, None)]]) for way in TINY}
     return found, controls, stderr
 
@@ -341,8 +372,10 @@ def test_every_damage_of_every_kind_of_cache_file_recompiles_with_one_line(tiny_
     # written again, with a digest that names it and holds
     import hashlib
 
-    assert Path(f"{target}.sha256").read_text().split()[:2] == [hashlib.sha256(target.read_bytes()).hexdigest(),
-                                                                 target.name]
+    assert Path(f"{target}.sha256").read_text().split()[:2] == [
+        hashlib.sha256(target.read_bytes()).hexdigest(),
+        target.name,
+    ]
 
 
 def test_an_undamaged_small_kernel_loads_from_its_cache_without_a_word(tiny_matrix):
@@ -359,7 +392,11 @@ def test_with_numba_cache_dir_set_the_caches_are_digested_too(tmp_path):
     import hashlib
 
     numba_dir = tmp_path / "numba"
-    cases = {("kernel", "nbc"): "tiny_nd_kernel", ("cfunc", "nbc"): "tiny_nd_cfunc", ("cfunc", "nbi"): "tiny_nd_cfunc_i"}
+    cases = {
+        ("kernel", "nbc"): "tiny_nd_kernel",
+        ("cfunc", "nbc"): "tiny_nd_cfunc",
+        ("cfunc", "nbi"): "tiny_nd_cfunc_i",
+    }
     for i, ((way, _kind), name) in enumerate(cases.items()):
         folder, source, call = TINY[way]
         (tmp_path / folder).mkdir(parents=True, exist_ok=True)
@@ -367,7 +404,7 @@ def test_with_numba_cache_dir_set_the_caches_are_digested_too(tmp_path):
     folders = sorted({tmp_path / TINY[way][0] for way, _ in cases})
     first, _ = _tiny(tmp_path, list(cases.values()), folders, numba_dir)
     targets = {}
-    for (way, kind), name in cases.items():
+    for (_way, kind), name in cases.items():
         found = [f for f in numba_dir.rglob(f"{name}.*") if f.suffix == f".{kind}"]
         assert len(found) == 1 and Path(f"{found[0]}.sha256").is_file(), (name, found)
         targets[name] = found[0]
@@ -380,7 +417,9 @@ def test_with_numba_cache_dir_set_the_caches_are_digested_too(tmp_path):
         assert Path(f"{target}.sha256").read_text().split()[0] == hashlib.sha256(target.read_bytes()).hexdigest()
 
 
-@pytest.mark.parametrize("how", ["64@middle", *(pytest.param(h, marks=pytest.mark.thorough) for h in ("empty", "no digest"))])
+@pytest.mark.parametrize(
+    "how", ["64@middle", *(pytest.param(h, marks=pytest.mark.thorough) for h in ("empty", "no digest"))]
+)
 def test_a_damaged_generated_vehicle_module_is_generated_again(pristine, tmp_path, how):
     """The vehicle model's generated module (codegen, under ``cache/models``) carries a digest too:
     damaged, emptied or without its digest, it is removed with one line, generated again, and the
@@ -399,8 +438,10 @@ def test_a_damaged_generated_vehicle_module_is_generated_again(pristine, tmp_pat
     lines = [ln for ln in res.stderr.splitlines() if "compiled-kernel cache" in ln]
     assert len(lines) == 1 and str(target) in lines[0] and "Traceback" not in res.stderr, res.stderr
     _same_numbers(golden, work / f"{tmp_path.name}.h5")
-    assert Path(f"{target}.sha256").read_text().split()[:2] == [hashlib.sha256(target.read_bytes()).hexdigest(),
-                                                                 target.name]
+    assert Path(f"{target}.sha256").read_text().split()[:2] == [
+        hashlib.sha256(target.read_bytes()).hexdigest(),
+        target.name,
+    ]
 
 
 def test_a_damaged_prebuilt_file_is_passed_over_not_removed(pristine, tmp_path):

@@ -18,11 +18,19 @@ ROOT = Path(__file__).resolve().parent.parent
 @pytest.fixture(scope="module")
 def run_file(tmp_path_factory):
     d = tmp_path_factory.mktemp("cf")
-    text = (ROOT / "scenarios" / "paper" / "fig6_ltv_sdw_50m.yaml").read_text().replace("duration_s: 250",
-                                                                                          "duration_s: 20")
+    text = (
+        (ROOT / "scenarios" / "paper" / "fig6_ltv_sdw_50m.yaml")
+        .read_text()
+        .replace("duration_s: 250", "duration_s: 20")
+    )
     (d / "s.yaml").write_text(text)
-    res = subprocess.run([sys.executable, "-m", "auvsim", "run", "s.yaml", "-o", "r.h5", "-q"], cwd=d,
-                         capture_output=True, text=True, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [sys.executable, "-m", "auvsim", "run", "s.yaml", "-o", "r.h5", "-q"],
+        cwd=d,
+        capture_output=True,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stderr
     return d / "r.h5"
 
@@ -42,9 +50,21 @@ def test_the_compliance_checker_reports_nothing(run_file, tmp_path):
 def test_xarray_opens_the_run_flat_with_units(run_file):
     xr = pytest.importorskip("xarray")
     with xr.open_dataset(run_file, engine="h5netcdf") as ds:
-        for name, unit in (("u", "m/s"), ("w", "m/s"), ("q", "rad/s"), ("theta", "rad"), ("kappa", "m"),
-                           ("x_f", "rad/s"), ("estimate_theta", "rad"), ("estimate_kappa", "m"), ("beta", "rad"),
-                           ("altitude", "m"), ("solve_time", "s"), ("x", "m"), ("z", "m")):
+        for name, unit in (
+            ("u", "m/s"),
+            ("w", "m/s"),
+            ("q", "rad/s"),
+            ("theta", "rad"),
+            ("kappa", "m"),
+            ("x_f", "rad/s"),
+            ("estimate_theta", "rad"),
+            ("estimate_kappa", "m"),
+            ("beta", "rad"),
+            ("altitude", "m"),
+            ("solve_time", "s"),
+            ("x", "m"),
+            ("z", "m"),
+        ):
             assert name in ds.data_vars, name
             assert ds[name].attrs["units"] == unit and ds[name].attrs["long_name"], name
             assert ds[name].dims == ("time_s",), name

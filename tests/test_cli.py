@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
-
-import json
 
 import h5py
 import pytest
@@ -123,7 +122,7 @@ def _bad_scenario(tmp_path, minimal, fragment: str) -> Path:
     import yaml
 
     frag = yaml.safe_load(fragment)
-    (k, v), = frag.items()
+    ((k, v),) = frag.items()
     if k in ("horizon_steps", "beta_max_rad", "weights", "model"):
         minimal["controller"][k] = v
     else:
@@ -349,8 +348,9 @@ def test_console_script_version(tmp_path):
 
 
 def test_python_dash_m(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "auvsim", "--version"], cwd=tmp_path, capture_output=True, text=True,
-                       timeout=60)
+    p = subprocess.run(
+        [sys.executable, "-m", "auvsim", "--version"], cwd=tmp_path, capture_output=True, text=True, timeout=60
+    )
     assert p.returncode == 0 and p.stdout.strip() == f"auvsim {auvsim.__version__}"
 
 
@@ -359,8 +359,8 @@ def test_a_cold_kernel_cache_is_announced(cli, short_paper, tmp_path, monkeypatc
     """A first run after an install or an update compiles the kernels for about a minute: the
     command says so in a line before its progress bar, and only then."""
     import auvsim.core.jit
-    from auvsim.mpc.condensed import mpc_build
     from auvsim.app.runner import COMPILE_NOTE, compile_note
+    from auvsim.mpc.condensed import mpc_build
 
     sp = short_paper("fig4", duration_s=2)
     extra = ["--offsets", "0:5:5", "--workers", "1"] if command == "sweep" else []
@@ -404,15 +404,26 @@ main()
 """
 
 
-@pytest.mark.parametrize("args", [["run", "bad.yaml", "-o", "b.h5"], ["report", "missing.h5"],
-                                  ["sweep", "bad.yaml", "--offsets", "0:10:5", "-o", "b.h5"]],
-                         ids=["refused-run", "missing-report", "refused-sweep"])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", "bad.yaml", "-o", "b.h5"],
+        ["report", "missing.h5"],
+        ["sweep", "bad.yaml", "--offsets", "0:10:5", "-o", "b.h5"],
+    ],
+    ids=["refused-run", "missing-report", "refused-sweep"],
+)
 def test_a_command_that_refuses_its_input_does_not_load_the_simulator(tmp_path, args):
     """A bad scenario or a missing results file is refused before the simulator and its compiled
     kernels are imported (measured: a refused ``auvsim run`` 1.04 -> 0.70 s of CPU)."""
     (tmp_path / "bad.yaml").write_text("name: [\n", encoding="utf-8")
-    res = subprocess.run([sys.executable, "-c", _IMPORTED_NUMBA, *args], capture_output=True, text=True,
-                         cwd=tmp_path, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [sys.executable, "-c", _IMPORTED_NUMBA, *args],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 2, res.stderr
     assert "numba imported: False" in res.stdout, (res.stdout, res.stderr)
     assert not (tmp_path / "b.h5").exists()

@@ -24,8 +24,9 @@ def test_the_block_nees_is_the_quadratic_form_of_the_block():
     want = e[idx] @ np.linalg.solve(cov[np.ix_(idx, idx)], e[idx])
     got = nees_block(e, cov, idx, np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3))
     assert got == pytest.approx(want, rel=1e-12)
-    assert np.isnan(nees_block(e, cov, np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 0)),
-                               np.zeros((0, 0)), np.zeros(0)))
+    assert np.isnan(
+        nees_block(e, cov, np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0))
+    )
 
 
 def test_the_states_that_carry_noise():

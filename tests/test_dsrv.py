@@ -36,8 +36,14 @@ def published_rhs(t, y, delta_c):
     d = max(-DELTA_MAX, min(DELTA_MAX, delta))
     Z = ZQ * q + ZW * w + ZDELTA * d
     Mm = MQ * q + MW * w + Mth * th + MDELTA * d
-    return [(m22 * Z - m12 * Mm) / det, (-m21 * Z + m11 * Mm) / det, q, (delta_c - d) / T_DELTA,
-            U0 * math.cos(th) + w * math.sin(th), -U0 * math.sin(th) + w * math.cos(th)]
+    return [
+        (m22 * Z - m12 * Mm) / det,
+        (-m21 * Z + m11 * Mm) / det,
+        q,
+        (delta_c - d) / T_DELTA,
+        U0 * math.cos(th) + w * math.sin(th),
+        -U0 * math.sin(th) + w * math.cos(th),
+    ]
 
 
 def published_step_response(t_eval):
@@ -47,8 +53,9 @@ def published_step_response(t_eval):
     out = np.full((len(t_eval), 6), np.nan)
     for t0, t1, dc in segments:
         sel = (t_eval >= t0 - 1e-9) & (t_eval <= t1 + 1e-9)
-        sol = solve_ivp(published_rhs, (t0, t1), y, args=(dc,), t_eval=t_eval[sel], rtol=1e-10, atol=1e-12,
-                        method="DOP853")
+        sol = solve_ivp(
+            published_rhs, (t0, t1), y, args=(dc,), t_eval=t_eval[sel], rtol=1e-10, atol=1e-12, method="DOP853"
+        )
         out[sel] = sol.y.T
         y = solve_ivp(published_rhs, (t0, t1), y, args=(dc,), rtol=1e-10, atol=1e-12, method="DOP853").y[:, -1]
     return out
@@ -57,9 +64,10 @@ def published_step_response(t_eval):
 @pytest.fixture(scope="module")
 def step_run(tmp_path_factory):
     pytest.importorskip("xarray")
+    from typer.testing import CliRunner
+
     import auvsim
     from auvsim.app.cli import app
-    from typer.testing import CliRunner
 
     d = tmp_path_factory.mktemp("dsrv")
     (d / "step.yaml").write_text(STEP)
@@ -77,9 +85,13 @@ def test_the_step_response_agrees_with_an_independent_integration(step_run):
     ref = published_step_response(t)
     st = r["plant_state"]
     z_up = r["plant_position_m"].sel(position="z").values
-    ours = {"w": st.sel(state_var="w").values, "q": st.sel(state_var="q").values,
-            "theta": st.sel(state_var="theta").values, "delta": st.sel(state_var="delta").values,
-            "depth": z_up[0] - z_up}
+    ours = {
+        "w": st.sel(state_var="w").values,
+        "q": st.sel(state_var="q").values,
+        "theta": st.sel(state_var="theta").values,
+        "delta": st.sel(state_var="delta").values,
+        "depth": z_up[0] - z_up,
+    }
     theirs = {"w": ref[:, 0], "q": ref[:, 1], "theta": ref[:, 2], "delta": ref[:, 3], "depth": ref[:, 5]}
     for k in ours:
         span = np.ptp(theirs[k])
@@ -116,8 +128,9 @@ def test_the_automatic_jacobians_match_finite_differences():
         Ae, _ = dyn.euler_jacobians(x, u, 0.2)
         np.testing.assert_allclose(Ae, np.eye(n) + 0.2 * A, rtol=1e-12, atol=1e-14)
         xp, Phi = _rk4(dyn, x, u)
-        Pfd = np.column_stack([(_rk4(dyn, x + eps * e, u)[0] - _rk4(dyn, x - eps * e, u)[0]) / (2 * eps)
-                               for e in np.eye(n)])
+        Pfd = np.column_stack(
+            [(_rk4(dyn, x + eps * e, u)[0] - _rk4(dyn, x - eps * e, u)[0]) / (2 * eps) for e in np.eye(n)]
+        )
         np.testing.assert_allclose(Phi, Pfd, rtol=1e-6, atol=1e-8)
 
 
@@ -127,8 +140,20 @@ def _rk4(dyn, x, u, h=0.02, n=10):
 
     nx = dyn.nx
     out, Phi = np.zeros(nx), np.zeros((nx, nx))
-    rk4_step_jac(dyn.vm, np.ascontiguousarray(x, dtype=float), u, h, n, out, Phi, np.zeros((4, nx)),
-                 np.zeros((4, nx, nx)), np.zeros(nx), np.zeros((nx, nx)), np.zeros((nx, nx)))
+    rk4_step_jac(
+        dyn.vm,
+        np.ascontiguousarray(x, dtype=float),
+        u,
+        h,
+        n,
+        out,
+        Phi,
+        np.zeros((4, nx)),
+        np.zeros((4, nx, nx)),
+        np.zeros(nx),
+        np.zeros((nx, nx)),
+        np.zeros((nx, nx)),
+    )
     return out, Phi
 
 
@@ -157,10 +182,13 @@ def test_every_controller_brings_the_dsrv_to_the_reference(cli, tmp_path, model)
         assert (tmp_path / "rep" / "report.md").is_file() and len(list((tmp_path / "rep").glob("*.png"))) >= 3
 
 
-@pytest.mark.parametrize("change, key, words", [
-    ({"vehicle": {"model": "dsrv", "length_scale": 2.0}}, "vehicle: length_scale", "expected 1"),
-    ({"initial": {"offset_m": 5.0, "surge_mps": 3.0}}, "initial.surge_mps", "holds the surge constant"),
-])
+@pytest.mark.parametrize(
+    "change, key, words",
+    [
+        ({"vehicle": {"model": "dsrv", "length_scale": 2.0}}, "vehicle: length_scale", "expected 1"),
+        ({"initial": {"offset_m": 5.0, "surge_mps": 3.0}}, "initial.surge_mps", "holds the surge constant"),
+    ],
+)
 def test_what_does_not_fit_the_dsrv_is_refused_naming_the_key(cli, tmp_path, change, key, words):
     sc = {**DSRV_MPC, "controller": {"model": "lti", "weights": {"mode": "constant"}}, **change}
     path = tmp_path / "bad.yaml"
@@ -178,7 +206,11 @@ def test_a_bad_dsrv_parameter_file_names_the_file_and_the_key(cli, tmp_path):
     data["derivatives"]["Mq"] = "fast"
     data["mass"].pop("Iy")
     (tmp_path / "dsrv_bad.yaml").write_text(yaml.safe_dump(data))
-    sc = {**DSRV_MPC, "controller": {"model": "lti", "weights": {"mode": "constant"}}, "vehicle": {"model": "dsrv", "file": "dsrv_bad.yaml"}}
+    sc = {
+        **DSRV_MPC,
+        "controller": {"model": "lti", "weights": {"mode": "constant"}},
+        "vehicle": {"model": "dsrv", "file": "dsrv_bad.yaml"},
+    }
     (tmp_path / "s.yaml").write_text(yaml.safe_dump(sc))
     res = cli("run", tmp_path / "s.yaml", "-o", tmp_path / "s.h5", "-q")
     assert res.exit_code == 2, res.stderr
@@ -196,9 +228,15 @@ def test_the_floor_angle_state_is_what_keeps_the_filter_consistent(monkeypatch):
     from auvsim.results.metrics import nees_figures
     from auvsim.scenario import scenario_from_dict
 
-    base = {"name": "fa", "duration_s": 150, "seed": 2, "vehicle": {"model": "dsrv"}, "initial": {"offset_m": 20.0},
-            "seafloor": {"model": "filtered_noise", "tau_s": 20, "sigma_radps": 5.0e-4},
-            "controller": {"model": "lti", "weights": {"mode": "constant"}}}
+    base = {
+        "name": "fa",
+        "duration_s": 150,
+        "seed": 2,
+        "vehicle": {"model": "dsrv"},
+        "initial": {"offset_m": 20.0},
+        "seafloor": {"model": "filtered_noise", "tau_s": 20, "sigma_radps": 5.0e-4},
+        "controller": {"model": "lti", "weights": {"mode": "constant"}},
+    }
 
     def run(floor_state: bool, floor: dict | None = None):
         with monkeypatch.context() as m:

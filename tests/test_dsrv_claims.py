@@ -28,8 +28,9 @@ def run(mode: str, offset: float, duration_s: float | None = None) -> dict:
     sc = auvsim.variant(auvsim.load_scenario(dsrv_claims.BASE), ch)
     res = auvsim.simulate(sc)
     s = dict(res.summary)
-    s["tv_after"], s["largest_after"] = dsrv_claims.after_settling(res.trajectory.time_s, res.trajectory.beta_rad,
-                                                                   s["settling_time_s"])
+    s["tv_after"], s["largest_after"] = dsrv_claims.after_settling(
+        res.trajectory.time_s, res.trajectory.beta_rad, s["settling_time_s"]
+    )
     s["floor"] = OSCILLATION_NOISE_FLOOR * sc.controller.beta_max_rad
     return s
 

@@ -20,8 +20,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs" / "figures")
 import dsrv_filter  # noqa: E402
 
 DSRV = Path(__file__).resolve().parents[1] / "scenarios" / "dsrv"
-CASES = [("fig2_lti_const_20m", "euler"), ("fig2_lti_const_20m", "rk4"),
-         ("fig6_ltv_sdw_50m", "euler"), ("fig6_ltv_sdw_50m", "rk4")]
+CASES = [
+    ("fig2_lti_const_20m", "euler"),
+    ("fig2_lti_const_20m", "rk4"),
+    ("fig6_ltv_sdw_50m", "euler"),
+    ("fig6_ltv_sdw_50m", "rk4"),
+]
 
 
 @pytest.fixture(scope="module")
@@ -32,16 +36,23 @@ def runs():
         res = auvsim.simulate(sc)
         tr = res.trajectory
         out[(stem, disc)] = {
-            "summary": res.summary, "states": tr.noise_states,
+            "summary": res.summary,
+            "states": tr.noise_states,
             **dsrv_filter.shares(tr.time_s, tr.nees_noise_states, len(tr.noise_states), sc.metrics.transient_s),
-            "per_state": dsrv_filter.per_state(tr, sc.metrics.transient_s)}
+            "per_state": dsrv_filter.per_state(tr, sc.metrics.transient_s),
+        }
     return out
 
 
-@pytest.mark.parametrize("stem, disc, word", [
-    ("fig2_lti_const_20m", "euler", "inconsistent"), ("fig2_lti_const_20m", "rk4", "inconsistent"),
-    ("fig6_ltv_sdw_50m", "euler", "inconsistent"), ("fig6_ltv_sdw_50m", "rk4", "consistent"),
-])
+@pytest.mark.parametrize(
+    "stem, disc, word",
+    [
+        ("fig2_lti_const_20m", "euler", "inconsistent"),
+        ("fig2_lti_const_20m", "rk4", "inconsistent"),
+        ("fig6_ltv_sdw_50m", "euler", "inconsistent"),
+        ("fig6_ltv_sdw_50m", "rk4", "consistent"),
+    ],
+)
 def test_what_the_runs_own_check_says(runs, stem, disc, word):
     check = runs[(stem, disc)]["summary"]["estimator_check"]
     assert check.split(" ")[0].rstrip(":") == word, check

@@ -28,19 +28,40 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = {"name": "small", "duration_s": 4.0, "dt_s": 0.2, "seed": 1, "initial": {"offset_m": 5.0},
-         "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
-         "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
-         "metrics": {"hold_s": 1.0}}
+SMALL = {
+    "name": "small",
+    "duration_s": 4.0,
+    "dt_s": 0.2,
+    "seed": 1,
+    "initial": {"offset_m": 5.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
+    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
+    "metrics": {"hold_s": 1.0},
+}
 LOST = "cannot write to standard output"
 
 
 def env(**changes) -> dict:
     """The child's environment: this tree first on its path, none of what would change its output
     (colour, width, the interpreter's warnings), and ``changes`` (a value None removes the variable)."""
-    e = {k: v for k, v in os.environ.items() if k not in (
-        "AUVSIM_LIFELINE_PARENT", "PYTHONWARNINGS", "PYTHONDEVMODE", "PYTHONINSPECT", "FORCE_COLOR", "NO_COLOR",
-        "COLUMNS", "LINES", "PYTHONIOENCODING", "PYTHONUTF8")}
+    e = {
+        k: v
+        for k, v in os.environ.items()
+        if k
+        not in (
+            "AUVSIM_LIFELINE_PARENT",
+            "PYTHONWARNINGS",
+            "PYTHONDEVMODE",
+            "PYTHONINSPECT",
+            "FORCE_COLOR",
+            "NO_COLOR",
+            "COLUMNS",
+            "LINES",
+            "PYTHONIOENCODING",
+            "PYTHONUTF8",
+        )
+    }
     e["PYTHONPATH"] = str(ROOT) + (os.pathsep + e["PYTHONPATH"] if e.get("PYTHONPATH") else "")
     for k, v in changes.items():
         if v is None:
@@ -66,15 +87,23 @@ class Done:
 
 def auvsim(*args, cwd: Path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **envs) -> Done:
     """``python -m auvsim ARGS`` in ``cwd`` (a hang fails after 300 s rather than blocking)."""
-    res = subprocess.run([sys.executable, "-m", "auvsim", *map(str, args)], cwd=cwd, env=env(**envs), stdout=stdout,
-                         stderr=stderr, stdin=subprocess.DEVNULL, timeout=300)
+    res = subprocess.run(
+        [sys.executable, "-m", "auvsim", *map(str, args)],
+        cwd=cwd,
+        env=env(**envs),
+        stdout=stdout,
+        stderr=stderr,
+        stdin=subprocess.DEVNULL,
+        timeout=300,
+    )
     return Done(res)
 
 
 def shell(line: str, cwd: Path, **envs) -> Done:
     """``line`` run by bash (for redirections a child cannot be given otherwise: ``>&-``)."""
-    res = subprocess.run(["bash", "-c", line], cwd=cwd, env=env(**envs), capture_output=True,
-                         stdin=subprocess.DEVNULL, timeout=300)
+    res = subprocess.run(
+        ["bash", "-c", line], cwd=cwd, env=env(**envs), capture_output=True, stdin=subprocess.DEVNULL, timeout=300
+    )
     return Done(res)
 
 
@@ -96,8 +125,10 @@ def inputs(tmp_path_factory) -> Path:
 
     d = tmp_path_factory.mktemp("edges")
     (d / "s.yaml").write_text(yaml.safe_dump(SMALL, sort_keys=False), encoding="utf-8")
-    for args in (["run", d / "s.yaml", "-o", d / "r.h5", "-q"],
-                 ["sweep", d / "s.yaml", "--offsets", "0:2:1", "--workers", "1", "-o", d / "w.h5", "-q"]):
+    for args in (
+        ["run", d / "s.yaml", "-o", d / "r.h5", "-q"],
+        ["sweep", d / "s.yaml", "--offsets", "0:2:1", "--workers", "1", "-o", d / "w.h5", "-q"],
+    ):
         res = CliRunner().invoke(app, [str(a) for a in args])
         assert res.exit_code == 0, (res.stdout, res.stderr)
     return d
@@ -141,8 +172,13 @@ def did_its_work(name: str, here: Path) -> None:
         assert (here / "rep" / "report.html").read_bytes().rstrip().endswith(b"</html>")
 
 
-@pytest.mark.parametrize("name", [n if n in ("run", "sweep", "report", "scenarios") else
-                                  pytest.param(n, marks=pytest.mark.thorough) for n in COMMANDS])
+@pytest.mark.parametrize(
+    "name",
+    [
+        n if n in ("run", "sweep", "report", "scenarios") else pytest.param(n, marks=pytest.mark.thorough)
+        for n in COMMANDS
+    ],
+)
 def test_stdout_to_a_full_device(here, name):
     """``> /dev/full``: the work is done, one line on stderr, exit 3 (not 1, not a traceback)."""
     with open("/dev/full", "wb") as full:
@@ -151,7 +187,8 @@ def test_stdout_to_a_full_device(here, name):
     clean(done)
     assert done.err.strip().splitlines() == [
         f"error: {LOST} (No space left on device); what the command prints is lost, its work is done (any file it "
-        "writes is written)"], done
+        "writes is written)"
+    ], done
     did_its_work(name, here)
 
 
@@ -204,9 +241,15 @@ def test_bad_input_keeps_exit_2_when_stdout_is_full(here):
     assert done.code == 2, done
 
 
-@pytest.mark.parametrize("name,stream,code", [
-    ("run", "stdout", 141), pytest.param("run-progress", "stderr", 141, marks=pytest.mark.thorough),
-    pytest.param("vehicles", "stdout", 141, marks=pytest.mark.thorough), ("vehicles", "stderr", 0)])
+@pytest.mark.parametrize(
+    "name,stream,code",
+    [
+        ("run", "stdout", 141),
+        pytest.param("run-progress", "stderr", 141, marks=pytest.mark.thorough),
+        pytest.param("vehicles", "stdout", 141, marks=pytest.mark.thorough),
+        ("vehicles", "stderr", 0),
+    ],
+)
 def test_a_reader_that_went_away(here, name, stream, code):
     """A pipe whose reader is gone (as ``| head -1`` leaves it once head has its line): 141 = 128 +
     SIGPIPE, quietly, as any program in a pipeline; the run's file is written. A stream the command
@@ -222,7 +265,7 @@ def test_a_reader_that_went_away(here, name, stream, code):
     clean(done)
     assert done.err == "", done
     if stream == "stderr":
-        assert (done.out.startswith("remus100: ") if name == "vehicles" else "small  ->  new.h5" in done.out), done
+        assert done.out.startswith("remus100: ") if name == "vehicles" else "small  ->  new.h5" in done.out, done
     if name.startswith("run"):
         run_file_ok(here / "new.h5")
 
@@ -255,8 +298,21 @@ def test_ascii_locale_escapes_non_ascii_names_in_a_sweep_and_a_report(here):
     """The same for a sweep's table (a swept text value) and a report's folder."""
     ascii_env = {"PYTHONIOENCODING": "ascii"}
     shutil.copy(here / "r.h5", here / "ré.h5")
-    done = auvsim("sweep", "s.yaml", "--offsets", "0:1:1", "--set", "description=été,ünter", "--workers", "1",
-                  "-o", "wé.h5", "-q", cwd=here, **ascii_env)
+    done = auvsim(
+        "sweep",
+        "s.yaml",
+        "--offsets",
+        "0:1:1",
+        "--set",
+        "description=été,ünter",
+        "--workers",
+        "1",
+        "-o",
+        "wé.h5",
+        "-q",
+        cwd=here,
+        **ascii_env,
+    )
     assert done.code == 0, done
     assert "w\\xe9.h5" in done.out and "\\xe9t\\xe9" in done.out and "\\xfcnter" in done.out, done
     done = auvsim("report", "ré.h5", "wé.h5", "-o", "rapport-é", cwd=here, **ascii_env)
@@ -278,9 +334,11 @@ def test_ascii_locale_escapes_non_ascii_keys_in_errors(here):
     assert done.code == 2 and "nosuch\\xe9.yaml: no such file" in done.err, done
 
 
-@pytest.mark.parametrize("locale_env", [{"LANG": "C"},
-                                        pytest.param({"LC_ALL": "C", "LANG": "C"}, marks=pytest.mark.thorough)],
-                         ids=["LANG=C", "LC_ALL=C"])
+@pytest.mark.parametrize(
+    "locale_env",
+    [{"LANG": "C"}, pytest.param({"LC_ALL": "C", "LANG": "C"}, marks=pytest.mark.thorough)],
+    ids=["LANG=C", "LC_ALL=C"],
+)
 def test_c_locale_without_pythonioencoding(here, locale_env):
     """The C locale (PYTHONIOENCODING unset): Python's UTF-8 mode, names shown as they are."""
     done = auvsim("run", "s.yaml", "-o", "ré.h5", "-q", cwd=here, **locale_env)
@@ -320,8 +378,10 @@ def test_overlong_report_input_and_output(here, cli, where):
     too_long(in_process(cli, here, "report", "r.h5", "-o", f"x/{name}/y", "--format", "md"), name)
     too_long(in_process(cli, here, "run", f"{name}.yaml", "-q"), f"{name}.yaml")
     too_long(in_process(cli, here, "sweep", f"{name}.yaml", "--offsets", "0:1:1", "-q"), f"{name}.yaml")
-    for args in (("run", "s.yaml", "-o", f"{name}.h5", "-q"),
-                 ("sweep", "s.yaml", "--offsets", "0:1:1", "-o", f"{name}.h5", "-q")):
+    for args in (
+        ("run", "s.yaml", "-o", f"{name}.h5", "-q"),
+        ("sweep", "s.yaml", "--offsets", "0:1:1", "-o", f"{name}.h5", "-q"),
+    ):
         d = in_process(cli, here, *args)
         assert d.code == 2 and "too long" in d.err and f"{name}.h5" in d.err, d
         clean(d)
@@ -336,8 +396,9 @@ def test_report_folder_that_fits_only_without_the_temporary_name(here):
     assert "temporary name" in d.err, d
 
 
-@pytest.mark.parametrize("stem", [pytest.param("c" * 250, id="ascii", marks=pytest.mark.thorough),
-                                  pytest.param("é" * 125, id="two-byte")])
+@pytest.mark.parametrize(
+    "stem", [pytest.param("c" * 250, id="ascii", marks=pytest.mark.thorough), pytest.param("é" * 125, id="two-byte")]
+)
 def test_report_folder_named_after_a_long_input(here, stem):
     """The default folder ``<input>-report`` of a 253-byte input is beyond 255: exit 2, the hint to
     give -o; with -o the same input reports, and its figures' names (from the input's name) fit."""
@@ -481,8 +542,15 @@ def test_signal_during_a_listing(here, wait_until, sig):
     "Aborted!" (exit 1), SIGTERM and SIGHUP killed it (the listing cut anywhere)."""
     import signal
 
-    proc = subprocess.Popen([sys.executable, "-c", _HOLD_LISTING], cwd=here, env=env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _HOLD_LISTING],
+        cwd=here,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     try:
         wait_until((here / "listing").exists, proc, "the listing began")
         os.kill(proc.pid, getattr(signal, sig))

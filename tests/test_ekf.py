@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from auvsim.estimation.ekf import EKF
-from auvsim.vehicle.default import dynamics as remus
 from auvsim.vehicle import IK, ITH, NX, load_vehicle, trim_propeller, trim_state
+from auvsim.vehicle.default import dynamics as remus
 
 NZ = NX + 3  # the plant state: the vehicle's six, X, Z, theta* (auvsim.world.plant)
 
@@ -129,9 +129,15 @@ def vehicle_run():
     x0 = trim_state(1.5)
     xe0 = x0.copy()
     xe0[ITH] = 0.15
-    ekf = EKF(lambda x, b, out: d.euler_step(x, b, H_DT, out),
-              lambda x, b, A, B: d.euler_jacobians(x, b, H_DT, A, B),
-              H, R, Qn, xe0, np.diag(P0_STD**2))
+    ekf = EKF(
+        lambda x, b, out: d.euler_step(x, b, H_DT, out),
+        lambda x, b, A, B: d.euler_jacobians(x, b, H_DT, A, B),
+        H,
+        R,
+        Qn,
+        xe0,
+        np.diag(P0_STD**2),
+    )
     rng = np.random.default_rng(12345)
     LQ = np.diag(QN_STD)
     n = 2500  # 500 s
@@ -186,8 +192,20 @@ def test_rk4_step_jacobian_matches_finite_differences():
 
     def step(x):
         out, Phi = np.zeros(6), np.zeros((6, 6))
-        rk4_step_jac(vm, x, 0.2, 0.02, 10, out, Phi, np.zeros((4, 6)), np.zeros((4, 6, 6)), np.zeros(6),
-                     np.zeros((6, 6)), np.zeros((6, 6)))
+        rk4_step_jac(
+            vm,
+            x,
+            0.2,
+            0.02,
+            10,
+            out,
+            Phi,
+            np.zeros((4, 6)),
+            np.zeros((4, 6, 6)),
+            np.zeros(6),
+            np.zeros((6, 6)),
+            np.zeros((6, 6)),
+        )
         return out, Phi
 
     x = np.array([1.4, 0.12, -0.2, 0.3, 7.0, 2e-4])
@@ -200,8 +218,8 @@ def test_rk4_step_jacobian_matches_finite_differences():
         fd[:, j] = (step(x + e)[0] - step(x - e)[0]) / (2 * h)
     np.testing.assert_allclose(Phi, fd, rtol=0, atol=1e-6 * max(1.0, np.max(np.abs(fd))))
     # and the state is the plant's RK4 of the same model
-    from auvsim.world.plant import Plant
     from auvsim.seafloor import FlatFloor
+    from auvsim.world.plant import Plant
 
     z = np.zeros(NZ)
     z[:6] = x
@@ -215,8 +233,8 @@ def _fig6_nees(disc: str, seeds: int, duration_s: float):
     import yaml as _yaml
 
     from auvsim.loop.simulate import simulate
-    from auvsim.scenario import scenario_from_dict
     from auvsim.loop.system import build
+    from auvsim.scenario import scenario_from_dict
 
     base = _yaml.safe_load((Path(__file__).resolve().parents[1] / "scenarios/paper/fig6_ltv_sdw_50m.yaml").read_text())
     base["duration_s"] = duration_s
@@ -243,7 +261,9 @@ def test_rk4_filter_is_consistent_on_the_real_plant_and_euler_is_not():
     noisy = r[4] + r[5] + r[6]  # theta, kappa, x_f
     for sel, name in ((t < 60, "transient"), (t >= 60, "cruise")):
         m = float(np.nanmean(noisy[sel]))
-        assert lo <= m <= hi, f"rk4 {name}: mean normalised error of theta, kappa, x_f {m:.2f} not in [{lo:.2f}, {hi:.2f}]"
+        assert lo <= m <= hi, (
+            f"rk4 {name}: mean normalised error of theta, kappa, x_f {m:.2f} not in [{lo:.2f}, {hi:.2f}]"
+        )
     t, r = _fig6_nees("euler", n, 60.0)
     assert np.nanmean(r[0]) > 100 * chi2.ppf(0.975, 6 * n) / n  # the 6-state NEES of the Euler filter
 

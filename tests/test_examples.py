@@ -22,8 +22,15 @@ def test_example_runs(script, tmp_path):
     pytest.importorskip("xarray")
     args, outputs = EXAMPLES[script]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
-    res = subprocess.run([sys.executable, str(ROOT / "examples" / script), *args, "--out", str(tmp_path / "out")],
-                         capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / script), *args, "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+        cwd=tmp_path,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stderr
     for name in outputs:
         assert (tmp_path / "out" / name).stat().st_size > 0, name

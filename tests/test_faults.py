@@ -27,12 +27,12 @@ import yaml
 
 from auvsim.estimation import FLAG_GATED, FLAG_NOT_FINITE, FLAG_REPAIRED
 from auvsim.loop.faults import Faults, injected
-from auvsim.results.runfile import attr_value as _s
 from auvsim.loop.simulate import check_state
 from auvsim.mpc.base import Status
+from auvsim.results.runfile import attr_value as _s
+from auvsim.vehicle import IK, ITH, IU
 
 SOLVED, STATUS_EXCEPTION, STATUS_NOT_RUN = Status.SOLVED, Status.EXCEPTION, Status.NOT_RUN
-from auvsim.vehicle import IK, ITH, IU
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "scenarios" / "paper"
@@ -108,8 +108,15 @@ def assert_stopped(r: dict, reason: str, ref: float, dt: float, words: str):
     assert r["solver/status"][-1] == STATUS_NOT_RUN and np.isnan(r["control/beta_rad"][-1])
     assert np.all(r["solver/status"][:-1] != STATUS_NOT_RUN)
     assert np.all(np.isfinite(r["control/beta_rad"][:-1]))
-    for name in ("plant/state", "estimate/state", "control/beta_rad", "solver/status", "estimate/flags",
-                 "measurement/y", "step_time_s"):
+    for name in (
+        "plant/state",
+        "estimate/state",
+        "control/beta_rad",
+        "solver/status",
+        "estimate/flags",
+        "measurement/y",
+        "step_time_s",
+    ):
         assert len(r[name]) == n, name
 
 
@@ -172,7 +179,12 @@ def test_qp_failures_fall_back_to_the_shifted_tail(run_dict, monkeypatch, stem):
     expected = {k: (STATUS_EXCEPTION if v == "raise" else v) for k, v in QP_FAULTS.items()}
     assert {int(k): int(status[k]) for k in np.flatnonzero(status != SOLVED)} == expected
     assert r["summary"]["qp_failures"] == len(QP_FAULTS)
-    assert r["summary"]["verdict"] in ("converged", "converged, oscillating", "not converged", "unreliable")  # ran to the end
+    assert r["summary"]["verdict"] in (
+        "converged",
+        "converged, oscillating",
+        "not converged",
+        "unreliable",
+    )  # ran to the end
     assert r["summary"]["end_time_s"] == pytest.approx(n * data["dt_s"])
     assert np.all(np.abs(beta) <= bmax)
     # before the first fault the run is the baseline bit for bit
@@ -344,8 +356,11 @@ def test_floor_hit_is_collision(run_dict):
 def test_stall_is_stalled(run_dict):
     # creeping at 0.06 m/s with a strong initial pitch rate: the surge speed falls below 0.05 m/s
     data = paper_dict("fig2", duration_s=30)
-    data.update(cruise_speed_mps=0.06, seafloor={"model": "flat"},
-                initial={"offset_m": 0.0, "surge_mps": 0.06, "pitch_rate_radps": 2.0})
+    data.update(
+        cruise_speed_mps=0.06,
+        seafloor={"model": "flat"},
+        initial={"offset_m": 0.0, "surge_mps": 0.06, "pitch_rate_radps": 2.0},
+    )
     r = completed(*run_dict(data))
     assert_stopped(r, "stalled", 50.0, 0.2, "surge speed")
     assert r["plant/state"][-1, IU] < 0.05 and np.all(r["plant/state"][:-1, IU] >= 0.05)
@@ -402,7 +417,8 @@ main()
 # ``auvsim run`` that touches ``simulating`` when its closed loop has run 20 control steps (the loop
 # asks ``interrupt.requested()`` once a step) and goes on simulating; at exit it writes the number
 # of steps run to ``steps``
-MARK_SIMULATING = """
+MARK_SIMULATING = (
+    """
 import atexit, sys
 from pathlib import Path
 import auvsim.core.interrupt as interrupt
@@ -415,12 +431,15 @@ def requested():
     return real()
 interrupt.requested = requested
 atexit.register(lambda: Path("steps").write_text(str(steps[0])))
-""" + _MAIN
+"""
+    + _MAIN
+)
 
 # ``auvsim run`` whose writer, once its temporary file holds three datasets, touches ``writing`` and
 # holds there until a signal comes (SIGKILL ends it there; SIGINT sets the flag of auvsim.core.interrupt
 # and the write goes on)
-HOLD_WRITE = """
+HOLD_WRITE = (
+    """
 import sys, time
 from pathlib import Path
 import auvsim.core.interrupt as interrupt
@@ -436,12 +455,15 @@ def held(*a, **k):
             time.sleep(0.01)
     return d
 r._ds = held
-""" + _MAIN
+"""
+    + _MAIN
+)
 
 # ``auvsim sweep`` whose parent, once it has added its third finished case to the output, touches
 # ``three-cases`` and holds there (its workers go on with the cases in flight) until a signal comes:
 # the signal comes after three cases, and before the sweep can finish, however slow the machine
-HOLD_AFTER_THIRD_CASE = """
+HOLD_AFTER_THIRD_CASE = (
+    """
 import sys, time
 from pathlib import Path
 import auvsim.core.interrupt as interrupt
@@ -456,7 +478,9 @@ def add(self, *a, **k):
         while not interrupt.requested():
             time.sleep(0.01)
 SweepFile.add = add
-""" + _MAIN
+"""
+    + _MAIN
+)
 
 # only a hang guard (pytest-timeout is the other): these processes end within seconds of the signal
 # (or, KILL_IN_WRITE, of their third case), however loaded the machine
@@ -499,8 +523,14 @@ def test_signal_while_simulating(tmp_path, wait_until, sig):
     d = yaml.safe_load(sp.read_text(encoding="utf-8"))
     n_steps = round(d["duration_s"] / d["dt_s"])
     out = tmp_path / "res" / "long.h5"
-    proc = subprocess.Popen(_wrapped(MARK_SIMULATING, "run", sp, "-o", out, "-q"), cwd=tmp_path,
-                            start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        _wrapped(MARK_SIMULATING, "run", sp, "-o", out, "-q"),
+        cwd=tmp_path,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         wait_until((tmp_path / "simulating").exists, proc, "the closed loop ran 20 steps")
         assert proc.poll() is None
@@ -525,8 +555,14 @@ def test_signal_while_writing(tmp_path, wait_until, sig):
     sp = tmp_path / "short.yaml"
     sp.write_text(yaml.safe_dump(paper_dict("fig2", duration_s=4)), encoding="utf-8")
     out = tmp_path / "res" / "short.h5"
-    proc = subprocess.Popen(_wrapped(HOLD_WRITE, "run", sp, "-o", out, "-q"), cwd=tmp_path,
-                            start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        _wrapped(HOLD_WRITE, "run", sp, "-o", out, "-q"),
+        cwd=tmp_path,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         wait_until((tmp_path / "writing").exists, proc, "the writer wrote three datasets")
         assert leftovers(out.parent)  # the temporary file is being written
@@ -620,8 +656,14 @@ def test_signal_during_sweep_then_resume(cli, sweep_scenario, uninterrupted_swee
     out = tmp_path / "sweep.h5"
     journal = out.with_name(out.name + ".journal")
     args = _sweep_args(sweep_scenario, out)
-    proc = subprocess.Popen(_wrapped(HOLD_AFTER_THIRD_CASE, *args), cwd=tmp_path, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        _wrapped(HOLD_AFTER_THIRD_CASE, *args),
+        cwd=tmp_path,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         wait_until((tmp_path / "three-cases").exists, proc, "three cases were added to the output")
         stdout, stderr = _signal_group(proc, sig)  # the whole group: the workers get it too
@@ -677,8 +719,14 @@ def test_kill_while_adding_a_case_then_resume(cli, sweep_scenario, uninterrupted
     out = tmp_path / "sweep.h5"
     journal = out.with_name(out.name + ".journal")
     args = _sweep_args(sweep_scenario, out)
-    proc = subprocess.Popen(_wrapped(KILL_IN_WRITE, *args), cwd=tmp_path,
-                            start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        _wrapped(KILL_IN_WRITE, *args),
+        cwd=tmp_path,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         proc.communicate(timeout=HANG_S)
     finally:
@@ -697,8 +745,9 @@ def test_kill_while_adding_a_case_then_resume(cli, sweep_scenario, uninterrupted
 
 
 @pytest.mark.parametrize("where", ["after-copying-the-case-data", "after-growing-the-table"])
-def test_interrupt_while_adding_a_case_then_resume(cli, sweep_scenario, uninterrupted_sweep, tmp_path,
-                                                   monkeypatch, where):
+def test_interrupt_while_adding_a_case_then_resume(
+    cli, sweep_scenario, uninterrupted_sweep, tmp_path, monkeypatch, where
+):
     """Ctrl-C can arrive at any bytecode of the parent, also while it adds a finished case to the
     output (``SweepFile._copy_in``: copy the group, grow the table, fill the row). Emulated here by
     raising KeyboardInterrupt at those points for the third case; then ``--resume``."""
@@ -744,8 +793,10 @@ def test_interrupt_while_adding_a_case_then_resume(cli, sweep_scenario, uninterr
             state, facts = load_sweep_state(f, str(sweep_scenario))
         (roa,) = roa_table_rows(state)
         if facts["grid_done"] != facts["grid_cases"] or roa["cases"] != len(uninterrupted_sweep):
-            problems.append(f"after --resume the sweep counts {facts['grid_done']} grid cases of {facts['grid_cases']}; "
-                            f"region of attraction {roa['roa_grid']} from {roa['cases']} cases")
+            problems.append(
+                f"after --resume the sweep counts {facts['grid_done']} grid cases of {facts['grid_cases']}; "
+                f"region of attraction {roa['roa_grid']} from {roa['cases']} cases"
+            )
     assert not problems, "\n".join(problems)
 
 
@@ -825,14 +876,18 @@ def _fail_permission(monkeypatch):
     monkeypatch.setattr(h5py, "File", denied)
 
 
-@pytest.mark.parametrize("inject, words", [(_fail_mid_write, "No space left on device"),
-                                           (_fail_open, "No space left on device"),
-                                           (_fail_close, "No space left on device"),
-                                           (_fail_permission, "Permission denied")],
-                         ids=["dataset-write", "open", "close", "permission"])
+@pytest.mark.parametrize(
+    "inject, words",
+    [
+        (_fail_mid_write, "No space left on device"),
+        (_fail_open, "No space left on device"),
+        (_fail_close, "No space left on device"),
+        (_fail_permission, "Permission denied"),
+    ],
+    ids=["dataset-write", "open", "close", "permission"],
+)
 @pytest.mark.parametrize("existing", [False, True], ids=["new", "force-over-old"])
-def test_write_failure_is_bad_output_and_leaves_nothing(cli, short_run, tmp_path, monkeypatch, inject, words,
-                                                       existing):
+def test_write_failure_is_bad_output_and_leaves_nothing(cli, short_run, tmp_path, monkeypatch, inject, words, existing):
     out = tmp_path / "res" / "run.h5"
     args = ["run", short_run, "-o", out, "-q"]
     if existing:

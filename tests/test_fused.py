@@ -21,9 +21,9 @@ from auvsim.estimation import FLAG_NOT_FINITE, FLAG_REPAIRED
 from auvsim.estimation.ekf import REPAIR_THEN_DONE, REPAIR_THEN_UPDATE, ekf_cycle
 from auvsim.loop.faults import Faults, injected
 from auvsim.loop.simulate import compiled_form, simulate
+from auvsim.loop.system import build
 from auvsim.mpc.base import Status
 from auvsim.scenario import scenario_from_dict
-from auvsim.loop.system import build
 from auvsim.vehicle import IK
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,14 +34,26 @@ INTS = ("status", "iterations", "est_flags")
 CASES = {
     "ltv-sdw": {"controller": {"model": "ltv", "weights": {"mode": "state_dependent"}}, "initial": {"offset_m": 50.0}},
     "lti": {"controller": {"model": "lti", "weights": {"mode": "constant"}}, "initial": {"offset_m": 20.0}},
-    "ltv-options": {"controller": {"model": "ltv", "weights": {"mode": "constant", "dbeta": 50.0},
-                                   "beta_rate_max_radps": 0.5, "ltv": {"trust_region_rad": 0.3},
-                                   "state_bounds": {"pitch_max_rad": 0.4, "altitude_min_m": 30.0}},
-                    "initial": {"offset_m": 30.0}},
-    "lti-rk4-filter": {"controller": {"model": "lti", "weights": {"mode": "state_dependent"}},
-                       "estimator": {"discretisation": "rk4"}, "initial": {"offset_m": 30.0}},
-    "ltv-truth-daqp": {"controller": {"model": "ltv", "weights": {"mode": "constant"}, "qp_solver": "daqp"},
-                       "estimator": {"kind": "truth"}, "initial": {"offset_m": 30.0}},
+    "ltv-options": {
+        "controller": {
+            "model": "ltv",
+            "weights": {"mode": "constant", "dbeta": 50.0},
+            "beta_rate_max_radps": 0.5,
+            "ltv": {"trust_region_rad": 0.3},
+            "state_bounds": {"pitch_max_rad": 0.4, "altitude_min_m": 30.0},
+        },
+        "initial": {"offset_m": 30.0},
+    },
+    "lti-rk4-filter": {
+        "controller": {"model": "lti", "weights": {"mode": "state_dependent"}},
+        "estimator": {"discretisation": "rk4"},
+        "initial": {"offset_m": 30.0},
+    },
+    "ltv-truth-daqp": {
+        "controller": {"model": "ltv", "weights": {"mode": "constant"}, "qp_solver": "daqp"},
+        "estimator": {"kind": "truth"},
+        "initial": {"offset_m": 30.0},
+    },
 }
 
 
@@ -122,8 +134,9 @@ def test_measurement_and_covariance_faults_through_the_fused_step():
         system = build(scenario("ltv-sdw"))
         state["ekf"] = system.ekf
         steps = []
-        with injected(Faults(measurement=measurement, plant=plant,
-                             control=lambda k, ctrl: steps.append(float(ctrl.u_prev)))):
+        with injected(
+            Faults(measurement=measurement, plant=plant, control=lambda k, ctrl: steps.append(float(ctrl.u_prev)))  # noqa: B023 (called within this iteration)
+        ):
             out.append(simulate(system, compiled=fused))
         assert len(steps) == out[-1].n and steps == list(out[-1].beta_rad)  # the control hook saw every step
     a, b = out

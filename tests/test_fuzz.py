@@ -79,12 +79,24 @@ MAX_STEPS = 5
 
 # -- profiles -----------------------------------------------------------------------------------
 EXAMPLES = {
-    "ci": {"mutate": 150, "random_doc": 200, "text": 200, "tags": 60, "bombs": 80, "names": 40,
-           "sweep": 150, "report": 20},
+    "ci": {
+        "mutate": 150,
+        "random_doc": 200,
+        "text": 200,
+        "tags": 60,
+        "bombs": 80,
+        "names": 40,
+        "sweep": 150,
+        "report": 20,
+    },
 }
 EXAMPLES["thorough"] = {k: 10 * v for k, v in EXAMPLES["ci"].items()} | {"mutate": 3000, "report": 600}
-_HEALTH = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much,
-           HealthCheck.function_scoped_fixture]
+_HEALTH = [
+    HealthCheck.too_slow,
+    HealthCheck.data_too_large,
+    HealthCheck.filter_too_much,
+    HealthCheck.function_scoped_fixture,
+]
 # no example database: nothing is written into the work tree; a failure prints its reproduce blob.
 # No deadline and no too_slow health check: an example's wall time depends on the machine's load;
 # the tests assert outcomes, and bound work by CPU time (see the module's notes).
@@ -119,10 +131,12 @@ def run_counted(name: str, prop):
     finally:
         c = STATS[name]
         other = c["examples"] - c["exit 0"] - c["exit 2"]
-        print(f"\n[fuzz:{PROFILE}] {name}: {c['examples'] + c['skipped']} examples in {time.perf_counter() - t0:.1f} s: "
-              f"{c['exit 0']} valid (exit 0), {c['exit 2']} refused (exit 2), {other} failing (other exit or "
-              f"exception), {c['skipped']} skipped (valid but too many cases); {c['warned']} printed Python warnings",
-              flush=True)
+        print(
+            f"\n[fuzz:{PROFILE}] {name}: {c['examples'] + c['skipped']} examples in {time.perf_counter() - t0:.1f} s: "
+            f"{c['exit 0']} valid (exit 0), {c['exit 2']} refused (exit 2), {other} failing (other exit or "
+            f"exception), {c['skipped']} skipped (valid but too many cases); {c['warned']} printed Python warnings",
+            flush=True,
+        )
 
 
 # -- the command --------------------------------------------------------------------------------
@@ -249,9 +263,25 @@ for line in sys.stdin.buffer:
 # what `python -m auvsim run` and `report` import before they read their input, and matplotlib. The server
 # runs the code of the tree as it was when it started, as the in-process tests do: all the modules a child
 # needs are here, so that none is read later from a tree being edited meanwhile
-FORK_PRELOAD = ["auvsim.app.cli", "auvsim.app.runner", "auvsim.app.report", "auvsim.app.report.bounds", "auvsim.results.runfile", "auvsim.results.probe",
-                "auvsim.scenario", "auvsim.app.sweep", "auvsim.app.tables", "auvsim.core.textsafe", "auvsim.app.workbound",
-                "auvsim.core.yamlsafe", "h5py", "matplotlib", "rich.console", "rich.table", "typer"]
+FORK_PRELOAD = [
+    "auvsim.app.cli",
+    "auvsim.app.runner",
+    "auvsim.app.report",
+    "auvsim.app.report.bounds",
+    "auvsim.results.runfile",
+    "auvsim.results.probe",
+    "auvsim.scenario",
+    "auvsim.app.sweep",
+    "auvsim.app.tables",
+    "auvsim.core.textsafe",
+    "auvsim.app.workbound",
+    "auvsim.core.yamlsafe",
+    "h5py",
+    "matplotlib",
+    "rich.console",
+    "rich.table",
+    "typer",
+]
 
 
 class ForkServer:
@@ -263,8 +293,12 @@ class ForkServer:
         self.workdir, self.n = workdir, 0
         self.log = workdir / "fork-server.stderr"
         with open(self.log, "wb") as log:
-            self.proc = subprocess.Popen([sys.executable, "-c", _FORK_SERVER, *FORK_PRELOAD], stdin=subprocess.PIPE,
-                                         stdout=subprocess.PIPE, stderr=log)
+            self.proc = subprocess.Popen(
+                [sys.executable, "-c", _FORK_SERVER, *FORK_PRELOAD],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=log,
+            )
         self._expect(b"ready\n")
 
     def _expect(self, what: bytes | None = None) -> bytes:
@@ -273,8 +307,10 @@ class ForkServer:
             self.proc.kill()
             self.proc.stdin.close()
             self.proc.stdout.close()
-            pytest.fail(f"the fork server died (exit {self.proc.wait()}): {line!r}\n"
-                        f"{self.log.read_text(errors='replace')[-3000:]}")
+            pytest.fail(
+                f"the fork server died (exit {self.proc.wait()}): {line!r}\n"
+                f"{self.log.read_text(errors='replace')[-3000:]}"
+            )
         return line
 
     def run(self, args: list, cpu_s: int = CHILD_CPU_S, as_bytes: int = CHILD_AS_BYTES, wall_s: float = WALL_GUARD_S):
@@ -282,16 +318,26 @@ class ForkServer:
         that killed it), ``stdout``, ``stderr``, ``cpu_s`` and ``hung`` (killed after ``wall_s``)."""
         self.n += 1
         out, err = self.workdir / f"{self.n}.stdout", self.workdir / f"{self.n}.stderr"
-        req = {"args": [str(a) for a in args], "stdout": str(out), "stderr": str(err), "cpu_s": int(cpu_s),
-               "as_bytes": int(as_bytes), "wall_s": float(wall_s)}
+        req = {
+            "args": [str(a) for a in args],
+            "stdout": str(out),
+            "stderr": str(err),
+            "cpu_s": int(cpu_s),
+            "as_bytes": int(as_bytes),
+            "wall_s": float(wall_s),
+        }
         self.proc.stdin.write((json.dumps(req) + "\n").encode())
         self.proc.stdin.flush()
         rep = json.loads(self._expect())
         status = rep["status"]
         code = -os.WTERMSIG(status) if os.WIFSIGNALED(status) else os.WEXITSTATUS(status)
-        res = types.SimpleNamespace(returncode=code, stdout=out.read_text("utf-8", errors="replace"),
-                                    stderr=err.read_text("utf-8", errors="replace"), cpu_s=rep["cpu_s"],
-                                    hung=rep["hung"])
+        res = types.SimpleNamespace(
+            returncode=code,
+            stdout=out.read_text("utf-8", errors="replace"),
+            stderr=err.read_text("utf-8", errors="replace"),
+            cpu_s=rep["cpu_s"],
+            hung=rep["hung"],
+        )
         out.unlink()
         err.unlink()
         return res
@@ -330,8 +376,9 @@ def invoke_child(server: ForkServer, args: list):
     a result with ``exit_code`` (negative: killed by that signal) and :func:`child_failure`'s ``failure``."""
     count("examples")
     done = server.run(args)
-    res = types.SimpleNamespace(exit_code=done.returncode, stdout=done.stdout, stderr=done.stderr, exception=None,
-                                failure=child_failure(done))
+    res = types.SimpleNamespace(
+        exit_code=done.returncode, stdout=done.stdout, stderr=done.stderr, exception=None, failure=child_failure(done)
+    )
     if res.exit_code in (0, 2):
         count(f"exit {res.exit_code}")
     return res
@@ -405,8 +452,22 @@ def real_files(tmp_path_factory, bounded):
         warnings.simplefilter("ignore")
         r1 = RUNNER.invoke(app, ["run", str(sc), "-o", str(run_h5), "-q"])
         assert r1.exit_code == 0, r1.stderr
-        r2 = RUNNER.invoke(app, ["sweep", str(sc), "-o", str(sweep_h5), "-q", "--workers", "1",
-                                 "--offsets", "0:10:10", "--set", "controller.model=lti,ltv"])
+        r2 = RUNNER.invoke(
+            app,
+            [
+                "sweep",
+                str(sc),
+                "-o",
+                str(sweep_h5),
+                "-q",
+                "--workers",
+                "1",
+                "--offsets",
+                "0:10:10",
+                "--set",
+                "controller.model=lti,ltv",
+            ],
+        )
         assert r2.exit_code == 0, r2.stderr
         r3 = RUNNER.invoke(app, ["report", str(run_h5), str(sweep_h5), "-o", str(d / "rep")])
         assert r3.exit_code == 0, r3.stderr
@@ -430,28 +491,129 @@ def _schema_keys(model, prefix: str = "") -> list[str]:
 
 
 SCHEMA_KEYS = _schema_keys(scenario_model())
-NASTY_KEYS = ["[/]", "[bold]bold", "[red]x[/red]", ":x:", ":thumbs_up:", "a..b", ".a", "a.", "", " ",
-              "<<", "~", "null", "true", "1", "-", "?", "#", "name ", "Name", "controller.model",
-              "sweep", "function-after[x]", "\\", "'", '"', "x" * 300]
-VALUE_POOL = [None, True, False, -1, 0, 1, 0.5, 1e308, -1e308, 1e-308, 5e-324, math.nan, math.inf, -math.inf,
-              "", "x" * 1000, [], {}, 2**70, -(2**70), 2**63, 10**400, [[1, [2, [3, [4]]]]], {"a": {"b": {"c": 1}}},
-              "lti", "ltv", "ekf", "truth", "flat", "filtered_noise", "profile", "constant", "state_dependent",
-              "default", "nan", ".inf", "1e3", "[/]", ":x:", datetime.date(2001, 1, 1),
-              datetime.datetime(2001, 1, 1, 12, 0), b"\x00\xff", "vehicle.yaml", "bad_vehicle.yaml",
-              "profile.csv", "bad.csv", "/dev/null", ".", "..", "/"]
+NASTY_KEYS = [
+    "[/]",
+    "[bold]bold",
+    "[red]x[/red]",
+    ":x:",
+    ":thumbs_up:",
+    "a..b",
+    ".a",
+    "a.",
+    "",
+    " ",
+    "<<",
+    "~",
+    "null",
+    "true",
+    "1",
+    "-",
+    "?",
+    "#",
+    "name ",
+    "Name",
+    "controller.model",
+    "sweep",
+    "function-after[x]",
+    "\\",
+    "'",
+    '"',
+    "x" * 300,
+]
+VALUE_POOL = [
+    None,
+    True,
+    False,
+    -1,
+    0,
+    1,
+    0.5,
+    1e308,
+    -1e308,
+    1e-308,
+    5e-324,
+    math.nan,
+    math.inf,
+    -math.inf,
+    "",
+    "x" * 1000,
+    [],
+    {},
+    2**70,
+    -(2**70),
+    2**63,
+    10**400,
+    [[1, [2, [3, [4]]]]],
+    {"a": {"b": {"c": 1}}},
+    "lti",
+    "ltv",
+    "ekf",
+    "truth",
+    "flat",
+    "filtered_noise",
+    "profile",
+    "constant",
+    "state_dependent",
+    "default",
+    "nan",
+    ".inf",
+    "1e3",
+    "[/]",
+    ":x:",
+    datetime.date(2001, 1, 1),
+    datetime.datetime(2001, 1, 1, 12, 0),
+    b"\x00\xff",
+    "vehicle.yaml",
+    "bad_vehicle.yaml",
+    "profile.csv",
+    "bad.csv",
+    "/dev/null",
+    ".",
+    "..",
+    "/",
+]
 
 printable = st.characters(blacklist_categories=("Cc", "Cs"))
-keys = st.one_of(st.sampled_from(SCHEMA_KEYS), st.sampled_from(NASTY_KEYS),
-                 st.sampled_from([k.rsplit(".", 1)[-1] for k in SCHEMA_KEYS]), st.text(printable, max_size=12),
-                 st.text(st.sampled_from("[]/:abx.=#"), min_size=1, max_size=8))
-scalars = st.one_of(st.sampled_from(VALUE_POOL), st.none(), st.booleans(), st.integers(),
-                    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=20),
-                    st.dates(), st.binary(max_size=8))
-plausible = st.one_of(st.floats(-1e3, 1e3), st.integers(-3, 1100), st.floats(0, 1),
-                      st.sampled_from(["lti", "ltv", "ekf", "truth", "flat", "filtered_noise", "profile",
-                                       "constant", "state_dependent", "profile.csv", "vehicle.yaml"]))
-yaml_docs = st.recursive(scalars, lambda kids: st.one_of(st.lists(kids, max_size=4),
-                                                           st.dictionaries(keys, kids, max_size=4)), max_leaves=12)
+keys = st.one_of(
+    st.sampled_from(SCHEMA_KEYS),
+    st.sampled_from(NASTY_KEYS),
+    st.sampled_from([k.rsplit(".", 1)[-1] for k in SCHEMA_KEYS]),
+    st.text(printable, max_size=12),
+    st.text(st.sampled_from("[]/:abx.=#"), min_size=1, max_size=8),
+)
+scalars = st.one_of(
+    st.sampled_from(VALUE_POOL),
+    st.none(),
+    st.booleans(),
+    st.integers(),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=20),
+    st.dates(),
+    st.binary(max_size=8),
+)
+plausible = st.one_of(
+    st.floats(-1e3, 1e3),
+    st.integers(-3, 1100),
+    st.floats(0, 1),
+    st.sampled_from(
+        [
+            "lti",
+            "ltv",
+            "ekf",
+            "truth",
+            "flat",
+            "filtered_noise",
+            "profile",
+            "constant",
+            "state_dependent",
+            "profile.csv",
+            "vehicle.yaml",
+        ]
+    ),
+)
+yaml_docs = st.recursive(
+    scalars, lambda kids: st.one_of(st.lists(kids, max_size=4), st.dictionaries(keys, kids, max_size=4)), max_leaves=12
+)
 values = st.one_of(scalars, plausible, yaml_docs)
 
 
@@ -479,6 +641,7 @@ def mutations(draw, doc: dict, max_n: int = 3):
     drawn value is copied before it goes into ``doc``: a later mutation may change it in place,
     and a strategy may hand out the same mutable object again (hypothesis then sees its data
     generation change between runs: FlakyStrategyDefinition, seen with hypothesis 6.173)."""
+
     def fresh(strategy):
         return copy.deepcopy(draw(strategy))
 
@@ -600,7 +763,8 @@ def test_scenario_mutations():
             check_run_outcome(res, path, out)
             if res.exit_code == 2:
                 assert names_touched(res, path, touched), (
-                    f"no problem names a mutated key {[dotted(t) for t in touched]}:\n{res.stderr}")
+                    f"no problem names a mutated key {[dotted(t) for t in touched]}:\n{res.stderr}"
+                )
 
     run_counted("scenario mutations", prop)
 
@@ -608,10 +772,14 @@ def test_scenario_mutations():
 def test_random_yaml_documents():
     """Fully random YAML documents (mappings, lists, scalars; schema keys and junk keys)."""
 
-    top = st.one_of(yaml_docs, st.dictionaries(keys, values, max_size=8),
-                    st.fixed_dictionaries({"name": values, "initial": values, "controller": values},
-                                          optional={k: values for k in ("duration_s", "dt_s", "seed", "seafloor",
-                                                                        "sensors", "estimator", "sweep")}))
+    top = st.one_of(
+        yaml_docs,
+        st.dictionaries(keys, values, max_size=8),
+        st.fixed_dictionaries(
+            {"name": values, "initial": values, "controller": values},
+            optional={k: values for k in ("duration_s", "dt_s", "seed", "seafloor", "sensors", "estimator", "sweep")},
+        ),
+    )
 
     @examples("random_doc")
     @given(top, st.booleans(), st.booleans())
@@ -635,12 +803,69 @@ def test_random_yaml_documents():
     run_counted("random YAML documents", prop)
 
 
-YAML_TOKENS = ["a", "name", "controller", "initial", ":", ": ", " ", "  ", "\n", "\t", "- ", "[", "]", "{", "}",
-               ",", "&a ", "*a", "!!str ", "!!int ", "!!float ", "!!timestamp ", "!!binary ", "!!bool ", "!!map ",
-               "!!set ", "!!omap ", "!x ", "|", ">", "'", '"', "#", "? ", "%YAML 1.1\n", "%TAG ! tag:x,2000:\n",
-               "---\n", "...\n", "<<: ", "1e5", "-1", ".nan", ".inf", "0x1F", "0o17", "1_000", "190:20:30",
-               "2001-12-14", "2001-13-45", "2001-02-30 10:00:00", "~", "null", "\\", "\\u", "\ufeff", "\x00",
-               "\x85", "\u2028", "\x7f", "é", "💥"]
+YAML_TOKENS = [
+    "a",
+    "name",
+    "controller",
+    "initial",
+    ":",
+    ": ",
+    " ",
+    "  ",
+    "\n",
+    "\t",
+    "- ",
+    "[",
+    "]",
+    "{",
+    "}",
+    ",",
+    "&a ",
+    "*a",
+    "!!str ",
+    "!!int ",
+    "!!float ",
+    "!!timestamp ",
+    "!!binary ",
+    "!!bool ",
+    "!!map ",
+    "!!set ",
+    "!!omap ",
+    "!x ",
+    "|",
+    ">",
+    "'",
+    '"',
+    "#",
+    "? ",
+    "%YAML 1.1\n",
+    "%TAG ! tag:x,2000:\n",
+    "---\n",
+    "...\n",
+    "<<: ",
+    "1e5",
+    "-1",
+    ".nan",
+    ".inf",
+    "0x1F",
+    "0o17",
+    "1_000",
+    "190:20:30",
+    "2001-12-14",
+    "2001-13-45",
+    "2001-02-30 10:00:00",
+    "~",
+    "null",
+    "\\",
+    "\\u",
+    "\ufeff",
+    "\x00",
+    "\x85",
+    "\u2028",
+    "\x7f",
+    "é",
+    "💥",
+]
 
 
 def text_edit(text: str):
@@ -652,6 +877,7 @@ def text_edit(text: str):
             j = draw(st.integers(i, min(len(t), i + 20)))
             t = t[:i] + draw(st.one_of(st.sampled_from(YAML_TOKENS), st.text(max_size=5), st.just(""))) + t[j:]
         return t
+
     return edit()
 
 
@@ -667,8 +893,9 @@ def test_random_text_and_bytes():
         if kind == "tokens":
             return "".join(data.draw(st.lists(st.sampled_from(YAML_TOKENS), max_size=40))).encode("utf-8")
         if kind == "empty":
-            return data.draw(st.sampled_from(["", " ", "\n\n", "# only a comment\n", "---\n", "---\n...\n", "~",
-                                              "null", "\ufeff"])).encode("utf-8")
+            return data.draw(
+                st.sampled_from(["", " ", "\n\n", "# only a comment\n", "---\n", "---\n...\n", "~", "null", "\ufeff"])
+            ).encode("utf-8")
         src = data.draw(st.sampled_from(sorted(PAPER_TEXT)))
         return data.draw(text_edit(PAPER_TEXT[src])).encode("utf-8", "surrogatepass")
 
@@ -688,18 +915,20 @@ def test_random_text_and_bytes():
     run_counted("random text and bytes", prop)
 
 
-TAGS = ['!!python/object/apply:os.system ["touch {m}"]',
-        '!!python/object/new:os.system ["touch {m}"]',
-        '!!python/object/apply:subprocess.check_call [["touch", "{m}"]]',
-        '!!python/object/apply:builtins.exec ["open(\'{m}\', \'w\').close()"]',
-        '!!python/object/apply:builtins.eval ["__import__(\'os\').system(\'touch {m}\')"]',
-        '!!python/object:os.system {{}}',
-        '!!python/name:os.system',
-        '!!python/module:os',
-        '!!python/tuple [1, 2]',
-        '!python/object/apply:os.system ["touch {m}"]',
-        '!<tag:yaml.org,2002:python/object/apply:os.system> ["touch {m}"]',
-        '!!python/object/apply:os.system\n  args: ["touch {m}"]']
+TAGS = [
+    '!!python/object/apply:os.system ["touch {m}"]',
+    '!!python/object/new:os.system ["touch {m}"]',
+    '!!python/object/apply:subprocess.check_call [["touch", "{m}"]]',
+    "!!python/object/apply:builtins.exec [\"open('{m}', 'w').close()\"]",
+    "!!python/object/apply:builtins.eval [\"__import__('os').system('touch {m}')\"]",
+    "!!python/object:os.system {{}}",
+    "!!python/name:os.system",
+    "!!python/module:os",
+    "!!python/tuple [1, 2]",
+    '!python/object/apply:os.system ["touch {m}"]',
+    '!<tag:yaml.org,2002:python/object/apply:os.system> ["touch {m}"]',
+    '!!python/object/apply:os.system\n  args: ["touch {m}"]',
+]
 
 
 def test_python_object_tags_never_execute():
@@ -735,7 +964,9 @@ def test_python_object_tags_never_execute():
             path.write_text(text, encoding="utf-8")
             note(text)
             cmd = data.draw(st.sampled_from(["run", "sweep"]))
-            args = [cmd, path, "-o", d / "out.h5", "-q"] + (["--workers", "1", "--summary-only"] if cmd == "sweep" else [])
+            args = [cmd, path, "-o", d / "out.h5", "-q"] + (
+                ["--workers", "1", "--summary-only"] if cmd == "sweep" else []
+            )
             res, _ = invoke(args)
             assert not marker.exists(), "a Python object tag executed code"
             check_clean(args, res)
@@ -752,8 +983,20 @@ def bomb_or_deep(draw):
     """(kind, text, refuse): alias bombs (lists or mappings), many aliases, deep nesting and
     long or oversized files. ``refuse``: True when the text is clearly past a bound of
     :mod:`auvsim.core.yamlsafe` (then the message must be a YAML error), None when near one."""
-    kind = draw(st.sampled_from(["list-bomb", "map-bomb", "deep-flow-seq", "deep-flow-map", "deep-block-seq",
-                                 "deep-block-map", "many-aliases", "size"]))
+    kind = draw(
+        st.sampled_from(
+            [
+                "list-bomb",
+                "map-bomb",
+                "deep-flow-seq",
+                "deep-flow-map",
+                "deep-block-seq",
+                "deep-block-map",
+                "many-aliases",
+                "size",
+            ]
+        )
+    )
     refuse = None
     if kind.endswith("bomb"):
         w, levels = draw(st.integers(2, 12)), draw(st.integers(1, 12))
@@ -846,40 +1089,48 @@ def test_widest_document_under_the_size_bound_is_bounded(tmp_path, body):
     child process (peak RSS, with the interpreter's own ~40 MB). Quiet, the parse takes ~4 s of
     CPU; the 120 s bound is a hang guard, not a speed test, and the child's RLIMIT_CPU (240 s)
     ends a hang that spins, the wall guard one that sleeps."""
-    if body == "wide-list":
-        text = "a: [" + "1," * 499_990 + "1]\n"
-    else:
-        text = "".join(f"k{i}: 1\n" for i in range(90_000))
+    text = "a: [" + "1," * 499990 + "1]\n" if body == "wide-list" else "".join(f"k{i}: 1\n" for i in range(90000))
     assert len(text) < 1_000_000
     p = tmp_path / "wide.yaml"
     p.write_text(text)
     # peak RSS from VmHWM (ru_maxrss would include the pytest process's own, inherited across exec)
-    code = ("import re, sys, time; from auvsim.scenario import parse_yaml, ScenarioError\n"
-            "t = time.process_time()\n"
-            "try: parse_yaml(open(sys.argv[1]).read(), 'wide.yaml')\n"
-            "except ScenarioError as e: print(e.problems[0])\n"
-            "hwm = re.search(r'VmHWM:\\s*(\\d+)', open('/proc/self/status').read()).group(1)\n"
-            "print(time.process_time() - t, hwm)\n")
+    code = (
+        "import re, sys, time; from auvsim.scenario import parse_yaml, ScenarioError\n"
+        "t = time.process_time()\n"
+        "try: parse_yaml(open(sys.argv[1]).read(), 'wide.yaml')\n"
+        "except ScenarioError as e: print(e.problems[0])\n"
+        "hwm = re.search(r'VmHWM:\\s*(\\d+)', open('/proc/self/status').read()).group(1)\n"
+        "print(time.process_time() - t, hwm)\n"
+    )
 
     def limit():
         resource.setrlimit(resource.RLIMIT_CPU, (240, 245))
         resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
 
     try:
-        out = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, preexec_fn=limit,
-                             stdin=subprocess.DEVNULL, timeout=WALL_GUARD_S)
+        out = subprocess.run(
+            [sys.executable, "-c", code, str(p)],
+            capture_output=True,
+            text=True,
+            preexec_fn=limit,
+            stdin=subprocess.DEVNULL,
+            timeout=WALL_GUARD_S,
+        )
     except subprocess.TimeoutExpired:
-        pytest.fail(f"refusing a {len(text)}-byte document: still running after {WALL_GUARD_S:.0f} s of wall time (a hang)")
-    assert out.returncode == 0, (f"the child ended with {out.returncode}" + (" (its 240 s CPU limit: a hang)" if
-                                 out.returncode == -signal.SIGXCPU else "") + f":\n{out.stderr[-2000:]}")
+        pytest.fail(
+            f"refusing a {len(text)}-byte document: still running after {WALL_GUARD_S:.0f} s of wall time (a hang)"
+        )
+    assert out.returncode == 0, (
+        f"the child ended with {out.returncode}"
+        + (" (its 240 s CPU limit: a hang)" if out.returncode == -signal.SIGXCPU else "")
+        + f":\n{out.stderr[-2000:]}"
+    )
     msg, last = out.stdout.strip().splitlines()[:-1], out.stdout.strip().splitlines()[-1]
     secs, rss_kb = float(last.split()[0]), int(last.split()[1])
     print(f"\n[fuzz:{PROFILE}] {body} ({len(text)} bytes): {secs:.1f} s of CPU, peak RSS {rss_kb / 1024:.0f} MB; {msg}")
     assert msg and "values once its aliases are expanded" in msg[0]
     assert secs < 120.0, f"{secs:.1f} s of CPU to refuse a {len(text)}-byte document"  # hang guard, not a speed test
     assert rss_kb < 300 * 1024, f"peak RSS {rss_kb / 1024:.0f} MB to refuse a {len(text)}-byte document"
-
-
 
 
 @pytest.mark.skipif(not Path("/dev/zero").exists(), reason="needs /dev/zero")
@@ -900,7 +1151,7 @@ def test_endless_input_files_are_bounded(tmp_path, where, fork_server):
     assert child_failure(res) is None, f"{child_failure(res)}:\n{res.stderr[-2000:]}"
     assert "Traceback" not in res.stderr, res.stderr
     assert res.returncode == 2, f"exit {res.returncode} after {res.cpu_s:.1f} s of CPU: {res.stderr.strip()[:300]}"
-    assert ("/dev/zero" in res.stderr), res.stderr
+    assert "/dev/zero" in res.stderr, res.stderr
 
 
 # -- file names ------------------------------------------------------------------------------------
@@ -908,8 +1159,11 @@ def test_odd_file_names_are_named_verbatim():
     """Scenario and output file names with markup-like and other odd characters."""
 
     name_chars = st.sampled_from(list("ab-_ .,;'()[]{}:!~#$%&=+@é💥") + ["[/]", "[b]", ":x:", "[red]"])
-    names = st.lists(name_chars, min_size=1, max_size=12).map("".join).filter(
-        lambda s: all(part.strip(" .") for part in s.split("/")))  # '/' makes folders: "[/]" is "[" / "]"
+    names = (
+        st.lists(name_chars, min_size=1, max_size=12)
+        .map("".join)
+        .filter(lambda s: all(part.strip(" .") for part in s.split("/")))
+    )  # '/' makes folders: "[/]" is "[" / "]"
 
     @examples("names")
     @given(names, st.sampled_from(["empty", "unknown key", "valid"]))
@@ -934,44 +1188,165 @@ def test_odd_file_names_are_named_verbatim():
 
 
 # -- sweep specs -------------------------------------------------------------------------------------
-num_token = st.one_of(st.floats().map(repr), st.integers(-10**6, 10**6).map(str), st.integers().map(str),
-                      st.sampled_from(["nan", "inf", "-inf", "1e400", "-0", "0x10", "1_0", " 1 ", "", "1e-320",
-                                       "5e-324", "1e308", "-1e308", "١", "1e300", "1e-300", "+5", ".5", "5."]))
-small_grid = st.builds(lambda a, k, s: f"{a:g}:{a + k * s:g}:{s:g}", st.integers(-60, 60), st.integers(0, 3),
-                       st.sampled_from([0.5, 1, 5, 10, 20]))
-offsets_str = st.one_of(small_grid, small_grid, st.tuples(num_token, num_token, num_token).map(":".join),
-                        st.text(max_size=20), st.lists(num_token, max_size=5).map(":".join))
-ROW_FIELDS = ["key", "rep", "seed", "refined", "verdict", "headed_backward", "qp_failures", "wall_time_s", "error",
-              "settling_time_s", "iae_m_s", "tv_beta_rad"]
-set_keys = st.one_of(st.sampled_from(SCHEMA_KEYS), st.sampled_from(ROW_FIELDS + NASTY_KEYS +
-                     ["initial.offset_m.x", "name.x", "sweep.x", "controller.weights.x", "seafloor.sinusoid.amplitude_m"]),
-                     st.text(printable, max_size=12))
+num_token = st.one_of(
+    st.floats().map(repr),
+    st.integers(-(10**6), 10**6).map(str),
+    st.integers().map(str),
+    st.sampled_from(
+        [
+            "nan",
+            "inf",
+            "-inf",
+            "1e400",
+            "-0",
+            "0x10",
+            "1_0",
+            " 1 ",
+            "",
+            "1e-320",
+            "5e-324",
+            "1e308",
+            "-1e308",
+            "١",
+            "1e300",
+            "1e-300",
+            "+5",
+            ".5",
+            "5.",
+        ]
+    ),
+)
+small_grid = st.builds(
+    lambda a, k, s: f"{a:g}:{a + k * s:g}:{s:g}",
+    st.integers(-60, 60),
+    st.integers(0, 3),
+    st.sampled_from([0.5, 1, 5, 10, 20]),
+)
+offsets_str = st.one_of(
+    small_grid,
+    small_grid,
+    st.tuples(num_token, num_token, num_token).map(":".join),
+    st.text(max_size=20),
+    st.lists(num_token, max_size=5).map(":".join),
+)
+ROW_FIELDS = [
+    "key",
+    "rep",
+    "seed",
+    "refined",
+    "verdict",
+    "headed_backward",
+    "qp_failures",
+    "wall_time_s",
+    "error",
+    "settling_time_s",
+    "iae_m_s",
+    "tv_beta_rad",
+]
+set_keys = st.one_of(
+    st.sampled_from(SCHEMA_KEYS),
+    st.sampled_from(
+        ROW_FIELDS
+        + NASTY_KEYS
+        + ["initial.offset_m.x", "name.x", "sweep.x", "controller.weights.x", "seafloor.sinusoid.amplitude_m"]
+    ),
+    st.text(printable, max_size=12),
+)
 SET_MARKER = Path(tempfile.gettempdir()) / f"auvsim-fuzz-set-marker-{os.getpid()}"  # made only if a tag ran
-SET_TOKENS = ["lti", "ltv", "constant", "state_dependent", "flat", "filtered_noise", "ekf", "truth", "0.3", "1", "-1",
-              "0", "2", "1e308", ".nan", ".inf", "true", "false", "null", "~", "'q'", '"q"', "[1", "{a: 1}", "[1, 2]",
-              "2020-01-01", "2020-13-45", "!!binary aGk=", "!!python/name:os.system",
-              f"!!python/object/apply:os.system ['touch {SET_MARKER}']", "*x", "&a 1", "&a [*a]", "!!int x", "!!bool maybe", "1e400",
-              "1" * 5000, "x" * 70, "profile", "0x10", "190:20:30", "a: b"]
+SET_TOKENS = [
+    "lti",
+    "ltv",
+    "constant",
+    "state_dependent",
+    "flat",
+    "filtered_noise",
+    "ekf",
+    "truth",
+    "0.3",
+    "1",
+    "-1",
+    "0",
+    "2",
+    "1e308",
+    ".nan",
+    ".inf",
+    "true",
+    "false",
+    "null",
+    "~",
+    "'q'",
+    '"q"',
+    "[1",
+    "{a: 1}",
+    "[1, 2]",
+    "2020-01-01",
+    "2020-13-45",
+    "!!binary aGk=",
+    "!!python/name:os.system",
+    f"!!python/object/apply:os.system ['touch {SET_MARKER}']",
+    "*x",
+    "&a 1",
+    "&a [*a]",
+    "!!int x",
+    "!!bool maybe",
+    "1e400",
+    "1" * 5000,
+    "x" * 70,
+    "profile",
+    "0x10",
+    "190:20:30",
+    "a: b",
+]
 set_values = st.lists(st.one_of(st.sampled_from(SET_TOKENS), st.text(printable, max_size=8)), min_size=1, max_size=3)
-VALID_SETS = ["controller.model=lti,ltv", "controller.weights.mode=constant,state_dependent", "estimator.kind=ekf,truth",
-              "seed=1,2", "initial.offset_m=-5,5", "description=a,b", "controller.horizon_steps=3,4", "dt_s=0.1,0.2",
-              "reference.altitude_m=40", "seafloor.model=flat,filtered_noise", "controller.beta_max_rad=0.3"]
-set_items = st.one_of(st.sampled_from(VALID_SETS),
-                      st.builds(lambda k, v: f"{k}={','.join(v)}", set_keys, set_values),
-                      st.builds(lambda k, v: f"{k}={','.join(v)}", st.sampled_from(["controller.model", "initial.offset_m",
-                                "controller.weights.mode", "estimator.kind", "seed"]), set_values),
-                      st.text(printable, max_size=20))
+VALID_SETS = [
+    "controller.model=lti,ltv",
+    "controller.weights.mode=constant,state_dependent",
+    "estimator.kind=ekf,truth",
+    "seed=1,2",
+    "initial.offset_m=-5,5",
+    "description=a,b",
+    "controller.horizon_steps=3,4",
+    "dt_s=0.1,0.2",
+    "reference.altitude_m=40",
+    "seafloor.model=flat,filtered_noise",
+    "controller.beta_max_rad=0.3",
+]
+set_items = st.one_of(
+    st.sampled_from(VALID_SETS),
+    st.builds(lambda k, v: f"{k}={','.join(v)}", set_keys, set_values),
+    st.builds(
+        lambda k, v: f"{k}={','.join(v)}",
+        st.sampled_from(["controller.model", "initial.offset_m", "controller.weights.mode", "estimator.kind", "seed"]),
+        set_values,
+    ),
+    st.text(printable, max_size=20),
+)
 file_values = st.one_of(scalars, st.lists(scalars, max_size=3), st.sampled_from([[{"a": 1}], [[1]], [10**400]]))
 sweep_section = st.one_of(
     st.none(),
-    st.fixed_dictionaries({}, optional={
-        "offsets": st.one_of(offsets_str, st.lists(st.one_of(st.integers(-80, 80), st.floats(), st.sampled_from(
-            [10**400, 2**70, True, "1", None, 1e308])), max_size=4), scalars),
-        "set": st.one_of(st.dictionaries(set_keys, st.one_of(st.lists(file_values, max_size=3), file_values), max_size=2),
-                         scalars),
-        "seeds": st.one_of(st.integers(-2, 3), scalars),
-        "bogus": scalars}),
-    scalars)
+    st.fixed_dictionaries(
+        {},
+        optional={
+            "offsets": st.one_of(
+                offsets_str,
+                st.lists(
+                    st.one_of(
+                        st.integers(-80, 80), st.floats(), st.sampled_from([10**400, 2**70, True, "1", None, 1e308])
+                    ),
+                    max_size=4,
+                ),
+                scalars,
+            ),
+            "set": st.one_of(
+                st.dictionaries(set_keys, st.one_of(st.lists(file_values, max_size=3), file_values), max_size=2),
+                scalars,
+            ),
+            "seeds": st.one_of(st.integers(-2, 3), scalars),
+            "bogus": scalars,
+        },
+    ),
+    scalars,
+)
 
 
 def _n_cases(path: Path, offsets, sets, seeds):
@@ -987,8 +1362,12 @@ def test_sweep_specs():
     """Random --offsets, --set and --seeds, and random sweep: sections of the base scenario."""
 
     @examples("sweep")
-    @given(st.one_of(st.none(), offsets_str), st.lists(set_items, max_size=3),
-           st.one_of(st.none(), st.integers(-2, 3), st.sampled_from([10**6, 2**63])), sweep_section)
+    @given(
+        st.one_of(st.none(), offsets_str),
+        st.lists(set_items, max_size=3),
+        st.one_of(st.none(), st.integers(-2, 3), st.sampled_from([10**6, 2**63])),
+        sweep_section,
+    )
     def prop(offsets, sets, seeds, section):
         with tempfile.TemporaryDirectory() as td:
             d = Path(td)
@@ -1022,43 +1401,63 @@ def test_sweep_specs():
                 assert lines, res.stderr
                 for ln in lines:
                     assert str(path) in ln or re.match(r"error: (--(set|offsets|seeds|workers)\b|sweep: )", ln), (
-                        f"a problem line naming neither the file nor the option:\n{ln}")
+                        f"a problem line naming neither the file nor the option:\n{ln}"
+                    )
                 assert "error: --set:" not in res.stderr, f"a --set problem that does not name its key:\n{res.stderr}"
 
     run_counted("sweep specs", prop)
 
 
 # -- report inputs ------------------------------------------------------------------------------------
-attr_values = st.one_of(st.integers(-2**63, 2**63 - 1), st.floats(), st.text(printable, max_size=20),
-                        st.binary(max_size=10).map(np.void), st.lists(st.integers(-5, 5), min_size=2, max_size=4).map(np.array),
-                        st.sampled_from([np.arange(3), np.array([1.5]), "1", "2", "1.0", "", "run", "sweep", b"run"]))
+attr_values = st.one_of(
+    st.integers(-(2**63), 2**63 - 1),
+    st.floats(),
+    st.text(printable, max_size=20),
+    st.binary(max_size=10).map(np.void),
+    st.lists(st.integers(-5, 5), min_size=2, max_size=4).map(np.array),
+    st.sampled_from([np.arange(3), np.array([1.5]), "1", "2", "1.0", "", "run", "sweep", b"run"]),
+)
 
 
 def set_attr(obj, name, value):
-    try:
+    # a value h5py cannot store (e.g. an empty opaque): leave it
+    with contextlib.suppress(TypeError, ValueError):
         obj.attrs[name] = value
-    except (TypeError, ValueError):  # a value h5py cannot store (e.g. an empty opaque): leave it
-        pass
 
 
 def _foreign(draw, f):
     """Random groups, datasets and attributes; optionally forged auvsim attributes."""
     for _ in range(draw(st.integers(0, 5))):
-        name = "/".join(draw(st.lists(st.sampled_from(["a", "b", "time_s", "plant", "state", "summary", "cases",
-                                                              "cases_data", "solver"]), min_size=1, max_size=3)))
+        name = "/".join(
+            draw(
+                st.lists(
+                    st.sampled_from(["a", "b", "time_s", "plant", "state", "summary", "cases", "cases_data", "solver"]),
+                    min_size=1,
+                    max_size=3,
+                )
+            )
+        )
         if name in f:
             continue
         try:
             if draw(st.booleans()):
                 f.create_group(name)
             else:
-                f[name] = draw(st.sampled_from([np.zeros(3), np.zeros((2, 6)), np.array([b"x"]), np.arange(5),
-                                                np.zeros(0), 1.0]))
+                f[name] = draw(
+                    st.sampled_from([np.zeros(3), np.zeros((2, 6)), np.array([b"x"]), np.arange(5), np.zeros(0), 1.0])
+                )
         except (ValueError, TypeError):
             pass
     for _ in range(draw(st.integers(0, 4))):
-        set_attr(f, draw(st.sampled_from(["kind", "auvsim_version", "schema_version", "x", "scenario_yaml",
-                                           "sweep_spec", "complete"])), draw(attr_values))
+        set_attr(
+            f,
+            draw(
+                st.sampled_from(
+                    ["kind", "auvsim_version", "schema_version", "x", "scenario_yaml", "sweep_spec", "complete"]
+                )
+            ),
+            draw(attr_values),
+        )
 
 
 def _edit_real(draw, f):
@@ -1078,8 +1477,18 @@ def _edit_real(draw, f):
             if n in f:
                 del f[n]
                 if op == "replace":
-                    f[n] = draw(st.sampled_from([np.zeros(3), np.zeros((4, 6)), np.zeros(0), np.array([b"a", b"b"]),
-                                                 np.full(4, np.nan), np.zeros((5, 1))]))
+                    f[n] = draw(
+                        st.sampled_from(
+                            [
+                                np.zeros(3),
+                                np.zeros((4, 6)),
+                                np.zeros(0),
+                                np.array([b"a", b"b"]),
+                                np.full(4, np.nan),
+                                np.zeros((5, 1)),
+                            ]
+                        )
+                    )
 
 
 def test_report_inputs(real_files, fork_server):
@@ -1092,8 +1501,23 @@ def test_report_inputs(real_files, fork_server):
     @examples("report", **({} if PROFILE == "thorough" else {"phases": (Phase.explicit, Phase.reuse, Phase.generate)}))
     @given(st.data())
     def prop(data):
-        kind = data.draw(st.sampled_from(["bytes", "hdf5-signature", "foreign", "truncate", "flip", "edit",
-                                          "edit", "schema", "missing", "directory"]), label="kind")
+        kind = data.draw(
+            st.sampled_from(
+                [
+                    "bytes",
+                    "hdf5-signature",
+                    "foreign",
+                    "truncate",
+                    "flip",
+                    "edit",
+                    "edit",
+                    "schema",
+                    "missing",
+                    "directory",
+                ]
+            ),
+            label="kind",
+        )
         src = data.draw(st.sampled_from(["run", "sweep"]), label="source")
         with tempfile.TemporaryDirectory() as td:
             d = Path(td)

@@ -61,8 +61,15 @@ PLATFORMS = ROOT / "tests" / "data" / "golden_platforms.json"
 ROUNDING = 1e-9
 TIMING = ("solver/solve_time_s", "step_time_s", "solve_time")  # solve_time: the CF layer's copy
 SWEEP_OFFSETS = "-40:150:10"  # the recorded grid: 20 offsets x 4 configurations
-SWEEP_ARGS = ["--set", "controller.model=lti,ltv", "--set", "controller.weights.mode=constant,state_dependent",
-              "--workers", "2", "-q"]
+SWEEP_ARGS = [
+    "--set",
+    "controller.model=lti,ltv",
+    "--set",
+    "controller.weights.mode=constant,state_dependent",
+    "--workers",
+    "2",
+    "-q",
+]
 # pure-Python path (AUVSIM_NUMBA=0): short versions of two paper cases
 PURE = {"fig4_ltv_const_20m": 12, "fig6_ltv_sdw_50m": 12, "fig3_lti_const_50m": 12}
 NMPC_DURATION_S = 20
@@ -70,8 +77,15 @@ CLI_CASE = "fig6_ltv_sdw_50m"  # the paper case that goes through the command it
 
 
 def _auvsim(args, env=None, cwd=None):
-    res = subprocess.run([sys.executable, "-m", "auvsim", *args], capture_output=True, text=True, timeout=900,
-                         env=dict(os.environ, **(env or {})), cwd=cwd, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [sys.executable, "-m", "auvsim", *args],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        env=dict(os.environ, **(env or {})),
+        cwd=cwd,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stderr
     return res
 
@@ -148,8 +162,11 @@ def sweep_run(tmp: Path, offsets: str = SWEEP_OFFSETS) -> dict:
         for r in rows:
             key = r["key"].decode()
             fp = _fingerprint_group(f["cases_data"][key])
-            fp["row"] = {n: (r[n].decode() if isinstance(r[n], bytes) else r[n].item()) for n in rows.dtype.names
-                         if not _is_timing(n)}
+            fp["row"] = {
+                n: (r[n].decode() if isinstance(r[n], bytes) else r[n].item())
+                for n in rows.dtype.names
+                if not _is_timing(n)
+            }
             fp["row"] = {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in fp["row"].items()}
             res[key] = fp
     return res
@@ -221,8 +238,14 @@ MEASURE_1_REFINED = {
     "verdict_rule": lambda old, new: new == old or new.removesuffix(_RULE_SUFFIX) == old.removesuffix(_RULE_SUFFIX),
 }
 # the figures issue 33 changed by design, which --record-verdicts replaces in every recording
-VERDICT_KEYS = ("verdict", "verdict_rule", "oscillation_rad", "oscillation_transient_rad", "oscillation_steady_rad",
-                "oscillation_window_start_s")
+VERDICT_KEYS = (
+    "verdict",
+    "verdict_rule",
+    "oscillation_rad",
+    "oscillation_transient_rad",
+    "oscillation_steady_rad",
+    "oscillation_window_start_s",
+)
 
 
 def _verdict_rule_core(rule: str) -> str:
@@ -237,17 +260,18 @@ def refined_for(measure) -> dict:
     its oscillating suffix; every other figure as it was."""
     if measure == OSCILLATION_MEASURE:
         return {k: _rounding for k in VERDICT_KEYS if k.startswith("oscillation")}
-    return {"oscillation_rad": lambda old, new: True,
-            "verdict": MEASURE_1_REFINED["verdict"],
-            "verdict_rule": lambda old, new: _verdict_rule_core(old) == _verdict_rule_core(new)}
+    return {
+        "oscillation_rad": lambda old, new: True,
+        "verdict": MEASURE_1_REFINED["verdict"],
+        "verdict_rule": lambda old, new: _verdict_rule_core(old) == _verdict_rule_core(new),
+    }
 
 
 def _rounding(old, new) -> bool:
     """Equal, or both floats within :data:`ROUNDING`."""
     if old == new:
         return True
-    return (isinstance(old, float) and isinstance(new, float)
-            and abs(new - old) <= ROUNDING * max(1.0, abs(old)))
+    return isinstance(old, float) and isinstance(new, float) and abs(new - old) <= ROUNDING * max(1.0, abs(old))
 
 
 def _same_figures(got: dict, want: dict, where: str, exact: bool = True, refined: dict = REFINED):
@@ -282,13 +306,22 @@ def test_paper_scenarios_bit_identical(name, golden, tmp_path):
 
 @pytest.mark.parametrize("name", list(PURE))
 def test_pure_python_path_bit_identical(name, golden, tmp_path):
-    _compare(pure_run(name, PURE[name], tmp_path), golden["pure_python"][name], f"pure-Python {name}",
-             golden["exact"], golden["refined"])
+    _compare(
+        pure_run(name, PURE[name], tmp_path),
+        golden["pure_python"][name],
+        f"pure-Python {name}",
+        golden["exact"],
+        golden["refined"],
+    )
 
 
-@pytest.mark.parametrize("offsets,cases", [
-    pytest.param("-40:150:60", 16, id="every-60-m"),  # -40, 20, 80, 140 m: a fifth of the recorded grid
-    pytest.param(SWEEP_OFFSETS, 80, id="recorded-grid", marks=pytest.mark.thorough)])
+@pytest.mark.parametrize(
+    "offsets,cases",
+    [
+        pytest.param("-40:150:60", 16, id="every-60-m"),  # -40, 20, 80, 140 m: a fifth of the recorded grid
+        pytest.param(SWEEP_OFFSETS, 80, id="recorded-grid", marks=pytest.mark.thorough),
+    ],
+)
 def test_sweep_bit_identical(golden, tmp_path, offsets, cases):
     """The sweep (its command, 2 workers, 4 configurations) against the recorded one: every case
     it runs, bit for bit. The everyday suite runs every sixth offset of the recorded grid."""
@@ -326,10 +359,19 @@ def test_a_recording_of_an_older_oscillation_measure_is_compared_with_that_chang
     and converged, oscillating, its rule by the oscillating suffix, the oscillation figure is not
     compared; against one of measure 3 the verdict is exact and the oscillation figures agree to
     ROUNDING; every other figure is compared as before either way."""
-    old = {"verdict": "converged, oscillating", "oscillation_rad": 231.1, "cost": 1.5,
-           "verdict_rule": "|tracking error| <= 1 m; oscillating: input oscillation > 1 rad"}
-    now = {"verdict": "converged", "oscillation_rad": 242.8, "oscillation_steady_rad": 0.0, "cost": 1.5,
-           "verdict_rule": "|tracking error| <= 1 m"}
+    old = {
+        "verdict": "converged, oscillating",
+        "oscillation_rad": 231.1,
+        "cost": 1.5,
+        "verdict_rule": "|tracking error| <= 1 m; oscillating: input oscillation > 1 rad",
+    }
+    now = {
+        "verdict": "converged",
+        "oscillation_rad": 242.8,
+        "oscillation_steady_rad": 0.0,
+        "cost": 1.5,
+        "verdict_rule": "|tracking error| <= 1 m",
+    }
     for measure in (None, 1, 2):
         _same_figures(now, old, "w", True, refined_for(measure))
         with pytest.raises(AssertionError, match="cost"):
@@ -364,8 +406,13 @@ def test_the_numerics_platform_names_the_code_paths_loaded():
     # OPENBLAS_CORETYPE picks another kernel set, and the platform says so
     code = "from auvsim.core import numerics; print(numerics.openblas_core())"
     if numerics.openblas_core() != "unknown":
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                             env=dict(os.environ, OPENBLAS_CORETYPE="Prescott")).stdout.strip()
+        out = subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            check=True,
+            env=dict(os.environ, OPENBLAS_CORETYPE="Prescott"),
+        ).stdout.strip()
         assert out not in ("unknown", numerics.openblas_core())
     # the names agree with what the CPU says it has (x86-64 Linux): PIQP's AVX-512 build exactly
     # when the CPU has AVX-512F, else its AVX2 build when it has AVX2; NumPy's level likewise
@@ -439,31 +486,38 @@ def record_verdicts(tmp: Path) -> list[str]:
 
     def case(key: str) -> str:
         row = fresh["sweep"][key]["row"]
-        return (f"sweep {row['controller.model']}/{row['controller.weights.mode']} "
-                f"{row['initial.offset_m']:g} m")
+        return f"sweep {row['controller.model']}/{row['controller.weights.mode']} {row['initial.offset_m']:g} m"
 
     for label, rec in (("golden.json", base), *((f"platform {k}", v) for k, v in plats.items())):
         moved: list = []
         for sec in ("paper", "pure_python"):
             for name, fp in rec[sec].items():
-                fp["summary"] = _rejudge(fresh[sec][name]["summary"], fp["summary"], f"{label} {sec} {name}", bad,
-                                         moved)
+                fp["summary"] = _rejudge(
+                    fresh[sec][name]["summary"], fp["summary"], f"{label} {sec} {name}", bad, moved
+                )
         for key, fp in rec["sweep"].items():
             fp["row"] = _rejudge(fresh["sweep"][key]["row"], fp["row"], f"{label} {case(key)} row", bad, [])
-            fp["summary"] = _rejudge(fresh["sweep"][key]["summary"], fp["summary"], f"{label} {case(key)}", bad,
-                                     moved)
+            fp["summary"] = _rejudge(fresh["sweep"][key]["summary"], fp["summary"], f"{label} {case(key)}", bad, moved)
         changed.extend(f"{where}: {what}" for where, what in sorted(moved))
         if "nmpc" in rec:
             got = fresh["nmpc"]["summary"]
             for k, v in rec["nmpc"]["summary"].items():  # IPOPT's tolerance, as test_nmpc_equal_to_ipopt_tolerance
-                if k not in VERDICT_KEYS and not (v == got.get(k) or (isinstance(v, float) and isinstance(got.get(k), float)
-                                                                        and abs(v - got[k]) <= 1e-6 * max(1.0, abs(v)))):
+                if k not in VERDICT_KEYS and not (
+                    v == got.get(k)
+                    or (
+                        isinstance(v, float)
+                        and isinstance(got.get(k), float)
+                        and abs(v - got[k]) <= 1e-6 * max(1.0, abs(v))
+                    )
+                ):
                     bad.append(f"{label} nmpc: {k} is {got.get(k)!r}, recorded {v!r}")
             rec["nmpc"]["summary"] = {**rec["nmpc"]["summary"], **{k: got[k] for k in VERDICT_KEYS if k in got}}
         rec["oscillation_measure"] = OSCILLATION_MEASURE
     if bad:
-        sys.exit("not re-recorded: other figures differ from the recordings (a changed result, not a changed "
-                 "judgement):\n" + "\n".join(bad[:40]))
+        sys.exit(
+            "not re-recorded: other figures differ from the recordings (a changed result, not a changed "
+            "judgement):\n" + "\n".join(bad[:40])
+        )
     GOLDEN.write_text(json.dumps(base, indent=1, sort_keys=True) + "\n")
     PLATFORMS.write_text(json.dumps(plats, indent=1, sort_keys=True) + "\n")
     return changed
@@ -479,14 +533,18 @@ if __name__ == "__main__":  # pragma: no cover
     if sys.argv[1:] == ["--record-verdicts"]:
         with tempfile.TemporaryDirectory() as d:
             moved = record_verdicts(Path(d))
-        print(f"re-judged every recording in {GOLDEN} and {PLATFORMS} (oscillation measure {OSCILLATION_MEASURE}); "
-              f"verdicts changed: {len(moved)}")
+        print(
+            f"re-judged every recording in {GOLDEN} and {PLATFORMS} (oscillation measure {OSCILLATION_MEASURE}); "
+            f"verdicts changed: {len(moved)}"
+        )
         print("\n".join(moved))
         sys.exit(0)
     if "--record" not in sys.argv:
-        sys.exit("usage: python tests/test_golden.py --record   (only on the main that defines the results)\n"
-                 "       python tests/test_golden.py --record-platform   (a new numerics platform)\n"
-                 "       python tests/test_golden.py --record-verdicts   (issue 33: re-judge every recording)")
+        sys.exit(
+            "usage: python tests/test_golden.py --record   (only on the main that defines the results)\n"
+            "       python tests/test_golden.py --record-platform   (a new numerics platform)\n"
+            "       python tests/test_golden.py --record-verdicts   (issue 33: re-judge every recording)"
+        )
     with tempfile.TemporaryDirectory() as d:
         GOLDEN.parent.mkdir(parents=True, exist_ok=True)
         GOLDEN.write_text(json.dumps(record(Path(d)), indent=1, sort_keys=True) + "\n")

@@ -16,6 +16,7 @@ import sys
 import h5py
 import numpy as np
 import pytest
+from test_robustness import env
 from typer.testing import CliRunner
 
 from auvsim import estimation, mpc, seafloor
@@ -23,7 +24,6 @@ from auvsim.app.cli import app
 from auvsim.core import guest, registry
 from auvsim.mpc import backends
 from auvsim.vehicle import VEHICLES
-from test_robustness import env
 
 BAD = '''
 """Plug-ins that misbehave, one of each kind per way."""
@@ -165,10 +165,13 @@ for _name, _rates, _load_fn, _trim in (("bad_zeta", _zeta, _load, None), ("bad_l
         input_bound=0.3, cruise_speed_mps=1.0, trim=_trim))
 '''
 
-NAMES = {"controller": (mpc.CONTROLLERS, ("bad_div", "bad_beta", "bad_write", "bad_none")),
-         "estimator": (estimation.ESTIMATORS, ("bad_flags", "bad_y")),
-         "seafloor": (seafloor.FLOORS, ("bad_floor",)), "qp": (backends.QP_BACKENDS, ("bad_raise", "bad_status")),
-         "vehicle": (VEHICLES, ("bad_zeta", "bad_list", "bad_load", "bad_trim"))}
+NAMES = {
+    "controller": (mpc.CONTROLLERS, ("bad_div", "bad_beta", "bad_write", "bad_none")),
+    "estimator": (estimation.ESTIMATORS, ("bad_flags", "bad_y")),
+    "seafloor": (seafloor.FLOORS, ("bad_floor",)),
+    "qp": (backends.QP_BACKENDS, ("bad_raise", "bad_status")),
+    "vehicle": (VEHICLES, ("bad_zeta", "bad_list", "bad_load", "bad_trim")),
+}
 
 SCENARIO = """name: guest
 duration_s: 20
@@ -215,15 +218,26 @@ def one_line(res, code: int, *words) -> str:
 
 def test_a_controller_that_raises_is_named_with_its_step_and_time(bad):
     res, _ = run(bad, SCENARIO)
-    one_line(res, 1, "controller plug-in 'bad_div' (module auvsim_bad)", "step(x_hat)", "at step 50 (t = 10 s)",
-             "ZeroDivisionError: division by zero")
+    one_line(
+        res,
+        1,
+        "controller plug-in 'bad_div' (module auvsim_bad)",
+        "step(x_hat)",
+        "at step 50 (t = 10 s)",
+        "ZeroDivisionError: division by zero",
+    )
     assert not (bad / "g.h5").exists()
 
 
 def test_a_controller_that_returns_a_string_beta_is_named(bad):
     res, _ = run(bad, SCENARIO.replace("bad_div", "bad_beta"))
-    one_line(res, 1, "controller plug-in 'bad_beta' (module auvsim_bad)", "at step 7 (t = 1.4 s)",
-             "returned beta = 'left' (a str); expected a real number")
+    one_line(
+        res,
+        1,
+        "controller plug-in 'bad_beta' (module auvsim_bad)",
+        "at step 7 (t = 1.4 s)",
+        "returned beta = 'left' (a str); expected a real number",
+    )
 
 
 @pytest.mark.parametrize("estimator", ["truth", "ekf"])
@@ -231,40 +245,66 @@ def test_a_controller_cannot_write_into_the_estimate(bad, estimator):
     """The controller is given a read-only view of the estimate (the EKF's, or the true state's):
     its write is an error naming it, and reaches neither the filter nor the plant."""
     res, _ = run(bad, SCENARIO.replace("bad_div", "bad_write").replace("kind: truth", f"kind: {estimator}"))
-    one_line(res, 1, "controller plug-in 'bad_write' (module auvsim_bad)", "at step 3 (t = 0.6 s)",
-             "wrote into an array it is given read-only")
+    one_line(
+        res,
+        1,
+        "controller plug-in 'bad_write' (module auvsim_bad)",
+        "at step 3 (t = 0.6 s)",
+        "wrote into an array it is given read-only",
+    )
 
 
 def test_a_controller_without_prediction_runs_with_predictions_asked_for(bad):
     """``output.predictions`` asks a controller for its plan only where it has one: the guard
     does not make a guest seem to have methods it lacks."""
-    res, _ = run(bad, SCENARIO.replace("bad_div", "bad_beta").replace("duration_s: 20", "duration_s: 1")
-                 + "output: {predictions: true}\n")
+    res, _ = run(
+        bad,
+        SCENARIO.replace("bad_div", "bad_beta").replace("duration_s: 20", "duration_s: 1")
+        + "output: {predictions: true}\n",
+    )
     assert res.exit_code == 0, res.output
 
 
 def test_a_controller_without_step_is_exit_2_before_the_run(bad):
     res, scen = run(bad, SCENARIO.replace("bad_div", "bad_none"))
-    one_line(res, 2, f"{scen}: controller.model: controller plug-in 'bad_none' (module auvsim_bad)",
-             "object has no method step(x_hat)")
+    one_line(
+        res,
+        2,
+        f"{scen}: controller.model: controller plug-in 'bad_none' (module auvsim_bad)",
+        "object has no method step(x_hat)",
+    )
 
 
 def test_an_estimator_that_returns_a_string_is_named(bad):
     res, _ = run(bad, SCENARIO.replace("kind: truth", "kind: bad_flags"))
-    one_line(res, 1, "estimator plug-in 'bad_flags' (module auvsim_bad)", "step_flags(beta, y) at step 1",
-             "returned 'ok' (a str); expected the step's flags, an integer")
+    one_line(
+        res,
+        1,
+        "estimator plug-in 'bad_flags' (module auvsim_bad)",
+        "step_flags(beta, y) at step 1",
+        "returned 'ok' (a str); expected the step's flags, an integer",
+    )
 
 
 def test_an_estimator_cannot_write_into_the_measurement(bad):
     res, _ = run(bad, SCENARIO.replace("kind: truth", "kind: bad_y"))
-    one_line(res, 1, "estimator plug-in 'bad_y' (module auvsim_bad)", "step_flags(beta, y) at step 1",
-             "wrote into an array it is given read-only")
+    one_line(
+        res,
+        1,
+        "estimator plug-in 'bad_y' (module auvsim_bad)",
+        "step_flags(beta, y) at step 1",
+        "wrote into an array it is given read-only",
+    )
 
 
 def test_a_floor_that_is_not_a_seafloor_is_exit_2(bad):
     res, scen = run(bad, SCENARIO.replace("model: flat", "model: bad_floor"))
-    one_line(res, 2, f"{scen}: seafloor.model: seafloor plug-in 'bad_floor' (module auvsim_bad)",
-             "build(spec, base_dir): built a object; expected a subclass of auvsim.seafloor.base.SeaFloor")
+    one_line(
+        res,
+        2,
+        f"{scen}: seafloor.model: seafloor plug-in 'bad_floor' (module auvsim_bad)",
+        "build(spec, base_dir): built a object; expected a subclass of auvsim.seafloor.base.SeaFloor",
+    )
 
 
 PAPER_LTI = """name: guest-qp
@@ -276,13 +316,23 @@ controller: {model: lti, weights: {mode: constant}, qp_solver: QP}
 """
 
 
-@pytest.mark.parametrize("backend,words", [
-    ("bad_raise", "raised RuntimeError: the factorisation failed"),
-    ("bad_status", "returned 99 (a int); expected a status of auvsim.mpc.Status")])
+@pytest.mark.parametrize(
+    "backend,words",
+    [
+        ("bad_raise", "raised RuntimeError: the factorisation failed"),
+        ("bad_status", "returned 99 (a int); expected a status of auvsim.mpc.Status"),
+    ],
+)
 def test_a_qp_backend_that_fails_is_named(bad, backend, words):
     res, _ = run(bad, PAPER_LTI.replace("QP", backend))
-    one_line(res, 1, f"QP backend plug-in '{backend}' (module auvsim_bad)", "solve(update_H, update_G, update_bounds)",
-             "at step 0 (t = 0 s)", words)
+    one_line(
+        res,
+        1,
+        f"QP backend plug-in '{backend}' (module auvsim_bad)",
+        "solve(update_H, update_G, update_bounds)",
+        "at step 0 (t = 0 s)",
+        words,
+    )
 
 
 VEHICLE = """name: guest-vehicle
@@ -293,12 +343,19 @@ controller: {model: ltv, weights: {mode: constant}}
 """
 
 
-@pytest.mark.parametrize("model,words", [
-    ("bad_zeta", "returned the key(s) 'zeta', not among its declared states (w, q)"),
-    ("bad_list", "returned a list; expected a mapping of each of its states (w, q) to its derivative"),
-    ("bad_load", "vehicle: vehicle model 'bad_load': its load raised KeyError"),
-    ("bad_trim", "vehicle.model: vehicle plug-in 'bad_trim' (module auvsim_bad): "
-                 "trim(p, cruise_speed_mps, surge_rate): raised LookupError: no trim table")])
+@pytest.mark.parametrize(
+    "model,words",
+    [
+        ("bad_zeta", "returned the key(s) 'zeta', not among its declared states (w, q)"),
+        ("bad_list", "returned a list; expected a mapping of each of its states (w, q) to its derivative"),
+        ("bad_load", "vehicle: vehicle model 'bad_load': its load raised KeyError"),
+        (
+            "bad_trim",
+            "vehicle.model: vehicle plug-in 'bad_trim' (module auvsim_bad): "
+            "trim(p, cruise_speed_mps, surge_rate): raised LookupError: no trim table",
+        ),
+    ],
+)
 def test_a_vehicle_that_breaks_its_contract_is_exit_2(bad, model, words):
     res, scen = run(bad, VEHICLE.replace("MODEL", model))
     out = one_line(res, 2, str(scen), f"'{model}'", "auvsim_bad", words)
@@ -322,9 +379,14 @@ def test_a_sweep_records_each_case_failed_by_a_controller_with_the_reason(bad):
     (bad / "s.yaml").write_text(SCENARIO)
     e = env()
     e["PYTHONPATH"] = str(bad) + ":" + e["PYTHONPATH"]
-    res = subprocess.run([sys.executable, "-c", SWEEP, "sweep", "s.yaml", "--offsets", "2:8:2", "--workers", "2",
-                          "-o", "o.h5", "-q"], cwd=bad, env=e, capture_output=True, text=True,
-                         stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [sys.executable, "-c", SWEEP, "sweep", "s.yaml", "--offsets", "2:8:2", "--workers", "2", "-o", "o.h5", "-q"],
+        cwd=bad,
+        env=e,
+        capture_output=True,
+        text=True,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     with h5py.File(bad / "o.h5", "r") as f:
         assert f.attrs["complete"]
@@ -332,14 +394,16 @@ def test_a_sweep_records_each_case_failed_by_a_controller_with_the_reason(bad):
     assert len(t) == 4
     for r in t:
         assert r["verdict"] == b"error"
-        assert r["error"].decode() == ("controller plug-in 'bad_div' (module auvsim_bad): step(x_hat) at step 50 "
-                                       "(t = 10 s): raised ZeroDivisionError: division by zero")
+        assert r["error"].decode() == (
+            "controller plug-in 'bad_div' (module auvsim_bad): step(x_hat) at step 50 "
+            "(t = 10 s): raised ZeroDivisionError: division by zero"
+        )
 
 
 def test_the_guards_cost_auvsim_s_own_parts_nothing():
     """auvsim's own parts are not guests: nothing of theirs is wrapped."""
-    from auvsim.mpc import _linear
     from auvsim.estimation import _ekf
+    from auvsim.mpc import _linear
     from auvsim.vehicle.models import params
 
     assert not any(guest.is_guest(f) for f in (_linear, _ekf, params.load_vehicle))

@@ -12,18 +12,18 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from auvsim.estimation import algebra, ekf
 from auvsim.core.jit import COMPILED
+from auvsim.estimation import algebra, ekf
 from auvsim.loop.simulate import simulate
+from auvsim.loop.system import build
 from auvsim.mpc import condensed
-from auvsim.world.plant import plant_step
 from auvsim.scenario import scenario_from_dict
 from auvsim.seafloor import SinusoidFloor, TableFloor
 from auvsim.seafloor.base import profile_height, profile_slopes
-from auvsim.loop.system import build
 from auvsim.vehicle import load_vehicle, trim_propeller
-from auvsim.vehicle.dynamics import model_cont, model_euler
 from auvsim.vehicle.default import dynamics as remus
+from auvsim.vehicle.dynamics import model_cont, model_euler
+from auvsim.world.plant import plant_step
 
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba not installed: only the pure-Python path exists")
 
@@ -177,26 +177,64 @@ def test_ekf_kernels_match_python(P):
     Pm = M @ M.T + np.eye(6)
     Qn = np.diag(rng.uniform(1e-6, 1e-3, 6))
     x = np.array([1.4, 0.1, 0.0, 0.2, 3.0, 1e-4])
-    _same(*_both(ekf.predict_vehicle, P, x, 0.2, 0.2, Pm, Qn, np.zeros((6, 6)), np.zeros(6), np.zeros(6),
-                 np.zeros((6, 6))))
+    _same(
+        *_both(
+            ekf.predict_vehicle, P, x, 0.2, 0.2, Pm, Qn, np.zeros((6, 6)), np.zeros(6), np.zeros(6), np.zeros((6, 6))
+        )
+    )
     H = rng.normal(size=(2, 6))
     R = np.array([[0.01, 0.002], [0.002, 0.02]])
-    o1, o2 = _both(algebra.kf_update, x, Pm, H, R, np.array([0.3, -0.1]), np.zeros(2), np.zeros((6, 2)), np.zeros((2, 2)),
-                   np.zeros((6, 2)), np.zeros((6, 6)), np.zeros((6, 6)), 0.0, np.zeros(1))
+    o1, o2 = _both(
+        algebra.kf_update,
+        x,
+        Pm,
+        H,
+        R,
+        np.array([0.3, -0.1]),
+        np.zeros(2),
+        np.zeros((6, 2)),
+        np.zeros((2, 2)),
+        np.zeros((6, 2)),
+        np.zeros((6, 6)),
+        np.zeros((6, 6)),
+        0.0,
+        np.zeros(1),
+    )
     _same(o1, o2)
     assert o1[0] == 0
     # a non-SPD innovation covariance is refused, the estimate untouched
     xb = x.copy()
-    ok = algebra.kf_update(xb, -np.eye(6), H, np.zeros((2, 2)), np.array([0.3, -0.1]), np.zeros(2), np.zeros((6, 2)),
-                     np.zeros((2, 2)), np.zeros((6, 2)), np.zeros((6, 6)), np.zeros((6, 6)), 0.0, np.zeros(1))
+    ok = algebra.kf_update(
+        xb,
+        -np.eye(6),
+        H,
+        np.zeros((2, 2)),
+        np.array([0.3, -0.1]),
+        np.zeros(2),
+        np.zeros((6, 2)),
+        np.zeros((2, 2)),
+        np.zeros((6, 2)),
+        np.zeros((6, 6)),
+        np.zeros((6, 6)),
+        0.0,
+        np.zeros(1),
+    )
     assert ok == 3
     np.testing.assert_array_equal(xb, x)
 
 
 def test_closed_loop_allocates_nothing_per_step():
     """tracemalloc: no growth of traced Python memory over 1,000 steps after a warm-up of 200."""
-    sc = scenario_from_dict({"name": "alloc", "duration_s": 1200 * 0.2, "seed": 3, "initial": {"offset_m": 30.0},
-                             "controller": {"model": "ltv", "weights": {"mode": "state_dependent"}}}, "test")
+    sc = scenario_from_dict(
+        {
+            "name": "alloc",
+            "duration_s": 1200 * 0.2,
+            "seed": 3,
+            "initial": {"offset_m": 30.0},
+            "controller": {"model": "ltv", "weights": {"mode": "state_dependent"}},
+        },
+        "test",
+    )
     system = build(sc)
     marks = {}
 
@@ -225,18 +263,26 @@ def test_pure_python_path_gives_the_same_run(tmp_path):
     import h5py
 
     scen = tmp_path / "s.yaml"
-    scen.write_text("name: purepy\nduration_s: 4\nseed: 9\ninitial: {offset_m: 30}\n"
-                    "controller: {model: ltv, horizon_steps: 10, weights: {mode: state_dependent}}\n")
+    scen.write_text(
+        "name: purepy\nduration_s: 4\nseed: 9\ninitial: {offset_m: 30}\n"
+        "controller: {model: ltv, horizon_steps: 10, weights: {mode: state_dependent}}\n"
+    )
     outs = {}
     for flag in ("0", "1"):
         out = tmp_path / f"r{flag}.h5"
         env = dict(os.environ, AUVSIM_NUMBA=flag)
-        res = subprocess.run([sys.executable, "-m", "auvsim", "run", str(scen), "-o", str(out), "-q"], env=env,
-                             capture_output=True, text=True, timeout=300)
+        res = subprocess.run(
+            [sys.executable, "-m", "auvsim", "run", str(scen), "-o", str(out), "-q"],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert res.returncode == 0, res.stderr
         with h5py.File(out) as f:
-            outs[flag] = {k: f[k][()] for k in ("plant/state", "control/beta_rad", "estimate/state",
-                                                "estimate/covariance_diag")}
+            outs[flag] = {
+                k: f[k][()] for k in ("plant/state", "control/beta_rad", "estimate/state", "estimate/covariance_diag")
+            }
     for k in outs["0"]:
         np.testing.assert_allclose(outs["0"][k], outs["1"][k], rtol=1e-9, atol=1e-12, err_msg=k)
 
@@ -254,10 +300,14 @@ def test_compiled_stop_check_agrees_with_check_state():
     base = np.zeros(9)
     base[IU] = 1.5
     states = [base]
-    for i, vals in ((IU, [STALL_SPEED_MPS, np.nextafter(STALL_SPEED_MPS, 0), 20.0, np.nextafter(20.0, 30), -1.0]),
-                    (IW, [20.0, -20.0, np.nextafter(20.0, 30)]), (IQ, [20.0, np.nextafter(-20.0, -30)]),
-                    (ITH, [math.pi, np.nextafter(math.pi, 4), -math.pi]), (IK, [-50.0, np.nextafter(-50.0, 0), 1e5, 1e6]),
-                    (7, [math.nan, math.inf])):
+    for i, vals in (
+        (IU, [STALL_SPEED_MPS, np.nextafter(STALL_SPEED_MPS, 0), 20.0, np.nextafter(20.0, 30), -1.0]),
+        (IW, [20.0, -20.0, np.nextafter(20.0, 30)]),
+        (IQ, [20.0, np.nextafter(-20.0, -30)]),
+        (ITH, [math.pi, np.nextafter(math.pi, 4), -math.pi]),
+        (IK, [-50.0, np.nextafter(-50.0, 0), 1e5, 1e6]),
+        (7, [math.nan, math.inf]),
+    ):
         for v in vals:
             z = base.copy()
             z[i] = v

@@ -12,14 +12,14 @@ import math
 import numpy as np
 import pytest
 
+from auvsim.loop.system import build
 from auvsim.mpc.base import STATUS_NAMES, Status
 from auvsim.mpc.piqp_backend import DenseQP
-from auvsim.loop.system import build
+from auvsim.scenario import scenario_from_dict
+from auvsim.vehicle import IK, ITH, NX, load_vehicle, trim_propeller, trim_state
+from auvsim.vehicle.default import dynamics as remus
 
 SOLVED = Status.SOLVED
-from auvsim.scenario import scenario_from_dict
-from auvsim.vehicle.default import dynamics as remus
-from auvsim.vehicle import IK, ITH, NX, load_vehicle, trim_propeller, trim_state
 
 U0 = 1.5
 DT = 0.2
@@ -373,9 +373,14 @@ def test_fallback_on_non_finite_estimate(model):
 def _ltv_with_everything():
     """An LTV controller with both soft bounds, the input-rate weight and the state-dependent
     weight, its QP built at a manoeuvring state (linearised along a non-zero tail)."""
-    sc = scenario("ltv", N=10, mode="state_dependent", beta_max=0.5,
-                  state_bounds={"pitch_max_rad": 0.3, "altitude_min_m": 45.0, "slack_weight": 50.0},
-                  weights={"mode": "state_dependent", "dbeta": 20.0})
+    sc = scenario(
+        "ltv",
+        N=10,
+        mode="state_dependent",
+        beta_max=0.5,
+        state_bounds={"pitch_max_rad": 0.3, "altitude_min_m": 45.0, "slack_weight": 50.0},
+        weights={"mode": "state_dependent", "dbeta": 20.0},
+    )
     system = build(sc)
     mpc = system.controller
     x = system.x_trim.copy()
@@ -438,8 +443,10 @@ def test_the_qp_and_nmpc_weigh_a_slack_against_tracking_alike():
     from auvsim.mpc.base import ControllerContext
     from auvsim.mpc.spec import NMPCSpec
 
-    nm = NMPC(NMPCSpec.model_validate(spec), ControllerContext(system.dyn_model, sc.dt_s, system.x_trim,
-                                                               sc.reference.altitude_m))
+    nm = NMPC(
+        NMPCSpec.model_validate(spec),
+        ControllerContext(system.dyn_model, sc.dt_s, system.x_trim, sc.reference.altitude_m),
+    )
     N = mpc.N
 
     def nmpc_J(beta, s):

@@ -18,8 +18,16 @@ from auvsim.mpc.nmpc import NMPC  # noqa: E402
 def scen(model="nmpc", N=15, **ctrl):
     c = {"model": model, "horizon_steps": N, "weights": {"mode": "constant"}}
     c.update(ctrl)
-    return scenario_from_dict({"name": "n", "initial": {"offset_m": 0.0}, "seafloor": {"model": "flat"},
-                               "estimator": {"kind": "truth"}, "controller": c}, "test")
+    return scenario_from_dict(
+        {
+            "name": "n",
+            "initial": {"offset_m": 0.0},
+            "seafloor": {"model": "flat"},
+            "estimator": {"kind": "truth"},
+            "controller": c,
+        },
+        "test",
+    )
 
 
 def test_symbolic_model_equals_the_compiled_kernel():
@@ -32,8 +40,16 @@ def test_symbolic_model_equals_the_compiled_kernel():
     f = ca.Function("f", [x, b], [dyn.casadi_f(ca, x, b)])
     rng = np.random.default_rng(1)
     for _ in range(30):
-        xv = np.array([rng.uniform(0.5, 3), rng.uniform(-1, 1), rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5),
-                       rng.uniform(-50, 50), rng.uniform(-1e-3, 1e-3)])
+        xv = np.array(
+            [
+                rng.uniform(0.5, 3),
+                rng.uniform(-1, 1),
+                rng.uniform(-1.5, 1.5),
+                rng.uniform(-1.5, 1.5),
+                rng.uniform(-50, 50),
+                rng.uniform(-1e-3, 1e-3),
+            ]
+        )
         bv = rng.uniform(-0.5, 0.5)
         ref = dyn.f(xv, bv)
         np.testing.assert_allclose(np.asarray(f(xv, bv)).ravel(), ref, rtol=1e-12, atol=1e-13)
@@ -91,8 +107,10 @@ def test_rate_bound_and_pitch_bound_hold_in_the_nmpc_plan():
 
 def test_cli_runs_nmpc_and_without_casadi_exits_2(cli, tmp_path, monkeypatch):
     p = tmp_path / "n.yaml"
-    p.write_text("name: nm\nduration_s: 2\ninitial: {offset_m: 10}\n"
-                 "controller: {model: nmpc, horizon_steps: 10, weights: {mode: state_dependent}}\n")
+    p.write_text(
+        "name: nm\nduration_s: 2\ninitial: {offset_m: 10}\n"
+        "controller: {model: nmpc, horizon_steps: 10, weights: {mode: state_dependent}}\n"
+    )
     res = cli("run", p, "-o", tmp_path / "n.h5", "-q")
     assert res.exit_code == 0, res.stderr
     import h5py

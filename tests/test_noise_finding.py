@@ -39,13 +39,16 @@ def probes():
 NOISY = "LTV, EKF (RK4), flat floor, altimeter noise 1e-4 m"
 
 
-@pytest.mark.parametrize("label, chatters", [
-    ("LTV, EKF (RK4), flat floor, no noise", False),
-    (NOISY, True),
-    ("LTV, EKF (RK4), flat floor, a 0.01 Hz sine of 1e-2 m on the reading", False),
-    ("LTV, true state, floor noise 1e-6 rad/s", False),
-    ("LTV, true state, floor noise 1e-4 rad/s", True),
-])
+@pytest.mark.parametrize(
+    "label, chatters",
+    [
+        ("LTV, EKF (RK4), flat floor, no noise", False),
+        (NOISY, True),
+        ("LTV, EKF (RK4), flat floor, a 0.01 Hz sine of 1e-2 m on the reading", False),
+        ("LTV, true state, floor noise 1e-6 rad/s", False),
+        ("LTV, true state, floor noise 1e-4 rad/s", True),
+    ],
+)
 def test_at_three_times_the_size_noise_with_power_at_the_sampling_rate_starts_the_chatter(probes, label, chatters):
     osc = probes[label]["oscillation"]
     assert (osc > THRESHOLD) == chatters, (label, osc)
@@ -59,7 +62,7 @@ def test_at_four_times_the_size_the_papers_noise_leaves_it_smooth():
 def test_the_chatter_is_confined_to_the_steep_dive_and_ends(probes):
     r = probes[NOISY]
     assert r["oscillation"] > 10 * THRESHOLD
-    assert 30.0 <= r["first_s"] and r["last_s"] <= 45.0  # hunting from 33.6 to 40.2 s
+    assert r["first_s"] >= 30.0 and r["last_s"] <= 45.0  # hunting from 33.6 to 40.2 s
     assert r["kappa_first_m"] <= 15.0 and r["kappa_last_m"] >= 3.0  # 12.1 to 4.0 m: the dive's steep part
     assert r["late"] == 0.0  # it ends: nothing over t >= 100 s
 
@@ -90,13 +93,13 @@ def test_noise_before_or_after_the_dive_does_not_trigger_it_and_noise_during_it_
     whole = probes[NOISY]["oscillation"]
     for label in ("  the same noise only from 20 s on", "  the same noise only from 20 to 45 s"):
         r = probes[label]
-        assert r["oscillation"] > 0.9 * whole and 30.0 <= r["first_s"] and r["last_s"] <= 45.0, label
+        assert r["oscillation"] > 0.9 * whole and r["first_s"] >= 30.0 and r["last_s"] <= 45.0, label
 
 
 def test_it_needs_no_filter(probes):
     """The true state with the floor's noise: the same chatter in the same window."""
     r = probes["LTV, true state, floor noise 1e-4 rad/s"]
-    assert r["oscillation"] > THRESHOLD and 30.0 <= r["first_s"] and r["last_s"] <= 45.0 and r["late"] == 0.0
+    assert r["oscillation"] > THRESHOLD and r["first_s"] >= 30.0 and r["last_s"] <= 45.0 and r["late"] == 0.0
 
 
 def test_it_is_the_ltv_linearisations(probes):

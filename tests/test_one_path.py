@@ -23,19 +23,33 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "tests" / "data" / "dsrv_reference.npz"
 RTOL = 1e-9
-DATASETS = ("state", "position_m", "floor_angle_rad", "measurement", "estimate", "covariance_diag", "beta_rad",
-            "input_weight")
+DATASETS = (
+    "state",
+    "position_m",
+    "floor_angle_rad",
+    "measurement",
+    "estimate",
+    "covariance_diag",
+    "beta_rad",
+    "input_weight",
+)
 BASE = {"duration_s": 40, "vehicle": {"model": "dsrv"}, "seed": 11, "initial": {"offset_m": 30.0}}
 CASES = {
     "lti_euler": {"controller": {"model": "lti", "weights": {"mode": "constant"}}},
     "ltv_euler": {"controller": {"model": "ltv", "weights": {"mode": "state_dependent"}}},
-    "lti_rk4": {"controller": {"model": "lti", "weights": {"mode": "state_dependent"}},
-                "estimator": {"kind": "ekf", "discretisation": "rk4"}},
-    "ltv_rk4": {"controller": {"model": "ltv", "weights": {"mode": "constant"}},
-                "estimator": {"kind": "ekf", "discretisation": "rk4"}},
-    "ltv_profile_truth": {"controller": {"model": "ltv", "weights": {"mode": "state_dependent"}},
-                          "estimator": {"kind": "truth"},
-                          "seafloor": {"model": "profile", "sinusoid": {"amplitude_m": 5, "wavelength_m": 300}}},
+    "lti_rk4": {
+        "controller": {"model": "lti", "weights": {"mode": "state_dependent"}},
+        "estimator": {"kind": "ekf", "discretisation": "rk4"},
+    },
+    "ltv_rk4": {
+        "controller": {"model": "ltv", "weights": {"mode": "constant"}},
+        "estimator": {"kind": "ekf", "discretisation": "rk4"},
+    },
+    "ltv_profile_truth": {
+        "controller": {"model": "ltv", "weights": {"mode": "state_dependent"}},
+        "estimator": {"kind": "truth"},
+        "seafloor": {"model": "profile", "sinusoid": {"amplitude_m": 5, "wavelength_m": 300}},
+    },
 }
 
 
@@ -117,15 +131,22 @@ def _module_files() -> dict:
     m = VEHICLES["remus100"]
     key = codegen._key(m, codegen.parameter_leaves(m.load("default", None)[0])[1], constant_roles(m), COMPILED)
     root = cache_path("models")
-    return {str(f.relative_to(root)): (f.stat().st_size, f.stat().st_mtime_ns)
-            for f in sorted(root.rglob(f"*{key}*")) if f.is_file()}
+    return {
+        str(f.relative_to(root)): (f.stat().st_size, f.stat().st_mtime_ns)
+        for f in sorted(root.rglob(f"*{key}*"))
+        if f.is_file()
+    }
 
 
 def _run(scenario: Path, *args: str):
     import subprocess
 
-    return subprocess.run([sys.executable, "-m", "auvsim", *args, str(scenario), "-q"], cwd=scenario.parent,
-                          capture_output=True, text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "auvsim", *args, str(scenario), "-q"],
+        cwd=scenario.parent,
+        capture_output=True,
+        text=True,
+    )
 
 
 def test_parameters_are_data_and_the_cache_serves_runs_and_sweep_workers(tmp_path):
@@ -155,8 +176,18 @@ def test_parameters_are_data_and_the_cache_serves_runs_and_sweep_workers(tmp_pat
     assert r.returncode == 0, r.stderr
     assert _module_files() == files
 
-    r = _run(first, "sweep", "--offsets", "0:10:10", "--set", "vehicle.length_scale=1,1.5", "--workers", "2",
-             "-o", str(tmp_path / "sweep.h5"))
+    r = _run(
+        first,
+        "sweep",
+        "--offsets",
+        "0:10:10",
+        "--set",
+        "vehicle.length_scale=1,1.5",
+        "--workers",
+        "2",
+        "-o",
+        str(tmp_path / "sweep.h5"),
+    )
     assert r.returncode == 0, r.stderr
     assert _module_files() == files
 

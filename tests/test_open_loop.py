@@ -92,15 +92,18 @@ def test_before_the_first_pair_the_input_is_zero(run):
     assert theta[t == 4.0][0] < -0.1
 
 
-@pytest.mark.parametrize("steps, words", [
-    ([[0, 0.1], [5, 0.0], [3, -0.1]], "strictly increasing"),
-    ([[0, 0.1], [5, 0.7]], "beta_max_rad"),
-    ([], "at least one"),
-    ([[0, 0.1], [5, 0.0, 1.0]], "3 numbers"),
-    ([[-1, 0.1]], "negative"),
-], ids=["unsorted", "beyond-beta-max", "empty", "three-numbers", "negative-time"])
-def test_bad_schedules_are_refused_naming_controller_steps(cli, write_scenario, tmp_path, tmp_leftovers,
-                                                           steps, words):
+@pytest.mark.parametrize(
+    "steps, words",
+    [
+        ([[0, 0.1], [5, 0.0], [3, -0.1]], "strictly increasing"),
+        ([[0, 0.1], [5, 0.7]], "beta_max_rad"),
+        ([], "at least one"),
+        ([[0, 0.1], [5, 0.0, 1.0]], "3 numbers"),
+        ([[-1, 0.1]], "negative"),
+    ],
+    ids=["unsorted", "beyond-beta-max", "empty", "three-numbers", "negative-time"],
+)
+def test_bad_schedules_are_refused_naming_controller_steps(cli, write_scenario, tmp_path, tmp_leftovers, steps, words):
     scen = write_scenario(scenario(steps))
     out = tmp_path / "out" / "bad.h5"
     res = cli("run", scen, "-o", out, "-q")

@@ -14,8 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from auvsim.results.metrics import (HUNTING_HALF_PERIOD_S, OSCILLATION_NOISE_FLOOR, OSCILLATION_WINDOW_S,
-                                    hunting_cycles, oscillation, oscillation_figures)
+from auvsim.results.metrics import (
+    HUNTING_HALF_PERIOD_S,
+    OSCILLATION_NOISE_FLOOR,
+    OSCILLATION_WINDOW_S,
+    hunting_cycles,
+    oscillation,
+    oscillation_figures,
+)
 
 DT = 0.2
 N = 500  # 100 s
@@ -37,7 +43,7 @@ def test_a_square_wave_scores_its_whole_travel_whatever_its_hold_time(amplitude,
     switches = np.count_nonzero(np.diff(b))
     assert oscillation(b, BETA_MAX, DT) == pytest.approx(2 * amplitude * switches)
     f = oscillation_figures(np.arange(N) * DT, b, BETA_MAX, DT, N * DT)
-    last = np.count_nonzero(np.diff(b[-round(OSCILLATION_WINDOW_S / DT):]))
+    last = np.count_nonzero(np.diff(b[-round(OSCILLATION_WINDOW_S / DT) :]))
     assert f["oscillation_steady_rad"] == pytest.approx(2 * amplitude * last)
     assert f["oscillation_steady_rad"] > 1.0
     assert f["oscillation_window_start_s"] == pytest.approx(80.0)
@@ -51,15 +57,19 @@ def test_white_noise_of_10_mrad_scores_nothing():
         assert oscillation(0.01 * rng.standard_normal(N), BETA_MAX, DT) == 0.0
 
 
-@pytest.mark.parametrize("name", ["40 s sine", "one up-down manoeuvre", "step", "step and back after 6 s",
-                                  "full-up full-down in 2 s each, once"])
+@pytest.mark.parametrize(
+    "name",
+    ["40 s sine", "one up-down manoeuvre", "step", "step and back after 6 s", "full-up full-down in 2 s each, once"],
+)
 def test_manoeuvres_score_nothing(name):
     t = np.arange(N) * DT
-    b = {"40 s sine": 0.5 * np.sin(2 * np.pi * t / 40.0),
-         "one up-down manoeuvre": np.interp(t, [0, 5, 15, 25, 35, 40], [0, 0.5, 0.5, -0.5, -0.5, 0]),
-         "step": np.where(t >= 50.0, 0.5, 0.0),
-         "step and back after 6 s": np.where((t >= 50.0) & (t < 56.0), 0.5, 0.0),
-         "full-up full-down in 2 s each, once": np.interp(t, [0, 2, 12, 14, 24, 26], [0, 0.5, 0.5, -0.5, -0.5, 0])}[name]
+    b = {
+        "40 s sine": 0.5 * np.sin(2 * np.pi * t / 40.0),
+        "one up-down manoeuvre": np.interp(t, [0, 5, 15, 25, 35, 40], [0, 0.5, 0.5, -0.5, -0.5, 0]),
+        "step": np.where(t >= 50.0, 0.5, 0.0),
+        "step and back after 6 s": np.where((t >= 50.0) & (t < 56.0), 0.5, 0.0),
+        "full-up full-down in 2 s each, once": np.interp(t, [0, 2, 12, 14, 24, 26], [0, 0.5, 0.5, -0.5, -0.5, 0]),
+    }[name]
     assert oscillation(b, BETA_MAX, DT) == 0.0
     # the same manoeuvre with the 10 mrad noise on it: still nothing
     assert oscillation(b + 0.01 * np.random.default_rng(3).standard_normal(N), BETA_MAX, DT) == 0.0
@@ -141,12 +151,14 @@ def test_the_issue_33_schedules_score_as_oscillation():
     import oscillation_schedules as sched
 
     got = {label: s for label, s in sched.rows()}
-    want = {"+-0.5 rad, each value held 2 steps (0.8 s period)": (0.0, 249.0, 49.0),
-            "+-0.5 rad, held 3 steps": (0.0, 166.0, 33.0),
-            "+-0.1 rad, held 5 steps (2 s period)": (0.0, 19.8, 3.8),
-            "+-0.2 rad, switching every step": (174.3, 199.6, 39.6),
-            "+-26.4 mrad, switching every step, 50 s": (0.69, 0.0, 0.0),
-            "+-26.4 mrad, switching every step, 100 s": (1.39, 0.0, 0.0)}
+    want = {
+        "+-0.5 rad, each value held 2 steps (0.8 s period)": (0.0, 249.0, 49.0),
+        "+-0.5 rad, held 3 steps": (0.0, 166.0, 33.0),
+        "+-0.1 rad, held 5 steps (2 s period)": (0.0, 19.8, 3.8),
+        "+-0.2 rad, switching every step": (174.3, 199.6, 39.6),
+        "+-26.4 mrad, switching every step, 50 s": (0.69, 0.0, 0.0),
+        "+-26.4 mrad, switching every step, 100 s": (1.39, 0.0, 0.0),
+    }
     for label, (before, whole, steady) in want.items():
         s = got[label]
         assert s["before"] == pytest.approx(before, abs=0.005), label
@@ -171,7 +183,8 @@ def test_doubling_a_converged_runs_duration_leaves_its_verdict(path):
     assert two["oscillation_window_start_s"] == pytest.approx(2 * sc.duration_s - 20.0)
     if path.endswith("fig6_ltv_sdw_50m"):
         assert one["oscillation_transient_rad"] > 100 and two["oscillation_transient_rad"] == pytest.approx(
-            one["oscillation_transient_rad"], rel=0.01)
+            one["oscillation_transient_rad"], rel=0.01
+        )
 
 
 def test_the_report_shades_the_judged_window_on_the_rudder_panel(cli, write_scenario, tmp_path, monkeypatch):
@@ -185,9 +198,19 @@ def test_the_report_shades_the_judged_window_on_the_rudder_panel(cli, write_scen
     from auvsim.results.runfile import open_results
 
     sched = [[round(k * DT, 10), 0.3 if k % 2 == 0 else -0.3] for k in range(0, 100)] + [[20.0, 0.0]]  # 20 s chatter
-    scen = write_scenario({"name": "judged", "duration_s": 60, "dt_s": DT, "seed": 0, "initial": {"offset_m": 0.0},
-                           "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
-                           "estimator": {"kind": "truth"}, "controller": {"model": "open_loop", "steps": sched}})
+    scen = write_scenario(
+        {
+            "name": "judged",
+            "duration_s": 60,
+            "dt_s": DT,
+            "seed": 0,
+            "initial": {"offset_m": 0.0},
+            "reference": {"altitude_m": 50.0},
+            "seafloor": {"model": "flat"},
+            "estimator": {"kind": "truth"},
+            "controller": {"model": "open_loop", "steps": sched},
+        }
+    )
     h5 = tmp_path / "judged.h5"
     res = cli("run", scen, "-o", h5, "-q")
     assert res.exit_code == 0, res.stderr

@@ -7,6 +7,7 @@ resumes to the table of an uninterrupted sweep. The parent's CPU per case is mea
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import signal
@@ -28,10 +29,17 @@ from auvsim.results.readers import SUMMARY_TABLE, case_summaries
 
 ROOT = Path(__file__).resolve().parents[1]
 # about 0.05 s a case: 40 cases, long enough to be killed several times on the way
-SMALL = {"name": "small", "duration_s": 20, "dt_s": 0.2, "seed": 1, "initial": {"offset_m": 5.0},
-         "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
-         "metrics": {"hold_s": 4, "settle_band_m": 1.0},
-         "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}}}
+SMALL = {
+    "name": "small",
+    "duration_s": 20,
+    "dt_s": 0.2,
+    "seed": 1,
+    "initial": {"offset_m": 5.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
+    "metrics": {"hold_s": 4, "settle_band_m": 1.0},
+    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
+}
 OFFSETS = "-20:19:1"  # 40 cases
 TIMING = ("wall_time_s", "solve_time_median_ms", "step_time_median_ms", "step_time_p95_ms")
 
@@ -61,10 +69,10 @@ def log_keys(journal: Path) -> list[str]:
     keys = []
     while pos + 12 <= len(data):
         magic, n, crc = struct.unpack_from("<4sII", data, pos)
-        payload = data[pos + 12: pos + 12 + n]
+        payload = data[pos + 12 : pos + 12 + n]
         if magic != b"AVR1" or len(payload) != n or zlib.crc32(payload) != crc:
             break
-        keys.append(payload[1: 1 + payload[0]].decode())
+        keys.append(payload[1 : 1 + payload[0]].decode())
         pos += 12 + n
     return keys
 
@@ -83,11 +91,19 @@ def table(path: Path) -> dict:
         for r in rows:
             key = r["key"].decode()
             g = f["cases_data"].get(key)
-            group = None if g is None else (
-                {a: (repr(g.attrs[a]) if a != "row" else None, g.attrs.get_id(a).dtype.str) for a in g.attrs},
-                sorted(g))
-            summ = {a: (repr(v), records.dtype[a].str) for a, v in summaries[key].items()
-                    if not a.startswith(("solve_time", "step_time"))}
+            group = (
+                None
+                if g is None
+                else (
+                    {a: (repr(g.attrs[a]) if a != "row" else None, g.attrs.get_id(a).dtype.str) for a in g.attrs},
+                    sorted(g),
+                )
+            )
+            summ = {
+                a: (repr(v), records.dtype[a].str)
+                for a, v in summaries[key].items()
+                if not a.startswith(("solve_time", "step_time"))
+            }
             out[key] = ({n: repr(r[n]) for n in rows.dtype.names if n not in TIMING}, summ, group)
     return out
 
@@ -101,8 +117,9 @@ def reference(tmp_path_factory):
 
     d = tmp_path_factory.mktemp("ref")
     out = d / "ref.h5"
-    res = CliRunner().invoke(app, ["sweep", str(scenario(d)), "--offsets", OFFSETS, "--workers", "1",
-                                   "--summary-only", "-o", str(out), "-q"])
+    res = CliRunner().invoke(
+        app, ["sweep", str(scenario(d)), "--offsets", OFFSETS, "--workers", "1", "--summary-only", "-o", str(out), "-q"]
+    )
     assert res.exit_code == 0, res.stderr
     return table(out)
 
@@ -111,15 +128,20 @@ def _start(code: str | None, *args, cwd: Path) -> subprocess.Popen:
     """``python -m auvsim ARGS`` (or ``python -c CODE ARGS``, CODE ending by calling the command) in its
     own session, so that a kill of its process group takes the workers too."""
     head = [sys.executable, "-m", "auvsim"] if code is None else [sys.executable, "-c", code]
-    return subprocess.Popen([*head, *map(str, args)], cwd=cwd, env=env(), start_new_session=True,
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    return subprocess.Popen(
+        [*head, *map(str, args)],
+        cwd=cwd,
+        env=env(),
+        start_new_session=True,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
 
 
 def _kill(proc: subprocess.Popen) -> None:
-    try:
+    with contextlib.suppress(ProcessLookupError):
         os.killpg(proc.pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
     proc.wait()
     proc.stderr.close()
 
@@ -130,7 +152,8 @@ def _args(sp: Path, out: Path, *extra) -> list:
 
 MAIN = "\nimport sys\nfrom auvsim.app.cli import main\nsys.argv = ['auvsim'] + sys.argv[1:]\nmain()\n"
 # the sweep kills itself in the middle of writing its 6th log record: half of it is written
-KILL_IN_RECORD = """
+KILL_IN_RECORD = (
+    """
 import os, signal
 from auvsim.app.sweep import store
 real, seen = store._write_all, [0]
@@ -142,10 +165,13 @@ def half_then_kill(fd, data):
             os.kill(os.getpid(), signal.SIGKILL)
     real(fd, data)
 store._write_all = half_then_kill
-""" + MAIN
+"""
+    + MAIN
+)
 # the resumed sweep kills itself while it writes its first batch of new rows into the output (the
 # table grown, the rows not yet written); its first batch is the journal's cases it imports
-KILL_IN_BATCH = """
+KILL_IN_BATCH = (
+    """
 import os, signal
 import h5py
 real, seen = h5py.Dataset.write_direct, [0]
@@ -156,7 +182,9 @@ def kill(self, *a, **k):
             os.kill(os.getpid(), signal.SIGKILL)
     return real(self, *a, **k)
 h5py.Dataset.write_direct = kill
-""" + MAIN
+"""
+    + MAIN
+)
 
 
 def test_killed_several_times_resumes_to_the_uninterrupted_table(tmp_path, cli, wait_until, reference):
@@ -174,7 +202,7 @@ def test_killed_several_times_resumes_to_the_uninterrupted_table(tmp_path, cli, 
         before = len(log_keys(journal))
         proc = _start(None, *_args(sp, out, *extra), cwd=tmp_path)
         try:
-            wait_until(lambda: len(log_keys(journal)) >= before + until, proc, f"{until} more cases were journaled")
+            wait_until(lambda: len(log_keys(journal)) >= before + until, proc, f"{until} more cases were journaled")  # noqa: B023 (called within this iteration)
         finally:
             _kill(proc)
         assert proc.returncode == -signal.SIGKILL
@@ -266,7 +294,7 @@ def test_a_damaged_last_record_is_dropped_and_its_case_runs_again(tmp_path, dama
     elif damage == "crc":
         data = data[:-1] + bytes([data[-1] ^ 1])
     elif damage == "magic":
-        data = data[:last] + b"XVR1" + data[last + 4:]
+        data = data[:last] + b"XVR1" + data[last + 4 :]
     else:
         data += b"AVR1\x10"
     log.write_bytes(data)
@@ -289,13 +317,24 @@ def test_the_log_keeps_what_the_output_gets(tmp_path):
     """A summary value that is a numpy scalar is journaled as its plain value, and the output gets
     the value as the log holds it (what a resume reads back), so a rebuilt output cannot differ."""
     spec = sw.load_sweep(scenario(tmp_path), "0:1:1", [], None)
-    sf = store.SweepFile(tmp_path / "o.h5", spec, True, {"sweep_spec": spec.to_json(), "scenario_yaml": spec.text,
-                                                         "summary_only": True},
-                         sw.row_dtype(spec, dict(spec.axes)))
+    sf = store.SweepFile(
+        tmp_path / "o.h5",
+        spec,
+        True,
+        {"sweep_spec": spec.to_json(), "scenario_yaml": spec.text, "summary_only": True},
+        sw.row_dtype(spec, dict(spec.axes)),
+    )
     sf.create()
     case = sw.expand(spec)[0]
-    result = sw.run_case({"key": case.key, "data": sw.case_data(spec, case), "source": spec.source,
-                          "base_dir": str(spec.base_dir), "summary_only": True})
+    result = sw.run_case(
+        {
+            "key": case.key,
+            "data": sw.case_data(spec, case),
+            "source": spec.source,
+            "base_dir": str(spec.base_dir),
+            "summary_only": True,
+        }
+    )
     result["summary"] = dict(result["summary"], qp_failures=np.int64(3), iae_m_s=np.float64(1.5))
     sf.add(sw.make_row(sf.dtype, spec, case, result), result)
     sf.close(False)
@@ -328,8 +367,15 @@ def fill(path: Path) -> None:
 
 
 @pytest.mark.parametrize("batch, journaled", [(2, 32), (3, 40)], ids=["second batch", "at the close"])
-def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(tmp_path, small_disk, cli, reference, monkeypatch,
-                                                                 batch, journaled):
+def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(
+    tmp_path,
+    small_disk,  # noqa: F811 (the fixture imported above, by name)
+    cli,
+    reference,
+    monkeypatch,
+    batch,
+    journaled,  # noqa: F811 (the fixture imported above, by name)
+):
     """A summary-only sweep (batches of 16 cases, no time limit, chunks of 16 records, so that
     each batch writes new chunks of both tables) whose real tmpfs is filled by another file right
     before its second batch is written, or its last one (8 cases), at the close: exit 2 in one

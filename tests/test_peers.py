@@ -49,8 +49,9 @@ def test_do_mpc_euler_reproduces_auvsim_nmpc(peers):
     with warnings.catch_warnings():  # do-mpc warns at import about its optional features
         warnings.simplefilter("ignore")
         pytest.importorskip("do_mpc")
-    results = peers.run(peers=["do-mpc"], offsets=OFFSETS, duration_s=10.0, collocation=False,
-                        all_references=False, log=lambda *a: None)
+    results = peers.run(
+        peers=["do-mpc"], offsets=OFFSETS, duration_s=10.0, collocation=False, all_references=False, log=lambda *a: None
+    )
     assert [r["label"] for r in _by_tool(results, "auvsim")] == [peers.FORMULATIONS["nmpc"][0]]
     _assert_reproduced(results, "do-mpc", 1)
 
@@ -60,8 +61,14 @@ def test_acados_rti_and_sqp_reproduce_auvsim_ltv_and_nmpc(peers):
     if acados is None:
         pytest.skip(why)
     pytest.importorskip("acados.acados_template")
-    results = peers.run(peers=["acados"], offsets=OFFSETS, duration_s=10.0, acados_variants=("rti_tail", "sqp_ctypes"),
-                        all_references=False, log=lambda *a: None)
+    results = peers.run(
+        peers=["acados"],
+        offsets=OFFSETS,
+        duration_s=10.0,
+        acados_variants=("rti_tail", "sqp_ctypes"),
+        all_references=False,
+        log=lambda *a: None,
+    )
     _assert_reproduced(results, "acados", 2)
 
 

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import h5py
 import pytest
-
 from test_robustness import _kill_all, env, helpers_of, scenario
 
 SIGNALS = {"SIGINT": signal.SIGINT, "SIGTERM": signal.SIGTERM, "SIGHUP": signal.SIGHUP}
@@ -39,15 +38,19 @@ Path("preloading").touch()
 while not Path("go").exists():
     time.sleep(0.01)
 """
-HOLD_POOL_START = """
+HOLD_POOL_START = (
+    """
 import sys, os
 sys.path.insert(0, os.getcwd())
 import auvsim.app.sweep.executors as ex
 ex.WORKER_PRELOAD.append("phase_preload_hold")
-""" + _MAIN
+"""
+    + _MAIN
+)
 
 # the sweep holds in its checks of the cases (before anything is written) until the signal comes
-HOLD_CHECKS = """
+HOLD_CHECKS = (
+    """
 import sys, time
 from pathlib import Path
 import auvsim.core.interrupt as interrupt
@@ -59,11 +62,14 @@ def held(*a, **k):
         time.sleep(0.01)
     return real(*a, **k)
 d.validate_cases = held
-""" + _MAIN
+"""
+    + _MAIN
+)
 
 # the executor's second round is the first refine round: the sweep holds as it begins, until the
 # signal comes (the pool's workers are alive and idle)
-HOLD_REFINE = """
+HOLD_REFINE = (
+    """
 import sys, time
 from pathlib import Path
 import auvsim.core.interrupt as interrupt
@@ -78,10 +84,13 @@ def run(self, *a, **k):
             time.sleep(0.01)
     return real(self, *a, **k)
 LocalExecutor.run = run
-""" + _MAIN
+"""
+    + _MAIN
+)
 
 # the sweep holds as it closes its complete output, until the signal comes
-HOLD_CLOSE = """
+HOLD_CLOSE = (
+    """
 import sys, time
 from pathlib import Path
 import auvsim.core.interrupt as interrupt
@@ -94,14 +103,22 @@ def close(self, complete):
             time.sleep(0.01)
     return real(self, complete)
 SweepFile.close = close
-""" + _MAIN
+"""
+    + _MAIN
+)
 
 
 def _start(code: str, *args, cwd: Path) -> subprocess.Popen:
     """A wrapped ``auvsim`` (``code`` then the CLI) in its own process group."""
-    return subprocess.Popen([sys.executable, "-c", "import sys\n" + code, *map(str, args)], cwd=cwd, env=env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
-                            start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-c", "import sys\n" + code, *map(str, args)],
+        cwd=cwd,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+    )
 
 
 def _send(proc: subprocess.Popen, sig: int, to_group: bool) -> None:
@@ -154,12 +171,16 @@ def _table(path: Path) -> list:
 SWEEP = ("sweep", "s.yaml", "--offsets", "0:6:2", "--workers", "2", "-o", "o.h5", "-q")
 
 
-@pytest.mark.parametrize("sig,to_group", [
-    pytest.param("SIGINT", True, id="SIGINT-group"),
-    pytest.param("SIGTERM", True, id="SIGTERM-group", marks=pytest.mark.thorough),
-    pytest.param("SIGHUP", True, id="SIGHUP-group"),
-    pytest.param("SIGINT", False, id="SIGINT", marks=pytest.mark.thorough),
-    pytest.param("SIGTERM", False, id="SIGTERM", marks=pytest.mark.thorough)])
+@pytest.mark.parametrize(
+    "sig,to_group",
+    [
+        pytest.param("SIGINT", True, id="SIGINT-group"),
+        pytest.param("SIGTERM", True, id="SIGTERM-group", marks=pytest.mark.thorough),
+        pytest.param("SIGHUP", True, id="SIGHUP-group"),
+        pytest.param("SIGINT", False, id="SIGINT", marks=pytest.mark.thorough),
+        pytest.param("SIGTERM", False, id="SIGTERM", marks=pytest.mark.thorough),
+    ],
+)
 def test_signal_while_the_pool_starts(tmp_path, wait_until, sig, to_group):
     """The workers are importing their preload list (no case has begun): the sweep ends with
     128 + n and the resume hint. Before (a forkserver): Ctrl-C to the group ended the forkserver
@@ -178,8 +199,10 @@ def test_signal_while_the_pool_starts(tmp_path, wait_until, sig, to_group):
         assert f.attrs["kind"] == "sweep" and not f.attrs["complete"] and f["cases"].shape == (0,)
 
 
-@pytest.mark.parametrize("sig", ["SIGINT", pytest.param("SIGTERM", marks=pytest.mark.thorough),
-                                 pytest.param("SIGHUP", marks=pytest.mark.thorough)])
+@pytest.mark.parametrize(
+    "sig",
+    ["SIGINT", pytest.param("SIGTERM", marks=pytest.mark.thorough), pytest.param("SIGHUP", marks=pytest.mark.thorough)],
+)
 def test_signal_while_the_cases_are_checked_writes_nothing(tmp_path, wait_until, sig):
     """Before the first case, while the sweep checks its cases: 128 + n, and nothing on disk."""
     scenario(tmp_path, duration_s=4.0)
@@ -190,19 +213,23 @@ def test_signal_while_the_cases_are_checked_writes_nothing(tmp_path, wait_until,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["checking", "s.yaml"]
 
 
-@pytest.mark.parametrize("sig,stop", [
-    ("SIGTERM", "one-worker"), pytest.param("SIGINT", "all-workers", marks=pytest.mark.thorough),
-    ("SIGTERM", "trackers-and-workers"),
-    pytest.param("SIGINT", "one-worker", marks=pytest.mark.thorough),
-    pytest.param("SIGTERM", "all-workers", marks=pytest.mark.thorough),
-    pytest.param("SIGINT", "trackers-and-workers", marks=pytest.mark.thorough)])
+@pytest.mark.parametrize(
+    "sig,stop",
+    [
+        ("SIGTERM", "one-worker"),
+        pytest.param("SIGINT", "all-workers", marks=pytest.mark.thorough),
+        ("SIGTERM", "trackers-and-workers"),
+        pytest.param("SIGINT", "one-worker", marks=pytest.mark.thorough),
+        pytest.param("SIGTERM", "all-workers", marks=pytest.mark.thorough),
+        pytest.param("SIGINT", "trackers-and-workers", marks=pytest.mark.thorough),
+    ],
+)
 def test_signal_with_stopped_workers_ends(tmp_path, wait_until, sig, stop):
     """Workers (or the resource trackers too) stopped by SIGSTOP, then
     the signal to the sweep: it still ends with 128 + n and no process of it is left. Before: the
     sweep printed "interrupted by SIGTERM" and waited for ever for its stopped worker."""
     scenario(tmp_path, duration_s=4000.0)  # long cases: they are running when the workers stop
-    proc = _start(_MAIN, "sweep", "s.yaml", "--offsets", "0:10:1", "--workers", "2", "-o", "o.h5", "-q",
-                  cwd=tmp_path)
+    proc = _start(_MAIN, "sweep", "s.yaml", "--offsets", "0:10:1", "--workers", "2", "-o", "o.h5", "-q", cwd=tmp_path)
 
     def workers() -> list[int]:  # the pool's workers (loky's worker module)
         return [pid for pid in helpers_of(proc.pid) if b"popen_loky" in _cmdline(pid)]
@@ -214,8 +241,9 @@ def test_signal_with_stopped_workers_ends(tmp_path, wait_until, sig, stop):
 
     try:  # the pool starts while the sweep checks its cases: the cases run once the output is open
         wait_until(started, what="two workers started and the output open")
-        targets = {"one-worker": workers()[:1], "all-workers": workers(),
-                   "trackers-and-workers": helpers_of(proc.pid)}[stop]
+        targets = {"one-worker": workers()[:1], "all-workers": workers(), "trackers-and-workers": helpers_of(proc.pid)}[
+            stop
+        ]
         for pid in targets:
             os.kill(pid, signal.SIGSTOP)
     except BaseException:
@@ -227,14 +255,20 @@ def test_signal_with_stopped_workers_ends(tmp_path, wait_until, sig, stop):
         assert f.attrs["kind"] == "sweep" and not f.attrs["complete"]
 
 
-@pytest.mark.parametrize("sig,to_group", [pytest.param("SIGINT", True, id="SIGINT-group"),
-                                          pytest.param("SIGTERM", False, id="SIGTERM", marks=pytest.mark.thorough)])
+@pytest.mark.parametrize(
+    "sig,to_group",
+    [
+        pytest.param("SIGINT", True, id="SIGINT-group"),
+        pytest.param("SIGTERM", False, id="SIGTERM", marks=pytest.mark.thorough),
+    ],
+)
 def test_signal_in_a_refine_round_then_resume(tmp_path, wait_until, cli, sig, to_group):
     """As the first refine round begins (the grid is done, the pool's workers idle): 128 + n, the
     grid's cases kept; ``--resume`` then completes the sweep with exactly the cases of an
     uninterrupted one (the resume and the uninterrupted sweep in this process)."""
-    sp = scenario(tmp_path, duration_s=40.0, controller={"model": "lti", "horizon_steps": 10,
-                                                        "weights": {"mode": "constant"}})
+    sp = scenario(
+        tmp_path, duration_s=40.0, controller={"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}}
+    )
     args = ("sweep", sp.name, "--offsets", "-40:200:20", "--refine", "--workers", "2", "-q", "--summary-only")
     proc = _start(HOLD_REFINE, *args, "-o", "o.h5", cwd=tmp_path)
     _wait_file(proc, tmp_path / "refining", wait_until, "the first refine round began")
@@ -265,7 +299,8 @@ def test_signal_while_the_output_is_closed(tmp_path, wait_until, sig):
 
 
 # the sweep holds after its first result until the test touches ``go``
-HOLD_FIRST_RESULT = """
+HOLD_FIRST_RESULT = (
+    """
 import sys, time
 from pathlib import Path
 from auvsim.app.sweep.executors import LocalExecutor
@@ -280,7 +315,9 @@ def run(self, payloads, on_result):
                 time.sleep(0.01)
     return real(self, payloads, first)
 LocalExecutor.run = run
-""" + _MAIN
+"""
+    + _MAIN
+)
 
 
 @pytest.mark.parametrize("sig", ["SIGHUP", pytest.param("SIGINT", marks=pytest.mark.thorough)])
@@ -293,9 +330,16 @@ def test_a_signal_ignored_at_start_stays_ignored(tmp_path, wait_until, sig):
     def ignore():
         signal.signal(SIGNALS[sig], signal.SIG_IGN)
 
-    proc = subprocess.Popen([sys.executable, "-c", "import sys\n" + HOLD_FIRST_RESULT, *SWEEP], cwd=tmp_path,
-                            env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
-                            start_new_session=True, preexec_fn=ignore)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "import sys\n" + HOLD_FIRST_RESULT, *SWEEP],
+        cwd=tmp_path,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+        preexec_fn=ignore,
+    )
     _wait_file(proc, tmp_path / "first-result", wait_until, "the first case finished")
     os.killpg(proc.pid, SIGNALS[sig])
     (tmp_path / "go").touch()
@@ -306,7 +350,8 @@ def test_a_signal_ignored_at_start_stays_ignored(tmp_path, wait_until, sig):
 
 # ``auvsim run`` holds once its results file is in place (its last safe point is behind it) until
 # the signal comes
-HOLD_AFTER_WRITE = """
+HOLD_AFTER_WRITE = (
+    """
 import sys, time
 from pathlib import Path
 import auvsim.core.interrupt as interrupt
@@ -319,7 +364,9 @@ def write(*a, **k):
         time.sleep(0.01)
     return out
 runfile.write_run_file = write
-""" + _MAIN
+"""
+    + _MAIN
+)
 
 
 def test_signal_after_a_run_wrote_its_file(tmp_path, wait_until):
@@ -353,12 +400,15 @@ def run_case(payload):
 
 ex.run_case = run_case
 """
-WITH_CRASH_CASE = """
+WITH_CRASH_CASE = (
+    """
 import sys, os
 sys.path.insert(0, os.getcwd())
 import auvsim.app.sweep.executors as ex
 ex.WORKER_PRELOAD.append("crash_case")
-""" + _MAIN
+"""
+    + _MAIN
+)
 
 
 @pytest.mark.parametrize("workers", [1, 2])
@@ -369,8 +419,19 @@ def test_a_case_that_kills_its_worker_is_an_error_row_and_the_others_run(tmp_pat
     other case as usual, and the sweep completes (exit 0)."""
     scenario(tmp_path, duration_s=4.0)
     (tmp_path / "crash_case.py").write_text(CRASH_CASE, encoding="utf-8")
-    proc = _start(WITH_CRASH_CASE, "sweep", "s.yaml", "--offsets", "0:39:1", "--workers", workers, "-o", "o.h5",
-                  "-q", cwd=tmp_path)
+    proc = _start(
+        WITH_CRASH_CASE,
+        "sweep",
+        "s.yaml",
+        "--offsets",
+        "0:39:1",
+        "--workers",
+        workers,
+        "-o",
+        "o.h5",
+        "-q",
+        cwd=tmp_path,
+    )
     out, err = proc.communicate()
     assert proc.returncode == 0, err.decode(errors="replace")[-3000:]
     with h5py.File(tmp_path / "o.h5", "r") as f:
@@ -417,8 +478,9 @@ def test_a_worker_busy_when_another_dies_is_ended_too(tmp_path):
     the suite: a worker blocked writing its result)."""
     scenario(tmp_path, duration_s=4.0)
     (tmp_path / "crash_case.py").write_text(BUSY_BESIDE_CRASH, encoding="utf-8")
-    proc = _start(WITH_CRASH_CASE, "sweep", "s.yaml", "--offsets", "0:1:1", "--workers", 2, "-o", "o.h5", "-q",
-                  cwd=tmp_path)
+    proc = _start(
+        WITH_CRASH_CASE, "sweep", "s.yaml", "--offsets", "0:1:1", "--workers", 2, "-o", "o.h5", "-q", cwd=tmp_path
+    )
     out, err = proc.communicate()
     assert proc.returncode == 0, err.decode(errors="replace")[-3000:]
     with h5py.File(tmp_path / "o.h5", "r") as f:
@@ -462,8 +524,15 @@ def test_the_helpers_start_with_the_group_signals_blocked(tmp_path):
     traceback (CI, stop 30)."""
     import json
 
-    out = subprocess.run([sys.executable, "-c", HELPER_MASKS], cwd=tmp_path, env=env(), capture_output=True,
-                         text=True, check=True, stdin=subprocess.DEVNULL).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", HELPER_MASKS],
+        cwd=tmp_path,
+        env=env(),
+        capture_output=True,
+        text=True,
+        check=True,
+        stdin=subprocess.DEVNULL,
+    ).stdout
     masks = json.loads(out.splitlines()[-1])
     group = sum(1 << (int(s) - 1) for s in SIGNALS.values())
     assert any("popen_loky" in cmd for cmd in masks["helpers"]), masks  # the worker

@@ -21,6 +21,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import fresh_venv
 from typer.testing import CliRunner
 
 from auvsim import estimation, mpc, seafloor
@@ -28,12 +29,15 @@ from auvsim.app.cli import app
 from auvsim.core import registry
 from auvsim.mpc import backends
 from auvsim.vehicle import IK, VEHICLES
-from conftest import fresh_venv
 
 DIST = Path(__file__).resolve().parent / "plugin_dist"
-TOYS = {"controller": (mpc.CONTROLLERS, "toy_proportional"), "seafloor": (seafloor.FLOORS, "toy_two_waves"),
-        "estimator": (estimation.ESTIMATORS, "toy_fixed_gain"), "qp_backend": (backends.QP_BACKENDS, "toy_box"),
-        "vehicle": (VEHICLES, "toy_glider")}
+TOYS = {
+    "controller": (mpc.CONTROLLERS, "toy_proportional"),
+    "seafloor": (seafloor.FLOORS, "toy_two_waves"),
+    "estimator": (estimation.ESTIMATORS, "toy_fixed_gain"),
+    "qp_backend": (backends.QP_BACKENDS, "toy_box"),
+    "vehicle": (VEHICLES, "toy_glider"),
+}
 
 
 @pytest.fixture
@@ -127,8 +131,9 @@ def test_a_registered_qp_backend_solves_the_mpc_qp(plugins, tmp_path):
 
 
 def test_a_qp_backend_that_cannot_solve_is_a_recorded_result(plugins, tmp_path):
-    text = PAPER_LTI.replace("QP", "toy_box").replace("weights: {mode: state_dependent}",
-                                                       "weights: {mode: constant}, beta_rate_max_radps: 0.5")
+    text = PAPER_LTI.replace("QP", "toy_box").replace(
+        "weights: {mode: state_dependent}", "weights: {mode: constant}, beta_rate_max_radps: 0.5"
+    )
     with run(tmp_path, text, "rows") as f:
         assert np.all(f["solver/status"][:] == -10)  # INVALID_SETTINGS: the toy takes no constraint rows
         assert f["summary"].attrs["qp_failures"] == 150
@@ -180,8 +185,13 @@ def test_the_installed_distribution_is_discovered_by_the_command(tmp_path):
     import shutil
 
     shutil.copytree(DIST, src, ignore=shutil.ignore_patterns("__pycache__", "build", "*.egg-info"))
-    res = subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-build-isolation", "--no-index", "-q",
-                          str(src)], capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [str(py), "-m", "pip", "install", "--no-deps", "--no-build-isolation", "--no-index", "-q", str(src)],
+        capture_output=True,
+        text=True,
+        env=env,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     assert not any(Path(p, "auvsim_toys").exists() for p in sys.path if p)  # not importable here
 
@@ -190,21 +200,39 @@ def test_the_installed_distribution_is_discovered_by_the_command(tmp_path):
     box = PAPER_LTI.replace("QP", "toy_box").replace("filtered_noise", "toy_two_waves")
     (tmp_path / "box.yaml").write_text(box)
     cmd = [str(py), "-m", "auvsim"]
-    res = subprocess.run([*cmd, "run", "toy.yaml", "-o", "toy.h5", "-q"], cwd=tmp_path, capture_output=True,
-                         text=True, env=env, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [*cmd, "run", "toy.yaml", "-o", "toy.h5", "-q"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     with h5py.File(tmp_path / "toy.h5") as f:
         beta = f["control/beta_rad"][:]
         np.testing.assert_allclose(f["estimate/state"][:, IK], f["measurement/y"][:, 0], atol=1e-12)
     assert len(beta) == 150
     (tmp_path / "glider.yaml").write_text(GLIDER)
-    res = subprocess.run([*cmd, "run", "glider.yaml", "-o", "glider.h5", "-q"], cwd=tmp_path, capture_output=True,
-                         text=True, env=env, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [*cmd, "run", "glider.yaml", "-o", "glider.h5", "-q"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     with h5py.File(tmp_path / "glider.h5") as f:
         assert np.max(np.abs(f["plant/state"][-25:, IK])) < 0.5
-    res = subprocess.run([*cmd, "sweep", "box.yaml", "--offsets", "0:40:10", "--workers", "2", "-o", "sweep.h5",
-                          "-q"], cwd=tmp_path, capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [*cmd, "sweep", "box.yaml", "--offsets", "0:40:10", "--workers", "2", "-o", "sweep.h5", "-q"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     with h5py.File(tmp_path / "sweep.h5") as f:
         table = f["cases"][()]

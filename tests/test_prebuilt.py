@@ -43,8 +43,9 @@ def _python(code: str, tmp_path: Path, **env) -> dict:
     one JSON line, returned."""
     full = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"), **env)
     full.pop("AUVSIM_NUMBA", None)
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=full, cwd=ROOT,
-                         stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=full, cwd=ROOT, stdin=subprocess.DEVNULL
+    )
     assert res.returncode == 0, res.stderr
     return json.loads(res.stdout.strip().splitlines()[-1])
 
@@ -67,13 +68,14 @@ def test_a_first_run_loads_every_kernel_and_compiles_none(tmp_path):
     """Two paper cases (LTV with the EKF, LTI with the truth estimator) in a process whose numba cache
     is empty: every kernel comes from the prebuilt folder, none compiles, no compile note."""
     _current_prebuilt()
-    code = ("import auvsim\nfrom auvsim.app.runner import compile_note\nnote = compile_note(['lti', 'ltv'])\n"
-            "for f in ('fig6_ltv_sdw_50m', 'fig3_lti_const_50m'):\n"
-            "    sc = auvsim.variant(auvsim.load_scenario(f'scenarios/paper/{f}.yaml'), {'duration_s': 2})\n"
-            "    if f.startswith('fig3'):\n"
-            "        sc = auvsim.variant(sc, {'estimator.kind': 'truth'})\n"
-            "    auvsim.simulate(sc)\n"
-            + _COUNT + "print(json.dumps({'hits': hits, 'misses': misses, 'note': note}))")
+    code = (
+        "import auvsim\nfrom auvsim.app.runner import compile_note\nnote = compile_note(['lti', 'ltv'])\n"
+        "for f in ('fig6_ltv_sdw_50m', 'fig3_lti_const_50m'):\n"
+        "    sc = auvsim.variant(auvsim.load_scenario(f'scenarios/paper/{f}.yaml'), {'duration_s': 2})\n"
+        "    if f.startswith('fig3'):\n"
+        "        sc = auvsim.variant(sc, {'estimator.kind': 'truth'})\n"
+        "    auvsim.simulate(sc)\n" + _COUNT + "print(json.dumps({'hits': hits, 'misses': misses, 'note': note}))"
+    )
     out = _python(code, tmp_path)
     assert out["misses"] == 0 and out["hits"] >= 10, out
     assert out["note"] == ""
@@ -117,16 +119,23 @@ def test_a_prebuilt_folder_that_does_not_fit_is_passed_over(tmp_path, damage):
     src = _current_prebuilt()
     copy = tmp_path / "prebuilt"
     shutil.copytree(src, copy)
-    {"another numba": _tamper_versions, "another target": _tamper_target,
-     "truncated data": lambda r: _truncate(r, ".nbc"), "garbled index": lambda r: _truncate(r, ".nbi")}[damage](copy)
-    code = ("import json\nimport numpy as np\nfrom auvsim.app.runner import compile_note\nfrom auvsim.core.jit import python_of\n"
-            "from auvsim.estimation.algebra import nees\n"
-            "e = np.array([0.1, -0.2]); cov = np.array([[2.0, 0.3], [0.3, 1.0]])\n"
-            "got = nees(e, cov, np.zeros((2, 2)), np.zeros(2))\n"
-            "want = python_of(nees)(e, cov, np.zeros((2, 2)), np.zeros(2))\n"
-            "note = compile_note(['ltv'])\n"
-            "print(json.dumps({'misses': sum(nees.stats.cache_misses.values()), 'note': note,\n"
-            "                  'hits': sum(nees.stats.cache_hits.values()), 'same': bool(got == want)}))")
+    {
+        "another numba": _tamper_versions,
+        "another target": _tamper_target,
+        "truncated data": lambda r: _truncate(r, ".nbc"),
+        "garbled index": lambda r: _truncate(r, ".nbi"),
+    }[damage](copy)
+    code = (
+        "import json\nimport numpy as np\nfrom auvsim.app.runner import compile_note\n"
+        "from auvsim.core.jit import python_of\n"
+        "from auvsim.estimation.algebra import nees\n"
+        "e = np.array([0.1, -0.2]); cov = np.array([[2.0, 0.3], [0.3, 1.0]])\n"
+        "got = nees(e, cov, np.zeros((2, 2)), np.zeros(2))\n"
+        "want = python_of(nees)(e, cov, np.zeros((2, 2)), np.zeros(2))\n"
+        "note = compile_note(['ltv'])\n"
+        "print(json.dumps({'misses': sum(nees.stats.cache_misses.values()), 'note': note,\n"
+        "                  'hits': sum(nees.stats.cache_hits.values()), 'same': bool(got == want)}))"
+    )
     out = _python(code, tmp_path, AUVSIM_PREBUILT_DIR=str(copy))
     assert out["same"] and out["misses"] == 1 and out["hits"] == 0, out
     from auvsim.app.runner import COMPILE_NOTE

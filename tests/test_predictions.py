@@ -15,8 +15,11 @@ TIMING = ("solver/solve_time_s", "step_time_s", "solve_time")
 
 
 def _scenario(tmp_path, model: str, predictions: bool, name: str) -> Path:
-    text = (ROOT / "scenarios" / "paper" / "fig6_ltv_sdw_50m.yaml").read_text().replace("duration_s: 250",
-                                                                                          "duration_s: 16")
+    text = (
+        (ROOT / "scenarios" / "paper" / "fig6_ltv_sdw_50m.yaml")
+        .read_text()
+        .replace("duration_s: 250", "duration_s: 16")
+    )
     text = text.replace("model: ltv", f"model: {model}")
     if predictions:
         text = text.replace("\ncontroller:", "\noutput: {predictions: true}\ncontroller:")
@@ -60,7 +63,8 @@ def test_the_predicted_states_are_the_internal_models():
     from auvsim.scenario import load_with_origin
 
     sc = load_with_origin(ROOT / "scenarios" / "paper" / "fig6_ltv_sdw_50m.yaml").variant(
-        {"duration_s": 16, "output.predictions": True})
+        {"duration_s": 16, "output.predictions": True}
+    )
     sys_ = build(sc)
     tr = simulate(sys_)
     pb, ps = tr.predictions["beta_rad"], tr.predictions["state"]

@@ -12,18 +12,23 @@ from __future__ import annotations
 import h5py
 import numpy as np
 import pytest
+from conftest import copy_paper
 
 from auvsim.loop import records
 from auvsim.loop.records import Record
 from auvsim.vehicle.state import STATE_NAMES, STATE_UNITS
-from conftest import copy_paper
 
 
 def _datasets(path):
     out = {}
     with h5py.File(path, "r") as f:
+
         def visit(name, obj):
-            if isinstance(obj, h5py.Dataset) and name not in ("solver/solve_time_s", "step_time_s", "solve_time") and not name.startswith("summary"):
+            if (
+                isinstance(obj, h5py.Dataset)
+                and name not in ("solver/solve_time_s", "step_time_s", "solve_time")
+                and not name.startswith("summary")
+            ):
                 out[name] = obj[()]
 
         f.visititems(visit)
@@ -35,8 +40,10 @@ def test_one_line_adds_a_dataset(cli, tmp_path, monkeypatch):
     base = tmp_path / "base.h5"
     assert cli("run", sp, "-o", base, "-q").exit_code == 0
 
-    extra = (Record("extra_m", "diagnostics/extra_m", "m", "a record added by the test"),
-             Record("extra_state", "diagnostics/extra_state", records.STATE, "a state-shaped record", "state_var"))
+    extra = (
+        Record("extra_m", "diagnostics/extra_m", "m", "a record added by the test"),
+        Record("extra_state", "diagnostics/extra_state", records.STATE, "a state-shaped record", "state_var"),
+    )
     i = [r.name for r in records.RECORDS].index("state") + 1
     monkeypatch.setattr(records, "RECORDS", records.RECORDS[:i] + extra + records.RECORDS[i:])  # the one line
     out = tmp_path / "extra.h5"
@@ -54,7 +61,9 @@ def test_one_line_adds_a_dataset(cli, tmp_path, monkeypatch):
         assert d.attrs["units"] == ",".join(STATE_UNITS)
         assert d.attrs["long_name"] == "a state-shaped record"
         assert d.attrs["columns"] == ",".join(STATE_NAMES)
-        assert [s.name for s in d.dims[0].values()] == ["/time_s"] and [s.name for s in d.dims[1].values()] == ["/state_var"]
+        assert [s.name for s in d.dims[0].values()] == ["/time_s"] and [s.name for s in d.dims[1].values()] == [
+            "/state_var"
+        ]
         assert f["diagnostics/extra_m"].attrs["units"] == "m"
 
     xr = pytest.importorskip("xarray")

@@ -21,8 +21,17 @@ def scen(offset=40.0, duration=40.0, model="ltv", **ctrl):
             c["weights"]["dbeta"] = v
         else:
             c[k] = v
-    return scenario_from_dict({"name": "r", "duration_s": duration, "seed": 2, "initial": {"offset_m": offset},
-                               "estimator": {"kind": "truth"}, "controller": c}, "test")
+    return scenario_from_dict(
+        {
+            "name": "r",
+            "duration_s": duration,
+            "seed": 2,
+            "initial": {"offset_m": offset},
+            "estimator": {"kind": "truth"},
+            "controller": c,
+        },
+        "test",
+    )
 
 
 def far_state(system, kappa=40.0):
@@ -125,13 +134,16 @@ def test_sqp_iterations_count_every_solve():
     assert i3 > 2 * i1 * 0.6  # three PIQP solves (each about as many iterations) are summed
 
 
-@pytest.mark.parametrize("ctrl, key", [
-    ({"model": "lti", "sqp_iterations": 3}, "controller.sqp_iterations"),
-    ({"model": "lti", "ltv": {"trust_region_rad": 0.1}}, "controller.ltv"),
-    ({"model": "ltv", "beta_rate_max_radps": 0}, "controller.beta_rate_max_radps"),
-    ({"model": "ltv", "sqp_iterations": 0}, "controller.sqp_iterations"),
-    ({"model": "ltv", "ltv": {"linearise_about": "origin"}}, "controller.ltv.linearise_about"),
-])
+@pytest.mark.parametrize(
+    "ctrl, key",
+    [
+        ({"model": "lti", "sqp_iterations": 3}, "controller.sqp_iterations"),
+        ({"model": "lti", "ltv": {"trust_region_rad": 0.1}}, "controller.ltv"),
+        ({"model": "ltv", "beta_rate_max_radps": 0}, "controller.beta_rate_max_radps"),
+        ({"model": "ltv", "sqp_iterations": 0}, "controller.sqp_iterations"),
+        ({"model": "ltv", "ltv": {"linearise_about": "origin"}}, "controller.ltv.linearise_about"),
+    ],
+)
 def test_bad_remedy_options_name_the_key(ctrl, key):
     c = {"weights": {"mode": "constant"}, **ctrl}
     with pytest.raises(ScenarioError) as e:
@@ -143,8 +155,11 @@ def test_remedies_reduce_chatter_on_the_paper_case():
     """Fig. 5's case (LTV, constant weight, 50 m): the plain LTV input chatters; linearising about
     the free response or a trust region removes most of it (total variation, 120 s)."""
     tv = {}
-    for name, extra in {"plain": {}, "free": {"ltv": {"linearise_about": "free_response"}},
-                        "trust": {"ltv": {"trust_region_rad": 0.1}}}.items():
+    for name, extra in {
+        "plain": {},
+        "free": {"ltv": {"linearise_about": "free_response"}},
+        "trust": {"ltv": {"trust_region_rad": 0.1}},
+    }.items():
         tr = simulate(build(scen(offset=50.0, duration=120.0, **{**{"horizon_steps": 30}, **extra})))
         tv[name] = float(np.sum(np.abs(np.diff(tr.beta_rad))))
         assert abs(tr.state[-1, IK]) < 1.0, name  # still converges
@@ -153,11 +168,26 @@ def test_remedies_reduce_chatter_on_the_paper_case():
 
 def test_sweep_over_remedy_options(cli, tmp_path):
     p = tmp_path / "s.yaml"
-    p.write_text("name: sw\nduration_s: 4\ninitial: {offset_m: 10}\n"
-                 "controller: {model: ltv, horizon_steps: 8, weights: {mode: constant}}\n")
-    res = cli("sweep", p, "--offsets", "10:20:10", "--set", "controller.sqp_iterations=1,3",
-              "--set", "controller.ltv.linearise_about=shifted_tail,free_response", "--workers", "1",
-              "-o", tmp_path / "o.h5", "-q", "--summary-only")
+    p.write_text(
+        "name: sw\nduration_s: 4\ninitial: {offset_m: 10}\n"
+        "controller: {model: ltv, horizon_steps: 8, weights: {mode: constant}}\n"
+    )
+    res = cli(
+        "sweep",
+        p,
+        "--offsets",
+        "10:20:10",
+        "--set",
+        "controller.sqp_iterations=1,3",
+        "--set",
+        "controller.ltv.linearise_about=shifted_tail,free_response",
+        "--workers",
+        "1",
+        "-o",
+        tmp_path / "o.h5",
+        "-q",
+        "--summary-only",
+    )
     assert res.exit_code == 0, res.stderr
     import h5py
 

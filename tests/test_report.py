@@ -56,10 +56,14 @@ def html_figures(text: str) -> dict[str, bytes]:
 def html_tables(text: str) -> dict[str, tuple[list[str], list[list[str]]]]:
     """Caption -> (header cells, body rows), all unescaped."""
     out = {}
-    for m in re.finditer(r"<table><caption>(.*?)</caption><thead>(.*?)</thead><tbody>(.*?)</tbody></table>", text, re.S):
+    for m in re.finditer(
+        r"<table><caption>(.*?)</caption><thead>(.*?)</thead><tbody>(.*?)</tbody></table>", text, re.S
+    ):
         header = [unescape(c) for c in re.findall(r"<th>(.*?)</th>", m.group(2), re.S)]
-        rows = [[unescape(c) for c in re.findall(r"<td>(.*?)</td>", r, re.S)]
-                for r in re.findall(r"<tr>(.*?)</tr>", m.group(3), re.S)]
+        rows = [
+            [unescape(c) for c in re.findall(r"<td>(.*?)</td>", r, re.S)]
+            for r in re.findall(r"<tr>(.*?)</tr>", m.group(3), re.S)
+        ]
         out[unescape(m.group(1))] = (header, rows)
     return out
 
@@ -116,8 +120,13 @@ def sweeps(tmp_path_factory):
 
     d = tmp_path_factory.mktemp("report-sweeps")
     scen = {
-        "name": "flat-sweep", "duration_s": 60.0, "dt_s": 0.2, "seed": 1,
-        "initial": {"offset_m": 5.0}, "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
+        "name": "flat-sweep",
+        "duration_s": 60.0,
+        "dt_s": 0.2,
+        "seed": 1,
+        "initial": {"offset_m": 5.0},
+        "reference": {"altitude_m": 50.0},
+        "seafloor": {"model": "flat"},
         "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
     }
     sp = d / "flat.yaml"
@@ -143,8 +152,14 @@ def sweep_copy(sweeps, tmp_path):
 def sweep_rows(h5: Path) -> list[dict]:
     with h5py.File(h5, "r") as f:
         tab = f["cases"][:]
-    return [{"model": r["controller.model"].decode(), "offset": float(r["initial.offset_m"]),
-             "verdict": r["verdict"].decode()} for r in tab]
+    return [
+        {
+            "model": r["controller.model"].decode(),
+            "offset": float(r["initial.offset_m"]),
+            "verdict": r["verdict"].decode(),
+        }
+        for r in tab
+    ]
 
 
 def expected_region(rows: list[dict], model: str) -> str:
@@ -198,8 +213,15 @@ def test_several_runs_overlaid(cli, runs):
     target = runs[0].parent / "fig3-report" / "report.html"
     text = target.read_text(encoding="utf-8")
     figs = html_figures(text)
-    expected = {"runs_overlay", "fig3_three_panel", "fig6_three_panel", "transient", "pitch", "fig3_estimation",
-                "fig6_estimation"}
+    expected = {
+        "runs_overlay",
+        "fig3_three_panel",
+        "fig6_three_panel",
+        "transient",
+        "pitch",
+        "fig3_estimation",
+        "fig6_estimation",
+    }
     assert set(figs) == expected
     sizes = {k: png_size(v) for k, v in figs.items()}
     assert sizes["runs_overlay"][1] > sizes["pitch"][1]  # the three-panel figure is taller than the pitch strip
@@ -215,7 +237,7 @@ def test_several_runs_overlaid(cli, runs):
         assert n in out and v in out
     assert str(target) in flat(out)
     assert "7 figures" in out
-    (cap, (head, rows)), = [(k, v) for k, v in html_tables(text).items() if k.startswith("Run versus run")]
+    ((cap, (head, rows)),) = [(k, v) for k, v in html_tables(text).items() if k.startswith("Run versus run")]
     assert head == ["figure", facts[0][0], facts[1][0], f"difference to {facts[0][0]}"]
     vrow = [r for r in rows if r[0] == "verdict"][0]
     assert vrow[3] == ("same" if facts[0][1] == facts[1][1] else "differs")
@@ -230,8 +252,15 @@ def test_markdown_from_runs(cli, runs, tmp_path):
     assert not (outdir / "report.html").exists()
     refs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
     names = {Path(r).stem for r in refs}
-    assert names == {"runs_overlay", "fig3_three_panel", "fig6_three_panel", "transient", "pitch", "fig3_estimation",
-                     "fig6_estimation"}
+    assert names == {
+        "runs_overlay",
+        "fig3_three_panel",
+        "fig6_three_panel",
+        "transient",
+        "pitch",
+        "fig3_estimation",
+        "fig6_estimation",
+    }
     assert all(r.endswith(".png") and "/" not in r for r in refs)
     for r in refs:
         png_size((outdir / r).read_bytes())
@@ -424,8 +453,12 @@ def test_summary_only_sweep(cli, sweep_copy, tmp_path):
     rows = sweep_rows(h5)
     res = cli("report", h5)
     assert res.exit_code == 0, (res.stdout, res.stderr)
-    check_sweep_html((h5.parent / "summary-report" / "report.html").read_text(encoding="utf-8"),
-                     "summary", rows, {"roa", "settling_tv", "solve_time"})
+    check_sweep_html(
+        (h5.parent / "summary-report" / "report.html").read_text(encoding="utf-8"),
+        "summary",
+        rows,
+        {"roa", "settling_tv", "solve_time"},
+    )
     res = cli("report", h5, "--format", "md", "-o", tmp_path / "md")
     assert res.exit_code == 0, (res.stdout, res.stderr)
     md = (tmp_path / "md" / "report.md").read_text(encoding="utf-8")
@@ -586,18 +619,41 @@ def test_size_sweep_gets_the_oscillation_and_settling_against_size_figure(tmp_pa
     """A sweep with a vehicle.length_scale axis (the base scenario names the vehicle as a string)
     reports oscillation and settling time against the size; a sweep without one does not."""
     import yaml as _yaml
-
-    from auvsim.app.cli import app
     from typer.testing import CliRunner
 
+    from auvsim.app.cli import app
+
     scen = tmp_path / "s.yaml"
-    scen.write_text(_yaml.safe_dump({"name": "size", "duration_s": 6, "vehicle": "default", "seafloor": {"model": "flat"},
-                                     "initial": {"offset_m": 5.0}, "estimator": {"kind": "truth"},
-                                     "controller": {"model": "ltv", "horizon_steps": 10,
-                                                    "weights": {"mode": "state_dependent"}}}))
+    scen.write_text(
+        _yaml.safe_dump(
+            {
+                "name": "size",
+                "duration_s": 6,
+                "vehicle": "default",
+                "seafloor": {"model": "flat"},
+                "initial": {"offset_m": 5.0},
+                "estimator": {"kind": "truth"},
+                "controller": {"model": "ltv", "horizon_steps": 10, "weights": {"mode": "state_dependent"}},
+            }
+        )
+    )
     out = tmp_path / "size.h5"
-    r = CliRunner().invoke(app, ["sweep", str(scen), "--offsets", "5:10:5", "--set", "vehicle.length_scale=1,2",
-                                 "--workers", "1", "-q", "-o", str(out)])
+    r = CliRunner().invoke(
+        app,
+        [
+            "sweep",
+            str(scen),
+            "--offsets",
+            "5:10:5",
+            "--set",
+            "vehicle.length_scale=1,2",
+            "--workers",
+            "1",
+            "-q",
+            "-o",
+            str(out),
+        ],
+    )
     assert r.exit_code == 0, r.output
     r = CliRunner().invoke(app, ["report", str(out), "-o", str(tmp_path / "rep"), "--format", "md"])
     assert r.exit_code == 0, r.output
@@ -631,7 +687,9 @@ def test_a_damaged_axis_value_in_a_sweep_table_names_the_file(cli, tmp_path):
     sp = tmp_path / "s.yaml"
     sp.write_text(yaml.safe_dump(sc))
     out = tmp_path / "sw.h5"
-    res = cli("sweep", sp, "--offsets", "0:10:10", "--set", "controller.model=lti,ltv", "--workers", "1", "-o", out, "-q")
+    res = cli(
+        "sweep", sp, "--offsets", "0:10:10", "--set", "controller.model=lti,ltv", "--workers", "1", "-o", out, "-q"
+    )
     assert res.exit_code == 0, res.stderr
     with h5py.File(out, "r+") as f:
         t = f["cases"][:]
@@ -654,8 +712,20 @@ def test_the_region_map_labels_marks_and_legends(cli, tmp_path, monkeypatch):
 
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "s.h5"
-    res = cli("sweep", root / "scenarios" / "paper" / "fig5_ltv_const_50m.yaml", "--offsets", "0:20:20",
-              "--set", "duration_s=40", "--set", "controller.model=lti,ltv", "--summary-only", "-q", "-o", out)
+    res = cli(
+        "sweep",
+        root / "scenarios" / "paper" / "fig5_ltv_const_50m.yaml",
+        "--offsets",
+        "0:20:20",
+        "--set",
+        "duration_s=40",
+        "--set",
+        "controller.model=lti,ltv",
+        "--summary-only",
+        "-q",
+        "-o",
+        out,
+    )
     assert res.exit_code == 0, res.stderr
     drawn = []
     monkeypatch.setattr(F, "_png", lambda fig, tight=True: drawn.append(fig) or b"")

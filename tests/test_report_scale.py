@@ -24,9 +24,16 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = {"name": "scale", "duration_s": 4.0, "dt_s": 0.2, "seed": 1, "initial": {"offset_m": 5.0},
-            "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
-            "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}}}
+SCENARIO = {
+    "name": "scale",
+    "duration_s": 4.0,
+    "dt_s": 0.2,
+    "seed": 1,
+    "initial": {"offset_m": 5.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
+    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
+}
 
 
 def _summary(offset: float) -> dict:
@@ -41,8 +48,8 @@ def build_sweep(path: Path, n_cfg: int, n_off: int, seeds: int = 1, summary_only
     """A complete sweep file of ``n_off`` offsets x ``n_cfg`` cruise speeds x ``seeds``, as the
     driver writes it (same attributes, table and groups), with synthetic summaries."""
     from auvsim import __version__
-    from auvsim.results.runfile import SCHEMA_VERSION
     from auvsim.app.sweep import OFFSET_KEY, SweepFile, expand, load_sweep, make_row, row_dtype
+    from auvsim.results.runfile import SCHEMA_VERSION
 
     sp = path.with_suffix(".yaml")
     sp.write_text(yaml.safe_dump(SCENARIO), encoding="utf-8")
@@ -53,11 +60,20 @@ def build_sweep(path: Path, n_cfg: int, n_off: int, seeds: int = 1, summary_only
     i_off = list(spec.axes).index(OFFSET_KEY)
     results = [{"key": c.key, "summary": _summary(c.values[i_off]), "error": "", "wall_time_s": 0.0} for c in cases]
     rows = np.concatenate([make_row(dtype, spec, c, r) for c, r in zip(cases, results)])
-    attrs = {"auvsim_version": __version__, "schema_version": SCHEMA_VERSION, "scenario_yaml": spec.text,
-             "scenario_name": "scale", "sweep_spec": spec.to_json(), "seed": 1,
-             "seeds": json.dumps(sorted({c.seed for c in cases})), "n_grid_cases": len(cases),
-             "summary_only": summary_only, "refine": False, "created": "2026-01-01T00:00:00+00:00",
-             "piqp_version": "0"}
+    attrs = {
+        "auvsim_version": __version__,
+        "schema_version": SCHEMA_VERSION,
+        "scenario_yaml": spec.text,
+        "scenario_name": "scale",
+        "sweep_spec": spec.to_json(),
+        "seed": 1,
+        "seeds": json.dumps(sorted({c.seed for c in cases})),
+        "n_grid_cases": len(cases),
+        "summary_only": summary_only,
+        "refine": False,
+        "created": "2026-01-01T00:00:00+00:00",
+        "piqp_version": "0",
+    }
     sf = SweepFile(path, spec, summary_only, attrs, dtype)
     sf.create()
     f = sf.f
@@ -181,14 +197,16 @@ def test_probe_is_bounded_by_cpu_time_not_the_wall_clock(tmp_path):
     imports) is ended by its own RLIMIT_CPU and the file refused as one whose reading does not
     finish; the wall clock plays no part, so a loaded machine cannot make a good file look
     damaged (it had a 60 s wall-clock timeout)."""
-    from auvsim.results import probe
     from auvsim.core.errors import ResultsError
+    from auvsim.results import probe
 
     full = build_sweep(tmp_path / "full.h5", 2, 3, summary_only=False)
     assert probe.probe_hdf5(full, cpu_s=1) == "cases"  # a good file needs well under a second of CPU
-    with mock.patch.object(probe, "_PROBE", probe._PROBE.replace("import h5py\n", "import h5py\nwhile True: pass\n", 1)):
-        with pytest.raises(ResultsError, match="reading it does not finish"):
-            probe.probe_hdf5(full, cpu_s=1)
+    with (
+        mock.patch.object(probe, "_PROBE", probe._PROBE.replace("import h5py\n", "import h5py\nwhile True: pass\n", 1)),
+        pytest.raises(ResultsError, match="reading it does not finish"),
+    ):
+        probe.probe_hdf5(full, cpu_s=1)
 
 
 def test_per_step_solve_times_of_a_small_full_sweep_are_read(tmp_path):
@@ -264,11 +282,22 @@ def test_crafted_3000_by_3000_spec_is_refused_without_hanging(tmp_path):
     rows: refused before any configuration is enumerated, in one line (subprocess: a hang
     would end in the guard's timeout, not stall the suite)."""
     p = build_sweep(tmp_path / "crafted.h5", 2, 3)
-    _craft_axes(p, {"initial.offset_m": [float(i) for i in range(3000)],
-                    "cruise_speed_mps": [1.0 + i / 1000 for i in range(3000)]})
+    _craft_axes(
+        p,
+        {
+            "initial.offset_m": [float(i) for i in range(3000)],
+            "cruise_speed_mps": [1.0 + i / 1000 for i in range(3000)],
+        },
+    )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    res = subprocess.run([sys.executable, "-m", "auvsim", "report", str(p), "-o", str(tmp_path / "rep")],
-                         capture_output=True, text=True, env=env, timeout=300, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [sys.executable, "-m", "auvsim", "report", str(p), "-o", str(tmp_path / "rep")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 2, (res.stdout, res.stderr)
     err = " ".join(res.stderr.split())
     assert str(p) in err and "too large to report" in err and "9000000 cases" in err
@@ -318,8 +347,8 @@ def test_external_link_at_the_root_of_a_table_read_sweep_is_refused(cli, tmp_pat
 
 def test_roa_rows_are_grouped_in_one_pass(big):
     """roa_table_rows visits each case a bounded number of times, not once per configuration."""
-    from auvsim.results.runfile import open_results
     from auvsim.app.sweep import load_sweep_state, roa, roa_table_rows
+    from auvsim.results.runfile import open_results
 
     with open_results(big, deep_links=False) as f:
         state, _ = load_sweep_state(f, str(big))

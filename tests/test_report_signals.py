@@ -14,6 +14,7 @@ process's end with a generous timeout (a hang fails rather than blocks the suite
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -26,10 +27,17 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 SIGNALS = {"SIGINT": signal.SIGINT, "SIGTERM": signal.SIGTERM, "SIGHUP": signal.SIGHUP}
-SMALL = {"name": "small", "duration_s": 4.0, "dt_s": 0.2, "seed": 1, "initial": {"offset_m": 5.0},
-         "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
-         "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
-         "metrics": {"hold_s": 1.0}}
+SMALL = {
+    "name": "small",
+    "duration_s": 4.0,
+    "dt_s": 0.2,
+    "seed": 1,
+    "initial": {"offset_m": 5.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
+    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
+    "metrics": {"hold_s": 1.0},
+}
 
 _MAIN = """
 from auvsim.app.cli import main
@@ -46,19 +54,21 @@ def wait_for_the_signal():
 """
 
 
-
 def _held(module: str, name: str, phase: str, after: bool = False) -> str:
     """A wrapper script that replaces ``module.name`` by a function that touches ``at-PHASE`` and
     holds until the signal has come, before the real call (or ``after`` it)."""
     hold = f'    Path("at-{phase}").touch()\n    wait_for_the_signal()\n'
     body = f"    out = real(*a, **k)\n{hold}    return out\n" if after else f"{hold}    return real(*a, **k)\n"
-    return _WAIT + f"""
+    return (
+        _WAIT
+        + f"""
 from pathlib import Path
 import {module} as target
 real = target.{name}
 def held(*a, **k):
 {body}target.{name} = held
 """
+    )
 
 
 HOLDS = {
@@ -84,7 +94,8 @@ probe._PROBE = ("from pathlib import Path\\nimport time\\nPath('at-probe').touch
     # the report reads the first file (after its probe)
     "read": _held("auvsim.app.report", "read_file", "read"),
     # the second figure is drawn and about to be rendered
-    "render": _WAIT + """
+    "render": _WAIT
+    + """
 from pathlib import Path
 import auvsim.app.report.figures as figures
 real = figures._png
@@ -105,15 +116,24 @@ figures._png = held
 
 
 def env() -> dict:
-    e = {k: v for k, v in os.environ.items() if k not in ("AUVSIM_LIFELINE_PARENT", "PYTHONWARNINGS", "PYTHONDEVMODE",
-                                                           "PYTHONINSPECT")}
+    e = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("AUVSIM_LIFELINE_PARENT", "PYTHONWARNINGS", "PYTHONDEVMODE", "PYTHONINSPECT")
+    }
     e["PYTHONPATH"] = str(ROOT) + (os.pathsep + e["PYTHONPATH"] if e.get("PYTHONPATH") else "")
     return e
 
 
 def auvsim(*args, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "auvsim", *map(str, args)], cwd=cwd, env=env(), capture_output=True,
-                          stdin=subprocess.DEVNULL, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "auvsim", *map(str, args)],
+        cwd=cwd,
+        env=env(),
+        capture_output=True,
+        stdin=subprocess.DEVNULL,
+        timeout=300,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -121,8 +141,10 @@ def inputs(tmp_path_factory) -> Path:
     """A folder with a real run file ``r.h5`` and a real sweep file ``w.h5`` (three offsets), made once."""
     d = tmp_path_factory.mktemp("report-inputs")
     (d / "s.yaml").write_text(yaml.safe_dump(SMALL, sort_keys=False), encoding="utf-8")
-    for args in (("run", "s.yaml", "-o", "r.h5", "-q"),
-                 ("sweep", "s.yaml", "--offsets", "0:2:1", "--workers", "1", "-o", "w.h5", "-q")):
+    for args in (
+        ("run", "s.yaml", "-o", "r.h5", "-q"),
+        ("sweep", "s.yaml", "--offsets", "0:2:1", "--workers", "1", "-o", "w.h5", "-q"),
+    ):
         res = auvsim(*args, cwd=d)
         assert res.returncode == 0, res.stderr.decode(errors="replace")[-3000:]
     return d
@@ -143,19 +165,23 @@ def start():
 
     def _start(phase: str, *args, cwd: Path) -> subprocess.Popen:
         code = "import sys\n" + HOLDS[phase] + _MAIN
-        proc = subprocess.Popen([sys.executable, "-c", code, *map(str, args)], cwd=cwd, env=env(),
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
-                                start_new_session=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-c", code, *map(str, args)],
+            cwd=cwd,
+            env=env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
         procs.append(proc)
         return proc
 
     yield _start
     for proc in procs:
         if proc.returncode is None:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
             proc.communicate()
 
 
@@ -194,9 +220,11 @@ IDS = [f"{sig}-{'group' if group else 'alone'}" for sig, group in CASES]
 # the everyday suite: each phase once, each signal and each target (group, the report alone) at
 # least once; the probe with the report alone (its child must be ended too); the rest is thorough
 EVERYDAY = {("start", "SIGINT-group"), ("probe", "SIGTERM-alone"), ("read", "SIGHUP-group"), ("render", "SIGINT-alone")}
-PHASE_CASES = [pytest.param(phase, sig, group, id=f"{i}-{phase}",
-                            marks=() if (phase, i) in EVERYDAY else pytest.mark.thorough)
-               for phase in ("start", "probe", "read", "render") for (sig, group), i in zip(CASES, IDS)]
+PHASE_CASES = [
+    pytest.param(phase, sig, group, id=f"{i}-{phase}", marks=() if (phase, i) in EVERYDAY else pytest.mark.thorough)
+    for phase in ("start", "probe", "read", "render")
+    for (sig, group), i in zip(CASES, IDS)
+]
 
 
 @pytest.mark.parametrize("phase,sig,to_group", PHASE_CASES)
@@ -212,9 +240,15 @@ def test_signal_before_anything_is_written(here, start, wait_until, phase, sig, 
     nothing_written(here)
 
 
-@pytest.mark.parametrize("sig,to_group", [("SIGINT", True), pytest.param("SIGTERM", False, marks=pytest.mark.thorough),
-                                         pytest.param("SIGHUP", True, marks=pytest.mark.thorough)],
-                         ids=["SIGINT-group", "SIGTERM-alone", "SIGHUP-group"])
+@pytest.mark.parametrize(
+    "sig,to_group",
+    [
+        ("SIGINT", True),
+        pytest.param("SIGTERM", False, marks=pytest.mark.thorough),
+        pytest.param("SIGHUP", True, marks=pytest.mark.thorough),
+    ],
+    ids=["SIGINT-group", "SIGTERM-alone", "SIGHUP-group"],
+)
 def test_signal_while_the_files_are_written(here, start, wait_until, sig, to_group):
     """--format md, its figures already in the temporary folder, report.md being made: the
     temporary folder and what it held are removed, no report folder appears."""
@@ -242,8 +276,10 @@ def test_an_interrupted_report_leaves_the_old_one_alone(here, start, wait_until)
     assert sorted(p.name for p in here.iterdir() if not p.name.startswith("at-")) == ["r.h5", "rep", "w.h5"]
 
 
-@pytest.mark.parametrize("sig", [pytest.param("SIGINT", marks=pytest.mark.thorough), "SIGTERM",
-                                 pytest.param("SIGHUP", marks=pytest.mark.thorough)])
+@pytest.mark.parametrize(
+    "sig",
+    [pytest.param("SIGINT", marks=pytest.mark.thorough), "SIGTERM", pytest.param("SIGHUP", marks=pytest.mark.thorough)],
+)
 def test_signal_once_the_report_has_its_name(here, start, wait_until, sig):
     """The report is whole when the signal comes: it stays, and the command still ends 128 + n,
     saying so (its tables are not printed)."""

@@ -12,11 +12,11 @@ import pytest
 import yaml
 
 import auvsim
-from auvsim.results.metrics import MetricSpec, settling_time, summarise
 from auvsim.mpc.base import Status
+from auvsim.results.metrics import MetricSpec, settling_time, summarise
+from auvsim.results.runfile import ResultsError, open_results
 
 SOLVED, STATUS_NOT_RUN = Status.SOLVED, Status.NOT_RUN
-from auvsim.results.runfile import ResultsError, open_results
 
 VERDICTS = {"converged", "converged, oscillating", "not converged", "diverged", "collision", "stalled", "unreliable"}
 STATE_COLUMNS = "u,w,q,theta,kappa,x_f"
@@ -25,9 +25,19 @@ TIMING_SUMMARY = {f"{a}_{b}_ms" for a in ("solve_time", "step_time") for b in ("
 
 REQUIRED_FILE_ATTRS = {"auvsim_version", "schema_version", "kind", "scenario_yaml", "seed", "created", "vehicle_yaml"}
 REQUIRED_DATASETS = {
-    "time_s": 1, "plant/state": 2, "plant/altitude_m": 1, "plant/position_m": 2, "seafloor/height_m": 1,
-    "estimate/state": 2, "estimate/covariance_diag": 2, "control/beta_rad": 1, "control/input_weight": 1,
-    "solver/status": 1, "solver/iterations": 1, "solver/solve_time_s": 1, "step_time_s": 1,
+    "time_s": 1,
+    "plant/state": 2,
+    "plant/altitude_m": 1,
+    "plant/position_m": 2,
+    "seafloor/height_m": 1,
+    "estimate/state": 2,
+    "estimate/covariance_diag": 2,
+    "control/beta_rad": 1,
+    "control/input_weight": 1,
+    "solver/status": 1,
+    "solver/iterations": 1,
+    "solver/solve_time_s": 1,
+    "step_time_s": 1,
 }
 REQUIRED_SUMMARY = {"verdict", "settling_time_s", "tv_beta_rad", "qp_failures"}
 
@@ -72,7 +82,7 @@ def test_file_attributes(run):
         assert int(f.attrs["seed"]) == raw["seed"]
         created = dt.datetime.fromisoformat(_s(f.attrs["created"]))
         assert created.tzinfo is not None
-        assert abs((dt.datetime.now(dt.timezone.utc) - created).total_seconds()) < 3600
+        assert abs((dt.datetime.now(dt.UTC) - created).total_seconds()) < 3600
         from auvsim.vehicle import default_vehicle_text
 
         assert _s(f.attrs["vehicle_yaml"]) == default_vehicle_text()
@@ -129,10 +139,11 @@ def test_summary_group(run):
     with h5py.File(h5, "r") as f:
         assert isinstance(f["summary"], h5py.Group)
         attrs = {k: _s(v) for k, v in f["summary"].attrs.items()}
-        assert REQUIRED_SUMMARY <= set(attrs), REQUIRED_SUMMARY - set(attrs)
+        assert set(attrs) >= REQUIRED_SUMMARY, REQUIRED_SUMMARY - set(attrs)
         assert attrs["verdict"] in VERDICTS
-        assert int(attrs["qp_failures"]) == int(np.sum((f["solver/status"][:] != SOLVED)
-                                                       & (f["solver/status"][:] != STATUS_NOT_RUN)))
+        assert int(attrs["qp_failures"]) == int(
+            np.sum((f["solver/status"][:] != SOLVED) & (f["solver/status"][:] != STATUS_NOT_RUN))
+        )
         beta = f["control/beta_rad"][:]
         beta = beta[np.isfinite(beta)]
         assert attrs["tv_beta_rad"] == pytest.approx(np.sum(np.abs(np.diff(beta))), rel=1e-9, abs=1e-12)
@@ -301,14 +312,18 @@ def _content(path):
             if name not in TIMING_DATASETS:
                 a = d[()]
                 data[name] = (a.dtype.str, a.shape, a.tobytes())
+
         def grab(name, obj):
             for k, v in obj.attrs.items():
                 if (name, k) in {("/", "created"), ("/", "history")} or (name == "summary" and k in TIMING_SUMMARY):
                     continue
                 if k in ("DIMENSION_LIST", "REFERENCE_LIST"):  # dimension scales: references, compared by name
-                    attrs[(name, k)] = [[sc.name for sc in dim.values()] for dim in obj.dims] if k == "DIMENSION_LIST" else ""
+                    attrs[(name, k)] = (
+                        [[sc.name for sc in dim.values()] for dim in obj.dims] if k == "DIMENSION_LIST" else ""
+                    )
                     continue
                 attrs[(name, k)] = np.asarray(v).tobytes() if not isinstance(v, (str, bytes)) else _s(v)
+
         grab("/", f)
         f.visititems(grab)
     return data, attrs
@@ -411,11 +426,12 @@ def test_os_error_while_writing_is_bad_output(short_paper, cli, tmp_path, tmp_le
     assert not out.exists() and tmp_leftovers(tmp_path) == []
 
 
-@pytest.mark.parametrize("exc, code", [(RuntimeError("simulation blew up"), 1), (KeyboardInterrupt(), 130)],
-                         ids=["error", "interrupt"])
+@pytest.mark.parametrize(
+    "exc, code", [(RuntimeError("simulation blew up"), 1), (KeyboardInterrupt(), 130)], ids=["error", "interrupt"]
+)
 def test_failure_during_simulation_leaves_no_file(short_paper, cli, tmp_path, tmp_leftovers, monkeypatch, exc, code):
-    import auvsim.loop.simulate
     import auvsim.app.runner
+    import auvsim.loop.simulate
 
     calls = []
 
@@ -584,8 +600,9 @@ def test_state_bound_violation():
 def _smooth_and_chattering(n=1250, dt=0.2, seed=0):
     t = np.arange(n) * dt
     rng = np.random.default_rng(seed)
-    sweep = np.concatenate([np.linspace(0, 0.5, 50), np.linspace(0.5, -0.5, 100), np.linspace(-0.5, 0, 50),
-                            np.zeros(n - 200)])  # one full-up, full-down manoeuvre
+    sweep = np.concatenate(
+        [np.linspace(0, 0.5, 50), np.linspace(0.5, -0.5, 100), np.linspace(-0.5, 0, 50), np.zeros(n - 200)]
+    )  # one full-up, full-down manoeuvre
     bang = np.concatenate([np.full(50, 0.5), np.full(50, -0.5), np.zeros(n - 100)])  # bang-bang, two switches
     noisy = 0.3 * np.sin(2 * np.pi * 0.05 * t) + 2e-3 * rng.standard_normal(n)  # slow, with sensor dither
     chatter = np.where(np.arange(n) % 2 == 0, 0.5, -0.5) * (t < 40)  # sampling-rate chatter for 40 s
@@ -665,10 +682,26 @@ def test_put_attrs_writes_what_h5py_writes(tmp_path):
     ``attrs[k] = v``, for every kind of value a summary holds and for the fallbacks."""
     from auvsim.results import h5io
 
-    values = {"f": 1.25, "nan": math.nan, "inf": -math.inf, "i": 7, "big": 2**40, "neg": -3, "b": True,
-              "bf": False, "s": "converged", "u": "Ünïcode", "empty": "", "npf": np.float64(2.5),
-              "np32": np.float32(0.5), "npi": np.int32(4), "npb": np.bool_(True), "list": [1.0, 2.0],
-              "arr": np.arange(3.0), "bytes": b"raw"}
+    values = {
+        "f": 1.25,
+        "nan": math.nan,
+        "inf": -math.inf,
+        "i": 7,
+        "big": 2**40,
+        "neg": -3,
+        "b": True,
+        "bf": False,
+        "s": "converged",
+        "u": "Ünïcode",
+        "empty": "",
+        "npf": np.float64(2.5),
+        "np32": np.float32(0.5),
+        "npi": np.int32(4),
+        "npb": np.bool_(True),
+        "list": [1.0, 2.0],
+        "arr": np.arange(3.0),
+        "bytes": b"raw",
+    }
     with h5io.writing(tmp_path / "a.h5") as f:
         ref, fast = f.create_group("ref"), f.create_group("fast")
         for k, v in values.items():

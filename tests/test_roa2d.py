@@ -17,11 +17,11 @@ import h5py
 import numpy as np
 import pytest
 import yaml
+from test_sweep import SMALL as SWEEP_SMALL
+from test_sweep import Interrupted, SerialExecutor
 
 from auvsim.app import sweep as sw
 from auvsim.app.sweep import executors, roa2d
-from test_sweep import SMALL as SWEEP_SMALL
-from test_sweep import Interrupted, SerialExecutor
 from auvsim.scenario import ScenarioError
 
 OFF, PITCH = sw.OFFSET_KEY, "initial.pitch_rad"
@@ -107,7 +107,7 @@ def test_half_plane_is_resolved_where_its_boundary_is_and_only_there():
         row = sorted((x, v) for (x, yy), v in labels.items() if abs(yy - y) < 1e-9)
         brackets = [(a, b) for (a, va), (b, vb) in zip(row, row[1:]) if va != vb]
         assert len(brackets) == 1, (y, brackets)
-        (a, b), = brackets
+        ((a, b),) = brackets
         assert a < 23.4 + 20 * y <= b and b - a <= 0.3125 + 1e-9
     # the area: the true one lies within the bounds, the estimate within one boundary band of it
     _cells, areas, boundary, size = roa2d.map_plane(xs, ys, members_of(labels), res)
@@ -158,7 +158,7 @@ def test_a_boundary_crossing_a_cell_whose_corners_agree_is_followed_through_its_
     xs, ys, res = grid(0, 40, 10), [0.0, 1.0], (0.5, 0.1)
 
     def edge(y):
-        return 17 + 9 * math.exp(-((y - 0.5) / 0.15) ** 2)
+        return 17 + 9 * math.exp(-(((y - 0.5) / 0.15) ** 2))
 
     def inside(x, y):
         return x < edge(y)
@@ -216,14 +216,32 @@ def test_boundary_segments_of_one_cell():
 
 # == the sweep's plane ===========================================================================
 def fake_rows(spec, cases, verdict):
-    return {c.key: sw.Row(c, verdict(c), {"settling_time_s": 1.0, "tv_beta_rad": 1.0,
-                                          "backward_duration_s": 0.0, "state_bound_violation_max": math.nan},
-                          "", 0.0) for c in cases}
+    return {
+        c.key: sw.Row(
+            c,
+            verdict(c),
+            {
+                "settling_time_s": 1.0,
+                "tv_beta_rad": 1.0,
+                "backward_duration_s": 0.0,
+                "state_bound_violation_max": math.nan,
+            },
+            "",
+            0.0,
+        )
+        for c in cases
+    }
 
 
 def test_plane_rounds_of_a_sweep_with_configurations_and_seeds():
-    spec = sw.SweepSpec("x", "", {"seed": 3}, Path("."), {OFF: grid(0, 40, 10), PITCH: [-0.2, 0.0, 0.2],
-                                                          "controller.model": ["lti", "ltv"]}, 2)
+    spec = sw.SweepSpec(
+        "x",
+        "",
+        {"seed": 3},
+        Path("."),
+        {OFF: grid(0, 40, 10), PITCH: [-0.2, 0.0, 0.2], "controller.model": ["lti", "ltv"]},
+        2,
+    )
     res = roa2d.Resolution(1.0, PITCH, 0.05)
     edge = {"lti": 13.3, "ltv": 27.9}
 
@@ -253,15 +271,16 @@ def test_plane_rounds_of_a_sweep_with_configurations_and_seeds():
     maps = {m.config["controller.model"]: m for m in sw.region_maps(spec, rows, res)}
     # ltv: converged where x < 27.9 + 10 y; lti: repetition 1 fails from 11.3 m at every pitch, and a
     # point counts only when every repetition converged: x < min(13.3 + 10 y, 11.3)
-    true_area = {"ltv": 0.4 * 27.9,
-                 "lti": sum(min(13.3 + 10 * y, 11.3) for y in np.linspace(-0.2, 0.2, 40001)) / 40001 * 0.4}
+    true_area = {
+        "ltv": 0.4 * 27.9,
+        "lti": sum(min(13.3 + 10 * y, 11.3) for y in np.linspace(-0.2, 0.2, 40001)) / 40001 * 0.4,
+    }
     for model, m in maps.items():
         est, lo, hi = m.areas["attraction"]
         assert lo <= true_area[model] <= hi
         assert est == pytest.approx(true_area[model], abs=0.5 * (hi - lo))
         assert m.cell_size[0] <= 1.0 and m.cell_size[1] <= 0.05 + 1e-9
-        assert m.grid_cases == 41 * 9 * 2 and m.cases == sum(
-            1 for r in rows.values() if r.case.values[2] == model)
+        assert m.grid_cases == 41 * 9 * 2 and m.cases == sum(1 for r in rows.values() if r.case.values[2] == model)
         rec = m.record()
         assert rec["axes"] == [OFF, PITCH] and rec["area_units"] == "m rad"
         assert json.loads(json.dumps(rec)) == rec
@@ -289,30 +308,36 @@ def spec_2d(**axes):
     return sw.SweepSpec("x", "", {"seed": 0}, Path("."), {OFF: grid(0, 40, 10), PITCH: [-0.2, 0.0, 0.2], **axes})
 
 
-@pytest.mark.parametrize("items, want", [
-    (["0.1"], roa2d.Resolution(0.1)),
-    ([f"{OFF}=0.25"], roa2d.Resolution(0.25)),
-    (["0.5", f"{PITCH}=0.05"], roa2d.Resolution(0.5, PITCH, 0.05)),
-    ([f"0.5,{PITCH}=0.05"], roa2d.Resolution(0.5, PITCH, 0.05)),
-    ([f"{PITCH}=0.05"], roa2d.Resolution(1.0, PITCH, 0.05)),
-])
+@pytest.mark.parametrize(
+    "items, want",
+    [
+        (["0.1"], roa2d.Resolution(0.1)),
+        ([f"{OFF}=0.25"], roa2d.Resolution(0.25)),
+        (["0.5", f"{PITCH}=0.05"], roa2d.Resolution(0.5, PITCH, 0.05)),
+        ([f"0.5,{PITCH}=0.05"], roa2d.Resolution(0.5, PITCH, 0.05)),
+        ([f"{PITCH}=0.05"], roa2d.Resolution(1.0, PITCH, 0.05)),
+    ],
+)
 def test_resolution_forms(items, want):
     assert sw.parse_resolution(items, spec_2d()) == want
 
 
-@pytest.mark.parametrize("items, message", [
-    (["0"], "--resolution 0: expected a number > 0"),
-    (["-1"], "expected a number > 0"),
-    (["nan"], "expected a number > 0"),
-    (["abc"], "expected a number > 0, got 'abc'"),
-    (["1e-9"], "finer than auvsim resolves"),
-    (["0.5,0.2"], "the offset's resolution is given twice"),
-    ([f"{PITCH}="], "expected R (the offset's resolution, m) or KEY=R"),
-    (["initial.heave_mps=0.1"], "initial.heave_mps is not an axis of the sweep; sweep it with --set"),
-    (["controller.horizon_steps=2"], "must be an initial-state key"),
-    ([f"{PITCH}=0.05", f"{PITCH}=0.1"], "the resolution of initial.pitch_rad is given twice"),
-    ([f"{PITCH}=0.05", "initial.surge_mps=0.1"], "a region has two axes"),
-])
+@pytest.mark.parametrize(
+    "items, message",
+    [
+        (["0"], "--resolution 0: expected a number > 0"),
+        (["-1"], "expected a number > 0"),
+        (["nan"], "expected a number > 0"),
+        (["abc"], "expected a number > 0, got 'abc'"),
+        (["1e-9"], "finer than auvsim resolves"),
+        (["0.5,0.2"], "the offset's resolution is given twice"),
+        ([f"{PITCH}="], "expected R (the offset's resolution, m) or KEY=R"),
+        (["initial.heave_mps=0.1"], "initial.heave_mps is not an axis of the sweep; sweep it with --set"),
+        (["controller.horizon_steps=2"], "must be an initial-state key"),
+        ([f"{PITCH}=0.05", f"{PITCH}=0.1"], "the resolution of initial.pitch_rad is given twice"),
+        ([f"{PITCH}=0.05", "initial.surge_mps=0.1"], "a region has two axes"),
+    ],
+)
 def test_resolution_problems(items, message):
     spec = spec_2d(**{"initial.surge_mps": [1.0, 1.5]})
     with pytest.raises(ScenarioError) as exc:
@@ -333,12 +358,21 @@ def test_resolution_needs_an_offset_axis_and_numeric_second_values():
 
 
 def test_resolution_record_round_trip_and_damage():
-    for r in (roa2d.Resolution(), roa2d.Resolution(0.5, PITCH, 0.05),
-              roa2d.Resolution(0.5, PITCH, 0.05, ("attraction", "safe"))):
+    for r in (
+        roa2d.Resolution(),
+        roa2d.Resolution(0.5, PITCH, 0.05),
+        roa2d.Resolution(0.5, PITCH, 0.05, ("attraction", "safe")),
+    ):
         assert roa2d.Resolution.from_json(r.to_json()) == r
     assert json.loads(roa2d.Resolution(0.1).to_json()) == {"axes": {OFF: 0.1}}
-    for bad in ("{", "[]", '{"axes": {}}', '{"axes": {"initial.offset_m": -1}}', '{"axes": {"initial.offset_m": 1, '
-                '"a": 1, "b": 2}}', '{"axes": {"initial.offset_m": 1}, "follow": ["nowhere"]}'):
+    for bad in (
+        "{",
+        "[]",
+        '{"axes": {}}',
+        '{"axes": {"initial.offset_m": -1}}',
+        '{"axes": {"initial.offset_m": 1, "a": 1, "b": 2}}',
+        '{"axes": {"initial.offset_m": 1}, "follow": ["nowhere"]}',
+    ):
         assert roa2d.Resolution.from_json(bad) is None, bad
     with pytest.raises(ValueError, match="names 'initial.heave_mps'"):
         roa2d.stored_resolution(roa2d.Resolution(0.5, "initial.heave_mps", 0.1).to_json(), spec_2d())
@@ -348,10 +382,15 @@ def test_resolution_record_round_trip_and_damage():
 # == the command, on a made-up landscape ==========================================================
 def fake_simulate(edge):
     """A verdict by the offset and the initial pitch: converged where offset < edge(pitch)."""
+
     def fake(sc, base_dir, source, progress=None):
         ok = abs(sc.initial.offset_m) < edge(sc.initial.pitch_rad)
-        s = {"verdict": "converged" if ok else "diverged", "headed_backward": "no",
-             **{f: 0.0 for f in sw.ROW_FIGURES}, "qp_failures": 0}
+        s = {
+            "verdict": "converged" if ok else "diverged",
+            "headed_backward": "no",
+            **{f: 0.0 for f in sw.ROW_FIGURES},
+            "qp_failures": 0,
+        }
         s["state_bound_violation_max"] = math.nan
         return None, s, None
 
@@ -367,8 +406,19 @@ def test_2d_sweep_through_the_command_records_and_resumes(cli, monkeypatch, tmp_
 
     monkeypatch.setattr(runner, "simulate_scenario", fake_simulate(edge))
     p = small(tmp_path, reference={"altitude_m": 100.0})
-    args = ["sweep", p, "--offsets", "-40:40:10", "--set", f"{PITCH}=-0.4,0,0.4", "--refine", "--resolution",
-            f"0.5,{PITCH}=0.05", "--summary-only", "-q"]
+    args = [
+        "sweep",
+        p,
+        "--offsets",
+        "-40:40:10",
+        "--set",
+        f"{PITCH}=-0.4,0,0.4",
+        "--refine",
+        "--resolution",
+        f"0.5,{PITCH}=0.05",
+        "--summary-only",
+        "-q",
+    ]
     # a sweep stopped in its refinement, then resumed, ends where one uninterrupted sweep ends
     out = tmp_path / "cut.h5"
     spec = sw.load_sweep(p, "-40:40:10", [f"{PITCH}=-0.4,0,0.4"], None)
@@ -433,8 +483,9 @@ def test_1d_resolution_through_the_command(cli, monkeypatch, tmp_path):
     monkeypatch.setattr(executors, "LocalExecutor", lambda workers: SerialExecutor())
     p = small(tmp_path, reference={"altitude_m": 100.0})
     out = tmp_path / "r.h5"
-    res = cli("sweep", p, "--offsets", "-40:200:10", "--refine", "--resolution", "0.1", "--summary-only", "-o", out,
-              "-q")
+    res = cli(
+        "sweep", p, "--offsets", "-40:200:10", "--refine", "--resolution", "0.1", "--summary-only", "-o", out, "-q"
+    )
     assert res.exit_code == 0, res.stderr
     with h5py.File(out, "r") as f:
         rows, attrs = f["cases"][:], dict(f.attrs)
@@ -458,8 +509,9 @@ def test_resolution_option_problems(cli, tmp_path):
     res = cli("sweep", p, "--offsets", "0:20:10", "--resolution", "0.1", "-o", tmp_path / "x.h5", "-q")
     assert res.exit_code == 2
     assert "--resolution: the resolution that --refine refines to; give --refine too" in res.stderr
-    res = cli("sweep", p, "--offsets", "0:20:10", "--refine", "--resolution", f"{PITCH}=0.05", "-o",
-              tmp_path / "x.h5", "-q")
+    res = cli(
+        "sweep", p, "--offsets", "0:20:10", "--refine", "--resolution", f"{PITCH}=0.05", "-o", tmp_path / "x.h5", "-q"
+    )
     assert res.exit_code == 2 and "initial.pitch_rad is not an axis of the sweep" in res.stderr
     assert not (tmp_path / "x.h5").exists()
 
@@ -470,8 +522,23 @@ def test_real_2d_sweep_report_and_api(cli, tmp_path):
 
     p = small(tmp_path)
     out = tmp_path / "real.h5"
-    res = cli("sweep", p, "--offsets", "0:20:10", "--set", f"{PITCH}=-0.3,0.3", "--refine", "--resolution",
-              f"5,{PITCH}=0.3", "--summary-only", "--workers", "2", "-o", out, "-q")
+    res = cli(
+        "sweep",
+        p,
+        "--offsets",
+        "0:20:10",
+        "--set",
+        f"{PITCH}=-0.3,0.3",
+        "--refine",
+        "--resolution",
+        f"5,{PITCH}=0.3",
+        "--summary-only",
+        "--workers",
+        "2",
+        "-o",
+        out,
+        "-q",
+    )
     assert res.exit_code == 0, res.stderr
     df, _ = auvsim.open_sweep(out)
     assert (~df["refined"]).sum() == 6 and df["refined"].sum() > 0
@@ -505,8 +572,12 @@ def landscape_rows(spec, cases, attraction, safe, smooth):
         p = c.values[:2] if len(c.values) > 1 and not isinstance(c.values[1], str) else c.values[:1]
         conv = attraction(*p)
         verdict = ("converged" if smooth(*p) else "converged, oscillating") if conv else "diverged"
-        summary = {"backward_duration_s": 0.0 if safe(*p) else 3.0, "state_bound_violation_max": math.nan,
-                   "settling_time_s": 1.0, "tv_beta_rad": 1.0}
+        summary = {
+            "backward_duration_s": 0.0 if safe(*p) else 3.0,
+            "state_bound_violation_max": math.nan,
+            "settling_time_s": 1.0,
+            "tv_beta_rad": 1.0,
+        }
         out[c.key] = sw.Row(c, verdict, summary, "", 0.0)
     return out
 
@@ -605,9 +676,23 @@ def test_report_of_a_2d_sweep_with_configurations(cli, monkeypatch, tmp_path):
     monkeypatch.setattr(executors, "LocalExecutor", lambda workers: SerialExecutor())
     p = small(tmp_path)
     out = tmp_path / "cfg.h5"
-    res = cli("sweep", p, "--offsets", "-20:20:10", "--set", f"{PITCH}=-0.2,0.2", "--set",
-              "controller.weights.mode=constant,state_dependent", "--refine", "--resolution", f"2,{PITCH}=0.1",
-              "--summary-only", "-o", out, "-q")
+    res = cli(
+        "sweep",
+        p,
+        "--offsets",
+        "-20:20:10",
+        "--set",
+        f"{PITCH}=-0.2,0.2",
+        "--set",
+        "controller.weights.mode=constant,state_dependent",
+        "--refine",
+        "--resolution",
+        f"2,{PITCH}=0.1",
+        "--summary-only",
+        "-o",
+        out,
+        "-q",
+    )
     assert res.exit_code == 0, res.stderr
     lines = [ln for ln in res.stdout.splitlines() if ln.split()[:1] in (["constant"], ["state_dependent"])]
     assert len(lines) == 2  # one line of areas per configuration (the second axis is no configuration)
@@ -628,8 +713,9 @@ def test_the_refinement_stops_at_the_bound_on_refined_cases(monkeypatch, tmp_pat
     p = small(tmp_path)
     spec = sw.load_sweep(p, "-20:20:10", [f"{PITCH}=-0.2,0.2"], None)
     out = tmp_path / "cap.h5"
-    state = sw.run_sweep(spec, out, SerialExecutor(), True, False, False, True,
-                         resolution=roa2d.Resolution(0.5, PITCH, 0.05))
+    state = sw.run_sweep(
+        spec, out, SerialExecutor(), True, False, False, True, resolution=roa2d.Resolution(0.5, PITCH, 0.05)
+    )
     refined = sum(r.case.refined for r in state.rows.values())
     assert 0 < refined <= 12
     assert any("the refinement stopped" in n and "at most 12" in n for n in state.notes), state.notes

@@ -16,6 +16,7 @@ until the other writer has been refused, so the overlap is certain however slow 
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import os
 import signal
@@ -61,13 +62,20 @@ def env() -> dict:
 def _start(*args, cwd):
     """Start ``python -m auvsim ARGS`` in ``cwd`` (pipes for its output). A test waits for it on
     progress, never with a timeout: a hang is ended by pytest-timeout."""
-    return subprocess.Popen([sys.executable, "-m", "auvsim", *map(str, args)], cwd=cwd, env=env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+    return subprocess.Popen(
+        [sys.executable, "-m", "auvsim", *map(str, args)],
+        cwd=cwd,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 @dataclass
 class Outcome:
     """What a command gave, in-process or as a process: exit code, stdout and stderr as text."""
+
     code: int
     out: str
     err: str
@@ -78,6 +86,7 @@ def outcome(res) -> Outcome:
     if isinstance(res, Outcome):
         return res
     if isinstance(res, subprocess.CompletedProcess):
+
         def text(b):
             return b.decode("utf-8", "backslashreplace") if isinstance(b, bytes) else (b or "")
 
@@ -117,7 +126,8 @@ def cmd_all_stderr(cmd, capfd, monkeypatch):
         res = cmd(*args)
         gc.collect()  # what the command left for the garbage collector is finalised now
         extra = capfd.readouterr().err + "".join(
-            f"Exception ignored in: {u.object!r}\n{u.exc_type.__name__}: {u.exc_value}\n" for u in ignored)
+            f"Exception ignored in: {u.object!r}\n{u.exc_type.__name__}: {u.exc_value}\n" for u in ignored
+        )
         return Outcome(res.code, res.out, res.err + extra)
 
     return run
@@ -213,20 +223,34 @@ def test_control_characters_in_output_name_are_escaped(tmp_path, cmd):
 
 
 def test_huge_worker_count_is_exit_2(tmp_path, cmd):
-    exit2(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "2147483647", "-o", "w.h5", "-q"),
-          "--workers")
+    exit2(
+        cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "2147483647", "-o", "w.h5", "-q"),
+        "--workers",
+    )
 
 
 def test_journal_that_is_a_file_is_exit_2(tmp_path, cmd):
     (tmp_path / "w.h5.journal").write_text("my notes")
-    exit2(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "-q"),
-          "w.h5.journal")
+    exit2(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "-q"), "w.h5.journal")
     assert (tmp_path / "w.h5.journal").read_text() == "my notes"
 
 
 def test_markup_in_a_swept_value(tmp_path, cmd):
-    res = ok(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--set", "description=[/],x", "--workers", "1",
-                 "-o", "w.h5", "-q"))
+    res = ok(
+        cmd(
+            "sweep",
+            scenario(tmp_path),
+            "--offsets",
+            "0:1:1",
+            "--set",
+            "description=[/],x",
+            "--workers",
+            "1",
+            "-o",
+            "w.h5",
+            "-q",
+        )
+    )
     assert "[/]" in res.out
     ok(cmd("report", "w.h5", "--format", "md", "-o", "rep"))
     md = (tmp_path / "rep" / "report.md").read_text()
@@ -290,11 +314,33 @@ def test_zero_offset_is_not_vacuous():
     n = 50
     t = np.arange(n) * 0.2
     spec = MetricSpec(0.2, n * 0.2, 50.0, 0.5, 1.0, 1.0, initial_offset_m=0.0)
-    s = summarise(t, np.zeros((n, 6)), np.zeros(n), np.ones(n, dtype=np.int32), np.zeros(n), np.zeros(n),
-                  "completed", n * 0.2, "", spec, np.zeros(n, dtype=np.int8))
+    s = summarise(
+        t,
+        np.zeros((n, 6)),
+        np.zeros(n),
+        np.ones(n, dtype=np.int32),
+        np.zeros(n),
+        np.zeros(n),
+        "completed",
+        n * 0.2,
+        "",
+        spec,
+        np.zeros(n, dtype=np.int8),
+    )
     assert s["reliability"] == "reliable" and s["verdict"] == "converged"
-    s = summarise(t, np.zeros((n, 6)), np.zeros(n), np.full(n, 2, dtype=np.int32), np.zeros(n), np.zeros(n),
-                  "completed", n * 0.2, "", spec, np.zeros(n, dtype=np.int8))
+    s = summarise(
+        t,
+        np.zeros((n, 6)),
+        np.zeros(n),
+        np.full(n, 2, dtype=np.int32),
+        np.zeros(n),
+        np.zeros(n),
+        "completed",
+        n * 0.2,
+        "",
+        spec,
+        np.zeros(n, dtype=np.int8),
+    )
     assert s["verdict"] == "unreliable" and s["qp_failure_share"] == 1.0
 
 
@@ -312,11 +358,18 @@ def test_yaml_merge_keys_are_not_duplicates():
 
 
 # -- 3. the work bound --------------------------------------------------------------------------------
-HUGE = {"duration_s": 1.0e6, "controller": {"model": "ltv", "horizon_steps": 500, "sqp_iterations": 50,
-                                            "weights": {"mode": "constant"}},
-        "simulation": {"substeps": 1000}}
-WORK_KEYS = ("controller.horizon_steps", "controller.sqp_iterations", "simulation.substeps", "duration_s",
-             "--allow-long")
+HUGE = {
+    "duration_s": 1.0e6,
+    "controller": {"model": "ltv", "horizon_steps": 500, "sqp_iterations": 50, "weights": {"mode": "constant"}},
+    "simulation": {"substeps": 1000},
+}
+WORK_KEYS = (
+    "controller.horizon_steps",
+    "controller.sqp_iterations",
+    "simulation.substeps",
+    "duration_s",
+    "--allow-long",
+)
 
 
 def test_run_above_the_work_bound_is_refused(tmp_path, cmd, no_work):
@@ -327,15 +380,18 @@ def test_run_above_the_work_bound_is_refused(tmp_path, cmd, no_work):
 def test_sweep_above_the_work_bound_is_refused(tmp_path, cmd, no_work):
     # each case is below the bound, all of them together are not
     sp = scenario(tmp_path, duration_s=2000.0, simulation={"substeps": 1000})
-    exit2(cmd("sweep", sp, "--offsets", "-40:60:1", "--seeds", "20", "-o", "w.h5", "-q"),
-          "over 2020 cases", "--allow-long")
+    exit2(
+        cmd("sweep", sp, "--offsets", "-40:60:1", "--seeds", "20", "-o", "w.h5", "-q"),
+        "over 2020 cases",
+        "--allow-long",
+    )
     assert not (tmp_path / "w.h5").exists()
 
 
 def test_work_estimate_and_allow_long():
+    from auvsim.app.workbound import WORK_BOUND, check_work, scenario_work
     from auvsim.core.errors import ScenarioError
     from auvsim.scenario import scenario_from_dict
-    from auvsim.app.workbound import WORK_BOUND, check_work, scenario_work
 
     d = yaml.safe_load(yaml.safe_dump(SMALL))
     d.update(HUGE)
@@ -400,8 +456,10 @@ def test_symlinked_journal_is_refused_and_not_followed(tmp_path, cmd):
     keep.mkdir()
     (keep / "c0000000000000000.h5").write_text("mine")
     (tmp_path / "w.h5.journal").symlink_to(keep)
-    exit2(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "--force", "-q"),
-          "symbolic link")
+    exit2(
+        cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "w.h5", "--force", "-q"),
+        "symbolic link",
+    )
     assert (keep / "c0000000000000000.h5").read_text() == "mine"
 
 
@@ -416,8 +474,11 @@ def test_completed_sweep_leaves_foreign_journal_files(tmp_path, cmd):
 
 def test_resume_on_a_foreign_file_renames_nothing(tmp_path, cmd):
     (tmp_path / "notes.txt").write_text("my notes")
-    exit2(cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "notes.txt", "--resume",
-              "-q"), "notes.txt", "not an auvsim sweep file")
+    exit2(
+        cmd("sweep", scenario(tmp_path), "--offsets", "0:1:1", "--workers", "1", "-o", "notes.txt", "--resume", "-q"),
+        "notes.txt",
+        "not an auvsim sweep file",
+    )
     assert (tmp_path / "notes.txt").read_text() == "my notes"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "s.yaml"]
 
@@ -459,13 +520,18 @@ def test_second_writer_is_refused_naming_the_first(tmp_path, cmd, wait_until, se
     lock, writing = tmp_path / "w.h5.lock", tmp_path / "w.h5.journal" / "writing"
     first = _start("sweep", sp, "--offsets", "0:10:1", "--workers", "1", "-o", "w.h5", "-q", cwd=tmp_path)
     try:
-        wait_until(lambda: _lock_pid(lock) == first.pid and writing.exists(), first,
-                   "the first sweep held the lock with its output open")
+        wait_until(
+            lambda: _lock_pid(lock) == first.pid and writing.exists(),
+            first,
+            "the first sweep held the lock with its output open",
+        )
         first.send_signal(signal.SIGSTOP)
         assert first.poll() is None and _lock_pid(lock) == first.pid, "the first sweep ended before it was paused"
-        args = {"sweep": ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "--force"],
-                "resume": ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "--resume"],
-                "run": ["run", sp, "--force"]}[second]
+        args = {
+            "sweep": ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "--force"],
+            "resume": ["sweep", sp, "--offsets", "0:10:1", "--workers", "1", "--resume"],
+            "run": ["run", sp, "--force"],
+        }[second]
         err = exit2(cmd(*args, "-o", "w.h5", "-q"), "in use by another auvsim process", f"pid {first.pid}")
         assert "w.h5" in err
         assert not (tmp_path / "w.h5.unreadable").exists()
@@ -498,7 +564,9 @@ def test_two_concurrent_runs_never_both_succeed(tmp_path, wait_until):
         wait_until(one_holds_the_lock, what="one of the runs held the output's lock")
         first = by_pid[_lock_pid(lock)]
         first.send_signal(signal.SIGSTOP)
-        assert first.poll() is None and _lock_pid(lock) == first.pid, "the run holding the lock ended before it was paused"
+        assert first.poll() is None and _lock_pid(lock) == first.pid, (
+            "the run holding the lock ended before it was paused"
+        )
         (other,) = [p for p in runs if p is not first]
         outs[other.pid] = other.communicate()
     finally:
@@ -508,8 +576,11 @@ def test_two_concurrent_runs_never_both_succeed(tmp_path, wait_until):
             if p.pid not in outs:
                 outs[p.pid] = p.communicate()
     assert first.returncode == 0, outs[first.pid][1]
-    exit2(subprocess.CompletedProcess(other.args, other.returncode, *outs[other.pid]),
-          "in use by another auvsim process", f"pid {first.pid}")
+    exit2(
+        subprocess.CompletedProcess(other.args, other.returncode, *outs[other.pid]),
+        "in use by another auvsim process",
+        f"pid {first.pid}",
+    )
     assert (tmp_path / "r.h5").is_file() and not lock.exists()
 
 
@@ -531,9 +602,8 @@ def test_lock_in_process():
         out = Path(d) / "o.h5"
         with output_lock(out):
             assert lock_path(out).read_text() == f"auvsim output lock\npid {os.getpid()}\n"  # signed, then the pid
-            with pytest.raises(OutputError, match=f"pid {os.getpid()}"):
-                with output_lock(out):
-                    pass
+            with pytest.raises(OutputError, match=f"pid {os.getpid()}"), output_lock(out):
+                pass
         assert not lock_path(out).exists()
 
 
@@ -576,9 +646,11 @@ def helpers_of(pid: int) -> list[int]:
         if not p.name.isdigit() or int(p.name) == pid:
             continue
         try:
-            if mark in (p / "environ").read_bytes().split(b"\0"):
-                if (p / "stat").read_text().split(") ")[-1].split()[0] != "Z":
-                    out.append(int(p.name))
+            if (
+                mark in (p / "environ").read_bytes().split(b"\0")
+                and (p / "stat").read_text().split(") ")[-1].split()[0] != "Z"
+            ):
+                out.append(int(p.name))
         except OSError:
             continue
     return out
@@ -650,15 +722,20 @@ def test_sweep_to_a_full_disk_is_exit_2_and_resumes(tmp_path, small_disk, cmd, w
 def _kill_all(proc, pids) -> None:
     """After a failed check: leave no process of the sweep behind for the next test."""
     for pid in [proc.pid, *pids]:
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
     proc.communicate()
 
 
-@pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM", pytest.param("SIGHUP", marks=pytest.mark.thorough),
-                                 pytest.param("SIGINT", marks=pytest.mark.thorough)])
+@pytest.mark.parametrize(
+    "sig",
+    [
+        "SIGKILL",
+        "SIGTERM",
+        pytest.param("SIGHUP", marks=pytest.mark.thorough),
+        pytest.param("SIGINT", marks=pytest.mark.thorough),
+    ],
+)
 def test_helpers_die_with_the_sweep(tmp_path, wait_until, sig):
     """Workers and resource trackers die with the sweep: a reader of the sweep's output
     (a pipe the workers inherited) sees its end, and then no helper is left. No clock: a helper that
@@ -671,8 +748,10 @@ def test_helpers_die_with_the_sweep(tmp_path, wait_until, sig):
     def started() -> bool:  # two workers, loky's resource tracker and multiprocessing's
         if proc.poll() is not None:
             out, err = proc.communicate()
-            pytest.fail(f"the sweep ended (exit code {proc.returncode}) before its four helpers started: "
-                        f"{err.decode(errors='replace')[-3000:]} {out.decode(errors='replace')[-1000:]}")
+            pytest.fail(
+                f"the sweep ended (exit code {proc.returncode}) before its four helpers started: "
+                f"{err.decode(errors='replace')[-3000:]} {out.decode(errors='replace')[-1000:]}"
+            )
         return len(helpers_of(proc.pid)) >= 4 and (tmp_path / "k.h5.journal" / "writing").exists()
 
     try:  # the pool starts while the sweep checks its cases: the cases run once the output is open
@@ -712,16 +791,21 @@ open(sys.argv[2], "w").write("survived")  # a worker would now wait for cases th
 
 def test_worker_started_after_its_sweep_died_exits(tmp_path, wait_until):
     survived = tmp_path / "survived"
-    server = subprocess.run([sys.executable, "-c", _ORPHAN, str(os.getpid()), str(survived)],
-                            env={**env(), LIFELINE: str(os.getpid())}, capture_output=True, text=True)
+    server = subprocess.run(
+        [sys.executable, "-c", _ORPHAN, str(os.getpid()), str(survived)],
+        env={**env(), LIFELINE: str(os.getpid())},
+        capture_output=True,
+        text=True,
+    )
     assert server.returncode == 0, server.stderr
     worker = Path(f"/proc/{int(server.stdout)}")
     mark = f"{LIFELINE}={os.getpid()}".encode()
 
     def running() -> bool:  # an exited worker may stay a zombie if the new parent does not reap
         try:  # (and its pid, once reaped, may be another process's: the mark tells)
-            return (worker / "stat").read_text().split(") ")[-1].split()[0] != "Z" and \
-                mark in (worker / "environ").read_bytes().split(b"\0")
+            return (worker / "stat").read_text().split(") ")[-1].split()[0] != "Z" and mark in (
+                worker / "environ"
+            ).read_bytes().split(b"\0")
         except OSError:
             return False
 
@@ -753,8 +837,9 @@ def test_a_worker_starts_without_a_child_process():
     process. Before: ``ctypes.util.find_library("c")`` ran ``ldconfig -p`` in every starting worker;
     the suite stopped that child (SIGSTOP) before its exec, the worker waited in ``vfork`` for ever,
     and the child outlived the sweep holding its pipes (test_signal_with_stopped_workers_ends hung)."""
-    res = subprocess.run([sys.executable, "-c", _NO_CHILD], env=env(), capture_output=True, text=True,
-                         stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [sys.executable, "-c", _NO_CHILD], env=env(), capture_output=True, text=True, stdin=subprocess.DEVNULL
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.split() == ["pdeathsig", str(int(signal.SIGKILL))], res.stdout
 

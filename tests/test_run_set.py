@@ -36,13 +36,16 @@ def test_set_changes_the_run_and_is_recorded_beside_the_file_text(cli, scenario,
     assert (n_plain, n_changed) == (20, 10)  # 4 s and 2 s of 0.2 s steps
 
 
-@pytest.mark.parametrize("item,named", [
-    ("controller.horizn_steps=12", "controller.horizn_steps: unknown key"),
-    ("controller.horizon_steps=abc", "controller.horizon_steps"),
-    ("controller.horizon_steps=10,20", "--set controller.horizon_steps: a run takes one value"),
-    ("controller.horizon_steps", "expected KEY="),
-    ("sweep.offsets=1", "--set sweep.offsets"),
-])
+@pytest.mark.parametrize(
+    "item,named",
+    [
+        ("controller.horizn_steps=12", "controller.horizn_steps: unknown key"),
+        ("controller.horizon_steps=abc", "controller.horizon_steps"),
+        ("controller.horizon_steps=10,20", "--set controller.horizon_steps: a run takes one value"),
+        ("controller.horizon_steps", "expected KEY="),
+        ("sweep.offsets=1", "--set sweep.offsets"),
+    ],
+)
 def test_a_bad_set_is_one_line_naming_it_exit_2_nothing_written(cli, scenario, tmp_path, item, named):
     out = tmp_path / "out.h5"
     res = cli("run", scenario, "-o", out, "-q", "--set", item)
@@ -63,7 +66,9 @@ def test_run_and_sweep_share_the_parser_and_the_completion():
     assert all(o.multiple for o in options.values())
     # the same completion: the scenario keys, then a key's fixed values
     assert [c.value for c in options["run"].shell_complete(None, "controller.mod")] == ["controller.model="]
-    assert ([c.value for c in options["run"].shell_complete(None, "controller.model=l")]
-            == [c.value for c in options["sweep"].shell_complete(None, "controller.model=l")])
-    assert parse_run_sets(["controller.model=ltv", "duration_s=2.5", "controller.ltv.linearise_about=shifted_tail"]) == {
-        "controller.model": "ltv", "duration_s": 2.5, "controller.ltv.linearise_about": "shifted_tail"}
+    assert [c.value for c in options["run"].shell_complete(None, "controller.model=l")] == [
+        c.value for c in options["sweep"].shell_complete(None, "controller.model=l")
+    ]
+    assert parse_run_sets(
+        ["controller.model=ltv", "duration_s=2.5", "controller.ltv.linearise_about=shifted_tail"]
+    ) == {"controller.model": "ltv", "duration_s": 2.5, "controller.ltv.linearise_about": "shifted_tail"}

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import pydantic
 import pytest
 import yaml
 
@@ -69,7 +70,7 @@ def test_defaults_are_filled(write_scenario, minimal):
 
 def test_scenario_is_frozen(write_scenario, minimal):
     sc, _ = load_scenario(write_scenario(minimal))
-    with pytest.raises(Exception):
+    with pytest.raises(pydantic.ValidationError):
         sc.dt_s = 1.0  # type: ignore[misc]
 
 
@@ -110,7 +111,9 @@ def test_invalid_yaml_gives_line_and_column(write_scenario, text, line, column):
     assert f"line {line}, column {column}" in msg
 
 
-@pytest.mark.parametrize("text", ["", "\n\n", "# just a comment\n", "---\n"], ids=["empty", "blank", "comment", "doc-marker"])
+@pytest.mark.parametrize(
+    "text", ["", "\n\n", "# just a comment\n", "---\n"], ids=["empty", "blank", "comment", "doc-marker"]
+)
 def test_empty_file(write_scenario, text):
     p = write_scenario(text)
     (msg,) = problems_of(p)
@@ -231,8 +234,15 @@ def test_nan_and_inf_are_rejected(write_scenario, minimal, key, literal):
 
 @pytest.mark.parametrize(
     "key",
-    ["foo", "controller.weights.foo", "controller.foo", "initial.offset", "seafloor.sinusoid_m", "sensors.sonar",
-     "estimator.process_std.z"],
+    [
+        "foo",
+        "controller.weights.foo",
+        "controller.foo",
+        "initial.offset",
+        "seafloor.sinusoid_m",
+        "sensors.sonar",
+        "estimator.process_std.z",
+    ],
 )
 def test_unknown_key(write_scenario, minimal, key):
     _set(minimal, key, 1)
@@ -242,8 +252,18 @@ def test_unknown_key(write_scenario, minimal, key):
     assert "unknown key" in problem_for(probs, p, key)
 
 
-@pytest.mark.parametrize("key", ["name", "initial", "initial.offset_m", "controller", "controller.model",
-                                 "controller.weights", "controller.weights.mode"])
+@pytest.mark.parametrize(
+    "key",
+    [
+        "name",
+        "initial",
+        "initial.offset_m",
+        "controller",
+        "controller.model",
+        "controller.weights",
+        "controller.weights.mode",
+    ],
+)
 def test_missing_required_key(write_scenario, minimal, key):
     _del(minimal, key)
     p = write_scenario(minimal)
@@ -340,8 +360,15 @@ def test_all_field_problems_reported_at_once(write_scenario, minimal):
     del minimal["initial"]["offset_m"]
     p = write_scenario(minimal)
     probs = problems_of(p)
-    for key in ["name", "dt_s", "bogus", "controller.horizon_steps", "controller.beta_max_rad",
-                "controller.weights.foo", "initial.offset_m"]:
+    for key in [
+        "name",
+        "dt_s",
+        "bogus",
+        "controller.horizon_steps",
+        "controller.beta_max_rad",
+        "controller.weights.foo",
+        "initial.offset_m",
+    ]:
         problem_for(probs, p, key)
     assert len(probs) == 7, probs
 

@@ -19,6 +19,7 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
 # -- the schema's descriptions ----------------------------------------------------------------
 
+
 def schema_properties(schema: dict) -> dict[str, list[dict]]:
     """Every property of ``schema`` by dotted key, through ``$ref``/``$defs``, ``anyOf``/``oneOf``/
     ``allOf`` members and array items: key -> the property nodes (one per union member that has it)."""
@@ -67,8 +68,10 @@ def test_every_scenario_property_has_a_description(scenario_props):
     missing = sorted({k for k, p in nodes if not str(p.get("description") or "").strip()})
     described = len(nodes) - sum(1 for k, p in nodes if not str(p.get("description") or "").strip())
     keys_described = sum(1 for k in scenario_props if k not in missing)
-    assert not missing, (f"{described} of {len(nodes)} property nodes ({keys_described} of {len(scenario_props)} "
-                         f"dotted keys) have a description; missing: {', '.join(missing)}")
+    assert not missing, (
+        f"{described} of {len(nodes)} property nodes ({keys_described} of {len(scenario_props)} "
+        f"dotted keys) have a description; missing: {', '.join(missing)}"
+    )
     assert len(scenario_props) > 90  # the walk reached the blocks of every registered model
     print(f"{described} of {len(nodes)} property nodes, {keys_described} of {len(scenario_props)} keys: 100 %")
 
@@ -76,8 +79,11 @@ def test_every_scenario_property_has_a_description(scenario_props):
 def test_every_definition_property_has_a_description():
     """Counted the other way, per model of ``$defs`` (how the issue counted 18 of 91)."""
     schema = auvsim.json_schema("scenario")
-    rows = [(f"{name}.{k}", p) for name, d in [("<top>", schema), *schema["$defs"].items()]
-            for k, p in d.get("properties", {}).items()]
+    rows = [
+        (f"{name}.{k}", p)
+        for name, d in [("<top>", schema), *schema["$defs"].items()]
+        for k, p in d.get("properties", {}).items()
+    ]
     missing = [k for k, p in rows if not p.get("description")]
     assert not missing, f"{len(rows) - len(missing)} of {len(rows)} have a description; missing: {missing}"
 
@@ -119,17 +125,20 @@ def test_specific_hovers(scenario_props):
         assert "P_c = a kappa_hat^2 + b" in scenario_props[key][0]["description"]
     assert "[rad]" in description(scenario_props, "controller.beta_max_rad")
     assert "tau_f" in description(scenario_props, "seafloor.tau_s") and "default 20" in description(
-        scenario_props, "seafloor.tau_s")
+        scenario_props, "seafloor.tau_s"
+    )
     # a key of several controllers keeps its meaning in each; a block's own key says its choice
     assert {p["description"] for p in scenario_props["controller.horizon_steps"]} == {
-        "prediction horizon N [control steps]; default 30"}
+        "prediction horizon N [control steps]; default 30"
+    }
     models = {p["description"].split(":")[0] for p in scenario_props["controller.model"]}
     assert {"lti", "ltv", "nmpc", "open_loop"} <= models
 
 
 def test_descriptions_are_short(scenario_props):
-    long = [f"{k} ({len(p['description'])})" for k, ps in scenario_props.items() for p in ps
-            if len(p["description"]) > 160]
+    long = [
+        f"{k} ({len(p['description'])})" for k, ps in scenario_props.items() for p in ps if len(p["description"]) > 160
+    ]
     assert not long, long
 
 
@@ -142,13 +151,24 @@ def test_the_shipped_schema_has_the_descriptions():
 
 # -- completion and help --------------------------------------------------------------------------
 
+
 def test_set_keys_are_the_schemas_dotted_scalar_keys(scenario_props):
     from auvsim.app.cli import set_keys
 
     keys = set_keys()
-    for k in ("duration_s", "controller.horizon_steps", "controller.weights.Pc", "seafloor.tau_s",
-              "estimator.process_std.x_f", "initial.offset_m", "vehicle", "vehicle.length_scale",
-              "sensors.pitch.std_rad", "controller.ltv.trust_region_rad", "controller.nmpc.max_time_s"):
+    for k in (
+        "duration_s",
+        "controller.horizon_steps",
+        "controller.weights.Pc",
+        "seafloor.tau_s",
+        "estimator.process_std.x_f",
+        "initial.offset_m",
+        "vehicle",
+        "vehicle.length_scale",
+        "sensors.pitch.std_rad",
+        "controller.ltv.trust_region_rad",
+        "controller.nmpc.max_time_s",
+    ):
         assert k in keys, k
         assert keys[k][0], k
     # blocks (mappings), lists and the sweep section are not --set keys
@@ -184,7 +204,11 @@ def test_complete_set_values():
     from auvsim.app.cli import complete_set
 
     assert [v for v, _ in complete_set("controller.model=")] == [
-        "controller.model=lti", "controller.model=ltv", "controller.model=nmpc", "controller.model=open_loop"]
+        "controller.model=lti",
+        "controller.model=ltv",
+        "controller.model=nmpc",
+        "controller.model=open_loop",
+    ]
     assert [v for v, _ in complete_set("controller.model=lti,l")] == ["controller.model=lti,ltv"]
     assert [v for v, _ in complete_set("estimator.discretisation=r")] == ["estimator.discretisation=rk4"]
     assert complete_set("duration_s=") == []  # a free value: nothing to offer
@@ -219,6 +243,7 @@ def test_format_and_schema_kind_complete_their_choices():
 
 def test_shell_completion_end_to_end():
     """What the installed completion script asks the program (zsh's protocol)."""
+
     def complete(line):
         env = dict(ENV, _AUVSIM_COMPLETE="complete_zsh", _TYPER_COMPLETE_ARGS=line)
         res = subprocess.run([sys.executable, "-m", "auvsim"], env=env, capture_output=True, text=True, timeout=120)

@@ -42,10 +42,17 @@ import yaml
 from auvsim.app import sweep as sw
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = {"name": "small", "duration_s": 4.0, "dt_s": 0.2, "seed": 1, "initial": {"offset_m": 5.0},
-         "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
-         "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
-         "metrics": {"hold_s": 1.0}}
+SMALL = {
+    "name": "small",
+    "duration_s": 4.0,
+    "dt_s": 0.2,
+    "seed": 1,
+    "initial": {"offset_m": 5.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
+    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
+    "metrics": {"hold_s": 1.0},
+}
 SWEEP = ("--offsets", "0:7:1", "--workers", "1", "-q")  # 8 cases, about 0.1 s each (sweep_scenario)
 
 
@@ -75,9 +82,15 @@ class Outcome:
 
 def start(*args, cwd: Path) -> subprocess.Popen:
     """``python -m auvsim ARGS`` in ``cwd``, in its own session (so that a kill takes its workers)."""
-    return subprocess.Popen([sys.executable, "-m", "auvsim", *map(str, args)], cwd=cwd, env=env(),
-                            start_new_session=True, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE)
+    return subprocess.Popen(
+        [sys.executable, "-m", "auvsim", *map(str, args)],
+        cwd=cwd,
+        env=env(),
+        start_new_session=True,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
 
 
 def finish(proc: subprocess.Popen) -> Outcome:
@@ -207,8 +220,9 @@ EVERYDAY_LOCK = {("run", "text"), ("run", "empty"), ("run --force", "hdf5"), ("s
 LOCK_CASES = [("run", k) for k in KINDS] + [(c, k) for c in ("run --force", "sweep") for k in ("empty", "hdf5", "fifo")]
 
 
-@pytest.mark.parametrize("command, kind", [pytest.param(c, k, marks=() if (c, k) in EVERYDAY_LOCK else THOROUGH)
-                                           for c, k in LOCK_CASES])
+@pytest.mark.parametrize(
+    "command, kind", [pytest.param(c, k, marks=() if (c, k) in EVERYDAY_LOCK else THOROUGH) for c, k in LOCK_CASES]
+)
 def test_a_users_file_under_the_lock_name_is_refused_untouched(tmp_path, result_file, kind, command):
     """The issue's example (a plain ``run -o OUT`` truncated and deleted ``OUT.lock``) and its
     variants: whatever someone else's file is named ``OUT.lock``, a real ``run`` (with and without
@@ -218,8 +232,11 @@ def test_a_users_file_under_the_lock_name_is_refused_untouched(tmp_path, result_
     lock = tmp_path / "OUT.lock"
     foreign(lock, kind, result_file, tmp_path)
     before = snapshot(lock)
-    args = ["run", sp, "-o", "OUT", "-q"] + (["--force"] if "force" in command else []) if command != "sweep" \
+    args = (
+        ["run", sp, "-o", "OUT", "-q"] + (["--force"] if "force" in command else [])
+        if command != "sweep"
         else ["sweep", sp, "-o", "OUT", *SWEEP]
+    )
     exit2(refused(*args, cwd=tmp_path), "OUT.lock", "not an auvsim lock file")
     assert snapshot(lock) == before
     assert not (tmp_path / "OUT").exists() and not (tmp_path / "OUT.journal").exists()
@@ -244,20 +261,26 @@ def test_a_result_named_like_a_lock_is_never_destroyed(tmp_path, wait_until):
     (tmp_path / "x.h5.lock").unlink()
 
     first = start("run", slow, "-o", "x.h5", "-q", cwd=tmp_path)
-    with paused(first, lambda: lock_pid(tmp_path / "x.h5.lock") == first.pid, "run -o x.h5 held its lock",
-                wait_until):
+    with paused(first, lambda: lock_pid(tmp_path / "x.h5.lock") == first.pid, "run -o x.h5 held its lock", wait_until):
         lock = snapshot(tmp_path / "x.h5.lock")
         for extra in ([], ["--force"]):
-            exit2(refused("run", sp, "-o", "x.h5.lock", *extra, "-q", cwd=tmp_path), "x.h5.lock",
-                  "lock file of another auvsim output")
+            exit2(
+                refused("run", sp, "-o", "x.h5.lock", *extra, "-q", cwd=tmp_path),
+                "x.h5.lock",
+                "lock file of another auvsim output",
+            )
         assert snapshot(tmp_path / "x.h5.lock") == lock
     ok(finish(first))
     assert (tmp_path / "x.h5").is_file() and not (tmp_path / "x.h5.lock").exists()
 
     (tmp_path / "x.h5").unlink()
     second = start("run", slow, "-o", "x.h5.lock", "-q", cwd=tmp_path)
-    with paused(second, lambda: lock_pid(tmp_path / "x.h5.lock.lock") == second.pid,
-                "run -o x.h5.lock held its own lock", wait_until):
+    with paused(
+        second,
+        lambda: lock_pid(tmp_path / "x.h5.lock.lock") == second.pid,
+        "run -o x.h5.lock held its own lock",
+        wait_until,
+    ):
         ok(run("run", sp, "-o", "x.h5", "-q", cwd=tmp_path))  # its lock x.h5.lock comes and goes
     ok(finish(second))
     with h5py.File(tmp_path / "x.h5.lock", "r") as f:
@@ -273,11 +296,13 @@ def test_a_run_that_would_rename_onto_a_live_lock_is_refused(tmp_path, wait_unti
     slow = scenario(tmp_path, "slow.yaml", duration_s=200.0, simulation={"substeps": 1000})
     sp = scenario(tmp_path)
     first = start("run", sp, "-o", "x.h5.lock", "-q", cwd=tmp_path)
-    with paused(first, lambda: lock_pid(tmp_path / "x.h5.lock.lock") == first.pid, "run -o x.h5.lock held its lock",
-                wait_until):
+    with paused(
+        first, lambda: lock_pid(tmp_path / "x.h5.lock.lock") == first.pid, "run -o x.h5.lock held its lock", wait_until
+    ):
         second = start("run", slow, "-o", "x.h5", "-q", cwd=tmp_path)
-        with paused(second, lambda: lock_pid(tmp_path / "x.h5.lock") == second.pid, "run -o x.h5 held its lock",
-                    wait_until):
+        with paused(
+            second, lambda: lock_pid(tmp_path / "x.h5.lock") == second.pid, "run -o x.h5 held its lock", wait_until
+        ):
             first.send_signal(signal.SIGCONT)
             exit2(finish(first), "x.h5.lock", "lock file of another auvsim output")
             assert lock_pid(tmp_path / "x.h5.lock") == second.pid
@@ -292,8 +317,11 @@ def test_a_stale_auvsim_lock_is_taken_over_and_a_live_one_named(tmp_path, wait_u
     slow = scenario(tmp_path, "slow.yaml", duration_s=200.0, simulation={"substeps": 1000})
     first = start("run", slow, "-o", "r.h5", "-q", cwd=tmp_path)
     with paused(first, lambda: lock_pid(tmp_path / "r.h5.lock") == first.pid, "the run held its lock", wait_until):
-        exit2(refused("run", scenario(tmp_path), "-o", "r.h5", "--force", "-q", cwd=tmp_path),
-              "in use by another auvsim process", f"pid {first.pid}")
+        exit2(
+            refused("run", scenario(tmp_path), "-o", "r.h5", "--force", "-q", cwd=tmp_path),
+            "in use by another auvsim process",
+            f"pid {first.pid}",
+        )
         kill(first)
     assert lock_pid(tmp_path / "r.h5.lock") == first.pid  # left by the kill
     ok(run("run", scenario(tmp_path), "-o", "r.h5", "-q", cwd=tmp_path))
@@ -301,9 +329,15 @@ def test_a_stale_auvsim_lock_is_taken_over_and_a_live_one_named(tmp_path, wait_u
 
 
 # == 2. the journal's files ======================================================================
-USER_FILES = {"c1.h5": b"my c1", "cnotes.h5": b"notes", "c0000000000000000.h5": b"key-shaped",
-              ".c0000000000000000.tmp": b"tmp-shaped", ".c0000000000000000.h5.tmp-1": b"new-tmp-shaped",
-              ".manifest.json.tmp-1": b"{}", "notes.txt": b"mine"}
+USER_FILES = {
+    "c1.h5": b"my c1",
+    "cnotes.h5": b"notes",
+    "c0000000000000000.h5": b"key-shaped",
+    ".c0000000000000000.tmp": b"tmp-shaped",
+    ".c0000000000000000.h5.tmp-1": b"new-tmp-shaped",
+    ".manifest.json.tmp-1": b"{}",
+    "notes.txt": b"mine",
+}
 
 
 EXTRA = ["cresult.h5", "c1111111111111111.h5"]  # a real HDF5 result; another journal's signed case file
@@ -344,13 +378,18 @@ def reference_rows(tmp_path_factory):
     return rows(d / "ref.h5")
 
 
-@pytest.mark.parametrize("when, summary_only", [
-    pytest.param("while-it-runs", True, id="while-it-runs-summary-only", marks=THOROUGH),
-    pytest.param("after-a-kill", False, id="after-a-kill-full"),
-    pytest.param("while-it-runs", False, id="while-it-runs-full", marks=THOROUGH),
-    pytest.param("after-a-kill", True, id="after-a-kill-summary-only", marks=THOROUGH)])
-def test_files_a_user_puts_in_a_journal_survive_the_sweep(tmp_path, wait_until, result_file, other_case,
-                                                          reference_rows, summary_only, when):
+@pytest.mark.parametrize(
+    "when, summary_only",
+    [
+        pytest.param("while-it-runs", True, id="while-it-runs-summary-only", marks=THOROUGH),
+        pytest.param("after-a-kill", False, id="after-a-kill-full"),
+        pytest.param("while-it-runs", False, id="while-it-runs-full", marks=THOROUGH),
+        pytest.param("after-a-kill", True, id="after-a-kill-summary-only", marks=THOROUGH),
+    ],
+)
+def test_files_a_user_puts_in_a_journal_survive_the_sweep(
+    tmp_path, wait_until, result_file, other_case, reference_rows, summary_only, when
+):
     """The issue's example (a user's ``c*.h5`` in a sweep's journal was deleted when the sweep ended),
     for full and summary-only sweeps: the user's files (named like case files, temporary files, a
     real HDF5 result, text) are put in the journal while the sweep is paused with its output open,
@@ -367,8 +406,16 @@ def test_files_a_user_puts_in_a_journal_survive_the_sweep(tmp_path, wait_until, 
             before = _put_user_files(journal, result_file, other_case)
         ok(finish(proc))
     else:
-        with paused(proc, lambda: len(list(journal.glob("c*.h5"))) >= 3 or (journal / "cases.log").is_file()
-                    and (journal / "cases.log").stat().st_size > 4000, "cases were journaled", wait_until):
+        with paused(
+            proc,
+            lambda: (
+                len(list(journal.glob("c*.h5"))) >= 3
+                or (journal / "cases.log").is_file()
+                and (journal / "cases.log").stat().st_size > 4000
+            ),
+            "cases were journaled",
+            wait_until,
+        ):
             kill(proc)
         before = _put_user_files(journal, result_file, other_case)
         ok(run("sweep", sp, "-o", "o.h5", *SWEEP, *flag, "--resume", cwd=tmp_path))
@@ -395,8 +442,11 @@ def test_a_users_file_under_a_case_files_name_is_refused(tmp_path, wait_until):
     assert len(rows(tmp_path / "o.h5")) == 8 and not journal.exists()
 
 
-@pytest.mark.parametrize("name", ["c1.h5"] + [pytest.param(n, marks=THOROUGH) for n in
-                                               ("writing", "manifest.json", "cases.log", ".c0000000000000000.tmp")])
+@pytest.mark.parametrize(
+    "name",
+    ["c1.h5"]
+    + [pytest.param(n, marks=THOROUGH) for n in ("writing", "manifest.json", "cases.log", ".c0000000000000000.tmp")],
+)
 def test_a_folder_auvsim_did_not_make_is_refused_when_it_holds_a_journal_name(tmp_path, name):
     """``OUT.journal`` made by someone else (no auvsim manifest in it) that holds a file under a
     name the journal uses: exit 2 naming it, before any case; nothing in it touched."""
@@ -404,8 +454,12 @@ def test_a_folder_auvsim_did_not_make_is_refused_when_it_holds_a_journal_name(tm
     journal.mkdir()
     (journal / name).write_text("mine")
     before = snapshot(journal, journal / name)
-    exit2(refused("sweep", sweep_scenario(tmp_path), "-o", "o.h5", *SWEEP, "--summary-only", cwd=tmp_path),
-          "o.h5.journal", name, "auvsim did not make")
+    exit2(
+        refused("sweep", sweep_scenario(tmp_path), "-o", "o.h5", *SWEEP, "--summary-only", cwd=tmp_path),
+        "o.h5.journal",
+        name,
+        "auvsim did not make",
+    )
     assert snapshot(journal, journal / name) == before and not (tmp_path / "o.h5").exists()
 
 
@@ -424,8 +478,7 @@ def test_a_users_file_as_the_log_or_marker_of_an_auvsim_journal_is_refused(tmp_p
         if mine.exists():
             mine.rename(kept)
         mine.write_text("mine")
-        exit2(refused("sweep", sp, "-o", "o.h5", *SWEEP, "--summary-only", "--resume", cwd=tmp_path), name,
-              "not the")
+        exit2(refused("sweep", sp, "-o", "o.h5", *SWEEP, "--summary-only", "--resume", cwd=tmp_path), name, "not the")
         assert mine.read_text() == "mine"
         mine.unlink()
         if kept.exists():
@@ -466,9 +519,14 @@ def _held(out: Path, point: str):
     return lambda: len(list(journal.glob("c*.h5"))) >= 3
 
 
-@pytest.mark.parametrize("first, point", [
-    pytest.param(f, pt, marks=() if (f, pt) == ("b", "open") else THOROUGH)
-    for f in ("b", "b.journal") for pt in ("locked", "open", "third-case")])
+@pytest.mark.parametrize(
+    "first, point",
+    [
+        pytest.param(f, pt, marks=() if (f, pt) == ("b", "open") else THOROUGH)
+        for f in ("b", "b.journal")
+        for pt in ("locked", "open", "third-case")
+    ],
+)
 def test_sweeps_on_b_and_b_journal_with_one_paused(tmp_path, wait_until, first, point):
     """``sweep -o b`` and ``sweep -o b.journal`` with the first paused once it holds its locks, has
     its output open, or has added its third case: the second is refused with exit 2 naming
@@ -502,11 +560,13 @@ def test_outputs_on_a_running_sweeps_names_are_refused(tmp_path, wait_until, poi
             assert f"in use by another auvsim process (pid {proc.pid}" in err or "is a directory" in err, err
         if point == "open":
             marker = snapshot(journal / "writing", journal / "manifest.json", tmp_path / "b.lock")
-            for target, words in (("b.journal/writing", ("inside the journal folder",)),
-                                  ("b.journal/manifest.json", ("inside the journal folder",)),
-                                  ("b.journal/x.h5", ("inside the journal folder",)),
-                                  ("b.lock", ("lock file of another auvsim output",)),
-                                  (f".b.tmp-{proc.pid}", ("temporary files",))):
+            for target, words in (
+                ("b.journal/writing", ("inside the journal folder",)),
+                ("b.journal/manifest.json", ("inside the journal folder",)),
+                ("b.journal/x.h5", ("inside the journal folder",)),
+                ("b.lock", ("lock file of another auvsim output",)),
+                (f".b.tmp-{proc.pid}", ("temporary files",)),
+            ):
                 exit2(refused("run", sp, "-o", target, "--force", "-q", cwd=tmp_path), target.split("/")[-1], *words)
             assert snapshot(*marker) == marker
             assert not (journal / "x.h5").exists() and not list(tmp_path.glob(".b.tmp-*"))
@@ -539,8 +599,9 @@ def test_a_users_unreadable_file_is_not_replaced_by_a_rebuild(tmp_path, wait_unt
     sp = sweep_scenario(tmp_path)
     (tmp_path / "o.h5.unreadable").write_text("mine")
     proc = start("sweep", sp, "-o", "o.h5", *SWEEP, cwd=tmp_path)
-    with paused(proc, lambda: len(list((tmp_path / "o.h5.journal").glob("c*.h5"))) >= 1, "a case was journaled",
-                wait_until):
+    with paused(
+        proc, lambda: len(list((tmp_path / "o.h5.journal").glob("c*.h5"))) >= 1, "a case was journaled", wait_until
+    ):
         kill(proc)
     res = run("sweep", sp, "-o", "o.h5", *SWEEP, "--resume", cwd=tmp_path)
     ok(res)

@@ -33,10 +33,11 @@ from pathlib import Path
 
 import h5py
 import pytest
-
 from test_robustness import env, scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import contextlib
+
 from stop_phases import group_of as group  # noqa: E402  (the benchmark's reader of a process group, /proc)
 
 _MAIN = """
@@ -80,7 +81,8 @@ ex.run_case = run_case
 """
 
 # in the sweep: the key of every result it has handled (journaled) goes to delivered.log
-WITH_LOGS = """
+WITH_LOGS = (
+    """
 import sys, os
 sys.path.insert(0, os.environ["AUVSIM_TEST_DIR"])
 import auvsim.app.sweep.executors as ex
@@ -95,7 +97,9 @@ def run(self, payloads, on_result):
             fh.write(result["key"] + "\\n")
     return real(self, payloads, logged)
 ex.LocalExecutor.run = run
-""" + _MAIN
+"""
+    + _MAIN
+)
 
 
 # in a worker's start, before the warm-up: says so (a file per worker) and holds until the worker ends
@@ -115,21 +119,25 @@ def _start(tmp_path: Path, *args, hold_start: bool = False) -> subprocess.Popen:
     e["AUVSIM_TEST_DIR"] = str(tmp_path)
     if hold_start:
         e["AUVSIM_TEST_HOLD_START"] = "1"
-    err = open(tmp_path / "sweep.err", "wb")  # a file, not a pipe: a helper left behind holds no pipe of ours
+    err = open(tmp_path / "sweep.err", "wb")  # a file, not a pipe: a helper left behind holds no pipe of ours  # noqa: SIM115 (the child's stderr: closed when the child is reaped)
     try:
-        return subprocess.Popen([sys.executable, "-c", "import sys\n" + WITH_LOGS, "sweep", "s.yaml", *map(str, args)],
-                                cwd=tmp_path, env=e, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
-                                start_new_session=True)
+        return subprocess.Popen(
+            [sys.executable, "-c", "import sys\n" + WITH_LOGS, "sweep", "s.yaml", *map(str, args)],
+            cwd=tmp_path,
+            env=e,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            start_new_session=True,
+        )
     finally:
         err.close()
 
 
 def _kill_group(pgid: int) -> None:
     for pid, _s, _c in group(pgid):
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
 
 
 def _group_gone(proc: subprocess.Popen) -> None:
@@ -164,9 +172,16 @@ def _err(tmp_path: Path) -> str:
     return (tmp_path / "sweep.err").read_text(errors="replace")
 
 
-@pytest.mark.parametrize("at", [0.5, pytest.param(1.0, marks=pytest.mark.thorough),
-                                pytest.param(2.0, marks=pytest.mark.thorough), 4.0,
-                                pytest.param(8.0, marks=pytest.mark.thorough)])
+@pytest.mark.parametrize(
+    "at",
+    [
+        0.5,
+        pytest.param(1.0, marks=pytest.mark.thorough),
+        pytest.param(2.0, marks=pytest.mark.thorough),
+        4.0,
+        pytest.param(8.0, marks=pytest.mark.thorough),
+    ],
+)
 def test_helpers_stopped_then_sigterm_ends_cleanly(tmp_path, at):
     scenario(tmp_path, duration_s=4.0)
     proc = _start(tmp_path, "--offsets", "0:199:1", "--workers", "2", "-o", "o.h5", "-q")
@@ -176,16 +191,16 @@ def test_helpers_stopped_then_sigterm_ends_cleanly(tmp_path, at):
             pytest.fail(f"the sweep ended (exit {proc.returncode}) before {at} s: {_err(tmp_path)[-2000:]}")
         stopped = [pid for pid, _s, _c in group(proc.pid) if pid != proc.pid]
         for pid in stopped:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, signal.SIGSTOP)
-            except ProcessLookupError:
-                pass
         os.kill(proc.pid, signal.SIGTERM)
         try:
             rc = proc.wait(60.0)  # the issue's 10 s, with room for a busy machine
         except subprocess.TimeoutExpired:
-            pytest.fail(f"the sweep was still alive 60 s after SIGTERM ({len(stopped)} helpers stopped at {at} s); "
-                        f"its group: {group(proc.pid)}")
+            pytest.fail(
+                f"the sweep was still alive 60 s after SIGTERM ({len(stopped)} helpers stopped at {at} s); "
+                f"its group: {group(proc.pid)}"
+            )
         _group_gone(proc)
     finally:
         _kill_group(proc.pid)
@@ -209,8 +224,12 @@ def test_helpers_stopped_while_the_pool_starts_then_sigterm_ends_cleanly(tmp_pat
     scenario(tmp_path, duration_s=4.0)
     proc = _start(tmp_path, "--offsets", "0:19:1", "--workers", "2", "-o", "o.h5", "-q", hold_start=True)
     try:
-        _wait(lambda: len(list(tmp_path.glob("starting-*"))) >= 2 and (tmp_path / "o.h5.journal" / "writing").exists(),
-              proc, "both workers were starting and the output was open", tmp_path)
+        _wait(
+            lambda: len(list(tmp_path.glob("starting-*"))) >= 2 and (tmp_path / "o.h5.journal" / "writing").exists(),
+            proc,
+            "both workers were starting and the output was open",
+            tmp_path,
+        )
         stopped = [pid for pid, _s, _c in group(proc.pid) if pid != proc.pid]
         for pid in stopped:
             os.kill(pid, signal.SIGSTOP)
@@ -234,7 +253,7 @@ def _wait(pred, proc: subprocess.Popen, what: str, tmp_path: Path) -> None:
 
 
 def _holding(tmp_path: Path, n: int) -> list[int]:
-    return [int(w[1]) for w in _lines(tmp_path / "ran.log") if w[0] == "holding"][n - 1:n]
+    return [int(w[1]) for w in _lines(tmp_path / "ran.log") if w[0] == "holding"][n - 1 : n]
 
 
 @pytest.mark.parametrize("kills", [1, 2])
@@ -247,7 +266,7 @@ def test_a_worker_killed_mid_case(tmp_path, kills):
     proc = _start(tmp_path, "--offsets", "0:7:1", "--workers", "2", "-o", "o.h5", "-q")
     try:
         for n in range(1, kills + 1):
-            _wait(lambda: _holding(tmp_path, n), proc, f"the case at 3 m began (try {n})", tmp_path)
+            _wait(lambda: _holding(tmp_path, n), proc, f"the case at 3 m began (try {n})", tmp_path)  # noqa: B023 (called within this iteration)
             if n == kills:
                 (tmp_path / "hold").unlink()
             os.kill(_holding(tmp_path, n)[0], signal.SIGKILL)

@@ -41,17 +41,65 @@ SMALL = {
 }
 
 TIMING_DATASETS = {"solver/solve_time_s", "step_time_s", "solve_time"}  # solve_time: the CF layer's copy
-ROW_FIELDS_REQUIRED = ("key", "seed", "verdict", "settling_time_s", "iae_m_s", "max_abs_beta_rad", "tv_beta_rad",
-                       "min_altitude_m", "qp_failures", "wall_time_s")
-RUN_DATASETS = {"time_s", "plant/state", "plant/altitude_m", "plant/position_m", "plant/floor_angle_rad",
-                "seafloor/height_m", "measurement/y", "estimate/state", "estimate/covariance_diag", "estimate/flags",
-                "control/beta_rad", "control/input_weight", "solver/status", "solver/iterations",
-                "solver/solve_time_s", "solver/slack", "step_time_s", "estimate/nees", "estimate/nis",
-                "estimate/nees_noise_states",
-                "state_var", "position", "sensor", "slack_bound", "state_units",
-                # the CF layer (auvsim.results.runfile.FLAT and the state by component)
-                "u", "w", "q", "theta", "kappa", "x_f", "estimate_u", "estimate_w", "estimate_q", "estimate_theta",
-                "estimate_kappa", "estimate_x_f", "altitude", "x", "z", "floor_angle", "beta", "solve_time", "nees"}
+ROW_FIELDS_REQUIRED = (
+    "key",
+    "seed",
+    "verdict",
+    "settling_time_s",
+    "iae_m_s",
+    "max_abs_beta_rad",
+    "tv_beta_rad",
+    "min_altitude_m",
+    "qp_failures",
+    "wall_time_s",
+)
+RUN_DATASETS = {
+    "time_s",
+    "plant/state",
+    "plant/altitude_m",
+    "plant/position_m",
+    "plant/floor_angle_rad",
+    "seafloor/height_m",
+    "measurement/y",
+    "estimate/state",
+    "estimate/covariance_diag",
+    "estimate/flags",
+    "control/beta_rad",
+    "control/input_weight",
+    "solver/status",
+    "solver/iterations",
+    "solver/solve_time_s",
+    "solver/slack",
+    "step_time_s",
+    "estimate/nees",
+    "estimate/nis",
+    "estimate/nees_noise_states",
+    "state_var",
+    "position",
+    "sensor",
+    "slack_bound",
+    "state_units",
+    # the CF layer (auvsim.results.runfile.FLAT and the state by component)
+    "u",
+    "w",
+    "q",
+    "theta",
+    "kappa",
+    "x_f",
+    "estimate_u",
+    "estimate_w",
+    "estimate_q",
+    "estimate_theta",
+    "estimate_kappa",
+    "estimate_x_f",
+    "altitude",
+    "x",
+    "z",
+    "floor_angle",
+    "beta",
+    "solve_time",
+    "nees",
+}
 SCALE_ATTRS = ("DIMENSION_LIST", "REFERENCE_LIST")  # dimension-scale references, compared by scale name
 
 
@@ -315,23 +363,27 @@ def _assert_bad_input(res, out: Path, *words):
     assert not list(out.parent.parent.glob(".*.tmp-*"))
 
 
-@pytest.mark.parametrize("args,words", [
-    (["--offsets", "0:20:10", "--set", "controller.model=lti,foo"], ["controller.model"]),
-    (["--offsets", "0:20:10", "--set", "controller.nope=1"], ["controller.nope", "unknown key"]),
-    (["--set", "initial.offset_m=10,-60"], ["initial.offset_m", "floor"]),
-    (["--offsets", "0:20:10", "--set", "controller.horizon_steps=10,0"], ["controller.horizon_steps"]),
-    (["--offsets", "1:2"], ["--offsets"]),
-    (["--offsets", "a:b:c"], ["--offsets"]),
-    (["--offsets", "0:10:0"], ["--offsets", "STEP"]),
-    (["--offsets", "0:10:-2"], ["--offsets", "STEP"]),
-    (["--offsets", "10:0:2"], ["--offsets", "STOP"]),
-    (["--offsets", "0:10:5", "--seeds", "0"], ["--seeds"]),
-    (["--offsets", "0:10:5", "--workers", "0"], ["--workers"]),
-    (["--offsets", "0:10:5", "--workers", "2", "--dask", "tcp://127.0.0.1:1"], ["--workers", "--dask"]),
-    (["--offsets", "0:10:5", "--resume", "--force"], ["--resume", "--force"]),
-    (["--offsets", "0:10:5", "--set", "initial.offset_m=1,2"], ["--offsets"]),
-    (["--offsets", "0:10:5", "--set", "controller.model"], ["controller.model"]),
-], ids=lambda a: " ".join(a) if isinstance(a, list) and a and a[0].startswith("-") else None)
+@pytest.mark.parametrize(
+    "args,words",
+    [
+        (["--offsets", "0:20:10", "--set", "controller.model=lti,foo"], ["controller.model"]),
+        (["--offsets", "0:20:10", "--set", "controller.nope=1"], ["controller.nope", "unknown key"]),
+        (["--set", "initial.offset_m=10,-60"], ["initial.offset_m", "floor"]),
+        (["--offsets", "0:20:10", "--set", "controller.horizon_steps=10,0"], ["controller.horizon_steps"]),
+        (["--offsets", "1:2"], ["--offsets"]),
+        (["--offsets", "a:b:c"], ["--offsets"]),
+        (["--offsets", "0:10:0"], ["--offsets", "STEP"]),
+        (["--offsets", "0:10:-2"], ["--offsets", "STEP"]),
+        (["--offsets", "10:0:2"], ["--offsets", "STOP"]),
+        (["--offsets", "0:10:5", "--seeds", "0"], ["--seeds"]),
+        (["--offsets", "0:10:5", "--workers", "0"], ["--workers"]),
+        (["--offsets", "0:10:5", "--workers", "2", "--dask", "tcp://127.0.0.1:1"], ["--workers", "--dask"]),
+        (["--offsets", "0:10:5", "--resume", "--force"], ["--resume", "--force"]),
+        (["--offsets", "0:10:5", "--set", "initial.offset_m=1,2"], ["--offsets"]),
+        (["--offsets", "0:10:5", "--set", "controller.model"], ["controller.model"]),
+    ],
+    ids=lambda a: " ".join(a) if isinstance(a, list) and a and a[0].startswith("-") else None,
+)
 def test_bad_input_exits_2_and_writes_nothing(cli, tmp_path, args, words):
     p = small(tmp_path)
     out = tmp_path / "new" / "out.h5"
@@ -342,8 +394,19 @@ def test_bad_input_exits_2_and_writes_nothing(cli, tmp_path, args, words):
 def test_all_bad_cases_reported_at_once(cli, tmp_path):
     p = small(tmp_path)
     out = tmp_path / "new" / "out.h5"
-    res = cli("sweep", p, "--offsets", "0:20:10", "--set", "controller.model=lti,foo",
-              "--set", "controller.nope=1", "-o", out, "-q")
+    res = cli(
+        "sweep",
+        p,
+        "--offsets",
+        "0:20:10",
+        "--set",
+        "controller.model=lti,foo",
+        "--set",
+        "controller.nope=1",
+        "-o",
+        out,
+        "-q",
+    )
     _assert_bad_input(res, out, "controller.model", "controller.nope")
 
 
@@ -352,8 +415,19 @@ def test_a_case_dependent_vehicle_is_validated_before_running(cli, tmp_path):
     # not a sweep that runs and records it as failed
     p = small(tmp_path)
     out = tmp_path / "new" / "out.h5"
-    res = cli("sweep", p, "--offsets", "0:10:10", "--set", "vehicle=default,no_such_vehicle.yaml",
-              "--workers", "1", "-o", out, "-q")
+    res = cli(
+        "sweep",
+        p,
+        "--offsets",
+        "0:10:10",
+        "--set",
+        "vehicle=default,no_such_vehicle.yaml",
+        "--workers",
+        "1",
+        "-o",
+        out,
+        "-q",
+    )
     _assert_bad_input(res, out, "no_such_vehicle.yaml")
 
 
@@ -381,8 +455,21 @@ def test_bad_sweep_section_exits_2(cli, tmp_path):
 def test_results_file_and_table(cli, tmp_path):
     p = small(tmp_path)
     out = tmp_path / "res" / "sweep.h5"
-    res = cli("sweep", p, "--offsets", "-10:30:10", "--set", "controller.model=lti,ltv", "--seeds", "2",
-              "--workers", "2", "-o", out, "-q")
+    res = cli(
+        "sweep",
+        p,
+        "--offsets",
+        "-10:30:10",
+        "--set",
+        "controller.model=lti,ltv",
+        "--seeds",
+        "2",
+        "--workers",
+        "2",
+        "-o",
+        out,
+        "-q",
+    )
     assert res.exit_code == 0, res.stderr
     no_traceback(res)
     spec = sw.load_sweep(p, "-10:30:10", ["controller.model=lti,ltv"], 2)
@@ -415,7 +502,7 @@ def test_results_file_and_table(cli, tmp_path):
         assert r["controller.model"].decode() == c.values[1]
         assert (r["rep"], r["seed"]) == (c.rep, c.seed)
         d = data[c.key]
-        assert RUN_DATASETS <= set(d), RUN_DATASETS - set(d)
+        assert set(d) >= RUN_DATASETS, RUN_DATASETS - set(d)
         s = {k.split("@", 1)[1]: v for k, v in d.items() if k.startswith("summary@")}
         assert r["verdict"].decode() == s["verdict"]
         for f in ("settling_time_s", "iae_m_s", "max_abs_beta_rad", "tv_beta_rad", "min_altitude_m"):
@@ -480,8 +567,19 @@ def test_case_groups_store_their_reference_altitude_and_rudder_bound(cli, tmp_pa
     # each case's run group carries its own reference altitude and beta_max as attributes (not in the summary)
     p = small(tmp_path, duration_s=4)
     out = tmp_path / "sweep.h5"
-    res = cli("sweep", p, "--set", "controller.beta_max_rad=0.3,0.4", "--set", "reference.altitude_m=40,60",
-              "--workers", "1", "-o", out, "-q")
+    res = cli(
+        "sweep",
+        p,
+        "--set",
+        "controller.beta_max_rad=0.3,0.4",
+        "--set",
+        "reference.altitude_m=40,60",
+        "--workers",
+        "1",
+        "-o",
+        out,
+        "-q",
+    )
     assert res.exit_code == 0, res.stderr
     with h5py.File(out, "r") as f:
         rows = f["cases"][:]
@@ -523,8 +621,12 @@ def test_summary_only(cli, tmp_path):
 # without a dashboard, on 8787 unless told otherwise: a dashboard the user has open makes that a
 # "port in use" warning, an error here); no dashboard. The workers and their nannies, and the
 # workers' HTTP servers (worker_dashboard_address=None), take free ports by default.
-FREE_PORTS = {"scheduler_port": 0, "dashboard_address": "127.0.0.1:0", "worker_dashboard_address": None,
-              "scheduler_kwargs": {"dashboard": False}}
+FREE_PORTS = {
+    "scheduler_port": 0,
+    "dashboard_address": "127.0.0.1:0",
+    "worker_dashboard_address": None,
+    "scheduler_kwargs": {"dashboard": False},
+}
 
 
 @pytest.fixture(scope="module")
@@ -561,8 +663,9 @@ def test_local_and_dask_results_are_identical(cli, short_paper, tmp_path, dask_c
 
     od3 = tmp_path / "dask3.h5"
     with Client(dask_cluster) as client:
-        df = auvsim.run_sweep(sp, offsets="10:50:20", set={"controller.model": ["lti", "ltv"]},
-                              dask_client=client, output=od3)
+        df = auvsim.run_sweep(
+            sp, offsets="10:50:20", set={"controller.model": ["lti", "ltv"]}, dask_client=client, output=od3
+        )
     assert len(df) == 6 and df.attrs["path"] == str(od3)
     _, rows, data = read_sweep(o2)
     assert len(rows) == 6 and len(data) == 6
@@ -583,8 +686,13 @@ def test_resume_after_sigkill(cli, short_paper, tmp_path, wait_until):
     args = ["sweep", str(sp), "--offsets", offs, "--workers", "1", "-o", str(out), "-q"]
     errf = tmp_path / "stderr1.txt"
     with open(errf, "wb") as fh:
-        proc = subprocess.Popen([sys.executable, "-m", "auvsim", *args], cwd=tmp_path, start_new_session=True,
-                                stdout=subprocess.DEVNULL, stderr=fh)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "auvsim", *args],
+            cwd=tmp_path,
+            start_new_session=True,
+            stdout=subprocess.DEVNULL,
+            stderr=fh,
+        )
     try:
         wait_until(lambda: len(list(journal.glob("c*.h5"))) >= 2, proc, "two cases were in the journal")
         was_running = proc.poll() is None
@@ -699,8 +807,9 @@ def test_resume_rebuilds_an_output_whose_superblock_is_older_than_its_body(tmp_p
             f["cases_data"][k.decode()]["summary"].attrs["verdict"]
     ex = SerialExecutor()
     state = sw.run_sweep(spec, out, ex, False, True, False, False)
-    assert state.notes == [f"{out}: cannot be read (a kill?); rebuilt from {out}.journal, the old file is "
-                           f"{out}.unreadable"]
+    assert state.notes == [
+        f"{out}: cannot be read (a kill?); rebuilt from {out}.journal, the old file is {out}.unreadable"
+    ]
     assert len(ex.ran) == len(sw.expand(spec)) - 4  # the journal's four cases are not run again
     ref = tmp_path / "ref.h5"
     sw.run_sweep(spec, ref, SerialExecutor(), False, False, False, False)
@@ -738,8 +847,15 @@ def test_case_that_raises_is_an_error_row(monkeypatch, tmp_path):
     bad = next(c for c in cases if c.values == (5.0,))
 
     # run_case itself never raises
-    r = sw.run_case({"key": bad.key, "data": sw.case_data(spec, bad), "source": str(p), "base_dir": str(tmp_path),
-                     "summary_only": False})
+    r = sw.run_case(
+        {
+            "key": bad.key,
+            "data": sw.case_data(spec, bad),
+            "source": str(p),
+            "base_dir": str(tmp_path),
+            "summary_only": False,
+        }
+    )
     assert r["summary"] is None and r["trajectory"] is None
     assert r["error"] == "RuntimeError: boom at 5 m"
 
@@ -842,8 +958,12 @@ def test_refinement_nothing_to_do():
 def _fake_simulate(thr):
     def fake(sc, base_dir, source, progress=None):
         o = sc.initial.offset_m
-        s = {"verdict": "converged" if abs(o) < thr else "not converged", "headed_backward": "no",
-             **{f: float(abs(o)) for f in sw.ROW_FIGURES}, "qp_failures": 0}
+        s = {
+            "verdict": "converged" if abs(o) < thr else "not converged",
+            "headed_backward": "no",
+            **{f: float(abs(o)) for f in sw.ROW_FIGURES},
+            "qp_failures": 0,
+        }
         return None, s, None
 
     return fake
@@ -877,8 +997,21 @@ def test_refine_real_boundary(cli, tmp_path):
     # a real sweep: ltv converges at 10 m and fails at 20 m on this grid (see SMALL)
     p = small(tmp_path)
     out = tmp_path / "r.h5"
-    res = cli("sweep", p, "--offsets", "0:20:10", "--set", "controller.model=lti,ltv", "--refine",
-              "--summary-only", "--workers", "2", "-o", out, "-q")
+    res = cli(
+        "sweep",
+        p,
+        "--offsets",
+        "0:20:10",
+        "--set",
+        "controller.model=lti,ltv",
+        "--refine",
+        "--summary-only",
+        "--workers",
+        "2",
+        "-o",
+        out,
+        "-q",
+    )
     assert res.exit_code == 0, res.stderr
     _, rows, _ = read_sweep(out)
     assert rows["refined"].sum() > 0
@@ -922,12 +1055,28 @@ def test_region_semantics():
 
 
 def test_region_probabilities_and_grid_vs_refined(tmp_path):
-    spec = sw.SweepSpec("x", "", {"seed": 3}, Path("."), {OFF: [0.0, 10.0, 20.0], "controller.model": ["lti", "ltv"]}, 2)
+    spec = sw.SweepSpec(
+        "x", "", {"seed": 3}, Path("."), {OFF: [0.0, 10.0, 20.0], "controller.model": ["lti", "ltv"]}, 2
+    )
     cases = sw.expand(spec)
-    verdict = {("lti", 0.0): [C, C], ("lti", 10.0): [C, N], ("lti", 20.0): [N, N],
-               ("ltv", 0.0): [C, C], ("ltv", 10.0): [C, C], ("ltv", 20.0): [N, C]}
-    rows = {c.key: sw.Row(c, verdict[(c.values[1], c.values[0])][c.rep],
-                          {"settling_time_s": 1.0 + c.values[0], "tv_beta_rad": 0.5}, "", 0.0) for c in cases}
+    verdict = {
+        ("lti", 0.0): [C, C],
+        ("lti", 10.0): [C, N],
+        ("lti", 20.0): [N, N],
+        ("ltv", 0.0): [C, C],
+        ("ltv", 10.0): [C, C],
+        ("ltv", 20.0): [N, C],
+    }
+    rows = {
+        c.key: sw.Row(
+            c,
+            verdict[(c.values[1], c.values[0])][c.rep],
+            {"settling_time_s": 1.0 + c.values[0], "tv_beta_rad": 0.5},
+            "",
+            0.0,
+        )
+        for c in cases
+    }
     refined = sw.make_case(spec, (5.0, "lti"), 0, refined=True)
     refined1 = sw.make_case(spec, (5.0, "lti"), 1, refined=True)
     rows[refined.key] = sw.Row(refined, C, {"settling_time_s": 3.0, "tv_beta_rad": 0.5}, "", 0.0)
@@ -965,9 +1114,12 @@ def test_safe_region_excludes_heading_backward_and_bound_violations(tmp_path):
     rows = {}
     for c in sw.expand(spec):
         off = c.values[0]
-        summ = {"backward_duration_s": 2.0 if off >= 30 else 0.0,  # converges, but heads backward from 30 m
-                "state_bound_violation_max": 0.05 if off <= -30 else math.nan,  # violates a bound from -30 m
-                "settling_time_s": 10.0, "tv_beta_rad": 1.0}
+        summ = {
+            "backward_duration_s": 2.0 if off >= 30 else 0.0,  # converges, but heads backward from 30 m
+            "state_bound_violation_max": 0.05 if off <= -30 else math.nan,  # violates a bound from -30 m
+            "settling_time_s": 10.0,
+            "tv_beta_rad": 1.0,
+        }
         rows[c.key] = sw.Row(c, "converged" if abs(off) <= 40 else "not converged", summ, "", 0.0)
     state = sw.SweepState(spec, rows)
     (entry,) = sw.roa_table_rows(state)
@@ -993,11 +1145,35 @@ def test_monte_carlo_consistency_table_with_seeds(tmp_path):
     from auvsim.app.sweep.roa import consistency_rows
 
     p = tmp_path / "s.yaml"
-    p.write_text(_yaml.safe_dump({"name": "mc", "duration_s": 8, "seafloor": {"model": "flat"}, "initial": {"offset_m": 5.0},
-                                  "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}}}))
+    p.write_text(
+        _yaml.safe_dump(
+            {
+                "name": "mc",
+                "duration_s": 8,
+                "seafloor": {"model": "flat"},
+                "initial": {"offset_m": 5.0},
+                "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
+            }
+        )
+    )
     out = tmp_path / "mc.h5"
-    r = CliRunner().invoke(app, ["sweep", str(p), "--offsets", "5:5:1", "--seeds", "3",
-                                 "--set", "estimator.discretisation=euler,rk4", "--workers", "1", "-o", str(out)])
+    r = CliRunner().invoke(
+        app,
+        [
+            "sweep",
+            str(p),
+            "--offsets",
+            "5:5:1",
+            "--seeds",
+            "3",
+            "--set",
+            "estimator.discretisation=euler,rk4",
+            "--workers",
+            "1",
+            "-o",
+            str(out),
+        ],
+    )
     assert r.exit_code == 0, r.output
     lo, hi = chi2.ppf([0.025, 0.975], 18) / 3
     assert f"{lo:.2f}" in r.output and f"{hi:.2f}" in r.output and "estimator consistency" in r.output
@@ -1039,8 +1215,16 @@ def test_repetitions_are_validated_once_and_counted_each(tmp_path):
     from auvsim.app.workbound import scenario_work
 
     sp = tmp_path / "s.yaml"
-    sp.write_text(yaml.safe_dump({"name": "reps", "duration_s": 4, "initial": {"offset_m": 0.0},
-                                  "controller": {"model": "lti", "weights": {"mode": "constant"}}}))
+    sp.write_text(
+        yaml.safe_dump(
+            {
+                "name": "reps",
+                "duration_s": 4,
+                "initial": {"offset_m": 0.0},
+                "controller": {"model": "lti", "weights": {"mode": "constant"}},
+            }
+        )
+    )
     spec = load_sweep(sp, "0:10:10", [], 5)
     cases = expand(spec)
     assert len(cases) == 10
@@ -1051,21 +1235,35 @@ def test_repetitions_are_validated_once_and_counted_each(tmp_path):
 def _state_of(tmp_path, verdict_at):
     """A one-configuration sweep over 0..100 m by 20 with the verdict ``verdict_at(offset)``."""
     spec = sw.load_sweep(small(tmp_path), "0:100:20", [], None)
-    rows = {c.key: sw.Row(c, verdict_at(c.values[0]), {"settling_time_s": 10.0, "tv_beta_rad": 1.0,
-                                                     "backward_duration_s": 0.0}, "", 0.0)
-            for c in sw.expand(spec)}
+    rows = {
+        c.key: sw.Row(
+            c,
+            verdict_at(c.values[0]),
+            {"settling_time_s": 10.0, "tv_beta_rad": 1.0, "backward_duration_s": 0.0},
+            "",
+            0.0,
+        )
+        for c in sw.expand(spec)
+    }
     return sw.SweepState(spec, rows)
 
 
-@pytest.mark.parametrize("verdict_at, attraction, smooth, paper", [
-    # smooth only at 40-100 m: the smooth region does not contain the smallest offset (issue 22's case)
-    (lambda o: "converged, oscillating" if o < 40 else "converged", [(0.0, 100.0)], [(40.0, 100.0)], "C/-/S"),
-    # two separate intervals of attraction
-    (lambda o: "not converged" if o in (40.0, 60.0) else "converged", [(0.0, 20.0), (80.0, 100.0)],
-     [(0.0, 20.0), (80.0, 100.0)], "S/-/S"),
-    # none
-    (lambda o: "diverged", [], [], "F/-/F"),
-])
+@pytest.mark.parametrize(
+    "verdict_at, attraction, smooth, paper",
+    [
+        # smooth only at 40-100 m: the smooth region does not contain the smallest offset (issue 22's case)
+        (lambda o: "converged, oscillating" if o < 40 else "converged", [(0.0, 100.0)], [(40.0, 100.0)], "C/-/S"),
+        # two separate intervals of attraction
+        (
+            lambda o: "not converged" if o in (40.0, 60.0) else "converged",
+            [(0.0, 20.0), (80.0, 100.0)],
+            [(0.0, 20.0), (80.0, 100.0)],
+            "S/-/S",
+        ),
+        # none
+        (lambda o: "diverged", [], [], "F/-/F"),
+    ],
+)
 def test_regions_are_sets_of_intervals(tmp_path, verdict_at, attraction, smooth, paper):
     """Regions (attraction, safe, smooth) as sets of intervals, in the table, the file and the API,
     with the paper's offsets' membership (synthetic verdicts)."""
@@ -1088,8 +1286,7 @@ def test_a_sweep_file_and_the_api_carry_the_regions(tmp_path):
     pytest.importorskip("pandas")
     import auvsim
 
-    df = auvsim.run_sweep(small(tmp_path), offsets="-10:10:10", workers=1, output=tmp_path / "r.h5",
-                          summary_only=True)
+    df = auvsim.run_sweep(small(tmp_path), offsets="-10:10:10", workers=1, output=tmp_path / "r.h5", summary_only=True)
     (reg,) = df.attrs["regions"]
     assert reg["attraction"] and all(len(iv) == 2 for iv in reg["attraction"])
     assert set(reg) == {"config", "attraction", "safe", "smooth", "paper_offsets"}
@@ -1097,13 +1294,13 @@ def test_a_sweep_file_and_the_api_carry_the_regions(tmp_path):
 
 
 # == the library's run_sweep from a plain script (issue 23, item 1) ============================
-PLAIN_SCRIPT = '''import sys
+PLAIN_SCRIPT = """import sys
 import auvsim
 # no `if __name__ == "__main__":` guard, as in a notebook-style script
 kw = {"dask_client": sys.argv[3]} if len(sys.argv) > 3 else {"workers": 2}
 df = auvsim.run_sweep(sys.argv[1], offsets="10:30:20", output=sys.argv[2], summary_only=True, **kw)
 print("CASES", len(df), sorted(set(df["verdict"])), "ERRORS", int((df["error"] != "").sum()))
-'''
+"""
 
 
 @pytest.mark.parametrize("where", ["local", "dask"])
@@ -1133,10 +1330,24 @@ def test_the_issues_smooth_region_sweep_hunts_only_in_its_transient(cli, tmp_pat
     smooth set without the smallest offset is tested on synthetic verdicts
     (test_regions_are_sets_of_intervals)."""
     root = Path(__file__).resolve().parents[1]
-    res = cli("sweep", root / "scenarios" / "paper" / "fig5_ltv_const_50m.yaml", "--offsets", "20:100:20",
-              "--set", "vehicle.length_scale=3", "--set", "controller.weights.mode=state_dependent",
-              "--set", "estimator.kind=truth", "--set", "seafloor.model=flat", "--summary-only", "-q",
-              "-o", tmp_path / "s.h5")
+    res = cli(
+        "sweep",
+        root / "scenarios" / "paper" / "fig5_ltv_const_50m.yaml",
+        "--offsets",
+        "20:100:20",
+        "--set",
+        "vehicle.length_scale=3",
+        "--set",
+        "controller.weights.mode=state_dependent",
+        "--set",
+        "estimator.kind=truth",
+        "--set",
+        "seafloor.model=flat",
+        "--summary-only",
+        "-q",
+        "-o",
+        tmp_path / "s.h5",
+    )
     assert res.exit_code == 0, res.stderr
     import auvsim
     from auvsim.results.readers import case_summaries
@@ -1177,7 +1388,7 @@ def test_resume_with_the_other_summary_only_is_refused(cli, tmp_path, began, res
         assert bool(f.attrs["summary_only"]) == began and f.attrs["complete"]
 
 
-@pytest.mark.parametrize("value", [{"a": 1}, [1, 2], 10 ** 400])
+@pytest.mark.parametrize("value", [{"a": 1}, [1, 2], 10**400])
 def test_a_sweep_axis_value_that_is_no_plain_value_is_refused(cli, tmp_path, value):
     """Found by the fuzz run of test_sweep_specs in CI: a mapping as an axis value crashed the
     validation ('unhashable type: dict'), an integer beyond any float the normalisation

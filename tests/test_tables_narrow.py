@@ -10,10 +10,17 @@ import yaml
 
 from auvsim.app import sweep as sw
 
-SMALL = {"name": "small", "duration_s": 30, "dt_s": 0.2, "seed": 1, "initial": {"offset_m": 5.0},
-         "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
-         "metrics": {"hold_s": 4, "settle_band_m": 1.0},
-         "controller": {"model": "ltv", "horizon_steps": 10, "weights": {"mode": "constant"}}}
+SMALL = {
+    "name": "small",
+    "duration_s": 30,
+    "dt_s": 0.2,
+    "seed": 1,
+    "initial": {"offset_m": 5.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
+    "metrics": {"hold_s": 4, "settle_band_m": 1.0},
+    "controller": {"model": "ltv", "horizon_steps": 10, "weights": {"mode": "constant"}},
+}
 
 
 @pytest.mark.parametrize("width", [60, 80, 200])
@@ -29,8 +36,13 @@ def test_a_region_of_two_intervals_prints_one_per_line_without_escapes(tmp_path,
     for c in sw.expand(spec):
         off = c.values[0]
         conv = off <= -20 or off >= 10  # two intervals: [-40, -20] and [10, 40]
-        rows[c.key] = sw.Row(c, "converged" if conv else "not converged",
-                             {"settling_time_s": 10.0, "tv_beta_rad": 1.0, "backward_duration_s": 0.0}, "", 0.0)
+        rows[c.key] = sw.Row(
+            c,
+            "converged" if conv else "not converged",
+            {"settling_time_s": 10.0, "tv_beta_rad": 1.0, "backward_duration_s": 0.0},
+            "",
+            0.0,
+        )
     state = sw.SweepState(spec, rows)
     con = Console(width=width, record=True, file=io.StringIO())
     for t in roa_tables(state):

@@ -20,8 +20,13 @@ from auvsim.core.errors import OutputError, ScenarioError
 
 # a short flat-floor LTI dive: a case costs a few hundredths of a second
 TINY = {
-    "name": "tiny", "duration_s": 40.0, "dt_s": 0.2, "seed": 3,
-    "initial": {"offset_m": 4.0}, "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"},
+    "name": "tiny",
+    "duration_s": 40.0,
+    "dt_s": 0.2,
+    "seed": 3,
+    "initial": {"offset_m": 4.0},
+    "reference": {"altitude_m": 50.0},
+    "seafloor": {"model": "flat"},
     "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant", "Pc": 150, "Rc": 10}},
 }
 OFFSETS, RES = "-4:12:8", 4.0  # offsets -4, 4, 12, bisected to 4 m
@@ -41,8 +46,15 @@ class Serial:
                 raise KeyboardInterrupt
             self.ran += 1
             if self.fail is not None and self.fail(p):
-                on_result({"key": p["key"], "summary": None, "trajectory": None,
-                           "error": "RuntimeError: the plant blew up", "wall_time_s": 0.0})
+                on_result(
+                    {
+                        "key": p["key"],
+                        "summary": None,
+                        "trajectory": None,
+                        "error": "RuntimeError: the plant blew up",
+                        "wall_time_s": 0.0,
+                    }
+                )
             else:
                 on_result(sw.run_case(p))
 
@@ -72,20 +84,24 @@ def _trials(db: Path):
 
 # -- bad input: exit 2, one line, before any case runs, nothing written -------------------------
 
-@pytest.mark.parametrize("args, says", [
-    (["--param", "controller.weights.Pz=1:2"], "--param controller.weights.Pz: not a key of this scenario"),
-    (["--param", "controller.weights.Pc=5:1"], "the range is empty"),
-    (["--param", "controller.weights.Pc=-1:10"], "LOW -1 is outside the scenario schema"),
-    (["--param", "controller.horizon_steps=5:900"], "HIGH 900 is outside the scenario schema"),
-    (["--param", "controller.weights.Pc=0:10:log"], "a log range needs LOW > 0"),
-    (["--param", "initial.offset_m=1:9"], "not a parameter"),
-    (["--param", "controller.model=lti,fancy"], "choice 'fancy' is outside the scenario schema"),
-    (["--objectives", "region,speed"], "unknown objective 'speed'"),
-    (["--sampler", "grid"], "unknown sampler 'grid'"),
-    (["--offsets", "3:3:1"], "two or more offsets"),
-    (["--resolution", "0"], "--resolution: expected a number of metres > 0"),
-    (["--export-to", "x.yaml"], "give --export N too"),
-])
+
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["--param", "controller.weights.Pz=1:2"], "--param controller.weights.Pz: not a key of this scenario"),
+        (["--param", "controller.weights.Pc=5:1"], "the range is empty"),
+        (["--param", "controller.weights.Pc=-1:10"], "LOW -1 is outside the scenario schema"),
+        (["--param", "controller.horizon_steps=5:900"], "HIGH 900 is outside the scenario schema"),
+        (["--param", "controller.weights.Pc=0:10:log"], "a log range needs LOW > 0"),
+        (["--param", "initial.offset_m=1:9"], "not a parameter"),
+        (["--param", "controller.model=lti,fancy"], "choice 'fancy' is outside the scenario schema"),
+        (["--objectives", "region,speed"], "unknown objective 'speed'"),
+        (["--sampler", "grid"], "unknown sampler 'grid'"),
+        (["--offsets", "3:3:1"], "two or more offsets"),
+        (["--resolution", "0"], "--resolution: expected a number of metres > 0"),
+        (["--export-to", "x.yaml"], "give --export N too"),
+    ],
+)
 def test_bad_input_is_one_line_and_exit_2_with_nothing_written(cli, tiny, tmp_path, args, says):
     db = tmp_path / "s.db"
     res = cli("tune", tiny, "-o", db, "--trials", 2, *args)
@@ -120,17 +136,33 @@ def test_a_file_that_cannot_take_the_study_is_refused_untouched(cli, tiny, tmp_p
 
 
 def test_the_tune_block_is_read_and_checked(tmp_path):
-    data = dict(TINY, tune={"params": {"controller.weights.Rc": [2, 50, "log"],
-                                       "controller.horizon_steps": {"low": 5, "high": 20}},
-                            "objectives": ["region", "effort"], "offsets": "-4:12:8", "resolution": 2,
-                            "trials": 7, "seed": 11, "sampler": "tpe"})
+    data = dict(
+        TINY,
+        tune={
+            "params": {"controller.weights.Rc": [2, 50, "log"], "controller.horizon_steps": {"low": 5, "high": 20}},
+            "objectives": ["region", "effort"],
+            "offsets": "-4:12:8",
+            "resolution": 2,
+            "trials": 7,
+            "seed": 11,
+            "sampler": "tpe",
+        },
+    )
     p = tmp_path / "t.yaml"
     p.write_text(yaml.safe_dump(data, sort_keys=False))
     spec = load_tune(p, [], None, None, None, None, None, None)
     assert [(q.key, q.kind, q.low, q.high, q.log) for q in spec.params] == [
-        ("controller.weights.Rc", "float", 2.0, 50.0, True), ("controller.horizon_steps", "int", 5, 20, False)]
+        ("controller.weights.Rc", "float", 2.0, 50.0, True),
+        ("controller.horizon_steps", "int", 5, 20, False),
+    ]
     assert (spec.objectives, spec.offsets, spec.resolution_m, spec.trials, spec.seed, spec.sampler) == (
-        ["region", "effort"], [-4.0, 4.0, 12.0], 2.0, 7, 11, "tpe")
+        ["region", "effort"],
+        [-4.0, 4.0, 12.0],
+        2.0,
+        7,
+        11,
+        "tpe",
+    )
     assert spec.own_values == {"controller.weights.Rc": 10.0, "controller.horizon_steps": 10}
     # the command line wins over the block
     spec = load_tune(p, ["controller.weights.Pc=10:20"], "settling", None, None, 3, None, None)
@@ -138,7 +170,10 @@ def test_the_tune_block_is_read_and_checked(tmp_path):
     # without parameters: the weights the scenario's mode reads
     p.write_text(yaml.safe_dump(dict(TINY, controller=dict(TINY["controller"], weights={"mode": "state_dependent"}))))
     assert [q.key for q in load_tune(p, [], None, None, None, None, None, None).params] == [
-        "controller.weights.Rc", "controller.weights.a", "controller.weights.b"]
+        "controller.weights.Rc",
+        "controller.weights.a",
+        "controller.weights.b",
+    ]
     data["tune"]["samples"] = 3
     p.write_text(yaml.safe_dump(data))
     with pytest.raises(ScenarioError, match=r"tune\.samples: unknown key"):
@@ -146,6 +181,7 @@ def test_the_tune_block_is_read_and_checked(tmp_path):
 
 
 # -- the study ----------------------------------------------------------------------------------
+
 
 def test_a_study_of_three_trials(tiny, tmp_path):
     spec = _spec(tiny)
@@ -172,7 +208,9 @@ def test_a_study_of_three_trials(tiny, tmp_path):
     assert own.values["region"] == pytest.approx(hi if regions else 0.0)
     r4 = offs[4.0]
     assert r4.verdict == "converged"  # the paper's weights from 4 m: the settling time is the run's
-    assert own.values["settling"] == pytest.approx(r4.summary["settling_time_s"]) and math.isfinite(own.values["settling"])
+    assert own.values["settling"] == pytest.approx(r4.summary["settling_time_s"]) and math.isfinite(
+        own.values["settling"]
+    )
     assert own.values["oscillation"] == pytest.approx(r4.summary["oscillation_rad"])
 
 
@@ -226,12 +264,27 @@ def test_an_interrupted_study_resumes_without_losing_a_trial(tiny, tmp_path):
     assert [t.values for t in load_front(ref).trials] == [t.values for t in load_front(db).trials]
     # resuming with other options is another tune: refused, the study untouched
     with pytest.raises(OutputError, match="a study of another tune \\(its offsets differ"):
-        ts.run_tune(load_tune(tiny, ["controller.weights.Pc=20:1500:log", "controller.weights.Rc=1:100:log"], None,
-                              "-4:20:8", RES, 4, 2, None), db, Serial(), True, False)
+        ts.run_tune(
+            load_tune(
+                tiny,
+                ["controller.weights.Pc=20:1500:log", "controller.weights.Rc=1:100:log"],
+                None,
+                "-4:20:8",
+                RES,
+                4,
+                2,
+                None,
+            ),
+            db,
+            Serial(),
+            True,
+            False,
+        )
     assert _trials(db) == after
 
 
 # -- the cost up front, the report, the export ----------------------------------------------------
+
 
 def test_dry_run_says_the_cases_of_a_trial_and_runs_nothing(cli, tiny, tmp_path):
     db = tmp_path / "s.db"
@@ -241,8 +294,19 @@ def test_dry_run_says_the_cases_of_a_trial_and_runs_nothing(cli, tiny, tmp_path)
     assert "a trial: 11 cases (5 on the offset grid, up to 6 bisecting" in res.stdout
     assert "5 trials to run" in res.stdout and "the study: about" in res.stdout
     assert not db.exists()
-    res = cli("tune", tiny, "-o", db, "--param", "initial.pitch_rad=0:0.1", "--offsets", "0:30:10", "--resolution",
-              1, "--dry-run")
+    res = cli(
+        "tune",
+        tiny,
+        "-o",
+        db,
+        "--param",
+        "initial.pitch_rad=0:0.1",
+        "--offsets",
+        "0:30:10",
+        "--resolution",
+        1,
+        "--dry-run",
+    )
     # 0, 10, 20, 30 and the scenario's 4 m; the widest gap, 10 m, bisected to 1 m: 4 rounds x 2 edges
     assert res.exit_code == 0 and "a trial: 13 cases (5 on the offset grid, up to 8" in res.stdout, res.stdout
 
@@ -260,26 +324,68 @@ def test_the_report_of_a_study_and_the_export_of_a_trial(cli, tiny, tmp_path):
     assert res.exit_code == 0 and "data:image/png;base64," in (tmp_path / "rep-html" / "report.html").read_text()
 
     rows = _trials(db)
-    res = cli("tune", tiny, "-o", db, "--offsets", OFFSETS, "--resolution", RES, "--param",
-              "controller.weights.Pc=20:1500:log", "--param", "controller.weights.Rc=1:100:log", "--export", 2)
+    res = cli(
+        "tune",
+        tiny,
+        "-o",
+        db,
+        "--offsets",
+        OFFSETS,
+        "--resolution",
+        RES,
+        "--param",
+        "controller.weights.Pc=20:1500:log",
+        "--param",
+        "controller.weights.Rc=1:100:log",
+        "--export",
+        2,
+    )
     assert res.exit_code == 0, res.stderr
     exported = yaml.safe_load(res.stdout)
     assert exported["controller"]["weights"]["Pc"] == rows[2][3]["controller.weights.Pc"]
     assert exported["controller"]["weights"]["Rc"] == rows[2][3]["controller.weights.Rc"]
-    assert {k: v for k, v in exported.items() if k != "controller"} == {k: v for k, v in TINY.items() if k != "controller"}
+    assert {k: v for k, v in exported.items() if k != "controller"} == {
+        k: v for k, v in TINY.items() if k != "controller"
+    }
     out = tmp_path / "trial2.yaml"
-    res = cli("tune", tiny, "-o", db, "--offsets", OFFSETS, "--resolution", RES, "--param",
-              "controller.weights.Pc=20:1500:log", "--param", "controller.weights.Rc=1:100:log", "--export", 2,
-              "--export-to", out)
+    res = cli(
+        "tune",
+        tiny,
+        "-o",
+        db,
+        "--offsets",
+        OFFSETS,
+        "--resolution",
+        RES,
+        "--param",
+        "controller.weights.Pc=20:1500:log",
+        "--param",
+        "controller.weights.Rc=1:100:log",
+        "--export",
+        2,
+        "--export-to",
+        out,
+    )
     assert res.exit_code == 0 and yaml.safe_load(out.read_text()) == exported
     res = cli("validate", out)
     assert res.exit_code == 0, res.stderr
-    res = cli("tune", tiny, "-o", db, "--param", "controller.weights.Pc=20:1500:log", "--param",
-              "controller.weights.Rc=1:100:log", "--export", 9)
+    res = cli(
+        "tune",
+        tiny,
+        "-o",
+        db,
+        "--param",
+        "controller.weights.Pc=20:1500:log",
+        "--param",
+        "controller.weights.Rc=1:100:log",
+        "--export",
+        9,
+    )
     assert res.exit_code == 2 and "has no trial 9 (it has 0 to 2)" in res.stderr
 
 
 # -- runs that stop once decided (simulation.stop_when_decided) ----------------------------------
+
 
 def _both_ways(data: dict):
     from auvsim.app.runner import simulate
@@ -302,8 +408,9 @@ def test_a_time_invariant_loop_stopped_once_decided_is_the_full_run_cut_short():
     ts = full.summary["settling_time_s"]
     assert stopped.summary["settling_time_s"] == ts
     assert stopped.summary["end_time_s"] == pytest.approx(ts + 8.0)  # the hold window after settling, no more
-    assert stopped.summary["end_detail"].startswith("stopped once decided (simulation.stop_when_decided): within 1 m "
-                                                     f"for 8 s after settling at {ts:.1f} s")
+    assert stopped.summary["end_detail"].startswith(
+        f"stopped once decided (simulation.stop_when_decided): within 1 m for 8 s after settling at {ts:.1f} s"
+    )
     n = stopped.trajectory.n
     assert n < full.trajectory.n
     for name in ("state", "beta_rad"):  # the same run, bit for bit, up to where it stopped
@@ -313,8 +420,11 @@ def test_a_time_invariant_loop_stopped_once_decided_is_the_full_run_cut_short():
 
 def test_a_run_that_does_not_settle_runs_its_whole_duration_and_auvsim_run_does_not_stop(cli, tmp_path):
     # large input weight: from 12 m the dive is too slow to settle in 20 s; both ways run 20 s
-    data = dict(TINY, initial={"offset_m": 12.0}, controller=dict(TINY["controller"], weights={"mode": "constant",
-                                                                                              "Pc": 1500, "Rc": 10}))
+    data = dict(
+        TINY,
+        initial={"offset_m": 12.0},
+        controller=dict(TINY["controller"], weights={"mode": "constant", "Pc": 1500, "Rc": 10}),
+    )
     full, stopped = _both_ways(dict(data, duration_s=20.0))
     assert full.summary["verdict"] == stopped.summary["verdict"] == "not converged"
     assert stopped.summary["end_time_s"] == full.summary["end_time_s"] == 20.0
@@ -370,8 +480,22 @@ def test_other_objectives_and_the_tpe_sampler(tiny, tmp_path):
 
 def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path):
     db = tmp_path / "s.db"
-    res = cli("tune", tiny, "-o", db, "--trials", 2, "--offsets", OFFSETS, "--resolution", RES, "--workers", 2,
-              "--param", "controller.weights.Pc=20:1500:log")
+    res = cli(
+        "tune",
+        tiny,
+        "-o",
+        db,
+        "--trials",
+        2,
+        "--offsets",
+        OFFSETS,
+        "--resolution",
+        RES,
+        "--workers",
+        2,
+        "--param",
+        "controller.weights.Pc=20:1500:log",
+    )
     assert res.exit_code == 0, res.stderr
     assert "Pareto front:" in res.stdout
     assert "this run: 2 trials finished, 0 failed; the study holds 2 trials" in res.stderr
@@ -379,11 +503,37 @@ def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path)
     assert [r[1] for r in rows] == ["COMPLETE", "COMPLETE"] and rows[0][3] == {"controller.weights.Pc": 150.0}
     assert sorted(p.name for p in ts.trials_dir(db).iterdir()) == ["trial-00000.h5", "trial-00001.h5"]
     # the same command again: the file exists; --resume with as many trials runs nothing more
-    res = cli("tune", tiny, "-o", db, "--trials", 2, "--offsets", OFFSETS, "--resolution", RES, "--param",
-              "controller.weights.Pc=20:1500:log")
+    res = cli(
+        "tune",
+        tiny,
+        "-o",
+        db,
+        "--trials",
+        2,
+        "--offsets",
+        OFFSETS,
+        "--resolution",
+        RES,
+        "--param",
+        "controller.weights.Pc=20:1500:log",
+    )
     assert res.exit_code == 2 and "already exists; use --resume" in res.stderr
-    res = cli("tune", tiny, "-o", db, "--trials", 2, "--offsets", OFFSETS, "--resolution", RES, "--param",
-              "controller.weights.Pc=20:1500:log", "--resume", "-q")
+    res = cli(
+        "tune",
+        tiny,
+        "-o",
+        db,
+        "--trials",
+        2,
+        "--offsets",
+        OFFSETS,
+        "--resolution",
+        RES,
+        "--param",
+        "controller.weights.Pc=20:1500:log",
+        "--resume",
+        "-q",
+    )
     assert res.exit_code == 0 and "this run: 0 trials finished" in res.stderr and _trials(db) == rows
 
 

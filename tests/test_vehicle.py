@@ -15,9 +15,7 @@ import scipy.linalg as sla
 import yaml
 from scipy import signal
 
-from auvsim.world.plant import Plant
 from auvsim.seafloor import FlatFloor
-from auvsim.vehicle.default import dynamics as remus
 from auvsim.vehicle import (
     IK,
     IQ,
@@ -31,6 +29,8 @@ from auvsim.vehicle import (
     trim_state,
     vehicle_from_dict,
 )
+from auvsim.vehicle.default import dynamics as remus
+from auvsim.world.plant import Plant
 
 U0 = 1.5
 
@@ -92,14 +92,16 @@ def _random_states(n, seed):
     rng = np.random.default_rng(seed)
     out = []
     for k in range(n):
-        x = np.array([
-            rng.uniform(0.5, 3.0),
-            rng.uniform(-1.0, 1.0),
-            rng.uniform(-1.5, 1.5),
-            rng.uniform(-1.55, 1.55),
-            rng.uniform(-100.0, 100.0),
-            rng.uniform(-0.1, 0.1),
-        ])
+        x = np.array(
+            [
+                rng.uniform(0.5, 3.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.5, 1.5),
+                rng.uniform(-1.55, 1.55),
+                rng.uniform(-100.0, 100.0),
+                rng.uniform(-0.1, 0.1),
+            ]
+        )
         sign = 1.0 if k % 2 == 0 else -1.0
         beta = sign * rng.uniform(0.01, 0.5)
         out.append((x, beta))
@@ -281,7 +283,7 @@ def test_step_response_first_rises(step_response):
     i = int(np.argmax(kap))
     assert 0.5e-3 <= kap[i] <= 2e-3, kap[i]
     assert 0.25 <= t[i] <= 0.45, t[i]
-    assert np.all(kap[1:i + 1] > 0)  # it goes up before it goes down
+    assert np.all(kap[1 : i + 1] > 0)  # it goes up before it goes down
 
 
 def test_step_response_zero_crossing_and_final(step_response):
@@ -426,15 +428,22 @@ def test_unit_scale_is_the_file_itself_and_both_vehicle_forms_validate():
 
 def test_a_vehicle_whose_trim_is_not_an_equilibrium_is_refused(tmp_path, default_dict):
     from auvsim.core.errors import ScenarioError
-    from auvsim.scenario import scenario_from_dict
     from auvsim.loop.system import build
+    from auvsim.scenario import scenario_from_dict
 
     d = copy.deepcopy(default_dict)
     d["damping_Dh"][2][0] = 5.0  # a pitch moment proportional to u^2 at trim
     path = tmp_path / "tilted.yaml"
     path.write_text(yaml.safe_dump(d))
-    sc = scenario_from_dict({"name": "t", "vehicle": str(path), "initial": {"offset_m": 1.0},
-                             "controller": {"model": "lti", "weights": {"mode": "constant"}}}, "s.yaml")
+    sc = scenario_from_dict(
+        {
+            "name": "t",
+            "vehicle": str(path),
+            "initial": {"offset_m": 1.0},
+            "controller": {"model": "lti", "weights": {"mode": "constant"}},
+        },
+        "s.yaml",
+    )
     with pytest.raises(ScenarioError) as e:
         build(sc, source="s.yaml")
     msg = e.value.problems[0]

@@ -14,6 +14,7 @@ the model, the line of the user's code and the remedy or the key it resembles.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import shutil
@@ -21,12 +22,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-import hashlib
-
 import h5py
 import numpy as np
 import pytest
-
 from conftest import fresh_venv
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,7 +38,7 @@ def recipe() -> str:
     """The vehicle-model recipe of docs/vehicles.md: its section "A vehicle of your own"."""
     text = DOC.read_text()
     start = text.index("## A vehicle of your own")
-    return text[start:text.index("\n## ", start + 1)]
+    return text[start : text.index("\n## ", start + 1)]
 
 
 def blocks() -> tuple[dict[str, str], list[str]]:
@@ -70,8 +68,11 @@ def model_cache(root: Path) -> dict[str, tuple[int, int, str]]:
     generated modules and numba's compiled code beside them, as (mtime in ns, size, sha256). A
     process that generates or compiles a model's kernels writes here (numba writes the index and
     the code of each kernel it compiles, also when it compiles one again)."""
-    return {str(f.relative_to(root)): (f.stat().st_mtime_ns, f.stat().st_size, hashlib.sha256(f.read_bytes()).hexdigest())
-            for f in sorted((root / "models").rglob("*")) if f.is_file()}
+    return {
+        str(f.relative_to(root)): (f.stat().st_mtime_ns, f.stat().st_size, hashlib.sha256(f.read_bytes()).hexdigest())
+        for f in sorted((root / "models").rglob("*"))
+        if f.is_file()
+    }
 
 
 def write_package(where: Path, files: dict[str, str]) -> Path:
@@ -88,24 +89,46 @@ def write_package(where: Path, files: dict[str, str]) -> Path:
 def auvsim_with_module(where: Path, *args: str, cwd: Path):
     """A real ``auvsim`` process that has imported the model from ``where`` first (its register
     line), as an entry point would."""
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import auvsim_glider.glider; "
-            "from auvsim.app.cli import main; sys.argv = ['auvsim'] + sys.argv[2:]; main()")
-    return subprocess.run([sys.executable, "-c", code, str(where), *args], cwd=cwd, capture_output=True, text=True,
-                          env=env_without_paths(), stdin=subprocess.DEVNULL)
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1]); import auvsim_glider.glider; "
+        "from auvsim.app.cli import main; sys.argv = ['auvsim'] + sys.argv[2:]; main()"
+    )
+    return subprocess.run(
+        [sys.executable, "-c", code, str(where), *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        env=env_without_paths(),
+        stdin=subprocess.DEVNULL,
+    )
 
 
 def test_the_recipe_blocks_are_the_example_files():
     files, scripts = blocks()
-    assert set(files) == {f"examples/glider/{MODULE}", "examples/glider/auvsim_glider/glider.yaml",
-                          "examples/glider/pyproject.toml", "examples/glider/glider_dive.yaml"}
+    assert set(files) == {
+        f"examples/glider/{MODULE}",
+        "examples/glider/auvsim_glider/glider.yaml",
+        "examples/glider/pyproject.toml",
+        "examples/glider/glider_dive.yaml",
+    }
     for path, text in files.items():
         assert (ROOT / path).read_text() == text, f"{path} differs from its blocks in {DOC.name}"
     assert len(scripts) == 1
     # every name the recipe uses comes from the one documented place, and exists there
     import auvsim.vehicle as v
 
-    for name in ("VehicleModel", "Quantity", "register", "Spec", "Pos", "Finite", "NonNeg", "read_vehicle_file",
-                 "validated", "VehicleError"):
+    for name in (
+        "VehicleModel",
+        "Quantity",
+        "register",
+        "Spec",
+        "Pos",
+        "Finite",
+        "NonNeg",
+        "read_vehicle_file",
+        "validated",
+        "VehicleError",
+    ):
         assert name in v.__all__ and hasattr(v, name), name
         assert f"`{name}" in recipe(), name
     module = files[f"examples/glider/{MODULE}"]
@@ -118,8 +141,14 @@ def test_the_recipe_runs_as_written(tmp_path):
     files, (script,) = blocks()
     write_package(tmp_path, files)
     (tmp_path / "use.py").write_text(script)
-    res = subprocess.run([sys.executable, "use.py"], cwd=tmp_path, capture_output=True, text=True,
-                         env=env_without_paths(), stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [sys.executable, "use.py"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=env_without_paths(),
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stderr
     verdict, shape = res.stdout.strip().rsplit(" ", 2)[0], res.stdout.strip().split(" ")[-2:]
     assert verdict in ("converged", "not converged", "converged, oscillating"), res.stdout
@@ -137,21 +166,33 @@ def test_the_example_installed_is_found_by_run_sweep_vehicles_and_validate(tmp_p
     env.pop("NUMBA_CACHE_DIR", None)  # numba then keeps the generated module's compiled code beside it, in cache
     src = tmp_path / "src"
     shutil.copytree(EXAMPLE, src, ignore=shutil.ignore_patterns("__pycache__", "build", "*.egg-info"))
-    res = subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-build-isolation", "--no-index", "-q",
-                          str(src)], capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL)
+    res = subprocess.run(
+        [str(py), "-m", "pip", "install", "--no-deps", "--no-build-isolation", "--no-index", "-q", str(src)],
+        capture_output=True,
+        text=True,
+        env=env,
+        stdin=subprocess.DEVNULL,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
     work = tmp_path / "work"
     work.mkdir()
 
     def auvsim(*args):
-        return subprocess.run([str(py), "-m", "auvsim", *args], cwd=work, capture_output=True, text=True, env=env,
-                              stdin=subprocess.DEVNULL)
+        return subprocess.run(
+            [str(py), "-m", "auvsim", *args],
+            cwd=work,
+            capture_output=True,
+            text=True,
+            env=env,
+            stdin=subprocess.DEVNULL,
+        )
 
     res = auvsim("vehicles")
     assert res.returncode == 0, res.stderr
-    listed = res.stdout[res.stdout.index("glider: "):]
-    assert ("state vector: u [m/s], w [m/s], q [rad/s], theta [rad], kappa [m], x_f [rad/s], theta_floor [rad], "
-            "delta [rad]") in listed
+    listed = res.stdout[res.stdout.index("glider: ") :]
+    assert (
+        "state vector: u [m/s], w [m/s], q [rad/s], theta [rad], kappa [m], x_f [rad/s], theta_floor [rad], delta [rad]"
+    ) in listed
     assert "input delta_c [rad]" in listed and "not known" not in listed
 
     params = work / "my_glider.yaml"
@@ -185,8 +226,7 @@ def test_the_example_installed_is_found_by_run_sweep_vehicles_and_validate(tmp_p
         assert "Zww: -1.5" in f.attrs["vehicle_yaml"]  # load's text: the model's own default file
 
     (work / "dive.yaml").write_text(scen.replace("duration_s: 12", "duration_s: 4"))
-    res = auvsim("sweep", "dive.yaml", "--offsets", "0:10:10", "--seeds", "2", "--workers", "2", "-o", "sweep.h5",
-                 "-q")
+    res = auvsim("sweep", "dive.yaml", "--offsets", "0:10:10", "--seeds", "2", "--workers", "2", "-o", "sweep.h5", "-q")
     assert res.returncode == 0, res.stdout + res.stderr
     # no process of the sweep (its parent's checks, either worker) generated or compiled the model:
     # every file of the cache is the first run's, byte for byte, with the first run's mtime
@@ -218,13 +258,18 @@ def broken(tmp_path, old: str, new: str) -> tuple[Path, int]:
 
 
 def test_a_python_if_on_a_state_names_the_model_the_line_and_if_else(tmp_path):
-    module, line = broken(tmp_path, '    d = m.fmin(m.fmax(s["delta"], -p.plane_max_rad), p.plane_max_rad)',
-                          '    d = s["delta"]\n    if d > p.plane_max_rad:\n        d = p.plane_max_rad')
+    module, line = broken(
+        tmp_path,
+        '    d = m.fmin(m.fmax(s["delta"], -p.plane_max_rad), p.plane_max_rad)',
+        '    d = s["delta"]\n    if d > p.plane_max_rad:\n        d = p.plane_max_rad',
+    )
     res = auvsim_with_module(tmp_path / "pkg", "run", "dive.yaml", "-o", "x.h5", "-q", cwd=tmp_path)
     assert res.returncode == 2, res.stdout + res.stderr
     err = " ".join(res.stderr.split())
-    assert (f"dive.yaml: vehicle: vehicle model 'glider': its rates raised RuntimeError at {module}:{line + 1} "
-            "(if d > p.plane_max_rad:): Cannot compute the truth value of a CasADi symbolic expression; ") in err, err
+    assert (
+        f"dive.yaml: vehicle: vehicle model 'glider': its rates raised RuntimeError at {module}:{line + 1} "
+        "(if d > p.plane_max_rad:): Cannot compute the truth value of a CasADi symbolic expression; "
+    ) in err, err
     assert "m.if_else" in err and "Traceback" not in res.stderr
     assert "default vehicle" not in err and "sx_elem.cpp" not in err
     assert len(res.stderr.strip().splitlines()) == 1, res.stderr  # one line
@@ -232,18 +277,23 @@ def test_a_python_if_on_a_state_names_the_model_the_line_and_if_else(tmp_path):
 
 
 def test_an_exception_in_the_models_load_names_the_model_and_the_line(tmp_path):
-    module, line = broken(tmp_path, "    data, text, source = read_vehicle_file(file, base_dir)",
-                          "    data, text = read_vehicle_file(file, base_dir)\n    source = file")
+    module, line = broken(
+        tmp_path,
+        "    data, text, source = read_vehicle_file(file, base_dir)",
+        "    data, text = read_vehicle_file(file, base_dir)\n    source = file",
+    )
     res = auvsim_with_module(tmp_path / "pkg", "run", "dive.yaml", "-o", "x.h5", "-q", cwd=tmp_path)
     assert res.returncode == 2, res.stdout + res.stderr
     err = " ".join(res.stderr.split())
-    assert (f"dive.yaml: vehicle: vehicle model 'glider': its load raised ValueError at {module}:{line} "
-            "(data, text = read_vehicle_file(file, base_dir)): too many values to unpack (expected 2)") in err, err
+    assert (
+        f"dive.yaml: vehicle: vehicle model 'glider': its load raised ValueError at {module}:{line} "
+        "(data, text = read_vehicle_file(file, base_dir)): too many values to unpack (expected 2)"
+    ) in err, err
     assert "values too large" not in err
     # auvsim vehicles still lists it, saying why its state vector is not known in full
     res = auvsim_with_module(tmp_path / "pkg", "vehicles", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    listed = " ".join(res.stdout[res.stdout.index("glider: "):].split())
+    listed = " ".join(res.stdout[res.stdout.index("glider: ") :].split())
     assert "whether theta_floor is a state is not known" in listed and f"{module}:{line}" in listed
 
 
@@ -317,20 +367,37 @@ def test_an_operation_the_generator_does_not_emit_names_the_model_and_the_operat
 
         return {"w": -s["w"] + casadi.erfinv(command), "q": -s["q"]}
 
-    register(VehicleModel("probe_erfinv", "probe", (Quantity("w", "m/s", ""), Quantity("q", "rad/s", "")),
-                          (Quantity("c", "rad", ""),), lambda file, base_dir=None: ({}, ""), ("test",), rates=rates))
+    register(
+        VehicleModel(
+            "probe_erfinv",
+            "probe",
+            (Quantity("w", "m/s", ""), Quantity("q", "rad/s", "")),
+            (Quantity("c", "rad", ""),),
+            lambda file, base_dir=None: ({}, ""),
+            ("test",),
+            rates=rates,
+        )
+    )
     try:
-        sc = auvsim.make_scenario({"name": "op", "duration_s": 1, "vehicle": {"model": "probe_erfinv"},
-                                   "initial": {"offset_m": 1}, "controller": {"model": "lti",
-                                                                               "weights": {"mode": "constant"}}})
+        sc = auvsim.make_scenario(
+            {
+                "name": "op",
+                "duration_s": 1,
+                "vehicle": {"model": "probe_erfinv"},
+                "initial": {"offset_m": 1},
+                "controller": {"model": "lti", "weights": {"mode": "constant"}},
+            }
+        )
         with pytest.raises(ScenarioError) as exc:
             check(sc, tmp_path, "op.yaml")
     finally:
         del VEHICLES["probe_erfinv"]
         registry.changed()
     (problem,) = exc.value.problems
-    assert problem.startswith("op.yaml: vehicle: vehicle model 'probe_erfinv': its equations use CasADi's operation "
-                              "ERFINV, which auvsim's code generator does not emit"), problem
+    assert problem.startswith(
+        "op.yaml: vehicle: vehicle model 'probe_erfinv': its equations use CasADi's operation "
+        "ERFINV, which auvsim's code generator does not emit"
+    ), problem
 
 
 def test_the_math_namespace_the_recipe_lists_is_the_one_rates_get(tmp_path):
@@ -346,11 +413,18 @@ def test_the_math_namespace_the_recipe_lists_is_the_one_rates_get(tmp_path):
         seen.update(n for n in dir(m) if not n.startswith("_"))
         return {"w": -s["w"] + command, "q": -s["q"]}
 
-    model = VehicleModel("probe_namespace", "probe", (Quantity("w", "m/s", ""), Quantity("q", "rad/s", "")),
-                         (Quantity("c", "rad", ""),), lambda file, base_dir=None: ({}, ""), ("test",), rates=rates)
+    model = VehicleModel(
+        "probe_namespace",
+        "probe",
+        (Quantity("w", "m/s", ""), Quantity("q", "rad/s", "")),
+        (Quantity("c", "rad", ""),),
+        lambda file, base_dir=None: ({}, ""),
+        ("test",),
+        rates=rates,
+    )
     # the generator's own tracing of the equations (Python source only: nothing compiled)
     assert "def euler_py(" in generate_source(model, {}, ("u",), "test", compiled=False)
-    assert seen and documented == seen, (documented ^ seen)
+    assert seen and documented == seen, documented ^ seen
 
 
 def test_unknown_keys_of_scenario_files_name_the_key_they_resemble(tmp_path):
@@ -359,13 +433,23 @@ def test_unknown_keys_of_scenario_files_name_the_key_they_resemble(tmp_path):
     ``auvsim sweep`` reads it; a sweep section given to a single run is said to be one (not "did
     you mean 'seed'")."""
     good = (EXAMPLE / "glider_dive.yaml").read_text().replace("duration_s: 60", "duration_s: 2")
-    (tmp_path / "a.yaml").write_text(good.replace("duration_s:", "duraton_s:").replace("{model: glider}",
-                                                                                      "{modle: remus100}"))
+    (tmp_path / "a.yaml").write_text(
+        good.replace("duration_s:", "duraton_s:").replace("{model: glider}", "{modle: remus100}")
+    )
     (tmp_path / "b.yaml").write_text(good.replace("glider", "remus100") + "sweep: {offset: '0:2:2'}\n")
     (tmp_path / "c.yaml").write_text(good.replace("glider", "remus100") + "sweep: {offsets: '0:2:2'}\n")
     env = env_without_paths()
-    run = lambda *a: subprocess.run([sys.executable, "-m", "auvsim", *a], cwd=tmp_path, capture_output=True,  # noqa: E731
-                                    text=True, env=env, stdin=subprocess.DEVNULL)
+
+    def run(*a):
+        return subprocess.run(
+            [sys.executable, "-m", "auvsim", *a],
+            cwd=tmp_path,
+            capture_output=True,  # noqa: E731
+            text=True,
+            env=env,
+            stdin=subprocess.DEVNULL,
+        )
+
     res = run("validate", "a.yaml", "b.yaml", "c.yaml")
     assert res.returncode == 2
     assert "a.yaml: duraton_s: unknown key; did you mean 'duration_s'?" in res.stderr, res.stderr
@@ -374,9 +458,11 @@ def test_unknown_keys_of_scenario_files_name_the_key_they_resemble(tmp_path):
     assert "b.yaml: sweep:" not in res.stderr and "c.yaml" not in res.stderr, res.stderr
     assert "c.yaml: valid scenario file" in res.stdout, res.stdout
     res = run("sweep", "b.yaml", "-o", "s.h5", "-q")
-    assert res.returncode == 2 and "b.yaml: sweep.offset: unknown key; did you mean 'offsets'?" in res.stderr, \
+    assert res.returncode == 2 and "b.yaml: sweep.offset: unknown key; did you mean 'offsets'?" in res.stderr, (
         res.stderr
+    )
     res = run("run", "c.yaml", "-o", "c.h5", "-q")
     assert res.returncode == 2, res.stdout + res.stderr
-    assert "c.yaml: sweep: a section of auvsim sweep's scenario files" in res.stderr and "'seed'" not in res.stderr, \
+    assert "c.yaml: sweep: a section of auvsim sweep's scenario files" in res.stderr and "'seed'" not in res.stderr, (
         res.stderr
+    )

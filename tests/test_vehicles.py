@@ -14,8 +14,13 @@ from auvsim import vehicle
 from auvsim.core import registry
 from auvsim.vehicle.models import VEHICLES
 
-SCENARIO = {"name": "veh", "duration_s": 6, "seed": 2, "initial": {"offset_m": 10.0},
-            "controller": {"model": "ltv", "weights": {"mode": "state_dependent"}}}
+SCENARIO = {
+    "name": "veh",
+    "duration_s": 6,
+    "seed": 2,
+    "initial": {"offset_m": 10.0},
+    "controller": {"model": "ltv", "weights": {"mode": "state_dependent"}},
+}
 
 
 def _run(cli, tmp_path, name: str, vehicle_block):
@@ -32,6 +37,7 @@ def _datasets(path) -> dict:
     """Every dataset of a run file but the wall times."""
     out = {}
     with h5py.File(path) as f:
+
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset) and name not in TIMING:
                 out[name] = obj[()]
@@ -46,12 +52,13 @@ def test_the_default_model_is_remus100_and_lists_itself(cli):
     assert "remus100: REMUS 100 class AUV" in res.stdout
     for name, unit in (("u", "m/s"), ("w", "m/s"), ("q", "rad/s")):
         assert f"state {name} [{unit}]" in res.stdout
-    assert ("state vector: u [m/s], w [m/s], q [rad/s], theta [rad], kappa [m], x_f [rad/s] (auvsim's"
-            in res.stdout)
+    assert "state vector: u [m/s], w [m/s], q [rad/s], theta [rad], kappa [m], x_f [rad/s] (auvsim's" in res.stdout
     assert "input beta [rad]" in res.stdout and "Prestero" in res.stdout
     assert "dsrv: NPS DSRV" in res.stdout and "input delta_c [rad]" in res.stdout
-    assert ("state vector: u [m/s], w [m/s], q [rad/s], theta [rad], kappa [m], x_f [rad/s], theta_floor [rad], delta [rad]"
-            in res.stdout) and "u held at cruise_speed_mps" in res.stdout
+    assert (
+        "state vector: u [m/s], w [m/s], q [rad/s], theta [rad], kappa [m], x_f [rad/s], theta_floor [rad], delta [rad]"
+        in res.stdout
+    ) and "u held at cruise_speed_mps" in res.stdout
     from auvsim.vehicle.composed import Layout
 
     # the model's states composed with auvsim's are the state vector the compiled kernels use
@@ -87,8 +94,11 @@ def test_a_registered_model_can_be_chosen(cli, tmp_path, monkeypatch):
         return VEHICLES["remus100"].load(file, base_dir)
 
     try:
-        vehicle.register(dataclasses.replace(VEHICLES["remus100"], name="remus_twin", title="REMUS again", load=load,
-                                             sources=("the same sources",)))
+        vehicle.register(
+            dataclasses.replace(
+                VEHICLES["remus100"], name="remus_twin", title="REMUS again", load=load, sources=("the same sources",)
+            )
+        )
         assert "remus_twin: REMUS again" in cli("vehicles").stdout
         res, _sp, out = _run(cli, tmp_path, "twin", {"model": "remus_twin"})
         assert res.exit_code == 0, res.stderr

@@ -54,8 +54,14 @@ def caches() -> list[Cache]:
     found.append(Cache("prebuilt", PREBUILT_DIR, "kernels the wheel ships (part of the install; read only)", False))
     numba_dir = os.environ.get("NUMBA_CACHE_DIR")
     if numba_dir:
-        found.append(Cache("NUMBA_CACHE_DIR", Path(numba_dir), "numba's cache folder: auvsim's kernels go there "
-                           "while NUMBA_CACHE_DIR is set (not cleared by auvsim)", False))
+        found.append(
+            Cache(
+                "NUMBA_CACHE_DIR",
+                Path(numba_dir),
+                "numba's cache folder: auvsim's kernels go there while NUMBA_CACHE_DIR is set (not cleared by auvsim)",
+                False,
+            )
+        )
     return found
 
 
@@ -98,6 +104,9 @@ def clear() -> tuple[list[str], list[str]]:
         else:  # pragma: no cover - 3.11
             shutil.rmtree(c.path, onerror=failed)
         left, _ = c.usage()
-        said.append(f"{c.name}: removed {files - left} files" + (f" of {files}" if left else f" ({human(size)})")
-                    + f" from {c.path}")
+        said.append(
+            f"{c.name}: removed {files - left} files"
+            + (f" of {files}" if left else f" ({human(size)})")
+            + f" from {c.path}"
+        )
     return said, problems

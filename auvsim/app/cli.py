@@ -49,12 +49,17 @@ if _is_the_command():
     _defer_start_up()
 
 from pathlib import Path  # noqa: E402 - after the signals are deferred
-from typing import Annotated, Literal, Optional  # noqa: E402
+from typing import Annotated, Literal  # noqa: E402
 
 import typer  # noqa: E402
 
-app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode=None,
-                  help="MPC of an underwater vehicle following the sea floor (LTI / LTV internal models, PIQP).")
+app = typer.Typer(
+    add_completion=True,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    help="MPC of an underwater vehicle following the sea floor (LTI / LTV internal models, PIQP).",
+)
 
 
 class _Console:
@@ -84,6 +89,7 @@ out = _Console()
 
 class BadInput(Exception):
     """Bad command-line options; ``problems`` lists each (exit code 2)."""
+
     def __init__(self, problems: list[str]):
         super().__init__("\n".join(problems))
         self.problems = problems
@@ -106,8 +112,11 @@ def _version(value: bool):
 
 
 @app.callback()
-def _main(version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
-                                                help="Print the version and exit.")] = False):
+def _main(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+):
     pass
 
 
@@ -185,8 +194,12 @@ def _guard(fn, debug: bool, interrupted: str = "nothing was written under the ou
             raise
         from ..core.textsafe import markup_safe
 
-        err.print(f"[bold red]internal error:[/] {markup_safe(f'{type(exc).__name__}: {exc}')} (run with --debug for a "
-                  "traceback)", highlight=False, soft_wrap=True)
+        err.print(
+            f"[bold red]internal error:[/] {markup_safe(f'{type(exc).__name__}: {exc}')} (run with --debug for a "
+            "traceback)",
+            highlight=False,
+            soft_wrap=True,
+        )
         raise typer.Exit(1) from None
 
 
@@ -250,7 +263,7 @@ def _short_help(text: str, width: int = 60) -> str:
     head, sep, tail = text.rpartition("; default ")
     tail = f"; default {tail}" if sep and len(tail) < width // 2 else ""
     cut = text if not tail else head
-    cut = cut[:max(width - len(tail) - 3, 10)].rsplit(" ", 1)[0].rstrip(" ,;:(")
+    cut = cut[: max(width - len(tail) - 3, 10)].rsplit(" ", 1)[0].rstrip(" ,;:(")
     return f"{cut}...{tail}"
 
 
@@ -269,20 +282,42 @@ def complete_set(incomplete: str) -> list[tuple[str, str]]:
         head, _, last = vals.rpartition(",")
         given = set(head.split(",")) if head else set()
         prefix = f"{key}={head}," if head else f"{key}="
-        return [(f"{prefix}{v}", markup_safe(_short_help(desc), False)) for v in map(str, values)
-                if v.startswith(last) and v not in given]
-    return [(f"{k}=", markup_safe(_short_help(desc), False)) for k, (desc, _) in keys.items()
-            if k.startswith(incomplete)]
+        return [
+            (f"{prefix}{v}", markup_safe(_short_help(desc), False))
+            for v in map(str, values)
+            if v.startswith(last) and v not in given
+        ]
+    return [
+        (f"{k}=", markup_safe(_short_help(desc), False)) for k, (desc, _) in keys.items() if k.startswith(incomplete)
+    ]
 
 
 @app.command()
 def run(
-    scenarios: Annotated[list[str], typer.Argument(help="Scenario YAML file(s), or shipped scenarios by name "
-                                                        "(paper/fig6; auvsim scenarios lists them); each is run in turn.",
-                                                   show_default=False, metavar="SCENARIO...")],
-    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 results file [default: results/<scenario name>.h5].")] = None,
-    set_: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=V sets a scenario key by dotted name for this run (the keys of sweep --set, one value); repeatable; recorded in the results file.",
-                                                      metavar="KEY=V", autocompletion=complete_set)] = None,
+    scenarios: Annotated[
+        list[str],
+        typer.Argument(
+            help="Scenario YAML file(s), or shipped scenarios by name "
+            "(paper/fig6; auvsim scenarios lists them); each is run in turn.",
+            show_default=False,
+            metavar="SCENARIO...",
+        ),
+    ],
+    output: Annotated[
+        Path | None, typer.Option("--output", "-o", help="HDF5 results file [default: results/<scenario name>.h5].")
+    ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help=(
+                "KEY=V sets a scenario key by dotted name for this run (the keys of sweep --set, one value); "
+                "repeatable; recorded in the results file."
+            ),
+            metavar="KEY=V",
+            autocompletion=complete_set,
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     allow_long: Annotated[bool, typer.Option("--allow-long", help=ALLOW_LONG_HELP)] = False,
@@ -293,22 +328,31 @@ def run(
 
     def go():
         if output is not None and len(scenarios) > 1:
-            raise BadInput([f"--output: one output file for {len(scenarios)} scenarios; give one scenario, "
-                            "or leave --output out (each goes to results/<name>.h5)"])
+            raise BadInput(
+                [
+                    f"--output: one output file for {len(scenarios)} scenarios; give one scenario, "
+                    "or leave --output out (each goes to results/<name>.h5)"
+                ]
+            )
         sets = {}
         if set_:
             from .sweep.spec import parse_run_sets  # the sweep's parser of --set (imported only when given)
 
             sets = parse_run_sets(set_)
-        from .tables import summary_table
         from ..core.textsafe import markup_safe
-
         from .builtin import resolve
+        from .tables import summary_table
 
         files = [resolve(s) for s in scenarios]  # a file, or a shipped scenario's name (paper/fig6)
         for scenario in files:
-            summary, path = run_scenario_file(scenario, output, force, progress_console=None if quiet else err.console,
-                                              allow_long=allow_long, sets=sets)
+            summary, path = run_scenario_file(
+                scenario,
+                output,
+                force,
+                progress_console=None if quiet else err.console,
+                allow_long=allow_long,
+                sets=sets,
+            )
             out.print(summary_table(summary, title=markup_safe(f"{summary['_name']}  ->  {path}")))
 
     _guard(go, debug)
@@ -316,21 +360,70 @@ def run(
 
 @app.command()
 def sweep(
-    scenario: Annotated[str, typer.Argument(help="Base scenario YAML file (may hold a 'sweep:' section), or a shipped scenario by name (paper/fig5).", show_default=False)],
-    offsets: Annotated[Optional[str], typer.Option("--offsets", help="Initial offsets START:STOP:STEP in m (STOP included when on the grid).")] = None,
-    set_: Annotated[Optional[list[str]], typer.Option("--set", help="KEY=V1,V2,... sweeps a scenario key by dotted name; repeatable.",
-                                                      metavar="KEY=V1,V2,...", autocompletion=complete_set)] = None,
-    seeds: Annotated[Optional[int], typer.Option("--seeds", help="Monte Carlo repetitions per case (seeds derived from the scenario seed).")] = None,
-    workers: Annotated[Optional[int], typer.Option("--workers", help="Local worker processes [default: number of cores].")] = None,
-    dask: Annotated[Optional[str], typer.Option("--dask", help="Run on an existing Dask cluster, e.g. tcp://HOST:PORT.")] = None,
-    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="HDF5 file [default: results/<scenario name>-sweep.h5].")] = None,
-    resume: Annotated[bool, typer.Option("--resume", help="Complete an interrupted sweep: run only the missing cases.")] = False,
-    refine: Annotated[bool, typer.Option("--refine", help="Bisect each region-of-attraction boundary to --resolution (1 m by default).")] = False,
-    resolution: Annotated[Optional[list[str]], typer.Option("--resolution", help="What --refine refines to: R, the offset's resolution in m (default 1); KEY=R for an initial-state key swept with --set (initial.pitch_rad=0.05) maps the region over the offset and KEY in two dimensions, refined adaptively. Repeatable, or comma-separated: --resolution 0.5,initial.pitch_rad=0.05.",
-                                                            metavar="R|KEY=R")] = None,
-    refine_regions: Annotated[Optional[str], typer.Option("--refine-regions", help="Whose boundaries --refine follows: attraction (the default), safe, smooth, comma-separated, or all.",
-                                                          metavar="REGIONS")] = None,
-    summary_only: Annotated[bool, typer.Option("--summary-only", help="Keep only each case's summary (large sweeps).")] = False,
+    scenario: Annotated[
+        str,
+        typer.Argument(
+            help="Base scenario YAML file (may hold a 'sweep:' section), or a shipped scenario by name (paper/fig5).",
+            show_default=False,
+        ),
+    ],
+    offsets: Annotated[
+        str | None,
+        typer.Option("--offsets", help="Initial offsets START:STOP:STEP in m (STOP included when on the grid)."),
+    ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="KEY=V1,V2,... sweeps a scenario key by dotted name; repeatable.",
+            metavar="KEY=V1,V2,...",
+            autocompletion=complete_set,
+        ),
+    ] = None,
+    seeds: Annotated[
+        int | None,
+        typer.Option("--seeds", help="Monte Carlo repetitions per case (seeds derived from the scenario seed)."),
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="Local worker processes [default: number of cores].")
+    ] = None,
+    dask: Annotated[
+        str | None, typer.Option("--dask", help="Run on an existing Dask cluster, e.g. tcp://HOST:PORT.")
+    ] = None,
+    output: Annotated[
+        Path | None, typer.Option("--output", "-o", help="HDF5 file [default: results/<scenario name>-sweep.h5].")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Complete an interrupted sweep: run only the missing cases.")
+    ] = False,
+    refine: Annotated[
+        bool,
+        typer.Option("--refine", help="Bisect each region-of-attraction boundary to --resolution (1 m by default)."),
+    ] = False,
+    resolution: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--resolution",
+            help=(
+                "What --refine refines to: R, the offset's resolution in m (default 1); KEY=R for an "
+                "initial-state key swept with --set (initial.pitch_rad=0.05) maps the region over the offset "
+                "and KEY in two dimensions, refined adaptively. Repeatable, or comma-separated: "
+                "--resolution 0.5,initial.pitch_rad=0.05."
+            ),
+            metavar="R|KEY=R",
+        ),
+    ] = None,
+    refine_regions: Annotated[
+        str | None,
+        typer.Option(
+            "--refine-regions",
+            help="Whose boundaries --refine follows: attraction (the default), safe, smooth, comma-separated, or all.",
+            metavar="REGIONS",
+        ),
+    ] = None,
+    summary_only: Annotated[
+        bool, typer.Option("--summary-only", help="Keep only each case's summary (large sweeps).")
+    ] = False,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing output file.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
     allow_long: Annotated[bool, typer.Option("--allow-long", help=ALLOW_LONG_HELP)] = False,
@@ -342,15 +435,15 @@ def sweep(
         import os
 
         from .sweep import load_sweep, run_sweep
-        from .sweep.executors import DaskExecutor, LocalExecutor
+        from .sweep.executors import DaskExecutor, LocalExecutor, max_workers
         from .tables import roa_tables
-
-        from .sweep.executors import max_workers
 
         problems = []
         if workers is not None and not 1 <= workers <= max_workers():
-            problems.append(f"--workers: expected a whole number from 1 to {max_workers()} (4 x the cores, at most "
-                            f"256), got {workers}")
+            problems.append(
+                f"--workers: expected a whole number from 1 to {max_workers()} (4 x the cores, at most "
+                f"256), got {workers}"
+            )
         if workers is not None and dask is not None:
             problems.append("--workers and --dask: give one or the other")
         if resume and force:
@@ -368,27 +461,55 @@ def sweep(
         path = resolve(scenario)  # a file, or a shipped scenario's name (paper/fig5)
         spec = load_sweep(path, offsets, set_ or [], seeds)
         follow = parse_regions(refine_regions) if refine_regions is not None else REGIONS[:1]
-        res = ((parse_resolution(resolution, spec, follow=follow) if resolution else Resolution(follow=follow))
-               if refine else None)
+        res = (
+            (parse_resolution(resolution, spec, follow=follow) if resolution else Resolution(follow=follow))
+            if refine
+            else None
+        )
         name = spec.base.get("name") if isinstance(spec.base.get("name"), str) else path.stem
         out_path = output if output is not None else Path("results") / f"{name}-sweep.h5"
         executor = DaskExecutor(dask) if dask else LocalExecutor(workers or os.cpu_count() or 1)
         if quiet:
-            state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine, allow_long=allow_long,
-                              resolution=res)
+            state = run_sweep(
+                spec, out_path, executor, summary_only, resume, force, refine, allow_long=allow_long, resolution=res
+            )
         else:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
 
             from .runner import announce_compile
 
             announce_compile(err.console, spec.controller_models())
-            with Progress(TextColumn("[bold]sweep[/]"), BarColumn(), MofNCompleteColumn(), TextColumn("cases"),
-                          TextColumn("[red]{task.fields[failures]} not converged[/]"), TimeElapsedColumn(),
-                          TimeRemainingColumn(), console=err.console, transient=True) as prog:
+            with Progress(
+                TextColumn("[bold]sweep[/]"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("cases"),
+                TextColumn("[red]{task.fields[failures]} not converged[/]"),
+                TimeElapsedColumn(),
+                TimeRemainingColumn(),
+                console=err.console,
+                transient=True,
+            ) as prog:
                 task = prog.add_task("sweep", total=None, failures=0)
-                state = run_sweep(spec, out_path, executor, summary_only, resume, force, refine,
-                                  progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f),
-                                  allow_long=allow_long, resolution=res)
+                state = run_sweep(
+                    spec,
+                    out_path,
+                    executor,
+                    summary_only,
+                    resume,
+                    force,
+                    refine,
+                    progress=lambda d, t, f: prog.update(task, completed=d, total=t, failures=f),
+                    allow_long=allow_long,
+                    resolution=res,
+                )
         from ..core.textsafe import markup_safe
 
         for table in roa_tables(state, title_suffix=markup_safe(f"  ->  {out_path}"), resolution=res):
@@ -396,28 +517,96 @@ def sweep(
         for note in state.notes:
             err.print(f"[bold]note:[/] {markup_safe(note)}", highlight=False, markup=True, soft_wrap=True)
 
-    _guard(go, debug, interrupted="the finished cases are kept; run the same command with --resume to complete the sweep")
+    _guard(
+        go, debug, interrupted="the finished cases are kept; run the same command with --resume to complete the sweep"
+    )
 
 
 @app.command()
 def tune(
-    scenario: Annotated[str, typer.Argument(help="Scenario YAML file (may hold a 'tune:' block), or a shipped scenario by name (paper/fig7).", show_default=False)],
-    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="The study's SQLite file [default: results/<scenario name>-tune.db]; each trial's sweep goes to OUT.trials/.")] = None,
-    trials: Annotated[Optional[int], typer.Option("--trials", help="Trials in the study (finished or failed; a resumed study goes on to this many) [default: 20].")] = None,
-    param: Annotated[Optional[list[str]], typer.Option("--param", help="A searched scenario key: KEY=LOW:HIGH[:log] or KEY=V1,V2,...; repeatable [default: the weights the scenario's weights.mode reads].",
-                                                       metavar="KEY=LOW:HIGH[:log]", autocompletion=complete_set)] = None,
-    objectives: Annotated[Optional[str], typer.Option("--objectives", help="Comma-separated: region, settling, oscillation, effort [default: region,settling,oscillation].")] = None,
-    offsets: Annotated[Optional[str], typer.Option("--offsets", help="Each trial's region sweep START:STOP:STEP in m [default: -40:400:20].")] = None,
-    resolution: Annotated[Optional[float], typer.Option("--resolution", help="The region's edges are bisected to this many m [default: 1].")] = None,
-    sampler: Annotated[Optional[str], typer.Option("--sampler", help="optuna's multi-objective sampler: nsga2 or tpe [default: nsga2].")] = None,
-    seed: Annotated[Optional[int], typer.Option("--seed", help="The sampler's seed: the same seed gives the same trials [default: 0].")] = None,
-    workers: Annotated[Optional[int], typer.Option("--workers", help="Local worker processes [default: number of cores].")] = None,
-    dask: Annotated[Optional[str], typer.Option("--dask", help="Run the cases on an existing Dask cluster, e.g. tcp://HOST:PORT.")] = None,
-    resume: Annotated[bool, typer.Option("--resume", help="Go on with the study of OUT: no finished trial runs again.")] = False,
+    scenario: Annotated[
+        str,
+        typer.Argument(
+            help="Scenario YAML file (may hold a 'tune:' block), or a shipped scenario by name (paper/fig7).",
+            show_default=False,
+        ),
+    ],
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "--output",
+            "-o",
+            help=(
+                "The study's SQLite file [default: results/<scenario name>-tune.db]; "
+                "each trial's sweep goes to OUT.trials/."
+            ),
+        ),
+    ] = None,
+    trials: Annotated[
+        int | None,
+        typer.Option(
+            "--trials",
+            help="Trials in the study (finished or failed; a resumed study goes on to this many) [default: 20].",
+        ),
+    ] = None,
+    param: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--param",
+            help=(
+                "A searched scenario key: KEY=LOW:HIGH[:log] or KEY=V1,V2,...; repeatable "
+                "[default: the weights the scenario's weights.mode reads]."
+            ),
+            metavar="KEY=LOW:HIGH[:log]",
+            autocompletion=complete_set,
+        ),
+    ] = None,
+    objectives: Annotated[
+        str | None,
+        typer.Option(
+            "--objectives",
+            help="Comma-separated: region, settling, oscillation, effort [default: region,settling,oscillation].",
+        ),
+    ] = None,
+    offsets: Annotated[
+        str | None,
+        typer.Option("--offsets", help="Each trial's region sweep START:STOP:STEP in m [default: -40:400:20]."),
+    ] = None,
+    resolution: Annotated[
+        float | None,
+        typer.Option("--resolution", help="The region's edges are bisected to this many m [default: 1]."),
+    ] = None,
+    sampler: Annotated[
+        str | None,
+        typer.Option("--sampler", help="optuna's multi-objective sampler: nsga2 or tpe [default: nsga2]."),
+    ] = None,
+    seed: Annotated[
+        int | None,
+        typer.Option("--seed", help="The sampler's seed: the same seed gives the same trials [default: 0]."),
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="Local worker processes [default: number of cores].")
+    ] = None,
+    dask: Annotated[
+        str | None, typer.Option("--dask", help="Run the cases on an existing Dask cluster, e.g. tcp://HOST:PORT.")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Go on with the study of OUT: no finished trial runs again.")
+    ] = False,
     force: Annotated[bool, typer.Option("--force", help="Replace the study of OUT.")] = False,
-    dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the cases of a trial and an estimate of the study's time; run nothing.")] = False,
-    export: Annotated[Optional[int], typer.Option("--export", help="Write the scenario with trial N's values (of the study OUT) and run nothing.", metavar="N")] = None,
-    export_to: Annotated[Optional[Path], typer.Option("--export-to", help="The file --export writes [default: standard output].")] = None,
+    dry_run: Annotated[
+        bool,
+        typer.Option("--dry-run", help="Print the cases of a trial and an estimate of the study's time; run nothing."),
+    ] = False,
+    export: Annotated[
+        int | None,
+        typer.Option(
+            "--export", help="Write the scenario with trial N's values (of the study OUT) and run nothing.", metavar="N"
+        ),
+    ] = None,
+    export_to: Annotated[
+        Path | None, typer.Option("--export-to", help="The file --export writes [default: standard output].")
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,
     allow_long: Annotated[bool, typer.Option("--allow-long", help=ALLOW_LONG_HELP)] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
@@ -427,19 +616,47 @@ def tune(
     def go():
         from .tune.command import tune_command
 
-        tune_command(scenario=scenario, output=output, trials=trials, params=param or [], objectives=objectives,
-                     offsets=offsets, resolution=resolution, sampler=sampler, seed=seed, workers=workers, dask=dask,
-                     resume=resume, force=force, dry_run=dry_run, export=export, export_to=export_to, quiet=quiet,
-                     allow_long=allow_long, out=out, err=err, bad_input=BadInput)
+        tune_command(
+            scenario=scenario,
+            output=output,
+            trials=trials,
+            params=param or [],
+            objectives=objectives,
+            offsets=offsets,
+            resolution=resolution,
+            sampler=sampler,
+            seed=seed,
+            workers=workers,
+            dask=dask,
+            resume=resume,
+            force=force,
+            dry_run=dry_run,
+            export=export,
+            export_to=export_to,
+            quiet=quiet,
+            allow_long=allow_long,
+            out=out,
+            err=err,
+            bad_input=BadInput,
+        )
 
     _guard(go, debug, interrupted="the finished trials are kept; run the same command with --resume to go on")
 
 
 @app.command()
 def report(
-    results: Annotated[list[Path], typer.Argument(help="Run or sweep HDF5 files written by auvsim, or the study file of auvsim tune.", show_default=False)],
-    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Report folder [default: <first file>-report next to it].")] = None,
-    fmt: Annotated[ReportFormat, typer.Option("--format", help="html (one self-contained file) or md (Markdown and PNG files).")] = "html",
+    results: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Run or sweep HDF5 files written by auvsim, or the study file of auvsim tune.", show_default=False
+        ),
+    ],
+    output: Annotated[
+        Path | None, typer.Option("--output", "-o", help="Report folder [default: <first file>-report next to it].")
+    ] = None,
+    fmt: Annotated[
+        ReportFormat, typer.Option("--format", help="html (one self-contained file) or md (Markdown and PNG files).")
+    ] = "html",
     open_: Annotated[bool, typer.Option("--open", help="Open the report in a browser.")] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of internal errors.")] = False,
 ):
@@ -448,10 +665,9 @@ def report(
     def go():
         from rich.table import Table
 
+        from ..core.textsafe import markup_safe as escape
         from .report import write_report
         from .tables import REGION_COLUMNS
-        from ..core.textsafe import markup_safe as escape
-
         from .tune.study import is_study_file
 
         if len(results) == 1 and is_study_file(results[0]):  # a study of auvsim tune: its front
@@ -528,21 +744,37 @@ def vehicles():
         unknown = ""
         try:  # the floor angle is a state when the equations read the pitch: found from the default parameters
             with symbols_refuse_float():
-                lay = Layout(m, m.rates is not None and (m.floor_angle if m.floor_angle is not None
-                                                         else reads_absolute_pitch(m, m.load("default", None)[0])))
+                lay = Layout(
+                    m,
+                    m.rates is not None
+                    and (
+                        m.floor_angle
+                        if m.floor_angle is not None
+                        else reads_absolute_pitch(m, m.load("default", None)[0])
+                    ),
+                )
         except Exception as exc:  # noqa: BLE001 - a plug-in whose default file cannot be read is still listed
             lay = Layout(m)
             probs = getattr(exc, "problems", None)
-            why = (f"{probs[0]}{f' and {len(probs) - 1} more' if len(probs) > 1 else ''}" if probs else
-                   describe(exc, m, 'its load("default", None) or rates') or f"{type(exc).__name__}: {exc}")
-            unknown = (f"; whether theta_floor is a state is not known: its default parameters cannot be "
-                       f"evaluated ({why})")
+            why = (
+                f"{probs[0]}{f' and {len(probs) - 1} more' if len(probs) > 1 else ''}"
+                if probs
+                else describe(exc, m, 'its load("default", None) or rates') or f"{type(exc).__name__}: {exc}"
+            )
+            unknown = (
+                f"; whether theta_floor is a state is not known: its default parameters cannot be evaluated ({why})"
+            )
+        floor = "; theta_floor, the floor angle theta*, which its equations need" if "theta_floor" in lay.names else ""
         held = "".join(f"; {r} held at {'cruise_speed_mps' if r == 'u' else '0'}" for r in lay.constant_roles)
-        say(f"  state vector: {', '.join(f'{n} [{u}]' for n, u in zip(lay.names, lay.units))} (auvsim's: theta, the "
+        say(
+            f"  state vector: {', '.join(f'{n} [{u}]' for n, u in zip(lay.names, lay.units))} (auvsim's: theta, the "
             f"pitch relative to the floor, eq. 15; kappa, the tracking error, eq. 17; x_f, the sea-floor filter, "
-            f"eq. 13{'; theta_floor, the floor angle theta*, which its equations need' if 'theta_floor' in lay.names else ''}{held}{unknown})")
-        defaults = [f"cruise_speed_mps {m.cruise_speed_mps:g}" if m.cruise_speed_mps is not None else "",
-                    f"controller.beta_max_rad {m.input_bound:.6g}" if m.input_bound is not None else ""]
+            f"eq. 13{floor}{held}{unknown})"
+        )
+        defaults = [
+            f"cruise_speed_mps {m.cruise_speed_mps:g}" if m.cruise_speed_mps is not None else "",
+            f"controller.beta_max_rad {m.input_bound:.6g}" if m.input_bound is not None else "",
+        ]
         if any(defaults):
             say(f"  defaults: {', '.join(d for d in defaults if d)}")
         for src in m.sources:
@@ -571,8 +803,11 @@ def validate(
     _guard(go, debug)
 
 
-cache_app = typer.Typer(no_args_is_help=True, help="Show or empty auvsim's caches (compiled kernels, generated "
-                        "vehicle modules), which live in the user's cache directory (AUVSIM_CACHE_DIR sets it).")
+cache_app = typer.Typer(
+    no_args_is_help=True,
+    help="Show or empty auvsim's caches (compiled kernels, generated "
+    "vehicle modules), which live in the user's cache directory (AUVSIM_CACHE_DIR sets it).",
+)
 app.add_typer(cache_app, name="cache")
 
 
@@ -615,8 +850,10 @@ def main():  # console-script entry point
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     if code == 0 and _EARLY:
         name = signal.Signals(_EARLY[0]).name
-        err.print(f"[bold red]interrupted[/]{'' if name == 'SIGINT' else f' by {name}'}: the command had completed",
-                  soft_wrap=True)
+        err.print(
+            f"[bold red]interrupted[/]{'' if name == 'SIGINT' else f' by {name}'}: the command had completed",
+            soft_wrap=True,
+        )
         code = 128 + _EARLY[0]
     code, say = stdio.finish(code)
     if say:

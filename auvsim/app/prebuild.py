@@ -40,7 +40,10 @@ DEFAULT_DEST = _PACKAGE / "_kernel_cache"
 MANIFEST = "manifest.json"
 
 BASE = {
-    "name": "prebuild", "duration_s": 0.4, "dt_s": 0.2, "seed": 1,
+    "name": "prebuild",
+    "duration_s": 0.4,
+    "dt_s": 0.2,
+    "seed": 1,
     "initial": {"offset_m": 5.0},
     "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
 }
@@ -77,8 +80,11 @@ def _identity() -> dict:
     """What a prebuilt folder must have been made under to serve this package and interpreter."""
     import numba
 
-    return {"stamp": _package_stamp(), "numba": numba.__version__,
-            "python": f"py{sys.version_info[0]}{sys.version_info[1]}{getattr(sys, 'abiflags', '')}"}
+    return {
+        "stamp": _package_stamp(),
+        "numba": numba.__version__,
+        "python": f"py{sys.version_info[0]}{sys.version_info[1]}{getattr(sys, 'abiflags', '')}",
+    }
 
 
 def is_current(dest: Path) -> bool:
@@ -97,8 +103,8 @@ def _compile_all() -> None:
 
     from ..core.jit import COMPILED
     from ..loop.simulate import simulate
-    from ..scenario import scenario_from_dict
     from ..loop.system import build
+    from ..scenario import scenario_from_dict
 
     if not COMPILED or str(config.CPU_NAME).lower() != "generic":
         raise SystemExit("auvsim.app.prebuild: the child must run with numba and NUMBA_CPU_NAME=generic")
@@ -116,22 +122,34 @@ def build_prebuilt(dest: Path = DEFAULT_DEST, log=print) -> Path:
     t0 = time.perf_counter()
     tmp = dest.with_name(f".{dest.name}.tmp-{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("AUVSIM_NUMBA", "NUMBA_DISABLE_JIT", "NUMBA_CACHE_DIR", "NUMBA_CPU_FEATURES",
-                        "AUVSIM_PREBUILT_DIR")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k
+        not in ("AUVSIM_NUMBA", "NUMBA_DISABLE_JIT", "NUMBA_CACHE_DIR", "NUMBA_CPU_FEATURES", "AUVSIM_PREBUILT_DIR")
+    }
     # the generated vehicle modules the cases compile go to a cache of the child's own, removed after:
     # the build writes nothing into the builder's user cache
     scratch = tempfile.mkdtemp(prefix="auvsim-prebuild-cache-")
-    env.update(NUMBA_CPU_NAME="generic", AUVSIM_PREBUILD_INTO=str(tmp), AUVSIM_CACHE_DIR=scratch,
-               PYTHONPATH=os.pathsep.join([str(_PACKAGE.parent)] + [p for p in [env.get("PYTHONPATH")] if p]))
+    env.update(
+        NUMBA_CPU_NAME="generic",
+        AUVSIM_PREBUILD_INTO=str(tmp),
+        AUVSIM_CACHE_DIR=scratch,
+        PYTHONPATH=os.pathsep.join([str(_PACKAGE.parent)] + [p for p in [env.get("PYTHONPATH")] if p]),
+    )
     try:
-        subprocess.run([sys.executable, "-c", "from auvsim.app.prebuild import _compile_all; _compile_all()"],
-                       env=env, check=True, stdin=subprocess.DEVNULL)
+        subprocess.run(
+            [sys.executable, "-c", "from auvsim.app.prebuild import _compile_all; _compile_all()"],
+            env=env,
+            check=True,
+            stdin=subprocess.DEVNULL,
+        )
         n = len(list(tmp.rglob("*.nbi")))
         if n == 0:
             raise RuntimeError("auvsim.app.prebuild: no kernel was compiled")
-        (tmp / MANIFEST).write_text(json.dumps(dict(_identity(), cpu="generic", kernels=n), indent=1) + "\n",
-                                    encoding="utf-8")
+        (tmp / MANIFEST).write_text(
+            json.dumps(dict(_identity(), cpu="generic", kernels=n), indent=1) + "\n", encoding="utf-8"
+        )
         old = dest.with_name(f".{dest.name}.old-{os.getpid()}")
         if dest.exists():
             dest.rename(old)

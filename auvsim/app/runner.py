@@ -30,8 +30,10 @@ def named_inputs(sc, base_dir: Path) -> list[tuple[str, str, Path]]:
     """``(role, name as the scenario gives it, path)`` of the vehicle file and the sea-floor
     profile CSV a scenario reads (none for the built-in defaults)."""
     out = []
-    for role, name in (("vehicle", sc.vehicle_ref.file if sc.vehicle_ref.file != "default" else None),
-                       ("seafloor profile", getattr(sc.seafloor, "csv", None))):
+    for role, name in (
+        ("vehicle", sc.vehicle_ref.file if sc.vehicle_ref.file != "default" else None),
+        ("seafloor profile", getattr(sc.seafloor, "csv", None)),
+    ):
         if isinstance(name, str):
             p = Path(name)
             out.append((role, name, p if p.is_absolute() else Path(base_dir) / p))
@@ -62,8 +64,14 @@ class Result:
         path = Path(path)
         check_output_path(path, overwrite, force_name="overwrite=True")
         sc = self.scenario
-        write_run_file(path, self.trajectory, dict(self.summary), self.provenance, sc.reference.altitude_m,
-                       sc.controller.beta_max_rad)
+        write_run_file(
+            path,
+            self.trajectory,
+            dict(self.summary),
+            self.provenance,
+            sc.reference.altitude_m,
+            sc.controller.beta_max_rad,
+        )
         return path
 
     def to_xarray(self):
@@ -112,8 +120,14 @@ def with_sets(sc: Scenario, sets: dict) -> Scenario:
     return with_origin(out, _origin(out)[0], text, base_dir, source)
 
 
-def run_scenario_file(path: Path, output: Path | None, force: bool, progress_console=None, allow_long: bool = False,
-                      sets: dict | None = None):
+def run_scenario_file(
+    path: Path,
+    output: Path | None,
+    force: bool,
+    progress_console=None,
+    allow_long: bool = False,
+    sets: dict | None = None,
+):
     """Return the summary (with ``_name``) and the output path. Raises domain errors on bad input
     (also work above the bound of :mod:`auvsim.app.workbound` unless ``allow_long``). ``sets``:
     dotted scenario keys to set for this run (``--set``: :func:`with_sets`), recorded in the run
@@ -150,9 +164,8 @@ def compile_note(models) -> str:
     """:data:`COMPILE_NOTE` if a run of these controller models will compile its kernels first
     (numba's disk cache holds no version of them for this machine), else ``""``."""
     from ..core.jit import cache_is_warm
-    from ..world.plant import plant_step
-
     from ..mpc import CONTROLLERS
+    from ..world.plant import plant_step
 
     kernels = [plant_step]
     for m in dict.fromkeys(models):  # the kernels each controller model declares
@@ -175,8 +188,14 @@ def _simulate(sc, system, progress_console):
     from ..core.textsafe import markup_safe
 
     announce_compile(progress_console, [sc.controller.model])
-    with Progress(TextColumn(f"[bold]{markup_safe(sc.name, False)}[/]"), BarColumn(),
-                  TextColumn("{task.completed}/{task.total} steps"), TimeElapsedColumn(), TimeRemainingColumn(),
-                  console=progress_console, transient=True) as prog:
+    with Progress(
+        TextColumn(f"[bold]{markup_safe(sc.name, False)}[/]"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} steps"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=progress_console,
+        transient=True,
+    ) as prog:
         task = prog.add_task("run", total=sc.n_steps)
         return simulate(sc, system=system, progress=lambda k, n: prog.update(task, completed=k))

@@ -15,6 +15,7 @@ own exit code and the streams' fate into the process's.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import io
 import os
@@ -111,9 +112,13 @@ def guard() -> None:
             pass
         raw = _Raw(fd, closed[fd])
         encoding = getattr(old, "encoding", None) or "utf-8"
-        stream = io.TextIOWrapper(io.BufferedWriter(raw), encoding=encoding, errors="backslashreplace",
-                                  line_buffering=bool(getattr(old, "line_buffering", name == "stderr")),
-                                  write_through=bool(getattr(old, "write_through", False)))
+        stream = io.TextIOWrapper(
+            io.BufferedWriter(raw),
+            encoding=encoding,
+            errors="backslashreplace",
+            line_buffering=bool(getattr(old, "line_buffering", name == "stderr")),
+            write_through=bool(getattr(old, "write_through", False)),
+        )
         _RAW[name] = raw
         setattr(sys, name, stream)
 
@@ -121,10 +126,9 @@ def guard() -> None:
 def failures() -> dict[str, OSError]:
     """The guarded streams whose writing failed, by name (``stdout``, ``stderr``): their first error."""
     for name in _RAW:
-        try:
+        # a stream replaced or closed by someone else: nothing to flush
+        with contextlib.suppress(OSError, ValueError):
             getattr(sys, name).flush()
-        except (OSError, ValueError):  # a stream replaced or closed by someone else: nothing to flush
-            pass
     return {name: raw.error for name, raw in _RAW.items() if raw.error is not None}
 
 
@@ -142,5 +146,7 @@ def finish(code: int) -> tuple[int, str | None]:
     exc = lost.get("stdout")
     if exc is None or "stderr" in lost:
         return EXIT_OUTPUT, None
-    return EXIT_OUTPUT, (f"cannot write to standard output ({exc.strerror or exc}); what the command prints is "
-                         "lost, its work is done (any file it writes is written)")
+    return EXIT_OUTPUT, (
+        f"cannot write to standard output ({exc.strerror or exc}); what the command prints is "
+        "lost, its work is done (any file it writes is written)"
+    )

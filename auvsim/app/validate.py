@@ -35,7 +35,7 @@ def vehicle_model_of(data) -> str | None:
 
 
 def file_kind(data) -> str:
-    """"vehicle" when the mapping ``data`` is a vehicle model's parameter file, else "scenario"."""
+    """ "vehicle" when the mapping ``data`` is a vehicle model's parameter file, else "scenario"."""
     return "scenario" if vehicle_model_of(data) is None else "vehicle"
 
 
@@ -55,8 +55,9 @@ def validate_file(path: Path) -> tuple[list[str], str]:
     model = vehicle_model_of(data)
     if model is not None:  # a vehicle model's parameter file, checked by the model's own loader
         return vehicle_problems(VEHICLES[model], path), "vehicle"
-    from ..scenario import _ScenarioFields, load_with_origin as load_scenario
     from ..loop.system import check
+    from ..scenario import _ScenarioFields
+    from ..scenario import load_with_origin as load_scenario
 
     swept: list[str] = []
     try:
@@ -77,14 +78,22 @@ def validate_file(path: Path) -> tuple[list[str], str]:
         exc.problems[:0] = swept
         # a model that declares no spec cannot be told by its keys: its loader is asked instead
         unspecified = [m for m in VEHICLES.values() if m.spec is None]
-        if unspecified and isinstance(data, dict) and not set(map(str, data)) & (set(_ScenarioFields.model_fields)
-                                                                                 - {"name"}):
+        if (
+            unspecified
+            and isinstance(data, dict)
+            and not set(map(str, data)) & (set(_ScenarioFields.model_fields) - {"name"})
+        ):
             found = min((vehicle_problems(m, path) for m in unspecified), key=len)  # the model it fits best
             if len(found) < len(exc.problems):
                 return found, "vehicle"
-        hint = [f"{path}: <top>: taken for a scenario; a vehicle file is told by its model's keys "
-                f"(VehicleModel(spec=...)), which {', '.join(repr(m.name) for m in unspecified)} do not declare"] \
-            if unspecified else []
+        hint = (
+            [
+                f"{path}: <top>: taken for a scenario; a vehicle file is told by its model's keys "
+                f"(VehicleModel(spec=...)), which {', '.join(repr(m.name) for m in unspecified)} do not declare"
+            ]
+            if unspecified
+            else []
+        )
         return exc.problems + hint, "scenario"
     return swept, "scenario"
 
@@ -114,28 +123,48 @@ def json_schema(kind: str = "scenario") -> dict:
         schema = scenario_model().model_json_schema()
         schema["title"] = "auvsim scenario"
         schema["properties"]["sweep"] = {
-            "type": "object", "additionalProperties": False,
+            "type": "object",
+            "additionalProperties": False,
             "description": "the axes of `auvsim sweep` (the command line overrides them)",
-            "properties": {"offsets": {"description": "initial offsets [m]: START:STOP:STEP or a list",
-                                       "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "number"}}]},
-                           "set": {"type": "object", "description": "dotted scenario key -> list of values"},
-                           "seeds": {"type": "integer", "minimum": 1, "description": "repetitions per case"}}}
+            "properties": {
+                "offsets": {
+                    "description": "initial offsets [m]: START:STOP:STEP or a list",
+                    "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "number"}}],
+                },
+                "set": {"type": "object", "description": "dotted scenario key -> list of values"},
+                "seeds": {"type": "integer", "minimum": 1, "description": "repetitions per case"},
+            },
+        }
         schema["properties"]["tune"] = {
-            "type": "object", "additionalProperties": False,
+            "type": "object",
+            "additionalProperties": False,
             "description": "what `auvsim tune` searches and against what (the command line overrides it); default none",
             "properties": {
-                "params": {"type": "object", "description": "dotted scenario key -> [LOW, HIGH], [LOW, HIGH, log], "
-                                                            "{low, high, log} or {choices: [...]}; default the weights "
-                                                            "weights.mode reads"},
-                "objectives": {"type": "array", "items": {"enum": ["region", "settling", "oscillation", "effort"]},
-                               "description": "objectives of the search; default region, settling, oscillation"},
-                "offsets": {"description": "each trial's region sweep [m]: START:STOP:STEP or a list; default -40:150:10",
-                            "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "number"}}]},
-                "resolution": {"type": "number", "exclusiveMinimum": 0,
-                               "description": "the region's edges are bisected to this [m]; default 1"},
+                "params": {
+                    "type": "object",
+                    "description": "dotted scenario key -> [LOW, HIGH], [LOW, HIGH, log], "
+                    "{low, high, log} or {choices: [...]}; default the weights "
+                    "weights.mode reads",
+                },
+                "objectives": {
+                    "type": "array",
+                    "items": {"enum": ["region", "settling", "oscillation", "effort"]},
+                    "description": "objectives of the search; default region, settling, oscillation",
+                },
+                "offsets": {
+                    "description": "each trial's region sweep [m]: START:STOP:STEP or a list; default -40:150:10",
+                    "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "number"}}],
+                },
+                "resolution": {
+                    "type": "number",
+                    "exclusiveMinimum": 0,
+                    "description": "the region's edges are bisected to this [m]; default 1",
+                },
                 "trials": {"type": "integer", "minimum": 1, "description": "trials of the study; default 20"},
                 "seed": {"type": "integer", "minimum": 0, "description": "the sampler's seed; default 0"},
-                "sampler": {"enum": ["nsga2", "tpe"], "description": "optuna's sampler; default nsga2"}}}
+                "sampler": {"enum": ["nsga2", "tpe"], "description": "optuna's sampler; default nsga2"},
+            },
+        }
     elif kind == "vehicle":
         from ..vehicle import VehicleSpec
 

@@ -38,7 +38,11 @@ def check_work(sc, source: str, allow_long: bool, cases: int = 1, total: int | N
         what += f" x simulation.substeps {sc.simulation.substeps}"
         if cases > 1:
             what += f", over {cases} cases"
-        raise ScenarioError([f"{source}: the estimated work, {total:.3g} units ({what}), is above the bound of "
-                             f"{WORK_BOUND:.0e} (about {total / 375_000 / 3600:.3g} hours of paper runs); "
-                             "give --allow-long to run it anyway"])
+        raise ScenarioError(
+            [
+                f"{source}: the estimated work, {total:.3g} units ({what}), is above the bound of "
+                f"{WORK_BOUND:.0e} (about {total / 375_000 / 3600:.3g} hours of paper runs); "
+                "give --allow-long to run it anyway"
+            ]
+        )
     return total

@@ -183,13 +183,18 @@ class GuardedController(_Guard):
         for f in STEP_INFO_REALS + STEP_INFO_INTS:
             v = getattr(info, f, _MISSING)
             if v is _MISSING:
-                raise PluginError(self._who, "step(x_hat)", f"returned {_shown(info)} ({type(info).__name__}), which "
-                                  f"has no {f}; expected a StepInfo (auvsim.mpc.StepInfo)")
+                raise PluginError(
+                    self._who,
+                    "step(x_hat)",
+                    f"returned {_shown(info)} ({type(info).__name__}), which "
+                    f"has no {f}; expected a StepInfo (auvsim.mpc.StepInfo)",
+                )
             ok = is_int(v) if f in STEP_INFO_INTS else is_real(v)
             if not ok:
                 expected = "an integer" if f in STEP_INFO_INTS else "a real number"
-                raise PluginError(self._who, "step(x_hat)", f"returned {f} = {_shown(v)} (a {type(v).__name__}); "
-                                  f"expected {expected}")
+                raise PluginError(
+                    self._who, "step(x_hat)", f"returned {f} = {_shown(v)} (a {type(v).__name__}); expected {expected}"
+                )
         return info
 
     def _prediction(self):
@@ -226,8 +231,12 @@ class GuardedEstimator(_Guard):
     def step_flags(self, beta, y, **kw):
         r = self._call("step_flags(beta, y)", self._inner.step_flags, beta, self._views.of(y, 0), **kw)
         if not is_int(r):
-            raise PluginError(self._who, "step_flags(beta, y)", f"returned {_shown(r)} (a {type(r).__name__}); "
-                              "expected the step's flags, an integer (auvsim.estimation.ESTIMATOR_FLAGS)")
+            raise PluginError(
+                self._who,
+                "step_flags(beta, y)",
+                f"returned {_shown(r)} (a {type(r).__name__}); "
+                "expected the step's flags, an integer (auvsim.estimation.ESTIMATOR_FLAGS)",
+            )
         return r
 
     def nees(self, x_true):
@@ -250,6 +259,7 @@ class GuardedEstimator(_Guard):
 def check_estimator(est, nx: int, name: str, module: str) -> None:
     """An estimator plug-in's arrays at load: ``x`` a float vector of the model's ``nx`` states,
     ``cov`` its ``nx x nx`` covariance, ``nis`` an array; ``step_flags`` and ``nees`` callable."""
+
     def bad(what):
         return contract("estimator", name, module, "the built estimator", what, key="estimator.kind")
 
@@ -269,8 +279,14 @@ def check_estimator(est, nx: int, name: str, module: str) -> None:
 def check_controller(ctrl, name: str, module: str) -> None:
     """A controller plug-in at load: it has a ``step(x_hat)``."""
     if not callable(getattr(ctrl, "step", None)):
-        raise contract("controller", name, module, "the built controller",
-                       f"{type(ctrl).__name__} has no method step(x_hat)", key="controller.model")
+        raise contract(
+            "controller",
+            name,
+            module,
+            "the built controller",
+            f"{type(ctrl).__name__} has no method step(x_hat)",
+            key="controller.model",
+        )
 
 
 def guard_qp(qp, name: str, module: str, statuses) -> None:
@@ -288,11 +304,18 @@ def guard_qp(qp, name: str, module: str, statuses) -> None:
         except Exception as exc:  # noqa: BLE001 - a guest's failure, named
             raise PluginError(who, call, raised(exc)) from None
         if not is_int(status) or int(status) not in statuses:
-            raise PluginError(who, call, f"returned {_shown(status)} (a {type(status).__name__}); expected a status "
-                              "of auvsim.mpc.Status")
+            raise PluginError(
+                who,
+                call,
+                f"returned {_shown(status)} (a {type(status).__name__}); expected a status of auvsim.mpc.Status",
+            )
         if not is_int(qp.iterations) or not is_real(qp.solve_time_s):
-            raise PluginError(who, call, f"left iterations = {_shown(qp.iterations)}, solve_time_s = "
-                              f"{_shown(qp.solve_time_s)}; expected an integer and a real number")
+            raise PluginError(
+                who,
+                call,
+                f"left iterations = {_shown(qp.iterations)}, solve_time_s = "
+                f"{_shown(qp.solve_time_s)}; expected an integer and a real number",
+            )
         return status
 
     qp.solve = guarded

@@ -91,8 +91,7 @@ def _cache_class():
     if not all(hasattr(caching, n) for n in needed):
         return None  # pragma: no cover
     install_guard()  # numba's cache=True under auvsim's cache root: digested too
-    stamped = {n: type(f"Stamped{n}", (getattr(caching, n),), {"get_source_stamp": lambda self: stamp})
-               for n in names}
+    stamped = {n: type(f"Stamped{n}", (getattr(caching, n),), {"get_source_stamp": lambda self: stamp}) for n in names}
     user_kernels = _folder_locator(caching, lambda: _user_kernel_root(), stamp)
     # a file of the package: never beside it (in-tree), but in the user cache, or numba's user-wide one
 
@@ -119,8 +118,9 @@ def _cache_class():
             self.prebuilt = None if folder is None else prebuilt_file(folder, self._impl.filename_base, stamp)
 
         def _load_overload(self, sig, target_context):
-            data = loading_guarded(lambda: super(StampedFunctionCache, self)._load_overload(sig, target_context),
-                                   self._cache_file)
+            data = loading_guarded(
+                lambda: super(StampedFunctionCache, self)._load_overload(sig, target_context), self._cache_file
+            )
             if data is not None or not self._enabled or self.prebuilt is None:
                 return data
             key = self._index_key(sig, target_context.codegen())
@@ -196,6 +196,7 @@ try:  # pragma: no cover - exercised in both states by the test suite
 
     COMPILED = True
 except ImportError:  # pragma: no cover
+
     def kernel(fn=None, *, inline: bool = False):
         """numba is not available: ``fn`` runs as written."""
         return (lambda f: f) if fn is None else fn
@@ -223,8 +224,11 @@ def cache_is_warm(fn) -> bool | None:
         return True
     prebuilt = getattr(cache, "prebuilt", None)
     try:  # the prebuilt kernels ({} when missing, of another stamp or another numba), and readable
-        names = [] if prebuilt is None else [
-            name for key, name in prebuilt._load_index().items() if key[1] == portable_magic(magic)]
+        names = (
+            []
+            if prebuilt is None
+            else [name for key, name in prebuilt._load_index().items() if key[1] == portable_magic(magic)]
+        )
         return bool(names) and all(prebuilt._load_data(name) is not None for name in names)
     except Exception:  # a prebuilt file that cannot be read is not used
         return False

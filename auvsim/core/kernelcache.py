@@ -178,8 +178,7 @@ def loading_guarded(load, cache_file, exc_types=(Exception,)):
     except exc_types as exc:  # noqa: BLE001 - whatever numba's unpickling meets
         index = getattr(cache_file, "_index_path", None)
         if index:
-            reject(index, f"it cannot be loaded ({type(exc).__name__})",
-                   writable=getattr(cache_file, "writable", True))
+            reject(index, f"it cannot be loaded ({type(exc).__name__})", writable=getattr(cache_file, "writable", True))
         return None
 
 
@@ -203,8 +202,9 @@ def guarded_cache_class(caching):
             # a source under the root (a generated vehicle module; its cache may lie in NUMBA_CACHE_DIR),
             # or a cache under it
             if under(self._cache_path, root) or under(inspect.getfile(py_func), root):
-                self._cache_file = digested(self._cache_path, self._impl.filename_base,
-                                            self._impl.locator.get_source_stamp())
+                self._cache_file = digested(
+                    self._cache_path, self._impl.filename_base, self._impl.locator.get_source_stamp()
+                )
 
         def _load_overload(self, sig, target_context):
             load = super()._load_overload

@@ -8,7 +8,7 @@ a package sets ``__getattr__ = lazy_attributes(__name__, {name: module, ...})``.
 from __future__ import annotations
 
 import importlib
-from typing import Callable
+from collections.abc import Callable
 
 
 def lazy_attributes(package: str, names: dict[str, str]) -> Callable[[str], object]:

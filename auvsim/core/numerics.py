@@ -27,8 +27,12 @@ import sys
 from pathlib import Path
 
 _PIQP_MODULES = ("piqp_python_avx512", "piqp_python_avx2", "piqp_python")
-_CORENAME_SYMBOLS = ("scipy_openblas_get_corename64_", "scipy_openblas_get_corename", "openblas_get_corename64_",
-                     "openblas_get_corename")
+_CORENAME_SYMBOLS = (
+    "scipy_openblas_get_corename64_",
+    "scipy_openblas_get_corename",
+    "openblas_get_corename64_",
+    "openblas_get_corename",
+)
 _SIMD_LEVELS = ("AVX512_SPR", "AVX512_ICL", "AVX512_SKX", "AVX512F", "AVX2", "AVX", "SSE42", "ASIMD", "VSX")
 
 
@@ -79,5 +83,4 @@ def numpy_simd() -> str:
 def platform() -> str:
     """One line naming the code paths that decide the last bits of a run, e.g.
     ``"x86_64; PIQP piqp_python_avx2; OpenBLAS Haswell; NumPy AVX2"``."""
-    return (f"{_platform.machine()}; PIQP {piqp_module()}; OpenBLAS {openblas_core()}; "
-            f"NumPy {numpy_simd()}")
+    return f"{_platform.machine()}; PIQP {piqp_module()}; OpenBLAS {openblas_core()}; NumPy {numpy_simd()}"

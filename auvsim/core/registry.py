@@ -19,8 +19,8 @@ a message on stderr naming it (:data:`failures`); auvsim's own models never depe
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 GROUPS = ("auvsim.vehicles", "auvsim.seafloors", "auvsim.estimators", "auvsim.controllers", "auvsim.qp_backends")
 
@@ -74,7 +74,9 @@ def discover() -> None:
                     obj()
             except Exception as exc:  # noqa: BLE001 - a broken plug-in must not stop auvsim
                 dist = getattr(getattr(ep, "dist", None), "name", "?")
-                line = (f"auvsim: plug-in {ep.name!r} ({group}, {ep.value}, from {dist}) failed to load and is "
-                        f"skipped: {type(exc).__name__}: {exc}")
+                line = (
+                    f"auvsim: plug-in {ep.name!r} ({group}, {ep.value}, from {dist}) failed to load and is "
+                    f"skipped: {type(exc).__name__}: {exc}"
+                )
                 failures.append(line)
                 print(line, file=sys.stderr)

@@ -19,6 +19,7 @@ MAX_EXPANDED_NODES = 100_000
 
 class YAMLLimitError(yaml.YAMLError):
     """A YAML document past one of the loader's bounds."""
+
     def __init__(self, problem: str, mark=None):
         super().__init__(problem)
         self.problem = problem
@@ -27,6 +28,7 @@ class YAMLLimitError(yaml.YAMLError):
 
 class BoundedSafeLoader(yaml.SafeLoader):
     """PyYAML's safe loader with bounds on depth, aliases and expanded size."""
+
     def __init__(self, stream):
         super().__init__(stream)
         self._aliases = 0
@@ -41,8 +43,9 @@ class BoundedSafeLoader(yaml.SafeLoader):
         except yaml.YAMLError:
             raise
         except (ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError) as exc:
-            raise yaml.constructor.ConstructorError(None, None, f"cannot read this value ({exc})",
-                                                    node.start_mark) from None
+            raise yaml.constructor.ConstructorError(
+                None, None, f"cannot read this value ({exc})", node.start_mark
+            ) from None
 
     def construct_mapping(self, node, deep=False):
         """A key given twice in one mapping (``controller:`` twice) is an error at its second line:
@@ -60,7 +63,8 @@ class BoundedSafeLoader(yaml.SafeLoader):
                     continue
                 if dup:
                     raise yaml.constructor.ConstructorError(
-                        "while constructing a mapping", node.start_mark, f"duplicate key {key!r}", key_node.start_mark)
+                        "while constructing a mapping", node.start_mark, f"duplicate key {key!r}", key_node.start_mark
+                    )
         return super().construct_mapping(node, deep)
 
     def compose_node(self, parent, index):
@@ -73,8 +77,9 @@ class BoundedSafeLoader(yaml.SafeLoader):
         self._nodes += 1
         try:
             if self._nodes > MAX_EXPANDED_NODES:
-                raise YAMLLimitError(f"more than {MAX_EXPANDED_NODES} values once its aliases are expanded",
-                                     self.peek_event().start_mark)
+                raise YAMLLimitError(
+                    f"more than {MAX_EXPANDED_NODES} values once its aliases are expanded", self.peek_event().start_mark
+                )
             if self._depth > MAX_DEPTH:
                 raise YAMLLimitError(f"nested deeper than {MAX_DEPTH} levels", self.peek_event().start_mark)
             return super().compose_node(parent, index)
@@ -85,7 +90,9 @@ class BoundedSafeLoader(yaml.SafeLoader):
         """PyYAML's document composition, with alias expansion checked against the bound."""
         node = super().compose_document()
         if node is not None and _expanded_size(node) > MAX_EXPANDED_NODES:
-            raise YAMLLimitError(f"more than {MAX_EXPANDED_NODES} values once its aliases are expanded", node.start_mark)
+            raise YAMLLimitError(
+                f"more than {MAX_EXPANDED_NODES} values once its aliases are expanded", node.start_mark
+            )
         return node
 
 
@@ -161,7 +168,8 @@ def error_text(exc, text: str) -> str:
     else:
         where = ""
     if isinstance(exc, yaml.reader.ReaderError):
-        problem = f"unacceptable character #x{exc.character if isinstance(exc.character, int) else ord(exc.character):04x}: {exc.reason}"
+        code = exc.character if isinstance(exc.character, int) else ord(exc.character)
+        problem = f"unacceptable character #x{code:04x}: {exc.reason}"
     else:
         problem = getattr(exc, "problem", None) or str(exc)
     return f"{where}{problem}"

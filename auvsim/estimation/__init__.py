@@ -17,8 +17,8 @@ Importing the package loads the flags and specs only; the filter loads when buil
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from ..core import registry
 from ..core.lazy import lazy_attributes
@@ -70,6 +70,20 @@ _LAZY = {"EKF": "ekf", "make_ekf": "setup"}
 __getattr__ = lazy_attributes(__name__, _LAZY)
 
 
-__all__ = ["EKF", "make_ekf", "ESTIMATORS", "EstimatorModel", "EstimatorContext", "register", "build_estimator",
-           "EstimatorSpecBase", "EKFSpec", "TruthSpec", "ESTIMATOR_FLAGS", "FLAG_GATED", "FLAG_NOT_FINITE",
-           "FLAG_REJECTED", "FLAG_REPAIRED"]
+__all__ = [
+    "EKF",
+    "make_ekf",
+    "ESTIMATORS",
+    "EstimatorModel",
+    "EstimatorContext",
+    "register",
+    "build_estimator",
+    "EstimatorSpecBase",
+    "EKFSpec",
+    "TruthSpec",
+    "ESTIMATOR_FLAGS",
+    "FLAG_GATED",
+    "FLAG_NOT_FINITE",
+    "FLAG_REJECTED",
+    "FLAG_REPAIRED",
+]

@@ -26,12 +26,34 @@ from .rk4 import predict_rk4
 FLAG_OF_OUTCOME = {GATED: FLAG_GATED, NOT_FINITE: FLAG_NOT_FINITE, S_NOT_PD: FLAG_REPAIRED}
 
 # the filter's arrays, in the order of its slot table (``prm``: h, RK4 sub-steps or 0, h / sub-steps)
-EKF_SLOTS = ("x", "cov", "H", "R", "Qn", "innovation", "nis", "xp", "A", "B", "tmp", "IKH", "PHt", "S", "gain",
-             "ks", "Ks", "xs", "M", "S2", "prm")
+EKF_SLOTS = (
+    "x",
+    "cov",
+    "H",
+    "R",
+    "Qn",
+    "innovation",
+    "nis",
+    "xp",
+    "A",
+    "B",
+    "tmp",
+    "IKH",
+    "PHt",
+    "S",
+    "gain",
+    "ks",
+    "Ks",
+    "xs",
+    "M",
+    "S2",
+    "prm",
+)
 ES = slot_index("EkfSlot", EKF_SLOTS)  # ES.cov: the position of "cov" in the table
 # what ekf_cycle asks of the caller besides the flag bits: repair the covariance, then call
 # again from the update (stage 1) or with the filter's step done (stage 2)
 REPAIR_THEN_UPDATE, REPAIR_THEN_DONE = 8, 16
+
 
 @kernel
 def predict_vehicle(vm, x, beta, h, cov, Qn, A, B, xp, tmp):
@@ -58,16 +80,53 @@ def ekf_cycle(stage, vm, eb, es, beta, y, gate):
         prm = view1(eb, es, ES.prm)
         n = int(prm[1])
         if n > 0:
-            predict_rk4(vm, x, beta, prm[2], n, cov, view2(eb, es, ES.Qn), view2(eb, es, ES.A), view1(eb, es, ES.xp), tmp,
-                        view2(eb, es, ES.ks), view3(eb, es, ES.Ks), view1(eb, es, ES.xs), view2(eb, es, ES.M),
-                        view2(eb, es, ES.S2))
+            predict_rk4(
+                vm,
+                x,
+                beta,
+                prm[2],
+                n,
+                cov,
+                view2(eb, es, ES.Qn),
+                view2(eb, es, ES.A),
+                view1(eb, es, ES.xp),
+                tmp,
+                view2(eb, es, ES.ks),
+                view3(eb, es, ES.Ks),
+                view1(eb, es, ES.xs),
+                view2(eb, es, ES.M),
+                view2(eb, es, ES.S2),
+            )
         else:
-            predict_vehicle(vm, x, beta, prm[0], cov, view2(eb, es, ES.Qn), view2(eb, es, ES.A), view1(eb, es, ES.B),
-                            view1(eb, es, ES.xp), tmp)
+            predict_vehicle(
+                vm,
+                x,
+                beta,
+                prm[0],
+                cov,
+                view2(eb, es, ES.Qn),
+                view2(eb, es, ES.A),
+                view1(eb, es, ES.B),
+                view1(eb, es, ES.xp),
+                tmp,
+            )
         if not _alg.is_spd(cov, tmp):
             return REPAIR_THEN_UPDATE
-    out = _alg.kf_update(x, cov, view2(eb, es, ES.H), view2(eb, es, ES.R), y, view1(eb, es, ES.innovation), view2(eb, es, ES.PHt),
-                         view2(eb, es, ES.S), view2(eb, es, ES.gain), view2(eb, es, ES.IKH), tmp, gate, view1(eb, es, ES.nis))
+    out = _alg.kf_update(
+        x,
+        cov,
+        view2(eb, es, ES.H),
+        view2(eb, es, ES.R),
+        y,
+        view1(eb, es, ES.innovation),
+        view2(eb, es, ES.PHt),
+        view2(eb, es, ES.S),
+        view2(eb, es, ES.gain),
+        view2(eb, es, ES.IKH),
+        tmp,
+        gate,
+        view1(eb, es, ES.nis),
+    )
     if out == S_NOT_PD:
         return FLAG_REPAIRED | REPAIR_THEN_DONE
     if out == GATED:
@@ -95,11 +154,34 @@ class EKF:
         m = H.shape[0]
         self.step, self.jac = step, jac
         # every array of the filter is a view of one buffer (one argument of the fused step)
-        self.arena = Arena({"x": (n,), "cov": (n, n), "H": (m, n), "R": (m, m), "Qn": (n, n), "innovation": (m,),
-                            "nis": (1,), "xp": (n,), "A": (n, n), "B": (n,), "tmp": (n, n), "IKH": (n, n),
-                            "PHt": (n, m), "S": (m, m), "gain": (n, m), "err": (n,), "L": (n, n), "z": (n,),
-                            "ks": (4, n), "Ks": (4, n, n), "xs": (n,), "M": (n, n), "S2": (n, n),
-                            "prm": (3,)})
+        self.arena = Arena(
+            {
+                "x": (n,),
+                "cov": (n, n),
+                "H": (m, n),
+                "R": (m, m),
+                "Qn": (n, n),
+                "innovation": (m,),
+                "nis": (1,),
+                "xp": (n,),
+                "A": (n, n),
+                "B": (n,),
+                "tmp": (n, n),
+                "IKH": (n, n),
+                "PHt": (n, m),
+                "S": (m, m),
+                "gain": (n, m),
+                "err": (n,),
+                "L": (n, n),
+                "z": (n,),
+                "ks": (4, n),
+                "Ks": (4, n, n),
+                "xs": (n,),
+                "M": (n, n),
+                "S2": (n, n),
+                "prm": (3,),
+            }
+        )
         self.slots = self.arena.slots(EKF_SLOTS)
         a = self.arena
         self.H, self.R, self.Qn, self.x, self.cov = a["H"], a["R"], a["Qn"], a["x"], a["cov"]
@@ -123,8 +205,15 @@ class EKF:
         """An EKF on the vehicle's model whose time update is one compiled call: the Euler model
         of eqs. (20)-(21), or with ``rk4_substeps`` the RK4 model of the plant's sub-steps
         (:mod:`auvsim.estimation.rk4`)."""
-        ekf = cls(step=lambda x, b, out: dyn.euler_step(x, b, h, out),
-                  jac=lambda x, b, A, B: dyn.euler_jacobians(x, b, h, A, B), H=H, R=R, Qn=Qn, x0=x0, cov0=cov0)
+        ekf = cls(
+            step=lambda x, b, out: dyn.euler_step(x, b, h, out),
+            jac=lambda x, b, A, B: dyn.euler_jacobians(x, b, h, A, B),
+            H=H,
+            R=R,
+            Qn=Qn,
+            x0=x0,
+            cov0=cov0,
+        )
         a = ekf.arena
         ekf._vehicle = (dyn.vm, float(h))
         a["prm"][0] = float(h)
@@ -155,8 +244,9 @@ class EKF:
         if self._rk4 is not None:
             vm, h = self._vehicle
             n, ks, Ks, xs, M, S = self._rk4
-            predict_rk4(vm, self.x, float(beta), h / n, n, self.cov, self.Qn, self._A, self._xp, self._tmp, ks, Ks, xs, M,
-                        S)
+            predict_rk4(
+                vm, self.x, float(beta), h / n, n, self.cov, self.Qn, self._A, self._xp, self._tmp, ks, Ks, xs, M, S
+            )
             return
         if self._vehicle is not None:
             vm, h = self._vehicle
@@ -171,8 +261,21 @@ class EKF:
         """Measurement update (Joseph form, symmetric result); returns the outcome
         (``APPLIED``, ``GATED``, ``NOT_FINITE``, ``S_NOT_PD`` of :mod:`auvsim.estimation.algebra`).
         A rejected measurement leaves the estimate and the covariance as predicted."""
-        outcome = _alg.kf_update(self.x, self.cov, self.H, self.R, np.asarray(y, dtype=float), self.innovation,
-                                 self._PHt, self._S, self._gain, self._IKH, self._tmp, self.gate, self.nis)
+        outcome = _alg.kf_update(
+            self.x,
+            self.cov,
+            self.H,
+            self.R,
+            np.asarray(y, dtype=float),
+            self.innovation,
+            self._PHt,
+            self._S,
+            self._gain,
+            self._IKH,
+            self._tmp,
+            self.gate,
+            self.nis,
+        )
         if outcome == S_NOT_PD:  # innovation covariance not PD: the state covariance is broken
             self.repair()
         return outcome

@@ -51,8 +51,9 @@ def rk4_step_jac(vm, x, beta, h, n, out, Phi, ks, Ks, xs, M, S):
         for i in range(NX):
             out[i] += h / 6.0 * (ks[0, i] + 2.0 * ks[1, i] + 2.0 * ks[2, i] + ks[3, i])
             for j in range(NX):
-                S[i, j] = (1.0 if i == j else 0.0) + h / 6.0 * (Ks[0, i, j] + 2.0 * Ks[1, i, j]
-                                                                 + 2.0 * Ks[2, i, j] + Ks[3, i, j])
+                S[i, j] = (1.0 if i == j else 0.0) + h / 6.0 * (
+                    Ks[0, i, j] + 2.0 * Ks[1, i, j] + 2.0 * Ks[2, i, j] + Ks[3, i, j]
+                )
         matmul(S, Phi, M, False)
         for i in range(NX):
             for j in range(NX):

@@ -6,7 +6,6 @@ import numpy as np
 
 from .ekf import EKF
 
-
 # Process-noise std per control step where ``estimator.process_std`` leaves a state open.
 # The paper's Euler filter keeps 0.1's values (its model error is large in manoeuvres: no
 # value is consistent both there and in cruise); the RK4 filter's model is the plant's, so
@@ -55,19 +54,33 @@ def make_ekf(sc, dyn, sensors, x_trim: np.ndarray, floor) -> EKF:
     defaults = RK4_PROCESS_STD if rk4 else EULER_PROCESS_STD
     # a state the vehicle model holds constant (the DSRV's surge) is known: no noise, no initial error
     const = set(getattr(dyn, "constants", {}))
-    std = [0.0 if k in const and getattr(ps, k) is None else defaults[k] if getattr(ps, k) is None else getattr(ps, k)
-           for k in ("u", "w", "q", "theta", "kappa")]
+    std = [
+        0.0 if k in const and getattr(ps, k) is None else defaults[k] if getattr(ps, k) is None else getattr(ps, k)
+        for k in ("u", "w", "q", "theta", "kappa")
+    ]
     xf_proc = ps.x_f if ps.x_f is not None else floor.process_std_xf(h)
     extras = tuple(dyn.names[6:])  # a model's further states (actuators): modelled exactly, known at the start
-    Qn = np.diag(np.array([*std, xf_proc, *(defaults["theta" if n == "theta_floor" else "extra"] for n in extras)]) ** 2)
+    Qn = np.diag(
+        np.array([*std, xf_proc, *(defaults["theta" if n == "theta_floor" else "extra"] for n in extras)]) ** 2
+    )
     k0 = is_.kappa if is_.kappa is not None else sc.sensors.altitude.std_m
     xf0 = is_.x_f if is_.x_f is not None else floor.initial_std_xf()
     init = [0.0 if k in const else getattr(is_, k) for k in ("u", "w", "q", "theta")]
     # the floor angle theta* (a composed model's state): the floor's initial slope is not known to the filter
-    cov0 = np.diag(np.maximum(np.array([*init, k0, xf0, *(FLOOR_ANGLE_STD0 if n == "theta_floor" else 0.0
-                                                         for n in extras)]), 1e-9) ** 2)
-    ekf = EKF.for_vehicle(dyn, h, H=sensors.H, R=sensors.R, Qn=Qn, x0=x_trim, cov0=cov0,
-                          rk4_substeps=sc.simulation.substeps if rk4 else None)
+    cov0 = np.diag(
+        np.maximum(np.array([*init, k0, xf0, *(FLOOR_ANGLE_STD0 if n == "theta_floor" else 0.0 for n in extras)]), 1e-9)
+        ** 2
+    )
+    ekf = EKF.for_vehicle(
+        dyn,
+        h,
+        H=sensors.H,
+        R=sensors.R,
+        Qn=Qn,
+        x0=x_trim,
+        cov0=cov0,
+        rk4_substeps=sc.simulation.substeps if rk4 else None,
+    )
     if sc.estimator.gate_probability is not None:
         from ..core.chi2 import chi2_ppf
 

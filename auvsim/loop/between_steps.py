@@ -21,10 +21,10 @@ import math
 
 import numpy as np
 
-from ..estimation.algebra import nees, nees_block
 from ..core.jit import kernel, slot_index, view1, view2
+from ..estimation.algebra import nees, nees_block
+from ..vehicle.state import IK, IQ, ITH, IU, IW
 from ..world.plant import plant_step
-from ..vehicle.state import IK, ITH, IQ, IU, IW
 
 # the stop rule's limits (auvsim.loop.simulate.check_state and the compiled state_ok below): a state beyond
 # them has diverged; a surge speed below the stall speed has stalled
@@ -128,19 +128,41 @@ class Between:
         self.H = np.ascontiguousarray(sensors.H)
         self.noise = sensors.rng.standard_normal((rows, len(sensors.names)))
         self.noise *= sensors.std
-        xis = (sys.rng_floor.standard_normal(max(rows - 1, 0)) * noise_scale if noise_scale
-               else np.zeros(max(rows - 1, 0)))
+        xis = (
+            sys.rng_floor.standard_normal(max(rows - 1, 0)) * noise_scale if noise_scale else np.zeros(max(rows - 1, 0))
+        )
         self.y = np.zeros(len(sensors.names))
         # the NEES of the filter's estimate is computed in the same call (``EKF.nees``'s arithmetic)
         # (an estimator without ``nees_arrays`` has its NEES computed by the loop, :attr:`nees_here` False)
         self.nees_here = sys.ekf is not None and hasattr(sys.ekf, "nees_arrays")
-        filt = (sys.ekf.nees_arrays() if self.nees_here else
-                (np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64),
-                 np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0)))
+        filt = (
+            sys.ekf.nees_arrays()
+            if self.nees_here
+            else (
+                np.zeros(0),
+                np.zeros((0, 0)),
+                np.zeros((0, 0)),
+                np.zeros(0),
+                np.zeros(0),
+                np.zeros(0, dtype=np.int64),
+                np.zeros(0),
+                np.zeros((0, 0)),
+                np.zeros((0, 0)),
+                np.zeros(0),
+            )
+        )
         self.out = np.zeros(2)  # the NEES of the last call: all states, the states that carry noise
         # :func:`advance`'s arguments after z (``rec``: the trajectory's true-state records, rows - 1 steps)
-        self.args = (sys.plant.kernel_args(), (self.H, self.noise, xis, self.y), filt, rec, rows - 1,
-                     float(sys.scenario.reference.altitude_m), LIMITS, self.out)
+        self.args = (
+            sys.plant.kernel_args(),
+            (self.H, self.noise, xis, self.y),
+            filt,
+            rec,
+            rows - 1,
+            float(sys.scenario.reference.altitude_m),
+            LIMITS,
+            self.out,
+        )
 
     def first_measurement(self, z: np.ndarray) -> np.ndarray:
         """The measurement of the initial state (row 0 of the drawn noise)."""

@@ -23,9 +23,9 @@ from time import perf_counter as _now
 
 import numpy as np
 
+from ..core.jit import kernel, slot_index, view1, view2
 from ..estimation.ekf import REPAIR_THEN_DONE, REPAIR_THEN_UPDATE, ekf_cycle
 from ..estimation.flags import FLAG_REPAIRED
-from ..core.jit import kernel, slot_index, view1, view2
 from ..mpc import condensed as _c
 from ..mpc.base import Status, fallback
 
@@ -44,8 +44,9 @@ def before_qp(stage, est, beta, y, gate, x_hat, mpc, u_prev, write_H, out):
     """From the measurement ``y`` to the QP: ``stage`` 0 the filter's cycle (1: from its update,
     2: none; see :func:`~auvsim.estimation.ekf.ekf_cycle`) on ``est = (vm, eb, es)``, then the
     controller's ``mpc_prepare``, ``mpc_linearise`` and ``mpc_build`` from ``x_hat`` on ``mpc =
-    (vm, mb, ms, qb, qs, qidx)`` (``vm``: the vehicle model, :attr:`auvsim.vehicle.dynamics.Dynamics.vm`) (P_c into ``out[OC.weight]``). Returns the filter's bits (when it
-    asks for a repair, nothing after it is done), plus :data:`NOT_FINITE` if the prediction is
+    (vm, mb, ms, qb, qs, qidx)`` (``vm``: the vehicle model,
+    :attr:`auvsim.vehicle.dynamics.Dynamics.vm`) (P_c into ``out[OC.weight]``). Returns the filter's
+    bits (when it asks for a repair, nothing after it is done), plus :data:`NOT_FINITE` if the prediction is
     not finite (no QP built)."""
     r = 0
     if stage < 2:
@@ -131,10 +132,30 @@ class FusedStep:
         mpc = (vm, mb.copy(), ms, qb.copy(), qs, qidx)
         est = (self.est[0], self.est[1].copy(), self.est[2])
         tb, ts, st, it = self.rec
-        before_qp(0 if self.ekf is not None else 2, est, 0.0, y.copy(), 0.0, self.x_hat.copy(), mpc, 0.0, True,
-                  self.out.copy())
-        after_qp(True, 1, 0, 0.0, mpc, 0, self.x_hat.copy(), self.cov.copy(), self.out.copy(),
-                 (tb.copy(), ts, st.copy(), it.copy()))
+        before_qp(
+            0 if self.ekf is not None else 2,
+            est,
+            0.0,
+            y.copy(),
+            0.0,
+            self.x_hat.copy(),
+            mpc,
+            0.0,
+            True,
+            self.out.copy(),
+        )
+        after_qp(
+            True,
+            1,
+            0,
+            0.0,
+            mpc,
+            0,
+            self.x_hat.copy(),
+            self.cov.copy(),
+            self.out.copy(),
+            (tb.copy(), ts, st.copy(), it.copy()),
+        )
 
     def step(self, k: int, beta: float, y: np.ndarray) -> float:
         """Control step ``k``: the filter's cycle with the last input ``beta`` and ``y`` (none at
@@ -151,8 +172,18 @@ class FusedStep:
             while r & _REPAIR:
                 ekf.repair()
                 flags |= FLAG_REPAIRED
-                r = before_qp(1 if r & REPAIR_THEN_UPDATE else 2, self.est, beta, y, gate, self.x_hat, self.mpc,
-                              c.u_prev, write_H, out)
+                r = before_qp(
+                    1 if r & REPAIR_THEN_UPDATE else 2,
+                    self.est,
+                    beta,
+                    y,
+                    gate,
+                    self.x_hat,
+                    self.mpc,
+                    c.u_prev,
+                    write_H,
+                    out,
+                )
             r |= flags
         if stage == 0:
             self.flags[k] = r & 7
@@ -178,6 +209,10 @@ class FusedStep:
         """The controllers' common :func:`~auvsim.mpc.base.fallback`; its values into ``out``."""
         info = fallback(self.ctrl, status, keep_solver_info)
         f = self.out
-        f[OC.beta], f[OC.slack_pitch], f[OC.slack_altitude], f[OC.weight] = (info.beta, info.slack_pitch,
-                                                                             info.slack_altitude, info.weight)
+        f[OC.beta], f[OC.slack_pitch], f[OC.slack_altitude], f[OC.weight] = (
+            info.beta,
+            info.slack_pitch,
+            info.slack_altitude,
+            info.weight,
+        )
         return info.status

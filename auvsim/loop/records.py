@@ -100,23 +100,53 @@ def _floor_height(tr, ref_alt: float) -> np.ndarray:
 
 R = Record
 RECORDS = (
-    R("time_s", "time_s", TIME_UNITS, "time of the control step",
-      attrs={"standard_name": "time", "calendar": "standard",
-             "comment": "simulated time in seconds from the start of the run; the epoch of the units is nominal"}),
+    R(
+        "time_s",
+        "time_s",
+        TIME_UNITS,
+        "time of the control step",
+        attrs={
+            "standard_name": "time",
+            "calendar": "standard",
+            "comment": "simulated time in seconds from the start of the run; the epoch of the units is nominal",
+        },
+    ),
     R("state", "plant/state", STATE, "true state", "state_var"),
-    R("position_m", "plant/position_m", "m", "earth-frame position", "position",
-      attrs={"note": "earth frame, x along track, z up"}),
+    R(
+        "position_m",
+        "plant/position_m",
+        "m",
+        "earth-frame position",
+        "position",
+        attrs={"note": "earth frame, x along track, z up"},
+    ),
     R("floor_angle_rad", "plant/floor_angle_rad", "rad", "sea-floor angle under the vehicle"),
-    R("measurement", "measurement/y", SENSORS, "sensor readings", "sensor",
-      attrs={"note": "altitude reported as altitude minus reference"}),
+    R(
+        "measurement",
+        "measurement/y",
+        SENSORS,
+        "sensor readings",
+        "sensor",
+        attrs={"note": "altitude reported as altitude minus reference"},
+    ),
     R("estimate", "estimate/state", STATE, "state estimate", "state_var"),
     R("covariance_diag", "estimate/covariance_diag", STATE_SQUARED, "diagonal of the estimate covariance", "state_var"),
-    R("est_flags", "estimate/flags", "1", "estimator flags", dtype=np.int8,
-      attrs={"codes": json.dumps({str(k): v for k, v in ESTIMATOR_FLAGS.items()}), "note": "bit field per step"}),
+    R(
+        "est_flags",
+        "estimate/flags",
+        "1",
+        "estimator flags",
+        dtype=np.int8,
+        attrs={"codes": json.dumps({str(k): v for k, v in ESTIMATOR_FLAGS.items()}), "note": "bit field per step"},
+    ),
     R("nees", "estimate/nees", "1", "normalised estimation error squared against the true state"),
     R("nis", "estimate/nis", "1", "normalised innovation squared of the step's update"),
-    R("nees_noise_states", "estimate/nees_noise_states", "1",
-      "NEES of the states that carry noise, with their full covariance block (the group attribute noise_states)"),
+    R(
+        "nees_noise_states",
+        "estimate/nees_noise_states",
+        "1",
+        "NEES of the states that carry noise, with their full covariance block (the group attribute noise_states)",
+    ),
     R("beta_rad", "control/beta_rad", "rad", "rudder angle applied over the step"),
     R("input_weight", "control/input_weight", "m^2/rad^2", "input weight P_c of the step"),
     R("status", "solver/status", "1", "PIQP status code", dtype=np.int16, attrs={"codes": json.dumps(STATUS_NAMES)}),
@@ -128,8 +158,14 @@ RECORDS = (
 del R
 DERIVED = (
     Derived("plant/altitude_m", "m", "altitude above the sea floor", "state", _altitude),
-    Derived("seafloor/height_m", "m", "sea-floor height under the vehicle", "floor_angle_rad", _floor_height,
-            attrs={"note": "earth frame, up, under the vehicle"}),
+    Derived(
+        "seafloor/height_m",
+        "m",
+        "sea-floor height under the vehicle",
+        "floor_angle_rad",
+        _floor_height,
+        attrs={"note": "earth frame, up, under the vehicle"},
+    ),
 )
 
 
@@ -139,8 +175,11 @@ def allocate(rows: int, sensor_names, n_states: int = len(STATE_NAMES)) -> tuple
     from ..core.jit import Arena
 
     n_s = len(sensor_names)
-    floats = {r.name: (rows,) if r.width(n_s, n_states) is None else (rows, r.width(n_s, n_states)) for r in RECORDS
-              if r.dtype == np.float64}
+    floats = {
+        r.name: (rows,) if r.width(n_s, n_states) is None else (rows, r.width(n_s, n_states))
+        for r in RECORDS
+        if r.dtype == np.float64
+    }
     arena = Arena(floats)
     arena.buf[:] = math.nan
     arena["time_s"][:] = 0.0
@@ -162,4 +201,3 @@ def column_dims() -> dict:
 def long_names() -> dict:
     """The long name of every dataset of a run group (path -> text)."""
     return {**{r.path: r.long_name for r in RECORDS}, **{d.path: d.long_name for d in DERIVED}}
-

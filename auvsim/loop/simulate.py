@@ -27,9 +27,18 @@ class Trajectory:
     after :func:`simulate`. The float records are views of :attr:`arena`'s buffer (the compiled
     writers reach them by name through its slot table)."""
 
-    def __init__(self, n: int, arrays: dict, sensor_names: list[str], arena=None, end_reason: str = "completed",
-                 end_time_s: float = math.nan, end_detail: str = "", state_names=records.PAPER_STATE_NAMES,
-                 state_units=records.PAPER_STATE_UNITS):
+    def __init__(
+        self,
+        n: int,
+        arrays: dict,
+        sensor_names: list[str],
+        arena=None,
+        end_reason: str = "completed",
+        end_time_s: float = math.nan,
+        end_detail: str = "",
+        state_names=records.PAPER_STATE_NAMES,
+        state_units=records.PAPER_STATE_UNITS,
+    ):
         self.__dict__.update(arrays)
         self.n, self.sensor_names, self.arena = n, sensor_names, arena
         self.state_names, self.state_units = tuple(state_names), tuple(state_units)
@@ -38,8 +47,13 @@ class Trajectory:
         self.end_reason, self.end_time_s, self.end_detail = end_reason, end_time_s, end_detail
 
     @classmethod
-    def allocate(cls, rows: int, sensor_names: list[str], state_names=records.PAPER_STATE_NAMES,
-                 state_units=records.PAPER_STATE_UNITS) -> Trajectory:
+    def allocate(
+        cls,
+        rows: int,
+        sensor_names: list[str],
+        state_names=records.PAPER_STATE_NAMES,
+        state_units=records.PAPER_STATE_UNITS,
+    ) -> Trajectory:
         """Buffers for ``rows`` steps, NaN (or 0) until written (:func:`auvsim.loop.records.allocate`)."""
         arrays, arena = records.allocate(rows, sensor_names, len(state_names))
         return cls(0, arrays, list(sensor_names), arena, state_names=state_names, state_units=state_units)
@@ -50,8 +64,17 @@ class Trajectory:
 
     def trimmed(self) -> Trajectory:
         """A view of the first ``n`` rows of every record."""
-        t = Trajectory(self.n, {k: v[: self.n] for k, v in self.arrays().items()}, self.sensor_names, self.arena,
-                       self.end_reason, self.end_time_s, self.end_detail, self.state_names, self.state_units)
+        t = Trajectory(
+            self.n,
+            {k: v[: self.n] for k, v in self.arrays().items()},
+            self.sensor_names,
+            self.arena,
+            self.end_reason,
+            self.end_time_s,
+            self.end_detail,
+            self.state_names,
+            self.state_units,
+        )
         t.noise_states = self.noise_states
         t.predictions = None if self.predictions is None else {k: v[: self.n] for k, v in self.predictions.items()}
         return t
@@ -65,8 +88,11 @@ def initial_plant_state(sys: System) -> np.ndarray:
     IX, IZ, ITS = nx, nx + 1, nx + 2
     z = np.zeros(nx + 3)
     ini = sc.initial
-    z[IU] = ini.surge_mps if ini.surge_mps is not None and "u" not in getattr(sys.dyn_plant, "constants", {}) \
+    z[IU] = (
+        ini.surge_mps
+        if ini.surge_mps is not None and "u" not in getattr(sys.dyn_plant, "constants", {})
         else sys.x_trim[IU]
+    )
     z[IW] = ini.heave_mps
     z[IQ] = ini.pitch_rate_radps
     z[ITH] = ini.pitch_rad
@@ -90,7 +116,12 @@ def check_state(z: np.ndarray, ref_alt: float) -> tuple[str, str] | None:
     u, w, q, th, kap = z[IU], z[IW], z[IQ], z[ITH], z[IK]
     if abs(th) > math.pi:
         return "diverged", f"|theta| = {abs(th):.3f} rad > pi: the vehicle has flipped"
-    if abs(u) > SANE["u_max_mps"] or abs(w) > SANE["w_max_mps"] or abs(q) > SANE["q_max_radps"] or abs(kap) > SANE["kappa_max_m"]:
+    if (
+        abs(u) > SANE["u_max_mps"]
+        or abs(w) > SANE["w_max_mps"]
+        or abs(q) > SANE["q_max_radps"]
+        or abs(kap) > SANE["kappa_max_m"]
+    ):
         return "diverged", "state left the sane range " + ", ".join(f"{k}={v}" for k, v in SANE.items())
     if kap + ref_alt <= 0.0:
         return "collision", f"altitude {kap + ref_alt:.3f} m <= 0"
@@ -121,8 +152,14 @@ def warm_up(sys: System, z: np.ndarray, fused, srec: tuple, crec: tuple) -> None
     from .control_step import OUTCOME, record_control
 
     ctrl, ekf = sys.controller, sys.ekf
-    key = (type(ctrl).__name__, getattr(ctrl, "ltv", None), type(ekf).__name__, sys.plant.profiled,
-           len(sys.sensors.names), fused is None)
+    key = (
+        type(ctrl).__name__,
+        getattr(ctrl, "ltv", None),
+        type(ekf).__name__,
+        sys.plant.profiled,
+        len(sys.sensors.names),
+        fused is None,
+    )
     if not COMPILED or key in _warmed:
         return
     _warmed.add(key)
@@ -137,8 +174,9 @@ def warm_up(sys: System, z: np.ndarray, fused, srec: tuple, crec: tuple) -> None
     tb, ts = srec
     record_and_check(0, 0.0, z.copy(), y, (tb.copy(), ts), 0.0, LIMITS)
     tb, ts, st, it = crec
-    record_control(0, z[: sys.x_trim.size].copy(), np.zeros((0, 0)), np.zeros(len(OUTCOME)),
-                   (tb.copy(), ts, st.copy(), it.copy()))
+    record_control(
+        0, z[: sys.x_trim.size].copy(), np.zeros((0, 0)), np.zeros(len(OUTCOME)), (tb.copy(), ts, st.copy(), it.copy())
+    )
 
 
 def _separate_step(k, beta, y, z, tr, ctrl, ekf, rec, t0, phases, faults):
@@ -150,8 +188,11 @@ def _separate_step(k, beta, y, z, tr, ctrl, ekf, rec, t0, phases, faults):
     else:
         if k > 0:
             hook = faults.covariance
-            tr.est_flags[k] = (ekf.step_flags(beta, y) if hook is None else
-                               ekf.step_flags(beta, y, after_predict=lambda cov: hook(k - 1, cov)))
+            tr.est_flags[k] = (
+                ekf.step_flags(beta, y)
+                if hook is None
+                else ekf.step_flags(beta, y, after_predict=lambda cov: hook(k - 1, cov))
+            )
         xh = ekf.x
     t_est = time.perf_counter()
     info = ctrl.step(xh)
@@ -189,12 +230,20 @@ class Decided:
         return k - (self.out + 1) >= self.hold_steps
 
     def detail(self, k: int) -> str:
-        return (f"stopped once decided (simulation.stop_when_decided): within {self.band:g} m for "
-                f"{self.hold_steps * self.dt:g} s after settling at {(self.out + 1) * self.dt:.1f} s")
+        return (
+            f"stopped once decided (simulation.stop_when_decided): within {self.band:g} m for "
+            f"{self.hold_steps * self.dt:g} s after settling at {(self.out + 1) * self.dt:.1f} s"
+        )
 
 
-def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.ndarray | None = None,
-             faults: _faults.Faults | None = None, compiled: bool = True) -> Trajectory:
+def simulate(
+    sys: System,
+    progress=None,
+    progress_every: int = 100,
+    phases: np.ndarray | None = None,
+    faults: _faults.Faults | None = None,
+    compiled: bool = True,
+) -> Trajectory:
     """Run the closed loop for the scenario's duration (or until it must stop).
 
     ``phases`` (n_steps, 6), if given, receives the wall time of each phase of each
@@ -231,8 +280,11 @@ def simulate(sys: System, progress=None, progress_every: int = 100, phases: np.n
     measure_hook, plant_hook = faults.measurement, faults.plant
     form = compiled_form(ctrl) if compiled else None
     ekf_form = None if truth or faults.covariance is not None else compiled_form(ekf)
-    fused = (FusedStep(form, ekf_form, ekf, z[:NX] if truth else ekf.x, crec, tr.est_flags)
-             if form is not None and (truth or ekf_form is not None) else None)
+    fused = (
+        FusedStep(form, ekf_form, ekf, z[:NX] if truth else ekf.x, crec, tr.est_flags)
+        if form is not None and (truth or ekf_form is not None)
+        else None
+    )
     separate = (record_info, crec, np.zeros(len(OUTCOME)), np.zeros((0, 0)))
     warm_up(sys, z, fused, srec, crec)
     python_between = not compiled or measure_hook is not None or plant_hook is not None

@@ -20,14 +20,14 @@ from ..core import guest
 from ..core.errors import ScenarioError
 from ..estimation import EstimatorContext, build_estimator
 from ..mpc import CONTROLLERS, Controller, ControllerContext, build_controller
-from ..world.plant import make_plant
 from ..scenario import Scenario
 from ..seafloor import build_floor
-from ..world.sensors import Sensors
 from ..vehicle import VEHICLES, VehicleError
 from ..vehicle.blame import describe
 from ..vehicle.codegen import ModelCodeError
 from ..vehicle.dynamics import Dynamics, trim_state_of, trimmed
+from ..world.plant import make_plant
+from ..world.sensors import Sensors
 
 SEED_STREAMS = ("seafloor", "sensors", "initial_estimate")
 
@@ -70,20 +70,35 @@ def _floor(sc: Scenario, base_dir: Path):
     if not guest.is_guest(factory):
         return build_floor(sc.seafloor, base_dir)
     name, module = sc.seafloor.model, guest.module_of(factory)
-    floor = guest.at_load("seafloor", name, module, "build(spec, base_dir)", factory, sc.seafloor, base_dir,
-                          key="seafloor.model")
+    floor = guest.at_load(
+        "seafloor", name, module, "build(spec, base_dir)", factory, sc.seafloor, base_dir, key="seafloor.model"
+    )
     if not isinstance(floor, SeaFloor):
-        raise guest.contract("seafloor", name, module, "build(spec, base_dir)",
-                             f"built a {type(floor).__name__}; expected a subclass of auvsim.seafloor.base.SeaFloor",
-                             key="seafloor.model")
+        raise guest.contract(
+            "seafloor",
+            name,
+            module,
+            "build(spec, base_dir)",
+            f"built a {type(floor).__name__}; expected a subclass of auvsim.seafloor.base.SeaFloor",
+            key="seafloor.model",
+        )
     module = guest.module_of(type(floor)) if guest.is_guest(type(floor)) else module
-    for call, fn, args in (("slope0()", floor.slope0, ()), ("height0()", floor.height0, ()),
-                           ("process_std_xf(dt_s)", floor.process_std_xf, (sc.dt_s,)),
-                           ("initial_std_xf()", floor.initial_std_xf, ())):
+    for call, fn, args in (
+        ("slope0()", floor.slope0, ()),
+        ("height0()", floor.height0, ()),
+        ("process_std_xf(dt_s)", floor.process_std_xf, (sc.dt_s,)),
+        ("initial_std_xf()", floor.initial_std_xf, ()),
+    ):
         v = guest.at_load("seafloor", name, module, call, fn, *args, key="seafloor.model")
         if not guest.is_real(v):
-            raise guest.contract("seafloor", name, module, call, f"returned {v!r:.60} (a {type(v).__name__}); "
-                                 "expected a real number", key="seafloor.model")
+            raise guest.contract(
+                "seafloor",
+                name,
+                module,
+                call,
+                f"returned {v!r:.60} (a {type(v).__name__}); expected a real number",
+                key="seafloor.model",
+            )
     return floor
 
 
@@ -95,7 +110,9 @@ def _inputs_of(sc: Scenario, base_dir: Path, source: str):
     model = VEHICLES[ref.model]
     where = f"model {model.name!r}, " + ("its default parameters" if ref.file == "default" else ref.file)
     try:
-        with np.errstate(over="raise", invalid="raise"):  # 1e308 entries: an error naming the file, not an overflow later
+        with np.errstate(
+            over="raise", invalid="raise"
+        ):  # 1e308 entries: an error naming the file, not an overflow later
             vp, vtext = model.load(ref.file, base_dir)  # a plug-in's failure: named with its line (blame.describe)
             vp = model.scale(vp, ref.length_scale)
     except VehicleError as exc:
@@ -103,7 +120,9 @@ def _inputs_of(sc: Scenario, base_dir: Path, source: str):
     except Exception as exc:  # noqa: BLE001 - a model's own code failing is bad input naming its line
         said = None if isinstance(exc, (ArithmeticError, np.linalg.LinAlgError)) else describe(exc, model, "its load")
         if said:
-            raise ScenarioError([f"{source}: vehicle: {'' if ref.file == 'default' else ref.file + ': '}{said}"]) from None
+            raise ScenarioError(
+                [f"{source}: vehicle: {'' if ref.file == 'default' else ref.file + ': '}{said}"]
+            ) from None
         if not isinstance(exc, (ArithmeticError, ValueError, np.linalg.LinAlgError)):
             raise
         raise ScenarioError([f"{source}: vehicle: {ref.file}: values too large or degenerate to use ({exc})"]) from None
@@ -113,12 +132,20 @@ def _inputs_of(sc: Scenario, base_dir: Path, source: str):
     except ScenarioError as exc:
         raise ScenarioError([f"{source}: {p}" for p in exc.problems]) from None
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
-        raise ScenarioError([f"{source}: seafloor: {getattr(sc.seafloor, 'csv', None) or sc.seafloor.model}: "
-                             f"values too large or degenerate to use ({exc})"]) from None
+        raise ScenarioError(
+            [
+                f"{source}: seafloor: {getattr(sc.seafloor, 'csv', None) or sc.seafloor.model}: "
+                f"values too large or degenerate to use ({exc})"
+            ]
+        ) from None
     u0 = sc.cruise_speed_mps
     if model.rates is None:
-        raise ScenarioError([f"{source}: vehicle.model: the {model.name} model declares no equations of motion "
-                             "(its VehicleModel has no rates)"])
+        raise ScenarioError(
+            [
+                f"{source}: vehicle.model: the {model.name} model declares no equations of motion "
+                "(its VehicleModel has no rates)"
+            ]
+        )
     constants = {"u": u0, "w": 0.0, "q": 0.0}  # the values of the roles a model holds constant
     try:
         with np.errstate(over="raise", invalid="raise"):
@@ -131,14 +158,23 @@ def _inputs_of(sc: Scenario, base_dir: Path, source: str):
     except Exception as exc:  # a plug-in's trim: named; auvsim's own failures stay internal errors
         if model.trim is None or not guest.is_guest(model.trim):
             raise
-        raise guest.contract("vehicle", model.name, guest.module_of(model.trim),
-                             "trim(p, cruise_speed_mps, surge_rate)", guest.raised(exc), key="vehicle.model") from None
+        raise guest.contract(
+            "vehicle",
+            model.name,
+            guest.module_of(model.trim),
+            "trim(p, cruise_speed_mps, surge_rate)",
+            guest.raised(exc),
+            key="vehicle.model",
+        ) from None
 
     def make(tau_f, sigma_f):
         return Dynamics(model, vp, constants, tau_f, sigma_f)
 
-    trim_what = (f"u = {u0:g} m/s, w = q = beta = 0" if model.trim is not None
-                 else f"u = {u0:g} m/s, every other state and the input 0")
+    trim_what = (
+        f"u = {u0:g} m/s, w = q = beta = 0"
+        if model.trim is not None
+        else f"u = {u0:g} m/s, every other state and the input 0"
+    )
     try:
         probe = make(math.inf, 0.0)
         x_trim = trim_state_of(probe, u0)
@@ -147,10 +183,16 @@ def _inputs_of(sc: Scenario, base_dir: Path, source: str):
     except ModelCodeError as exc:
         raise ScenarioError([f"{source}: vehicle: {exc}"]) from None
     except (ArithmeticError, ValueError, np.linalg.LinAlgError, RuntimeError) as exc:
-        raise ScenarioError([f"{source}: vehicle: {where}: its equations cannot be evaluated at the trim ({exc})"]) from None
+        raise ScenarioError(
+            [f"{source}: vehicle: {where}: its equations cannot be evaluated at the trim ({exc})"]
+        ) from None
     if off:
-        raise ScenarioError([f"{source}: vehicle: {where}: the trim ({trim_what}) "
-                             f"is not an equilibrium ({off}); eq. (25) linearises there"])
+        raise ScenarioError(
+            [
+                f"{source}: vehicle: {where}: the trim ({trim_what}) "
+                f"is not an equilibrium ({off}); eq. (25) linearises there"
+            ]
+        )
     why = CONTROLLERS[sc.controller.model].available(sc.controller)
     if why:
         key, why = why if isinstance(why, tuple) else ("model", why)
@@ -172,8 +214,9 @@ def _controller(sc: Scenario, ctx: ControllerContext):
         return build_controller(sc.controller, ctx)
     name, module = sc.controller.model, guest.module_of(factory)
     ctx = dataclasses.replace(ctx, x_trim=guest.read_only(ctx.x_trim))  # the trim is the loop's, not the guest's
-    ctrl = guest.at_load("controller", name, module, "factory(spec, ctx)", factory, sc.controller, ctx,
-                         key="controller.model")
+    ctrl = guest.at_load(
+        "controller", name, module, "factory(spec, ctx)", factory, sc.controller, ctx, key="controller.model"
+    )
     guest.check_controller(ctrl, name, module)
     return guest.GuardedController(ctrl, name, module)
 
@@ -188,8 +231,9 @@ def _estimator(sc: Scenario, ctx: EstimatorContext, nx: int):
         return build_estimator(sc.estimator, ctx)
     name, module = sc.estimator.kind, guest.module_of(factory)
     ctx = dataclasses.replace(ctx, x_trim=guest.read_only(ctx.x_trim))
-    est = guest.at_load("estimator", name, module, "factory(spec, ctx)", factory, sc.estimator, ctx,
-                        key="estimator.kind")
+    est = guest.at_load(
+        "estimator", name, module, "factory(spec, ctx)", factory, sc.estimator, ctx, key="estimator.kind"
+    )
     if est is None:  # the true state
         return None
     guest.check_estimator(est, nx, name, module)
@@ -212,5 +256,19 @@ def build(sc: Scenario, base_dir: Path | str = ".", source: str = "<scenario>") 
         ekf = _estimator(sc, EstimatorContext(sc, dyn_model, sensors, x_trim, floor), dyn_model.nx)
     except guest.ContractError as exc:
         raise exc.named(source) from None
-    return System(sc, vtext, vp, nu, dyn_plant, dyn_model, floor, plant, sensors, controller, ekf,
-                  np.random.default_rng(ss_floor), x_trim, np.random.default_rng(ss_init))
+    return System(
+        sc,
+        vtext,
+        vp,
+        nu,
+        dyn_plant,
+        dyn_model,
+        floor,
+        plant,
+        sensors,
+        controller,
+        ekf,
+        np.random.default_rng(ss_floor),
+        x_trim,
+        np.random.default_rng(ss_init),
+    )

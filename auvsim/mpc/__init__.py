@@ -14,8 +14,8 @@ load when built.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from ..core.lazy import lazy_attributes
 from .base import STATUS_NAMES, Controller, ControllerContext, Status, StepInfo, fallback
@@ -40,13 +40,16 @@ class ControllerModel:
 CONTROLLERS: dict[str, ControllerModel] = {}
 
 
-def register(name: str, spec: type, factory: Callable, available: Callable | None = None,
-             kernels: Callable | None = None) -> None:
+def register(
+    name: str, spec: type, factory: Callable, available: Callable | None = None, kernels: Callable | None = None
+) -> None:
     """Make a controller known to the scenario schema and the builder (re-registering replaces)."""
     from ..core import registry
 
-    registry.add(CONTROLLERS, ControllerModel(name, spec, factory, available or (lambda spec=None: None),
-                                              kernels or (lambda: ())))
+    registry.add(
+        CONTROLLERS,
+        ControllerModel(name, spec, factory, available or (lambda spec=None: None), kernels or (lambda: ())),
+    )
 
 
 def build_controller(spec, ctx: ControllerContext) -> Controller:
@@ -100,5 +103,22 @@ register("open_loop", OpenLoopSpec, _open_loop)
 __getattr__ = lazy_attributes(__name__, {"MPC": "linear"})
 
 
-__all__ = ["CONTROLLERS", "ControllerModel", "register", "build_controller", "Controller", "ControllerContext",
-           "ControllerSpecBase", "LinearMPCSpec", "LTISpec", "LTVSpec", "NMPCSpec", "Cost", "MPC", "STATUS_NAMES", "Status", "StepInfo", "fallback"]
+__all__ = [
+    "CONTROLLERS",
+    "ControllerModel",
+    "register",
+    "build_controller",
+    "Controller",
+    "ControllerContext",
+    "ControllerSpecBase",
+    "LinearMPCSpec",
+    "LTISpec",
+    "LTVSpec",
+    "NMPCSpec",
+    "Cost",
+    "MPC",
+    "STATUS_NAMES",
+    "Status",
+    "StepInfo",
+    "fallback",
+]

@@ -10,8 +10,8 @@ class loads when first asked for (a backend's solver may be optional).
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 
 @dataclass(frozen=True)

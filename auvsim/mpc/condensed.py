@@ -16,6 +16,7 @@ from ..core.jit import kernel, slot_index, unsigned, view1, view2, view2f, view3
 from ..vehicle.codegen import K_EULER, K_GAMMA
 from ..vehicle.state import IK, ITH, NX
 
+
 @kernel(inline=True)
 def shift_tail(plan, bnom):
     """``bnom = {plan_2, ..., plan_N, 0}``: the shifted tail of algorithm 4.1, step 2."""
@@ -193,8 +194,9 @@ def apply_plan(base, z, plan, beta_max):
 
 
 @kernel
-def qp_options(H, c, xl, xu, G, hl, hu, xnom, Gam, base, u_prev, write_H, wd, wdDtD, trust, pitch_max, kappa_min,
-               rate, rate_row):
+def qp_options(
+    H, c, xl, xu, G, hl, hu, xnom, Gam, base, u_prev, write_H, wd, wdDtD, trust, pitch_max, kappa_min, rate, rate_row
+):
     """The terms of the QP beyond the paper's, after :func:`build_qp` (each off when its
     parameter is 0 or NaN): the input-rate weight ``wd |D beta - e_0 u_prev|^2`` (``wdDtD =
     wd D'D``) with ``beta = base + z``; the trust region ``|z| <= trust``; the softened state
@@ -258,11 +260,42 @@ def input_weight(state_dependent, Pc, a, b, kappa_hat):
 
 # -- one step on the arenas of the controller and of its QP (auvsim.core.jit.Arena) ------------------
 # the controller's arrays, in the order of its slot table, and its parameter vector ``prm``
-MPC_SLOTS = ("plan", "tail", "bnom", "xnom", "A", "B", "Gam", "HGG", "dx", "dx2", "x_trim", "wdDtD", "zeros",
-             "qw", "prm")
+MPC_SLOTS = (
+    "plan",
+    "tail",
+    "bnom",
+    "xnom",
+    "A",
+    "B",
+    "Gam",
+    "HGG",
+    "dx",
+    "dx2",
+    "x_trim",
+    "wdDtD",
+    "zeros",
+    "qw",
+    "prm",
+)
 MS = slot_index("MpcSlot", MPC_SLOTS)
-PRM = ("ltv", "free_response", "state_dependent", "Pc", "a", "b", "beta_max", "wd", "trust", "pitch_max",
-       "kappa_min", "rate", "rate_row", "dt", "j_pitch", "j_kappa")  # NaN: option off; j_*: slack index or -1
+PRM = (
+    "ltv",
+    "free_response",
+    "state_dependent",
+    "Pc",
+    "a",
+    "b",
+    "beta_max",
+    "wd",
+    "trust",
+    "pitch_max",
+    "kappa_min",
+    "rate",
+    "rate_row",
+    "dt",
+    "j_pitch",
+    "j_kappa",
+)  # NaN: option off; j_*: slack index or -1
 PR = slot_index("MpcParameter", PRM)
 QP_SLOTS = ("H", "c", "G", "h_l", "h_u", "x_l", "x_u", "solution")
 QS = slot_index("QpSlot", QP_SLOTS)
@@ -303,11 +336,46 @@ def mpc_build(vm, x_hat, mb, ms, qb, qs, qidx, u_prev, write_H):
     A, B, G = view3(mb, ms, MS.A), view2(mb, ms, MS.B), view3(mb, ms, MS.Gam)
     xnom, bnom = view2(mb, ms, MS.xnom), view1(mb, ms, MS.bnom)
     H, c, xl, xu = view2f(qb, qs, QS.H), view1(qb, qs, QS.c), view1(qb, qs, QS.x_l), view1(qb, qs, QS.x_u)
-    build_qp(vm, A, B, G, view2(mb, ms, MS.HGG), xnom, bnom, ltv, qidx, view1(mb, ms, MS.qw), Pc,
-             prm[PR.beta_max], H, c, xl, xu, write_H)
-    qp_options(H, c, xl, xu, view2f(qb, qs, QS.G), view1(qb, qs, QS.h_l), view1(qb, qs, QS.h_u), xnom, G,
-               bnom if ltv else view1(mb, ms, MS.zeros), u_prev, write_H, prm[PR.wd], view2(mb, ms, MS.wdDtD),
-               prm[PR.trust], prm[PR.pitch_max], prm[PR.kappa_min], prm[PR.rate], int(prm[PR.rate_row]))
+    build_qp(
+        vm,
+        A,
+        B,
+        G,
+        view2(mb, ms, MS.HGG),
+        xnom,
+        bnom,
+        ltv,
+        qidx,
+        view1(mb, ms, MS.qw),
+        Pc,
+        prm[PR.beta_max],
+        H,
+        c,
+        xl,
+        xu,
+        write_H,
+    )
+    qp_options(
+        H,
+        c,
+        xl,
+        xu,
+        view2f(qb, qs, QS.G),
+        view1(qb, qs, QS.h_l),
+        view1(qb, qs, QS.h_u),
+        xnom,
+        G,
+        bnom if ltv else view1(mb, ms, MS.zeros),
+        u_prev,
+        write_H,
+        prm[PR.wd],
+        view2(mb, ms, MS.wdDtD),
+        prm[PR.trust],
+        prm[PR.pitch_max],
+        prm[PR.kappa_min],
+        prm[PR.rate],
+        int(prm[PR.rate_row]),
+    )
     return Pc
 
 

@@ -37,8 +37,15 @@ class Cost:
     def from_spec(cls, weights, state_bounds=None) -> Cost:
         """The cost of ``controller.weights`` (and the slack weight of ``controller.state_bounds``)."""
         sw = 1e4 if state_bounds is None else float(state_bounds.slack_weight)
-        return cls(float(weights.Rc), weights.mode, float(weights.Pc), float(weights.a), float(weights.b),
-                   float(weights.dbeta), sw)
+        return cls(
+            float(weights.Rc),
+            weights.mode,
+            float(weights.Pc),
+            float(weights.a),
+            float(weights.b),
+            float(weights.dbeta),
+            sw,
+        )
 
     @property
     def state_index(self) -> np.ndarray:
@@ -87,5 +94,8 @@ def closed_loop_cost(Rc: float, state: np.ndarray, beta: np.ndarray, weight: np.
     input weight each step used and R_c ``Rc`` (non-finite entries skipped)."""
     kap, th = state[:, IK], state[:, ITH]
     okb = np.isfinite(beta) & np.isfinite(weight)
-    return float(np.sum(kap[np.isfinite(kap)] ** 2) + Rc * np.sum(th[np.isfinite(th)] ** 2)
-                 + np.sum(weight[okb] * beta[okb] ** 2))
+    return float(
+        np.sum(kap[np.isfinite(kap)] ** 2)
+        + Rc * np.sum(th[np.isfinite(th)] ** 2)
+        + np.sum(weight[okb] * beta[okb] ** 2)
+    )

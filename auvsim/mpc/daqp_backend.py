@@ -14,8 +14,13 @@ from .base import Status
 from .qp import QPArrays
 
 # DAQP exit flags -> auvsim status
-_FLAGS = {1: Status.SOLVED, 2: Status.SOLVED, -1: Status.PRIMAL_INFEASIBLE, -3: Status.DUAL_INFEASIBLE,
-          -4: Status.MAX_ITER_REACHED}
+_FLAGS = {
+    1: Status.SOLVED,
+    2: Status.SOLVED,
+    -1: Status.PRIMAL_INFEASIBLE,
+    -3: Status.DUAL_INFEASIBLE,
+    -4: Status.MAX_ITER_REACHED,
+}
 
 
 def daqp_version() -> str:
@@ -59,8 +64,13 @@ class DaqpQP(QPArrays):
                 self.ready = True
             else:
                 bounds = update_bounds or self._m  # the stacked bounds hold the rows' bounds, which move
-                mdl.update(H=self._Hc if update_H else None, f=self.c, A=self._A if (self._m and update_G) else None,
-                           bupper=self._bu if bounds else None, blower=self._bl if bounds else None)
+                mdl.update(
+                    H=self._Hc if update_H else None,
+                    f=self.c,
+                    A=self._A if (self._m and update_G) else None,
+                    bupper=self._bu if bounds else None,
+                    blower=self._bl if bounds else None,
+                )
             t0 = time.perf_counter()
             x, _, flag, info = mdl.solve()
             self.solve_time_s = time.perf_counter() - t0

@@ -14,10 +14,10 @@ from time import perf_counter as _now
 
 import numpy as np
 
+from ..core.jit import Arena
 from . import condensed as _c
 from .base import ControllerContext, Status, StepInfo, fallback
 from .cost import Cost
-from ..core.jit import Arena
 
 
 @dataclass(frozen=True)
@@ -49,10 +49,25 @@ class MPC:
         self._qidx, self._qw = self.cost.state_index, self.cost.state_weight
 
         # every array of the controller is a view of one buffer (one argument of the fused step)
-        self.arena = Arena({"plan": (N,), "tail": (N,), "bnom": (N,), "xnom": (N + 1, NX), "A": (N, NX, NX),
-                            "B": (N, NX), "Gam": (N, NX, N), "HGG": (N, N), "dx": (NX,), "dx2": (NX,),
-                            "x_trim": (NX,), "wdDtD": (N, N), "zeros": (N,), "qw": (self._qw.size,),
-                            "prm": (len(_c.PRM),)})
+        self.arena = Arena(
+            {
+                "plan": (N,),
+                "tail": (N,),
+                "bnom": (N,),
+                "xnom": (N + 1, NX),
+                "A": (N, NX, NX),
+                "B": (N, NX),
+                "Gam": (N, NX, N),
+                "HGG": (N, N),
+                "dx": (NX,),
+                "dx2": (NX,),
+                "x_trim": (NX,),
+                "wdDtD": (N, N),
+                "zeros": (N,),
+                "qw": (self._qw.size,),
+                "prm": (len(_c.PRM),),
+            }
+        )
         ar = self.arena
         self.slots = ar.slots(_c.MPC_SLOTS)
         self.xnom = ar["xnom"]
@@ -96,13 +111,24 @@ class MPC:
         j_pitch = N if self.pitch_max is not None else -1
         j_kappa = N + int(self.pitch_max is not None) if self.kappa_min is not None else -1
         cost = self.cost
-        prm = dict(ltv=self.ltv, free_response=self.free_response,
-                   state_dependent=cost.mode == "state_dependent", Pc=cost.Pc, a=cost.a, b=cost.b,
-                   beta_max=self.beta_max, wd=self.wd, trust=nan if self.trust is None else self.trust,
-                   pitch_max=nan if self.pitch_max is None else self.pitch_max,
-                   kappa_min=nan if self.kappa_min is None else self.kappa_min,
-                   rate=nan if self.rate is None else self.rate, rate_row=m_state, dt=dt, j_pitch=j_pitch,
-                   j_kappa=j_kappa)
+        prm = dict(
+            ltv=self.ltv,
+            free_response=self.free_response,
+            state_dependent=cost.mode == "state_dependent",
+            Pc=cost.Pc,
+            a=cost.a,
+            b=cost.b,
+            beta_max=self.beta_max,
+            wd=self.wd,
+            trust=nan if self.trust is None else self.trust,
+            pitch_max=nan if self.pitch_max is None else self.pitch_max,
+            kappa_min=nan if self.kappa_min is None else self.kappa_min,
+            rate=nan if self.rate is None else self.rate,
+            rate_row=m_state,
+            dt=dt,
+            j_pitch=j_pitch,
+            j_kappa=j_kappa,
+        )
         self.arena["prm"][:] = [float(prm[k]) for k in _c.PRM]
         self._always_H = self.ltv or cost.mode != "constant"  # else H is written once
         self.qp_updates = {"update_G": self.ltv, "update_bounds": self.ltv or self.trust is not None}
@@ -133,8 +159,17 @@ class MPC:
         """Fill the QP's arrays for this step (:func:`auvsim.mpc.condensed.mpc_build`); return
         the input weight P_c."""
         write_H = self._write_H = self._always_H or not self.qp.ready
-        return _c.mpc_build(self._vm, x_hat, self.arena.buf, self.slots, self.qp.arena.buf, self.qslots, self._qidx,
-                            float(self.u_prev), write_H)
+        return _c.mpc_build(
+            self._vm,
+            x_hat,
+            self.arena.buf,
+            self.slots,
+            self.qp.arena.buf,
+            self.qslots,
+            self._qidx,
+            float(self.u_prev),
+            write_H,
+        )
 
     def warm_up(self, x_hat: np.ndarray) -> None:
         """Compile this controller's kernels (numba) on copies of its arenas: no state of the
@@ -209,7 +244,6 @@ class MPC:
         return status
 
 
-
 def _make_qp(spec, nz: int, m: int):
     """The QP of ``controller.qp_solver``: a backend plug-in's built at load behind its guard
     (:func:`auvsim.core.guest.guard_qp`); its failure to load or build, or an object that is not
@@ -233,11 +267,27 @@ def _guest_qp(spec, cls, name, nz, m, QPArrays):
     from ..core import guest
 
     module = guest.module_of(cls)
-    qp = guest.at_load("QP backend", name, module, "cls(nz, m, max_iter, eps_abs, eps_rel)", cls, nz, m,
-                       spec.solver.max_iter, spec.solver.eps_abs, spec.solver.eps_rel, key="controller.qp_solver")
+    qp = guest.at_load(
+        "QP backend",
+        name,
+        module,
+        "cls(nz, m, max_iter, eps_abs, eps_rel)",
+        cls,
+        nz,
+        m,
+        spec.solver.max_iter,
+        spec.solver.eps_abs,
+        spec.solver.eps_rel,
+        key="controller.qp_solver",
+    )
     if not isinstance(qp, QPArrays):
-        raise guest.contract("QP backend", name, module, "cls(nz, m, max_iter, eps_abs, eps_rel)",
-                             f"built a {type(qp).__name__}; expected a subclass of auvsim.mpc.qp.QPArrays",
-                             key="controller.qp_solver")
+        raise guest.contract(
+            "QP backend",
+            name,
+            module,
+            "cls(nz, m, max_iter, eps_abs, eps_rel)",
+            f"built a {type(qp).__name__}; expected a subclass of auvsim.mpc.qp.QPArrays",
+            key="controller.qp_solver",
+        )
     guest.guard_qp(qp, name, module, Status)
     return qp

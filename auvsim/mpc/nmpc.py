@@ -108,9 +108,17 @@ class NMPC:
         # J of a decision vector (states, moves, slacks) at parameters (P_c, u_prev): what IPOPT minimises
         self.objective = ca.Function("objective", [z, nlp["p"]], [cost])
         ns_ = spec.nmpc
-        opts = {"print_time": False, "error_on_fail": False,
-                "ipopt": {"print_level": 0, "sb": "yes", "max_iter": ns_.max_iter, "max_wall_time": ns_.max_time_s,
-                          "tol": ns_.tol}}
+        opts = {
+            "print_time": False,
+            "error_on_fail": False,
+            "ipopt": {
+                "print_level": 0,
+                "sb": "yes",
+                "max_iter": ns_.max_iter,
+                "max_wall_time": ns_.max_time_s,
+                "tol": ns_.tol,
+            },
+        }
         self._solver = ca.nlpsol("nmpc", "ipopt", nlp, opts)
         self._nx_all = self.nx * (N + 1)
         nz = self._nx_all + N + ns
@@ -159,8 +167,16 @@ class NMPC:
         self._guess(x_hat)
         t1 = _now()
         try:
-            sol = self._solver(x0=self.z0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg,
-                               p=np.array([Pc, self.u_prev]), lam_x0=self.lam_x, lam_g0=self.lam_g)
+            sol = self._solver(
+                x0=self.z0,
+                lbx=self.lbx,
+                ubx=self.ubx,
+                lbg=self.lbg,
+                ubg=self.ubg,
+                p=np.array([Pc, self.u_prev]),
+                lam_x0=self.lam_x,
+                lam_g0=self.lam_g,
+            )
             stats = self._solver.stats()
             status = _IPOPT_STATUS.get(stats.get("return_status", ""), Status.NUMERICS)
             iters = int(stats.get("iter_count", 0))

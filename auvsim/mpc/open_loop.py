@@ -28,7 +28,8 @@ class OpenLoopSpec(ControllerSpecBase):
     steps: list[list[Finite]] = Field(
         json_schema_extra={"minItems": 1, "items": {"type": "array", "items": {"type": "number"}, **_PAIR_SCHEMA}},
         description="[time_s, input_rad] pairs [s, rad]: the input from that time on (0 before the first "
-                    "time); required")
+        "time); required",
+    )
 
     @field_validator("steps")
     @classmethod
@@ -42,8 +43,10 @@ class OpenLoopSpec(ControllerSpecBase):
             if t < 0:
                 raise ValueError(f"pair {i}: time {t:g} s is negative; times must be >= 0")
             if i and t <= v[i - 1][0]:
-                raise ValueError(f"pair {i}: time {t:g} s is not after the time of pair {i - 1} "
-                                 f"({v[i - 1][0]:g} s); times must be strictly increasing")
+                raise ValueError(
+                    f"pair {i}: time {t:g} s is not after the time of pair {i - 1} "
+                    f"({v[i - 1][0]:g} s); times must be strictly increasing"
+                )
         beta_max = info.data.get("beta_max_rad")  # absent when beta_max_rad itself failed
         if beta_max is not None:
             for i, (_, u) in enumerate(v):

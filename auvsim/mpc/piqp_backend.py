@@ -16,8 +16,10 @@ from .qp import QPArrays
 
 for _k in dir(piqp):  # PIQP's codes must be the ones Status names
     if _k.startswith("PIQP_") and int(getattr(piqp, _k).value) != Status[_k.removeprefix("PIQP_")]:
-        raise ImportError(f"PIQP {piqp.__version__}: {_k} = {int(getattr(piqp, _k).value)}, "
-                          f"not the {int(Status[_k.removeprefix('PIQP_')])} auvsim records")
+        raise ImportError(
+            f"PIQP {piqp.__version__}: {_k} = {int(getattr(piqp, _k).value)}, "
+            f"not the {int(Status[_k.removeprefix('PIQP_')])} auvsim records"
+        )
 
 
 _SOLVED = int(Status.SOLVED)
@@ -55,8 +57,9 @@ class DenseQP(QPArrays):
                     else:
                         s.update(H, self.c)
                 else:
-                    s.update(H, self.c, None, None, self.G if update_G else None, self.h_l, self.h_u, self.x_l,
-                             self.x_u)
+                    s.update(
+                        H, self.c, None, None, self.G if update_G else None, self.h_l, self.h_u, self.x_l, self.x_u
+                    )
             t0 = _now()
             status = int(s.solve().value)
             self.solve_time_s = _now() - t0

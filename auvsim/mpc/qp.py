@@ -23,8 +23,18 @@ class QPArrays:
         # the arrays are views of one buffer (one argument of the fused step); G, h_l, h_u of
         # size 0 when there are no constraint rows
         # (x_l, h_l) and (x_u, h_u) back to back: DAQP's stacked bounds are views
-        self.arena = Arena({"H": ((nz, nz), "F"), "c": (nz,), "G": ((m, nz), "F"), "x_l": (nz,), "h_l": (m,),
-                            "x_u": (nz,), "h_u": (m,), "solution": (nz,)})
+        self.arena = Arena(
+            {
+                "H": ((nz, nz), "F"),
+                "c": (nz,),
+                "G": ((m, nz), "F"),
+                "x_l": (nz,),
+                "h_l": (m,),
+                "x_u": (nz,),
+                "h_u": (m,),
+                "solution": (nz,),
+            }
+        )
         a = self.arena
         self.H, self.c, self.x_l, self.x_u = a["H"], a["c"], a["x_l"], a["x_u"]
         self.G = a["G"] if m else None

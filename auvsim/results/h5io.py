@@ -159,8 +159,11 @@ def put_attrs(obj, values: dict) -> None:
     oid = obj.id
     for k, v in values.items():
         name = k.encode()
-        if type(v) not in _FAST_ATTR and not isinstance(v, (np.floating, np.integer, np.bool_)) \
-                or h5a.exists(oid, name):
+        if (
+            type(v) not in _FAST_ATTR
+            and not isinstance(v, (np.floating, np.integer, np.bool_))
+            or h5a.exists(oid, name)
+        ):
             obj.attrs[k] = v
             continue
         a = np.array(v, dtype=text) if type(v) is str else np.asarray(v)

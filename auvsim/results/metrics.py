@@ -47,8 +47,11 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "measurements_rejected": ("measurements rejected (gate or not finite)", "steps", "d"),
     "rejected_share": ("  share of measurement updates", "", ".1%"),
     "covariance_repairs": ("EKF covariance repairs", "steps", "d"),
-    "nees_mean_transient": ("mean NEES, transient (95 % band per step: chi-square, one degree per state)", "",
-                            ".3g"),  # the table adds the run's band: label(key, n_states)
+    "nees_mean_transient": (
+        "mean NEES, transient (95 % band per step: chi-square, one degree per state)",
+        "",
+        ".3g",
+    ),  # the table adds the run's band: label(key, n_states)
     "nees_mean_cruise": ("mean NEES, cruise", "", ".3g"),
     "nees_in_band_share": ("share of steps with NEES in its 95 % band", "", ".2f"),
     "estimator_check": ("estimator consistency (NEES of the states that carry noise)", "", "s"),
@@ -67,6 +70,7 @@ FIELDS: dict[str, tuple[str, str, str]] = {
 @dataclass(frozen=True)
 class MetricSpec:
     """What the summary needs of a scenario (SI units)."""
+
     dt_s: float
     duration_s: float
     reference_altitude_m: float
@@ -84,10 +88,20 @@ class MetricSpec:
     def from_scenario(cls, sc) -> MetricSpec:
         """The metric settings of a validated scenario."""
         sb = sc.controller.state_bounds
-        return cls(sc.dt_s, sc.n_steps * sc.dt_s, sc.reference.altitude_m, sc.controller.beta_max_rad,
-                   sc.metrics.settle_band_m, sc.metrics.hold_s, sb.pitch_max_rad, sb.altitude_min_m,
-                   sc.controller.weights.Rc, sc.metrics.oscillation_max_rad, sc.metrics.transient_s,
-                   sc.initial.offset_m)
+        return cls(
+            sc.dt_s,
+            sc.n_steps * sc.dt_s,
+            sc.reference.altitude_m,
+            sc.controller.beta_max_rad,
+            sc.metrics.settle_band_m,
+            sc.metrics.hold_s,
+            sb.pitch_max_rad,
+            sb.altitude_min_m,
+            sc.controller.weights.Rc,
+            sc.metrics.oscillation_max_rad,
+            sc.metrics.transient_s,
+            sc.initial.offset_m,
+        )
 
 
 def _pct(x: np.ndarray, q: float) -> float:
@@ -144,8 +158,10 @@ def hunting_cycles(beta: np.ndarray, beta_max: float, dt_s: float) -> list[tuple
     floor = OSCILLATION_NOISE_FLOOR * beta_max
     longest = HUNTING_HALF_PERIOD_S / dt_s + 1e-9
     n = b.size - 1
-    cycles = ((float(r), float(c), first if i0 == 0 else int(i0), last if i1 == n else int(i1))
-              for r, _mean, c, i0, i1 in rainflow.extract_cycles(b.tolist()))
+    cycles = (
+        (float(r), float(c), first if i0 == 0 else int(i0), last if i1 == n else int(i1))
+        for r, _mean, c, i0, i1 in rainflow.extract_cycles(b.tolist())
+    )
     short = [cy for cy in cycles if cy[0] > floor and (cy[3] - cy[2]) <= longest]
     if len(short) < 2:
         return []
@@ -171,8 +187,14 @@ def oscillation(beta: np.ndarray, beta_max: float, dt_s: float) -> float:
     return float(sum(2.0 * c * r for r, c, _i0, _i1 in hunting_cycles(beta, beta_max, dt_s)))
 
 
-def oscillation_figures(time_s: np.ndarray, beta: np.ndarray, beta_max: float, dt_s: float, end_time_s: float,
-                        window_s: float = OSCILLATION_WINDOW_S) -> dict:
+def oscillation_figures(
+    time_s: np.ndarray,
+    beta: np.ndarray,
+    beta_max: float,
+    dt_s: float,
+    end_time_s: float,
+    window_s: float = OSCILLATION_WINDOW_S,
+) -> dict:
     """The input oscillation over the whole run, over the judged window (the last ``window_s``
     seconds before ``end_time_s``, the steady part of a converged run) and before it (the
     transient), each counted on its own samples, and the window's start time."""
@@ -180,19 +202,26 @@ def oscillation_figures(time_s: np.ndarray, beta: np.ndarray, beta_max: float, d
     t, b = time_s[ok], beta[ok]
     start = max(float(t[0]) if t.size else 0.0, end_time_s - window_s)
     steady = t >= start - 1e-9 * max(1.0, abs(start))
-    return {"oscillation_rad": oscillation(b, beta_max, dt_s),
-            "oscillation_transient_rad": oscillation(b[~steady], beta_max, dt_s),
-            "oscillation_steady_rad": oscillation(b[steady], beta_max, dt_s),
-            "oscillation_window_start_s": start}
+    return {
+        "oscillation_rad": oscillation(b, beta_max, dt_s),
+        "oscillation_transient_rad": oscillation(b[~steady], beta_max, dt_s),
+        "oscillation_steady_rad": oscillation(b[steady], beta_max, dt_s),
+        "oscillation_window_start_s": start,
+    }
 
 
-def nees_figures(time_s: np.ndarray, nees: np.ndarray | None, nis: np.ndarray | None, transient_s: float,
-                 n_states: int = 6) -> dict:
+def nees_figures(
+    time_s: np.ndarray, nees: np.ndarray | None, nis: np.ndarray | None, transient_s: float, n_states: int = 6
+) -> dict:
     """Mean NEES in the transient (t < ``transient_s``) and in cruise, the share of steps whose
     NEES lies in the two-sided 95 % chi-square band of ``n_states`` degrees of freedom, and the
     mean NIS; NaN without an estimator."""
-    out = {"nees_mean_transient": math.nan, "nees_mean_cruise": math.nan, "nees_in_band_share": math.nan,
-           "nis_mean": math.nan}
+    out = {
+        "nees_mean_transient": math.nan,
+        "nees_mean_cruise": math.nan,
+        "nees_in_band_share": math.nan,
+        "nis_mean": math.nan,
+    }
     if nees is None or not np.isfinite(nees).any():
         return out
     from ..core.chi2 import chi2_ppf
@@ -235,17 +264,40 @@ def consistency_figures(time_s: np.ndarray, nees_noise: np.ndarray | None, names
     band = f"95 % band {lo:.2f}-{hi:.2f}, {m} states"
     bad = [(p, s) for p, s in shares.items() if s < NEES_BAND_SHARE_MIN]
     if bad:
-        out["estimator_check"] = "inconsistent: NEES of " + states + " in its band " + ", ".join(
-            f"{s:.0%} of the {p}" for p, s in bad) + f" ({band}; a consistent filter: 95 %)"
+        out["estimator_check"] = (
+            "inconsistent: NEES of "
+            + states
+            + " in its band "
+            + ", ".join(f"{s:.0%} of the {p}" for p, s in bad)
+            + f" ({band}; a consistent filter: 95 %)"
+        )
     else:
-        out["estimator_check"] = f"consistent ({states}: in band " + ", ".join(
-            f"{s:.0%} of the {p}" for p, s in shares.items()) + f"; {band})"
+        out["estimator_check"] = (
+            f"consistent ({states}: in band "
+            + ", ".join(f"{s:.0%} of the {p}" for p, s in shares.items())
+            + f"; {band})"
+        )
     return out
 
 
-def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason: str, end_time_s: float,
-              end_detail: str, spec: MetricSpec, est_flags=None, input_weight=None, nees=None, nis=None,
-              nees_noise=None, noise_states=()) -> dict:
+def summarise(
+    time_s,
+    state,
+    beta,
+    status,
+    solve_time_s,
+    step_time_s,
+    end_reason: str,
+    end_time_s: float,
+    end_detail: str,
+    spec: MetricSpec,
+    est_flags=None,
+    input_weight=None,
+    nees=None,
+    nis=None,
+    nees_noise=None,
+    noise_states=(),
+) -> dict:
     """Every figure of the summary table (SI units, times in the ``_ms`` keys in milliseconds)."""
     dt = spec.dt_s
     kap = state[:, IK]
@@ -257,21 +309,33 @@ def summarise(time_s, state, beta, status, solve_time_s, step_time_s, end_reason
     s: dict = {}
 
     ts = settling_time(time_s[finite], kap[finite], spec.settle_band_m)
-    osc = oscillation_figures(np.asarray(time_s, dtype=float)[: len(beta)], np.asarray(beta, dtype=float), spec.beta_max_rad,
-                              dt, float(end_time_s))
+    osc = oscillation_figures(
+        np.asarray(time_s, dtype=float)[: len(beta)],
+        np.asarray(beta, dtype=float),
+        spec.beta_max_rad,
+        dt,
+        float(end_time_s),
+    )
     if end_reason != "completed":
         verdict = end_reason
-        rule = {"diverged": "state non-finite, outside the sane range, or |theta| > pi",
-                "collision": "altitude reached 0 m", "stalled": "surge speed fell below 0.05 m/s"}[end_reason]
+        rule = {
+            "diverged": "state non-finite, outside the sane range, or |theta| > pi",
+            "collision": "altitude reached 0 m",
+            "stalled": "surge speed fell below 0.05 m/s",
+        }[end_reason]
     else:
         ok = math.isfinite(ts) and ts <= spec.duration_s - spec.hold_s
         verdict = "converged" if ok else "not converged"
-        rule = (f"|tracking error| <= {spec.settle_band_m:g} m from the settling time to the end, "
-                f"settled at least {spec.hold_s:g} s before the end")
+        rule = (
+            f"|tracking error| <= {spec.settle_band_m:g} m from the settling time to the end, "
+            f"settled at least {spec.hold_s:g} s before the end"
+        )
         if ok and osc["oscillation_steady_rad"] > spec.oscillation_max_rad:
             verdict = "converged, oscillating"
-            rule += (f"; oscillating: input oscillation over the last {OSCILLATION_WINDOW_S:g} s "
-                     f"> {spec.oscillation_max_rad:g} rad")
+            rule += (
+                f"; oscillating: input oscillation over the last {OSCILLATION_WINDOW_S:g} s "
+                f"> {spec.oscillation_max_rad:g} rad"
+            )
     s["verdict"] = verdict
     s["verdict_rule"] = rule
     s["end_detail"] = end_detail or "ran for the whole duration"
@@ -345,8 +409,10 @@ def _reliability(s: dict, spec: MetricSpec, n_ran: int, n_updates: int) -> None:
         parts.append(f"unreliable ({'; '.join(bad)})")
         if s["verdict"] in (*CONVERGED, "not converged"):
             s["verdict"] = UNRELIABLE
-            s["verdict_rule"] += (f"; unreliable: QP failures > {QP_FAILURE_MAX_SHARE:.0%} of the steps or rejected "
-                                  f"measurements > {REJECTED_MAX_SHARE:.0%} of the updates")
+            s["verdict_rule"] += (
+                f"; unreliable: QP failures > {QP_FAILURE_MAX_SHARE:.0%} of the steps or rejected "
+                f"measurements > {REJECTED_MAX_SHARE:.0%} of the updates"
+            )
     if vacuous:
         parts.append(f"vacuous ({'; '.join(vacuous)})")
     s["reliability"] = ", ".join(parts) or "reliable"
@@ -359,9 +425,24 @@ def summarise_trajectory(tr, spec: MetricSpec) -> dict:
 
 
 def _summarise_trajectory(tr, spec: MetricSpec) -> dict:
-    return summarise(tr.time_s, tr.state, tr.beta_rad, tr.status, tr.solve_time_s, tr.step_time_s,
-                     tr.end_reason, tr.end_time_s, tr.end_detail, spec, tr.est_flags, tr.input_weight, tr.nees,
-                     tr.nis, getattr(tr, "nees_noise_states", None), getattr(tr, "noise_states", ()))
+    return summarise(
+        tr.time_s,
+        tr.state,
+        tr.beta_rad,
+        tr.status,
+        tr.solve_time_s,
+        tr.step_time_s,
+        tr.end_reason,
+        tr.end_time_s,
+        tr.end_detail,
+        spec,
+        tr.est_flags,
+        tr.input_weight,
+        tr.nees,
+        tr.nis,
+        getattr(tr, "nees_noise_states", None),
+        getattr(tr, "noise_states", ()),
+    )
 
 
 def label(key: str, n_states: int | None = None) -> str:

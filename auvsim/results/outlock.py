@@ -100,8 +100,10 @@ def _content() -> bytes:
 def _not_ours(path: Path, output: Path, what: str):
     from ..core.errors import OutputError
 
-    return OutputError(f"{path}: exists and is {what}, not an auvsim lock file; auvsim does not replace it (the lock "
-                       f"of the output {output}); move it away or choose another output")
+    return OutputError(
+        f"{path}: exists and is {what}, not an auvsim lock file; auvsim does not replace it (the lock "
+        f"of the output {output}); move it away or choose another output"
+    )
 
 
 def _create_in_place(path: Path) -> int | None:
@@ -172,8 +174,10 @@ def _take(path: Path, output: Path) -> int:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                raise OutputError(f"{output}: in use by another auvsim process ({_holder(fd)}, lock file {path}); wait "
-                                  "for it to finish or choose another output") from None
+                raise OutputError(
+                    f"{output}: in use by another auvsim process ({_holder(fd)}, lock file {path}); wait "
+                    "for it to finish or choose another output"
+                ) from None
             try:
                 same = os.fstat(fd).st_ino == os.lstat(path).st_ino
             except OSError:

@@ -153,9 +153,21 @@ def probe_hdf5(path: Path, cpu_s: int = PROBE_CPU_S) -> str:
     from ..core.textsafe import printable
 
     endless = ResultsError(f"{path}: reading it does not finish (damaged HDF5 metadata)")
-    proc = subprocess.Popen([sys.executable, "-c", _PROBE, str(path), str(MAX_OBJECTS), str(MAX_DATASET_BYTES),
-                             str(DEEP_CASES), str(int(cpu_s))], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            stdin=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            _PROBE,
+            str(path),
+            str(MAX_OBJECTS),
+            str(MAX_DATASET_BYTES),
+            str(DEEP_CASES),
+            str(int(cpu_s)),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+    )
     end = time.monotonic() + PROBE_WALL_S
     try:  # a signal deferred by the command (interrupt.check) ends the probe at once, not when the child is done
         while True:

@@ -55,8 +55,11 @@ def group_dataset(g, file_attrs: dict):
     if "state_var" in ds.dims:  # the file's units of the state columns (0.1.0 files: the default vehicle's)
         from ..vehicle.state import STATE_UNITS
 
-        units = ([str(attr_value(v)) for v in g["state_units"][()]] if isinstance(g.get("state_units"), h5py.Dataset)
-                 else list(STATE_UNITS))
+        units = (
+            [str(attr_value(v)) for v in g["state_units"][()]]
+            if isinstance(g.get("state_units"), h5py.Dataset)
+            else list(STATE_UNITS)
+        )
         ds = ds.assign_coords(state_units=("state_var", units))
     attrs = {k: attr_value(v) for k, v in file_attrs.items()}
     attrs.update({k: attr_value(v) for k, v in g.attrs.items() if k not in ("row",)})
@@ -168,6 +171,8 @@ def case_summaries(f) -> dict[str, dict]:
             out[key.decode()] = dict(zip(names, vals))
     for key, g in f["cases_data"].items():
         if key not in out and "summary" in g:
-            out[key] = {k: (v.decode() if isinstance(v, bytes) else v.item() if hasattr(v, "item") else v)
-                        for k, v in g["summary"].attrs.items()}
+            out[key] = {
+                k: (v.decode() if isinstance(v, bytes) else v.item() if hasattr(v, "item") else v)
+                for k, v in g["summary"].attrs.items()
+            }
     return out

@@ -50,6 +50,7 @@ the library code paths that decide the last bits), ``nu_trim_revps``, ``vehicle_
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import os
@@ -58,11 +59,10 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-
 from ..core import interrupt
 from ..core.errors import OutputError, ResultsError
-from .probe import probe_hdf5  # noqa: F401  (untrusted files are read through it: report, readers)
 from ..loop import records
+from .probe import probe_hdf5  # noqa: F401  (untrusted files are read through it: report, readers)
 
 SCHEMA_VERSION = 1
 
@@ -86,13 +86,18 @@ def _ds(group, name, data, units, long_name, **attrs):
     return d
 
 
-def _dimension_scales(g, sensor_names, state_names=records.PAPER_STATE_NAMES,
-                      state_units=records.PAPER_STATE_UNITS) -> None:
+def _dimension_scales(
+    g, sensor_names, state_names=records.PAPER_STATE_NAMES, state_units=records.PAPER_STATE_UNITS
+) -> None:
     """The coordinates of a run group: ``time_s`` (written by the caller), and one label dataset
     per column dimension (state_var, position, sensor, slack_bound)."""
     g["time_s"].attrs["axis"] = "T"
-    labels = {**RUN_DIMS, "state_var": tuple(state_names), "sensor": tuple(sensor_names),
-              "state_units": tuple(state_units)}
+    labels = {
+        **RUN_DIMS,
+        "state_var": tuple(state_names),
+        "sensor": tuple(sensor_names),
+        "state_units": tuple(state_units),
+    }
     for dim, names in labels.items():
         # fixed-length UTF-8 (``_Encoding``: xarray decodes it to text): the same bytes in every file
         d = g.create_dataset(dim, data=np.array([n.encode() for n in names]))
@@ -103,8 +108,8 @@ def _dimension_scales(g, sensor_names, state_names=records.PAPER_STATE_NAMES,
 
 def attach_scales(g) -> None:
     """Make ``time_s`` and the label datasets of the run group ``g`` dimension scales and attach
-    them to every dataset (the records' columns, :mod:`auvsim.loop.records`). Idempotent: references left stale by copying
-    the group to another file (``h5py`` ``copy`` does not re-point them) are replaced."""
+    them to every dataset (the records' columns, :mod:`auvsim.loop.records`). Idempotent: references
+    left stale by copying the group to another file (``h5py`` ``copy`` does not re-point them) are replaced."""
     import h5py
 
     if "state_var" not in g:  # a group written by auvsim 0.1.0, or a summary-only case
@@ -121,8 +126,11 @@ def attach_scales(g) -> None:
         if isinstance(obj, h5py.Dataset) and name not in dims:
             if "DIMENSION_LIST" in obj.attrs:
                 del obj.attrs["DIMENSION_LIST"]
-            cols = (("state_var",) if name == "state_units" else PREDICTION_DIMS.get(name)
-                    or ("time_s", column_dim.get(name))[: obj.ndim])
+            cols = (
+                ("state_var",)
+                if name == "state_units"
+                else PREDICTION_DIMS.get(name) or ("time_s", column_dim.get(name))[: obj.ndim]
+            )
             for i, dim in enumerate(cols):
                 obj.dims[i].attach_scale(g[dim])
 
@@ -131,10 +139,16 @@ def attach_scales(g) -> None:
 
 # the CF layer of a run group: one variable per physical quantity over time_s, beside the grouped
 # datasets (so that xarray.open_dataset(path) shows them flat); per state column and these
-STATE_MEANING = {"u": "surge speed", "w": "heave speed (body z down)", "q": "pitch rate, positive nose up",
-                 "theta": "pitch relative to the sea floor, positive nose up",
-                 "kappa": "tracking error: altitude minus the reference altitude", "x_f": "sea-floor filter state",
-                 "theta_floor": "sea-floor angle under the vehicle", "delta": "actual stern-plane angle"}
+STATE_MEANING = {
+    "u": "surge speed",
+    "w": "heave speed (body z down)",
+    "q": "pitch rate, positive nose up",
+    "theta": "pitch relative to the sea floor, positive nose up",
+    "kappa": "tracking error: altitude minus the reference altitude",
+    "x_f": "sea-floor filter state",
+    "theta_floor": "sea-floor angle under the vehicle",
+    "delta": "actual stern-plane angle",
+}
 FLAT = (  # (name, source dataset, column or None, units or None: the source's, long name, standard name or "")
     ("altitude", "plant/altitude_m", None, "m", "altitude above the sea floor", "height_above_sea_floor"),
     ("x", "plant/position_m", 0, "m", "earth-frame position along track", ""),
@@ -163,8 +177,10 @@ def _flat_layer(g, tr, reference_altitude_m: float) -> None:
 
 
 # the plan of each step (output.predictions): datasets over (time_s, horizon_step[, state_var])
-PREDICTION_DIMS = {"prediction/beta_rad": ("time_s", "horizon_step"),
-                   "prediction/state": ("time_s", "horizon_step", "state_var")}
+PREDICTION_DIMS = {
+    "prediction/beta_rad": ("time_s", "horizon_step"),
+    "prediction/state": ("time_s", "horizon_step", "state_var"),
+}
 
 
 def _predictions(g, tr) -> None:
@@ -180,8 +196,14 @@ def _predictions(g, tr) -> None:
     d.attrs["units"] = "1"
     units = getattr(tr, "state_units", records.PAPER_STATE_UNITS)
     _ds(g, "prediction/beta_rad", pred["beta_rad"], "rad", "planned input, i steps ahead (the step's QP solution)")
-    _ds(g, "prediction/state", pred["state"], ",".join(units), "predicted state, i steps ahead (the internal model)",
-        columns=",".join(getattr(tr, "state_names", records.PAPER_STATE_NAMES)))
+    _ds(
+        g,
+        "prediction/state",
+        pred["state"],
+        ",".join(units),
+        "predicted state, i steps ahead (the internal model)",
+        columns=",".join(getattr(tr, "state_names", records.PAPER_STATE_NAMES)),
+    )
 
 
 def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_rad: float) -> None:
@@ -197,8 +219,15 @@ def write_run_group(g, tr, summary: dict, reference_altitude_m: float, beta_max_
         derived.setdefault(d.after, []).append(d)
     for r in records.RECORDS:
         labels = r.labels(names, snames)
-        _ds(g, r.path, getattr(tr, r.name), r.unit_text(names, sunits), r.long_name,
-            **({"columns": ",".join(labels)} if labels else {}), **r.attrs)
+        _ds(
+            g,
+            r.path,
+            getattr(tr, r.name),
+            r.unit_text(names, sunits),
+            r.long_name,
+            **({"columns": ",".join(labels)} if labels else {}),
+            **r.attrs,
+        )
         if r.name == "time_s":
             _dimension_scales(g, names, snames, sunits)
         for d in derived.get(r.name, ()):
@@ -226,7 +255,7 @@ def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float, vehicl
 
     as_dict = VEHICLES[sc.vehicle_ref.model].as_dict
 
-    created = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    created = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     what = f"auvsim run of the scenario {sc.name}" + (f": {sc.description}" if getattr(sc, "description", "") else "")
     return {
         # CF 1.8 (section 2.6) global attributes
@@ -234,15 +263,15 @@ def provenance(scenario_text: str, sc, vehicle_text: str, nu_trim: float, vehicl
         "title": what,
         "history": f"{created} auvsim {__version__}: closed-loop simulation of {sc.name}",
         "source": f"auvsim {__version__}, closed-loop MPC simulation of an underwater vehicle (vehicle model "
-                  f"{sc.vehicle_ref.model})",
+        f"{sc.vehicle_ref.model})",
         "references": "Model Predictive Control with State Dependent Input Weight: an Application to Underwater "
-                      "Vehicles (the seed paper); docs/model.md of auvsim",
+        "Vehicles (the seed paper); docs/model.md of auvsim",
         "auvsim_version": __version__,
         "schema_version": SCHEMA_VERSION,
         "scenario_yaml": scenario_text,
         "scenario_name": sc.name,
         "seed": int(sc.seed),
-        "seed_streams": "numpy.random.SeedSequence(seed).spawn(%d): %s" % (len(SEED_STREAMS), ", ".join(SEED_STREAMS)),
+        "seed_streams": f"numpy.random.SeedSequence(seed).spawn({len(SEED_STREAMS)}): {', '.join(SEED_STREAMS)}",
         "created": created,
         "vehicle_yaml": vehicle_text,
         "piqp_version": piqp.__version__,
@@ -286,8 +315,11 @@ def read_manifest(folder: Path) -> dict | None:
         return None
     finally:
         os.close(fd)
-    if isinstance(data, dict) and (data.get("auvsim_journal") == 1 or isinstance(data.get("sweep_spec"), str)
-                                   and isinstance(data.get("scenario_yaml"), str)):
+    if isinstance(data, dict) and (
+        data.get("auvsim_journal") == 1
+        or isinstance(data.get("sweep_spec"), str)
+        and isinstance(data.get("scenario_yaml"), str)
+    ):
         return data
     return None
 
@@ -352,12 +384,14 @@ def check_output_path(path: Path, force: bool, inputs=(), force_name: str = "--f
     if st is not None and stat.S_ISDIR(st.st_mode):
         raise OutputError(f"{path}: is a directory")
     if st is not None and not stat.S_ISREG(st.st_mode):
-        raise OutputError(f"{path}: exists and is not a regular file (a device, FIFO or link); auvsim only "
-                          "replaces regular files")
+        raise OutputError(
+            f"{path}: exists and is not a regular file (a device, FIFO or link); auvsim only replaces regular files"
+        )
     side = side_file(path)
     if side:
-        raise OutputError(f"{path}: {side}; auvsim does not write a result there (not even with {force_name}); "
-                          "choose another output")
+        raise OutputError(
+            f"{path}: {side}; auvsim does not write a result there (not even with {force_name}); choose another output"
+        )
     if st is not None and not force:
         raise OutputError(f"{path}: already exists; use {force_name} to overwrite")
     for inp in inputs:
@@ -366,9 +400,11 @@ def check_output_path(path: Path, force: bool, inputs=(), force_name: str = "--f
     temps = (f".{path.name}{sfx}.tmp-{os.getpid()}-99" for sfx in ("", ".lock", ".journal.lock"))
     longest = max(*(len(os.fsencode(t)) for t in temps), *(len(os.fsencode(path.name + sfx)) for sfx in TEMP_SUFFIXES))
     if longest > _name_max(path.parent):
-        raise OutputError(f"{path}: the name is too long for its file system ({len(os.fsencode(path.name))} bytes; "
-                          f"auvsim adds up to {longest - len(os.fsencode(path.name))} for its temporary names, "
-                          f"the limit is {_name_max(path.parent)})")
+        raise OutputError(
+            f"{path}: the name is too long for its file system ({len(os.fsencode(path.name))} bytes; "
+            f"auvsim adds up to {longest - len(os.fsencode(path.name))} for its temporary names, "
+            f"the limit is {_name_max(path.parent)})"
+        )
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -377,8 +413,9 @@ def check_output_path(path: Path, force: bool, inputs=(), force_name: str = "--f
         raise OutputError(f"{path.parent}: directory is not writable")
 
 
-def write_run_file(path: Path, tr, summary: dict, attrs: dict, reference_altitude_m: float,
-                   beta_max_rad: float) -> None:
+def write_run_file(
+    path: Path, tr, summary: dict, attrs: dict, reference_altitude_m: float, beta_max_rad: float
+) -> None:
     """Write a run to a temporary file beside ``path`` (created exclusively, :func:`new_temp`) and
     rename it when complete (:func:`replace_with_temp`)."""
     from . import h5io
@@ -419,10 +456,8 @@ class Temp:
     def remove(self) -> None:
         """Remove the temporary file if its name still holds ours (never another process' file)."""
         if self.is_ours():
-            try:
+            with contextlib.suppress(FileNotFoundError):
                 os.unlink(self.path)
-            except FileNotFoundError:
-                pass
 
 
 def new_temp(path: Path) -> Temp:
@@ -443,8 +478,10 @@ def replace_with_temp(tmp: Temp, path: Path) -> None:
     caller checked), unless the temporary name no longer holds auvsim's file or ``path`` has become
     one of auvsim's side files meanwhile (``OutputError``: nothing is renamed)."""
     if not tmp.is_ours():
-        raise OutputError(f"{tmp.path}: auvsim's temporary file was replaced or removed by another process while it "
-                          f"was written; {path} is not written")
+        raise OutputError(
+            f"{tmp.path}: auvsim's temporary file was replaced or removed by another process while it "
+            f"was written; {path} is not written"
+        )
     try:
         st = os.lstat(path)
     except (FileNotFoundError, NotADirectoryError):
@@ -512,11 +549,14 @@ def open_results(path: str | Path, probe: bool = False, deep_links: bool = True)
             raise ResultsError(f"{path}: schema_version is {ver!r}, expected a whole number")
         ext = external_links(f, deep_links)
         if ext:
-            raise ResultsError(f"{path}: holds an external link to another file ({ext[0]}); "
-                               "auvsim does not follow them")
+            raise ResultsError(
+                f"{path}: holds an external link to another file ({ext[0]}); auvsim does not follow them"
+            )
         if int(ver) > SCHEMA_VERSION:
-            raise ResultsError(f"{path}: written with results schema {int(ver)}, newer than this auvsim reads "
-                               f"({SCHEMA_VERSION}); upgrade auvsim")
+            raise ResultsError(
+                f"{path}: written with results schema {int(ver)}, newer than this auvsim reads "
+                f"({SCHEMA_VERSION}); upgrade auvsim"
+            )
     except ResultsError:
         f.close()
         raise

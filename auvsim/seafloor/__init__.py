@@ -11,7 +11,7 @@ Importing this package loads the specs only; the models (and numba) load when bu
 from __future__ import annotations
 
 import importlib
-from typing import Callable
+from collections.abc import Callable
 
 from ..core import registry
 from ..core.lazy import lazy_attributes
@@ -45,9 +45,17 @@ register("flat", SeaFloorSpec, _builtin("noise", "build_flat"))
 register("filtered_noise", SeaFloorSpec, _builtin("noise", "build_filtered_noise"))
 register("profile", SeaFloorSpec, _builtin("profile", "build_profile"))
 
-_LAZY = {"SeaFloor": "base", "NO_PROFILE": "base", "pack_profile": "base", "FlatFloor": "noise",
-         "FilteredNoiseFloor": "noise", "ProfileFloor": "profile", "SinusoidFloor": "profile", "TableFloor": "profile",
-         "read_profile_csv": "profile"}
+_LAZY = {
+    "SeaFloor": "base",
+    "NO_PROFILE": "base",
+    "pack_profile": "base",
+    "FlatFloor": "noise",
+    "FilteredNoiseFloor": "noise",
+    "ProfileFloor": "profile",
+    "SinusoidFloor": "profile",
+    "TableFloor": "profile",
+    "read_profile_csv": "profile",
+}
 
 __getattr__ = lazy_attributes(__name__, _LAZY)
 

@@ -22,6 +22,7 @@ the same vector with the same code, so the maths of a floor exists once.
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from ..core.jit import kernel
@@ -98,9 +99,9 @@ def spline_d12(sp, X):
     c3 = 2 + n
     c2 = c3 + n
     c1 = c2 + n
-    if X <= x0:
+    if x0 >= X:
         return sp[c1], 0.0
-    if X >= xn:
+    if xn <= X:
         i = n - 1
         d = xn - sp[1 + i]
         return 3.0 * sp[c3 + i] * d * d + 2.0 * sp[c2 + i] * d + sp[c1 + i], 0.0
@@ -113,8 +114,7 @@ def spline_d12(sp, X):
         else:
             hi = mid
     d = X - sp[1 + lo]
-    return (3.0 * sp[c3 + lo] * d * d + 2.0 * sp[c2 + lo] * d + sp[c1 + lo],
-            6.0 * sp[c3 + lo] * d + 2.0 * sp[c2 + lo])
+    return (3.0 * sp[c3 + lo] * d * d + 2.0 * sp[c2 + lo] * d + sp[c1 + lo], 6.0 * sp[c3 + lo] * d + 2.0 * sp[c2 + lo])
 
 
 @kernel

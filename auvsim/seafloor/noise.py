@@ -11,7 +11,6 @@ class FlatFloor(SeaFloor):
     """``f = 0``: a flat floor (eq. 13 without noise and without decay)."""
 
 
-
 class FilteredNoiseFloor(SeaFloor):
     """Eq. (13) with ``C_f = 1``: ``x_f_dot = -x_f / tau_f + sigma_f sqrt(2 / tau_f) xi``; ``xi`` is
     unit white noise, realised as a sample of variance ``1 / dt`` held over each control period

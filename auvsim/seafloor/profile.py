@@ -14,7 +14,6 @@ from .base import SeaFloor, pack_profile
 class ProfileFloor(SeaFloor):
     """A floor given by a profile vector (see :func:`auvsim.seafloor.base.pack_profile`)."""
 
-
     def __init__(self, fp: np.ndarray):
         self._fp = np.ascontiguousarray(fp, dtype=float)
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 from typing import Literal
 
 from pydantic import Field, model_validator
-from ..core.specs import NonNeg, Pos, Spec as _M
 
-
+from ..core.specs import NonNeg, Pos
+from ..core.specs import Spec as _M
 
 
 class Sinusoid(_M):
@@ -22,16 +22,22 @@ class SeaFloorSpec(_M):
     internal model of the MPC and the EKF, whatever the true floor."""
 
     model: Literal["flat", "filtered_noise", "profile"] = Field(
-        "filtered_noise", description="flat | filtered_noise (eq. 13) | profile (a height H(X)); default "
-                                      "filtered_noise")
-    tau_s: Pos = Field(20.0, description="filter time constant tau_f of eq. (13) [s]; also the MPC's and EKF's "
-                                         "internal model, whatever the floor; default 20")
-    sigma_radps: NonNeg = Field(5e-4, description="filtered_noise: stationary std sigma_f of the floor's angular rate "
-                                                  "x_f [rad/s]; default 5e-4")
-    csv: str | None = Field(None, description="profile: CSV of distance_m, height_m (relative to the scenario file); "
-                                              "default null")
-    sinusoid: Sinusoid | None = Field(None, description="profile: H(X) = amplitude_m sin(2 pi X / wavelength_m); "
-                                                        "default null")
+        "filtered_noise", description="flat | filtered_noise (eq. 13) | profile (a height H(X)); default filtered_noise"
+    )
+    tau_s: Pos = Field(
+        20.0,
+        description="filter time constant tau_f of eq. (13) [s]; also the MPC's and EKF's "
+        "internal model, whatever the floor; default 20",
+    )
+    sigma_radps: NonNeg = Field(
+        5e-4, description="filtered_noise: stationary std sigma_f of the floor's angular rate x_f [rad/s]; default 5e-4"
+    )
+    csv: str | None = Field(
+        None, description="profile: CSV of distance_m, height_m (relative to the scenario file); default null"
+    )
+    sinusoid: Sinusoid | None = Field(
+        None, description="profile: H(X) = amplitude_m sin(2 pi X / wavelength_m); default null"
+    )
 
     @model_validator(mode="after")
     def _profile(self):

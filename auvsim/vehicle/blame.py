@@ -15,12 +15,16 @@ import traceback
 
 # what CasADi says when a symbolic expression is used where Python needs True or False
 SYMBOLIC_TRUTH = "truth value of a CasADi"
-BRANCH_HINT = ("a Python if (or and, or, min, max) on a state, the input or a parameter: the equations are "
-               "evaluated on CasADi symbols, so write m.if_else(condition, then, otherwise), m.fmin, m.fmax "
-               "(docs/vehicles.md, a vehicle of your own)")
+BRANCH_HINT = (
+    "a Python if (or and, or, min, max) on a state, the input or a parameter: the equations are "
+    "evaluated on CasADi symbols, so write m.if_else(condition, then, otherwise), m.fmin, m.fmax "
+    "(docs/vehicles.md, a vehicle of your own)"
+)
 SYMBOLIC_FLOAT = "float() of a CasADi symbol"
-PYTHON_MATH_HINT = ("Python's math (or float(), round()) on a state, the input or a parameter: the equations are "
-                    "evaluated on CasADi symbols, so use the math namespace m (m.sin, m.sqrt, ...)")
+PYTHON_MATH_HINT = (
+    "Python's math (or float(), round()) on a state, the input or a parameter: the equations are "
+    "evaluated on CasADi symbols, so use the math namespace m (m.sin, m.sqrt, ...)"
+)
 
 
 @contextlib.contextmanager

@@ -171,19 +171,52 @@ def _op_table(ca) -> dict:
     """CasADi operation code -> a Python expression template on ``{a}``, ``{b}`` (CasADi's semantics:
     casadi/core/calculus.h)."""
     t = {
-        "ASSIGN": "{a}", "ADD": "{a} + {b}", "SUB": "{a} - {b}", "MUL": "{a} * {b}", "DIV": "{a} / {b}",
-        "NEG": "-{a}", "EXP": "math.exp({a})", "LOG": "math.log({a})", "POW": "{a} ** {b}",
-        "CONSTPOW": "{a} ** {b}", "SQRT": "math.sqrt({a})", "SQ": "{a} * {a}", "TWICE": "2.0 * {a}",
-        "SIN": "math.sin({a})", "COS": "math.cos({a})", "TAN": "math.tan({a})", "ASIN": "math.asin({a})",
-        "ACOS": "math.acos({a})", "ATAN": "math.atan({a})", "LT": "1.0 if {a} < {b} else 0.0",
-        "LE": "1.0 if {a} <= {b} else 0.0", "EQ": "1.0 if {a} == {b} else 0.0", "NE": "1.0 if {a} != {b} else 0.0",
-        "NOT": "1.0 if {a} == 0.0 else 0.0", "AND": "1.0 if ({a} != 0.0 and {b} != 0.0) else 0.0",
-        "OR": "1.0 if ({a} != 0.0 or {b} != 0.0) else 0.0", "FLOOR": "np.floor({a})", "CEIL": "np.ceil({a})",
-        "FMOD": "math.fmod({a}, {b})", "FABS": "abs({a})", "SIGN": "-1.0 if {a} < 0.0 else (1.0 if {a} > 0.0 else {a})", "COPYSIGN": "math.copysign({a}, {b})",
-        "IF_ELSE_ZERO": "{b} if {a} != 0.0 else 0.0", "ERF": "math.erf({a})", "FMIN": "np.fmin({a}, {b})",
-        "FMAX": "np.fmax({a}, {b})", "INV": "1.0 / {a}", "SINH": "math.sinh({a})", "COSH": "math.cosh({a})",
-        "TANH": "math.tanh({a})", "ASINH": "math.asinh({a})", "ACOSH": "math.acosh({a})", "ATANH": "math.atanh({a})",
-        "ATAN2": "math.atan2({a}, {b})", "HYPOT": "math.hypot({a}, {b})", "LOG1P": "math.log1p({a})",
+        "ASSIGN": "{a}",
+        "ADD": "{a} + {b}",
+        "SUB": "{a} - {b}",
+        "MUL": "{a} * {b}",
+        "DIV": "{a} / {b}",
+        "NEG": "-{a}",
+        "EXP": "math.exp({a})",
+        "LOG": "math.log({a})",
+        "POW": "{a} ** {b}",
+        "CONSTPOW": "{a} ** {b}",
+        "SQRT": "math.sqrt({a})",
+        "SQ": "{a} * {a}",
+        "TWICE": "2.0 * {a}",
+        "SIN": "math.sin({a})",
+        "COS": "math.cos({a})",
+        "TAN": "math.tan({a})",
+        "ASIN": "math.asin({a})",
+        "ACOS": "math.acos({a})",
+        "ATAN": "math.atan({a})",
+        "LT": "1.0 if {a} < {b} else 0.0",
+        "LE": "1.0 if {a} <= {b} else 0.0",
+        "EQ": "1.0 if {a} == {b} else 0.0",
+        "NE": "1.0 if {a} != {b} else 0.0",
+        "NOT": "1.0 if {a} == 0.0 else 0.0",
+        "AND": "1.0 if ({a} != 0.0 and {b} != 0.0) else 0.0",
+        "OR": "1.0 if ({a} != 0.0 or {b} != 0.0) else 0.0",
+        "FLOOR": "np.floor({a})",
+        "CEIL": "np.ceil({a})",
+        "FMOD": "math.fmod({a}, {b})",
+        "FABS": "abs({a})",
+        "SIGN": "-1.0 if {a} < 0.0 else (1.0 if {a} > 0.0 else {a})",
+        "COPYSIGN": "math.copysign({a}, {b})",
+        "IF_ELSE_ZERO": "{b} if {a} != 0.0 else 0.0",
+        "ERF": "math.erf({a})",
+        "FMIN": "np.fmin({a}, {b})",
+        "FMAX": "np.fmax({a}, {b})",
+        "INV": "1.0 / {a}",
+        "SINH": "math.sinh({a})",
+        "COSH": "math.cosh({a})",
+        "TANH": "math.tanh({a})",
+        "ASINH": "math.asinh({a})",
+        "ACOSH": "math.acosh({a})",
+        "ATANH": "math.atanh({a})",
+        "ATAN2": "math.atan2({a}, {b})",
+        "HYPOT": "math.hypot({a}, {b})",
+        "LOG1P": "math.log1p({a})",
         "EXPM1": "math.expm1({a})",
     }
     return {getattr(ca, f"OP_{k}"): v for k, v in t.items() if hasattr(ca, f"OP_{k}")}
@@ -236,9 +269,11 @@ def emit(ca, fn, name: str, args: list[tuple[str, int]], model_name: str) -> lis
             b = f"w{i[1]}" if len(i) > 1 else ""
             lines.append(f"w{o[0]} = {ops[op].format(a=a, b=b)}")
         else:
-            raise ModelCodeError(f"vehicle model {model_name!r}: its equations use CasADi's operation "
-                                 f"{names.get(op, op)}, which auvsim's code generator does not emit "
-                                 "(use the math namespace's functions: docs/vehicles.md)")
+            raise ModelCodeError(
+                f"vehicle model {model_name!r}: its equations use CasADi's operation "
+                f"{names.get(op, op)}, which auvsim's code generator does not emit "
+                "(use the math namespace's functions: docs/vehicles.md)"
+            )
     return lines
 
 
@@ -291,13 +326,17 @@ def _gamma_source(nx: int, pattern: list[tuple[int, int]], compiled: bool) -> st
     body += [f"        g{c} = gp[{c}, j]" for c in used]
     body += [f"        gi[{r}, j] = {' + '.join(f'a{r}_{c} * g{c}' for c in cols[r]) or '0.0'}" for r in range(nx)]
     body += [f"    for r in range({nx}):", "        gi[r, i] = B[i, r]"]
-    out = ("def gamma_py(A, B, G, N):\n    n = int(N)\n"
-           f"    A, B, G = A.reshape(n, {nx}, {nx}), B.reshape(n, {nx}), G.reshape(n, {nx}, n)\n")
+    out = (
+        "def gamma_py(A, B, G, N):\n    n = int(N)\n"
+        f"    A, B, G = A.reshape(n, {nx}, {nx}), B.reshape(n, {nx}), G.reshape(n, {nx}, n)\n"
+    )
     out += "".join(f"    {line}\n" for line in body)
     if compiled:
-        out += ("\n\n@cfunc(types.void(_p, _p, _p, _d), cache=True, error_model='numpy')\ndef gamma(A_, B_, G_, N):\n"
-                f"    n = int(N)\n    A = carray(A_, (n, {nx}, {nx}))\n    B = carray(B_, (n, {nx}))\n"
-                f"    G = carray(G_, (n, {nx}, n))\n")
+        out += (
+            "\n\n@cfunc(types.void(_p, _p, _p, _d), cache=True, error_model='numpy')\ndef gamma(A_, B_, G_, N):\n"
+            f"    n = int(N)\n    A = carray(A_, (n, {nx}, {nx}))\n    B = carray(B_, (n, {nx}))\n"
+            f"    G = carray(G_, (n, {nx}, n))\n"
+        )
         out += "".join(f"    {line}\n" for line in body)
     return out
 
@@ -323,8 +362,11 @@ def _compute_key(model, structure, constant_roles, compiled: bool) -> str:
         h.update(Path(src).read_bytes() if src else model.rates.__qualname__.encode())
     except (TypeError, OSError):
         h.update(repr(model.rates).encode())
-    h.update(repr((model.name, [s.name for s in model.states], model.floor_angle, structure, tuple(constant_roles),
-                   compiled)).encode())
+    h.update(
+        repr(
+            (model.name, [s.name for s in model.states], model.floor_angle, structure, tuple(constant_roles), compiled)
+        ).encode()
+    )
     try:
         import numba
 
@@ -378,20 +420,41 @@ def generate_source(model, params, constant_roles, key: str, compiled: bool) -> 
         raise ModelCodeError(model_error(model, exc)) from None
     xe = x + h * f0
     functions = {
-        "euler": (ca.Function("euler", [Ps, x, beta, h], [xe, ca.jacobian(xe, x), ca.jacobian(xe, beta)]),
-                  [("P", np_), ("x", nx), ("beta", 0), ("h", 0), ("xp", nx), ("A", nx * nx), ("B", nx)]),
-        "stage": (ca.Function("stage", [Ps, x, beta], [f0, ca.jacobian(f0, x)]),
-                  [("P", np_), ("x", nx), ("beta", 0), ("k", nx), ("A", nx * nx)]),
-        "plant": (ca.Function("plant", [Ps, z, beta, xi], [dz]),
-                  [("P", np_), ("z", nx + 3), ("beta", 0), ("xi", 0), ("dz", nx + 3)]),
-        "cont": (ca.Function("cont", [Ps, x, beta, xi], [fxi, ca.jacobian(f0, x), ca.jacobian(f0, beta)]),
-                 [("P", np_), ("x", nx), ("beta", 0), ("xi", 0), ("f", nx), ("A", nx * nx), ("B", nx)]),
+        "euler": (
+            ca.Function("euler", [Ps, x, beta, h], [xe, ca.jacobian(xe, x), ca.jacobian(xe, beta)]),
+            [("P", np_), ("x", nx), ("beta", 0), ("h", 0), ("xp", nx), ("A", nx * nx), ("B", nx)],
+        ),
+        "stage": (
+            ca.Function("stage", [Ps, x, beta], [f0, ca.jacobian(f0, x)]),
+            [("P", np_), ("x", nx), ("beta", 0), ("k", nx), ("A", nx * nx)],
+        ),
+        "plant": (
+            ca.Function("plant", [Ps, z, beta, xi], [dz]),
+            [("P", np_), ("z", nx + 3), ("beta", 0), ("xi", 0), ("dz", nx + 3)],
+        ),
+        "cont": (
+            ca.Function("cont", [Ps, x, beta, xi], [fxi, ca.jacobian(f0, x), ca.jacobian(f0, beta)]),
+            [("P", np_), ("x", nx), ("beta", 0), ("xi", 0), ("f", nx), ("A", nx * nx), ("B", nx)],
+        ),
     }
-    text = [_HEADER.format(model=name, key=key, names=tuple(layout.names), units=tuple(layout.units), nx=nx, np_=np_,
-                           params=tuple(p for p, _ in floats) + ("a_f", "b_f") + tuple(f"constant {r}" for r in roles),
-                           floor_angle=layout.index.get("theta_floor"), constants=roles, compiled=compiled)]
+    text = [
+        _HEADER.format(
+            model=name,
+            key=key,
+            names=tuple(layout.names),
+            units=tuple(layout.units),
+            nx=nx,
+            np_=np_,
+            params=tuple(p for p, _ in floats) + ("a_f", "b_f") + tuple(f"constant {r}" for r in roles),
+            floor_angle=layout.index.get("theta_floor"),
+            constants=roles,
+            compiled=compiled,
+        )
+    ]
     if compiled:
-        text.append("from numba import carray, cfunc, types\n\n_p = types.CPointer(types.float64)\n_d = types.float64\n")
+        text.append(
+            "from numba import carray, cfunc, types\n\n_p = types.CPointer(types.float64)\n_d = types.float64\n"
+        )
     for kname in KERNELS[:-1]:
         fn, args = functions[kname]
         text.append("\n" + _function_source(kname, args, emit(ca, fn, kname, args, name), compiled))
@@ -433,7 +496,6 @@ def generated_module(model, params, constant_roles=()):
         if mod is not None:
             return mod
         from ..core.cachedir import cache_path
-
         from ..core.kernelcache import read_verified
 
         path = cache_path("models") / f"{_safe(model.name)}_{key}.py"
@@ -450,8 +512,10 @@ def generated_module(model, params, constant_roles=()):
             exec(compile(data, str(path), "exec", dont_inherit=True), vars(mod))
         except Exception as exc:  # noqa: BLE001 - numba refused the generated code
             sys.modules.pop(name, None)
-            raise ModelCodeError(f"vehicle model {model.name!r}: its generated kernels ({path}) do not compile: "
-                                 f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}") from None
+            raise ModelCodeError(
+                f"vehicle model {model.name!r}: its generated kernels ({path}) do not compile: "
+                f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
+            ) from None
         mod.ADDRESSES = np.array([_address(mod, k) for k in KERNELS], dtype=np.int64)
         _LOADED[key] = mod
         return mod

@@ -24,10 +24,9 @@ on numbers (NMPC) or on symbols (the generator).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import math
 import types
+from collections.abc import Mapping
 
 from .params import filter_coefficients
 from .state import IK, ITH, IXF, STATE_NAMES
@@ -38,9 +37,20 @@ PAPER_STATES = STATE_NAMES  # (u, w, q, theta, kappa, x_f): positions 0..5 for e
 
 def _namespace(ca) -> types.SimpleNamespace:
     """The math a model's ``rates`` may use, on CasADi expressions."""
-    return types.SimpleNamespace(sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt, asin=ca.asin, atan2=ca.atan2, fabs=ca.fabs,
-                                 fmin=ca.fmin, fmax=ca.fmax, if_else=ca.if_else, tanh=ca.tanh, exp=ca.exp,
-                                 pi=math.pi)
+    return types.SimpleNamespace(
+        sin=ca.sin,
+        cos=ca.cos,
+        sqrt=ca.sqrt,
+        asin=ca.asin,
+        atan2=ca.atan2,
+        fabs=ca.fabs,
+        fmin=ca.fmin,
+        fmax=ca.fmax,
+        if_else=ca.if_else,
+        tanh=ca.tanh,
+        exp=ca.exp,
+        pi=math.pi,
+    )
 
 
 class ModelCodeError(ValueError):
@@ -60,19 +70,25 @@ def model_rates(ca, model, params, s: dict, u) -> dict:
     who = f"vehicle model {model.name!r} (module {module}): rates(m, p, s, u)"
     declared = [st.name for st in model.states]
     if not isinstance(rates, Mapping):
-        raise ModelCodeError(f"{who} returned a {type(rates).__name__}; expected a mapping of each of its states "
-                             f"({', '.join(declared)}) to its derivative")
+        raise ModelCodeError(
+            f"{who} returned a {type(rates).__name__}; expected a mapping of each of its states "
+            f"({', '.join(declared)}) to its derivative"
+        )
     extra = [k for k in rates if k not in declared]
     if extra:
-        raise ModelCodeError(f"{who} returned the key(s) {', '.join(map(repr, extra))}, not among its declared states "
-                             f"({', '.join(declared)})")
+        raise ModelCodeError(
+            f"{who} returned the key(s) {', '.join(map(repr, extra))}, not among its declared states "
+            f"({', '.join(declared)})"
+        )
     missing = [n for n in declared if n not in rates]
     if missing:
         raise ModelCodeError(f"{who} gave no derivative of {', '.join(missing)}")
     for k, v in rates.items():
         if isinstance(v, (str, bytes, bool)) or not isinstance(v, (Real, ca.SX, ca.MX, ca.DM)):
-            raise ModelCodeError(f"{who} returned {k} = {v!r:.60} (a {type(v).__name__}); expected a number or an "
-                                 "expression of the math namespace")
+            raise ModelCodeError(
+                f"{who} returned {k} = {v!r:.60} (a {type(v).__name__}); expected a number or an "
+                "expression of the math namespace"
+            )
     return rates
 
 
@@ -121,7 +137,7 @@ def compose(ca, model, params, layout: Layout, constants: dict, a_f, b_f, x, u, 
     for r, v in constants.items():
         s[r] = v
     inner = dict(s)
-    inner["theta"] = s["theta"] + (s[FLOOR_ANGLE] if FLOOR_ANGLE in s else floor_angle)
+    inner["theta"] = s["theta"] + (s.get(FLOOR_ANGLE, floor_angle))
     rates = model_rates(ca, model, params, inner, u)
     out = [None] * lay.nx
     for r in ROLES:

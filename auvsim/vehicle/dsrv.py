@@ -20,12 +20,12 @@ the frames (the source's NED, z down, is auvsim's body frame with the earth z up
 from __future__ import annotations
 
 import math
-
 from typing import Annotated
 
 from pydantic import Field
 
-from ..core.specs import Finite, Pos, Spec as _M
+from ..core.specs import Finite, Pos
+from ..core.specs import Spec as _M
 from .params import VehicleError, read_vehicle_file, validated
 
 
@@ -60,7 +60,8 @@ class DSRVSpec(_M):
     cruise_speed_mps: Pos = Field(description="constant surge U0 [m/s]: the scenario's default cruise_speed_mps")
     stern_plane_time_constant_s: Pos = Field(description="T of the stern-plane actuator [s]")
     stern_plane_max_rad: Annotated[float, Field(gt=0, le=math.pi / 2, allow_inf_nan=False)] = Field(
-        description="saturation of the actual stern plane [rad]; the controller's default beta_max_rad")
+        description="saturation of the actual stern plane [rad]; the controller's default beta_max_rad"
+    )
     mass: DSRVMass
     derivatives: DSRVDerivatives
 
@@ -72,8 +73,12 @@ def load(file: str, base_dir=None):
     ms = spec.mass
     m11, m12, m21, m22 = ms.m - ms.Zwdot, -ms.Zqdot, -ms.Mwdot, ms.Iy - ms.Mqdot
     if not m11 * m22 - m12 * m21 > 0.0:
-        raise VehicleError([f"{source}: mass: the mass matrix [[m - Zwdot, -Zqdot], [-Mwdot, Iy - Mqdot]] "
-                            "must have a positive determinant"])
+        raise VehicleError(
+            [
+                f"{source}: mass: the mass matrix [[m - Zwdot, -Zqdot], [-Mwdot, Iy - Mqdot]] "
+                "must have a positive determinant"
+            ]
+        )
     return spec, text
 
 
@@ -89,5 +94,8 @@ def rates(m, p: DSRVSpec, s: dict, delta_c):
     delta = m.fmin(m.fmax(s["delta"], -lim), lim)
     Z = d.Zq * q + d.Zw * w + d.Zdelta * delta
     M = d.Mq * q + d.Mw * w + (d.Mtheta_U2 / U2) * th + d.Mdelta * delta
-    return {"w": (m22 * Z - m12 * M) / det, "q": (-m21 * Z + m11 * M) / det,
-            "delta": (delta_c - delta) / p.stern_plane_time_constant_s}
+    return {
+        "w": (m22 * Z - m12 * M) / det,
+        "q": (-m21 * Z + m11 * M) / det,
+        "delta": (delta_c - delta) / p.stern_plane_time_constant_s,
+    }

@@ -16,8 +16,8 @@ and ``dsrv`` (the NPS DSRV, :mod:`auvsim.vehicle.dsrv`). An installed package ad
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from ..core import registry
 from . import dsrv, params, remus100
@@ -91,38 +91,58 @@ def register(model: VehicleModel) -> None:
     registry.add(VEHICLES, model)
 
 
-register(VehicleModel(
-    name="remus100",
-    title="REMUS 100 class AUV (about 1.6 m) in the seed paper's eqs. (1)-(17)",
-    states=(Quantity("u", "m/s", "surge speed"), Quantity("w", "m/s", "heave speed (body z down)"),
-            Quantity("q", "rad/s", "pitch rate, positive nose up")),
-    inputs=(Quantity("beta", "rad", "stern-plane angle, positive trailing edge down; |beta| <= controller.beta_max_rad"),),
-    load=params.load_vehicle,
-    sources=("T. Prestero, MS thesis MIT/WHOI 2001 (masses, added masses, fins, M_qq)",
-             "B. Allen et al., OCEANS 1997/2000 (axial drag)",
-             "T. I. Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2021; "
-             "Python Vehicle Simulator remus100.py (rho, propeller)"),
-    rates=remus100.rates,
-    input_bound=0.5,
-    cruise_speed_mps=1.5,
-    scale=params.scaled,
-    as_dict=params.as_dict,
-    trim=remus100.trim,
-    spec=params.VehicleSpec,
-))
+register(
+    VehicleModel(
+        name="remus100",
+        title="REMUS 100 class AUV (about 1.6 m) in the seed paper's eqs. (1)-(17)",
+        states=(
+            Quantity("u", "m/s", "surge speed"),
+            Quantity("w", "m/s", "heave speed (body z down)"),
+            Quantity("q", "rad/s", "pitch rate, positive nose up"),
+        ),
+        inputs=(
+            Quantity(
+                "beta", "rad", "stern-plane angle, positive trailing edge down; |beta| <= controller.beta_max_rad"
+            ),
+        ),
+        load=params.load_vehicle,
+        sources=(
+            "T. Prestero, MS thesis MIT/WHOI 2001 (masses, added masses, fins, M_qq)",
+            "B. Allen et al., OCEANS 1997/2000 (axial drag)",
+            "T. I. Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2021; "
+            "Python Vehicle Simulator remus100.py (rho, propeller)",
+        ),
+        rates=remus100.rates,
+        input_bound=0.5,
+        cruise_speed_mps=1.5,
+        scale=params.scaled,
+        as_dict=params.as_dict,
+        trim=remus100.trim,
+        spec=params.VehicleSpec,
+    )
+)
 
-register(VehicleModel(
-    name="dsrv",
-    title="NPS DSRV (5.0 m), Healey 1992, as in Fossen's Python Vehicle Simulator",
-    states=(Quantity("w", "m/s", "heave speed (body z down)"), Quantity("q", "rad/s", "pitch rate, positive nose up"),
-            Quantity("delta", "rad", "actual stern-plane angle, positive trailing edge down (nose down moment)")),
-    inputs=(Quantity("delta_c", "rad", "stern-plane command; the plane follows with T = 1 s and saturates at 20 deg"),),
-    load=dsrv.load,
-    sources=("A. J. Healey, Marine Vehicle Dynamics Lecture Notes, Naval Postgraduate School, 1992",
-             "T. I. Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2021; "
-             "Python Vehicle Simulator DSRV.py (coefficients as published)"),
-    rates=dsrv.rates,
-    input_bound=0.3490658503988659,
-    cruise_speed_mps=4.11,
-    spec=dsrv.DSRVSpec,
-))
+register(
+    VehicleModel(
+        name="dsrv",
+        title="NPS DSRV (5.0 m), Healey 1992, as in Fossen's Python Vehicle Simulator",
+        states=(
+            Quantity("w", "m/s", "heave speed (body z down)"),
+            Quantity("q", "rad/s", "pitch rate, positive nose up"),
+            Quantity("delta", "rad", "actual stern-plane angle, positive trailing edge down (nose down moment)"),
+        ),
+        inputs=(
+            Quantity("delta_c", "rad", "stern-plane command; the plane follows with T = 1 s and saturates at 20 deg"),
+        ),
+        load=dsrv.load,
+        sources=(
+            "A. J. Healey, Marine Vehicle Dynamics Lecture Notes, Naval Postgraduate School, 1992",
+            "T. I. Fossen, Handbook of Marine Craft Hydrodynamics and Motion Control, 2021; "
+            "Python Vehicle Simulator DSRV.py (coefficients as published)",
+        ),
+        rates=dsrv.rates,
+        input_bound=0.3490658503988659,
+        cruise_speed_mps=4.11,
+        spec=dsrv.DSRVSpec,
+    )
+)

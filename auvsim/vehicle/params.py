@@ -18,7 +18,9 @@ from typing import Annotated, Literal
 import numpy as np
 from annotated_types import Len
 from pydantic import Field, ValidationError
-from ..core.specs import Finite, Pos, Spec as _M
+
+from ..core.specs import Finite, Pos
+from ..core.specs import Spec as _M
 
 Row3 = Annotated[list[Finite], Len(3, 3)]
 Matrix3 = Annotated[list[Row3], Len(3, 3)]
@@ -32,7 +34,6 @@ class VehicleError(ValueError):
         self.problems = problems
 
 
-
 class RudderSpec(_M):
     """The stern planes as one wing (eqs. 4-11)."""
 
@@ -42,7 +43,8 @@ class RudderSpec(_M):
     C_xow: Finite = Field(description="profile drag coefficient C_xow [1]")
     d_aw_m: Finite = Field(description="signed x position d_aw of the rudder [m], negative = aft")
     quadratic_lift: Literal["odd", "literal"] = Field(
-        description="eq. (7): 'odd' = 2.1 (eps+beta)|eps+beta|, 'literal' = 2.1 (eps+beta)^2")
+        description="eq. (7): 'odd' = 2.1 (eps+beta)|eps+beta|, 'literal' = 2.1 (eps+beta)^2"
+    )
 
 
 class PropellerSpec(_M):
@@ -60,8 +62,10 @@ class VehicleSpec(_M):
     name: str = Field(description="vehicle name")
     rho_kgpm3: Pos = Field(description="water density rho [kg/m^3]")
     mass_kg: Pos = Field(description="mass m [kg]")
-    inertia_MI: Matrix3 = Field(description="M_I of eq. (1), rigid body plus added mass, rows u, w, q "
-                                            "[kg, kg m; kg m, kg m^2]; symmetric positive definite")
+    inertia_MI: Matrix3 = Field(
+        description="M_I of eq. (1), rigid body plus added mass, rows u, w, q "
+        "[kg, kg m; kg m, kg m^2]; symmetric positive definite"
+    )
     damping_Dh: Matrix3 = Field(description="D_h of eq. (1), multiplied by u [kg/m, kg; kg, kg m]")
     rudder: RudderSpec
     propeller: PropellerSpec
@@ -101,11 +105,23 @@ class VehicleParams:
     def from_spec(cls, s: VehicleSpec) -> VehicleParams:
         """The parameters of a validated vehicle file."""
         r, p = s.rudder, s.propeller
-        return cls(name=s.name, rho=float(s.rho_kgpm3), m=float(s.mass_kg), MI=np.array(s.inertia_MI, dtype=float),
-                   Dh=np.array(s.damping_Dh, dtype=float), bw=float(r.span_bw_m), cw=float(r.chord_cw_m),
-                   Czo=float(r.C_zow_per_rad), Cxo=float(r.C_xow), daw=float(r.d_aw_m),
-                   quadratic_lift_odd=r.quadratic_lift == "odd", Dp=float(p.diameter_Dp_m),
-                   Ct=tuple(float(c) for c in p.Ct), Cn=float(p.C_n), Dap=float(p.D_ap_m))
+        return cls(
+            name=s.name,
+            rho=float(s.rho_kgpm3),
+            m=float(s.mass_kg),
+            MI=np.array(s.inertia_MI, dtype=float),
+            Dh=np.array(s.damping_Dh, dtype=float),
+            bw=float(r.span_bw_m),
+            cw=float(r.chord_cw_m),
+            Czo=float(r.C_zow_per_rad),
+            Cxo=float(r.C_xow),
+            daw=float(r.d_aw_m),
+            quadratic_lift_odd=r.quadratic_lift == "odd",
+            Dp=float(p.diameter_Dp_m),
+            Ct=tuple(float(c) for c in p.Ct),
+            Cn=float(p.C_n),
+            Dap=float(p.D_ap_m),
+        )
 
 
 def scaled(p: VehicleParams, length_scale: float) -> VehicleParams:
@@ -121,19 +137,43 @@ def scaled(p: VehicleParams, length_scale: float) -> VehicleParams:
         return p
     q = np.array([0, 0, 1])  # how many of the two indices of an entry are the pitch (q) row/column
     extra = q[:, None] + q[None, :]
-    return VehicleParams(name=f"{p.name} x{L:g}", rho=p.rho, m=p.m * L**3, MI=p.MI * L ** (3.0 + extra),
-                         Dh=p.Dh * L ** (2.0 + extra), bw=p.bw * L, cw=p.cw * L, Czo=p.Czo, Cxo=p.Cxo,
-                         daw=p.daw * L, quadratic_lift_odd=p.quadratic_lift_odd, Dp=p.Dp * L, Ct=p.Ct, Cn=p.Cn,
-                         Dap=p.Dap * L)
+    return VehicleParams(
+        name=f"{p.name} x{L:g}",
+        rho=p.rho,
+        m=p.m * L**3,
+        MI=p.MI * L ** (3.0 + extra),
+        Dh=p.Dh * L ** (2.0 + extra),
+        bw=p.bw * L,
+        cw=p.cw * L,
+        Czo=p.Czo,
+        Cxo=p.Cxo,
+        daw=p.daw * L,
+        quadratic_lift_odd=p.quadratic_lift_odd,
+        Dp=p.Dp * L,
+        Ct=p.Ct,
+        Cn=p.Cn,
+        Dap=p.Dap * L,
+    )
 
 
 def as_dict(p: VehicleParams) -> dict:
     """The parameters in the layout of a vehicle file (for the results file's provenance)."""
-    return {"name": p.name, "rho_kgpm3": p.rho, "mass_kg": p.m, "inertia_MI": np.asarray(p.MI).tolist(),
-            "damping_Dh": np.asarray(p.Dh).tolist(),
-            "rudder": {"span_bw_m": p.bw, "chord_cw_m": p.cw, "C_zow_per_rad": p.Czo, "C_xow": p.Cxo,
-                       "d_aw_m": p.daw, "quadratic_lift": "odd" if p.quadratic_lift_odd else "literal"},
-            "propeller": {"diameter_Dp_m": p.Dp, "Ct": list(p.Ct), "C_n": p.Cn, "D_ap_m": p.Dap}}
+    return {
+        "name": p.name,
+        "rho_kgpm3": p.rho,
+        "mass_kg": p.m,
+        "inertia_MI": np.asarray(p.MI).tolist(),
+        "damping_Dh": np.asarray(p.Dh).tolist(),
+        "rudder": {
+            "span_bw_m": p.bw,
+            "chord_cw_m": p.cw,
+            "C_zow_per_rad": p.Czo,
+            "C_xow": p.Cxo,
+            "d_aw_m": p.daw,
+            "quadratic_lift": "odd" if p.quadratic_lift_odd else "literal",
+        },
+        "propeller": {"diameter_Dp_m": p.Dp, "Ct": list(p.Ct), "C_n": p.Cn, "D_ap_m": p.Dap},
+    }
 
 
 def _known_keys(spec_cls, loc) -> list[str]:
@@ -211,7 +251,9 @@ def read_vehicle_file(spec: str, base_dir: Path | None = None, resource: str = "
         try:
             text = yamlsafe.read_bounded(path, "vehicle file").decode("utf-8")
         except (OSError, UnicodeDecodeError) as exc:
-            raise VehicleError([f"{path}: cannot read vehicle file ({getattr(exc, 'strerror', None) or exc})"]) from None
+            raise VehicleError(
+                [f"{path}: cannot read vehicle file ({getattr(exc, 'strerror', None) or exc})"]
+            ) from None
         source = str(path)
     try:
         data = copy.deepcopy(_parsed(text))

@@ -39,8 +39,11 @@ def rates(m, p, s: dict, beta):
     jden = m.fabs(nu * Dp)
     J = u / m.fmax(jden, 1e-300)
     Ct = p.Ct
-    T = m.if_else(jden > 0.0, p.rho * m.fabs(nu) * nu * (Dp * Dp) * (Dp * Dp) * (Ct[0] + J * (Ct[1] + J * (Ct[2] + J * Ct[3]))),
-                  0.0)
+    T = m.if_else(
+        jden > 0.0,
+        p.rho * m.fabs(nu) * nu * (Dp * Dp) * (Dp * Dp) * (Ct[0] + J * (Ct[1] + J * (Ct[2] + J * Ct[3]))),
+        0.0,
+    )
     nk = p.rho * m.fabs(nu) * (Dp * Dp * Dp) * p.Cn
     D = p.Dh
     l0 = D[0, 0] * u + D[0, 1] * w + D[0, 2] * q
@@ -50,9 +53,11 @@ def rates(m, p, s: dict, beta):
     r1 = p.m * q * u + u * l1 + f2 - nk * w
     r2 = u * l2 + f3 + nk * p.Dap * w
     Mi = p.MI_inv
-    return {"u": Mi[0, 0] * r0 + Mi[0, 1] * r1 + Mi[0, 2] * r2,
-            "w": Mi[1, 0] * r0 + Mi[1, 1] * r1 + Mi[1, 2] * r2,
-            "q": Mi[2, 0] * r0 + Mi[2, 1] * r1 + Mi[2, 2] * r2}
+    return {
+        "u": Mi[0, 0] * r0 + Mi[0, 1] * r1 + Mi[0, 2] * r2,
+        "w": Mi[1, 0] * r0 + Mi[1, 1] * r1 + Mi[1, 2] * r2,
+        "q": Mi[2, 0] * r0 + Mi[2, 1] * r1 + Mi[2, 2] * r2,
+    }
 
 
 def trim(p, cruise_speed_mps: float, surge_rate):

@@ -91,8 +91,9 @@ class Plant:
 
     def step(self, z: np.ndarray, beta: float, xi: float) -> np.ndarray:
         """Advance ``z`` in place by one control period; returns ``z``."""
-        return plant_step(self.dyn.vm, z, float(beta), float(xi), self.dt, self.substeps, self.profiled, self.fp,
-                          self._work)
+        return plant_step(
+            self.dyn.vm, z, float(beta), float(xi), self.dt, self.substeps, self.profiled, self.fp, self._work
+        )
 
     def kernel_args(self) -> tuple:
         """What :func:`plant_step` takes after ``beta`` and ``xi``, with the model first:

@@ -18,6 +18,7 @@ SENSOR_UNITS = {"altitude": "m", "pitch": "rad", "pitch_rate": "rad/s", "surge":
 
 class Sensors:
     """The sensors of a scenario (eq. 18): ``y = H x + eta`` with independent Gaussian noise."""
+
     def __init__(self, spec, rng: np.random.Generator, nx: int = NX):
         self.names: list[str] = []
         stds = []

@@ -57,7 +57,8 @@ def cases() -> dict:
             s = dict(res.summary)
             tr = res.trajectory
             s["tv_after_settling_rad"], s["largest_cycle_after_settling_rad"] = after_settling(
-                tr.time_s, tr.beta_rad, s["settling_time_s"])
+                tr.time_s, tr.beta_rad, s["settling_time_s"]
+            )
             s["noise_floor_rad"] = OSCILLATION_NOISE_FLOOR * base.controller.beta_max_rad
             out[(model, mode, off)] = s
     return out
@@ -66,14 +67,18 @@ def cases() -> dict:
 def _fig(s: dict) -> str:
     if s["verdict"] not in CONV:
         return s["verdict"]
-    return (f"{s['verdict']} ({s['settling_time_s']:.1f} s; oscillation {s['oscillation_rad']:.2f} rad, "
-            f"last 20 s {s['oscillation_steady_rad']:.2f}; TV {s['tv_beta_rad']:.2f} rad)")
+    return (
+        f"{s['verdict']} ({s['settling_time_s']:.1f} s; oscillation {s['oscillation_rad']:.2f} rad, "
+        f"last 20 s {s['oscillation_steady_rad']:.2f}; TV {s['tv_beta_rad']:.2f} rad)"
+    )
 
 
 def _quiet(s: dict) -> str:
     """The rudder after settling: its travel and its largest cycle against the noise floor."""
-    return (f"after settling TV {s['tv_after_settling_rad']:.2f} rad, largest cycle "
-            f"{s['largest_cycle_after_settling_rad']:.3f} rad (noise floor {s['noise_floor_rad']:.3f})")
+    return (
+        f"after settling TV {s['tv_after_settling_rad']:.2f} rad, largest cycle "
+        f"{s['largest_cycle_after_settling_rad']:.3f} rad (noise floor {s['noise_floor_rad']:.3f})"
+    )
 
 
 def _region(res: dict, model: str, mode: str) -> str:
@@ -110,28 +115,60 @@ def claims(res: dict) -> list[tuple[str, str]]:
 
     faster = [(o, settle(c("ltv", "state_dependent", o)), settle(c("ltv", "constant", o))) for o in (50.0, 100.0, *FAR)]
     return [
-        ("fig. 2: LTI converges from 20 m", ("holds: " if conv(c("lti", "constant", 20.0)) else "fails: ")
-         + _fig(c("lti", "constant", 20.0))),
-        ("fig. 3: LTI fails from 50 m", ("fails: " if conv(c("lti", "constant", 50.0)) else "holds: ")
-         + _fig(c("lti", "constant", 50.0)) + ("; converges from every offset tried, -40 to 1,000 m" if lti_all else "")),
-        ("fig. 4: LTV converges from 20 m", ("holds: " if conv(c("ltv", "constant", 20.0)) else "fails: ")
-         + _fig(c("ltv", "constant", 20.0))),
-        ("fig. 5: LTV constant weight converges from 50 m, input oscillates",
-         ("converges, the oscillation " + ("holds" if f5["verdict"] == "converged, oscillating" else "fails")
-          + ": " if conv(f5) else "fails: ") + _fig(f5) + "; " + _quiet(f5)),
-        ("fig. 6: LTV state-dependent weight from 50 m, no oscillation",
-         ("holds: " if f6["verdict"] == "converged" else "fails: ") + _fig(f6) + "; " + _quiet(f6)),
-        ("fig. 7: same from 100 m", ("holds: " if c("ltv", "state_dependent", 100.0)["verdict"] == "converged"
-                                     else "fails: ") + _fig(c("ltv", "state_dependent", 100.0))),
-        ("conclusion: larger region of attraction (LTV state-dependent vs LTI constant), offsets converged",
-         f"LTV state-dependent: {_region(res, 'ltv', 'state_dependent')}; LTI constant: "
-         f"{_region(res, 'lti', 'constant')}"),
-        ("conclusion: no oscillation (LTV state-dependent, every converged offset)",
-         "holds" if not sdw_osc else "fails at " + ", ".join(f"{o:g} m" for o in sdw_osc)),
-        ("conclusion: shorter convergence (LTV state-dependent vs constant)",
-         "; ".join(f"{o:,g} m: {a} against {b}" for o, a, b in faster)
-         + (f" (state-dependent not converged from {', '.join(f'{o:,g}' for o in sdw_far)} m in 1,200 s)"
-            if sdw_far else "")),
+        (
+            "fig. 2: LTI converges from 20 m",
+            ("holds: " if conv(c("lti", "constant", 20.0)) else "fails: ") + _fig(c("lti", "constant", 20.0)),
+        ),
+        (
+            "fig. 3: LTI fails from 50 m",
+            ("fails: " if conv(c("lti", "constant", 50.0)) else "holds: ")
+            + _fig(c("lti", "constant", 50.0))
+            + ("; converges from every offset tried, -40 to 1,000 m" if lti_all else ""),
+        ),
+        (
+            "fig. 4: LTV converges from 20 m",
+            ("holds: " if conv(c("ltv", "constant", 20.0)) else "fails: ") + _fig(c("ltv", "constant", 20.0)),
+        ),
+        (
+            "fig. 5: LTV constant weight converges from 50 m, input oscillates",
+            (
+                "converges, the oscillation "
+                + ("holds" if f5["verdict"] == "converged, oscillating" else "fails")
+                + ": "
+                if conv(f5)
+                else "fails: "
+            )
+            + _fig(f5)
+            + "; "
+            + _quiet(f5),
+        ),
+        (
+            "fig. 6: LTV state-dependent weight from 50 m, no oscillation",
+            ("holds: " if f6["verdict"] == "converged" else "fails: ") + _fig(f6) + "; " + _quiet(f6),
+        ),
+        (
+            "fig. 7: same from 100 m",
+            ("holds: " if c("ltv", "state_dependent", 100.0)["verdict"] == "converged" else "fails: ")
+            + _fig(c("ltv", "state_dependent", 100.0)),
+        ),
+        (
+            "conclusion: larger region of attraction (LTV state-dependent vs LTI constant), offsets converged",
+            f"LTV state-dependent: {_region(res, 'ltv', 'state_dependent')}; LTI constant: "
+            f"{_region(res, 'lti', 'constant')}",
+        ),
+        (
+            "conclusion: no oscillation (LTV state-dependent, every converged offset)",
+            "holds" if not sdw_osc else "fails at " + ", ".join(f"{o:g} m" for o in sdw_osc),
+        ),
+        (
+            "conclusion: shorter convergence (LTV state-dependent vs constant)",
+            "; ".join(f"{o:,g} m: {a} against {b}" for o, a, b in faster)
+            + (
+                f" (state-dependent not converged from {', '.join(f'{o:,g}' for o in sdw_far)} m in 1,200 s)"
+                if sdw_far
+                else ""
+            ),
+        ),
     ]
 
 
@@ -142,14 +179,18 @@ def main() -> None:
     for claim, text in claims(res):
         print(f"| {claim} | {text} |")
     print()
-    print("| model | weight | offset m | verdict | settling s | oscillation rad | last 20 s | TV rad | "
-          "TV after settling | largest cycle after settling |")
+    print(
+        "| model | weight | offset m | verdict | settling s | oscillation rad | last 20 s | TV rad | "
+        "TV after settling | largest cycle after settling |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for (model, mode, off), s in res.items():
         st = s["settling_time_s"]
-        print(f"| {model} | {mode} | {off:g} | {s['verdict']} | {'-' if math.isnan(st) else format(st, '.1f')} | "
-              f"{s['oscillation_rad']:.2f} | {s['oscillation_steady_rad']:.2f} | {s['tv_beta_rad']:.2f} | "
-              f"{s['tv_after_settling_rad']:.2f} | {s['largest_cycle_after_settling_rad']:.3f} |")
+        print(
+            f"| {model} | {mode} | {off:g} | {s['verdict']} | {'-' if math.isnan(st) else format(st, '.1f')} | "
+            f"{s['oscillation_rad']:.2f} | {s['oscillation_steady_rad']:.2f} | {s['tv_beta_rad']:.2f} | "
+            f"{s['tv_after_settling_rad']:.2f} | {s['largest_cycle_after_settling_rad']:.3f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -59,11 +59,22 @@ def rows() -> tuple[dict, ...]:
             res = auvsim.simulate(sc)
             s, tr = res.summary, res.trajectory
             sh = shares(tr.time_s, tr.nees_noise_states, len(tr.noise_states), sc.metrics.transient_s)
-            out.append({"scenario": p.stem, "filter": disc, "summary": s,
-                        "check": s["estimator_check"].split(" ")[0].rstrip(":"), "text": s["estimator_check"],
-                        "states": tr.noise_states, **sh, "per_state": per_state(tr, sc.metrics.transient_s),
-                        "nees_cruise": s["nees_mean_cruise"], "noise_transient": s["nees_noise_mean_transient"],
-                        "noise_cruise": s["nees_noise_mean_cruise"], "rejected": s["measurements_rejected"]})
+            out.append(
+                {
+                    "scenario": p.stem,
+                    "filter": disc,
+                    "summary": s,
+                    "check": s["estimator_check"].split(" ")[0].rstrip(":"),
+                    "text": s["estimator_check"],
+                    "states": tr.noise_states,
+                    **sh,
+                    "per_state": per_state(tr, sc.metrics.transient_s),
+                    "nees_cruise": s["nees_mean_cruise"],
+                    "noise_transient": s["nees_noise_mean_transient"],
+                    "noise_cruise": s["nees_noise_mean_cruise"],
+                    "rejected": s["measurements_rejected"],
+                }
+            )
     return tuple(out)
 
 
@@ -74,24 +85,32 @@ def _pct(t: tuple) -> str:
 
 def main() -> None:
     rs = rows()
-    print("| scenario file (its seed, the paper's Euler filter) | verdict | settling [s] | oscillation, whole run "
-          "[rad] | last 20 s | TV beta [rad] | readings rejected |")
+    print(
+        "| scenario file (its seed, the paper's Euler filter) | verdict | settling [s] | oscillation, whole run "
+        "[rad] | last 20 s | TV beta [rad] | readings rejected |"
+    )
     print("|---|---|---|---|---|---|---|")
     for r in rs:
         if r["filter"] != "euler":
             continue
         s = r["summary"]
         st = s["settling_time_s"]
-        print(f"| {r['scenario']} | {s['verdict']} | {'-' if math.isnan(st) else format(st, '.1f')} | "
-              f"{s['oscillation_rad']:.2f} | {s['oscillation_steady_rad']:.2f} | {s['tv_beta_rad']:.2f} | "
-              f"{r['rejected']} |")
+        print(
+            f"| {r['scenario']} | {s['verdict']} | {'-' if math.isnan(st) else format(st, '.1f')} | "
+            f"{s['oscillation_rad']:.2f} | {s['oscillation_steady_rad']:.2f} | {s['tv_beta_rad']:.2f} | "
+            f"{r['rejected']} |"
+        )
     print()
-    print("| scenario | filter | estimator_check | block NEES in band, transient (below / above) | cruise | "
-          "block NEES mean, transient | cruise | NEES (all states) mean, cruise | rejected |")
+    print(
+        "| scenario | filter | estimator_check | block NEES in band, transient (below / above) | cruise | "
+        "block NEES mean, transient | cruise | NEES (all states) mean, cruise | rejected |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rs:
-        print(f"| {r['scenario']} | {r['filter']} | {r['check']} | {_pct(r['transient'])} | {_pct(r['cruise'])} | "
-              f"{r['noise_transient']:.3g} | {r['noise_cruise']:.3g} | {r['nees_cruise']:.3g} | {r['rejected']} |")
+        print(
+            f"| {r['scenario']} | {r['filter']} | {r['check']} | {_pct(r['transient'])} | {_pct(r['cruise'])} | "
+            f"{r['noise_transient']:.3g} | {r['noise_cruise']:.3g} | {r['nees_cruise']:.3g} | {r['rejected']} |"
+        )
     lo, hi = rs[0]["band"]
     states = rs[0]["states"]
     print(f"\nBlock: {', '.join(states)} ({len(states)} states), 95 % band {lo:.2f}-{hi:.2f}.\n")

@@ -26,16 +26,22 @@ SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "dsrv" / "step_re
 def main() -> None:
     out = Path(__file__).resolve().parent / "dsrv" / "dsrv_step.png"
     with tempfile.TemporaryDirectory() as d:
-        subprocess.run([sys.executable, "-m", "auvsim", "run", str(SCENARIO), "-o", "step.h5", "-q"], cwd=d, check=True,
-                       stdout=subprocess.DEVNULL)
+        subprocess.run(
+            [sys.executable, "-m", "auvsim", "run", str(SCENARIO), "-o", "step.h5", "-q"],
+            cwd=d,
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
         r = auvsim.open_run(Path(d) / "step.h5")
         t = r["time_s"].values
         st = r["plant_state"]
         z = r["plant_position_m"].sel(position="z").values
-        rows = [("stern plane [deg]", np.degrees(st.sel(state_var="delta").values)),
-                ("pitch [deg]", np.degrees(st.sel(state_var="theta").values)),
-                ("heave w [m/s]", st.sel(state_var="w").values),
-                ("depth [m]", z[0] - z)]
+        rows = [
+            ("stern plane [deg]", np.degrees(st.sel(state_var="delta").values)),
+            ("pitch [deg]", np.degrees(st.sel(state_var="theta").values)),
+            ("heave w [m/s]", st.sel(state_var="w").values),
+            ("depth [m]", z[0] - z),
+        ]
         r.close()
     fig, axes = plt.subplots(len(rows), 1, sharex=True, figsize=(7, 7))
     for ax, (label, v) in zip(axes, rows):

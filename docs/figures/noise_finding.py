@@ -60,15 +60,24 @@ CASES = [
     ("LTV, EKF (RK4), flat floor, altimeter noise 1e-4 m", ALTIMETER_CLEAN, (white, {"level": 1e-4})),
     ("  the same noise only before 20 s", ALTIMETER_CLEAN, (white, {"level": 1e-4, "before_s": 20.0})),
     ("  the same noise only from 20 s on", ALTIMETER_CLEAN, (white, {"level": 1e-4, "after_s": 20.0})),
-    ("  the same noise only from 20 to 45 s", ALTIMETER_CLEAN,
-     (white, {"level": 1e-4, "after_s": 20.0, "before_s": 45.0})),
+    (
+        "  the same noise only from 20 to 45 s",
+        ALTIMETER_CLEAN,
+        (white, {"level": 1e-4, "after_s": 20.0, "before_s": 45.0}),
+    ),
     ("  the same noise only from 45 s on", ALTIMETER_CLEAN, (white, {"level": 1e-4, "after_s": 45.0})),
-    ("LTV, EKF (RK4), flat floor, a 0.01 Hz sine of 1e-2 m on the reading", ALTIMETER_CLEAN,
-     (sine, {"level": 1e-2, "freq_hz": 0.01})),
+    (
+        "LTV, EKF (RK4), flat floor, a 0.01 Hz sine of 1e-2 m on the reading",
+        ALTIMETER_CLEAN,
+        (sine, {"level": 1e-2, "freq_hz": 0.01}),
+    ),
     ("LTV, true state, floor noise 1e-6 rad/s", {**TRUTH, "seafloor.sigma_radps": 1e-6}, None),
     ("LTV, true state, floor noise 1e-4 rad/s", {**TRUTH, "seafloor.sigma_radps": 1e-4}, None),
-    ("LTI, state-dependent weight, EKF (RK4), flat floor, altimeter noise 1e-4 m",
-     {**ALTIMETER_CLEAN, "controller.model": "lti"}, (white, {"level": 1e-4})),
+    (
+        "LTI, state-dependent weight, EKF (RK4), flat floor, altimeter noise 1e-4 m",
+        {**ALTIMETER_CLEAN, "controller.model": "lti"},
+        (white, {"level": 1e-4}),
+    ),
 ]
 
 
@@ -82,13 +91,19 @@ def run(changes: dict, reading=None) -> dict:
     b, t, kap = tr.beta_rad, tr.time_s, tr.state[:, 4]
     cyc = hunting_cycles(b, BETA_MAX, DT)
     late = t >= LATE_S
-    out = {"oscillation": oscillation(b, BETA_MAX, DT), "late": oscillation(b[late], BETA_MAX, DT),
-           "steady": s["oscillation_steady_rad"], "verdict": s["verdict"],
-           "first_s": math.nan, "last_s": math.nan, "kappa_first_m": math.nan, "kappa_last_m": math.nan}
+    out = {
+        "oscillation": oscillation(b, BETA_MAX, DT),
+        "late": oscillation(b[late], BETA_MAX, DT),
+        "steady": s["oscillation_steady_rad"],
+        "verdict": s["verdict"],
+        "first_s": math.nan,
+        "last_s": math.nan,
+        "kappa_first_m": math.nan,
+        "kappa_last_m": math.nan,
+    }
     if cyc:
         i0, i1 = min(c[2] for c in cyc), max(c[3] for c in cyc)
-        out.update(first_s=float(t[i0]), last_s=float(t[i1]), kappa_first_m=float(kap[i0]),
-                   kappa_last_m=float(kap[i1]))
+        out.update(first_s=float(t[i0]), last_s=float(t[i1]), kappa_first_m=float(kap[i0]), kappa_last_m=float(kap[i1]))
     return out
 
 
@@ -104,13 +119,17 @@ def _f(v, fmt):
 
 
 def main() -> None:
-    print("| case (fig. 6 at L = 3, 250 s) | oscillation, whole run [rad] | t >= 100 s | hunting from | to | "
-          "tracking error then | last 20 s | verdict |")
+    print(
+        "| case (fig. 6 at L = 3, 250 s) | oscillation, whole run [rad] | t >= 100 s | hunting from | to | "
+        "tracking error then | last 20 s | verdict |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for label, r in rows():
-        print(f"| {label} | {r['oscillation']:.2f} | {r['late']:.2f} | {_f(r['first_s'], '.1f')} s | "
-              f"{_f(r['last_s'], '.1f')} s | {_f(r['kappa_first_m'], '.1f')} to {_f(r['kappa_last_m'], '.1f')} m | "
-              f"{r['steady']:.2f} | {r['verdict']} |")
+        print(
+            f"| {label} | {r['oscillation']:.2f} | {r['late']:.2f} | {_f(r['first_s'], '.1f')} s | "
+            f"{_f(r['last_s'], '.1f')} s | {_f(r['kappa_first_m'], '.1f')} to {_f(r['kappa_last_m'], '.1f')} m | "
+            f"{r['steady']:.2f} | {r['verdict']} |"
+        )
 
 
 if __name__ == "__main__":

@@ -29,9 +29,17 @@ KEYS = ("oscillation_rad", "oscillation_steady_rad", "time_at_bound_s", "verdict
 def scenario(amplitude: float, hold: int, duration: float) -> dict:
     n = round(duration / DT)
     steps = [[round(k * DT, 10), amplitude if (k // hold) % 2 == 0 else -amplitude] for k in range(0, n, hold)]
-    return {"name": "square-wave", "duration_s": duration, "dt_s": DT, "seed": 0, "initial": {"offset_m": 0.0},
-            "reference": {"altitude_m": 50.0}, "seafloor": {"model": "flat"}, "estimator": {"kind": "truth"},
-            "controller": {"model": "open_loop", "steps": steps}}
+    return {
+        "name": "square-wave",
+        "duration_s": duration,
+        "dt_s": DT,
+        "seed": 0,
+        "initial": {"offset_m": 0.0},
+        "reference": {"altitude_m": 50.0},
+        "seafloor": {"model": "flat"},
+        "estimator": {"kind": "truth"},
+        "controller": {"model": "open_loop", "steps": steps},
+    }
 
 
 def oscillation_before_issue_33(beta: np.ndarray, beta_max: float) -> float:
@@ -61,13 +69,17 @@ def rows() -> list[tuple[str, dict]]:
 
 
 def main() -> None:
-    print("| rudder schedule | before (9143524) | verdict before | `oscillation_rad` | `oscillation_steady_rad` "
-          "(last 20 s) | verdict | time at the bound | max tracking error |")
+    print(
+        "| rudder schedule | before (9143524) | verdict before | `oscillation_rad` | `oscillation_steady_rad` "
+        "(last 20 s) | verdict | time at the bound | max tracking error |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for label, s in rows():
-        print(f"| {label} | {s['before']:.2f} | {s['verdict_before']} | {s['oscillation_rad']:.2f} | "
-              f"{s['oscillation_steady_rad']:.2f} | {s['verdict']} | {s['time_at_bound_s']:.0f} s | "
-              f"{s['max_abs_error_m']:.2f} m |")
+        print(
+            f"| {label} | {s['before']:.2f} | {s['verdict_before']} | {s['oscillation_rad']:.2f} | "
+            f"{s['oscillation_steady_rad']:.2f} | {s['verdict']} | {s['time_at_bound_s']:.0f} s | "
+            f"{s['max_abs_error_m']:.2f} m |"
+        )
 
 
 if __name__ == "__main__":

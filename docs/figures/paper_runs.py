@@ -29,9 +29,11 @@ def _f(v: float, fmt: str) -> str:
 
 
 def main() -> None:
-    print("| case | paper | auvsim verdict | settling [s] | max abs beta [rad] | TV beta [rad] | oscillation, "
-          "whole run [rad] | last 20 s | time at bound [s] | max abs theta [rad] | headed backward | "
-          "min altitude [m] |")
+    print(
+        "| case | paper | auvsim verdict | settling [s] | max abs beta [rad] | TV beta [rad] | oscillation, "
+        "whole run [rad] | last 20 s | time at bound [s] | max abs theta [rad] | headed backward | "
+        "min altitude [m] |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for stem, (label, paper) in CASES.items():
         s = auvsim.simulate(auvsim.load_scenario(ROOT / "scenarios" / "paper" / f"{stem}.yaml")).summary
@@ -39,9 +41,11 @@ def main() -> None:
         if verdict == "diverged":
             verdict += f" at {s['end_time_s']:.1f} s"
         back = f"yes ({s['backward_duration_s']:.1f} s)" if s["headed_backward"] == "yes" else "no"
-        print(f"| {label} | {paper} | {verdict} | {_f(s['settling_time_s'], '.1f')} | {s['max_abs_beta_rad']:.3f} | "
-              f"{s['tv_beta_rad']:.1f} | {s['oscillation_rad']:.2f} | {s['oscillation_steady_rad']:.2f} | "
-              f"{s['time_at_bound_s']:.1f} | {s['max_abs_theta_rad']:.2f} | {back} | {s['min_altitude_m']:.1f} |")
+        print(
+            f"| {label} | {paper} | {verdict} | {_f(s['settling_time_s'], '.1f')} | {s['max_abs_beta_rad']:.3f} | "
+            f"{s['tv_beta_rad']:.1f} | {s['oscillation_rad']:.2f} | {s['oscillation_steady_rad']:.2f} | "
+            f"{s['time_at_bound_s']:.1f} | {s['max_abs_theta_rad']:.2f} | {back} | {s['min_altitude_m']:.1f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -33,19 +33,29 @@ def rows() -> list[dict]:
             res = auvsim.simulate(sc)
             s = res.summary
             before = oscillation_before_issue_33(res.trajectory.beta_rad, sc.controller.beta_max_rad)
-            out.append({"scenario": f"{group}/{p.stem}", "before": before,
-                        "verdict_before": verdict_before(s, before, sc.metrics.oscillation_max_rad), **s})
+            out.append(
+                {
+                    "scenario": f"{group}/{p.stem}",
+                    "before": before,
+                    "verdict_before": verdict_before(s, before, sc.metrics.oscillation_max_rad),
+                    **s,
+                }
+            )
     return out
 
 
 def main() -> None:
-    print("| scenario | oscillation before (whole run) | verdict before | transient | steady (last 20 s) | "
-          "verdict | changed |")
+    print(
+        "| scenario | oscillation before (whole run) | verdict before | transient | steady (last 20 s) | "
+        "verdict | changed |"
+    )
     print("|---|---|---|---|---|---|---|")
     for r in rows():
         changed = "yes" if r["verdict"] != r["verdict_before"] else "no"
-        print(f"| {r['scenario']} | {r['before']:.2f} | {r['verdict_before']} | {r['oscillation_transient_rad']:.2f} | "
-              f"{r['oscillation_steady_rad']:.2f} | {r['verdict']} | {changed} |")
+        print(
+            f"| {r['scenario']} | {r['before']:.2f} | {r['verdict_before']} | {r['oscillation_transient_rad']:.2f} | "
+            f"{r['oscillation_steady_rad']:.2f} | {r['verdict']} | {changed} |"
+        )
 
 
 if __name__ == "__main__":

@@ -14,10 +14,22 @@ import errno
 import os
 from pathlib import Path
 
-from ...results.metrics import FIELDS, format_value, label as field_label
+from ...results.metrics import FIELDS, format_value
+from ...results.metrics import label as field_label
 from ...results.runfile import READ_ERRORS, ResultsError, open_results, probe_hdf5
-from .figures import (DPI, FIGSIZE, PALETTE, VERDICT_COLOURS, Figure, fig_estimation, fig_pitch, fig_region_map,
-                      fig_three_panel, fig_transient, sweep_figures)
+from .figures import (
+    DPI,
+    FIGSIZE,
+    PALETTE,
+    VERDICT_COLOURS,
+    Figure,
+    fig_estimation,
+    fig_pitch,
+    fig_region_map,
+    fig_three_panel,
+    fig_transient,
+    sweep_figures,
+)
 from .read import RUN_DATASETS, RUN_WIDTH, RunData, read_file, read_run_group
 from .render import CSS, Section, render_html, render_md, write_atomic
 from .size import size_figure
@@ -25,8 +37,7 @@ from .size import size_figure
 
 def _n_states(runs: list[RunData]) -> int | None:
     """The state count of the runs (their NEES band), None when they differ or are unknown."""
-    counts = {r.d["plant/state"].shape[1] for r in runs
-              if getattr(r.d.get("plant/state"), "ndim", 0) == 2}
+    counts = {r.d["plant/state"].shape[1] for r in runs if getattr(r.d.get("plant/state"), "ndim", 0) == 2}
     return counts.pop() if len(counts) == 1 else None
 
 
@@ -67,11 +78,16 @@ def comparison_table(runs: list[RunData]) -> tuple[str, list[str], list[list[str
     for k in FIELDS:
         if k == "verdict_rule":
             continue
-        row = [field_label(k, _n_states(runs)).strip(), format_value(k, first.summary[k]) if k in first.summary else "-"]
+        row = [
+            field_label(k, _n_states(runs)).strip(),
+            format_value(k, first.summary[k]) if k in first.summary else "-",
+        ]
         for r in runs[1:]:
             have = k in r.summary and k in first.summary
-            row += [format_value(k, r.summary[k]) if k in r.summary else "-",
-                    _difference(k, r.summary[k], first.summary[k]) if have else "-"]
+            row += [
+                format_value(k, r.summary[k]) if k in r.summary else "-",
+                _difference(k, r.summary[k], first.summary[k]) if have else "-",
+            ]
         rows.append(row)
     return f"Run versus run: differences to {first.label}", header, rows
 
@@ -88,7 +104,6 @@ def sweep_tables(state, roa_rows: list[dict] | None = None) -> list[tuple[str, l
     (and at most :data:`~.bounds.MAX_PROBABILITY_COLUMNS` offsets). ``roa_rows``: the
     :func:`auvsim.app.sweep.roa_table_rows` of ``state`` when already computed."""
     from ..tables import roa_cells
-
     from .bounds import MAX_PROBABILITY_COLUMNS
 
     header, rows, p_header, p_rows = roa_cells(state, roa_rows)
@@ -136,15 +151,17 @@ def build_report(paths: list[Path]) -> list[Section]:
             except ResultsError:
                 raise
             except READ_ERRORS as exc:
-                raise ResultsError(f"{p}: damaged or not a valid auvsim results file "
-                                   f"({type(exc).__name__}: {exc})") from None
+                raise ResultsError(
+                    f"{p}: damaged or not a valid auvsim results file ({type(exc).__name__}: {exc})"
+                ) from None
         interrupt.check()
         try:
             return _sections(runs, sweeps)
         except READ_ERRORS as exc:
             names = ", ".join(str(p) for p in paths)
-            raise ResultsError(f"{names}: a results file holds data that cannot be drawn "
-                               f"({type(exc).__name__}: {exc})") from None
+            raise ResultsError(
+                f"{names}: a results file holds data that cannot be drawn ({type(exc).__name__}: {exc})"
+            ) from None
     finally:
         for f in files:
             f.close()
@@ -160,9 +177,11 @@ def _sections(runs: list[RunData], sweeps: list) -> list[Section]:
         colours = {r.label: PALETTE[i % len(PALETTE)] for i, r in enumerate(runs)}
         sec = Section("Runs" if len(runs) > 1 else f"Run: {runs[0].label}")
         for r in runs:
-            sec.notes.append(f"{r.label}: {r.path}, auvsim {r.attrs.get('auvsim_version')}, seed {r.attrs.get('seed')}, "
-                             f"created {r.attrs.get('created')}; verdict {r.summary.get('verdict')} "
-                             f"({r.summary.get('end_detail', '')})")
+            sec.notes.append(
+                f"{r.label}: {r.path}, auvsim {r.attrs.get('auvsim_version')}, seed {r.attrs.get('seed')}, "
+                f"created {r.attrs.get('created')}; verdict {r.summary.get('verdict')} "
+                f"({r.summary.get('end_detail', '')})"
+            )
         sec.tables.append(run_table(runs))
         if len(runs) > 1:
             sec.tables.append(comparison_table(runs))
@@ -181,19 +200,25 @@ def _sections(runs: list[RunData], sweeps: list) -> list[Section]:
     for p, f, state, facts in sweeps:
         sec = Section(f"Sweep: {f.attrs.get('scenario_name', p.stem)}")
         axes = ", ".join(f"{k} ({len(v)} values)" for k, v in state.spec.axes.items())
-        sec.notes.append(f"{p}: axes {axes}; {state.spec.seeds} seed(s) per case; auvsim {f.attrs.get('auvsim_version')}, "
-                         f"created {f.attrs.get('created')}")
+        sec.notes.append(
+            f"{p}: axes {axes}; {state.spec.seeds} seed(s) per case; auvsim {f.attrs.get('auvsim_version')}, "
+            f"created {f.attrs.get('created')}"
+        )
         if not facts["complete"]:
-            sec.notes.append(f"PARTIAL sweep: {facts['grid_done']} of {facts['grid_cases']} grid cases finished "
-                             f"(and {facts['refined_cases']} refined cases); run the same sweep with --resume to complete it. "
-                             "Everything below describes the finished cases only.")
+            sec.notes.append(
+                f"PARTIAL sweep: {facts['grid_done']} of {facts['grid_cases']} grid cases finished "
+                f"(and {facts['refined_cases']} refined cases); run the same sweep with --resume to complete it. "
+                "Everything below describes the finished cases only."
+            )
         roa_rows = roa_table_rows(state)  # once, for the tables and the figures
         tables = sweep_tables(state, roa_rows)
         sec.tables.extend(tables)
         sec.notes.append(f"Table: {ROA_CAPTION}.")
         if state.spec.seeds > 1 and len(tables) == 1 and len(state.spec.axes.get(OFFSET_KEY, [])) > 1:
-            sec.notes.append(f"The convergence probability is not tabulated: more than {MAX_PROBABILITY_COLUMNS} "
-                             "offsets (the figure shows it).")
+            sec.notes.append(
+                f"The convergence probability is not tabulated: more than {MAX_PROBABILITY_COLUMNS} "
+                "offsets (the figure shows it)."
+            )
         stem = _stem(p, used_s)
         sec.figures.extend(sweep_figures(state, f, stem, facts, roa_rows))
         sec.figures.extend(fg for fg in [size_figure(state, stem)] if fg is not None)
@@ -285,7 +310,31 @@ def write_sections(out_dir: Path, sections, title: str, fmt: str) -> Path:
     return target
 
 
-__all__ = ["CSS", "DPI", "FIGSIZE", "PALETTE", "RUN_DATASETS", "RUN_WIDTH", "VERDICT_COLOURS", "Figure", "RunData",
-           "Section", "build_report", "comparison_table", "fig_estimation", "fig_pitch", "fig_region_map", "fig_three_panel",
-           "fig_transient", "read_file", "read_run_group",
-           "render_html", "render_md", "run_table", "sweep_figures", "sweep_tables", "write_atomic", "write_report"]
+__all__ = [
+    "CSS",
+    "DPI",
+    "FIGSIZE",
+    "PALETTE",
+    "RUN_DATASETS",
+    "RUN_WIDTH",
+    "VERDICT_COLOURS",
+    "Figure",
+    "RunData",
+    "Section",
+    "build_report",
+    "comparison_table",
+    "fig_estimation",
+    "fig_pitch",
+    "fig_region_map",
+    "fig_three_panel",
+    "fig_transient",
+    "read_file",
+    "read_run_group",
+    "render_html",
+    "render_md",
+    "run_table",
+    "sweep_figures",
+    "sweep_tables",
+    "write_atomic",
+    "write_report",
+]

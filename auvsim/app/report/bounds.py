@@ -55,8 +55,9 @@ def check_sweep(f, path: str) -> None:
     for name in ("sweep_spec", "scenario_yaml"):
         size = _text_bytes(f, name)
         if size > MAX_SPEC_BYTES:
-            raise ResultsError(f"{path}: too large to report: attribute {name} of {size} bytes "
-                               f"(at most {MAX_SPEC_BYTES})")
+            raise ResultsError(
+                f"{path}: too large to report: attribute {name} of {size} bytes (at most {MAX_SPEC_BYTES})"
+            )
     from ..sweep.spec import stored_axes
 
     def damaged(attr: str, why: str) -> ResultsError:
@@ -82,15 +83,18 @@ def check_sweep(f, path: str) -> None:
     if total > MAX_CASES:
         named = [f"{v} ({k[:60]})" for k, v in lengths.items()]
         sizes = " x ".join(named[:6]) + (f" x ... ({len(named)} axes)" if len(named) > 6 else "")
-        raise ResultsError(f"{path}: too large to report: its axes describe {total} cases ({sizes} values, "
-                           f"{seeds} seed(s)); auvsim sweep writes at most {MAX_CASES}")
+        raise ResultsError(
+            f"{path}: too large to report: its axes describe {total} cases ({sizes} values, "
+            f"{seeds} seed(s)); auvsim sweep writes at most {MAX_CASES}"
+        )
     import numpy as np
 
     grid = f.attrs.get("n_grid_cases")
     grid = grid.item() if isinstance(grid, np.generic) else grid
     if isinstance(grid, bool) or not isinstance(grid, int):
-        raise damaged("n_grid_cases", f"{'missing' if grid is None else repr(grid)[:60]}, expected the number "
-                                      "of the grid's cases")
+        raise damaged(
+            "n_grid_cases", f"{'missing' if grid is None else repr(grid)[:60]}, expected the number of the grid's cases"
+        )
     if grid != total:  # what the driver writes: the grid is every combination of the axes, times the seeds
         raise damaged("n_grid_cases", f"{grid} grid cases, where the axes of sweep_spec describe {total}")
 
@@ -99,5 +103,6 @@ def shown(items: list, what: str = "configurations") -> tuple[list, str]:
     """The first :data:`MAX_FIGURE_CONFIGS` of ``items`` and a caption note when some are left out."""
     if len(items) <= MAX_FIGURE_CONFIGS:
         return items, ""
-    return items[:MAX_FIGURE_CONFIGS], (f" Only the first {MAX_FIGURE_CONFIGS} of {len(items)} {what} are drawn "
-                                        "(the table lists them all).")
+    return items[:MAX_FIGURE_CONFIGS], (
+        f" Only the first {MAX_FIGURE_CONFIGS} of {len(items)} {what} are drawn (the table lists them all)."
+    )

@@ -31,15 +31,30 @@ class RunData:
     beta_max_rad: float
 
 
-RUN_DATASETS = ("time_s", "plant/state", "plant/altitude_m", "plant/position_m", "seafloor/height_m",
-                "estimate/state", "estimate/covariance_diag", "control/beta_rad", "control/input_weight",
-                "solver/status", "solver/solve_time_s", "step_time_s")
+RUN_DATASETS = (
+    "time_s",
+    "plant/state",
+    "plant/altitude_m",
+    "plant/position_m",
+    "seafloor/height_m",
+    "estimate/state",
+    "estimate/covariance_diag",
+    "control/beta_rad",
+    "control/input_weight",
+    "solver/status",
+    "solver/solve_time_s",
+    "step_time_s",
+)
 
 
 # the columns of each 2-D dataset; "state" is the run's state count: the paper's six, or the length of the
 # file's state_var labels (a vehicle model with further states: the paper's six lead, auvsim.vehicle.composed)
-RUN_WIDTH = {"plant/state": "state", "plant/position_m": 2, "estimate/state": "state",
-             "estimate/covariance_diag": "state"}
+RUN_WIDTH = {
+    "plant/state": "state",
+    "plant/position_m": 2,
+    "estimate/state": "state",
+    "estimate/covariance_diag": "state",
+}
 PAPER_STATES = 6
 MAX_STATES = 64  # more state columns than any vehicle model would have: a damaged label dataset
 
@@ -52,8 +67,9 @@ def _state_width(g, path: str) -> int:
     if not isinstance(labels, h5py.Dataset):
         return PAPER_STATES
     if labels.ndim != 1 or not PAPER_STATES <= labels.shape[0] <= MAX_STATES:
-        raise ResultsError(f"{path}: dataset state_var has shape {labels.shape}, expected {PAPER_STATES} to "
-                           f"{MAX_STATES} state labels")
+        raise ResultsError(
+            f"{path}: dataset state_var has shape {labels.shape}, expected {PAPER_STATES} to {MAX_STATES} state labels"
+        )
     return int(labels.shape[0])
 
 
@@ -70,8 +86,10 @@ def read_run_group(g, path: str) -> dict:
         ds = g[name]
         size = math.prod(ds.shape or ()) * ds.dtype.itemsize
         if size > MAX_DATASET_BYTES:
-            raise ResultsError(f"{path}: too large to report: dataset {name} of shape {ds.shape} ({size} bytes; "
-                               f"at most {MAX_DATASET_BYTES})")
+            raise ResultsError(
+                f"{path}: too large to report: dataset {name} of shape {ds.shape} ({size} bytes; "
+                f"at most {MAX_DATASET_BYTES})"
+            )
     d = {n: np.asarray(g[n][()]) for n in RUN_DATASETS}
     n = d["time_s"].shape[0] if d["time_s"].ndim == 1 else -1
     nx = _state_width(g, path)
@@ -81,8 +99,12 @@ def read_run_group(g, path: str) -> dict:
         if n < 1 or a.shape != want or a.dtype.kind not in "fiu":
             raise ResultsError(f"{path}: dataset {name} has shape {a.shape} ({a.dtype}), expected {want} numbers")
     fan = g.get("prediction/state")  # output.predictions (optional): drawn when its shape fits
-    if isinstance(fan, h5py.Dataset) and fan.ndim == 3 and fan.dtype.kind == "f" \
-            and math.prod(fan.shape) * fan.dtype.itemsize <= MAX_DATASET_BYTES:
+    if (
+        isinstance(fan, h5py.Dataset)
+        and fan.ndim == 3
+        and fan.dtype.kind == "f"
+        and math.prod(fan.shape) * fan.dtype.itemsize <= MAX_DATASET_BYTES
+    ):
         d["prediction/state"] = np.asarray(fan[()])
     return d
 
@@ -94,8 +116,7 @@ def _number_attr(g, name: str, path: str, positive: bool = False) -> float | Non
         return None
     v = g.attrs[name]
     v = v.item() if isinstance(v, np.generic) else v
-    if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
-            or (positive and v <= 0)):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (positive and v <= 0):
         raise ResultsError(f"{path}: attribute {name} is {v!r}, expected a finite number{' > 0' if positive else ''}")
     return float(v)
 
@@ -150,8 +171,9 @@ def read_file(p: Path, f, runs: list, sweeps: list, mode: str = "full") -> None:
             raise ResultsError(f"{p}: run file without a summary; the file may be truncated")
         summary = read_summary(f)
         d = read_run_group(f, str(p))
-        runs.append(RunData(label, str(p), attrs, summary, d, reference_altitude(f, d, str(p)),
-                            beta_max(f, attrs, str(p))))
+        runs.append(
+            RunData(label, str(p), attrs, summary, d, reference_altitude(f, d, str(p)), beta_max(f, attrs, str(p)))
+        )
     elif kind == "sweep":
         if not isinstance(f.get("cases_data"), h5py.Group) or not isinstance(f.get("cases"), h5py.Dataset):
             raise ResultsError(f"{p}: sweep file without its cases; the file may be truncated")

@@ -35,8 +35,10 @@ def size_figure(state, stem: str) -> Figure | None:
     for j, (other, by_size) in enumerate(drawn):
         sizes = sorted(by_size)
         osc = [_median([(r.summary or {}).get("oscillation_rad") for r in by_size[L]]) for L in sizes]
-        settle = [_median([(r.summary or {}).get("settling_time_s") for r in by_size[L] if is_converged(r.verdict)])
-                  for L in sizes]
+        settle = [
+            _median([(r.summary or {}).get("settling_time_s") for r in by_size[L] if is_converged(r.verdict)])
+            for L in sizes
+        ]
         label = ", ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in other) or "base"
         c = PALETTE[j % len(PALETTE)]
         ax[0].plot(sizes, osc, "o-", color=c, label=label)
@@ -44,13 +46,20 @@ def size_figure(state, stem: str) -> Figure | None:
     ax[0].set_yscale("symlog", linthresh=1.0)
     ax[0].axhline(1.0, color="k", lw=0.7, ls=":")
     ax[0].set(ylabel="input oscillation [rad]", title="input oscillation against vehicle size (dotted: threshold)")
-    ax[1].set(ylabel="settling time [s]", xlabel="vehicle length scale L (x the file's size)",
-              title="settling time of converged cases against vehicle size")
+    ax[1].set(
+        ylabel="settling time [s]",
+        xlabel="vehicle length scale L (x the file's size)",
+        title="settling time of converged cases against vehicle size",
+    )
     if len(drawn) <= MAX_LEGEND:
         ax[0].legend(loc="upper right", fontsize=8)
-    return Figure(f"{stem}_size", "Oscillation and settling time against vehicle size",
-                  "Median over the swept offsets of each size; settling time over converged cases only. "
-                  "The verdict calls a converged run oscillating above the dotted line." + more, _png(fig))
+    return Figure(
+        f"{stem}_size",
+        "Oscillation and settling time against vehicle size",
+        "Median over the swept offsets of each size; settling time over converged cases only. "
+        "The verdict calls a converged run oscillating above the dotted line." + more,
+        _png(fig),
+    )
 
 
 def _median(vals) -> float:

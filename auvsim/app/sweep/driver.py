@@ -17,10 +17,19 @@ from .spec import Case, SweepSpec, case_data, expand, make_case, parse_scalar, v
 from .store import ROW_FIGURES, Row, SweepFile, SweepState, check_journal, make_row, row_dtype
 
 
-def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resume: bool, force: bool,
-              refine: bool, progress=None, allow_long: bool = False,
-              option_names: tuple[str, str] = ("--resume", "--force"),
-              resolution: Resolution | None = None) -> SweepState:
+def run_sweep(
+    spec: SweepSpec,
+    output: Path,
+    executor,
+    summary_only: bool,
+    resume: bool,
+    force: bool,
+    refine: bool,
+    progress=None,
+    allow_long: bool = False,
+    option_names: tuple[str, str] = ("--resume", "--force"),
+    resolution: Resolution | None = None,
+) -> SweepState:
     """Run the sweep and write ``output``. ``progress(done, total, failures)`` if given;
     ``resolution``: what ``refine`` refines to (:class:`.roa2d.Resolution`: the offset's resolution,
     default :data:`.roa.REFINE_TOL_M`, and the second axis of a two-dimensional region);
@@ -28,8 +37,9 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     the output's lock and its journal's (:mod:`auvsim.results.outlock`) are held from before the first
     case to the end."""
     try:
-        state = _run_checked(spec, output, executor, summary_only, resume, force, refine, progress, allow_long,
-                             option_names, resolution)
+        state = _run_checked(
+            spec, output, executor, summary_only, resume, force, refine, progress, allow_long, option_names, resolution
+        )
     finally:  # one worker pool (or Dask client) served the grid and every refine round, or the checks refused
         close = getattr(executor, "close", None)
         if close is not None:
@@ -38,8 +48,9 @@ def run_sweep(spec: SweepSpec, output: Path, executor, summary_only: bool, resum
     return state
 
 
-def _run_checked(spec, output, executor, summary_only, resume, force, refine, progress, allow_long, option_names,
-                 resolution):
+def _run_checked(
+    spec, output, executor, summary_only, resume, force, refine, progress, allow_long, option_names, resolution
+):
     """:func:`run_sweep` once its pool is starting: the checks, then the sweep under its locks."""
     from ...results.runfile import OutputError, check_output_path, journal_path
     from ..runner import input_paths
@@ -65,14 +76,17 @@ def _run_checked(spec, output, executor, summary_only, resume, force, refine, pr
     with output_lock(output), output_lock(journal_path(output)):
         if output.exists() and not (resume or force):
             resume_name, force_name = option_names
-            raise OutputError(f"{output}: already exists; use {resume_name} to complete it or {force_name} to start "
-                              "again")
-        return _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs,
-                           resolution or Resolution())
+            raise OutputError(
+                f"{output}: already exists; use {resume_name} to complete it or {force_name} to start again"
+            )
+        return _run_locked(
+            spec, output, executor, summary_only, resume, refine, progress, cases, inputs, resolution or Resolution()
+        )
 
 
-def _run_locked(spec, output, executor, summary_only, resume, refine, progress, cases, inputs,
-                resolution: Resolution) -> SweepState:
+def _run_locked(
+    spec, output, executor, summary_only, resume, refine, progress, cases, inputs, resolution: Resolution
+) -> SweepState:
     """The sweep once its output is locked (see :func:`run_sweep`)."""
     from ... import __version__
     from ...results.runfile import SCHEMA_VERSION
@@ -97,7 +111,7 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
         "n_grid_cases": len(cases),
         "summary_only": summary_only,
         "refine": refine,
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "piqp_version": piqp.__version__,
         "numerics_platform": numerics_platform(),
     }
@@ -115,8 +129,9 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
     if done is not None:
         for r in sf.rows_from_file():
             c = by_key.get(r["key"]) or case_from_row(spec, r)
-            state.rows[c.key] = Row(c, r["verdict"], {f: r.get(f, math.nan) for f in ROW_FIGURES}, r["error"],
-                                    r["wall_time_s"])
+            state.rows[c.key] = Row(
+                c, r["verdict"], {f: r.get(f, math.nan) for f in ROW_FIGURES}, r["error"], r["wall_time_s"]
+            )
         todo = [c for c in cases if c.key not in done]
     else:
         todo = cases
@@ -126,6 +141,7 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
     counter = {"done": len(state.rows), "total": total, "failures": failures}
     complete = False
     try:
+
         def handle(batch: list[Case]):
             keyed = {c.key: c for c in batch}
 
@@ -145,8 +161,16 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
                 if progress is not None:
                     progress(counter["done"], counter["total"], counter["failures"])
 
-            payloads = [{"key": c.key, "data": case_data(spec, c), "source": spec.source,
-                         "base_dir": str(spec.base_dir), "summary_only": summary_only} for c in batch]
+            payloads = [
+                {
+                    "key": c.key,
+                    "data": case_data(spec, c),
+                    "source": spec.source,
+                    "base_dir": str(spec.base_dir),
+                    "summary_only": summary_only,
+                }
+                for c in batch
+            ]
             if payloads:
                 executor.run(payloads, on_result)
 
@@ -156,8 +180,11 @@ def _run_locked(spec, output, executor, summary_only, resume, refine, progress, 
             progress(counter["done"], counter["total"], counter["failures"])
         handle(todo)
         while refine:  # each round from the cases that ran (so --resume goes on where it stopped)
-            batch = (plane_refinement_round(spec, state.rows, resolution) if resolution.plane
-                     else refinement_round(spec, state.rows, resolution.offset, resolution.follow))
+            batch = (
+                plane_refinement_round(spec, state.rows, resolution)
+                if resolution.plane
+                else refinement_round(spec, state.rows, resolution.offset, resolution.follow)
+            )
             if not batch:
                 break
             note = refined_cap_note(sum(r.case.refined for r in state.rows.values()) + len(batch))
@@ -208,10 +235,17 @@ def _write_failed(output: Path, exc: OSError, done: int, total: int):
     from ...results.runfile import OutputError
 
     journal = output.with_name(output.name + ".journal")
-    kept = (f"the {done} finished cases are kept in {journal}; when there is space, the same command with "
-            "--resume completes the sweep") if done else "no case had finished"
-    return OutputError(f"{output}: cannot write ({exc.strerror or exc}) after {done} of {total} cases; the output "
-                       f"was removed; {kept}")
+    kept = (
+        (
+            f"the {done} finished cases are kept in {journal}; when there is space, the same command with "
+            "--resume completes the sweep"
+        )
+        if done
+        else "no case had finished"
+    )
+    return OutputError(
+        f"{output}: cannot write ({exc.strerror or exc}) after {done} of {total} cases; the output was removed; {kept}"
+    )
 
 
 def case_from_row(spec: SweepSpec, r: dict) -> Case:
@@ -234,7 +268,6 @@ def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
     import yaml
 
     from ...core import yamlsafe
-
     from ...results.runfile import ResultsError
 
     try:
@@ -243,16 +276,21 @@ def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
         base = yamlsafe.load(text) or {}
         base = dict(base) if isinstance(base, dict) else {}
         base.pop("sweep", None)
-        spec = SweepSpec(source, text, base, Path(source).parent, {k: list(v) for k, v in meta["axes"].items()},
-                         int(meta["seeds"]))
+        spec = SweepSpec(
+            source, text, base, Path(source).parent, {k: list(v) for k, v in meta["axes"].items()}, int(meta["seeds"])
+        )
         table = f["cases"][:]
     except (KeyError, ValueError, TypeError, OSError, yaml.YAMLError) as exc:
         raise ResultsError(f"{source}: a sweep file with missing or damaged parts ({exc})") from None
     state = SweepState(spec)
     names = table.dtype.names
     # column by column (text decoded), then one dict per row: fast for 100,000s of rows
-    cols = [[v.decode() if isinstance(v, bytes) else v for v in table[n].tolist()] if table.dtype[n].kind == "S"
-            else table[n].tolist() for n in names]
+    cols = [
+        [v.decode() if isinstance(v, bytes) else v for v in table[n].tolist()]
+        if table.dtype[n].kind == "S"
+        else table[n].tolist()
+        for n in names
+    ]
     for rec in zip(*cols):
         r = dict(zip(names, rec))
         if not r["key"]:  # a row whose write was cut short by a kill (--resume removes it)
@@ -260,12 +298,18 @@ def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
         try:
             c = case_from_row(spec, r)
         except ScenarioError as exc:  # a damaged axis value in the table (it is text parsed again)
-            raise ResultsError(f"{source}: a sweep file with missing or damaged parts (cases table: "
-                               f"{'; '.join(exc.problems)})") from None
-        state.rows[c.key] = Row(c, r["verdict"], {k: r.get(k, math.nan) for k in ROW_FIGURES}, r["error"],
-                                r["wall_time_s"])
+            raise ResultsError(
+                f"{source}: a sweep file with missing or damaged parts (cases table: {'; '.join(exc.problems)})"
+            ) from None
+        state.rows[c.key] = Row(
+            c, r["verdict"], {k: r.get(k, math.nan) for k in ROW_FIGURES}, r["error"], r["wall_time_s"]
+        )
     grid = int(f.attrs.get("n_grid_cases", 0))
     grid_done = sum(1 for r in state.rows.values() if not r.case.refined)
-    facts = {"complete": bool(f.attrs.get("complete", False)), "grid_cases": grid, "grid_done": grid_done,
-             "refined_cases": len(state.rows) - grid_done}
+    facts = {
+        "complete": bool(f.attrs.get("complete", False)),
+        "grid_cases": grid,
+        "grid_done": grid_done,
+        "refined_cases": len(state.rows) - grid_done,
+    }
     return state, facts

@@ -20,8 +20,13 @@ from ...scenario import ScenarioError, scenario_from_dict
 
 # modules every worker imports as it starts, before its first case (auvsim.app.sweep.warm last: the
 # worker then runs one short closed loop, so that its first case is as fast as the next ones)
-WORKER_PRELOAD = ["auvsim.app.runner", "auvsim.world.plant", "auvsim.mpc.linear", "auvsim.estimation.ekf",
-                  "auvsim.app.sweep.warm"]
+WORKER_PRELOAD = [
+    "auvsim.app.runner",
+    "auvsim.world.plant",
+    "auvsim.mpc.linear",
+    "auvsim.estimation.ekf",
+    "auvsim.app.sweep.warm",
+]
 FORKSERVER_PRELOAD = WORKER_PRELOAD  # its name up to auvsim 0.4 (a forkserver imported it)
 
 
@@ -141,9 +146,9 @@ def _spawning():
     this process named as their sweep in the environment they inherit (:data:`.lifeline.ENV`:
     how :func:`helpers` knows them); both as they were afterwards (a signal that came meanwhile
     is delivered right after)."""
-    from .lifeline import ENV
-
     from multiprocessing import resource_tracker
+
+    from .lifeline import ENV
 
     held = signal.pthread_sigmask(signal.SIG_BLOCK, HELPERS_BLOCK)
     before = os.environ.get(ENV)
@@ -332,8 +337,12 @@ class LocalExecutor:
         if self._warm_vehicle is not None:
             env[VEHICLE_ENV] = self._warm_vehicle
         with _spawning():  # the pool's resource tracker starts with the pool, its workers at the first task
-            pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_worker_init,
-                                       initargs=(os.getpid(), tuple(WORKER_PRELOAD)), env=env)
+            pool = ProcessPoolExecutor(
+                max_workers=self.workers,
+                initializer=_worker_init,
+                initargs=(os.getpid(), tuple(WORKER_PRELOAD)),
+                env=env,
+            )
             pool.submit(_started)
         return pool
 
@@ -365,9 +374,15 @@ class LocalExecutor:
                             inflight[self._submit(pool, chunk)] = chunk
                 except BrokenProcessPool as exc:  # the pool died before taking the chunk
                     if alone:  # that case breaks a fresh pool on its own: an error case
-                        on_result({"key": chunk[0]["key"], "summary": None, "trajectory": None,
-                                   "error": _died("the worker process died while starting this case", exc),
-                                   "wall_time_s": math.nan})
+                        on_result(
+                            {
+                                "key": chunk[0]["key"],
+                                "summary": None,
+                                "trajectory": None,
+                                "error": _died("the worker process died while starting this case", exc),
+                                "wall_time_s": math.nan,
+                            }
+                        )
                     else:
                         pending.extend(reversed(chunk))
                     broken = True
@@ -383,9 +398,15 @@ class LocalExecutor:
                     except BrokenProcessPool as exc:
                         broken = True
                         if alone:
-                            on_result({"key": chunk[0]["key"], "summary": None, "trajectory": None,
-                                       "error": _died("the worker process died while running this case", exc),
-                                       "wall_time_s": math.nan})
+                            on_result(
+                                {
+                                    "key": chunk[0]["key"],
+                                    "summary": None,
+                                    "trajectory": None,
+                                    "error": _died("the worker process died while running this case", exc),
+                                    "wall_time_s": math.nan,
+                                }
+                            )
                         else:
                             suspects.extend(chunk)
                         continue
@@ -441,8 +462,9 @@ class DaskExecutor:
             raise ScenarioError(["--dask: Dask is not installed; pip install 'auvsim[dask]'"]) from None
         if self._client is None:
             try:
-                self._client = (Client(self.address, timeout="10s") if isinstance(self.address, str)
-                                else Client(self.address))
+                self._client = (
+                    Client(self.address, timeout="10s") if isinstance(self.address, str) else Client(self.address)
+                )
             except (OSError, TimeoutError, ValueError) as exc:
                 raise ScenarioError([f"--dask {self.address}: cannot connect to the scheduler ({exc})"]) from None
         return self._client
@@ -454,8 +476,10 @@ class DaskExecutor:
         from dask.distributed import as_completed
 
         client = self._connect()
-        futs = {client.submit(run_case, p, key=f"auvsim-{p['key']}-{os.getpid()}-{time.monotonic_ns()}", pure=False): p
-                for p in payloads}
+        futs = {
+            client.submit(run_case, p, key=f"auvsim-{p['key']}-{os.getpid()}-{time.monotonic_ns()}", pure=False): p
+            for p in payloads
+        }
         try:
             ac = as_completed(futs)
             while not ac.is_empty():
@@ -470,8 +494,13 @@ class DaskExecutor:
                     try:
                         result = fut.result()
                     except Exception as exc:  # noqa: BLE001 - KilledWorker and the like
-                        result = {"key": p["key"], "summary": None, "trajectory": None,
-                                  "error": f"{type(exc).__name__}: {exc}", "wall_time_s": math.nan}
+                        result = {
+                            "key": p["key"],
+                            "summary": None,
+                            "trajectory": None,
+                            "error": f"{type(exc).__name__}: {exc}",
+                            "wall_time_s": math.nan,
+                        }
                     on_result(result)
         except BaseException:
             client.cancel(list(futs))

@@ -16,6 +16,7 @@ from pathlib import Path
 @dataclass(frozen=True)
 class InputFile:
     """One input file: its role, the name the scenario gives it, its bytes' SHA-256 and its text."""
+
     role: str
     name: str
     sha256: str
@@ -52,14 +53,15 @@ def changed_inputs(stored: str | None, current) -> list[str]:
         return ["the stored list of input files is damaged"]
     new = {(i.role, i.name): i.sha256 for i in current}
     out = []
-    for (role, name) in sorted(old.keys() | new.keys()):
+    for role, name in sorted(old.keys() | new.keys()):
         if (role, name) not in new:
             out.append(f"{role} {name} is no longer used")
         elif (role, name) not in old:
             out.append(f"{role} {name} is new")
         elif old[(role, name)] != new[(role, name)]:
-            out.append(f"{role} {name} was edited (SHA-256 {old[(role, name)][:12]}... is now "
-                       f"{new[(role, name)][:12]}...)")
+            out.append(
+                f"{role} {name} was edited (SHA-256 {old[(role, name)][:12]}... is now {new[(role, name)][:12]}...)"
+            )
     return out
 
 

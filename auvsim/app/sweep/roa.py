@@ -45,8 +45,11 @@ def is_safe(row: Row) -> bool:
     s = row.summary or {}
     viol = s.get("state_bound_violation_max", math.nan)
     back = s.get("backward_duration_s", 0.0)
-    return (is_converged(row.verdict) and not (back > 0)
-            and (viol is None or (isinstance(viol, float) and math.isnan(viol)) or viol <= 0))
+    return (
+        is_converged(row.verdict)
+        and not (back > 0)
+        and (viol is None or (isinstance(viol, float) and math.isnan(viol)) or viol <= 0)
+    )
 
 
 def offset_verdicts(spec: SweepSpec, rows: dict[str, Row], config: tuple, label=None) -> dict[float, list[str]]:
@@ -132,8 +135,9 @@ def region_labels(rows: list[Row], i_off: int, name: str) -> dict[float, list[st
     return _by_offset(rows, i_off, lambda r: r.verdict)
 
 
-def refinement_round(spec: SweepSpec, rows: dict[str, Row], tol: float = REFINE_TOL_M,
-                     regions: tuple[str, ...] = ("attraction",)) -> list[Case]:
+def refinement_round(
+    spec: SweepSpec, rows: dict[str, Row], tol: float = REFINE_TOL_M, regions: tuple[str, ...] = ("attraction",)
+) -> list[Case]:
     """Cases for the next bisection step of every open boundary bracket (wider than ``tol``) of the
     interval around the smallest |offset| of each region in ``regions`` ("attraction", "safe",
     "smooth")."""
@@ -202,8 +206,11 @@ def roa_table_rows(state: SweepState) -> list[dict]:
             entry["roa_safe"] = region(safe_v)
             entry["roa_smooth"] = region(allv, ok=lambda v: v == "converged")
             # the regions as sets of intervals (all cases, refined ones included)
-            entry["regions"] = {"attraction": intervals(allv), "safe": intervals(safe_v),
-                                "smooth": intervals(allv, ok=lambda v: v == "converged")}
+            entry["regions"] = {
+                "attraction": intervals(allv),
+                "safe": intervals(safe_v),
+                "smooth": intervals(allv, ok=lambda v: v == "converged"),
+            }
             entry["paper_offsets"] = {o: membership(o, allv) for o in PAPER_OFFSETS_M}
             entry["probability"] = {o: sum(is_converged(v) for v in vs) / len(vs) for o, vs in allv.items()}
         out.append(entry)
@@ -217,8 +224,13 @@ def regions_record(state: SweepState) -> list[dict]:
     out = []
     for r in roa_table_rows(state):
         if "regions" in r:
-            out.append({"config": r["config"], **{k: [list(iv) for iv in v] for k, v in r["regions"].items()},
-                        "paper_offsets": {f"{o:g}": m for o, m in r["paper_offsets"].items()}})
+            out.append(
+                {
+                    "config": r["config"],
+                    **{k: [list(iv) for iv in v] for k, v in r["regions"].items()},
+                    "paper_offsets": {f"{o:g}": m for o, m in r["paper_offsets"].items()},
+                }
+            )
     return out
 
 
@@ -244,9 +256,15 @@ def consistency_rows(state: SweepState) -> list[dict]:
         if rows:
             n = state_count(spec, rows[0].case)
             lo, hi = chi2_ppf([0.025, 0.975], n * spec.seeds) / spec.seeds
-            out.append({"config": dict(zip([k for k in spec.axes if k != OFFSET_KEY], config)), "runs": len(rows),
-                        "transient": _mean([r.summary.get("nees_mean_transient") for r in rows]),
-                        "cruise": _mean([r.summary.get("nees_mean_cruise") for r in rows]), "band": (lo, hi)})
+            out.append(
+                {
+                    "config": dict(zip([k for k in spec.axes if k != OFFSET_KEY], config)),
+                    "runs": len(rows),
+                    "transient": _mean([r.summary.get("nees_mean_transient") for r in rows]),
+                    "cruise": _mean([r.summary.get("nees_mean_cruise") for r in rows]),
+                    "band": (lo, hi),
+                }
+            )
     return out
 
 

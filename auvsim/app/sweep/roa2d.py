@@ -85,8 +85,12 @@ class Resolution:
             d = dict(rec["axes"])
             follow = tuple(rec.get("follow", ("attraction",)))
             res = float(d.pop(OFFSET_KEY))
-            if (not (math.isfinite(res) and res > 0) or len(d) > 1 or not follow
-                    or any(r not in REGIONS for r in follow)):
+            if (
+                not (math.isfinite(res) and res > 0)
+                or len(d) > 1
+                or not follow
+                or any(r not in REGIONS for r in follow)
+            ):
                 return None
             if not d:
                 return cls(res, follow=follow)
@@ -114,8 +118,12 @@ def stored_resolution(text, spec: SweepSpec) -> Resolution | None:
         raise ValueError(f"attribute refine_resolution_json is not a resolution per axis ({str(text)[:80]!r})")
     if OFFSET_KEY not in spec.axes or not numeric_values(spec.axes[OFFSET_KEY]):
         raise ValueError("attribute refine_resolution_json refines an offset axis the sweep does not have")
-    if res.plane and (res.key not in spec.axes or res.key == OFFSET_KEY or not numeric_values(spec.axes[res.key])
-                      or len(spec.axes[res.key]) < 2):
+    if res.plane and (
+        res.key not in spec.axes
+        or res.key == OFFSET_KEY
+        or not numeric_values(spec.axes[res.key])
+        or len(spec.axes[res.key]) < 2
+    ):
         raise ValueError(f"attribute refine_resolution_json names {res.key[:80]!r}, not a numeric axis of the sweep")
     return res
 
@@ -145,8 +153,7 @@ def parse_regions(text: str, where: str = "--refine-regions") -> tuple[str, ...]
         return REGIONS
     bad = [n for n in names if n not in REGIONS]
     if bad or not names:
-        raise ScenarioError([f"{where}: expected all or some of {', '.join(REGIONS)} (comma-separated), got "
-                             f"{text!r}"])
+        raise ScenarioError([f"{where}: expected all or some of {', '.join(REGIONS)} (comma-separated), got {text!r}"])
     return tuple(r for r in REGIONS if r in names)
 
 
@@ -157,8 +164,9 @@ def initial_keys() -> list[str]:
     return [PLANE_PREFIX + k for k in Initial.model_fields if PLANE_PREFIX + k != OFFSET_KEY]
 
 
-def parse_resolution(items: list[str], spec: SweepSpec, where: str = "--resolution",
-                     follow: tuple[str, ...] = ("attraction",)) -> Resolution:
+def parse_resolution(
+    items: list[str], spec: SweepSpec, where: str = "--resolution", follow: tuple[str, ...] = ("attraction",)
+) -> Resolution:
     """``--resolution`` as given (repeatable; items may be comma-separated): ``R``, the offset's
     resolution in m, or ``KEY=R`` for an axis; a second axis (an initial-state key swept with
     ``--set``, two values or more) makes the region two-dimensional. ``follow``: the regions whose
@@ -184,8 +192,10 @@ def parse_resolution(items: list[str], spec: SweepSpec, where: str = "--resoluti
             offset = r
             continue
         if not key.startswith(PLANE_PREFIX) or key not in initial_keys():
-            problems.append(f"{w}: the second axis of a region must be an initial-state key "
-                            f"({', '.join(initial_keys())}), not {key}")
+            problems.append(
+                f"{w}: the second axis of a region must be an initial-state key "
+                f"({', '.join(initial_keys())}), not {key}"
+            )
         elif key not in spec.axes:
             problems.append(f"{w}: {key} is not an axis of the sweep; sweep it with --set {key}=V1,V2,...")
         elif not numeric_values(spec.axes[key]) or len(spec.axes[key]) < 2:
@@ -236,9 +246,9 @@ class _Index:
     def points(self, rect: Rect) -> list[Point]:
         x0, x1, y0, y1 = rect
         out = []
-        for y in self.ys[bisect.bisect_left(self.ys, y0 - EPS):bisect.bisect_right(self.ys, y1 + EPS)]:
+        for y in self.ys[bisect.bisect_left(self.ys, y0 - EPS) : bisect.bisect_right(self.ys, y1 + EPS)]:
             xs = self.rows[y]
-            out.extend((x, y) for x in xs[bisect.bisect_left(xs, x0 - EPS):bisect.bisect_right(xs, x1 + EPS)])
+            out.extend((x, y) for x in xs[bisect.bisect_left(xs, x0 - EPS) : bisect.bisect_right(xs, x1 + EPS)])
         return out
 
     def mixed(self, rect: Rect) -> bool:
@@ -326,8 +336,11 @@ def boundary_segments(rect: Rect, pts: list[Point], inside) -> list[tuple[Point,
         return []
     inn = [bool(inside(p)) for p in ring]
     n = len(ring)
-    cross = [(i, (0.5 * (ring[i][0] + ring[(i + 1) % n][0]), 0.5 * (ring[i][1] + ring[(i + 1) % n][1])))
-             for i in range(n) if inn[i] != inn[(i + 1) % n]]
+    cross = [
+        (i, (0.5 * (ring[i][0] + ring[(i + 1) % n][0]), 0.5 * (ring[i][1] + ring[(i + 1) % n][1])))
+        for i in range(n)
+        if inn[i] != inn[(i + 1) % n]
+    ]
     if not cross:
         return []
     start = next(j for j, (i, _) in enumerate(cross) if not inn[i])  # an entry into the region
@@ -357,7 +370,8 @@ class Plane:
         if not m["attraction"]:
             return "failed"
         return {(True, True): "safe and smooth", (True, False): "safe", (False, True): "smooth"}.get(
-            (m["safe"], m["smooth"]), "converged")
+            (m["safe"], m["smooth"]), "converged"
+        )
 
     def cell_classes(self) -> list[str]:
         """Per cell, the class all its points share (:meth:`point_class`), "boundary" where they
@@ -371,13 +385,26 @@ class Plane:
 
     def record(self) -> dict:
         """The map as JSON-able data (the file attribute ``region_maps_json``)."""
-        return {"config": self.config, "axes": list(self.axes), "units": [unit_of(a) for a in self.axes],
-                "area_units": " ".join(unit_of(a) for a in self.axes), "resolution": list(self.resolution),
-                "cell": list(self.cell_size), "follow": list(self.follow), "cases": self.cases,
-                "grid_cases": self.grid_cases,
-                "regions": {r: {"area": self.areas[r][0], "area_min": self.areas[r][1], "area_max": self.areas[r][2],
-                                "boundary": [[a[0], a[1], b[0], b[1]] for a, b in self.boundary[r]]}
-                            for r in REGIONS}}
+        return {
+            "config": self.config,
+            "axes": list(self.axes),
+            "units": [unit_of(a) for a in self.axes],
+            "area_units": " ".join(unit_of(a) for a in self.axes),
+            "resolution": list(self.resolution),
+            "cell": list(self.cell_size),
+            "follow": list(self.follow),
+            "cases": self.cases,
+            "grid_cases": self.grid_cases,
+            "regions": {
+                r: {
+                    "area": self.areas[r][0],
+                    "area_min": self.areas[r][1],
+                    "area_max": self.areas[r][2],
+                    "boundary": [[a[0], a[1], b[0], b[1]] for a, b in self.boundary[r]],
+                }
+                for r in REGIONS
+            },
+        }
 
 
 def map_plane(xs, ys, members: dict[Point, dict[str, bool]], res: tuple[float, float], follow=("attraction",)):
@@ -442,8 +469,11 @@ def _values(spec: SweepSpec, key: str, config: tuple, p: Point) -> tuple:
 
 
 def _memberships(rows: list[Row]) -> dict[str, bool]:
-    return {"attraction": all(is_converged(r.verdict) for r in rows), "safe": all(is_safe(r) for r in rows),
-            "smooth": all(r.verdict == "converged" for r in rows)}
+    return {
+        "attraction": all(is_converged(r.verdict) for r in rows),
+        "safe": all(is_safe(r) for r in rows),
+        "smooth": all(r.verdict == "converged" for r in rows),
+    }
 
 
 def plane_points(spec: SweepSpec, key: str, rows: dict[str, Row]) -> dict[tuple, dict[Point, list[Row]]]:
@@ -493,9 +523,21 @@ def region_maps(spec: SweepSpec, rows: dict[str, Row], res: Resolution) -> list[
             continue
         members = _members(spec, pts)
         cells, areas, boundary, size = map_plane(xs, ys, members, (res.offset, res.step), follow)
-        out.append(Plane(dict(zip(keys, config)), (OFFSET_KEY, key), (res.offset, res.step),
-                         sum(len(v) for v in pts.values()), per_config, cells, members, areas, boundary, size,
-                         tuple(follow)))
+        out.append(
+            Plane(
+                dict(zip(keys, config)),
+                (OFFSET_KEY, key),
+                (res.offset, res.step),
+                sum(len(v) for v in pts.values()),
+                per_config,
+                cells,
+                members,
+                areas,
+                boundary,
+                size,
+                tuple(follow),
+            )
+        )
     return out
 
 
@@ -509,6 +551,8 @@ def refined_cap_note(n_refined: int) -> str | None:
     :data:`MAX_CASES` (the refinement stops before it); else ``None``."""
     if n_refined <= MAX_CASES:
         return None
-    return (f"the refinement stopped: its next round would make {n_refined} refined cases (at most {MAX_CASES}), "
-            "so its boundary is coarser than the resolution asked for; a coarser --resolution or a smaller sweep "
-            "resolves it")
+    return (
+        f"the refinement stopped: its next round would make {n_refined} refined cases (at most {MAX_CASES}), "
+        "so its boundary is coarser than the resolution asked for; a coarser --resolution or a smaller sweep "
+        "resolves it"
+    )

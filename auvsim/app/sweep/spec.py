@@ -27,6 +27,7 @@ MAX_CASES = 200_000
 @dataclass
 class SweepSpec:
     """A base scenario (its text, parsed, and its folder) and the axes swept over it."""
+
     source: str
     text: str
     base: dict
@@ -50,6 +51,7 @@ class SweepSpec:
 @dataclass(frozen=True)
 class Case:
     """One closed loop of a sweep: a value per axis and a repetition, named by a stable key."""
+
     key: str
     values: tuple  # one value per axis, in axis order
     rep: int
@@ -116,8 +118,10 @@ def parse_run_sets(items: list[str]) -> dict:
             problems.extend(exc.problems)
             continue
         if len(vals) != 1:
-            problems.append(f"--set {k}: a run takes one value, got {len(vals)} ({item.partition('=')[2]}); "
-                            "several values are a sweep: auvsim sweep --set")
+            problems.append(
+                f"--set {k}: a run takes one value, got {len(vals)} ({item.partition('=')[2]}); "
+                "several values are a sweep: auvsim sweep --set"
+            )
         elif k in sets:
             problems.append(f"--set {k}: given twice")
         elif k == "sweep" or k.startswith("sweep."):
@@ -143,8 +147,10 @@ def load_sweep(path: Path, offsets: str | None, sets: list[str], seeds: int | No
     for k in section:
         if k not in ("offsets", "set", "seeds"):
             near = difflib.get_close_matches(str(k), ("offsets", "set", "seeds"), n=1, cutoff=0.6)
-            problems.append(f"{path}: sweep.{k}: unknown key"
-                            + (f"; did you mean {near[0]!r}?" if near else " (expected offsets, set, seeds)"))
+            problems.append(
+                f"{path}: sweep.{k}: unknown key"
+                + (f"; did you mean {near[0]!r}?" if near else " (expected offsets, set, seeds)")
+            )
     axes: dict[str, list] = {}
     file_offsets = section.get("offsets")
     try:
@@ -153,8 +159,11 @@ def load_sweep(path: Path, offsets: str | None, sets: list[str], seeds: int | No
         elif file_offsets is not None:
             if isinstance(file_offsets, str):
                 axes[OFFSET_KEY] = parse_offsets(file_offsets, f"{path}: sweep.offsets")
-            elif isinstance(file_offsets, list) and file_offsets and all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in file_offsets):
+            elif (
+                isinstance(file_offsets, list)
+                and file_offsets
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in file_offsets)
+            ):
                 try:
                     axes[OFFSET_KEY] = [float(v) for v in file_offsets]
                 except OverflowError:
@@ -187,10 +196,15 @@ def load_sweep(path: Path, offsets: str | None, sets: list[str], seeds: int | No
         axes[k] = vals
     n_seeds = seeds if seeds is not None else section.get("seeds", 1)
     if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or n_seeds < 1:
-        problems.append(f"{'--seeds' if seeds is not None else f'{path}: sweep.seeds'}: expected a whole number >= 1, got {n_seeds!r}")
+        where = "--seeds" if seeds is not None else f"{path}: sweep.seeds"
+        problems.append(f"{where}: expected a whole number >= 1, got {n_seeds!r}")
         n_seeds = 1
     for k, vals in list(axes.items()):
-        where = f"--set {k}" if k in cli_keys else (f"{path}: sweep.offsets" if k == OFFSET_KEY else f"{path}: sweep.set.{k}")
+        where = (
+            f"--set {k}"
+            if k in cli_keys
+            else (f"{path}: sweep.offsets" if k == OFFSET_KEY else f"{path}: sweep.set.{k}")
+        )
         if k == "seed":
             problems.append(f"{where}: the seed is not an axis; use --seeds N for repetitions")
             del axes[k]
@@ -237,6 +251,7 @@ def stored_axes(meta) -> tuple[dict[str, list], int]:
     values: numbers, strings, booleans or null; finite numbers for the offsets) and ``seeds`` (a
     whole number from 1 to :data:`MAX_CASES`). Other keys are left alone. Raises ``ValueError``
     naming the first thing that is wrong; the number of cases is not bounded here."""
+
     def short(v) -> str:
         text = repr(v)
         return text if len(text) <= 60 else text[:57] + "..."
@@ -320,7 +335,9 @@ def case_data(spec: SweepSpec, case: Case) -> dict:
 
 def describe(spec: SweepSpec, case: Case) -> str:
     """The case's values (and its seed when there are repetitions) as text for messages."""
-    return ", ".join(f"{k}={v}" for k, v in zip(spec.axes, case.values)) + (f", seed={case.seed}" if spec.seeds > 1 else "")
+    return ", ".join(f"{k}={v}" for k, v in zip(spec.axes, case.values)) + (
+        f", seed={case.seed}" if spec.seeds > 1 else ""
+    )
 
 
 def validate_cases(spec: SweepSpec, cases: list[Case]):
@@ -355,8 +372,10 @@ def validate_cases(spec: SweepSpec, cases: list[Case]):
             if w > worst:
                 worst, worst_sc = w, sc
             # vehicle file, sea-floor profile, trim, controller: check once per distinct combination
-            bkey = json.dumps([sc.model_dump(include={"vehicle", "seafloor", "cruise_speed_mps"}),
-                               sc.controller.model], sort_keys=True)
+            bkey = json.dumps(
+                [sc.model_dump(include={"vehicle", "seafloor", "cruise_speed_mps"}), sc.controller.model],
+                sort_keys=True,
+            )
             if bkey not in built:
                 check(sc, spec.base_dir, spec.source)
                 built.add(bkey)

@@ -78,10 +78,23 @@ _LEGACY_MARKER = re.compile(rb"\A[0-9]{1,12}\n\Z")  # auvsim 0.2.0's marker: the
 # what h5py raises on a damaged file: OSError on open; on reading, RuntimeError ("addr overflow"),
 # KeyError ("len not positive after adjustment for EOA"), ValueError
 DAMAGED = (OSError, RuntimeError, KeyError, ValueError)
-ROW_FIGURES = ("settling_time_s", "iae_m_s", "closed_loop_cost", "max_abs_beta_rad", "tv_beta_rad", "min_altitude_m",
-               "max_abs_theta_rad", "backward_duration_s", "state_bound_violation_max", "solve_time_median_ms",
-               "step_time_median_ms", "step_time_p95_ms", "oscillation_rad", "nees_mean_transient",
-               "nees_mean_cruise")
+ROW_FIGURES = (
+    "settling_time_s",
+    "iae_m_s",
+    "closed_loop_cost",
+    "max_abs_beta_rad",
+    "tv_beta_rad",
+    "min_altitude_m",
+    "max_abs_theta_rad",
+    "backward_duration_s",
+    "state_bound_violation_max",
+    "solve_time_median_ms",
+    "step_time_median_ms",
+    "step_time_p95_ms",
+    "oscillation_rad",
+    "nees_mean_transient",
+    "nees_mean_cruise",
+)
 
 
 def row_dtype(spec: SweepSpec, axis_values: dict[str, list]) -> np.dtype:
@@ -103,6 +116,7 @@ def row_dtype(spec: SweepSpec, axis_values: dict[str, list]) -> np.dtype:
 @dataclass
 class Row:
     """One finished case: its verdict, its summary (``None`` for an error case), the error text."""
+
     case: Case
     verdict: str
     summary: dict | None
@@ -113,6 +127,7 @@ class Row:
 @dataclass
 class SweepState:
     """A sweep's spec and its finished cases, by case key."""
+
     spec: SweepSpec
     rows: dict[str, Row] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)  # what the user should know (a rebuilt output)
@@ -121,8 +136,15 @@ class SweepState:
 class SweepFile:
     """The output file and its journal; only the parent process touches them."""
 
-    def __init__(self, path: Path, spec: SweepSpec, summary_only: bool, attrs: dict, dtype: np.dtype,
-                 inputs: list[InputFile] = ()):
+    def __init__(
+        self,
+        path: Path,
+        spec: SweepSpec,
+        summary_only: bool,
+        attrs: dict,
+        dtype: np.dtype,
+        inputs: list[InputFile] = (),
+    ):
         self.path, self.spec, self.summary_only, self.dtype = path, spec, summary_only, dtype
         self.journal = journal_path(path)
         self.attrs = dict(attrs, inputs_json=inputs_json(inputs))
@@ -269,8 +291,10 @@ class SweepFile:
                 return aside
             os.unlink(self.path)
             return aside
-        raise OutputError(f"{self.path}: cannot be set aside: {self.path.name}.unreadable and .unreadable.2 to .99 "
-                          "exist beside it; remove some")
+        raise OutputError(
+            f"{self.path}: cannot be set aside: {self.path.name}.unreadable and .unreadable.2 to .99 "
+            "exist beside it; remove some"
+        )
 
     def _open_existing(self) -> set[str] | None:
         """Open a closed output ``r+`` and drop its incomplete rows; its keys, or ``None`` if it is
@@ -353,18 +377,26 @@ class SweepFile:
         """Refuse to resume a sweep whose scenario, axes or input files changed since it began."""
         from ...results.runfile import ResultsError
 
-        if stored.get("sweep_spec") != self.attrs["sweep_spec"] or stored.get("scenario_yaml") != self.attrs[
-                "scenario_yaml"]:
-            raise ResultsError(f"{where}: was written by a different sweep (scenario or axes differ); "
-                               "cannot --resume it (use --force to start again)")
+        if (
+            stored.get("sweep_spec") != self.attrs["sweep_spec"]
+            or stored.get("scenario_yaml") != self.attrs["scenario_yaml"]
+        ):
+            raise ResultsError(
+                f"{where}: was written by a different sweep (scenario or axes differ); "
+                "cannot --resume it (use --force to start again)"
+            )
         if "summary_only" in stored and bool(stored["summary_only"]) != bool(self.attrs["summary_only"]):
             began = "with" if bool(stored["summary_only"]) else "without"
-            raise ResultsError(f"{where}: the sweep began {began} --summary-only; resume it {began} it (its cases "
-                               "must all keep or all lack their trajectories), or use --force to start again")
+            raise ResultsError(
+                f"{where}: the sweep began {began} --summary-only; resume it {began} it (its cases "
+                "must all keep or all lack their trajectories), or use --force to start again"
+            )
         changed = changed_inputs(stored.get("inputs_json"), self.inputs)
         if changed:
-            raise ResultsError(f"{where}: the sweep's input files changed since it began ({'; '.join(changed)}); "
-                               "cannot --resume it (restore them, or use --force to start again)")
+            raise ResultsError(
+                f"{where}: the sweep's input files changed since it began ({'; '.join(changed)}); "
+                "cannot --resume it (restore them, or use --force to start again)"
+            )
 
     def _check_resumable(self) -> None:
         """Only an HDF5 file with this sweep's journal beside it may be repaired (renamed to
@@ -383,8 +415,9 @@ class SweepFile:
                 kind = f.attrs.get("kind")
         except DAMAGED:  # cut short while being written: repairable only from our journal
             if not journal_ok:
-                raise ResultsError(f"{self.path}: cannot be read and has no journal beside it; cannot --resume "
-                                   "it") from None
+                raise ResultsError(
+                    f"{self.path}: cannot be read and has no journal beside it; cannot --resume it"
+                ) from None
             return
         if kind != "sweep":
             raise ResultsError(f"{self.path}: not an auvsim sweep file; cannot --resume it")
@@ -398,7 +431,7 @@ class SweepFile:
         if head is None:
             return False
         if head.startswith(CASE_SIGNATURE):
-            return head[len(CASE_SIGNATURE):].split(b"\0", 1)[0] == self._case_tag(p.name.split(".", 1)[0].lstrip("."))
+            return head[len(CASE_SIGNATURE) :].split(b"\0", 1)[0] == self._case_tag(p.name.split(".", 1)[0].lstrip("."))
         return bool(_KEY.match(p.stem)) and p.suffix == ".h5" and self._legacy_case(p)
 
     def _case_tag(self, key: str) -> bytes:
@@ -453,7 +486,7 @@ class SweepFile:
         if head is None:
             return False
         if head.startswith(CASE_SIGNATURE):
-            return self._case_tag(p.name[1:].split(".", 1)[0]) == head[len(CASE_SIGNATURE):].split(b"\0", 1)[0]
+            return self._case_tag(p.name[1:].split(".", 1)[0]) == head[len(CASE_SIGNATURE) :].split(b"\0", 1)[0]
         if p.name.startswith(f".{MANIFEST}.tmp-"):
             return head.startswith(b'{"auvsim_journal": 1, "journal_id": "' + (self.journal_id or "").encode())
         if p.name.startswith(f".{LOG}.tmp-"):
@@ -521,13 +554,13 @@ class SweepFile:
 
     def _split(self, payload: bytes) -> tuple:
         (klen,) = struct.unpack_from("<B", payload, 0)
-        key = payload[1: 1 + klen].decode("ascii")
+        key = payload[1 : 1 + klen].decode("ascii")
         (rlen,) = struct.unpack_from("<I", payload, 1 + klen)
         start = 5 + klen
-        row = payload[start: start + rlen]
+        row = payload[start : start + rlen]
         if rlen != self.dtype.itemsize or len(row) != rlen:
             raise ValueError("row size")
-        return key, row, payload[start + rlen:]
+        return key, row, payload[start + rlen :]
 
     def _open_log(self) -> None:
         """Open the log for appending: a new one (exclusively, with its signature line) or this
@@ -604,8 +637,10 @@ class SweepFile:
 
     def rows_from_file(self) -> list[dict]:
         """The rows of the open output file's table, as dicts (text fields decoded)."""
-        return [{n: (r[n].decode() if isinstance(r[n], bytes) else r[n].item()) for n in self.dtype.names}
-                for r in self.f["cases"][:]]
+        return [
+            {n: (r[n].decode() if isinstance(r[n], bytes) else r[n].item()) for n in self.dtype.names}
+            for r in self.f["cases"][:]
+        ]
 
     # adding cases
     def add(self, row_arr: np.ndarray, result: dict):
@@ -636,8 +671,9 @@ class SweepFile:
             if not tmp.is_ours():
                 raise _journal_error(tmp.path, "was replaced while auvsim wrote it")
             if os.path.lexists(part) and not self._is_case_file(part):
-                raise _journal_error(part, "holds a file auvsim did not write, under the name of this case's "
-                                           "journal file")
+                raise _journal_error(
+                    part, "holds a file auvsim did not write, under the name of this case's journal file"
+                )
             os.replace(tmp.path, part)
         finally:
             tmp.remove()
@@ -675,8 +711,9 @@ class SweepFile:
         if result["summary"] is None:
             return
         if result.get("trajectory") is not None:
-            write_run_group(g, result["trajectory"], result["summary"], result["reference_altitude_m"],
-                            result["beta_max_rad"])
+            write_run_group(
+                g, result["trajectory"], result["summary"], result["reference_altitude_m"], result["beta_max_rad"]
+            )
         else:
             from ...results.h5io import put_attrs
 
@@ -752,8 +789,9 @@ def _write_cases(f, pending: list, dtype) -> None:
     from ...results import h5io
 
     cd = f["cases_data"]
-    tabled = _append_summaries(f, [(key, summary) for key, _row, error, summary in pending
-                                   if summary is not None and not error])
+    tabled = _append_summaries(
+        f, [(key, summary) for key, _row, error, summary in pending if summary is not None and not error]
+    )
     for key, row, error, summary in pending:
         if key in tabled:
             continue
@@ -769,7 +807,7 @@ def _write_cases(f, pending: list, dtype) -> None:
     rows = np.frombuffer(b"".join(p[1] for p in pending), dtype=dtype)
     d.resize((n + k,))
     try:
-        d.write_direct(rows, dest_sel=np.s_[n: n + k])
+        d.write_direct(rows, dest_sel=np.s_[n : n + k])
     except BaseException:  # never leave empty rows behind
         d.resize((n,))
         raise
@@ -890,7 +928,7 @@ def _publish(tmp, p: Path) -> None:
 def _write_all(fd: int, data: bytes) -> None:
     view = memoryview(data)
     while view:
-        view = view[os.write(fd, view):]
+        view = view[os.write(fd, view) :]
 
 
 def _sign(path: Path, data: bytes) -> None:
@@ -927,14 +965,21 @@ def is_marker(p: Path) -> bool:
 def _journal_error(p: Path, what: str):
     from ...results.runfile import OutputError
 
-    return OutputError(f"{p}: {what}; auvsim replaces or removes only its own files (move it away and "
-                       "run the command again)")
+    return OutputError(
+        f"{p}: {what}; auvsim replaces or removes only its own files (move it away and run the command again)"
+    )
 
 
 # the names auvsim writes in a journal folder (its own, or an adopted empty one)
 def _journal_name(name: str) -> bool:
-    return (name in (MANIFEST, WRITING, LOG) or name.startswith("c") and name.endswith(".h5")
-            or name.startswith(".c") and ".tmp" in name or name.startswith((f".{MANIFEST}.tmp", f".{LOG}.tmp")))
+    return (
+        name in (MANIFEST, WRITING, LOG)
+        or name.startswith("c")
+        and name.endswith(".h5")
+        or name.startswith(".c")
+        and ".tmp" in name
+        or name.startswith((f".{MANIFEST}.tmp", f".{LOG}.tmp"))
+    )
 
 
 def check_journal(path: Path) -> None:
@@ -949,8 +994,9 @@ def check_journal(path: Path) -> None:
     if journal.is_symlink():
         raise OutputError(f"{journal}: the sweep's journal is a symbolic link; remove it or choose another output")
     if journal.exists() and not journal.is_dir():
-        raise OutputError(f"{journal}: the sweep's journal exists and is not a folder; remove it or choose another "
-                          "output")
+        raise OutputError(
+            f"{journal}: the sweep's journal exists and is not a folder; remove it or choose another output"
+        )
     if not journal.is_dir():
         return
     try:
@@ -961,9 +1007,11 @@ def check_journal(path: Path) -> None:
     if manifest is None:
         taken = [n for n in names if _journal_name(n)]
         if taken:
-            raise OutputError(f"{journal}: a folder auvsim did not make (it holds no manifest of an auvsim journal) "
-                              f"holds {taken[0]}, a name the sweep's journal uses; auvsim does not replace or remove "
-                              "it; move the folder away or choose another output")
+            raise OutputError(
+                f"{journal}: a folder auvsim did not make (it holds no manifest of an auvsim journal) "
+                f"holds {taken[0]}, a name the sweep's journal uses; auvsim does not replace or remove "
+                "it; move the folder away or choose another output"
+            )
         return
     if WRITING in names and not is_marker(journal / WRITING):
         raise _journal_error(journal / WRITING, "is not the marker auvsim writes in the sweep's journal")
@@ -976,10 +1024,22 @@ def check_journal(path: Path) -> None:
 
 def field_units(dtype) -> dict:
     """The unit of every field of the row ``dtype`` ("1" where it has none)."""
-    u = {"settling_time_s": "s", "iae_m_s": "m s", "closed_loop_cost": "1", "solve_time_median_ms": "ms",
-         "step_time_median_ms": "ms", "step_time_p95_ms": "ms", "max_abs_beta_rad": "rad", "tv_beta_rad": "rad",
-         "min_altitude_m": "m", "max_abs_theta_rad": "rad", "backward_duration_s": "s",
-         "state_bound_violation_max": "rad or m", "wall_time_s": "s", OFFSET_KEY: "m"}
+    u = {
+        "settling_time_s": "s",
+        "iae_m_s": "m s",
+        "closed_loop_cost": "1",
+        "solve_time_median_ms": "ms",
+        "step_time_median_ms": "ms",
+        "step_time_p95_ms": "ms",
+        "max_abs_beta_rad": "rad",
+        "tv_beta_rad": "rad",
+        "min_altitude_m": "m",
+        "max_abs_theta_rad": "rad",
+        "backward_duration_s": "s",
+        "state_bound_violation_max": "rad or m",
+        "wall_time_s": "s",
+        OFFSET_KEY: "m",
+    }
     return {n: u.get(n, "1") for n in dtype.names}
 
 

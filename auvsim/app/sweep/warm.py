@@ -63,4 +63,3 @@ def warm() -> None:
     except Exception:  # noqa: BLE001, S110 - an optimisation only (see above)
         return
     WARMED = True
-

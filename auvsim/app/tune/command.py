@@ -15,8 +15,30 @@ def _fmt_s(s: float) -> str:
     return f"{s / 3600:.1f} h"
 
 
-def tune_command(*, scenario, output, trials, params, objectives, offsets, resolution, sampler, seed, workers, dask,
-                 resume, force, dry_run, export, export_to, quiet, allow_long, out, err, bad_input) -> None:
+def tune_command(
+    *,
+    scenario,
+    output,
+    trials,
+    params,
+    objectives,
+    offsets,
+    resolution,
+    sampler,
+    seed,
+    workers,
+    dask,
+    resume,
+    force,
+    dry_run,
+    export,
+    export_to,
+    quiet,
+    allow_long,
+    out,
+    err,
+    bad_input,
+) -> None:
     from ...core.textsafe import markup_safe
     from ..builtin import resolve
     from ..sweep.executors import max_workers
@@ -24,8 +46,9 @@ def tune_command(*, scenario, output, trials, params, objectives, offsets, resol
 
     problems = []
     if workers is not None and not 1 <= workers <= max_workers():
-        problems.append(f"--workers: expected a whole number from 1 to {max_workers()} (4 x the cores, at most 256), "
-                        f"got {workers}")
+        problems.append(
+            f"--workers: expected a whole number from 1 to {max_workers()} (4 x the cores, at most 256), got {workers}"
+        )
     if workers is not None and dask is not None:
         problems.append("--workers and --dask: give one or the other")
     if resume and force:
@@ -67,14 +90,16 @@ def tune_command(*, scenario, output, trials, params, objectives, offsets, resol
 
             announce_compile(err.console, {str(spec.base.get("controller", {}).get("model", ""))})
         est = cost_estimate(spec, n_workers, study_path if resume else None)
-        lines = [f"tune {spec.source}: {est['trials']} trials to run, {len(spec.params)} parameters "
-                 f"({'; '.join(p.describe() for p in spec.params)}), objectives {', '.join(spec.objectives)}",
-                 f"a trial: {est['cases_per_trial']} cases ({est['grid_cases']} on the offset grid, up to "
-                 f"{est['refine_cases']} bisecting the region's edges to {spec.resolution_m:g} m), about "
-                 f"{_fmt_s(est['trial_s'])} on {n_workers} workers" + (" (estimated for local workers: the cluster's are "
-                                                         "its own)" if dask is not None else ""),
-                 f"the study: about {_fmt_s(est['total_s'])} ({est['trials']} x {_fmt_s(est['trial_s'])}; by "
-                 f"{est['basis']})"]
+        lines = [
+            f"tune {spec.source}: {est['trials']} trials to run, {len(spec.params)} parameters "
+            f"({'; '.join(p.describe() for p in spec.params)}), objectives {', '.join(spec.objectives)}",
+            f"a trial: {est['cases_per_trial']} cases ({est['grid_cases']} on the offset grid, up to "
+            f"{est['refine_cases']} bisecting the region's edges to {spec.resolution_m:g} m), about "
+            f"{_fmt_s(est['trial_s'])} on {n_workers} workers"
+            + (" (estimated for local workers: the cluster's are its own)" if dask is not None else ""),
+            f"the study: about {_fmt_s(est['total_s'])} ({est['trials']} x {_fmt_s(est['trial_s'])}; by "
+            f"{est['basis']})",
+        ]
         for line in lines:
             out.print(markup_safe(line), highlight=False, soft_wrap=True)
         return
@@ -88,29 +113,39 @@ def tune_command(*, scenario, output, trials, params, objectives, offsets, resol
     if quiet:
         counts = run_tune(spec, study_path, executor, resume, force, allow_long)
     else:
-        from rich.progress import (BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn,
-                                   TimeRemainingColumn)
+        from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
         from rich.progress import Progress as Bars
 
         from ..runner import announce_compile
 
         announce_compile(err.console, {str(spec.base.get("controller", {}).get("model", ""))})
-        with Bars(TextColumn("[bold]{task.description}[/]"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[what]}"),
-                  TimeElapsedColumn(), TimeRemainingColumn(), TextColumn("{task.fields[best]}"), console=err.console,
-                  transient=True) as bars:
+        with Bars(
+            TextColumn("[bold]{task.description}[/]"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[what]}"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            TextColumn("{task.fields[best]}"),
+            console=err.console,
+            transient=True,
+        ) as bars:
             study_task = bars.add_task("study", total=None, what="trials", best="")
             trial_task = bars.add_task("trial", total=None, what="cases", best="")
 
             def on_study(done, total, best):
-                text = ", ".join(f"{'max' if OBJECTIVES[o][0] == 'maximize' else 'min'} {o} {v:.3g} {OBJECTIVES[o][1]}"
-                                 for o, v in best.items())
+                text = ", ".join(
+                    f"{'max' if OBJECTIVES[o][0] == 'maximize' else 'min'} {o} {v:.3g} {OBJECTIVES[o][1]}"
+                    for o, v in best.items()
+                )
                 bars.update(study_task, completed=done, total=total, best=markup_safe(f"best: {text}" if text else ""))
 
             def on_trial(number, done, total):
                 bars.update(trial_task, description=f"trial {number}", completed=done, total=total)
 
-            counts = run_tune(spec, study_path, executor, resume, force, allow_long,
-                              Progress(study=on_study, trial=on_trial))
+            counts = run_tune(
+                spec, study_path, executor, resume, force, allow_long, Progress(study=on_study, trial=on_trial)
+            )
     from .report import front_table, load_front
 
     front = load_front(study_path)
@@ -123,7 +158,9 @@ def tune_command(*, scenario, output, trials, params, objectives, offsets, resol
     for r in rows:
         t.add_row(*map(markup_safe, r))
     out.print(t)
-    say = (f"this run: {counts['run']} trials finished, {counts['failed']} failed"
-           + (f" ({counts['resumed']} resumed where an interrupted tune left them)" if counts["resumed"] else "")
-           + f"; the study holds {counts['total']} trials; auvsim report {study_path} draws the front")
+    say = (
+        f"this run: {counts['run']} trials finished, {counts['failed']} failed"
+        + (f" ({counts['resumed']} resumed where an interrupted tune left them)" if counts["resumed"] else "")
+        + f"; the study holds {counts['total']} trials; auvsim report {study_path} draws the front"
+    )
     err.print(f"[bold]note:[/] {markup_safe(say)}", highlight=False, markup=True, soft_wrap=True)

@@ -61,9 +61,18 @@ def load_front(path: Path) -> Front:
             vals = {}
         if t.values:
             vals.update(dict(zip(objectives, t.values)))
-        rows.append(TrialRow(t.number, t.state.name, dict(t.params), vals, str(t.user_attrs.get("role", "")),
-                             str(t.user_attrs.get("fail_reason", "")), t.number in front,
-                             bool(t.user_attrs.get("region_at_grid_top", False))))
+        rows.append(
+            TrialRow(
+                t.number,
+                t.state.name,
+                dict(t.params),
+                vals,
+                str(t.user_attrs.get("role", "")),
+                str(t.user_attrs.get("fail_reason", "")),
+                t.number in front,
+                bool(t.user_attrs.get("region_at_grid_top", False)),
+            )
+        )
     return Front(path, objectives, params, float(rec.get("own_offset_m", math.nan)), str(rec.get("source", "")), rows)
 
 
@@ -79,26 +88,46 @@ def _v(x) -> str:
 
 def _role(f: Front, t: TrialRow) -> str:
     if t.role == "scenario":
-        paper = all(math.isclose(float(t.params.get(k, math.nan)), v) for k, v in PAPER_WEIGHTS.items()
-                    if k in t.params) and any(k in t.params for k in PAPER_WEIGHTS)
+        paper = all(
+            math.isclose(float(t.params.get(k, math.nan)), v) for k, v in PAPER_WEIGHTS.items() if k in t.params
+        ) and any(k in t.params for k in PAPER_WEIGHTS)
         return "scenario's own (paper's)" if paper else "scenario's own"
     return "paper's weights" if t.role == "paper" else ""
 
 
 def front_table(f: Front) -> tuple[str, list[str], list[list[str]]]:
     """The non-dominated trials: number, the objectives (with direction and unit), the parameters."""
-    header = (["trial"] + [f"{o} [{OBJECTIVES[o][1]}] ({'max' if OBJECTIVES[o][0] == 'maximize' else 'min'})"
-                           for o in f.objectives] + [_short(k) for k in f.params] + ["note"])
+    header = (
+        ["trial"]
+        + [f"{o} [{OBJECTIVES[o][1]}] ({'max' if OBJECTIVES[o][0] == 'maximize' else 'min'})" for o in f.objectives]
+        + [_short(k) for k in f.params]
+        + ["note"]
+    )
     rows = []
-    for t in sorted((t for t in f.trials if t.front), key=lambda t: [(-1 if OBJECTIVES[o][0] == "maximize" else 1) *
-                                                                      t.values.get(o, math.nan) for o in f.objectives]):
-        rows.append([str(t.number)] + [_v(t.values.get(o, math.nan)) for o in f.objectives]
-                    + [_v(t.params.get(k, "")) for k in f.params]
-                    + ["; ".join(x for x in (_role(f, t), "region at the grid's top: at least"
-                                            if t.at_top and "region" in f.objectives else "") if x)])
+    for t in sorted(
+        (t for t in f.trials if t.front),
+        key=lambda t: [(-1 if OBJECTIVES[o][0] == "maximize" else 1) * t.values.get(o, math.nan) for o in f.objectives],
+    ):
+        rows.append(
+            [str(t.number)]
+            + [_v(t.values.get(o, math.nan)) for o in f.objectives]
+            + [_v(t.params.get(k, "")) for k in f.params]
+            + [
+                "; ".join(
+                    x
+                    for x in (
+                        _role(f, t),
+                        "region at the grid's top: at least" if t.at_top and "region" in f.objectives else "",
+                    )
+                    if x
+                )
+            ]
+        )
     n_done = len(f.finished())
-    caption = (f"Pareto front: {len(rows)} non-dominated of {n_done} finished trials"
-               f" ({sum(t.state == 'FAIL' for t in f.trials)} failed)")
+    caption = (
+        f"Pareto front: {len(rows)} non-dominated of {n_done} finished trials"
+        f" ({sum(t.state == 'FAIL' for t in f.trials)} failed)"
+    )
     return caption, header, rows
 
 
@@ -106,8 +135,11 @@ def failed_table(f: Front) -> tuple[str, list[str], list[list[str]]] | None:
     bad = [t for t in f.trials if t.state == "FAIL"]
     if not bad:
         return None
-    return ("Failed trials", ["trial"] + [_short(k) for k in f.params] + ["reason"],
-            [[str(t.number)] + [_v(t.params.get(k, "")) for k in f.params] + [t.reason] for t in bad])
+    return (
+        "Failed trials",
+        ["trial"] + [_short(k) for k in f.params] + ["reason"],
+        [[str(t.number)] + [_v(t.params.get(k, "")) for k in f.params] + [t.reason] for t in bad],
+    )
 
 
 def fig_front(f: Front):
@@ -126,25 +158,49 @@ def fig_front(f: Front):
         fig.colorbar(sc, ax=ax, label="input oscillation at the scenario's offset [rad]")
         fr = sorted((t for t in done if t.front), key=lambda t: t.values["region"])
         if fr:
-            ax.plot([t.values["region"] for t in fr], [t.values["settling"] for t in fr], color="0.3", lw=0.8,
-                    zorder=1, label="non-dominated trials")
-            ax.scatter([t.values["region"] for t in fr], [t.values["settling"] for t in fr], facecolors="none",
-                       edgecolors="k", s=70, zorder=3)
+            ax.plot(
+                [t.values["region"] for t in fr],
+                [t.values["settling"] for t in fr],
+                color="0.3",
+                lw=0.8,
+                zorder=1,
+                label="non-dominated trials",
+            )
+            ax.scatter(
+                [t.values["region"] for t in fr],
+                [t.values["settling"] for t in fr],
+                facecolors="none",
+                edgecolors="k",
+                s=70,
+                zorder=3,
+            )
         for t in done:
             label = _role(f, t)
             if label:
-                ax.scatter([t.values["region"]], [t.values["settling"]], marker="*" if t.role == "scenario" else "D",
-                           s=180, facecolors="none", edgecolors="red" if t.role == "scenario" else "magenta",
-                           linewidths=1.5, zorder=4, label=f"trial {t.number}: {label}")
+                ax.scatter(
+                    [t.values["region"]],
+                    [t.values["settling"]],
+                    marker="*" if t.role == "scenario" else "D",
+                    s=180,
+                    facecolors="none",
+                    edgecolors="red" if t.role == "scenario" else "magenta",
+                    linewidths=1.5,
+                    zorder=4,
+                    label=f"trial {t.number}: {label}",
+                )
         ax.legend(loc="best")
     else:
         ax.text(0.5, 0.5, "no finished trial", ha="center", va="center", transform=ax.transAxes)
     ax.set_xlabel("region of attraction over the offset: its upper edge (or measure) [m] (max)")
     ax.set_ylabel(f"settling time at the offset {f.own_offset_m:g} m [s] (min)")
     objectives = ", ".join(f"{o} ({OBJECTIVES[o][0]})" for o in f.objectives)
-    return Figure("pareto_front", "Pareto front of the study",
-                  f"{len(done)} finished trials of {f.path.name}; objectives {objectives}; the front is optuna's "
-                  "non-dominated set over the study's objectives (circled)", _png(fig))
+    return Figure(
+        "pareto_front",
+        "Pareto front of the study",
+        f"{len(done)} finished trials of {f.path.name}; objectives {objectives}; the front is optuna's "
+        "non-dominated set over the study's objectives (circled)",
+        _png(fig),
+    )
 
 
 def study_sections(path: Path):
@@ -152,12 +208,17 @@ def study_sections(path: Path):
 
     f = load_front(path)
     sec = Section(f"Tune study {path.name}")
-    sec.notes.append(f"Scenario {f.source}; parameters {', '.join(f.params)}; objectives "
-                     + "; ".join(f"{o}: {OBJECTIVES[o][2]} ({OBJECTIVES[o][0]})" for o in f.objectives) + ".")
+    sec.notes.append(
+        f"Scenario {f.source}; parameters {', '.join(f.params)}; objectives "
+        + "; ".join(f"{o}: {OBJECTIVES[o][2]} ({OBJECTIVES[o][0]})" for o in f.objectives)
+        + "."
+    )
     running = [t.number for t in f.trials if t.state == "RUNNING"]
     if running:
-        sec.notes.append(f"PARTIAL: trials {', '.join(map(str, running))} were left running by an interrupted tune; "
-                         "the same tune command with --resume completes them.")
+        sec.notes.append(
+            f"PARTIAL: trials {', '.join(map(str, running))} were left running by an interrupted tune; "
+            "the same tune command with --resume completes them."
+        )
     sec.tables.append(front_table(f))
     ft = failed_table(f)
     if ft:
@@ -187,14 +248,25 @@ def export_trial(spec, path: Path, number: int) -> str:
     f = load_front(path)
     by_number = {t.number: t for t in f.trials}
     if number not in by_number:
-        raise ScenarioError([f"--export {number}: the study {path} has no trial {number} (it has 0 to "
-                             f"{len(f.trials) - 1})" if f.trials else f"--export {number}: the study {path} has no trial"])
+        raise ScenarioError(
+            [
+                f"--export {number}: the study {path} has no trial {number} (it has 0 to {len(f.trials) - 1})"
+                if f.trials
+                else f"--export {number}: the study {path} has no trial"
+            ]
+        )
     t = by_number[number]
     if set(t.params) != {p.key for p in spec.params}:
-        raise ScenarioError([f"--export {number}: trial {number} of {path} sets {', '.join(sorted(t.params))}, not "
-                             f"this command's parameters ({', '.join(p.key for p in spec.params)})"])
+        raise ScenarioError(
+            [
+                f"--export {number}: trial {number} of {path} sets {', '.join(sorted(t.params))}, not "
+                f"this command's parameters ({', '.join(p.key for p in spec.params)})"
+            ]
+        )
     vals = ", ".join(f"{o} {t.values[o]:.4g} {OBJECTIVES[o][1]}" for o in f.objectives if o in t.values)
-    header = (f"{spec.source} with trial {number} of the study {path} (auvsim tune): "
-              + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in t.params.items())
-              + (f"\nits objectives: {vals}" if vals else f"\nthe trial is {t.state.lower()}"))
+    header = (
+        f"{spec.source} with trial {number} of the study {path} (auvsim tune): "
+        + ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}" for k, v in t.params.items())
+        + (f"\nits objectives: {vals}" if vals else f"\nthe trial is {t.state.lower()}")
+    )
     return exported_scenario(spec, t.params, header)

@@ -18,10 +18,17 @@ from ..sweep import OFFSET_KEY, REFINE_TOL_M, parse_offsets
 
 # name -> (direction, unit, meaning); the order is the order of the study's values
 OBJECTIVES: dict[str, tuple[str, str, str]] = {
-    "region": ("maximize", "m", "the region of attraction over the offset: the refined upper edge of the interval "
-                                "around the smallest |offset|, or the region's measure when it is not one interval"),
-    "settling": ("minimize", "s", "the settling time at the scenario's own offset (a run that does not converge "
-                                  "counts as its duration_s)"),
+    "region": (
+        "maximize",
+        "m",
+        "the region of attraction over the offset: the refined upper edge of the interval "
+        "around the smallest |offset|, or the region's measure when it is not one interval",
+    ),
+    "settling": (
+        "minimize",
+        "s",
+        "the settling time at the scenario's own offset (a run that does not converge counts as its duration_s)",
+    ),
     "oscillation": ("minimize", "rad", "the input oscillation (reversal amplitude) at the scenario's own offset"),
     "effort": ("minimize", "rad", "the input effort at the scenario's own offset: the total variation of beta"),
 }
@@ -37,18 +44,25 @@ DEFAULT_TRIALS = 20
 # either side of the paper's P_c = 150, R_c = 10, a = 0.2, b = 5, on a log scale
 WEIGHTS = "controller.weights."
 PAPER_WEIGHTS = {WEIGHTS + "Pc": 150.0, WEIGHTS + "Rc": 10.0, WEIGHTS + "a": 0.2, WEIGHTS + "b": 5.0}
-DEFAULT_RANGES = {WEIGHTS + "Pc": (10.0, 2000.0), WEIGHTS + "Rc": (0.5, 200.0), WEIGHTS + "a": (0.01, 5.0),
-                  WEIGHTS + "b": (0.25, 100.0)}
+DEFAULT_RANGES = {
+    WEIGHTS + "Pc": (10.0, 2000.0),
+    WEIGHTS + "Rc": (0.5, 200.0),
+    WEIGHTS + "a": (0.01, 5.0),
+    WEIGHTS + "b": (0.25, 100.0),
+}
 # the weights each mode reads (mpc/cost.py): a weight the mode ignores would only dilute the search
 MODE_WEIGHTS = {"constant": ("Pc", "Rc"), "state_dependent": ("Rc", "a", "b")}
-NOT_PARAMETERS = {OFFSET_KEY: "the offset is the axis of each trial's region sweep (--offsets)",
-                  "seed": "the seed is the study's (--seed), not a parameter"}
+NOT_PARAMETERS = {
+    OFFSET_KEY: "the offset is the axis of each trial's region sweep (--offsets)",
+    "seed": "the seed is the study's (--seed), not a parameter",
+}
 
 
 @dataclass(frozen=True)
 class Param:
     """One searched scenario key: a float or integer range (``log``: sampled on a log scale), or a
     list of choices."""
+
     key: str
     kind: str  # "float", "int" or "choice"
     low: float | int | None = None
@@ -57,8 +71,14 @@ class Param:
     choices: tuple = ()
 
     def to_json(self) -> dict:
-        return {"key": self.key, "kind": self.kind, "low": self.low, "high": self.high, "log": self.log,
-                "choices": list(self.choices)}
+        return {
+            "key": self.key,
+            "kind": self.kind,
+            "low": self.low,
+            "high": self.high,
+            "log": self.log,
+            "choices": list(self.choices),
+        }
 
     def describe(self) -> str:
         if self.kind == "choice":
@@ -70,6 +90,7 @@ class Param:
 class TuneSpec:
     """A tune: the base scenario (without its ``tune:`` and ``sweep:`` blocks), what is searched,
     the objectives and each trial's sweep."""
+
     source: str
     text: str
     base: dict
@@ -89,10 +110,15 @@ class TuneSpec:
         """What makes two tunes the same study (``--resume`` compares it): everything but the number
         of trials, which a resumed study may extend (and NSGA-II's population, made from the first
         run's number of trials and kept by the study)."""
-        return {"scenario_sha256": hashlib.sha256(self.text.encode()).hexdigest(),
-                "params": [p.to_json() for p in self.params], "objectives": list(self.objectives),
-                "offsets": list(self.offsets), "resolution_m": self.resolution_m, "seed": self.seed,
-                "sampler": self.sampler}
+        return {
+            "scenario_sha256": hashlib.sha256(self.text.encode()).hexdigest(),
+            "params": [p.to_json() for p in self.params],
+            "objectives": list(self.objectives),
+            "offsets": list(self.offsets),
+            "resolution_m": self.resolution_m,
+            "seed": self.seed,
+            "sampler": self.sampler,
+        }
 
     def directions(self) -> list[str]:
         return [OBJECTIVES[o][0] for o in self.objectives]
@@ -143,12 +169,14 @@ def parse_param(item: str) -> Param:
         log = len(parts) == 3 and parts[2].strip() == "log"
         if len(parts) not in (2, 3) or (len(parts) == 3 and not log):
             raise ScenarioError([f"--param {key}: expected LOW:HIGH or LOW:HIGH:log, got {rhs!r}"])
-        return _range(key, _number(parts[0].strip()), _number(parts[1].strip()), log, f"--param {key}",
-                      f"{parts[0]}:{parts[1]}")
+        return _range(
+            key, _number(parts[0].strip()), _number(parts[1].strip()), log, f"--param {key}", f"{parts[0]}:{parts[1]}"
+        )
     tokens = [t.strip() for t in rhs.split(",")]
     if not rhs or any(t == "" for t in tokens):
-        raise ScenarioError([f"--param {key}: expected LOW:HIGH[:log] or two or more comma-separated choices, "
-                             f"got {rhs!r}"])
+        raise ScenarioError(
+            [f"--param {key}: expected LOW:HIGH[:log] or two or more comma-separated choices, got {rhs!r}"]
+        )
     return _choices(key, [parse_scalar(t, key) for t in tokens], f"--param {key}")
 
 
@@ -187,8 +215,9 @@ def _file_param(key: str, v, where: str) -> Param:
         log = v.get("log", False)
         if not isinstance(log, bool):
             raise ScenarioError([f"{where}.log: expected true or false, got {log!r}"])
-        return _range(key, _yaml_number(v.get("low")), _yaml_number(v.get("high")), log, where,
-                      [v.get("low"), v.get("high")])
+        return _range(
+            key, _yaml_number(v.get("low")), _yaml_number(v.get("high")), log, where, [v.get("low"), v.get("high")]
+        )
     if isinstance(v, list) and len(v) in (2, 3) and (len(v) == 2 or v[2] == "log"):
         return _range(key, _yaml_number(v[0]), _yaml_number(v[1]), len(v) == 3, where, v[:2])
     raise ScenarioError([f"{where}: expected [LOW, HIGH], [LOW, HIGH, log], {{low, high, log}} or {{choices: [...]}}"])
@@ -209,8 +238,16 @@ def _get_dotted(data: dict, key: str):
     return d
 
 
-def load_tune(path: Path, params: list[str], objectives: str | None, offsets: str | None, resolution: float | None,
-              trials: int | None, seed: int | None, sampler: str | None) -> TuneSpec:
+def load_tune(
+    path: Path,
+    params: list[str],
+    objectives: str | None,
+    offsets: str | None,
+    resolution: float | None,
+    trials: int | None,
+    seed: int | None,
+    sampler: str | None,
+) -> TuneSpec:
     """Read the base scenario and its optional ``tune:`` block (the command line overrides it) and
     check everything that can be checked without running: each parameter is a scenario key
     whose both ends (or every choice) make a valid scenario, the objectives are known, the
@@ -225,8 +262,9 @@ def load_tune(path: Path, params: list[str], objectives: str | None, offsets: st
     if block is None:
         block = {}
     if not isinstance(block, dict):
-        raise ScenarioError([f"{path}: tune: expected a mapping with params, objectives, offsets, resolution, "
-                             "trials, seed, sampler"])
+        raise ScenarioError(
+            [f"{path}: tune: expected a mapping with params, objectives, offsets, resolution, trials, seed, sampler"]
+        )
     known = ("params", "objectives", "offsets", "resolution", "trials", "seed", "sampler")
     for k in block:
         if k not in known:
@@ -248,16 +286,27 @@ def load_tune(path: Path, params: list[str], objectives: str | None, offsets: st
     else:
         mode = getattr(getattr(base.controller, "weights", None), "mode", None)
         if mode not in MODE_WEIGHTS:
-            raise ScenarioError([f"{path}: controller.model {base.controller.model!r} has no cost weights to tune "
-                                 "by default; name the parameters with --param KEY=LOW:HIGH or tune.params"])
+            raise ScenarioError(
+                [
+                    f"{path}: controller.model {base.controller.model!r} has no cost weights to tune "
+                    "by default; name the parameters with --param KEY=LOW:HIGH or tune.params"
+                ]
+            )
         for w in MODE_WEIGHTS[mode]:
             lo, hi = DEFAULT_RANGES[WEIGHTS + w]
             plist.append((Param(WEIGHTS + w, "float", lo, hi, True), f"the default parameter {WEIGHTS + w}"))
     dumped = base.model_dump(mode="json")
     # a range written in whole numbers is an integer range only for a key that holds an integer
     # (controller.horizon_steps); Rc: [2, 50] is a float range
-    plist = [(Param(p.key, "float", float(p.low), float(p.high), p.log)
-              if p.kind == "int" and isinstance(_get_dotted(dumped, p.key), float) else p, where) for p, where in plist]
+    plist = [
+        (
+            Param(p.key, "float", float(p.low), float(p.high), p.log)
+            if p.kind == "int" and isinstance(_get_dotted(dumped, p.key), float)
+            else p,
+            where,
+        )
+        for p, where in plist
+    ]
     seen = set()
     for p, where in plist:
         if p.key in seen:
@@ -274,7 +323,7 @@ def load_tune(path: Path, params: list[str], objectives: str | None, offsets: st
             except ScenarioError as exc:
                 what = "choice" if p.kind == "choice" else ("LOW" if v == p.low else "HIGH")
                 first = exc.problems[0]
-                first = first[len(f"{path}: "):] if first.startswith(f"{path}: ") else first
+                first = first[len(f"{path}: ") :] if first.startswith(f"{path}: ") else first
                 if first.split(": ", 1)[-1].startswith("unknown key"):
                     raise ScenarioError([f"{where}: not a key of this scenario ({first})"]) from None
                 shown = f"{v:g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else repr(v)
@@ -311,21 +360,30 @@ def load_tune(path: Path, params: list[str], objectives: str | None, offsets: st
     else:
         offs = parse_offsets(DEFAULT_OFFSETS)
     if len(offs) < 2:
-        raise ScenarioError([f"{'--offsets' if offsets is not None else f'{path}: tune.offsets'}: a region over "
-                             f"the offset needs two or more offsets, got {len(offs)}"])
-    res, rwhere = (resolution, "--resolution") if resolution is not None else (block.get("resolution", REFINE_TOL_M),
-                                                                              f"{path}: tune.resolution")
+        raise ScenarioError(
+            [
+                f"{'--offsets' if offsets is not None else f'{path}: tune.offsets'}: a region over "
+                f"the offset needs two or more offsets, got {len(offs)}"
+            ]
+        )
+    res, rwhere = (
+        (resolution, "--resolution")
+        if resolution is not None
+        else (block.get("resolution", REFINE_TOL_M), f"{path}: tune.resolution")
+    )
     if _yaml_number(res) is None or res <= 0:
         raise ScenarioError([f"{rwhere}: expected a number of metres > 0, got {res!r}"])
-    n, nwhere = (trials, "--trials") if trials is not None else (block.get("trials", DEFAULT_TRIALS),
-                                                                f"{path}: tune.trials")
+    n, nwhere = (
+        (trials, "--trials") if trials is not None else (block.get("trials", DEFAULT_TRIALS), f"{path}: tune.trials")
+    )
     if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 100_000:
         raise ScenarioError([f"{nwhere}: expected a whole number from 1 to 100000, got {n!r}"])
     s, swhere = (seed, "--seed") if seed is not None else (block.get("seed", 0), f"{path}: tune.seed")
     if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**32:
         raise ScenarioError([f"{swhere}: expected a whole number from 0 to 2**32 - 1, got {s!r}"])
-    sm, smwhere = (sampler, "--sampler") if sampler is not None else (block.get("sampler", "nsga2"),
-                                                                     f"{path}: tune.sampler")
+    sm, smwhere = (
+        (sampler, "--sampler") if sampler is not None else (block.get("sampler", "nsga2"), f"{path}: tune.sampler")
+    )
     if sm not in SAMPLERS:
         raise ScenarioError([f"{smwhere}: unknown sampler {sm!r} (expected {', '.join(SAMPLERS)})"])
     params_only = [p for p, _ in plist]
@@ -336,8 +394,22 @@ def load_tune(path: Path, params: list[str], objectives: str | None, offsets: st
     # NSGA-II's generation: a quarter of the trials (at least 4, at most optuna's default 50), so
     # that a study of a few dozen trials has generations beyond its random first one
     population = max(4, min(50, n // 4))
-    return TuneSpec(str(path), text, data, path.parent, params_only, list(names), offs, float(res), n, s, sm,
-                    population, float(base.initial.offset_m), own)
+    return TuneSpec(
+        str(path),
+        text,
+        data,
+        path.parent,
+        params_only,
+        list(names),
+        offs,
+        float(res),
+        n,
+        s,
+        sm,
+        population,
+        float(base.initial.offset_m),
+        own,
+    )
 
 
 def exported_scenario(spec: TuneSpec, values: dict, header: str) -> str:

@@ -104,8 +104,11 @@ def _sampler(spec: TuneSpec, population: int, n_existing: int):
     """The sampler that asks for trial ``n_existing``: seeded from the study's seed and that number
     (optuna's samplers keep nothing else between trials that the storage does not hold)."""
     optuna = _optuna()
-    seed = spec.seed if n_existing == 0 else int(
-        np.random.SeedSequence(entropy=spec.seed, spawn_key=(n_existing,)).generate_state(1)[0])
+    seed = (
+        spec.seed
+        if n_existing == 0
+        else int(np.random.SeedSequence(entropy=spec.seed, spawn_key=(n_existing,)).generate_state(1)[0])
+    )
     if spec.sampler == "tpe":
         return optuna.samplers.TPESampler(seed=seed)
     return optuna.samplers.NSGAIISampler(seed=seed, population_size=population)
@@ -144,13 +147,17 @@ def check_study_file(spec: TuneSpec, path: Path, resume: bool, force: bool) -> d
         check_output_path(path, True)
         return None
     if names != [STUDY_NAME]:
-        raise OutputError(f"{path}: a storage of another study ({', '.join(map(repr, names)) or 'no study'}); "
-                          "give another -o")
+        raise OutputError(
+            f"{path}: a storage of another study ({', '.join(map(repr, names)) or 'no study'}); give another -o"
+        )
     try:
         con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
         try:
-            row = con.execute("select a.value_json from study_user_attributes a join studies s on a.study_id = "
-                              "s.study_id where s.study_name = ? and a.key = ?", (STUDY_NAME, SPEC_ATTR)).fetchone()
+            row = con.execute(
+                "select a.value_json from study_user_attributes a join studies s on a.study_id = "
+                "s.study_id where s.study_name = ? and a.key = ?",
+                (STUDY_NAME, SPEC_ATTR),
+            ).fetchone()
         finally:
             con.close()
         stored = json.loads(json.loads(row[0])) if row else None
@@ -161,8 +168,10 @@ def check_study_file(spec: TuneSpec, path: Path, resume: bool, force: bool) -> d
     identity = spec.identity()
     differ = [k for k in identity if stored["identity"].get(k) != identity[k]]
     if differ:
-        raise OutputError(f"{path}: a study of another tune (its {', '.join(differ)} differ from this command's); "
-                          "give the same scenario and options, or another -o")
+        raise OutputError(
+            f"{path}: a study of another tune (its {', '.join(differ)} differ from this command's); "
+            "give the same scenario and options, or another -o"
+        )
     return stored
 
 
@@ -186,10 +195,20 @@ def open_study(spec: TuneSpec, path: Path, resume: bool, force: bool):
                     f.unlink()
     storage = _storage(path)
     study = optuna.create_study(study_name=STUDY_NAME, storage=storage, directions=spec.directions())
-    study.set_user_attr(SPEC_ATTR, json.dumps({"identity": spec.identity(), "population": spec.population,
-                                               "source": spec.source, "text": spec.text,
-                                               "own_offset_m": spec.own_offset_m, "own_values": spec.own_values,
-                                               "duration_s": spec.base.get("duration_s")}))
+    study.set_user_attr(
+        SPEC_ATTR,
+        json.dumps(
+            {
+                "identity": spec.identity(),
+                "population": spec.population,
+                "source": spec.source,
+                "text": spec.text,
+                "own_offset_m": spec.own_offset_m,
+                "own_values": spec.own_values,
+                "duration_s": spec.base.get("duration_s"),
+            }
+        ),
+    )
     own = {p.key: spec.own_values.get(p.key) for p in spec.params}
     if all(_in_range(p, own[p.key]) for p in spec.params):
         study.enqueue_trial(own, user_attrs={"role": "scenario"})
@@ -244,17 +263,26 @@ def objectives_of(spec: TuneSpec, state) -> tuple[list[float], dict]:
     settling = s.get("settling_time_s", math.nan)
     if not is_converged(own[0].verdict) or not isinstance(settling, (int, float)) or not math.isfinite(settling):
         settling = duration
-    values = {"region": region, "settling": float(settling), "oscillation": float(s.get("oscillation_rad", math.nan)),
-              "effort": float(s.get("tv_beta_rad", math.nan))}
+    values = {
+        "region": region,
+        "settling": float(settling),
+        "oscillation": float(s.get("oscillation_rad", math.nan)),
+        "effort": float(s.get("tv_beta_rad", math.nan)),
+    }
     out = [values[o] for o in spec.objectives]
     bad = [o for o, v in zip(spec.objectives, out) if not math.isfinite(v)]
     if bad:
         raise TrialFailed(f"the run at the scenario's own offset has no {', '.join(bad)} ({own[0].verdict})")
     simulated = sum(float((r.summary or {}).get("end_time_s", 0.0) or 0.0) for r in state.rows.values())
     top = max(float(r.case.values[0]) for r in state.rows.values())
-    facts = {"regions": json.dumps(entry["regions"]), "own_verdict": own[0].verdict, "cases": len(state.rows),
-             "region_at_grid_top": bool(ivs) and float(ivs[-1][1]) >= top,
-             "simulated_s": simulated, "all_values": json.dumps(values)}
+    facts = {
+        "regions": json.dumps(entry["regions"]),
+        "own_verdict": own[0].verdict,
+        "cases": len(state.rows),
+        "region_at_grid_top": bool(ivs) and float(ivs[-1][1]) >= top,
+        "simulated_s": simulated,
+        "all_values": json.dumps(values),
+    }
     return out, facts
 
 
@@ -277,8 +305,18 @@ def evaluate(spec: TuneSpec, values: dict, out: Path, executor, resume: bool, al
     sweep = _sweep_spec(spec, values)
     resume = resume and (out.exists() or journal_path(out).exists())  # the finished cases of its sweep are kept
     try:
-        state = run_sweep(sweep, out, executor, True, resume, True, True, progress=progress,
-                          allow_long=allow_long, resolution=Resolution(offset=spec.resolution_m))
+        state = run_sweep(
+            sweep,
+            out,
+            executor,
+            True,
+            resume,
+            True,
+            True,
+            progress=progress,
+            allow_long=allow_long,
+            resolution=Resolution(offset=spec.resolution_m),
+        )
     except ScenarioError as exc:  # this trial's values make a scenario the checks refuse (or too much work)
         raise TrialFailed("; ".join(exc.problems)) from None
     return objectives_of(spec, state)
@@ -288,6 +326,7 @@ def evaluate(spec: TuneSpec, values: dict, out: Path, executor, resume: bool, al
 class Progress:
     """What the command shows: ``study(done, total, best)`` after each trial (``best``: objective ->
     best value so far), ``trial(number, done, total)`` as a trial's cases finish."""
+
     study: object = None
     trial: object = None
 
@@ -304,8 +343,15 @@ def best_so_far(spec: TuneSpec, study) -> dict[str, float]:
     return out
 
 
-def run_tune(spec: TuneSpec, path: Path, executor, resume: bool, force: bool, allow_long: bool = False,
-             progress: Progress | None = None) -> dict:
+def run_tune(
+    spec: TuneSpec,
+    path: Path,
+    executor,
+    resume: bool,
+    force: bool,
+    allow_long: bool = False,
+    progress: Progress | None = None,
+) -> dict:
     """Run the study to ``spec.trials`` trials (finished or failed) in the file ``path``; returns
     counts. One writer per study file (its lock, :mod:`auvsim.results.outlock`)."""
     from ...results.outlock import output_lock
@@ -431,13 +477,25 @@ def cost_estimate(spec: TuneSpec, workers: int, path: Path | None = None, case_s
             remaining = max(0, spec.trials - sum(t.state.is_finished() for t in trials))
             if timed:
                 trial_s = float(np.mean([t.user_attrs["wall_time_s"] for t in timed]))
-                return {**out, "trial_s": trial_s, "trials": remaining, "total_s": START_S + trial_s * remaining,
-                        "basis": f"the mean of the study's {len(timed)} finished trials"}
+                return {
+                    **out,
+                    "trial_s": trial_s,
+                    "trials": remaining,
+                    "total_s": START_S + trial_s * remaining,
+                    "basis": f"the mean of the study's {len(timed)} finished trials",
+                }
     one = time_a_case(spec) if case_s is None else case_s
     per_case_s = one * SIMULATED_SHARE
     slots = math.ceil(len(cases) / max(1, workers)) + rounds * math.ceil(2 / max(1, workers))
     trial_s = per_case_s * slots
-    return {**out, "trial_s": trial_s, "trials": remaining, "total_s": START_S + trial_s * remaining,
-            "basis": (f"a run of the scenario timed here now, {one:.2f} s for its {spec.base.get('duration_s')} s, "
-                      f"{SIMULATED_SHARE:.0%} of which a case simulates on average (runs stop once decided), "
-                      f"{slots} case times a trial on {workers} workers, and {START_S:g} s to start")}
+    return {
+        **out,
+        "trial_s": trial_s,
+        "trials": remaining,
+        "total_s": START_S + trial_s * remaining,
+        "basis": (
+            f"a run of the scenario timed here now, {one:.2f} s for its {spec.base.get('duration_s')} s, "
+            f"{SIMULATED_SHARE:.0%} of which a case simulates on average (runs stop once decided), "
+            f"{slots} case times a trial on {workers} workers, and {START_S:g} s to start"
+        ),
+    }

@@ -5,7 +5,17 @@ from pathlib import Path
 
 from pydantic import Field
 
-from auvsim.vehicle import Finite, Pos, Quantity, Spec, VehicleError, VehicleModel, read_vehicle_file, register, validated
+from auvsim.vehicle import (
+    Finite,
+    Pos,
+    Quantity,
+    Spec,
+    VehicleError,
+    VehicleModel,
+    read_vehicle_file,
+    register,
+    validated,
+)
 
 HERE = Path(__file__).resolve().parent
 
@@ -46,17 +56,21 @@ def rates(m, p, s, delta_c):
     return {"w": w_dot, "q": q_dot, "delta": (delta_c - d) / p.plane_time_constant_s}
 
 
-register(VehicleModel(
-    name="glider",
-    title="a glider with heave, pitch rate and a stern plane (examples/glider)",
-    states=(Quantity("w", "m/s", "heave speed, body z down"),
+register(
+    VehicleModel(
+        name="glider",
+        title="a glider with heave, pitch rate and a stern plane (examples/glider)",
+        states=(
+            Quantity("w", "m/s", "heave speed, body z down"),
             Quantity("q", "rad/s", "pitch rate, positive nose up"),
-            Quantity("delta", "rad", "stern-plane angle, positive trailing edge down")),
-    inputs=(Quantity("delta_c", "rad", "stern-plane command"),),
-    load=load,
-    sources=("examples/glider: illustrative numbers, not a real vehicle",),
-    rates=rates,
-    input_bound=0.3,
-    cruise_speed_mps=1.0,
-    spec=GliderSpec,
-))
+            Quantity("delta", "rad", "stern-plane angle, positive trailing edge down"),
+        ),
+        inputs=(Quantity("delta_c", "rad", "stern-plane command"),),
+        load=load,
+        sources=("examples/glider: illustrative numbers, not a real vehicle",),
+        rates=rates,
+        input_bound=0.3,
+        cruise_speed_mps=1.0,
+        spec=GliderSpec,
+    )
+)

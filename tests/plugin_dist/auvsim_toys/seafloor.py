@@ -17,8 +17,9 @@ class TwoWavesSpec(SeaFloorSpec):
 
 
 def two_waves(spec, base_dir):
-    return ProfileFloor(pack_profile(harmonics=[(a, 2 * math.pi / lam)
-                                                for a, lam in zip(spec.amplitudes_m, spec.wavelengths_m)]))
+    return ProfileFloor(
+        pack_profile(harmonics=[(a, 2 * math.pi / lam) for a, lam in zip(spec.amplitudes_m, spec.wavelengths_m)])
+    )
 
 
 seafloor.register("toy_two_waves", TwoWavesSpec, two_waves)

@@ -29,12 +29,22 @@ def load(file, base_dir=None):
 
 
 def rates(m, p, s, u):
-    return {"w": -p.heave_damping_per_s * s["w"] + p.heave_gain_mps2_per_rad * u,
-            "q": -p.pitch_damping_per_s * s["q"] - p.pitch_stiffness_per_s2 * s["theta"] + p.pitch_gain_per_s2 * u}
+    return {
+        "w": -p.heave_damping_per_s * s["w"] + p.heave_gain_mps2_per_rad * u,
+        "q": -p.pitch_damping_per_s * s["q"] - p.pitch_stiffness_per_s2 * s["theta"] + p.pitch_gain_per_s2 * u,
+    }
 
 
-register(VehicleModel(
-    name="toy_glider", title="toy glider (linear heave and pitch)",
-    states=(Quantity("w", "m/s", "heave speed"), Quantity("q", "rad/s", "pitch rate")),
-    inputs=(Quantity("plane", "rad", "elevator angle"),),
-    load=load, sources=("tests/plugin_dist",), rates=rates, input_bound=0.3, cruise_speed_mps=1.0))
+register(
+    VehicleModel(
+        name="toy_glider",
+        title="toy glider (linear heave and pitch)",
+        states=(Quantity("w", "m/s", "heave speed"), Quantity("q", "rad/s", "pitch rate")),
+        inputs=(Quantity("plane", "rad", "elevator angle"),),
+        load=load,
+        sources=("tests/plugin_dist",),
+        rates=rates,
+        input_bound=0.3,
+        cruise_speed_mps=1.0,
+    )
+)

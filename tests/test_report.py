@@ -708,6 +708,7 @@ def test_the_region_map_labels_marks_and_legends(cli, tmp_path, monkeypatch):
     'refined case' legend without --refine; an edge at the grid's end with no failure beyond it is
     marked (the region may go on); the settling/TV legend sits outside the axes."""
     from auvsim.app.report import figures as F
+    from auvsim.app.report.sweep_figures import sweep_figures
     from auvsim.app.sweep import load_sweep_state
 
     root = Path(__file__).resolve().parents[1]
@@ -731,7 +732,7 @@ def test_the_region_map_labels_marks_and_legends(cli, tmp_path, monkeypatch):
     monkeypatch.setattr(F, "_png", lambda fig, tight=True: drawn.append(fig) or b"")
     with h5py.File(out) as f:
         state, facts = load_sweep_state(f, str(out))
-        F.sweep_figures(state, f, "s", facts)
+        sweep_figures(state, f, "s", facts)  # renders through figures._png
     roa, settle = drawn[0], drawn[1]
     labels = [t.get_text() for t in roa.axes[0].get_yticklabels()]
     assert labels == ["model=lti", "model=ltv"], labels

@@ -25,14 +25,13 @@ from .figures import (
     Figure,
     fig_estimation,
     fig_pitch,
-    fig_region_map,
     fig_three_panel,
     fig_transient,
-    sweep_figures,
 )
 from .read import RUN_DATASETS, RUN_WIDTH, RunData, read_file, read_run_group
 from .render import CSS, Section, render_html, render_md, write_atomic
 from .size import size_figure
+from .sweep_figures import fig_region_map, sweep_figures
 
 
 def _n_states(runs: list[RunData]) -> int | None:
@@ -233,7 +232,6 @@ def _refinement_parts(sec: Section, p: Path, f, state, stem: str) -> None:
     from ..sweep import region_maps
     from ..sweep.roa2d import stored_resolution
     from ..tables import map_cells, refinement_cells
-    from .figures import fig_region_map
 
     try:
         res = stored_resolution(f.attrs.get("refine_resolution_json"), state.spec)

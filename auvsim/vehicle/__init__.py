@@ -9,6 +9,8 @@ module                 holds
 ``remus100``, ``dsrv``  the built-in models' equations (``rates``) and trim
 ``composed``           a model's states composed with the paper's (the layout, the composition)
 ``codegen``            compiled kernels generated from a model's equations, cached per model
+``paramtree``          a model's parameters as data: their float leaves and structure
+``pysource``           CasADi's instruction list as the kernels' Python (and numba) source
 ``dynamics``           :class:`Dynamics`: a model at one set of parameters, the trim
 ``default``            the default vehicle in one call (its ``Dynamics``, trim propeller and state)
 =====================  ===========================================================

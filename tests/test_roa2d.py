@@ -21,7 +21,8 @@ from test_sweep import SMALL as SWEEP_SMALL
 from test_sweep import Interrupted, SerialExecutor
 
 from auvsim.app import sweep as sw
-from auvsim.app.sweep import executors, roa2d
+from auvsim.app.sweep import executors, resolution, roa2d
+from auvsim.app.sweep.cells import PointIndex
 from auvsim.scenario import ScenarioError
 
 OFF, PITCH = sw.OFFSET_KEY, "initial.pitch_rad"
@@ -72,7 +73,7 @@ def check_cells(xs, ys, labels, res, inside, samples=9):
     cells = roa2d.leaves(xs, ys, labels, res)
     area = sum((c[1] - c[0]) * (c[3] - c[2]) for c in cells)
     assert area == pytest.approx((xs[-1] - xs[0]) * (ys[-1] - ys[0]))
-    index = roa2d._Index(labels)
+    index = PointIndex(labels)
     crossed = 0
     for c in cells:
         vals = {labels[p] for p in index.points(c)}
@@ -143,7 +144,7 @@ def test_ellipse_area_boundary_and_the_full_grid_at_the_resolution():
             assert abs(math.hypot(x / 25.0, y / 0.45) - 1.0) < 0.03
     # against the full grid at the resolution: every point outside the crossed cells is classed right
     cells = roa2d.leaves(xs, ys, labels, res)
-    index = roa2d._Index(labels)
+    index = PointIndex(labels)
     cls = {c: {labels[p] for p in index.points(c)} for c in cells}
     for x in grid(-40, 40, 0.25):
         for y in grid(-0.6, 0.6, 0.025):
@@ -624,7 +625,7 @@ def test_2d_refinement_follows_the_regions_it_is_given():
 
     def crossed_sizes(members, follow, region):
         cells, areas, _b, size = roa2d.map_plane(xs, ys, members, res, follow)
-        index = roa2d._Index(members)
+        index = PointIndex(members)
         widths = [c[1] - c[0] for c in cells if len({members[p][region] for p in index.points(c)}) > 1]
         return max(widths), areas[region], size
 
@@ -709,7 +710,7 @@ def test_the_refinement_stops_at_the_bound_on_refined_cases(monkeypatch, tmp_pat
     import auvsim.app.runner as runner
 
     monkeypatch.setattr(runner, "simulate_scenario", fake_simulate(lambda y: 12.3 + 10 * y))
-    monkeypatch.setattr(roa2d, "MAX_CASES", 12)  # a bound the second round passes
+    monkeypatch.setattr(resolution, "MAX_CASES", 12)  # a bound the second round passes
     p = small(tmp_path)
     spec = sw.load_sweep(p, "-20:20:10", [f"{PITCH}=-0.2,0.2"], None)
     out = tmp_path / "cap.h5"

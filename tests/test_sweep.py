@@ -1192,7 +1192,7 @@ def test_monte_carlo_consistency_table_with_seeds(tmp_path):
 def test_an_invalid_base_is_refused_before_the_grid_is_made(cli, tmp_path, monkeypatch):
     """199,999 repetitions of a base that is invalid by itself: refused (exit 2, naming the key)
     from the base alone; the grid is never expanded."""
-    import auvsim.app.sweep.driver as driver
+    import auvsim.app.sweep.study as study
 
     data = yaml.safe_load((Path(__file__).resolve().parents[1] / "scenarios/paper/fig2_lti_const_20m.yaml").read_text())
     data["duration_s"] = -1
@@ -1202,7 +1202,7 @@ def test_an_invalid_base_is_refused_before_the_grid_is_made(cli, tmp_path, monke
     def no_expand(spec):
         raise AssertionError("the grid was expanded before the base was checked")
 
-    monkeypatch.setattr(driver, "expand", no_expand)
+    monkeypatch.setattr(study, "expand", no_expand)  # the study makes the grid
     res = cli("sweep", sp, "--offsets", "0:0:10", "--seeds", "199999", "-o", tmp_path / "s.h5", "-q")
     assert res.exit_code == 2, res.stderr
     assert f"{sp}: duration_s: Input should be greater than 0" in res.stderr and "Traceback" not in res.stderr

@@ -6,7 +6,7 @@ Each entry: the sweep's axes/seeds/base seed, its resolution, every case that ra
 refined, verdict, the four summary figures the regions read), the rounds of the refinement (the keys
 each round asked for, replayed from the recorded verdicts with today's code), and the regions and
 maps today's code finds. Real entries come from sweep files made by `auvsim sweep`; made-up ones
-from verdict functions (the same functions tests/test_study_axes.py holds).
+from the verdict functions below (tests/test_study_axes.py replays the recorded verdicts).
 """
 
 import json

@@ -7,17 +7,21 @@ in worker processes (or on a Dask cluster) with the same loop as ``auvsim run``
 (:func:`auvsim.app.runner.simulate_scenario`); only the parent writes the HDF5 file,
 as results arrive, with a journal for crash safety (see :mod:`.store`).
 
-One module per job: :mod:`.spec` (the axes and the cases), :mod:`.executors`
-(running cases), :mod:`.store` (the results file and its journal), :mod:`.roa`
-(regions of attraction and their refinement), :mod:`.roa2d` (regions over two initial-state
-axes, their adaptive refinement, and the resolution of ``--refine``), :mod:`.driver` (the whole sweep,
-and its state read back from a file). The public names are re-exported here.
+One module per job: :mod:`.spec` (the axes and the cases, parsed once), :mod:`.study` (the sweep
+as one object: its spec, cases, refinement, regions; what the executor and the store get),
+:mod:`.cells` (cells, boundaries and regions over N axes), :mod:`.refine` (the one refinement of
+the regions' boundaries over N axes), :mod:`.resolution` (what ``--refine`` refines to),
+:mod:`.roa` (the regions over the offset: the tables), :mod:`.roa2d` (the maps over two axes),
+:mod:`.executors` (running cases), :mod:`.store` (the results file and its journal),
+:mod:`.driver` (the whole sweep, and its state read back from a file). The public names are
+re-exported here.
 """
 
 from __future__ import annotations
 
 from .driver import case_from_row, load_sweep_state, run_sweep
 from .executors import FORKSERVER_PRELOAD, DaskExecutor, LocalExecutor, run_case
+from .refine import Strategy
 from .roa import (
     PAPER_OFFSETS_M,
     REFINE_TOL_M,
@@ -65,6 +69,7 @@ from .spec import (
     validate_cases,
 )
 from .store import ROW_FIGURES, Row, SweepFile, SweepState, field_units, make_row, row_dtype
+from .study import Study
 
 __all__ = [
     "case_from_row",
@@ -121,4 +126,6 @@ __all__ = [
     "field_units",
     "make_row",
     "row_dtype",
+    "Strategy",
+    "Study",
 ]

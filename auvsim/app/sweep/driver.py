@@ -1,5 +1,6 @@
-"""The sweep driver: validate, run the cases through an executor, write the file, refine;
-and the state of a sweep read back from its file."""
+"""The sweep driver: a study (:class:`.study.Study`) run to its file: validate its cases, run them
+through an executor, write the file as they finish (:mod:`.store`), refine round after round; and
+the state of a sweep read back from its file."""
 
 from __future__ import annotations
 
@@ -11,10 +12,10 @@ from ...core import interrupt
 from ...core.errors import ScenarioError
 from ...results.metrics import is_converged
 from ...results.outlock import output_lock
-from .roa import refinement_round, regions_record
-from .roa2d import Resolution, grid_equivalent, maps_record, plane_refinement_round, refined_cap_note, region_maps
-from .spec import Case, SweepSpec, case_data, expand, make_case, parse_scalar, validate_cases
+from .resolution import Resolution, refined_cap_note
+from .spec import Case, SweepSpec, case_data, parse_scalar, validate_cases
 from .store import ROW_FIGURES, Row, SweepFile, SweepState, check_journal, make_row, row_dtype
+from .study import Study, spec_from_file
 
 
 def run_sweep(
@@ -36,10 +37,9 @@ def run_sweep(
     ``allow_long``: run above the work bound (:mod:`auvsim.app.workbound`). One writer per output:
     the output's lock and its journal's (:mod:`auvsim.results.outlock`) are held from before the first
     case to the end."""
+    study = Study(spec, resolution or Resolution(), refine)  # the spec, parsed once, and its refinement
     try:
-        state = _run_checked(
-            spec, output, executor, summary_only, resume, force, refine, progress, allow_long, option_names, resolution
-        )
+        state = _run_checked(study, output, executor, summary_only, resume, force, progress, allow_long, option_names)
     finally:  # one worker pool (or Dask client) served the grid and every refine round, or the checks refused
         close = getattr(executor, "close", None)
         if close is not None:
@@ -48,15 +48,14 @@ def run_sweep(
     return state
 
 
-def _run_checked(
-    spec, output, executor, summary_only, resume, force, refine, progress, allow_long, option_names, resolution
-):
+def _run_checked(study: Study, output, executor, summary_only, resume, force, progress, allow_long, option_names):
     """:func:`run_sweep` once its pool is starting: the checks, then the sweep under its locks."""
     from ...results.runfile import OutputError, check_output_path, journal_path
     from ..runner import input_paths
     from ..workbound import check_work
 
-    first = make_case(spec, tuple(v[0] for v in spec.axes.values()), 0)
+    spec = study.spec
+    first = study.first()
     prepare = getattr(executor, "prepare", None)
     if prepare is not None:  # local workers: they import and warm while the cases are checked
         from .warm import vehicle_of
@@ -66,7 +65,7 @@ def _run_checked(
     # the base with the first value of every axis before the grid is made: a base that is invalid
     # by itself is refused at once, whatever the number of cases
     validate_cases(spec, [first])
-    cases = expand(spec)
+    cases = study.grid()
     work, costliest, inputs = validate_cases(spec, cases)
     if costliest is not None:
         check_work(costliest, spec.source, allow_long, len(cases), work)
@@ -79,42 +78,15 @@ def _run_checked(
             raise OutputError(
                 f"{output}: already exists; use {resume_name} to complete it or {force_name} to start again"
             )
-        return _run_locked(
-            spec, output, executor, summary_only, resume, refine, progress, cases, inputs, resolution or Resolution()
-        )
+        return _run_locked(study, output, executor, summary_only, resume, progress, cases, inputs)
 
 
-def _run_locked(
-    spec, output, executor, summary_only, resume, refine, progress, cases, inputs, resolution: Resolution
-) -> SweepState:
+def _run_locked(study: Study, output, executor, summary_only, resume, progress, cases, inputs) -> SweepState:
     """The sweep once its output is locked (see :func:`run_sweep`)."""
-    from ... import __version__
-    from ...results.runfile import SCHEMA_VERSION
-
+    spec = study.spec
     check_journal(output)
-    all_values = {k: list(v) for k, v in spec.axes.items()}
-    dtype = row_dtype(spec, all_values)
-    import datetime as _dt
-
-    import piqp
-
-    from ...core.numerics import platform as numerics_platform
-
-    attrs = {
-        "auvsim_version": __version__,
-        "schema_version": SCHEMA_VERSION,
-        "scenario_yaml": spec.text,
-        "scenario_name": str(spec.base.get("name", "")),
-        "sweep_spec": spec.to_json(),
-        "seed": int(spec.base.get("seed", 0)) if isinstance(spec.base.get("seed", 0), int) else 0,
-        "seeds": json.dumps(sorted({c.seed for c in cases})),
-        "n_grid_cases": len(cases),
-        "summary_only": summary_only,
-        "refine": refine,
-        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "piqp_version": piqp.__version__,
-        "numerics_platform": numerics_platform(),
-    }
+    dtype = row_dtype(spec, {k: list(v) for k, v in spec.axes.items()})
+    attrs = study.file_attrs(cases, summary_only)
     sf = SweepFile(output, spec, summary_only, attrs, dtype, inputs)
     state = SweepState(spec)
     by_key = {c.key: c for c in cases}
@@ -161,30 +133,17 @@ def _run_locked(
                 if progress is not None:
                     progress(counter["done"], counter["total"], counter["failures"])
 
-            payloads = [
-                {
-                    "key": c.key,
-                    "data": case_data(spec, c),
-                    "source": spec.source,
-                    "base_dir": str(spec.base_dir),
-                    "summary_only": summary_only,
-                }
-                for c in batch
-            ]
+            payloads = [study.payload(c, summary_only) for c in batch]
             if payloads:
                 executor.run(payloads, on_result)
 
-        if refine:  # what --refine refines to, from the start: a partial sweep's report maps it too
-            sf.set_attr("refine_resolution_json", resolution.to_json())
+        if study.refine:  # what --refine refines to, from the start: a partial sweep's report maps it too
+            sf.set_attr("refine_resolution_json", study.resolution.to_json())
         if progress is not None:
             progress(counter["done"], counter["total"], counter["failures"])
         handle(todo)
-        while refine:  # each round from the cases that ran (so --resume goes on where it stopped)
-            batch = (
-                plane_refinement_round(spec, state.rows, resolution)
-                if resolution.plane
-                else refinement_round(spec, state.rows, resolution.offset, resolution.follow)
-            )
+        while study.refine:  # each round from the cases that ran (so --resume goes on where it stopped)
+            batch = study.next_round(state.rows)
             if not batch:
                 break
             note = refined_cap_note(sum(r.case.refined for r in state.rows.values()) + len(batch))
@@ -194,12 +153,12 @@ def _run_locked(
             validate_cases(spec, batch)
             counter["total"] += len(batch)
             handle(batch)
-        sf.set_attr("regions_json", json.dumps(regions_record(state)))  # the regions, for readers of the file
-        if refine:  # the cases it took, against a full grid at the resolution; a plane's maps
+        sf.set_attr("regions_json", json.dumps(study.regions(state)))  # the regions, for readers of the file
+        if study.refine:  # the cases it took, against a full grid at the resolution; a plane's maps
             sf.set_attr("n_cases", len(state.rows))
-            sf.set_attr("n_grid_equivalent_cases", grid_equivalent(spec, resolution))
-            if resolution.plane:
-                sf.set_attr("region_maps_json", json.dumps(maps_record(region_maps(spec, state.rows, resolution))))
+            sf.set_attr("n_grid_equivalent_cases", study.grid_equivalent())
+            if study.resolution.plane:
+                sf.set_attr("region_maps_json", json.dumps([m.record() for m in study.maps(state.rows)]))
         complete = True
     except OSError:
         if not failed:
@@ -267,18 +226,10 @@ def load_sweep_state(f, source: str) -> tuple[SweepState, dict]:
     """Rebuild the sweep's spec and rows from an open sweep file; also return facts about it."""
     import yaml
 
-    from ...core import yamlsafe
     from ...results.runfile import ResultsError
 
     try:
-        meta = json.loads(f.attrs["sweep_spec"])
-        text = f.attrs["scenario_yaml"]
-        base = yamlsafe.load(text) or {}
-        base = dict(base) if isinstance(base, dict) else {}
-        base.pop("sweep", None)
-        spec = SweepSpec(
-            source, text, base, Path(source).parent, {k: list(v) for k, v in meta["axes"].items()}, int(meta["seeds"])
-        )
+        spec = spec_from_file(f, source)
         table = f["cases"][:]
     except (KeyError, ValueError, TypeError, OSError, yaml.YAMLError) as exc:
         raise ResultsError(f"{source}: a sweep file with missing or damaged parts ({exc})") from None

@@ -1,30 +1,34 @@
-"""The region of attraction: per configuration of the other axes, the converged initial offsets as a
-set of intervals (and the one around the smallest |offset|, whose edges the bisection of
-``--refine`` sharpens), the safe and the smooth regions likewise, and the paper's offsets."""
+"""The regions over the offset, per configuration of the other axes (the region tables, the sweep
+file's ``regions_json``): the converged initial offsets as a set of intervals (the components of
+:mod:`.cells` in one dimension), the one around the smallest |offset|, whose edges ``--refine``
+sharpens (:mod:`.refine`, N = 1), the safe and the smooth regions likewise, the paper's offsets,
+and the estimator's Monte Carlo consistency."""
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 
 from ...results.metrics import is_converged
-from .spec import OFFSET_KEY, Case, SweepSpec, make_case
+from . import refine
+from .cells import intervals_of, origin
+from .refine import Strategy
+from .refine import is_safe as is_safe
+from .refine import refinement_round as _refinement_round
+from .resolution import REFINE_TOL_M
+from .spec import OFFSET_KEY, Case, SweepSpec
 from .store import Row, SweepState
-
-REFINE_TOL_M = 1.0
 
 
 def configurations(spec: SweepSpec) -> list[tuple]:
     """Every combination of the values of the axes other than the offset, in axis order."""
-    other = [v for k, v in spec.axes.items() if k != OFFSET_KEY]
-    return list(itertools.product(*other)) if other else [()]
+    return refine.configurations(spec, (OFFSET_KEY,))
 
 
 def config_of(spec: SweepSpec, case: Case) -> tuple:
     """The configuration of ``case``: its values of the axes other than the offset."""
-    return tuple(v for k, v in zip(spec.axes, case.values) if k != OFFSET_KEY)
+    return refine.split(spec, (OFFSET_KEY,), case)[0]
 
 
 def offset_of(spec: SweepSpec, case: Case) -> float:
@@ -38,18 +42,6 @@ def with_offset(spec: SweepSpec, config: tuple, offset: float) -> tuple:
     for k in spec.axes:
         vals.append(float(offset) if k == OFFSET_KEY else next(it))
     return tuple(vals)
-
-
-def is_safe(row: Row) -> bool:
-    """Converged without heading backward or violating a state bound."""
-    s = row.summary or {}
-    viol = s.get("state_bound_violation_max", math.nan)
-    back = s.get("backward_duration_s", 0.0)
-    return (
-        is_converged(row.verdict)
-        and not (back > 0)
-        and (viol is None or (isinstance(viol, float) and math.isnan(viol)) or viol <= 0)
-    )
 
 
 def offset_verdicts(spec: SweepSpec, rows: dict[str, Row], config: tuple, label=None) -> dict[float, list[str]]:
@@ -78,7 +70,7 @@ def region(verdicts: dict[float, list[str]], ok=is_converged):
     if not offs:
         return None
     good = [all(ok(v) for v in verdicts[o]) for o in offs]
-    i0 = min(range(len(offs)), key=lambda i: (abs(offs[i]), offs[i]))
+    i0 = offs.index(origin([(o,) for o in offs])[0])  # the seed of the refinement's "origin" scope
     if not good[i0]:
         return None
     lo = hi = i0
@@ -92,17 +84,7 @@ def region(verdicts: dict[float, list[str]], ok=is_converged):
 def intervals(verdicts: dict[float, list[str]], ok=is_converged) -> list[tuple[float, float]]:
     """The region as a set: every maximal run of consecutive offsets whose every repetition is
     ``ok``, as ``(lo, hi)`` in increasing order ([] when none is)."""
-    out: list[tuple[float, float]] = []
-    run: list[float] = []
-    for o in sorted(verdicts):
-        if all(ok(v) for v in verdicts[o]):
-            run.append(o)
-        elif run:
-            out.append((run[0], run[-1]))
-            run = []
-    if run:
-        out.append((run[0], run[-1]))
-    return out
+    return intervals_of({o: all(ok(v) for v in vs) for o, vs in verdicts.items()})
 
 
 def in_intervals(offset: float, ivs: list[tuple[float, float]]) -> bool:
@@ -140,29 +122,8 @@ def refinement_round(
 ) -> list[Case]:
     """Cases for the next bisection step of every open boundary bracket (wider than ``tol``) of the
     interval around the smallest |offset| of each region in ``regions`` ("attraction", "safe",
-    "smooth")."""
-    if OFFSET_KEY not in spec.axes:
-        return []
-    i_off = list(spec.axes).index(OFFSET_KEY)
-    new, seen = [], set()
-    grouped = rows_by_config(SweepState(spec, rows))
-    for config in configurations(spec):
-        rs = list(grouped.get(config, {}).values())
-        for name in regions:
-            r = region(region_labels(rs, i_off, name))
-            if r is None:
-                continue
-            lo, hi, below, above = r
-            for good, bad in ((lo, below), (hi, above)):
-                if bad is None or abs(bad - good) <= tol:
-                    continue
-                mid = round(0.5 * (good + bad), 9)
-                for rep in range(spec.seeds):
-                    c = make_case(spec, with_offset(spec, config, mid), rep, refined=True)
-                    if c.key not in rows and c.key not in seen:
-                        new.append(c)
-                        seen.add(c.key)
-    return new
+    "smooth"): the refinement over the offset alone (:func:`.refine.refinement_round`, N = 1)."""
+    return _refinement_round(spec, rows, Strategy((OFFSET_KEY,), (tol,), tuple(regions), "origin"))
 
 
 def rows_by_config(state: SweepState) -> dict[tuple, dict[str, Row]]:

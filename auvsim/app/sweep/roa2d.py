@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .cells import PointIndex, descend, volume
-from .refine import REGIONS, complete_members, configurations, other_axes, points_by_config
+from .refine import REGIONS, complete_members, configurations, memberships, other_axes, points_by_config
 from .refine import refinement_round as _refinement_round
 from .resolution import (  # re-exported: the maps' resolution, where readers have always found it
     MIN_RESOLUTION as MIN_RESOLUTION,
@@ -34,6 +34,8 @@ from .store import Row
 Point = tuple[float, float]
 Rect = tuple[float, float, float, float]  # x0, x1, y0, y1: a cell of the plane (:mod:`.cells`)
 EPS = 1e-9
+_Index = PointIndex  # the names benchmarks/roa.py reads the maps' points with
+_memberships = memberships
 
 
 # -- the algorithm on a plane of labelled points ------------------------------------------------
@@ -182,6 +184,7 @@ def plane_configurations(spec: SweepSpec, key: str) -> list[tuple]:
 
 
 def plane_config_keys(spec: SweepSpec, key: str) -> list[str]:
+    """The axes other than the offset and ``key``: a map's configuration is a value of each."""
     return other_axes(spec, (OFFSET_KEY, key))
 
 

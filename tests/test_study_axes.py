@@ -150,3 +150,44 @@ def test_the_origin_scope_follows_the_region_around_the_smallest_offset_only():
     assert all(p[0] in values[0] or -40 < p[0] < -20 or 0 < p[0] < 10 for p in near)  # the others' edges left alone
     assert {p for p in every if 12 < p[0] < 13 or 39 < p[0] < 40}  # "all" follows them too
     assert set(near) < set(every)
+
+
+def test_a_sweep_stopped_in_its_refinement_and_resumed_runs_the_recorded_cases(monkeypatch, tmp_path):
+    """Through the driver: fig. 5 with two repetitions and every region followed, each case's verdict
+    the recorded one; stopped in its refinement, then resumed, the file holds the recorded cases and
+    regions."""
+    import h5py
+    from test_sweep import Interrupted, SerialExecutor
+
+    import auvsim.app.runner as runner
+    import auvsim.app.sweep.driver as driver
+
+    e = ENTRIES["fig5_1d_seeds"]
+    paper = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "fig5_ltv_const_50m.yaml"
+    spec = sw.load_sweep(paper, "-40:300:10", [], 2)
+    assert spec.axes == e["axes"] and spec.base["seed"] == e["seed"]
+    recorded = {
+        (values[0], sw.derive_seed(e["seed"], rep)): (verdict, figs) for _k, values, rep, _r, verdict, figs in e["rows"]
+    }
+
+    def fake(sc, base_dir, source, progress=None):
+        verdict, figs = recorded[(round(sc.initial.offset_m, 9), sc.seed)]
+        s = {"verdict": verdict, "headed_backward": "no", **{f: 0.0 for f in sw.ROW_FIGURES}, "qp_failures": 0}
+        s.update({f: (math.nan if v is None else v) for f, v in zip(FIGS, figs)})
+        return None, s, None
+
+    monkeypatch.setattr(runner, "simulate_scenario", fake)
+    # the cases' checks build the vehicle (seconds); what is tested here is the rounds, the file and --resume
+    monkeypatch.setattr(driver, "validate_cases", lambda spec, cases: (0, None, []))
+    res = Resolution.from_json(json.dumps(e["resolution"]))
+    out = tmp_path / "fig5.h5"
+    n_grid = sum(1 for r in e["rows"] if not r[3])
+    with pytest.raises(Interrupted):
+        sw.run_sweep(spec, out, SerialExecutor(stop_after=n_grid + 3), True, False, False, True, resolution=res)
+    sw.run_sweep(spec, out, SerialExecutor(), True, True, False, True, resolution=res)
+    with h5py.File(out, "r") as f:
+        keys = {k.decode() for k in f["cases"]["key"]}
+        assert f.attrs["complete"] == True  # noqa: E712
+        assert json.loads(f.attrs["regions_json"]) == e["regions"]
+        assert f.attrs["n_cases"] == len(e["rows"])
+    assert keys == {r[0] for r in e["rows"]}

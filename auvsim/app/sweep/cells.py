@@ -101,7 +101,16 @@ class PointIndex:
             out.extend((x, *suffix) for x in node[bisect.bisect_left(node, lo) : bisect.bisect_right(node, hi)])
             return
         keys, subs = node
-        for i in range(bisect.bisect_left(keys, lo), bisect.bisect_right(keys, hi)):
+        rows = range(bisect.bisect_left(keys, lo), bisect.bisect_right(keys, hi))
+        if axis == 1:  # the rows of the first axis at once (most cells are looked up in a plane)
+            x0, x1 = cell[0] - EPS, cell[1] + EPS
+            for i in rows:
+                xs, y = subs[i], keys[i]
+                a, b = bisect.bisect_left(xs, x0), bisect.bisect_right(xs, x1)
+                if a < b:
+                    out.extend([(x, y, *suffix) for x in xs[a:b]])
+            return
+        for i in rows:
             self._query(subs[i], cell, axis - 1, (keys[i], *suffix), out)
 
 

@@ -15,7 +15,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .cells import PointIndex, descend, volume
-from .refine import REGIONS, complete_members, configurations, memberships, other_axes, points_by_config
+from .refine import (
+    REGIONS,
+    Strategy,
+    complete_members,
+    configurations,
+    memberships,
+    next_points,
+    other_axes,
+    points_by_config,
+)
 from .refine import refinement_round as _refinement_round
 from .resolution import (  # re-exported: the maps' resolution, where readers have always found it
     MIN_RESOLUTION as MIN_RESOLUTION,
@@ -43,8 +52,7 @@ def plane_round(xs, ys, labels: dict[Point, object], res: tuple[float, float]) -
     """The points of the next refinement round of the plane whose grid is ``xs`` x ``ys``, given
     the labels of the points that ran (keys rounded to 9 decimals), to resolution ``res``
     (per axis); [] when the boundary is resolved. Sorted. (:func:`.refine.next_points`, N = 2.)"""
-    pending, _ = descend([xs, ys], labels, tuple(res))
-    return sorted({p for miss in pending.values() for p in miss})
+    return next_points([xs, ys], labels, Strategy((OFFSET_KEY, "y"), tuple(res)))
 
 
 def leaves(xs, ys, labels: dict[Point, object], res: tuple[float, float]) -> list[Rect]:

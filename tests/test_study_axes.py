@@ -191,3 +191,13 @@ def test_a_sweep_stopped_in_its_refinement_and_resumed_runs_the_recorded_cases(m
         assert json.loads(f.attrs["regions_json"]) == e["regions"]
         assert f.attrs["n_cases"] == len(e["rows"])
     assert keys == {r[0] for r in e["rows"]}
+
+
+def test_a_sweep_without_the_offset_axis_has_configurations_and_nothing_to_refine():
+    spec = sw.SweepSpec("x.yaml", "", {"seed": 0}, Path("."), {"controller.model": ["lti", "ltv"]}, 1)
+    rows = {c.key: sw.Row(c, "converged", {f: 1.0 for f in FIGS}, "", 0.0) for c in sw.expand(spec)}
+    assert [sw.config_of(spec, r.case) for r in rows.values()] == [("lti",), ("ltv",)]
+    assert refine.split(spec, (sw.OFFSET_KEY,), next(iter(rows.values())).case) == (("lti",), ())
+    state = sw.SweepState(spec, rows)
+    assert [t["cases"] for t in sw.roa_table_rows(state)] == [1, 1] and sw.regions_record(state) == []
+    assert Study(spec, refine=True).next_round(rows) == []

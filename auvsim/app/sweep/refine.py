@@ -99,14 +99,14 @@ def configurations(spec: SweepSpec, axes: tuple[str, ...]) -> list[tuple]:
 
 
 def split(spec: SweepSpec, axes: tuple[str, ...], case: Case) -> tuple[tuple, Point]:
-    """A case's configuration and its point (its values of ``axes``, rounded)."""
+    """A case's configuration and its point (its values of ``axes`` the sweep has, rounded)."""
     cfg, pt = [], {}
     for k, v in zip(spec.axes, case.values):
         if k in axes:
             pt[k] = rnd(v)
         else:
             cfg.append(v)
-    return tuple(cfg), tuple(pt[k] for k in axes)
+    return tuple(cfg), tuple(pt[k] for k in axes if k in pt)
 
 
 def case_values(spec: SweepSpec, axes: tuple[str, ...], config: tuple, point: Point) -> tuple:

@@ -15,6 +15,7 @@ import yaml
 
 from auvsim.app import sweep as sw
 from auvsim.app.tune import study as ts
+from auvsim.app.tune import trials as tt
 from auvsim.app.tune.spec import load_tune
 from auvsim.core.errors import OutputError, ScenarioError
 
@@ -186,7 +187,7 @@ def test_the_tune_block_is_read_and_checked(tmp_path):
 def test_a_study_of_three_trials(tiny, tmp_path):
     spec = _spec(tiny)
     db = tmp_path / "s.db"
-    counts = ts.run_tune(spec, db, Serial(), False, False)
+    counts = tt.run_tune(spec, db, Serial(), False, False)
     assert counts == {"run": 3, "failed": 0, "resumed": 0, "total": 3}
     rows = _trials(db)
     assert [r[1] for r in rows] == ["COMPLETE"] * 3
@@ -214,14 +215,46 @@ def test_a_study_of_three_trials(tiny, tmp_path):
     assert own.values["oscillation"] == pytest.approx(r4.summary["oscillation_rad"])
 
 
+def _outcome(db: Path) -> list:
+    """Each trial's number, state, parameters and objective values."""
+    return [(t.number, t.state.name, t.params, t.values) for t in ts.load_study(db).get_trials(deepcopy=False)]
+
+
 def test_the_same_seed_gives_the_same_trials(tiny, tmp_path):
     a, b, c = (tmp_path / n for n in ("a.db", "b.db", "c.db"))
-    ts.run_tune(_spec(tiny, trials=3, seed=5), a, Serial(), False, False)
-    ts.run_tune(_spec(tiny, trials=3, seed=5), b, Serial(), False, False)
-    ts.run_tune(_spec(tiny, trials=3, seed=6), c, Serial(), False, False)
-    pa, pb, pc = ([r[3] for r in _trials(x)] for x in (a, b, c))
-    assert pa == pb
-    assert pa[0] == pc[0] and pa[1:] != pc[1:]  # the scenario's own first, then the seed's draws
+    # five trials: a batch of four side by side (the first generation), then one asked from it
+    tt.run_tune(_spec(tiny, trials=5, seed=5), a, Serial(), False, False)
+    tt.run_tune(_spec(tiny, trials=5, seed=5), b, Serial(), False, False)
+    tt.run_tune(_spec(tiny, trials=5, seed=6), c, Serial(), False, False)
+    oa, ob, oc = _outcome(a), _outcome(b), _outcome(c)
+    assert [o[1] for o in oa] == ["COMPLETE"] * 5
+    assert oa == ob  # the same parameters and objective values (on other workers: the command's test below)
+    assert oa[0][2] == oc[0][2] and [o[2] for o in oa[1:]] != [o[2] for o in oc[1:]]  # the own first, then draws
+
+
+class Recording(Serial):
+    """:class:`Serial`, noting for each call the trials (their values of Pc) whose cases it got."""
+
+    def __init__(self):
+        super().__init__()
+        self.calls: list[set] = []
+
+    def run(self, payloads, on_result):
+        self.calls.append({p["data"]["controller"]["weights"]["Pc"] for p in payloads})
+        super().run(payloads, on_result)
+
+
+def test_the_trials_of_a_batch_run_side_by_side_on_one_executor(tiny, tmp_path):
+    db = tmp_path / "s.db"
+    ex = Recording()
+    counts = tt.run_tune(_spec(tiny, trials=5, seed=1), db, ex, False, False)
+    assert counts == {"run": 5, "failed": 0, "resumed": 0, "total": 5}
+    pcs = [t.params["controller.weights.Pc"] for t in ts.load_study(db).get_trials(deepcopy=False)]
+    calls = [c for c in ex.calls if c]
+    assert calls[0] == set(pcs[:4])  # the first batch's grids in one call of the executor
+    assert set(pcs[4:]) not in calls[:1] and any(c == {pcs[4]} for c in calls)  # the fifth trial after them
+    trials = ts.load_study(db).get_trials(deepcopy=False)
+    assert [t.user_attrs["batch_trials"] for t in trials] == [4, 4, 4, 4, 1]
 
 
 def test_a_trial_whose_runs_fail_is_recorded_and_the_study_goes_on(tiny, tmp_path):
@@ -231,7 +264,7 @@ def test_a_trial_whose_runs_fail_is_recorded_and_the_study_goes_on(tiny, tmp_pat
     def fail(p):  # the runs of large input weights raise
         return p["data"]["controller"]["weights"]["Pc"] > 300
 
-    counts = ts.run_tune(spec, db, Serial(fail=fail), False, False)
+    counts = tt.run_tune(spec, db, Serial(fail=fail), False, False)
     rows = _trials(db)
     assert counts["total"] == 4 and counts["run"] + counts["failed"] == 4
     failed = [r for r in rows if r[3]["controller.weights.Pc"] > 300]
@@ -245,18 +278,20 @@ def test_a_trial_whose_runs_fail_is_recorded_and_the_study_goes_on(tiny, tmp_pat
 
 def test_an_interrupted_study_resumes_without_losing_a_trial(tiny, tmp_path):
     db = tmp_path / "s.db"
-    spec = _spec(tiny, trials=4, seed=2)
+    spec = _spec(tiny, trials=6, seed=2)
+    assert ts.batch_of(spec) == 4  # trials 0-3 run at once, then 4-5
     ref = tmp_path / "ref.db"
-    ts.run_tune(_spec(tiny, trials=4, seed=2), ref, Serial(), False, False)
-    with pytest.raises(KeyboardInterrupt):  # a Ctrl-C in the middle of the second trial's sweep
-        ts.run_tune(spec, db, Serial(stop_after=6), False, False)
+    tt.run_tune(_spec(tiny, trials=6, seed=2), ref, Serial(), False, False)
+    first = sum(t.user_attrs["cases"] for t in ts.load_study(ref).get_trials(deepcopy=False)[:4])
+    with pytest.raises(KeyboardInterrupt):  # a Ctrl-C in the middle of the second batch's sweeps
+        tt.run_tune(spec, db, Serial(stop_after=first + 2), False, False)
     before = _trials(db)
-    assert [r[1] for r in before] == ["COMPLETE", "RUNNING"]
-    counts = ts.run_tune(_spec(tiny, trials=4, seed=2), db, Serial(), True, False)
+    assert [r[1] for r in before] == ["COMPLETE"] * 4 + ["RUNNING"] * 2
+    counts = tt.run_tune(_spec(tiny, trials=6, seed=2), db, Serial(), True, False)
     after = _trials(db)
-    assert counts["resumed"] == 1 and [r[1] for r in after] == ["COMPLETE"] * 4
-    assert after[0] == before[0]  # the finished trial was not run again
-    assert after[1][3] == before[1][3]  # the interrupted one ran again with its own values, under its number
+    assert counts["resumed"] == 2 and [r[1] for r in after] == ["COMPLETE"] * 6
+    assert after[:4] == before[:4]  # the finished trials were not run again
+    assert [r[3] for r in after[4:]] == [r[3] for r in before[4:]]  # the interrupted ones: their values, numbers
     # the trials are those of the uninterrupted study: values, and objectives
     assert [r[3] for r in _trials(ref)] == [r[3] for r in after]
     from auvsim.app.tune.report import load_front
@@ -264,14 +299,14 @@ def test_an_interrupted_study_resumes_without_losing_a_trial(tiny, tmp_path):
     assert [t.values for t in load_front(ref).trials] == [t.values for t in load_front(db).trials]
     # resuming with other options is another tune: refused, the study untouched
     with pytest.raises(OutputError, match="a study of another tune \\(its offsets differ"):
-        ts.run_tune(
+        tt.run_tune(
             load_tune(
                 tiny,
                 ["controller.weights.Pc=20:1500:log", "controller.weights.Rc=1:100:log"],
                 None,
                 "-4:20:8",
                 RES,
-                4,
+                6,
                 2,
                 None,
             ),
@@ -313,7 +348,7 @@ def test_dry_run_says_the_cases_of_a_trial_and_runs_nothing(cli, tiny, tmp_path)
 
 def test_the_report_of_a_study_and_the_export_of_a_trial(cli, tiny, tmp_path):
     db = tmp_path / "s.db"
-    ts.run_tune(_spec(tiny, trials=3, seed=0), db, Serial(), False, False)
+    tt.run_tune(_spec(tiny, trials=3, seed=0), db, Serial(), False, False)
     res = cli("report", db, "--format", "md", "-o", tmp_path / "rep")
     assert res.exit_code == 0, res.stderr
     md = (tmp_path / "rep" / "report.md").read_text()
@@ -441,7 +476,7 @@ def test_a_run_that_does_not_settle_runs_its_whole_duration_and_auvsim_run_does_
 
 def test_tune_runs_stop_once_decided(tiny, tmp_path):
     db = tmp_path / "s.db"
-    ts.run_tune(_spec(tiny, trials=1), db, Serial(), False, False)
+    tt.run_tune(_spec(tiny, trials=1), db, Serial(), False, False)
     (trial,) = ts.load_study(db).get_trials(deepcopy=False)
     regions = json.loads(trial.user_attrs["regions"])["attraction"]
     assert regions  # some cases converged: they stopped once decided, so the trial simulated less
@@ -466,7 +501,7 @@ def test_other_objectives_and_the_tpe_sampler(tiny, tmp_path):
     spec = load_tune(tiny, ["controller.weights.Pc=20:1500:log"], "effort,region", OFFSETS, RES, 2, 4, "tpe")
     assert spec.directions() == ["minimize", "maximize"]
     assert type(ts._sampler(spec, spec.population, 0)).__name__ == "TPESampler"
-    ts.run_tune(spec, db, Serial(), False, False)
+    tt.run_tune(spec, db, Serial(), False, False)
     trials = ts.load_study(db).get_trials(deepcopy=False)
     assert [t.state.name for t in trials] == ["COMPLETE", "COMPLETE"]
     for t in trials:
@@ -486,7 +521,7 @@ def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path)
         "-o",
         db,
         "--trials",
-        2,
+        5,
         "--offsets",
         OFFSETS,
         "--resolution",
@@ -498,10 +533,21 @@ def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path)
     )
     assert res.exit_code == 0, res.stderr
     assert "Pareto front:" in res.stdout
-    assert "this run: 2 trials finished, 0 failed; the study holds 2 trials" in res.stderr
+    assert "this run: 5 trials finished, 0 failed; the study holds 5 trials" in res.stderr
     rows = _trials(db)
-    assert [r[1] for r in rows] == ["COMPLETE", "COMPLETE"] and rows[0][3] == {"controller.weights.Pc": 150.0}
-    assert sorted(p.name for p in ts.trials_dir(db).iterdir()) == ["trial-00000.h5", "trial-00001.h5"]
+    assert [r[1] for r in rows] == ["COMPLETE"] * 5 and rows[0][3] == {"controller.weights.Pc": 150.0}
+    assert sorted(p.name for p in ts.trials_dir(db).iterdir()) == [f"trial-0000{i}.h5" for i in range(5)]
+    # the same seed on other workers (the cases one at a time in this process): the same trials, the
+    # same objective values (two batches: four trials side by side, then one asked from them)
+    one = tmp_path / "one.db"
+    tt.run_tune(
+        load_tune(tiny, ["controller.weights.Pc=20:1500:log"], None, OFFSETS, RES, 5, 0, None),
+        one,
+        Serial(),
+        False,
+        False,
+    )
+    assert _outcome(one) == _outcome(db)
     # the same command again: the file exists; --resume with as many trials runs nothing more
     res = cli(
         "tune",
@@ -509,7 +555,7 @@ def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path)
         "-o",
         db,
         "--trials",
-        2,
+        5,
         "--offsets",
         OFFSETS,
         "--resolution",
@@ -524,7 +570,7 @@ def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path)
         "-o",
         db,
         "--trials",
-        2,
+        5,
         "--offsets",
         OFFSETS,
         "--resolution",
@@ -539,12 +585,60 @@ def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path)
 
 def test_force_replaces_the_study_and_its_trials_files_only(tiny, tmp_path):
     db = tmp_path / "s.db"
-    ts.run_tune(_spec(tiny, trials=3), db, Serial(), False, False)
+    tt.run_tune(_spec(tiny, trials=3), db, Serial(), False, False)
     folder = ts.trials_dir(db)
     (folder / "notes.txt").write_text("mine\n")
     (folder / "trial-7.h5").write_text("not one of auvsim's names\n")
     with pytest.raises(OutputError, match="already exists; use --resume"):
-        ts.run_tune(_spec(tiny, trials=1), db, Serial(), False, False)
-    ts.run_tune(_spec(tiny, trials=1), db, Serial(), False, True)
+        tt.run_tune(_spec(tiny, trials=1), db, Serial(), False, False)
+    tt.run_tune(_spec(tiny, trials=1), db, Serial(), False, True)
     assert [r[1] for r in _trials(db)] == ["COMPLETE"]
     assert sorted(p.name for p in folder.iterdir()) == ["notes.txt", "trial-00000.h5", "trial-7.h5"]
+
+
+def test_a_tune_on_a_dask_cluster(cli, tiny, tmp_path):
+    """``--scheduler``: the trials' cases on a real Dask cluster (a LocalCluster of one worker process,
+    on free ports), the same trials and values as in this process; ``--dask`` is its other name."""
+    from dask.distributed import LocalCluster
+
+    db, one = tmp_path / "s.db", tmp_path / "one.db"
+    args = [
+        "tune",
+        tiny,
+        "-o",
+        db,
+        "--offsets",
+        OFFSETS,
+        "--resolution",
+        RES,
+        "--param",
+        "controller.weights.Pc=20:1500:log",
+    ]
+    cluster = LocalCluster(
+        n_workers=1,
+        processes=True,
+        threads_per_worker=1,
+        scheduler_port=0,
+        dashboard_address="127.0.0.1:0",
+        worker_dashboard_address=None,
+        scheduler_kwargs={"dashboard": False},
+    )
+    try:
+        res = cli(*args, "--trials", 3, "--scheduler", cluster.scheduler_address, "-q")
+        assert res.exit_code == 0, res.stderr
+        assert "this run: 3 trials finished, 0 failed" in res.stderr
+        tt.run_tune(
+            load_tune(tiny, ["controller.weights.Pc=20:1500:log"], None, OFFSETS, RES, 3, 0, None),
+            one,
+            Serial(),
+            False,
+            False,
+        )
+        assert _outcome(db) == _outcome(one)
+        res = cli(*args, "--trials", 4, "--resume", "--dask", cluster.scheduler_address, "-q")
+        assert res.exit_code == 0 and "this run: 1 trials finished" in res.stderr, res.stderr
+        assert [o[1] for o in _outcome(db)] == ["COMPLETE"] * 4
+    finally:
+        cluster.close()
+    res = cli(*args, "--trials", 4, "--scheduler", "tcp://a:1", "--dask", "tcp://a:1")
+    assert res.exit_code == 2 and "--scheduler and --dask: the same option" in res.stderr, res.stderr

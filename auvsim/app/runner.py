@@ -22,8 +22,31 @@ def simulate_scenario(sc, base_dir: Path, source: str, progress=None, system=Non
     from ..results.metrics import MetricSpec, summarise_trajectory
 
     system = build(sc, base_dir, source) if system is None else system
-    tr = simulate_loop(system, progress=progress)
-    return tr, summarise_trajectory(tr, MetricSpec.from_scenario(sc)), system
+    spec = MetricSpec.from_scenario(sc)
+    smooth = _smooth_judge(spec) if sc.simulation.stop_when_decided else None
+    tr = simulate_loop(system, progress=progress, smooth=smooth)
+    return tr, summarise_trajectory(tr, spec), system
+
+
+def _smooth_judge(spec):
+    """For a run that stops once decided (:class:`auvsim.loop.simulate.Decided`): whether the input
+    of the run up to row ``k`` is smooth as its verdict would judge it there, by the verdict's own
+    measure (:func:`auvsim.results.metrics.oscillation_figures` over the last 20 s, given the
+    samples of that window and two before it: the window's figure is the same as over the whole)."""
+    import numpy as np
+
+    from ..results.metrics import OSCILLATION_WINDOW_S, oscillation_figures
+
+    back = int(np.ceil(OSCILLATION_WINDOW_S / spec.dt_s)) + 2
+
+    def smooth(tr, k: int) -> bool:
+        lo = max(0, k + 1 - back)
+        beta = np.asarray(tr.beta_rad[: k + 1], dtype=float)[lo:]
+        time_s = np.asarray(tr.time_s[: k + 1], dtype=float)[lo:]
+        figs = oscillation_figures(time_s, beta, spec.beta_max_rad, spec.dt_s, k * spec.dt_s)
+        return figs["oscillation_steady_rad"] <= spec.oscillation_max_rad
+
+    return smooth
 
 
 def named_inputs(sc, base_dir: Path) -> list[tuple[str, str, Path]]:

@@ -210,29 +210,47 @@ def _separate_step(k, beta, y, z, tr, ctrl, ekf, rec, t0, phases, faults):
 class Decided:
     """``simulation.stop_when_decided``: a run has converged once the tracking error (of the true
     state) has stayed within ``metrics.settle_band_m`` for ``metrics.hold_s`` since it last left the
-    band; the verdict rule (:func:`auvsim.results.metrics.summarise`: within the band from the
-    settling time to the end, settled ``hold_s`` before the end) then holds of the run up to here.
-    For a time-invariant loop (the true state or no noise, a flat floor) the run after that stays in
-    the band, so the full run's verdict is the same; for a noisy loop that is an empirical rule
-    (docs/model.md, "Runs that stop once decided"). A run that leaves the sane states stops at
-    once as before (:func:`check_state`)."""
+    band, and (given ``smooth``) its input is smooth as the verdict judges it, over its last 20 s so
+    far; the verdict rule (:func:`auvsim.results.metrics.summarise`: within the band from the
+    settling time to the end, settled ``hold_s`` before the end, "oscillating" by the input over the
+    last 20 s) then calls the run up to here converged. ``smooth(tr, k)`` is the verdict's own
+    measure (the runner gives it: this layer does not import the results'); while it says no, it is
+    asked again every second of simulated time. Without it a run that settled at once could stop
+    within its start's input transient and be called oscillating where its full run is not (the
+    golden sweep's offset-0 cases of the state-dependent weight, issue 36). For a time-invariant
+    loop (the true state or no noise, a flat floor) the run after that stays in the band, so the
+    full run's verdict is the same; for a noisy loop that is an empirical rule (docs/model.md,
+    "Runs that stop once decided"). A run that leaves the sane states stops at once as before
+    (:func:`check_state`)."""
 
-    def __init__(self, sc):
+    def __init__(self, sc, smooth=None):
         self.band = sc.metrics.settle_band_m
         self.dt = sc.dt_s
         self.hold_steps = max(1, math.ceil(sc.metrics.hold_s / sc.dt_s - 1e-9))
+        self.every = max(1, math.ceil(1.0 / sc.dt_s - 1e-9))  # smooth asked again after this many steps
+        self.smooth = smooth
         self.out = -1  # the last row outside the band (-1: none yet)
+        self.next_ask = 0  # the first row at which smooth is asked (again)
 
-    def converged(self, k: int, kappa: float) -> bool:
+    def converged(self, k: int, kappa: float, tr=None) -> bool:
         if not abs(kappa) <= self.band:
             self.out = k
             return False
-        return k - (self.out + 1) >= self.hold_steps
+        if k - (self.out + 1) < self.hold_steps:
+            return False
+        if self.smooth is None or tr is None:
+            return True
+        if k < self.next_ask:
+            return False
+        if self.smooth(tr, k):
+            return True
+        self.next_ask = k + self.every
+        return False
 
     def detail(self, k: int) -> str:
         return (
             f"stopped once decided (simulation.stop_when_decided): within {self.band:g} m for "
-            f"{self.hold_steps * self.dt:g} s after settling at {(self.out + 1) * self.dt:.1f} s"
+            f"{(k - (self.out + 1)) * self.dt:g} s after settling at {(self.out + 1) * self.dt:.1f} s"
         )
 
 
@@ -243,6 +261,7 @@ def simulate(
     phases: np.ndarray | None = None,
     faults: _faults.Faults | None = None,
     compiled: bool = True,
+    smooth=None,
 ) -> Trajectory:
     """Run the closed loop for the scenario's duration (or until it must stop).
 
@@ -255,7 +274,9 @@ def simulate(
     :func:`auvsim.loop.faults.injected`): a measurement or plant hook makes the work between
     steps Python (``Plant.step``, ``Sensors.measure``), a covariance hook the estimator's step
     (its ``step_flags``). ``compiled=False``: every part through its Python methods (the
-    reference the compiled step is tested against; the same numbers bit for bit)."""
+    reference the compiled step is tested against; the same numbers bit for bit). ``smooth(tr, k)``:
+    with ``simulation.stop_when_decided``, whether the input of the run up to row ``k`` is smooth as
+    the verdict judges it (:class:`Decided`)."""
     from .control_step import OUTCOME, FusedStep, control_records, record_info  # loads the controllers' solvers
 
     faults = faults or _faults.active() or _faults.Faults()
@@ -305,7 +326,7 @@ def simulate(
     tr.end_reason = "completed"
     tr.end_time_s = n * dt
     ok = record_and_check(0, dt, z, y, srec, ref, LIMITS)  # row k is recorded and checked with the work of step k - 1
-    decide = Decided(sc) if sc.simulation.stop_when_decided else None
+    decide = Decided(sc, smooth) if sc.simulation.stop_when_decided else None
     k = 0
     try:
         for k in range(n):
@@ -315,7 +336,7 @@ def simulate(
                 tr.end_reason, tr.end_detail = stop
                 tr.end_time_s = k * dt
                 break
-            if decide is not None and decide.converged(k, z[IK]):
+            if decide is not None and decide.converged(k, z[IK], tr):
                 tr.end_detail = decide.detail(k)
                 tr.end_time_s = k * dt
                 break

@@ -142,7 +142,7 @@ class Simulation(_M):
         False,
         description="end a run once converged: within metrics.settle_band_m for "
         "metrics.hold_s after settling [true/false]; default false "
-        "(auvsim tune: true)",
+        "(auvsim sweep and auvsim tune: true)",
     )
 
 

@@ -523,8 +523,57 @@ def record_verdicts(tmp: Path) -> list[str]:
     return changed
 
 
+def record_stopped_sweep(tmp: Path) -> list[str]:
+    """Issue 36's re-recording of the sweep: a sweep's runs stop once decided by default
+    (``simulation.stop_when_decided``), so the golden sweep's runs are shorter. The sweep is rerun on
+    this platform and checked against every recording: the same cases, each with the same verdict
+    and a run no longer than recorded; then it replaces the sweep of golden.json and of every
+    platform recording (their figures are this platform's: another platform compares them to
+    ROUNDING, as it did 0.1.0's). Refuses, writing nothing, when a verdict differs. Returns what
+    changed, for the commit."""
+    fresh = sweep_run(tmp)
+    base = json.loads(GOLDEN.read_text())
+    plats = json.loads(PLATFORMS.read_text()) if PLATFORMS.exists() else {}
+    bad: list[str] = []
+    said: list[str] = []
+    for label, rec in (("golden.json", base), *((f"platform {k}", v) for k, v in plats.items())):
+        old = rec["sweep"]
+        if set(old) != set(fresh):
+            bad.append(f"{label}: the sweep's case keys differ")
+            continue
+        full = sum(fp["summary"]["end_time_s"] for fp in old.values())
+        stopped = sum(fp["summary"]["end_time_s"] for fp in fresh.values())
+        figures = changed = 0
+        for key, fp in fresh.items():
+            was = old[key]["summary"]
+            if fp["summary"]["verdict"] != was["verdict"] or fp["row"]["verdict"] != old[key]["row"]["verdict"]:
+                bad.append(f"{label} sweep case {key}: verdict {was['verdict']!r} -> {fp['summary']['verdict']!r}")
+            if fp["summary"]["end_time_s"] > was["end_time_s"]:
+                bad.append(
+                    f"{label} sweep case {key}: ran {fp['summary']['end_time_s']} s, recorded {was['end_time_s']} s"
+                )
+            moved = [k for k, v in was.items() if not _rounding(v, fp["summary"].get(k))]
+            figures += len(moved)
+            changed += bool(moved)
+        said.append(
+            f"{label}: {len(fresh)} cases, 0 verdicts changed, {changed} cases with other figures ({figures} "
+            f"figures), simulated {full:.0f} s -> {stopped:.0f} s ({full / stopped:.2f}x fewer)"
+        )
+        rec["sweep"] = fresh
+    if bad:
+        sys.exit("not re-recorded:\n" + "\n".join(bad[:40]))
+    GOLDEN.write_text(json.dumps(base, indent=1, sort_keys=True) + "\n")
+    PLATFORMS.write_text(json.dumps(plats, indent=1, sort_keys=True) + "\n")
+    return said
+
+
 if __name__ == "__main__":  # pragma: no cover
     import tempfile
+
+    if sys.argv[1:] == ["--record-stopped-sweep"]:
+        with tempfile.TemporaryDirectory() as d:
+            print("\n".join(record_stopped_sweep(Path(d))))
+        sys.exit(0)
 
     if sys.argv[1:] == ["--record-platform"]:
         with tempfile.TemporaryDirectory() as d:
@@ -543,7 +592,8 @@ if __name__ == "__main__":  # pragma: no cover
         sys.exit(
             "usage: python tests/test_golden.py --record   (only on the main that defines the results)\n"
             "       python tests/test_golden.py --record-platform   (a new numerics platform)\n"
-            "       python tests/test_golden.py --record-verdicts   (issue 33: re-judge every recording)"
+            "       python tests/test_golden.py --record-verdicts   (issue 33: re-judge every recording)\n"
+            "       python tests/test_golden.py --record-stopped-sweep   (issue 36: the sweep's runs stop once decided)"
         )
     with tempfile.TemporaryDirectory() as d:
         GOLDEN.parent.mkdir(parents=True, exist_ok=True)

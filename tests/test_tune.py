@@ -483,6 +483,29 @@ def test_tune_runs_stop_once_decided(tiny, tmp_path):
     assert trial.user_attrs["simulated_s"] < trial.user_attrs["cases"] * TINY["duration_s"]
 
 
+def test_a_sweeps_runs_stop_once_decided_by_default_with_the_full_runs_verdicts(tmp_path):
+    """``auvsim sweep``'s default (issue 36): its runs stop once decided, unless ``--set
+    simulation.stop_when_decided=false`` (or the scenario) says otherwise; on a small sweep of the
+    paper's noisy loop (fig. 5: EKF, noisy floor), LTI and LTV, every case has the full run's verdict
+    (the everyday check; all of figs. 3-7 and a map: the thorough test below)."""
+    fig5 = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "fig5_ltv_const_50m.yaml"
+    got = {}
+    for name, sets in (("stopped", []), ("full", ["simulation.stop_when_decided=false"])):
+        spec = sw.load_sweep(fig5, "20:140:120", ["controller.model=lti,ltv", *sets], None)
+        state = sw.run_sweep(spec, tmp_path / f"{name}.h5", Serial(), True, False, False, False)
+        got[name] = {tuple(r.case.values[:2]): r for r in state.rows.values()}
+    stopped, full = got["stopped"], got["full"]
+    assert set(stopped) == set(full) and len(full) == 4
+    assert {k: r.verdict for k, r in stopped.items()} == {k: r.verdict for k, r in full.items()}
+    assert {r.verdict for r in full.values()} >= {"converged", "diverged"}  # both kinds of end: not vacuous
+    converged = [k for k, r in full.items() if r.verdict == "converged"]
+    for k in converged:  # the full runs ran their 250 s; the stopped ones ended 20 s after settling
+        assert full[k].summary["end_time_s"] == 250.0
+        assert stopped[k].summary["end_time_s"] < 250.0
+        assert stopped[k].summary["settling_time_s"] == full[k].summary["settling_time_s"]
+    assert sum(r.summary["end_time_s"] for r in stopped.values()) < sum(r.summary["end_time_s"] for r in full.values())
+
+
 @pytest.mark.thorough
 def test_stopped_runs_give_the_full_runs_verdicts_on_the_paper_sweeps(tmp_path):
     """Every case of the paper's fig. 3-7 sweeps (offsets -40:150:10) and of fig. 3's map over the

@@ -325,8 +325,11 @@ def expand(spec: SweepSpec) -> list[Case]:
 
 
 def case_data(spec: SweepSpec, case: Case) -> dict:
-    """The scenario of a case as a mapping: the base with the case's values and seed set."""
+    """The scenario of a case as a mapping: the base with the case's values and seed set; its run
+    stops once decided unless the scenario or an axis says otherwise (issue 36: on in sweeps)."""
     data = copy.deepcopy(spec.base)
+    if isinstance(data.get("simulation") or {}, dict) and "stop_when_decided" not in (data.get("simulation") or {}):
+        data["simulation"] = {**(data.get("simulation") or {}), "stop_when_decided": True}
     for k, v in zip(spec.axes, case.values):
         set_dotted(data, k, v)
     data["seed"] = case.seed

@@ -65,6 +65,8 @@ class _Slot:
     def run(self, payloads: list[dict], on_result) -> None:
         req = _Request(payloads, on_result)
         with self.batch.cond:
+            if self.batch.failed is not None:  # the batch's own thread has stopped: no case runs
+                raise self.batch.failed
             self.batch.requests[self.slot] = req
             self.batch.cond.notify_all()
             while not req.done:
@@ -86,6 +88,7 @@ class Batch:
         self.cond = threading.Condition()
         self.requests: dict[int, _Request] = {}
         self.active = 0
+        self.failed: BaseException | None = None  # what stopped this thread's serving (a signal outside deferral)
 
     def run(self, jobs: list) -> list[tuple[object, BaseException | None]]:
         """Run ``job(executor)`` for each job at once, one thread each; returns per job its result
@@ -103,12 +106,20 @@ class Batch:
                     self.active -= 1
                     self.cond.notify_all()
 
-        self.active = len(jobs)
+        self.active, self.failed = len(jobs), None
         threads = [threading.Thread(target=body, args=(i, j), name=f"auvsim-trial-{i}") for i, j in enumerate(jobs)]
         for t in threads:
             t.start()
         try:
             self._serve()
+        except BaseException as exc:  # e.g. a KeyboardInterrupt here, outside interrupt.deferred: every trial stops
+            with self.cond:
+                self.failed = exc
+                for req in self.requests.values():
+                    req.error, req.done = exc, True
+                self.requests = {}
+                self.cond.notify_all()
+            raise
         finally:
             for t in threads:
                 t.join()

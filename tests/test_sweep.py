@@ -509,7 +509,10 @@ def test_results_file_and_table(cli, tmp_path):
             assert np.array_equal(r[f], s[f], equal_nan=True), f
         assert r["qp_failures"] == s["qp_failures"]
         assert r["wall_time_s"] > 0
-        assert d["plant/state"].shape == (150, 6)
+        # 30 s at 0.2 s: 150 rows, fewer for a run that stopped once decided (a sweep's default, issue 36)
+        assert d["plant/state"].shape == (150, 6) or (
+            d["plant/state"].shape[0] < 150 and str(s["end_detail"]).startswith("stopped once decided")
+        )
         assert d["plant/state"][0, 4] == pytest.approx(c.values[0])  # kappa(0) = the case's offset
     verdicts = {r["verdict"].decode() for r in rows}
     assert "converged" in verdicts and verdicts - {"converged"}
@@ -537,7 +540,8 @@ def test_case_group_equals_a_run_file(cli, tmp_path):
     assert res.exit_code == 0, res.stderr
     spec = sw.load_sweep(p, "-10:10:10", [], None)
     (case,) = [c for c in sw.expand(spec) if c.values == (-10.0,)]
-    single = small(tmp_path, "single.yaml", initial={"offset_m": -10.0})
+    # the sweep's case runs as its scenario says, with the sweep's default of stopping once decided
+    single = small(tmp_path, "single.yaml", initial={"offset_m": -10.0}, simulation={"stop_when_decided": True})
     run_out = tmp_path / "run.h5"
     res = cli("run", single, "-o", run_out, "-q")
     assert res.exit_code == 0, res.stderr

@@ -45,6 +45,9 @@ CONFIGS = {
 
 def apply(base: dict, cfg: dict) -> dict:
     d = copy.deepcopy(base)
+    # whole runs, as the table was made: J and TV over the scenario's duration (a sweep's runs
+    # otherwise stop once decided, issue 36)
+    d.setdefault("simulation", {}).setdefault("stop_when_decided", False)
     c = d["controller"]
     for k, v in cfg.items():
         if isinstance(v, dict):

@@ -26,7 +26,6 @@ from .startup import is_the_command as _is_the_command
 if _is_the_command():
     _defer_start_up()
 
-from pathlib import Path  # noqa: E402 - after the signals are deferred
 from typing import Annotated  # noqa: E402
 
 import typer  # noqa: E402

@@ -24,7 +24,8 @@ import yaml
 from test_robustness import small_disk  # noqa: F401 - a fixture
 
 from auvsim.app import sweep as sw
-from auvsim.app.sweep import store
+from auvsim.app.sweep import caselog, sweepfile
+from auvsim.app.sweep import journal as jmod
 from auvsim.results.readers import SUMMARY_TABLE, case_summaries
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -62,10 +63,10 @@ def log_keys(journal: Path) -> list[str]:
     signature lines, then per record: b"AVR1", payload length and CRC-32 as little-endian uint32,
     the payload: key length (uint8), key, row length (uint32), row, JSON)."""
     try:
-        data = (journal / store.LOG).read_bytes()
+        data = (journal / caselog.LOG).read_bytes()
     except FileNotFoundError:
         return []
-    pos = data.find(b"\n", len(store.LOG_SIGNATURE)) + 1
+    pos = data.find(b"\n", len(caselog.LOG_SIGNATURE)) + 1
     keys = []
     while pos + 12 <= len(data):
         magic, n, crc = struct.unpack_from("<4sII", data, pos)
@@ -155,16 +156,16 @@ MAIN = "\nimport sys\nfrom auvsim.app.cli import main\nsys.argv = ['auvsim'] + s
 KILL_IN_RECORD = (
     """
 import os, signal
-from auvsim.app.sweep import store
-real, seen = store._write_all, [0]
+from auvsim.app.sweep import caselog
+real, seen = caselog._write_all, [0]
 def half_then_kill(fd, data):
-    if data[:4] == store.RECORD_MAGIC:
+    if data[:4] == caselog.RECORD_MAGIC:
         seen[0] += 1
         if seen[0] == 6:
             os.write(fd, data[: len(data) // 2])
             os.kill(os.getpid(), signal.SIGKILL)
     real(fd, data)
-store._write_all = half_then_kill
+caselog._write_all = half_then_kill
 """
     + MAIN
 )
@@ -206,7 +207,7 @@ def test_killed_several_times_resumes_to_the_uninterrupted_table(tmp_path, cli, 
         finally:
             _kill(proc)
         assert proc.returncode == -signal.SIGKILL
-        assert (journal / store.WRITING).is_file() and not list(journal.glob("c*.h5"))
+        assert (journal / jmod.WRITING).is_file() and not list(journal.glob("c*.h5"))
         seen.append(len(log_keys(journal)))
     for code in (KILL_IN_RECORD, KILL_IN_BATCH):
         proc = _start(code, *_args(sp, out, "--resume"), cwd=tmp_path)
@@ -254,12 +255,12 @@ class Stop(Exception):
 def test_rows_reach_the_output_in_batches_after_the_journal(tmp_path, monkeypatch):
     """40 cases with batches of 16 (no time limit): the table grows 3 times (16, 16, then 8 at the
     close), each batch's cases are in the log before the batch is written, no journal file per case."""
-    monkeypatch.setattr(store, "BATCH_CASES", 16)
-    monkeypatch.setattr(store, "BATCH_S", float("inf"))
+    monkeypatch.setattr(sweepfile, "BATCH_CASES", 16)
+    monkeypatch.setattr(sweepfile, "BATCH_S", float("inf"))
     spec = sw.load_sweep(scenario(tmp_path), OFFSETS, [], None)
     out = tmp_path / "o.h5"
     journal = out.with_name(out.name + ".journal")
-    grown, real = [], store.SweepFile._write_batch
+    grown, real = [], sweepfile.SweepFile._write_batch
 
     def write_batch(self):
         pending = [p[0] for p in self._pending]
@@ -269,7 +270,7 @@ def test_rows_reach_the_output_in_batches_after_the_journal(tmp_path, monkeypatc
             grown.append(len(pending))
         real(self)
 
-    monkeypatch.setattr(store.SweepFile, "_write_batch", write_batch)
+    monkeypatch.setattr(sweepfile.SweepFile, "_write_batch", write_batch)
     state = sw.run_sweep(spec, out, Recorded(), True, False, False, False)
     assert len(state.rows) == 40 and grown == [16, 16, 8]
     assert not journal.exists()
@@ -284,7 +285,7 @@ def test_a_damaged_last_record_is_dropped_and_its_case_runs_again(tmp_path, dama
     the uninterrupted sweep's."""
     spec = sw.load_sweep(scenario(tmp_path), OFFSETS, [], None)
     out = tmp_path / "o.h5"
-    log = out.with_name(out.name + ".journal") / store.LOG
+    log = out.with_name(out.name + ".journal") / caselog.LOG
     with pytest.raises(Stop):
         sw.run_sweep(spec, out, Recorded(stop_after=7), True, False, False, False)
     data = log.read_bytes()
@@ -298,14 +299,14 @@ def test_a_damaged_last_record_is_dropped_and_its_case_runs_again(tmp_path, dama
     else:
         data += b"AVR1\x10"
     log.write_bytes(data)
-    marker = store.MARKER_SIGNATURE + b"pid 1\n"  # as a kill leaves it
-    (log.parent / store.WRITING).write_bytes(marker)
+    marker = jmod.MARKER_SIGNATURE + b"pid 1\n"  # as a kill leaves it
+    (log.parent / jmod.WRITING).write_bytes(marker)
     whole = 7 if damage == "head" else 6
     assert len(log_keys(log.parent)) == whole
     with pytest.raises(Stop):
         sw.run_sweep(spec, out, Recorded(stop_after=5), True, True, False, False)
     assert len(log_keys(log.parent)) == whole + 5
-    (log.parent / store.WRITING).write_bytes(marker)
+    (log.parent / jmod.WRITING).write_bytes(marker)
     ex = Recorded()
     state = sw.run_sweep(spec, out, ex, True, True, False, False)
     assert ex.n == 40 - whole - 5
@@ -317,7 +318,7 @@ def test_the_log_keeps_what_the_output_gets(tmp_path):
     """A summary value that is a numpy scalar is journaled as its plain value, and the output gets
     the value as the log holds it (what a resume reads back), so a rebuilt output cannot differ."""
     spec = sw.load_sweep(scenario(tmp_path), "0:1:1", [], None)
-    sf = store.SweepFile(
+    sf = sweepfile.SweepFile(
         tmp_path / "o.h5",
         spec,
         True,
@@ -342,10 +343,9 @@ def test_the_log_keeps_what_the_output_gets(tmp_path):
         s = case_summaries(f)[case.key]
         assert s["qp_failures"] == 3 and f[SUMMARY_TABLE].dtype["qp_failures"] == np.int64
         assert s["iae_m_s"] == 1.5 and f[SUMMARY_TABLE].dtype["iae_m_s"] == np.float64
-    import json
 
-    (rec,) = sf._log_records()
-    logged = json.loads(rec[2])["summary"]
+    (rec,) = sf.j.log.records()
+    logged = rec[3]
     assert rec[0] == case.key and logged["qp_failures"] == 3 and isinstance(logged["qp_failures"], int)
 
 
@@ -384,11 +384,11 @@ def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(
     and ends with the uninterrupted table. (A batch's flush writes the tables' chunks and then the
     metadata; a failed write raised inside HDF5 used to leave the exception set for the writes
     after it, and the garbage collector segfaulted.)"""
-    monkeypatch.setattr(store, "BATCH_CASES", 16)
-    monkeypatch.setattr(store, "BATCH_S", float("inf"))
-    monkeypatch.setattr(store, "TABLE_CHUNK", 16)
+    monkeypatch.setattr(sweepfile, "BATCH_CASES", 16)
+    monkeypatch.setattr(sweepfile, "BATCH_S", float("inf"))
+    monkeypatch.setattr(sweepfile, "TABLE_CHUNK", 16)
     disk = small_disk(2 << 20)
-    write, calls = store._write_cases, []
+    write, calls = sweepfile._write_cases, []
 
     def filled_then_written(f, pending, dtype):
         calls.append(len(pending))
@@ -396,7 +396,7 @@ def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(
             fill(disk / "filler")
         write(f, pending, dtype)
 
-    monkeypatch.setattr(store, "_write_cases", filled_then_written)
+    monkeypatch.setattr(sweepfile, "_write_cases", filled_then_written)
     sp = scenario(tmp_path)
     res = cli(*_args(sp, disk / "o.h5"))
     assert res.exit_code == 2, res.stderr
@@ -411,7 +411,7 @@ def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(
 
     gc.collect()  # what the failed write left is collected here, not at some later test
     (disk / "filler").unlink()
-    monkeypatch.setattr(store, "_write_cases", write)
+    monkeypatch.setattr(sweepfile, "_write_cases", write)
     res = cli(*_args(sp, disk / "o.h5", "--resume"))
     assert res.exit_code == 0, res.stderr
     assert table(disk / "o.h5") == reference
@@ -428,7 +428,7 @@ def test_case_summaries_reads_the_table_and_0_2_s_summary_groups(tmp_path):
         old = cd.create_group("cold").create_group("summary")
         old.attrs["verdict"], old.attrs["qp_failures"], old.attrs["iae_m_s"] = "diverged", np.int64(0), np.float64(7.0)
         cd.create_group("cerror").attrs["error"] = "RuntimeError: boom"
-        store._append_summaries(f, [("cnew", recorded)])
+        sweepfile._append_summaries(f, [("cnew", recorded)])
     with h5py.File(tmp_path / "w.h5", "r") as f:
         got = case_summaries(f)
     assert got == {"cnew": recorded, "cold": {"verdict": "diverged", "qp_failures": 0, "iae_m_s": 7.0}}

@@ -1,0 +1,107 @@
+"""The journals of auvsim 0.2 (commit 953c53b: the log ``cases.log`` of summary-only cases, signed
+case files, the marker) are resumed by today's code: ``tests/data/journal_0_2/`` holds sweeps that
+code wrote and left (``make.py`` there says how): a summary-only sweep SIGKILLed after 7 cases (its
+output not trusted, the cases in the log only), one stopped after 7 (its output closed, the cases in
+both), a sweep with trajectories SIGKILLed after 3 (its signed case files). ``--resume`` completes
+each to the table of an uninterrupted sweep of today's code, runs none of the journaled cases again
+(their wall times are kept, bit for bit) and loses none; the journal is gone afterwards."""
+
+from __future__ import annotations
+
+import shutil
+import struct
+import zlib
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from auvsim.results.readers import case_summaries
+
+DATA = Path(__file__).resolve().parent / "data" / "journal_0_2"
+OFFSETS = "-20:19:1"  # the 40 cases of make.py
+TIMING = ("wall_time_s", "solve_time_median_ms", "step_time_median_ms", "step_time_p95_ms")
+
+
+def legacy_log(journal: Path) -> dict[str, bytes]:
+    """key -> row bytes of the whole records of a 0.2 log, read by its documented layout (two
+    signature lines, then per record: b"AVR1", payload length and CRC-32 as little-endian uint32,
+    the payload: key length (uint8), key, row length (uint32), row, JSON)."""
+    data = (journal / "cases.log").read_bytes()
+    pos = data.index(b"\n", data.index(b"\n") + 1) + 1
+    out = {}
+    while pos + 12 <= len(data):
+        magic, n, crc = struct.unpack_from("<4sII", data, pos)
+        payload = data[pos + 12 : pos + 12 + n]
+        assert magic == b"AVR1" and len(payload) == n and zlib.crc32(payload) == crc
+        k = payload[0]
+        (rlen,) = struct.unpack_from("<I", payload, 1 + k)
+        out[payload[1 : 1 + k].decode()] = payload[5 + k : 5 + k + rlen]
+        pos += 12 + n
+    return out
+
+
+def journaled_wall_times(folder: Path, dtype) -> dict[str, float]:
+    """The wall time of each case the 0.2 journal holds (its log's rows, its case files' rows)."""
+    journal = folder / "o.h5.journal"
+    rows = dict(legacy_log(journal)) if (journal / "cases.log").exists() else {}
+    for p in journal.glob("c*.h5"):
+        with h5py.File(p, "r") as f:
+            rows[p.stem] = bytes(f["case"].attrs["row"])
+    return {k: float(np.frombuffer(r, dtype=dtype)["wall_time_s"][0]) for k, r in rows.items()}
+
+
+def table(path: Path) -> dict:
+    """key -> the row's fields but the timings, its summary but the timings, its data's members."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        assert bool(f.attrs["complete"])
+        rows = f["cases"][:]
+        assert len({r["key"] for r in rows}) == len(rows)
+        summaries = case_summaries(f)
+        for r in rows:
+            key = r["key"].decode()
+            g = f["cases_data"].get(key)
+            summ = {a: repr(v) for a, v in summaries.get(key, {}).items() if not a.startswith(("solve", "step"))}
+            out[key] = (
+                {n: repr(r[n]) for n in rows.dtype.names if n not in TIMING},
+                summ,
+                None if g is None else sorted(g),
+            )
+    return out
+
+
+def _sweep(cli, folder: Path, summary_only: bool, *extra):
+    flag = ["--summary-only"] if summary_only else []
+    return cli(
+        "sweep", folder / "s.yaml", "--offsets", OFFSETS, "--workers", "1", *flag, "-o", folder / "o.h5", "-q", *extra
+    )
+
+
+@pytest.mark.parametrize(
+    "name, summary_only, journaled",
+    [("summary-killed", True, 7), ("summary-stopped", True, 7), ("full-killed", False, 3)],
+)
+def test_a_journal_of_auvsim_0_2_is_resumed(tmp_path, cli, name, summary_only, journaled):
+    folder = tmp_path / name
+    shutil.copytree(DATA / name, folder)
+    ref = tmp_path / "ref"
+    ref.mkdir()
+    shutil.copy(folder / "s.yaml", ref / "s.yaml")
+    res = _sweep(cli, ref, summary_only)
+    assert res.exit_code == 0, res.stderr
+    with h5py.File(ref / "o.h5", "r") as f:
+        dtype = f["cases"].dtype
+    before = journaled_wall_times(folder, dtype)
+    assert len(before) == journaled
+
+    res = _sweep(cli, folder, summary_only, "--resume")
+    assert res.exit_code == 0, res.stderr
+    assert "Traceback" not in res.stderr
+    assert ("was not closed by its writer" in res.stderr) == name.endswith("killed"), res.stderr
+    assert table(folder / "o.h5") == table(ref / "o.h5")
+    with h5py.File(folder / "o.h5", "r") as f:
+        wall = {r["key"].decode(): float(r["wall_time_s"]) for r in f["cases"][:]}
+    assert {k: wall[k] for k in before} == before  # the journaled cases were not run again
+    assert not (folder / "o.h5.journal").exists()

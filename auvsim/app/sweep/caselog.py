@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ...results.runfile import new_temp
+from .sidefiles import journal_error, read_head
 
 LOG = "cases.log"  # in the journal: the summary-only cases, one record each
 LOG_SIGNATURE = b"auvsim sweep journal log 1\n"
@@ -34,8 +35,6 @@ def is_log_name(name: str) -> bool:
 
 def check_log(journal: Path, names: list[str], jid) -> None:
     """Refuse an auvsim journal whose log is not auvsim's (``OutputError``)."""
-    from .journal import journal_error, read_head
-
     if LOG in names:
         head = read_head(journal / LOG, 256) or b""
         if not head.startswith(LOG_SIGNATURE + f"journal {jid}\n".encode()):
@@ -58,13 +57,9 @@ class CaseLog:
         return LOG_SIGNATURE + f"journal {self.journal.id}\n".encode()
 
     def owns(self, p: Path) -> bool:
-        from .journal import read_head
-
         return read_head(p, len(self._head())) == self._head()
 
     def owns_temp(self, p: Path) -> bool:
-        from .journal import read_head
-
         return p.name.startswith(f".{LOG}.tmp-") and (read_head(p, len(self._head())) or b"") == self._head()
 
     def holds_cases(self) -> bool:
@@ -125,8 +120,6 @@ class CaseLog:
     def _open(self) -> None:
         """Open the log for appending: a new one (exclusively, with its signature line) or this
         journal's, cut back to its last whole record (a kill may have left part of one)."""
-        from .journal import journal_error
-
         p = self.path
         head = self._head()
         flags = os.O_WRONLY | os.O_APPEND | os.O_NOFOLLOW | os.O_CLOEXEC

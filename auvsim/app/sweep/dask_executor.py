@@ -10,6 +10,7 @@ import time
 
 from ...core import interrupt
 from ...scenario import ScenarioError
+from .worker import run_case
 
 
 class DaskExecutor:
@@ -46,8 +47,6 @@ class DaskExecutor:
         A signal is honoured within 0.1 s whatever the cases' length: the cases still on the
         cluster are cancelled."""
         from dask.distributed import as_completed
-
-        from .executors import run_case
 
         client = self._connect()
         futs = {

@@ -1,4 +1,4 @@
-"""Running the cases: one case in a worker (:func:`run_case`), and the local pool of worker
+"""Running the cases: one case in a worker (:func:`run_case`, from :mod:`.worker`), and the local pool of worker
 processes that runs them (:class:`LocalExecutor`, its workers and helper processes, and ending
 them). The same cases on a Dask cluster: :mod:`.dask_executor` (:class:`DaskExecutor`, importable
 from here too).
@@ -14,13 +14,10 @@ import contextlib
 import math
 import os
 import signal
-import time
-from pathlib import Path
 
 from ...core import interrupt
-from ...core.guest import PluginError
-from ...scenario import scenario_from_dict
 from .dask_executor import DaskExecutor
+from .worker import run_case
 
 # modules every worker imports as it starts, before its first case (auvsim.app.sweep.warm last: the
 # worker then runs one short closed loop, so that its first case is as fast as the next ones)
@@ -40,28 +37,6 @@ MAX_WORKERS = 256
 def max_workers() -> int:
     """The most local worker processes a sweep may start: 4 x the cores, at most :data:`MAX_WORKERS`."""
     return max(1, min(MAX_WORKERS, 4 * (os.cpu_count() or 1)))
-
-
-def run_case(payload: dict) -> dict:
-    """Run one case; never raises (an exception becomes an error result)."""
-    from ..runner import simulate_scenario
-
-    t0 = time.perf_counter()
-    out = {"key": payload["key"], "summary": None, "trajectory": None, "error": "", "wall_time_s": 0.0}
-    try:
-        sc = scenario_from_dict(payload["data"], payload["source"])
-        tr, summary, _system = simulate_scenario(sc, Path(payload["base_dir"]), payload["source"])
-        out["summary"] = summary
-        out["reference_altitude_m"] = sc.reference.altitude_m
-        out["beta_max_rad"] = sc.controller.beta_max_rad
-        if not payload["summary_only"]:
-            out["trajectory"] = tr
-    except PluginError as exc:  # a plug-in failed: the line names it, the call and the step
-        out["error"] = str(exc)
-    except Exception as exc:  # noqa: BLE001 - a case that raises is a recorded result
-        out["error"] = f"{type(exc).__name__}: {exc}"
-    out["wall_time_s"] = time.perf_counter() - t0
-    return out
 
 
 # a chunk's results travel back through the pool's result pipe only when they fit in one write

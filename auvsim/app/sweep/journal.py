@@ -23,13 +23,13 @@ import json
 import os
 import re
 import secrets
-import stat
 from pathlib import Path
 
 import numpy as np
 
 from ...results.runfile import MANIFEST, journal_path, new_temp, read_manifest
 from . import caselog
+from .sidefiles import journal_error, read_head
 
 WRITING = "writing"  # in the journal while the output is open for writing (left behind by a kill)
 MARKER_SIGNATURE = b"auvsim sweep journal: the output is open for writing\n"
@@ -265,34 +265,10 @@ def _sign(path: Path, data: bytes) -> None:
         os.close(fd)
 
 
-def read_head(p: Path, n: int) -> bytes | None:
-    """The first ``n`` bytes of the regular file ``p`` (``None``: not a regular file, a link, unreadable)."""
-    try:
-        fd = os.open(p, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
-    except OSError:
-        return None
-    try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            return None
-        return os.pread(fd, n, 0)
-    except OSError:
-        return None
-    finally:
-        os.close(fd)
-
-
 def is_marker(p: Path) -> bool:
     """Whether ``p`` is the marker auvsim writes in a journal while the output is open (or 0.2.0's)."""
     head = read_head(p, 256)
     return head is not None and (head.startswith(MARKER_SIGNATURE) or bool(_LEGACY_MARKER.match(head)))
-
-
-def journal_error(p: Path, what: str):
-    from ...results.runfile import OutputError
-
-    return OutputError(
-        f"{p}: {what}; auvsim replaces or removes only its own files (move it away and run the command again)"
-    )
 
 
 def _journal_name(name: str) -> bool:

@@ -1,19 +1,25 @@
-"""The sweep's journal: today's (a signed log of summary-only cases, one signed HDF5 file per case
-with trajectories) against SQLite in WAL mode, one row per case, committed per case (issue 34, item 4).
+"""The sweep's journal: this tree's (since issue 34, item 4: an SQLite database in WAL mode for the
+summary-only cases, one row per case, committed per case; one signed HDF5 file per case with
+trajectories) against a prototype of SQLite for both (the trajectories as blobs).
 
-    python benchmarks/journal.py [--cases 10000] [--traj-cases 1000]
+    python benchmarks/journal.py [--cases 10000] [--traj-cases 1000] [--kinds summary,traj]
+                                 [--tree PATH] [--no-prototype]
+
+``--tree PATH``: the journal of the auvsim tree at PATH instead (put first on the children's path),
+e.g. the signed log of auvsim 0.2 (``git archive 953c53b | tar -x -C /tmp/v953``, ``--tree
+/tmp/v953``); ``--no-prototype``: only the tree's journal.
 
 Each side gets the same results: one real case of the fig2 scenario cut to 4 s (run once here),
 given a new key each time. Measured, each in a fresh process:
 
-* today, written: ``run_sweep`` with an executor that hands back those results at once (the
+* the tree's, written: ``run_sweep`` with an executor that hands back those results at once (the
   parent's whole write path: the journal, then the output in batches); cases/s from the first
   result to the last. Then the process SIGKILLs itself (the output's marker is left);
-* today, resumed: ``run_sweep(resume=True)`` of the same sweep: it sets the unclosed output aside
-  and rebuilds it from the journal (no case left to run); the seconds it takes;
-* SQLite, written: the same rows (the row's bytes, error and summary as JSON; a case's
+* the tree's, resumed: ``run_sweep(resume=True)`` of the same sweep: it sets the unclosed output
+  aside and rebuilds it from the journal (no case left to run); the seconds it takes;
+* the prototype, written: the same rows (the row's bytes, error and summary as JSON; a case's
   trajectories as a blob of ``np.savez``) inserted into one table and committed one case at a time
-  (``journal_mode=WAL``; ``synchronous=NORMAL``, safe against a process's kill as today's log is,
+  (``journal_mode=WAL``; ``synchronous=NORMAL``, safe against a process's kill as the journal is,
   and ``FULL``, safe against a power cut too); cases/s;
 * SQLite, resumed: every row read back and decoded, then written into a new output as a resume
   must (the summary-only rows with the store's own batch writer), the seconds it takes.
@@ -94,7 +100,8 @@ _SQLITE = (
     + r"""
 import io, sqlite3
 import h5py
-from auvsim.app.sweep.store import _write_cases, make_row, row_dtype
+from auvsim.app.sweep.rows import make_row, row_dtype
+from auvsim.app.sweep.sweepfile import _write_cases
 from auvsim.results.runfile import write_run_group
 sync = sys.argv[6]
 dtype = row_dtype(spec, {k: list(v) for k, v in spec.axes.items()})
@@ -129,7 +136,7 @@ def add_traj_case(f, k, row, err, summary, tr, flush=True):
     if flush:
         f.flush()
 
-# the parent's whole write path, as today's: the journal first (one committed row), then the output
+# the parent's whole write path, as the tree's: the journal first (one committed row), then the output
 # (summary-only rows in batches of 64, one flush each; a case with trajectories written and flushed)
 f = new_output(tmp / f"out-{sync}.h5")
 pending = []
@@ -164,7 +171,7 @@ if summary_only:
     pending = [(k, row, err, json.loads(s)) for k, row, err, s, _t in got]
     for i in range(0, len(pending), 64):
         _write_cases(f, pending[i:i + 64], dtype)
-else:  # one flush at the end, as today's resume does its copies (the output is trusted only once closed)
+else:  # one flush at the end, as the tree's resume does its copies (the output is trusted only once closed)
     for k, row, err, s, t in got:
         arrays = dict(np.load(io.BytesIO(t)))  # decoded as a resume must (written below from the prototype)
         add_traj_case(f, k, row, err, json.loads(s), proto["trajectory"], flush=False)
@@ -176,8 +183,11 @@ print(json.dumps({"write_s": write_s, "resume_s": resume_s, "cases": len(got),
 )
 
 
-def run(code: str, *args) -> dict:
-    res = subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True)
+def run(code: str, *args, tree: str | None = None) -> dict:
+    env = dict(os.environ)
+    if tree:
+        env["PYTHONPATH"] = tree + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    res = subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True, env=env)
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
     if not lines:
         raise SystemExit(f"failed ({res.returncode}): {res.stderr[-3000:]}")
@@ -189,6 +199,8 @@ def main() -> None:
     ap.add_argument("--cases", type=int, default=10000)
     ap.add_argument("--traj-cases", type=int, default=1000)
     ap.add_argument("--kinds", default="summary,traj", help="which halves to run: summary (summary-only), traj")
+    ap.add_argument("--tree", default=None, help="measure the journal of the auvsim tree at this path")
+    ap.add_argument("--no-prototype", action="store_true", help="only the tree's journal, not the SQLite prototype")
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from _machine import machine_lines
@@ -202,16 +214,16 @@ def main() -> None:
             continue
         kind = "summary-only" if summary_only else "with trajectories"
         with tempfile.TemporaryDirectory() as d:
-            w = run(_TODAY_WRITE, "today", n, int(summary_only), d, SCENARIO)
+            w = run(_TODAY_WRITE, "today", n, int(summary_only), d, SCENARIO, tree=args.tree)
             # the journal as the kill left it (the resume folds it into the output and removes it)
             jbytes = sum(p.stat().st_size for p in Path(d, "o.h5.journal").rglob("*") if p.is_file())
-            r = run(_TODAY_RESUME, "today", n, int(summary_only), d, SCENARIO)
+            r = run(_TODAY_RESUME, "today", n, int(summary_only), d, SCENARIO, tree=args.tree)
             print(
-                f"{n} cases {kind}, today's journal: {n / w['write_s']:.0f} cases/s written "
+                f"{n} cases {kind}, the journal of {args.tree or 'this tree'}: {n / w['write_s']:.0f} cases/s written "
                 f"(parent's whole write path); resume {r['resume_s']:.2f} s; journal {jbytes / 1e6:.1f} MB",
                 flush=True,
             )
-        for sync in ("NORMAL", "FULL"):
+        for sync in () if args.no_prototype else ("NORMAL", "FULL"):
             with tempfile.TemporaryDirectory() as d:
                 s = run(_SQLITE, "sqlite", n, int(summary_only), d, SCENARIO, sync)
             print(

@@ -9,6 +9,7 @@ each to the table of an uninterrupted sweep of today's code, runs none of the jo
 from __future__ import annotations
 
 import shutil
+import sqlite3
 import struct
 import zlib
 from pathlib import Path
@@ -105,3 +106,99 @@ def test_a_journal_of_auvsim_0_2_is_resumed(tmp_path, cli, name, summary_only, j
         wall = {r["key"].decode(): float(r["wall_time_s"]) for r in f["cases"][:]}
     assert {k: wall[k] for k in before} == before  # the journaled cases were not run again
     assert not (folder / "o.h5.journal").exists()
+
+
+class Stop(Exception):
+    pass
+
+
+class Some:
+    """Runs the cases in this process; raises ``Stop`` after ``stop`` of them (a stopped sweep)."""
+
+    def __init__(self, stop: int | None = None):
+        self.stop, self.ran = stop, []
+
+    def run(self, payloads, on_result):
+        from auvsim.app import sweep as sw
+
+        for p in payloads:
+            if self.stop is not None and len(self.ran) >= self.stop:
+                raise Stop
+            self.ran.append(p["key"])
+            on_result(sw.run_case(p))
+
+
+def test_a_0_2_log_and_the_database_together(tmp_path, cli):
+    """A 0.2 summary-only sweep (7 cases in its log) resumed by today's code and stopped after 5 more
+    (committed to the journal's database beside the log), then resumed to the end: 40 - 12 cases
+    run, each once; the table is the uninterrupted sweep's; log and database are gone."""
+    from auvsim.app import sweep as sw
+
+    folder = tmp_path / "summary-killed"
+    shutil.copytree(DATA / "summary-killed", folder)
+    ref = tmp_path / "ref"
+    ref.mkdir()
+    shutil.copy(folder / "s.yaml", ref / "s.yaml")
+    assert _sweep(cli, ref, True).exit_code == 0
+    spec = sw.load_sweep(folder / "s.yaml", OFFSETS, [], None)
+    first = Some(stop=5)
+    with pytest.raises(Stop):
+        sw.run_sweep(spec, folder / "o.h5", first, True, True, False, False)
+    journal = folder / "o.h5.journal"
+    assert sorted(p.name for p in journal.iterdir()) == ["cases.log", "cases.sqlite", "manifest.json"]
+    rest = Some()
+    state = sw.run_sweep(spec, folder / "o.h5", rest, True, True, False, False)
+    assert len(state.rows) == 40 and len(rest.ran) == 40 - 12 and not set(rest.ran) & set(first.ran)
+    assert table(folder / "o.h5") == table(ref / "o.h5")
+    assert not journal.exists()
+
+
+@pytest.fixture
+def stopped(tmp_path):
+    """A summary-only sweep stopped after 3 cases (its output closed, its journal's database holding
+    them), and a second one's journal database (another journal id)."""
+    from auvsim.app import sweep as sw
+
+    (tmp_path / "s.yaml").write_text((DATA / "summary-killed" / "s.yaml").read_text())
+    spec = sw.load_sweep(tmp_path / "s.yaml", OFFSETS, [], None)
+    for out in ("o.h5", "other.h5"):
+        with pytest.raises(Stop):
+            sw.run_sweep(spec, tmp_path / out, Some(stop=3), True, False, False, False)
+    return tmp_path
+
+
+@pytest.mark.parametrize(
+    "name, kind",
+    [
+        ("cases.sqlite", "text"),
+        ("cases.sqlite", "sqlite"),
+        ("cases.sqlite", "other-journal"),
+        ("cases.sqlite-wal", "text"),
+        ("cases.sqlite-shm", "text"),
+        ("cases.log", "text"),
+    ],
+)
+def test_a_file_not_auvsims_under_a_name_of_the_journals_log_is_refused(stopped, cli, name, kind):
+    """Someone else's file as the journal's database (text; an SQLite database of their own; the
+    database of another sweep's journal, signed with another id), as SQLite's side files beside
+    it (SQLite would take them over), or as 0.2's log: ``--resume`` is exit 2 in one line naming
+    it, before any case, and the file is left as it was."""
+    journal = stopped / "o.h5.journal"
+    p = journal / name
+    if kind == "text":
+        p.write_bytes(b"mine\n")
+    elif kind == "sqlite":
+        p.unlink()
+        con = sqlite3.connect(p)
+        con.execute("CREATE TABLE notes (t TEXT)")
+        con.commit()
+        con.close()
+    else:
+        shutil.copy(stopped / "other.h5.journal" / "cases.sqlite", p)
+    before = p.read_bytes()
+    res = cli("sweep", stopped / "s.yaml", "--offsets", OFFSETS, "--workers", "1", "--summary-only", "-o",
+              stopped / "o.h5", "-q", "--resume")  # fmt: skip
+    assert res.exit_code == 2, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr, res.stderr
+    assert name in res.stderr and "not the" in res.stderr, res.stderr
+    assert p.read_bytes() == before

@@ -1,8 +1,11 @@
-"""Issue 24, item 3: the sweep's parent keeps up. A summary-only case is one record of the
-journal's log (``OUT.journal/cases.log``) and reaches the output in batches; crash safety and
-``--resume`` stay as they were: a case is in the journal before it is in the output, and a sweep
-killed (SIGKILL, a real process) at any moment, also in the middle of a record or of a batch,
-resumes to the table of an uninterrupted sweep. The parent's CPU per case is measured by
+"""Issue 24, item 3: the sweep's parent keeps up; issue 34, item 4: its journal of summary-only
+cases is an SQLite database. A summary-only case is one row of the journal's database
+(``OUT.journal/cases.sqlite``, WAL, committed per case) and reaches the output in batches: a case
+is in the journal before it is in the output, and a sweep killed (SIGKILL, a real process) at any
+moment, also in the middle of a journal transaction, with the last commit torn in its WAL, or in
+the middle of a batch, resumes to the table of an uninterrupted sweep: no case lost, none run
+twice. A full disk (a real tmpfs) under the output's batch or under the journal's commit is exit 2
+in one line, and ``--resume`` completes the sweep. The parent's CPU per case is measured by
 ``benchmarks/parent_cpu.py`` (docs/performance.md), never asserted here."""
 
 from __future__ import annotations
@@ -11,10 +14,10 @@ import contextlib
 import errno
 import os
 import signal
+import sqlite3
 import struct
 import subprocess
 import sys
-import zlib
 from pathlib import Path
 
 import h5py
@@ -59,23 +62,16 @@ def env() -> dict:
 
 
 def log_keys(journal: Path) -> list[str]:
-    """The keys of the whole records of a journal's log, read by its documented layout (two
-    signature lines, then per record: b"AVR1", payload length and CRC-32 as little-endian uint32,
-    the payload: key length (uint8), key, row length (uint32), row, JSON)."""
-    try:
-        data = (journal / caselog.LOG).read_bytes()
-    except FileNotFoundError:
+    """The keys of the committed cases of a journal's database, in the order they were committed,
+    read as any tool would (a read-only connection: it never folds the WAL into the database)."""
+    db = journal / caselog.DB
+    if not db.exists():
         return []
-    pos = data.find(b"\n", len(caselog.LOG_SIGNATURE)) + 1
-    keys = []
-    while pos + 12 <= len(data):
-        magic, n, crc = struct.unpack_from("<4sII", data, pos)
-        payload = data[pos + 12 : pos + 12 + n]
-        if magic != b"AVR1" or len(payload) != n or zlib.crc32(payload) != crc:
-            break
-        keys.append(payload[1 : 1 + payload[0]].decode())
-        pos += 12 + n
-    return keys
+    con = sqlite3.connect(f"{db.absolute().as_uri()}?mode=ro", uri=True)
+    try:
+        return [k for (k,) in con.execute("SELECT key FROM cases ORDER BY n")]
+    finally:
+        con.close()
 
 
 def table(path: Path) -> dict:
@@ -152,20 +148,21 @@ def _args(sp: Path, out: Path, *extra) -> list:
 
 
 MAIN = "\nimport sys\nfrom auvsim.app.cli import main\nsys.argv = ['auvsim'] + sys.argv[1:]\nmain()\n"
-# the sweep kills itself in the middle of writing its 6th log record: half of it is written
-KILL_IN_RECORD = (
+# the sweep kills itself in the middle of its 6th journal transaction: the case's row inserted,
+# not committed
+KILL_IN_COMMIT = (
     """
 import os, signal
 from auvsim.app.sweep import caselog
-real, seen = caselog._write_all, [0]
-def half_then_kill(fd, data):
-    if data[:4] == caselog.RECORD_MAGIC:
-        seen[0] += 1
-        if seen[0] == 6:
-            os.write(fd, data[: len(data) // 2])
-            os.kill(os.getpid(), signal.SIGKILL)
-    real(fd, data)
-caselog._write_all = half_then_kill
+real, seen = caselog.CaseLog._insert, [0]
+def insert_then_kill(self, values):
+    seen[0] += 1
+    if seen[0] == 6:
+        self._con.execute("BEGIN")
+        self._con.execute(caselog.INSERT, values)
+        os.kill(os.getpid(), signal.SIGKILL)
+    real(self, values)
+caselog.CaseLog._insert = insert_then_kill
 """
     + MAIN
 )
@@ -191,7 +188,7 @@ h5py.Dataset.write_direct = kill
 def test_killed_several_times_resumes_to_the_uninterrupted_table(tmp_path, cli, wait_until, reference):
     """A real summary-only sweep SIGKILLed (its process group) once 3 of its cases are journaled;
     its ``--resume`` (a real process) killed once 10 more are; then a process that kills itself in
-    the middle of a log record; then one that kills itself while it writes rows into the output;
+    the middle of a journal transaction; then one that kills itself while it writes rows into the output;
     then ``--resume`` to the end (in-process). Each kill leaves the marker; each resume rebuilds the
     output from the journal and runs only the missing cases. The final table, case groups and
     summaries equal the uninterrupted sweep's (timings aside), and the journal is gone."""
@@ -209,7 +206,7 @@ def test_killed_several_times_resumes_to_the_uninterrupted_table(tmp_path, cli, 
         assert proc.returncode == -signal.SIGKILL
         assert (journal / jmod.WRITING).is_file() and not list(journal.glob("c*.h5"))
         seen.append(len(log_keys(journal)))
-    for code in (KILL_IN_RECORD, KILL_IN_BATCH):
+    for code in (KILL_IN_COMMIT, KILL_IN_BATCH):
         proc = _start(code, *_args(sp, out, "--resume"), cwd=tmp_path)
         try:
             proc.wait()
@@ -276,37 +273,62 @@ def test_rows_reach_the_output_in_batches_after_the_journal(tmp_path, monkeypatc
     assert not journal.exists()
 
 
-@pytest.mark.parametrize("damage", ["cut", "crc", "magic", "head"])
-def test_a_damaged_last_record_is_dropped_and_its_case_runs_again(tmp_path, damage, reference):
-    """An interrupted sweep's log whose last record is cut short, fails its CRC, lost its magic, or
-    whose last record is only part of its head (a kill in the middle of the write): ``--resume``
-    imports the whole records before it and cuts the log back to them, so that the records it
-    appends are read by the next resume (interrupted again after 5 cases); the table then equals
-    the uninterrupted sweep's."""
-    spec = sw.load_sweep(scenario(tmp_path), OFFSETS, [], None)
+# a summary-only sweep that SIGKILLs itself once 7 cases are journaled: its database's WAL holds
+# them (a kill leaves the WAL as it is; only a clean close folds it into the database)
+KILL_AFTER_7 = """
+import os, signal, sys
+from pathlib import Path
+from auvsim.app import sweep as sw
+class Seven:
+    def run(self, payloads, on_result):
+        for i, p in enumerate(payloads):
+            if i == 7:
+                os.kill(os.getpid(), signal.SIGKILL)
+            on_result(sw.run_case(p))
+spec = sw.load_sweep(Path(sys.argv[1]), sys.argv[2], [], None)
+sw.run_sweep(spec, Path(sys.argv[3]), Seven(), True, False, False, False)
+"""
+
+
+@pytest.mark.parametrize("damage", ["cut", "checksum", "salt", "tail"])
+def test_a_torn_last_commit_is_dropped_and_its_case_runs_again(tmp_path, damage, reference):
+    """A real summary-only sweep SIGKILLed once 7 cases are committed, whose WAL then has its last
+    frame (the 7th case's commit) cut short, failing its checksum or with the salt of another WAL
+    generation (what a write torn by a power cut leaves), or has part of a frame after it: the
+    journal holds the 6 (or 7) whole commits; ``--resume`` imports them and runs the others
+    (interrupted again after 5 cases, whose commits the next resume reads); the table then equals
+    the uninterrupted sweep's, each case run once."""
+    sp = scenario(tmp_path)
+    spec = sw.load_sweep(sp, OFFSETS, [], None)
     out = tmp_path / "o.h5"
-    log = out.with_name(out.name + ".journal") / caselog.LOG
-    with pytest.raises(Stop):
-        sw.run_sweep(spec, out, Recorded(stop_after=7), True, False, False, False)
-    data = log.read_bytes()
-    last = data.rfind(b"AVR1")
+    journal = out.with_name(out.name + ".journal")
+    proc = _start(KILL_AFTER_7, sp, OFFSETS, out, cwd=tmp_path)
+    try:
+        proc.wait()
+    finally:
+        _kill(proc)
+    assert proc.returncode == -signal.SIGKILL, proc.returncode
+    wal = journal / (caselog.DB + "-wal")
+    data = wal.read_bytes()
+    (page,) = struct.unpack_from(">I", data, 8)  # the WAL header: magic, version, page size, ...
+    frame = 24 + page  # a frame: page number, database size (a commit's), salts, checksums; the page
+    n = (len(data) - 32) // frame
+    assert len(data) == 32 + n * frame and n >= 7, (len(data), page)
+    last = 32 + (n - 1) * frame
     if damage == "cut":
-        data = data[:-5]
-    elif damage == "crc":
-        data = data[:-1] + bytes([data[-1] ^ 1])
-    elif damage == "magic":
-        data = data[:last] + b"XVR1" + data[last + 4 :]
+        data = data[: last + frame // 2]
+    elif damage == "checksum":
+        data = data[: last + 24 + page // 2] + bytes([data[last + 24 + page // 2] ^ 1]) + data[last + 25 + page // 2 :]
+    elif damage == "salt":
+        data = data[: last + 8] + bytes([data[last + 8] ^ 1]) + data[last + 9 :]
     else:
-        data += b"AVR1\x10"
-    log.write_bytes(data)
-    marker = jmod.MARKER_SIGNATURE + b"pid 1\n"  # as a kill leaves it
-    (log.parent / jmod.WRITING).write_bytes(marker)
-    whole = 7 if damage == "head" else 6
-    assert len(log_keys(log.parent)) == whole
+        data += data[last : last + frame // 2]
+    wal.write_bytes(data)
+    whole = 7 if damage == "tail" else 6
+    assert len(log_keys(journal)) == whole
     with pytest.raises(Stop):
         sw.run_sweep(spec, out, Recorded(stop_after=5), True, True, False, False)
-    assert len(log_keys(log.parent)) == whole + 5
-    (log.parent / jmod.WRITING).write_bytes(marker)
+    assert len(log_keys(journal)) == whole + 5
     ex = Recorded()
     state = sw.run_sweep(spec, out, ex, True, True, False, False)
     assert ex.n == 40 - whole - 5
@@ -366,22 +388,28 @@ def fill(path: Path) -> None:
         os.close(fd)
 
 
-@pytest.mark.parametrize("batch, journaled", [(2, 32), (3, 40)], ids=["second batch", "at the close"])
+@pytest.mark.parametrize(
+    "where, at, journaled",
+    [("batch", 2, 32), ("batch", 3, 40), ("journal", 20, 19)],
+    ids=["second batch", "at the close", "journal commit"],
+)
 def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(
     tmp_path,
     small_disk,  # noqa: F811 (the fixture imported above, by name)
     cli,
     reference,
     monkeypatch,
-    batch,
-    journaled,  # noqa: F811 (the fixture imported above, by name)
+    where,
+    at,
+    journaled,
 ):
     """A summary-only sweep (batches of 16 cases, no time limit, chunks of 16 records, so that
     each batch writes new chunks of both tables) whose real tmpfs is filled by another file right
-    before its second batch is written, or its last one (8 cases), at the close: exit 2 in one
-    line, no "Exception ignored", the output removed, the journal kept with every case journaled
-    before the failure; once there is space, ``--resume`` creates the output again from the log
-    and ends with the uninterrupted table. (A batch's flush writes the tables' chunks and then the
+    before its second batch is written, or its last one (8 cases), at the close, or before the
+    journal commits its 20th case (SQLite's ``SQLITE_FULL``, rolled back): exit 2 in one line,
+    no "Exception ignored", the output removed, the journal kept with every case journaled before
+    the failure; once there is space, ``--resume`` creates the output again from the journal and
+    ends with the uninterrupted table. (A batch's flush writes the tables' chunks and then the
     metadata; a failed write raised inside HDF5 used to leave the exception set for the writes
     after it, and the garbage collector segfaulted.)"""
     monkeypatch.setattr(sweepfile, "BATCH_CASES", 16)
@@ -389,14 +417,22 @@ def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(
     monkeypatch.setattr(sweepfile, "TABLE_CHUNK", 16)
     disk = small_disk(2 << 20)
     write, calls = sweepfile._write_cases, []
+    insert, commits = caselog.CaseLog._insert, []
 
     def filled_then_written(f, pending, dtype):
         calls.append(len(pending))
-        if len(calls) == batch:
+        if where == "batch" and len(calls) == at:
             fill(disk / "filler")
         write(f, pending, dtype)
 
+    def filled_then_committed(self, values):
+        commits.append(values[0])
+        if where == "journal" and len(commits) == at:
+            fill(disk / "filler")
+        insert(self, values)
+
     monkeypatch.setattr(sweepfile, "_write_cases", filled_then_written)
+    monkeypatch.setattr(caselog.CaseLog, "_insert", filled_then_committed)
     sp = scenario(tmp_path)
     res = cli(*_args(sp, disk / "o.h5"))
     assert res.exit_code == 2, res.stderr
@@ -404,7 +440,7 @@ def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(
     assert "No space left on device" in res.stderr and "--resume completes the sweep" in res.stderr, res.stderr
     assert f"after {journaled} of 40 cases" in res.stderr, res.stderr
     journal = disk / "o.h5.journal"
-    assert calls == [16, 16, 8][:batch]
+    assert calls == ([16, 16, 8][:at] if where == "batch" else [16])
     assert sorted(p.name for p in disk.iterdir()) == ["filler", "o.h5.journal"]
     assert len(log_keys(journal)) == journaled
     import gc
@@ -412,6 +448,7 @@ def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(
     gc.collect()  # what the failed write left is collected here, not at some later test
     (disk / "filler").unlink()
     monkeypatch.setattr(sweepfile, "_write_cases", write)
+    monkeypatch.setattr(caselog.CaseLog, "_insert", insert)
     res = cli(*_args(sp, disk / "o.h5", "--resume"))
     assert res.exit_code == 0, res.stderr
     assert table(disk / "o.h5") == reference

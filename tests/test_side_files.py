@@ -10,7 +10,8 @@ certain however slow the machine; SIGKILL), and variants beyond the issue's exam
   a folder, a FIFO, a link), a result written as ``x.h5.lock`` before, while and after
   ``run -o x.h5`` holds its lock;
 - the journal ``OUT.journal/``: files a user puts in it before the sweep, while it runs, after a
-  kill; a file under the very name of a case's journal file; a folder auvsim did not make;
+  kill; a file under the very name of a case's journal file, of the journal's database or of
+  SQLite's side files beside it (``cases.sqlite-wal``, ``-shm``); a folder auvsim did not make;
 - names shared by two outputs: ``sweep -o b`` with ``sweep -o b.journal`` (at once, and with either
   paused at its lock, its open output, its third case), ``run -o b.journal``, outputs inside a
   journal, named like an auvsim lock or temporary file, and ``OUT.unreadable``.
@@ -30,6 +31,7 @@ import contextlib
 import os
 import re
 import signal
+import sqlite3
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -174,6 +176,18 @@ def snapshot(*paths: Path) -> dict:
         else:
             out[p] = ("file", st.st_ino, p.read_bytes())
     return out
+
+
+def journaled(journal: Path) -> int:
+    """How many summary-only cases the journal's database has committed (read-only, as any tool)."""
+    db = journal / "cases.sqlite"
+    if not db.is_file():
+        return 0
+    con = sqlite3.connect(f"{db.absolute().as_uri()}?mode=ro", uri=True)
+    try:
+        return con.execute("SELECT count(*) FROM cases").fetchone()[0]
+    finally:
+        con.close()
 
 
 def rows(path: Path) -> dict:
@@ -408,11 +422,7 @@ def test_files_a_user_puts_in_a_journal_survive_the_sweep(
     else:
         with paused(
             proc,
-            lambda: (
-                len(list(journal.glob("c*.h5"))) >= 3
-                or (journal / "cases.log").is_file()
-                and (journal / "cases.log").stat().st_size > 4000
-            ),
+            lambda: len(list(journal.glob("c*.h5"))) >= 3 or journaled(journal) >= 3,
             "cases were journaled",
             wait_until,
         ):
@@ -445,7 +455,10 @@ def test_a_users_file_under_a_case_files_name_is_refused(tmp_path, wait_until):
 @pytest.mark.parametrize(
     "name",
     ["c1.h5"]
-    + [pytest.param(n, marks=THOROUGH) for n in ("writing", "manifest.json", "cases.log", ".c0000000000000000.tmp")],
+    + [
+        pytest.param(n, marks=THOROUGH)
+        for n in ("writing", "manifest.json", "cases.sqlite", "cases.sqlite-wal", "cases.log", ".c0000000000000000.tmp")
+    ],
 )
 def test_a_folder_auvsim_did_not_make_is_refused_when_it_holds_a_journal_name(tmp_path, name):
     """``OUT.journal`` made by someone else (no auvsim manifest in it) that holds a file under a
@@ -465,14 +478,15 @@ def test_a_folder_auvsim_did_not_make_is_refused_when_it_holds_a_journal_name(tm
 
 @THOROUGH
 def test_a_users_file_as_the_log_or_marker_of_an_auvsim_journal_is_refused(tmp_path, wait_until):
-    """An auvsim journal (a killed summary-only sweep) whose log a user replaced by a file of their
-    own, or whose marker they replaced: ``--resume`` is exit 2 naming it, and the file is left."""
+    """An auvsim journal (a killed summary-only sweep) whose database, its WAL, or whose marker a
+    user replaced by a file of their own, or beside which they put auvsim 0.2's log of their own:
+    ``--resume`` is exit 2 naming it, and the file is left."""
     sp = sweep_scenario(tmp_path)
     journal = tmp_path / "o.h5.journal"
     proc = start("sweep", sp, "-o", "o.h5", *SWEEP, "--summary-only", cwd=tmp_path)
-    with paused(proc, (journal / "writing").is_file, "the sweep's output was open", wait_until):
+    with paused(proc, lambda: journaled(journal) >= 1, "a case was journaled", wait_until):
         kill(proc)
-    for name in ("cases.log", "writing"):
+    for name in ("cases.sqlite", "cases.sqlite-wal", "cases.log", "writing"):
         mine = journal / name
         kept = mine.with_name(name + ".auvsim")
         if mine.exists():

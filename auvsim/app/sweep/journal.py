@@ -193,22 +193,21 @@ class Journal:
         if j.is_symlink() or not j.is_dir():
             return
         self.log.close()
-        for p in j.iterdir():
-            name = p.name
-            if name == WRITING:
-                ours = is_marker(p)
-            elif caselog.is_log_name(name):
-                ours = self.log.owns(p)
-            elif name.startswith(".") and ".tmp-" in name:  # auvsim's temporary files (a kill left them)
-                ours = self._temp_is_ours(p)
-            elif name.startswith("c") and name.endswith(".h5"):
-                ours = self.is_case_file(p)
-            else:
-                ours = False
-            if ours:
-                with contextlib.suppress(FileNotFoundError):
-                    p.unlink()
+        ours = [p for p in j.iterdir() if self._is_ours(p)]  # all decided first: the log's side files by the log
+        for p in ours:
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
         self.log.cleared()
+
+    def _is_ours(self, p: Path) -> bool:
+        name = p.name
+        if name == WRITING:
+            return is_marker(p)
+        if caselog.is_log_name(name) and not name.startswith("."):
+            return self.log.owns(p)
+        if name.startswith(".") and ".tmp-" in name:  # auvsim's temporary files (a kill left them)
+            return self._temp_is_ours(p)
+        return name.startswith("c") and name.endswith(".h5") and self.is_case_file(p)
 
     def _temp_is_ours(self, p: Path) -> bool:
         """A temporary file of this journal a kill left: a case file being written (signed in its

@@ -187,7 +187,9 @@ def run(code: str, *args, tree: str | None = None) -> dict:
     env = dict(os.environ)
     if tree:
         env["PYTHONPATH"] = tree + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    res = subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True, env=env)
+    res = subprocess.run(  # in the tree's folder: ``python -c`` imports from there first
+        [sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True, env=env, cwd=tree or ROOT
+    )
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
     if not lines:
         raise SystemExit(f"failed ({res.returncode}): {res.stderr[-3000:]}")

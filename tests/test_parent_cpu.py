@@ -74,6 +74,18 @@ def log_keys(journal: Path) -> list[str]:
         con.close()
 
 
+def journaled_wall_times(journal: Path) -> dict[str, float]:
+    """key -> the wall time in the row of each case the journal's database has committed."""
+    con = sqlite3.connect(f"{(journal / caselog.DB).absolute().as_uri()}?mode=ro", uri=True)
+    try:
+        rows = con.execute("SELECT key, row FROM cases").fetchall()
+    finally:
+        con.close()
+    spec = sw.load_sweep(journal.parent / "s.yaml", OFFSETS, [], None)
+    dtype = sw.row_dtype(spec, dict(spec.axes))
+    return {k: float(np.frombuffer(r, dtype=dtype)["wall_time_s"][0]) for k, r in rows}
+
+
 def table(path: Path) -> dict:
     """key -> the row's fields but the timings, its summary (values and the HDF5 types of its
     record; timing figures left out) and its case group's attributes and members, if it has one."""
@@ -191,7 +203,8 @@ def test_killed_several_times_resumes_to_the_uninterrupted_table(tmp_path, cli, 
     the middle of a journal transaction; then one that kills itself while it writes rows into the output;
     then ``--resume`` to the end (in-process). Each kill leaves the marker; each resume rebuilds the
     output from the journal and runs only the missing cases. The final table, case groups and
-    summaries equal the uninterrupted sweep's (timings aside), and the journal is gone."""
+    summaries equal the uninterrupted sweep's (timings aside): none lost; every case journaled
+    before a kill keeps its wall time, to the bit: none run twice; and the journal is gone."""
     sp = scenario(tmp_path)
     out = tmp_path / "o.h5"
     journal = out.with_name(out.name + ".journal")
@@ -215,10 +228,15 @@ def test_killed_several_times_resumes_to_the_uninterrupted_table(tmp_path, cli, 
         assert proc.returncode == -signal.SIGKILL, proc.returncode
         seen.append(len(log_keys(journal)))
     assert seen[0] >= 3 and seen[1] >= seen[0] + 10 and seen[2] == seen[1] + 5 and seen[3] > seen[2], seen
+    before = journaled_wall_times(journal)
+    assert len(before) == seen[3]
     res = cli(*_args(sp, out, "--resume"))
     assert res.exit_code == 0, res.stderr
     assert "was not closed by its writer" in res.stderr
     assert table(out) == reference
+    with h5py.File(out, "r") as f:
+        wall = {r["key"].decode(): float(r["wall_time_s"]) for r in f["cases"][:]}
+    assert {k: wall[k] for k in before} == before
     assert not journal.exists()
     # each kill set one untrusted output aside, none replaced another
     asides = sorted(p.name for p in tmp_path.glob("o.h5.unreadable*"))

@@ -35,7 +35,8 @@ def legacy_log(journal: Path) -> dict[str, bytes]:
     while pos + 12 <= len(data):
         magic, n, crc = struct.unpack_from("<4sII", data, pos)
         payload = data[pos + 12 : pos + 12 + n]
-        assert magic == b"AVR1" and len(payload) == n and zlib.crc32(payload) == crc
+        if magic != b"AVR1" or len(payload) != n or zlib.crc32(payload) != crc:
+            break  # cut short by a kill
         k = payload[0]
         (rlen,) = struct.unpack_from("<I", payload, 1 + k)
         out[payload[1 : 1 + k].decode()] = payload[5 + k : 5 + k + rlen]
@@ -82,11 +83,21 @@ def _sweep(cli, folder: Path, summary_only: bool, *extra):
 
 @pytest.mark.parametrize(
     "name, summary_only, journaled",
-    [("summary-killed", True, 7), ("summary-stopped", True, 7), ("full-killed", False, 3)],
+    [
+        ("summary-killed", True, 7),
+        ("summary-killed-cut", True, 6),
+        ("summary-stopped", True, 7),
+        ("full-killed", False, 3),
+    ],
 )
 def test_a_journal_of_auvsim_0_2_is_resumed(tmp_path, cli, name, summary_only, journaled):
+    """Each sweep of 0.2 resumed (``summary-killed-cut``: its log's last record cut short by 5
+    bytes, as a kill in the middle of its write left it: that case runs again)."""
     folder = tmp_path / name
-    shutil.copytree(DATA / name, folder)
+    shutil.copytree(DATA / name.removesuffix("-cut"), folder)
+    if name.endswith("-cut"):
+        log = folder / "o.h5.journal" / "cases.log"
+        log.write_bytes(log.read_bytes()[:-5])
     ref = tmp_path / "ref"
     ref.mkdir()
     shutil.copy(folder / "s.yaml", ref / "s.yaml")
@@ -100,7 +111,7 @@ def test_a_journal_of_auvsim_0_2_is_resumed(tmp_path, cli, name, summary_only, j
     res = _sweep(cli, folder, summary_only, "--resume")
     assert res.exit_code == 0, res.stderr
     assert "Traceback" not in res.stderr
-    assert ("was not closed by its writer" in res.stderr) == name.endswith("killed"), res.stderr
+    assert ("was not closed by its writer" in res.stderr) == ("killed" in name), res.stderr
     assert table(folder / "o.h5") == table(ref / "o.h5")
     with h5py.File(folder / "o.h5", "r") as f:
         wall = {r["key"].decode(): float(r["wall_time_s"]) for r in f["cases"][:]}
@@ -175,14 +186,16 @@ def stopped(tmp_path):
         ("cases.sqlite", "other-journal"),
         ("cases.sqlite-wal", "text"),
         ("cases.sqlite-shm", "text"),
+        ("cases.sqlite-journal", "text"),
         ("cases.log", "text"),
     ],
 )
 def test_a_file_not_auvsims_under_a_name_of_the_journals_log_is_refused(stopped, cli, name, kind):
     """Someone else's file as the journal's database (text; an SQLite database of their own; the
     database of another sweep's journal, signed with another id), as SQLite's side files beside
-    it (SQLite would take them over), or as 0.2's log: ``--resume`` is exit 2 in one line naming
-    it, before any case, and the file is left as it was."""
+    it (SQLite would take them over, a rollback journal too, which auvsim never makes), or as 0.2's
+    log: ``--resume`` is exit 2 in one line naming it, before any case, and the file is left as it
+    was."""
     journal = stopped / "o.h5.journal"
     p = journal / name
     if kind == "text":
@@ -200,5 +213,5 @@ def test_a_file_not_auvsims_under_a_name_of_the_journals_log_is_refused(stopped,
               stopped / "o.h5", "-q", "--resume")  # fmt: skip
     assert res.exit_code == 2, res.stderr
     assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr, res.stderr
-    assert name in res.stderr and "not the" in res.stderr, res.stderr
+    assert name in res.stderr and ("not the" in res.stderr or "not a file auvsim writes" in res.stderr), res.stderr
     assert p.read_bytes() == before

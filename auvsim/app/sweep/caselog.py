@@ -36,6 +36,7 @@ from .sidefiles import journal_error, read_head
 
 DB = "cases.sqlite"  # in the journal: the summary-only cases, one row each
 SIDE = ("-wal", "-shm")  # SQLite's files beside it (WAL mode)
+ROLLBACK = "-journal"  # SQLite's rollback journal beside it: never made (WAL from the start), never anyone's to take
 APPLICATION_ID = 0x61757673  # "auvs", in the database header (bytes 68-71), as PRAGMA application_id
 SQLITE_HEADER = b"SQLite format 3\x00"
 WAL_MAGIC = (0x377F0682, 0x377F0683)  # the first 4 bytes of a -wal file (big-endian)
@@ -55,12 +56,14 @@ RECORD_MAGIC = b"AVR1"
 def is_log_name(name: str) -> bool:
     """Whether ``name`` is one the log writes in the journal folder (the database, its side and
     temporary files, 0.2's log and its temporary file)."""
-    return name in (DB, LOG, *(DB + s for s in SIDE)) or name.startswith((f".{DB}.tmp", f".{LOG}.tmp"))
+    return name in (DB, LOG, DB + ROLLBACK, *(DB + s for s in SIDE)) or name.startswith((f".{DB}.tmp", f".{LOG}.tmp"))
 
 
 def check_log(journal: Path, names: list[str], jid) -> None:
     """Refuse an auvsim journal whose log is not auvsim's (``OutputError``): its database, its
     database's side files, or 0.2's log."""
+    if DB + ROLLBACK in names:  # SQLite would play it back into the database, then remove it
+        raise journal_error(journal / (DB + ROLLBACK), "is not a file auvsim writes in the sweep's journal")
     for s in SIDE:  # first: the database is read with them
         if DB + s in names and not (DB in names and _side_is_sqlites(journal / (DB + s))):
             raise journal_error(journal / (DB + s), "is not the file SQLite writes beside the journal's database")
@@ -135,15 +138,17 @@ class CaseLog:
             return
         if not os.path.lexists(p):
             self._create(p)
-        if not _db_is_ours(p, self.journal.id):
-            raise journal_error(p, "is not the database auvsim writes there")
+        rollback = p.with_name(p.name + ROLLBACK)
+        if os.path.lexists(rollback):
+            raise journal_error(rollback, "is not a file auvsim writes in the sweep's journal")
         for s in SIDE:
             side = p.with_name(p.name + s)
             if os.path.lexists(side) and not _side_is_sqlites(side):
                 raise journal_error(side, "is not the file SQLite writes beside the journal's database")
+        if not _db_is_ours(p, self.journal.id):
+            raise journal_error(p, "is not the database auvsim writes there")
         try:
             con = sqlite3.connect(p, isolation_level=None)  # autocommit: each INSERT its own transaction
-            con.execute("PRAGMA journal_mode=WAL")  # recorded in the header: the database's mode from now on
             con.execute("PRAGMA synchronous=NORMAL")
         except sqlite3.Error as exc:
             raise _os_error(exc, p) from None
@@ -161,6 +166,7 @@ class CaseLog:
                     con.execute(statement)
                 con.execute("INSERT INTO journal (id) VALUES (?)", (self.journal.id,))
                 con.execute("COMMIT")
+                con.execute("PRAGMA journal_mode=WAL")  # in the header: WAL from the start, no rollback journal ever
             except sqlite3.Error as exc:
                 raise _os_error(exc, p) from None
             finally:

@@ -6,7 +6,7 @@ SQLite does what the log of 0.2 did by hand (its record format, CRC-32, cut-back
 kill left, signature line): a commit is in the kernel's hands when ``INSERT`` returns (WAL,
 ``synchronous=NORMAL``: safe against a kill of the process, as 0.2's log was, not against a power
 cut), and a transaction a kill cut short is not there when the database is next opened. Chosen by
-measurement (docs/architecture.md, "The sweep's journal"). A full disk (``SQLITE_FULL``) is an
+measurement (docs/architecture.md, "The sweep's store and its journal"). A full disk (``SQLITE_FULL``) is an
 ``OSError`` (``ENOSPC``), as every other write of the sweep.
 
 Only auvsim's database is read, written or removed: it is created under a temporary name with
@@ -14,8 +14,9 @@ its signature (the header's ``application_id``, :data:`APPLICATION_ID`, and the 
 its table ``journal``), then linked into place; a file under the name without them is someone
 else's, a refusal. SQLite's side files (``cases.sqlite-wal``, ``-shm``) are the database's: a file
 under those names is accepted only beside auvsim's database and only with SQLite's own header
-(SQLite would otherwise take it over). 0.2's log is read (never appended to) when its signature
-line names this journal.
+(SQLite would otherwise take it over); a rollback journal ``cases.sqlite-journal`` is never
+auvsim's (the database is in WAL mode from its creation) and is refused. 0.2's log is read
+(never appended to) when its signature line names this journal.
 """
 
 from __future__ import annotations

@@ -1,8 +1,11 @@
-"""Issue 24, item 3: the sweep's parent keeps up. A summary-only case is one record of the
-journal's log (``OUT.journal/cases.log``) and reaches the output in batches; crash safety and
-``--resume`` stay as they were: a case is in the journal before it is in the output, and a sweep
-killed (SIGKILL, a real process) at any moment, also in the middle of a record or of a batch,
-resumes to the table of an uninterrupted sweep. The parent's CPU per case is measured by
+"""Issue 24, item 3: the sweep's parent keeps up; issue 34, item 4: its journal of summary-only
+cases is an SQLite database. A summary-only case is one row of the journal's database
+(``OUT.journal/cases.sqlite``, WAL, committed per case) and reaches the output in batches: a case
+is in the journal before it is in the output, and a sweep killed (SIGKILL, a real process) at any
+moment, also in the middle of a journal transaction, with the last commit torn in its WAL, or in
+the middle of a batch, resumes to the table of an uninterrupted sweep: no case lost, none run
+twice. A full disk (a real tmpfs) under the output's batch or under the journal's commit is exit 2
+in one line, and ``--resume`` completes the sweep. The parent's CPU per case is measured by
 ``benchmarks/parent_cpu.py`` (docs/performance.md), never asserted here."""
 
 from __future__ import annotations
@@ -11,10 +14,10 @@ import contextlib
 import errno
 import os
 import signal
+import sqlite3
 import struct
 import subprocess
 import sys
-import zlib
 from pathlib import Path
 
 import h5py
@@ -24,7 +27,8 @@ import yaml
 from test_robustness import small_disk  # noqa: F401 - a fixture
 
 from auvsim.app import sweep as sw
-from auvsim.app.sweep import store
+from auvsim.app.sweep import caselog, sweepfile
+from auvsim.app.sweep import journal as jmod
 from auvsim.results.readers import SUMMARY_TABLE, case_summaries
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,23 +62,28 @@ def env() -> dict:
 
 
 def log_keys(journal: Path) -> list[str]:
-    """The keys of the whole records of a journal's log, read by its documented layout (two
-    signature lines, then per record: b"AVR1", payload length and CRC-32 as little-endian uint32,
-    the payload: key length (uint8), key, row length (uint32), row, JSON)."""
-    try:
-        data = (journal / store.LOG).read_bytes()
-    except FileNotFoundError:
+    """The keys of the committed cases of a journal's database, in the order they were committed,
+    read as any tool would (a read-only connection: it never folds the WAL into the database)."""
+    db = journal / caselog.DB
+    if not db.exists():
         return []
-    pos = data.find(b"\n", len(store.LOG_SIGNATURE)) + 1
-    keys = []
-    while pos + 12 <= len(data):
-        magic, n, crc = struct.unpack_from("<4sII", data, pos)
-        payload = data[pos + 12 : pos + 12 + n]
-        if magic != b"AVR1" or len(payload) != n or zlib.crc32(payload) != crc:
-            break
-        keys.append(payload[1 : 1 + payload[0]].decode())
-        pos += 12 + n
-    return keys
+    con = sqlite3.connect(f"{db.absolute().as_uri()}?mode=ro", uri=True)
+    try:
+        return [k for (k,) in con.execute("SELECT key FROM cases ORDER BY n")]
+    finally:
+        con.close()
+
+
+def journaled_wall_times(journal: Path) -> dict[str, float]:
+    """key -> the wall time in the row of each case the journal's database has committed."""
+    con = sqlite3.connect(f"{(journal / caselog.DB).absolute().as_uri()}?mode=ro", uri=True)
+    try:
+        rows = con.execute("SELECT key, row FROM cases").fetchall()
+    finally:
+        con.close()
+    spec = sw.load_sweep(journal.parent / "s.yaml", OFFSETS, [], None)
+    dtype = sw.row_dtype(spec, dict(spec.axes))
+    return {k: float(np.frombuffer(r, dtype=dtype)["wall_time_s"][0]) for k, r in rows}
 
 
 def table(path: Path) -> dict:
@@ -151,20 +160,21 @@ def _args(sp: Path, out: Path, *extra) -> list:
 
 
 MAIN = "\nimport sys\nfrom auvsim.app.cli import main\nsys.argv = ['auvsim'] + sys.argv[1:]\nmain()\n"
-# the sweep kills itself in the middle of writing its 6th log record: half of it is written
-KILL_IN_RECORD = (
+# the sweep kills itself in the middle of its 6th journal transaction: the case's row inserted,
+# not committed
+KILL_IN_COMMIT = (
     """
 import os, signal
-from auvsim.app.sweep import store
-real, seen = store._write_all, [0]
-def half_then_kill(fd, data):
-    if data[:4] == store.RECORD_MAGIC:
-        seen[0] += 1
-        if seen[0] == 6:
-            os.write(fd, data[: len(data) // 2])
-            os.kill(os.getpid(), signal.SIGKILL)
-    real(fd, data)
-store._write_all = half_then_kill
+from auvsim.app.sweep import caselog
+real, seen = caselog.CaseLog._insert, [0]
+def insert_then_kill(self, values):
+    seen[0] += 1
+    if seen[0] == 6:
+        self._con.execute("BEGIN")
+        self._con.execute(caselog.INSERT, values)
+        os.kill(os.getpid(), signal.SIGKILL)
+    real(self, values)
+caselog.CaseLog._insert = insert_then_kill
 """
     + MAIN
 )
@@ -190,10 +200,11 @@ h5py.Dataset.write_direct = kill
 def test_killed_several_times_resumes_to_the_uninterrupted_table(tmp_path, cli, wait_until, reference):
     """A real summary-only sweep SIGKILLed (its process group) once 3 of its cases are journaled;
     its ``--resume`` (a real process) killed once 10 more are; then a process that kills itself in
-    the middle of a log record; then one that kills itself while it writes rows into the output;
+    the middle of a journal transaction; then one that kills itself while it writes rows into the output;
     then ``--resume`` to the end (in-process). Each kill leaves the marker; each resume rebuilds the
     output from the journal and runs only the missing cases. The final table, case groups and
-    summaries equal the uninterrupted sweep's (timings aside), and the journal is gone."""
+    summaries equal the uninterrupted sweep's (timings aside): none lost; every case journaled
+    before a kill keeps its wall time, to the bit: none run twice; and the journal is gone."""
     sp = scenario(tmp_path)
     out = tmp_path / "o.h5"
     journal = out.with_name(out.name + ".journal")
@@ -206,9 +217,9 @@ def test_killed_several_times_resumes_to_the_uninterrupted_table(tmp_path, cli, 
         finally:
             _kill(proc)
         assert proc.returncode == -signal.SIGKILL
-        assert (journal / store.WRITING).is_file() and not list(journal.glob("c*.h5"))
+        assert (journal / jmod.WRITING).is_file() and not list(journal.glob("c*.h5"))
         seen.append(len(log_keys(journal)))
-    for code in (KILL_IN_RECORD, KILL_IN_BATCH):
+    for code in (KILL_IN_COMMIT, KILL_IN_BATCH):
         proc = _start(code, *_args(sp, out, "--resume"), cwd=tmp_path)
         try:
             proc.wait()
@@ -217,10 +228,15 @@ def test_killed_several_times_resumes_to_the_uninterrupted_table(tmp_path, cli, 
         assert proc.returncode == -signal.SIGKILL, proc.returncode
         seen.append(len(log_keys(journal)))
     assert seen[0] >= 3 and seen[1] >= seen[0] + 10 and seen[2] == seen[1] + 5 and seen[3] > seen[2], seen
+    before = journaled_wall_times(journal)
+    assert len(before) == seen[3]
     res = cli(*_args(sp, out, "--resume"))
     assert res.exit_code == 0, res.stderr
     assert "was not closed by its writer" in res.stderr
     assert table(out) == reference
+    with h5py.File(out, "r") as f:
+        wall = {r["key"].decode(): float(r["wall_time_s"]) for r in f["cases"][:]}
+    assert {k: wall[k] for k in before} == before
     assert not journal.exists()
     # each kill set one untrusted output aside, none replaced another
     asides = sorted(p.name for p in tmp_path.glob("o.h5.unreadable*"))
@@ -254,12 +270,12 @@ class Stop(Exception):
 def test_rows_reach_the_output_in_batches_after_the_journal(tmp_path, monkeypatch):
     """40 cases with batches of 16 (no time limit): the table grows 3 times (16, 16, then 8 at the
     close), each batch's cases are in the log before the batch is written, no journal file per case."""
-    monkeypatch.setattr(store, "BATCH_CASES", 16)
-    monkeypatch.setattr(store, "BATCH_S", float("inf"))
+    monkeypatch.setattr(sweepfile, "BATCH_CASES", 16)
+    monkeypatch.setattr(sweepfile, "BATCH_S", float("inf"))
     spec = sw.load_sweep(scenario(tmp_path), OFFSETS, [], None)
     out = tmp_path / "o.h5"
     journal = out.with_name(out.name + ".journal")
-    grown, real = [], store.SweepFile._write_batch
+    grown, real = [], sweepfile.SweepFile._write_batch
 
     def write_batch(self):
         pending = [p[0] for p in self._pending]
@@ -269,43 +285,68 @@ def test_rows_reach_the_output_in_batches_after_the_journal(tmp_path, monkeypatc
             grown.append(len(pending))
         real(self)
 
-    monkeypatch.setattr(store.SweepFile, "_write_batch", write_batch)
+    monkeypatch.setattr(sweepfile.SweepFile, "_write_batch", write_batch)
     state = sw.run_sweep(spec, out, Recorded(), True, False, False, False)
     assert len(state.rows) == 40 and grown == [16, 16, 8]
     assert not journal.exists()
 
 
-@pytest.mark.parametrize("damage", ["cut", "crc", "magic", "head"])
-def test_a_damaged_last_record_is_dropped_and_its_case_runs_again(tmp_path, damage, reference):
-    """An interrupted sweep's log whose last record is cut short, fails its CRC, lost its magic, or
-    whose last record is only part of its head (a kill in the middle of the write): ``--resume``
-    imports the whole records before it and cuts the log back to them, so that the records it
-    appends are read by the next resume (interrupted again after 5 cases); the table then equals
-    the uninterrupted sweep's."""
-    spec = sw.load_sweep(scenario(tmp_path), OFFSETS, [], None)
+# a summary-only sweep that SIGKILLs itself once 7 cases are journaled: its database's WAL holds
+# them (a kill leaves the WAL as it is; only a clean close folds it into the database)
+KILL_AFTER_7 = """
+import os, signal, sys
+from pathlib import Path
+from auvsim.app import sweep as sw
+class Seven:
+    def run(self, payloads, on_result):
+        for i, p in enumerate(payloads):
+            if i == 7:
+                os.kill(os.getpid(), signal.SIGKILL)
+            on_result(sw.run_case(p))
+spec = sw.load_sweep(Path(sys.argv[1]), sys.argv[2], [], None)
+sw.run_sweep(spec, Path(sys.argv[3]), Seven(), True, False, False, False)
+"""
+
+
+@pytest.mark.parametrize("damage", ["cut", "checksum", "salt", "tail"])
+def test_a_torn_last_commit_is_dropped_and_its_case_runs_again(tmp_path, damage, reference):
+    """A real summary-only sweep SIGKILLed once 7 cases are committed, whose WAL then has its last
+    frame (the 7th case's commit) cut short, failing its checksum or with the salt of another WAL
+    generation (what a write torn by a power cut leaves), or has part of a frame after it: the
+    journal holds the 6 (or 7) whole commits; ``--resume`` imports them and runs the others
+    (interrupted again after 5 cases, whose commits the next resume reads); the table then equals
+    the uninterrupted sweep's, each case run once."""
+    sp = scenario(tmp_path)
+    spec = sw.load_sweep(sp, OFFSETS, [], None)
     out = tmp_path / "o.h5"
-    log = out.with_name(out.name + ".journal") / store.LOG
-    with pytest.raises(Stop):
-        sw.run_sweep(spec, out, Recorded(stop_after=7), True, False, False, False)
-    data = log.read_bytes()
-    last = data.rfind(b"AVR1")
+    journal = out.with_name(out.name + ".journal")
+    proc = _start(KILL_AFTER_7, sp, OFFSETS, out, cwd=tmp_path)
+    try:
+        proc.wait()
+    finally:
+        _kill(proc)
+    assert proc.returncode == -signal.SIGKILL, proc.returncode
+    wal = journal / (caselog.DB + "-wal")
+    data = wal.read_bytes()
+    (page,) = struct.unpack_from(">I", data, 8)  # the WAL header: magic, version, page size, ...
+    frame = 24 + page  # a frame: page number, database size (a commit's), salts, checksums; the page
+    n = (len(data) - 32) // frame
+    assert len(data) == 32 + n * frame and n >= 7, (len(data), page)
+    last = 32 + (n - 1) * frame
     if damage == "cut":
-        data = data[:-5]
-    elif damage == "crc":
-        data = data[:-1] + bytes([data[-1] ^ 1])
-    elif damage == "magic":
-        data = data[:last] + b"XVR1" + data[last + 4 :]
+        data = data[: last + frame // 2]
+    elif damage == "checksum":
+        data = data[: last + 24 + page // 2] + bytes([data[last + 24 + page // 2] ^ 1]) + data[last + 25 + page // 2 :]
+    elif damage == "salt":
+        data = data[: last + 8] + bytes([data[last + 8] ^ 1]) + data[last + 9 :]
     else:
-        data += b"AVR1\x10"
-    log.write_bytes(data)
-    marker = store.MARKER_SIGNATURE + b"pid 1\n"  # as a kill leaves it
-    (log.parent / store.WRITING).write_bytes(marker)
-    whole = 7 if damage == "head" else 6
-    assert len(log_keys(log.parent)) == whole
+        data += data[last : last + frame // 2]
+    wal.write_bytes(data)
+    whole = 7 if damage == "tail" else 6
+    assert len(log_keys(journal)) == whole
     with pytest.raises(Stop):
         sw.run_sweep(spec, out, Recorded(stop_after=5), True, True, False, False)
-    assert len(log_keys(log.parent)) == whole + 5
-    (log.parent / store.WRITING).write_bytes(marker)
+    assert len(log_keys(journal)) == whole + 5
     ex = Recorded()
     state = sw.run_sweep(spec, out, ex, True, True, False, False)
     assert ex.n == 40 - whole - 5
@@ -317,7 +358,7 @@ def test_the_log_keeps_what_the_output_gets(tmp_path):
     """A summary value that is a numpy scalar is journaled as its plain value, and the output gets
     the value as the log holds it (what a resume reads back), so a rebuilt output cannot differ."""
     spec = sw.load_sweep(scenario(tmp_path), "0:1:1", [], None)
-    sf = store.SweepFile(
+    sf = sweepfile.SweepFile(
         tmp_path / "o.h5",
         spec,
         True,
@@ -342,10 +383,9 @@ def test_the_log_keeps_what_the_output_gets(tmp_path):
         s = case_summaries(f)[case.key]
         assert s["qp_failures"] == 3 and f[SUMMARY_TABLE].dtype["qp_failures"] == np.int64
         assert s["iae_m_s"] == 1.5 and f[SUMMARY_TABLE].dtype["iae_m_s"] == np.float64
-    import json
 
-    (rec,) = sf._log_records()
-    logged = json.loads(rec[2])["summary"]
+    (rec,) = sf.j.log.records()
+    logged = rec[3]
     assert rec[0] == case.key and logged["qp_failures"] == 3 and isinstance(logged["qp_failures"], int)
 
 
@@ -366,37 +406,51 @@ def fill(path: Path) -> None:
         os.close(fd)
 
 
-@pytest.mark.parametrize("batch, journaled", [(2, 32), (3, 40)], ids=["second batch", "at the close"])
+@pytest.mark.parametrize(
+    "where, at, journaled",
+    [("batch", 2, 32), ("batch", 3, 40), ("journal", 20, 19)],
+    ids=["second batch", "at the close", "journal commit"],
+)
 def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(
     tmp_path,
     small_disk,  # noqa: F811 (the fixture imported above, by name)
     cli,
     reference,
     monkeypatch,
-    batch,
-    journaled,  # noqa: F811 (the fixture imported above, by name)
+    where,
+    at,
+    journaled,
 ):
     """A summary-only sweep (batches of 16 cases, no time limit, chunks of 16 records, so that
     each batch writes new chunks of both tables) whose real tmpfs is filled by another file right
-    before its second batch is written, or its last one (8 cases), at the close: exit 2 in one
-    line, no "Exception ignored", the output removed, the journal kept with every case journaled
-    before the failure; once there is space, ``--resume`` creates the output again from the log
-    and ends with the uninterrupted table. (A batch's flush writes the tables' chunks and then the
+    before its second batch is written, or its last one (8 cases), at the close, or before the
+    journal commits its 20th case (SQLite's ``SQLITE_FULL``, rolled back): exit 2 in one line,
+    no "Exception ignored", the output removed, the journal kept with every case journaled before
+    the failure; once there is space, ``--resume`` creates the output again from the journal and
+    ends with the uninterrupted table. (A batch's flush writes the tables' chunks and then the
     metadata; a failed write raised inside HDF5 used to leave the exception set for the writes
     after it, and the garbage collector segfaulted.)"""
-    monkeypatch.setattr(store, "BATCH_CASES", 16)
-    monkeypatch.setattr(store, "BATCH_S", float("inf"))
-    monkeypatch.setattr(store, "TABLE_CHUNK", 16)
+    monkeypatch.setattr(sweepfile, "BATCH_CASES", 16)
+    monkeypatch.setattr(sweepfile, "BATCH_S", float("inf"))
+    monkeypatch.setattr(sweepfile, "TABLE_CHUNK", 16)
     disk = small_disk(2 << 20)
-    write, calls = store._write_cases, []
+    write, calls = sweepfile._write_cases, []
+    insert, commits = caselog.CaseLog._insert, []
 
     def filled_then_written(f, pending, dtype):
         calls.append(len(pending))
-        if len(calls) == batch:
+        if where == "batch" and len(calls) == at:
             fill(disk / "filler")
         write(f, pending, dtype)
 
-    monkeypatch.setattr(store, "_write_cases", filled_then_written)
+    def filled_then_committed(self, values):
+        commits.append(values[0])
+        if where == "journal" and len(commits) == at:
+            fill(disk / "filler")
+        insert(self, values)
+
+    monkeypatch.setattr(sweepfile, "_write_cases", filled_then_written)
+    monkeypatch.setattr(caselog.CaseLog, "_insert", filled_then_committed)
     sp = scenario(tmp_path)
     res = cli(*_args(sp, disk / "o.h5"))
     assert res.exit_code == 2, res.stderr
@@ -404,14 +458,15 @@ def test_summary_only_sweep_to_a_full_disk_resumes_from_its_log(
     assert "No space left on device" in res.stderr and "--resume completes the sweep" in res.stderr, res.stderr
     assert f"after {journaled} of 40 cases" in res.stderr, res.stderr
     journal = disk / "o.h5.journal"
-    assert calls == [16, 16, 8][:batch]
+    assert calls == ([16, 16, 8][:at] if where == "batch" else [16])
     assert sorted(p.name for p in disk.iterdir()) == ["filler", "o.h5.journal"]
     assert len(log_keys(journal)) == journaled
     import gc
 
     gc.collect()  # what the failed write left is collected here, not at some later test
     (disk / "filler").unlink()
-    monkeypatch.setattr(store, "_write_cases", write)
+    monkeypatch.setattr(sweepfile, "_write_cases", write)
+    monkeypatch.setattr(caselog.CaseLog, "_insert", insert)
     res = cli(*_args(sp, disk / "o.h5", "--resume"))
     assert res.exit_code == 0, res.stderr
     assert table(disk / "o.h5") == reference
@@ -428,7 +483,7 @@ def test_case_summaries_reads_the_table_and_0_2_s_summary_groups(tmp_path):
         old = cd.create_group("cold").create_group("summary")
         old.attrs["verdict"], old.attrs["qp_failures"], old.attrs["iae_m_s"] = "diverged", np.int64(0), np.float64(7.0)
         cd.create_group("cerror").attrs["error"] = "RuntimeError: boom"
-        store._append_summaries(f, [("cnew", recorded)])
+        sweepfile._append_summaries(f, [("cnew", recorded)])
     with h5py.File(tmp_path / "w.h5", "r") as f:
         got = case_summaries(f)
     assert got == {"cnew": recorded, "cold": {"verdict": "diverged", "qp_failures": 0, "iae_m_s": 7.0}}

@@ -15,7 +15,9 @@ damage that crashed runs before (issue 34), on the smallest kernel the run loads
 cache seeded from the suite's own (compiled once); and the full matrix of damage on small kernels,
 one a case, in each way auvsim caches one (its ``kernel`` decorator; numba's ``cache=True``, njit
 and cfunc, in a module under the cache root, as the generated vehicle modules are), two processes
-for the whole matrix.
+for the whole matrix (every damage on auvsim's decorator, one of each kind of check on numba's
+``cache=True``; all of it under ``-m thorough``, as are the 20 draws of random damage to every cache
+file of a run, issue 34's done-when, which ``benchmarks/cache_damage.py`` runs on a paper case).
 """
 
 from __future__ import annotations
@@ -290,7 +292,23 @@ TINY = {
         "f.ctypes(1.5)",
     ),
 }
+# Every damage on auvsim's decorator; on numba's cache=True (njit, cfunc), whose files go through the
+# same checked reader (auvsim.core.kernelcache.read_verified) by another cache class, the everyday
+# profile keeps one damage of each kind of check (bytes, length, digest, compilers, name) and the
+# thorough profile the rest (each case is a kernel compiled twice: 84 cases were a third of this
+# file's time)
+EVERYDAY = {"kernel": DAMAGE, "njit": ("64@middle", "empty", "no digest", "other numba", "foreign")}
+EVERYDAY["cfunc"] = ("8@start", "truncate", "no digest", "other numba", "foreign")
 MATRIX = [(way, kind, how) for way in TINY for kind in ("nbi", "nbc") for how in DAMAGE]
+MATRIX_PARAMS = [
+    pytest.param(*case, marks=() if case[2] in EVERYDAY[case[0]] else pytest.mark.thorough) for case in MATRIX
+]
+
+
+def _thorough_selected(config) -> bool:
+    return "thorough" in (config.getoption("markexpr") or "")
+
+
 _TINY_RUN = """
 import importlib, json, sys
 sys.path[:0] = sys.argv[1].split("|")
@@ -322,12 +340,15 @@ def _tiny(root: Path, names: list, folders: list, numba_cache_dir: Path | None =
 
 
 @pytest.fixture(scope="module")
-def tiny_matrix(tmp_path_factory):
+def tiny_matrix(tmp_path_factory, request):
     """{case: (damaged file, value before, (value, cache hits) after, its warning lines)} and the
-    loading run's stderr: every case of :data:`MATRIX` plus an undamaged control per way."""
+    loading run's stderr: every case of :data:`MATRIX` that the profile runs (:data:`EVERYDAY`, or
+    all under -m thorough) plus an undamaged control per way."""
     root = tmp_path_factory.mktemp("tiny")
     names, cases = {}, {}
-    for i, case in enumerate([*MATRIX, *((way, None, None) for way in TINY)]):
+    every = _thorough_selected(request.config)
+    matrix = [case for case in MATRIX if every or case[2] in EVERYDAY[case[0]]]
+    for i, case in enumerate([*matrix, *((way, None, None) for way in TINY)]):
         way = case[0]
         folder, source, call = TINY[way]
         name = f"tiny_{way}_{i}"
@@ -361,7 +382,7 @@ def tiny_matrix(tmp_path_factory):
     return found, controls, stderr
 
 
-@pytest.mark.parametrize("way,kind,how", MATRIX)
+@pytest.mark.parametrize("way,kind,how", MATRIX_PARAMS)
 def test_every_damage_of_every_kind_of_cache_file_recompiles_with_one_line(tiny_matrix, way, kind, how):
     found, _controls, stderr = tiny_matrix
     target, before, (value, hits), lines = found[(way, kind, how)]
@@ -466,6 +487,31 @@ def test_a_damaged_prebuilt_file_is_passed_over_not_removed(pristine, tmp_path):
     assert target.is_file() and Path(f"{target}.sha256").is_file(), "a prebuilt file was removed"
     assert (mine / files["nbi"].relative_to(cache)).is_file()  # compiled into the user cache instead
     _same_numbers(golden, work / "prebuilt.h5")
+
+
+# Issue 34's done-when: 64 random bytes at a random place of every cache file, 20 draws, each run exits 0
+# with the same numbers. Every draw compiles every kernel the run loads again (minutes on two busy
+# cores), hence the thorough profile; benchmarks/cache_damage.py runs the same 20 draws on a whole
+# paper case against its golden numbers (tests/data) and prints what each draw's run said.
+@pytest.mark.thorough
+@pytest.mark.parametrize("draw", range(20))
+def test_64_random_bytes_at_a_random_place_of_every_cache_file(pristine, tmp_path, draw):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from cache_damage import cache_files, judge, one_draw
+
+    work, cache, prebuilt, files, golden = pristine
+    assert len(cache_files(cache, prebuilt)) >= 2
+    before = _listing(PACKAGE)
+    res, damaged, out = one_draw(1000 + draw, work / "scenario.yaml", cache, prebuilt, tmp_path)
+    seen = judge(res, damaged)
+    assert res.returncode == 0 and not seen["crashed"], res.stderr
+    # every damaged file that the run read is named on one line of its own, and no other file
+    assert seen["lines"] and not seen["stray"], res.stderr
+    assert len(seen["lines"]) == len(set(seen["lines"])) <= len(damaged)
+    named = tmp_path / "cache" / files["nbi"].relative_to(cache)  # the kernel the fixture found loaded
+    assert [ln for ln in seen["lines"] if str(named) in ln], res.stderr
+    _same_numbers(golden, out)
+    assert _listing(PACKAGE) == before, "a run wrote under the package"
 
 
 def test_cache_info_and_clear(cli, tmp_path, monkeypatch):

@@ -29,8 +29,8 @@ click command of ``auvsim.app.cli.app`` is built once for the module (``CliRunne
 rebuild it from the Typer app for every example: a quarter to four fifths of an example's time).
 Each test prints how many examples it ran and how many were valid / refused (``pytest -s``).
 
-Profiles (env ``HYPOTHESIS_PROFILE``, default ``ci``): ``ci`` runs a few hundred examples per
-test, ``thorough`` ten times as many; run it by hand, without the per-test hang limit of
+Profiles (env ``HYPOTHESIS_PROFILE``, default ``ci``): ``ci`` runs tens to a hundred examples per
+test, ``thorough`` twenty times as many; run it by hand, without the per-test hang limit of
 pytest-timeout (600 s), which a thorough test can need more than:
 
     HYPOTHESIS_PROFILE=thorough python -m pytest tests/test_fuzz.py -s --timeout=0
@@ -78,19 +78,22 @@ PAPER_DOCS = {name: yaml.safe_load(text) for name, text in PAPER_TEXT.items()}
 MAX_STEPS = 5
 
 # -- profiles -----------------------------------------------------------------------------------
+# ``ci`` (the everyday suite) about half of what it ran until issue 34's round 5 (the suite's time:
+# these tests took 53 test-seconds of 920); ``thorough`` the counts it always had, 20 times ``ci``
+# (mutate 3000, report 600 by hand)
 EXAMPLES = {
     "ci": {
-        "mutate": 150,
-        "random_doc": 200,
-        "text": 200,
-        "tags": 60,
-        "bombs": 80,
-        "names": 40,
-        "sweep": 150,
-        "report": 20,
+        "mutate": 75,
+        "random_doc": 100,
+        "text": 100,
+        "tags": 30,
+        "bombs": 40,
+        "names": 20,
+        "sweep": 75,
+        "report": 10,
     },
 }
-EXAMPLES["thorough"] = {k: 10 * v for k, v in EXAMPLES["ci"].items()} | {"mutate": 3000, "report": 600}
+EXAMPLES["thorough"] = {k: 20 * v for k, v in EXAMPLES["ci"].items()} | {"mutate": 3000, "report": 600}
 _HEALTH = [
     HealthCheck.too_slow,
     HealthCheck.data_too_large,

@@ -411,7 +411,8 @@ ex.WORKER_PRELOAD.append("crash_case")
 )
 
 
-@pytest.mark.parametrize("workers", [1, 2])
+# one worker (every chunk on the one pool process) is a further variant: the thorough profile
+@pytest.mark.parametrize("workers", [pytest.param(1, marks=pytest.mark.thorough), 2])
 def test_a_case_that_kills_its_worker_is_an_error_row_and_the_others_run(tmp_path, workers):
     """A case whose worker process dies (``os._exit`` in the worker, real processes): the cases in
     flight with it (by then in chunks of several short cases) become suspects and run again one at

@@ -582,15 +582,18 @@ def test_signal_while_writing(tmp_path, wait_until, sig):
         assert left == []
 
 
-SWEEP_OFFSETS = "0:45:5"  # 10 cases
+# 6 cases: the tests interrupt after the third is in the output and need some left for --resume
+# (10 cases until issue 34's round 5; the reference and every resume ran all of them)
+SWEEP_OFFSETS = "0:25:5"
+SWEEP_CASES = 6
 
 
 @pytest.fixture(scope="module")
 def sweep_scenario(tmp_path_factory):
     d = tmp_path_factory.mktemp("sweep")
     sp = d / "sw.yaml"
-    # LTV from 0-45 m, 200 s a case (1000 steps, about 0.1 s): converged and oscillating verdicts, and
-    # the workers still busy with the cases in flight when a test signals the sweep
+    # LTV from 0-25 m, 200 s a case (1000 steps, about 0.1 s): the verdicts a resumed sweep must give
+    # again, and the workers still busy with the cases in flight when a test signals the sweep
     sp.write_text(yaml.safe_dump(paper_dict("fig4", duration_s=200)), encoding="utf-8")
     return sp
 
@@ -606,7 +609,9 @@ def uninterrupted_sweep(sweep_scenario):
     out = sweep_scenario.parent / "reference.h5"
     res = CliRunner().invoke(app, [str(a) for a in _sweep_args(sweep_scenario, out, workers=1)])
     assert res.exit_code == 0, (res.stdout, res.stderr)
-    return _sweep_cases(out)
+    cases = _sweep_cases(out)
+    assert len(cases) == SWEEP_CASES, cases
+    return cases
 
 
 def _sweep_cases(path: Path) -> dict:
@@ -676,7 +681,7 @@ def test_signal_during_sweep_then_resume(cli, sweep_scenario, uninterrupted_swee
         assert len(stderr.strip().splitlines()) <= 3
         assert _check_interrupted_file(out, uninterrupted_sweep) == []
         done = _sweep_cases(out)  # the finished cases, with their data
-        assert 3 <= len(done) < 10
+        assert 3 <= len(done) < SWEEP_CASES
         # every case in the file is in the journal (which may hold one more, finished as the signal came)
         assert set(done) <= {p.stem for p in journal.glob("c*.h5")}
     else:

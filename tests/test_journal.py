@@ -215,3 +215,31 @@ def test_a_file_not_auvsims_under_a_name_of_the_journals_log_is_refused(stopped,
     assert len(res.stderr.strip().splitlines()) == 1 and "Traceback" not in res.stderr, res.stderr
     assert name in res.stderr and ("not the" in res.stderr or "not a file auvsim writes" in res.stderr), res.stderr
     assert p.read_bytes() == before
+
+
+def test_the_log_read_in_one_thread_takes_cases_from_another(tmp_path):
+    """``auvsim tune`` resumes a trial's sweep in the trial's thread (which reads the journal's
+    database) while the thread that runs every trial's cases appends them (auvsim.app.tune.trials):
+    the database is used by one thread at a time, but not always the one that opened it. Found
+    by a resumed 40-trial tune whose sweep stopped with "SQLite objects created in a thread can
+    only be used in that same thread"."""
+    import threading
+
+    from auvsim.app.sweep.journal import Journal
+
+    dtype = np.dtype([("offset", "f8")])
+    j = Journal(tmp_path / "o.h5", dtype)
+    j.take()
+    j.log.append("c0000000000000000", np.zeros(1, dtype).tobytes(), "", {"a": 1.0})
+    j.log.close()
+    seen = []
+    reader = threading.Thread(target=lambda: seen.extend(k for k, *_ in j.log.records()))
+    reader.start()
+    reader.join()
+    assert seen == ["c0000000000000000"]
+    j.log.append("c0000000000000001", np.ones(1, dtype).tobytes(), "", None)  # this thread, not the reader
+    closer = threading.Thread(target=j.log.close)
+    closer.start()
+    closer.join()
+    assert [k for k, *_ in j.log.records()] == ["c0000000000000000", "c0000000000000001"]
+    j.log.close()

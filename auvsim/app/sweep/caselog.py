@@ -149,7 +149,10 @@ class CaseLog:
         if not _db_is_ours(p, self.journal.id):
             raise journal_error(p, "is not the database auvsim writes there")
         try:
-            con = sqlite3.connect(p, isolation_level=None)  # autocommit: each INSERT its own transaction
+            # autocommit: each INSERT its own transaction. Not bound to the opening thread: a tune's
+            # trial opens its sweep's journal in the trial's thread, and the thread that runs every
+            # trial's cases writes the results (auvsim.app.tune.trials); one thread at a time uses it
+            con = sqlite3.connect(p, isolation_level=None, check_same_thread=False)
             con.execute("PRAGMA synchronous=NORMAL")
         except sqlite3.Error as exc:
             raise _os_error(exc, p) from None

@@ -49,6 +49,7 @@ def build_sweep(path: Path, n_cfg: int, n_off: int, seeds: int = 1, summary_only
     driver writes it (same attributes, table and groups), with synthetic summaries."""
     from auvsim import __version__
     from auvsim.app.sweep import OFFSET_KEY, SweepFile, expand, load_sweep, make_row, row_dtype
+    from auvsim.app.sweep.journal import _fill_case
     from auvsim.results.runfile import SCHEMA_VERSION
 
     sp = path.with_suffix(".yaml")
@@ -80,7 +81,7 @@ def build_sweep(path: Path, n_cfg: int, n_off: int, seeds: int = 1, summary_only
     f["cases"].resize((len(cases),))
     f["cases"][:] = rows
     first = f["cases_data"].create_group(cases[0].key)
-    sf._write_case(first, rows[:1], results[0])
+    _fill_case(first, rows[:1], results[0])  # the group a case's journal file holds
     for c in cases[1:]:
         f["cases_data"][c.key] = first  # a hard link: opens a real case group
     sf.close(True)

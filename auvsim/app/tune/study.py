@@ -66,8 +66,13 @@ def study_names(path: Path) -> list[str]:
 
 
 def _storage(path: Path):
+    """optuna's storage of the study file. Without a connection pool (SQLAlchemy's ``NullPool``):
+    each connection is closed when optuna's session gives it back, none is left to the garbage
+    collector when the storage goes (Python 3.13's sqlite3 warns of each such connection)."""
+    from sqlalchemy.pool import NullPool
+
     optuna = _optuna()
-    return optuna.storages.RDBStorage(f"sqlite:///{path.resolve()}")
+    return optuna.storages.RDBStorage(f"sqlite:///{path.resolve()}", engine_kwargs={"poolclass": NullPool})
 
 
 def load_study(path: Path):

@@ -24,20 +24,10 @@ from pathlib import Path
 import h5py
 import pytest
 import yaml
+from small_scenario import SMALL
 
 ROOT = Path(__file__).resolve().parents[1]
 SIGNALS = {"SIGINT": signal.SIGINT, "SIGTERM": signal.SIGTERM, "SIGHUP": signal.SIGHUP}
-SMALL = {
-    "name": "small",
-    "duration_s": 4.0,
-    "dt_s": 0.2,
-    "seed": 1,
-    "initial": {"offset_m": 5.0},
-    "reference": {"altitude_m": 50.0},
-    "seafloor": {"model": "flat"},
-    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
-    "metrics": {"hold_s": 1.0},
-}
 
 _MAIN = """
 from auvsim.app.cli import main

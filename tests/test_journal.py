@@ -243,3 +243,65 @@ def test_the_log_read_in_one_thread_takes_cases_from_another(tmp_path):
     closer.join()
     assert [k for k, *_ in j.log.records()] == ["c0000000000000000", "c0000000000000001"]
     j.log.close()
+
+
+def _sides(journal: Path) -> list[str]:
+    """SQLite's side files of the journal's database: there while a connection to it is open (the
+    last one to close folds the WAL in and removes both)."""
+    return sorted(p.name for p in journal.glob("cases.sqlite-*"))
+
+
+def test_a_journal_with_a_damaged_row_is_refused_and_its_database_closed(stopped):
+    """A committed row of the wrong size (a database written by something else into our table):
+    ``--resume`` is refused naming the file and the case, and the database is closed at once
+    (nothing left for the garbage collector: Python 3.13 warns of each connection it finds)."""
+    from auvsim.app import sweep as sw
+    from auvsim.results.runfile import ResultsError
+
+    journal = stopped / "o.h5.journal"
+    con = sqlite3.connect(journal / "cases.sqlite")
+    try:
+        key = con.execute("SELECT key FROM cases ORDER BY n LIMIT 1").fetchone()[0]
+        con.execute("UPDATE cases SET row = ? WHERE key = ?", (b"short", key))
+        con.commit()
+    finally:
+        con.close()
+    assert _sides(journal) == []
+    spec = sw.load_sweep(stopped / "s.yaml", OFFSETS, [], None)
+    with pytest.raises(ResultsError, match=f"cases.sqlite: the sweep's journal cannot be read .*{key}") as info:
+        sw.run_sweep(spec, stopped / "o.h5", Some(), True, True, False, False)
+    assert _sides(journal) == [], info.value  # closed although the exception (and its frames) is alive
+
+
+@pytest.mark.parametrize("when", ["import", "close"])
+def test_a_ctrl_c_while_the_output_is_written_closes_the_journal_and_a_resume_completes(stopped, monkeypatch, when):
+    """A Ctrl-C while ``--resume`` writes rows into the output: the journal's cases, imported into an
+    output created again (the output was removed), before any case runs; or the cases it ran, at
+    the close. The output and the journal's database are closed on the way out (no side file left
+    while the exception is alive), nothing journaled is lost, and the next ``--resume`` ends the
+    sweep with every case run once."""
+    from auvsim.app import sweep as sw
+    from auvsim.app.sweep import sweepfile
+
+    journal = stopped / "o.h5.journal"
+    if when == "import":
+        (stopped / "o.h5").unlink()
+    spec = sw.load_sweep(stopped / "s.yaml", OFFSETS, [], None)
+    real = sweepfile.SweepFile._write_batch
+
+    def interrupted(self):
+        if self._pending:
+            raise KeyboardInterrupt
+        real(self)
+
+    monkeypatch.setattr(sweepfile.SweepFile, "_write_batch", interrupted)
+    first = Some()
+    with pytest.raises(KeyboardInterrupt) as info:
+        sw.run_sweep(spec, stopped / "o.h5", first, True, True, False, False)
+    assert _sides(journal) == [], info.value
+    assert len(first.ran) == (0 if when == "import" else 40 - 3)
+    monkeypatch.setattr(sweepfile.SweepFile, "_write_batch", real)
+    rest = Some()
+    state = sw.run_sweep(spec, stopped / "o.h5", rest, True, True, False, False)
+    assert len(state.rows) == 40 and len(rest.ran) == (40 - 3 if when == "import" else 0)
+    assert not journal.exists()

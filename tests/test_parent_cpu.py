@@ -384,7 +384,8 @@ def test_the_log_keeps_what_the_output_gets(tmp_path):
         assert s["qp_failures"] == 3 and f[SUMMARY_TABLE].dtype["qp_failures"] == np.int64
         assert s["iae_m_s"] == 1.5 and f[SUMMARY_TABLE].dtype["iae_m_s"] == np.float64
 
-    (rec,) = sf.j.log.records()
+    (rec,) = sf.j.log.records()  # opens the log again: closed here, not left to the garbage collector
+    sf.j.log.close()
     logged = rec[3]
     assert rec[0] == case.key and logged["qp_failures"] == 3 and isinstance(logged["qp_failures"], int)
 

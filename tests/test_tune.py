@@ -129,7 +129,11 @@ def test_a_file_that_cannot_take_the_study_is_refused_untouched(cli, tiny, tmp_p
     import optuna
 
     foreign = tmp_path / "foreign.db"
-    optuna.create_study(study_name="theirs", storage=f"sqlite:///{foreign}")
+    from sqlalchemy.pool import NullPool
+
+    # without a pool, as auvsim opens its own: no connection left to the garbage collector (3.13 warns)
+    theirs = optuna.storages.RDBStorage(f"sqlite:///{foreign}", engine_kwargs={"poolclass": NullPool})
+    optuna.create_study(study_name="theirs", storage=theirs)
     before = foreign.read_bytes()
     res = cli("tune", tiny, "-o", foreign, "--resume", "--offsets", OFFSETS)
     assert res.exit_code == 2 and "a storage of another study ('theirs')" in res.stderr, res.stderr

@@ -127,6 +127,7 @@ class CaseLog:
         except sqlite3.DatabaseError as exc:
             from ...results.runfile import ResultsError
 
+            self.close()
             raise ResultsError(
                 f"{self.path}: the sweep's journal cannot be read ({exc}); move it away to run its cases again"
             ) from None
@@ -153,8 +154,12 @@ class CaseLog:
             # trial opens its sweep's journal in the trial's thread, and the thread that runs every
             # trial's cases writes the results (auvsim.app.tune.trials); one thread at a time uses it
             con = sqlite3.connect(p, isolation_level=None, check_same_thread=False)
+        except sqlite3.Error as exc:
+            raise _os_error(exc, p) from None
+        try:
             con.execute("PRAGMA synchronous=NORMAL")
         except sqlite3.Error as exc:
+            con.close()
             raise _os_error(exc, p) from None
         self._con = con
 

@@ -96,6 +96,9 @@ def _run_locked(study: Study, output, executor, summary_only, resume, progress, 
     except OSError as exc:
         sf.abort()
         raise _write_failed(output, exc, 0, len(cases)) from None
+    except BaseException:
+        sf.release()
+        raise
     if sf.rebuilt_note:
         state.notes.append(sf.rebuilt_note)
     if done is not None:
@@ -169,6 +172,9 @@ def _run_locked(study: Study, output, executor, summary_only, resume, progress, 
                 sf.close(complete)
             except OSError as exc:
                 failed.append(exc)
+            except BaseException:  # a Ctrl-C in the last write: nothing left open (--resume repairs it)
+                sf.release()
+                raise
         if failed:
             sf.abort()
     if failed:

@@ -378,18 +378,24 @@ class SweepFile:
         if complete:
             self.j.remove()
 
-    def abort(self) -> None:
-        """After a failed write (a full disk): close the output without writing more and remove it
-        (it may be damaged; every finished case is in the journal, whose manifest lets
-        ``--resume`` create it again); remove the journal too if it holds no case."""
+    def release(self) -> None:
+        """After an error that is not a write's (a journal or an output refused on ``--resume``, a
+        Ctrl-C while it was opened): close what is open, change nothing on disk (the marker stays
+        where it was, so an output left open is not trusted)."""
         from ...results import h5io
 
-        self._pending.clear()  # in the journal's log
         if self.f is not None:
             f, self.f = self.f, None
             with contextlib.suppress(OSError):
                 h5io.close(f)
         self.j.log.close()
+
+    def abort(self) -> None:
+        """After a failed write (a full disk): close the output without writing more and remove it
+        (it may be damaged; every finished case is in the journal, whose manifest lets
+        ``--resume`` create it again); remove the journal too if it holds no case."""
+        self._pending.clear()  # in the journal's log
+        self.release()
         if self._wrote_output:
             self._wrote_output = False
             with contextlib.suppress(OSError):

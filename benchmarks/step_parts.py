@@ -52,7 +52,7 @@ from auvsim.mpc import condensed as _c  # noqa: E402
 
 
 @numba.njit
-def _nothing10(a0, a1, a2, a3, a4, a5, a6, a7, a8, a9):
+def _nothing(*args):
     return 0
 
 
@@ -76,18 +76,19 @@ def parts(vehicle: str, batches: int) -> dict:
     form, ekf_form = compiled_form(system.controller), compiled_form(system.ekf)
     f = FusedStep(form, ekf_form, system.ekf, system.ekf.x, control_records(tr), tr.est_flags)
     y = np.array([float(system.scenario.reference.altitude_m)])
-    before = (0, f.est, 0.0, y, 0.0, f.x_hat, f.mpc, 0.0, True, f.out)
-    after = (True, 1, 5, 1e-5, f.mpc, 5, f.x_hat, f.cov, f.out, f.rec)
-    _nothing10(*before)
-    _nothing10(*after)
-    vm, mb, ms, qb, qs, qidx = f.mpc
-    eb = f.est
+    before = (0, *f._est, 0.0, y, 0.0, *f._ctl, 0.0, True, f.out)
+    after = (True, 1, 5, 1e-5, *f._mq, 5, f.x_hat, f.cov, f.out, *f.rec)
+    _nothing(*before)
+    _nothing(*after)
+    eP, eF, eb, es = f._est
+    x_hat, mP, mF, mb, ms, qb, qs, qidx = f._ctl
+    vm = (mP, mF)
     qp = f.ctrl.qp
     s = qp._solver if hasattr(qp, "_solver") else None
     out = {
-        "dispatch before": best_us(_nothing10, before, batches),
-        "dispatch after": best_us(_nothing10, after, batches),
-        "ekf": best_us(ekf_cycle, (0, eb[0], eb[1].copy(), eb[2], 0.0, y, 0.0), batches),
+        "dispatch before": best_us(_nothing, before, batches),
+        "dispatch after": best_us(_nothing, after, batches),
+        "ekf": best_us(ekf_cycle, (0, (eP, eF), eb.copy(), es, 0.0, y, 0.0), batches),
         "linearise": best_us(_c.mpc_linearise, (vm, f.x_hat, mb, ms), batches),
         "build": best_us(_c.mpc_build, (vm, f.x_hat, mb, ms, qb, qs, qidx, 0.0, True), batches),
         "before_qp": best_us(before_qp, before, batches),

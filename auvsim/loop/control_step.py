@@ -40,20 +40,21 @@ OC = slot_index("Outcome", OUTCOME)
 
 
 @kernel
-def before_qp(stage, est, beta, y, gate, x_hat, mpc, u_prev, write_H, out):
+def before_qp(stage, eP, eF, eb, es, beta, y, gate, x_hat, mP, mF, mb, ms, qb, qs, qidx, u_prev, write_H, out):
     """From the measurement ``y`` to the QP: ``stage`` 0 the filter's cycle (1: from its update,
-    2: none; see :func:`~auvsim.estimation.ekf.ekf_cycle`) on ``est = (vm, eb, es)``, then the
-    controller's ``mpc_prepare``, ``mpc_linearise`` and ``mpc_build`` from ``x_hat`` on ``mpc =
-    (vm, mb, ms, qb, qs, qidx)`` (``vm``: the vehicle model,
-    :attr:`auvsim.vehicle.dynamics.Dynamics.vm`) (P_c into ``out[OC.weight]``). Returns the filter's
-    bits (when it asks for a repair, nothing after it is done), plus :data:`NOT_FINITE` if the prediction is
-    not finite (no QP built)."""
+    2: none; see :func:`~auvsim.estimation.ekf.ekf_cycle`) on its model ``(eP, eF)`` and arena
+    ``eb``, ``es``, then the controller's ``mpc_prepare``, ``mpc_linearise`` and ``mpc_build`` from
+    ``x_hat`` on its model ``(mP, mF)`` (:attr:`auvsim.vehicle.dynamics.Dynamics.vm`), its arena
+    ``mb``, ``ms`` and its QP's ``qb``, ``qs`` (P_c into ``out[OC.weight]``). Arrays and numbers
+    only, no tuple: numba's dispatch unboxes a tuple of arrays at about 0.5 us, an array at
+    0.03 us. Returns the filter's bits (when it asks for a repair, nothing after it is done),
+    plus :data:`NOT_FINITE` if the prediction is not finite (no QP built)."""
     r = 0
     if stage < 2:
-        r = ekf_cycle(stage, est[0], est[1], est[2], beta, y, gate)
+        r = ekf_cycle(stage, (eP, eF), eb, es, beta, y, gate)
         if r & (REPAIR_THEN_UPDATE | REPAIR_THEN_DONE):
             return r
-    vm, mb, ms, qb, qs, qidx = mpc
+    vm = (mP, mF)
     _c.mpc_prepare(mb, ms)
     if not _c.mpc_linearise(vm, x_hat, mb, ms):
         return r | NOT_FINITE
@@ -82,15 +83,17 @@ def record_control(k, x_hat, cov, out, rec):
 
 
 @kernel
-def after_qp(solved, status, iterations, solve_s, mpc, k, x_hat, cov, out, rec):
-    """After the QP: if ``solved``, the plan and the slacks (``mpc_finish`` into ``out``); the
-    solver's ``status``, ``iterations`` and ``solve_s`` into ``out``; then :func:`record_control`."""
+def after_qp(solved, status, iterations, solve_s, mb, ms, qb, qs, k, x_hat, cov, out, tb, ts, st_row, it_row):
+    """After the QP: if ``solved``, the plan and the slacks (``mpc_finish`` on the controller's
+    arena ``mb``, ``ms`` and its QP's ``qb``, ``qs``, into ``out``); the solver's ``status``,
+    ``iterations`` and ``solve_s`` into ``out``; then :func:`record_control` into the trajectory
+    ``(tb, ts, st_row, it_row)`` (flat, as :func:`before_qp`'s)."""
     if solved:
-        _c.mpc_finish(mpc[1], mpc[2], mpc[3], mpc[4], out)
+        _c.mpc_finish(mb, ms, qb, qs, out)
     out[OC.status] = status
     out[OC.iterations] = iterations
     out[OC.solve_time_s] = solve_s
-    record_control(k, x_hat, cov, out, rec)
+    record_control(k, x_hat, cov, out, (tb, ts, st_row, it_row))
 
 
 def control_records(tr) -> tuple:
@@ -117,45 +120,29 @@ class FusedStep:
     def __init__(self, form, ekf_form, ekf, x_hat: np.ndarray, rec: tuple, flags: np.ndarray):
         self.ctrl, self.ekf, self.x_hat, self.rec, self.flags = form.ctrl, ekf, x_hat, rec, flags
         if ekf_form is not None:
-            self.est, self.cov = (ekf_form.vm, ekf_form.buf, ekf_form.slots), ekf.cov
+            est, self.cov = (ekf_form.vm, ekf_form.buf, ekf_form.slots), ekf.cov
         else:
-            self.est, self.cov = (form.vm, np.zeros(1), np.zeros((1, 4), dtype=np.int64)), np.zeros((0, 0))
+            est, self.cov = (form.vm, np.zeros(1), np.zeros((1, 4), dtype=np.int64)), np.zeros((0, 0))
         self.out = np.zeros(len(OUTCOME))
         self.phase_s = np.zeros(3)  # before_qp, the QP solver call, after_qp
         self.mpc = form.args
+        (eP, eF), eb, es = est
+        (mP, mF), mb, ms, qb, qs, qidx = form.args
+        # the kernels' arrays, flat, in their order (see before_qp): around the step's own values
+        self._est, self._ctl = (eP, eF, eb, es), (x_hat, mP, mF, mb, ms, qb, qs, qidx)
+        self._mq = (mb, ms, qb, qs)
         c = self.ctrl
         self._updates = (c.qp_updates["update_G"], c.qp_updates["update_bounds"])
 
     def warm_up(self, y: np.ndarray) -> None:
         """Compile both kernels on copies of every array (nothing of the run changes)."""
-        vm, mb, ms, qb, qs, qidx = self.mpc
-        mpc = (vm, mb.copy(), ms, qb.copy(), qs, qidx)
-        est = (self.est[0], self.est[1].copy(), self.est[2])
+        eP, eF, eb, es = self._est
+        x_hat, mP, mF, mb, ms, qb, qs, qidx = self._ctl
+        mb, qb, x_hat, out = mb.copy(), qb.copy(), x_hat.copy(), self.out.copy()
+        stage = 0 if self.ekf is not None else 2
+        before_qp(stage, eP, eF, eb.copy(), es, 0.0, y.copy(), 0.0, x_hat, mP, mF, mb, ms, qb, qs, qidx, 0.0, True, out)
         tb, ts, st, it = self.rec
-        before_qp(
-            0 if self.ekf is not None else 2,
-            est,
-            0.0,
-            y.copy(),
-            0.0,
-            self.x_hat.copy(),
-            mpc,
-            0.0,
-            True,
-            self.out.copy(),
-        )
-        after_qp(
-            True,
-            1,
-            0,
-            0.0,
-            mpc,
-            0,
-            self.x_hat.copy(),
-            self.cov.copy(),
-            self.out.copy(),
-            (tb.copy(), ts, st.copy(), it.copy()),
-        )
+        after_qp(True, 1, 0, 0.0, mb, ms, qb, qs, 0, x_hat, self.cov.copy(), out, tb.copy(), ts, st.copy(), it.copy())
 
     def step(self, k: int, beta: float, y: np.ndarray) -> float:
         """Control step ``k``: the filter's cycle with the last input ``beta`` and ``y`` (none at
@@ -166,24 +153,14 @@ class FusedStep:
         gate = ekf.gate if ekf is not None else 0.0
         write_H = c._write_H = c._always_H or not qp.ready
         beta = float(beta)
-        r = before_qp(stage, self.est, beta, y, gate, self.x_hat, self.mpc, c.u_prev, write_H, out)
+        r = before_qp(stage, *self._est, beta, y, gate, *self._ctl, c.u_prev, write_H, out)
         if r & _REPAIR:  # rare: the covariance is repaired in Python, the kernel resumes
             flags = 0
             while r & _REPAIR:
                 ekf.repair()
                 flags |= FLAG_REPAIRED
-                r = before_qp(
-                    1 if r & REPAIR_THEN_UPDATE else 2,
-                    self.est,
-                    beta,
-                    y,
-                    gate,
-                    self.x_hat,
-                    self.mpc,
-                    c.u_prev,
-                    write_H,
-                    out,
-                )
+                again = 1 if r & REPAIR_THEN_UPDATE else 2
+                r = before_qp(again, *self._est, beta, y, gate, *self._ctl, c.u_prev, write_H, out)
             r |= flags
         if stage == 0:
             self.flags[k] = r & 7
@@ -199,7 +176,7 @@ class FusedStep:
         if not solved and not r & NOT_FINITE:
             c.info.iterations, c.info.solve_time_s, c.info.weight = iterations, solve_s, out[OC.weight]
             self._fallback(status, True)
-        after_qp(solved, int(status), iterations, solve_s, self.mpc, k, self.x_hat, self.cov, out, self.rec)
+        after_qp(solved, int(status), iterations, solve_s, *self._mq, k, self.x_hat, self.cov, out, *self.rec)
         beta = c.u_prev = float(out[OC.beta])
         ph = self.phase_s
         ph[0], ph[1], ph[2] = t1 - t0, t2 - t1, _now() - t2

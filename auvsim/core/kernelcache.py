@@ -91,29 +91,43 @@ def mismatch(path, data: bytes) -> str | None:
     return None
 
 
-def read_verified(path, *, writable: bool = True) -> bytes | None:
+def write_with_digest(path, data: bytes) -> None:
+    """``data`` into the cache file ``path`` (a temporary name, then ``os.replace``), then its digest
+    (:func:`write_digest`)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    write_digest(path, hashlib.sha256(data).hexdigest())
+
+
+def read_verified(path, *, writable: bool = True, what: str | None = None) -> bytes | None:
     """The bytes of the cache file ``path`` if its digest holds; None if it is missing, or if it does
     not hold: then the file is removed with its digest (``writable``; else passed over) and one line
-    on stderr names it."""
+    on stderr names it (and ``what`` happens instead, for a file that is not a kernel's)."""
     for pause in (*_RETRY_PAUSES_S, None):
         try:
             data = Path(path).read_bytes()
         except FileNotFoundError:
             return None
         except OSError as exc:
-            reject(path, f"it cannot be read ({exc.strerror or type(exc).__name__})", writable=writable)
+            reject(path, f"it cannot be read ({exc.strerror or type(exc).__name__})", writable=writable, what=what)
             return None
         reason = mismatch(path, data)
         if reason is None:
             return data
         if pause is not None:
             time.sleep(pause)  # a writer between the file and its digest: read again
-    reject(path, reason, writable=writable)
+    reject(path, reason, writable=writable, what=what)
     return None
 
 
-def reject(path, reason: str, *, writable: bool = True) -> None:
-    """Remove a cache file that must not be loaded (and its digest), with one line on stderr."""
+def reject(path, reason: str, *, writable: bool = True, what: str | None = None) -> None:
+    """Remove a cache file that must not be loaded (and its digest), with one line on stderr saying
+    ``what`` happens instead (a kernel's, by default: it is compiled again)."""
     path = Path(path)
     if writable:
         for f in (path, digest_path(path)):
@@ -122,9 +136,13 @@ def reject(path, reason: str, *, writable: bool = True) -> None:
     if path in _REPORTED:
         return
     _REPORTED.add(path)
-    what = "removed; the kernel is compiled again" if writable else "passed over; the kernel is compiled"
+    if what is not None:
+        kind, what = "cache file", ("removed; " if writable else "passed over; ") + what
+    else:
+        kind = "compiled-kernel cache file"
+        what = "removed; the kernel is compiled again" if writable else "passed over; the kernel is compiled"
     with contextlib.suppress(OSError, ValueError):
-        print(f"auvsim: compiled-kernel cache file {path}: {reason}; {what}", file=sys.stderr, flush=True)
+        print(f"auvsim: {kind} {path}: {reason}; {what}", file=sys.stderr, flush=True)
 
 
 class _Hashing:

@@ -62,7 +62,6 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import inspect
-import os
 import sys
 import threading
 from pathlib import Path
@@ -210,22 +209,6 @@ _LOADED: dict = {}
 _LOCK = threading.Lock()
 
 
-def _write_atomic(path: Path, text: str) -> bytes:
-    """``text`` into ``path`` (a temporary name, then ``os.replace``), then its digest (the same
-    way); the bytes written."""
-    from ..core.kernelcache import write_digest
-
-    data = text.encode("utf-8")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    write_digest(path, hashlib.sha256(data).hexdigest())
-    return data
-
-
 def generated_module(model, params, constant_roles=()):
     """The generated kernels of ``model`` for parameters structured like ``params`` with the roles
     ``constant_roles`` held constant: the loaded module (its kernels, ``NAMES``, ``NX``, ``NP``, ...),
@@ -239,14 +222,15 @@ def generated_module(model, params, constant_roles=()):
         if mod is not None:
             return mod
         from ..core.cachedir import cache_path
-        from ..core.kernelcache import read_verified
+        from ..core.kernelcache import read_verified, write_with_digest
 
         path = cache_path("models") / f"{_safe(model.name)}_{key}.py"
         data = read_verified(path)  # None: not there, or damaged (then removed, with one line)
         if data is None:
             with symbols_refuse_float():  # Python's math on a symbol: an error naming the line, not a NaN
                 text = generate_source(model, params, constant_roles, key, COMPILED)
-            data = _write_atomic(path, text)
+            data = text.encode("utf-8")
+            write_with_digest(path, data)
         name = f"auvsim_generated_{path.stem}"
         spec = importlib.util.spec_from_file_location(name, path)
         mod = importlib.util.module_from_spec(spec)

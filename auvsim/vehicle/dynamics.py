@@ -129,16 +129,22 @@ def trim_state_of(dyn: Dynamics, cruise_speed_mps: float) -> np.ndarray:
 def trimmed(model, params, cruise_speed_mps: float):
     """The model's parameters at the operating point: ``model.trim(params, cruise_speed_mps,
     surge_rate)`` where the model sets one (the REMUS 100's propeller speed), else ``params``;
-    raises ValueError from the model's trim."""
+    raises ValueError from the model's trim. Remembered across processes
+    (:mod:`auvsim.vehicle.trimcache`)."""
     if model.trim is None:
         return params
+    from .trimcache import remembered
+
     constants = {"u": cruise_speed_mps, "w": 0.0, "q": 0.0}
 
     def surge_rate(p) -> float:
         d = Dynamics(model, p, constants, math.inf, 0.0)
         return float(d.f(trim_state_of(d, cruise_speed_mps), 0.0)[IU])
 
-    return model.trim(params, cruise_speed_mps, surge_rate)
+    generated = codegen.generated_module(model, params, constant_roles(model)).__name__
+    return remembered(
+        model, params, cruise_speed_mps, generated, lambda: model.trim(params, cruise_speed_mps, surge_rate)
+    )
 
 
 __all__ = ["Dynamics", "FLOOR_ANGLE", "TRIM_TOL", "model_cont", "model_euler", "trim_state_of", "trimmed"]

@@ -516,7 +516,12 @@ def test_64_random_bytes_at_a_random_place_of_every_cache_file(pristine, tmp_pat
 
 def test_cache_info_and_clear(cli, tmp_path, monkeypatch):
     monkeypatch.setenv("AUVSIM_CACHE_DIR", str(tmp_path / "c"))
-    for rel, size in (("kernels/mpc/a.nbi", 10), ("kernels/mpc/a.nbi.sha256", 5), ("models/m.py", 7)):
+    for rel, size in (
+        ("kernels/mpc/a.nbi", 10),
+        ("kernels/mpc/a.nbi.sha256", 5),
+        ("models/m.py", 7),
+        ("trims/t.json", 3),
+    ):
         (tmp_path / "c" / rel).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / "c" / rel).write_bytes(b"x" * size)
     keep = tmp_path / "c" / "results.txt"  # not a kind of auvsim's: never removed
@@ -525,11 +530,13 @@ def test_cache_info_and_clear(cli, tmp_path, monkeypatch):
     assert res.exit_code == 0, res.stderr
     assert f"kernels: {tmp_path / 'c' / 'kernels'}: 2 files, 15 B" in res.stdout
     assert f"models: {tmp_path / 'c' / 'models'}: 1 files, 7 B" in res.stdout
+    assert f"trims: {tmp_path / 'c' / 'trims'}: 1 files, 3 B" in res.stdout
     assert "prebuilt: " in res.stdout
     res = cli("cache", "clear")
     assert res.exit_code == 0, res.stderr
     assert "kernels: removed 2 files" in res.stdout and "models: removed 1 files" in res.stdout
-    assert not (tmp_path / "c" / "kernels").exists() and not (tmp_path / "c" / "models").exists()
+    assert "trims: removed 1 files" in res.stdout
+    assert not any((tmp_path / "c" / kind).exists() for kind in ("kernels", "models", "trims"))
     assert keep.read_text() == "mine"
     assert "nothing to clear" in cli("cache", "clear").stdout
     assert "kernels: " in cli("cache", "info").stdout and "not there" in cli("cache", "info").stdout

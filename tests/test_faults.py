@@ -653,7 +653,12 @@ def _check_interrupted_file(out: Path, reference: dict) -> list[str]:
     return problems
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
+@pytest.mark.parametrize(
+    "sig",
+    # SIGKILL then --resume in the everyday profile: tests/test_sweep.py's test_resume_after_sigkill
+    [signal.SIGINT, pytest.param(signal.SIGKILL, marks=pytest.mark.thorough)],
+    ids=["SIGINT", "SIGKILL"],
+)
 def test_signal_during_sweep_then_resume(cli, sweep_scenario, uninterrupted_sweep, tmp_path, wait_until, sig):
     """A real signal to the sweep's whole process group (as a terminal sends Ctrl-C) after three
     cases are finished (the parent holds once it has added the third to the output, the workers go

@@ -85,8 +85,8 @@ def _sweep(cli, folder: Path, summary_only: bool, *extra):
     "name, summary_only, journaled",
     [
         ("summary-killed", True, 7),
-        ("summary-killed-cut", True, 6),
-        ("summary-stopped", True, 7),
+        pytest.param("summary-killed-cut", True, 6, marks=pytest.mark.thorough),  # further variants
+        pytest.param("summary-stopped", True, 7, marks=pytest.mark.thorough),
         ("full-killed", False, 3),
     ],
 )

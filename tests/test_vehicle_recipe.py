@@ -155,6 +155,8 @@ def test_the_recipe_runs_as_written(tmp_path):
     assert shape == ["(50,", "8)"], res.stdout  # 10 s of 0.2 s steps; u w q theta kappa x_f theta_floor delta
 
 
+@pytest.mark.thorough  # 30-45 s (a pip install into a fresh venv); the everyday profile finds an
+# installed distribution's plug-ins in tests/test_plugins.py, and runs the recipe's file in this one
 def test_the_example_installed_is_found_by_run_sweep_vehicles_and_validate(tmp_path):
     """``pip install`` of a copy of examples/glider into a fresh environment: the command finds the
     model by its entry point, lists its full state vector, validates its parameter file as one,

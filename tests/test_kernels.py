@@ -171,6 +171,27 @@ def test_mpc_kernels_match_python_and_dense_recursion(P):
     np.testing.assert_allclose(xu, 0.5 - bnom)
 
 
+@pytest.mark.parametrize("N", [1, 2, 7, 30])
+def test_gamma_q_gamma_two_stages_a_pass_is_one_stage_a_pass_bit_for_bit(N):
+    """The LTV's Gamma'QGamma (two stages per pass over a row of H) against the plain order, one
+    stage at a time, each entry summed over the stages in ascending order: the same bits, for an odd
+    and an even horizon (compiled, and the kernel's Python)."""
+    rng = np.random.default_rng(N)
+    G = rng.standard_normal((N, 7, N))
+    for i in range(N):
+        G[i, :, i + 1 :] = 0.0
+    q0, q1, w0, w1 = 4, 3, 0.7, 13.0
+    want = np.zeros((N, N))
+    for i in range(N):
+        for a in range(i + 1):
+            for b in range(a, i + 1):
+                want[a, b] += (w0 * G[i, q0, a]) * G[i, q0, b] + (w1 * G[i, q1, a]) * G[i, q1, b]
+    for fn in (condensed._hgg_two, condensed._hgg_two.py_func):
+        S = np.zeros((N, N))
+        fn(G, q0, q1, w0, w1, S, N)
+        np.testing.assert_array_equal(np.triu(S), want)
+
+
 def test_ekf_kernels_match_python(P):
     rng = np.random.default_rng(2)
     M = rng.normal(size=(6, 6))

@@ -104,6 +104,37 @@ def build_gamma(vm, A, B, G, zero=True):
     call(vm[1][K_GAMMA], (A, B, G, N))
 
 
+@kernel(inline=True)
+def _hgg_two(G, q0, q1, w0, w1, S, N):
+    """``S += sum_i Gamma_i' Q Gamma_i`` (upper triangle) for Q on the two states ``q0``, ``q1``
+    (weights ``w0``, ``w1``): the weighted sensitivities hoisted out of the inner loop, which is
+    elementwise in b (vectorised, unsigned index), and two stages per pass over a row (half the
+    loads and stores of ``S``). Each entry still adds stage i's term, then stage i+1's, in that
+    order: the same sums as one stage per pass, bit for bit (tests/test_golden.py)."""
+    i = 0
+    while i + 1 < N:
+        g0, g1, f0, f1 = G[i, q0], G[i, q1], G[i + 1, q0], G[i + 1, q1]
+        for a in range(i + 1):
+            ka, ta, kb, tb = w0 * g0[a], w1 * g1[a], w0 * f0[a], w1 * f1[a]
+            h = S[a]
+            for b in range(a, i + 1):
+                ub = unsigned(b)
+                t = h[ub] + (ka * g0[ub] + ta * g1[ub])
+                h[ub] = t + (kb * f0[ub] + tb * f1[ub])
+            h[i + 1] += kb * f0[i + 1] + tb * f1[i + 1]
+        a = i + 1
+        S[a, a] += (w0 * f0[a]) * f0[a] + (w1 * f1[a]) * f1[a]
+        i += 2
+    if i < N:  # an odd horizon's last stage
+        g0, g1 = G[i, q0], G[i, q1]
+        for a in range(i + 1):
+            ka, ta = w0 * g0[a], w1 * g1[a]
+            h = S[a]
+            for b in range(a, i + 1):
+                ub = unsigned(b)
+                h[ub] += ka * g0[ub] + ta * g1[ub]
+
+
 @kernel
 def build_qp(vm, A, B, G, HGG, xnom, bnom, ltv, qidx, qw, Pc, beta_max, H, c, xl, xu, write_H):
     """The condensed QP of one step (``1/2 z'Hz + c'z``, ``xl <= z <= xu`` on the moves):
@@ -122,18 +153,8 @@ def build_qp(vm, A, B, G, HGG, xnom, bnom, ltv, qidx, qw, Pc, beta_max, H, c, xl
         for a in range(N):
             for b in range(N):
                 S[a, b] = 0.0
-        if nq == 2:  # the paper's Q (kappa, theta): the weighted sensitivities hoisted out of the inner loop
-            q0, q1, w0, w1 = qidx[0], qidx[1], qw[0], qw[1]
-            for i in range(N):
-                g0 = G[i, q0]
-                g1 = G[i, q1]
-                for a in range(i + 1):
-                    ka = w0 * g0[a]
-                    ta = w1 * g1[a]
-                    h = S[a]
-                    for b in range(a, i + 1):  # elementwise in b: vectorised (unsigned index)
-                        ub = unsigned(b)
-                        h[ub] += ka * g0[ub] + ta * g1[ub]
+        if nq == 2:  # the paper's Q (kappa, theta)
+            _hgg_two(G, qidx[0], qidx[1], qw[0], qw[1], S, N)
         else:
             for i in range(N):
                 for a in range(i + 1):

@@ -117,14 +117,15 @@ class FusedStep:
     compiled forms. The step's record is the trajectory's row: the controller's ``info`` is
     written only by a fallback, ``u_prev``, ``plan`` and ``tail`` as by ``MPC.step``."""
 
-    def __init__(self, form, ekf_form, ekf, x_hat: np.ndarray, rec: tuple, flags: np.ndarray):
+    def __init__(self, form, ekf_form, ekf, x_hat: np.ndarray, rec: tuple, flags: np.ndarray, timed: bool = False):
         self.ctrl, self.ekf, self.x_hat, self.rec, self.flags = form.ctrl, ekf, x_hat, rec, flags
+        self.timed = timed  # phase_s written each step (a run that records its phases)
         if ekf_form is not None:
             est, self.cov = (ekf_form.vm, ekf_form.buf, ekf_form.slots), ekf.cov
         else:
             est, self.cov = (form.vm, np.zeros(1), np.zeros((1, 4), dtype=np.int64)), np.zeros((0, 0))
         self.out = np.zeros(len(OUTCOME))
-        self.phase_s = np.zeros(3)  # before_qp, the QP solver call, after_qp
+        self.phase_s = np.zeros(3)  # before_qp, the QP solver call, after_qp (when timed)
         self.mpc = form.args
         (eP, eF), eb, es = est
         (mP, mF), mb, ms, qb, qs, qidx = form.args
@@ -147,7 +148,8 @@ class FusedStep:
     def step(self, k: int, beta: float, y: np.ndarray) -> float:
         """Control step ``k``: the filter's cycle with the last input ``beta`` and ``y`` (none at
         step 0), the QP, the plan; row ``k`` of the trajectory. Returns the input to apply."""
-        t0 = _now()
+        timed = self.timed
+        t0 = _now() if timed else 0.0
         c, ekf, qp, out = self.ctrl, self.ekf, self.ctrl.qp, self.out
         stage = 0 if (ekf is not None and k > 0) else 2
         gate = ekf.gate if ekf is not None else 0.0
@@ -164,22 +166,23 @@ class FusedStep:
             r |= flags
         if stage == 0:
             self.flags[k] = r & 7
-        t1 = _now()
+        t1 = _now() if timed else 0.0
         if r & NOT_FINITE:
             status = self._fallback(Status.NUMERICS, False)
             iterations, solve_s = 0, 0.0
         else:
             status = qp.solve(write_H, *self._updates)
             iterations, solve_s = qp.iterations, qp.solve_time_s
-        t2 = _now()
+        t2 = _now() if timed else 0.0
         solved = status == _SOLVED
         if not solved and not r & NOT_FINITE:
             c.info.iterations, c.info.solve_time_s, c.info.weight = iterations, solve_s, out[OC.weight]
             self._fallback(status, True)
         after_qp(solved, int(status), iterations, solve_s, *self._mq, k, self.x_hat, self.cov, out, *self.rec)
         beta = c.u_prev = float(out[OC.beta])
-        ph = self.phase_s
-        ph[0], ph[1], ph[2] = t1 - t0, t2 - t1, _now() - t2
+        if timed:
+            ph = self.phase_s
+            ph[0], ph[1], ph[2] = t1 - t0, t2 - t1, _now() - t2
         return beta
 
     def _fallback(self, status: int, keep_solver_info: bool) -> int:

@@ -302,7 +302,7 @@ def simulate(
     form = compiled_form(ctrl) if compiled else None
     ekf_form = None if truth or faults.covariance is not None else compiled_form(ekf)
     fused = (
-        FusedStep(form, ekf_form, ekf, z[:NX] if truth else ekf.x, crec, tr.est_flags)
+        FusedStep(form, ekf_form, ekf, z[:NX] if truth else ekf.x, crec, tr.est_flags, phases is not None)
         if form is not None and (truth or ekf_form is not None)
         else None
     )

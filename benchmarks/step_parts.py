@@ -52,7 +52,12 @@ from auvsim.mpc import condensed as _c  # noqa: E402
 
 
 @numba.njit
-def _nothing(*args):
+def _nothing19(a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16, a17, a18):
+    return 0
+
+
+@numba.njit
+def _nothing16(a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15):
     return 0
 
 
@@ -78,16 +83,16 @@ def parts(vehicle: str, batches: int) -> dict:
     y = np.array([float(system.scenario.reference.altitude_m)])
     before = (0, *f._est, 0.0, y, 0.0, *f._ctl, 0.0, True, f.out)
     after = (True, 1, 5, 1e-5, *f._mq, 5, f.x_hat, f.cov, f.out, *f.rec)
-    _nothing(*before)
-    _nothing(*after)
+    _nothing19(*before)
+    _nothing16(*after)
     eP, eF, eb, es = f._est
     x_hat, mP, mF, mb, ms, qb, qs, qidx = f._ctl
     vm = (mP, mF)
     qp = f.ctrl.qp
     s = qp._solver if hasattr(qp, "_solver") else None
     out = {
-        "dispatch before": best_us(_nothing, before, batches),
-        "dispatch after": best_us(_nothing, after, batches),
+        "dispatch before": best_us(_nothing19, before, batches),
+        "dispatch after": best_us(_nothing16, after, batches),
         "ekf": best_us(ekf_cycle, (0, (eP, eF), eb.copy(), es, 0.0, y, 0.0), batches),
         "linearise": best_us(_c.mpc_linearise, (vm, f.x_hat, mb, ms), batches),
         "build": best_us(_c.mpc_build, (vm, f.x_hat, mb, ms, qb, qs, qidx, 0.0, True), batches),

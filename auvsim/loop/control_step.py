@@ -126,7 +126,6 @@ class FusedStep:
             est, self.cov = (form.vm, np.zeros(1), np.zeros((1, 4), dtype=np.int64)), np.zeros((0, 0))
         self.out = np.zeros(len(OUTCOME))
         self.phase_s = np.zeros(3)  # before_qp, the QP solver call, after_qp (when timed)
-        self.mpc = form.args
         (eP, eF), eb, es = est
         (mP, mF), mb, ms, qb, qs, qidx = form.args
         # the kernels' arrays, flat, in their order (see before_qp): around the step's own values

@@ -26,6 +26,7 @@ shipped, carries a sha256 digest checked before numba reads it (:mod:`auvsim.cor
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import os
@@ -41,9 +42,11 @@ _PACKAGE = Path(__file__).resolve().parent.parent  # the auvsim package
 KERNEL_PACKAGES = ("core", "vehicle", "seafloor", "estimation", "mpc", "world", "loop")
 
 
+@functools.lru_cache(maxsize=1)
 def _package_stamp() -> str:
     """SHA-256 over every source file of :data:`KERNEL_PACKAGES`: any edit there recompiles
-    every kernel (a kernel freezes the globals it reads, wherever they are defined)."""
+    every kernel (a kernel freezes the globals it reads, wherever they are defined), and makes
+    every kept trim stale (:mod:`auvsim.vehicle.trimcache`). Read once per process."""
     h = hashlib.sha256()
     for path in sorted(p for pkg in KERNEL_PACKAGES for p in (_PACKAGE / pkg).rglob("*.py")):
         h.update(str(path.relative_to(_PACKAGE)).encode())

@@ -7,8 +7,9 @@ run's start. The value read is the bits the trim returned (``float.hex``), so re
 
 A record is kept only for a trim that returns the parameters with top-level float fields changed
 (a dataclass, as ``dataclasses.replace(p, nu=...)``); any other trim runs every time. The key is
-the sha256 of everything the value depends on: the model's generated code (its module name holds
-the generator's key: the model's source, the generator's, numba's, CasADi's and Python's versions),
+the sha256 of everything the value depends on: auvsim's kernel sources (the stamp of
+:mod:`auvsim.core.jit`), the model's generated code (its module name holds the generator's key:
+the model's source, the generator's, numba's, CasADi's and Python's versions),
 the trim's source file, the parameters' float leaves and structure, the cruise speed, SciPy's
 version. A record is a JSON file with its sha256 digest beside it (:mod:`auvsim.core.kernelcache`):
 a damaged, foreign or truncated record is removed with one line on stderr and the trim computed
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.jit import _package_stamp as package_stamp
 from .paramtree import parameter_leaves
 
 FORMAT = "auvsim trim record 1"
@@ -53,6 +55,7 @@ def record_key(model, params, cruise_speed_mps: float, generated: str) -> str:
     floats, structure = parameter_leaves(params)
     h = hashlib.sha256()
     h.update(FORMAT.encode())
+    h.update(package_stamp().encode())  # auvsim's kernel sources: the surge rate the trim solves runs them
     h.update(generated.encode())
     h.update(_source_of(model.trim))
     h.update(repr(structure).encode())

@@ -2,8 +2,9 @@
 speed, a root found by SciPy's ``brentq``) is computed once per model, parameters and cruise speed
 and kept in auvsim's cache (``cache_path("trims")``), so that a run, and every worker of a sweep,
 reads the value instead of solving again. What this saves is not the root (a few milliseconds) but
-``import scipy.optimize``: 0.4-0.7 s of every process on the 2-core machine, a third of a short
-run's start. The value read is the bits the trim returned (``float.hex``), so results do not move.
+``import scipy.optimize``: 0.4-0.7 s on its own on the 2-core machine, about 0.13 s of a run's start
+once what numba imports of SciPy anyway is counted (a run of a few steps: 1.83 -> 1.70 s). The value
+read is the bits the trim returned (``float.hex``), so results do not move.
 
 A record is kept only for a trim that returns the parameters with top-level float fields changed
 (a dataclass, as ``dataclasses.replace(p, nu=...)``); any other trim runs every time. The key is

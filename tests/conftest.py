@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from small_scenario import BASE
 
 # The suite gives the same answers whatever the caller's shell holds: variables that change what
 # Rich prints (colour, width) or where numba compiles and loads auvsim's kernels are not passed on
@@ -40,16 +41,7 @@ PAPER_SCENARIOS = sorted(PAPER_DIR.glob("*.yaml"))
 VERDICTS = {"converged", "converged, oscillating", "not converged", "diverged", "collision", "stalled", "unreliable"}
 
 # A small valid scenario (flat floor, short run): the base the validation tests break.
-MINIMAL = {
-    "name": "minimal",
-    "duration_s": 4.0,
-    "dt_s": 0.2,
-    "seed": 1,
-    "initial": {"offset_m": 5.0},
-    "reference": {"altitude_m": 50.0},
-    "seafloor": {"model": "flat"},
-    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
-}
+MINIMAL = dict(BASE, name="minimal")
 
 
 def fresh_venv(where: Path) -> tuple[Path, Path]:

@@ -18,6 +18,7 @@ from pathlib import Path
 import h5py
 import pytest
 import yaml
+from small_scenario import BASE
 
 PNG_SIG = b"\x89PNG\r\n\x1a\n"
 RUN_STEMS = ("fig3", "fig6")
@@ -119,16 +120,7 @@ def sweeps(tmp_path_factory):
     from auvsim.app.cli import app
 
     d = tmp_path_factory.mktemp("report-sweeps")
-    scen = {
-        "name": "flat-sweep",
-        "duration_s": 60.0,
-        "dt_s": 0.2,
-        "seed": 1,
-        "initial": {"offset_m": 5.0},
-        "reference": {"altitude_m": 50.0},
-        "seafloor": {"model": "flat"},
-        "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
-    }
+    scen = dict(BASE, name="flat-sweep", duration_s=60.0)
     sp = d / "flat.yaml"
     sp.write_text(yaml.safe_dump(scen, sort_keys=False), encoding="utf-8")
     out = {}

@@ -22,18 +22,10 @@ import h5py
 import numpy as np
 import pytest
 import yaml
+from small_scenario import BASE
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIO = {
-    "name": "scale",
-    "duration_s": 4.0,
-    "dt_s": 0.2,
-    "seed": 1,
-    "initial": {"offset_m": 5.0},
-    "reference": {"altitude_m": 50.0},
-    "seafloor": {"model": "flat"},
-    "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant"}},
-}
+SCENARIO = dict(BASE, name="scale")
 
 
 def _summary(offset: float) -> dict:

@@ -31,6 +31,9 @@ TINY = {
     "controller": {"model": "lti", "horizon_steps": 10, "weights": {"mode": "constant", "Pc": 150, "Rc": 10}},
 }
 OFFSETS, RES = "-4:12:8", 4.0  # offsets -4, 4, 12, bisected to 4 m
+# the command's options of the tiny study, as the tests below pass them
+REGION = ("--offsets", OFFSETS, "--resolution", RES)
+PC, RC = ("--param", "controller.weights.Pc=20:1500:log"), ("--param", "controller.weights.Rc=1:100:log")
 
 
 class Serial:
@@ -368,14 +371,9 @@ def test_the_report_of_a_study_and_the_export_of_a_trial(cli, tiny, tmp_path):
         tiny,
         "-o",
         db,
-        "--offsets",
-        OFFSETS,
-        "--resolution",
-        RES,
-        "--param",
-        "controller.weights.Pc=20:1500:log",
-        "--param",
-        "controller.weights.Rc=1:100:log",
+        *REGION,
+        *PC,
+        *RC,
         "--export",
         2,
     )
@@ -392,14 +390,9 @@ def test_the_report_of_a_study_and_the_export_of_a_trial(cli, tiny, tmp_path):
         tiny,
         "-o",
         db,
-        "--offsets",
-        OFFSETS,
-        "--resolution",
-        RES,
-        "--param",
-        "controller.weights.Pc=20:1500:log",
-        "--param",
-        "controller.weights.Rc=1:100:log",
+        *REGION,
+        *PC,
+        *RC,
         "--export",
         2,
         "--export-to",
@@ -549,10 +542,7 @@ def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path)
         db,
         "--trials",
         5,
-        "--offsets",
-        OFFSETS,
-        "--resolution",
-        RES,
+        *REGION,
         "--workers",
         2,
         "--param",
@@ -583,12 +573,8 @@ def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path)
         db,
         "--trials",
         5,
-        "--offsets",
-        OFFSETS,
-        "--resolution",
-        RES,
-        "--param",
-        "controller.weights.Pc=20:1500:log",
+        *REGION,
+        *PC,
     )
     assert res.exit_code == 2 and "already exists; use --resume" in res.stderr
     res = cli(
@@ -598,12 +584,8 @@ def test_the_command_runs_a_study_on_the_sweeps_worker_pool(cli, tiny, tmp_path)
         db,
         "--trials",
         5,
-        "--offsets",
-        OFFSETS,
-        "--resolution",
-        RES,
-        "--param",
-        "controller.weights.Pc=20:1500:log",
+        *REGION,
+        *PC,
         "--resume",
         "-q",
     )
@@ -634,12 +616,8 @@ def test_a_tune_on_a_dask_cluster(cli, tiny, tmp_path):
         tiny,
         "-o",
         db,
-        "--offsets",
-        OFFSETS,
-        "--resolution",
-        RES,
-        "--param",
-        "controller.weights.Pc=20:1500:log",
+        *REGION,
+        *PC,
     ]
     cluster = LocalCluster(
         n_workers=1,

@@ -11,7 +11,8 @@ calls, which a busy machine inflates less than a median (a batch the scheduler i
 simply not the minimum). Printed per model, in microseconds:
 
 - ``dispatch``: a compiled function that does nothing, called with the arguments of the call
-  before (after) the QP: numba's argument checking alone;
+  before (after) the QP (the run's arrays by address in one table, :mod:`auvsim.core.addressed`,
+  and the step's numbers): numba's argument checking alone;
 - ``ekf``, ``linearise``, ``build``: the filter's cycle and the controller's two kernels, each
   called on its own (each includes one dispatch of its own, smaller arguments);
 - ``piqp update``: PIQP's ``update`` with the arrays the LTV step passes (H, c, bounds), and with
@@ -45,19 +46,19 @@ from _machine import machine_lines  # noqa: E402
 from step import USER_FILES, load_model_file, model_scenario  # noqa: E402
 
 from auvsim.estimation.ekf import ekf_cycle  # noqa: E402
-from auvsim.loop.control_step import FusedStep, after_qp, before_qp, control_records  # noqa: E402
+from auvsim.loop.control_step import FusedStep, after_qp_at, before_qp_at, control_records  # noqa: E402
 from auvsim.loop.simulate import compiled_form, simulate  # noqa: E402
 from auvsim.loop.system import build  # noqa: E402
 from auvsim.mpc import condensed as _c  # noqa: E402
 
 
 @numba.njit
-def _nothing19(a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15, a16, a17, a18):
+def _nothing7(a0, a1, a2, a3, a4, a5, a6):
     return 0
 
 
 @numba.njit
-def _nothing16(a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13, a14, a15):
+def _nothing6(a0, a1, a2, a3, a4, a5):
     return 0
 
 
@@ -81,23 +82,24 @@ def parts(vehicle: str, batches: int) -> dict:
     form, ekf_form = compiled_form(system.controller), compiled_form(system.ekf)
     f = FusedStep(form, ekf_form, system.ekf, system.ekf.x, control_records(tr), tr.est_flags)
     y = np.array([float(system.scenario.reference.altitude_m)])
-    before = (0, *f._est, 0.0, y, 0.0, *f._ctl, 0.0, True, f.out)
-    after = (True, 1, 5, 1e-5, *f._mq, 5, f.x_hat, f.cov, f.out, *f.rec)
-    _nothing19(*before)
-    _nothing16(*after)
-    eP, eF, eb, es = f._est
-    x_hat, mP, mF, mb, ms, qb, qs, qidx = f._ctl
-    vm = (mP, mF)
+    T = f._table.table
+    before = (T, 0, 0.0, y, 0.0, 0.0, True)
+    after = (T, True, 1, 5, 1e-5, 5)
+    _nothing7(*before)
+    _nothing6(*after)
+    a = f._arrays
+    vm = (a["mP"], a["mF"])
+    mb, ms, qb, qs, qidx = a["mb"], a["ms"], a["qb"], a["qs"], a["qidx"]
     qp = f.ctrl.qp
     s = qp._solver if hasattr(qp, "_solver") else None
     out = {
-        "dispatch before": best_us(_nothing19, before, batches),
-        "dispatch after": best_us(_nothing16, after, batches),
-        "ekf": best_us(ekf_cycle, (0, (eP, eF), eb.copy(), es, 0.0, y, 0.0), batches),
+        "dispatch before": best_us(_nothing7, before, batches),
+        "dispatch after": best_us(_nothing6, after, batches),
+        "ekf": best_us(ekf_cycle, (0, (a["eP"], a["eF"]), a["eb"].copy(), a["es"], 0.0, y, 0.0), batches),
         "linearise": best_us(_c.mpc_linearise, (vm, f.x_hat, mb, ms), batches),
         "build": best_us(_c.mpc_build, (vm, f.x_hat, mb, ms, qb, qs, qidx, 0.0, True), batches),
-        "before_qp": best_us(before_qp, before, batches),
-        "after_qp": best_us(after_qp, after, batches),
+        "before_qp": best_us(before_qp_at, before, batches),
+        "after_qp": best_us(after_qp_at, after, batches),
     }
     if s is not None:
         out["piqp update"] = best_us(s.update, (qp.H, qp.c, None, None, None, None, None, qp.x_l, qp.x_u), batches)

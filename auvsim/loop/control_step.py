@@ -6,8 +6,12 @@ step's row of the trajectory, which both ways of stepping write with the same ke
 and QP build (:mod:`auvsim.mpc.condensed`'s ``mpc_*`` kernels); the QP solve stays a Python
 call; :func:`after_qp` stores the plan and the slacks, then :func:`record_control` the step's
 row. Every array reaches the kernels as a view of its owner's :class:`auvsim.core.jit.Arena`
-(grouped per owner: the filter's, the controller's, the trajectory's), so a call has a few
-arguments, whatever the number of arrays.
+(grouped per owner: the filter's, the controller's, the trajectory's), and :class:`FusedStep`
+calls them through :func:`before_qp_at` and :func:`after_qp_at`, which take those arenas, their
+slot tables and the models' parameters by address in one table
+(:class:`auvsim.core.addressed.ArrayTable`, written once per run): one array argument and the
+step's numbers, instead of fourteen arrays (numba's dispatch of a call fell from about 1.0 to
+0.25 us, ``benchmarks/step_parts.py``).
 
 The kernels are the ones the separate phases (``EKF.step_flags``, ``MPC.step``) call, in the
 same order, so both ways give the same numbers bit for bit. :class:`FusedStep` is used by
@@ -23,6 +27,8 @@ from time import perf_counter as _now
 
 import numpy as np
 
+from ..core import addressed as _at
+from ..core.addressed import ArrayTable
 from ..core.jit import kernel, slot_index, view1, view2
 from ..estimation.ekf import REPAIR_THEN_DONE, REPAIR_THEN_UPDATE, ekf_cycle
 from ..estimation.flags import FLAG_REPAIRED
@@ -96,6 +102,68 @@ def after_qp(solved, status, iterations, solve_s, mb, ms, qb, qs, k, x_hat, cov,
     record_control(k, x_hat, cov, out, (tb, ts, st_row, it_row))
 
 
+# the rows of a FusedStep's ArrayTable (auvsim.core.addressed): the arrays both kernels take, fixed for a run
+# (name: element type): the filter's model, its arena and slot table, the estimate, the controller's
+# model, arena and slot table, its QP's, the weighted states, the outcome, the covariance, the trajectory's
+# float arena and slot table, its status and iteration rows
+ROWS = {
+    **{"eP": "f64", "eF": "i64", "eb": "f64", "es": "i64", "x_hat": "f64"},
+    **{"mP": "f64", "mF": "i64", "mb": "f64", "ms": "i64", "qb": "f64", "qs": "i64", "qidx": "i64"},
+    **{"out": "f64", "cov": "f64", "tb": "f64", "ts": "i64", "st": "i16", "it": "i32"},
+}
+RW = slot_index("StepRow", ROWS)
+
+
+@kernel
+def before_qp_at(T, stage, beta, y, gate, u_prev, write_H):
+    """:func:`before_qp` on the arrays of the table ``T`` (:data:`ROWS`; the measurement ``y``, which
+    may change from step to step, passed on its own): one array argument instead of fourteen."""
+    return before_qp(
+        stage,
+        _at.f64(T, RW.eP),
+        _at.i64(T, RW.eF),
+        _at.f64(T, RW.eb),
+        _at.i64_2(T, RW.es),
+        beta,
+        y,
+        gate,
+        _at.f64(T, RW.x_hat),
+        _at.f64(T, RW.mP),
+        _at.i64(T, RW.mF),
+        _at.f64(T, RW.mb),
+        _at.i64_2(T, RW.ms),
+        _at.f64(T, RW.qb),
+        _at.i64_2(T, RW.qs),
+        _at.i64(T, RW.qidx),
+        u_prev,
+        write_H,
+        _at.f64(T, RW.out),
+    )
+
+
+@kernel
+def after_qp_at(T, solved, status, iterations, solve_s, k):
+    """:func:`after_qp` on the arrays of the table ``T`` (:data:`ROWS`)."""
+    after_qp(
+        solved,
+        status,
+        iterations,
+        solve_s,
+        _at.f64(T, RW.mb),
+        _at.i64_2(T, RW.ms),
+        _at.f64(T, RW.qb),
+        _at.i64_2(T, RW.qs),
+        k,
+        _at.f64(T, RW.x_hat),
+        _at.f64_2(T, RW.cov),
+        _at.f64(T, RW.out),
+        _at.f64(T, RW.tb),
+        _at.i64_2(T, RW.ts),
+        _at.i16(T, RW.st),
+        _at.i32(T, RW.it),
+    )
+
+
 def control_records(tr) -> tuple:
     """The trajectory ``tr`` as :func:`record_control` takes it."""
     return tr.arena.buf, tr.arena.slots(CONTROL_RECORDS), tr.status, tr.iterations
@@ -128,21 +196,23 @@ class FusedStep:
         self.phase_s = np.zeros(3)  # before_qp, the QP solver call, after_qp (when timed)
         (eP, eF), eb, es = est
         (mP, mF), mb, ms, qb, qs, qidx = form.args
-        # the kernels' arrays, flat, in their order (see before_qp): around the step's own values
-        self._est, self._ctl = (eP, eF, eb, es), (x_hat, mP, mF, mb, ms, qb, qs, qidx)
-        self._mq = (mb, ms, qb, qs)
+        self._arrays = dict(eP=eP, eF=eF, eb=eb, es=es, x_hat=x_hat, mP=mP, mF=mF, mb=mb, ms=ms, qb=qb, qs=qs)
+        self._arrays.update(qidx=qidx, out=self.out, cov=self.cov, tb=rec[0], ts=rec[1], st=rec[2], it=rec[3])
+        self._table = self._table_of(self._arrays)  # the run's arrays by address: one argument
         c = self.ctrl
         self._updates = (c.qp_updates["update_G"], c.qp_updates["update_bounds"])
 
+    @staticmethod
+    def _table_of(arrays: dict) -> ArrayTable:
+        return ArrayTable((arrays[name] for name in ROWS), ROWS.values())
+
     def warm_up(self, y: np.ndarray) -> None:
         """Compile both kernels on copies of every array (nothing of the run changes)."""
-        eP, eF, eb, es = self._est
-        x_hat, mP, mF, mb, ms, qb, qs, qidx = self._ctl
-        mb, qb, x_hat, out = mb.copy(), qb.copy(), x_hat.copy(), self.out.copy()
+        copies = self._table_of({name: a.copy() for name, a in self._arrays.items()})  # keeps the copies
+        T = copies.table
         stage = 0 if self.ekf is not None else 2
-        before_qp(stage, eP, eF, eb.copy(), es, 0.0, y.copy(), 0.0, x_hat, mP, mF, mb, ms, qb, qs, qidx, 0.0, True, out)
-        tb, ts, st, it = self.rec
-        after_qp(True, 1, 0, 0.0, mb, ms, qb, qs, 0, x_hat, self.cov.copy(), out, tb.copy(), ts, st.copy(), it.copy())
+        before_qp_at(T, stage, 0.0, y.copy(), 0.0, 0.0, True)
+        after_qp_at(T, True, 1, 0, 0.0, 0)
 
     def step(self, k: int, beta: float, y: np.ndarray) -> float:
         """Control step ``k``: the filter's cycle with the last input ``beta`` and ``y`` (none at
@@ -154,14 +224,15 @@ class FusedStep:
         gate = ekf.gate if ekf is not None else 0.0
         write_H = c._write_H = c._always_H or not qp.ready
         beta = float(beta)
-        r = before_qp(stage, *self._est, beta, y, gate, *self._ctl, c.u_prev, write_H, out)
+        T = self._table.table
+        r = before_qp_at(T, stage, beta, y, gate, c.u_prev, write_H)
         if r & _REPAIR:  # rare: the covariance is repaired in Python, the kernel resumes
             flags = 0
             while r & _REPAIR:
                 ekf.repair()
                 flags |= FLAG_REPAIRED
                 again = 1 if r & REPAIR_THEN_UPDATE else 2
-                r = before_qp(again, *self._est, beta, y, gate, *self._ctl, c.u_prev, write_H, out)
+                r = before_qp_at(T, again, beta, y, gate, c.u_prev, write_H)
             r |= flags
         if stage == 0:
             self.flags[k] = r & 7
@@ -177,7 +248,7 @@ class FusedStep:
         if not solved and not r & NOT_FINITE:
             c.info.iterations, c.info.solve_time_s, c.info.weight = iterations, solve_s, out[OC.weight]
             self._fallback(status, True)
-        after_qp(solved, int(status), iterations, solve_s, *self._mq, k, self.x_hat, self.cov, out, *self.rec)
+        after_qp_at(T, solved, int(status), iterations, solve_s, k)
         beta = c.u_prev = float(out[OC.beta])
         if timed:
             ph = self.phase_s

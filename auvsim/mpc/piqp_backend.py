@@ -63,7 +63,7 @@ class DenseQP(QPArrays):
                         H, self.c, None, None, self.G if update_G else None, self.h_l, self.h_u, self.x_l, self.x_u
                     )
             t0 = _now()
-            status = int(s.solve().value)
+            status = int(s.solve())  # the enum's int: 0.27 us less than int(.value)
             self.solve_time_s = _now() - t0
         except (RuntimeError, ValueError):  # PIQP raises on invalid data
             self.iterations = 0

@@ -171,11 +171,12 @@ def test_mpc_kernels_match_python_and_dense_recursion(P):
     np.testing.assert_allclose(xu, 0.5 - bnom)
 
 
-@pytest.mark.parametrize("N", [1, 2, 7, 30])
+@pytest.mark.parametrize("N", [1, 2, 7, 8, 9, 17, 30, 31])
 def test_gamma_q_gamma_two_stages_a_pass_is_one_stage_a_pass_bit_for_bit(N):
-    """The LTV's Gamma'QGamma (two stages per pass over a row of H) against the plain order, one
-    stage at a time, each entry summed over the stages in ascending order: the same bits, for an odd
-    and an even horizon (compiled, and the kernel's Python)."""
+    """The LTV's Gamma'QGamma (two stages per pass over a row of H, each row's loop from a multiple
+    of 8) against the plain order, one stage at a time, each entry summed over the stages in
+    ascending order: the same bits (the signs of zeros too) in the upper triangle, for odd and even
+    horizons below, at and past a multiple of 8 (compiled, and the kernel's Python)."""
     rng = np.random.default_rng(N)
     G = rng.standard_normal((N, 7, N))
     for i in range(N):
@@ -189,7 +190,9 @@ def test_gamma_q_gamma_two_stages_a_pass_is_one_stage_a_pass_bit_for_bit(N):
     for fn in (condensed._hgg_two, condensed._hgg_two.py_func):
         S = np.zeros((N, N))
         fn(G, q0, q1, w0, w1, S, N)
-        np.testing.assert_array_equal(np.triu(S), want)
+        upper = np.triu_indices(N)
+        np.testing.assert_array_equal(S[upper], want[upper])
+        np.testing.assert_array_equal(np.signbit(S[upper]), np.signbit(want[upper]))
 
 
 def test_ekf_kernels_match_python(P):

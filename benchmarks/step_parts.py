@@ -53,7 +53,7 @@ from auvsim.mpc import condensed as _c  # noqa: E402
 
 
 @numba.njit
-def _nothing7(a0, a1, a2, a3, a4, a5, a6):
+def _nothing8(a0, a1, a2, a3, a4, a5, a6, a7):
     return 0
 
 
@@ -83,9 +83,9 @@ def parts(vehicle: str, batches: int) -> dict:
     f = FusedStep(form, ekf_form, system.ekf, system.ekf.x, control_records(tr), tr.est_flags)
     y = np.array([float(system.scenario.reference.altitude_m)])
     T = f._table.table
-    before = (T, 0, 0.0, y, 0.0, 0.0, True)
+    before = (T, 0, 5, 0.0, y, 0.0, 0.0, True)
     after = (T, True, 1, 5, 1e-5, 5)
-    _nothing7(*before)
+    _nothing8(*before)
     _nothing6(*after)
     a = f._arrays
     vm = (a["mP"], a["mF"])
@@ -93,7 +93,7 @@ def parts(vehicle: str, batches: int) -> dict:
     qp = f.ctrl.qp
     s = qp._solver if hasattr(qp, "_solver") else None
     out = {
-        "dispatch before": best_us(_nothing7, before, batches),
+        "dispatch before": best_us(_nothing8, before, batches),
         "dispatch after": best_us(_nothing6, after, batches),
         "ekf": best_us(ekf_cycle, (0, (a["eP"], a["eF"]), a["eb"].copy(), a["es"], 0.0, y, 0.0), batches),
         "linearise": best_us(_c.mpc_linearise, (vm, f.x_hat, mb, ms), batches),

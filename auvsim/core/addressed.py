@@ -24,13 +24,13 @@ import numpy as np
 from .jit import COMPILED, kernel
 
 # the dtype of each reader, as the table checks it
-_DTYPES = {"f64": np.float64, "i64": np.int64, "i32": np.int32, "i16": np.int16}
+_DTYPES = {"f64": np.float64, "i64": np.int64, "i32": np.int32, "i16": np.int16, "i8": np.int8}
 
 
 class ArrayTable:
     """The (k, 3) int64 table ``(address, d0, d1)`` of ``arrays`` (1-d: ``d1 = 1``), with the
     arrays kept alive beside it. ``kinds`` names each row's reader (``"f64"``, ``"i64"``, ``"i32"``,
-    ``"i16"``) and is checked against the array's dtype; every array must be C-contiguous."""
+    ``"i16"``, ``"i8"``) and is checked against the array's dtype; every array must be C-contiguous."""
 
     def __init__(self, arrays, kinds):
         arrays, kinds = tuple(arrays), tuple(kinds)
@@ -68,14 +68,16 @@ if COMPILED:  # pragma: no cover - exercised where numba is installed (always, w
 
         return pointer
 
-    _pf64, _pi64, _pi32, _pi16 = (_pointer_of(t) for t in (types.float64, types.int64, types.int32, types.int16))
+    _pf64, _pi64, _pi32, _pi16, _pi8 = (
+        _pointer_of(t) for t in (types.float64, types.int64, types.int32, types.int16, types.int8)
+    )
 else:  # pragma: no cover - the pure-Python path
 
     def _ctypes_pointer(ctype):
         return lambda address: ctypes.cast(int(address), ctypes.POINTER(ctype))
 
-    _pf64, _pi64, _pi32, _pi16 = (
-        _ctypes_pointer(t) for t in (ctypes.c_double, ctypes.c_int64, ctypes.c_int32, ctypes.c_int16)
+    _pf64, _pi64, _pi32, _pi16, _pi8 = (
+        _ctypes_pointer(t) for t in (ctypes.c_double, ctypes.c_int64, ctypes.c_int32, ctypes.c_int16, ctypes.c_int8)
     )
 
     def carray(pointer, shape):
@@ -117,3 +119,9 @@ def i32(T, j):
 def i16(T, j):
     """The 1-d int16 array of row ``j``."""
     return carray(_pi16(T[j, 0]), (T[j, 1],))
+
+
+@kernel(inline=True)
+def i8(T, j):
+    """The 1-d int8 array of row ``j``."""
+    return carray(_pi8(T[j, 0]), (T[j, 1],))

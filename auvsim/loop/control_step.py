@@ -105,20 +105,22 @@ def after_qp(solved, status, iterations, solve_s, mb, ms, qb, qs, k, x_hat, cov,
 # the rows of a FusedStep's ArrayTable (auvsim.core.addressed): the arrays both kernels take, fixed for a run
 # (name: element type): the filter's model, its arena and slot table, the estimate, the controller's
 # model, arena and slot table, its QP's, the weighted states, the outcome, the covariance, the trajectory's
-# float arena and slot table, its status and iteration rows
+# float arena and slot table, its status, iteration and filter-flag rows
 ROWS = {
     **{"eP": "f64", "eF": "i64", "eb": "f64", "es": "i64", "x_hat": "f64"},
     **{"mP": "f64", "mF": "i64", "mb": "f64", "ms": "i64", "qb": "f64", "qs": "i64", "qidx": "i64"},
-    **{"out": "f64", "cov": "f64", "tb": "f64", "ts": "i64", "st": "i16", "it": "i32"},
+    **{"out": "f64", "cov": "f64", "tb": "f64", "ts": "i64", "st": "i16", "it": "i32", "flags": "i8"},
 }
 RW = slot_index("StepRow", ROWS)
 
 
 @kernel
-def before_qp_at(T, stage, beta, y, gate, u_prev, write_H):
+def before_qp_at(T, stage, k, beta, y, gate, u_prev, write_H):
     """:func:`before_qp` on the arrays of the table ``T`` (:data:`ROWS`; the measurement ``y``, which
-    may change from step to step, passed on its own): one array argument instead of fourteen."""
-    return before_qp(
+    may change from step to step, passed on its own): one array argument instead of fourteen. From
+    ``stage`` 0 (the filter's whole cycle) the filter's flag bits go into row ``k`` of the
+    trajectory's flags (a repair's bit is its caller's)."""
+    r = before_qp(
         stage,
         _at.f64(T, RW.eP),
         _at.i64(T, RW.eF),
@@ -139,11 +141,14 @@ def before_qp_at(T, stage, beta, y, gate, u_prev, write_H):
         write_H,
         _at.f64(T, RW.out),
     )
+    if stage == 0:
+        _at.i8(T, RW.flags)[k] = r & 7
+    return r
 
 
 @kernel
 def after_qp_at(T, solved, status, iterations, solve_s, k):
-    """:func:`after_qp` on the arrays of the table ``T`` (:data:`ROWS`)."""
+    """:func:`after_qp` on the arrays of the table ``T`` (:data:`ROWS`); returns the input to apply."""
     after_qp(
         solved,
         status,
@@ -162,6 +167,7 @@ def after_qp_at(T, solved, status, iterations, solve_s, k):
         _at.i16(T, RW.st),
         _at.i32(T, RW.it),
     )
+    return _at.f64(T, RW.out)[OC.beta]
 
 
 def control_records(tr) -> tuple:
@@ -198,7 +204,10 @@ class FusedStep:
         (mP, mF), mb, ms, qb, qs, qidx = form.args
         self._arrays = dict(eP=eP, eF=eF, eb=eb, es=es, x_hat=x_hat, mP=mP, mF=mF, mb=mb, ms=ms, qb=qb, qs=qs)
         self._arrays.update(qidx=qidx, out=self.out, cov=self.cov, tb=rec[0], ts=rec[1], st=rec[2], it=rec[3])
+        self._arrays["flags"] = flags
         self._table = self._table_of(self._arrays)  # the run's arrays by address: one argument
+        self._T = self._table.table
+        self._gate = ekf.gate if ekf is not None else 0.0
         c = self.ctrl
         self._updates = (c.qp_updates["update_G"], c.qp_updates["update_bounds"])
 
@@ -211,7 +220,7 @@ class FusedStep:
         copies = self._table_of({name: a.copy() for name, a in self._arrays.items()})  # keeps the copies
         T = copies.table
         stage = 0 if self.ekf is not None else 2
-        before_qp_at(T, stage, 0.0, y.copy(), 0.0, 0.0, True)
+        before_qp_at(T, stage, 0, 0.0, y.copy(), 0.0, 0.0, True)
         after_qp_at(T, True, 1, 0, 0.0, 0)
 
     def step(self, k: int, beta: float, y: np.ndarray) -> float:
@@ -219,22 +228,19 @@ class FusedStep:
         step 0), the QP, the plan; row ``k`` of the trajectory. Returns the input to apply."""
         timed = self.timed
         t0 = _now() if timed else 0.0
-        c, ekf, qp, out = self.ctrl, self.ekf, self.ctrl.qp, self.out
+        c, ekf, qp, T = self.ctrl, self.ekf, self.ctrl.qp, self._T
         stage = 0 if (ekf is not None and k > 0) else 2
-        gate = ekf.gate if ekf is not None else 0.0
         write_H = c._write_H = c._always_H or not qp.ready
         beta = float(beta)
-        T = self._table.table
-        r = before_qp_at(T, stage, beta, y, gate, c.u_prev, write_H)
+        r = before_qp_at(T, stage, k, beta, y, self._gate, c.u_prev, write_H)
         if r & _REPAIR:  # rare: the covariance is repaired in Python, the kernel resumes
             flags = 0
             while r & _REPAIR:
                 ekf.repair()
                 flags |= FLAG_REPAIRED
                 again = 1 if r & REPAIR_THEN_UPDATE else 2
-                r = before_qp_at(T, again, beta, y, gate, c.u_prev, write_H)
+                r = before_qp_at(T, again, k, beta, y, self._gate, c.u_prev, write_H)
             r |= flags
-        if stage == 0:
             self.flags[k] = r & 7
         t1 = _now() if timed else 0.0
         if r & NOT_FINITE:
@@ -246,10 +252,9 @@ class FusedStep:
         t2 = _now() if timed else 0.0
         solved = status == _SOLVED
         if not solved and not r & NOT_FINITE:
-            c.info.iterations, c.info.solve_time_s, c.info.weight = iterations, solve_s, out[OC.weight]
+            c.info.iterations, c.info.solve_time_s, c.info.weight = iterations, solve_s, self.out[OC.weight]
             self._fallback(status, True)
-        after_qp_at(T, solved, int(status), iterations, solve_s, k)
-        beta = c.u_prev = float(out[OC.beta])
+        beta = c.u_prev = after_qp_at(T, solved, int(status), iterations, solve_s, k)
         if timed:
             ph = self.phase_s
             ph[0], ph[1], ph[2] = t1 - t0, t2 - t1, _now() - t2

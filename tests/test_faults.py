@@ -151,7 +151,7 @@ def test_qp_failures_fall_back_to_the_shifted_tail(run_dict, monkeypatch, stem):
 
     plans: list[np.ndarray] = []
     calls = {"n": 0}
-    real_solve = solver.DenseQP.solve
+    real_solve = solver.DenseQP.solve_leaving  # what solve() and the fused step both call
 
     def solve(self, *a, **k):
         k_step = calls["n"]
@@ -168,7 +168,7 @@ def test_qp_failures_fall_back_to_the_shifted_tail(run_dict, monkeypatch, stem):
                 self._solver = real
         return fault
 
-    monkeypatch.setattr(solver.DenseQP, "solve", solve)
+    monkeypatch.setattr(solver.DenseQP, "solve_leaving", solve)
     with injected(Faults(control=lambda k, ctrl: plans.append(ctrl.plan.copy()))):
         res, out = run_dict(data, "faulty")
     r = completed(res, out)

@@ -91,7 +91,7 @@ def test_qp_failures_through_the_fused_step(monkeypatch):
     separate phases: the same statuses, inputs and NaN slacks."""
     import auvsim.mpc.piqp_backend as solver
 
-    real = solver.DenseQP.solve
+    real = solver.DenseQP.solve_leaving  # what solve() and the fused step both call
     faults = {10: -1, 11: -2, 20: "raise"}
 
     calls = {"n": 0}
@@ -104,7 +104,7 @@ def test_qp_failures_through_the_fused_step(monkeypatch):
             return Status.EXCEPTION
         return real(self, *a, **k) if f is None else f
 
-    monkeypatch.setattr(solver.DenseQP, "solve", solve)
+    monkeypatch.setattr(solver.DenseQP, "solve_leaving", solve)
     a = run("ltv-sdw", True)
     calls["n"] = 0
     b = run("ltv-sdw", False)

@@ -105,11 +105,12 @@ def after_qp(solved, status, iterations, solve_s, mb, ms, qb, qs, k, x_hat, cov,
 # the rows of a FusedStep's ArrayTable (auvsim.core.addressed): the arrays both kernels take, fixed for a run
 # (name: element type): the filter's model, its arena and slot table, the estimate, the controller's
 # model, arena and slot table, its QP's, the weighted states, the outcome, the covariance, the trajectory's
-# float arena and slot table, its status, iteration and filter-flag rows
+# float arena and slot table, its status, iteration and filter-flag rows; the QP's solution
 ROWS = {
     **{"eP": "f64", "eF": "i64", "eb": "f64", "es": "i64", "x_hat": "f64"},
     **{"mP": "f64", "mF": "i64", "mb": "f64", "ms": "i64", "qb": "f64", "qs": "i64", "qidx": "i64"},
     **{"out": "f64", "cov": "f64", "tb": "f64", "ts": "i64", "st": "i16", "it": "i32", "flags": "i8"},
+    "x_qp": "f64",  # the QP backend's result_x: where a solved QP's solution is (read only)
 }
 RW = slot_index("StepRow", ROWS)
 
@@ -148,7 +149,13 @@ def before_qp_at(T, stage, k, beta, y, gate, u_prev, write_H):
 
 @kernel
 def after_qp_at(T, solved, status, iterations, solve_s, k):
-    """:func:`after_qp` on the arrays of the table ``T`` (:data:`ROWS`); returns the input to apply."""
+    """:func:`after_qp` on the arrays of the table ``T`` (:data:`ROWS`), a solved QP's solution first
+    copied from the backend's ``result_x`` (:meth:`auvsim.mpc.qp.QPArrays.solve_leaving`) into the
+    QP's arena; returns the input to apply."""
+    if solved:
+        x, sol = _at.f64(T, RW.x_qp), view1(_at.f64(T, RW.qb), _at.i64_2(T, RW.qs), _c.QS.solution)
+        for i in range(sol.shape[0]):
+            sol[i] = x[i]
     after_qp(
         solved,
         status,
@@ -205,6 +212,7 @@ class FusedStep:
         self._arrays = dict(eP=eP, eF=eF, eb=eb, es=es, x_hat=x_hat, mP=mP, mF=mF, mb=mb, ms=ms, qb=qb, qs=qs)
         self._arrays.update(qidx=qidx, out=self.out, cov=self.cov, tb=rec[0], ts=rec[1], st=rec[2], it=rec[3])
         self._arrays["flags"] = flags
+        self._arrays["x_qp"] = form.ctrl.qp.result_x  # changes when the backend sets its solver up again
         self._table = self._table_of(self._arrays)  # the run's arrays by address: one argument
         self._T = self._table.table
         self._gate = ekf.gate if ekf is not None else 0.0
@@ -247,8 +255,12 @@ class FusedStep:
             status = self._fallback(Status.NUMERICS, False)
             iterations, solve_s = 0, 0.0
         else:
-            status = qp.solve(write_H, *self._updates)
+            status = qp.solve_leaving(write_H, *self._updates)
             iterations, solve_s = qp.iterations, qp.solve_time_s
+            if qp.result_x is not self._arrays["x_qp"]:  # the backend's first set-up, or a new one
+                self._arrays["x_qp"] = qp.result_x
+                self._table = self._table_of(self._arrays)
+                T = self._T = self._table.table
         t2 = _now() if timed else 0.0
         solved = status == _SOLVED
         if not solved and not r & NOT_FINITE:

@@ -43,6 +43,15 @@ class DenseQP(QPArrays):
     def solve(self, update_H: bool = True, update_G: bool = True, update_bounds: bool = True) -> int:
         """Solve with the current arrays; copy the solution to ``self.solution``; return the status code.
         The flags say which arrays changed since the last call (``c`` always does)."""
+        status = self.solve_leaving(update_H, update_G, update_bounds)
+        if status == _SOLVED:
+            _copyto(self.solution, self._x)  # result.x is a live view: copy
+        return status
+
+    def solve_leaving(self, update_H: bool = True, update_G: bool = True, update_bounds: bool = True) -> int:
+        """:meth:`solve` without the copy: a solved QP's solution is PIQP's live result, which
+        :attr:`result_x` points at (the fused step copies it in its compiled call: 0.3-0.5 us less
+        than ``np.copyto`` from Python)."""
         s = self._solver
         try:
             if not self.ready:
@@ -50,6 +59,7 @@ class DenseQP(QPArrays):
                 # PIQP's result, its x and its info are live: looked up once per set-up
                 res = s.result
                 self._x, self._info = res.x, res.info
+                self.result_x = self._x
                 self.ready = True
             else:  # positional: PIQP's binding parses keywords slower (about 2 us a call)
                 H = self.H if update_H else None
@@ -71,6 +81,4 @@ class DenseQP(QPArrays):
             self.ready = False
             return Status.EXCEPTION
         self.iterations = self._info.iter
-        if status == _SOLVED:
-            _copyto(self.solution, self._x)  # result.x is a live view: copy
         return status

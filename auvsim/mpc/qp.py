@@ -17,7 +17,8 @@ class QPArrays:
     ``None``), ``h_l``, ``h_u``, ``x_l``, ``x_u`` belong to the backend: the caller fills them
     in place and calls ``solve(update_H, update_G, update_bounds) -> status``, which sets the
     solver up on the first call and updates it after; ``solution``, ``iterations`` and
-    ``solve_time_s`` hold the last solve's result."""
+    ``solve_time_s`` hold the last solve's result. :meth:`solve_leaving` is ``solve`` for a caller
+    that copies the solution itself, from :attr:`result_x`."""
 
     def __init__(self, nz: int, m: int):
         # the arrays are views of one buffer (one argument of the fused step); G, h_l, h_u of
@@ -42,6 +43,15 @@ class QPArrays:
         self.h_u = a["h_u"] if m else None
         a["h_l"][:], a["h_u"][:], self.x_l[:], self.x_u[:] = -np.inf, np.inf, -np.inf, np.inf
         self.solution = a["solution"]
+        self.result_x = self.solution  # where solve_leaving leaves a solved QP's solution
         self.ready = False
         self.iterations = 0
         self.solve_time_s = 0.0
+
+    def solve_leaving(self, update_H: bool = True, update_G: bool = True, update_bounds: bool = True) -> int:
+        """:meth:`solve`, for a caller that copies a solved QP's solution from :attr:`result_x`
+        itself (the fused step's compiled call after the QP, :mod:`auvsim.loop.control_step`): a
+        backend whose solver keeps its result in an array of its own may leave it there and point
+        ``result_x`` at it (valid until the next solve). Here: ``solve``, and ``result_x`` is
+        ``solution``."""
+        return self.solve(update_H, update_G, update_bounds)

@@ -7,7 +7,8 @@
 recipe's model of docs/vehicles.md, ``examples/glider``, or ``FILE.py`` for a model in a file of
 one's own), the LTV step (state-dependent weight) and the LTI step (constant weight), N = 30, from
 the paper's offsets (LTV 50 m, LTI 20 m), with each QP backend (PIQP, and DAQP where installed):
-the median whole step and the median solve over a 250 s run, after a warm-up run. Every
+the median whole step (the run's own ``step_time_s``, as ``auvsim run`` records it: no phase
+clock inside the step) and the median solve over a 250 s run, after a warm-up run. Every
 configuration runs ``--reps`` times, the models and configurations interleaved (one worker
 process per repetition and tree, all configurations in turn), so a busy spell of the machine
 falls on all of them; the table gives each figure's median over the repetitions and its range.
@@ -150,14 +151,13 @@ def worker(spec: dict) -> None:
             load_model_file(Path(item["file"]))
         sc = model_scenario(item["vehicle"], item["model"], item["mode"], item["offset"], spec["duration"], item["qp"])
         sim(bld(sc))  # warm-up (numba's cache, PIQP's first factorisation)
-        ph = np.full((sc.n_steps, len(PHASES)), np.nan)
-        tr = sim(bld(sc), phases=ph)
+        tr = sim(bld(sc))  # no phases: the step as a run times it (its step_time_s), no clock inside it
         n = tr.n
         print(
             json.dumps(
                 {
                     **item,
-                    "step": float(np.nanmedian(ph[:n, 5])),
+                    "step": float(np.nanmedian(tr.step_time_s[:n])),
                     "solve": float(np.nanmedian(tr.solve_time_s[:n])),
                     "end": tr.end_reason,
                 }

@@ -15,8 +15,8 @@ damage that crashed runs before (issue 34), on the smallest kernel the run loads
 cache seeded from the suite's own (compiled once); and the full matrix of damage on small kernels,
 one a case, in each way auvsim caches one (its ``kernel`` decorator; numba's ``cache=True``, njit
 and cfunc, in a module under the cache root, as the generated vehicle modules are), two processes
-for the whole matrix (every damage on auvsim's decorator, one of each kind of check on numba's
-``cache=True``; all of it under ``-m thorough``, as are the 20 draws of random damage to every cache
+for the whole matrix (every kind of check on each way, two overwrites on auvsim's decorator; every
+damage on every way under ``-m thorough``, as are the 20 draws of random damage to every cache
 file of a run, issue 34's done-when, which ``benchmarks/cache_damage.py`` runs on a paper case).
 """
 
@@ -71,10 +71,10 @@ print("PROBE", json.dumps({"code": code, "hit": sorted(set(map(tuple, hit)))}))
 
 def _env(cache: Path, prebuilt: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "AUVSIM_NUMBA")}
-    # Python's own bytecode elsewhere: what is left under the package is auvsim's doing
-    env.update(
-        AUVSIM_CACHE_DIR=str(cache), AUVSIM_PREBUILT_DIR=str(prebuilt), PYTHONPYCACHEPREFIX=str(cache.parent / "pyc")
-    )
+    # Python's bytecode where it always is (what _listing compares leaves .pyc files out): a
+    # PYTHONPYCACHEPREFIX of each case's own made every process compile numpy's, SciPy's and numba's
+    # bytecode again, and with PYTHONDONTWRITEBYTECODE set (as in CI) it did so every time (3-4 s a run)
+    env.update(AUVSIM_CACHE_DIR=str(cache), AUVSIM_PREBUILT_DIR=str(prebuilt))
     return env
 
 
@@ -292,12 +292,17 @@ TINY = {
         "f.ctypes(1.5)",
     ),
 }
-# Every damage on auvsim's decorator; on numba's cache=True (njit, cfunc), whose files go through the
-# same checked reader (auvsim.core.kernelcache.read_verified) by another cache class, the everyday
-# profile keeps one damage of each kind of check (bytes, length, digest, compilers, name) and the
-# thorough profile the rest (each case is a kernel compiled twice: 84 cases were a third of this
-# file's time)
-EVERYDAY = {"kernel": DAMAGE, "njit": ("64@middle", "empty", "no digest", "other numba", "foreign")}
+# The everyday profile keeps, for each way, every kind of check (bytes, length, digest, compilers,
+# name): on auvsim's decorator two overwrites (the first bytes and the last 4096, where the file's
+# header and its end are) and both changes of length; on numba's cache=True (njit, cfunc), whose
+# files go through the same checked reader (auvsim.core.kernelcache.read_verified) by another cache
+# class, one of each. The thorough profile runs every damage on every way (each case is a kernel
+# compiled twice: 84 cases were a third of this file's time; the other seven overwrites of auvsim's
+# decorator meet the same digest check as these two).
+EVERYDAY = {
+    "kernel": ("8@start", "4096@end", "truncate", "empty", "no digest", "other numba", "foreign"),
+    "njit": ("64@middle", "empty", "no digest", "other numba", "foreign"),
+}
 EVERYDAY["cfunc"] = ("8@start", "truncate", "no digest", "other numba", "foreign")
 MATRIX = [(way, kind, how) for way in TINY for kind in ("nbi", "nbc") for how in DAMAGE]
 MATRIX_PARAMS = [

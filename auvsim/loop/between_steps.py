@@ -8,7 +8,10 @@ records about 5 us and the plant 14 us. Here the noise of every measurement and 
 floor is drawn once per run, in one call per stream (a numpy ``Generator`` gives the same
 numbers drawn at once as drawn one at a time, so the results are bit-identical), and the
 rest is one kernel call per step (:func:`advance`: the NEES, the plant, the next measurement,
-and the next step's records and stop check).
+and the next step's records and stop check), through :func:`advance_at`, which takes the run's
+arrays by address in one table (:class:`auvsim.core.addressed.ArrayTable`) instead of four tuples of
+arrays: the call 7.2-8.1 -> 2.9 us, the whole loop about 4 us a step less (fig. 7-like LTV run,
+1,250 steps: 51-53 against 54-57 us a step, same results bit for bit).
 
 The sensors' matrix ``H`` has one 1 per row (each sensor reads one state), so the row sum
 ``sum_j H[i, j] x[j]`` is exact in any order: it equals ``np.dot`` bit for bit (NaN and
@@ -21,6 +24,8 @@ import math
 
 import numpy as np
 
+from ..core import addressed as _at
+from ..core.addressed import ArrayTable
 from ..core.jit import kernel, slot_index, view1, view2
 from ..estimation.algebra import nees, nees_block
 from ..vehicle.state import IK, IQ, ITH, IU, IW
@@ -114,6 +119,35 @@ def advance(k, beta, z, plant, sensing, filt, rec, rows, ref_alt, limits, out):
     return k + 1 >= rows or record_and_check(k + 1, dt, z, y, rec, ref_alt, limits)
 
 
+# the rows of a Between's ArrayTable (auvsim.core.addressed), fixed for a run: the vehicle model, the
+# floor profile, the plant's scratch, the sensors' matrix, the drawn measurement and floor noise, the
+# measurement, the filter's arrays for the NEES (:meth:`auvsim.estimation.ekf.EKF.nees_arrays`), the
+# trajectory's float arena and slot table, the NEES out, and the numbers (dt, the reference altitude,
+# the stop rule's LIMITS)
+BETWEEN_ROWS = {
+    **{"P": "f64", "fns": "i64", "fp": "f64", "work": "f64", "H": "f64", "noise": "f64", "xis": "f64", "y": "f64"},
+    **{"x_hat": "f64", "cov": "f64", "L": "f64", "zs": "f64", "err": "f64", "idx": "i64", "eb": "f64"},
+    **{"cb": "f64", "Lb": "f64", "zb": "f64", "tb": "f64", "ts": "i64", "out": "f64", "numbers": "f64"},
+}
+BR = slot_index("BetweenRow", BETWEEN_ROWS)
+
+
+@kernel
+def advance_at(T, k, beta, z, substeps, profiled, rows):
+    """:func:`advance` on the arrays of the table ``T`` (:data:`BETWEEN_ROWS`; ``numbers``: dt, the
+    reference altitude and :data:`LIMITS`): two array arguments and the step's numbers instead of
+    four tuples of arrays (numba unboxes a tuple of arrays per call: about 3 us of the call)."""
+    f, f2, i1 = _at.f64, _at.f64_2, _at.i64
+    num = f(T, BR.numbers)
+    filt = (f(T, BR.x_hat), f2(T, BR.cov), f2(T, BR.L), f(T, BR.zs), f(T, BR.err), i1(T, BR.idx), f(T, BR.eb))
+    filt = filt + (f2(T, BR.cb), f2(T, BR.Lb), f(T, BR.zb))
+    plant = ((f(T, BR.P), i1(T, BR.fns)), num[0], substeps, profiled, f(T, BR.fp), f2(T, BR.work))
+    sensing = (f2(T, BR.H), f2(T, BR.noise), f(T, BR.xis), f(T, BR.y))
+    rec = (f(T, BR.tb), _at.i64_2(T, BR.ts))
+    limits = (num[2], num[3], num[4], num[5], num[6])
+    return advance(k, beta, z, plant, sensing, filt, rec, rows, num[1], limits, f(T, BR.out))
+
+
 def state_records(tr) -> tuple:
     """The trajectory ``tr`` as :func:`record_state` takes it."""
     return tr.arena.buf, tr.arena.slots(STATE_RECORDS)
@@ -152,17 +186,15 @@ class Between:
             )
         )
         self.out = np.zeros(2)  # the NEES of the last call: all states, the states that carry noise
-        # :func:`advance`'s arguments after z (``rec``: the trajectory's true-state records, rows - 1 steps)
-        self.args = (
-            sys.plant.kernel_args(),
-            (self.H, self.noise, xis, self.y),
-            filt,
-            rec,
-            rows - 1,
-            float(sys.scenario.reference.altitude_m),
-            LIMITS,
-            self.out,
-        )
+        # :func:`advance_at`'s table and numbers (``rec``: the trajectory's true-state records, rows - 1 steps)
+        (P, fns), dt, substeps, profiled, fp, work = sys.plant.kernel_args()
+        numbers = np.array([dt, float(sys.scenario.reference.altitude_m), *LIMITS])
+        arrays = dict(P=P, fns=fns, fp=fp, work=work, H=self.H, noise=self.noise, xis=xis, y=self.y)
+        arrays.update(zip(("x_hat", "cov", "L", "zs", "err", "idx", "eb", "cb", "Lb", "zb"), filt))
+        arrays.update(tb=rec[0], ts=rec[1], out=self.out, numbers=numbers)
+        self._table = ArrayTable((arrays[name] for name in BETWEEN_ROWS), BETWEEN_ROWS.values())
+        self._T = self._table.table
+        self._scalars = (int(substeps), bool(profiled), rows - 1)
 
     def first_measurement(self, z: np.ndarray) -> np.ndarray:
         """The measurement of the initial state (row 0 of the drawn noise)."""
@@ -174,4 +206,4 @@ class Between:
         filter), the plant over period ``k`` with its floor noise, measurement ``k + 1`` (into
         :attr:`y`), and the records and stop check of step ``k + 1``. Returns whether the run may
         go on."""
-        return advance(k, float(beta), z, *self.args)
+        return advance_at(self._T, k, float(beta), z, *self._scalars)

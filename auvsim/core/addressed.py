@@ -48,6 +48,11 @@ class ArrayTable:
             self.table[j, 1] = a.shape[0] if a.ndim > 0 else 1
             self.table[j, 2] = a.shape[1] if a.ndim == 2 else 1
 
+    @classmethod
+    def of(cls, arrays: dict, rows: dict) -> ArrayTable:
+        """The table of ``arrays`` (name -> array) in the order of ``rows`` (name -> reader kind)."""
+        return cls((arrays[name] for name in rows), rows.values())
+
 
 if COMPILED:  # pragma: no cover - exercised where numba is installed (always, with the test extras)
     from numba import carray, types

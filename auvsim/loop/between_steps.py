@@ -192,7 +192,7 @@ class Between:
         arrays = dict(P=P, fns=fns, fp=fp, work=work, H=self.H, noise=self.noise, xis=xis, y=self.y)
         arrays.update(zip(("x_hat", "cov", "L", "zs", "err", "idx", "eb", "cb", "Lb", "zb"), filt))
         arrays.update(tb=rec[0], ts=rec[1], out=self.out, numbers=numbers)
-        self._table = ArrayTable((arrays[name] for name in BETWEEN_ROWS), BETWEEN_ROWS.values())
+        self._table = ArrayTable.of(arrays, BETWEEN_ROWS)
         self._T = self._table.table
         self._scalars = (int(substeps), bool(profiled), rows - 1)
 

@@ -213,19 +213,15 @@ class FusedStep:
         self._arrays.update(qidx=qidx, out=self.out, cov=self.cov, tb=rec[0], ts=rec[1], st=rec[2], it=rec[3])
         self._arrays["flags"] = flags
         self._arrays["x_qp"] = form.ctrl.qp.result_x  # changes when the backend sets its solver up again
-        self._table = self._table_of(self._arrays)  # the run's arrays by address: one argument
+        self._table = ArrayTable.of(self._arrays, ROWS)  # the run's arrays by address: one argument
         self._T = self._table.table
         self._gate = ekf.gate if ekf is not None else 0.0
         c = self.ctrl
         self._updates = (c.qp_updates["update_G"], c.qp_updates["update_bounds"])
 
-    @staticmethod
-    def _table_of(arrays: dict) -> ArrayTable:
-        return ArrayTable((arrays[name] for name in ROWS), ROWS.values())
-
     def warm_up(self, y: np.ndarray) -> None:
         """Compile both kernels on copies of every array (nothing of the run changes)."""
-        copies = self._table_of({name: a.copy() for name, a in self._arrays.items()})  # keeps the copies
+        copies = ArrayTable.of({name: a.copy() for name, a in self._arrays.items()}, ROWS)  # keeps the copies
         T = copies.table
         stage = 0 if self.ekf is not None else 2
         before_qp_at(T, stage, 0, 0.0, y.copy(), 0.0, 0.0, True)
@@ -259,7 +255,7 @@ class FusedStep:
             iterations, solve_s = qp.iterations, qp.solve_time_s
             if qp.result_x is not self._arrays["x_qp"]:  # the backend's first set-up, or a new one
                 self._arrays["x_qp"] = qp.result_x
-                self._table = self._table_of(self._arrays)
+                self._table = ArrayTable.of(self._arrays, ROWS)
                 T = self._T = self._table.table
         t2 = _now() if timed else 0.0
         solved = status == _SOLVED

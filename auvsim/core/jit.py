@@ -86,7 +86,7 @@ def _cache_class():
         from numba.core import caching
     except ImportError:  # pragma: no cover
         return None
-    from .kernelcache import digested_file_class, install_guard, loading_guarded
+    from .kernelcache import digested_file_class, install_guard, lean_load_fits, lean_load_overload, loading_guarded
 
     stamp = _package_stamp()
     names = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")
@@ -110,6 +110,7 @@ def _cache_class():
     impl = type("StampedCacheImpl", (caching.CompileResultCacheImpl,), {"_locator_classes": locators})
     digested = digested_file_class(caching)
     prebuilt_file = type("PrebuiltCacheFile", (digested,), {"writable": False})
+    lean = lean_load_fits(caching)
 
     class StampedFunctionCache(caching.FunctionCache):
         _impl_class = impl
@@ -119,6 +120,11 @@ def _cache_class():
             self._cache_file = digested(self._cache_path, self._impl.filename_base, stamp)
             folder = None if _PREBUILD_INTO else _cache_dir_of(PREBUILT_DIR, inspect.getfile(py_func))
             self.prebuilt = None if folder is None else prebuilt_file(folder, self._impl.filename_base, stamp)
+
+        def load_overload(self, sig, target_context):
+            if lean:  # no refresh of numba's target: loading needs only its runtime (kernelcache)
+                return lean_load_overload(self, sig, target_context)
+            return super().load_overload(sig, target_context)  # pragma: no cover - another numba
 
         def _load_overload(self, sig, target_context):
             data = loading_guarded(

@@ -200,6 +200,40 @@ def loading_guarded(load, cache_file, exc_types=(Exception,)):
         return None
 
 
+def lean_load_overload(cache, sig, target_context):
+    """numba's ``Cache.load_overload`` less its ``target_context.refresh()``: the load of a cached
+    kernel that auvsim's caches do (:func:`guarded_cache_class` for a digested file, and the
+    kernels of :mod:`auvsim.core.jit`).
+
+    numba refreshes its CPU target before every load from a cache: it imports and installs every
+    lowering registry it has (arrays, linear algebra, random generators, typed containers,
+    datetimes...), which is what compiling needs and what loading machine code does not. Its linear
+    algebra module imports ``scipy.linalg`` on import (a check that BLAS is there), so the refresh
+    cost a process that only loads kernels 0.35-0.37 s of CPU (measured on the 2-core AMD EPYC of
+    docs/performance.md), a quarter of the start of an ``auvsim run`` or a sweep worker. What
+    loading needs of it is numba's runtime (its ``NRT_*`` symbols, which the loaded code calls to
+    allocate): ``rtsys.initialize``, as the refresh does first. numba's other symbols (its C helpers,
+    the C math library, the exception types) are installed when its CPU target is created, and
+    BLAS, where compiled code calls it, is imported by numba's C helper at its first call. A
+    compile, the only thing that needs the registries, refreshes the target itself (numba's
+    compiler does on every compile), so a process that loads some kernels and compiles others is
+    as with numba's own load."""
+    from numba.core.runtime import rtsys
+
+    rtsys.initialize(target_context)
+    with cache._guard_against_spurious_io_errors():
+        return cache._load_overload(sig, target_context)
+
+
+def lean_load_fits(caching) -> bool:
+    """Whether this numba has the parts :func:`lean_load_overload` calls (else numba's own load)."""
+    try:
+        from numba.core.runtime import rtsys
+    except ImportError:  # pragma: no cover - another numba
+        return False
+    return callable(getattr(rtsys, "initialize", None)) and hasattr(caching.Cache, "_guard_against_spurious_io_errors")
+
+
 def under(path, root) -> bool:
     try:
         return Path(path).resolve().is_relative_to(Path(root).resolve())
@@ -212,6 +246,7 @@ def guarded_cache_class(caching):
     from .cachedir import cache_root
 
     digested = digested_file_class(caching)
+    lean = lean_load_fits(caching)
 
     class GuardedFunctionCache(caching.FunctionCache):
         def __init__(self, py_func):
@@ -223,6 +258,11 @@ def guarded_cache_class(caching):
                 self._cache_file = digested(
                     self._cache_path, self._impl.filename_base, self._impl.locator.get_source_stamp()
                 )
+
+        def load_overload(self, sig, target_context):
+            if lean and isinstance(self._cache_file, digested):
+                return lean_load_overload(self, sig, target_context)
+            return super().load_overload(sig, target_context)  # not auvsim's: as numba has it
 
         def _load_overload(self, sig, target_context):
             load = super()._load_overload

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -214,6 +215,24 @@ def pytest_configure(config):
     config.addinivalue_line(
         "markers", "thorough: a further variant of a real-process test family; run with python -m pytest -m thorough"
     )
+    _compile_tree(config)
+
+
+# -- byte code for the processes the suite starts ---------------------------------------------------
+# Where the environment sets PYTHONDONTWRITEBYTECODE (the sandboxes this suite runs in do), Python
+# writes no .pyc, and each of the few hundred processes the suite starts (runs, sweeps, reports, the
+# sweeps' workers: each imports this tree's package, first on its path) compiled auvsim's 20,000 lines
+# of source again, 0.15-0.2 s of CPU each on the 2-core machine. So the controller byte-compiles the
+# tree's package once, before the workers start, as Python would have without the variable; each
+# process reads the files as it reads its own. The __pycache__ folders are ignored by git and left
+# out of the sdist (MANIFEST.in) and the wheel.
+def _compile_tree(config) -> None:
+    package = ROOT / "auvsim"
+    if not sys.dont_write_bytecode or hasattr(config, "workerinput") or not package.is_dir():
+        return
+    import compileall
+
+    compileall.compile_dir(package, quiet=1)
 
 
 def pytest_collection_modifyitems(config, items):

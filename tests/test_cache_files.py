@@ -526,6 +526,7 @@ def test_cache_info_and_clear(cli, tmp_path, monkeypatch):
         ("kernels/mpc/a.nbi.sha256", 5),
         ("models/m.py", 7),
         ("trims/t.json", 3),
+        ("quantiles/q.json", 4),
     ):
         (tmp_path / "c" / rel).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / "c" / rel).write_bytes(b"x" * size)
@@ -536,12 +537,13 @@ def test_cache_info_and_clear(cli, tmp_path, monkeypatch):
     assert f"kernels: {tmp_path / 'c' / 'kernels'}: 2 files, 15 B" in res.stdout
     assert f"models: {tmp_path / 'c' / 'models'}: 1 files, 7 B" in res.stdout
     assert f"trims: {tmp_path / 'c' / 'trims'}: 1 files, 3 B" in res.stdout
+    assert f"quantiles: {tmp_path / 'c' / 'quantiles'}: 1 files, 4 B" in res.stdout
     assert "prebuilt: " in res.stdout
     res = cli("cache", "clear")
     assert res.exit_code == 0, res.stderr
     assert "kernels: removed 2 files" in res.stdout and "models: removed 1 files" in res.stdout
-    assert "trims: removed 1 files" in res.stdout
-    assert not any((tmp_path / "c" / kind).exists() for kind in ("kernels", "models", "trims"))
+    assert "trims: removed 1 files" in res.stdout and "quantiles: removed 1 files" in res.stdout
+    assert not any((tmp_path / "c" / kind).exists() for kind in ("kernels", "models", "trims", "quantiles"))
     assert keep.read_text() == "mine"
     assert "nothing to clear" in cli("cache", "clear").stdout
     assert "kernels: " in cli("cache", "info").stdout and "not there" in cli("cache", "info").stdout

@@ -268,16 +268,48 @@ def test_rk4_filter_is_consistent_on_the_real_plant_and_euler_is_not():
     assert np.nanmean(r[0]) > 100 * chi2.ppf(0.975, 6 * n) / n  # the 6-state NEES of the Euler filter
 
 
-def test_chi2_quantiles_equal_scipy_stats_bit_for_bit():
-    """auvsim.core.chi2 stands in for scipy.stats.chi2.ppf (the gate, the NEES bands): same bits."""
+def test_chi2_quantiles_equal_scipy_stats_bit_for_bit(tmp_path, monkeypatch):
+    """auvsim.core.chi2 stands in for scipy.stats.chi2.ppf (the gate, the NEES bands): same bits and
+    types, computed (and recorded) the first time, read from the record the second."""
     from scipy.stats import chi2
 
     from auvsim.core.chi2 import chi2_ppf
 
-    for q in (0.025, 0.5, 0.975, 0.99, 0.9999):
-        for df in (1, 2, 3, 5, 6, 12, 60, 600):
-            assert chi2_ppf(q, df) == chi2.ppf(q, df), (q, df)
-    assert (chi2_ppf([0.025, 0.975], 6) == chi2.ppf([0.025, 0.975], 6)).all()
+    monkeypatch.setenv("AUVSIM_CACHE_DIR", str(tmp_path / "cache"))
+    records = tmp_path / "cache" / "quantiles"
+    for q in (0.025, 0.5, 0.975, 0.99, 0.9999, [0.025, 0.975]):
+        for df in (1, 2, 3, 5, 6, 12, 60, 600, 2.5):
+            want = chi2.ppf(q, df)
+            for _ in ("computed", "recorded"):
+                got = chi2_ppf(q, df)
+                assert type(got) is type(want) and np.shape(got) == np.shape(want), (q, df)
+                assert np.asarray(got).tobytes() == np.asarray(want).tobytes(), (q, df)
+    assert len(list(records.glob("*.json"))) == 6 * 9 == len(list(records.glob("*.json.sha256")))
+
+
+@pytest.mark.parametrize("damage", ["bytes", "another key", "not json"])
+def test_a_damaged_quantile_record_is_computed_again_with_one_line(tmp_path, monkeypatch, capsys, damage):
+    import json
+
+    from auvsim.core import chi2, kernelcache
+
+    monkeypatch.setenv("AUVSIM_CACHE_DIR", str(tmp_path / "cache"))
+    want = chi2.chi2_ppf([0.025, 0.975], 7)
+    (record,) = (tmp_path / "cache" / "quantiles").glob("*.json")
+    if damage == "bytes":
+        data = record.read_bytes()
+        record.write_bytes(data[:30] + b"\xff" * 4 + data[34:])
+    else:  # with a digest that holds: what another writer (or a copy) put under this name
+        rec = json.loads(record.read_text())
+        text = b"{" if damage == "not json" else json.dumps(dict(rec, key="0" * 32)).encode()
+        kernelcache.write_with_digest(record, text)
+    capsys.readouterr()
+    got = chi2.chi2_ppf([0.025, 0.975], 7)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert got.tobytes() == want.tobytes()
+    assert len(err) == 1 and str(record) in err[0] and chi2.AGAIN in err[0], err
+    assert kernelcache.mismatch(record, record.read_bytes()) is None  # written again, whole
+    assert json.loads(record.read_text())["key"] == record.stem
 
 
 def test_a_gate_probability_whose_threshold_underflows_is_refused():

@@ -25,6 +25,7 @@ from auvsim.scenario import scenario_from_dict
 pytestmark = pytest.mark.skipif(not COMPILED, reason="numba is not installed or AUVSIM_NUMBA=0")
 
 REGISTRIES = ("numba.np.arraymath", "numba.np.linalg", "scipy.linalg")
+NOT_AT_A_RUN = (*REGISTRIES, "scipy.special")  # nor the chi-square quantiles' SciPy (auvsim.core.chi2)
 SCENARIO = dict(SMALL, controller=dict(SMALL["controller"], model="ltv", weights={"mode": "state_dependent"}))
 
 
@@ -44,7 +45,7 @@ def test_a_process_that_only_loads_kernels_imports_no_registry_and_gives_the_sam
         from auvsim.scenario import scenario_from_dict
         traj = simulate(build(scenario_from_dict({SCENARIO!r}, "lean.yaml")))
         print(json.dumps({{"beta": traj.beta_rad.tobytes().hex(), "estimate": traj.estimate.tobytes().hex(),
-                           "loaded": [m for m in {REGISTRIES!r} if m in sys.modules]}}))
+                           "loaded": [m for m in {NOT_AT_A_RUN!r} if m in sys.modules]}}))
     """
     _python(code)  # compiles what the suite's cache does not hold yet
     got = _python(code)

@@ -2,8 +2,9 @@
 and emptying them.
 
 auvsim writes nothing under the installed package at run time: numba's cache of its kernels, the
-generated vehicle modules and the trims' results live in the user's cache directory (:mod:`auvsim.core.cachedir`:
-``AUVSIM_CACHE_DIR``, else platformdirs' user cache directory), each kind in a folder of its own
+generated vehicle modules, the trims' results and the chi-square quantiles live in the user's cache
+directory (:mod:`auvsim.core.cachedir`: ``AUVSIM_CACHE_DIR``, else platformdirs' user cache
+directory), each kind in a folder of its own
 (:data:`KINDS`). ``clear`` removes those folders and nothing else: not the prebuilt kernels a wheel
 ships (part of the install, read only), not a folder named by ``NUMBA_CACHE_DIR`` (numba's, shared
 with other programs), which ``info`` lists too.
@@ -22,6 +23,7 @@ KINDS = {
     "kernels": "numba's cache of auvsim's compiled kernels",
     "models": "generated vehicle-model kernels",
     "trims": "the trims' results (a model's propeller speed at its cruise speed)",
+    "quantiles": "chi-square quantiles (the EKF's gate, the NEES bands)",
 }
 
 

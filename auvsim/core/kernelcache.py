@@ -145,6 +145,35 @@ def reject(path, reason: str, *, writable: bool = True, what: str | None = None)
         print(f"auvsim: {kind} {path}: {reason}; {what}", file=sys.stderr, flush=True)
 
 
+def recalled_record(path: Path, fmt: str, decode, *, what: str, reason: str):
+    """``decode(record)`` of the JSON record at ``path`` (format ``fmt``, its ``key`` the file's
+    stem: the records of :mod:`auvsim.vehicle.trimcache` and :mod:`auvsim.core.chi2`), or None: no
+    record, a damaged one (:func:`read_verified`), or one that is not of this format and key or that
+    ``decode`` cannot read, which is removed with one line naming ``reason`` and ``what`` happens."""
+    import json
+
+    data = read_verified(path, what=what)
+    if data is None:
+        return None
+    try:
+        rec = json.loads(data.decode("utf-8"))
+        if rec["format"] != fmt or rec["key"] != path.stem:
+            raise ValueError("another record")
+        return decode(rec)
+    except (ValueError, TypeError, KeyError, AttributeError, UnicodeDecodeError):
+        reject(path, reason, what=what)
+        return None
+
+
+def remember_record(path: Path, fmt: str, **fields) -> None:
+    """Write the JSON record ``fields`` of format ``fmt`` keyed by ``path``'s stem, with its digest
+    (read back by :func:`recalled_record`)."""
+    import json
+
+    record = {"format": fmt, "key": path.stem, **fields}
+    write_with_digest(path, (json.dumps(record, sort_keys=True) + "\n").encode("ascii"))
+
+
 class _Hashing:
     """A file object that hashes what is written through it."""
 

@@ -23,7 +23,6 @@ import contextlib
 import dataclasses
 import hashlib
 import inspect
-import json
 from pathlib import Path
 
 import numpy as np
@@ -72,27 +71,29 @@ def remembered(model, params, cruise_speed_mps: float, generated: str, solve):
     if not dataclasses.is_dataclass(params) or isinstance(params, type):
         return solve()
     from ..core.cachedir import cache_path
-    from ..core.kernelcache import read_verified, reject
+    from ..core.kernelcache import recalled_record
 
     key = record_key(model, params, cruise_speed_mps, generated)
     try:
         path = cache_path("trims") / f"{key}.json"
     except OSError:  # no cache can be made: solve
         return solve()
-    data = read_verified(path, what="the trim is computed again")
-    if data is not None:
-        try:
-            rec = json.loads(data.decode("utf-8"))
-            if rec["format"] != FORMAT or rec["key"] != key:
-                raise ValueError("another record")
-            return dataclasses.replace(params, **{n: float.fromhex(v) for n, v in rec["fields"].items()})
-        except (ValueError, TypeError, KeyError, AttributeError, UnicodeDecodeError):
-            reject(path, "it is not a trim record of this key", what="the trim is computed again")
+    got = recalled_record(
+        path,
+        FORMAT,
+        lambda rec: dataclasses.replace(params, **{n: float.fromhex(v) for n, v in rec["fields"].items()}),
+        what="the trim is computed again",
+        reason="it is not a trim record of this key",
+    )
+    if got is not None:
+        return got
     out = solve()
     changed = _changed_floats(params, out)
     if changed is not None:
+        from ..core.kernelcache import remember_record
+
         with contextlib.suppress(OSError):
-            _write(path, {"format": FORMAT, "key": key, "fields": {n: float(v).hex() for n, v in changed.items()}})
+            remember_record(path, FORMAT, fields={n: float(v).hex() for n, v in changed.items()})
     return out
 
 
@@ -127,9 +128,3 @@ def _same(a, b) -> bool:
         return type(a) is type(b) and bool(a == b)
     except (TypeError, ValueError):
         return False
-
-
-def _write(path: Path, record: dict) -> None:
-    from ..core.kernelcache import write_with_digest
-
-    write_with_digest(path, (json.dumps(record, sort_keys=True) + "\n").encode("ascii"))

@@ -270,21 +270,43 @@ def test_rk4_filter_is_consistent_on_the_real_plant_and_euler_is_not():
 
 def test_chi2_quantiles_equal_scipy_stats_bit_for_bit(tmp_path, monkeypatch):
     """auvsim.core.chi2 stands in for scipy.stats.chi2.ppf (the gate, the NEES bands): same bits and
-    types, computed (and recorded) the first time, read from the record the second."""
+    types, computed (and recorded) the first time, then read from the record in a process that has
+    not asked (SciPy's function made to fail), then from the process's own answers (no record left)."""
+    import scipy.special
     from scipy.stats import chi2
 
-    from auvsim.core.chi2 import chi2_ppf
+    from auvsim.core import chi2 as auvsim_chi2
 
     monkeypatch.setenv("AUVSIM_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(auvsim_chi2, "_KNOWN", {})
     records = tmp_path / "cache" / "quantiles"
-    for q in (0.025, 0.5, 0.975, 0.99, 0.9999, [0.025, 0.975]):
-        for df in (1, 2, 3, 5, 6, 12, 60, 600, 2.5):
-            want = chi2.ppf(q, df)
-            for _ in ("computed", "recorded"):
-                got = chi2_ppf(q, df)
-                assert type(got) is type(want) and np.shape(got) == np.shape(want), (q, df)
-                assert np.asarray(got).tobytes() == np.asarray(want).tobytes(), (q, df)
+    asked = [
+        (q, df) for q in (0.025, 0.5, 0.975, 0.99, 0.9999, [0.025, 0.975]) for df in (1, 2, 3, 5, 6, 12, 60, 600, 2.5)
+    ]
+
+    wants = [chi2.ppf(q, df) for q, df in asked]  # before SciPy's function is made to fail below
+
+    def check():
+        for (q, df), want in zip(asked, wants):
+            got = auvsim_chi2.chi2_ppf(q, df)
+            assert type(got) is type(want) and np.shape(got) == np.shape(want), (q, df)
+            assert np.asarray(got).tobytes() == np.asarray(want).tobytes(), (q, df)
+
+    check()  # computed
     assert len(list(records.glob("*.json"))) == 6 * 9 == len(list(records.glob("*.json.sha256")))
+
+    def refused(*args):
+        raise AssertionError("computed again")
+
+    monkeypatch.setattr(scipy.special, "gammaincinv", refused)
+    known = auvsim_chi2._KNOWN.copy()
+    auvsim_chi2._KNOWN.clear()
+    check()  # from the records
+    assert auvsim_chi2._KNOWN.keys() == known.keys()
+    for f in records.iterdir():
+        f.unlink()
+    check()  # from this process's answers
+    assert not any(records.iterdir())
 
 
 @pytest.mark.parametrize("damage", ["bytes", "another key", "not json"])
@@ -294,7 +316,9 @@ def test_a_damaged_quantile_record_is_computed_again_with_one_line(tmp_path, mon
     from auvsim.core import chi2, kernelcache
 
     monkeypatch.setenv("AUVSIM_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(chi2, "_KNOWN", {})
     want = chi2.chi2_ppf([0.025, 0.975], 7)
+    chi2._KNOWN.clear()  # the next answer from the record, as in a new process
     (record,) = (tmp_path / "cache" / "quantiles").glob("*.json")
     if damage == "bytes":
         data = record.read_bytes()

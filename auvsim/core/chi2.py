@@ -25,10 +25,23 @@ FORMAT = "auvsim chi-square quantiles 1"
 AGAIN = "the quantiles are computed again"
 
 
+_KNOWN: dict = {}  # (shape, the probabilities' bytes, dof) -> the quantiles, this process's answers
+
+
 def chi2_ppf(q, df):
     """The ``q`` quantile(s) of the chi-square distribution with ``df`` degrees of freedom: a
-    NumPy float for a number ``q``, an array of ``q``'s shape for a sequence."""
+    NumPy float for a number ``q``, an array of ``q``'s shape for a sequence. Asked again in the
+    same process (a sweep worker's every case), the answer is this process's, not the record's."""
     qs = np.asarray(q, dtype=float)
+    asked = (qs.shape, qs.tobytes(), float(df))
+    got = _KNOWN.get(asked)
+    if got is None:
+        got = _KNOWN[asked] = _quantiles(qs, df)
+    return got.copy() if isinstance(got, np.ndarray) else got
+
+
+def _quantiles(qs: np.ndarray, df):
+    """The record's quantiles, or SciPy's (then recorded)."""
     path = _record_path(qs, df)
     got = None if path is None else _recalled(path, qs.shape)
     if got is not None:
